@@ -1,0 +1,297 @@
+# Copyright 2026 The infopath_ros authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+The environment model: truncated-Gaussian basis, sensory function and the region.
+
+Implements SPEC.md §1: ``phi(q) = K(q)^T a`` with the basis (2.28) and the convex
+environment ``Q``. Positions are in metres in the ENU world frame (x east, y north).
+"""
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .errors import ConfigError
+
+
+@dataclass(frozen=True)
+class Region:
+    """
+    A convex polygon ``Q`` (vertices counter-clockwise, metres, ENU).
+
+    Parameters
+    ----------
+    vertices : (k, 2) array_like
+        Polygon corners. They are stored counter-clockwise; a clockwise input is
+        reversed. At least three corners, non-zero area, strictly convex or with
+        collinear corners only.
+
+    """
+
+    vertices: np.ndarray
+
+    def __post_init__(self):
+        v = np.asarray(self.vertices, dtype=float)
+        if v.ndim != 2 or v.shape[1] != 2 or v.shape[0] < 3:
+            raise ConfigError('environment.region', self.vertices,
+                              'a region needs at least 3 [x, y] corners')
+        if not np.all(np.isfinite(v)):
+            raise ConfigError('environment.region', self.vertices, 'corners must be finite')
+        area2 = _signed_area2(v)
+        if abs(area2) < 1e-12:
+            raise ConfigError('environment.region', self.vertices, 'the region has no area')
+        if area2 < 0:
+            v = v[::-1].copy()
+        e = np.roll(v, -1, axis=0) - v
+        cross = e[:, 0] * np.roll(e, -1, axis=0)[:, 1] - e[:, 1] * np.roll(e, -1, axis=0)[:, 0]
+        if np.any(cross < -1e-12 * np.max(np.abs(e)) ** 2):
+            raise ConfigError('environment.region', self.vertices, 'the region must be convex')
+        v.setflags(write=False)
+        object.__setattr__(self, 'vertices', v)
+
+    @classmethod
+    def unit_square(cls):
+        """Return the unit square [0, 1]^2, the thesis's environment."""
+        return cls(np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]]))
+
+    @property
+    def area(self):
+        """Area of the polygon [m^2]."""
+        return 0.5 * _signed_area2(self.vertices)
+
+    @property
+    def bounds(self):
+        """Return ``(xmin, ymin, xmax, ymax)`` of the polygon [m]."""
+        lo = self.vertices.min(axis=0)
+        hi = self.vertices.max(axis=0)
+        return float(lo[0]), float(lo[1]), float(hi[0]), float(hi[1])
+
+    def halfplanes(self):
+        """
+        Return the region as ``A q <= b``.
+
+        Returns
+        -------
+        A : (k, 2) ndarray
+            Outward unit normals of the edges.
+        b : (k,) ndarray
+            Offsets, so that ``A @ q <= b`` for every ``q`` inside.
+
+        """
+        v = self.vertices
+        e = np.roll(v, -1, axis=0) - v
+        n = np.column_stack([e[:, 1], -e[:, 0]])
+        n /= np.linalg.norm(n, axis=1, keepdims=True)
+        return n, np.einsum('ij,ij->i', n, v)
+
+    def contains(self, points, *, tol=1e-12):
+        """Return a boolean mask of the ``(n, 2)`` points inside the region (boundary in)."""
+        p = np.asarray(points, dtype=float).reshape(-1, 2)
+        a, b = self.halfplanes()
+        return np.all(p @ a.T <= b + tol, axis=1)
+
+    def project(self, points):
+        """
+        Return the closest points of the region to ``points`` (identity inside).
+
+        Waypoints are kept in ``Q``: the control law moves a waypoint towards the
+        centroid of its cell, which lies in ``Q`` because ``Q`` is convex, so the
+        projection only acts against round-off and against the path-length term.
+        """
+        p = np.array(points, dtype=float).reshape(-1, 2)
+        a, b = self.halfplanes()
+        for _ in range(len(b) + 1):
+            viol = p @ a.T - b
+            worst = np.argmax(viol, axis=1)
+            out = viol[np.arange(len(p)), worst] > 0
+            if not out.any():
+                break
+            p[out] -= viol[out, worst[out], None] * a[worst[out]]
+        # A point outside a corner needs the corner itself: clip to the nearest vertex
+        # wherever the half-plane pass still leaves it outside.
+        bad = ~self.contains(p, tol=1e-9)
+        if bad.any():
+            d = np.linalg.norm(p[bad, None, :] - self.vertices[None], axis=2)
+            p[bad] = self.vertices[np.argmin(d, axis=1)]
+        return p
+
+
+def _signed_area2(v):
+    x, y = v[:, 0], v[:, 1]
+    return float(np.dot(x, np.roll(y, -1)) - np.dot(np.roll(x, -1), y))
+
+
+@dataclass(frozen=True)
+class TruncatedGaussianBasis:
+    """
+    The basis ``K(q)`` of SPEC §1, equation (2.28).
+
+    ``G_j(q) = exp(-||q - mu_j||^2 / (2 sigma^2)) * norm``, with
+    ``norm = 1 / (2 pi sigma^2)`` (the 2-D Gaussian's constant, SPEC §1's named
+    choice), and ``K_j = G_j - G_trunc`` inside ``||q - mu_j|| < rho_trunc``, else 0.
+
+    Parameters
+    ----------
+    centres : (m, 2) array_like
+        Centres ``mu_j`` [m], in index order (index ``j`` here is ``j + 1`` in the
+        scenario files, which are 1-based like the thesis).
+    sigma : float
+        Width [m].
+    rho_trunc : float
+        Truncation radius [m].
+
+    """
+
+    centres: np.ndarray
+    sigma: float
+    rho_trunc: float
+
+    def __post_init__(self):
+        c = np.asarray(self.centres, dtype=float)
+        if c.ndim != 2 or c.shape[1] != 2 or len(c) == 0:
+            raise ConfigError('environment.basis.centres', self.centres,
+                              'need a non-empty list of [x, y]')
+        if not (np.isfinite(self.sigma) and self.sigma > 0):
+            raise ConfigError('environment.basis.sigma', self.sigma, 'must be > 0')
+        if not (np.isfinite(self.rho_trunc) and self.rho_trunc > 0):
+            raise ConfigError('environment.basis.rho_trunc', self.rho_trunc, 'must be > 0')
+        c.setflags(write=False)
+        object.__setattr__(self, 'centres', c)
+        object.__setattr__(self, 'sigma', float(self.sigma))
+        object.__setattr__(self, 'rho_trunc', float(self.rho_trunc))
+
+    @classmethod
+    def grid(cls, region, shape, sigma, rho_trunc):
+        """
+        Return the thesis's basis: one centre in the middle of each square of a grid.
+
+        Index 1 (0 here) is the bottom-left square (smallest x and y); the index runs
+        along x first, then row by row upwards in y. This is the package's fixed
+        convention for the 1-based indices of scenario files (SPEC §9 leaves the
+        corner open).
+
+        Parameters
+        ----------
+        region : Region
+            Its bounding box is divided into ``shape = (nx, ny)`` squares.
+        shape : tuple of int
+            ``(nx, ny)``.
+        sigma, rho_trunc : float
+            As in the class.
+
+        """
+        nx, ny = int(shape[0]), int(shape[1])
+        xmin, ymin, xmax, ymax = region.bounds
+        xs = xmin + (np.arange(nx) + 0.5) * (xmax - xmin) / nx
+        ys = ymin + (np.arange(ny) + 0.5) * (ymax - ymin) / ny
+        gx, gy = np.meshgrid(xs, ys)          # rows are y, so ravel runs along x first
+        return cls(np.column_stack([gx.ravel(), gy.ravel()]), sigma, rho_trunc)
+
+    @property
+    def size(self):
+        """Number of basis functions ``m``."""
+        return len(self.centres)
+
+    @property
+    def norm(self):
+        """The Gaussian's normalising constant ``1 / (2 pi sigma^2)``."""
+        return 1.0 / (2.0 * np.pi * self.sigma ** 2)
+
+    @property
+    def g_trunc(self):
+        """``G_trunc``, the Gaussian's value at the truncation radius."""
+        return self.norm * np.exp(-self.rho_trunc ** 2 / (2 * self.sigma ** 2))
+
+    def evaluate(self, points):
+        """
+        Evaluate ``K`` at points.
+
+        Parameters
+        ----------
+        points : (n, 2) array_like
+            Positions [m, ENU].
+
+        Returns
+        -------
+        (n, m) ndarray
+            ``K(q)`` for each point, every entry ``>= 0``.
+
+        """
+        p = np.asarray(points, dtype=float).reshape(-1, 2)
+        d2 = ((p[:, None, :] - self.centres[None, :, :]) ** 2).sum(axis=2)
+        k = self.norm * np.exp(-d2 / (2 * self.sigma ** 2)) - self.g_trunc
+        k[d2 >= self.rho_trunc ** 2] = 0.0
+        return np.maximum(k, 0.0)
+
+    def evaluate_sparse(self, points):
+        """
+        Evaluate ``K`` at many points, keeping only the non-zero entries.
+
+        The basis is truncated, so most entries are zero on a fine grid; the cell
+        integrals work on the non-zeros only.
+
+        Returns
+        -------
+        rows, cols : (nnz,) int ndarray
+            Point index and basis index of each non-zero.
+        values : (nnz,) ndarray
+            ``K_cols(points[rows]) > 0``.
+
+        """
+        p = np.asarray(points, dtype=float).reshape(-1, 2)
+        rows, cols, vals = [], [], []
+        r2 = self.rho_trunc ** 2
+        for j, mu in enumerate(self.centres):
+            d2 = ((p - mu) ** 2).sum(axis=1)
+            idx = np.flatnonzero(d2 < r2)
+            v = self.norm * np.exp(-d2[idx] / (2 * self.sigma ** 2)) - self.g_trunc
+            keep = v > 0
+            rows.append(idx[keep])
+            cols.append(np.full(int(keep.sum()), j))
+            vals.append(v[keep])
+        return (np.concatenate(rows).astype(np.int64), np.concatenate(cols).astype(np.int64),
+                np.concatenate(vals))
+
+
+def weights_from_mapping(mapping, m, *, key='environment.weights'):
+    """
+    Turn a 1-based ``{index: value}`` mapping into the parameter vector ``a``.
+
+    Parameters
+    ----------
+    mapping : dict
+        1-based basis index -> ``a(j) >= 0``; missing indices are 0.
+    m : int
+        Number of basis functions.
+
+    Returns
+    -------
+    (m,) ndarray
+
+    """
+    if not isinstance(mapping, dict):
+        raise ConfigError(key, mapping, 'must be a mapping {1-based index: value}')
+    a = np.zeros(m)
+    for k, v in mapping.items():
+        if isinstance(k, bool) or not isinstance(k, (int, np.integer)):
+            raise ConfigError(f'{key}.{k}', k, 'basis indices must be integers')
+        if not 1 <= k <= m:
+            raise ConfigError(f'{key}.{k}', k, f'basis index must be in 1..{m}')
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not np.isfinite(v):
+            raise ConfigError(f'{key}.{k}', v, 'weight must be a finite number')
+        if v < 0:
+            raise ConfigError(f'{key}.{k}', v, 'weights must be >= 0 (Assumption 1)')
+        a[k - 1] = float(v)
+    return a

@@ -1,0 +1,61 @@
+# Copyright 2026 The infopath_ros authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+from glob import glob
+
+from setuptools import find_packages, setup
+
+package_name = 'infopath_ros'
+
+setup(
+    name=package_name,
+    version='0.1.0',
+    packages=find_packages(exclude=['test', 'test.*', 'bench']),
+    data_files=[
+        ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
+        ('share/' + package_name, ['package.xml']),
+        ('share/' + package_name + '/config', sorted(glob('config/*.yaml'))),
+    ],
+    python_requires='>=3.10',
+    install_requires=[
+        'setuptools',
+        'numpy>=1.24',
+        'scipy>=1.11',
+        'osqp>=1.0',
+        'pyyaml>=6',
+        'matplotlib>=3.7',
+        'tqdm>=4.60',
+        'pymavlink>=2.4.40',
+        'mcap>=1.1',
+        'mcap-ros2-support>=0.5',
+        'ros-jazzy-rclpy[fastrtps]',
+        'ros-jazzy-common-interfaces',
+    ],
+    extras_require={
+        'test': [
+            'pytest>=7',
+            'colcon-common-extensions',
+        ],
+    },
+    zip_safe=True,
+    maintainer='The infopath_ros authors',
+    maintainer_email='infopath_ros@example.org',
+    description='Informative paths for persistent sensing with teams of quadrotors (ROS 2).',
+    license='Apache-2.0',
+    entry_points={
+        'console_scripts': [
+            'infopath = infopath_ros.cli:main',
+        ],
+    },
+)
