@@ -1,0 +1,93 @@
+# Copyright 2026 The infopath_ros authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+The ``infopath`` command line.
+
+``infopath sim SCENARIO --out DIR`` runs a scenario in the in-process simulator. Every
+subcommand has ``--help``; exit codes are 0 ok, 1 error, 2 usage. Output goes to stdout,
+diagnostics to stderr. rclpy is imported lazily, only by subcommands that start ROS.
+"""
+
+import argparse
+import sys
+
+
+def _add_sim(sub):
+    p = sub.add_parser('sim', help='run a scenario in the deterministic in-process simulator',
+                       description='Run a scenario (learning, then path shaping) in-process '
+                                   'and write metrics.csv, summary.json and figures to --out.')
+    p.add_argument('scenario', help='scenario YAML file (see config/)')
+    p.add_argument('--out', required=True, help='output directory (created if missing)')
+    p.add_argument('--steps', type=int, default=None,
+                   help='path-shaping steps (overrides phases.shaping_steps)')
+    p.add_argument('--seed', type=int, default=None, help='seed (overrides the scenario\'s)')
+    p.add_argument('--resolution', type=int, default=None,
+                   help='quadrature points per side (overrides quadrature.resolution)')
+    p.add_argument('--no-figures', action='store_true', help='skip the PNG figures')
+    p.add_argument('--quiet', action='store_true', help='no progress bar')
+    p.set_defaults(func=_run_sim)
+
+
+def _run_sim(args):
+    from .core.scenario import load_scenario
+    from .sim.runner import run
+
+    overrides = {}
+    if args.steps is not None:
+        overrides['phases.shaping_steps'] = args.steps
+    if args.seed is not None:
+        overrides['seed'] = args.seed
+    if args.resolution is not None:
+        overrides['quadrature.resolution'] = args.resolution
+    scenario = load_scenario(args.scenario, overrides=overrides)
+    summary = run(scenario, args.out, quiet=args.quiet, figures=not args.no_figures)
+    fm = summary['final_metrics']
+    print(f'{scenario.name}: {summary["learning_steps"]} learning + '
+          f'{summary["shaping_steps"]} shaping steps in {summary["wall_time_s"]:.1f} s; '
+          f'V = {fm["V"]:.4g}, H = {fm["H"]:.4g}, '
+          f'mean waypoint error = {fm["mean_waypoint_error_true"]:.3g}, '
+          f'consensus error = {fm["consensus_error"]:.3g}; outputs in {args.out}')
+    return 0
+
+
+def build_parser():
+    """Return the argument parser of every subcommand."""
+    parser = argparse.ArgumentParser(
+        prog='infopath', description='Informative paths for persistent sensing with '
+                                     'quadrotor teams (infopath_ros).')
+    sub = parser.add_subparsers(dest='command', metavar='COMMAND')
+    sub.required = True
+    _add_sim(sub)
+    return parser
+
+
+def main(argv=None):
+    """Run the command line; return the exit code."""
+    from .core.errors import InfopathError
+
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return int(args.func(args) or 0)
+    except InfopathError as exc:
+        print(f'infopath {args.command}: error: {exc}', file=sys.stderr)
+        return 1
+    except KeyboardInterrupt:
+        print(f'infopath {args.command}: interrupted', file=sys.stderr)
+        return 130
+
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -1,0 +1,432 @@
+# Copyright 2026 The infopath_ros authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+Scenario files: schema, validation and the validated scenario.
+
+A scenario (YAML, README "Scenario files") describes one experiment: the environment,
+the gains named as in SPEC.md, the robots and their initial paths, and the phases. It
+is validated completely before anything runs: an unknown key, a wrong type, an
+out-of-range value, an empty or non-convex region, fewer than 3 waypoints - each is
+refused with a :class:`~infopath_ros.core.errors.ConfigError` naming the dotted key and
+the value.
+"""
+
+import copy
+from dataclasses import dataclass
+import math
+
+import numpy as np
+
+from .errors import ConfigError
+from .field import Region, TruncatedGaussianBasis, weights_from_mapping
+from .paths import validate_path, zigzag
+
+# Section -> allowed keys. Keeping them in one table makes "unknown key" exact.
+_TOP_KEYS = {'name', 'description', 'dt', 'seed', 'environment', 'quadrature', 'controller',
+             'adaptation', 'phases', 'robots', 'figures'}
+_ENV_KEYS = {'region', 'basis', 'weights'}
+_BASIS_KEYS = {'grid', 'sigma', 'rho_trunc'}
+_QUAD_KEYS = {'resolution'}
+_CTRL_KEYS = {'K', 'W_s', 'W_n', 'waypoint_speed_ratio'}
+_ADAPT_KEYS = {'gamma', 'Gamma', 'w', 'zeta', 'D_max', 'l_const', 'a_hat_init'}
+_PHASE_KEYS = {'learning_laps', 'shaping_steps'}
+_TEAM_KEYS = {'count', 'speed', 'path', 'jitter', 'starts'}
+_ROBOT_KEYS = {'path', 'speed', 'start'}
+_PATH_KEYS = {'waypoints', 'zigzag'}
+_ZIGZAG_KEYS = {'n', 'box', 'rows', 'axis'}
+_FIG_KEYS = {'shaping_snapshots', 'learning_snapshots'}
+
+
+@dataclass(frozen=True)
+class Gains:
+    """
+    Controller and adaptation gains, named as in SPEC.md §2-§4.
+
+    ``K`` (2.17), ``W_s``/``W_n`` (2.1), ``gamma``, ``Gamma`` (diagonal, ``(m,)``),
+    ``w`` (data weight while learning), ``zeta`` consensus gain, and the consensus
+    weights ``l_rr'``: from ``D_max`` by (4.16), or the constant ``l_const`` the
+    thesis uses (``D_max`` "very large").
+    """
+
+    K: float
+    W_s: float
+    W_n: float
+    gamma: float
+    Gamma: np.ndarray
+    w: float
+    zeta: float
+    D_max: float
+    l_const: float
+    waypoint_speed_ratio: float
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """
+    A validated scenario.
+
+    Attributes
+    ----------
+    name : str
+    dt : float
+        Control and integration step [s].
+    seed : int
+    region : Region
+    basis : TruncatedGaussianBasis
+    a_true : (m,) ndarray
+        The true parameters ``a``.
+    resolution : int
+        Quadrature lattice points per side.
+    gains : Gains
+    paths : list of (n_r, 2) ndarray
+        Initial paths, robot by robot [m].
+    speeds : (N,) ndarray
+        Robot speeds along their paths [m/s].
+    starts : (N,) int ndarray
+        Index of the waypoint each robot starts on.
+    a_hat_init : (m,) ndarray
+        Initial estimate of every robot (thesis: zero).
+    learning_laps : int
+        Laps every robot flies on its fixed initial path with ``w > 0``.
+    shaping_steps : int
+        Path-shaping steps after learning.
+    learning_snapshots, shaping_snapshots : tuple of int
+        Steps (within the phase) drawn in the path figures.
+    raw : dict
+        The scenario with every default filled in (written to summary.json).
+
+    """
+
+    name: str
+    dt: float
+    seed: int
+    region: Region
+    basis: TruncatedGaussianBasis
+    a_true: np.ndarray
+    resolution: int
+    gains: Gains
+    paths: list
+    speeds: np.ndarray
+    starts: np.ndarray
+    a_hat_init: np.ndarray
+    learning_laps: int
+    shaping_steps: int
+    learning_snapshots: tuple
+    shaping_snapshots: tuple
+    raw: dict
+
+    @property
+    def n_robots(self):
+        """Number of robots ``N``."""
+        return len(self.paths)
+
+
+def load_scenario(path, *, overrides=None):
+    """
+    Read and validate a scenario file.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        A YAML file.
+    overrides : dict, optional
+        Dotted keys to replace before validation, e.g. ``{'phases.shaping_steps': 10}``.
+
+    Returns
+    -------
+    Scenario
+
+    """
+    import yaml   # Only the file reader needs it; the core validates plain dicts.
+
+    try:
+        with open(path, encoding='utf-8') as f:
+            data = yaml.safe_load(f)
+    except OSError as exc:
+        raise ConfigError('scenario', str(path), f'cannot read the file: {exc.strerror}') from exc
+    except yaml.YAMLError as exc:
+        raise ConfigError('scenario', str(path), f'not valid YAML: {exc}') from exc
+    if not isinstance(data, dict):
+        raise ConfigError('scenario', str(path), 'the file must hold a mapping')
+    data = copy.deepcopy(data)
+    data.setdefault('name', _stem(path))
+    for key, value in (overrides or {}).items():
+        _set_dotted(data, key, value)
+    return parse_scenario(data)
+
+
+def parse_scenario(data):
+    """
+    Validate a scenario given as a plain mapping and build the :class:`Scenario`.
+
+    Raises
+    ------
+    ConfigError
+        On the first invalid entry, naming its dotted key and value.
+
+    """
+    d = _mapping(data, 'scenario', _TOP_KEYS)
+    raw = {}
+    raw['name'] = _string(d.get('name', 'scenario'), 'name')
+    raw['description'] = _string(d.get('description', ''), 'description')
+    dt = raw['dt'] = _number(d.get('dt', 0.01), 'dt', lo=0, lo_open=True, hi=1.0)
+    seed = raw['seed'] = _integer(d.get('seed', 0), 'seed', lo=0)
+
+    env = _mapping(_required(d, 'environment', 'environment'), 'environment', _ENV_KEYS)
+    region_raw = env.get('region', [[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]])
+    region = Region(np.asarray(_number_array(region_raw, 'environment.region'), dtype=float))
+    basis_d = _mapping(_required(env, 'basis', 'environment.basis'), 'environment.basis',
+                       _BASIS_KEYS)
+    grid = _int_list(_required(basis_d, 'grid', 'environment.basis.grid'),
+                     'environment.basis.grid', length=2, lo=1)
+    sigma = _number(_required(basis_d, 'sigma', 'environment.basis.sigma'),
+                    'environment.basis.sigma', lo=0, lo_open=True)
+    rho_trunc = _number(_required(basis_d, 'rho_trunc', 'environment.basis.rho_trunc'),
+                        'environment.basis.rho_trunc', lo=0, lo_open=True)
+    basis = TruncatedGaussianBasis.grid(region, grid, sigma, rho_trunc)
+    a_true = weights_from_mapping(_required(env, 'weights', 'environment.weights'), basis.size)
+    if not np.any(a_true > 0):
+        raise ConfigError('environment.weights', env['weights'],
+                          'at least one weight must be > 0 (an all-static field)')
+    raw['environment'] = {
+        'region': region.vertices.tolist(),
+        'basis': {'grid': grid, 'sigma': sigma, 'rho_trunc': rho_trunc},
+        'weights': {int(k): float(v) for k, v in env['weights'].items()},
+    }
+
+    quad = _mapping(d.get('quadrature', {}), 'quadrature', _QUAD_KEYS)
+    resolution = _integer(quad.get('resolution', 128), 'quadrature.resolution', lo=4, hi=4096)
+    raw['quadrature'] = {'resolution': resolution}
+
+    ctrl = _mapping(_required(d, 'controller', 'controller'), 'controller', _CTRL_KEYS)
+    K = _number(_required(ctrl, 'K', 'controller.K'), 'controller.K', lo=0, lo_open=True)
+    W_s = _number(_required(ctrl, 'W_s', 'controller.W_s'), 'controller.W_s', lo=0, lo_open=True)
+    W_n = _number(_required(ctrl, 'W_n', 'controller.W_n'), 'controller.W_n', lo=0, lo_open=True)
+    ratio = _number(ctrl.get('waypoint_speed_ratio', 0.9), 'controller.waypoint_speed_ratio',
+                    lo=0, lo_open=True, hi=1.0, hi_open=True)
+    raw['controller'] = {'K': K, 'W_s': W_s, 'W_n': W_n, 'waypoint_speed_ratio': ratio}
+
+    robots, paths, speeds, starts = _parse_robots(_required(d, 'robots', 'robots'), seed, region)
+    raw['robots'] = robots
+    n_robots = len(paths)
+
+    ad = _mapping(_required(d, 'adaptation', 'adaptation'), 'adaptation', _ADAPT_KEYS)
+    gamma = _number(_required(ad, 'gamma', 'adaptation.gamma'), 'adaptation.gamma',
+                    lo=0, lo_open=True)
+    Gamma_raw = ad.get('Gamma', 1.0)
+    if isinstance(Gamma_raw, list):
+        Gamma = np.asarray(_number_array(Gamma_raw, 'adaptation.Gamma'), dtype=float)
+        if Gamma.shape != (basis.size,):
+            raise ConfigError('adaptation.Gamma', Gamma_raw,
+                              f'must be a number or a list of {basis.size} numbers')
+    else:
+        Gamma = np.full(basis.size, _number(Gamma_raw, 'adaptation.Gamma'))
+    if np.any(Gamma <= 0):
+        raise ConfigError('adaptation.Gamma', Gamma_raw, 'must be > 0 (positive definite)')
+    w = _number(_required(ad, 'w', 'adaptation.w'), 'adaptation.w', lo=0, lo_open=True)
+    zeta = _number(ad.get('zeta', 0.0 if n_robots == 1 else None), 'adaptation.zeta', lo=0)
+    D_max = ad.get('D_max')
+    l_const = ad.get('l_const')
+    if D_max is not None and l_const is not None:
+        raise ConfigError('adaptation.l_const', l_const,
+                          'give either D_max (weights from distances, (4.16)) or l_const, not both')
+    if D_max is None and l_const is None:
+        if n_robots > 1:
+            raise ConfigError('adaptation', sorted(ad),
+                              'a team needs D_max or l_const for the consensus weights')
+        l_const = 0.0
+    if D_max is not None:
+        D_max = _number(D_max, 'adaptation.D_max', lo=0, lo_open=True)
+    else:
+        l_const = _number(l_const, 'adaptation.l_const', lo=0)
+        D_max = math.inf
+    a0 = ad.get('a_hat_init', 0.0)
+    a_hat_init = np.full(basis.size, _number(a0, 'adaptation.a_hat_init', lo=0))
+    raw['adaptation'] = {'gamma': gamma, 'Gamma': Gamma.tolist() if isinstance(Gamma_raw, list)
+                         else float(Gamma[0]), 'w': w, 'zeta': zeta,
+                         'D_max': None if math.isinf(D_max) else D_max,
+                         'l_const': None if not math.isinf(D_max) else l_const,
+                         'a_hat_init': float(a0)}
+    gains = Gains(K=K, W_s=W_s, W_n=W_n, gamma=gamma, Gamma=Gamma, w=w, zeta=zeta,
+                  D_max=D_max, l_const=l_const if l_const is not None else 0.0,
+                  waypoint_speed_ratio=ratio)
+
+    ph = _mapping(d.get('phases', {}), 'phases', _PHASE_KEYS)
+    learning_laps = _integer(ph.get('learning_laps', 1), 'phases.learning_laps', lo=0, hi=100)
+    shaping_steps = _integer(ph.get('shaping_steps', 1000), 'phases.shaping_steps', lo=0)
+    raw['phases'] = {'learning_laps': learning_laps, 'shaping_steps': shaping_steps}
+
+    fig = _mapping(d.get('figures', {}), 'figures', _FIG_KEYS)
+    shaping_snaps = tuple(_int_list(fig.get('shaping_snapshots', [1, 15, 60, 200, 300, 1000]),
+                                    'figures.shaping_snapshots', lo=0))
+    learning_snaps = tuple(_int_list(fig.get('learning_snapshots', [1]),
+                                     'figures.learning_snapshots', lo=0))
+    raw['figures'] = {'shaping_snapshots': list(shaping_snaps),
+                      'learning_snapshots': list(learning_snaps)}
+
+    return Scenario(name=raw['name'], dt=dt, seed=seed, region=region, basis=basis,
+                    a_true=a_true, resolution=resolution, gains=gains, paths=paths,
+                    speeds=speeds, starts=starts, a_hat_init=a_hat_init,
+                    learning_laps=learning_laps, shaping_steps=shaping_steps,
+                    learning_snapshots=learning_snaps, shaping_snapshots=shaping_snaps,
+                    raw=raw)
+
+
+def _parse_robots(spec, seed, region):
+    """Expand the ``robots`` section: a list of robots, or a team template."""
+    if isinstance(spec, dict):
+        team = _mapping(spec, 'robots', _TEAM_KEYS)
+        count = _integer(_required(team, 'count', 'robots.count'), 'robots.count', lo=1, hi=200)
+        speed = _number(_required(team, 'speed', 'robots.speed'), 'robots.speed',
+                        lo=0, lo_open=True)
+        base = _path(_required(team, 'path', 'robots.path'), 'robots.path')
+        jitter = _number(team.get('jitter', 0.0), 'robots.jitter', lo=0)
+        rng = np.random.default_rng(seed)
+        paths = []
+        for r in range(count):
+            p = base + (rng.normal(scale=jitter, size=base.shape) if jitter > 0 else 0.0)
+            paths.append(region.project(p))
+        if 'starts' in team:
+            starts = _int_list(team['starts'], 'robots.starts', length=count, lo=0)
+        else:
+            # Spread the robots evenly along the (shared) path, as in fig. 4-5.
+            starts = [int(r * len(base) // count) for r in range(count)]
+        speeds = [speed] * count
+        raw = {'count': count, 'speed': speed, 'jitter': jitter, 'starts': starts,
+               'path': {'waypoints': base.tolist()}}
+    elif isinstance(spec, list) and spec:
+        paths, speeds, starts, raw_list = [], [], [], []
+        for r, item in enumerate(spec):
+            key = f'robots[{r}]'
+            rd = _mapping(item, key, _ROBOT_KEYS)
+            p = _path(_required(rd, 'path', f'{key}.path'), f'{key}.path')
+            s = _number(_required(rd, 'speed', f'{key}.speed'), f'{key}.speed',
+                        lo=0, lo_open=True)
+            st = _integer(rd.get('start', 0), f'{key}.start', lo=0)
+            paths.append(p)
+            speeds.append(s)
+            starts.append(st)
+            raw_list.append({'path': {'waypoints': p.tolist()}, 'speed': s, 'start': st})
+        raw = raw_list
+    else:
+        raise ConfigError('robots', spec,
+                          'must be a non-empty list of robots or a team {count, speed, path}')
+    for r, p in enumerate(paths):
+        inside = region.contains(p, tol=1e-9)
+        if not inside.all():
+            i = int(np.flatnonzero(~inside)[0])
+            raise ConfigError(f'robots[{r}].path[{i}]', p[i].tolist(),
+                              'waypoints must lie inside environment.region')
+        if starts[r] >= len(p):
+            raise ConfigError(f'robots[{r}].start', starts[r],
+                              f'must index one of the path\'s {len(p)} waypoints')
+    return raw, paths, np.asarray(speeds, dtype=float), np.asarray(starts, dtype=np.int64)
+
+
+def _path(spec, key):
+    d = _mapping(spec, key, _PATH_KEYS)
+    if len(d) != 1:
+        raise ConfigError(key, sorted(d), "give exactly one of 'waypoints' or 'zigzag'")
+    if 'waypoints' in d:
+        return validate_path(_number_array(d['waypoints'], f'{key}.waypoints'),
+                             key=f'{key}.waypoints')
+    z = _mapping(d['zigzag'], f'{key}.zigzag', _ZIGZAG_KEYS)
+    box = _number_array(_required(z, 'box', f'{key}.zigzag.box'), f'{key}.zigzag.box')
+    return validate_path(zigzag(_required(z, 'n', f'{key}.zigzag.n'), box,
+                                rows=z.get('rows', 6), axis=z.get('axis', 'x'),
+                                key=f'{key}.zigzag'), key=key)
+
+
+# --- small typed readers; each names the dotted key of what it refuses -------------------
+
+def _mapping(v, key, allowed):
+    if not isinstance(v, dict):
+        raise ConfigError(key, v, 'must be a mapping')
+    for k in v:
+        if k not in allowed:
+            raise ConfigError(f'{key}.{k}' if key != 'scenario' else str(k), v[k],
+                              f'unknown key (allowed: {", ".join(sorted(allowed))})')
+    return v
+
+
+def _required(d, k, key):
+    if k not in d or d[k] is None:
+        raise ConfigError(key, None, 'is required')
+    return d[k]
+
+
+def _string(v, key):
+    if not isinstance(v, str):
+        raise ConfigError(key, v, 'must be a string')
+    return v
+
+
+def _number(v, key, *, lo=None, hi=None, lo_open=False, hi_open=False):
+    if isinstance(v, bool) or not isinstance(v, (int, float)):
+        raise ConfigError(key, v, 'must be a number')
+    v = float(v)
+    if not math.isfinite(v):
+        raise ConfigError(key, v, 'must be finite')
+    if lo is not None and (v < lo or (lo_open and v == lo)):
+        raise ConfigError(key, v, f'must be {">" if lo_open else ">="} {lo}')
+    if hi is not None and (v > hi or (hi_open and v == hi)):
+        raise ConfigError(key, v, f'must be {"<" if hi_open else "<="} {hi}')
+    return v
+
+
+def _integer(v, key, *, lo=None, hi=None):
+    if isinstance(v, bool) or not isinstance(v, (int, np.integer)):
+        raise ConfigError(key, v, 'must be an integer')
+    v = int(v)
+    if lo is not None and v < lo:
+        raise ConfigError(key, v, f'must be >= {lo}')
+    if hi is not None and v > hi:
+        raise ConfigError(key, v, f'must be <= {hi}')
+    return v
+
+
+def _int_list(v, key, *, length=None, lo=None):
+    if not isinstance(v, list):
+        raise ConfigError(key, v, 'must be a list of integers')
+    if length is not None and len(v) != length:
+        raise ConfigError(key, v, f'must have {length} entries')
+    return [_integer(x, f'{key}[{i}]', lo=lo) for i, x in enumerate(v)]
+
+
+def _number_array(v, key):
+    if not isinstance(v, list) or not v:
+        raise ConfigError(key, v, 'must be a non-empty list')
+    out = []
+    for i, x in enumerate(v):
+        if isinstance(x, list):
+            out.append([_number(y, f'{key}[{i}][{j}]') for j, y in enumerate(x)])
+        else:
+            out.append(_number(x, f'{key}[{i}]'))
+    return out
+
+
+def _set_dotted(d, dotted, value):
+    parts = dotted.split('.')
+    cur = d
+    for p in parts[:-1]:
+        if not isinstance(cur.get(p), dict):
+            cur[p] = {}
+        cur = cur[p]
+    cur[parts[-1]] = value
+
+
+def _stem(path):
+    import os
+    return os.path.splitext(os.path.basename(str(path)))[0]

@@ -1,0 +1,186 @@
+# Copyright 2026 The infopath_ros authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+Thesis-style figures of a simulator run (figs. 2-2 .. 2-7, 4-2 .. 4-8).
+
+Only this module imports matplotlib (Agg backend: files, no screen).
+"""
+
+import os
+
+import matplotlib
+
+matplotlib.use('Agg')
+import matplotlib.pyplot as plt  # noqa: E402  (the backend must be chosen first)
+import numpy as np  # noqa: E402
+
+_COLOURS = plt.get_cmap('tab10').colors
+
+
+def draw_all(out_dir, scenario, team, rows, snapshots, initial_paths):
+    """
+    Draw every figure of a run into ``out_dir``.
+
+    Returns
+    -------
+    list of str
+        The file names written.
+
+    """
+    files = []
+    field = _FieldImage(scenario, team)
+    for phase, title in (('learning', 'Learning iteration'), ('shaping', 'Path-shaping iteration')):
+        keys = sorted(k for p, k in snapshots if p == phase)
+        if keys:
+            name = f'paths_{phase}.png'
+            _paths_figure(os.path.join(out_dir, name), field, scenario,
+                          [(k, snapshots[(phase, k)]) for k in keys], title)
+            files.append(name)
+    files.append(_lyapunov_figure(out_dir, rows))
+    files.append(_errors_figure(out_dir, rows, scenario.n_robots))
+    files.append(_estimate_figure(out_dir, field, team))
+    return files
+
+
+class _FieldImage:
+    """The true field on a fine raster over the region's bounding box."""
+
+    def __init__(self, scenario, team, res=160):
+        xmin, ymin, xmax, ymax = scenario.region.bounds
+        xs = np.linspace(xmin, xmax, res)
+        ys = np.linspace(ymin, ymax, res)
+        gx, gy = np.meshgrid(xs, ys)
+        self.points = np.column_stack([gx.ravel(), gy.ravel()])
+        self.shape = gx.shape
+        self.extent = (xmin, xmax, ymin, ymax)
+        self.kmat = team.basis.evaluate(self.points)
+        self.true = (self.kmat @ team.a_true).reshape(self.shape)
+        self.region = scenario.region
+
+    def estimate(self, a_hat):
+        return (self.kmat @ a_hat).reshape(self.shape)
+
+    def draw(self, ax, values=None, vmax=None):
+        img = self.true if values is None else values
+        im = ax.imshow(img, origin='lower', extent=self.extent, cmap='YlOrRd',
+                       vmin=0, vmax=vmax if vmax is not None else max(float(self.true.max()), 1e-9))
+        v = np.vstack([self.region.vertices, self.region.vertices[:1]])
+        ax.plot(v[:, 0], v[:, 1], color='0.3', lw=0.8)
+        ax.set_aspect('equal')
+        ax.set_xlim(self.extent[0], self.extent[1])
+        ax.set_ylim(self.extent[2], self.extent[3])
+        return im
+
+
+def _paths_figure(path, field, scenario, snaps, title):
+    n = len(snaps)
+    cols = min(n, 3)
+    rows = (n + cols - 1) // cols
+    fig, axes = plt.subplots(rows, cols, figsize=(4.2 * cols, 4.2 * rows), squeeze=False)
+    for ax in axes.ravel()[n:]:
+        ax.axis('off')
+    for ax, (k, snap) in zip(axes.ravel(), snaps):
+        im = field.draw(ax)
+        for r, p in enumerate(snap['paths']):
+            c = _COLOURS[r % len(_COLOURS)]
+            loop = np.vstack([p, p[:1]])
+            ax.plot(loop[:, 0], loop[:, 1], '-', color=c, lw=1.3)
+            ax.plot(p[:, 0], p[:, 1], 'o', ms=2.5, color='k')
+            pos = snap['robots'][r]
+            goal = p[snap['targets'][r]]
+            d = goal - pos
+            ang = np.degrees(np.arctan2(d[1], d[0])) if np.hypot(*d) > 0 else 0.0
+            ax.plot(pos[0], pos[1], marker=(3, 0, ang - 90), ms=9, color='k')
+        ax.set_title(f'{title}: {k}')
+    fig.colorbar(im, ax=axes.ravel().tolist(), shrink=0.7, label='phi(q)')
+    fig.suptitle(f'{scenario.name}: paths over the true field')
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+
+
+def _series(rows, phase, key):
+    sel = [r for r in rows if r['phase'] == phase]
+    return np.array([r['step'] for r in sel]), np.array([r[key] for r in sel])
+
+
+def _lyapunov_figure(out_dir, rows):
+    fig, axes = plt.subplots(1, 2, figsize=(10, 3.8))
+    for ax, phase, label in ((axes[0], 'learning', 'Learning iterations'),
+                             (axes[1], 'shaping', 'Path shaping iterations')):
+        s, v = _series(rows, phase, 'V')
+        if len(s):
+            ax.plot(s - s[0], v, color='C0')
+        ax.set_xlabel(label)
+        ax.set_ylabel('V')
+        ax.set_title(f'Lyapunov-like function, {phase}')
+        ax.grid(alpha=0.3)
+    fig.tight_layout()
+    name = 'lyapunov.png'
+    fig.savefig(os.path.join(out_dir, name), dpi=90)
+    plt.close(fig)
+    return name
+
+
+def _errors_figure(out_dir, rows, n_robots):
+    ncol = 3 if n_robots > 1 else 2
+    fig, axes = plt.subplots(1, ncol, figsize=(4.6 * ncol, 3.8))
+    s, v = _series(rows, 'learning', 'param_error_integral')
+    axes[0].plot(s, v, color='C2')
+    axes[0].set_xlabel('Learning iterations')
+    axes[0].set_title('Integral parameter error' + (' (mean)' if n_robots > 1 else ''))
+    s, vt = _series(rows, 'shaping', 'mean_waypoint_error_true')
+    _, ve = _series(rows, 'shaping', 'mean_waypoint_error_est')
+    if len(s):
+        axes[1].plot(s - s[0], ve, label='Estimated', color='C0')
+        axes[1].plot(s - s[0], vt, '--', label='True', color='C3')
+        axes[1].legend()
+    axes[1].set_xlabel('Path shaping iterations')
+    axes[1].set_title('Mean waypoint position error')
+    if n_robots > 1:
+        s = np.array([r['step'] for r in rows])
+        v = np.array([r['consensus_error'] for r in rows])
+        axes[2].plot(s, v, color='C4')
+        axes[2].set_xlabel('Iterations (learning, then shaping)')
+        axes[2].set_title('Consensus error')
+    for ax in axes:
+        ax.grid(alpha=0.3)
+    fig.tight_layout()
+    name = 'errors.png'
+    fig.savefig(os.path.join(out_dir, name), dpi=90)
+    plt.close(fig)
+    return name
+
+
+def _estimate_figure(out_dir, field, team):
+    shown = list(range(min(team.n_robots, 2)))
+    fig, axes = plt.subplots(1, 1 + 2 * len(shown), figsize=(4.2 * (1 + 2 * len(shown)), 4))
+    vmax = float(field.true.max())
+    field.draw(axes[0], vmax=vmax)
+    axes[0].set_title('True field phi')
+    for j, r in enumerate(shown):
+        est = field.estimate(team.a_hat[r])
+        im = field.draw(axes[1 + 2 * j], est, vmax=vmax)
+        axes[1 + 2 * j].set_title(f'Estimate of robot {r + 1}')
+        err = np.abs(est - field.true)
+        ax = axes[2 + 2 * j]
+        e = ax.imshow(err, origin='lower', extent=field.extent, cmap='Blues')
+        ax.set_title(f'|error|, robot {r + 1} (max {err.max():.2g})')
+        ax.set_aspect('equal')
+        fig.colorbar(e, ax=ax, shrink=0.8)
+    fig.colorbar(im, ax=axes[:1 + 2 * len(shown)].tolist()[:-1], shrink=0.8)
+    name = 'field_estimate.png'
+    fig.savefig(os.path.join(out_dir, name), dpi=90)
+    plt.close(fig)
+    return name

@@ -1,0 +1,216 @@
+# Copyright 2026 The infopath_ros authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+Run a scenario in-process: learning phase, then path shaping (SPEC §8).
+
+The run is deterministic: the same scenario and seed give the same numbers. It writes
+``metrics.csv`` (a row per step), ``summary.json`` and the figures (``figures.py``).
+"""
+
+import csv
+import json
+import math
+import os
+import sys
+import time
+
+import numpy as np
+
+from ..core.engine import Team
+from ..core.paths import path_length
+
+METRIC_COLUMNS = ('step', 't', 'phase', 'V', 'H', 'mean_waypoint_error_true',
+                  'mean_waypoint_error_est', 'param_error_integral', 'consensus_error')
+
+
+class _Progress:
+    """A tqdm bar on stderr, or nothing when quiet (tqdm is only imported when shown)."""
+
+    def __init__(self, total, quiet, desc):
+        self.bar = None
+        if not quiet:
+            from tqdm import tqdm
+            self.bar = tqdm(total=total, desc=desc, unit='step', file=sys.stderr,
+                            dynamic_ncols=True, leave=True)
+
+    def update(self, phase):
+        if self.bar is not None:
+            self.bar.set_postfix_str(phase, refresh=False)
+            self.bar.update(1)
+
+    def close(self):
+        if self.bar is not None:
+            self.bar.close()
+
+
+def learning_step_bound(scenario):
+    """
+    Return an upper bound on the learning phase's steps.
+
+    Every robot flies ``learning_laps`` laps of its fixed path at its speed; the bound
+    adds one step per waypoint for the corners it may land exactly on.
+    """
+    laps = scenario.learning_laps
+    per = [path_length(p) / (v * scenario.dt) + len(p) for p, v in
+           zip(scenario.paths, scenario.speeds)]
+    return int(math.ceil(laps * max(per))) + 2
+
+
+def run(scenario, out_dir=None, *, quiet=False, figures=True):
+    """
+    Run a scenario and write its outputs.
+
+    Parameters
+    ----------
+    scenario : Scenario
+        A validated scenario.
+    out_dir : str, optional
+        Where ``metrics.csv``, ``summary.json`` and the PNG figures go; nothing is
+        written when None.
+    quiet : bool
+        No progress bar.
+    figures : bool
+        Draw the PNG figures.
+
+    Returns
+    -------
+    dict
+        The summary (as written to ``summary.json``), plus the in-memory ``'history'``
+        (metrics rows) and ``'snapshots'`` when called from Python.
+
+    """
+    t0 = time.perf_counter()
+    team = Team(scenario)
+    initial_paths = team.paths()
+    rows = [_row(0, 'learning', team.metrics())]
+    snapshots = {('learning', 0): _snap(team)}
+    learn_snaps = set(scenario.learning_snapshots)
+    shape_snaps = set(scenario.shaping_snapshots)
+    bound = learning_step_bound(scenario) if scenario.learning_laps else 0
+    progress = _Progress(bound + scenario.shaping_steps, quiet, scenario.name)
+    step = 0
+    k = 0
+    while np.any(team.laps < scenario.learning_laps):
+        if k >= bound:
+            raise RuntimeError(f'learning did not end within {bound} steps: a robot is stuck')
+        step += 1
+        k += 1
+        rows.append(_row(step, 'learning', team.step(shaping=False)))
+        if k in learn_snaps:
+            snapshots[('learning', k)] = _snap(team)
+        progress.update('learning')
+    learning_steps = k
+    snapshots[('learning', k)] = _snap(team)
+    if progress.bar is not None:
+        progress.bar.total = learning_steps + scenario.shaping_steps
+    fields_after_learning = _field_errors(team)
+    for k in range(1, scenario.shaping_steps + 1):
+        step += 1
+        rows.append(_row(step, 'shaping', team.step(shaping=True)))
+        if k in shape_snaps:
+            snapshots[('shaping', k)] = _snap(team)
+        progress.update('shaping')
+    snapshots[('shaping', scenario.shaping_steps)] = _snap(team)
+    progress.close()
+    wall = time.perf_counter() - t0
+
+    summary = {
+        'scenario': scenario.raw,
+        'a_true': scenario.a_true.tolist(),
+        'basis': {'centres': scenario.basis.centres.tolist(), 'sigma': scenario.basis.sigma,
+                  'rho_trunc': scenario.basis.rho_trunc,
+                  'index_convention': 'index 1 = bottom-left square, along x first, '
+                                      'then row by row upwards'},
+        'robots': [{'initial_path': ip.tolist(), 'final_path': fp.tolist(),
+                    'a_hat': team.a_hat[r].tolist()}
+                   for r, (ip, fp) in enumerate(zip(initial_paths, team.paths()))],
+        'learning_steps': learning_steps,
+        'shaping_steps': scenario.shaping_steps,
+        'final_metrics': {c: rows[-1][c] for c in METRIC_COLUMNS if c not in ('phase',)},
+        'metrics_after_learning': {c: rows[learning_steps][c] for c in METRIC_COLUMNS
+                                   if c != 'phase'},
+        'field_error_after_learning': fields_after_learning,
+        'field_error_final': _field_errors(team),
+        'quadrature': {'resolution': team.grid.resolution, 'points': int(team.grid.size)},
+        'wall_time_s': wall,
+    }
+    if out_dir is not None:
+        os.makedirs(out_dir, exist_ok=True)
+        with open(os.path.join(out_dir, 'metrics.csv'), 'w', newline='') as f:
+            writer = csv.DictWriter(f, fieldnames=METRIC_COLUMNS)
+            writer.writeheader()
+            writer.writerows(rows)
+        with open(os.path.join(out_dir, 'summary.json'), 'w') as f:
+            json.dump(summary, f, indent=1)
+        if figures:
+            from .figures import draw_all
+            summary['figures'] = draw_all(out_dir, scenario, team, rows, snapshots,
+                                          initial_paths)
+            with open(os.path.join(out_dir, 'summary.json'), 'w') as f:
+                json.dump(summary, f, indent=1)
+    summary['history'] = rows
+    summary['snapshots'] = snapshots
+    return summary
+
+
+def _row(step, phase, m):
+    return {'step': step, 't': m.t, 'phase': phase, 'V': m.V, 'H': m.H,
+            'mean_waypoint_error_true': m.mean_waypoint_error_true,
+            'mean_waypoint_error_est': m.mean_waypoint_error_est,
+            'param_error_integral': m.param_error_integral,
+            'consensus_error': m.consensus_error}
+
+
+def _snap(team):
+    return {'paths': team.paths(), 'robots': team.robot_pos.copy(),
+            'targets': team.target.copy(), 'a_hat': team.a_hat.copy()}
+
+
+def _field_errors(team):
+    """
+    Return the relative L2 error of each robot's estimated field.
+
+    Over the whole region and over the area swept while learning: the grid points
+    within ``rho_trunc`` of some robot's initial path, where the data lie (points with
+    no basis function seen by any robot cannot be learned; Theorem 1 (ii) promises
+    convergence only along the trajectory).
+    """
+    pts = team.grid.points
+    wts = team.grid.weights
+    phi = team.true_field(pts)
+    swept = _swept_mask(pts, team.scenario.paths, team.scenario.basis.rho_trunc)
+    out = {'whole_region': [], 'swept_area': [], 'swept_fraction': float(swept.mean())}
+    for r in range(team.n_robots):
+        d = team.estimated_field(pts, r) - phi
+        out['whole_region'].append(float(np.sqrt((wts * d ** 2).sum() / (wts * phi ** 2).sum())))
+        out['swept_area'].append(float(np.sqrt((wts * d ** 2)[swept].sum()
+                                               / max((wts * phi ** 2)[swept].sum(), 1e-300))))
+    return out
+
+
+def _swept_mask(points, paths, radius):
+    """Return the points within ``radius`` of any segment of any of ``paths``."""
+    mask = np.zeros(len(points), dtype=bool)
+    for p in paths:
+        a = p
+        b = np.roll(p, -1, axis=0)
+        ab = b - a
+        for j in range(len(p)):
+            ap = points - a[j]
+            den = max(float(ab[j] @ ab[j]), 1e-300)
+            s = np.clip(ap @ ab[j] / den, 0.0, 1.0)
+            d2 = ((ap - s[:, None] * ab[j]) ** 2).sum(axis=1)
+            mask |= d2 <= radius ** 2
+    return mask
