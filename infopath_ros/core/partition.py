@@ -54,6 +54,9 @@ _MAX_RESOLUTION = 4096
 # Tiles of the locality certificate: a site is "near" a tile within this many tiles.
 _TILE_REACH = 2
 
+# Candidate owners tried first when a point is re-queried (sites nearest its old owner).
+_CANDIDATES = 10
+
 # Brute-force tie resolution works on blocks of this many (point, site) pairs.
 _BRUTE_BLOCK = 1 << 20
 
@@ -189,13 +192,30 @@ class GridPartition:
 
     Notes
     -----
-    Incremental exactness. After a point's owner ``o`` was computed exactly, with
-    nearest distance ``d1`` and second-nearest ``d2``, let ``D_j`` be the path length
-    site ``j`` has travelled since. The distance to ``o`` is at most ``d1 + D_o`` and
-    to any other site at least ``d2 - max_j D_j``, so the owner cannot have changed
-    while ``d1 + D_o + tol < d2 - max_j D_j`` (``tol`` covers round-off). ``update``
-    re-queries only the points where this fails, and moves the moments of the points
-    whose owner changed from the old cell to the new one.
+    Incremental exactness. When a point ``q``'s owner ``o`` was last computed exactly,
+    with nearest distance ``d1`` and second-nearest ``d2``, let ``D_j`` be the path
+    length site ``j`` has travelled since (the sum of its per-update displacements).
+    Then ``||q - p_o|| <= d1 + D_o``. For the other sites the bound is local: the region
+    is cut into square tiles of about one site spacing ``h``; at each update a tile
+    records the largest displacement among the sites that end the update within
+    ``r`` tiles of it (so every site closer than ``rho = r h`` to the tile), and
+    ``E_T`` sums these records. A site ``j != o`` either stayed within ``rho`` of the
+    point's tile ``T`` throughout, so ``||q - p_j|| >= d2 - E_T``, or was at least
+    ``rho`` away at its last update outside, so ``||q - p_j|| >= rho - E_T`` (only its
+    steps since then, all recorded in ``E_T``, brought it closer). Hence the owner
+    cannot have changed while ``d1 + D_o + tol < min(d2, rho) - E_T`` (``E_T`` and ``D_o``
+    taken since the query; ``tol`` ~ 1e-9 of the coordinate scale covers round-off).
+    ``update`` re-queries only the points where this fails, looks for their owner
+    among the sites nearest to the old owner (exact by a distance bound, with a k-d
+    tree fallback), and moves the moments of the points whose owner changed from the
+    old cell to the new one (subtract, add: one ``bincount`` over their basis
+    non-zeros). Points within ``tol`` of a tie are resolved by brute force with the
+    canonical formula and re-resolved at every update. Cost: one gather and compare
+    over the grid plus work proportional to the points near cell boundaries that the
+    motion can reach; sites that sit still cost nothing.
+
+    The moment arrays are updated in place: the read-only views stay current (copy
+    them to keep a snapshot).
     """
 
     def __init__(self, grid, basis, positions, *, refresh_every=64):
@@ -299,6 +319,7 @@ class GridPartition:
         self._count += 1
         moved = int(np.count_nonzero(step))
         self._travel += step
+        self._gmax += float(step.max())
         if moved:
             self._near += self._tile_steps(p, step)
         tol = self._tol(p)
@@ -309,7 +330,7 @@ class GridPartition:
         changed = 0
         ties = 0
         if len(bad):
-            new, cert, ties = self._query(p, bad, tol)
+            new, cert, ties = self._requery(p, bad, tol)
             diff = new != self._labels[bad]
             self._cert[bad] = cert
             if diff.any():
@@ -326,6 +347,7 @@ class GridPartition:
             self._cert -= self._travel[self._labels] + self._near[self._ptile]
             self._travel[:] = 0.0
             self._near[:] = 0.0
+            self._nb_state = None
         self.stats = {'moved': moved, 'requeried': int(len(bad)), 'changed': changed,
                       'ties': ties, 'refreshed': refreshed}
         return self
@@ -387,6 +409,8 @@ class GridPartition:
         self._p = p
         self._count = 0
         self._travel = np.zeros(self._n)
+        self._gmax = 0.0
+        self._nb_state = None
         self._near = np.zeros(self._tiles[0] * self._tiles[1])
         allpts = np.arange(self._grid.size)
         self._labels, self._cert, ties = self._query(p, allpts, self._tol(p))
@@ -402,8 +426,79 @@ class GridPartition:
             return lab, np.full(len(pts), np.inf), 0
         d, idx = cKDTree(p).query(q, k=2)
         lab = idx[:, 0].astype(np.intp)
-        gap = np.minimum(d[:, 1], self._rho) - d[:, 0] - tol
-        amb = np.flatnonzero(gap <= 0.0)
+        return self._finish(p, pts, lab, d[:, 0], d[:, 1], tol)
+
+    def _requery(self, p, pts, tol):
+        """
+        Return exact owners and certificates of ``pts``, searching near the old owners.
+
+        The candidates of a point whose old owner is ``o`` are the ``k`` sites nearest to
+        ``p_o`` (``o`` itself included), ``r_o`` the distance from ``p_o`` to the
+        farthest of them. A site ``j`` outside the candidates has
+        ``||p_j - p_o|| >= r_o``, hence ``||q - p_j|| >= r_o - ||q - p_o||``; where the
+        best candidate is nearer than that (by ``tol``), it is the owner, and
+        ``min(second candidate, r_o - ||q - p_o||)`` bounds the second distance from
+        below. The remaining points go through the k-d tree.
+        """
+        n = self._n
+        if n == 1:
+            return self._query(p, pts, tol)
+        nb, reach = self._candidates(p)
+        old = self._labels[pts]
+        qx = self._qx[pts]
+        qy = self._qy[pts]
+        # Row gathers of per-site candidate coordinates are much cheaper than gathering
+        # (U, k) scattered entries of p.
+        dx = qx[:, None] - np.take(p[:, 0][nb], old, axis=0)
+        dy = qy[:, None] - np.take(p[:, 1][nb], old, axis=0)
+        dd = dx * dx + dy * dy
+        rows = np.arange(len(pts))
+        i1 = np.argmin(dd, axis=1)
+        d1 = np.sqrt(dd[rows, i1])
+        dd[rows, i1] = np.inf
+        d2 = np.sqrt(dd.min(axis=1))
+        outside = reach[old] - np.hypot(qx - p[old, 0], qy - p[old, 1])
+        ok = d1 + tol < outside
+        lab = nb[old, i1].astype(np.intp)
+        d2 = np.minimum(d2, outside)
+        if not ok.all():
+            far = np.flatnonzero(~ok)
+            df, idf = cKDTree(p).query(np.column_stack([qx[far], qy[far]]), k=2)
+            lab[far] = idf[:, 0]
+            d1[far] = df[:, 0]
+            d2[far] = df[:, 1]
+        return self._finish(p, pts, lab, d1, d2, tol)
+
+    def _candidates(self, p):
+        """
+        Return the candidate lists ``(n, k)`` and a lower bound of each site's reach.
+
+        ``reach[o]`` bounds from below the distance from ``p_o`` to every site outside
+        its list. The lists are the k nearest sites at the last rebuild, when the reach
+        was exact; since then ``||p_j - p_o||`` can have shrunk by at most the path
+        length of ``o`` plus the summed per-step maximum of all steps, which is
+        subtracted. The lists are rebuilt when that slack exceeds a quarter of the
+        median reach.
+        """
+        n = self._n
+        k = min(n, _CANDIDATES)
+        nbs = self._nb_state
+        if nbs is not None:
+            nb, r0, s0, g0 = nbs
+            reach = r0 - (self._travel - s0) - (self._gmax - g0)
+            if self._gmax - g0 <= 0.25 * self._nb_scale:
+                return nb, reach
+        dn, nb = cKDTree(p).query(p, k=k)
+        nb = nb.reshape(n, k)
+        r0 = dn.reshape(n, k)[:, -1] - self._tol(p) if k < n else np.full(n, np.inf)
+        self._nb_state = (nb, r0, self._travel.copy(), self._gmax)
+        self._nb_scale = float(np.median(r0)) if k < n else np.inf
+        return nb, r0
+
+    def _finish(self, p, pts, lab, d1, d2, tol):
+        """Resolve near-ties by brute force and build the certificates."""
+        gap = np.minimum(d2, self._rho) - d1 - tol
+        amb = np.flatnonzero(d2 - d1 <= tol)
         if len(amb):
             lab[amb] = self._brute(p, pts[amb])
             gap[amb] = -np.inf          # never certified: re-resolve at every update
