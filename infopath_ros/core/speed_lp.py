@@ -1,0 +1,787 @@
+# Copyright 2026 The infopath_ros authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+Speed profiles for persistent sensing: the LPs of Smith, Schwager & Rus 2012.
+
+Implements SPEEDLP.md: the max-margin LP-S in Charnes--Cooper form (§3.2, sparse
+assembly §5.1) for one or many robots, the shortest-period recovery (§2.3), the margin
+``S = -max_i s_i`` of any profile (SPEC (5.1)/(5.2)), its envelope-theorem gradient with
+respect to the waypoints (§5.3) and to ``phi``, the single-robot min-peak LP-Z (§3.3)
+and the flyable (smooth) profile QP of §8 (OSQP).
+
+Conventions used throughout:
+
+* ``paths`` is a list of ``N`` closed polylines, robot ``r`` with waypoints ``(n_r, 2)``
+  [m, ENU]; segment ``j`` runs from waypoint ``j`` to ``j + 1`` (wrapping).  A single
+  ``(n, 2)`` array is accepted as one robot.  One rectangular slowness basis piece per
+  segment (§2.1): robot ``r`` flies segment ``j`` at constant speed ``v_rj`` [m/s];
+  the slowness is ``alpha_rj = 1 / v_rj`` [s/m].
+* ``pois`` ``(m, 2)`` [m], ``phi`` ``(m,)`` production rates [field units / s].
+  **POIs with ``phi <= 0`` are dropped** from every margin (SPEEDLP §1.1: their field
+  stays at zero whatever the robots do); they get ``lam = 0`` and ``dS/dphi = 0``.
+  If no POI is left, the margin is ``+inf`` (nothing to keep bounded), the robots fly at
+  ``v_max`` and every gradient is zero; the status is still ``OK``.
+* ``c`` consumption rate [field units / s]: scalar, ``(N,)`` (per robot) or ``(N, m)``;
+  for ``N = 1`` also ``(m,)``.  SPEC §6 requires ``c > phi`` at every kept POI for
+  every robot; the solvers raise otherwise (``margin_of_profile`` only needs ``c > 0``).
+* ``rho`` footprint radius [m]: scalar or ``(N,)``.
+* ``v_min``, ``v_max`` [m/s]: scalar, ``(N,)`` per robot, a list of ``N`` per-segment
+  ``(n_r,)`` arrays, or one flat ``(sum n_r,)`` array; ``0 < v_min < v_max``.
+* **Uncovered POIs** (no robot's path enters their disk) force ``S <= -phi_i``; the LP
+  still returns its exact optimum, and the result lists them in ``uncovered_pois``.  If
+  such a POI is the active one the waypoint gradient is zero (SPEEDLP §5.3): waypoint
+  descent cannot see it, so callers should check ``uncovered_pois``.
+"""
+
+from dataclasses import dataclass, field
+import enum
+from typing import NamedTuple, Optional
+
+import numpy as np
+import osqp
+from scipy import sparse
+from scipy.optimize import linprog
+
+from .coverage import covered_arcs, segment_chords
+from .errors import ConfigError
+
+__all__ = [
+    'LPStatus', 'MarginGradient', 'MarginReport', 'SmoothProfile', 'SpeedProfile',
+    'TeamProfiles', 'margin_gradient', 'margin_of_profile', 'smooth_profile',
+    'solve_max_margin', 'solve_min_peak', 'steady_state_peaks', 'team_profiles',
+]
+
+_ACTIVE_TOL = 1e-9
+
+
+class LPStatus(enum.IntEnum):
+    """Outcome of an LP, mapped one to one from ``scipy.optimize.linprog`` codes."""
+
+    OK = 0
+    ITERATION_LIMIT = 1
+    INFEASIBLE = 2
+    UNBOUNDED = 3
+    NUMERICAL = 4
+
+
+class MarginGradient(NamedTuple):
+    """
+    Gradient of the optimal margin ``S*`` (SPEEDLP §5.3); unpacks as a 2-tuple.
+
+    Attributes
+    ----------
+    waypoints : list of (n_r, 2) ndarray
+        ``dS*/dp`` for every waypoint of every robot [field units / s / m].
+    phi : (m,) ndarray
+        ``dS*/dphi = -lam`` [1]; chain through ``phi_hat = K^T a_hat`` for ``dS*/da_hat``.
+
+    """
+
+    waypoints: list
+    phi: np.ndarray
+
+
+@dataclass(frozen=True)
+class SpeedProfile:
+    """
+    A speed profile and the LP diagnostics that produced it.
+
+    Attributes
+    ----------
+    status : LPStatus
+        LP outcome; when not ``OK`` the numeric fields are NaN (same shapes).
+    margin : float
+        LP-S: the optimum ``S*`` [field units / s].  LP-Z: the margin of the returned
+        profile (``>= sigma``).  ``+inf`` when no POI has ``phi > 0``.
+    periods : (N,) ndarray
+        Period ``T_r`` of each robot [s] (shortest-period rule of §2.3 for LP-S).
+    speeds : list of (n_r,) ndarray
+        Speed on each segment [m/s], within ``[v_min, v_max]``.
+    alphas : list of (n_r,) ndarray
+        Slowness ``1 / speed`` [s/m].
+    y : list of (n_r,) ndarray
+        Charnes--Cooper variables ``alpha / T`` [1/m]; ``y * segment length`` is the
+        fraction of the period spent on each segment.
+    lam : (m,) ndarray
+        LP-S: duals of the margin rows, ``lam >= 0``, ``sum(lam) = 1``; 0 on dropped POIs.
+        LP-Z: multipliers of its margin rows (not used by ``margin_gradient``).
+    mu : (N,) ndarray
+        LP-S: duals of the period rows ``l_r^T y_r = 1``.  LP-Z: zeros.
+    s : (m,) ndarray
+        ``s_i = phi_i - sum_r c_ri tau_ri / T_r`` (5.1) of this profile; NaN on dropped POIs.
+    active_pois : (k,) ndarray of int
+        POIs with ``lam > 1e-9`` (the arg-max set of ``s`` seen by the vertex).
+    uncovered_pois : (k,) ndarray of int
+        Kept POIs that no robot's footprint ever covers (``s_i = phi_i``).
+    kept_pois : (m,) ndarray of bool
+        POIs with ``phi > 0``.
+    message : str
+        Solver message.
+    source : str
+        ``'lp-s'`` or ``'lp-z'``.
+    peaks : (m,) ndarray or None
+        LP-Z only: predicted steady-state maximum of ``Z_i`` (SPEEDLP §3.3); 0 for
+        POIs covered along the whole loop and for dropped POIs.
+    peak : float or None
+        LP-Z only: the optimum ``B*`` (``max(peaks)``).
+    gradient : MarginGradient or None
+        Filled by ``solve_max_margin(..., with_gradient=True)``.
+
+    """
+
+    status: LPStatus
+    margin: float
+    periods: np.ndarray
+    speeds: list
+    alphas: list
+    y: list
+    lam: np.ndarray
+    mu: np.ndarray
+    s: np.ndarray
+    active_pois: np.ndarray
+    uncovered_pois: np.ndarray
+    kept_pois: np.ndarray
+    message: str
+    source: str = 'lp-s'
+    peaks: Optional[np.ndarray] = None
+    peak: Optional[float] = None
+    gradient: Optional[MarginGradient] = field(default=None, repr=False)
+
+    @property
+    def ok(self):
+        """Return True when the LP solved to optimality."""
+        return self.status == LPStatus.OK
+
+
+@dataclass(frozen=True)
+class MarginReport:
+    """
+    The margin of a given speed profile (SPEC (5.1)/(5.2)).
+
+    Attributes
+    ----------
+    margin : float
+        ``S = -max_i s_i`` over the kept POIs [field units / s]; ``+inf`` if none.
+    s : (m,) ndarray
+        ``s_i`` for every POI (also the dropped ones, for information).
+    tau : (N, m) ndarray
+        Coverage time per period ``tau_ri`` [s].
+    periods : (N,) ndarray
+        ``T_r`` [s].
+    kept_pois : (m,) ndarray of bool
+        ``phi > 0``.
+    uncovered_pois : (k,) ndarray of int
+        Kept POIs no robot covers.
+
+    """
+
+    margin: float
+    s: np.ndarray
+    tau: np.ndarray
+    periods: np.ndarray
+    kept_pois: np.ndarray
+    uncovered_pois: np.ndarray
+
+
+@dataclass(frozen=True)
+class SmoothProfile:
+    """
+    A flyable profile from the §8 QP, or the LP vertex when the QP is not accepted.
+
+    Attributes
+    ----------
+    speeds, alphas : list of (n_r,) ndarray
+        Speeds [m/s] and slowness [s/m] to fly.
+    periods : (N,) ndarray
+        ``T_r = l_r^T alpha_r`` of the flown profile [s].
+    margin : float
+        Margin actually achieved by the flown profile (``margin_of_profile``).
+    target_margin : float
+        ``S* - eps |S*|``, the margin the QP was asked to keep.
+    used_qp : bool
+        True when the OSQP solution is flown, False when the LP vertex is.
+    qp_status : str
+        OSQP's status string (``'not run'`` when the QP was skipped).
+    lp : SpeedProfile
+        The LP-S result the QP started from.
+    message : str
+        Why the QP answer was or was not accepted.
+
+    """
+
+    speeds: list
+    alphas: list
+    periods: np.ndarray
+    margin: float
+    target_margin: float
+    used_qp: bool
+    qp_status: str
+    lp: SpeedProfile
+    message: str
+
+
+@dataclass(frozen=True)
+class TeamProfiles:
+    """
+    Profiles flown when every robot solves LP-S with its own estimate (SPEEDLP §7.6).
+
+    Attributes
+    ----------
+    speeds, alphas : list of (n_r,) ndarray
+        Robot ``r`` flies component ``r`` of the LP solved with ``phi_hat_r``.
+    periods : (N,) ndarray
+        Period of each robot's flown profile [s].
+    estimated_margins : (N,) ndarray
+        ``S_hat_r``: optimum of robot ``r``'s own LP (SPEC (5.2)).
+    profiles : list of SpeedProfile
+        Robot ``r``'s full LP result (it contains a profile for every robot).
+    gradients : list of (n_r, 2) ndarray or None
+        ``dS_hat_r / dp`` for robot ``r``'s own waypoints, from its own LP (with
+        ``with_gradient=True``).
+    status : list of LPStatus
+        Status of each robot's LP.
+
+    """
+
+    speeds: list
+    alphas: list
+    periods: np.ndarray
+    estimated_margins: np.ndarray
+    profiles: list
+    gradients: Optional[list]
+    status: list
+
+
+# ---------------------------------------------------------------------------------------
+# Input handling
+
+
+@dataclass(frozen=True)
+class _Team:
+    paths: list
+    n_seg: np.ndarray          # (N,)
+    offset: np.ndarray         # (N + 1,) start of each robot's segments in the flat order
+    robot: np.ndarray          # (J,) robot of each flat segment
+    prev: np.ndarray           # (J,) flat index of the previous segment of the same robot
+    p0: np.ndarray             # (J, 2)
+    p1: np.ndarray             # (J, 2)
+    seg_len: np.ndarray        # (J,)
+    pois: np.ndarray           # (m, 2)
+    rho: np.ndarray            # (N,)
+
+    @property
+    def n_robots(self):
+        return len(self.paths)
+
+    @property
+    def n_pois(self):
+        return self.pois.shape[0]
+
+    def split(self, flat):
+        return [np.array(flat[self.offset[r]:self.offset[r + 1]]) for r in range(self.n_robots)]
+
+    def robot_sum(self, flat):
+        return np.add.reduceat(flat, self.offset[:-1], axis=0)
+
+
+def _check_finite(arr, name):
+    if not np.all(np.isfinite(arr)):
+        bad = np.flatnonzero(~np.isfinite(np.ravel(arr)))[0]
+        raise ConfigError(f'{name}[{bad}]', np.ravel(arr)[bad], 'must be finite')
+
+
+def _team(paths, pois, rho):
+    if isinstance(paths, np.ndarray) and paths.ndim == 2:
+        paths = [paths]
+    if isinstance(paths, np.ndarray) and paths.ndim == 3:
+        paths = list(paths)
+    if not isinstance(paths, (list, tuple)) or len(paths) == 0:
+        raise ConfigError('paths', paths, 'expected a non-empty list of (n_r, 2) arrays')
+    arrs = []
+    for r, p in enumerate(paths):
+        w = np.asarray(p, dtype=float)
+        if w.ndim != 2 or w.shape[1] != 2:
+            raise ConfigError(f'paths[{r}]', f'shape {w.shape}', 'expected an (n, 2) array')
+        if w.shape[0] < 3:
+            raise ConfigError(f'paths[{r}]', f'{w.shape[0]} waypoints',
+                              'a closed path needs at least 3 waypoints')
+        _check_finite(w, f'paths[{r}]')
+        arrs.append(w)
+    n_seg = np.array([w.shape[0] for w in arrs])
+    offset = np.concatenate([[0], np.cumsum(n_seg)])
+    p0 = np.concatenate(arrs)
+    p1 = np.concatenate([np.roll(w, -1, axis=0) for w in arrs])
+    seg_len = np.hypot(*(p1 - p0).T)
+    robot = np.repeat(np.arange(len(arrs)), n_seg)
+    prev = np.arange(offset[-1]) - 1
+    prev[offset[:-1]] = offset[1:] - 1
+    lengths = np.add.reduceat(seg_len, offset[:-1])
+    for r in np.flatnonzero(lengths <= 0):
+        raise ConfigError(f'paths[{r}]', 'all waypoints equal', 'the path has zero length')
+    q = np.asarray(pois, dtype=float)
+    if q.ndim != 2 or q.shape[1] != 2:
+        raise ConfigError('pois', f'shape {q.shape}', 'expected an (m, 2) array')
+    if q.shape[0] == 0:
+        raise ConfigError('pois', 'an empty array', 'the POI set is empty')
+    _check_finite(q, 'pois')
+    rr = np.asarray(rho, dtype=float)
+    if rr.ndim == 0:
+        rr = np.full(len(arrs), float(rr))
+    if rr.shape != (len(arrs),):
+        raise ConfigError('rho', f'shape {rr.shape}', f'expected a scalar or ({len(arrs)},)')
+    _check_finite(rr, 'rho')
+    if np.any(rr <= 0):
+        bad = int(np.flatnonzero(rr <= 0)[0])
+        raise ConfigError(f'rho[{bad}]', float(rr[bad]), 'the footprint radius must be > 0')
+    return _Team(arrs, n_seg, offset, robot, prev, p0, p1, seg_len, q, rr)
+
+
+def _phi(phi, m, name='phi'):
+    p = np.asarray(phi, dtype=float)
+    if p.shape != (m,):
+        raise ConfigError(name, f'shape {p.shape}', f'expected ({m},), one value per POI')
+    _check_finite(p, name)
+    return p
+
+
+def _consumption(c, team, phi=None):
+    n, m = team.n_robots, team.n_pois
+    cc = np.asarray(c, dtype=float)
+    if cc.ndim == 0:
+        cc = np.full((n, m), float(cc))
+    elif cc.ndim == 1 and cc.shape[0] == n:
+        cc = np.repeat(cc[:, None], m, axis=1)
+    elif cc.ndim == 1 and n == 1 and cc.shape[0] == m:
+        cc = cc[None, :]
+    elif cc.shape != (n, m):
+        raise ConfigError('c', f'shape {cc.shape}',
+                          f'expected a scalar, ({n},) or ({n}, {m})')
+    _check_finite(cc, 'c')
+    if np.any(cc <= 0):
+        r, i = np.argwhere(cc <= 0)[0]
+        raise ConfigError(f'c[{r}, {i}]', float(cc[r, i]), 'the consumption rate must be > 0')
+    if phi is not None:
+        bad = cc <= phi[None, :]
+        if np.any(bad):
+            r, i = np.argwhere(bad)[0]
+            raise ConfigError(f'c[{r}, {i}]', float(cc[r, i]),
+                              f'SPEC §6 requires c > phi, but phi[{i}] = {phi[i]!r}')
+    return cc
+
+
+def _per_segment(v, team, name):
+    n, total = team.n_robots, int(team.offset[-1])
+    if isinstance(v, (list, tuple)) and len(v) == n and any(np.ndim(x) > 0 for x in v):
+        parts = []
+        for r, x in enumerate(v):
+            a = np.asarray(x, dtype=float)
+            if a.ndim == 0:
+                a = np.full(team.n_seg[r], float(a))
+            if a.shape != (team.n_seg[r],):
+                raise ConfigError(f'{name}[{r}]', f'shape {a.shape}',
+                                  f'expected a scalar or ({team.n_seg[r]},)')
+            parts.append(a)
+        out = np.concatenate(parts)
+    else:
+        a = np.asarray(v, dtype=float)
+        if a.ndim == 0:
+            out = np.full(total, float(a))
+        elif a.shape == (n,):
+            out = a[team.robot]
+        elif a.shape == (total,):
+            out = a.copy()
+        else:
+            raise ConfigError(name, f'shape {a.shape}',
+                              f'expected a scalar, ({n},), ({total},) or a list of arrays')
+    _check_finite(out, name)
+    return out
+
+
+def _speed_limits(v_min, v_max, team):
+    lo = _per_segment(v_min, team, 'v_min')
+    hi = _per_segment(v_max, team, 'v_max')
+    if np.any(lo <= 0):
+        j = int(np.flatnonzero(lo <= 0)[0])
+        raise ConfigError(f'v_min[{j}]', float(lo[j]),
+                          'must be > 0 (SPEEDLP §2.3: without it the robot parks)')
+    if np.any(lo >= hi):
+        j = int(np.flatnonzero(lo >= hi)[0])
+        raise ConfigError(f'v_min[{j}]', float(lo[j]), f'must be < v_max[{j}] = {hi[j]!r}')
+    return lo, hi
+
+
+def _speeds(speeds, team, name='speeds'):
+    v = _per_segment(speeds, team, name)
+    if np.any(v <= 0):
+        j = int(np.flatnonzero(v <= 0)[0])
+        raise ConfigError(f'{name}[{j}]', float(v[j]), 'speeds must be > 0')
+    return v
+
+
+def _geometry(team, *, with_derivatives=False, kappa_max=1e6):
+    rho = team.rho[team.robot]
+    return segment_chords(team.p0, team.p1, team.pois, rho, with_derivatives=with_derivatives,
+                          kappa_max=kappa_max)
+
+
+def _directions(team):
+    e = team.p1 - team.p0
+    u = np.zeros_like(e)
+    ok = team.seg_len > 0
+    u[ok] = e[ok] / team.seg_len[ok, None]
+    return u
+
+
+def _uncovered(M, team, kept):
+    covered = (M > 0).any(axis=1)
+    return np.flatnonzero(kept & ~covered)
+
+
+# ---------------------------------------------------------------------------------------
+# Margin of a given profile
+
+
+def margin_of_profile(paths, speeds, pois, phi, c, rho):
+    """
+    Compute the stability margin of any speed profile (SPEC (5.1)/(5.2), SPEEDLP §1.3).
+
+    ``s_i = phi_i - sum_r c_ri tau_ri / T_r`` with ``T_r = sum_j l_rj / v_rj`` and
+    ``tau_ri = sum_j M_rij / v_rj``; ``S = -max_i s_i`` over the POIs with ``phi > 0``.
+    Independent of the LP: use it for true vs estimated margins and for the margin of
+    the profile actually flown.  Only ``c > 0`` is required here.
+
+    Parameters
+    ----------
+    paths : list of (n_r, 2) array_like
+        Closed paths [m].
+    speeds : scalar, (N,), list of (n_r,) or flat (sum n_r,) array_like
+        Speed on every segment [m/s], ``> 0``.
+    pois : (m, 2) array_like
+        POIs [m].
+    phi : (m,) array_like
+        Production rates (true or estimated).
+    c : float or array_like
+        Consumption rates, see the module docstring.
+    rho : float or (N,) array_like
+        Footprint radius [m].
+
+    Returns
+    -------
+    MarginReport
+        ``margin``, per-POI ``s``, ``tau``, ``periods``, ``kept_pois``, ``uncovered_pois``.
+
+    """
+    team = _team(paths, pois, rho)
+    p = _phi(phi, team.n_pois)
+    cc = _consumption(c, team)
+    v = _speeds(speeds, team)
+    M = _geometry(team)[0]
+    return _margin_from(team, M, 1.0 / v, p, cc)
+
+
+def _margin_from(team, M, alpha, p, cc):
+    periods = team.robot_sum(team.seg_len * alpha)
+    tau = np.add.reduceat((M * alpha[None, :]).T, team.offset[:-1], axis=0)    # (N, m)
+    s = p - np.sum(cc * tau / periods[:, None], axis=0)
+    kept = p > 0
+    margin = float(-np.max(s[kept])) if kept.any() else float('inf')
+    return MarginReport(margin, s, tau, periods, kept, _uncovered(M, team, kept))
+
+
+# ---------------------------------------------------------------------------------------
+# LP-S
+
+
+def _nan_profile(team, status, message, kept, uncovered, source='lp-s'):
+    nan = [np.full(k, np.nan) for k in team.n_seg]
+    m = team.n_pois
+    return SpeedProfile(status, float('nan'), np.full(team.n_robots, np.nan), nan,
+                        [x.copy() for x in nan], [x.copy() for x in nan],
+                        np.full(m, np.nan), np.full(team.n_robots, np.nan), np.full(m, np.nan),
+                        np.zeros(0, dtype=int), uncovered, kept, message, source)
+
+
+def _linprog(cost, a_ub, b_ub, a_eq, b_eq, bounds, method):
+    # HiGHS presolve costs more than it saves on these small, already reduced LPs
+    # (measured ~1.4 ms of ~6 ms on the ch. 5 team), so it is off for the simplex methods.
+    options = {'presolve': False} if method in ('highs-ds', 'highs') else None
+    return linprog(cost, A_ub=a_ub, b_ub=b_ub, A_eq=a_eq, b_eq=b_eq, bounds=bounds,
+                   method=method, options=options)
+
+
+def _solve_lps(team, M, p, cc, a, b, method):
+    """Solve LP-S (SPEEDLP §3.2, assembly §5.1) on prepared geometry."""
+    n_rob, m = team.n_robots, team.n_pois
+    n_y = int(team.offset[-1])
+    kept = p > 0
+    uncovered = _uncovered(M, team, kept)
+    if not kept.any():
+        alpha = a.copy()
+        periods = team.robot_sum(team.seg_len * alpha)
+        y = alpha / periods[team.robot]
+        return SpeedProfile(LPStatus.OK, float('inf'), periods, team.split(1.0 / alpha),
+                            team.split(alpha), team.split(y), np.zeros(m), np.zeros(n_rob),
+                            np.full(m, np.nan), np.zeros(0, dtype=int), uncovered, kept,
+                            'no POI with phi > 0: the margin is +inf, flying at v_max')
+    ki = np.flatnonzero(kept)
+    mk = ki.size
+    CM = cc[team.robot, :].T[ki] * M[ki]                       # (mk, J): c_ri M_r,ij
+    # Shifted Charnes--Cooper variables z = y - a t >= 0 turn the two bound rows per
+    # segment (a t <= y <= b t, §3.2) into one row z <= (b - a) t, which halves the
+    # rows HiGHS sees without changing the LP: x = [z, t, S].
+    cma = np.add.reduceat((CM * a[None, :]).T, team.offset[:-1], axis=0).T     # (mk, N)
+    rr, cj = np.nonzero(CM)
+    tr, tc = np.nonzero(cma)
+    n_v = n_y + n_rob + 1
+    col_t = n_y + team.robot
+    jr = np.arange(n_y)
+    rows = np.concatenate([rr, tr, np.arange(mk), mk + jr, mk + jr])
+    cols = np.concatenate([cj, n_y + tc, np.full(mk, n_v - 1), jr, col_t])
+    vals = np.concatenate([-CM[rr, cj], -cma[tr, tc], np.ones(mk), np.ones(n_y), a - b])
+    a_ub = sparse.csc_array((vals, (rows, cols)), shape=(mk + n_y, n_v))
+    b_ub = np.concatenate([-p[ki], np.zeros(n_y)])
+    la = team.robot_sum(team.seg_len * a)
+    a_eq = sparse.csc_array((np.concatenate([team.seg_len, la]),
+                             (np.concatenate([team.robot, np.arange(n_rob)]),
+                              np.concatenate([jr, n_y + np.arange(n_rob)]))),
+                            shape=(n_rob, n_v))
+    b_eq = np.ones(n_rob)
+    bounds = np.zeros((n_v, 2))
+    bounds[:, 1] = np.inf
+    bounds[-1, 0] = -np.inf
+    cost = np.zeros(n_v)
+    cost[-1] = -1.0
+    res = _linprog(cost, a_ub, b_ub, a_eq, b_eq, bounds, method)
+    status = LPStatus(res.status)
+    if status != LPStatus.OK:
+        return _nan_profile(team, status, res.message, kept, uncovered)
+    x = res.x
+    y = x[:n_y] + a * x[n_y:n_y + n_rob][team.robot]
+    margin = float(x[-1])
+    # Shortest period keeping the fractions (§2.3): T_r = max_j a_j / y_j over segments of
+    # positive length (a zero-length segment takes no time, its speed does not matter).
+    with np.errstate(divide='ignore'):
+        ratio = np.where((team.seg_len > 0) & (y > 0), a / np.where(y > 0, y, 1.0), 0.0)
+    periods = np.maximum.reduceat(ratio, team.offset[:-1])
+    alpha = np.clip(y * periods[team.robot], a, b)
+    lam = np.zeros(m)
+    lam[ki] = -res.ineqlin.marginals[:mk]
+    mu = -np.asarray(res.eqlin.marginals, dtype=float)
+    s = np.full(m, np.nan)
+    s[ki] = p[ki] - CM @ y
+    active = np.flatnonzero(lam > _ACTIVE_TOL)
+    return SpeedProfile(status, margin, periods, team.split(1.0 / alpha), team.split(alpha),
+                        team.split(y), lam, mu, s, active, uncovered, kept, res.message)
+
+
+def _gradient(team, dM0, dM1, prof, cc):
+    """Assemble dS*/dp (SPEEDLP §5.3) from the duals and the chord derivatives."""
+    y = np.concatenate(prof.y)
+    lam_c = prof.lam[:, None] * cc[team.robot, :].T            # (m, J): lam_i c_ri
+    g_m0 = np.einsum('ij,ijk->jk', lam_c, dM0)
+    g_m1 = np.einsum('ij,ijk->jk', lam_c, dM1)
+    u = _directions(team)
+    mu = prof.mu[team.robot][:, None]
+    # dl_j/dP0 = -u_j, dl_j/dP1 = u_j; the period row enters the Lagrangian as -mu l^T y.
+    g0 = (g_m0 + mu * u) * y[:, None]
+    g1 = (g_m1 - mu * u) * y[:, None]
+    grad = g0 + g1[team.prev]
+    return MarginGradient(team.split(grad), -prof.lam.copy())
+
+
+def solve_max_margin(paths, pois, phi, c, rho, v_min, v_max, *, method='highs-ds',
+                     with_gradient=False, kappa_max=1e6):
+    """
+    Maximise the stability margin over rectangular-basis speed profiles (LP-S).
+
+    Solves SPEEDLP §3.2 in Charnes--Cooper form, ``y_r = alpha_r / T_r``,
+    ``t_r = 1 / T_r``::
+
+        max S  s.t.  sum_r C_r M_r y_r - S 1 >= p,   l_r^T y_r = 1,
+                     a_r t_r <= y_r <= b_r t_r,       a = 1/v_max, b = 1/v_min
+
+    with HiGHS through ``scipy.optimize.linprog`` (sparse assembly §5.1).  Each robot
+    then flies the shortest period that keeps its fractions, ``T_r = max_j a_j / y_j``
+    (§2.3).  The optimum is exact for the span of the basis: a stable profile exists iff
+    ``margin > 0``.  The LP is always feasible and bounded when ``0 < v_min < v_max``.
+
+    Parameters
+    ----------
+    paths : list of (n_r, 2) array_like
+        Closed paths [m] (module docstring).
+    pois : (m, 2) array_like
+        POIs [m], ``m >= 1``.
+    phi : (m,) array_like
+        Production rates (or an estimate ``phi_hat``); ``phi <= 0`` POIs are dropped.
+    c : float or array_like
+        Consumption rates, ``c > phi`` (module docstring).
+    rho : float or (N,) array_like
+        Footprint radius [m].
+    v_min, v_max : float or array_like
+        Speed limits [m/s] (module docstring).
+    method : str, keyword-only
+        ``linprog`` method; ``'highs-ds'`` (dual simplex) returns a vertex with clean duals.
+    with_gradient : bool, keyword-only
+        Also fill ``gradient`` (as ``margin_gradient``), reusing the geometry.
+    kappa_max : float, keyword-only
+        Tangency cap of the chord derivatives (``coverage`` module).
+
+    Returns
+    -------
+    SpeedProfile
+        See the class; ``margin`` is ``S*``.
+
+    Raises
+    ------
+    ConfigError
+        Bad input (a ``ValueError`` naming the field and the value).
+
+    """
+    team = _team(paths, pois, rho)
+    p = _phi(phi, team.n_pois)
+    cc = _consumption(c, team, p)
+    lo, hi = _speed_limits(v_min, v_max, team)
+    geom = _geometry(team, with_derivatives=with_gradient, kappa_max=kappa_max)
+    prof = _solve_lps(team, geom[0], p, cc, 1.0 / hi, 1.0 / lo, method)
+    if with_gradient and prof.ok:
+        prof = _replace(prof, gradient=_gradient(team, geom[3], geom[4], prof, cc))
+    return prof
+
+
+def _replace(obj, **kw):
+    import dataclasses
+    return dataclasses.replace(obj, **kw)
+
+
+def margin_gradient(paths, profile, pois, phi, c, rho, *, kappa_max=1e6):
+    """
+    Differentiate the optimal margin with respect to the waypoints and ``phi``.
+
+    Envelope theorem on LP-S (SPEEDLP §5.3): only ``M_r`` and ``l_r`` depend on the
+    waypoints, so with the HiGHS vertex duals ``lam``, ``mu`` and primal ``y``::
+
+        dS*/dw_k = sum_i lam_i c_ri (dM_ik/dP0 y_k + dM_i,k-1/dP1 y_k-1)
+                   - mu_r (-u_k y_k + u_k-1 y_k-1)
+
+    and ``dS*/dphi = -lam``.  This is exact where the primal and dual optima are unique.
+    Where the arg-max POI set changes (``lam`` spread over several POIs, SPEC Remark 3)
+    it is the gradient of the vertex HiGHS returned, i.e. one one-sided derivative;
+    near tangencies it is capped by ``kappa_max``; if the active POI is uncovered it is
+    zero.
+
+    Parameters
+    ----------
+    paths : list of (n_r, 2) array_like
+        The paths ``profile`` was solved on [m].
+    profile : SpeedProfile
+        An ``OK`` LP-S result (``source == 'lp-s'``).
+    pois, phi, c, rho
+        As for ``solve_max_margin`` (``phi`` only fixes the kept set and is checked).
+    kappa_max : float, keyword-only
+        Tangency cap.
+
+    Returns
+    -------
+    MarginGradient
+        ``(waypoints, phi)``: list of ``(n_r, 2)`` arrays ``dS*/dp`` and ``(m,)``
+        ``dS*/dphi``.
+
+    """
+    if not isinstance(profile, SpeedProfile) or profile.source != 'lp-s':
+        raise ConfigError('profile', type(profile).__name__, 'expected an LP-S SpeedProfile')
+    if not profile.ok:
+        raise ConfigError('profile.status', profile.status.name,
+                          'the gradient needs an optimal LP-S solution')
+    team = _team(paths, pois, rho)
+    p = _phi(phi, team.n_pois)
+    cc = _consumption(c, team)
+    if [len(y) for y in profile.y] != list(team.n_seg) or profile.lam.shape != p.shape:
+        raise ConfigError('profile', 'shape mismatch', 'the profile was solved on other paths')
+    if not np.array_equal(profile.kept_pois, p > 0):
+        raise ConfigError('phi', 'kept set differs', 'profile was solved with another phi')
+    _, _, _, dM0, dM1 = _geometry(team, with_derivatives=True, kappa_max=kappa_max)
+    return _gradient(team, dM0, dM1, profile, cc)
+
+
+# ---------------------------------------------------------------------------------------
+# Team: every robot with its own estimate
+
+
+def team_profiles(paths, pois, phi_hat_per_robot, c, rho, v_min, v_max, *, method='highs-ds',
+                  with_gradient=False, kappa_max=1e6):
+    """
+    Choose the profile each robot flies when the robots' estimates differ.
+
+    Decision (SPEEDLP §7.6, open in the paper and the SPEC): robot ``r`` solves the joint
+    LP-S with **its own** estimate ``phi_hat_r`` (it knows every path and every ``c``)
+    and flies **its own component** of that solution; its estimated margin ``S_hat_r``
+    (SPEC (5.2)) and its waypoint gradient come from the same LP.  No run-time
+    communication is needed beyond the design data, and once the estimates reach
+    consensus every robot solves the same LP, so the flown team profile is the joint
+    LP-S optimum.  Before consensus the combination is not optimal for any single
+    estimate; evaluate what it achieves with ``margin_of_profile(paths, speeds, ...)``.
+    Robots with identical estimates share one solve.
+
+    Parameters
+    ----------
+    paths : list of (n_r, 2) array_like
+        Closed paths of all ``N`` robots [m].
+    pois : (m, 2) array_like
+        POIs [m].
+    phi_hat_per_robot : (N, m) array_like
+        Row ``r``: robot ``r``'s estimate of ``phi`` at the POIs.
+    c, rho, v_min, v_max
+        As for ``solve_max_margin``.
+    method : str, keyword-only
+        ``linprog`` method.
+    with_gradient : bool, keyword-only
+        Also return ``dS_hat_r/dp`` of each robot's own waypoints.
+    kappa_max : float, keyword-only
+        Tangency cap.
+
+    Returns
+    -------
+    TeamProfiles
+        See the class.
+
+    """
+    team = _team(paths, pois, rho)
+    n, m = team.n_robots, team.n_pois
+    ph = np.asarray(phi_hat_per_robot, dtype=float)
+    if ph.shape != (n, m):
+        raise ConfigError('phi_hat_per_robot', f'shape {ph.shape}', f'expected ({n}, {m})')
+    _check_finite(ph, 'phi_hat_per_robot')
+    # c must exceed every robot's estimate (SPEC §6); check all rows before solving.
+    cc = _consumption(c, team, ph.max(axis=0))
+    lo, hi = _speed_limits(v_min, v_max, team)
+    geom = _geometry(team, with_derivatives=with_gradient, kappa_max=kappa_max)
+    uniq, inverse = np.unique(ph, axis=0, return_inverse=True)
+    solved = []
+    for row in uniq:
+        prof = _solve_lps(team, geom[0], row, cc, 1.0 / hi, 1.0 / lo, method)
+        if with_gradient and prof.ok:
+            prof = _replace(prof, gradient=_gradient(team, geom[3], geom[4], prof, cc))
+        solved.append(prof)
+    profiles = [solved[k] for k in np.ravel(inverse)]
+    speeds = [profiles[r].speeds[r].copy() for r in range(n)]
+    alphas = [profiles[r].alphas[r].copy() for r in range(n)]
+    periods = np.array([profiles[r].periods[r] for r in range(n)])
+    margins = np.array([pr.margin for pr in profiles])
+    grads = None
+    if with_gradient:
+        grads = [pr.gradient.waypoints[r].copy() if pr.gradient is not None
+                 else np.full((team.n_seg[r], 2), np.nan) for r, pr in enumerate(profiles)]
+    return TeamProfiles(speeds, alphas, periods, margins, profiles, grads,
+                        [pr.status for pr in profiles])
