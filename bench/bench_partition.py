@@ -1,0 +1,194 @@
+# Copyright 2026 The infopath_ros authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+Benchmark of the per-step cost of the joint Voronoi partition and its cell moments.
+
+Three implementations process the same sequence of site positions (damped Lloyd
+motion, ``p <- p + 0.3 (C - p)``, the way path shaping moves waypoints: large steps at
+first, then geometrically shrinking):
+
+* ``incremental``: ``GridPartition.update`` (certified incremental relabelling);
+* ``full kdtree``: full ``cKDTree`` relabelling of the grid + full ``bincount`` moments;
+* ``reference``: the thesis's way, exact polygon cells then 7x7 quadrature per cell
+  (``bench/reference_cells.py``).
+
+Single core (thread variables set before numpy is imported). Usage::
+
+    /tmp/venv/bin/python bench/bench_partition.py [--quick] [--steps N] [--json FILE]
+"""
+
+import os
+
+for _var in ('OMP_NUM_THREADS', 'OPENBLAS_NUM_THREADS', 'MKL_NUM_THREADS'):
+    os.environ[_var] = '1'
+
+import argparse  # noqa: E402
+import json  # noqa: E402
+import sys  # noqa: E402
+import time  # noqa: E402
+
+import numpy as np  # noqa: E402
+from scipy.spatial import cKDTree  # noqa: E402
+
+_HERE = os.path.dirname(os.path.abspath(__file__))
+sys.path.insert(0, os.path.dirname(_HERE))     # run from a checkout, package not installed
+sys.path.insert(0, _HERE)
+
+from infopath_ros.core.field import Region, TruncatedGaussianBasis  # noqa: E402
+from infopath_ros.core.partition import (DEFAULT_RESOLUTION, GridPartition,  # noqa: E402
+                                         QuadratureGrid)
+from reference_cells import reference_moments  # noqa: E402
+
+
+def zigzag_layout(robots, per_robot, rng):
+    """Return ``robots`` zig-zag paths, one per horizontal strip of the unit square."""
+    out = []
+    t = np.linspace(0.0, 1.0, per_robot, endpoint=False)
+    for r in range(robots):
+        y0, y1 = r / robots, (r + 1) / robots
+        x = 0.05 + 0.9 * (0.5 - 0.5 * np.cos(2 * np.pi * t))
+        y = y0 + (y1 - y0) * (0.2 + 0.6 * (np.arange(per_robot) % 2))
+        out.append(np.column_stack([x, y]))
+    p = np.concatenate(out)
+    return p + rng.normal(0.0, 1e-4, p.shape)
+
+
+def lloyd_trajectory(grid, basis, a, p0, steps, damping=0.3):
+    """Return the positions ``(steps + 1, n, 2)`` of damped Lloyd iterations."""
+    part = GridPartition(grid, basis, p0)
+    p = np.array(p0, dtype=float)
+    traj = [p]
+    for _ in range(steps):
+        m = part.km @ a
+        c = (part.kl @ a) / np.where(m > 0, m, np.inf)[:, None]
+        c = np.where(m[:, None] > 0, c, p)
+        p = p + damping * (c - p)
+        part.update(p)
+        traj.append(p)
+    return np.array(traj)
+
+
+class FullKDTree:
+    """Plain full relabelling with a k-d tree and full moments at every step."""
+
+    def __init__(self, grid, basis, n):
+        rows, cols, vals = basis.evaluate_sparse(grid.points)
+        q = grid.points[rows]
+        wk = vals * grid.weights[rows]
+        self.rows, self.cols, self.n, self.m = rows, cols, n, basis.size
+        self.vals = [wk, wk * q[:, 0], wk * q[:, 1], wk * (q ** 2).sum(axis=1)]
+        self.grid = grid
+
+    def step(self, p):
+        labels = cKDTree(p).query(self.grid.points)[1]
+        key = labels[self.rows] * self.m + self.cols
+        mom = [np.bincount(key, weights=v, minlength=self.n * self.m) for v in self.vals]
+        area = np.bincount(labels, weights=self.grid.weights, minlength=self.n)
+        return labels, mom, area
+
+
+def _ms(ts):
+    ts = np.asarray(ts) * 1e3
+    return {'median_ms': float(np.median(ts)), 'mean_ms': float(ts.mean()),
+            'max_ms': float(ts.max())}
+
+
+def run_case(name, region, basis, a, p0, resolution, steps, ref_every):
+    grid = QuadratureGrid.from_region(region, resolution)
+    traj = lloyd_trajectory(grid, basis, a, p0, steps)
+    n = traj.shape[1]
+
+    part = GridPartition(grid, basis, traj[0])
+    t_inc, requeried, changed = [], [], []
+    for p in traj[1:]:
+        t0 = time.perf_counter()
+        part.update(p)
+        t_inc.append(time.perf_counter() - t0)
+        requeried.append(part.stats['requeried'])
+        changed.append(part.stats['changed'])
+
+    full = FullKDTree(grid, basis, n)
+    t_full = []
+    for p in traj[1:]:
+        t0 = time.perf_counter()
+        labels, _, _ = full.step(p)
+        t_full.append(time.perf_counter() - t0)
+    exact = bool(np.array_equal(labels, part.labels))
+
+    t_ref = []
+    for p in traj[1::ref_every]:
+        t0 = time.perf_counter()
+        km_ref, kl_ref, _, _ = reference_moments(p, region, basis)
+        t_ref.append(time.perf_counter() - t0)
+    m_ref = km_ref @ a
+    m_grid = part.km @ a
+    mass_dev = float(np.abs(m_grid - m_ref).max() / m_ref.mean())
+
+    return {'case': name, 'n': n, 'resolution': resolution, 'grid_points': grid.size,
+            'steps': steps, 'incremental': _ms(t_inc), 'full_kdtree': _ms(t_full),
+            'reference': dict(_ms(t_ref), steps_timed=len(t_ref)),
+            'mean_requeried': float(np.mean(requeried)),
+            'late_requeried': float(np.mean(requeried[-steps // 3:])),
+            'mean_changed': float(np.mean(changed)), 'labels_match_full': exact,
+            'final_mass_dev_vs_reference': mass_dev}
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
+    ap.add_argument('--quick', action='store_true', help='30 steps, reference every 5th')
+    ap.add_argument('--steps', type=int, default=None, help='Lloyd steps (default 300)')
+    ap.add_argument('--json', metavar='FILE', help='write the numbers to FILE')
+    args = ap.parse_args(argv)
+    steps = args.steps or (30 if args.quick else 300)
+    ref_every = 5 if args.quick else 1
+
+    region = Region.unit_square()
+    basis = TruncatedGaussianBasis.grid(region, (5, 5), 0.4, 0.2)   # SPEC §9 ch4
+    rng = np.random.default_rng(0)
+    a = np.full(basis.size, 60.0)
+    random240 = rng.random((240, 2))
+    cases = [
+        ('10x28 zig-zag', zigzag_layout(10, 28, rng), DEFAULT_RESOLUTION),
+        ('240 random', random240, 100),
+        ('240 random', random240, 256),
+        ('240 zig-zag', zigzag_layout(10, 24, rng), 256),
+    ]
+    results = []
+    for name, p0, res in cases:
+        results.append(run_case(name, region, basis, a, p0, res, steps, ref_every))
+
+    hdr = (f'{"case":<15}{"n":>5}{"grid":>7}  {"incremental":>17}  {"full kdtree":>17}  '
+           f'{"reference 7x7":>17}  {"requeried":>10}{"late":>7}{"changed":>8}')
+    print(f'ms per step, median / mean, {steps} damped-Lloyd steps, single core')
+    print(hdr)
+    print('-' * len(hdr))
+    for r in results:
+        def mm(k):
+            return f'{r[k]["median_ms"]:7.2f} / {r[k]["mean_ms"]:7.2f}'
+        print(f'{r["case"]:<15}{r["n"]:>5}{r["resolution"]:>5}^2  {mm("incremental")}  '
+              f'{mm("full_kdtree")}  {mm("reference")}  {r["mean_requeried"]:>10.0f}'
+              f'{r["late_requeried"]:>7.0f}{r["mean_changed"]:>8.1f}')
+    print('labels equal to full relabelling at the last step:',
+          all(r['labels_match_full'] for r in results))
+    print('largest per-cell mass deviation grid vs reference (last step, / mean mass):',
+          ', '.join(f'{r["final_mass_dev_vs_reference"]:.3f}' for r in results))
+    if args.json:
+        with open(args.json, 'w') as fh:
+            json.dump({'steps': steps, 'results': results}, fh, indent=2)
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
