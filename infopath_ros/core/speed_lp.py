@@ -45,6 +45,7 @@ Conventions used throughout:
   descent cannot see it, so callers should check ``uncovered_pois``.
 """
 
+import dataclasses
 from dataclasses import dataclass, field
 import enum
 from typing import NamedTuple, Optional
@@ -661,7 +662,6 @@ def solve_max_margin(paths, pois, phi, c, rho, v_min, v_max, *, method='highs-ds
 
 
 def _replace(obj, **kw):
-    import dataclasses
     return dataclasses.replace(obj, **kw)
 
 
@@ -785,3 +785,331 @@ def team_profiles(paths, pois, phi_hat_per_robot, c, rho, v_min, v_max, *, metho
                  else np.full((team.n_seg[r], 2), np.nan) for r, pr in enumerate(profiles)]
     return TeamProfiles(speeds, alphas, periods, margins, profiles, grads,
                         [pr.status for pr in profiles])
+
+
+# ---------------------------------------------------------------------------------------
+# LP-Z: single-robot min-peak profile
+
+
+def _interval_overlap(x, y, seg_start, seg_len, length):
+    """Return ``|[x, y] ∩ I_j|`` for cyclic intervals, ``0 <= x < L``, ``x <= y <= x + L``."""
+    s0 = seg_start[None, :]
+    s1 = (seg_start + seg_len)[None, :]
+    x = x[:, None]
+    y = y[:, None]
+    first = np.clip(np.minimum(y, s1) - np.maximum(x, s0), 0.0, None)
+    second = np.clip(np.minimum(y, s1 + length) - np.maximum(x, s0 + length), 0.0, None)
+    return first + second
+
+
+def _peak_rows(arcs, p, cvec, rows_for):
+    """
+    Build the rows ``X_(i,k,b)`` of SPEEDLP §3.3 (linear in the slowness ``alpha``).
+
+    Row ``(i, k, b)`` is ``phi_i dt(s_out_(k-b) -> s_in_k) - c_i sum_l tau_il`` over the
+    ``b - 1`` arcs strictly between; ``b = N_i`` is the window from the end of arc ``k``
+    one period earlier.  Only the POIs in ``rows_for`` get rows.
+    """
+    length = arcs.length
+    n = arcs.seg_len.size
+    arc_w = _interval_overlap(arcs.s_in, arcs.s_out, arcs.seg_start, arcs.seg_len, length)
+    counts = np.bincount(arcs.poi, minlength=p.size)
+    first = np.concatenate([[0], np.cumsum(counts)[:-1]])
+    wx, wy, row_poi, sel_r, sel_a = [], [], [], [], []
+    row = 0
+    for i in np.flatnonzero(rows_for & (counts > 0)):
+        n_i = counts[i]
+        idx = first[i] + np.arange(n_i)
+        for k in range(n_i):
+            s_in = arcs.s_in[idx[k]]
+            for b in range(1, n_i + 1):
+                x = np.mod(arcs.s_out[idx[(k - b) % n_i]], length)
+                wx.append(x)
+                wy.append(x + np.mod(s_in - x, length))
+                row_poi.append(i)
+                for step in range(1, b):
+                    sel_r.append(row)
+                    sel_a.append(idx[(k - b + step) % n_i])
+                row += 1
+    if row == 0:
+        return np.zeros((0, n)), np.zeros(0, dtype=int)
+    row_poi = np.asarray(row_poi)
+    win = _interval_overlap(np.asarray(wx), np.asarray(wy), arcs.seg_start, arcs.seg_len,
+                            length)
+    between = np.zeros((row, n))
+    if sel_r:
+        np.add.at(between, np.asarray(sel_r), arc_w[np.asarray(sel_a)])
+    X = p[row_poi, None] * win - cvec[row_poi, None] * between
+    return X, row_poi
+
+
+def _single(path, name='path'):
+    if isinstance(path, (list, tuple)) and len(path) == 1:
+        path = path[0]
+    w = np.asarray(path, dtype=float)
+    if w.ndim != 2:
+        raise ConfigError(name, f'shape {w.shape}', 'expected one (n, 2) closed path')
+    return [w]
+
+
+def steady_state_peaks(path, speeds, pois, phi, c, rho):
+    """
+    Predict the steady-state maximum of the field at each POI for one robot (§3.3).
+
+    Uses the covered arcs and ``Z_i^max = max_(k, b) X_(i,k,b) alpha`` of SPEEDLP §3.3,
+    exact for the periodic steady state reached under a stable profile (``s_i < 0``).
+
+    Parameters
+    ----------
+    path : (n, 2) array_like
+        One closed path [m].
+    speeds : float or (n,) array_like
+        Speed on each segment [m/s].
+    pois, phi, c, rho
+        As for ``solve_max_margin`` (``c`` scalar or ``(m,)``).
+
+    Returns
+    -------
+    (m,) ndarray
+        Peak of ``Z_i`` [field units]: ``0`` for dropped POIs (``phi <= 0``) and for POIs
+        covered along the whole loop, ``inf`` where ``s_i >= 0`` (no steady state).
+
+    """
+    paths = _single(path)
+    team = _team(paths, pois, rho)
+    p = _phi(phi, team.n_pois)
+    cc = _consumption(c, team)
+    alpha = 1.0 / _speeds(speeds, team)
+    M = _geometry(team)[0]
+    rep = _margin_from(team, M, alpha, p, cc)
+    arcs = covered_arcs(team.paths[0], team.pois, float(team.rho[0]))
+    kept = p > 0
+    X, row_poi = _peak_rows(arcs, p, cc[0], kept & ~arcs.full)
+    peaks = np.zeros(team.n_pois)
+    if row_poi.size:
+        np.maximum.at(peaks, row_poi, X @ alpha)
+    peaks[kept & (rep.s >= 0)] = np.inf
+    return peaks
+
+
+def solve_min_peak(path, pois, phi, c, rho, v_min, v_max, *, margin, method='highs-ds'):
+    """
+    Minimise the steady-state peak of the field for one robot, keeping a margin (LP-Z).
+
+    Solves SPEEDLP §3.3::
+
+        min_(alpha, B) B   s.t.  X alpha <= B 1,
+                                 c_i M_i alpha - (phi_i + sigma) l^T alpha >= 0  (all i),
+                                 1/v_max <= alpha <= 1/v_min,   B >= 0
+
+    with ``sigma = margin > 0`` (with ``sigma = 0`` the optimum sits on the stability
+    boundary and an initial excess never decays, §3.3).  POIs covered along the whole
+    loop keep their margin row but get no ``X`` rows (their field is zero); POIs with
+    ``phi <= 0`` are dropped.  LP-Z is not scale-free, so the period is ``l^T alpha``.
+    Single robot only (several robots have no periodic steady state, §3.3).
+
+    Parameters
+    ----------
+    path : (n, 2) array_like
+        One closed path [m].
+    pois, phi, c, rho, v_min, v_max
+        As for ``solve_max_margin`` (``c`` scalar or ``(m,)``).
+    margin : float, keyword-only
+        Required margin ``sigma > 0`` [field units / s], e.g. ``0.5 * S*``.  If it
+        exceeds ``S*`` the LP is infeasible (status ``INFEASIBLE``).
+    method : str, keyword-only
+        ``linprog`` method.
+
+    Returns
+    -------
+    SpeedProfile
+        ``source = 'lp-z'``; ``peaks`` (predicted per POI), ``peak = B*``; ``margin`` is
+        the margin of the returned profile; ``lam`` the margin-row multipliers.
+
+    """
+    paths = _single(path)
+    team = _team(paths, pois, rho)
+    p = _phi(phi, team.n_pois)
+    cc = _consumption(c, team, p)
+    lo, hi = _speed_limits(v_min, v_max, team)
+    sigma = float(margin) if np.ndim(margin) == 0 else float('nan')
+    if not (np.isfinite(sigma) and sigma > 0):
+        raise ConfigError('margin', margin, 'LP-Z needs a required margin sigma > 0')
+    a, b = 1.0 / hi, 1.0 / lo
+    m, n = team.n_pois, int(team.offset[-1])
+    M = _geometry(team)[0]
+    kept = p > 0
+    uncovered = _uncovered(M, team, kept)
+    if not kept.any():
+        prof = _solve_lps(team, M, p, cc, a, b, method)
+        return _replace(prof, source='lp-z', peaks=np.zeros(m), peak=0.0)
+    if uncovered.size:
+        return _nan_profile(team, LPStatus.INFEASIBLE,
+                            f'POIs {uncovered.tolist()} are never covered: no profile has a '
+                            'positive margin', kept, uncovered, source='lp-z')
+    arcs = covered_arcs(team.paths[0], team.pois, float(team.rho[0]))
+    X, row_poi = _peak_rows(arcs, p, cc[0], kept & ~arcs.full)
+    ki = np.flatnonzero(kept)
+    marg = cc[0, ki, None] * M[ki] - (p[ki, None] + sigma) * team.seg_len[None, :]
+    nx = X.shape[0]
+    a_ub = sparse.csc_array(np.block([[X, -np.ones((nx, 1))],
+                                      [-marg, np.zeros((ki.size, 1))]]))
+    b_ub = np.zeros(nx + ki.size)
+    bounds = np.column_stack([np.append(a, 0.0), np.append(b, np.inf)])
+    cost = np.zeros(n + 1)
+    cost[-1] = 1.0
+    res = _linprog(cost, a_ub, b_ub, None, None, bounds, method)
+    status = LPStatus(res.status)
+    if status != LPStatus.OK:
+        return _nan_profile(team, status, res.message, kept, uncovered, source='lp-z')
+    alpha = np.clip(res.x[:n], a, b)
+    rep = _margin_from(team, M, alpha, p, cc)
+    peaks = np.zeros(m)
+    if nx:
+        np.maximum.at(peaks, row_poi, X @ alpha)
+    lam = np.zeros(m)
+    lam[ki] = -res.ineqlin.marginals[nx:]
+    s = np.where(kept, rep.s, np.nan)
+    return SpeedProfile(status, rep.margin, rep.periods, team.split(1.0 / alpha),
+                        team.split(alpha), team.split(alpha / rep.periods[0]), lam,
+                        np.zeros(1), s, np.flatnonzero(lam > _ACTIVE_TOL), uncovered, kept,
+                        res.message, source='lp-z', peaks=peaks, peak=float(res.x[-1]))
+
+
+# ---------------------------------------------------------------------------------------
+# Flyable profile (SPEEDLP §8)
+
+
+def _osqp_csc(mat):
+    # OSQP's C interface wants a scipy csc_matrix with int32 indices.
+    out = sparse.csc_matrix(mat)
+    out.indices = out.indices.astype(np.int32)
+    out.indptr = out.indptr.astype(np.int32)
+    return out
+
+
+def smooth_profile(paths, profile, pois, phi, c, rho, v_min, v_max, *, eps=0.05,
+                   weight=1e-2, delta=None, margin_tol=1e-3, max_iter=20000):
+    """
+    Smooth an LP-S vertex into a flyable profile that keeps most of the margin (§8).
+
+    Solves with OSQP, periods ``T_r`` fixed from LP-S::
+
+        min_alpha  sum_r sum_j (alpha_r,j+1 - alpha_r,j)^2 / d_rj
+                   + weight_abs ||alpha - alpha*||^2
+        s.t.       sum_r C_r M_r alpha_r / T_r >= p + S_target 1,
+                   l_r^T alpha_r = T_r,   a_r <= alpha_r <= b_r,
+                   |alpha_r,j+1 - alpha_r,j| <= delta_r        (if ``delta`` given)
+
+    (cyclic in ``j``).  Decisions: ``d_rj = (l_rj + l_r,j+1) / 2`` is the distance between
+    the two segment midpoints (SPEEDLP writes ``l_rj``, which is 0 on zero-length
+    segments), floored at ``1e-9 L_r``; ``weight_abs = weight * median(1 / d)``; the kept
+    margin is ``S_target = S* - eps |S*|`` (so "keep (1 - eps) of S*" also makes sense
+    for ``S* < 0``).  The QP answer is **accepted only when OSQP reports 'solved'** and
+    the margin it achieves (``margin_of_profile``, after clipping ``alpha`` into its
+    bounds) is at least ``S_target - margin_tol max(|S*|, 1e-9)``; otherwise the LP
+    vertex is flown.  ``used_qp`` says which; ``margin`` is always the margin of the
+    profile actually returned, never the LP's.
+
+    Parameters
+    ----------
+    paths, pois, phi, c, rho, v_min, v_max
+        As for ``solve_max_margin`` (the same values ``profile`` was solved with).
+    profile : SpeedProfile
+        An ``OK`` LP-S result.
+    eps : float, keyword-only
+        Fraction of ``|S*|`` that may be given up, ``0 <= eps < 1``.
+    weight : float, keyword-only
+        Relative weight of staying near the LP vertex ``alpha*``, ``> 0``.
+    delta : float or (N,) array_like, optional, keyword-only
+        Largest slowness change between consecutive segments [s/m] (from an
+        acceleration limit), or None.
+    margin_tol : float, keyword-only
+        Relative slack on the margin check of the OSQP answer.
+    max_iter : int, keyword-only
+        OSQP iteration limit.
+
+    Returns
+    -------
+    SmoothProfile
+        See the class.
+
+    """
+    if not isinstance(profile, SpeedProfile) or profile.source != 'lp-s' or not profile.ok:
+        raise ConfigError('profile', getattr(profile, 'status', profile),
+                          'expected an OK LP-S SpeedProfile')
+    if not (np.isfinite(eps) and 0 <= eps < 1):
+        raise ConfigError('eps', eps, 'must be in [0, 1)')
+    if not (np.isfinite(weight) and weight > 0):
+        raise ConfigError('weight', weight, 'must be > 0')
+    team = _team(paths, pois, rho)
+    p = _phi(phi, team.n_pois)
+    cc = _consumption(c, team, p)
+    lo, hi = _speed_limits(v_min, v_max, team)
+    a, b = 1.0 / hi, 1.0 / lo
+    if [len(x) for x in profile.alphas] != list(team.n_seg):
+        raise ConfigError('profile', 'shape mismatch', 'the profile was solved on other paths')
+    alpha_lp = np.concatenate(profile.alphas)
+    n_y, n_rob = int(team.offset[-1]), team.n_robots
+    M = _geometry(team)[0]
+    s_star = profile.margin
+    target = s_star - eps * abs(s_star) if np.isfinite(s_star) else -np.inf
+    lp_rep = _margin_from(team, M, alpha_lp, p, cc)
+
+    def fallback(status, msg):
+        return SmoothProfile(team.split(1.0 / alpha_lp), team.split(alpha_lp),
+                             lp_rep.periods, lp_rep.margin, float(target), False, status,
+                             profile, msg)
+
+    nxt = np.arange(n_y) + 1
+    nxt[team.offset[1:] - 1] = team.offset[:-1]
+    lengths = team.robot_sum(team.seg_len)
+    dist = np.maximum(0.5 * (team.seg_len + team.seg_len[nxt]), 1e-9 * lengths[team.robot])
+    jr = np.arange(n_y)
+    D = sparse.csc_array((np.concatenate([np.ones(n_y), -np.ones(n_y)]),
+                          (np.concatenate([jr, jr]), np.concatenate([nxt, jr]))),
+                         shape=(n_y, n_y))
+    w = 1.0 / dist
+    w_abs = weight * float(np.median(w))
+    P = 2.0 * (D.T @ sparse.diags_array(w) @ D + w_abs * sparse.eye_array(n_y))
+    q = -2.0 * w_abs * alpha_lp
+    periods = profile.periods
+    blocks, lows, ups = [], [], []
+    kept = p > 0
+    if np.isfinite(target) and kept.any():
+        ki = np.flatnonzero(kept)
+        blocks.append(sparse.csc_array(cc[team.robot, :].T[ki] * M[ki]
+                                       / periods[team.robot][None, :]))
+        lows.append(p[ki] + target)
+        ups.append(np.full(ki.size, np.inf))
+    blocks.append(sparse.csc_array((team.seg_len, (team.robot, jr)), shape=(n_rob, n_y)))
+    lows.append(periods)
+    ups.append(periods)
+    blocks.append(sparse.eye_array(n_y, format='csc'))
+    lows.append(a)
+    ups.append(b)
+    if delta is not None:
+        dl = np.asarray(delta, dtype=float)
+        dl = np.broadcast_to(dl, (n_rob,)) if dl.ndim <= 1 else dl
+        if dl.shape != (n_rob,) or not np.all(np.isfinite(dl)) or np.any(dl <= 0):
+            raise ConfigError('delta', delta, f'expected a scalar or ({n_rob},) of values > 0')
+        blocks.append(D)
+        lows.append(-dl[team.robot])
+        ups.append(dl[team.robot])
+    A = sparse.vstack(blocks, format='csc')
+    solver = osqp.OSQP()
+    solver.setup(_osqp_csc(sparse.triu(P)), q, _osqp_csc(A), np.concatenate(lows),
+                 np.concatenate(ups), verbose=False, polishing=True, eps_abs=1e-7,
+                 eps_rel=1e-7, max_iter=int(max_iter))
+    res = solver.solve()
+    status = str(res.info.status)
+    if status != 'solved' or res.x is None or not np.all(np.isfinite(res.x)):
+        return fallback(status, f'OSQP status {status!r}: flying the LP vertex')
+    alpha = np.clip(res.x, a, b)
+    rep = _margin_from(team, M, alpha, p, cc)
+    floor = target - margin_tol * max(abs(s_star), 1e-9) if np.isfinite(target) else -np.inf
+    if rep.margin < floor:
+        return fallback(status, f'OSQP margin {rep.margin:.6g} below {floor:.6g}: '
+                        'flying the LP vertex')
+    return SmoothProfile(team.split(1.0 / alpha), team.split(alpha), rep.periods, rep.margin,
+                         float(target), True, status, profile, 'OSQP solution accepted')
