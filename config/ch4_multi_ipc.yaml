@@ -17,10 +17,10 @@ adaptation: {gamma: 2000, Gamma: 1.0, w: 10, zeta: 10, l_const: 1.0}
 phases: {learning_laps: 1, shaping_steps: 1360}
 robots:
   count: 10
-  speed: 4.0
+  speed: 5.0
   jitter: 0.005
   path:
-    zigzag: {n: 28, box: [[0.05, 0.05], [0.95, 0.95]], rows: 4, axis: x}
+    zigzag: {n: 28, box: [[0.05, 0.05], [0.95, 0.95]], rows: 6, axis: x}
 figures:
   learning_snapshots: [1, 20]
   shaping_snapshots: [1, 10, 55, 110, 220, 1360]

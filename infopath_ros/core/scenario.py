@@ -236,7 +236,8 @@ def parse_scenario(data):
     if np.any(Gamma <= 0):
         raise ConfigError('adaptation.Gamma', Gamma_raw, 'must be > 0 (positive definite)')
     w = _number(_required(ad, 'w', 'adaptation.w'), 'adaptation.w', lo=0, lo_open=True)
-    zeta = _number(ad.get('zeta', 0.0 if n_robots == 1 else None), 'adaptation.zeta', lo=0)
+    zeta_raw = ad.get('zeta', 0.0) if n_robots == 1 else _required(ad, 'zeta', 'adaptation.zeta')
+    zeta = _number(zeta_raw, 'adaptation.zeta', lo=0)
     D_max = ad.get('D_max')
     l_const = ad.get('l_const')
     if D_max is not None and l_const is not None:
