@@ -39,7 +39,6 @@ gives.
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.ndimage import maximum_filter
 from scipy.spatial import cKDTree
 
 from .errors import ConfigError
@@ -402,8 +401,18 @@ class GridPartition:
         ny, nx = self._tiles
         t = np.zeros(ny * nx)
         np.maximum.at(t, self._tile_index(p[:, 0], p[:, 1]), step)
-        return maximum_filter(t.reshape(ny, nx), size=2 * self._tile_r + 1,
-                              mode='constant', cval=0.0).ravel()
+        # Separable (2 r + 1)^2 maximum filter, zero outside (steps are >= 0); shifted
+        # slices beat scipy.ndimage's call overhead on a grid this small.
+        r = self._tile_r
+        z = np.zeros((ny + 2 * r, nx + 2 * r))
+        z[r:r + ny, r:r + nx] = t.reshape(ny, nx)
+        rowmax = z[:, 2 * r:].copy()
+        for k in range(2 * r):
+            np.maximum(rowmax, z[:, k:k + nx], out=rowmax)
+        out = rowmax[2 * r:].copy()
+        for k in range(2 * r):
+            np.maximum(out, rowmax[k:k + ny], out=out)
+        return out.ravel()
 
     def _full(self, p):
         self._p = p
