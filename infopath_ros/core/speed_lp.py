@@ -1101,7 +1101,7 @@ def smooth_profile(paths, profile, pois, phi, c, rho, v_min, v_max, *, eps=0.05,
     solver.setup(_osqp_csc(sparse.triu(P)), q, _osqp_csc(A), np.concatenate(lows),
                  np.concatenate(ups), verbose=False, polishing=True, eps_abs=1e-7,
                  eps_rel=1e-7, max_iter=int(max_iter))
-    res = solver.solve()
+    res = solver.solve(raise_error=False)
     status = str(res.info.status)
     if status != 'solved' or res.x is None or not np.all(np.isfinite(res.x)):
         return fallback(status, f'OSQP status {status!r}: flying the LP vertex')

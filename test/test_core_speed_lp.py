@@ -1,0 +1,517 @@
+# Copyright 2026 The infopath_ros authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""Tests of the speed-profile LPs (SPEEDLP §2-§8, SPEC §6)."""
+
+import numpy as np
+import osqp
+import pytest
+from scipy import sparse
+
+from infopath_ros.core.accumulation import simulate_profiles
+from infopath_ros.core.coverage import chord_lengths, covered_arcs
+from infopath_ros.core.errors import ConfigError
+from infopath_ros.core.speed_lp import (
+    LPStatus, margin_gradient, margin_of_profile, smooth_profile, solve_max_margin,
+    solve_min_peak, SpeedProfile, steady_state_peaks, team_profiles,
+)
+
+
+def _circle(centre, radius, n):
+    th = np.linspace(0, 2 * np.pi, n + 1)[:-1]
+    return np.c_[centre[0] + radius * np.cos(th), centre[1] + radius * np.sin(th)]
+
+
+def _single_instance(seed=7):
+    """SPEEDLP §6 single-robot set-up (the POIs are random, so only its spirit)."""
+    rng = np.random.default_rng(seed)
+    path = _circle((0.5, 0.5), 0.35, 40)
+    ang = rng.uniform(0, 2 * np.pi, 10)
+    rad = 0.35 + rng.uniform(-0.07, 0.07, 10)
+    pois = np.c_[0.5 + rad * np.cos(ang), 0.5 + rad * np.sin(ang)]
+    phi = rng.uniform(0.5, 1.5, 10)
+    return dict(paths=[path], pois=pois, phi=phi, c=12.0, rho=0.1, v_min=0.1, v_max=1.0)
+
+
+def _two_instance(seed=7):
+    """SPEEDLP §6 two-robot set-up: two overlapping circles, c_A = 12, c_B = 9."""
+    rng = np.random.default_rng(seed)
+    centres = np.array([[0.38, 0.5], [0.62, 0.5]])
+    paths = [_circle(centres[0], 0.25, 40), _circle(centres[1], 0.25, 40)]
+    which = rng.integers(0, 2, 10)
+    ang = rng.uniform(0, 2 * np.pi, 10)
+    rad = 0.25 + rng.uniform(-0.05, 0.05, 10)
+    pois = centres[which] + rad[:, None] * np.c_[np.cos(ang), np.sin(ang)]
+    phi = rng.uniform(0.5, 1.5, 10)
+    return dict(paths=paths, pois=pois, phi=phi, c=np.array([12.0, 9.0]), rho=0.1,
+                v_min=0.1, v_max=1.0)
+
+
+def _solve(inst, **kw):
+    return solve_max_margin(inst['paths'], inst['pois'], inst['phi'], inst['c'], inst['rho'],
+                            inst['v_min'], inst['v_max'], **kw)
+
+
+def _fd_margin_gradient(inst, coords, step=1e-6):
+    out = []
+    for r, k, d in coords:
+        vals = []
+        for sgn in (1, -1):
+            paths = [p.copy() for p in inst['paths']]
+            paths[r][k, d] += sgn * step
+            vals.append(_solve(dict(inst, paths=paths)).margin)
+        out.append((vals[0] - vals[1]) / (2 * step))
+    return np.array(out)
+
+
+# ---------------------------------------------------------------------------------------
+# LP-S: optimum, qualitative claims of §6, duals
+
+
+def test_lp_beats_uniform_vmax_and_its_margin_is_the_flown_margin():
+    """§6: uniform v_max is unstable (S < 0), the LP's profile has S* > 0 (to 1e-12)."""
+    inst = _single_instance()
+    prof = _solve(inst)
+    assert prof.status == LPStatus.OK and prof.ok and prof.source == 'lp-s'
+    uni = margin_of_profile(inst['paths'], 1.0, inst['pois'], inst['phi'], 12.0, 0.1)
+    assert uni.margin < 0 < prof.margin
+    flown = margin_of_profile(inst['paths'], prof.speeds, inst['pois'], inst['phi'], 12.0,
+                              0.1)
+    np.testing.assert_allclose(flown.margin, prof.margin, atol=1e-12)
+    np.testing.assert_allclose(flown.periods, prof.periods, rtol=1e-12)
+    np.testing.assert_allclose(flown.s, prof.s, atol=1e-12)
+    v = prof.speeds[0]
+    assert np.all(v >= 0.1 - 1e-12) and np.all(v <= 1.0 + 1e-12)
+    # Shortest-period rule (§2.3): some segment runs at exactly v_max.
+    np.testing.assert_allclose(v.max(), 1.0, atol=1e-12)
+    np.testing.assert_allclose(prof.alphas[0], 1.0 / v, rtol=1e-15)
+
+
+def test_scale_invariance_of_the_margin():
+    """§2.3: scaling both speed limits by 3 leaves S* unchanged to 1e-9; T scales by 1/3."""
+    inst = _single_instance(seed=2)
+    base = _solve(inst)
+    fast = _solve(dict(inst, v_min=0.3, v_max=3.0))
+    assert abs(fast.margin - base.margin) < 1e-9
+    np.testing.assert_allclose(fast.periods, base.periods / 3, rtol=1e-9)
+
+
+def _brute_margin(w, path, pois, phi, c, rho, a, b):
+    """Margin of period fractions w (rows), NaN where no period obeys the limits."""
+    M = chord_lengths(path, pois, rho)
+    seg = np.linalg.norm(np.roll(path, -1, axis=0) - path, axis=1)
+    with np.errstate(divide='ignore'):
+        t_lo = np.max(a * seg / w, axis=1)
+        t_hi = np.min(b * seg / w, axis=1)
+    marg = np.min(w @ (c * M / seg[None, :]).T - phi[None, :], axis=1)
+    return np.where(t_lo <= t_hi * (1 + 1e-9), marg, np.nan)
+
+
+def test_lp_optimum_matches_brute_force_grid_on_a_tiny_instance():
+    """1 robot, 4 segments: no grid point beats S*; the best one is within 0.03 of S*."""
+    path = np.array([[0.2, 0.2], [0.8, 0.2], [0.8, 0.6], [0.2, 0.7]])
+    pois = np.array([[0.5, 0.25], [0.8, 0.45], [0.3, 0.68], [0.21, 0.4]])
+    phi = np.array([1.0, 0.7, 1.3, 0.4])
+    c, rho, vmin, vmax = 6.0, 0.12, 0.2, 1.0
+    prof = solve_max_margin([path], pois, phi, c, rho, vmin, vmax)
+    step = 1.0 / 120
+    g = np.arange(1, 120) * step
+    w1, w2, w3 = np.meshgrid(g, g, g, indexing='ij')
+    w = np.c_[w1.ravel(), w2.ravel(), w3.ravel()]
+    w = np.c_[w, 1 - w.sum(axis=1)]
+    w = w[w[:, 3] > 0]
+    vals = _brute_margin(w, path, pois, phi, c, rho, 1 / vmax, 1 / vmin)
+    best = np.nanmax(vals)
+    assert best <= prof.margin + 1e-12
+    # |dS| <= c max(M/l) ||dw||_1 <= c * 4 step = 0.2; the grid is far finer in practice.
+    assert prof.margin - best < 0.03
+    # The LP's own fractions are feasible and give exactly S*.
+    seg = np.linalg.norm(np.roll(path, -1, axis=0) - path, axis=1)
+    frac = prof.y[0] * seg
+    np.testing.assert_allclose(frac.sum(), 1.0, atol=1e-12)
+    exact = _brute_margin(frac[None], path, pois, phi, c, rho, 1 / vmax, 1 / vmin)
+    np.testing.assert_allclose(exact[0], prof.margin, atol=1e-9)
+
+
+def _osqp_lp(inst):
+    """LP-S in the plain (unshifted) Charnes-Cooper form of §3.2, solved by OSQP (§5.1)."""
+    paths, pois, phi = inst['paths'], inst['pois'], inst['phi']
+    n_rob = len(paths)
+    cc = np.broadcast_to(np.asarray(inst['c'], dtype=float), (n_rob,))
+    Ms = [sparse.csc_matrix(chord_lengths(p, pois, inst['rho']) * cc[r])
+          for r, p in enumerate(paths)]
+    segs = [np.linalg.norm(np.roll(p, -1, axis=0) - p, axis=1) for p in paths]
+    n_y = sum(len(s) for s in segs)
+    nv = n_y + n_rob + 1
+    m = len(pois)
+    amar = sparse.hstack([sparse.hstack(Ms), sparse.csc_matrix((m, n_rob)),
+                          sparse.csc_matrix(-np.ones((m, 1)))])
+    aper = sparse.lil_matrix((n_rob, nv))
+    afast = sparse.lil_matrix((n_y, nv))
+    aslow = sparse.lil_matrix((n_y, nv))
+    j0 = 0
+    for r, s in enumerate(segs):
+        idx = np.arange(j0, j0 + len(s))
+        aper[r, idx] = s
+        afast[idx, idx] = 1.0
+        aslow[idx, idx] = 1.0
+        afast[idx, n_y + r] = -1.0 / inst['v_max']
+        aslow[idx, n_y + r] = -1.0 / inst['v_min']
+        j0 += len(s)
+    pos = sparse.hstack([sparse.eye(n_y + n_rob), sparse.csc_matrix((n_y + n_rob, 1))])
+    A = sparse.vstack([amar, aper, afast, aslow, pos]).tocsc()
+    A.indices = A.indices.astype(np.int32)
+    A.indptr = A.indptr.astype(np.int32)
+    lo = np.r_[phi, np.ones(n_rob), np.zeros(n_y), np.full(n_y, -np.inf), np.zeros(n_y + n_rob)]
+    hi = np.r_[np.full(m, np.inf), np.ones(n_rob), np.full(n_y, np.inf), np.zeros(n_y),
+               np.full(n_y + n_rob, np.inf)]
+    q = np.zeros(nv)
+    q[-1] = -1
+    P = sparse.csc_matrix((nv, nv))
+    P.indices = P.indices.astype(np.int32)
+    P.indptr = P.indptr.astype(np.int32)
+    solver = osqp.OSQP()
+    solver.setup(P, q, A, lo, hi, verbose=False, eps_abs=1e-4, eps_rel=1e-4, rho=0.1,
+                 polishing=True, polish_refine_iter=20, delta=1e-9, max_iter=100000)
+    res = solver.solve(raise_error=False)
+    return res, -res.y[:m], res.y[m:m + n_rob]
+
+
+def test_lp_optimum_and_duals_match_an_independent_osqp_solve():
+    """OSQP (polished) on the plain LP: |dS| < 1e-8, |d lam| < 1e-6, |d mu| < 1e-6."""
+    inst = _single_instance()
+    prof = _solve(inst)
+    res, lam, mu = _osqp_lp(inst)
+    assert res.info.status == 'solved' and res.info.status_polish == 1
+    assert abs(-res.info.obj_val - prof.margin) < 1e-8
+    np.testing.assert_allclose(lam, prof.lam, atol=1e-6)
+    np.testing.assert_allclose(mu, prof.mu, atol=1e-6)
+
+
+def test_dual_identities():
+    """sum(lam) = 1, strong duality S* = sum(mu) - phi.lam, complementary slackness."""
+    for inst in (_single_instance(), _two_instance()):
+        prof = _solve(inst)
+        assert np.all(prof.lam >= -1e-12)
+        np.testing.assert_allclose(prof.lam.sum(), 1.0, atol=1e-9)
+        np.testing.assert_allclose(prof.mu.sum() - inst['phi'] @ prof.lam, prof.margin,
+                                   atol=1e-9)
+        active = prof.lam > 1e-9
+        np.testing.assert_allclose(prof.s[active], -prof.margin, atol=1e-9)
+        assert set(prof.active_pois) == set(np.flatnonzero(active))
+
+
+def test_margin_derivative_wrt_phi_is_minus_lambda():
+    """dS*/dphi = -lam vs central FD of re-solved LPs (h = 1e-6): abs error < 1e-6."""
+    inst = _single_instance()
+    prof = _solve(inst, with_gradient=True)
+    np.testing.assert_allclose(prof.gradient.phi, -prof.lam, rtol=0, atol=0)
+    fd = []
+    for i in range(len(inst['phi'])):
+        vals = []
+        for sgn in (1, -1):
+            ph = inst['phi'].copy()
+            ph[i] += sgn * 1e-6
+            vals.append(_solve(dict(inst, phi=ph)).margin)
+        fd.append((vals[0] - vals[1]) / 2e-6)
+    np.testing.assert_allclose(fd, -prof.lam, atol=1e-6)
+
+
+def test_waypoint_gradient_matches_finite_differences_single_robot():
+    """Envelope gradient vs central FD of re-solved LPs (h = 1e-6): relative error < 1e-6."""
+    inst = _single_instance()
+    prof = _solve(inst, with_gradient=True)
+    grad = prof.gradient.waypoints[0]
+    coords = [(0, k, d) for k in range(40) for d in range(2)]
+    fd = _fd_margin_gradient(inst, coords).reshape(40, 2)
+    assert np.linalg.norm(fd) > 0.1
+    assert np.linalg.norm(grad - fd) / np.linalg.norm(fd) < 1e-6
+    # The stand-alone function gives the same numbers.
+    again = margin_gradient(inst['paths'], prof, inst['pois'], inst['phi'], 12.0, 0.1)
+    np.testing.assert_allclose(again.waypoints[0], grad, rtol=0, atol=1e-15)
+
+
+def test_waypoint_gradient_matches_finite_differences_two_robots():
+    """Two robots with different c: gradient vs FD on 24 coordinates, relative error < 1e-6."""
+    inst = _two_instance()
+    prof = _solve(inst, with_gradient=True)
+    rng = np.random.default_rng(5)
+    coords = [(int(r), int(k), int(d)) for r, k, d in
+              zip(rng.integers(0, 2, 24), rng.integers(0, 40, 24), rng.integers(0, 2, 24))]
+    fd = _fd_margin_gradient(inst, coords)
+    an = np.array([prof.gradient.waypoints[r][k, d] for r, k, d in coords])
+    assert np.linalg.norm(fd) > 0.01
+    assert np.linalg.norm(an - fd) / np.linalg.norm(fd) < 1e-6
+    flown = margin_of_profile(inst['paths'], prof.speeds, inst['pois'], inst['phi'],
+                              inst['c'], 0.1)
+    np.testing.assert_allclose(flown.margin, prof.margin, atol=1e-12)
+
+
+def test_c_per_robot_per_poi_matches_scalar_broadcast():
+    """c given as (N, m) equal to the per-robot values gives the same optimum (1e-12)."""
+    inst = _two_instance()
+    a = _solve(inst)
+    b = _solve(dict(inst, c=np.repeat(inst['c'][:, None], 10, axis=1)))
+    assert abs(a.margin - b.margin) < 1e-12
+
+
+def test_per_segment_speed_limits_are_respected():
+    """A slower v_max on a few segments is obeyed by the LP's profile."""
+    inst = _single_instance()
+    vmax = np.ones(40)
+    vmax[5:15] = 0.4
+    prof = _solve(dict(inst, v_max=[vmax]))
+    assert np.all(prof.speeds[0][5:15] <= 0.4 + 1e-12)
+    flat = _solve(dict(inst, v_max=vmax))
+    np.testing.assert_allclose(flat.margin, prof.margin, atol=1e-12)
+    base = _solve(inst)
+    assert prof.margin <= base.margin + 1e-12
+
+
+# ---------------------------------------------------------------------------------------
+# Dropped and uncovered POIs
+
+
+def test_pois_with_nonpositive_phi_are_dropped():
+    """Adding POIs with phi = 0 and phi < 0 leaves S* unchanged; they get lam = 0."""
+    inst = _single_instance()
+    base = _solve(inst)
+    pois = np.vstack([inst['pois'], [[0.85, 0.5], [0.5, 0.85]]])
+    phi = np.r_[inst['phi'], 0.0, -1.0]
+    prof = _solve(dict(inst, pois=pois, phi=phi))
+    np.testing.assert_allclose(prof.margin, base.margin, atol=1e-12)
+    assert np.all(prof.lam[-2:] == 0) and not prof.kept_pois[-2:].any()
+    assert np.all(np.isnan(prof.s[-2:]))
+
+
+def test_no_positive_phi_gives_infinite_margin_and_vmax():
+    """All phi <= 0: status OK, margin +inf, v_max everywhere, zero gradient."""
+    inst = _single_instance()
+    prof = _solve(dict(inst, phi=np.zeros(10)), with_gradient=True)
+    assert prof.ok and prof.margin == np.inf
+    np.testing.assert_allclose(prof.speeds[0], 1.0)
+    assert np.all(prof.gradient.waypoints[0] == 0)
+
+
+def test_uncovered_poi_is_flagged_and_forces_the_margin():
+    """A POI no path reaches forces S* = -phi_far exactly; it is flagged; gradient is zero."""
+    inst = _single_instance()
+    pois = np.vstack([inst['pois'], [[0.5, 0.5]]])      # circle centre, 0.35 > rho away
+    phi = np.r_[inst['phi'], 0.9]
+    prof = _solve(dict(inst, pois=pois, phi=phi), with_gradient=True)
+    assert list(prof.uncovered_pois) == [10]
+    np.testing.assert_allclose(prof.margin, -0.9, atol=1e-12)
+    np.testing.assert_allclose(prof.lam[10], 1.0, atol=1e-12)
+    np.testing.assert_allclose(prof.gradient.waypoints[0], 0.0, atol=1e-12)
+    rep = margin_of_profile(inst['paths'], prof.speeds, pois, phi, 12.0, 0.1)
+    assert list(rep.uncovered_pois) == [10] and rep.margin == pytest.approx(-0.9, abs=1e-12)
+
+
+# ---------------------------------------------------------------------------------------
+# LP-Z and predicted peaks
+
+
+def test_min_peak_lp_keeps_the_margin_and_predicts_simulated_peaks():
+    """LP-Z, sigma = 0.5 S*: margin >= sigma; predicted peaks vs simulation within 1e-3."""
+    inst = _single_instance()
+    s_star = _solve(inst).margin
+    sigma = 0.5 * s_star
+    prof = solve_min_peak(inst['paths'][0], inst['pois'], inst['phi'], 12.0, 0.1, 0.1, 1.0,
+                          margin=sigma)
+    assert prof.ok and prof.source == 'lp-z'
+    assert prof.margin >= sigma - 1e-9
+    np.testing.assert_allclose(prof.peak, prof.peaks.max(), rtol=1e-9)
+    period = prof.periods[0]
+    _, z = simulate_profiles(inst['paths'], prof.speeds, inst['pois'], inst['phi'], 12.0,
+                             0.1, t_end=12 * period, dt=period / 5000)
+    sim_peaks = z[-5000:].max(axis=0)
+    # Discretisation: a peak is missed by at most phi * dt per step, plus coverage timing.
+    np.testing.assert_allclose(sim_peaks, prof.peaks, atol=1e-3 * prof.peak)
+    # The stand-alone predictor agrees with the LP's peaks.
+    np.testing.assert_allclose(
+        steady_state_peaks(inst['paths'][0], prof.speeds[0], inst['pois'], inst['phi'],
+                           12.0, 0.1), prof.peaks, rtol=1e-9)
+
+
+def test_min_peak_is_never_worse_than_the_max_margin_profile():
+    """LP-Z with sigma < S* has peak <= the LP-S profile's peak; sigma > S* is infeasible."""
+    inst = _single_instance()
+    lps = _solve(inst)
+    lps_peak = steady_state_peaks(inst['paths'][0], lps.speeds[0], inst['pois'], inst['phi'],
+                                  12.0, 0.1).max()
+    peaks = []
+    for f in (0.25, 0.5, 0.999):
+        z = solve_min_peak(inst['paths'][0], inst['pois'], inst['phi'], 12.0, 0.1, 0.1, 1.0,
+                           margin=f * lps.margin)
+        assert z.ok
+        peaks.append(z.peak)
+    assert peaks[-1] <= lps_peak + 1e-9
+    assert np.all(np.diff(peaks) >= -1e-9)          # more margin costs peak (§3.3 table)
+    bad = solve_min_peak(inst['paths'][0], inst['pois'], inst['phi'], 12.0, 0.1, 0.1, 1.0,
+                         margin=1.01 * lps.margin)
+    assert bad.status == LPStatus.INFEASIBLE and np.isnan(bad.margin)
+
+
+def test_peaks_of_a_multi_arc_path_match_simulation():
+    """Zig-zag path covering POIs twice per loop (multi-arc X rows): peaks within 1e-3."""
+    wp = [[0.1, 0.1], [0.9, 0.1], [0.9, 0.3], [0.1, 0.3], [0.1, 0.5], [0.9, 0.5],
+          [0.9, 0.7], [0.1, 0.7], [0.1, 0.9], [0.9, 0.9], [0.97, 0.9], [0.97, 0.03],
+          [0.1, 0.03]]
+    path = np.array(wp, dtype=float)
+    g = np.linspace(0.1, 0.9, 6)
+    pois = np.array([[x, y] for y in g for x in g])
+    rng = np.random.default_rng(11)
+    phi = rng.uniform(0.5, 1.5, len(pois))
+    prof = solve_max_margin([path], pois, phi, 40.0, 0.12, 0.1, 1.0)
+    counts = covered_arcs(path, pois, 0.12).count(len(pois))
+    assert prof.margin > 0 and counts.max() >= 2
+    pred = steady_state_peaks(path, prof.speeds[0], pois, phi, 40.0, 0.12)
+    period = prof.periods[0]
+    _, z = simulate_profiles([path], prof.speeds, pois, phi, 40.0, 0.12, t_end=6 * period,
+                             dt=period / 8000)
+    np.testing.assert_allclose(z[-8000:].max(axis=0), pred, atol=1e-3 * pred.max())
+
+
+# ---------------------------------------------------------------------------------------
+# Smoothing QP
+
+
+def test_smooth_profile_keeps_the_margin_and_is_smoother():
+    """OSQP accepted: margin >= (1-eps) S* - 1e-3 S*, periods kept, less total variation."""
+    inst = _single_instance()
+    lp = _solve(inst)
+    sm = smooth_profile(inst['paths'], lp, inst['pois'], inst['phi'], 12.0, 0.1, 0.1, 1.0,
+                        eps=0.05)
+    assert sm.used_qp and sm.qp_status == 'solved'
+    assert sm.margin >= 0.95 * lp.margin - 1e-3 * lp.margin
+    assert sm.margin <= lp.margin + 1e-9
+    flown = margin_of_profile(inst['paths'], sm.speeds, inst['pois'], inst['phi'], 12.0, 0.1)
+    np.testing.assert_allclose(flown.margin, sm.margin, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(sm.periods, lp.periods, rtol=1e-5)
+    tv = np.abs(np.diff(np.r_[sm.alphas[0], sm.alphas[0][0]])).sum()
+    tv_lp = np.abs(np.diff(np.r_[lp.alphas[0], lp.alphas[0][0]])).sum()
+    assert tv < 0.8 * tv_lp
+    v = sm.speeds[0]
+    assert np.all(v >= 0.1 - 1e-12) and np.all(v <= 1.0 + 1e-12)
+    # An acceleration-style limit on consecutive slowness changes is obeyed.
+    lim = smooth_profile(inst['paths'], lp, inst['pois'], inst['phi'], 12.0, 0.1, 0.1, 1.0,
+                         eps=0.2, delta=3.0)
+    if lim.used_qp:
+        a = lim.alphas[0]
+        assert np.abs(np.roll(a, -1) - a).max() <= 3.0 + 1e-4
+
+
+def test_smooth_profile_falls_back_to_the_lp_vertex_when_osqp_fails():
+    """OSQP stopped after 1 iteration: the LP vertex is flown and its margin reported."""
+    inst = _single_instance()
+    lp = _solve(inst)
+    sm = smooth_profile(inst['paths'], lp, inst['pois'], inst['phi'], 12.0, 0.1, 0.1, 1.0,
+                        max_iter=1)
+    assert not sm.used_qp and sm.qp_status != 'solved'
+    np.testing.assert_allclose(sm.speeds[0], lp.speeds[0], rtol=0, atol=0)
+    np.testing.assert_allclose(sm.margin, lp.margin, atol=1e-12)
+
+
+# ---------------------------------------------------------------------------------------
+# Team with differing estimates
+
+
+def test_team_profiles_fly_own_component_of_own_estimate():
+    """Robot r flies component r of the LP solved with phi_hat_r; gradients from that LP."""
+    inst = _two_instance()
+    rng = np.random.default_rng(8)
+    est = np.vstack([inst['phi'], inst['phi'] * rng.uniform(0.7, 1.3, 10)])
+    team = team_profiles(inst['paths'], inst['pois'], est, inst['c'], 0.1, 0.1, 1.0,
+                         with_gradient=True)
+    for r in range(2):
+        own = _solve(dict(inst, phi=est[r]), with_gradient=True)
+        np.testing.assert_allclose(team.speeds[r], own.speeds[r], rtol=1e-12)
+        np.testing.assert_allclose(team.estimated_margins[r], own.margin, atol=1e-12)
+        np.testing.assert_allclose(team.gradients[r], own.gradient.waypoints[r], atol=1e-12)
+        np.testing.assert_allclose(team.periods[r], own.periods[r], rtol=1e-12)
+    # With agreeing estimates the team flies the joint optimum.
+    same = team_profiles(inst['paths'], inst['pois'], np.vstack([inst['phi']] * 2),
+                         inst['c'], 0.1, 0.1, 1.0)
+    joint = _solve(inst)
+    for r in range(2):
+        np.testing.assert_allclose(same.speeds[r], joint.speeds[r], rtol=1e-12)
+    flown = margin_of_profile(inst['paths'], same.speeds, inst['pois'], inst['phi'],
+                              inst['c'], 0.1)
+    np.testing.assert_allclose(flown.margin, joint.margin, atol=1e-12)
+
+
+# ---------------------------------------------------------------------------------------
+# Validation and purity
+
+
+@pytest.mark.parametrize('change, field', [
+    (dict(v_min=0.0), 'v_min'),
+    (dict(v_min=-0.1), 'v_min'),
+    (dict(v_min=1.0), 'v_min'),
+    (dict(v_min=1.5), 'v_min'),
+    (dict(v_max=np.inf), 'v_max'),
+    (dict(v_max=np.ones(7)), 'v_max'),
+    (dict(c=1.2), r'c\[0, '),
+    (dict(c=np.ones((2, 10))), 'c'),
+    (dict(c=-1.0), 'c'),
+    (dict(rho=0.0), 'rho'),
+    (dict(rho=np.nan), 'rho'),
+    (dict(pois=np.zeros((0, 2)), phi=np.zeros(0)), 'pois'),
+    (dict(pois=np.zeros((10, 3))), 'pois'),
+    (dict(phi=np.ones(9)), 'phi'),
+    (dict(phi=np.r_[np.nan, np.ones(9)]), 'phi'),
+    (dict(paths=[np.zeros((2, 2))]), r'paths\[0\]'),
+    (dict(paths=[np.full((5, 2), np.nan)]), r'paths\[0\]'),
+    (dict(paths=[np.zeros((5, 3))]), r'paths\[0\]'),
+    (dict(paths=[]), 'paths'),
+])
+def test_bad_inputs_raise_naming_the_field(change, field):
+    """Every bad input raises a ValueError (ConfigError) whose message names the field."""
+    inst = dict(_single_instance(), **change)
+    with pytest.raises(ValueError, match=field):
+        _solve(inst)
+
+
+def test_bad_inputs_of_the_other_entry_points():
+    """LP-Z margin, smoothing eps, gradient of a non-LP-S profile, team estimate shape."""
+    inst = _single_instance()
+    lp = _solve(inst)
+    with pytest.raises(ConfigError, match='margin'):
+        solve_min_peak(inst['paths'][0], inst['pois'], inst['phi'], 12.0, 0.1, 0.1, 1.0,
+                       margin=0.0)
+    with pytest.raises(ConfigError, match='eps'):
+        smooth_profile(inst['paths'], lp, inst['pois'], inst['phi'], 12.0, 0.1, 0.1, 1.0,
+                       eps=1.0)
+    z = solve_min_peak(inst['paths'][0], inst['pois'], inst['phi'], 12.0, 0.1, 0.1, 1.0,
+                       margin=0.1)
+    with pytest.raises(ConfigError, match='profile'):
+        margin_gradient(inst['paths'], z, inst['pois'], inst['phi'], 12.0, 0.1)
+    with pytest.raises(ConfigError, match='phi_hat_per_robot'):
+        team_profiles(inst['paths'], inst['pois'], inst['phi'], 12.0, 0.1, 0.1, 1.0)
+    with pytest.raises(ConfigError, match='speeds'):
+        margin_of_profile(inst['paths'], -1.0, inst['pois'], inst['phi'], 12.0, 0.1)
+    assert isinstance(lp, SpeedProfile)
+
+
+def test_inputs_are_not_mutated():
+    """Paths, POIs, phi and limit arrays come back unchanged."""
+    inst = _two_instance()
+    vmax = [np.ones(40), np.ones(40)]
+    copies = [p.copy() for p in inst['paths']], inst['pois'].copy(), inst['phi'].copy()
+    prof = _solve(dict(inst, v_max=vmax), with_gradient=True)
+    smooth_profile(inst['paths'], prof, inst['pois'], inst['phi'], inst['c'], 0.1, 0.1, vmax)
+    for a, b in zip(inst['paths'], copies[0]):
+        assert np.array_equal(a, b)
+    assert np.array_equal(inst['pois'], copies[1]) and np.array_equal(inst['phi'], copies[2])
+    assert all(np.array_equal(v, np.ones(40)) for v in vmax)
