@@ -32,7 +32,7 @@ def _add_sim(sub):
     p.add_argument('--out', required=True, help='output directory (created if missing)')
     p.add_argument('--steps', type=int, default=None,
                    help='path-shaping steps (overrides phases.shaping_steps)')
-    p.add_argument('--seed', type=int, default=None, help='seed (overrides the scenario\'s)')
+    p.add_argument('--seed', type=int, default=None, help="seed (overrides the scenario's)")
     p.add_argument('--resolution', type=int, default=None,
                    help='quadrature points per side (overrides quadrature.resolution)')
     p.add_argument('--no-figures', action='store_true', help='skip the PNG figures')

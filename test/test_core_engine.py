@@ -25,14 +25,13 @@ Hessian is bounded by twice its diagonal, which cannot increase H (README, "Nume
 
 import os
 
-import numpy as np
-import pytest
-
 from infopath_ros.core.engine import (
     adaptation_b, adaptation_step, cell_masses, consensus_weights, Team, waypoint_control)
 from infopath_ros.core.paths import advance_along, path_length, zigzag
 from infopath_ros.core.scenario import load_scenario, parse_scenario
 from infopath_ros.sim.runner import run
+import numpy as np
+import pytest
 
 CONFIG = os.path.join(os.path.dirname(__file__), '..', 'config')
 V_TOL = 1e-10

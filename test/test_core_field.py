@@ -14,11 +14,10 @@
 
 """Tests of the environment model: the basis (2.28) and the region."""
 
-import numpy as np
-import pytest
-
 from infopath_ros.core.errors import ConfigError
 from infopath_ros.core.field import Region, TruncatedGaussianBasis, weights_from_mapping
+import numpy as np
+import pytest
 
 
 def test_basis_matches_formula_2_28_pointwise():

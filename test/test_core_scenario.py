@@ -18,12 +18,11 @@ import copy
 import glob
 import os
 
+from infopath_ros.core.errors import ConfigError
+from infopath_ros.core.scenario import load_scenario, parse_scenario
 import numpy as np
 import pytest
 import yaml
-
-from infopath_ros.core.errors import ConfigError
-from infopath_ros.core.scenario import load_scenario, parse_scenario
 
 CONFIG = os.path.join(os.path.dirname(__file__), '..', 'config')
 BASE = {
@@ -32,8 +31,8 @@ BASE = {
                     'weights': {7: 80}},
     'controller': {'K': 50, 'W_s': 150, 'W_n': 5},
     'adaptation': {'gamma': 2000, 'w': 30},
-    'robots': [{'speed': 2.0, 'path': {'zigzag': {'n': 12, 'box': [[0.1, 0.1], [0.9, 0.9]],
-                                                   'rows': 4}}}],
+    'robots': [{'speed': 2.0,
+                'path': {'zigzag': {'n': 12, 'box': [[0.1, 0.1], [0.9, 0.9]], 'rows': 4}}}],
 }
 
 

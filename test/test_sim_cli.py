@@ -18,9 +18,8 @@ import csv
 import json
 import os
 
-import pytest
-
 from infopath_ros.cli import main
+import pytest
 
 CONFIG = os.path.join(os.path.dirname(__file__), '..', 'config')
 COLUMNS = ['step', 't', 'phase', 'V', 'H', 'mean_waypoint_error_true', 'mean_waypoint_error_est',
@@ -30,8 +29,8 @@ COLUMNS = ['step', 't', 'phase', 'V', 'H', 'mean_waypoint_error_true', 'mean_way
 @pytest.fixture(scope='module')
 def ch4_run(tmp_path_factory):
     out = tmp_path_factory.mktemp('ch4')
-    rc = main(['sim', os.path.join(CONFIG, 'ch4_6_1_wn_case1.yaml'), '--out', str(out), '--steps', '60',
-               '--resolution', '64', '--quiet'])
+    rc = main(['sim', os.path.join(CONFIG, 'ch4_6_1_wn_case1.yaml'), '--out', str(out),
+               '--steps', '60', '--resolution', '64', '--quiet'])
     assert rc == 0
     return out
 
@@ -76,7 +75,8 @@ def test_figures_are_written(ch4_run):
 
 def test_bad_scenario_exits_1_with_a_message_naming_the_key(tmp_path, capsys):
     bad = tmp_path / 'bad.yaml'
-    bad.write_text(open(os.path.join(CONFIG, 'ch2_single_ipc.yaml')).read().replace('K: 50', 'K: -5'))
+    text = open(os.path.join(CONFIG, 'ch2_single_ipc.yaml')).read()
+    bad.write_text(text.replace('K: 50', 'K: -5'))
     assert main(['sim', str(bad), '--out', str(tmp_path / 'o'), '--quiet']) == 1
     err = capsys.readouterr().err
     assert 'controller.K' in err and '-5' in err

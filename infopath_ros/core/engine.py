@@ -32,8 +32,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .paths import advance_along
 from .partition import GridPartition, QuadratureGrid
+from .paths import advance_along
 
 
 def cell_masses(km, kl, a_rows, W_s):

@@ -31,9 +31,9 @@ def zigzag(n, box, *, rows, axis='x', key='path.zigzag'):
     The path sweeps ``rows`` parallel passes across ``box`` along ``axis``, alternating
     direction, then closes with a straight return leg along the box's edge back to the
     start (figs. 2-4, 4-5); with an odd ``rows`` the return leg retraces the first pass
-    (use an even ``rows`` for a path without overlap). The ``n`` waypoints are spaced evenly in arc length along
-    that polyline, starting at its first corner, so the path keeps its shape whatever
-    ``n`` is (corners between two waypoints are cut).
+    (use an even ``rows`` for a path without overlap). The ``n`` waypoints are spaced
+    evenly in arc length along that polyline, starting at its first corner, so the path
+    keeps its shape whatever ``n`` is (corners between two waypoints are cut).
 
     Parameters
     ----------
@@ -55,7 +55,8 @@ def zigzag(n, box, *, rows, axis='x', key='path.zigzag'):
     rows = _int_at_least(rows, 2, f'{key}.rows')
     b = np.asarray(box, dtype=float)
     if b.shape != (2, 2) or not np.all(np.isfinite(b)) or np.any(b[1] <= b[0]):
-        raise ConfigError(f'{key}.box', box, 'must be [[xmin, ymin], [xmax, ymax]] with min < max')
+        raise ConfigError(f'{key}.box', box,
+                          'must be [[xmin, ymin], [xmax, ymax]] with min < max')
     if axis not in ('x', 'y'):
         raise ConfigError(f'{key}.axis', axis, "must be 'x' or 'y'")
     (x0, y0), (x1, y1) = b

@@ -242,7 +242,8 @@ def parse_scenario(data):
     l_const = ad.get('l_const')
     if D_max is not None and l_const is not None:
         raise ConfigError('adaptation.l_const', l_const,
-                          'give either D_max (weights from distances, (4.16)) or l_const, not both')
+                          'give either D_max (weights from distances, (4.16)) or l_const, '
+                          'not both')
     if D_max is None and l_const is None:
         if n_robots > 1:
             raise ConfigError('adaptation', sorted(ad),
@@ -332,7 +333,7 @@ def _parse_robots(spec, seed, region):
                               'waypoints must lie inside environment.region')
         if starts[r] >= len(p):
             raise ConfigError(f'robots[{r}].start', starts[r],
-                              f'must index one of the path\'s {len(p)} waypoints')
+                              f"must index one of the path's {len(p)} waypoints")
     return raw, paths, np.asarray(speeds, dtype=float), np.asarray(starts, dtype=np.int64)
 
 

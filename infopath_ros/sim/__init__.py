@@ -12,4 +12,4 @@
 # See the License for the specific language governing permissions and
 # limitations under the License.
 
-"""The deterministic in-process simulator: runs the core engine, writes metrics, summaries and figures."""
+"""The deterministic in-process simulator: runs the core, writes metrics and figures."""

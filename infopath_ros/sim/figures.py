@@ -41,7 +41,8 @@ def draw_all(out_dir, scenario, team, rows, snapshots, initial_paths):
     """
     files = []
     field = _FieldImage(scenario, team)
-    for phase, title in (('learning', 'Learning iteration'), ('shaping', 'Path-shaping iteration')):
+    for phase, title in (('learning', 'Learning iteration'),
+                         ('shaping', 'Path-shaping iteration')):
         keys = sorted(k for p, k in snapshots if p == phase)
         if keys:
             name = f'paths_{phase}.png'
@@ -74,8 +75,8 @@ class _FieldImage:
 
     def draw(self, ax, values=None, vmax=None):
         img = self.true if values is None else values
-        im = ax.imshow(img, origin='lower', extent=self.extent, cmap='YlOrRd',
-                       vmin=0, vmax=vmax if vmax is not None else max(float(self.true.max()), 1e-9))
+        top = vmax if vmax is not None else max(float(self.true.max()), 1e-9)
+        im = ax.imshow(img, origin='lower', extent=self.extent, cmap='YlOrRd', vmin=0, vmax=top)
         v = np.vstack([self.region.vertices, self.region.vertices[:1]])
         ax.plot(v[:, 0], v[:, 1], color='0.3', lw=0.8)
         ax.set_aspect('equal')
