@@ -107,7 +107,7 @@ def _paths_figure(path, field, scenario, snaps, title):
         ax.set_title(f'{title}: {k}')
     fig.colorbar(im, ax=axes.ravel().tolist(), shrink=0.7, label='phi(q)')
     fig.suptitle(f'{scenario.name}: paths over the true field')
-    fig.savefig(path, dpi=90)
+    fig.savefig(path, dpi=90, bbox_inches='tight')
     plt.close(fig)
 
 
