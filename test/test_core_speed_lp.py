@@ -515,3 +515,30 @@ def test_inputs_are_not_mutated():
         assert np.array_equal(a, b)
     assert np.array_equal(inst['pois'], copies[1]) and np.array_equal(inst['phi'], copies[2])
     assert all(np.array_equal(v, np.ones(40)) for v in vmax)
+
+
+def test_direct_highs_path_agrees_with_linprog(monkeypatch):
+    """The bundled-HiGHS fast path and scipy.optimize.linprog give the same LP answers."""
+    import infopath_ros.core.speed_lp as mod
+    inst = _two_instance()
+    fast = _solve(inst, with_gradient=True)
+    single = _single_instance()
+    z_fast = solve_min_peak(single['paths'][0], single['pois'], single['phi'], 12.0, 0.1,
+                            0.1, 1.0, margin=0.2)
+    bad_fast = solve_min_peak(single['paths'][0], single['pois'], single['phi'], 12.0, 0.1,
+                              0.1, 1.0, margin=5.0)
+    assert fast.message.startswith('HiGHS dual simplex')
+    monkeypatch.setattr(mod, '_USE_DIRECT_HIGHS', False)
+    slow = _solve(inst, with_gradient=True)
+    assert not slow.message.startswith('HiGHS dual simplex')
+    assert abs(fast.margin - slow.margin) < 1e-12
+    np.testing.assert_allclose(fast.lam, slow.lam, atol=1e-12)
+    np.testing.assert_allclose(fast.mu, slow.mu, atol=1e-12)
+    for a, b in zip(fast.gradient.waypoints, slow.gradient.waypoints):
+        np.testing.assert_allclose(a, b, atol=1e-10)
+    z_slow = solve_min_peak(single['paths'][0], single['pois'], single['phi'], 12.0, 0.1,
+                            0.1, 1.0, margin=0.2)
+    assert abs(z_fast.peak - z_slow.peak) < 1e-9
+    bad_slow = solve_min_peak(single['paths'][0], single['pois'], single['phi'], 12.0, 0.1,
+                              0.1, 1.0, margin=5.0)
+    assert bad_fast.status == bad_slow.status == LPStatus.INFEASIBLE

@@ -38,10 +38,12 @@ Decisions (SPEEDLP is silent):
 """
 
 from dataclasses import dataclass
+from typing import Optional
 
 import numpy as np
 
-__all__ = ['CoveredArcs', 'chord_lengths', 'covered_arcs', 'segment_chords']
+__all__ = ['ChordPairs', 'CoveredArcs', 'chord_lengths', 'chord_pairs', 'covered_arcs',
+           'segment_chords']
 
 
 def _as_points(value, name, *, min_rows=1):
@@ -63,12 +65,49 @@ def _as_rho(rho, n_seg):
     return r
 
 
-def segment_chords(p0, p1, pois, rho, *, with_derivatives=False, kappa_max=1e6):
+@dataclass(frozen=True)
+class ChordPairs:
     """
-    Compute covered lengths of arbitrary segments inside POI disks (SPEEDLP §2.2, §5.3).
+    Covered lengths on the ``(poi, segment)`` pairs with a positive covered length.
+
+    Attributes
+    ----------
+    poi, seg : (K,) ndarray of int
+        POI index ``i`` and segment index ``j`` of each pair (row-major order).
+    length : (K,) ndarray
+        ``M[i, j] > 0`` [m].
+    lo, hi : (K,) ndarray
+        Covered part ``[lo, hi]`` in the segment's own arc length [m].
+    d_p0, d_p1 : (K, 2) ndarray or None
+        ``dM/dP0`` and ``dM/dP1`` (SPEEDLP §5.3) when derivatives were asked for.
+    shape : tuple of int
+        ``(m, k)``, POIs by segments.
+
+    """
+
+    poi: np.ndarray
+    seg: np.ndarray
+    length: np.ndarray
+    lo: np.ndarray
+    hi: np.ndarray
+    d_p0: Optional[np.ndarray]
+    d_p1: Optional[np.ndarray]
+    shape: tuple
+
+    def dense(self, values=None):
+        """Return ``values`` (default ``length``) scattered into an ``(m, k)`` array."""
+        out = np.zeros(self.shape + np.shape(values)[1:] if values is not None else self.shape)
+        out[self.poi, self.seg] = self.length if values is None else values
+        return out
+
+
+def chord_pairs(p0, p1, pois, rho, *, with_derivatives=False, kappa_max=1e6):
+    """
+    Compute covered lengths of arbitrary segments inside POI disks, sparse (§2.2, §5.3).
 
     Vectorised over all ``(poi, segment)`` pairs: a bounding-box test selects the
-    candidate pairs, and the exact table runs on those only.
+    candidate pairs, and the exact table of SPEEDLP §2.2 (and the derivative table of
+    §5.3) runs on those only.
 
     Parameters
     ----------
@@ -79,19 +118,14 @@ def segment_chords(p0, p1, pois, rho, *, with_derivatives=False, kappa_max=1e6):
     rho : float or (k,) array_like
         Footprint radius [m], ``> 0`` (per segment when an array: the robot's radius).
     with_derivatives : bool, keyword-only
-        Also return ``dM/dP0`` and ``dM/dP1``.
+        Also compute ``dM/dP0`` and ``dM/dP1``.
     kappa_max : float, keyword-only
         Cap of ``kappa = h / delta`` near tangency (module docstring).
 
     Returns
     -------
-    M : (m, k) ndarray
-        ``M[i, j]`` = length [m] of segment ``j`` inside the closed disk ``D(q_i, rho)``.
-    lo, hi : (m, k) ndarray
-        The covered part ``[lo, hi]`` of segment ``j`` in its own arc length [m]
-        (``lo = hi = 0`` where ``M = 0``).
-    dM_dP0, dM_dP1 : (m, k, 2) ndarray
-        Only with ``with_derivatives``: the table of SPEEDLP §5.3 (``dm = dhi - dlo``).
+    ChordPairs
+        The pairs with ``M > 0``.
 
     """
     p0 = _as_points(p0, 'p0')
@@ -126,37 +160,64 @@ def segment_chords(p0, p1, pois, rho, *, with_derivatives=False, kappa_max=1e6):
     delta = np.sqrt(np.where(near, rj ** 2 - h ** 2, 0.0))
     s_in = a - delta
     s_out = a + delta
-    lo_c = np.maximum(0.0, s_in)
-    hi_c = np.minimum(lj, s_out)
-    cov = near & (hi_c > lo_c)
+    lo = np.maximum(0.0, s_in)
+    hi = np.minimum(lj, s_out)
+    cov = near & (hi > lo)
     ii, jj, h, delta, s_in, s_out = ii[cov], jj[cov], h[cov], delta[cov], s_in[cov], s_out[cov]
-    lo_c, hi_c, perp, uj, lj = lo_c[cov], hi_c[cov], perp[cov], uj[cov], lj[cov]
-    M = np.zeros((m, k))
-    lo = np.zeros((m, k))
-    hi = np.zeros((m, k))
-    M[ii, jj] = hi_c - lo_c
-    lo[ii, jj] = lo_c
-    hi[ii, jj] = hi_c
+    lo, hi, perp, uj, lj = lo[cov], hi[cov], perp[cov], uj[cov], lj[cov]
     if not with_derivatives:
-        return M, lo, hi
-    dM0 = np.zeros((m, k, 2))
-    dM1 = np.zeros((m, k, 2))
-    if ii.size:
-        with np.errstate(divide='ignore', invalid='ignore'):
-            nn = np.where(h[:, None] > 0, perp / h[:, None], 0.0)
-            kappa = np.where(delta > 0, h / delta, kappa_max)
-        kappa = np.minimum(kappa, kappa_max)
-        exit_cross = s_out < lj                              # hi = sigma_out, else hi = l
-        entry_cross = s_in > 0                               # lo = sigma_in, else lo = 0
-        k_out = kappa * (s_out / lj)
-        k_in = kappa * (s_in / lj)
-        dhi0 = np.where(exit_cross[:, None], -uj + (kappa - k_out)[:, None] * nn, -uj)
-        dhi1 = np.where(exit_cross[:, None], k_out[:, None] * nn, uj)
-        dlo0 = np.where(entry_cross[:, None], -uj - (kappa - k_in)[:, None] * nn, 0.0)
-        dlo1 = np.where(entry_cross[:, None], -k_in[:, None] * nn, 0.0)
-        dM0[ii, jj] = dhi0 - dlo0
-        dM1[ii, jj] = dhi1 - dlo1
-    return M, lo, hi, dM0, dM1
+        return ChordPairs(ii, jj, hi - lo, lo, hi, None, None, (m, k))
+    with np.errstate(divide='ignore', invalid='ignore'):
+        nn = np.where(h[:, None] > 0, perp / np.where(h > 0, h, 1.0)[:, None], 0.0)
+        kappa = np.where(delta > 0, h / np.where(delta > 0, delta, 1.0), kappa_max)
+    kappa = np.minimum(kappa, kappa_max)
+    exit_cross = s_out < lj                                  # hi = sigma_out, else hi = l
+    entry_cross = s_in > 0                                   # lo = sigma_in, else lo = 0
+    k_out = kappa * (s_out / lj)
+    k_in = kappa * (s_in / lj)
+    dhi0 = np.where(exit_cross[:, None], -uj + (kappa - k_out)[:, None] * nn, -uj)
+    dhi1 = np.where(exit_cross[:, None], k_out[:, None] * nn, uj)
+    dlo0 = np.where(entry_cross[:, None], -uj - (kappa - k_in)[:, None] * nn, 0.0)
+    dlo1 = np.where(entry_cross[:, None], -k_in[:, None] * nn, 0.0)
+    return ChordPairs(ii, jj, hi - lo, lo, hi, dhi0 - dlo0, dhi1 - dlo1, (m, k))
+
+
+def segment_chords(p0, p1, pois, rho, *, with_derivatives=False, kappa_max=1e6):
+    """
+    Compute covered lengths of arbitrary segments inside POI disks (SPEEDLP §2.2, §5.3).
+
+    Dense form of ``chord_pairs``.
+
+    Parameters
+    ----------
+    p0, p1 : (k, 2) array_like
+        Segment start and end points [m].
+    pois : (m, 2) array_like
+        Points of interest ``q_i`` [m].
+    rho : float or (k,) array_like
+        Footprint radius [m], ``> 0``.
+    with_derivatives : bool, keyword-only
+        Also return ``dM/dP0`` and ``dM/dP1``.
+    kappa_max : float, keyword-only
+        Cap of ``kappa = h / delta`` near tangency (module docstring).
+
+    Returns
+    -------
+    M : (m, k) ndarray
+        ``M[i, j]`` = length [m] of segment ``j`` inside the closed disk ``D(q_i, rho)``.
+    lo, hi : (m, k) ndarray
+        The covered part ``[lo, hi]`` of segment ``j`` in its own arc length [m]
+        (``lo = hi = 0`` where ``M = 0``).
+    dM_dP0, dM_dP1 : (m, k, 2) ndarray
+        Only with ``with_derivatives``: the table of SPEEDLP §5.3 (``dm = dhi - dlo``).
+
+    """
+    g = chord_pairs(p0, p1, pois, rho, with_derivatives=with_derivatives,
+                    kappa_max=kappa_max)
+    out = (g.dense(), g.dense(g.lo), g.dense(g.hi))
+    if not with_derivatives:
+        return out
+    return out + (g.dense(g.d_p0), g.dense(g.d_p1))
 
 
 def _closed_segments(waypoints):

@@ -55,8 +55,13 @@ import osqp
 from scipy import sparse
 from scipy.optimize import linprog
 
-from .coverage import covered_arcs, segment_chords
+from .coverage import chord_pairs, covered_arcs
 from .errors import ConfigError
+
+try:        # the HiGHS binding scipy bundles (private; linprog is the fallback)
+    from scipy.optimize._highspy import _core as _highs_core
+except ImportError:         # pragma: no cover - depends on the scipy build
+    _highs_core = None
 
 __all__ = [
     'LPStatus', 'MarginGradient', 'MarginReport', 'SmoothProfile', 'SpeedProfile',
@@ -65,6 +70,7 @@ __all__ = [
 ]
 
 _ACTIVE_TOL = 1e-9
+_USE_DIRECT_HIGHS = True
 
 
 class LPStatus(enum.IntEnum):
@@ -432,9 +438,10 @@ def _speeds(speeds, team, name='speeds'):
 
 
 def _geometry(team, *, with_derivatives=False, kappa_max=1e6):
+    """Return the sparse chord pairs of every (POI, segment of any robot)."""
     rho = team.rho[team.robot]
-    return segment_chords(team.p0, team.p1, team.pois, rho, with_derivatives=with_derivatives,
-                          kappa_max=kappa_max)
+    return chord_pairs(team.p0, team.p1, team.pois, rho, with_derivatives=with_derivatives,
+                       kappa_max=kappa_max)
 
 
 def _directions(team):
@@ -445,8 +452,8 @@ def _directions(team):
     return u
 
 
-def _uncovered(M, team, kept):
-    covered = (M > 0).any(axis=1)
+def _uncovered(geom, kept):
+    covered = np.bincount(geom.poi, minlength=kept.size) > 0
     return np.flatnonzero(kept & ~covered)
 
 
@@ -488,17 +495,18 @@ def margin_of_profile(paths, speeds, pois, phi, c, rho):
     p = _phi(phi, team.n_pois)
     cc = _consumption(c, team)
     v = _speeds(speeds, team)
-    M = _geometry(team)[0]
-    return _margin_from(team, M, 1.0 / v, p, cc)
+    return _margin_from(team, _geometry(team), 1.0 / v, p, cc)
 
 
-def _margin_from(team, M, alpha, p, cc):
+def _margin_from(team, geom, alpha, p, cc):
+    n, m = team.n_robots, team.n_pois
     periods = team.robot_sum(team.seg_len * alpha)
-    tau = np.add.reduceat((M * alpha[None, :]).T, team.offset[:-1], axis=0)    # (N, m)
+    tau = np.bincount(team.robot[geom.seg] * m + geom.poi,
+                      weights=geom.length * alpha[geom.seg], minlength=n * m).reshape(n, m)
     s = p - np.sum(cc * tau / periods[:, None], axis=0)
     kept = p > 0
     margin = float(-np.max(s[kept])) if kept.any() else float('inf')
-    return MarginReport(margin, s, tau, periods, kept, _uncovered(M, team, kept))
+    return MarginReport(margin, s, tau, periods, kept, _uncovered(geom, kept))
 
 
 # ---------------------------------------------------------------------------------------
@@ -514,20 +522,89 @@ def _nan_profile(team, status, message, kept, uncovered, source='lp-s'):
                         np.zeros(0, dtype=int), uncovered, kept, message, source)
 
 
+class _LPResult(NamedTuple):
+    status: int
+    x: Optional[np.ndarray]
+    ub_marginals: Optional[np.ndarray]
+    eq_marginals: Optional[np.ndarray]
+    message: str
+
+
+def _highs_direct(cost, a_ub, b_ub, a_eq, b_eq, bounds):
+    """Solve with the HiGHS dual simplex that scipy bundles, without linprog's wrapper."""
+    h = _highs_core
+    n_ub = a_ub.shape[0]
+    if a_eq is None:
+        A = sparse.csc_array(a_ub)
+        lo, hi = np.full(n_ub, -np.inf), np.asarray(b_ub, dtype=float)
+    else:
+        A = sparse.vstack([a_ub, a_eq], format='csc')
+        lo = np.concatenate([np.full(n_ub, -np.inf), b_eq])
+        hi = np.concatenate([b_ub, b_eq])
+    lp = h.HighsLp()
+    lp.num_col_ = cost.size
+    lp.num_row_ = lo.size
+    lp.a_matrix_.num_col_ = cost.size
+    lp.a_matrix_.num_row_ = lo.size
+    lp.a_matrix_.format_ = h.MatrixFormat.kColwise
+    lp.col_cost_ = cost
+    lp.col_lower_ = np.ascontiguousarray(bounds[:, 0])
+    lp.col_upper_ = np.ascontiguousarray(bounds[:, 1])
+    lp.row_lower_ = lo
+    lp.row_upper_ = hi
+    lp.a_matrix_.start_ = A.indptr
+    lp.a_matrix_.index_ = A.indices
+    lp.a_matrix_.value_ = A.data
+    solver = h._Highs()
+    for key, val in (('output_flag', False), ('presolve', 'off'), ('solver', 'simplex'),
+                     ('simplex_strategy', 1)):
+        solver.setOptionValue(key, val)
+    solver.passModel(lp)
+    run = solver.run()
+    model = solver.getModelStatus()
+    text = f'HiGHS dual simplex: {solver.modelStatusToString(model)}'
+    codes = {h.HighsModelStatus.kOptimal: 0, h.HighsModelStatus.kIterationLimit: 1,
+             h.HighsModelStatus.kTimeLimit: 1, h.HighsModelStatus.kInfeasible: 2,
+             h.HighsModelStatus.kUnbounded: 3, h.HighsModelStatus.kUnboundedOrInfeasible: 3}
+    code = 4 if run == h.HighsStatus.kError else codes.get(model, 4)
+    if code != 0:
+        return _LPResult(code, None, None, None, text)
+    sol = solver.getSolution()
+    dual = np.asarray(sol.row_dual, dtype=float)
+    return _LPResult(0, np.asarray(sol.col_value, dtype=float), dual[:n_ub], dual[n_ub:], text)
+
+
 def _linprog(cost, a_ub, b_ub, a_eq, b_eq, bounds, method):
-    # HiGHS presolve costs more than it saves on these small, already reduced LPs
-    # (measured ~1.4 ms of ~6 ms on the ch. 5 team), so it is off for the simplex methods.
+    """
+    Solve ``min cost.x`` s.t. ``a_ub x <= b_ub``, ``a_eq x = b_eq``, bounds.
+
+    For ``'highs-ds'`` the HiGHS dual simplex bundled with scipy is called directly when
+    its binding is importable: linprog's Python wrapper cost ~1.4 ms of ~5.4 ms on the
+    ch. 5 team (bench/bench_speed_lp.py) and the numbers are identical.  Any failure of
+    that private binding falls back to ``scipy.optimize.linprog``.  HiGHS presolve is
+    off: it costs more than it saves on these small LPs.
+    """
+    if method == 'highs-ds' and _USE_DIRECT_HIGHS and _highs_core is not None:
+        try:
+            return _highs_direct(cost, a_ub, b_ub, a_eq, b_eq, bounds)
+        except (AttributeError, TypeError, RuntimeError, ValueError):
+            pass
     options = {'presolve': False} if method in ('highs-ds', 'highs') else None
-    return linprog(cost, A_ub=a_ub, b_ub=b_ub, A_eq=a_eq, b_eq=b_eq, bounds=bounds,
-                   method=method, options=options)
+    res = linprog(cost, A_ub=a_ub, b_ub=b_ub, A_eq=a_eq, b_eq=b_eq, bounds=bounds,
+                  method=method, options=options)
+    if res.status != 0:
+        return _LPResult(int(res.status), None, None, None, str(res.message))
+    eq = None if a_eq is None else np.asarray(res.eqlin.marginals, dtype=float)
+    return _LPResult(0, res.x, np.asarray(res.ineqlin.marginals, dtype=float), eq,
+                     str(res.message))
 
 
-def _solve_lps(team, M, p, cc, a, b, method):
+def _solve_lps(team, geom, p, cc, a, b, method):
     """Solve LP-S (SPEEDLP §3.2, assembly §5.1) on prepared geometry."""
     n_rob, m = team.n_robots, team.n_pois
     n_y = int(team.offset[-1])
     kept = p > 0
-    uncovered = _uncovered(M, team, kept)
+    uncovered = _uncovered(geom, kept)
     if not kept.any():
         alpha = a.copy()
         periods = team.robot_sum(team.seg_len * alpha)
@@ -538,19 +615,25 @@ def _solve_lps(team, M, p, cc, a, b, method):
                             'no POI with phi > 0: the margin is +inf, flying at v_max')
     ki = np.flatnonzero(kept)
     mk = ki.size
-    CM = cc[team.robot, :].T[ki] * M[ki]                       # (mk, J): c_ri M_r,ij
+    # Margin-row entries c_ri M_r,ij on the covered pairs of kept POIs, rows renumbered.
+    row_of = np.cumsum(kept) - 1
+    use = kept[geom.poi]
+    rr = row_of[geom.poi[use]]
+    cj = geom.seg[use]
+    cm = cc[team.robot[cj], geom.poi[use]] * geom.length[use]
     # Shifted Charnes--Cooper variables z = y - a t >= 0 turn the two bound rows per
     # segment (a t <= y <= b t, §3.2) into one row z <= (b - a) t, which halves the
     # rows HiGHS sees without changing the LP: x = [z, t, S].
-    cma = np.add.reduceat((CM * a[None, :]).T, team.offset[:-1], axis=0).T     # (mk, N)
-    rr, cj = np.nonzero(CM)
-    tr, tc = np.nonzero(cma)
+    cma = np.bincount(rr * n_rob + team.robot[cj], weights=cm * a[cj],
+                      minlength=mk * n_rob)                    # (mk, N) flat
+    tpair = np.flatnonzero(cma)
+    tr, tc = np.divmod(tpair, n_rob)
     n_v = n_y + n_rob + 1
     col_t = n_y + team.robot
     jr = np.arange(n_y)
     rows = np.concatenate([rr, tr, np.arange(mk), mk + jr, mk + jr])
     cols = np.concatenate([cj, n_y + tc, np.full(mk, n_v - 1), jr, col_t])
-    vals = np.concatenate([-CM[rr, cj], -cma[tr, tc], np.ones(mk), np.ones(n_y), a - b])
+    vals = np.concatenate([-cm, -cma[tpair], np.ones(mk), np.ones(n_y), a - b])
     a_ub = sparse.csc_array((vals, (rows, cols)), shape=(mk + n_y, n_v))
     b_ub = np.concatenate([-p[ki], np.zeros(n_y)])
     la = team.robot_sum(team.seg_len * a)
@@ -578,21 +661,24 @@ def _solve_lps(team, M, p, cc, a, b, method):
     periods = np.maximum.reduceat(ratio, team.offset[:-1])
     alpha = np.clip(y * periods[team.robot], a, b)
     lam = np.zeros(m)
-    lam[ki] = -res.ineqlin.marginals[:mk]
-    mu = -np.asarray(res.eqlin.marginals, dtype=float)
+    lam[ki] = -res.ub_marginals[:mk]
+    mu = -res.eq_marginals
     s = np.full(m, np.nan)
-    s[ki] = p[ki] - CM @ y
+    s[ki] = p[ki] - np.bincount(rr, weights=cm * y[cj], minlength=mk)
     active = np.flatnonzero(lam > _ACTIVE_TOL)
     return SpeedProfile(status, margin, periods, team.split(1.0 / alpha), team.split(alpha),
                         team.split(y), lam, mu, s, active, uncovered, kept, res.message)
 
 
-def _gradient(team, dM0, dM1, prof, cc):
+def _gradient(team, geom, prof, cc):
     """Assemble dS*/dp (SPEEDLP §5.3) from the duals and the chord derivatives."""
     y = np.concatenate(prof.y)
-    lam_c = prof.lam[:, None] * cc[team.robot, :].T            # (m, J): lam_i c_ri
-    g_m0 = np.einsum('ij,ijk->jk', lam_c, dM0)
-    g_m1 = np.einsum('ij,ijk->jk', lam_c, dM1)
+    n_y = y.size
+    w = prof.lam[geom.poi] * cc[team.robot[geom.seg], geom.poi]          # lam_i c_ri
+    g_m0 = np.column_stack([np.bincount(geom.seg, weights=w * geom.d_p0[:, k],
+                                        minlength=n_y) for k in range(2)])
+    g_m1 = np.column_stack([np.bincount(geom.seg, weights=w * geom.d_p1[:, k],
+                                        minlength=n_y) for k in range(2)])
     u = _directions(team)
     mu = prof.mu[team.robot][:, None]
     # dl_j/dP0 = -u_j, dl_j/dP1 = u_j; the period row enters the Lagrangian as -mu l^T y.
@@ -655,9 +741,9 @@ def solve_max_margin(paths, pois, phi, c, rho, v_min, v_max, *, method='highs-ds
     cc = _consumption(c, team, p)
     lo, hi = _speed_limits(v_min, v_max, team)
     geom = _geometry(team, with_derivatives=with_gradient, kappa_max=kappa_max)
-    prof = _solve_lps(team, geom[0], p, cc, 1.0 / hi, 1.0 / lo, method)
+    prof = _solve_lps(team, geom, p, cc, 1.0 / hi, 1.0 / lo, method)
     if with_gradient and prof.ok:
-        prof = _replace(prof, gradient=_gradient(team, geom[3], geom[4], prof, cc))
+        prof = _replace(prof, gradient=_gradient(team, geom, prof, cc))
     return prof
 
 
@@ -711,8 +797,8 @@ def margin_gradient(paths, profile, pois, phi, c, rho, *, kappa_max=1e6):
         raise ConfigError('profile', 'shape mismatch', 'the profile was solved on other paths')
     if not np.array_equal(profile.kept_pois, p > 0):
         raise ConfigError('phi', 'kept set differs', 'profile was solved with another phi')
-    _, _, _, dM0, dM1 = _geometry(team, with_derivatives=True, kappa_max=kappa_max)
-    return _gradient(team, dM0, dM1, profile, cc)
+    geom = _geometry(team, with_derivatives=True, kappa_max=kappa_max)
+    return _gradient(team, geom, profile, cc)
 
 
 # ---------------------------------------------------------------------------------------
@@ -770,9 +856,9 @@ def team_profiles(paths, pois, phi_hat_per_robot, c, rho, v_min, v_max, *, metho
     uniq, inverse = np.unique(ph, axis=0, return_inverse=True)
     solved = []
     for row in uniq:
-        prof = _solve_lps(team, geom[0], row, cc, 1.0 / hi, 1.0 / lo, method)
+        prof = _solve_lps(team, geom, row, cc, 1.0 / hi, 1.0 / lo, method)
         if with_gradient and prof.ok:
-            prof = _replace(prof, gradient=_gradient(team, geom[3], geom[4], prof, cc))
+            prof = _replace(prof, gradient=_gradient(team, geom, prof, cc))
         solved.append(prof)
     profiles = [solved[k] for k in np.ravel(inverse)]
     speeds = [profiles[r].speeds[r].copy() for r in range(n)]
@@ -792,7 +878,7 @@ def team_profiles(paths, pois, phi_hat_per_robot, c, rho, v_min, v_max, *, metho
 
 
 def _interval_overlap(x, y, seg_start, seg_len, length):
-    """Return ``|[x, y] ∩ I_j|`` for cyclic intervals, ``0 <= x < L``, ``x <= y <= x + L``."""
+    """Return overlaps of cyclic intervals with the segments (``0 <= x < L``, ``y - x <= L``)."""
     s0 = seg_start[None, :]
     s1 = (seg_start + seg_len)[None, :]
     x = x[:, None]
@@ -880,8 +966,7 @@ def steady_state_peaks(path, speeds, pois, phi, c, rho):
     p = _phi(phi, team.n_pois)
     cc = _consumption(c, team)
     alpha = 1.0 / _speeds(speeds, team)
-    M = _geometry(team)[0]
-    rep = _margin_from(team, M, alpha, p, cc)
+    rep = _margin_from(team, _geometry(team), alpha, p, cc)
     arcs = covered_arcs(team.paths[0], team.pois, float(team.rho[0]))
     kept = p > 0
     X, row_poi = _peak_rows(arcs, p, cc[0], kept & ~arcs.full)
@@ -937,11 +1022,12 @@ def solve_min_peak(path, pois, phi, c, rho, v_min, v_max, *, margin, method='hig
         raise ConfigError('margin', margin, 'LP-Z needs a required margin sigma > 0')
     a, b = 1.0 / hi, 1.0 / lo
     m, n = team.n_pois, int(team.offset[-1])
-    M = _geometry(team)[0]
+    geom = _geometry(team)
+    M = geom.dense()
     kept = p > 0
-    uncovered = _uncovered(M, team, kept)
+    uncovered = _uncovered(geom, kept)
     if not kept.any():
-        prof = _solve_lps(team, M, p, cc, a, b, method)
+        prof = _solve_lps(team, geom, p, cc, a, b, method)
         return _replace(prof, source='lp-z', peaks=np.zeros(m), peak=0.0)
     if uncovered.size:
         return _nan_profile(team, LPStatus.INFEASIBLE,
@@ -963,12 +1049,12 @@ def solve_min_peak(path, pois, phi, c, rho, v_min, v_max, *, margin, method='hig
     if status != LPStatus.OK:
         return _nan_profile(team, status, res.message, kept, uncovered, source='lp-z')
     alpha = np.clip(res.x[:n], a, b)
-    rep = _margin_from(team, M, alpha, p, cc)
+    rep = _margin_from(team, geom, alpha, p, cc)
     peaks = np.zeros(m)
     if nx:
         np.maximum.at(peaks, row_poi, X @ alpha)
     lam = np.zeros(m)
-    lam[ki] = -res.ineqlin.marginals[nx:]
+    lam[ki] = -res.ub_marginals[nx:]
     s = np.where(kept, rep.s, np.nan)
     return SpeedProfile(status, rep.margin, rep.periods, team.split(1.0 / alpha),
                         team.split(alpha), team.split(alpha / rep.periods[0]), lam,
@@ -1051,10 +1137,10 @@ def smooth_profile(paths, profile, pois, phi, c, rho, v_min, v_max, *, eps=0.05,
         raise ConfigError('profile', 'shape mismatch', 'the profile was solved on other paths')
     alpha_lp = np.concatenate(profile.alphas)
     n_y, n_rob = int(team.offset[-1]), team.n_robots
-    M = _geometry(team)[0]
+    geom = _geometry(team)
     s_star = profile.margin
     target = s_star - eps * abs(s_star) if np.isfinite(s_star) else -np.inf
-    lp_rep = _margin_from(team, M, alpha_lp, p, cc)
+    lp_rep = _margin_from(team, geom, alpha_lp, p, cc)
 
     def fallback(status, msg):
         return SmoothProfile(team.split(1.0 / alpha_lp), team.split(alpha_lp),
@@ -1078,8 +1164,12 @@ def smooth_profile(paths, profile, pois, phi, c, rho, v_min, v_max, *, eps=0.05,
     kept = p > 0
     if np.isfinite(target) and kept.any():
         ki = np.flatnonzero(kept)
-        blocks.append(sparse.csc_array(cc[team.robot, :].T[ki] * M[ki]
-                                       / periods[team.robot][None, :]))
+        use = kept[geom.poi]
+        row_of = np.cumsum(kept) - 1
+        cj = geom.seg[use]
+        vals = cc[team.robot[cj], geom.poi[use]] * geom.length[use] / periods[team.robot[cj]]
+        blocks.append(sparse.csc_array((vals, (row_of[geom.poi[use]], cj)),
+                                       shape=(ki.size, n_y)))
         lows.append(p[ki] + target)
         ups.append(np.full(ki.size, np.inf))
     blocks.append(sparse.csc_array((team.seg_len, (team.robot, jr)), shape=(n_rob, n_y)))
@@ -1106,7 +1196,7 @@ def smooth_profile(paths, profile, pois, phi, c, rho, v_min, v_max, *, eps=0.05,
     if status != 'solved' or res.x is None or not np.all(np.isfinite(res.x)):
         return fallback(status, f'OSQP status {status!r}: flying the LP vertex')
     alpha = np.clip(res.x, a, b)
-    rep = _margin_from(team, M, alpha, p, cc)
+    rep = _margin_from(team, geom, alpha, p, cc)
     floor = target - margin_tol * max(abs(s_star), 1e-9) if np.isfinite(target) else -np.inf
     if rep.margin < floor:
         return fallback(status, f'OSQP margin {rep.margin:.6g} below {floor:.6g}: '

@@ -1,0 +1,167 @@
+# Copyright 2026 The infopath_ros authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+Benchmark of the max-margin speed LP (LP-S) and its envelope gradient (SPEEDLP §5.3, §6).
+
+Cases:
+
+* ``team``: the thesis's ch. 5 team, 10 robots x 24 segments (closed zig-zags, one per
+  cell of a 5 x 2 partition of the unit square), 8 x 8 POIs, rho = 0.08;
+* ``single-400``: one robot, 400 segments (a closed 10-row lawnmower), 20 x 20 POIs.
+
+For each case: median wall-clock ms of ``solve_max_margin`` without and with the
+gradient (geometry + assembly + HiGHS + recovery [+ gradient]), and the cost of the same
+gradient by central finite differences of re-solved LPs (timed on a subset of the
+coordinates in the same run and extrapolated to all of them), with the speed-up and
+the agreement of the two gradients.  Target: <= 5 ms for ``team`` with the gradient.
+
+Single core (thread variables set before numpy is imported).  Usage::
+
+    /tmp/venv/bin/python bench/bench_speed_lp.py [--quick] [--json FILE]
+"""
+
+import os
+
+for _var in ('OMP_NUM_THREADS', 'OPENBLAS_NUM_THREADS', 'MKL_NUM_THREADS'):
+    os.environ[_var] = '1'
+
+import argparse  # noqa: E402
+import json  # noqa: E402
+import sys  # noqa: E402
+import time  # noqa: E402
+
+import numpy as np  # noqa: E402
+
+_HERE = os.path.dirname(os.path.abspath(__file__))
+sys.path.insert(0, os.path.dirname(_HERE))     # run from a checkout, package not installed
+
+from infopath_ros.core.speed_lp import solve_max_margin  # noqa: E402
+
+TARGET_TEAM_MS = 5.0
+
+
+def team_instance(rng):
+    """Return the ch. 5 team: 10 closed 24-waypoint zig-zags on a 5 x 2 cell layout."""
+    paths = []
+    for r in range(10):
+        x0, y0 = 0.2 * (r % 5), 0.5 * (r // 5)
+        ys = y0 + np.linspace(0.04, 0.46, 12)
+        up = np.c_[x0 + np.where(np.arange(12) % 2 == 0, 0.03, 0.09), ys]
+        down = np.c_[x0 + np.where(np.arange(12) % 2 == 0, 0.17, 0.11), ys[::-1]]
+        path = np.vstack([up, down]) + rng.normal(0, 0.004, (24, 2))
+        paths.append(path)
+    g = (np.arange(8) + 0.5) / 8
+    pois = np.array([[x, y] for y in g for x in g])
+    phi = rng.uniform(0.5, 1.5, len(pois))
+    return dict(paths=paths, pois=pois, phi=phi, c=20.0, rho=0.08, v_min=0.1, v_max=1.0)
+
+
+def single_instance(rng):
+    """Return one robot on a 400-waypoint closed lawnmower with 20 x 20 POIs."""
+    xs = np.linspace(0.04, 0.96, 38)
+    rows = [np.c_[xs if k % 2 == 0 else xs[::-1], np.full(38, 0.05 + 0.1 * k)]
+            for k in range(10)]
+    back = np.c_[np.full(20, 0.01), np.linspace(0.95, 0.05, 20)]   # return leg
+    path = np.vstack(rows + [back]) + rng.normal(0, 0.002, (400, 2))
+    g = (np.arange(20) + 0.5) / 20
+    pois = np.array([[x, y] for y in g for x in g])
+    phi = rng.uniform(0.5, 1.5, len(pois))
+    return dict(paths=[path], pois=pois, phi=phi, c=20.0, rho=0.08, v_min=0.1, v_max=1.0)
+
+
+def _solve(inst, **kw):
+    return solve_max_margin(inst['paths'], inst['pois'], inst['phi'], inst['c'], inst['rho'],
+                            inst['v_min'], inst['v_max'], **kw)
+
+
+def _median_ms(fns, reps):
+    """Median ms of each function; calls are interleaved so load noise hits all alike."""
+    for fn in fns:
+        fn()                                    # warm-up (imports, caches)
+    times = [[] for _ in fns]
+    for _ in range(reps):
+        for k, fn in enumerate(fns):
+            t0 = time.perf_counter()
+            fn()
+            times[k].append(time.perf_counter() - t0)
+    return [1e3 * float(np.median(t)) for t in times]
+
+
+def run_case(name, inst, *, reps, fd_coords, rng, step=1e-6):
+    """Time one case; return a result dict."""
+    prof = _solve(inst, with_gradient=True)
+    n_coords = 2 * sum(len(p) for p in inst['paths'])
+    lp_ms, grad_ms = _median_ms([lambda: _solve(inst),
+                                 lambda: _solve(inst, with_gradient=True)], reps)
+    # Finite differences on a random subset of coordinates, timed in the same run.
+    robots = np.repeat(np.arange(len(inst['paths'])), [2 * len(p) for p in inst['paths']])
+    pick = rng.choice(n_coords, size=min(fd_coords, n_coords), replace=False)
+    offsets = np.concatenate([[0], np.cumsum([2 * len(p) for p in inst['paths']])])
+    fd, an = [], []
+    t0 = time.perf_counter()
+    for idx in pick:
+        r = robots[idx]
+        k, d = divmod(idx - offsets[r], 2)
+        vals = []
+        for sgn in (1, -1):
+            paths = [p.copy() for p in inst['paths']]
+            paths[r][k, d] += sgn * step
+            vals.append(_solve(dict(inst, paths=paths)).margin)
+        fd.append((vals[0] - vals[1]) / (2 * step))
+        an.append(prof.gradient.waypoints[r][k, d])
+    fd_ms = 1e3 * (time.perf_counter() - t0) * n_coords / len(pick)
+    fd, an = np.array(fd), np.array(an)
+    rel = float(np.linalg.norm(fd - an) / max(np.linalg.norm(fd), 1e-300))
+    return dict(case=name, robots=len(inst['paths']),
+                segments=int(sum(len(p) for p in inst['paths'])), pois=len(inst['pois']),
+                margin=prof.margin, uncovered=int(prof.uncovered_pois.size),
+                lp_ms=lp_ms, lp_grad_ms=grad_ms, fd_grad_ms=fd_ms,
+                fd_coords_timed=int(len(pick)), speedup=fd_ms / grad_ms,
+                grad_rel_err=rel, reps=reps)
+
+
+def main(argv=None):
+    """Run the benchmark, print the table, optionally write JSON; 0 if the target is met."""
+    parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
+    parser.add_argument('--quick', action='store_true', help='fewer repetitions')
+    parser.add_argument('--json', metavar='FILE', help='write the results as JSON')
+    args = parser.parse_args(argv)
+    rng = np.random.default_rng(0)
+    reps = 20 if args.quick else 200
+    fd_coords = 10 if args.quick else 60
+    rows = [run_case('team (10x24, 8x8)', team_instance(rng), reps=reps, fd_coords=fd_coords,
+                     rng=rng),
+            run_case('single-400 (1x400, 20x20)', single_instance(rng), reps=reps,
+                     fd_coords=fd_coords, rng=rng)]
+    head = (f'{"case":<27}{"S*":>9}{"LP ms":>9}{"LP+grad ms":>12}{"FD grad ms":>12}'
+            f'{"speed-up":>10}{"grad rel err":>14}')
+    print(head)
+    print('-' * len(head))
+    for r in rows:
+        print(f'{r["case"]:<27}{r["margin"]:>9.4f}{r["lp_ms"]:>9.2f}{r["lp_grad_ms"]:>12.2f}'
+              f'{r["fd_grad_ms"]:>12.0f}{r["speedup"]:>9.0f}x{r["grad_rel_err"]:>14.1e}')
+    ok = rows[0]['lp_grad_ms'] <= TARGET_TEAM_MS
+    print(f'\nmedian of {reps} runs; FD timed on {rows[0]["fd_coords_timed"]} coordinates '
+          f'per case and extrapolated; target team LP+grad <= {TARGET_TEAM_MS} ms: '
+          f'{"met" if ok else "NOT met"}')
+    if args.json:
+        with open(args.json, 'w', encoding='utf-8') as fh:
+            json.dump(dict(results=rows, target_team_ms=TARGET_TEAM_MS, target_met=ok), fh,
+                      indent=2)
+    return 0 if ok else 1
+
+
+if __name__ == '__main__':
+    sys.exit(main())
