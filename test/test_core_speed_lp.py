@@ -542,3 +542,19 @@ def test_direct_highs_path_agrees_with_linprog(monkeypatch):
     bad_slow = solve_min_peak(single['paths'][0], single['pois'], single['phi'], 12.0, 0.1,
                               0.1, 1.0, margin=5.0)
     assert bad_fast.status == bad_slow.status == LPStatus.INFEASIBLE
+
+
+def test_zero_length_segment_changes_nothing():
+    """A duplicated waypoint (zero-length segment) leaves S*, periods and gradients intact."""
+    inst = _single_instance()
+    base = _solve(inst, with_gradient=True)
+    path = np.insert(inst['paths'][0], 7, inst['paths'][0][7], axis=0)
+    dup = _solve(dict(inst, paths=[path]), with_gradient=True)
+    assert abs(dup.margin - base.margin) < 1e-9
+    np.testing.assert_allclose(dup.periods, base.periods, rtol=1e-9)
+    g = dup.gradient.waypoints[0]
+    assert np.all(np.isfinite(g))
+    # The two copies together carry the original waypoint's gradient.
+    np.testing.assert_allclose(g[7] + g[8], base.gradient.waypoints[0][7], atol=1e-8)
+    np.testing.assert_allclose(np.delete(g, [7, 8], axis=0),
+                               np.delete(base.gradient.waypoints[0], 7, axis=0), atol=1e-8)
