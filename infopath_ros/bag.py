@@ -48,22 +48,21 @@ import io
 import json
 import logging
 import os
+from pathlib import Path
 import re
 import struct
 import sys
-import zlib
-from pathlib import Path
 from typing import NamedTuple
+import zlib
 
-import yaml
+from infopath_ros.core.errors import InfopathError
 from mcap.data_stream import ReadDataStream
 from mcap.exceptions import McapError
 from mcap.reader import SeekingReader
 from mcap.records import Channel, Chunk, DataEnd, Footer, Header, Message, Schema
 from mcap.stream_reader import breakup_chunk
 from mcap.writer import CompressionType, Writer
-
-from infopath_ros.core.errors import InfopathError
+import yaml
 
 _LOG = logging.getLogger(__name__)
 
@@ -102,6 +101,7 @@ _LIVELINESS = {0: 'system_default', 1: 'automatic', 2: 'manual_by_node', 3: 'man
                4: 'unknown', 5: 'best_available'}
 _POLICIES = {'history': _HISTORY, 'reliability': _RELIABILITY, 'durability': _DURABILITY,
              'liveliness': _LIVELINESS}
+_FOXY_INFINITIES = ((0x7FFFFFFF, 0xFFFFFFFF), (0x7FFFFFFF, 0x7FFFFFFF))
 _DURATIONS = ('deadline', 'lifespan', 'liveliness_lease_duration')
 _QOS_KEYS = ('history', 'depth', 'reliability', 'durability', 'deadline', 'lifespan',
              'liveliness', 'liveliness_lease_duration', 'avoid_ros_namespace_conventions')
@@ -142,7 +142,7 @@ class BagMessage(NamedTuple):
     """One recorded message: topic, type name, raw CDR bytes and log (receive) time in ns."""
 
     topic: str
-    type: str
+    type: str  # noqa: A003 - the rosbag2 field name
     data: bytes
     log_time_ns: int
 
@@ -151,7 +151,7 @@ class TopicInfo(NamedTuple):
     """A topic of a bag as metadata.yaml lists it."""
 
     name: str
-    type: str
+    type: str  # noqa: A003 - the rosbag2 field name
     message_count: int
     offered_qos_profiles: list
     type_description_hash: str
@@ -233,7 +233,12 @@ def normalize_qos(qos):
                 raise ValueError(f'qos.{key}: unknown policy (got {value!r})')
             out[key] = value
         elif key in _DURATIONS:
-            out[key] = duration_dict(duration_ns(value))
+            ns = duration_ns(value)
+            # rosbag2 reads the "infinity" that Foxy-era rmw implementations reported as
+            # RMW_DURATION_INFINITE (rosbag2_storage qos.cpp); so do we.
+            if (value['sec'], value['nsec']) in _FOXY_INFINITIES:
+                ns = INFINITE_NS
+            out[key] = duration_dict(ns)
         elif key == 'depth':
             if isinstance(value, bool) or int(value) != value or value < 0:
                 raise ValueError(f'qos.depth: expected an integer >= 0 (got {value!r})')
@@ -573,7 +578,7 @@ class BagWriter:
 
     def metadata(self):
         """Return the ``rosbag2_bagfile_information`` mapping of the files closed so far."""
-        files = [f for f in self._files]
+        files = list(self._files)
         starts = [f['starting_time']['nanoseconds_since_epoch'] for f in files
                   if f['message_count']]
         ends = [f['starting_time']['nanoseconds_since_epoch'] + f['duration']['nanoseconds']
@@ -685,6 +690,8 @@ class BagWriter:
         })
         # rosbag2 stores the bag's metadata so far in each file (update_metadata on split);
         # its readers take the metadata version (and so the QoS format) from this record.
+        # The last chunk goes first, so the metadata record follows all message data.
+        self._writer.flush()
         self._writer.add_metadata('rosbag2', {'serialized_metadata': yaml.safe_dump(
             self.metadata(), sort_keys=False, default_flow_style=False)})
         self._writer.finish()
