@@ -1,0 +1,328 @@
+# Copyright 2026 The infopath_ros authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+Record and replay on a real rclpy graph (loopback only; see conftest.py).
+
+Everything waits on conditions with deadlines, never on fixed sleeps. Timing tolerances are
+stated where they are asserted: the machine has two shared cores, so they bound scheduling
+jitter rather than the player's own precision.
+"""
+
+import argparse
+import logging
+import os
+from pathlib import Path
+import subprocess
+import sys
+import threading
+import time
+
+from geometry_msgs.msg import PoseStamped
+from infopath_ros import bag, bag_cli
+from infopath_ros.bag_ros import Player, Recorder
+from nav_msgs.msg import Odometry
+import numpy as np
+import pytest
+import rclpy
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.serialization import deserialize_message, serialize_message
+from rosgraph_msgs.msg import Clock
+from std_msgs.msg import Int32, String
+
+ROOT = Path(__file__).resolve().parents[1]
+RELIABLE = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
+
+
+def wait_for(predicate, timeout_s, what):
+    """Poll ``predicate`` until true or fail after ``timeout_s`` (a deadline, not a sleep)."""
+    deadline = time.monotonic() + timeout_s
+    while not predicate():
+        if time.monotonic() > deadline:
+            pytest.fail(f'timed out after {timeout_s} s waiting for {what}')
+        time.sleep(0.005)
+
+
+@pytest.fixture
+def graph():
+    """Yield a node factory; the nodes spin in a background thread of a private context."""
+    context = rclpy.Context()
+    rclpy.init(context=context)
+    # One executor thread: fewer threads contending for the GIL with the player.
+    executor = SingleThreadedExecutor(context=context)
+    thread = threading.Thread(target=executor.spin, daemon=True)
+    nodes = []
+
+    def make_node(name):
+        node = rclpy.create_node(name, context=context)
+        executor.add_node(node)
+        nodes.append(node)
+        return node
+
+    thread.start()
+    yield make_node
+    executor.shutdown()
+    for node in nodes:
+        node.destroy_node()
+    rclpy.try_shutdown(context=context)
+    thread.join(timeout=5)
+
+
+class Collector:
+    """Subscriber callback that keeps (arrival monotonic time, message)."""
+
+    def __init__(self):
+        self.items = []
+        self.lock = threading.Lock()
+
+    def __call__(self, msg):
+        t = time.monotonic()
+        with self.lock:
+            self.items.append((t, msg))
+
+    def __len__(self):
+        with self.lock:
+            return len(self.items)
+
+
+def test_recorder_loses_nothing_and_stores_qos(graph, tmp_path):
+    pub_node = graph('talker')
+    rec_node = graph('recorder')
+    n, period = 60, 0.01
+    pubs = {
+        '/chatter': pub_node.create_publisher(String, 'chatter', RELIABLE),
+        '/pose': pub_node.create_publisher(PoseStamped, 'pose', RELIABLE),
+        '/odom': pub_node.create_publisher(Odometry, 'odom', RELIABLE),
+    }
+    latched_qos = QoSProfile(depth=5, reliability=ReliabilityPolicy.RELIABLE,
+                             durability=DurabilityPolicy.TRANSIENT_LOCAL)
+    latched = pub_node.create_publisher(Int32, 'config', latched_qos)
+    for i in range(5):
+        # Published before the recorder exists: only transient-local durability gets them.
+        latched.publish(Int32(data=100 + i))
+
+    writer = bag.BagWriter(tmp_path / 'rec', chunk_size=4096)
+    recorder = Recorder(rec_node, writer, topics=['/chatter', '/pose', '/odom', '/config'],
+                        discovery_period_s=0.05)
+    wait_for(lambda: all(p.get_subscription_count() > 0 for p in pubs.values()), 10,
+             'the recorder to subscribe')
+    sent = {name: [] for name in pubs}
+    count = [0]
+
+    def tick():
+        i = count[0]
+        if i >= n:
+            return
+        count[0] += 1
+        msgs = {'/chatter': String(data=f'msg {i}'), '/pose': PoseStamped(),
+                '/odom': Odometry()}
+        msgs['/pose'].pose.position.x = float(i)
+        msgs['/odom'].child_frame_id = f'base_{i}'
+        for name, msg in msgs.items():
+            pubs[name].publish(msg)
+            sent[name].append(msg)
+
+    pub_node.create_timer(period, tick)
+    assert recorder.wait_until(lambda c: all(c.get(t, 0) >= n for t in pubs)
+                               and c.get('/config', 0) >= 5, timeout_s=20)
+    recorder.close()
+
+    reader = bag.BagReader(tmp_path / 'rec')
+    topics = reader.topics
+    for name in pubs:
+        assert topics[name].message_count == n  # published == recorded
+    assert topics['/config'].message_count == 5
+    got = {name: [] for name in list(pubs) + ['/config']}
+    for m in reader:
+        got[m.topic].append(deserialize_message(m.data, {'/chatter': String, '/pose': PoseStamped,
+                                                         '/odom': Odometry,
+                                                         '/config': Int32}[m.topic]))
+    assert [m.data for m in got['/chatter']] == [f'msg {i}' for i in range(n)]
+    assert [m.pose.position.x for m in got['/pose']] == [float(i) for i in range(n)]
+    assert [m.child_frame_id for m in got['/odom']] == [f'base_{i}' for i in range(n)]
+    assert [m.data for m in got['/config']] == [100 + i for i in range(5)]
+    # QoS: the publishers' offers, as discovery reports them.
+    (offer,) = topics['/config'].offered_qos_profiles
+    assert (offer['reliability'], offer['durability']) == ('reliable', 'transient_local')
+    (offer,) = topics['/chatter'].offered_qos_profiles
+    assert (offer['reliability'], offer['durability']) == ('reliable', 'volatile')
+    assert topics['/odom'].type_description_hash == bag.type_description_hash(
+        'nav_msgs/msg/Odometry')
+    # Receive times follow the 100 Hz timer: median spacing within 5 ms of the period.
+    times = np.array([m.log_time_ns for m in reader.messages(['/chatter'])]) / 1e9
+    assert abs(np.median(np.diff(times)) - period) < 0.005
+
+
+def _timing_bag(path, rng, n=30):
+    gaps = rng.uniform(0.01, 0.04, size=n - 1)
+    times = 1_700_000_000 * 10**9 + np.concatenate([[0], np.cumsum(gaps)]) * 1e9
+    with bag.BagWriter(path) as w:
+        w.add_topic('/a', 'std_msgs/msg/Int32', qos=bag.default_qos())
+        w.add_topic('/b', 'std_msgs/msg/Int32', qos=bag.default_qos())
+        for i, t in enumerate(times.astype(np.int64)):
+            w.write('/a' if i % 3 else '/b', serialize_message(Int32(data=i)), int(t))
+    return times.astype(np.int64)
+
+
+@pytest.mark.parametrize('rate', [1.0, 2.0])
+def test_player_keeps_order_and_timing(graph, tmp_path, rate):
+    times = _timing_bag(tmp_path / 'play', np.random.default_rng(5))
+    sub_node = graph('listener')
+    got = Collector()
+    sub_node.create_subscription(Int32, 'a', got, RELIABLE)
+    sub_node.create_subscription(Int32, 'b', got, RELIABLE)
+    play_node = graph('player')
+    player = Player(play_node, bag.BagReader(tmp_path / 'play'), rate=rate,
+                    wait_for_subscribers_s=10)
+    assert player.play() == len(times)
+    wait_for(lambda: len(got) == len(times), 10, 'every message')
+    arrivals = np.array([t for t, _ in got.items])
+    assert [m.data for _, m in got.items] == list(range(len(times)))
+    expected = (times - times[0]) / 1e9 / rate
+    err = (arrivals - arrivals[0]) - expected
+    # Offsets from the first arrival follow the recorded ones scaled by 1/rate: median within
+    # 3 ms, 90 % within 15 ms, every one within 100 ms. The tails bound scheduling jitter on a
+    # shared 2-core machine (other test runs), not the player, whose schedule is absolute:
+    # a late message does not delay the next ones.
+    assert np.median(np.abs(err)) < 0.003
+    assert np.quantile(np.abs(err), 0.9) < 0.015
+    assert np.max(np.abs(err)) < 0.1
+    # The whole bag takes its recorded span / rate (within 5 % + 20 ms).
+    span = (times[-1] - times[0]) / 1e9 / rate
+    assert abs((arrivals[-1] - arrivals[0]) - span) < 0.05 * span + 0.02
+
+
+def test_player_topics_remap_offset_and_unknown_types(graph, tmp_path, caplog):
+    times = _timing_bag(tmp_path / 'sel', np.random.default_rng(6))
+    # Add a topic whose type is not installed: it must be skipped with a single warning.
+    src = bag.BagReader(tmp_path / 'sel')
+    with bag.BagWriter(tmp_path / 'mixed') as w:
+        for name, info in src.topics.items():
+            w.add_topic(name, info.type, qos=info.offered_qos_profiles)
+        w.add_topic('/alien', 'alien_msgs/msg/Thing', msgdef='int32 x\n', type_hash='')
+        for m in src:
+            w.write(m.topic, m.data, m.log_time_ns)
+            w.write('/alien', m.data, m.log_time_ns)
+    sub_node = graph('listener')
+    on_remapped, on_a, on_b = Collector(), Collector(), Collector()
+    sub_node.create_subscription(Int32, 'remapped', on_remapped, RELIABLE)
+    sub_node.create_subscription(Int32, 'a', on_a, RELIABLE)
+    sub_node.create_subscription(Int32, 'b', on_b, RELIABLE)
+    play_node = graph('player')
+    offset = 0.3
+    with caplog.at_level(logging.WARNING, logger='infopath_ros.bag_ros'):
+        player = Player(play_node, bag.BagReader(tmp_path / 'mixed'), rate=4.0,
+                        topics=['/a', 'alien'], remaps=['a:=/remapped'],
+                        start_offset_s=offset, wait_for_subscribers_s=10)
+        assert player.output_topics == {'/a': '/remapped'}
+        n = player.play()
+    alien_warnings = [r for r in caplog.records if '/alien' in r.getMessage()]
+    assert len(alien_warnings) == 1
+    want = [i for i, t in enumerate(times) if i % 3 and t >= times[0] + offset * 1e9]
+    assert n == len(want)
+    wait_for(lambda: len(on_remapped) == len(want), 10, 'the remapped messages')
+    assert [m.data for _, m in on_remapped.items] == want
+    # /b was filtered out and /a was remapped away: neither saw a message, although /b's
+    # messages were due between /a's that have all arrived.
+    assert len(on_a) == 0 and len(on_b) == 0
+
+
+def test_player_publishes_clock(graph, tmp_path):
+    times = _timing_bag(tmp_path / 'clk', np.random.default_rng(7))
+    sub_node = graph('clock_listener')
+    clocks = Collector()
+    sub_node.create_subscription(Clock, '/clock', clocks, 10)
+    data = Collector()
+    sub_node.create_subscription(Int32, 'a', data, RELIABLE)
+    sub_node.create_subscription(Int32, 'b', data, RELIABLE)
+    rate, hz = 2.0, 100.0
+    player = Player(graph('player'), bag.BagReader(tmp_path / 'clk'), rate=rate, clock=hz,
+                    wait_for_subscribers_s=10)
+    wait_for(lambda: player._clock_pub.get_subscription_count() > 0, 10, '/clock matching')
+    player.play()
+    wait_for(lambda: len(data) == len(times), 10, 'every message')
+    span_s = (times[-1] - times[0]) / 1e9 / rate
+    # ~hz * span clock messages (allow 40 % loss of wake-ups on a loaded machine).
+    wait_for(lambda: len(clocks) >= 0.6 * hz * span_s, 10, 'clock messages')
+    stamps = np.array([m.clock.sec * 10**9 + m.clock.nanosec for _, m in clocks.items])
+    arrivals = np.array([t for t, _ in clocks.items])
+    assert np.all(np.diff(stamps) >= 0)
+    assert stamps[0] >= times[0] and stamps[-1] <= times[-1] + 0.05e9
+    # Bag time advances at `rate` times the wall clock: fit slope within 10 %.
+    slope = np.polyfit(arrivals - arrivals[0], (stamps - stamps[0]) / 1e9, 1)[0]
+    assert abs(slope - rate) < 0.1 * rate
+
+
+def _parse(add, argv):
+    parser = argparse.ArgumentParser()
+    add(parser)
+    return parser.parse_args(argv)
+
+
+def test_cli_arguments():
+    a = _parse(bag_cli.add_record_arguments, ['out', '--topics', '/x', 'y', '--duration', '2',
+                                              '--compression', 'none', '--max-bytes', '4096',
+                                              '--max-duration', '1.5'])
+    assert (a.directory, a.topics, a.duration, a.compression, a.max_bytes, a.max_duration) == (
+        'out', ['/x', 'y'], 2.0, 'none', 4096, 1.5)
+    r = _parse(bag_cli.add_replay_arguments, ['b', '--rate', '2', '--loop', '--clock',
+                                              '--topics', '/a', '--remap', 'a:=b', 'c:=d',
+                                              '--start-offset', '0.5'])
+    assert (r.bag, r.rate, r.loop, r.clock, r.topics, r.remap, r.start_offset) == (
+        'b', 2.0, True, 40.0, ['/a'], ['a:=b', 'c:=d'], 0.5)
+    assert _parse(bag_cli.add_replay_arguments, ['b', '--clock', '10']).clock == 10.0
+    with pytest.raises(SystemExit):
+        _parse(bag_cli.add_replay_arguments, ['b', '--rate', '0'])
+
+
+def test_cli_record_then_replay_in_subprocesses(graph, tmp_path):
+    # record: a latched topic (so the recording's start time does not matter) in a subprocess.
+    node = graph('cli_talker')
+    latched = node.create_publisher(String, 'latched', QoSProfile(
+        depth=10, reliability=ReliabilityPolicy.RELIABLE,
+        durability=DurabilityPolicy.TRANSIENT_LOCAL))
+    for i in range(10):
+        latched.publish(String(data=f'L{i}'))
+    out = tmp_path / 'cli_bag'
+    code = ('import sys, argparse\n'
+            'from infopath_ros import bag_cli\n'
+            'p = argparse.ArgumentParser(); bag_cli.add_record_arguments(p)\n'
+            'sys.exit(bag_cli.run_record(p.parse_args(sys.argv[1:])))\n')
+    proc = subprocess.run(
+        [sys.executable, '-c', code, str(out), '--topics', '/latched', '--duration', '2'],
+        cwd=ROOT, env=dict(os.environ), capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 0, proc.stderr
+    reader = bag.BagReader(out)
+    assert reader.topics['/latched'].message_count == 10
+    assert [deserialize_message(m.data, String).data for m in reader] == [
+        f'L{i}' for i in range(10)]
+    assert reader.topics['/latched'].offered_qos_profiles[0]['durability'] == 'transient_local'
+
+    # replay with a remap, into this process's subscriber.
+    got = Collector()
+    node.create_subscription(String, 'echo', got, QoSProfile(
+        depth=10, reliability=ReliabilityPolicy.RELIABLE,
+        durability=DurabilityPolicy.TRANSIENT_LOCAL))
+    code = ('import sys, argparse\n'
+            'from infopath_ros import bag_cli\n'
+            'p = argparse.ArgumentParser(); bag_cli.add_replay_arguments(p)\n'
+            'sys.exit(bag_cli.run_replay(p.parse_args(sys.argv[1:])))\n')
+    proc = subprocess.run(
+        [sys.executable, '-c', code, str(out), '--remap', '/latched:=/echo', '--rate', '5',
+         '--wait-for-subscribers', '10'],
+        cwd=ROOT, env=dict(os.environ), capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 0, proc.stderr
+    wait_for(lambda: len(got) == 10, 10, 'the replayed messages')
+    assert [m.data for _, m in got.items] == [f'L{i}' for i in range(10)]
