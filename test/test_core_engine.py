@@ -299,8 +299,9 @@ def test_robot_traversal_flies_exact_distance_and_counts_laps():
     pos, tgt, done = p[:1].copy(), np.array([1]), np.array([0])
     flown = 0.0
     step = L / 37.3
+    speed = np.full(10, 2.0)
     for _ in range(75):
-        new, tgt, done = advance_along(pos, tgt, done, p, offsets, np.array([step]))
+        new, tgt, done = advance_along(pos, tgt, done, p, offsets, speed, step / 2.0)
         flown += step
         pos = new
     assert done[0] // 10 == int(flown // L)       # two laps and a bit
@@ -311,6 +312,24 @@ def test_robot_traversal_flies_exact_distance_and_counts_laps():
     j = np.searchsorted(cum, s) - 1
     expect = p[j] + (s - cum[j]) / seg[j] * (p[(j + 1) % 10] - p[j])
     np.testing.assert_allclose(pos[0], expect, atol=1e-9)
+
+
+def test_traversal_keeps_each_segments_speed():
+    """With a speed per segment the lap time is sum(l_j / v_j), exactly."""
+    p = np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]])
+    v = np.array([1.0, 2.0, 4.0, 0.5])          # segment j: waypoint j -> j + 1
+    lap = float(np.sum(1.0 / v))
+    pos, tgt, done = p[:1].copy(), np.array([1]), np.array([0])
+    pos, tgt, done = advance_along(pos, tgt, done, p, np.array([0, 4]), v, lap - 1e-9)
+    assert done[0] == 3 and tgt[0] == 0
+    np.testing.assert_allclose(pos[0], [0.0, 0.0], atol=1e-8)
+    # Half a second on segment 3 (speed 0.5) from its start covers 0.25 m.
+    pos, tgt, done = p[3:4].copy(), np.array([0]), np.array([0])
+    pos, _, _ = advance_along(pos, tgt, done, p, np.array([0, 4]), v, 0.5)
+    np.testing.assert_allclose(pos[0], [0.0, 0.75])
+    # A robot given no time holds.
+    pos2, tgt2, _ = advance_along(pos, np.array([0]), done, p, np.array([0, 4]), v, 0.0)
+    np.testing.assert_array_equal(pos2, pos)
 
 
 def test_engine_is_deterministic():

@@ -32,8 +32,15 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .accumulation import persistent_switch, SwitchState
 from .partition import GridPartition, QuadratureGrid
 from .paths import advance_along
+from .speed_lp import margin_of_profile, smooth_profile, team_profiles
+
+
+#: Relative threshold on ``phi_hat`` below which a point is not of interest (see
+#: ``Team._update_profile``).
+POI_THRESHOLD = 1e-3
 
 
 def cell_masses(km, kl, a_rows, W_s):
@@ -208,7 +215,14 @@ def adaptation_step(a_hat, Lam, lam, b, neighbour_sum, degree, *, dt, gamma, Gam
 
 @dataclass
 class StepMetrics:
-    """The quantities of SPEC §5 for the state after a step."""
+    """
+    The quantities of SPEC §5 for the state after a step.
+
+    The persistent-sensing fields are None without persistent sensing: ``margin_true``
+    is the true margin ``S`` of the profiles actually flown, ``margin_est`` each robot's
+    estimated margin ``S_hat_r`` (the optimum of its own LP), ``Z_mean``/``Z_max`` the
+    accumulation field over the points of interest.
+    """
 
     t: float
     V: float
@@ -217,6 +231,11 @@ class StepMetrics:
     mean_waypoint_error_est: float
     param_error_integral: float
     consensus_error: float
+    margin_true: float = None
+    margin_est: np.ndarray = None
+    Z_mean: float = None
+    Z_max: float = None
+    moving_fraction: float = None
 
 
 class Team:
@@ -255,9 +274,21 @@ class Team:
         self.target = (sc.starts + 1) % sizes
         self.reached = np.zeros(n_r, dtype=np.int64)
         self.robot_pos = self.waypoints[self.offsets[:-1] + sc.starts].copy()
+        self.segment_speed = np.repeat(self.speeds, sizes)
         self.grid = QuadratureGrid.from_region(sc.region, resolution or sc.resolution)
         self.partition = GridPartition(self.grid, sc.basis, self.waypoints)
         self.last_u = np.zeros_like(self.waypoints)
+        self.moving = np.ones(len(self.waypoints), dtype=bool)
+        self.persistent = pc = sc.persistent
+        if pc is not None:
+            self.poi_basis = sc.basis.evaluate(pc.pois)
+            self.phi_poi = self.poi_basis @ sc.a_true
+            self.Z = np.zeros(len(pc.pois))
+            self.switch = SwitchState.initial(len(self.waypoints))
+            self.margin_grad = np.zeros_like(self.waypoints)
+            self.lp_failures = 0
+            self.estimate_clipped = 0
+            self._update_profile()
         self._refresh_cells()
 
     # -- derived state ------------------------------------------------------------------
@@ -274,6 +305,55 @@ class Team:
     def paths(self):
         """Return the current paths, one ``(n_r, 2)`` array per robot."""
         return [self.waypoints[a:b].copy() for a, b in zip(self.offsets[:-1], self.offsets[1:])]
+
+    def current_speed(self):
+        """Return the speed each robot flies now (that of its current segment), ``(N,)``."""
+        sizes = np.diff(self.offsets)
+        return self.segment_speed[self.offsets[:-1] + (self.target - 1) % sizes]
+
+    def _update_profile(self):
+        """
+        Re-solve the speed profiles for the current paths and estimates (SPEEDLP §3.2).
+
+        Each robot solves the joint LP-S with its own estimate ``phi_hat_r`` at the points
+        of interest and flies its own component (``team_profiles``, SPEEDLP §7.6). An
+        estimate at or above a robot's consumption rate violates the model's ``c > phi``
+        (SPEC §6); such values are clipped just below ``c`` for the LP and counted in
+        ``estimate_clipped``. If an LP does not solve, the robots keep the profile they
+        fly and ``lp_failures`` counts it. The true margin reported is always that of the
+        profile actually flown (``margin_of_profile`` with the true ``phi``). Estimated
+        values below ``POI_THRESHOLD`` times the robot's largest one count as 0.
+        """
+        pc = self.persistent
+        paths = self.paths()
+        ph = self.a_hat @ self.poi_basis.T
+        # "Points of interest satisfy phi_hat(q) > 0" (3.2), read with a tolerance: an
+        # estimate of a zero parameter converges to 0 from above and leaves values of
+        # 1e-7 that would count as interest no path ever needs to cover.
+        ph = np.where(ph > POI_THRESHOLD * ph.max(axis=1, keepdims=True), ph, 0.0)
+        ceiling = (1.0 - 1e-6) * float(pc.c.min())
+        if np.any(ph >= ceiling):
+            self.estimate_clipped += 1
+            ph = np.minimum(ph, ceiling)
+        tp = team_profiles(paths, pc.pois, ph, pc.c, pc.rho, pc.v_min, pc.v_max,
+                           with_gradient=pc.switching)
+        if not all(st == 0 for st in tp.status):
+            self.lp_failures += 1
+            return
+        self._lp = tp
+        self._ph = ph
+        speeds = tp.speeds
+        if pc.smooth:
+            speeds = [smooth_profile(paths, tp.profiles[r], pc.pois, ph[r], pc.c, pc.rho,
+                                     pc.v_min, pc.v_max, eps=pc.smooth_eps).speeds[r]
+                      for r in range(self.n_robots)]
+        self.segment_speed = np.concatenate(speeds)
+        self.S_hat = np.asarray(tp.estimated_margins, dtype=float)
+        if pc.switching:
+            self.margin_grad = np.concatenate(tp.gradients)
+        report = margin_of_profile(paths, speeds, pc.pois, self.phi_poi, pc.c, pc.rho)
+        self.margin_true = float(report.margin)
+        self.periods = np.asarray(report.periods, dtype=float)
 
     def _refresh_cells(self):
         """Recompute the estimated and true cell quantities of the current partition."""
@@ -310,18 +390,30 @@ class Team:
         self.Lam += dt * w_r[:, None, None] * k[:, :, None] * k[:, None, :]
         self.lam += dt * w_r[:, None] * k * phi[:, None]
 
-        # Layer 2: waypoint velocities, capped below the robot's speed (SPEC §8).
+        # Layer 2: waypoint velocities, capped below the speed the robot flies now (SPEC
+        # §8: the waypoints must not outrun it).
         if shaping:
             p = self.waypoints
             u, _ = waypoint_control(p, p[self.prv], p[self.nxt], self.M_hat, self.L_hat,
                                     K=g.K, W_n=g.W_n)
-            vmax = g.waypoint_speed_ratio * self.speeds[self.robot_of]
+            vmax = g.waypoint_speed_ratio * self.current_speed()[self.robot_of]
             speed = np.linalg.norm(u, axis=1)
             # A positive rescaling keeps each u_i a descent direction, so V stays
             # non-increasing; b below uses the velocity actually applied.
             u *= np.minimum(1.0, vmax / np.maximum(speed, 1e-300))[:, None]
+            moving = np.ones(len(p), dtype=bool)
+            if self.persistent is not None and self.persistent.switching:
+                # (3.3)-(3.4)/(5.3)-(5.4): stop a waypoint whose move would lower S_hat.
+                gdu = np.einsum('ic,ic->i', self.margin_grad, u)
+                on, self.switch = persistent_switch(gdu, self.switch, self.t,
+                                                    self.persistent.tau_dwell)
+                moving &= on > 0
             if move_mask is not None:
-                u[~np.asarray(move_mask, dtype=bool)] = 0.0
+                moving &= np.asarray(move_mask, dtype=bool)
+            u[~moving] = 0.0
+            if self.persistent is not None and self.persistent.guard:
+                moving = self._guard(u, moving)
+            self.moving = moving
         else:
             u = np.zeros_like(self.waypoints)
         b = adaptation_b(self.partition.km, self.partition.kl, self.waypoints, u, g.W_s,
@@ -334,13 +426,95 @@ class Team:
             self.waypoints = sc.region.project(self.waypoints + dt * u)
             self.partition.update(self.waypoints)
         self.last_u = u
+        if self.persistent is not None:
+            self._accumulate(dt)
         self.robot_pos, self.target, self.reached = advance_along(
             self.robot_pos, self.target, self.reached, self.waypoints, self.offsets,
-            self.speeds * dt)
+            self.segment_speed, dt)
         self.t += dt
         self.steps += 1
         self._refresh_cells()
+        if self.persistent is not None and self.steps % self.persistent.profile_every == 0:
+            self._update_profile()
         return self.metrics()
+
+    def _guard(self, u, moving, *, rounds=3):
+        """
+        Stop the waypoint moves that would lower an estimated margin (beyond the thesis).
+
+        The switch (3.4)/(5.4) looks at the gradient of ``S_hat`` at the active points of
+        interest only. In discrete time a move can still lower the margin: a point that
+        is not active now (a footprint about to lose it, where the chord length has an
+        infinite slope) overtakes the maximum within one step; SPEEDLP §5.3 names this.
+        The guard checks the moves against the margin itself: every robot re-solves its
+        LP on the moved paths with its current estimate, and if some ``S_hat_r`` would
+        drop, the waypoints whose segments reach the points of interest active in that
+        robot's new solution are stopped and the check repeats (``rounds`` times, then
+        every waypoint stops, which leaves the margin exactly as it is). So a step never
+        lowers ``S_hat_r`` through the paths; it changes only as the estimate itself
+        changes. ``u`` is modified in place.
+
+        Returns
+        -------
+        (n,) bool ndarray
+            The waypoints still moving.
+
+        """
+        pc, dt = self.persistent, self.scenario.dt
+        old = self.waypoints
+        for _ in range(rounds):
+            if not moving.any():
+                return moving
+            new = self.scenario.region.project(old + dt * u)
+            paths = [new[a:b] for a, b in zip(self.offsets[:-1], self.offsets[1:])]
+            tp = team_profiles(paths, pc.pois, self._ph, pc.c, pc.rho, pc.v_min, pc.v_max)
+            tol = 1e-9 * np.maximum(1.0, np.abs(self.S_hat))
+            new_s = np.asarray(tp.estimated_margins, dtype=float)
+            bad = ~(new_s >= self.S_hat - tol)          # NaN (a failed LP) counts as bad
+            if not bad.any():
+                return moving
+            worse = np.zeros(len(pc.pois), dtype=bool)
+            for r in np.flatnonzero(bad):
+                worse[tp.profiles[r].active_pois] = True
+            if not worse.any():
+                break
+            near = self._segments_near(old, new, pc.pois[worse], float(pc.rho.max()))
+            stop = near & moving
+            if not stop.any():
+                break
+            moving = moving & ~stop
+            u[stop] = 0.0
+        moving = np.zeros_like(moving)
+        u[:] = 0.0
+        return moving
+
+    def _segments_near(self, old, new, points, radius):
+        """Waypoints one of whose two segments (before or after the move) reaches ``points``."""
+        near = np.zeros(len(old), dtype=bool)
+        for p in (old, new):
+            a, b = p, p[self.nxt]
+            ab = b - a
+            den = np.maximum((ab ** 2).sum(axis=1), 1e-300)
+            ap = points[:, None, :] - a[None, :, :]
+            t = np.clip((ap * ab[None]).sum(axis=2) / den[None], 0.0, 1.0)
+            d2 = ((ap - t[..., None] * ab[None]) ** 2).sum(axis=2)
+            seg_hit = np.any(d2 <= (radius * (1 + 1e-9)) ** 2, axis=0)   # segment i: i -> i+1
+            near |= seg_hit | seg_hit[self.prv]
+        return near
+
+    def _accumulate(self, dt):
+        """
+        Advance the accumulation field (6.1) over the step.
+
+        Coverage is taken at the robots' positions at the start of the step and held for
+        ``dt``, so the projected dynamics are exactly the Lindley recursion
+        ``Z <- max(0, Z + dt (phi - sum_r c_r 1[covered]))`` (SPEEDLP §5.2).
+        """
+        pc = self.persistent
+        d2 = ((self.robot_pos[:, None, :] - pc.pois[None, :, :]) ** 2).sum(axis=2)
+        covered = d2 <= (pc.rho ** 2)[:, None]
+        rate = self.phi_poi - (pc.c[:, None] * covered).sum(axis=0)
+        self.Z = np.maximum(self.Z + dt * rate, 0.0)
 
     # -- SPEC §5 --------------------------------------------------------------------------
     def cost(self):
@@ -363,12 +537,19 @@ class Team:
         err_est = self.L_hat - self.M_hat[:, None] * p + alpha
         lw = consensus_weights(self.robot_pos, D_max=g.D_max, l_const=g.l_const)
         diff = np.linalg.norm(self.a_hat[:, None, :] - self.a_hat[None, :, :], axis=2)
-        return StepMetrics(
+        out = StepMetrics(
             t=self.t, V=V, H=H,
             mean_waypoint_error_true=float(np.linalg.norm(err_true, axis=1).mean()),
             mean_waypoint_error_est=float(np.linalg.norm(err_est, axis=1).mean()),
             param_error_integral=float(self.param_err.mean()),
             consensus_error=float((lw * diff).sum()))
+        if self.persistent is not None:
+            out.margin_true = self.margin_true
+            out.margin_est = self.S_hat.copy()
+            out.Z_mean = float(self.Z.mean())
+            out.Z_max = float(self.Z.max())
+            out.moving_fraction = float(self.moving.mean())
+        return out
 
     def estimated_field(self, points, robot=0):
         """Return ``phi_hat_r`` of one robot at ``(k, 2)`` points."""

@@ -137,15 +137,17 @@ def path_length(points):
     return float(np.linalg.norm(np.roll(p, -1, axis=0) - p, axis=1).sum())
 
 
-def advance_along(robot_pos, target, travelled, waypoints, offsets, distance):
+def advance_along(robot_pos, target, travelled, waypoints, offsets, segment_speed, dt):
     """
-    Move every robot ``distance`` along its closed path (Algorithm 1, layer 1).
+    Fly every robot for ``dt`` along its closed path (Algorithm 1, layer 1).
 
-    Robot ``r`` flies in a straight line towards its target waypoint; on reaching it,
-    it heads for the next waypoint with the distance left over (so a step never stops
-    short at a waypoint). Waypoints may move between calls: the robot always flies
-    towards the target's current position, which is why the waypoints must not outrun
-    it (SPEC §8; the engine caps waypoint speed below the robot's).
+    Robot ``r`` flies in a straight line towards its target waypoint ``t`` at the speed
+    of the segment it is on (segment ``t - 1``, from waypoint ``t - 1`` to ``t``: the speed
+    profile is piecewise constant per segment); on reaching the waypoint it heads for the
+    next one with the time left over, at that segment's speed, so a step never stops
+    short at a waypoint. Waypoints may move between calls: the robot always flies towards
+    the target's current position, which is why the waypoints must not outrun it (SPEC
+    §8; the engine caps waypoint speed below the robot's).
 
     Parameters
     ----------
@@ -159,8 +161,11 @@ def advance_along(robot_pos, target, travelled, waypoints, offsets, distance):
         All waypoints, robot after robot.
     offsets : (N + 1,) int ndarray
         Robot ``r`` owns ``waypoints[offsets[r]:offsets[r + 1]]``.
-    distance : (N,) ndarray
-        Distance each robot flies in this step [m].
+    segment_speed : (n_total,) ndarray
+        Speed on each segment [m/s], ``> 0``; entry ``offsets[r] + j`` is segment ``j``
+        of robot ``r``.
+    dt : float or (N,) ndarray
+        Flight time of this step [s] (0 for a robot that holds).
 
     Returns
     -------
@@ -171,22 +176,26 @@ def advance_along(robot_pos, target, travelled, waypoints, offsets, distance):
     pos = np.array(robot_pos, dtype=float)
     tgt = np.array(target, dtype=np.int64)
     done = np.array(travelled, dtype=np.int64)
-    left = np.array(distance, dtype=float)
+    left = np.broadcast_to(np.asarray(dt, dtype=float), (len(pos),)).copy()
     sizes = np.diff(offsets)
+    start = offsets[:-1]
     # A robot reaches at most a whole lap of waypoints in one step, plus one.
     for _ in range(int(sizes.max()) + 1):
-        goal = waypoints[offsets[:-1] + tgt]
+        goal = waypoints[start + tgt]
         gap = goal - pos
-        dist = np.linalg.norm(gap, axis=1)
-        reach = (dist <= left) & (left > 0)
-        move = ~reach & (left > 0)
+        dist = np.sqrt((gap ** 2).sum(axis=1))
+        speed = segment_speed[start + (tgt - 1) % sizes]
+        need = dist / speed
+        active = left > 0
+        reach = active & (need <= left)
+        move = active & ~reach
         if move.any():
-            pos[move] += gap[move] * (left[move] / dist[move])[:, None]
+            pos[move] += gap[move] * (left[move] / need[move])[:, None]
             left[move] = 0.0
         if not reach.any():
             break
         pos[reach] = goal[reach]
-        left[reach] -= dist[reach]
+        left[reach] -= need[reach]
         tgt[reach] = (tgt[reach] + 1) % sizes[reach]
         done[reach] += 1
     return pos, tgt, done

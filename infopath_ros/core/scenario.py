@@ -35,7 +35,7 @@ from .paths import validate_path, zigzag
 
 # Section -> allowed keys. Keeping them in one table makes "unknown key" exact.
 _TOP_KEYS = {'name', 'description', 'dt', 'seed', 'environment', 'quadrature', 'controller',
-             'adaptation', 'phases', 'robots', 'figures'}
+             'adaptation', 'phases', 'robots', 'figures', 'persistent'}
 _ENV_KEYS = {'region', 'basis', 'weights'}
 _BASIS_KEYS = {'grid', 'sigma', 'rho_trunc'}
 _QUAD_KEYS = {'resolution'}
@@ -47,6 +47,54 @@ _ROBOT_KEYS = {'path', 'speed', 'start'}
 _PATH_KEYS = {'waypoints', 'zigzag'}
 _ZIGZAG_KEYS = {'n', 'box', 'rows', 'axis'}
 _FIG_KEYS = {'shaping_snapshots', 'learning_snapshots'}
+_PERSIST_KEYS = {'rho', 'c', 'v_min', 'v_max', 'pois', 'tau_dwell', 'profile_every', 'smooth',
+                 'smooth_eps', 'switching', 'guard'}
+_POI_KEYS = {'grid', 'points'}
+
+
+@dataclass(frozen=True)
+class PersistentConfig:
+    """
+    Persistent sensing settings (SPEC §6, SPEEDLP).
+
+    Attributes
+    ----------
+    rho : (N,) ndarray
+        Footprint radius of each robot [m].
+    c : (N,) ndarray
+        Consumption rate of each robot [field units / s], ``c > phi`` at every POI.
+    v_min, v_max : (N,) ndarray
+        Speed limits of each robot [m/s], ``0 < v_min < v_max``.
+    pois : (m, 2) ndarray
+        Points of interest [m]; the LPs use those with ``phi > 0`` (``phi_hat > 0``).
+    tau_dwell : float
+        Dwell time of the switching rule (3.4)/(5.4) [s].
+    profile_every : int
+        Re-solve the speed-profile LP every this many steps (paths and estimates change).
+    smooth : bool
+        Fly the OSQP-smoothed profile of SPEEDLP §8 instead of the LP vertex.
+    smooth_eps : float
+        Fraction of ``|S*|`` the smoothed profile may give up.
+    switching : bool
+        Use the persistent controller's switch ``I_i`` (Algorithms 3/6); False runs the
+        plain informative controller on the same speed profiles (for comparison).
+    guard : bool
+        Also check each step's moves against the margin itself, not only its gradient
+        (``engine.Team._guard``): the estimated margin then never drops through a move.
+
+    """
+
+    rho: np.ndarray
+    c: np.ndarray
+    v_min: np.ndarray
+    v_max: np.ndarray
+    pois: np.ndarray
+    tau_dwell: float
+    profile_every: int
+    smooth: bool
+    smooth_eps: float
+    switching: bool
+    guard: bool = True
 
 
 @dataclass(frozen=True)
@@ -93,7 +141,8 @@ class Scenario:
     paths : list of (n_r, 2) ndarray
         Initial paths, robot by robot [m].
     speeds : (N,) ndarray
-        Robot speeds along their paths [m/s].
+        Robot speeds along their paths [m/s]; with persistent sensing the speed profile
+        decides and these are ``v_max`` (the speed before anything is learned).
     starts : (N,) int ndarray
         Index of the waypoint each robot starts on.
     a_hat_init : (m,) ndarray
@@ -104,6 +153,9 @@ class Scenario:
         Path-shaping steps after learning.
     learning_snapshots, shaping_snapshots : tuple of int
         Steps (within the phase) drawn in the path figures.
+    persistent : PersistentConfig or None
+        Persistent sensing; None for the plain informative path controller, whose robots
+        fly at their constant ``speeds``.
     raw : dict
         The scenario with every default filled in (written to summary.json).
 
@@ -126,6 +178,7 @@ class Scenario:
     learning_snapshots: tuple
     shaping_snapshots: tuple
     raw: dict
+    persistent: object = None
 
     @property
     def n_robots(self):
@@ -218,7 +271,9 @@ def parse_scenario(data):
                     lo=0, lo_open=True, hi=1.0, hi_open=True)
     raw['controller'] = {'K': K, 'W_s': W_s, 'W_n': W_n, 'waypoint_speed_ratio': ratio}
 
-    robots, paths, speeds, starts = _parse_robots(_required(d, 'robots', 'robots'), seed, region)
+    persist_raw = d.get('persistent')
+    robots, paths, speeds, starts = _parse_robots(_required(d, 'robots', 'robots'), seed, region,
+                                                  speed_required=persist_raw is None)
     raw['robots'] = robots
     n_robots = len(paths)
 
@@ -278,21 +333,105 @@ def parse_scenario(data):
     raw['figures'] = {'shaping_snapshots': list(shaping_snaps),
                       'learning_snapshots': list(learning_snaps)}
 
+    persistent = None
+    if persist_raw is not None:
+        persistent, raw['persistent'] = _parse_persistent(persist_raw, len(paths), region,
+                                                          basis, a_true)
+        speeds = persistent.v_max.copy()
+
     return Scenario(name=raw['name'], dt=dt, seed=seed, region=region, basis=basis,
                     a_true=a_true, resolution=resolution, gains=gains, paths=paths,
                     speeds=speeds, starts=starts, a_hat_init=a_hat_init,
                     learning_laps=learning_laps, shaping_steps=shaping_steps,
                     learning_snapshots=learning_snaps, shaping_snapshots=shaping_snaps,
-                    raw=raw)
+                    raw=raw, persistent=persistent)
 
 
-def _parse_robots(spec, seed, region):
-    """Expand the ``robots`` section: a list of robots, or a team template."""
+def _per_robot(v, key, n, **limits):
+    """Read a number or a list of ``n`` numbers (one per robot)."""
+    if isinstance(v, list):
+        if len(v) != n:
+            raise ConfigError(key, v, f'must be a number or a list of {n} numbers (one per robot)')
+        return np.array([_number(x, f'{key}[{i}]', **limits) for i, x in enumerate(v)])
+    return np.full(n, _number(v, key, **limits))
+
+
+def _parse_persistent(spec, n_robots, region, basis, a_true):
+    """Validate the ``persistent`` section (SPEC §6)."""
+    d = _mapping(spec, 'persistent', _PERSIST_KEYS)
+    rho = _per_robot(_required(d, 'rho', 'persistent.rho'), 'persistent.rho', n_robots,
+                     lo=0, lo_open=True)
+    c = _per_robot(_required(d, 'c', 'persistent.c'), 'persistent.c', n_robots,
+                   lo=0, lo_open=True)
+    v_min = _per_robot(_required(d, 'v_min', 'persistent.v_min'), 'persistent.v_min', n_robots,
+                       lo=0, lo_open=True)
+    v_max = _per_robot(_required(d, 'v_max', 'persistent.v_max'), 'persistent.v_max', n_robots,
+                       lo=0, lo_open=True)
+    bad = np.flatnonzero(v_min >= v_max)
+    if bad.size:
+        raise ConfigError('persistent.v_min', float(v_min[bad[0]]),
+                          f'must be < v_max ({float(v_max[bad[0]])}) (SPEEDLP §2.3)')
+    pd = _mapping(_required(d, 'pois', 'persistent.pois'), 'persistent.pois', _POI_KEYS)
+    if len(pd) != 1:
+        raise ConfigError('persistent.pois', sorted(pd), "give exactly one of 'grid' or 'points'")
+    if 'grid' in pd:
+        nx, ny = _int_list(pd['grid'], 'persistent.pois.grid', length=2, lo=1)
+        xmin, ymin, xmax, ymax = region.bounds
+        xs = xmin + (np.arange(nx) + 0.5) * (xmax - xmin) / nx
+        ys = ymin + (np.arange(ny) + 0.5) * (ymax - ymin) / ny
+        gx, gy = np.meshgrid(xs, ys)
+        pois = np.column_stack([gx.ravel(), gy.ravel()])
+        pois = pois[region.contains(pois)]
+        raw_pois = {'grid': [nx, ny]}
+    else:
+        pois = np.asarray(_number_array(pd['points'], 'persistent.pois.points'), dtype=float)
+        if pois.ndim != 2 or pois.shape[1] != 2:
+            raise ConfigError('persistent.pois.points', pd['points'], 'must be a list of [x, y]')
+        outside = np.flatnonzero(~region.contains(pois, tol=1e-9))
+        if outside.size:
+            raise ConfigError(f'persistent.pois.points[{outside[0]}]', pois[outside[0]].tolist(),
+                              'points of interest must lie inside environment.region')
+        raw_pois = {'points': pois.tolist()}
+    phi = basis.evaluate(pois) @ a_true
+    if not np.any(phi > 0):
+        raise ConfigError('persistent.pois', raw_pois,
+                          'no point of interest has phi > 0: there is nothing to sense')
+    worst = float(phi.max())
+    low = np.flatnonzero(c <= worst)
+    if low.size:
+        raise ConfigError('persistent.c', float(c[low[0]]),
+                          f'must exceed phi at every point of interest (max phi = {worst:.4g}; '
+                          'SPEC §6 requires c > phi)')
+    tau_dwell = _number(d.get('tau_dwell', 0.009), 'persistent.tau_dwell', lo=0)
+    every = _integer(d.get('profile_every', 1), 'persistent.profile_every', lo=1)
+    smooth = d.get('smooth', False)
+    switching = d.get('switching', True)
+    guard = d.get('guard', True)
+    for key, v in (('smooth', smooth), ('switching', switching), ('guard', guard)):
+        if not isinstance(v, bool):
+            raise ConfigError(f'persistent.{key}', v, 'must be true or false')
+    eps = _number(d.get('smooth_eps', 0.05), 'persistent.smooth_eps', lo=0, hi=1, hi_open=True)
+    cfg = PersistentConfig(rho=rho, c=c, v_min=v_min, v_max=v_max, pois=pois,
+                           tau_dwell=tau_dwell, profile_every=every, smooth=smooth,
+                           smooth_eps=eps, switching=switching, guard=guard)
+    raw = {'rho': rho.tolist(), 'c': c.tolist(), 'v_min': v_min.tolist(),
+           'v_max': v_max.tolist(), 'pois': raw_pois, 'tau_dwell': tau_dwell,
+           'profile_every': every, 'smooth': smooth, 'smooth_eps': eps, 'switching': switching,
+           'guard': guard}
+    return cfg, raw
+
+
+def _parse_robots(spec, seed, region, *, speed_required=True):
+    """
+    Expand the ``robots`` section: a list of robots, or a team template.
+
+    With persistent sensing the speed profile sets the speed, so a ``speed`` there is
+    refused rather than silently ignored.
+    """
     if isinstance(spec, dict):
         team = _mapping(spec, 'robots', _TEAM_KEYS)
         count = _integer(_required(team, 'count', 'robots.count'), 'robots.count', lo=1, hi=200)
-        speed = _number(_required(team, 'speed', 'robots.speed'), 'robots.speed',
-                        lo=0, lo_open=True)
+        speed = _speed(team, 'robots', speed_required)
         base = _path(_required(team, 'path', 'robots.path'), 'robots.path')
         jitter = _number(team.get('jitter', 0.0), 'robots.jitter', lo=0)
         rng = np.random.default_rng(seed)
@@ -306,21 +445,24 @@ def _parse_robots(spec, seed, region):
             # Spread the robots evenly along the (shared) path, as in fig. 4-5.
             starts = [int(r * len(base) // count) for r in range(count)]
         speeds = [speed] * count
-        raw = {'count': count, 'speed': speed, 'jitter': jitter, 'starts': starts,
+        raw = {'count': count, 'jitter': jitter, 'starts': starts,
                'path': {'waypoints': base.tolist()}}
+        if speed_required:
+            raw['speed'] = speed
     elif isinstance(spec, list) and spec:
         paths, speeds, starts, raw_list = [], [], [], []
         for r, item in enumerate(spec):
             key = f'robots[{r}]'
             rd = _mapping(item, key, _ROBOT_KEYS)
             p = _path(_required(rd, 'path', f'{key}.path'), f'{key}.path')
-            s = _number(_required(rd, 'speed', f'{key}.speed'), f'{key}.speed',
-                        lo=0, lo_open=True)
+            s = _speed(rd, key, speed_required)
             st = _integer(rd.get('start', 0), f'{key}.start', lo=0)
             paths.append(p)
             speeds.append(s)
             starts.append(st)
-            raw_list.append({'path': {'waypoints': p.tolist()}, 'speed': s, 'start': st})
+            raw_list.append({'path': {'waypoints': p.tolist()}, 'start': st})
+            if speed_required:
+                raw_list[-1]['speed'] = s
         raw = raw_list
     else:
         raise ConfigError('robots', spec,
@@ -335,6 +477,16 @@ def _parse_robots(spec, seed, region):
             raise ConfigError(f'robots[{r}].start', starts[r],
                               f"must index one of the path's {len(p)} waypoints")
     return raw, paths, np.asarray(speeds, dtype=float), np.asarray(starts, dtype=np.int64)
+
+
+def _speed(d, key, required):
+    if not required:
+        if 'speed' in d:
+            raise ConfigError(f'{key}.speed', d['speed'],
+                              'with persistent sensing the speed profile sets the speed: '
+                              'give persistent.v_min and v_max instead')
+        return float('nan')
+    return _number(_required(d, 'speed', f'{key}.speed'), f'{key}.speed', lo=0, lo_open=True)
 
 
 def _path(spec, key):

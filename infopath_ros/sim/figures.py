@@ -49,6 +49,10 @@ def draw_all(out_dir, scenario, team, rows, snapshots, initial_paths):
             _paths_figure(os.path.join(out_dir, name), field, scenario,
                           [(k, snapshots[(phase, k)]) for k in keys], title)
             files.append(name)
+    if scenario.persistent is not None:
+        files.append(_margin_figure(out_dir, rows, scenario.n_robots))
+        files.append(_accumulation_figure(out_dir, rows))
+        files.append(_footprint_figure(out_dir, field, scenario, team))
     files.append(_lyapunov_figure(out_dir, rows))
     files.append(_errors_figure(out_dir, rows, scenario.n_robots))
     files.append(_estimate_figure(out_dir, field, team))
@@ -183,5 +187,90 @@ def _estimate_figure(out_dir, field, team):
     fig.colorbar(im, ax=axes[:1 + 2 * len(shown)].tolist()[:-1], shrink=0.8)
     name = 'field_estimate.png'
     fig.savefig(os.path.join(out_dir, name), dpi=90)
+    plt.close(fig)
+    return name
+
+
+def _phase_line(ax, rows):
+    """Mark where path shaping starts."""
+    start = next((r['step'] for r in rows if r['phase'] == 'shaping'), None)
+    if start is not None:
+        ax.axvline(start, color='0.5', ls=':', lw=1)
+        ax.text(start, ax.get_ylim()[1], ' path shaping', va='top', fontsize=8, color='0.4')
+
+
+def _margin_figure(out_dir, rows, n_robots):
+    """Figs. 3-8, 5-7, 7-10: the true and estimated stability margins over time."""
+    fig, ax = plt.subplots(figsize=(7.5, 4))
+    step = np.array([r['step'] for r in rows])
+    true = np.array([r['margin_true'] for r in rows], dtype=float)
+    ax.plot(step, true, color='C3', label='True S')
+    if n_robots > 1:
+        for k in range(n_robots):
+            est = np.array([r[f'margin_est_r{k + 1}'] for r in rows], dtype=float)
+            ax.plot(step, np.where(np.isfinite(est), est, np.nan), color='C0', lw=0.7,
+                    alpha=0.6, label='Estimated S_hat_r' if k == 0 else None)
+    else:
+        est = np.array([r['margin_est'] for r in rows], dtype=float)
+        ax.plot(step, np.where(np.isfinite(est), est, np.nan), '--', color='C0',
+                label='Estimated S_hat')
+    ax.axhline(0, color='k', lw=0.6)
+    ax.set_xlabel('Iterations (learning, then path shaping)')
+    ax.set_ylabel('Stability margin')
+    ax.set_title('Persistent sensing task stability margin')
+    ax.grid(alpha=0.3)
+    ax.legend()
+    _phase_line(ax, rows)
+    fig.tight_layout()
+    name = 'margins.png'
+    fig.savefig(os.path.join(out_dir, name), dpi=90)
+    plt.close(fig)
+    return name
+
+
+def _accumulation_figure(out_dir, rows):
+    """Fig. 7-11: mean (and max) accumulation over the points of interest."""
+    fig, ax = plt.subplots(figsize=(7.5, 4))
+    step = np.array([r['step'] for r in rows])
+    ax.plot(step, [r['Z_mean'] for r in rows], color='C2', label='mean Z over POIs')
+    ax.plot(step, [r['Z_max'] for r in rows], color='C1', lw=0.8, label='max Z')
+    ax.set_xlabel('Iterations (learning, then path shaping)')
+    ax.set_ylabel('Accumulation Z')
+    ax.set_title('Accumulation function at the points of interest')
+    ax.grid(alpha=0.3)
+    ax.legend()
+    _phase_line(ax, rows)
+    fig.tight_layout()
+    name = 'accumulation.png'
+    fig.savefig(os.path.join(out_dir, name), dpi=90)
+    plt.close(fig)
+    return name
+
+
+def _footprint_figure(out_dir, field, scenario, team):
+    """Final paths with the robots' footprints swept along them, POIs sized by Z."""
+    pc = scenario.persistent
+    fig, ax = plt.subplots(figsize=(6.2, 6))
+    field.draw(ax)
+    for r, p in enumerate(team.paths()):
+        c = _COLOURS[r % len(_COLOURS)]
+        loop = np.vstack([p, p[:1]])
+        # the swept footprint: a line as wide as the footprint, in data units
+        width_pt = 2 * pc.rho[r] * 72 * fig.get_size_inches()[0] * 0.77 / (
+            field.extent[1] - field.extent[0])
+        ax.plot(loop[:, 0], loop[:, 1], '-', color=c, lw=width_pt, alpha=0.18,
+                solid_capstyle='round')
+        ax.plot(loop[:, 0], loop[:, 1], '-', color=c, lw=1.2)
+        ax.plot(p[:, 0], p[:, 1], 'o', ms=2, color='k')
+    kept = team.phi_poi > 0
+    z = team.Z
+    size = 8 + 120 * z / max(float(z.max()), 1e-12)
+    ax.scatter(pc.pois[kept, 0], pc.pois[kept, 1], s=size[kept], facecolors='none',
+               edgecolors='navy', linewidths=1.0, label='POI (phi > 0), size ~ Z')
+    ax.scatter(pc.pois[~kept, 0], pc.pois[~kept, 1], s=4, color='0.6', label='phi = 0')
+    ax.set_title(f'{scenario.name}: final paths, footprints, POIs sized by Z')
+    ax.legend(loc='upper right', fontsize=7)
+    name = 'paths_footprints.png'
+    fig.savefig(os.path.join(out_dir, name), dpi=90, bbox_inches='tight')
     plt.close(fig)
     return name

@@ -33,6 +33,25 @@ from ..core.paths import path_length
 
 METRIC_COLUMNS = ('step', 't', 'phase', 'V', 'H', 'mean_waypoint_error_true',
                   'mean_waypoint_error_est', 'param_error_integral', 'consensus_error')
+PERSISTENT_COLUMNS = ('margin_true', 'margin_est', 'Z_mean', 'Z_max', 'moving_fraction')
+
+
+def metric_columns(scenario):
+    """
+    Return the ``metrics.csv`` columns of a scenario.
+
+    Persistent scenarios add the true margin of the flown profiles, the estimated margin
+    (``margin_est``: the mean of the robots' ``S_hat_r``; with several robots also one
+    ``margin_est_r<k>`` column per robot, 1-based), the mean and maximum of the
+    accumulation field over the points of interest, and the fraction of waypoints the
+    switching rule lets move.
+    """
+    cols = list(METRIC_COLUMNS)
+    if scenario.persistent is not None:
+        cols += PERSISTENT_COLUMNS
+        if scenario.n_robots > 1:
+            cols += [f'margin_est_r{r + 1}' for r in range(scenario.n_robots)]
+    return cols
 
 
 class _Progress:
@@ -59,12 +78,14 @@ def learning_step_bound(scenario):
     """
     Return an upper bound on the learning phase's steps.
 
-    Every robot flies ``learning_laps`` laps of its fixed path at its speed; the bound
-    adds one step per waypoint for the corners it may land exactly on.
+    Every robot flies ``learning_laps`` laps of its fixed path, at worst at its slowest
+    speed; the bound adds one step per waypoint for the corners it may land exactly on.
     """
     laps = scenario.learning_laps
+    # With persistent sensing the speed profile may slow a robot down to v_min.
+    slowest = scenario.speeds if scenario.persistent is None else scenario.persistent.v_min
     per = [path_length(p) / (v * scenario.dt) + len(p) for p, v in
-           zip(scenario.paths, scenario.speeds)]
+           zip(scenario.paths, slowest)]
     return int(math.ceil(laps * max(per))) + 2
 
 
@@ -95,6 +116,7 @@ def run(scenario, out_dir=None, *, quiet=False, figures=True):
     team = Team(scenario)
     initial_paths = team.paths()
     rows = [_row(0, 'learning', team.metrics())]
+    columns = metric_columns(scenario)
     snapshots = {('learning', 0): _snap(team)}
     learn_snaps = set(scenario.learning_snapshots)
     shape_snaps = set(scenario.shaping_snapshots)
@@ -138,18 +160,31 @@ def run(scenario, out_dir=None, *, quiet=False, figures=True):
                    for r, (ip, fp) in enumerate(zip(initial_paths, team.paths()))],
         'learning_steps': learning_steps,
         'shaping_steps': scenario.shaping_steps,
-        'final_metrics': {c: rows[-1][c] for c in METRIC_COLUMNS if c not in ('phase',)},
-        'metrics_after_learning': {c: rows[learning_steps][c] for c in METRIC_COLUMNS
+        'final_metrics': {c: rows[-1][c] for c in columns if c != 'phase'},
+        'metrics_after_learning': {c: rows[learning_steps][c] for c in columns
                                    if c != 'phase'},
         'field_error_after_learning': fields_after_learning,
         'field_error_final': _field_errors(team),
         'quadrature': {'resolution': team.grid.resolution, 'points': int(team.grid.size)},
         'wall_time_s': wall,
     }
+    if scenario.persistent is not None:
+        pc = scenario.persistent
+        for r, rob in enumerate(summary['robots']):
+            a, b = team.offsets[r], team.offsets[r + 1]
+            rob['speed_profile'] = team.segment_speed[a:b].tolist()
+            rob['period'] = float(team.periods[r])
+            rob['margin_est'] = float(team.S_hat[r])
+        summary['pois'] = pc.pois.tolist()
+        summary['phi_pois'] = team.phi_poi.tolist()
+        summary['Z_final'] = team.Z.tolist()
+        summary['margin_true_final'] = team.margin_true
+        summary['lp_failures'] = team.lp_failures
+        summary['estimate_clipped_steps'] = team.estimate_clipped
     if out_dir is not None:
         os.makedirs(out_dir, exist_ok=True)
         with open(os.path.join(out_dir, 'metrics.csv'), 'w', newline='') as f:
-            writer = csv.DictWriter(f, fieldnames=METRIC_COLUMNS)
+            writer = csv.DictWriter(f, fieldnames=columns)
             writer.writeheader()
             writer.writerows(rows)
         with open(os.path.join(out_dir, 'summary.json'), 'w') as f:
@@ -166,16 +201,25 @@ def run(scenario, out_dir=None, *, quiet=False, figures=True):
 
 
 def _row(step, phase, m):
-    return {'step': step, 't': m.t, 'phase': phase, 'V': m.V, 'H': m.H,
-            'mean_waypoint_error_true': m.mean_waypoint_error_true,
-            'mean_waypoint_error_est': m.mean_waypoint_error_est,
-            'param_error_integral': m.param_error_integral,
-            'consensus_error': m.consensus_error}
+    row = {'step': step, 't': m.t, 'phase': phase, 'V': m.V, 'H': m.H,
+           'mean_waypoint_error_true': m.mean_waypoint_error_true,
+           'mean_waypoint_error_est': m.mean_waypoint_error_est,
+           'param_error_integral': m.param_error_integral,
+           'consensus_error': m.consensus_error}
+    if m.margin_true is not None:
+        row.update(margin_true=m.margin_true, margin_est=float(np.mean(m.margin_est)),
+                   Z_mean=m.Z_mean, Z_max=m.Z_max, moving_fraction=m.moving_fraction)
+        if len(m.margin_est) > 1:
+            row.update({f'margin_est_r{r + 1}': float(v) for r, v in enumerate(m.margin_est)})
+    return row
 
 
 def _snap(team):
-    return {'paths': team.paths(), 'robots': team.robot_pos.copy(),
+    snap = {'paths': team.paths(), 'robots': team.robot_pos.copy(),
             'targets': team.target.copy(), 'a_hat': team.a_hat.copy()}
+    if team.persistent is not None:
+        snap['Z'] = team.Z.copy()
+    return snap
 
 
 def _field_errors(team):
