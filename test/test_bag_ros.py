@@ -326,3 +326,70 @@ def test_cli_record_then_replay_in_subprocesses(graph, tmp_path):
     assert proc.returncode == 0, proc.stderr
     wait_for(lambda: len(got) == 10, 10, 'the replayed messages')
     assert [m.data for _, m in got.items] == [f'L{i}' for i in range(10)]
+
+
+def test_player_loops_until_stopped(graph, tmp_path):
+    times = _timing_bag(tmp_path / 'loop', np.random.default_rng(8), n=10)
+    n = len(times)
+    player = None
+
+    class StopAfter(Collector):
+        def __call__(self, msg):
+            super().__call__(msg)
+            if len(self) == 2 * n + 3:
+                player.stop()
+
+    got = StopAfter()
+    sub_node = graph('loop_listener')
+    sub_node.create_subscription(Int32, 'a', got, RELIABLE)
+    sub_node.create_subscription(Int32, 'b', got, RELIABLE)
+    player = Player(graph('player'), bag.BagReader(tmp_path / 'loop'), rate=5.0, loop=True,
+                    wait_for_subscribers_s=10)
+    done = threading.Event()
+    thread = threading.Thread(target=lambda: (player.play(), done.set()), daemon=True)
+    thread.start()
+    assert done.wait(20), 'loop playback did not stop'
+    wait_for(lambda: len(got) >= player.published, 10, 'the published messages')
+    data = [m.data for _, m in got.items]
+    # Two full passes in order, then the start of a third.
+    assert data[:2 * n + 3] == list(range(n)) * 2 + [0, 1, 2]
+    assert player.published < 3 * n
+
+
+def test_recorder_records_every_topic_by_default(graph, tmp_path):
+    node = graph('many')
+    pubs = [node.create_publisher(Int32, f'topic_{k}', RELIABLE) for k in range(3)]
+    recorder = Recorder(graph('rec_all'), bag.BagWriter(tmp_path / 'all'),
+                        discovery_period_s=0.05)
+    wait_for(lambda: all(p.get_subscription_count() > 0 for p in pubs), 10, 'subscriptions')
+    for k, p in enumerate(pubs):
+        for i in range(k + 1):
+            p.publish(Int32(data=i))
+    assert recorder.wait_until(
+        lambda c: all(c.get(f'/topic_{k}', 0) == k + 1 for k in range(3)), timeout_s=10)
+    recorder.close()
+    topics = bag.BagReader(tmp_path / 'all').topics
+    assert {f'/topic_{k}' for k in range(3)} <= set(topics)
+    assert [topics[f'/topic_{k}'].message_count for k in range(3)] == [1, 2, 3]
+
+
+def test_qos_adaptation_follows_rosbag2():
+    from infopath_ros.bag_ros import _adapt_request, parse_remaps, playback_qos, qos_from_dict
+
+    rel_tl = bag.normalize_qos({'reliability': 'reliable', 'durability': 'transient_local'})
+    be_vol = bag.normalize_qos({'reliability': 'best_effort', 'durability': 'volatile'})
+    q = _adapt_request([rel_tl, rel_tl])
+    assert (q['reliability'], q['durability']) == ('reliable', 'transient_local')
+    q = _adapt_request([rel_tl, be_vol])
+    assert (q['reliability'], q['durability']) == ('best_effort', 'volatile')
+    assert playback_qos([rel_tl, dict(rel_tl, depth=3)]) == rel_tl
+    assert playback_qos([rel_tl, be_vol]) == bag.default_qos()
+    p = qos_from_dict(dict(rel_tl, history='unknown', depth=0,
+                           deadline=bag.duration_dict(bag.INFINITE_NS),
+                           lifespan=bag.duration_dict(250_000_000)))
+    assert (p.depth, p.reliability, p.durability) == (
+        10, ReliabilityPolicy.RELIABLE, DurabilityPolicy.TRANSIENT_LOCAL)
+    assert p.lifespan.nanoseconds == 250_000_000
+    assert parse_remaps(['a:=/b', '/c:=d']) == {'/a': '/b', '/c': '/d'}
+    with pytest.raises(ValueError, match='from:=to'):
+        parse_remaps(['a=b'])
