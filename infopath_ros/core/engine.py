@@ -468,9 +468,12 @@ class Team:
             new = self.scenario.region.project(old + dt * u)
             paths = [new[a:b] for a, b in zip(self.offsets[:-1], self.offsets[1:])]
             tp = team_profiles(paths, pc.pois, self._ph, pc.c, pc.rho, pc.v_min, pc.v_max)
-            tol = 1e-9 * np.maximum(1.0, np.abs(self.S_hat))
             new_s = np.asarray(tp.estimated_margins, dtype=float)
-            bad = ~(new_s >= self.S_hat - tol)          # NaN (a failed LP) counts as bad
+            finite = np.isfinite(self.S_hat)
+            # S_hat = +inf (nothing of interest yet) cannot be lowered by a move.
+            floor = np.where(finite, self.S_hat - 1e-9 * np.maximum(1.0, np.abs(
+                np.where(finite, self.S_hat, 0.0))), -np.inf)
+            bad = ~(new_s >= floor)                    # NaN (a failed LP) counts as bad
             if not bad.any():
                 return moving
             worse = np.zeros(len(pc.pois), dtype=bool)

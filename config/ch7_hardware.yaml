@@ -1,0 +1,34 @@
+# Thesis ch. 7 (section 7.3): the two-quadrotor experiment, persistent informative
+# controller for multiple robots (figs. 7-2 .. 7-13). SPEC.md §9, row "ch7 hardware".
+# Each robot zig-zags over one half of the square (fig. 7-3). D_max "very large":
+# zeta * l_rr' = 20. The thesis gives neither the consumption rate nor the speed limits:
+# c = 120 and speeds in [0.3, 3] m/s are our choice (with c = 60 the two robots cannot
+# keep every point of interest bounded on any paths the controller reaches).
+name: ch7_hardware
+description: Two quadrotors, 44 waypoints each, persistent informative controller (thesis 7.3)
+dt: 0.01
+seed: 0
+environment:
+  basis: {grid: [5, 5], sigma: 0.4, rho_trunc: 0.2}
+  weights: {3: 60, 4: 60, 5: 60, 10: 60, 15: 60, 20: 60, 23: 60, 24: 60, 25: 60}
+quadrature: {resolution: 128}
+controller: {K: 90, W_s: 150, W_n: 6}
+adaptation: {gamma: 3000, Gamma: 1.0, w: 3, zeta: 20, l_const: 1.0}
+persistent:
+  rho: 0.12
+  c: 120
+  v_min: 0.3
+  v_max: 3.0
+  pois: {grid: [10, 10]}
+  tau_dwell: 0.009
+phases: {learning_laps: 1, shaping_steps: 600}
+robots:
+  - start: 0
+    path:
+      zigzag: {n: 44, box: [[0.05, 0.05], [0.45, 0.95]], rows: 4, axis: y}
+  - start: 0
+    path:
+      zigzag: {n: 44, box: [[0.55, 0.05], [0.95, 0.95]], rows: 4, axis: y}
+figures:
+  learning_snapshots: [1, 50]
+  shaping_snapshots: [1, 25, 100, 200, 400, 600]

@@ -1,0 +1,159 @@
+# Copyright 2026 The infopath_ros authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+Tests of persistent sensing in the simulator (SPEC §6, thesis ch. 3 and 5).
+
+The estimated margin under the persistent controller with the guard may only change
+through the estimate itself (the paths never lower it): we allow 2e-3 per step, ten
+times the largest drop measured on ch3 (4.7e-4, the adaptation still refining a_hat).
+"""
+
+import copy
+import os
+
+from infopath_ros.core.errors import ConfigError
+from infopath_ros.core.scenario import load_scenario, parse_scenario
+from infopath_ros.core.speed_lp import margin_of_profile
+from infopath_ros.sim.runner import metric_columns, run
+import numpy as np
+import pytest
+import yaml
+
+CONFIG = os.path.join(os.path.dirname(__file__), '..', 'config')
+
+
+def _load(name, **over):
+    return load_scenario(os.path.join(CONFIG, name), overrides=over)
+
+
+@pytest.fixture(scope='module')
+def ch3():
+    return run(_load('ch3_single_pic.yaml'), quiet=True, figures=False)
+
+
+def _series(s, key, phase=None):
+    return np.array([r[key] for r in s['history'] if phase is None or r['phase'] == phase],
+                    dtype=float)
+
+
+def test_ch3_true_margin_starts_negative_and_ends_positive(ch3):
+    true = _series(ch3, 'margin_true')
+    assert true[0] < 0 and true[-1] > 0, (true[0], true[-1])
+
+
+def test_estimated_margin_never_lowered_by_the_paths(ch3):
+    est = _series(ch3, 'margin_est', 'shaping')
+    drops = np.diff(est)
+    assert drops.min() > -2e-3, drops.min()
+    assert est[-1] > est[0] + 1.0          # and it really rises
+
+
+def test_first_order_switch_alone_chatters_and_the_guard_removes_it():
+    """The thesis's rule (3.4) without the guard lets the margin fall through moves."""
+    sc = _load('ch3_single_pic.yaml', **{'phases.shaping_steps': 120, 'persistent.guard': False})
+    est = _series(run(sc, quiet=True, figures=False), 'margin_est', 'shaping')
+    assert np.diff(est).min() < -0.5       # measured: -4.4 (README, "Persistent sensing")
+
+
+def test_reported_margin_is_that_of_the_profile_flown(ch3):
+    sc = _load('ch3_single_pic.yaml')
+    path = np.array(ch3['robots'][0]['final_path'])
+    speeds = np.array(ch3['robots'][0]['speed_profile'])
+    assert speeds.shape == (len(path),)
+    pc = sc.persistent
+    assert np.all(speeds >= pc.v_min[0] - 1e-9) and np.all(speeds <= pc.v_max[0] + 1e-9)
+    phi = sc.basis.evaluate(pc.pois) @ sc.a_true
+    rep = margin_of_profile([path], [speeds], pc.pois, phi, pc.c, pc.rho)
+    assert rep.margin == pytest.approx(ch3['margin_true_final'], rel=1e-9)
+    assert ch3['robots'][0]['period'] == pytest.approx(float(np.sum(
+        np.linalg.norm(np.roll(path, -1, 0) - path, axis=1) / speeds)), rel=1e-9)
+
+
+def test_accumulation_is_integrated_and_bounded_once_stable(ch3):
+    z_max = _series(ch3, 'Z_max')
+    z_mean = _series(ch3, 'Z_mean')
+    assert np.all(z_mean <= z_max + 1e-12) and np.all(z_mean >= 0)
+    # Stable at the end: over the last 150 steps the peak does not grow.
+    true = _series(ch3, 'margin_true')
+    assert true[-150:].min() > 0
+    assert z_max[-1] <= z_max[-150] + 1e-9
+    assert len(ch3['Z_final']) == len(ch3['pois'])
+
+
+def test_team_scenario_columns_and_summary():
+    sc = _load('ch7_hardware.yaml', **{'phases.shaping_steps': 30, 'quadrature.resolution': 64})
+    s = run(sc, quiet=True, figures=False)
+    cols = metric_columns(sc)
+    for c in ('margin_true', 'margin_est', 'Z_mean', 'Z_max', 'margin_est_r1', 'margin_est_r2'):
+        assert c in cols
+        assert c in s['history'][-1]
+    assert len(s['pois']) == 100
+    for r in s['robots']:
+        assert len(r['speed_profile']) == len(r['final_path']) == 44
+        assert r['period'] > 0
+    # estimates agree after consensus, so do the robots' estimated margins
+    last = s['history'][-1]
+    assert last['margin_est_r1'] == pytest.approx(last['margin_est_r2'], rel=1e-3, abs=1e-3)
+
+
+BASE = yaml.safe_load(open(os.path.join(CONFIG, 'ch3_single_pic.yaml')))
+
+
+def _with(**changes):
+    d = copy.deepcopy(BASE)
+    for k, v in changes.items():
+        cur = d
+        parts = k.split('.')
+        for p in parts[:-1]:
+            cur = cur[p]
+        cur[parts[-1]] = v
+    return d
+
+
+@pytest.mark.parametrize('changes,match', [
+    ({'persistent.v_min': 0.0}, r'persistent\.v_min: must be > 0'),
+    ({'persistent.v_min': 5.0}, r'persistent\.v_min: must be < v_max'),
+    ({'persistent.c': 5.0}, r'persistent\.c: must exceed phi'),
+    ({'persistent.rho': -1.0}, r'persistent\.rho: must be > 0'),
+    ({'persistent.pois': {'points': [[0.9, 0.9], [0.95, 0.1]]}},
+     r'persistent\.pois: no point of interest has phi > 0'),
+    ({'persistent.pois': {'points': [[1.5, 0.5]]}}, r'persistent\.pois\.points\[0\]'),
+    ({'persistent.pois': {'points': []}}, r'persistent\.pois\.points: must be a non-empty'),
+    ({'persistent.pois': {'grid': [12, 12], 'points': [[0.1, 0.1]]}}, r'exactly one'),
+    ({'persistent.c': [200, 300]}, r'persistent\.c: must be a number or a list of 1'),
+    ({'persistent.guard': 'yes'}, r'persistent\.guard: must be true or false'),
+    ({'persistent.unknown': 1}, r'persistent\.unknown: unknown key'),
+])
+def test_bad_persistent_input_is_refused(changes, match):
+    with pytest.raises(ConfigError, match=match):
+        parse_scenario(_with(**changes))
+
+
+def test_speed_is_refused_when_the_profile_sets_it():
+    d = copy.deepcopy(BASE)
+    d['robots'][0]['speed'] = 3.0
+    with pytest.raises(ConfigError, match=r'robots\[0\]\.speed: with persistent sensing'):
+        parse_scenario(d)
+
+
+def test_unreachable_points_of_interest_are_reported_not_hidden():
+    """A POI far from every path caps the margin at -phi_i; the run says so."""
+    d = _with(**{'persistent.pois': {'points': [[0.1, 0.3], [0.05, 0.28]]},
+                 'phases.shaping_steps': 5, 'quadrature.resolution': 48})
+    d['robots'][0]['path'] = {'waypoints': [[0.6, 0.6], [0.9, 0.6], [0.9, 0.9], [0.6, 0.9]]}
+    s = run(parse_scenario(d), quiet=True, figures=False)
+    sc = parse_scenario(d)
+    phi = sc.basis.evaluate(sc.persistent.pois) @ sc.a_true
+    assert s['margin_true_final'] == pytest.approx(-phi.max(), rel=1e-9)
