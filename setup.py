@@ -46,6 +46,7 @@ setup(
         'test': [
             'pytest>=7',
             'colcon-common-extensions',
+            'rosbags>=0.10',
         ],
     },
     zip_safe=True,

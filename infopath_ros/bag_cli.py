@@ -101,7 +101,7 @@ def run_record(args):
                         stop_event=stop)
     except (BagError, ValueError) as exc:
         sys.stderr.write(f'infopath record: {exc}\n')
-        return 2
+        return 1
     total = sum(counts.values())
     sys.stderr.write(f'infopath record: {total} messages on {len(counts)} topics '
                      f'-> {args.directory}\n')
@@ -119,6 +119,6 @@ def run_replay(args):
                    wait_for_subscribers_s=args.wait_for_subscribers)
     except (BagError, ValueError) as exc:
         sys.stderr.write(f'infopath replay: {exc}\n')
-        return 2
+        return 1
     sys.stderr.write(f'infopath replay: {n} messages published from {args.bag}\n')
     return 0

@@ -62,6 +62,16 @@ def _run_sim(args):
     return 0
 
 
+def _add_module_command(sub, name, module, add, run, help_text):
+    """Register a subcommand whose arguments and body live in another module."""
+    import importlib
+
+    mod = importlib.import_module(module, __package__)
+    p = sub.add_parser(name, help=help_text, description=help_text)
+    getattr(mod, add)(p)
+    p.set_defaults(func=getattr(mod, run))
+
+
 def build_parser():
     """Return the argument parser of every subcommand."""
     parser = argparse.ArgumentParser(
@@ -70,6 +80,10 @@ def build_parser():
     sub = parser.add_subparsers(dest='command', metavar='COMMAND')
     sub.required = True
     _add_sim(sub)
+    _add_module_command(sub, 'record', '.bag_cli', 'add_record_arguments', 'run_record',
+                        'record topics of a running graph into a rosbag2-compatible MCAP bag')
+    _add_module_command(sub, 'replay', '.bag_cli', 'add_replay_arguments', 'run_replay',
+                        'publish a bag with its recorded timing and QoS')
     return parser
 
 
