@@ -50,14 +50,23 @@ DEFAULT_RESOLUTION = 128
 # Largest lattice accepted (memory: ~60 bytes per point plus the basis non-zeros).
 _MAX_RESOLUTION = 4096
 
-# Tiles of the locality certificate: a site is "near" a tile within this many tiles.
-_TILE_REACH = 2
+# Lattice points per side of a certificate tile (GridPartition notes): small tiles keep
+# the candidate lists short and the certificate local; ~4096 of them at 256^2.
+_TILE_POINTS = 4
 
-# Candidate owners tried first when a point is re-queried (sites nearest its old owner).
-_CANDIDATES = 10
+# At most this many tiles per side (so tile ids fit the uint16 radix sort up to 256^2
+# tiles and per-tile work stays small next to the per-point work).
+_MAX_TILES_SIDE = 256
 
-# Brute-force tie resolution works on blocks of this many (point, site) pairs.
-_BRUTE_BLOCK = 1 << 20
+# Margin of the candidate lists as a fraction of the mean site spacing: lists stay
+# valid until a site has travelled half of it.
+_MARGIN = 0.3
+
+# Tiles per side of the blocks whose largest reach bounds a list rebuild's search.
+_BLOCK = 8
+
+# A dense re-query works on blocks of this many (point, candidate) pairs.
+_QUERY_BLOCK = 1 << 20
 
 
 @dataclass(frozen=True)
@@ -151,6 +160,30 @@ def _read_only(a):
     v.flags.writeable = False
     return v
 
+def _ranges(starts, stops):
+    """Return the concatenation of ``arange(starts[i], stops[i])`` without a Python loop."""
+    lens = stops - starts
+    tot = int(lens.sum())
+    if tot == 0:
+        return np.zeros(0, dtype=np.intp)
+    shift = starts - np.concatenate([[0], np.cumsum(lens)[:-1]])
+    return np.repeat(shift, lens) + np.arange(tot)
+
+
+def _box_near(px, py, box):
+    """Return the distance from points to boxes ``(xlo, xhi, ylo, yhi)`` (broadcast)."""
+    xlo, xhi, ylo, yhi = box
+    dx = np.maximum(np.maximum(xlo - px, px - xhi), 0.0)
+    dy = np.maximum(np.maximum(ylo - py, py - yhi), 0.0)
+    return np.hypot(dx, dy)
+
+
+def _box_far(px, py, box):
+    """Return the largest distance from points to the points of boxes (broadcast)."""
+    xlo, xhi, ylo, yhi = box
+    return np.hypot(np.maximum(np.abs(px - xlo), np.abs(px - xhi)),
+                    np.maximum(np.abs(py - ylo), np.abs(py - yhi)))
+
 
 class GridPartition:
     """
@@ -186,32 +219,45 @@ class GridPartition:
     stats : dict
         About the last update: ``moved`` (sites that moved), ``requeried`` (points
         whose owner was recomputed), ``changed`` (points that changed owner), ``ties``
-        (points resolved by brute force because two sites were within round-off),
-        ``refreshed`` (moments recomputed from scratch).
+        (re-queried points whose two nearest sites are within round-off, ``tol``, of
+        each other), ``refreshed`` (moments recomputed from scratch), ``rebuilt``
+        (candidate lists rebuilt).
 
     Notes
     -----
-    Incremental exactness. When a point ``q``'s owner ``o`` was last computed exactly,
-    with nearest distance ``d1`` and second-nearest ``d2``, let ``D_j`` be the path
-    length site ``j`` has travelled since (the sum of its per-update displacements).
-    Then ``||q - p_o|| <= d1 + D_o``. For the other sites the bound is local: the region
-    is cut into square tiles of about one site spacing ``h``; at each update a tile
-    records the largest displacement among the sites that end the update within
-    ``r`` tiles of it (so every site closer than ``rho = r h`` to the tile), and
-    ``E_T`` sums these records. A site ``j != o`` either stayed within ``rho`` of the
-    point's tile ``T`` throughout, so ``||q - p_j|| >= d2 - E_T``, or was at least
-    ``rho`` away at its last update outside, so ``||q - p_j|| >= rho - E_T`` (only its
-    steps since then, all recorded in ``E_T``, brought it closer). Hence the owner
-    cannot have changed while ``d1 + D_o + tol < min(d2, rho) - E_T`` (``E_T`` and ``D_o``
-    taken since the query; ``tol`` ~ 1e-9 of the coordinate scale covers round-off).
-    ``update`` re-queries only the points where this fails, looks for their owner
-    among the sites nearest to the old owner (exact by a distance bound, with a k-d
-    tree fallback), and moves the moments of the points whose owner changed from the
-    old cell to the new one (subtract, add: one ``bincount`` over their basis
-    non-zeros). Points within ``tol`` of a tie are resolved by brute force with the
-    canonical formula and re-resolved at every update. Cost: one gather and compare
-    over the grid plus work proportional to the points near cell boundaries that the
-    motion can reach; sites that sit still cost nothing.
+    Tiles and candidate lists. The grid points are stored tile by tile: squares of
+    about ``4 x 4`` lattice points, each with the bounding box ``B_T`` of its points.
+    Every tile keeps a candidate list ``C_T``, sorted by site index: with ``F_T`` an
+    upper bound of ``min_j max_{q in B_T} ||q - p_j||`` (the farthest corner from the
+    current owner of one of its corner points) and a margin ``mu`` (0.3 of the mean
+    site spacing), ``C_T = {j : dist(p_j, B_T) <= F_T + mu}`` at the last rebuild.
+    While no site has travelled (path length) ``mu / 2`` since, every site outside
+    ``C_T`` is still farther from every point of ``B_T`` than the site defining
+    ``F_T``, so it owns nothing there: the owner of a point is the argmin of the
+    canonical formula over ``C_T`` alone, lowest index first on exact ties, i.e.
+    exactly the full brute-force result, with no tie pass. The lists are rebuilt
+    (vectorised: every site against the tiles of the square of half-side
+    ``max_T F_T + mu`` around it) when a site has travelled ``mu / 2``.
+
+    Incremental exactness. Each tile accumulates ``E_T``, the sum over updates of the
+    largest step among the sites of its list at that update. When a point ``q`` was
+    last queried (owner ``o``, nearest distance ``d1``, second nearest ``d2`` over
+    ``C_T``), every later competitor ``j`` of the list has ``||q - p_j|| >= d2 - dE``
+    and ``||q - p_o|| <= d1 + dE`` (``o`` owns ``q`` until the certificate fails, so it
+    is in the list at every update and its steps are in ``E_T``), ``dE`` the growth of
+    ``E_T`` since. So ``o`` still owns ``q`` while ``2 dE < d2 - d1 - tol`` (``tol`` ~
+    1e-9 of the coordinate scale, far above the round-off of distances and sums); the
+    point stores ``c = E_T + (d2 - d1 - tol) / 2`` and is re-queried once ``E_T >= c``.
+    A site entering a list at a rebuild is not covered by ``d2``: at that update its
+    distance from every point of the tile is at least its box distance ``lambda``,
+    so the certificate of each point of the tile is capped to
+    ``E_T + (lambda - ||q - p_o|| - tol) / 2``. Every tile keeps the minimum of its
+    points' ``c``; an update gathers one max of the list's steps per tile, compares
+    it with that minimum, and checks points only in the tiles that fail (contiguous
+    slices). The moments of the points whose owner changed move from the old cell
+    to the new one (subtract, add: one ``bincount`` over their basis non-zeros).
+    Sites that sit still add nothing to ``E_T``; an update where no site moved does
+    nothing.
 
     The moment arrays are updated in place: the read-only views stay current (copy
     them to keep a snapshot).
@@ -229,22 +275,24 @@ class GridPartition:
         p = self._check(positions, first=True)
         self._n = len(p)
         self._m = basis.size
-        q = grid.points
+        self._qscale = float(np.abs(grid.points).max())
+        self._setup_tiles(len(p))
+        q = grid.points[self._perm]
         self._qx = np.ascontiguousarray(q[:, 0])
         self._qy = np.ascontiguousarray(q[:, 1])
-        self._qscale = float(np.abs(q).max())
-        # The basis non-zeros on the grid, sorted by point (CSR), premultiplied by the
-        # weights and by q, |q|^2: everything that does not depend on the sites.
+        self._w = grid.weights[self._perm]
+        # The basis non-zeros on the grid (tile order), sorted by point (CSR),
+        # premultiplied by the weights and by q, |q|^2: everything that does not depend
+        # on the sites.
         rows, cols, vals = basis.evaluate_sparse(q)
         order = np.argsort(rows, kind='stable')
         rows, cols = rows[order], cols[order]
-        wk = vals[order] * grid.weights[rows]
+        wk = vals[order] * self._w[rows]
         self._rows = rows
         self._cols = cols
         self._indptr = np.concatenate([[0], np.cumsum(np.bincount(rows, minlength=len(q)))])
         self._vals = np.stack([wk, wk * q[rows, 0], wk * q[rows, 1],
                                wk * (q[rows, 0] ** 2 + q[rows, 1] ** 2)])
-        self._setup_tiles(len(p))
         self._full(p)
 
     # -- public -------------------------------------------------------------------------
@@ -272,7 +320,7 @@ class GridPartition:
     @property
     def labels(self):
         """Owner of each grid point ``(G,)`` (read-only)."""
-        return _read_only(self._labels)
+        return _read_only(self._labels_out)
 
     @property
     def km(self):
@@ -317,38 +365,31 @@ class GridPartition:
         self._p = p
         self._count += 1
         moved = int(np.count_nonzero(step))
-        self._travel += step
-        self._gmax += float(step.max())
+        requeried = scanned = changed = ties = 0
+        rebuilt = False
         if moved:
-            self._near += self._tile_steps(p, step)
-        tol = self._tol(p)
-        # Certified points: d1 + D_o + tol < min(d2, rho) - E_T (class notes). The stored
-        # certificate holds min(d2, rho) - d1 - tol plus both counters at the last query.
-        bad = np.flatnonzero(self._travel[self._labels] + self._near[self._ptile]
-                             >= self._cert)
-        changed = 0
-        ties = 0
-        if len(bad):
-            new, cert, ties = self._requery(p, bad, tol)
-            diff = new != self._labels[bad]
-            self._cert[bad] = cert
-            if diff.any():
-                pts = bad[diff]
-                old_l = self._labels[pts]
-                new_l = new[diff]
-                self._labels[pts] = new_l
-                changed = len(pts)
-                self._move_moments(pts, old_l, new_l)
+            tol = self._tol(p)
+            self._px[:-1] = p[:, 0]
+            self._py[:-1] = p[:, 1]
+            # E_T grows by the largest step in the list the certificates were made with.
+            self._stepx[:-1] = step
+            self._E += np.maximum.reduceat(self._stepx[self._csite], self._cptr[:-1])
+            self._since += step
+            if 2.0 * float(self._since.max()) >= self._margin - 2.0 * tol:
+                self._build_lists(p, tol)
+                rebuilt = True
+            requeried, scanned, changed, ties = self._recheck(tol)
         refreshed = self._count % self._refresh_every == 0
         if refreshed:
             self._moments()
-            # Rebase the travel counters so they never grow without bound.
-            self._cert -= self._travel[self._labels] + self._near[self._ptile]
-            self._travel[:] = 0.0
-            self._near[:] = 0.0
-            self._nb_state = None
-        self.stats = {'moved': moved, 'requeried': int(len(bad)), 'changed': changed,
-                      'ties': ties, 'refreshed': refreshed}
+            # Rebase the certificate counters so they never grow without bound.
+            e = np.repeat(self._E, self._tcount)
+            self._c -= e
+            self._c3 -= e
+            self._E[:] = 0.0
+        self.stats = {'moved': moved, 'requeried': requeried, 'scanned': scanned,
+                      'changed': changed, 'ties': ties, 'refreshed': refreshed,
+                      'rebuilt': rebuilt}
         return self
 
     # -- internals -------------------------------------------------------------------------
@@ -368,162 +409,258 @@ class GridPartition:
         return p
 
     def _tol(self, p):
-        # Distances are O(scale); cKDTree and the brute-force formula differ by a few ulps
-        # of it. 1e-9 relative is far above that and far below any grid spacing.
+        # Distances are O(scale) and accurate to a few ulps of it. 1e-9 relative is far
+        # above that and far below any grid spacing.
         return 1e-9 * (self._qscale + float(np.abs(p).max()) + 1.0)
 
     def _setup_tiles(self, n):
-        # Coarse tiles of about one site spacing; a site "near" a tile is one in the
-        # (2 r + 1)^2 block of tiles around it, so any site within rho = r * tile of the
-        # tile is near.
-        xmin, ymin = self._qx.min(), self._qy.min()
-        xmax, ymax = self._qx.max(), self._qy.max()
-        side = max(1, min(64, int(round(np.sqrt(n)))))
-        ext = max(xmax - xmin, ymax - ymin, 1e-12)
-        h = ext / side
-        nx = max(1, int(np.ceil((xmax - xmin) / h - 1e-9)))
-        ny = max(1, int(np.ceil((ymax - ymin) / h - 1e-9)))
-        self._tiles = (ny, nx)
-        self._tile_org = (xmin, ymin)
-        self._tile_h = h
-        self._tile_r = _TILE_REACH
-        self._rho = _TILE_REACH * h
-        self._ptile = self._tile_index(self._qx, self._qy)
-
-    def _tile_index(self, x, y):
-        ny, nx = self._tiles
-        ix = np.clip(np.floor((x - self._tile_org[0]) / self._tile_h), 0, nx - 1).astype(np.intp)
-        iy = np.clip(np.floor((y - self._tile_org[1]) / self._tile_h), 0, ny - 1).astype(np.intp)
-        return iy * nx + ix
-
-    def _tile_steps(self, p, step):
-        """Return per tile the largest step of the sites near it (ending near it)."""
-        ny, nx = self._tiles
-        t = np.zeros(ny * nx)
-        np.maximum.at(t, self._tile_index(p[:, 0], p[:, 1]), step)
-        # Separable (2 r + 1)^2 maximum filter, zero outside (steps are >= 0); shifted
-        # slices beat scipy.ndimage's call overhead on a grid this small.
-        r = self._tile_r
-        z = np.zeros((ny + 2 * r, nx + 2 * r))
-        z[r:r + ny, r:r + nx] = t.reshape(ny, nx)
-        rowmax = z[:, 2 * r:].copy()
-        for k in range(2 * r):
-            np.maximum(rowmax, z[:, k:k + nx], out=rowmax)
-        out = rowmax[2 * r:].copy()
-        for k in range(2 * r):
-            np.maximum(out, rowmax[k:k + ny], out=out)
-        return out.ravel()
+        """Cut the grid into tiles; store the tile-by-tile point order and the boxes."""
+        q = self._grid.points
+        lo = q.min(axis=0)
+        hi = q.max(axis=0)
+        ext = float(max(hi[0] - lo[0], hi[1] - lo[1]))
+        if ext <= 0.0:
+            ext = 1.0
+        # Lattice pitch of a from_region grid; the origin sits half a pitch before the
+        # first point so that no lattice point lies on a tile edge.
+        pitch = ext / max(self._grid.resolution - 1, 1)
+        side = max(_TILE_POINTS * pitch, ext / (_MAX_TILES_SIDE - 1))
+        org = lo - 0.5 * pitch
+        nx = int((hi[0] - org[0]) // side) + 1
+        ny = int((hi[1] - org[1]) // side) + 1
+        ix = np.clip(((q[:, 0] - org[0]) // side).astype(np.intp), 0, nx - 1)
+        iy = np.clip(((q[:, 1] - org[1]) // side).astype(np.intp), 0, ny - 1)
+        cell = iy * nx + ix
+        self._perm = np.argsort(cell, kind='stable')
+        cells, count = np.unique(cell, return_counts=True)
+        T = len(cells)
+        self._ntiles = T
+        self._tcell = cells
+        self._cell2tile = np.full(nx * ny, -1, dtype=np.intp)
+        self._cell2tile[cells] = np.arange(T)
+        self._tcount = count
+        self._tstart = np.concatenate([[0], np.cumsum(count)]).astype(np.intp)
+        self._ptile = np.repeat(np.arange(T), count)
+        qs = q[self._perm]
+        st = self._tstart[:-1]
+        self._box = np.stack([np.minimum.reduceat(qs[:, 0], st),
+                              np.maximum.reduceat(qs[:, 0], st),
+                              np.minimum.reduceat(qs[:, 1], st),
+                              np.maximum.reduceat(qs[:, 1], st)])
+        self._tiling = (nx, ny, float(org[0]), float(org[1]), float(side))
+        spacing = np.sqrt(max((hi[0] - lo[0]) * (hi[1] - lo[1]), ext * pitch) / n)
+        self._margin = _MARGIN * float(spacing)
+        # Tile ids fit the uint16 radix sort when there are few enough tiles.
+        self._tile_dtype = np.uint16 if T <= 1 << 16 else np.intp
 
     def _full(self, p):
+        n, T, G = self._n, self._ntiles, self._grid.size
         self._p = p
         self._count = 0
-        self._travel = np.zeros(self._n)
-        self._gmax = 0.0
-        self._nb_state = None
-        self._near = np.zeros(self._tiles[0] * self._tiles[1])
-        allpts = np.arange(self._grid.size)
-        self._labels, self._cert, ties = self._query(p, allpts, self._tol(p))
+        self._px = np.append(p[:, 0], np.inf)       # a dummy site at infinity pads lists
+        self._py = np.append(p[:, 1], np.inf)
+        self._stepx = np.zeros(n + 1)
+        self._E = np.zeros(T)
+        self._c = np.full(G, np.inf)
+        self._c3 = np.full(G, np.inf)
+        self._run = np.full(G, n, dtype=np.intp)
+        self._cptr = None
+        # Any site bounds F_T; the one nearest the tile centre keeps the first lists short.
+        if n > 1:
+            centres = np.column_stack([0.5 * (self._box[0] + self._box[1]),
+                                       0.5 * (self._box[2] + self._box[3])])
+            guess = cKDTree(p).query(centres)[1].astype(np.intp)
+        else:
+            guess = np.zeros(T, dtype=np.intp)
+        self._labels = np.repeat(guess, self._tcount)
+        tol = self._tol(p)
+        self._build_lists(p, tol)
+        allpts = np.arange(G)
+        ties = self._scan(allpts, tol)
+        lab = self._labels
+        self._labels_out = np.empty_like(lab)
+        self._labels_out[self._perm] = lab
         self._moments()
-        self.stats = {'moved': self._n, 'requeried': self._grid.size, 'changed': self._grid.size,
-                      'ties': ties, 'refreshed': True}
+        self.stats = {'moved': n, 'requeried': G, 'scanned': G, 'changed': G, 'ties': ties,
+                      'refreshed': True, 'rebuilt': True}
 
-    def _query(self, p, pts, tol):
-        """Return exact owners and fresh certificates of grid points ``pts``."""
-        q = np.column_stack([self._qx[pts], self._qy[pts]])
-        if self._n == 1:
-            lab = np.zeros(len(pts), dtype=np.intp)
-            return lab, np.full(len(pts), np.inf), 0
-        d, idx = cKDTree(p).query(q, k=2)
-        lab = idx[:, 0].astype(np.intp)
-        return self._finish(p, pts, lab, d[:, 0], d[:, 1], tol)
-
-    def _requery(self, p, pts, tol):
+    def _build_lists(self, p, tol):
         """
-        Return exact owners and certificates of ``pts``, searching near the old owners.
+        Rebuild the candidate lists of all tiles at the sites ``p`` (class notes).
 
-        The candidates of a point whose old owner is ``o`` are the ``k`` sites nearest to
-        ``p_o`` (``o`` itself included), ``r_o`` the distance from ``p_o`` to the
-        farthest of them. A site ``j`` outside the candidates has
-        ``||p_j - p_o|| >= r_o``, hence ``||q - p_j|| >= r_o - ||q - p_o||``; where the
-        best candidate is nearer than that (by ``tol``), it is the owner, and
-        ``min(second candidate, r_o - ||q - p_o||)`` bounds the second distance from
-        below. The remaining points go through the k-d tree.
+        ``R_T = F_T + mu``. Every site is paired with the tiles within ``R_b`` of it,
+        ``R_b`` the largest ``R_T`` of the block of 8 x 8 tiles (so one far-reaching tile
+        does not make every site scan the whole grid); the pairs with box distance
+        ``<= R_T`` form the lists. Sites new to a list cap the certificates of the
+        tile's points.
         """
-        n = self._n
-        if n == 1:
-            return self._query(p, pts, tol)
-        nb, reach = self._candidates(p)
+        n, T = self._n, self._ntiles
+        nx, ny, ox, oy, side = self._tiling
+        box = self._box
+        lab = self._labels
+        st = self._tstart
+        o1 = lab[st[:-1]]
+        o2 = lab[st[1:] - 1]
+        reach = np.minimum(_box_far(p[o1, 0], p[o1, 1], box),
+                           _box_far(p[o2, 0], p[o2, 1], box)) + self._margin
+        # Largest reach per block of B x B tiles.
+        B = _BLOCK
+        nbx, nby = -(-nx // B), -(-ny // B)
+        grid_r = np.zeros(nby * B * nbx * B)
+        cell = self._tcell
+        grid_r[(cell // nx) * (nbx * B) + cell % nx] = reach
+        rb = grid_r.reshape(nby, B, nbx, B).max(axis=(1, 3)).ravel()
+        rb = rb * (1.0 + 1e-12) + tol
+        # Tile-index rectangle of every (site, block) pair: the block's tiles within R_b.
+        bx = np.tile(np.arange(nbx), nby)
+        by = np.repeat(np.arange(nby), nbx)
+        px = p[:, 0, None]
+        py = p[:, 1, None]
+        x0 = np.maximum((px - rb - ox) // side, bx * B).astype(np.intp)
+        x1 = np.minimum((px + rb - ox) // side, np.minimum(bx * B + B, nx) - 1).astype(np.intp)
+        y0 = np.maximum((py - rb - oy) // side, by * B).astype(np.intp)
+        y1 = np.minimum((py + rb - oy) // side, np.minimum(by * B + B, ny) - 1).astype(np.intp)
+        cx = np.maximum(x1 - x0 + 1, 0)
+        cy = np.maximum(y1 - y0 + 1, 0)
+        cnt = (cx * cy).ravel()
+        pair = np.flatnonzero(cnt)
+        cnt = cnt[pair]
+        rep = np.repeat(np.arange(len(pair)), cnt)
+        k = np.arange(len(rep)) - np.repeat(np.cumsum(cnt) - cnt, cnt)
+        pr = pair[rep]
+        cxs = cx.ravel()[pr]
+        cell = (y0.ravel()[pr] + k // cxs) * nx + x0.ravel()[pr] + k % cxs
+        tile = self._cell2tile[cell]
+        site = pr // (nbx * nby)
+        keep = tile >= 0
+        site, tile = site[keep], tile[keep]
+        near = _box_near(p[site, 0], p[site, 1], box[:, tile])
+        keep = near <= reach[tile]
+        site, tile, near = site[keep], tile[keep], near[keep]
+        # Pairs come ordered by site; a stable sort by tile orders them by (tile, site).
+        order = np.argsort(tile.astype(self._tile_dtype), kind='stable')
+        site, tile, near = site[order], tile[order], near[order]
+        per = np.bincount(tile, minlength=T)
+        old = None if self._cptr is None else (self._cptr, self._csite)
+        self._cptr = np.concatenate([[0], np.cumsum(per)]).astype(np.intp)
+        self._csite = site
+        self._clen = per
+        # The same lists padded with the dummy site, one row per rank (>= 3 rows).
+        rank = np.arange(len(site)) - (self._cptr[:-1])[tile]
+        self._cpad = np.full((max(int(per.max()), 3), T), n, dtype=np.intp)
+        self._cpad[rank, tile] = site
+        self._since = np.zeros(n)
+        if old is None:
+            return
+        # Entrants: sites in the new list of a tile and not in its old one.
+        optr, osite = old
+        okeys = np.repeat(np.arange(T), np.diff(optr)) * (n + 1) + osite
+        nkeys = tile * (n + 1) + site
+        pos = np.minimum(np.searchsorted(okeys, nkeys), len(okeys) - 1)
+        new = okeys[pos] != nkeys
+        if not new.any():
+            return
+        lam = np.full(T, np.inf)
+        np.minimum.at(lam, tile[new], near[new])
+        et = np.flatnonzero(lam < np.inf)
+        pts = _ranges(st[et], st[et + 1])
+        o = self._labels[pts]
+        d1 = np.hypot(self._qx[pts] - p[o, 0], self._qy[pts] - p[o, 1])
+        t = self._ptile[pts]
+        e = self._E[t] + lam[t]
+        self._c[pts] = np.minimum(self._c[pts], 0.5 * (e + self._E[t] - d1 - tol))
+        self._c3[pts] = np.minimum(self._c3[pts], e)
+
+    def _recheck(self, tol):
+        """
+        Re-decide the points whose certificate failed; move their moments.
+
+        First between the owner and the runner-up, exactly, while the other candidates
+        are provably farther (``c3``); the rest against their whole candidate list.
+        """
+        pts = np.flatnonzero(self._c <= np.repeat(self._E, self._tcount))
+        if len(pts) == 0:
+            return 0, 0, 0, 0
+        Et = self._E[self._ptile[pts]]
         old = self._labels[pts]
+        run = self._run[pts]
         qx = self._qx[pts]
         qy = self._qy[pts]
-        # Row gathers of per-site candidate coordinates are much cheaper than gathering
-        # (U, k) scattered entries of p.
-        dx = qx[:, None] - np.take(p[:, 0][nb], old, axis=0)
-        dy = qy[:, None] - np.take(p[:, 1][nb], old, axis=0)
+        dx = qx - self._px[old]
+        dy = qy - self._py[old]
+        ddo = dx * dx + dy * dy
+        dx = qx - self._px[run]
+        dy = qy - self._py[run]
+        ddr = dx * dx + dy * dy
+        # Canonical comparison of the two, lowest index on an exact tie.
+        swap = (ddr < ddo) | ((ddr == ddo) & (run < old))
+        so = np.sqrt(ddo)
+        sr = np.sqrt(ddr)
+        d_own = np.minimum(so, sr)
+        lim = self._c3[pts] - Et
+        gap = np.minimum(np.maximum(so, sr), lim) - d_own - tol
+        self._labels[pts] = np.where(swap, run, old)
+        self._run[pts] = np.where(swap, old, run)
+        self._c[pts] = Et + 0.5 * gap
+        # Where another candidate may be nearer than the two, scan the whole list.
+        far = d_own + tol >= lim
+        bad = pts[far]
+        ties = int(np.count_nonzero(gap[~far] <= 0.0))
+        if len(bad):
+            ties += self._scan(bad, tol)
+        new = self._labels[pts]
+        diff = new != old
+        changed = int(np.count_nonzero(diff))
+        if changed:
+            ch = pts[diff]
+            self._labels_out[self._perm[ch]] = new[diff]
+            self._move_moments(ch, old[diff], new[diff])
+        return len(pts), len(bad), changed, ties
+
+    def _scan(self, pts, tol):
+        """
+        Set the owner, runner-up and certificates of ``pts`` from their whole lists.
+
+        Dense ``(K, U)`` blocks of the canonical squared distances to the candidates of
+        each point's tile, padded with the dummy site at infinity; points are grouped
+        by list length (up to a factor 2) so that one long list pads few points.
+        Returns the number of near-ties.
+        """
+        ties = 0
+        lens = self._clen[self._ptile[pts]]
+        # ceil(log2(len)): the group's lists fit K = 2^g rows of the padded array.
+        group = np.frexp(np.maximum(lens, 3) - 1)[1]
+        kmax = self._cpad.shape[0]
+        for g in np.unique(group):
+            chunk = pts[group == g]
+            K = min(1 << int(g), kmax)
+            block = max(1, _QUERY_BLOCK // K)
+            for s in range(0, len(chunk), block):
+                ties += self._scan_block(chunk[s:s + block], K, tol)
+        return ties
+
+    def _scan_block(self, sl, K, tol):
+        t = self._ptile[sl]
+        cols = np.arange(len(sl))
+        cand = self._cpad[:K, t]
+        dx = self._qx[sl] - self._px[cand]
+        dy = self._qy[sl] - self._py[cand]
         dd = dx * dx + dy * dy
-        rows = np.arange(len(pts))
-        i1 = np.argmin(dd, axis=1)
-        d1 = np.sqrt(dd[rows, i1])
-        dd[rows, i1] = np.inf
-        d2 = np.sqrt(dd.min(axis=1))
-        outside = reach[old] - np.hypot(qx - p[old, 0], qy - p[old, 1])
-        ok = d1 + tol < outside
-        lab = nb[old, i1].astype(np.intp)
-        d2 = np.minimum(d2, outside)
-        if not ok.all():
-            far = np.flatnonzero(~ok)
-            df, idf = cKDTree(p).query(np.column_stack([qx[far], qy[far]]), k=2)
-            lab[far] = idf[:, 0]
-            d1[far] = df[:, 0]
-            d2[far] = df[:, 1]
-        return self._finish(p, pts, lab, d1, d2, tol)
-
-    def _candidates(self, p):
-        """
-        Return the candidate lists ``(n, k)`` and a lower bound of each site's reach.
-
-        ``reach[o]`` bounds from below the distance from ``p_o`` to every site outside
-        its list. The lists are the k nearest sites at the last rebuild, when the reach
-        was exact; since then ``||p_j - p_o||`` can have shrunk by at most the path
-        length of ``o`` plus the summed per-step maximum of all steps, which is
-        subtracted. The lists are rebuilt when that slack exceeds a quarter of the
-        median reach.
-        """
-        n = self._n
-        k = min(n, _CANDIDATES)
-        nbs = self._nb_state
-        if nbs is not None:
-            nb, r0, s0, g0 = nbs
-            reach = r0 - (self._travel - s0) - (self._gmax - g0)
-            if self._gmax - g0 <= 0.25 * self._nb_scale:
-                return nb, reach
-        dn, nb = cKDTree(p).query(p, k=k)
-        nb = nb.reshape(n, k)
-        r0 = dn.reshape(n, k)[:, -1] - self._tol(p) if k < n else np.full(n, np.inf)
-        self._nb_state = (nb, r0, self._travel.copy(), self._gmax)
-        self._nb_scale = float(np.median(r0)) if k < n else np.inf
-        return nb, r0
-
-    def _finish(self, p, pts, lab, d1, d2, tol):
-        """Resolve near-ties by brute force and build the certificates."""
-        gap = np.minimum(d2, self._rho) - d1 - tol
-        amb = np.flatnonzero(d2 - d1 <= tol)
-        if len(amb):
-            lab[amb] = self._brute(p, pts[amb])
-            gap[amb] = -np.inf          # never certified: re-resolve at every update
-        cert = gap + self._travel[lab] + self._near[self._ptile[pts]]
-        return lab, cert, int(len(amb))
-
-    def _brute(self, p, pts):
-        """Nearest site by the canonical formula, lowest index on ties."""
-        out = np.empty(len(pts), dtype=np.intp)
-        block = max(1, _BRUTE_BLOCK // self._n)
-        for s in range(0, len(pts), block):
-            sl = pts[s:s + block]
-            dx = self._qx[sl, None] - p[None, :, 0]
-            dy = self._qy[sl, None] - p[None, :, 1]
-            out[s:s + block] = np.argmin(dx * dx + dy * dy, axis=1)
-        return out
+        i1 = dd.argmin(axis=0)
+        d1 = np.sqrt(dd[i1, cols])
+        lab = cand[i1, cols]
+        dd[i1, cols] = np.inf
+        i2 = dd.argmin(axis=0)
+        d2 = np.sqrt(dd[i2, cols])
+        dd[i2, cols] = np.inf
+        d3 = np.sqrt(dd.min(axis=0))
+        gap = d2 - d1 - tol
+        Et = self._E[t]
+        self._labels[sl] = lab
+        self._run[sl] = cand[i2, cols]
+        self._c[sl] = Et + 0.5 * gap
+        self._c3[sl] = Et + d3
+        return int(np.count_nonzero(gap <= 0.0))
 
     def _moments(self):
         n, m = self._n, self._m
@@ -535,11 +672,11 @@ class GridPartition:
         for c in range(4):
             self._mom[c] = np.bincount(key, weights=self._vals[c],
                                        minlength=n * m).reshape(n, m)
-        self._area[:] = np.bincount(self._labels, weights=self._grid.weights, minlength=n)
+        self._area[:] = np.bincount(self._labels, weights=self._w, minlength=n)
 
     def _move_moments(self, pts, old_l, new_l):
         n, m = self._n, self._m
-        w = self._grid.weights[pts]
+        w = self._w[pts]
         self._area += (np.bincount(new_l, weights=w, minlength=n)
                        - np.bincount(old_l, weights=w, minlength=n))
         start = self._indptr[pts]
