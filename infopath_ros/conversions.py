@@ -1,0 +1,410 @@
+# Copyright 2026 The infopath_ros authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+Messages <-> numpy: the only place where ROS messages meet the core's arrays.
+
+Every reader validates before it returns: wrong frame, wrong size or a NaN/inf value
+raise a ``ValueError`` whose message starts with the offending field (``'path.poses[3]'``,
+``'estimate.a_hat'``) and the value. Nodes catch it, log it rate-limited and drop the
+message (``infopath_ros.nodes.common``), so bad data never reach the core.
+
+Conventions: positions are ENU metres in the frame ``map``; the core is planar, so the
+readers return ``(n, 2)`` arrays and the writers put the configured flight altitude in
+``z``. Yaw is about ENU ``z`` (0 = east, counter-clockwise). Stamps carry the lock-step
+time ``t_k = epoch + k dt`` (:func:`stamp_of_step`, :func:`step_of_stamp`).
+
+Tabular per-step data (estimates, speed profiles, gradients, the accumulation field,
+point measurements) travel as ``sensor_msgs/PointCloud2`` with named ``float64`` fields:
+it is the standard message that has both a header (the lock step needs the stamp) and
+self-describing columns. ``std_msgs/Float64MultiArray`` (no header) carries team
+summaries whose step does not matter (``margins``), with labelled layout dimensions.
+"""
+
+import math
+
+import numpy as np
+from builtin_interfaces.msg import Time
+from geometry_msgs.msg import PoseStamped
+from nav_msgs.msg import Path
+from sensor_msgs.msg import PointCloud2, PointField
+from std_msgs.msg import Float64MultiArray, MultiArrayDimension
+
+from .core.frames import quat_from_euler
+
+#: Frame of every position of the package (ENU).
+FRAME = 'map'
+
+# Quaternions further than this from unit norm are refused (rather than renormalised):
+# a publisher that sends them has a bug worth seeing.
+_QUAT_NORM_TOL = 1e-3
+
+
+# -- time ---------------------------------------------------------------------------------
+
+def to_stamp(t_s):
+    """
+    Return a ``builtin_interfaces/Time`` for ``t_s`` seconds (rounded to the nanosecond).
+
+    Raises
+    ------
+    ValueError
+        ``t_s`` negative or not finite.
+
+    """
+    t = float(t_s)
+    if not math.isfinite(t) or t < 0:
+        raise ValueError(f'stamp: must be finite and >= 0 s, got {t_s!r}')
+    ns = int(round(t * 1e9))
+    return Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
+
+
+def from_stamp(stamp):
+    """Return the seconds of a ``builtin_interfaces/Time``."""
+    return stamp.sec + stamp.nanosec * 1e-9
+
+
+def stamp_of_step(k, *, epoch_s, dt):
+    """
+    Return the stamp of lock-step ``k``: ``t_k = epoch_s + k dt`` [s].
+
+    The sum is formed in integer nanoseconds, so it is exact for any epoch (a wall-clock
+    epoch of 1.7e9 s has only ~2e-7 s of float resolution).
+    """
+    ns = int(round(epoch_s * 1e9)) + int(k) * int(round(dt * 1e9))
+    return Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
+
+
+def step_of_stamp(stamp, *, epoch_s, dt, field='header.stamp'):
+    """
+    Return the lock-step index ``k`` of a stamp, ``round((t - epoch_s) / dt)``.
+
+    Raises
+    ------
+    ValueError
+        The stamp is more than 1 us off the step grid, or before the epoch.
+
+    """
+    ns = int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec) - int(round(epoch_s * 1e9))
+    dt_ns = int(round(dt * 1e9))
+    k = int(round(ns / dt_ns))
+    if k < 0 or abs(ns - k * dt_ns) > 1000:
+        raise ValueError(f'{field}: {from_stamp(stamp):.9f} s is not a step time '
+                         f'epoch + k dt (epoch {epoch_s} s, dt {dt} s)')
+    return k
+
+
+# -- checks -------------------------------------------------------------------------------
+
+def _finite(a, field):
+    a = np.asarray(a, dtype=float)
+    bad = ~np.isfinite(a)
+    if bad.any():
+        idx = np.argwhere(bad)[0]
+        where = ''.join(f'[{int(i)}]' for i in idx) if a.ndim else ''
+        raise ValueError(f'{field}{where}: must be finite, got {a[tuple(idx)]!r}')
+    return a
+
+
+def _frame(header, frame_id, field):
+    if frame_id is not None and header.frame_id != frame_id:
+        raise ValueError(f'{field}.header.frame_id: expected {frame_id!r}, '
+                         f'got {header.frame_id!r}')
+
+
+def _yaw_of(q, field):
+    v = np.array([q.w, q.x, q.y, q.z], dtype=float)
+    _finite(v, f'{field}.orientation')
+    norm = float(np.linalg.norm(v))
+    if abs(norm - 1.0) > _QUAT_NORM_TOL:
+        raise ValueError(f'{field}.orientation: not a unit quaternion (norm {norm:.6g})')
+    w, x, y, z = v / norm
+    return math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+
+
+def _set_yaw(pose, yaw):
+    w, x, y, z = quat_from_euler(0.0, 0.0, float(yaw))
+    pose.orientation.w, pose.orientation.x = float(w), float(x)
+    pose.orientation.y, pose.orientation.z = float(y), float(z)
+
+
+# -- poses --------------------------------------------------------------------------------
+
+def pose_to_msg(position, yaw=0.0, *, stamp, frame_id=FRAME, z=None):
+    """
+    Build a ``geometry_msgs/PoseStamped``.
+
+    Parameters
+    ----------
+    position : (2,) or (3,) array_like
+        ENU position [m]; a planar position gets ``z`` (default 0).
+    yaw : float
+        Heading about ENU ``z`` [rad].
+    stamp : builtin_interfaces/Time
+    frame_id : str
+    z : float, optional
+        Altitude [m] for a planar position.
+
+    """
+    p = _finite(np.asarray(position, dtype=float).ravel(), 'pose.position')
+    if p.shape not in ((2,), (3,)):
+        raise ValueError(f'pose.position: expected 2 or 3 entries, got {p.shape}')
+    msg = PoseStamped()
+    msg.header.stamp = stamp
+    msg.header.frame_id = frame_id
+    msg.pose.position.x, msg.pose.position.y = float(p[0]), float(p[1])
+    msg.pose.position.z = float(p[2]) if len(p) == 3 else float(z or 0.0)
+    _set_yaw(msg.pose, _finite(yaw, 'pose.yaw'))
+    return msg
+
+
+def pose_from_msg(msg, *, frame_id=FRAME, field='pose'):
+    """
+    Read a ``geometry_msgs/PoseStamped``.
+
+    Returns
+    -------
+    position : (3,) ndarray
+        ENU position [m].
+    yaw : float
+        [rad], from a unit quaternion.
+
+    Raises
+    ------
+    ValueError
+        Wrong frame, non-finite position or orientation, or a non-unit quaternion.
+
+    """
+    _frame(msg.header, frame_id, field)
+    p = msg.pose.position
+    pos = _finite([p.x, p.y, p.z], f'{field}.position')
+    return pos, _yaw_of(msg.pose.orientation, field)
+
+
+# -- paths --------------------------------------------------------------------------------
+
+def path_to_msg(points, *, stamp, frame_id=FRAME, z=0.0):
+    """
+    Build a ``nav_msgs/Path`` from a closed path ``(n, 2)`` [m].
+
+    The closing segment is implicit (the last pose is not repeated). Each pose faces
+    the next waypoint (yaw along its segment), so viewers show the direction of travel.
+    """
+    p = _finite(points, 'path.points')
+    if p.ndim != 2 or p.shape[1] != 2 or len(p) < 1:
+        raise ValueError(f'path.points: expected an (n, 2) array, got shape {p.shape}')
+    d = np.roll(p, -1, axis=0) - p
+    yaw = np.arctan2(d[:, 1], d[:, 0])
+    msg = Path()
+    msg.header.stamp = stamp
+    msg.header.frame_id = frame_id
+    for (x, y), h in zip(p.tolist(), yaw.tolist()):
+        ps = PoseStamped()
+        ps.header = msg.header
+        ps.pose.position.x, ps.pose.position.y, ps.pose.position.z = x, y, float(z)
+        _set_yaw(ps.pose, h)
+        msg.poses.append(ps)
+    return msg
+
+
+def path_from_msg(msg, *, n=None, frame_id=FRAME, field='path', min_points=3):
+    """
+    Read a ``nav_msgs/Path`` as a closed path ``(n, 2)`` [m].
+
+    Parameters
+    ----------
+    msg : nav_msgs/Path
+    n : int, optional
+        Required number of waypoints (a robot's path keeps its size).
+    frame_id : str
+    field : str
+        Name used in error messages.
+    min_points : int
+        Fewest waypoints of a closed path.
+
+    Raises
+    ------
+    ValueError
+        Wrong frame or size, or a non-finite coordinate.
+
+    """
+    _frame(msg.header, frame_id, field)
+    k = len(msg.poses)
+    if n is not None and k != n:
+        raise ValueError(f'{field}.poses: expected {n} waypoints, got {k}')
+    if k < min_points:
+        raise ValueError(f'{field}.poses: a closed path needs >= {min_points} waypoints, got {k}')
+    pts = np.array([(ps.pose.position.x, ps.pose.position.y) for ps in msg.poses], dtype=float)
+    bad = ~np.isfinite(pts).all(axis=1)
+    if bad.any():
+        i = int(np.flatnonzero(bad)[0])
+        raise ValueError(f'{field}.poses[{i}].position: must be finite, got {pts[i].tolist()}')
+    return pts
+
+
+# -- Float64MultiArray --------------------------------------------------------------------
+
+def array_to_multiarray(values, labels):
+    """
+    Build a ``std_msgs/Float64MultiArray`` of a C-ordered array with labelled dimensions.
+
+    Parameters
+    ----------
+    values : array_like
+        Any shape; ``len(labels) == values.ndim``.
+    labels : sequence of str
+        One name per dimension, e.g. ``('robot',)`` or ``('robot', 'basis')``.
+
+    """
+    a = _finite(values, 'array')
+    labels = tuple(labels)
+    if len(labels) != a.ndim:
+        raise ValueError(f'labels: expected {a.ndim} labels, got {len(labels)}')
+    msg = Float64MultiArray()
+    stride = a.size
+    for lab, size in zip(labels, a.shape):
+        msg.layout.dim.append(MultiArrayDimension(label=str(lab), size=int(size),
+                                                  stride=int(stride)))
+        stride //= max(size, 1)
+    msg.layout.data_offset = 0
+    msg.data = a.ravel().tolist()
+    return msg
+
+
+def multiarray_to_array(msg, *, labels=None, shape=None, field='array'):
+    """
+    Read a ``std_msgs/Float64MultiArray`` written by :func:`array_to_multiarray`.
+
+    Parameters
+    ----------
+    labels : sequence of str, optional
+        Required dimension labels.
+    shape : tuple, optional
+        Required shape; ``None`` entries accept any size.
+
+    Raises
+    ------
+    ValueError
+        Labels, sizes, strides or the data length disagree, or a value is not finite.
+
+    """
+    dims = list(msg.layout.dim)
+    got = tuple(d.label for d in dims)
+    if labels is not None and got != tuple(labels):
+        raise ValueError(f'{field}.layout.dim: expected labels {tuple(labels)}, got {got}')
+    if msg.layout.data_offset != 0:
+        raise ValueError(f'{field}.layout.data_offset: expected 0, got {msg.layout.data_offset}')
+    sizes = tuple(int(d.size) for d in dims)
+    if shape is not None:
+        if len(shape) != len(sizes) or any(s is not None and s != g
+                                           for s, g in zip(shape, sizes)):
+            raise ValueError(f'{field}.layout.dim: expected shape {tuple(shape)}, got {sizes}')
+    stride = int(np.prod(sizes)) if sizes else 0
+    for d, size in zip(dims, sizes):
+        if d.stride != stride:
+            raise ValueError(f'{field}.layout.dim[{d.label}].stride: expected {stride}, '
+                             f'got {d.stride} (C order, no padding)')
+        stride //= max(size, 1)
+    total = int(np.prod(sizes)) if sizes else len(msg.data)
+    if len(msg.data) != total:
+        raise ValueError(f'{field}.data: expected {total} values, got {len(msg.data)}')
+    a = _finite(np.asarray(msg.data, dtype=float), f'{field}.data')
+    return a.reshape(sizes) if sizes else a
+
+
+# -- PointCloud2 --------------------------------------------------------------------------
+
+def cloud_to_msg(columns, *, stamp, frame_id=FRAME):
+    """
+    Build a ``sensor_msgs/PointCloud2`` with one ``float64`` field per column.
+
+    Parameters
+    ----------
+    columns : dict of str -> (n,) array_like
+        Column name -> values, all of the same length, in field order. Positions use
+        the conventional names ``x``, ``y``, ``z``.
+    stamp : builtin_interfaces/Time
+    frame_id : str
+
+    """
+    names = list(columns)
+    if not names:
+        raise ValueError('cloud: needs at least one column')
+    cols = [_finite(np.asarray(columns[k], dtype=float).ravel(), f'cloud.{k}') for k in names]
+    n = len(cols[0])
+    for k, c in zip(names, cols):
+        if len(c) != n:
+            raise ValueError(f'cloud.{k}: expected {n} values like {names[0]!r}, got {len(c)}')
+    msg = PointCloud2()
+    msg.header.stamp = stamp
+    msg.header.frame_id = frame_id
+    msg.height, msg.width = 1, n
+    msg.fields = [PointField(name=k, offset=8 * j, datatype=PointField.FLOAT64, count=1)
+                  for j, k in enumerate(names)]
+    msg.is_bigendian = False
+    msg.point_step = 8 * len(names)
+    msg.row_step = msg.point_step * n
+    msg.is_dense = True
+    table = np.column_stack(cols) if n else np.zeros((0, len(names)))
+    msg.data = np.ascontiguousarray(table, dtype='<f8').tobytes()
+    return msg
+
+
+def cloud_from_msg(msg, *, fields, n=None, frame_id=FRAME, field='cloud'):
+    """
+    Read named ``float64`` columns of a ``sensor_msgs/PointCloud2``.
+
+    Parameters
+    ----------
+    fields : sequence of str
+        Columns to return (others are ignored).
+    n : int, optional
+        Required number of points.
+    frame_id : str or None
+    field : str
+        Topic name used in error messages.
+
+    Returns
+    -------
+    dict of str -> (n,) ndarray
+
+    Raises
+    ------
+    ValueError
+        A column is missing or not ``float64``, the layout is inconsistent, the size is
+        wrong, or a value is not finite.
+
+    """
+    _frame(msg.header, frame_id, field)
+    if msg.is_bigendian:
+        raise ValueError(f'{field}.is_bigendian: big-endian clouds are not supported')
+    count = int(msg.width) * int(msg.height)
+    if n is not None and count != n:
+        raise ValueError(f'{field}: expected {n} points, got {count}')
+    if msg.row_step != msg.point_step * msg.width or len(msg.data) != msg.row_step * msg.height:
+        raise ValueError(f'{field}.data: {len(msg.data)} bytes do not match point_step '
+                         f'{msg.point_step} x {msg.width} x {msg.height}')
+    by_name = {f.name: f for f in msg.fields}
+    raw = np.frombuffer(bytes(msg.data), dtype=np.uint8).reshape(count, msg.point_step) \
+        if count else np.zeros((0, msg.point_step), dtype=np.uint8)
+    out = {}
+    for name in fields:
+        f = by_name.get(name)
+        if f is None:
+            raise ValueError(f'{field}.fields: no field {name!r} (has {sorted(by_name)})')
+        if f.datatype != PointField.FLOAT64 or f.count != 1 or f.offset + 8 > msg.point_step:
+            raise ValueError(f'{field}.fields[{name}]: expected one float64 inside the point')
+        col = raw[:, f.offset:f.offset + 8].copy().view('<f8').ravel()
+        out[name] = _finite(col, f'{field}.{name}')
+    return out

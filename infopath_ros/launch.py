@@ -1,0 +1,411 @@
+# Copyright 2026 The infopath_ros authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+``infopath launch SCENARIO``: run a scenario as a ROS 2 graph of separate node processes.
+
+The graph is ``infopath_ros.params.build_graph`` of the scenario: every node gets a ROS
+params file (written to ``RUN_DIR/params``) and runs as its own process, ``python -m
+infopath_ros.nodes.<exe>_node --ros-args --params-file F -r __ns:=/NS -r __node:=NAME``
+(the same module ``ros2 run infopath_ros <exe>`` starts after ``colcon build``), or, with
+``--compose``, all of them in this process on one executor.
+
+* Every child's output lines are prefixed with its node name (``[robot1/adaptation]``)
+  and copied to ``RUN_DIR/logs/<node>.log``.
+* ``ROS_AUTOMATIC_DISCOVERY_RANGE`` is set to ``LOCALHOST`` unless
+  ``--discovery-range`` says otherwise; ``ROS_DOMAIN_ID`` is inherited.
+* ``--sim-time RATE``: a ``clock`` node publishes ``/clock`` at RATE times real time
+  after a start barrier, and every node runs with ``use_sim_time``. Without it the nodes
+  use the system clock and step 0 is ``--startup-s`` seconds after the launch.
+* The run ends when the ``mission`` node ends (end of path shaping, or ``--duration``
+  seconds of mission time): the launcher then stops every child - SIGINT, wait, SIGTERM,
+  wait, SIGKILL - and exits 0. Ctrl-C (SIGINT) or SIGTERM to the launcher stops the
+  graph the same way (exit 0). If any node exits on its own before the end, the launcher
+  stops the others and exits 1 naming it.
+* ``--record DIR`` and ``--backend sitl`` are provided by other modules through hooks
+  (:data:`HOOKS`): ``module:function`` called as ``hook(args, specs, run_dir)``, returning a
+  list of :class:`Process` to start with the graph (and stop with it). Until such a
+  module exists the option fails with "not yet available" (exit 1).
+"""
+
+from dataclasses import dataclass, field
+import importlib
+import os
+import signal
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+
+from . import params as gp
+
+#: Hook of each optional feature: ``'module:function'``, see the module docstring.
+HOOKS = {
+    'record': 'infopath_ros.bag_ros:launch_record_hook',
+    'sitl': 'infopath_ros.sitl:launch_sitl_hook',
+}
+
+DISCOVERY = {'localhost': 'LOCALHOST', 'subnet': 'SUBNET', 'off': 'OFF',
+             'system_default': 'SYSTEM_DEFAULT'}
+
+
+@dataclass
+class Process:
+    """
+    A child process of a run.
+
+    Attributes
+    ----------
+    name : str
+        Prefix of its log lines.
+    argv : list of str
+    env : dict, optional
+        Extra environment variables.
+    ends_run : bool
+        Its clean exit (code 0) ends the run.
+
+    """
+
+    name: str
+    argv: list
+    env: dict = field(default_factory=dict)
+    ends_run: bool = False
+
+
+def add_arguments(parser):
+    """Add the ``infopath launch`` arguments to an argparse parser."""
+    parser.add_argument('scenario', help='scenario YAML file (see config/)')
+    parser.add_argument('--backend', choices=('kinematic', 'sitl'), default='kinematic',
+                        help='vehicles: ideal kinematic (simulated mocap and environment) '
+                             'or PX4 SITL through the MAVLink bridge')
+    parser.add_argument('--duration', type=float, default=0.0, metavar='S',
+                        help='end after S seconds of mission time (default: at the end of '
+                             'path shaping)')
+    parser.add_argument('--record', default=None, metavar='DIR',
+                        help='record the run into a bag in DIR')
+    parser.add_argument('--compose', action='store_true',
+                        help='run every node in this process on one executor')
+    parser.add_argument('--sim-time', type=float, default=None, metavar='RATE',
+                        help='drive the graph on simulated time at RATE x real time')
+    parser.add_argument('--discovery-range', choices=sorted(DISCOVERY), default='localhost',
+                        help='ROS_AUTOMATIC_DISCOVERY_RANGE of the nodes (default localhost)')
+    parser.add_argument('--out', default=None, metavar='DIR',
+                        help='run directory: params, logs, summary.json (default: a '
+                             'temporary directory)')
+    parser.add_argument('--set', action='append', default=[], metavar='KEY=VALUE',
+                        help='override a scenario entry, e.g. phases.shaping_steps=50 '
+                             '(YAML value; repeatable)')
+    parser.add_argument('--shaping-every', type=int, default=1, metavar='P',
+                        help='path controllers move the waypoints every P steps')
+    parser.add_argument('--resolution', type=int, default=None,
+                        help="path controllers' quadrature resolution (default: scenario)")
+    parser.add_argument('--mocap-rate', type=float, default=0.0, metavar='HZ',
+                        help='simulated mocap rate (0: every control step)')
+    parser.add_argument('--mocap-noise', type=float, default=0.0, metavar='M',
+                        help='simulated mocap position noise std [m]')
+    parser.add_argument('--mocap-latency', type=float, default=0.0, metavar='S',
+                        help='simulated mocap latency [s]')
+    parser.add_argument('--startup-s', type=float, default=8.0,
+                        help='without --sim-time: seconds from launch to step 0')
+    parser.add_argument('--no-markers', action='store_true', help='do not start the markers '
+                        'node')
+    parser.add_argument('--timeout', type=float, default=0.0, metavar='S',
+                        help='wall-clock limit of the whole run: stop and exit 1 after S s')
+
+
+def scenario_and_specs(args, run_dir):
+    """Load the scenario and build its node specs for ``args``."""
+    import yaml
+
+    from .core.scenario import load_scenario
+
+    overrides = {}
+    for item in args.set:
+        key, sep, value = item.partition('=')
+        if not sep or not key:
+            raise ValueError(f'--set: expected KEY=VALUE, got {item!r}')
+        overrides[key] = yaml.safe_load(value)
+    sc = load_scenario(args.scenario, overrides=overrides)
+    epoch = 0.0 if args.sim_time is not None else \
+        float(int((time.time() + args.startup_s) * 100)) / 100.0
+    opts = gp.GraphOptions(
+        backend=args.backend, sim_time_rate=args.sim_time, epoch_s=epoch,
+        duration_s=args.duration, summary_path=os.path.join(run_dir, 'summary.json'),
+        shaping_every=args.shaping_every, resolution=args.resolution,
+        mocap_rate_hz=args.mocap_rate, mocap_noise_std_m=args.mocap_noise,
+        mocap_latency_s=args.mocap_latency, markers=not args.no_markers)
+    return sc, gp.build_graph(sc, opts)
+
+
+def node_argv(spec, params_file):
+    """Return the command line of one node process."""
+    module = f'infopath_ros.nodes.{spec.executable}_node'
+    argv = [sys.executable, '-m', module, '--ros-args', '--params-file', params_file,
+            '-r', f'__node:={spec.name}']
+    if spec.namespace:
+        argv += ['-r', f'__ns:=/{spec.namespace}']
+    return argv
+
+
+def _hook(name, args, specs, run_dir):
+    target = HOOKS[name]
+    mod_name, _, fn_name = target.partition(':')
+    try:
+        fn = getattr(importlib.import_module(mod_name), fn_name)
+    except (ImportError, AttributeError):
+        raise RuntimeError(f'{"--record" if name == "record" else "--backend sitl"} is not '
+                           f'yet available (no {target})') from None
+    return list(fn(args, specs, run_dir))
+
+
+def run(args):
+    """Run ``infopath launch``; return the exit code."""
+    run_dir = args.out or tempfile.mkdtemp(prefix='infopath_launch_')
+    os.makedirs(run_dir, exist_ok=True)
+    try:
+        sc, specs = scenario_and_specs(args, run_dir)
+    except ValueError as exc:
+        print(f'infopath launch: {exc}', file=sys.stderr)
+        return 1
+    os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = DISCOVERY[args.discovery_range]
+    files = gp.write_params_files(specs, os.path.join(run_dir, 'params'))
+    extra = []
+    try:
+        if args.backend == 'sitl':
+            extra += _hook('sitl', args, specs, run_dir)
+        if args.record:
+            extra += _hook('record', args, specs, run_dir)
+    except RuntimeError as exc:
+        print(f'infopath launch: {exc}', file=sys.stderr)
+        return 1
+    print(f'infopath launch: {sc.name}: {len(specs)} nodes '
+          f'({"one process" if args.compose else "one process each"}), run directory '
+          f'{run_dir}', file=sys.stderr)
+    if args.compose:
+        code = compose(specs, files, timeout_s=args.timeout, extra=extra)
+    else:
+        procs = [Process(s.fqn.lstrip('/'), node_argv(s, files[s.fqn]), ends_run=s.ends_run)
+                 for s in specs]
+        code = supervise(procs + extra, log_dir=os.path.join(run_dir, 'logs'),
+                         timeout_s=args.timeout)
+    summary = os.path.join(run_dir, 'summary.json')
+    if code == 0 and os.path.exists(summary):
+        print(f'infopath launch: summary in {summary}', file=sys.stderr)
+    return code
+
+
+class _Child:
+    def __init__(self, proc, log_dir, out):
+        self.p = proc
+        env = dict(os.environ, PYTHONUNBUFFERED='1', RCUTILS_COLORIZED_OUTPUT='0',
+                   **proc.env)
+        # The package root on the path, so the children import this very package.
+        root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+        env['PYTHONPATH'] = os.pathsep.join([root] + [x for x in
+                                                      env.get('PYTHONPATH', '').split(os.pathsep)
+                                                      if x])
+        self.log = open(os.path.join(log_dir, proc.name.replace('/', '.') + '.log'), 'w')
+        self.popen = subprocess.Popen(proc.argv, stdout=subprocess.PIPE,
+                                      stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
+                                      env=env, start_new_session=True)
+        self.thread = threading.Thread(target=self._pump, args=(out,), daemon=True)
+        self.thread.start()
+
+    def _pump(self, out):
+        prefix = f'[{self.p.name}] '
+        for raw in iter(self.popen.stdout.readline, b''):
+            line = raw.decode('utf-8', 'replace').rstrip('\n')
+            self.log.write(line + '\n')
+            self.log.flush()
+            with _OUT_LOCK:
+                out.write(prefix + line + '\n')
+                out.flush()
+
+    def close(self):
+        self.thread.join(timeout=2.0)
+        self.log.close()
+
+
+_OUT_LOCK = threading.Lock()
+
+
+def supervise(procs, *, log_dir, timeout_s=0.0, out=None, grace_s=5.0):
+    """
+    Start ``procs``, wait for the end of the run, stop everything; return the exit code.
+
+    The run ends when a process with ``ends_run`` exits 0 (exit 0), when a process exits
+    on its own otherwise (exit 1: "a node died"), on SIGINT/SIGTERM (exit 0) or after
+    ``timeout_s`` of wall time (exit 1). Stopping: SIGINT to every child, ``grace_s`` to
+    exit, SIGTERM, 2 s more, SIGKILL.
+    """
+    out = out or sys.stdout
+    os.makedirs(log_dir, exist_ok=True)
+    stop = threading.Event()
+    reason = {}
+
+    def on_signal(signum, frame):
+        reason.setdefault('signal', signal.Signals(signum).name)
+        stop.set()
+
+    old = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)} \
+        if threading.current_thread() is threading.main_thread() else {}
+    children = []
+    code = 0
+    try:
+        for p in procs:
+            children.append(_Child(p, log_dir, out))
+        t0 = time.monotonic()
+        while not stop.is_set():
+            for ch in children:
+                rc = ch.popen.poll()
+                if rc is None:
+                    continue
+                if ch.p.ends_run and rc == 0:
+                    reason['end'] = ch.p.name
+                else:
+                    reason['died'] = (ch.p.name, rc)
+                    code = 1
+                stop.set()
+                break
+            if timeout_s and time.monotonic() - t0 > timeout_s:
+                reason['timeout'] = timeout_s
+                code = 1
+                stop.set()
+            stop.wait(0.05)
+    finally:
+        for s, h in old.items():
+            signal.signal(s, h)
+        _stop_all(children, grace_s)
+    if 'died' in reason:
+        name, rc = reason['died']
+        print(f'infopath launch: node {name} died (exit code {rc}); stopped the graph',
+              file=sys.stderr)
+    elif 'timeout' in reason:
+        print(f'infopath launch: timeout after {timeout_s} s; stopped the graph',
+              file=sys.stderr)
+    elif 'signal' in reason:
+        print(f'infopath launch: {reason["signal"]}: stopped the graph', file=sys.stderr)
+    for ch in children:
+        rc = ch.popen.returncode
+        if rc not in (0, None) and 'died' not in reason and 'signal' not in reason \
+                and rc not in (-signal.SIGINT, -signal.SIGTERM, -signal.SIGKILL):
+            print(f'infopath launch: node {ch.p.name} ended with exit code {rc}',
+                  file=sys.stderr)
+            code = 1
+    return code
+
+
+def _stop_all(children, grace_s):
+    alive = [c for c in children if c.popen.poll() is None]
+    for c in alive:
+        c.popen.send_signal(signal.SIGINT)
+    deadline = time.monotonic() + grace_s
+    for sig, wait_s in ((signal.SIGTERM, 2.0), (signal.SIGKILL, 2.0)):
+        for c in alive:
+            try:
+                c.popen.wait(timeout=max(0.0, deadline - time.monotonic()))
+            except subprocess.TimeoutExpired:
+                pass
+        alive = [c for c in alive if c.popen.poll() is None]
+        if not alive:
+            break
+        for c in alive:
+            c.popen.send_signal(sig)
+        deadline = time.monotonic() + wait_s
+    for c in children:
+        try:
+            c.popen.wait(timeout=1.0)
+        except subprocess.TimeoutExpired:
+            pass
+        c.close()
+
+
+def node_class(executable):
+    """Return the node class of an executable (for composition)."""
+    from .nodes import EXECUTABLES
+
+    module, _, _ = EXECUTABLES[executable].partition(':')
+    mod = importlib.import_module(module)
+    for value in vars(mod).values():
+        if isinstance(value, type) and value.__module__ == mod.__name__ \
+                and value.__name__.endswith('Node'):
+            return value
+    raise LookupError(f'no node class in {module}')
+
+
+def compose(specs, files, *, timeout_s=0.0, extra=()):
+    """
+    Run every node in this process on one single-threaded executor.
+
+    The callbacks never block, so one thread serves all (STYLE §4.2). Returns the exit
+    code: 0 when the mission ends or on Ctrl-C, 1 on a node that fails to start.
+    """
+    import rclpy
+    from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+
+    from .core.errors import ConfigError
+
+    if extra:
+        print('infopath launch: --compose runs the extra processes of hooks separately',
+              file=sys.stderr)
+    children = []
+    rclpy.init()
+    nodes = []
+    code = 0
+    try:
+        with tempfile.TemporaryDirectory() as logs:
+            children = [_Child(p, logs, sys.stdout) for p in extra]
+            for s in specs:
+                cls = node_class(s.executable)
+                nodes.append(cls(namespace=s.namespace or None,
+                                 cli_args=['--ros-args', '--params-file', files[s.fqn],
+                                           '-r', f'__node:={s.name}']))
+            ex = SingleThreadedExecutor()
+            for n in nodes:
+                ex.add_node(n)
+            ender = [n for n, s in zip(nodes, specs) if s.ends_run]
+            t0 = time.monotonic()
+            while rclpy.ok():
+                ex.spin_once(timeout_sec=0.05)
+                if ender and ender[0].finished.done():
+                    break
+                if timeout_s and time.monotonic() - t0 > timeout_s:
+                    print(f'infopath launch: timeout after {timeout_s} s', file=sys.stderr)
+                    code = 1
+                    break
+            _stop_all(children, 5.0)
+    except ConfigError as exc:
+        print(f'infopath launch: bad parameter: {exc}', file=sys.stderr)
+        code = 1
+    except (KeyboardInterrupt, ExternalShutdownException):
+        code = 0
+    finally:
+        for n in nodes:
+            n.destroy_node()
+        rclpy.try_shutdown()
+    return code
+
+
+def main(argv=None):
+    """Run ``infopath launch`` standalone (``python -m infopath_ros.launch``)."""
+    import argparse
+
+    parser = argparse.ArgumentParser(prog='infopath launch', description=__doc__.split('\n')[1])
+    add_arguments(parser)
+    return run(parser.parse_args(argv))
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

@@ -1,0 +1,35 @@
+# Copyright 2026 The infopath_ros authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+The ROS 2 nodes of the package: thin adapters over ``infopath_ros.core``.
+
+Each module ``<thing>_node.py`` holds one node class and a ``main()``; the executables
+(``setup.py`` console_scripts) are listed in :data:`EXECUTABLES`. Importing this package
+does not import rclpy; the node modules do.
+"""
+
+#: Executable name -> ``module:function`` (setup.py console_scripts, the launcher).
+EXECUTABLES = {
+    'adaptation': 'infopath_ros.nodes.adaptation_node:main',
+    'path_controller': 'infopath_ros.nodes.path_controller_node:main',
+    'persistent': 'infopath_ros.nodes.persistent_node:main',
+    'collision_arbiter': 'infopath_ros.nodes.collision_arbiter_node:main',
+    'follower': 'infopath_ros.nodes.follower_node:main',
+    'environment': 'infopath_ros.nodes.environment_node:main',
+    'mocap': 'infopath_ros.nodes.mocap_node:main',
+    'clock': 'infopath_ros.nodes.clock_node:main',
+    'mission': 'infopath_ros.nodes.mission_node:main',
+    'markers': 'infopath_ros.nodes.markers_node:main',
+}

@@ -1,0 +1,248 @@
+# Copyright 2026 The infopath_ros authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+Adaptation (per robot, Algorithms 1/4 layer 1): the robot's estimate ``a_hat_r``.
+
+Step ``k`` (the order of ``core.engine.Team.step``, one robot's share):
+
+1. the point measurement ``phi(p_r)`` of step ``k`` (``measurement``: where and what) adds
+   ``w_r dt K K^T`` and ``w_r dt K phi`` to ``Lambda_r``, ``lambda_r`` (4.11)-(4.12);
+   ``w_r = w`` while the team learns and this robot has flown fewer than
+   ``learning_laps`` laps, else 0 (the phase comes from every robot's ``progress``);
+2. the consensus weights ``l_rr'`` (4.16) from the robots' positions of step ``k`` (own:
+   the measurement's position; others: their ``mocap/pose``), or ``l_const`` for every
+   pair when ``D_max = 0`` (the thesis's "very large" D_max);
+3. ``b_r`` (4.14) of step ``k`` from this robot's path controller (``adaptation_b``).
+   Decision: the path controller computes it, because it owns the cell moments of the
+   joint partition and the waypoint velocities actually applied (capped and switched);
+   recomputing them here would duplicate the partition;
+4. ``core.engine.adaptation_step`` (the semi-implicit law (4.15)-(4.17) with
+   projection) gives ``a_hat_r`` of step ``k + 1``, published on ``estimate``
+   (PointCloud2, one point per basis function: its centre ``x, y`` and ``a_hat``).
+
+Only neighbours with ``l_rr' > 0`` are waited for. Inputs that do not arrive hold the
+estimate (diagnostics STALE after ``stale_timeout_s``).
+"""
+
+import numpy as np
+from geometry_msgs.msg import PoseStamped
+from sensor_msgs.msg import PointCloud2
+
+from .. import conversions as cv
+from ..core.engine import adaptation_step, consensus_weights
+from ..qos import SENSOR, STATE
+from .common import InfopathNode, Param, PoseHistory, StepStore, floats, run_node
+from .environment_node import BASIS_PARAMS, make_basis
+
+PARAMS = BASIS_PARAMS + (
+    Param('gamma', 1.0, 'Adaptation gain gamma (4.15)', lo=0.0, lo_open=True, hi=1e12),
+    Param('Gamma', [1.0], 'Diagonal of Gamma, one entry per basis function (4.17)',
+          check=floats(what='Gamma', lo=1e-300)),
+    Param('w', 1.0, 'Data weight w while learning (4.11)', lo=0.0, lo_open=True, hi=1e12),
+    Param('zeta', 0.0, 'Consensus gain zeta (4.15)', lo=0.0, hi=1e12),
+    Param('D_max', 0.0, 'Consensus range D_max [m] (4.16); 0 = very large (use l_const)',
+          lo=0.0, hi=1e9),
+    Param('l_const', 0.0, 'Consensus weight of every pair when D_max = 0', lo=0.0, hi=1e12),
+    Param('a_hat_init', [0.0], 'Initial estimate, one entry per basis function',
+          check=floats(what='a_hat_init', lo=0.0)),
+    Param('learning_laps', 1, 'Laps every robot learns on its initial path', lo=0, hi=100),
+    Param('pose_qos', 'state', "QoS of mocap/pose: 'state' or 'sensor'",
+          check=lambda v: None if v in ('state', 'sensor') else "must be 'state' or 'sensor'"),
+)
+
+
+class AdaptationNode(InfopathNode):
+    """Run the adaptation law of one robot in lock step (see the module docstring)."""
+
+    def __init__(self, **kwargs):
+        super().__init__('adaptation', PARAMS, robot_scoped=True, **kwargs)
+        c = self.cfg
+        self.region, self.basis = make_basis(c)
+        m = self.basis.size
+        self.m = m
+        self.r = c.robot
+        self.a_hat = np.asarray(c.a_hat_init, dtype=float).copy()
+        self.Lam = np.zeros((m, m))
+        self.lam = np.zeros(m)
+        self.param_err = 0.0
+        self.k = 0
+        self.shaping = False
+        self.store = StepStore()
+        self.poses = {j: PoseHistory() for j in range(1, c.n_robots + 1) if j != self.r}
+        centres = self.basis.centres
+        self._xy = {'x': centres[:, 0], 'y': centres[:, 1]}
+        self.pub = self.create_publisher(PointCloud2, 'estimate', STATE)
+        qos = STATE if c.pose_qos == 'state' else SENSOR
+        self.subscribe(PointCloud2, 'measurement', STATE,
+                       lambda msg: (self._k(msg), cv.cloud_from_msg(
+                           msg, fields=('x', 'y', 'phi'), n=1, field='measurement')),
+                       lambda msg, v: self._put('measurement', v))
+        self.subscribe(PointCloud2, 'adaptation_b', STATE,
+                       lambda msg: (self._k(msg), self._basis_cloud(msg, 'b', 'adaptation_b')),
+                       lambda msg, v: self._put('b', v))
+        for j in range(1, c.n_robots + 1):
+            self.subscribe(PointCloud2, self.robot_topic(j, 'progress'), STATE,
+                           lambda msg, j=j: (self._k(msg), cv.cloud_from_msg(
+                               msg, fields=('laps',), n=1, field=f'robot{j}/progress')
+                               ['laps'][0]),
+                           lambda msg, v, j=j: self._put(f'laps{j}', v))
+            if j == self.r:
+                continue
+            self.subscribe(PointCloud2, self.robot_topic(j, 'estimate'), STATE,
+                           lambda msg, j=j: (self._k(msg), self._basis_cloud(
+                               msg, 'a_hat', f'robot{j}/estimate')),
+                           lambda msg, v, j=j: self._put(f'estimate{j}', v))
+            self.subscribe(PoseStamped, self.robot_topic(j, 'mocap/pose'), qos,
+                           lambda msg: (cv.from_stamp(msg.header.stamp),
+                                        cv.pose_from_msg(msg)[0][:2]),
+                           lambda msg, v, j=j: self._on_pose(j, v))
+        self._publish()
+
+    def check_params(self, v):
+        """Refuse per-basis arrays of the wrong size and a team without consensus."""
+        m = v['basis_grid'][0] * v['basis_grid'][1]
+        for key in ('Gamma', 'a_hat_init'):
+            if len(v[key]) not in (1, m) or (key == 'a_hat_init' and len(v[key]) != m):
+                return f'{key}: expected {m} entries (basis_grid), got {len(v[key])}'
+        if len(v['Gamma']) != m:
+            return f'Gamma: expected {m} entries (basis_grid), got {len(v["Gamma"])}'
+        if v['robot'] > v['n_robots']:
+            return f'robot: {v["robot"]} > n_robots {v["n_robots"]}'
+        return None
+
+    # -- inputs ---------------------------------------------------------------------------
+    def _k(self, msg):
+        return cv.step_of_stamp(msg.header.stamp, epoch_s=self.cfg.epoch_s, dt=self.cfg.dt)
+
+    def _basis_cloud(self, msg, name, field):
+        d = cv.cloud_from_msg(msg, fields=('x', 'y', name), n=self.m, field=field)
+        if not (np.allclose(d['x'], self._xy['x'], atol=1e-9)
+                and np.allclose(d['y'], self._xy['y'], atol=1e-9)):
+            raise ValueError(f'{field}.x/y: the points are not this basis\'s centres '
+                             '(a different basis configuration)')
+        if name == 'a_hat' and np.any(d[name] < 0):
+            raise ValueError(f'{field}.a_hat: estimates must be >= 0')
+        return d[name]
+
+    def _put(self, name, value):
+        k, v = value
+        self.store.put(name, k, v)
+        self._try_step()
+
+    def _on_pose(self, j, value):
+        self.poses[j].add(*value)
+        self._try_step()
+
+    # -- the step -------------------------------------------------------------------------
+    def _try_step(self):
+        c = self.cfg
+        while True:
+            k = self.k
+            names = ['measurement', 'b'] + [f'laps{j}' for j in range(1, c.n_robots + 1)]
+            missing = self.store.missing(k, names)
+            pos = None
+            if not missing:
+                pos = self._positions(k)
+                if isinstance(pos, list):
+                    missing = pos
+            if not missing:
+                lw = self._weights(pos)
+                missing = [f'robot{j}/estimate' for j in range(1, c.n_robots + 1)
+                           if j != self.r and lw[j - 1] > 0
+                           and self.store.get(f'estimate{j}', k) is None]
+            if missing:
+                self.waiting(k, missing)
+                return
+            self.waiting(k, [])
+            self._step(k, pos, lw)
+
+    def _positions(self, k):
+        """Return every robot's position at step k, or the list of missing poses."""
+        c = self.cfg
+        meas = self.store.get('measurement', k)
+        own = np.array([meas['x'][0], meas['y'][0]])
+        if np.isinf(self._dmax()):
+            return None
+        t = self.step_time(k)
+        out = np.zeros((c.n_robots, 2))
+        missing = []
+        for j in range(1, c.n_robots + 1):
+            if j == self.r:
+                out[j - 1] = own
+                continue
+            p = self.poses[j].at(t)
+            if p is None:
+                missing.append(f'robot{j}/mocap/pose')
+            else:
+                out[j - 1] = p
+        return missing if missing else out
+
+    def _dmax(self):
+        return np.inf if self.cfg.D_max == 0 else self.cfg.D_max
+
+    def _weights(self, pos):
+        """Return row ``r`` of the consensus weights (4.16)."""
+        c = self.cfg
+        if pos is None:
+            pos = np.zeros((c.n_robots, 2))
+        return consensus_weights(pos, D_max=self._dmax(), l_const=c.l_const)[self.r - 1]
+
+    def _step(self, k, pos, lw):
+        c = self.cfg
+        r = self.r
+        L = c.learning_laps
+        laps = np.array([self.store.get(f'laps{j}', k) for j in range(1, c.n_robots + 1)])
+        self.shaping = self.shaping or bool(np.all(laps >= L))
+        w_r = c.w if (not self.shaping and laps[r - 1] < L) else 0.0
+        meas = self.store.get('measurement', k)
+        kv = self.basis.evaluate(np.array([[meas['x'][0], meas['y'][0]]]))
+        phi = meas['phi']
+        dt = c.dt
+        self.param_err += dt * w_r * float((kv[0] @ self.a_hat - phi[0]) ** 2)
+        self.Lam = self.Lam + dt * w_r * kv[0][:, None] * kv[0][None, :]
+        self.lam = self.lam + dt * w_r * kv[0] * phi[0]
+        others = np.zeros((c.n_robots, self.m))
+        for j in range(1, c.n_robots + 1):
+            if j != r and lw[j - 1] > 0:
+                others[j - 1] = self.store.get(f'estimate{j}', k)
+        # The engine forms lw @ a_hat over all robots (own row weight 0): same sum.
+        others[r - 1] = self.a_hat
+        nsum = lw @ others
+        b = self.store.get('b', k)
+        self.a_hat = adaptation_step(self.a_hat[None], self.Lam[None], self.lam[None],
+                                     b[None], nsum[None], np.array([lw.sum()]), dt=dt,
+                                     gamma=c.gamma, Gamma=np.asarray(c.Gamma, dtype=float),
+                                     zeta=c.zeta)[0]
+        self.k = k + 1
+        self.store.prune(k)
+        self._publish()
+
+    def _publish(self):
+        c = self.cfg
+        stamp = cv.stamp_of_step(self.k, epoch_s=c.epoch_s, dt=c.dt)
+        self.pub.publish(cv.cloud_to_msg({'x': self._xy['x'], 'y': self._xy['y'],
+                                          'a_hat': self.a_hat}, stamp=stamp))
+        self.note('step', self.k)
+        self.note('phase', 'shaping' if self.shaping else 'learning')
+        self.note('param_error_integral', f'{self.param_err:.6g}')
+
+
+def main(args=None):
+    """Run the adaptation node."""
+    return run_node(AdaptationNode, args)
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

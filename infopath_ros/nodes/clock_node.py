@@ -1,0 +1,100 @@
+# Copyright 2026 The infopath_ros authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+Simulated time (team): publish ``/clock`` at ``rate`` times real time.
+
+The clock starts at ``t = 0`` once every node of ``expected_nodes`` has published its
+first ``/diagnostics`` (the start barrier: nobody's start-up time is charged to the
+control loop), or after ``barrier_timeout_s`` (it then says who is missing). It then
+advances in ticks of ``dt`` (the control period) every ``dt / rate`` seconds of steady
+time, so a lock step that cannot keep up makes the followers late (reported by them)
+but never changes the result. Every other node runs with ``use_sim_time: true``.
+
+``/clock`` is the one topic that must be absolute (rclpy's time source reads it).
+"""
+
+import time
+
+from diagnostic_msgs.msg import DiagnosticArray
+from rosgraph_msgs.msg import Clock as ClockMsg
+from rclpy.clock import Clock, ClockType
+
+from .. import conversions as cv
+from ..qos import LATCHED, SENSOR
+from .common import InfopathNode, OK, Param, WARN, run_node
+
+PARAMS = (
+    Param('rate', 1.0, 'Simulated seconds per real second', lo=1e-3, hi=1e4),
+    Param('expected_nodes', [''], 'Fully qualified names of the nodes to wait for before '
+          "the clock starts (['']: none)"),
+    Param('barrier_timeout_s', 60.0, 'Start anyway after this long [steady s]', lo=0.0,
+          hi=3600.0),
+)
+
+
+class ClockNode(InfopathNode):
+    """Publish ``/clock`` after a start barrier (see the module docstring)."""
+
+    def __init__(self, **kwargs):
+        super().__init__('clock', PARAMS, **kwargs)
+        c = self.cfg
+        self.expected = {n for n in c.expected_nodes if n}
+        self.seen = set()
+        self.started = False
+        self.t0 = time.monotonic()
+        self.ticks = 0
+        self.pub = self.create_publisher(ClockMsg, '/clock', SENSOR)
+        self.create_subscription(DiagnosticArray, '/diagnostics', self._on_diag, LATCHED)
+        self._steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self.pub.publish(ClockMsg(clock=cv.to_stamp(0.0)))
+        self.tick_timer = self.create_timer(c.dt / c.rate, self._tick, clock=self._steady)
+
+    def _on_diag(self, msg):
+        for st in msg.status:
+            name = st.name.split(': ', 1)[-1]
+            self.seen.add(name)
+
+    def _tick(self):
+        c = self.cfg
+        if not self.started:
+            missing = self.expected - self.seen
+            if missing and time.monotonic() - self.t0 < c.barrier_timeout_s:
+                self.waiting(0, sorted(missing))
+                return
+            if missing:
+                self.get_logger().warning(f'starting without {sorted(missing)}')
+            self.started = True
+            self.waiting(0, [])
+            self.start_wall = time.monotonic()
+        self.ticks += 1
+        self.pub.publish(ClockMsg(clock=cv.to_stamp(self.ticks * c.dt)))
+        if self.ticks % 100 == 0:
+            wall = time.monotonic() - self.start_wall
+            self.note('sim_time_s', f'{self.ticks * c.dt:.3f}')
+            self.note('real_time_factor', f'{self.ticks * c.dt / max(wall, 1e-9):.3f}')
+
+    def health(self):
+        """Report whether the clock runs."""
+        return (OK, f'running at x{self.cfg.rate}') if self.started else \
+            (WARN, 'waiting for the start barrier')
+
+
+def main(args=None):
+    """Run the clock node."""
+    return run_node(ClockNode, args)
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

@@ -1,0 +1,504 @@
+# Copyright 2026 The infopath_ros authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+Share parameters, bad-input handling, diagnostics, the lock step and main() among nodes.
+
+Parameters. A node lists its parameters as :class:`Param` (default, description, range,
+read-only or tunable, an optional check). :class:`InfopathNode` declares them with a
+``ParameterDescriptor`` carrying the description and a ``FloatingPointRange`` /
+``IntegerRange``, reads them (a ``--params-file`` overrides the defaults), validates them
+(a bad value at start is a :class:`~infopath_ros.core.errors.ConfigError`, which
+:func:`run_node` logs as fatal and turns into exit code 1), and refuses runtime changes
+with a reason (range, read-only, the parameter's own check, the node's cross-checks).
+
+Bad input. Subscriptions go through :meth:`InfopathNode.subscribe`: the converter of
+``infopath_ros.conversions`` runs first; a ``ValueError`` drops the message, counts it
+per topic, and logs it at most once per ``log_throttle_s`` per topic. The core never sees
+it.
+
+The lock step. The nodes reproduce the in-process simulator's discrete-time engine
+(``infopath_ros.core.engine.Team.step``) exactly, with every robot's computations in its
+own nodes: every per-step message is stamped with the step time ``t_k = epoch + k dt``
+(``conversions.stamp_of_step``), and a node computes step ``k`` once it holds every input
+of step ``k`` (:class:`StepStore`). The order of one step is the engine's:
+
+1. ``follower`` publishes the robot's state ``progress``/``setpoint``/``vehicle/pose`` of
+   step ``k``; ``mocap`` relays the pose, ``environment`` measures ``phi`` there;
+2. ``path_controller`` (all paths ``k``, own estimate ``k``, everyone's progress ``k``
+   for the phase) publishes ``adaptation_b`` of step ``k`` and the path of ``k + 1``;
+3. ``adaptation`` (measurement, poses, neighbours' estimates, ``b`` of step ``k``)
+   publishes the estimate of ``k + 1``;
+4. ``follower`` moves along the path of ``k + 1`` once the clock reaches ``t_{k+1}``.
+
+The result therefore does not depend on timing, only on the inputs; the clock only
+paces the followers. An input that does not arrive holds the step: the node reports
+what it waits for in its diagnostics (level STALE after ``stale_timeout_s``) and keeps
+its last output (the follower keeps the robot where it is).
+
+Diagnostics. Every node publishes ``diagnostic_msgs/DiagnosticArray`` on
+``/diagnostics`` (the one absolute name, by ROS convention, with ``/clock`` and
+``/rosout``) every ``diagnostics_period_s`` of steady time, and once at start-up, which
+the ``clock`` node uses as its start barrier.
+"""
+
+from dataclasses import dataclass
+import math
+import time
+from types import SimpleNamespace
+
+import numpy as np
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
+                                ParameterType, SetParametersResult)
+from rclpy.clock import Clock, ClockType
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.node import Node
+
+from ..core.errors import ConfigError
+from ..qos import LATCHED
+
+OK, WARN, ERROR, STALE = (DiagnosticStatus.OK, DiagnosticStatus.WARN, DiagnosticStatus.ERROR,
+                          DiagnosticStatus.STALE)
+
+_LEVEL_ORDER = {OK: 0, WARN: 1, ERROR: 2, STALE: 3}
+
+
+@dataclass(frozen=True)
+class Param:
+    """
+    One declared parameter.
+
+    Attributes
+    ----------
+    name : str
+    default : bool, int, float, str or list
+        Its type is the parameter's type (floats must be given as floats).
+    description : str
+        Shown by ``ros2 param describe``; say the unit.
+    lo, hi : float or int, optional
+        Inclusive range (``FloatingPointRange`` / ``IntegerRange``).
+    read_only : bool
+        Structural parameters (sizes, the scenario) cannot change at runtime.
+    check : callable, optional
+        ``check(value) -> str or None``: a reason to refuse the value, or None.
+    lo_open : bool
+        Refuse ``value == lo`` too (a ROS range is inclusive; the check adds this).
+
+    """
+
+    name: str
+    default: object
+    description: str
+    lo: object = None
+    hi: object = None
+    read_only: bool = True
+    check: object = None
+    lo_open: bool = False
+
+    def descriptor(self):
+        """Return the ``ParameterDescriptor`` (description, range, read-only)."""
+        d = ParameterDescriptor(description=self.description, read_only=self.read_only)
+        extra = []
+        if self.lo is not None or self.hi is not None:
+            extra.append(f'range [{self.lo}, {self.hi}]' + (' (lower end excluded)'
+                                                           if self.lo_open else ''))
+        if isinstance(self.default, bool):
+            pass
+        elif isinstance(self.default, int) and (self.lo is not None or self.hi is not None):
+            d.integer_range = [IntegerRange(
+                from_value=int(self.lo if self.lo is not None else -2 ** 62),
+                to_value=int(self.hi if self.hi is not None else 2 ** 62), step=1)]
+        elif isinstance(self.default, float) and (self.lo is not None or self.hi is not None):
+            d.floating_point_range = [FloatingPointRange(
+                from_value=float(self.lo if self.lo is not None else -math.inf),
+                to_value=float(self.hi if self.hi is not None else math.inf), step=0.0)]
+        if extra:
+            d.additional_constraints = '; '.join(extra)
+        return d
+
+    def validate(self, value):
+        """Return a reason to refuse ``value``, or None (the range is checked here too)."""
+        if isinstance(value, (list, tuple)) and isinstance(self.default, (list, tuple)):
+            vals = list(value)
+            if any(isinstance(v, float) and not math.isfinite(v) for v in vals):
+                return 'entries must be finite'
+        elif isinstance(value, float) and not math.isfinite(value):
+            return 'must be finite'
+        if isinstance(value, (int, float)) and not isinstance(value, bool):
+            if self.lo is not None and (value < self.lo or (self.lo_open and value == self.lo)):
+                return f'must be {">" if self.lo_open else ">="} {self.lo}'
+            if self.hi is not None and value > self.hi:
+                return f'must be <= {self.hi}'
+        if self.check is not None:
+            return self.check(value)
+        return None
+
+
+#: Parameters every node has.
+COMMON_PARAMS = (
+    Param('dt', 0.01, 'Lock-step period [s] (the scenario dt)', lo=1e-4, hi=1.0),
+    Param('epoch_s', 0.0, 'Time of step 0 [s] on the node clock: 0 with simulated time, '
+          'a wall-clock time otherwise', lo=0.0),
+    Param('stale_timeout_s', 2.0, 'Inputs missing for this long [steady s] are reported '
+          'STALE in the diagnostics', lo=0.01, hi=3600.0, read_only=False),
+    Param('log_throttle_s', 5.0, 'At most one log line per this many seconds per topic '
+          'for dropped messages', lo=0.0, hi=3600.0, read_only=False),
+    Param('diagnostics_period_s', 1.0, 'Period of /diagnostics [steady s]', lo=0.05,
+          hi=60.0),
+)
+
+#: Parameters every per-robot node has.
+ROBOT_PARAMS = (
+    Param('robot', 1, 'This robot (1-based; the namespace is robot<r>)', lo=1, hi=200),
+    Param('n_robots', 1, 'Robots in the team', lo=1, hi=200),
+)
+
+
+def floats(n=None, *, what='values', lo=None, even=False):
+    """Return a check for a float-array parameter: length, finiteness, lower bound."""
+    def check(value):
+        v = list(value)
+        if n is not None and len(v) != n:
+            return f'{what}: expected {n} entries, got {len(v)}'
+        if even and len(v) % 2:
+            return f'{what}: expected x, y pairs (an even number of entries), got {len(v)}'
+        if lo is not None and any(x < lo for x in v):
+            return f'{what}: entries must be >= {lo}'
+        return None
+    return check
+
+
+class InfopathNode(Node):
+    """
+    Base of the package's nodes (see the module docstring).
+
+    Parameters
+    ----------
+    name : str
+        Default node name.
+    params : sequence of Param
+        The node's own parameters (the common ones are added).
+    robot_scoped : bool
+        A per-robot node (adds ``robot`` and ``n_robots``).
+    **kwargs
+        Passed to ``rclpy.node.Node`` (``namespace``, ``cli_args``,
+        ``parameter_overrides``, ...).
+
+    """
+
+    def __init__(self, name, params, *, robot_scoped=False, **kwargs):
+        super().__init__(name, **kwargs)
+        specs = list(COMMON_PARAMS) + (list(ROBOT_PARAMS) if robot_scoped else []) + list(params)
+        self._specs = {p.name: p for p in specs}
+        values = {}
+        for p in specs:
+            value = self.declare_parameter(p.name, p.default, p.descriptor()).value
+            reason = p.validate(value)
+            if reason is not None:
+                raise ConfigError(f'{self.get_fully_qualified_name()}.{p.name}', value, reason)
+            values[p.name] = list(value) if isinstance(value, (list, tuple)) else value
+        self.cfg = SimpleNamespace(**values)
+        reason = self.check_params(values)
+        if reason is not None:
+            raise ConfigError(self.get_fully_qualified_name(), '', reason)
+        self.add_on_set_parameters_callback(self._on_set)
+        self._steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self._drops = {}
+        self._last_log = {}
+        self._wait = None
+        self._notes = {}
+        self.finished = rclpy.task.Future()
+        self.exit_code = 0
+        self._diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', LATCHED)
+        self._diag_timer = self.create_timer(self.cfg.diagnostics_period_s,
+                                             self.publish_diagnostics, clock=self._steady)
+        # The first status right after start-up (the clock's start barrier waits for it),
+        # from a one-shot timer so that the subclass has finished its __init__.
+        self._first_diag = self.create_timer(0.02, self._first_diagnostics, clock=self._steady)
+
+    def _first_diagnostics(self):
+        self._first_diag.cancel()
+        self.destroy_timer(self._first_diag)
+        self.publish_diagnostics()
+
+    # -- parameters -----------------------------------------------------------------------
+    def check_params(self, values):
+        """Return a reason to refuse a full set of parameter values, or None (override)."""
+        return None
+
+    def _on_set(self, parameters):
+        new = dict(vars(self.cfg))
+        for prm in parameters:
+            spec = self._specs.get(prm.name)
+            if spec is None:
+                continue
+            if spec.read_only:
+                return SetParametersResult(successful=False,
+                                           reason=f'{prm.name} is read-only')
+            value = prm.value
+            if prm.type_ == ParameterType.PARAMETER_DOUBLE and isinstance(spec.default, float):
+                value = float(value)
+            reason = spec.validate(value)
+            if reason is not None:
+                return SetParametersResult(successful=False, reason=f'{prm.name}: {reason}')
+            new[prm.name] = list(value) if isinstance(value, (list, tuple)) else value
+        reason = self.check_params(new)
+        if reason is not None:
+            return SetParametersResult(successful=False, reason=reason)
+        self.cfg = SimpleNamespace(**new)
+        self.on_params_changed()
+        return SetParametersResult(successful=True)
+
+    def on_params_changed(self):
+        """React to accepted runtime parameter changes (override)."""
+
+    # -- names ----------------------------------------------------------------------------
+    def team_topic(self, name):
+        """
+        Return the name of a team topic as seen from this node.
+
+        A per-robot node lives in ``<team>/robot<r>``; team topics and the other robots'
+        topics live in ``<team>``. ROS 2 has no "parent namespace" syntax, so the name is
+        built from this node's own namespace: pushing the whole graph under a namespace
+        (``__ns:=/teamA/robot1``) still works.
+        """
+        ns = self.get_namespace()
+        if getattr(self.cfg, 'robot', None) is not None and 'robot' in self._specs:
+            parent = ns.rsplit('/', 1)[0]
+            return f'{parent}/{name}' if parent else f'/{name}'
+        return name
+
+    def robot_topic(self, j, name):
+        """Return the topic ``name`` of robot ``j`` (1-based) as seen from this node."""
+        if 'robot' in self._specs and j == self.cfg.robot:
+            return name
+        return self.team_topic(f'robot{j}/{name}')
+
+    # -- input ----------------------------------------------------------------------------
+    def subscribe(self, msg_type, topic, qos, convert, handler):
+        """
+        Subscribe with validation: ``handler(msg, value)`` gets ``convert(msg)``.
+
+        A ``ValueError`` from ``convert`` (or from ``handler``) drops the message; it is
+        counted in the diagnostics and logged, rate-limited per topic.
+        """
+        def callback(msg):
+            try:
+                value = convert(msg)
+                handler(msg, value)
+            except ValueError as exc:
+                self.reject(topic, exc)
+        return self.create_subscription(msg_type, topic, callback, qos)
+
+    def reject(self, topic, exc):
+        """Count and log (rate-limited) a dropped message."""
+        count, _ = self._drops.get(topic, (0, ''))
+        self._drops[topic] = (count + 1, str(exc))
+        now = time.monotonic()
+        if now - self._last_log.get(topic, -math.inf) >= self.cfg.log_throttle_s:
+            self._last_log[topic] = now
+            self.get_logger().warning(f'dropped a message on {topic}: {exc} '
+                                      f'({count + 1} dropped so far)')
+
+    @property
+    def drops(self):
+        """Dropped messages per topic: ``{topic: (count, last reason)}``."""
+        return dict(self._drops)
+
+    # -- the lock step --------------------------------------------------------------------
+    def step_time(self, k):
+        """Return ``t_k`` [s] on the node clock."""
+        return self.cfg.epoch_s + k * self.cfg.dt
+
+    def waiting(self, k, missing):
+        """Record that step ``k`` waits for ``missing`` (names); empty clears it."""
+        if not missing:
+            self._wait = None
+            return
+        if self._wait is None or self._wait[0] != k:
+            self._wait = (k, tuple(missing), time.monotonic())
+        else:
+            self._wait = (k, tuple(missing), self._wait[2])
+
+    def stale(self):
+        """Return ``(k, missing, seconds)`` when the wait exceeds the timeout, else None."""
+        if self._wait is None:
+            return None
+        k, missing, since = self._wait
+        waited = time.monotonic() - since
+        return (k, missing, waited) if waited >= self.cfg.stale_timeout_s else None
+
+    def note(self, key, value):
+        """Set a key/value shown in the diagnostics."""
+        self._notes[key] = value
+
+    # -- diagnostics ----------------------------------------------------------------------
+    def health(self):
+        """Return ``(level, message)`` of the node itself (override; default OK)."""
+        return OK, 'running'
+
+    def publish_diagnostics(self):
+        """Publish this node's status on ``/diagnostics``."""
+        level, message = self.health()
+        stale = self.stale()
+        if stale is not None:
+            k, missing, waited = stale
+            level, message = STALE, (f'step {k} waits {waited:.1f} s for '
+                                     f'{", ".join(missing)}; holding')
+        elif self._drops and _LEVEL_ORDER[level] < 1:
+            level = WARN
+            message = f'{message}; dropped bad messages'
+        st = DiagnosticStatus(level=level, name=f'infopath: {self.get_fully_qualified_name()}',
+                              message=message,
+                              hardware_id=f'robot{self.cfg.robot}' if 'robot' in self._specs
+                              else 'team')
+        values = [KeyValue(key=k, value=str(v)) for k, v in self._notes.items()]
+        if self._wait is not None:
+            values.append(KeyValue(key='waiting_for', value=', '.join(self._wait[1])))
+            values.append(KeyValue(key='waiting_step', value=str(self._wait[0])))
+        for topic, (count, reason) in sorted(self._drops.items()):
+            values.append(KeyValue(key=f'dropped[{topic}]', value=f'{count}: {reason}'))
+        st.values = values
+        arr = DiagnosticArray()
+        arr.header.stamp = self.get_clock().now().to_msg()
+        arr.status = [st]
+        self._diag_pub.publish(arr)
+
+    def finish(self, code=0):
+        """End the node's ``main()`` with exit code ``code`` (the mission's end)."""
+        self.exit_code = code
+        if not self.finished.done():
+            self.finished.set_result(code)
+
+
+class StepStore:
+    """
+    Inputs of the lock step, by name and step.
+
+    ``put(name, k, value)`` keeps a value; ``have(k, names)`` lists the names still
+    missing for step ``k``; ``prune(k)`` forgets steps before ``k``. A repeated
+    ``(name, k)`` keeps the first value (publishers re-send, never revise, a step).
+    """
+
+    def __init__(self):
+        self._d = {}
+
+    def put(self, name, k, value):
+        """Store ``value`` of ``name`` at step ``k`` (first one wins)."""
+        self._d.setdefault(name, {}).setdefault(int(k), value)
+
+    def get(self, name, k, default=None):
+        """Return the value of ``name`` at step ``k``."""
+        return self._d.get(name, {}).get(int(k), default)
+
+    def missing(self, k, names):
+        """Return the names without a value at step ``k``."""
+        return [n for n in names if int(k) not in self._d.get(n, {})]
+
+    def latest(self, name):
+        """Return ``(k, value)`` of the newest step of ``name``, or None."""
+        d = self._d.get(name)
+        if not d:
+            return None
+        k = max(d)
+        return k, d[k]
+
+    def prune(self, k):
+        """Forget everything before step ``k``."""
+        for d in self._d.values():
+            for j in [j for j in d if j < k]:
+                del d[j]
+
+
+class PoseHistory:
+    """
+    Recent poses of one robot, for the lock step.
+
+    :meth:`at` returns the pose whose stamp is closest to ``t`` once a pose stamped at or
+    after ``t`` has arrived (so nothing closer can still come, with in-order delivery);
+    without loss and with the mocap at the control rate this is the pose of that very
+    step. A lost sample is replaced by its nearest neighbour in time.
+    """
+
+    def __init__(self, keep=256):
+        self._t = []
+        self._p = []
+        self._keep = keep
+
+    def add(self, t, position):
+        """Add a pose ``position`` (array) stamped ``t`` [s]; out-of-order ones are dropped."""
+        if self._t and t <= self._t[-1]:
+            return False
+        self._t.append(float(t))
+        self._p.append(np.asarray(position, dtype=float))
+        if len(self._t) > self._keep:
+            del self._t[:-self._keep]
+            del self._p[:-self._keep]
+        return True
+
+    def at(self, t, *, tol=1e-9):
+        """Return the pose for time ``t`` or None if it cannot be decided yet."""
+        if not self._t or self._t[-1] < t - tol:
+            return None
+        ts = np.asarray(self._t)
+        i = int(np.argmin(np.abs(ts - t)))
+        return self._p[i]
+
+    def latest(self):
+        """Return ``(t, position)`` of the newest pose, or None."""
+        return (self._t[-1], self._p[-1]) if self._t else None
+
+
+def run_node(cls, args=None):
+    """
+    Run one node of class ``cls`` until Ctrl-C, an external shutdown or its ``finish()``.
+
+    The Jazzy idiom: ``rclpy.init``, spin, ``KeyboardInterrupt`` and
+    ``ExternalShutdownException`` end it quietly, ``try_shutdown`` at the end. A
+    :class:`~infopath_ros.core.errors.ConfigError` while building the node (a bad
+    parameter) is logged as fatal and gives exit code 1.
+
+    Returns
+    -------
+    int
+        The process exit code.
+
+    """
+    rclpy.init(args=args)
+    node = None
+    code = 0
+    try:
+        node = cls()
+        executor = SingleThreadedExecutor()
+        executor.add_node(node)
+        executor.spin_until_future_complete(node.finished)
+        code = node.exit_code
+    except ConfigError as exc:
+        rclpy.logging.get_logger(cls.__name__).fatal(f'bad parameter: {exc}')
+        code = 1
+    except (KeyboardInterrupt, ExternalShutdownException):
+        code = 0
+    except RuntimeError:
+        # SIGINT/SIGTERM shut the context down (rclpy's signal handler) while the
+        # executor was taking a message: the shutdown asked for, not a failure.
+        if rclpy.ok():
+            raise
+        code = node.exit_code if node is not None else 0
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return code

@@ -1,0 +1,173 @@
+# Copyright 2026 The infopath_ros authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+Simulated environment (team, simulation only): the true field, the point sensor, Z.
+
+* Point sensor: for every ``robot<j>/mocap/pose`` it publishes ``robot<j>/measurement``
+  (PointCloud2, one point ``x, y, phi``, same stamp): ``phi = K(p)^T a`` (SPEC §1) at the
+  robot's mocap position, plus optional Gaussian noise (``noise_std``; 0 reproduces the
+  simulator).
+* Accumulation field (persistent sensing, ``persistent: true``): once the true vehicle
+  poses ``robot<j>/vehicle/pose`` of every robot at step ``k`` are in, it advances ``Z``
+  at the POIs over ``[t_k, t_{k+1})`` with the footprints ``||q - p_r|| <= rho_r`` held
+  for the step, exactly (the Lindley form of ``core.accumulation.simulate_accumulation``,
+  (6.1)), and publishes ``accumulation`` (PointCloud2 ``x, y, phi, Z`` at the POIs,
+  stamp ``t_{k+1}``) every ``accumulation_every`` steps.
+"""
+
+import numpy as np
+from geometry_msgs.msg import PoseStamped
+from sensor_msgs.msg import PointCloud2
+
+from .. import conversions as cv
+from ..core.accumulation import coverage_indicators, simulate_accumulation
+from ..core.field import Region, TruncatedGaussianBasis
+from ..qos import SENSOR, STATE
+from .common import InfopathNode, Param, StepStore, floats, run_node
+
+BASIS_PARAMS = (
+    Param('region', [0.0, 0.0, 1.0, 0.0, 1.0, 1.0, 0.0, 1.0], 'Convex region, vertices '
+          'counter-clockwise x0, y0, x1, y1, ... [m, ENU map]',
+          check=floats(what='region', even=True)),
+    Param('basis_grid', [5, 5], 'Basis centres per side (nx, ny) of the region box',
+          check=lambda v: None if len(v) == 2 and min(v) >= 1 else 'expected [nx, ny] >= 1'),
+    Param('basis_sigma', 0.4, 'Width of the truncated Gaussians [m] (2.28)', lo=0.0,
+          lo_open=True, hi=1e6),
+    Param('basis_rho_trunc', 0.2, 'Truncation radius of the basis [m] (2.28)', lo=0.0,
+          lo_open=True, hi=1e6),
+)
+
+
+def make_basis(cfg):
+    """Return ``(Region, TruncatedGaussianBasis)`` from the basis parameters."""
+    region = Region(np.asarray(cfg.region, dtype=float).reshape(-1, 2))
+    basis = TruncatedGaussianBasis.grid(region, list(cfg.basis_grid), cfg.basis_sigma,
+                                        cfg.basis_rho_trunc)
+    return region, basis
+
+
+PARAMS = BASIS_PARAMS + (
+    Param('n_robots', 1, 'Robots in the team', lo=1, hi=200),
+    Param('a_true', [1.0], 'True parameters a of phi = K^T a, one per basis function',
+          check=floats(what='a_true', lo=0.0)),
+    Param('noise_std', 0.0, 'Standard deviation of the point-sensor noise [field units]',
+          lo=0.0, hi=1e9, read_only=False),
+    Param('seed', 0, 'Seed of the sensor noise', lo=0),
+    Param('pose_qos', 'state', "QoS of mocap/pose: 'state' or 'sensor'",
+          check=lambda v: None if v in ('state', 'sensor') else "must be 'state' or 'sensor'"),
+    Param('persistent', False, 'Simulate the accumulation field Z at the POIs'),
+    Param('pois', [0.5, 0.5], 'Points of interest x0, y0, ... [m]',
+          check=floats(what='pois', even=True)),
+    Param('rho', [0.1], 'Footprint radius of each robot [m]', check=floats(what='rho', lo=0.0)),
+    Param('c', [1.0], 'Consumption rate of each robot [field units / s]',
+          check=floats(what='c', lo=0.0)),
+    Param('accumulation_every', 1, 'Publish Z every this many steps', lo=1, hi=100000),
+)
+
+
+class EnvironmentNode(InfopathNode):
+    """Measure the true field at mocap poses and integrate the accumulation field."""
+
+    def __init__(self, **kwargs):
+        super().__init__('environment', PARAMS, **kwargs)
+        c = self.cfg
+        self.region, self.basis = make_basis(c)
+        self.a_true = np.asarray(c.a_true, dtype=float)
+        self.rng = np.random.default_rng(c.seed)
+        qos = STATE if c.pose_qos == 'state' else SENSOR
+        self.pubs = []
+        for j in range(1, c.n_robots + 1):
+            self.pubs.append(self.create_publisher(PointCloud2,
+                                                   self.robot_topic(j, 'measurement'), STATE))
+            self.subscribe(PoseStamped, self.robot_topic(j, 'mocap/pose'), qos,
+                           cv.pose_from_msg, lambda m, v, j=j: self._on_pose(j, m, v))
+        self.measured = 0
+        if c.persistent:
+            self.pois = np.asarray(c.pois, dtype=float).reshape(-1, 2)
+            self.phi_pois = self.basis.evaluate(self.pois) @ self.a_true
+            self.Z = np.zeros(len(self.pois))
+            self.kz = 0
+            self.store = StepStore()
+            self.pub_z = self.create_publisher(PointCloud2, 'accumulation', STATE)
+            for j in range(1, c.n_robots + 1):
+                self.subscribe(PoseStamped, self.robot_topic(j, 'vehicle/pose'), STATE,
+                               lambda m: (cv.step_of_stamp(m.header.stamp,
+                                                           epoch_s=self.cfg.epoch_s,
+                                                           dt=self.cfg.dt),
+                                          cv.pose_from_msg(m)[0][:2]),
+                               lambda m, v, j=j: self._on_vehicle(j, v))
+            self._publish_z()
+
+    def check_params(self, v):
+        """Refuse a parameter set whose sizes disagree."""
+        m = v['basis_grid'][0] * v['basis_grid'][1]
+        if len(v['a_true']) != m:
+            return f'a_true: expected {m} entries (basis_grid), got {len(v["a_true"])}'
+        if v['persistent']:
+            for key in ('rho', 'c'):
+                if len(v[key]) != v['n_robots']:
+                    return f'{key}: expected {v["n_robots"]} entries (one per robot)'
+            if min(v['rho']) <= 0:
+                return 'rho: footprint radii must be > 0'
+        return None
+
+    def true_field(self, points):
+        """Return ``phi`` at ``(k, 2)`` points."""
+        return self.basis.evaluate(points) @ self.a_true
+
+    def _on_pose(self, j, msg, value):
+        pos = value[0][:2]
+        phi = float(self.true_field(pos[None])[0])
+        if self.cfg.noise_std > 0:
+            phi += float(self.rng.normal(scale=self.cfg.noise_std))
+        self.pubs[j - 1].publish(cv.cloud_to_msg({'x': [pos[0]], 'y': [pos[1]], 'phi': [phi]},
+                                                 stamp=msg.header.stamp))
+        self.measured += 1
+        self.note('measurements', self.measured)
+
+    def _on_vehicle(self, j, value):
+        k, pos = value
+        self.store.put(f'robot{j}', k, pos)
+        names = [f'robot{i}' for i in range(1, self.cfg.n_robots + 1)]
+        while True:
+            missing = self.store.missing(self.kz, names)
+            if missing:
+                self.waiting(self.kz, [f'{n}/vehicle/pose' for n in missing])
+                return
+            self.waiting(self.kz, [])
+            pos = np.array([self.store.get(n, self.kz) for n in names])
+            covered = coverage_indicators(pos[None], self.pois, np.asarray(self.cfg.rho))
+            self.Z = simulate_accumulation(self.phi_pois, np.asarray(self.cfg.c), covered,
+                                           self.cfg.dt, z0=self.Z)[1]
+            self.store.prune(self.kz)
+            self.kz += 1
+            if self.kz % self.cfg.accumulation_every == 0:
+                self._publish_z()
+
+    def _publish_z(self):
+        stamp = cv.stamp_of_step(self.kz, epoch_s=self.cfg.epoch_s, dt=self.cfg.dt)
+        self.pub_z.publish(cv.cloud_to_msg({'x': self.pois[:, 0], 'y': self.pois[:, 1],
+                                            'phi': self.phi_pois, 'Z': self.Z}, stamp=stamp))
+        self.note('Z_max', f'{float(self.Z.max()):.6g}')
+        self.note('accumulation_step', self.kz)
+
+
+def main(args=None):
+    """Run the environment node."""
+    return run_node(EnvironmentNode, args)
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

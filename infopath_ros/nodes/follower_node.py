@@ -1,0 +1,241 @@
+# Copyright 2026 The infopath_ros authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+Follower (per robot): move the robot along its path and publish the setpoint (Algorithm 1).
+
+Every control step ``k -> k + 1`` the follower advances its setpoint along the path of
+step ``k + 1`` by the distance of that step - ``speed dt`` with a constant speed, the
+speed profile's segment speeds with ``use_speed_profile`` (the lock step's
+``speed_profile`` of step ``k + 1``), or less when the collision arbiter's ``grant`` of
+step ``k`` allows less - exactly as ``core.paths.advance_along`` moves the simulator's
+robots. It advances once the node clock reaches ``t_{k+1}``, so it paces the whole lock
+step at the control rate (100 Hz with dt = 0.01 s).
+
+Backends (one setting, nothing downstream knows which runs):
+
+* ``kinematic`` - an ideal vehicle: its pose is the setpoint. The follower also plays
+  the vehicle and publishes ``vehicle/pose`` (the simulated truth that ``mocap`` and
+  ``environment`` read).
+* ``mavlink`` - the follower only publishes ``setpoint``; a MAVLink bridge flies it and a
+  mocap system (or the bridge) publishes ``mocap/pose``. The follower watches that pose:
+  when it goes stale (``pose_timeout_s``) the follower holds (does not advance) and
+  says so in its diagnostics.
+
+Holding is safe in both: the setpoint stays where the robot is.
+
+Topics (relative; robot namespace): publishes ``progress`` (PointCloud2, one point:
+``x, y`` [m], ``target`` (waypoint index), ``reached`` (waypoints reached, counts laps),
+``laps``), ``setpoint`` (PoseStamped), ``vehicle/pose``
+(kinematic only); reads ``path``, ``speed_profile`` (optional), ``grant`` (optional),
+``mocap/pose`` (mavlink only).
+"""
+
+import math
+import time
+
+import numpy as np
+from geometry_msgs.msg import PoseStamped
+from nav_msgs.msg import Path
+from sensor_msgs.msg import PointCloud2
+
+from .. import conversions as cv
+from ..core.errors import ConfigError
+from ..core.paths import advance_along
+from ..qos import COMMAND, SENSOR, STATE
+from .common import InfopathNode, OK, Param, StepStore, WARN, floats, run_node
+
+PROGRESS_FIELDS = ('x', 'y', 'target', 'reached', 'laps')
+
+PARAMS = (
+    Param('initial_path', [0.0, 0.0, 1.0, 0.0, 1.0, 1.0], 'Initial path of this robot, '
+          'x0, y0, x1, y1, ... [m, ENU map]', check=floats(what='initial_path', even=True)),
+    Param('start', 0, 'Index of the waypoint the robot starts on', lo=0),
+    Param('speed', 1.0, 'Speed along the path without a speed profile [m/s]', lo=0.0,
+          lo_open=True, hi=100.0),
+    Param('use_speed_profile', False, 'Fly the speed_profile topic (persistent sensing) '
+          'instead of the constant speed'),
+    Param('use_arbiter', False, 'Obey the collision arbiter: advance at most what grant '
+          'allows in each step'),
+    Param('backend', 'kinematic', "Vehicle backend: 'kinematic' (ideal vehicle) or "
+          "'mavlink' (a bridge flies the setpoint)",
+          check=lambda v: None if v in ('kinematic', 'mavlink')
+          else "must be 'kinematic' or 'mavlink'"),
+    Param('altitude_m', 1.0, 'Flight altitude of the setpoints [m, ENU z]', lo=0.0, hi=1000.0),
+    Param('pose_timeout_s', 0.5, 'mavlink backend: hold when mocap/pose is older than '
+          'this [node-clock s]', lo=0.01, hi=60.0, read_only=False),
+    Param('pose_qos', 'state', "QoS of mocap/pose: 'state' (simulation) or 'sensor' "
+          '(a real mocap driver)', check=lambda v: None if v in ('state', 'sensor')
+          else "must be 'state' or 'sensor'"),
+)
+
+
+class FollowerNode(InfopathNode):
+    """Advance the robot along its path at the control rate (see the module docstring)."""
+
+    def __init__(self, **kwargs):
+        super().__init__('follower', PARAMS, robot_scoped=True, **kwargs)
+        c = self.cfg
+        path = np.asarray(c.initial_path, dtype=float).reshape(-1, 2)
+        if len(path) < 3:
+            raise ConfigError('initial_path', c.initial_path, 'needs >= 3 waypoints')
+        if c.start >= len(path):
+            raise ConfigError('start', c.start, f'must index one of {len(path)} waypoints')
+        self.n = len(path)
+        self.k = 0
+        self.pos = path[c.start].copy()
+        self.target = (c.start + 1) % self.n
+        self.reached = 0
+        self.store = StepStore()
+        self.path_now = path
+        self.late = 0
+        self.cycles = 0
+        self.pub_progress = self.create_publisher(PointCloud2, 'progress', STATE)
+        self.pub_setpoint = self.create_publisher(PoseStamped, 'setpoint', COMMAND)
+        self.pub_vehicle = (self.create_publisher(PoseStamped, 'vehicle/pose', STATE)
+                            if c.backend == 'kinematic' else None)
+        self.subscribe(Path, 'path', STATE,
+                       lambda m: (self._step_of(m), cv.path_from_msg(m, n=self.n)),
+                       self._on_path)
+        if c.use_speed_profile:
+            self.subscribe(PointCloud2, 'speed_profile', STATE,
+                           lambda m: (self._step_of(m), cv.cloud_from_msg(
+                               m, fields=('speed',), n=self.n, field='speed_profile')['speed']),
+                           self._on_profile)
+        if c.use_arbiter:
+            self.subscribe(PointCloud2, 'grant', STATE,
+                           lambda m: (self._step_of(m), cv.cloud_from_msg(
+                               m, fields=('grant',), n=1, field='grant')['grant'][0]),
+                           self._on_grant)
+        self.pose_seen = None
+        if c.backend == 'mavlink':
+            self.subscribe(PoseStamped, 'mocap/pose', STATE if c.pose_qos == 'state' else SENSOR,
+                           cv.pose_from_msg, self._on_pose)
+        self.timer = self.create_timer(c.dt, self._try_advance)
+        self._publish_state()
+
+    def _step_of(self, msg):
+        return cv.step_of_stamp(msg.header.stamp, epoch_s=self.cfg.epoch_s, dt=self.cfg.dt)
+
+    # -- inputs ---------------------------------------------------------------------------
+    def _on_path(self, msg, value):
+        k, path = value
+        self.store.put('path', k, path)
+        self._try_advance()
+
+    def _on_profile(self, msg, value):
+        k, speed = value
+        if np.any(speed <= 0):
+            raise ValueError('speed_profile.speed: speeds must be > 0')
+        self.store.put('speed_profile', k, speed)
+        self._try_advance()
+
+    def _on_grant(self, msg, value):
+        k, grant = value
+        if not 0 <= grant <= 1:
+            raise ValueError(f'grant.grant: must be in [0, 1], got {grant}')
+        self.store.put('grant', k, float(grant))
+        self._try_advance()
+
+    def _on_pose(self, msg, value):
+        self.pose_seen = (self.get_clock().now().nanoseconds * 1e-9, value[0])
+
+    # -- the step -------------------------------------------------------------------------
+    def _needs(self, k):
+        names = ['path']
+        if self.cfg.use_speed_profile:
+            names.append('speed_profile')
+        if self.cfg.use_arbiter:
+            names.append('grant')
+        return names
+
+    def _try_advance(self):
+        while True:
+            k = self.k
+            # The step k -> k + 1 flies the path of k + 1 (the waypoints have moved) with
+            # the speed profile of step k and the arbiter's grant of step k, as the
+            # engine's advance_along after the waypoint update.
+            missing = self.store.missing(k + 1, ['path'])
+            if self.cfg.use_speed_profile:
+                missing += self.store.missing(k, ['speed_profile'])
+            if self.cfg.use_arbiter:
+                missing += self.store.missing(k, ['grant'])
+            now = self.get_clock().now().nanoseconds * 1e-9
+            if not missing and self.cfg.backend == 'mavlink':
+                if self.pose_seen is None or now - self.pose_seen[0] > self.cfg.pose_timeout_s:
+                    missing.append('mocap/pose')
+            if missing:
+                self.waiting(k, missing)
+                return
+            self.waiting(k, [])
+            if now + 1e-9 < self.step_time(k + 1):
+                return
+            self._advance(k)
+
+    def _advance(self, k):
+        c = self.cfg
+        path = self.store.get('path', k + 1)
+        speeds = (self.store.get('speed_profile', k) if c.use_speed_profile
+                  else np.full(self.n, c.speed))
+        flight = c.dt
+        if c.use_arbiter:
+            # The grant is the share of the step the robot may fly (0 = hold).
+            flight = c.dt * min(1.0, self.store.get('grant', k))
+        pos, tgt, done = advance_along(self.pos[None], np.array([self.target]),
+                                       np.array([self.reached]), path,
+                                       np.array([0, self.n]), speeds, flight)
+        self.pos, self.target, self.reached = pos[0], int(tgt[0]), int(done[0])
+        self.path_now = path
+        self.k = k + 1
+        self.store.prune(k)
+        self.cycles += 1
+        lateness = self.get_clock().now().nanoseconds * 1e-9 - self.step_time(self.k)
+        if lateness > c.dt:
+            self.late += 1
+        self._publish_state()
+
+    def _publish_state(self):
+        c = self.cfg
+        stamp = cv.stamp_of_step(self.k, epoch_s=c.epoch_s, dt=c.dt)
+        goal = self.path_now[self.target]
+        d = goal - self.pos
+        yaw = math.atan2(d[1], d[0]) if np.hypot(*d) > 1e-12 else 0.0
+        self.pub_progress.publish(cv.cloud_to_msg(
+            {'x': [self.pos[0]], 'y': [self.pos[1]], 'target': [self.target],
+             'reached': [self.reached], 'laps': [self.reached // self.n]},
+            stamp=stamp))
+        sp = cv.pose_to_msg(self.pos, yaw, stamp=stamp, z=c.altitude_m)
+        self.pub_setpoint.publish(sp)
+        if self.pub_vehicle is not None:
+            self.pub_vehicle.publish(sp)
+        self.note('step', self.k)
+        self.note('laps', self.reached // self.n)
+        self.note('late_cycles', f'{self.late}/{self.cycles}')
+        self._last_publish = time.monotonic()
+
+    def health(self):
+        """Report late control cycles."""
+        if self.cycles and self.late > 0.01 * self.cycles:
+            return WARN, f'{self.late} of {self.cycles} control cycles late'
+        return OK, f'step {self.k}'
+
+
+
+def main(args=None):
+    """Run the follower node."""
+    return run_node(FollowerNode, args)
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

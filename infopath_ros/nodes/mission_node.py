@@ -1,0 +1,225 @@
+# Copyright 2026 The infopath_ros authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+Mission supervisor (team): the phase, the end of the run, and its summary.
+
+It follows every robot's ``progress``: learning lasts until every robot has flown
+``learning_laps`` laps (step ``K_L``), then ``shaping_steps`` shaping steps follow. It
+publishes ``phase`` (std_msgs/String, latched: ``learning``, ``shaping``, ``done``), watches
+the distance between every two robots' poses at every step (``pose_topic``; the safety
+distance of a pair is the sum of their ``safety_radii``), and at step ``K_L +
+shaping_steps`` - or at ``duration_s`` of mission time, whichever comes first - writes
+``summary_path`` (JSON: final paths and estimates of every robot, learning steps,
+closest approach, safety violations) and ends its process with exit code 0, which ends a
+launched run.
+
+The mission node decides nothing the robots need: they derive the phase themselves from
+the same ``progress`` messages, so every robot's nodes can run on its own computer.
+"""
+
+import json
+import os
+import time
+
+import numpy as np
+from geometry_msgs.msg import PoseStamped
+from nav_msgs.msg import Path
+from sensor_msgs.msg import PointCloud2
+from std_msgs.msg import Float64MultiArray, String
+
+from .. import conversions as cv
+from ..qos import LATCHED, SENSOR, STATE
+from .common import InfopathNode, OK, Param, StepStore, floats, run_node
+
+PARAMS = (
+    Param('n_robots', 1, 'Robots in the team', lo=1, hi=200),
+    Param('learning_laps', 1, 'Laps every robot learns before shaping', lo=0, hi=100),
+    Param('shaping_steps', 1000, 'Path-shaping steps of the mission', lo=0),
+    Param('duration_s', 0.0, 'End the mission after this much mission time [s]; 0 = at '
+          'the end of path shaping', lo=0.0),
+    Param('summary_path', '', "Where to write the JSON summary ('' = nowhere)"),
+    Param('safety_radii', [0.0], 'Safety radius of each robot [m] (one entry: all)',
+          check=floats(what='safety_radii', lo=0.0)),
+    Param('pose_topic', 'vehicle/pose', "Per-robot pose topic to watch ('vehicle/pose' in "
+          "simulation, 'mocap/pose' on hardware)"),
+    Param('persistent', False, 'Record the margins (team topic margins)'),
+)
+
+
+class MissionNode(InfopathNode):
+    """Follow the phases, check separation, write the summary, end the run."""
+
+    def __init__(self, **kwargs):
+        super().__init__('mission', PARAMS, **kwargs)
+        c = self.cfg
+        self.N = c.n_robots
+        rad = np.broadcast_to(np.asarray(c.safety_radii, dtype=float), (self.N,))
+        self.safety = rad[:, None] + rad[None, :]
+        self.store = StepStore()
+        self.pose_store = StepStore()
+        self.kp = 0
+        self.kpose = 0
+        self.shaping_start = None
+        self.phase = None
+        self.min_dist = np.inf
+        self.min_dist_step = -1
+        self.violations = 0
+        self.paths = {}
+        self.estimates = {}
+        self.margins = None
+        self.t_wall0 = time.monotonic()
+        self.pub_phase = self.create_publisher(String, 'phase', LATCHED)
+        qos = STATE if c.pose_topic == 'vehicle/pose' else SENSOR
+        for j in range(1, self.N + 1):
+            self.subscribe(PointCloud2, self.robot_topic(j, 'progress'), STATE,
+                           lambda m, j=j: (self._k(m), cv.cloud_from_msg(
+                               m, fields=('laps',), n=1, field=f'robot{j}/progress')['laps'][0]),
+                           lambda m, v, j=j: self._on_progress(j, v))
+            self.subscribe(PoseStamped, self.robot_topic(j, c.pose_topic), qos,
+                           lambda m: (self._k(m), cv.pose_from_msg(m)[0][:2]),
+                           lambda m, v, j=j: self._on_pose(j, v))
+            self.subscribe(Path, self.robot_topic(j, 'path'), STATE,
+                           lambda m, j=j: (self._k(m), cv.path_from_msg(m, field=f'robot{j}/path')),
+                           lambda m, v, j=j: self._keep(self.paths, j, v))
+            self.subscribe(PointCloud2, self.robot_topic(j, 'estimate'), STATE,
+                           lambda m, j=j: (self._k(m), cv.cloud_from_msg(
+                               m, fields=('a_hat',), field=f'robot{j}/estimate')['a_hat']),
+                           lambda m, v, j=j: self._keep(self.estimates, j, v))
+        if c.persistent:
+            self.subscribe(Float64MultiArray, 'margins', LATCHED,
+                           lambda m: cv.multiarray_to_array(m, labels=('robot',),
+                                                            shape=(self.N,), field='margins'),
+                           lambda m, v: setattr(self, 'margins', v))
+        self._set_phase('learning')
+        self.end_timer = self.create_timer(0.05, self._check_end)
+
+    def _k(self, msg):
+        return cv.step_of_stamp(msg.header.stamp, epoch_s=self.cfg.epoch_s, dt=self.cfg.dt)
+
+    def _set_phase(self, phase):
+        if phase != self.phase:
+            self.phase = phase
+            self.pub_phase.publish(String(data=phase))
+            self.get_logger().info(f'phase: {phase} (step {self.kp})')
+            self.note('phase', phase)
+
+    def _keep(self, table, j, value):
+        k, v = value
+        table.setdefault(j, {})[k] = v
+        for old in [i for i in table[j] if i < k - 64]:
+            del table[j][old]
+        self._check_end()
+
+    def _on_progress(self, j, value):
+        k, laps = value
+        self.store.put(f'laps{j}', k, laps)
+        c = self.cfg
+        names = [f'laps{i}' for i in range(1, self.N + 1)]
+        while not self.store.missing(self.kp, names):
+            if self.shaping_start is None:
+                laps = [self.store.get(n, self.kp) for n in names]
+                if min(laps) >= c.learning_laps:
+                    self.shaping_start = self.kp
+                    self._set_phase('shaping')
+            self.kp += 1
+        self.store.prune(self.kp - 1)
+        self._check_end()
+
+    def _on_pose(self, j, value):
+        k, pos = value
+        self.pose_store.put(f'pose{j}', k, pos)
+        names = [f'pose{i}' for i in range(1, self.N + 1)]
+        while not self.pose_store.missing(self.kpose, names):
+            if self.N > 1:
+                p = np.array([self.pose_store.get(n, self.kpose) for n in names])
+                d = np.linalg.norm(p[:, None] - p[None], axis=2)
+                iu = np.triu_indices(self.N, 1)
+                dmin = float(d[iu].min())
+                if dmin < self.min_dist:
+                    self.min_dist, self.min_dist_step = dmin, self.kpose
+                self.violations += int(np.count_nonzero(d[iu] < self.safety[iu] - 1e-9))
+            self.kpose += 1
+            self.pose_store.prune(self.kpose)
+        self.note('min_distance_m', f'{self.min_dist:.4f}')
+        self.note('safety_violations', self.violations)
+
+    def final_step(self):
+        """Return the step of the mission's final state, or None while learning."""
+        if self.shaping_start is None:
+            return None
+        return self.shaping_start + self.cfg.shaping_steps
+
+    def _check_end(self):
+        if self.finished.done():
+            return
+        c = self.cfg
+        kf = self.final_step()
+        if kf is not None and kf < self.kp:
+            if all(kf in self.paths.get(j, {}) and kf in self.estimates.get(j, {})
+                   for j in range(1, self.N + 1)):
+                self._end(kf, complete=True)
+                return
+        if c.duration_s > 0:
+            now = self.get_clock().now().nanoseconds * 1e-9
+            if now >= c.epoch_s + c.duration_s:
+                self._end(None, complete=False)
+
+    def _end(self, kf, *, complete):
+        self._set_phase('done')
+        summary = {
+            'complete': complete,
+            'learning_steps': self.shaping_start,
+            'shaping_steps': self.cfg.shaping_steps if complete else None,
+            'final_step': kf,
+            'steps_seen': self.kp,
+            'robots': [],
+            'min_distance_m': self.min_dist if np.isfinite(self.min_dist) else None,
+            'min_distance_step': self.min_dist_step,
+            'safety_violations': self.violations,
+            'margins': None if self.margins is None else self.margins.tolist(),
+            'wall_time_s': time.monotonic() - self.t_wall0,
+        }
+        for j in range(1, self.N + 1):
+            paths, ests = self.paths.get(j, {}), self.estimates.get(j, {})
+            kj = kf if complete else (max(paths) if paths else None)
+            ke = kf if complete else (max(ests) if ests else None)
+            summary['robots'].append({
+                'final_path': paths[kj].tolist() if kj is not None else None,
+                'a_hat': ests[ke].tolist() if ke is not None else None})
+        if self.cfg.summary_path:
+            d = os.path.dirname(os.path.abspath(self.cfg.summary_path))
+            os.makedirs(d, exist_ok=True)
+            tmp = self.cfg.summary_path + '.tmp'
+            with open(tmp, 'w') as f:
+                json.dump(summary, f, indent=1)
+            os.replace(tmp, self.cfg.summary_path)
+        self.get_logger().info(f'mission {"complete" if complete else "ended"} at step '
+                               f'{kf if complete else self.kp}; closest approach '
+                               f'{self.min_dist:.4f} m, {self.violations} safety violations')
+        self.summary = summary
+        self.finish(0)
+
+    def health(self):
+        """Report the phase and separation."""
+        return OK, f'{self.phase}, step {self.kp}'
+
+
+def main(args=None):
+    """Run the mission node."""
+    return run_node(MissionNode, args)
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

@@ -1,0 +1,122 @@
+# Copyright 2026 The infopath_ros authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+Simulated motion capture (team, simulation only): publish each robot's pose as a mocap does.
+
+Reads every robot's true ``robot<j>/vehicle/pose`` and publishes ``robot<j>/mocap/pose``
+(``geometry_msgs/PoseStamped``, ENU, frame ``map``), the topic a real mocap driver
+publishes on hardware:
+
+* ``rate_hz`` - samples are taken on the grid ``epoch + i / rate_hz`` of vehicle-pose
+  stamps (0: every vehicle pose, i.e. the control rate);
+* ``noise_std_m`` / ``noise_std_yaw_rad`` - Gaussian noise on position / yaw, from a
+  generator seeded with ``seed`` (one stream per robot, so the noise does not depend
+  on the order in which robots' messages arrive);
+* ``latency_s`` - a sample is published this long (node clock) after its capture
+  time; its stamp stays the capture time, as a mocap driver stamps it.
+
+With zero noise and latency and ``rate_hz = 0`` the mocap pose *is* the vehicle pose,
+which the equivalence with the in-process simulator needs.
+"""
+
+import heapq
+import itertools
+
+import numpy as np
+from geometry_msgs.msg import PoseStamped
+
+from .. import conversions as cv
+from ..qos import SENSOR, STATE
+from .common import InfopathNode, Param, run_node
+
+PARAMS = (
+    Param('n_robots', 1, 'Robots in the team', lo=1, hi=200),
+    Param('rate_hz', 0.0, 'Sample rate [Hz]; 0 = every vehicle pose (the control rate)',
+          lo=0.0, hi=10000.0),
+    Param('noise_std_m', 0.0, 'Standard deviation of the position noise [m]', lo=0.0,
+          hi=10.0, read_only=False),
+    Param('noise_std_yaw_rad', 0.0, 'Standard deviation of the yaw noise [rad]', lo=0.0,
+          hi=3.2, read_only=False),
+    Param('latency_s', 0.0, 'Delay between capture and publication [s]', lo=0.0, hi=10.0,
+          read_only=False),
+    Param('seed', 0, 'Seed of the noise generator', lo=0),
+    Param('pose_qos', 'state', "QoS of mocap/pose: 'state' (the lock step needs every "
+          "sample) or 'sensor' (best-effort, as real drivers)",
+          check=lambda v: None if v in ('state', 'sensor') else "must be 'state' or 'sensor'"),
+)
+
+
+class MocapNode(InfopathNode):
+    """Relay vehicle poses as mocap poses with rate, noise and latency."""
+
+    def __init__(self, **kwargs):
+        super().__init__('mocap', PARAMS, **kwargs)
+        c = self.cfg
+        qos = STATE if c.pose_qos == 'state' else SENSOR
+        self.rngs = [np.random.default_rng([c.seed, j]) for j in range(c.n_robots)]
+        self.next_sample = [None] * c.n_robots
+        self.queue = []
+        self.counter = itertools.count()
+        self.pubs = []
+        for j in range(1, c.n_robots + 1):
+            self.pubs.append(self.create_publisher(PoseStamped,
+                                                   self.robot_topic(j, 'mocap/pose'), qos))
+            self.subscribe(PoseStamped, self.robot_topic(j, 'vehicle/pose'), STATE,
+                           cv.pose_from_msg, lambda m, v, j=j: self._on_vehicle(j, m, v))
+        self.published = 0
+        self.timer = self.create_timer(max(c.dt / 4, 1e-3), self._flush)
+
+    def _on_vehicle(self, j, msg, value):
+        c = self.cfg
+        t = cv.from_stamp(msg.header.stamp)
+        if c.rate_hz > 0:
+            nxt = self.next_sample[j - 1]
+            if nxt is not None and t + 1e-9 < nxt:
+                return
+            period = 1.0 / c.rate_hz
+            base = nxt if nxt is not None else t
+            # The next sample time on the rate grid after t.
+            self.next_sample[j - 1] = base + period * (np.floor((t - base) / period + 1e-9) + 1)
+        pos, yaw = value
+        rng = self.rngs[j - 1]
+        if c.noise_std_m > 0:
+            pos = pos + rng.normal(scale=c.noise_std_m, size=3) * np.array([1.0, 1.0, 1.0])
+        if c.noise_std_yaw_rad > 0:
+            yaw = yaw + rng.normal(scale=c.noise_std_yaw_rad)
+        out = cv.pose_to_msg(pos, yaw, stamp=msg.header.stamp)
+        if c.latency_s <= 0:
+            self.pubs[j - 1].publish(out)
+            self.published += 1
+            return
+        heapq.heappush(self.queue, (t + c.latency_s, next(self.counter), j, out))
+        self._flush()
+
+    def _flush(self):
+        now = self.get_clock().now().nanoseconds * 1e-9
+        while self.queue and self.queue[0][0] <= now + 1e-9:
+            _, _, j, out = heapq.heappop(self.queue)
+            self.pubs[j - 1].publish(out)
+            self.published += 1
+        self.note('published', self.published)
+        self.note('queued', len(self.queue))
+
+
+def main(args=None):
+    """Run the mocap node."""
+    return run_node(MocapNode, args)
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

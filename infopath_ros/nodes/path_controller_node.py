@@ -1,0 +1,283 @@
+# Copyright 2026 The infopath_ros authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+Path controller (per robot, Algorithms 2/5; persistent 3/6): one agent per waypoint.
+
+Step ``k`` (one robot's share of ``core.engine.Team.step``):
+
+* the phase: learning while some robot has flown fewer than ``learning_laps`` laps
+  (every robot's ``progress`` of step ``k``), then ``shaping_steps`` path-shaping steps,
+  then done (the path stays);
+* learning: the path stays; ``b = 0``;
+* shaping: the joint Voronoi partition (4.1) of *all* robots' waypoints of step ``k``
+  (``core.partition.GridPartition``, updated incrementally), this robot's estimated cell
+  masses and moments with its own estimate of step ``k`` (2.10)-(2.11), the control law
+  ``core.engine.waypoint_control`` (2.17)/(4.10), capped at ``waypoint_speed_ratio``
+  times the robot's speed (SPEC §8), masked by the persistent switch ``I_i``
+  (``core.accumulation.persistent_switch`` on ``dS_hat/dp_i . u_i`` from the
+  ``margin_gradient`` of step ``k``) when ``persistent`` is on; ``b_r`` (4.14) with the
+  velocities applied (``core.engine.adaptation_b``); the waypoints move by ``dt u``,
+  projected onto the region.
+
+Publishes ``adaptation_b`` of step ``k`` (PointCloud2 at the basis centres, field ``b``)
+and ``path`` of step ``k + 1`` (nav_msgs/Path).
+
+Rates. The partition is the expensive part (65k grid points at resolution 256).
+``shaping_every = P > 1`` moves the waypoints only every ``P``-th step, by ``P dt u``
+(and publishes ``P b`` on that step, 0 on the others, so the adaptation integrates the
+same ``INT b dt``); the path is republished unchanged in between. ``P = 1`` is the
+simulator's algorithm exactly; larger ``P`` is an explicit-Euler step of ``P dt`` of the
+same flow (stable while ``P dt K`` stays below ~1; K = 90 s^-1 with dt = 0.01 allows P=1
+only for the strictest equivalence, P <= 5 in practice for large teams: see bench).
+"""
+
+import numpy as np
+from nav_msgs.msg import Path
+from sensor_msgs.msg import PointCloud2
+
+from .. import conversions as cv
+from ..core.accumulation import SwitchState, persistent_switch
+from ..core.engine import adaptation_b, cell_masses, waypoint_control
+from ..core.errors import ConfigError
+from ..core.partition import GridPartition, QuadratureGrid
+from ..qos import STATE
+from .common import InfopathNode, Param, StepStore, floats, run_node
+from .environment_node import BASIS_PARAMS, make_basis
+
+PARAMS = BASIS_PARAMS + (
+    Param('initial_path', [0.0, 0.0, 1.0, 0.0, 1.0, 1.0], 'Initial path of this robot, '
+          'x0, y0, x1, y1, ... [m]', check=floats(what='initial_path', even=True)),
+    Param('resolution', 128, 'Quadrature lattice points per side of the region box',
+          lo=4, hi=4096),
+    Param('K', 1.0, 'Waypoint gain K (2.17)', lo=0.0, lo_open=True, hi=1e9),
+    Param('W_s', 1.0, 'Sensing weight W_s (2.1)', lo=0.0, lo_open=True, hi=1e12),
+    Param('W_n', 1.0, 'Neighbour-distance weight W_n (2.1)', lo=0.0, lo_open=True, hi=1e12),
+    Param('waypoint_speed_ratio', 0.9, 'Waypoint speed cap / robot speed (SPEC §8)', lo=0.0,
+          lo_open=True, hi=1.0),
+    Param('speed', 1.0, "Robot's speed for the waypoint speed cap [m/s] (v_max with "
+          'persistent sensing)', lo=0.0, lo_open=True, hi=100.0),
+    Param('learning_laps', 1, 'Laps every robot learns before shaping', lo=0, hi=100),
+    Param('shaping_steps', 1000, 'Path-shaping steps, then the path stays', lo=0),
+    Param('shaping_every', 1, 'Move the waypoints every this many steps (see the module '
+          'docstring)', lo=1, hi=1000),
+    Param('use_speed_profile', False, "Cap waypoint speeds with the robot's current "
+          'speed from speed_profile (persistent sensing) instead of speed'),
+    Param('persistent', False, 'Persistent informative controller: switch waypoints off '
+          'when their motion lowers the estimated margin (3.4)/(5.4)'),
+    Param('tau_dwell', 0.009, 'Dwell time of the switch [s]', lo=0.0, hi=3600.0),
+    Param('altitude_m', 1.0, 'Altitude of the published path [m]', lo=0.0, hi=1000.0),
+)
+
+
+class PathControllerNode(InfopathNode):
+    """Shape one robot's path over the joint partition (see the module docstring)."""
+
+    def __init__(self, **kwargs):
+        super().__init__('path_controller', PARAMS, robot_scoped=True, **kwargs)
+        c = self.cfg
+        self.region, self.basis = make_basis(c)
+        self.m = self.basis.size
+        self.r = c.robot
+        self.path = np.asarray(c.initial_path, dtype=float).reshape(-1, 2)
+        if len(self.path) < 3:
+            raise ConfigError('initial_path', c.initial_path, 'needs >= 3 waypoints')
+        self.n = len(self.path)
+        idx = np.arange(self.n)
+        self.nxt, self.prv = (idx + 1) % self.n, (idx - 1) % self.n
+        self.k = 0
+        self.shaping_start = None
+        self.partition = None
+        self.grid = None
+        self.sizes = None
+        self.switch = SwitchState.initial(self.n)
+        self.moving = self.n
+        self.store = StepStore()
+        centres = self.basis.centres
+        self._xy = {'x': centres[:, 0], 'y': centres[:, 1]}
+        self.pub_path = self.create_publisher(Path, 'path', STATE)
+        self.pub_b = self.create_publisher(PointCloud2, 'adaptation_b', STATE)
+        for j in range(1, c.n_robots + 1):
+            self.subscribe(PointCloud2, self.robot_topic(j, 'progress'), STATE,
+                           lambda msg, j=j: (self._k(msg), cv.cloud_from_msg(
+                               msg, fields=('laps', 'target'), n=1,
+                               field=f'robot{j}/progress')),
+                           lambda msg, v, j=j: self._on_progress(j, v))
+            if j != self.r:
+                self.subscribe(Path, self.robot_topic(j, 'path'), STATE,
+                               lambda msg, j=j: (self._k(msg), cv.path_from_msg(
+                                   msg, field=f'robot{j}/path')),
+                               lambda msg, v, j=j: self._put(f'path{j}', v))
+        self.subscribe(PointCloud2, 'estimate', STATE,
+                       lambda msg: (self._k(msg), self._estimate(msg)),
+                       lambda msg, v: self._put('estimate', v))
+        if c.use_speed_profile:
+            self.subscribe(PointCloud2, 'speed_profile', STATE,
+                           lambda msg: (self._k(msg), cv.cloud_from_msg(
+                               msg, fields=('speed',), n=self.n, field='speed_profile')['speed']),
+                           lambda msg, v: self._put('profile', v))
+        if c.persistent:
+            self.subscribe(PointCloud2, 'margin_gradient', STATE,
+                           lambda msg: (self._k(msg), self._gradient(msg)),
+                           lambda msg, v: self._put('gradient', v))
+        self.store.put(f'path{self.r}', 0, self.path)
+        self._publish_path()
+
+    def check_params(self, v):
+        """Refuse a robot index outside the team."""
+        if v['robot'] > v['n_robots']:
+            return f'robot: {v["robot"]} > n_robots {v["n_robots"]}'
+        return None
+
+    # -- inputs ---------------------------------------------------------------------------
+    def _k(self, msg):
+        return cv.step_of_stamp(msg.header.stamp, epoch_s=self.cfg.epoch_s, dt=self.cfg.dt)
+
+    def _estimate(self, msg):
+        d = cv.cloud_from_msg(msg, fields=('x', 'y', 'a_hat'), n=self.m, field='estimate')
+        if not (np.allclose(d['x'], self._xy['x'], atol=1e-9)
+                and np.allclose(d['y'], self._xy['y'], atol=1e-9)):
+            raise ValueError("estimate.x/y: the points are not this basis's centres")
+        if np.any(d['a_hat'] < 0):
+            raise ValueError('estimate.a_hat: estimates must be >= 0')
+        return d['a_hat']
+
+    def _gradient(self, msg):
+        d = cv.cloud_from_msg(msg, fields=('dS_dx', 'dS_dy'), n=self.n,
+                              field='margin_gradient')
+        return np.column_stack([d['dS_dx'], d['dS_dy']])
+
+    def _put(self, name, value):
+        k, v = value
+        self.store.put(name, k, v)
+        self._try_step()
+
+    def _on_progress(self, j, value):
+        k, d = value
+        self.store.put(f'laps{j}', k, d['laps'][0])
+        if j == self.r:
+            self.store.put('target', k, int(d['target'][0]))
+        self._try_step()
+
+    # -- the step -------------------------------------------------------------------------
+    def _phase(self, k):
+        """Return 'learning', 'shaping' or 'done' for step k (needs everyone's laps)."""
+        c = self.cfg
+        if self.shaping_start is None:
+            laps = [self.store.get(f'laps{j}', k) for j in range(1, c.n_robots + 1)]
+            if min(laps) < c.learning_laps:
+                return 'learning'
+            self.shaping_start = k
+        return 'shaping' if k - self.shaping_start < c.shaping_steps else 'done'
+
+    def _try_step(self):
+        c = self.cfg
+        while True:
+            k = self.k
+            missing = []
+            if self.shaping_start is None:
+                missing = self.store.missing(k, [f'laps{j}' for j in range(1, c.n_robots + 1)])
+            phase = None if missing else self._phase(k)
+            if phase == 'shaping' and (k - self.shaping_start) % c.shaping_every == 0:
+                names = [f'path{j}' for j in range(1, c.n_robots + 1)] + ['estimate']
+                if c.use_speed_profile:
+                    names += ['profile', 'target']
+                if c.persistent:
+                    names.append('gradient')
+                missing = self.store.missing(k, names)
+            if missing:
+                self.waiting(k, [_topic_of(n) for n in missing])
+                return
+            self.waiting(k, [])
+            self._step(k, phase)
+
+    def _step(self, k, phase):
+        c = self.cfg
+        b = np.zeros(self.m)
+        if phase == 'shaping' and (k - self.shaping_start) % c.shaping_every == 0:
+            b = self._shape(k)
+        self.k = k + 1
+        self.store.prune(k)
+        self.store.put(f'path{self.r}', self.k, self.path)
+        self.pub_b.publish(cv.cloud_to_msg({'x': self._xy['x'], 'y': self._xy['y'], 'b': b},
+                                           stamp=cv.stamp_of_step(k, epoch_s=c.epoch_s,
+                                                                  dt=c.dt)))
+        self._publish_path()
+        self.note('phase', phase)
+
+    def _shape(self, k):
+        """Move this robot's waypoints by one step of (2.17); return ``b_r`` (4.14)."""
+        c = self.cfg
+        paths = [self.store.get(f'path{j}', k) for j in range(1, c.n_robots + 1)]
+        sizes = [len(p) for p in paths]
+        allp = np.concatenate(paths)
+        if self.partition is None or sizes != self.sizes:
+            if self.grid is None:
+                self.grid = QuadratureGrid.from_region(self.region, c.resolution)
+            self.partition = GridPartition(self.grid, self.basis, allp)
+            self.sizes = sizes
+            self.first_update = True
+        else:
+            self.partition.update(allp)
+        off = int(np.sum(sizes[:self.r - 1]))
+        sl = slice(off, off + self.n)
+        km, kl = self.partition.km[sl], self.partition.kl[sl]
+        a = self.store.get('estimate', k)
+        p = self.path
+        # a per-waypoint row (as the engine's a_hat[robot_of]) keeps the einsum path.
+        M_hat, L_hat = cell_masses(km, kl, np.tile(a, (self.n, 1)), c.W_s)
+        u, _ = waypoint_control(p, p[self.prv], p[self.nxt], M_hat, L_hat, K=c.K, W_n=c.W_n)
+        # The cap uses the speed the robot flies now: its current segment's (SPEC §8).
+        speed_now = c.speed
+        if c.use_speed_profile:
+            target = self.store.get('target', k)
+            speed_now = float(self.store.get('profile', k)[(target - 1) % self.n])
+        vmax = c.waypoint_speed_ratio * speed_now
+        speed = np.linalg.norm(u, axis=1)
+        u *= np.minimum(1.0, vmax / np.maximum(speed, 1e-300))[:, None]
+        if c.persistent:
+            grad = self.store.get('gradient', k)
+            on, self.switch = persistent_switch(np.einsum('ij,ij->i', grad, u), self.switch,
+                                                self.step_time(k), c.tau_dwell)
+            u[on == 0] = 0.0
+            self.moving = int(on.sum())
+            self.note('waypoints_moving', f'{self.moving}/{self.n}')
+        P = c.shaping_every
+        b = adaptation_b(km, kl, p, u, c.W_s, np.array([0, self.n]))[0]
+        self.path = self.region.project(p + (P * c.dt) * u)
+        return P * b
+
+    def _publish_path(self):
+        c = self.cfg
+        self.pub_path.publish(cv.path_to_msg(self.path, stamp=cv.stamp_of_step(
+            self.k, epoch_s=c.epoch_s, dt=c.dt), z=c.altitude_m))
+        self.note('step', self.k)
+
+
+def _topic_of(name):
+    """Return the topic a StepStore name comes from (for diagnostics)."""
+    for prefix, topic in (('laps', 'progress'), ('path', 'path')):
+        if name.startswith(prefix) and name[len(prefix):].isdigit():
+            return f'robot{name[len(prefix):]}/{topic}'
+    return {'estimate': 'estimate', 'gradient': 'margin_gradient', 'profile': 'speed_profile',
+            'target': 'progress'}.get(name, name)
+
+
+def main(args=None):
+    """Run the path controller node."""
+    return run_node(PathControllerNode, args)
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

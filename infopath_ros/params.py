@@ -1,0 +1,305 @@
+# Copyright 2026 The infopath_ros authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+Scenario -> ROS graph: the node specs and every node's parameters.
+
+:func:`build_graph` turns a validated scenario (``core.scenario.Scenario``) into a list
+of :class:`NodeSpec` (executable, node name, namespace, parameters). The launcher
+(``infopath_ros.launch``) starts exactly these, ``infopath params`` writes their
+parameters as ROS params files (:func:`write_params_files`), and
+``launch/infopath.launch.py`` maps the same list onto ``launch_ros`` actions on a full
+ROS install. No rclpy here: the description is plain data.
+
+The graph per robot ``r`` (namespace ``robot<r>``): ``follower``, ``adaptation``,
+``path_controller`` (+ ``persistent`` with persistent sensing); team (root namespace):
+``environment``, ``mocap`` (simulation backends), ``mission``, ``markers``, ``clock`` (with
+simulated time), ``collision_arbiter`` (with collision avoidance).
+"""
+
+from dataclasses import dataclass, field
+import math
+import os
+
+import numpy as np
+
+#: Executable names of the per-robot and team nodes, in start order.
+ROBOT_EXECUTABLES = ('follower', 'path_controller', 'adaptation', 'persistent')
+TEAM_EXECUTABLES = ('environment', 'mocap', 'collision_arbiter', 'mission', 'markers',
+                    'clock')
+
+
+@dataclass
+class NodeSpec:
+    """
+    One node of the graph.
+
+    Attributes
+    ----------
+    executable : str
+        Console script (``ros2 run infopath_ros <executable>``).
+    name : str
+        Node name.
+    namespace : str
+        ``'robot<r>'`` or ``''`` (team), relative: the launcher may push everything
+        under a namespace.
+    parameters : dict
+        ROS parameters (bool, int, float, str or homogeneous lists).
+    ends_run : bool
+        This node's clean exit ends the run (the mission).
+
+    """
+
+    executable: str
+    name: str
+    namespace: str
+    parameters: dict = field(default_factory=dict)
+    ends_run: bool = False
+
+    @property
+    def fqn(self):
+        """Fully qualified node name, e.g. ``/robot1/adaptation``."""
+        return f'/{self.namespace}/{self.name}' if self.namespace else f'/{self.name}'
+
+
+@dataclass
+class GraphOptions:
+    """
+    How to run a scenario as a graph.
+
+    Attributes
+    ----------
+    backend : str
+        ``'kinematic'`` (ideal vehicles, simulated mocap and environment) or ``'sitl'``
+        (PX4 SITL through the MAVLink bridge; the follower's ``mavlink`` backend).
+    sim_time_rate : float or None
+        Drive the graph on simulated time at this multiple of real time (a ``clock``
+        node, ``use_sim_time`` everywhere); None: the system clock.
+    epoch_s : float
+        Time of step 0 on the node clock (0 with simulated time).
+    duration_s : float
+        End the mission after this much mission time; 0: at the end of path shaping.
+    summary_path : str
+        The mission's JSON summary ('' = none).
+    shaping_every : int
+        Path-controller decimation (see ``path_controller_node``).
+    resolution : int or None
+        Override of the quadrature resolution of the path controllers.
+    mocap_rate_hz, mocap_noise_std_m, mocap_latency_s : float
+        Simulated mocap (0, 0, 0 reproduces the in-process simulator).
+    altitude_m : float
+        Flight altitude of setpoints and paths.
+    stale_timeout_s : float
+        Inputs missing this long are reported STALE.
+    markers : bool
+        Start the ``markers`` node (viewers).
+
+    """
+
+    backend: str = 'kinematic'
+    sim_time_rate: object = None
+    epoch_s: float = 0.0
+    duration_s: float = 0.0
+    summary_path: str = ''
+    shaping_every: int = 1
+    resolution: object = None
+    mocap_rate_hz: float = 0.0
+    mocap_noise_std_m: float = 0.0
+    mocap_latency_s: float = 0.0
+    altitude_m: float = 1.0
+    stale_timeout_s: float = 2.0
+    markers: bool = True
+
+
+def _flat(points):
+    return [float(x) for x in np.asarray(points, dtype=float).ravel()]
+
+
+def _floats(values):
+    return [float(x) for x in np.asarray(values, dtype=float).ravel()]
+
+
+def basis_params(sc):
+    """Return the basis/region parameters shared by several nodes."""
+    env = sc.raw['environment']
+    return {'region': _flat(sc.region.vertices),
+            'basis_grid': [int(g) for g in env['basis']['grid']],
+            'basis_sigma': float(env['basis']['sigma']),
+            'basis_rho_trunc': float(env['basis']['rho_trunc'])}
+
+
+def _collision(sc):
+    return getattr(sc, 'collision', None)
+
+
+def _persistent(sc):
+    return getattr(sc, 'persistent', None)
+
+
+def build_graph(scenario, options=None):
+    """
+    Return the node specs of a scenario's graph.
+
+    Parameters
+    ----------
+    scenario : Scenario
+        A validated scenario.
+    options : GraphOptions, optional
+
+    Returns
+    -------
+    list of NodeSpec
+
+    Raises
+    ------
+    ValueError
+        An unknown backend.
+
+    """
+    sc = scenario
+    o = options or GraphOptions()
+    if o.backend not in ('kinematic', 'sitl'):
+        raise ValueError(f"backend: expected 'kinematic' or 'sitl', got {o.backend!r}")
+    g = sc.gains
+    N = sc.n_robots
+    sim = o.sim_time_rate is not None
+    common = {'dt': float(sc.dt), 'epoch_s': float(o.epoch_s),
+              'stale_timeout_s': float(o.stale_timeout_s)}
+    if sim:
+        common['use_sim_time'] = True
+    pers = _persistent(sc)
+    coll = _collision(sc)
+    basis = basis_params(sc)
+    pose_qos = 'state' if o.backend == 'kinematic' else 'sensor'
+    specs = []
+    for r in range(1, N + 1):
+        ns = f'robot{r}'
+        path = sc.paths[r - 1]
+        speed = float(sc.speeds[r - 1])
+        rob = dict(common, robot=r, n_robots=N)
+        specs.append(NodeSpec('follower', 'follower', ns, dict(
+            rob, initial_path=_flat(path), start=int(sc.starts[r - 1]), speed=speed,
+            use_speed_profile=pers is not None, use_arbiter=coll is not None,
+            backend='kinematic' if o.backend == 'kinematic' else 'mavlink',
+            altitude_m=float(o.altitude_m), pose_qos=pose_qos)))
+        specs.append(NodeSpec('path_controller', 'path_controller', ns, dict(
+            rob, **basis, initial_path=_flat(path),
+            resolution=int(o.resolution or sc.resolution), K=float(g.K), W_s=float(g.W_s),
+            W_n=float(g.W_n), waypoint_speed_ratio=float(g.waypoint_speed_ratio),
+            speed=speed, learning_laps=int(sc.learning_laps),
+            shaping_steps=int(sc.shaping_steps), shaping_every=int(o.shaping_every),
+            use_speed_profile=pers is not None,
+            persistent=bool(pers is not None and pers.switching),
+            tau_dwell=float(pers.tau_dwell) if pers is not None else 0.009,
+            altitude_m=float(o.altitude_m))))
+        specs.append(NodeSpec('adaptation', 'adaptation', ns, dict(
+            rob, **basis, gamma=float(g.gamma), Gamma=_floats(g.Gamma), w=float(g.w),
+            zeta=float(g.zeta), D_max=0.0 if math.isinf(g.D_max) else float(g.D_max),
+            l_const=float(g.l_const), a_hat_init=_floats(sc.a_hat_init),
+            learning_laps=int(sc.learning_laps), pose_qos=pose_qos)))
+        if pers is not None:
+            specs.append(NodeSpec('persistent', 'persistent', ns, dict(
+                rob, **persistent_params(sc), initial_path=_flat(path))))
+    team = dict(common)
+    if o.backend == 'kinematic':
+        env = dict(team, **basis, n_robots=N, a_true=_floats(sc.a_true), seed=int(sc.seed),
+                   pose_qos=pose_qos, persistent=pers is not None)
+        if pers is not None:
+            env.update(pois=_flat(pers.pois), rho=_floats(pers.rho), c=_floats(pers.c))
+        specs.append(NodeSpec('environment', 'environment', '', env))
+        specs.append(NodeSpec('mocap', 'mocap', '', dict(
+            team, n_robots=N, rate_hz=float(o.mocap_rate_hz),
+            noise_std_m=float(o.mocap_noise_std_m), latency_s=float(o.mocap_latency_s),
+            seed=int(sc.seed), pose_qos=pose_qos)))
+    if coll is not None:
+        specs.append(NodeSpec('collision_arbiter', 'collision_arbiter', '',
+                              dict(team, n_robots=N, **collision_params(sc))))
+    specs.append(NodeSpec('mission', 'mission', '', dict(
+        team, n_robots=N, learning_laps=int(sc.learning_laps),
+        shaping_steps=int(sc.shaping_steps), duration_s=float(o.duration_s),
+        summary_path=str(o.summary_path),
+        safety_radii=_floats(getattr(coll, 'rho_safe', [0.0])) if coll is not None else [0.0],
+        pose_topic='vehicle/pose' if o.backend == 'kinematic' else 'mocap/pose',
+        persistent=pers is not None), ends_run=True))
+    if o.markers:
+        mk = dict(team, n_robots=N, region=basis['region'], altitude_m=float(o.altitude_m),
+                  persistent=pers is not None, collision=coll is not None)
+        if pers is not None:
+            mk.update(rho=_floats(pers.rho))
+        specs.append(NodeSpec('markers', 'markers', '', mk))
+    if sim:
+        expected = [s.fqn for s in specs]
+        specs.append(NodeSpec('clock', 'clock', '', {
+            'dt': float(sc.dt), 'rate': float(o.sim_time_rate), 'expected_nodes': expected}))
+    return specs
+
+
+def persistent_params(sc):
+    """Return the ``persistent`` node's scenario parameters (persistent sensing)."""
+    p = _persistent(sc)
+    out = dict(basis_params(sc), pois=_flat(p.pois), rho=_floats(p.rho), c=_floats(p.c),
+               v_min=_floats(p.v_min), v_max=_floats(p.v_max),
+               profile_every=int(getattr(p, 'profile_every', 1)),
+               smooth=bool(getattr(p, 'smooth', False)),
+               learning_laps=int(sc.learning_laps), shaping_steps=int(sc.shaping_steps))
+    if getattr(p, 'smooth_eps', None) is not None:
+        out['smooth_eps'] = float(p.smooth_eps)
+    return out
+
+
+def collision_params(sc):
+    """Return the ``collision_arbiter`` node's scenario parameters."""
+    c = _collision(sc)
+    out = {'rho_safe': _floats(c.rho_safe), 'policy': str(c.policy),
+           'initial_paths': [], 'path_sizes': [int(len(p)) for p in sc.paths],
+           'starts': [int(s) for s in sc.starts]}
+    out['initial_paths'] = _flat(np.concatenate(sc.paths))
+    return out
+
+
+def params_document(specs):
+    """
+    Return the ROS params-file mapping of node specs.
+
+    ``{fqn: {'ros__parameters': {...}}}``, the format ``--params-file`` reads.
+    """
+    return {s.fqn: {'ros__parameters': dict(s.parameters)} for s in specs}
+
+
+def params_file_name(spec):
+    """Return the params file name of a node, e.g. ``robot1.adaptation.yaml``."""
+    return (f'{spec.namespace}.{spec.name}' if spec.namespace else spec.name) + '.yaml'
+
+
+def write_params_files(specs, out_dir):
+    """
+    Write one ROS params file per node into ``out_dir``.
+
+    Returns
+    -------
+    dict
+        ``fqn -> path`` of each file written.
+
+    """
+    import yaml
+
+    os.makedirs(out_dir, exist_ok=True)
+    written = {}
+    for s in specs:
+        path = os.path.join(out_dir, params_file_name(s))
+        with open(path, 'w', encoding='utf-8') as f:
+            yaml.safe_dump({s.fqn: {'ros__parameters': s.parameters}}, f,
+                           default_flow_style=None, sort_keys=True, width=99)
+        written[s.fqn] = path
+    return written

@@ -1,0 +1,57 @@
+# Copyright 2026 The infopath_ros authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+Named QoS profiles: every publisher and subscription of the package takes one of these.
+
+* :data:`SENSOR` - best-effort, volatile, keep last 10: high-rate streams where a newer
+  sample replaces a lost one (``mocap/pose`` on hardware, markers). Depth 10 rather
+  than 1 so a subscriber one or two control periods behind (2 cores, many processes)
+  still sees every sample instead of only the newest.
+* :data:`COMMAND` - reliable, volatile, keep last 10: commands whose newest value is
+  what counts (``setpoint``).
+* :data:`LATCHED` - reliable, transient-local, keep last 1: state a late joiner needs and
+  of which only the newest matters (``zones``, ``phase``, ``margins``).
+* :data:`STATE` - reliable, transient-local, keep last 32: per-step state of the lock step
+  (``infopath_ros.nodes.common``): ``path``, ``estimate``, ``speed_profile``,
+  ``margin_gradient``, ``adaptation_b``, ``measurement``, ``progress``, ``hold``, and in
+  simulation ``vehicle/pose`` and ``mocap/pose``. A consumer must see the message of
+  *every* step, also when it starts after the first one was sent: with depth 1 a
+  publisher one step ahead would overwrite the step its consumer still waits for. 32
+  steps is far more than the lock step lets a publisher lead.
+
+A reliable publisher also serves best-effort subscriptions, never the reverse: a
+subscription uses the same profile as the publisher, or :data:`SENSOR` to read any.
+"""
+
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+SENSOR = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
+                    reliability=ReliabilityPolicy.BEST_EFFORT,
+                    durability=DurabilityPolicy.VOLATILE)
+
+COMMAND = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
+                     reliability=ReliabilityPolicy.RELIABLE,
+                     durability=DurabilityPolicy.VOLATILE)
+
+LATCHED = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
+                     reliability=ReliabilityPolicy.RELIABLE,
+                     durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+STATE = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=32,
+                   reliability=ReliabilityPolicy.RELIABLE,
+                   durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+#: Profile names as used in ``doc/topics.md``.
+PROFILES = {'SENSOR': SENSOR, 'COMMAND': COMMAND, 'LATCHED': LATCHED, 'STATE': STATE}
