@@ -375,21 +375,8 @@ def _cross(a, b):
     return np.array([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0])
 
 
-def _qmul(p, q):
-    # Hamilton product of two single quaternions (frames.quat_multiply, scalar form).
-    w1, x1, y1, z1 = p.tolist()
-    w2, x2, y2, z2 = q.tolist()
-    return np.array([w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2,
-                     w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2,
-                     w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2,
-                     w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2])
-
-
-def _qrot(q, v):
-    # Rotate one vector by one unit quaternion (frames.quat_rotate, scalar form).
-    w, x, y, z = q.tolist()
-    t = 2.0 * _cross((x, y, z), v)
-    return np.asarray(v, dtype=float) + w * t + _cross((x, y, z), t)
+_qmul = frames.quat_multiply_one
+_qrot = frames.quat_rotate_one
 
 
 def _qyaw(q):

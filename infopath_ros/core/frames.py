@@ -36,6 +36,8 @@ Every function takes array_like inputs with any leading batch shape, never mutat
 returns new float arrays.
 """
 
+import math
+
 import numpy as np
 
 #: PX4's ``CONSTANTS_RADIUS_OF_EARTH`` [m].
@@ -389,6 +391,78 @@ def quat_yaw(q):
     """
     w, x, y, z = np.moveaxis(_quat(q), -1, 0)
     return np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+
+
+def quat_multiply_one(p, q):
+    """
+    Return ``p * q`` for two single quaternions (scalar arithmetic, for per-tick loops).
+
+    Same result as :func:`quat_multiply` on shape (4,) inputs, ~10x faster.
+
+    Parameters
+    ----------
+    p, q : (4,) array_like
+
+    Returns
+    -------
+    (4,) ndarray
+
+    """
+    w1, x1, y1, z1 = (float(c) for c in p)
+    w2, x2, y2, z2 = (float(c) for c in q)
+    return np.array([w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2,
+                     w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2,
+                     w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2,
+                     w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2])
+
+
+def quat_rotate_one(q, v):
+    """
+    Rotate one vector by one unit quaternion (scalar arithmetic, for per-tick loops).
+
+    Same result as :func:`quat_rotate` on shapes (4,) and (3,).
+
+    Parameters
+    ----------
+    q : (4,) array_like
+        ``q_a_b``.
+    v : (3,) array_like
+        Vector in frame b.
+
+    Returns
+    -------
+    (3,) ndarray
+        Vector in frame a.
+
+    """
+    w, x, y, z = (float(c) for c in q)
+    v0, v1, v2 = (float(c) for c in v)
+    # t = 2 u x v; v' = v + w t + u x t.
+    t0, t1, t2 = 2.0 * (y * v2 - z * v1), 2.0 * (z * v0 - x * v2), 2.0 * (x * v1 - y * v0)
+    return np.array([v0 + w * t0 + (y * t2 - z * t1), v1 + w * t1 + (z * t0 - x * t2),
+                     v2 + w * t2 + (x * t1 - y * t0)])
+
+
+def quat_to_euler_one(q):
+    """
+    Return ``(roll, pitch, yaw)`` [rad] of one unit quaternion as floats.
+
+    Same result as :func:`quat_to_euler` on a shape (4,) input.
+
+    Parameters
+    ----------
+    q : (4,) array_like
+
+    Returns
+    -------
+    tuple of float
+
+    """
+    w, x, y, z = (float(c) for c in q)
+    roll = math.atan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
+    pitch = math.asin(max(-1.0, min(1.0, 2 * (w * y - z * x))))
+    yaw = math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+    return roll, pitch, yaw
 
 
 def quat_enu_flu_to_ned_frd(q_enu_flu):
