@@ -120,7 +120,7 @@ class LinkSpec:
         return f'{self.kind}:{self.host}:{self.port}'
 
 
-_UDP_RE = re.compile(r'^(udpin|udpout|udp)(?::|://)(\[[^\]]*\]|[^:]*):(\d+)$')
+_UDP_RE = re.compile(r'^(udpin|udpout|udp)(?:://|:)(\[[^\]]*\]|[^:/]*):(\d+)$')
 
 
 def parse_connection_string(url):
@@ -347,7 +347,10 @@ class Codec:
         bytes
 
         """
-        return bytes(msg.pack(self.mav))
+        data = bytes(msg.pack(self.mav))
+        # pymavlink advances the sequence only in send(); a channel counts every frame.
+        self.mav.seq = (self.mav.seq + 1) % 256
+        return data
 
     def reset_parser(self):
         """Forget any partial frame."""
