@@ -874,3 +874,24 @@ def test_real_mavsdk_connects_arms_and_flies_an_offboard_hop(tmp_path):
         assert v.partner()[1] == port
     finally:
         v.close()
+
+
+def test_cli_runs_a_lockstep_fleet_and_reports_usage_errors(capsys):
+    import argparse
+
+    from infopath_ros.sitl import cli
+
+    parser = cli.add_arguments(argparse.ArgumentParser())
+    for _ in range(20):
+        first = _BASE + _next[0] % 60
+        _next[0] += 2
+        args = parser.parse_args(['--instances', '2', '--first-instance', str(first),
+                                  '--lockstep', '--duration', '2', '--no-gcs'])
+        rc = cli.run(args)
+        if rc != 1:
+            break
+    assert rc == 0
+    out = capsys.readouterr().out
+    assert f'sysid {first + 1}' in out and f'sysid {first + 2}' in out
+    assert 'for 2.0 s simulated' in out
+    assert cli.run(parser.parse_args(['--instances', '0'])) == 2

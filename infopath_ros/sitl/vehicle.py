@@ -1567,6 +1567,8 @@ def _run_loop(vehicles, speedup, stop, duration_s, *, lockstep=False):
                 continue
             now_sim = t0_sim + (time.monotonic() - t0_wall) * speedup
             if duration_s is not None and now_sim - t0_sim >= duration_s:
+                for v in vehicles:
+                    v.advance_to(t0_sim + duration_s)
                 break
             for v in vehicles:
                 if now_sim - v.t > 0.5:
