@@ -20,13 +20,19 @@ per configuration (for the incremental update), and the exact Voronoi polygons
 integrated by a high-order triangle rule (for the cell integrals).
 """
 
+import os
+
 import numpy as np
 import pytest
 
+from infopath_ros.core.engine import Team
 from infopath_ros.core.errors import ConfigError
 from infopath_ros.core.field import Region, TruncatedGaussianBasis
 from infopath_ros.core.partition import GridPartition, QuadratureGrid
+from infopath_ros.core.scenario import load_scenario
 from infopath_ros.core.voronoi import polygon_area, voronoi_polygons
+
+CONFIG = os.path.join(os.path.dirname(__file__), '..', 'config')
 
 SQUARE = Region.unit_square()
 TRIANGLE = Region(np.array([[0.0, 0.0], [1.2, 0.1], [0.3, 0.9]]))
@@ -211,6 +217,86 @@ def test_update_equals_full_recomputation_lloyd_motion():
         assert_same(part, GridPartition(g, BASIS, p))
     # The certificate must pay off: late steps re-query a small fraction of the grid.
     assert max(requeried[-10:]) < 0.2 * g.size
+
+
+def test_update_equals_brute_force_under_engine_motion():
+    """
+    The real path-shaping motion: the ch. 4 team (10 x 24 waypoints) at resolution 64.
+
+    Its waypoints start in clusters (ten robots on one zig-zag, 5 mm jitter) and move
+    up to 0.9 of the way to the target per step, then creep for long; some steps freeze
+    a random half of them (the persistent controller's move mask). Labels are checked
+    against brute force after every step, the moments against a fresh build every 10.
+    """
+    sc = load_scenario(os.path.join(CONFIG, 'ch4_multi_ipc.yaml'),
+                       overrides={'robots.path.zigzag.n': 24, 'quadrature.resolution': 64})
+    team = Team(sc)
+    while np.any(team.laps < 1):
+        team.step(shaping=False)
+    part = team.partition
+    g = team.grid
+    rng = np.random.default_rng(9)
+    stats = []
+    for k in range(160):
+        mask = rng.random(len(team.waypoints)) < 0.5 if k % 4 == 3 else None
+        before = team.waypoints.copy()
+        team.step(shaping=True, move_mask=mask)
+        if mask is not None:
+            assert np.array_equal(team.waypoints[~mask], before[~mask])
+        assert np.array_equal(part.labels, brute_labels(g.points, team.waypoints)), k
+        if k % 10 == 9:
+            assert_same(part, GridPartition(g, sc.basis, team.waypoints))
+        stats.append(dict(part.stats))
+    assert any(s['rebuilt'] for s in stats) and any(not s['rebuilt'] for s in stats)
+    assert sum(s['changed'] for s in stats) > 0
+    # The certificate pays off once the motion slows down.
+    assert np.mean([s['requeried'] for s in stats[-20:]]) < 0.5 * g.size
+
+
+def test_update_with_clusters_frozen_sites_and_a_scattered_grid():
+    """
+    Coincident and clustered sites, sites that never move, and a grid that is no lattice.
+
+    Half the sites stay frozen, the others wander (some far outside); ties between
+    coincident sites must keep going to the lowest index.
+    """
+    rng = np.random.default_rng(10)
+    pts = rng.random((900, 2))
+    g = QuadratureGrid(pts, np.full(900, 1.0 / 900), 30)
+    centres = rng.random((6, 2))
+    p = np.repeat(centres, 5, axis=0) + rng.normal(0.0, 1e-3, (30, 2))
+    p[[1, 7]] = p[[0, 6]]                              # exact duplicates
+    frozen = np.arange(30) % 2 == 0
+    part = GridPartition(g, NARROW, p, refresh_every=1000)
+    assert part.area[1] == 0.0 and part.area[7] == 0.0        # duplicates own nothing
+    for k in range(80):
+        p = p.copy()
+        scale = 0.05 if k < 20 else 0.004
+        p[~frozen] += rng.normal(0.0, scale, (int((~frozen).sum()), 2))
+        if k % 17 == 5:
+            p[3] = [2.5, -1.0]
+        part.update(p)
+        assert np.array_equal(part.labels, brute_labels(g.points, p)), k
+        if k % 8 == 7:
+            assert_same(part, GridPartition(g, NARROW, p))
+
+
+def test_update_only_rechecks_near_moving_sites():
+    """A site that moves a little only re-decides points near its own cell."""
+    rng = np.random.default_rng(11)
+    g = QuadratureGrid.from_region(SQUARE, 128)
+    p = rng.random((60, 2))
+    part = GridPartition(g, BASIS, p)
+    q = p.copy()
+    q[10] += [2e-3, -1e-3]
+    part.update(q)
+    lab = brute_labels(g.points, q)
+    assert np.array_equal(part.labels, lab)
+    # 60 cells of ~270 points each: only points near the moved site's cell boundary
+    # are re-decided (measured: 74), not the grid.
+    assert 0 < part.stats['requeried'] < 0.05 * g.size
+    assert part.stats['changed'] == np.count_nonzero(lab != brute_labels(g.points, p))
+    assert part.stats['moved'] == 1
 
 
 def test_update_without_motion_and_stats():

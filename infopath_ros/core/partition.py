@@ -63,7 +63,7 @@ _MAX_TILES_SIDE = 256
 _MARGIN = 0.3
 
 # Tiles per side of the blocks whose largest reach bounds a list rebuild's search.
-_BLOCK = 8
+_BLOCK = 4
 
 # A dense re-query works on blocks of this many (point, candidate) pairs.
 _QUERY_BLOCK = 1 << 20
@@ -488,11 +488,13 @@ class GridPartition:
         """
         Rebuild the candidate lists of all tiles at the sites ``p`` (class notes).
 
-        ``R_T = F_T + mu``. Every site is paired with the tiles within ``R_b`` of it,
-        ``R_b`` the largest ``R_T`` of the block of 8 x 8 tiles (so one far-reaching tile
-        does not make every site scan the whole grid); the pairs with box distance
-        ``<= R_T`` form the lists. Sites new to a list cap the certificates of the
-        tile's points.
+        ``R_T = F_T + mu``; ``R_b`` is the largest ``R_T`` of a block of 4 x 4 tiles (so
+        that one far-reaching tile does not make every site scan the whole grid). The
+        list of a tile holds every site within ``R_b`` of the tile's nominal square
+        (which contains its points): a superset of the sites within ``R_T`` of its
+        points, found row by row of tiles over the disc of radius ``R_b`` around each
+        site, without a distance test per pair. Sites new to a list cap the
+        certificates of the tile's points.
         """
         n, T = self._n, self._ntiles
         nx, ny, ox, oy, side = self._tiling
@@ -503,43 +505,49 @@ class GridPartition:
         o2 = lab[st[1:] - 1]
         reach = np.minimum(_box_far(p[o1, 0], p[o1, 1], box),
                            _box_far(p[o2, 0], p[o2, 1], box)) + self._margin
-        # Largest reach per block of B x B tiles.
         B = _BLOCK
         nbx, nby = -(-nx // B), -(-ny // B)
         grid_r = np.zeros(nby * B * nbx * B)
         cell = self._tcell
         grid_r[(cell // nx) * (nbx * B) + cell % nx] = reach
-        rb = grid_r.reshape(nby, B, nbx, B).max(axis=(1, 3)).ravel()
-        rb = rb * (1.0 + 1e-12) + tol
-        # Tile-index rectangle of every (site, block) pair: the block's tiles within R_b.
-        bx = np.tile(np.arange(nbx), nby)
-        by = np.repeat(np.arange(nby), nbx)
+        rb = grid_r.reshape(nby, B, nbx, B).max(axis=(1, 3)).ravel() * (1.0 + 1e-12) + tol
+        # (site, block) pairs: the block's tile rows within R_b of the site (and its
+        # columns within R_b at all).
+        bx0 = np.tile(np.arange(nbx) * B, nby)
+        by0 = np.repeat(np.arange(nby) * B, nbx)
+        bx1 = np.minimum(bx0 + B, nx) - 1
+        by1 = np.minimum(by0 + B, ny) - 1
         px = p[:, 0, None]
         py = p[:, 1, None]
-        x0 = np.maximum((px - rb - ox) // side, bx * B).astype(np.intp)
-        x1 = np.minimum((px + rb - ox) // side, np.minimum(bx * B + B, nx) - 1).astype(np.intp)
-        y0 = np.maximum((py - rb - oy) // side, by * B).astype(np.intp)
-        y1 = np.minimum((py + rb - oy) // side, np.minimum(by * B + B, ny) - 1).astype(np.intp)
-        cx = np.maximum(x1 - x0 + 1, 0)
-        cy = np.maximum(y1 - y0 + 1, 0)
-        cnt = (cx * cy).ravel()
-        pair = np.flatnonzero(cnt)
-        cnt = cnt[pair]
-        rep = np.repeat(np.arange(len(pair)), cnt)
-        k = np.arange(len(rep)) - np.repeat(np.cumsum(cnt) - cnt, cnt)
-        pr = pair[rep]
-        cxs = cx.ravel()[pr]
-        cell = (y0.ravel()[pr] + k // cxs) * nx + x0.ravel()[pr] + k % cxs
-        tile = self._cell2tile[cell]
+        y0 = np.maximum((py - rb - oy) // side, by0)
+        y1 = np.minimum((py + rb - oy) // side, by1)
+        xin = ((px - rb - ox) // side <= bx1) & ((px + rb - ox) // side >= bx0)
+        cy = np.where(xin, np.maximum(y1 - y0 + 1, 0), 0).astype(np.intp).ravel()
+        pair = np.flatnonzero(cy)
+        cy = cy[pair]
+        pr = np.repeat(pair, cy)
+        iy = (y0.ravel()[pr] + (np.arange(len(pr)) - np.repeat(np.cumsum(cy) - cy, cy))
+              ).astype(np.intp)
         site = pr // (nbx * nby)
+        blk = pr % (nbx * nby)
+        # Per row, the columns whose squares are within R_b: |dx| <= sqrt(R_b^2 - dy^2).
+        sx = p[site, 0]
+        sy = p[site, 1]
+        ylo = oy + iy * side
+        dy = np.maximum(np.maximum(ylo - sy, sy - (ylo + side)), 0.0)
+        w = np.sqrt(np.maximum(rb[blk] ** 2 - dy * dy, 0.0))
+        c0 = np.maximum((sx - w - ox) // side, bx0[blk]).astype(np.intp)
+        c1 = np.minimum((sx + w - ox) // side, bx1[blk]).astype(np.intp)
+        cnt = np.maximum(c1 - c0 + 1, 0)
+        base = iy * nx + c0
+        cells = _ranges(base, base + cnt)
+        site = np.repeat(site, cnt)
+        tile = self._cell2tile[cells]
         keep = tile >= 0
-        site, tile = site[keep], tile[keep]
-        near = _box_near(p[site, 0], p[site, 1], box[:, tile])
-        keep = near <= reach[tile]
-        site, tile, near = site[keep], tile[keep], near[keep]
+        site, tile, cells = site[keep], tile[keep], cells[keep]
         # Pairs come ordered by site; a stable sort by tile orders them by (tile, site).
         order = np.argsort(tile.astype(self._tile_dtype), kind='stable')
-        site, tile, near = site[order], tile[order], near[order]
+        site, tile, cells = site[order], tile[order], cells[order]
         per = np.bincount(tile, minlength=T)
         old = None if self._cptr is None else (self._cptr, self._csite)
         self._cptr = np.concatenate([[0], np.cumsum(per)]).astype(np.intp)
@@ -557,11 +565,16 @@ class GridPartition:
         okeys = np.repeat(np.arange(T), np.diff(optr)) * (n + 1) + osite
         nkeys = tile * (n + 1) + site
         pos = np.minimum(np.searchsorted(okeys, nkeys), len(okeys) - 1)
-        new = okeys[pos] != nkeys
-        if not new.any():
+        new = np.flatnonzero(okeys[pos] != nkeys)
+        if len(new) == 0:
             return
+        # Their distance to the nominal square bounds their distance to its points.
+        ce, se = cells[new], site[new]
+        xlo = ox + (ce % nx) * side
+        ylo = oy + (ce // nx) * side
+        near = _box_near(p[se, 0], p[se, 1], (xlo, xlo + side, ylo, ylo + side))
         lam = np.full(T, np.inf)
-        np.minimum.at(lam, tile[new], near[new])
+        np.minimum.at(lam, tile[new], near)
         et = np.flatnonzero(lam < np.inf)
         pts = _ranges(st[et], st[et + 1])
         o = self._labels[pts]
@@ -690,8 +703,10 @@ class GridPartition:
         cols = self._cols[ent]
         k_new = np.repeat(new_l, cnt) * m + cols
         k_old = np.repeat(old_l, cnt) * m + cols
-        keys = np.concatenate([k_new, k_old])
-        for c in range(4):
-            v = self._vals[c, ent]
-            self._mom[c] += np.bincount(keys, weights=np.concatenate([v, -v]),
-                                        minlength=n * m).reshape(n, m)
+        # One bincount over the 4 moment arrays: channel c's keys are offset by c n m.
+        nm = n * m
+        keys = (np.concatenate([k_new, k_old])[None, :]
+                + (np.arange(4) * nm)[:, None]).ravel()
+        v = np.take(self._vals, ent, axis=1)
+        w4 = np.concatenate([v, -v], axis=1).ravel()
+        self._mom += np.bincount(keys, weights=w4, minlength=4 * nm).reshape(4, n, m)
