@@ -31,7 +31,7 @@ import os
 for _var in ('OMP_NUM_THREADS', 'OPENBLAS_NUM_THREADS', 'MKL_NUM_THREADS'):
     os.environ[_var] = '1'
 
-import argparse  # noqa: E402
+import argparse  # noqa: E402,I100
 import json  # noqa: E402
 import socket  # noqa: E402
 import sys  # noqa: E402

@@ -30,10 +30,10 @@ The package's only door to pymavlink: connection strings, a pure-bytes codec, si
 Frames: MAVLink carries PX4's NED/FRD; convert with :mod:`infopath_ros.core.frames`.
 """
 
+from dataclasses import dataclass
 import os
 import re
 import time
-from dataclasses import dataclass
 
 from pymavlink.dialects.v20 import common as mavlink
 

@@ -20,12 +20,11 @@ linear closed loop, free fall against the closed-form drag solution, ``constrain
 against a brute-force search, and the yaw-rate feed-forward against finite differences.
 """
 
+from infopath_ros.core import dynamics as dyn
+from infopath_ros.core.errors import ConfigError
 import numpy as np
 import pytest
 from scipy.linalg import expm
-
-from infopath_ros.core import dynamics as dyn
-from infopath_ros.core.errors import ConfigError
 
 DT = 0.01
 

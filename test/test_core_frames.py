@@ -20,11 +20,10 @@ matrices, scipy's ``Rotation`` (which uses the scalar-last order, so a swapped l
 show), and the haversine distance for the map projection.
 """
 
+from infopath_ros.core import frames
 import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
-
-from infopath_ros.core import frames
 
 P_ENU_NED = np.array([[0.0, 1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, -1.0]])
 F_FLU_FRD = np.diag([1.0, -1.0, -1.0])

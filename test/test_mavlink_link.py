@@ -13,8 +13,9 @@
 # limitations under the License.
 
 """
-Tests of ``infopath_ros.mavlink_link``: in-memory codec round trips, hostile bytes,
-signing, connection strings, key files and PX4 custom modes.
+Tests of ``infopath_ros.mavlink_link``: codec, signing, connection strings, PX4 modes.
+
+In-memory round trips, hostile bytes and key files.
 
 Only the loopback test opens sockets (127.0.0.1, port 0).
 """
@@ -22,11 +23,10 @@ Only the loopback test opens sockets (127.0.0.1, port 0).
 import math
 import struct
 
-import numpy as np
-import pytest
-
 from infopath_ros import mavlink_link as ml
 from infopath_ros.mavlink_link import mavlink as M
+import numpy as np
+import pytest
 
 
 def _messages():

@@ -35,11 +35,10 @@ import subprocess
 import sys
 import textwrap
 
+from infopath_ros.sitl import px4_ports, SimFleet, SimVehicle
 import numpy as np
-import pytest
 from pymavlink.dialects.v20 import common as mav
-
-from infopath_ros.sitl import SimFleet, SimVehicle, px4_ports
+import pytest
 
 _BASE = 20 + (os.getpid() * 37) % 180
 _next = [0]
@@ -253,7 +252,7 @@ def test_partner_latching_and_mavlink2(rig):
 
 def test_heartbeat_fields_and_rate(rig):
     rig.run(5.0)
-    hbs = [m for m in rig.c.of('HEARTBEAT')]
+    hbs = rig.c.of('HEARTBEAT')
     assert 4 <= len(hbs) <= 6
     hb = hbs[-1]
     assert (hb.get_srcSystem(), hb.get_srcComponent()) == (rig.v.sysid, 1)
@@ -786,7 +785,7 @@ def test_fuzz_never_crashes_and_the_vehicle_keeps_answering(rig):
     assert ack is not None and ack.result == mav.MAV_RESULT_ACCEPTED
 
 
-_MAVSDK_SCRIPT = textwrap.dedent('''
+_MAVSDK_SCRIPT = textwrap.dedent("""
     import asyncio, json, os, sys
     from mavsdk.asyncio import Mavsdk, Configuration, ComponentType
     from mavsdk.asyncio.plugins.telemetry import FlightMode, TelemetryAsync
@@ -843,7 +842,7 @@ _MAVSDK_SCRIPT = textwrap.dedent('''
         out['error'] = repr(exc)
         print('RESULT ' + json.dumps(out), flush=True)
     os._exit(0)
-''')
+""")
 
 
 def test_real_mavsdk_connects_arms_and_flies_an_offboard_hop(tmp_path):

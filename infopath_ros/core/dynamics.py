@@ -56,8 +56,8 @@ Translational dynamics (explicit in ``dt``, semi-implicit Euler):
 (``hover_thrust`` is the physical throttle that hovers) and linear drag ``c``.
 """
 
-import math
 from dataclasses import dataclass, field, fields, replace
+import math
 
 import numpy as np
 

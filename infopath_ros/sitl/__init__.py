@@ -20,6 +20,6 @@ parameters, offboard rules, failsafe, vision input); :class:`SimFleet` runs seve
 thread. ``infopath sitl`` (:mod:`infopath_ros.sitl.cli`) runs a fleet from the shell.
 """
 
-from .vehicle import PX4Ports, SimFleet, SimVehicle, px4_ports
+from .vehicle import px4_ports, PX4Ports, SimFleet, SimVehicle
 
 __all__ = ['PX4Ports', 'SimFleet', 'SimVehicle', 'px4_ports']

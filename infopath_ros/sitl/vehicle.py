@@ -71,6 +71,8 @@ Decisions where the contract is silent (each is tested):
   DENIED; the FTP capability is not advertised (QGC would try component metadata).
 """
 
+from collections import namedtuple
+from dataclasses import dataclass, replace
 import errno
 import math
 import selectors
@@ -79,15 +81,13 @@ import struct
 import threading
 import time
 import zlib
-from collections import namedtuple
-from dataclasses import dataclass, replace
 
 import numpy as np
 
 from ..core import dynamics as dyn
 from ..core import frames
 from ..core.errors import ConfigError
-from ..mavlink_link import Codec, mavlink, PX4_MODES, px4_custom_mode
+from ..mavlink_link import Codec, mavlink, px4_custom_mode, PX4_MODES
 
 M = mavlink
 
@@ -118,8 +118,8 @@ GCS_RATES_HZ = {
 # SYS_STATUS sensor bits (MAV_SYS_STATUS_SENSOR).
 _GYRO, _ACCEL, _MAG, _BARO = 0x1, 0x2, 0x4, 0x8
 _GPS, _VISION = 0x20, 0x80
-_RATE_CTL, _ATT_CTL, _YAW_CTL, _Z_CTL, _XY_CTL, _MOTORS = (0x400, 0x800, 0x1000, 0x2000,
-                                                            0x4000, 0x8000)
+_RATE_CTL, _ATT_CTL, _YAW_CTL = 0x400, 0x800, 0x1000
+_Z_CTL, _XY_CTL, _MOTORS = 0x2000, 0x4000, 0x8000
 _AHRS, _BATTERY, _PREARM, _EXTENSION = 0x200000, 0x2000000, 0x10000000, 0x80000000
 
 _INT32, _REAL32, _UINT32 = (M.MAV_PARAM_TYPE_INT32, M.MAV_PARAM_TYPE_REAL32,
@@ -843,7 +843,7 @@ class SimVehicle:
             'EXTENDED_SYS_STATE': (245, SimVehicle._msg_extended_sys_state),
             'ODOMETRY': (331, SimVehicle._msg_odometry),
         }
-        self._builders_by_id = {mid: fn for mid, fn in table.values()}
+        self._builders_by_id = dict(table.values())
         return table
 
     def _time_boot_ms(self):
@@ -1680,4 +1680,3 @@ class SimFleet:
 
     def __exit__(self, *exc):
         self.close()
-
