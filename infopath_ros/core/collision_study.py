@@ -1,0 +1,721 @@
+# Copyright 2026 The infopath_ros authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+The stopping-policy study of thesis §6.6: batched multi-robot traversal under the arbiter.
+
+Every instance (a trajectory set, a case of random POIs with its stabilising speed profile,
+and a stopping policy) is simulated for ``steps`` steps of ``dt`` seconds. All instances of
+one trajectory set share the paths and zones, so they are advanced together as one numpy
+array ``(B, N)`` of unrolled arc lengths; the Python :class:`Arbiter` of an instance runs
+only in the steps in which one of its robots reaches an entering edge or passes an exit
+edge (found vectorised from the arbiter's ``next_entry_x`` / ``next_release_x``).
+
+Measurements are independent of the arbiter's bookkeeping: separation and collisions come
+from the robots' positions on the plane, stops and stalls from their motion, and the
+empirical margin (SPEC §7, All-Time's ``V(q)`` with the true ``phi``) from coverage
+accumulated per POI: ``min_q [-phi(q) + sum_k c_k coverage_k(q) / elapsed]``.
+
+Kinematics. Each robot follows its piecewise-constant speed profile exactly (segment
+boundaries inside a step are honoured): an internal profile clock ``tau_r`` advances by
+``dt`` while the robot moves and stops while it waits. Coverage over a step is that of the
+position at its start (left Riemann sum, as in the arbiter). ``v_max dt`` must not exceed
+the smallest safety radius (no tunnelling through another robot between samples).
+"""
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .arbiter import Arbiter, find_cycle, POLICIES
+from .collision_zones import (as_closed_path, check_starts, compute_collision_zones,
+                              path_point, PathTiming)
+
+__all__ = [
+    'TrajectorySet', 'StudyCase', 'InstanceResult', 'parse_collision_sets',
+    'load_collision_sets', 'shape_waypoints', 'make_cases', 'simulate_set',
+    'check_step', 'empirical_margin',
+]
+
+
+@dataclass(frozen=True)
+class TrajectorySet:
+    """
+    One trajectory set of the study (thesis fig. 6-5) and its physical parameters.
+
+    Attributes
+    ----------
+    name : str
+        Set name.
+    paths : tuple of (n_r, 2) ndarray
+        Closed paths [m].
+    robot_radius : float
+        Robot body radius [m].
+    safety_factor : float
+        ``rho_safe = safety_factor * robot_radius`` (1.25 in the thesis).
+    v_min, v_max : float
+        Speed limits [m/s].
+    dt : float
+        Simulation step [s].
+    footprint_radius : float
+        Sensor footprint ``rho`` [m].
+    consumption : float
+        Consumption rate ``c`` of every robot [units/s].
+    phi_range : tuple of float
+        Production rates are drawn uniformly from this range [units/s].
+    n_pois : int
+        POIs per case.
+
+    """
+
+    name: str
+    paths: tuple
+    robot_radius: float
+    safety_factor: float
+    v_min: float
+    v_max: float
+    dt: float
+    footprint_radius: float
+    consumption: float
+    phi_range: tuple
+    n_pois: int
+
+    @property
+    def safety_radius(self):
+        """Safety-disk radius ``rho_safe`` [m]."""
+        return self.safety_factor * self.robot_radius
+
+
+@dataclass(frozen=True)
+class StudyCase:
+    """
+    One test case: POIs, production rates, speed profile and start positions.
+
+    Attributes
+    ----------
+    pois : (m, 2) ndarray
+        POIs [m].
+    phi : (m,) ndarray
+        Production rates [units/s].
+    speeds : tuple of (n_r,) ndarray
+        Speed per segment [m/s].
+    periods : (N,) ndarray
+        Periods ``T_r`` [s].
+    lp_margin : float
+        Margin ``S`` of the speed profile without stops (SPEC (5.1)).
+    starts : (N,) ndarray
+        Start arc lengths [m], outside every zone and collision-free.
+    speed_source : str
+        ``'speed_lp'`` or ``'constant'`` (fallback).
+
+    """
+
+    pois: np.ndarray
+    phi: np.ndarray
+    speeds: tuple
+    periods: np.ndarray
+    lp_margin: float
+    starts: np.ndarray
+    speed_source: str
+
+
+@dataclass
+class InstanceResult:
+    """Measurements of one simulated instance (see the module docstring)."""
+
+    case: int
+    policy: str
+    collisions: int
+    deadlocks: int
+    graph_cycles: int
+    min_separation: float
+    separation_limit: float
+    empirical_margin: float
+    lp_margin: float
+    stops: int
+    max_stop_s: float
+    decisions: int
+    trace: np.ndarray = field(default=None, repr=False)
+
+
+# -- configuration ----------------------------------------------------------------------
+def shape_waypoints(spec, n, *, key='shape'):
+    """
+    Return the closed waypoint list of a named shape.
+
+    Parameters
+    ----------
+    spec : dict
+        ``{'shape': 'circle', 'center': [x, y], 'radius': r}``,
+        ``{'shape': 'ellipse', 'center': ..., 'axes': [a, b], 'angle_deg': g}``,
+        ``{'shape': 'figure8', 'center': ..., 'size': [a, b], 'angle_deg': g}`` (lemniscate
+        of Gerono ``(a sin t, b sin t cos t)``), or ``{'waypoints': [[x, y], ...]}``
+        (explicitly closed: the last equals the first). Optional ``'clockwise': bool`` and
+        ``'phase'`` (fraction of the curve parameter at waypoint 0).
+    n : int
+        Number of waypoints of a named shape.
+
+    Returns
+    -------
+    (n, 2) ndarray
+        Waypoints [m], without the closing repeat.
+
+    """
+    if 'waypoints' in spec:
+        return as_closed_path(spec['waypoints'], explicit_closure=True, name=key)
+    kind = spec.get('shape')
+    c = np.asarray(spec.get('center', [0.5, 0.5]), dtype=float)
+    t = 2 * np.pi * (np.arange(n) / n + float(spec.get('phase', 0.0)))
+    if spec.get('clockwise', False):
+        t = -t
+    if kind == 'circle':
+        r = float(spec['radius'])
+        xy = np.stack([r * np.cos(t), r * np.sin(t)], 1)
+    elif kind in ('ellipse', 'figure8'):
+        a, b = (float(v) for v in spec['axes' if kind == 'ellipse' else 'size'])
+        if kind == 'ellipse':
+            xy = np.stack([a * np.cos(t), b * np.sin(t)], 1)
+        else:
+            xy = np.stack([a * np.sin(t), b * np.sin(t) * np.cos(t)], 1)
+    else:
+        raise ValueError(f"{key}: unknown shape {kind!r} (circle, ellipse, figure8 or "
+                         "'waypoints')")
+    g = np.deg2rad(float(spec.get('angle_deg', 0.0)))
+    rot = np.array([[np.cos(g), -np.sin(g)], [np.sin(g), np.cos(g)]])
+    return as_closed_path(c + xy @ rot.T, name=key)
+
+
+def parse_collision_sets(data):
+    """
+    Build the trajectory sets from a mapping (the parsed ``collision_sets.yaml``).
+
+    Parameters
+    ----------
+    data : dict
+        ``{'defaults': {...}, 'sets': [{'name': ..., 'robots': [shape, ...], ...}]}``;
+        a set's keys override the defaults.
+
+    Returns
+    -------
+    list of TrajectorySet
+
+    """
+    if not isinstance(data, dict) or 'sets' not in data:
+        raise ValueError("collision sets: need a mapping with a 'sets' list")
+    dflt = dict(data.get('defaults', {}))
+    out = []
+    for i, s in enumerate(data['sets']):
+        p = dict(dflt)
+        p.update({k: v for k, v in s.items() if k != 'robots'})
+        name = str(p.get('name', f'set{i + 1}'))
+        nwp = int(p.get('waypoints', 60))
+        robots = s.get('robots') or []
+        if len(robots) < 2:
+            raise ValueError(f'sets[{i}].robots: need at least 2 robots, got {len(robots)}')
+        paths = tuple(shape_waypoints(rs, nwp, key=f'sets[{i}].robots[{j}]')
+                      for j, rs in enumerate(robots))
+        try:
+            ts = TrajectorySet(
+                name=name, paths=paths, robot_radius=float(p['robot_radius']),
+                safety_factor=float(p.get('safety_factor', 1.25)),
+                v_min=float(p['v_min']), v_max=float(p['v_max']), dt=float(p['dt']),
+                footprint_radius=float(p['footprint_radius']),
+                consumption=float(p['consumption']),
+                phi_range=tuple(float(v) for v in p['phi_range']),
+                n_pois=int(p.get('n_pois', 10)))
+        except KeyError as exc:
+            raise ValueError(f'sets[{i}]: missing key {exc.args[0]!r}') from exc
+        check_step(ts)
+        out.append(ts)
+    return out
+
+
+def load_collision_sets(path):
+    """Read :func:`parse_collision_sets` input from a YAML file."""
+    import yaml   # Only the file reader needs it; the core parses plain mappings.
+
+    with open(path, encoding='utf-8') as f:
+        return parse_collision_sets(yaml.safe_load(f))
+
+
+def check_step(tset):
+    """
+    Refuse a step that could tunnel: ``v_max * dt`` larger than the safety radius.
+
+    Parameters
+    ----------
+    tset : TrajectorySet
+        The set.
+
+    Raises
+    ------
+    ValueError
+        Naming the set and the offending values.
+
+    """
+    for k in ('robot_radius', 'safety_factor', 'v_min', 'v_max', 'dt', 'footprint_radius',
+              'consumption'):
+        v = getattr(tset, k)
+        if not np.isfinite(v) or v <= 0:
+            raise ValueError(f'{tset.name}.{k}: must be finite and > 0, got {v}')
+    if tset.v_min >= tset.v_max:
+        raise ValueError(f'{tset.name}: v_min {tset.v_min} must be < v_max {tset.v_max}')
+    if tset.v_max * tset.dt > tset.safety_radius:
+        raise ValueError(
+            f'{tset.name}: a step v_max*dt = {tset.v_max * tset.dt:.4g} m is longer than '
+            f'the safety radius {tset.safety_radius:.4g} m (robots could tunnel through '
+            'each other between samples); lower dt or v_max')
+
+
+# -- cases --------------------------------------------------------------------------------
+def _solve_speeds(tset, pois, phi):
+    """Return (speeds, periods, margin, source) from speed_lp, or a constant fallback."""
+    try:
+        from .speed_lp import solve_max_margin
+    except ImportError:      # The LP module is optional for this study.
+        solve_max_margin = None
+    if solve_max_margin is not None:
+        prof = solve_max_margin(list(tset.paths), pois, phi, tset.consumption,
+                                tset.footprint_radius, tset.v_min, tset.v_max)
+        if getattr(prof, 'ok', True):
+            return ([np.asarray(v, dtype=float) for v in prof.speeds],
+                    np.asarray(prof.periods, dtype=float), float(prof.margin), 'speed_lp')
+    speeds = [np.full(len(p), tset.v_max) for p in tset.paths]
+    tm = PathTiming(tset.paths, speeds, pois=pois, footprint_radius=tset.footprint_radius)
+    tau = np.array([tm.coverage(r, tm.lengths[r]) for r in range(len(speeds))])
+    margin = float(np.min(np.sum(tset.consumption * tau / tm.periods[:, None], 0) - phi))
+    return speeds, tm.periods, margin, 'constant'
+
+
+def make_cases(tset, zones, n_cases, rng, *, max_tries=200):
+    """
+    Draw the study's random cases for one trajectory set.
+
+    Each case has ``tset.n_pois`` POIs, each placed uniformly in the footprint-radius disk
+    (0.9 rho) around a uniformly drawn point of a uniformly drawn path (uniform points in
+    the square would mostly be uncovered, hence unstable, and the thesis's cases all had a
+    stabilising profile), production rates uniform in ``phi_range``, the max-margin speed
+    profile of ``speed_lp`` (cases whose margin is not positive are redrawn), and start
+    positions uniform on the paths, outside every zone and collision-free.
+
+    Parameters
+    ----------
+    tset : TrajectorySet
+        The set.
+    zones : CollisionZones
+        Its zones.
+    n_cases : int
+        Number of cases.
+    rng : numpy.random.Generator
+        Random source.
+    max_tries : int
+        Redraws allowed per case.
+
+    Returns
+    -------
+    list of StudyCase
+
+    """
+    n = len(tset.paths)
+    lengths = zones.lengths
+    cases = []
+    for _ in range(n_cases):
+        for _try in range(max_tries):
+            rr = rng.integers(0, n, tset.n_pois)
+            base = np.array([path_point(tset.paths[r], rng.uniform(0, lengths[r]))
+                             for r in rr])
+            ang = rng.uniform(0, 2 * np.pi, tset.n_pois)
+            rad = 0.9 * tset.footprint_radius * np.sqrt(rng.uniform(0, 1, tset.n_pois))
+            pois = base + rad[:, None] * np.stack([np.cos(ang), np.sin(ang)], 1)
+            phi = rng.uniform(*tset.phi_range, tset.n_pois)
+            speeds, periods, margin, src = _solve_speeds(tset, pois, phi)
+            if margin > 0:
+                break
+        else:
+            raise ValueError(f'{tset.name}: no stabilising case found in {max_tries} draws')
+        for _try in range(10000):
+            st = np.array([rng.uniform(0, lengths[r]) for r in range(n)])
+            if any(zones.interval_at(r, st[r]) >= 0 for r in range(n)):
+                continue
+            try:
+                check_starts(zones, st)
+            except ValueError:
+                continue
+            break
+        else:
+            raise ValueError(f'{tset.name}: no collision-free start found')
+        cases.append(StudyCase(pois=pois, phi=phi, speeds=tuple(speeds), periods=periods,
+                               lp_margin=margin, starts=st, speed_source=src))
+    return cases
+
+
+def empirical_margin(phi, c, coverage, elapsed):
+    """
+    Return ``min_q [-phi(q) + sum_k c_k coverage_k(q) / elapsed]`` (SPEC §7, V(q)).
+
+    Parameters
+    ----------
+    phi : (..., m) array_like
+        Production rates.
+    c : float or (..., N) array_like
+        Consumption rates per robot.
+    coverage : (..., N, m) array_like
+        Total coverage time per robot and POI [s].
+    elapsed : float
+        Elapsed time [s], > 0.
+
+    Returns
+    -------
+    ndarray
+        Shape ``(...)``.
+
+    """
+    cov = np.asarray(coverage, dtype=float)
+    cc = np.broadcast_to(np.asarray(c, dtype=float), cov.shape[:-1])[..., None]
+    return np.min(-np.asarray(phi, dtype=float) + np.sum(cc * cov, -2) / elapsed, -1)
+
+
+# -- batched simulation -------------------------------------------------------------------
+class _Batch:
+    """
+    Paths and per-instance speed profiles of a batch, flattened for one-call lookups.
+
+    Robot r of instance b has path arrays padded to ``nmax`` segments (padding repeats
+    the end values, so it is never selected) and a profile clock: ``x_from_tau`` maps a
+    clock value to the unrolled arc length reached under the piecewise-constant profile,
+    ``tau_from_x`` is its inverse.
+    """
+
+    def __init__(self, paths, speeds):
+        self.N = len(paths)
+        self.B = len(speeds)
+        segs = []
+        for p in paths:
+            A = np.asarray(p, dtype=float)
+            d = np.roll(A, -1, 0) - A
+            la = np.linalg.norm(d, axis=1)
+            segs.append((A, d / la[:, None], la))
+        self.nseg = np.array([s[2].size for s in segs])
+        nmax = int(self.nseg.max())
+        self.nmax = nmax
+        N, B = self.N, self.B
+        self.L = np.array([s[2].sum() for s in segs])
+        self.scum = np.empty((N, nmax + 1))
+        self.A = np.zeros((N, nmax, 2))
+        self.u = np.zeros((N, nmax, 2))
+        for r, (A, u, la) in enumerate(segs):
+            c = np.concatenate([[0.0], np.cumsum(la)])
+            self.scum[r] = np.concatenate([c, np.full(nmax - la.size, c[-1])])
+            self.A[r, :la.size], self.u[r, :la.size] = A, u
+        self.big_l = float(self.L.max()) + 1.0
+        self.sflat = (self.scum + self.big_l * np.arange(N)[:, None]).ravel()
+        self.v = np.ones((B, N, nmax))
+        for b in range(B):
+            for r in range(N):
+                self.v[b, r, :self.nseg[r]] = speeds[b][r]
+        la_pad = np.diff(self.scum, axis=1)                              # (N, nmax)
+        self.tcum = np.concatenate(
+            [np.zeros((B, N, 1)), np.cumsum(la_pad[None] / self.v, axis=2)], axis=2)
+        self.T = self.tcum[:, :, -1]                                     # (B, N)
+        self.big_t = float(self.T.max()) + 1.0
+        self.row = (np.arange(B)[:, None] * N + np.arange(N)[None, :])   # (B, N)
+        self.tflat = (self.tcum + self.big_t * self.row[:, :, None]).ravel()
+        self.rr = np.broadcast_to(np.arange(N), (B, N))
+        # Flat views and index offsets for x_from_tau (np.take on flat arrays is the
+        # cheapest gather numpy offers for these small batches).
+        self.toff = self.big_t * self.row
+        self.tbase1 = self.row * (nmax + 1) + 1     # searchsorted 'right' minus one
+        self.tflat0 = self.tcum.ravel()
+        self.tbase = self.row * (nmax + 1)
+        self.sflat0 = self.scum.ravel()
+        self.sbase = self.rr * (nmax + 1)
+        self.vflat = self.v.ravel()
+        self.vbase = self.row * nmax
+        self.jmax = np.broadcast_to(self.nseg - 1, (B, N))
+
+    def _seg_of(self, p, r):
+        j = np.searchsorted(self.sflat, p + self.big_l * r, side='right') - 1 \
+            - r * (self.nmax + 1)
+        return np.clip(j, 0, self.nseg[r] - 1)
+
+    def xy(self, x):
+        """Return the plane positions (..., N, 2) of unrolled arc lengths (..., N)."""
+        p = np.mod(x, self.L)
+        r = np.arange(self.N)
+        j = np.searchsorted(self.sflat, p + self.big_l * r, side='right') - 1 \
+            - r * (self.nmax + 1)
+        np.clip(j, 0, self.nseg - 1, out=j)
+        off = p - self.scum[r, j]
+        return self.A[r, j] + off[..., None] * self.u[r, j]
+
+    def xy_at(self, b, r, x):
+        """Return plane positions of selected (instance, robot, arc length) triples."""
+        p = np.mod(x, self.L[r])
+        j = self._seg_of(p, r)
+        return self.A[r, j] + (p - self.scum[r, j])[..., None] * self.u[r, j]
+
+    def x_from_tau(self, tau):
+        """Return the unrolled arc lengths (B, N) reached at profile clock ``tau``."""
+        laps = np.floor(tau / self.T)
+        ph = tau - laps * self.T
+        j = np.searchsorted(self.tflat, ph + self.toff, side='right') - self.tbase1
+        np.clip(j, 0, self.jmax, out=j)
+        return (laps * self.L + self.sflat0.take(j + self.sbase)
+                + (ph - self.tflat0.take(j + self.tbase)) * self.vflat.take(j + self.vbase))
+
+    def tau_from_x(self, b, r, x):
+        """Return the profile clock of selected (instance, robot, unrolled x) triples."""
+        laps = np.floor(x / self.L[r])
+        p = x - laps * self.L[r]
+        j = self._seg_of(p, r)
+        return laps * self.T[b, r] + self.tcum[b, r, j] + (p - self.scum[r, j]) \
+            / self.v[b, r, j]
+
+
+def simulate_set(tset, cases, policies, *, steps, zones=None, trace=(), stall_factor=3.0,
+                 continue_cost='sum', progress=None):
+    """
+    Simulate every (case, policy) instance of one trajectory set, batched.
+
+    Coverage is exact in continuous time: while moving, robot r's coverage time of each
+    POI is the profile's cumulative coverage between its positions
+    (:meth:`PathTiming.coverage`); while standing at a stop point, it is the standing time
+    where its footprint covers the POI. The All-Time and Time-Window policies get the same
+    quantities (``tau`` so far / within the window) at their decisions.
+
+    Parameters
+    ----------
+    tset : TrajectorySet
+        The set (paths, radii, limits, ``dt``).
+    cases : sequence of StudyCase
+        The cases (:func:`make_cases`).
+    policies : sequence of str
+        Policies (:data:`infopath_ros.core.arbiter.POLICIES`).
+    steps : int
+        Number of steps.
+    zones : CollisionZones, optional
+        Precomputed zones (computed with ``tset.safety_radius`` otherwise).
+    trace : iterable of int
+        Case indices whose positions are recorded (every policy), ``(steps, N, 2)``.
+    stall_factor : float
+        A robot stopped without a break for longer than ``stall_factor * sum_r T_r`` is
+        counted as deadlocked (independent of the arbiter's deadlock graph).
+    continue_cost : str
+        Min-Time's rule (:func:`infopath_ros.core.arbiter.rank_min_time`).
+    progress : callable, optional
+        Called as ``progress(k)`` after every ``k`` steps done (for a progress bar).
+
+    Returns
+    -------
+    list of InstanceResult
+        One per instance, case-major then policy.
+
+    """
+    check_step(tset)
+    for p in policies:
+        if p not in POLICIES:
+            raise ValueError(f'policies: unknown policy {p!r}; known: {POLICIES}')
+    if int(steps) < 1:
+        raise ValueError(f'steps: must be >= 1, got {steps}')
+    steps = int(steps)
+    n = len(tset.paths)
+    if zones is None:
+        zones = compute_collision_zones(tset.paths, tset.safety_radius)
+    dt = tset.dt
+    P = len(policies)
+    B = len(cases) * P
+    case_of = np.repeat(np.arange(len(cases)), P)
+    pol_of = [policies[i % P] for i in range(B)]
+    bat = _Batch(zones.paths, [cases[case_of[b]].speeds for b in range(B)])
+    timings = [PathTiming(zones.paths, c.speeds, pois=c.pois,
+                          footprint_radius=tset.footprint_radius) for c in cases]
+    tm_of = [timings[case_of[b]] for b in range(B)]
+    cons = np.full(n, tset.consumption)
+    arbs = [Arbiter(zones, tm_of[b], pol_of[b], starts=cases[case_of[b]].starts,
+                    phi=cases[case_of[b]].phi, c=cons, continue_cost=continue_cost)
+            for b in range(B)]
+    x0 = np.array([cases[case_of[b]].starts for b in range(B)])      # (B, N) unrolled
+    x = x0.copy()
+    tau = np.empty((B, n))
+    for r in range(n):
+        tau[:, r] = bat.tau_from_x(np.arange(B), r, x[:, r])
+    f0 = [[tm_of[b].coverage(r, x0[b, r]) for r in range(n)] for b in range(B)]
+    ent = np.array([a.next_entry_x for a in arbs])
+    rel = np.array([a.next_release_x for a in arbs])
+    wait = np.zeros((B, n), dtype=bool)
+    stop_x = np.full((B, n), np.inf)
+    m = tset.n_pois
+    stand_tot = np.zeros((B, n))          # current standing episode's length [s]
+    stand_beg = np.zeros((B, n))
+    stand_cov = np.zeros((B, n, m))       # coverage while standing, finished episodes
+    episodes = [[] for _ in range(B)]     # window instances: (r, t0, t1, covers)
+    win = [b for b in range(B) if arbs[b].window_s is not None]
+    win_set = set(win)
+    win_col = {b: i for i, b in enumerate(win)}
+    wsteps = {b: max(1, int(np.ceil(arbs[b].window_s / dt))) for b in win}
+    wmax = max(wsteps.values()) + 1 if win else 1
+    xring = np.zeros((wmax, len(win), n)) if win else None
+    lim = 2.0 * tset.safety_radius
+    min_sep = np.full(B, np.inf)
+    collisions = np.zeros(B, dtype=int)
+    run = np.zeros((B, n))
+    max_run = np.zeros((B, n))
+    stall_lim = np.array([stall_factor * cases[case_of[b]].periods.sum() for b in range(B)])
+    stalled = np.zeros((B, n), dtype=bool)
+    cycles = np.zeros(B, dtype=int)
+    trace = sorted(set(int(c) for c in trace))
+    tr_rows = [b for b in range(B) if case_of[b] in trace]
+    tr = np.zeros((len(tr_rows), steps, n, 2), dtype=np.float32) if tr_rows else None
+    iu = np.triu_indices(n, 1)
+    tick = max(1, steps // 100)
+    stand_any = False
+
+    def covers(b, r, xv):
+        return tm_of[b].covers(r, xv)
+
+    def coverage_so_far(b, t, k):
+        """Coverage (N, m) of instance b over [0, t] (or its window) and the elapsed."""
+        tm = tm_of[b]
+        xb = x[b]
+        ongoing = [stand_tot[b, r] * covers(b, r, xb[r]) if stand_tot[b, r] > 0 else 0.0
+                   for r in range(n)]
+        if b not in win_set:
+            tau_b = np.array([tm.coverage(r, xb[r]) - f0[b][r] + stand_cov[b, r]
+                              + ongoing[r] for r in range(n)])
+            return tau_b, t
+        wb = wsteps[b]
+        k0 = max(0, k - wb)
+        t_lo = k0 * dt
+        x_then = xring[k0 % wmax, win_col[b]] if k0 > 0 else x0[b]
+        tau_b = np.array([tm.coverage(r, xb[r]) - tm.coverage(r, x_then[r])
+                          for r in range(n)])
+        for r, a0, a1, cv in episodes[b]:
+            ov = min(a1, t) - max(a0, t_lo)
+            if ov > 0:
+                tau_b[r] += ov * cv
+        for r in range(n):
+            if stand_tot[b, r] > 0:
+                ov = t - max(stand_beg[b, r], t_lo)
+                if ov > 0:
+                    tau_b[r] += ov * covers(b, r, xb[r])
+        return tau_b, t - t_lo
+
+    chunk = 200
+    xbuf = np.empty((chunk, B, n))
+    mbuf = np.empty((chunk, B, n), dtype=bool)
+
+    def measure(cnt, k_end):
+        """Separation, collisions, traces and stop runs of the buffered steps."""
+        nonlocal run
+        xs = xbuf[:cnt]
+        xy = bat.xy(xs.reshape(cnt * B, n)).reshape(cnt, B, n, 2)
+        dd = xy[:, :, iu[0]] - xy[:, :, iu[1]]
+        d = np.sqrt(np.min(np.einsum('cbpi,cbpi->cbp', dd, dd), axis=2))     # (cnt, B)
+        np.minimum(min_sep, d.min(axis=0), out=min_sep)
+        collisions[:] += np.sum(d <= lim, axis=0)
+        if tr_rows:
+            tr[:, k_end - cnt:k_end] = np.swapaxes(xy[:, tr_rows], 0, 1)
+        # Stop runs: time since the last step in which the robot moved.
+        idx = np.arange(cnt)[:, None, None]
+        last = np.maximum.accumulate(np.where(mbuf[:cnt], idx, -1), axis=0)
+        runs = np.where(last >= 0, (idx - last) * dt, run[None] + (idx + 1) * dt)
+        np.maximum(max_run, runs.max(axis=0), out=max_run)
+        stalled[:] |= runs.max(axis=0) > stall_lim[:, None]
+        run = runs[-1]
+
+    for k in range(steps):
+        t = k * dt
+        kc = k % chunk
+        xbuf[kc] = x
+        if win:
+            xring[k % wmax] = x[win]
+        # Requested motion: the profile clock runs on by dt.
+        tau_req = tau + dt
+        adv = bat.x_from_tau(tau_req) - x
+        np.maximum(adv, 0.0, out=adv)
+        # The arbiter runs where a robot reaches an entering edge, or passes an exit
+        # edge while someone waits (flags are otherwise lowered lazily at the next call).
+        any_wait = wait.any(axis=1)
+        trig = np.any(~wait & (x + adv >= ent), axis=1)
+        if any_wait.any():
+            trig |= any_wait & np.any(x >= rel, axis=1)
+            out = np.where(wait, np.clip(stop_x - x, 0.0, adv), adv)
+        else:
+            out = adv.copy()
+        for b in np.nonzero(trig)[0]:
+            a = arbs[b]
+            res = a.step(t, adv[b], progress=x[b],
+                         coverage=lambda b=b, t=t, k=k: coverage_so_far(b, t, k))
+            out[b] = res.advance
+            ent[b] = a.next_entry_x
+            rel[b] = a.next_release_x
+            wait[b] = a.waiting_mask
+            stop_x[b] = np.where(wait[b], x[b] + res.advance, np.inf)
+            if max(a.waits_for) >= 0 and find_cycle(a.deadlock_edges()) is not None:
+                cycles[b] += 1
+        full = out >= adv
+        moving = out > 1e-12
+        mbuf[kc] = moving
+        x_new = x + out
+        if full.all():
+            tau_new = tau_req
+        else:
+            tau_new = np.where(full, tau_req, tau)
+            part = ~full & moving
+            if np.any(part):
+                bs, rs = np.nonzero(part)
+                tau_new[bs, rs] = bat.tau_from_x(bs, rs, x_new[bs, rs])
+        # Standing: flush episodes of robots that move again, then add this step's.
+        if stand_any:
+            flush = moving & (stand_tot > 0)
+            if np.any(flush):
+                for b, r in zip(*np.nonzero(flush)):
+                    cv = covers(b, r, x[b, r])
+                    stand_cov[b, r] += stand_tot[b, r] * cv
+                    if b in win_set:
+                        episodes[b].append((r, stand_beg[b, r], t, cv))
+                stand_tot[flush] = 0.0
+        if not full.all():
+            stand = np.where(full, 0.0, dt - (tau_new - tau))
+            new_ep = (stand > 0) & (stand_tot == 0)
+            stand_beg[new_ep] = t + dt - stand[new_ep]
+            stand_tot += stand
+        stand_any = bool(np.any(stand_tot > 0))
+        x, tau = x_new, tau_new
+        if kc == chunk - 1 or k == steps - 1:
+            measure(kc + 1, k + 1)
+        if progress is not None and (k + 1) % tick == 0:
+            progress(tick)
+    if progress is not None and steps % tick:
+        progress(steps % tick)
+    elapsed = steps * dt
+    total = np.empty((B, n, m))
+    for b in range(B):
+        for r in range(n):
+            total[b, r] = (tm_of[b].coverage(r, x[b, r]) - f0[b][r] + stand_cov[b, r]
+                           + (stand_tot[b, r] * covers(b, r, x[b, r])
+                              if stand_tot[b, r] > 0 else 0.0))
+    phi = np.array([cases[case_of[b]].phi for b in range(B)])
+    margin = empirical_margin(phi, tset.consumption, total, elapsed)
+    results = []
+    for b in range(B):
+        results.append(InstanceResult(
+            case=int(case_of[b]), policy=pol_of[b], collisions=int(collisions[b]),
+            deadlocks=int(stalled[b].sum()), graph_cycles=int(cycles[b]),
+            min_separation=float(min_sep[b]), separation_limit=lim,
+            empirical_margin=float(margin[b]), lp_margin=cases[case_of[b]].lp_margin,
+            stops=int(arbs[b].stops.sum()), max_stop_s=float(max_run[b].max()),
+            decisions=int(arbs[b].decisions),
+            trace=tr[tr_rows.index(b)] if b in tr_rows else None))
+    return results
