@@ -47,6 +47,7 @@ setup(
             'pytest>=7',
             'colcon-common-extensions',
             'rosbags>=0.10',
+            'mavsdk>=4.1,<5',
         ],
     },
     zip_safe=True,
