@@ -15,20 +15,41 @@
 """
 Benchmark of the per-step cost of the joint Voronoi partition and its cell moments.
 
-Three implementations process the same sequence of site positions (damped Lloyd
-motion, ``p <- p + 0.3 (C - p)``, the way path shaping moves waypoints: large steps at
-first, then geometrically shrinking):
+Three implementations process the same sequences of site positions:
 
 * ``incremental``: ``GridPartition.update`` (certified incremental relabelling);
 * ``full kdtree``: full ``cKDTree`` relabelling of the grid + full ``bincount`` moments;
 * ``reference``: the thesis's way, exact polygon cells then 7x7 quadrature per cell
   (``bench/reference_cells.py``).
 
+Two kinds of motion:
+
+* ``lloyd``: damped Lloyd iterations, ``p <- p + 0.3 (C - p)``, from a zig-zag or
+  random sites (large steps at first, then geometrically shrinking);
+* ``engine``: the waypoints of the real path-shaping phase, ``Team.step(shaping=True)``
+  on the ch. 4 scenario with 10 x 24 waypoints (after the learning lap): the robots
+  start on one zig-zag (clusters of ten waypoints 5 mm apart), the control law moves
+  every waypoint ``K dt = 0.9`` of the way to its target, capped, and they keep
+  creeping for long. This is the workload of the issue's <= 3 ms per step target.
+
+The table gives ms per update (median / mean) over the whole run, then for the engine
+case per phase window of steps. Measured (1000 engine steps, 240@256^2, one core of a
+shared 2-core machine, load ~2)::
+
+    window      incremental (median / mean)   requeried  scanned  changed
+    0-50        ~ 9 / 12                      35000      16000    7000
+    50-200      ~ 4 / 5                       24000       4500    1600
+    200-500     ~ 1.9 / 2.5                   18000       2300     630
+    500-1000    ~ 1.0 / 1.3                   10000       1000     240
+
+(before the candidate-list certificate, the same run cost ~16 / 20, 10 / 10,
+8 / 9 and 5 / 6 ms). ``requeried`` counts the points whose certificate failed and
+were re-decided, ``scanned`` those of them compared with their whole candidate list.
+
 Single core (thread variables set before numpy is imported). Usage::
 
     /tmp/venv/bin/python bench/bench_partition.py [--quick] [--steps N] [--json FILE]
 """
-
 import os
 
 for _var in ('OMP_NUM_THREADS', 'OPENBLAS_NUM_THREADS', 'MKL_NUM_THREADS'):
@@ -50,6 +71,9 @@ from infopath_ros.core.field import Region, TruncatedGaussianBasis  # noqa: E402
 from infopath_ros.core.partition import (DEFAULT_RESOLUTION, GridPartition,  # noqa: E402
                                          QuadratureGrid)
 from reference_cells import reference_moments  # noqa: E402
+
+CONFIG = os.path.join(os.path.dirname(_HERE), 'config')
+WINDOWS = ((0, 50), (50, 200), (200, 500), (500, 1000))
 
 
 def zigzag_layout(robots, per_robot, rng):
@@ -80,6 +104,23 @@ def lloyd_trajectory(grid, basis, a, p0, steps, damping=0.3):
     return np.array(traj)
 
 
+def engine_trajectory(resolution, steps):
+    """Return the region, basis and waypoints ``(steps + 1, n, 2)`` of the engine's shaping."""
+    from infopath_ros.core.engine import Team
+    from infopath_ros.core.scenario import load_scenario
+    sc = load_scenario(os.path.join(CONFIG, 'ch4_multi_ipc.yaml'),
+                       overrides={'robots.path.zigzag.n': 24,
+                                  'quadrature.resolution': resolution})
+    team = Team(sc)
+    while np.any(team.laps < 1):
+        team.step(shaping=False)
+    traj = [team.waypoints.copy()]
+    for _ in range(steps):
+        team.step(shaping=True)
+        traj.append(team.waypoints.copy())
+    return sc.region, sc.basis, sc.a_true, np.array(traj)
+
+
 class FullKDTree:
     """Plain full relabelling with a k-d tree and full moments at every step."""
 
@@ -105,18 +146,20 @@ def _ms(ts):
             'max_ms': float(ts.max())}
 
 
-def run_case(name, region, basis, a, p0, resolution, steps, ref_every):
+def run_case(name, region, basis, a, p0, resolution, steps, ref_every, traj=None):
     grid = QuadratureGrid.from_region(region, resolution)
-    traj = lloyd_trajectory(grid, basis, a, p0, steps)
+    if traj is None:
+        traj = lloyd_trajectory(grid, basis, a, p0, steps)
     n = traj.shape[1]
 
     part = GridPartition(grid, basis, traj[0])
-    t_inc, requeried, changed = [], [], []
+    t_inc, requeried, scanned, changed = [], [], [], []
     for p in traj[1:]:
         t0 = time.perf_counter()
         part.update(p)
         t_inc.append(time.perf_counter() - t0)
         requeried.append(part.stats['requeried'])
+        scanned.append(part.stats['scanned'])
         changed.append(part.stats['changed'])
 
     full = FullKDTree(grid, basis, n)
@@ -136,8 +179,14 @@ def run_case(name, region, basis, a, p0, resolution, steps, ref_every):
     m_grid = part.km @ a
     mass_dev = float(np.abs(m_grid - m_ref).max() / m_ref.mean())
 
+    windows = [{'window': [lo, hi], 'incremental': _ms(t_inc[lo:hi]),
+                'requeried': float(np.mean(requeried[lo:hi])),
+                'scanned': float(np.mean(scanned[lo:hi])),
+                'changed': float(np.mean(changed[lo:hi]))}
+               for lo, hi in WINDOWS if hi <= len(t_inc)]
     return {'case': name, 'n': n, 'resolution': resolution, 'grid_points': grid.size,
-            'steps': steps, 'incremental': _ms(t_inc), 'full_kdtree': _ms(t_full),
+            'steps': len(t_inc), 'incremental': _ms(t_inc), 'full_kdtree': _ms(t_full),
+            'windows': windows,
             'reference': dict(_ms(t_ref), steps_timed=len(t_ref)),
             'mean_requeried': float(np.mean(requeried)),
             'late_requeried': float(np.mean(requeried[-steps // 3:])),
@@ -168,10 +217,15 @@ def main(argv=None):
     results = []
     for name, p0, res in cases:
         results.append(run_case(name, region, basis, a, p0, res, steps, ref_every))
+    eng_steps = 200 if args.quick else max(steps, 1000)
+    e_region, e_basis, e_a, traj = engine_trajectory(256, eng_steps)
+    results.append(run_case('240 engine', e_region, e_basis, e_a, None, 256, eng_steps,
+                            max(1, eng_steps // 20), traj=traj))
 
     hdr = (f'{"case":<15}{"n":>5}{"grid":>7}  {"incremental":>17}  {"full kdtree":>17}  '
            f'{"reference 7x7":>17}  {"requeried":>10}{"late":>7}{"changed":>8}')
-    print(f'ms per step, median / mean, {steps} damped-Lloyd steps, single core')
+    print(f'ms per step, median / mean, {steps} damped-Lloyd steps ({eng_steps} engine '
+          'steps), single core')
     print(hdr)
     print('-' * len(hdr))
     for r in results:
@@ -180,6 +234,13 @@ def main(argv=None):
         print(f'{r["case"]:<15}{r["n"]:>5}{r["resolution"]:>5}^2  {mm("incremental")}  '
               f'{mm("full_kdtree")}  {mm("reference")}  {r["mean_requeried"]:>10.0f}'
               f'{r["late_requeried"]:>7.0f}{r["mean_changed"]:>8.1f}')
+    for r in results:
+        for w in r['windows']:
+            if r['case'] == '240 engine':
+                lo, hi = w['window']
+                print(f'  engine steps {lo:>4}-{hi:<4}: {w["incremental"]["median_ms"]:6.2f} / '
+                      f'{w["incremental"]["mean_ms"]:6.2f} ms, requeried {w["requeried"]:7.0f}, '
+                      f'scanned {w["scanned"]:6.0f}, changed {w["changed"]:6.0f}')
     print('labels equal to full relabelling at the last step:',
           all(r['labels_match_full'] for r in results))
     print('largest per-cell mass deviation grid vs reference (last step, / mean mass):',

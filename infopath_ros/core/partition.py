@@ -63,7 +63,7 @@ _MAX_TILES_SIDE = 256
 _MARGIN = 0.3
 
 # Tiles per side of the blocks whose largest reach bounds a list rebuild's search.
-_BLOCK = 4
+_BLOCK = 8
 
 # A dense re-query works on blocks of this many (point, candidate) pairs.
 _QUERY_BLOCK = 1 << 20
@@ -170,6 +170,14 @@ def _ranges(starts, stops):
     return np.repeat(shift, lens) + np.arange(tot)
 
 
+def _two_largest(x):
+    """Return the sum of the two largest entries of ``x`` (twice the entry if one)."""
+    if len(x) < 2:
+        return 2.0 * float(x.max())
+    top = np.partition(x, len(x) - 2)[-2:]
+    return float(top[0] + top[1])
+
+
 def _box_near(px, py, box):
     """Return the distance from points to boxes ``(xlo, xhi, ylo, yhi)`` (broadcast)."""
     xlo, xhi, ylo, yhi = box
@@ -218,46 +226,52 @@ class GridPartition:
         The current sites (read-only copy).
     stats : dict
         About the last update: ``moved`` (sites that moved), ``requeried`` (points
-        whose owner was recomputed), ``changed`` (points that changed owner), ``ties``
-        (re-queried points whose two nearest sites are within round-off, ``tol``, of
-        each other), ``refreshed`` (moments recomputed from scratch), ``rebuilt``
-        (candidate lists rebuilt).
+        whose owner was re-decided because their certificate failed), ``changed`` (points that changed owner), ``ties``
+        (re-decided points whose two nearest sites are within round-off, ``tol``, of
+        each other), ``refreshed`` (moments recomputed from scratch), and two
+        additions: ``scanned`` (of the re-decided points, those compared with their
+        whole candidate list) and ``rebuilt`` (candidate lists rebuilt).
 
     Notes
     -----
-    Tiles and candidate lists. The grid points are stored tile by tile: squares of
-    about ``4 x 4`` lattice points, each with the bounding box ``B_T`` of its points.
-    Every tile keeps a candidate list ``C_T``, sorted by site index: with ``F_T`` an
-    upper bound of ``min_j max_{q in B_T} ||q - p_j||`` (the farthest corner from the
-    current owner of one of its corner points) and a margin ``mu`` (0.3 of the mean
-    site spacing), ``C_T = {j : dist(p_j, B_T) <= F_T + mu}`` at the last rebuild.
+    Tiles and candidate lists. The grid points are stored tile by tile (squares of
+    ``4 x 4`` lattice points, ~4096 tiles at 256^2), so a tile's points are
+    contiguous. Every tile ``T`` keeps a candidate list ``C_T`` sorted by site index.
+    Let ``F_T >= min_j max_{q in T} ||q - p_j||`` (the smaller of the farthest-corner
+    distances of the owners of the tile's first and last points), ``mu`` a margin (0.3 of the
+    mean site spacing) and ``R_T = F_T + mu``; at a rebuild ``C_T`` holds at least every
+    site within ``R_T`` of the tile (in fact every site within ``R_b``, the largest
+    ``R_T`` of its block of 4 x 4 tiles, of its nominal square: a superset found row by
+    row of tiles over a disc around each site, without a distance test per pair).
     While no site has travelled (path length) ``mu / 2`` since, every site outside
-    ``C_T`` is still farther from every point of ``B_T`` than the site defining
-    ``F_T``, so it owns nothing there: the owner of a point is the argmin of the
-    canonical formula over ``C_T`` alone, lowest index first on exact ties, i.e.
-    exactly the full brute-force result, with no tie pass. The lists are rebuilt
-    (vectorised: every site against the tiles of the square of half-side
-    ``max_T F_T + mu`` around it) when a site has travelled ``mu / 2``.
+    ``C_T`` is still farther from every point of ``T`` than the site defining ``F_T``,
+    so it owns nothing there: the owner of a point is the argmin of the canonical
+    formula over ``C_T`` alone, lowest index first on exact ties - exactly the brute
+    force result over all sites, with no separate tie pass. The lists are rebuilt
+    when a site has travelled ``mu / 2`` since the last rebuild.
 
     Incremental exactness. Each tile accumulates ``E_T``, the sum over updates of the
-    largest step among the sites of its list at that update. When a point ``q`` was
-    last queried (owner ``o``, nearest distance ``d1``, second nearest ``d2`` over
-    ``C_T``), every later competitor ``j`` of the list has ``||q - p_j|| >= d2 - dE``
-    and ``||q - p_o|| <= d1 + dE`` (``o`` owns ``q`` until the certificate fails, so it
-    is in the list at every update and its steps are in ``E_T``), ``dE`` the growth of
-    ``E_T`` since. So ``o`` still owns ``q`` while ``2 dE < d2 - d1 - tol`` (``tol`` ~
-    1e-9 of the coordinate scale, far above the round-off of distances and sums); the
-    point stores ``c = E_T + (d2 - d1 - tol) / 2`` and is re-queried once ``E_T >= c``.
-    A site entering a list at a rebuild is not covered by ``d2``: at that update its
-    distance from every point of the tile is at least its box distance ``lambda``,
-    so the certificate of each point of the tile is capped to
-    ``E_T + (lambda - ||q - p_o|| - tol) / 2``. Every tile keeps the minimum of its
-    points' ``c``; an update gathers one max of the list's steps per tile, compares
-    it with that minimum, and checks points only in the tiles that fail (contiguous
-    slices). The moments of the points whose owner changed move from the old cell
-    to the new one (subtract, add: one ``bincount`` over their basis non-zeros).
-    Sites that sit still add nothing to ``E_T``; an update where no site moved does
-    nothing.
+    largest step among the sites of its list. A point ``q`` stores its owner ``o``, its
+    runner-up ``r`` and two thresholds. When the whole list was last scanned, with the
+    three smallest distances ``d1 <= d2 <= d3``, every list site other than ``o`` and
+    ``r`` stays at distance ``>= d3 - dE`` (``dE`` the growth of ``E_T`` since; ``c3 =
+    E_T + d3`` is stored), and ``o`` stays the owner while ``2 dE < d2 - d1 - tol``
+    (``tol`` ~ 1e-9 of the coordinate scale, far above the round-off of distances and
+    sums; ``o`` owns ``q`` until then, so it is in the list at every update and its
+    steps are in ``E_T``): the point stores ``c = E_T + (d2 - d1 - tol) / 2``. An
+    update re-decides only the points with ``E_T >= c``, first cheaply: the exact
+    canonical distances to ``o`` and ``r`` decide between the two (a swap is the usual
+    change of owner) whenever the nearer is nearer by ``tol`` than the bound
+    ``c3 - E_T`` of all the others, and give the new
+    ``c = E_T + (min(d_other, c3 - E_T) - d_own - tol) / 2``; only the rest (near
+    triple points) scan the whole list, in dense ``(K, U)`` blocks grouped by list
+    length. A site entering a list at a rebuild is not covered by ``d3``: at that
+    update it is at least its square distance ``lambda`` from every point of the
+    tile, so every point of the tile gets ``c3 <= E_T + lambda`` and
+    ``c <= E_T + (lambda - ||q - p_o|| - tol) / 2``. The moments of the points whose
+    owner changed move from the old cell to the new one (subtract, add: one
+    ``bincount`` over their basis non-zeros). Sites that sit still add nothing to
+    ``E_T``; an update where no site moved does nothing.
 
     The moment arrays are updated in place: the read-only views stay current (copy
     them to keep a snapshot).
@@ -375,7 +389,9 @@ class GridPartition:
             self._stepx[:-1] = step
             self._E += np.maximum.reduceat(self._stepx[self._csite], self._cptr[:-1])
             self._since += step
-            if 2.0 * float(self._since.max()) >= self._margin - 2.0 * tol:
+            # The site defining F_T is in the list, the intruder is not: two distinct
+            # sites, so the two largest path lengths bound their sum.
+            if _two_largest(self._since) >= self._margin - 2.0 * tol:
                 self._build_lists(p, tol)
                 rebuilt = True
             requeried, scanned, changed, ties = self._recheck(tol)
@@ -488,13 +504,11 @@ class GridPartition:
         """
         Rebuild the candidate lists of all tiles at the sites ``p`` (class notes).
 
-        ``R_T = F_T + mu``; ``R_b`` is the largest ``R_T`` of a block of 4 x 4 tiles (so
-        that one far-reaching tile does not make every site scan the whole grid). The
-        list of a tile holds every site within ``R_b`` of the tile's nominal square
-        (which contains its points): a superset of the sites within ``R_T`` of its
-        points, found row by row of tiles over the disc of radius ``R_b`` around each
-        site, without a distance test per pair. Sites new to a list cap the
-        certificates of the tile's points.
+        ``R_T = F_T + mu``. Every site is paired with the tiles of the square of
+        half-side ``R_b`` around it, ``R_b`` the largest ``R_T`` of each block of 8 x 8
+        tiles (so one far-reaching tile does not make every site scan the whole grid);
+        the pairs with box distance ``<= R_T`` form the lists. Sites new to a list cap
+        the certificates of the tile's points.
         """
         n, T = self._n, self._ntiles
         nx, ny, ox, oy, side = self._tiling
@@ -505,49 +519,46 @@ class GridPartition:
         o2 = lab[st[1:] - 1]
         reach = np.minimum(_box_far(p[o1, 0], p[o1, 1], box),
                            _box_far(p[o2, 0], p[o2, 1], box)) + self._margin
+        reach = reach * (1.0 + 1e-12) + tol
         B = _BLOCK
         nbx, nby = -(-nx // B), -(-ny // B)
         grid_r = np.zeros(nby * B * nbx * B)
         cell = self._tcell
         grid_r[(cell // nx) * (nbx * B) + cell % nx] = reach
-        rb = grid_r.reshape(nby, B, nbx, B).max(axis=(1, 3)).ravel() * (1.0 + 1e-12) + tol
-        # (site, block) pairs: the block's tile rows within R_b of the site (and its
-        # columns within R_b at all).
-        bx0 = np.tile(np.arange(nbx) * B, nby)
-        by0 = np.repeat(np.arange(nby) * B, nbx)
-        bx1 = np.minimum(bx0 + B, nx) - 1
-        by1 = np.minimum(by0 + B, ny) - 1
+        rb = grid_r.reshape(nby, B, nbx, B).max(axis=(1, 3)).ravel()
+        # Tile-index rectangle of every (site, block) pair: the block's tiles within R_b.
+        bx = np.tile(np.arange(nbx), nby)
+        by = np.repeat(np.arange(nby), nbx)
         px = p[:, 0, None]
         py = p[:, 1, None]
-        y0 = np.maximum((py - rb - oy) // side, by0)
-        y1 = np.minimum((py + rb - oy) // side, by1)
-        xin = ((px - rb - ox) // side <= bx1) & ((px + rb - ox) // side >= bx0)
-        cy = np.where(xin, np.maximum(y1 - y0 + 1, 0), 0).astype(np.intp).ravel()
-        pair = np.flatnonzero(cy)
-        cy = cy[pair]
-        pr = np.repeat(pair, cy)
-        iy = (y0.ravel()[pr] + (np.arange(len(pr)) - np.repeat(np.cumsum(cy) - cy, cy))
-              ).astype(np.intp)
+        x0 = np.maximum((px - rb - ox) // side, bx * B).astype(np.intp)
+        x1 = np.minimum((px + rb - ox) // side, np.minimum(bx * B + B, nx) - 1).astype(np.intp)
+        y0 = np.maximum((py - rb - oy) // side, by * B).astype(np.intp)
+        y1 = np.minimum((py + rb - oy) // side, np.minimum(by * B + B, ny) - 1).astype(np.intp)
+        cx = np.maximum(x1 - x0 + 1, 0)
+        cnt = (cx * np.maximum(y1 - y0 + 1, 0)).ravel()
+        pair = np.flatnonzero(cnt)
+        cnt = cnt[pair]
+        rep = np.repeat(np.arange(len(pair)), cnt)
+        k = np.arange(len(rep)) - np.repeat(np.cumsum(cnt) - cnt, cnt)
+        pr = pair[rep]
+        cxs = cx.ravel()[pr]
+        cells = (y0.ravel()[pr] + k // cxs) * nx + x0.ravel()[pr] + k % cxs
+        tile = self._cell2tile[cells]
         site = pr // (nbx * nby)
-        blk = pr % (nbx * nby)
-        # Per row, the columns whose squares are within R_b: |dx| <= sqrt(R_b^2 - dy^2).
+        keep = tile >= 0
+        site, tile = site[keep], tile[keep]
+        # Squared distance to the tile's box against its own reach.
         sx = p[site, 0]
         sy = p[site, 1]
-        ylo = oy + iy * side
-        dy = np.maximum(np.maximum(ylo - sy, sy - (ylo + side)), 0.0)
-        w = np.sqrt(np.maximum(rb[blk] ** 2 - dy * dy, 0.0))
-        c0 = np.maximum((sx - w - ox) // side, bx0[blk]).astype(np.intp)
-        c1 = np.minimum((sx + w - ox) // side, bx1[blk]).astype(np.intp)
-        cnt = np.maximum(c1 - c0 + 1, 0)
-        base = iy * nx + c0
-        cells = _ranges(base, base + cnt)
-        site = np.repeat(site, cnt)
-        tile = self._cell2tile[cells]
-        keep = tile >= 0
-        site, tile, cells = site[keep], tile[keep], cells[keep]
+        dx = np.maximum(np.maximum(box[0, tile] - sx, sx - box[1, tile]), 0.0)
+        dy = np.maximum(np.maximum(box[2, tile] - sy, sy - box[3, tile]), 0.0)
+        r = reach[tile]
+        keep = dx * dx + dy * dy <= r * r
+        site, tile = site[keep], tile[keep]
         # Pairs come ordered by site; a stable sort by tile orders them by (tile, site).
         order = np.argsort(tile.astype(self._tile_dtype), kind='stable')
-        site, tile, cells = site[order], tile[order], cells[order]
+        site, tile = site[order], tile[order]
         per = np.bincount(tile, minlength=T)
         old = None if self._cptr is None else (self._cptr, self._csite)
         self._cptr = np.concatenate([[0], np.cumsum(per)]).astype(np.intp)
@@ -568,13 +579,9 @@ class GridPartition:
         new = np.flatnonzero(okeys[pos] != nkeys)
         if len(new) == 0:
             return
-        # Their distance to the nominal square bounds their distance to its points.
-        ce, se = cells[new], site[new]
-        xlo = ox + (ce % nx) * side
-        ylo = oy + (ce // nx) * side
-        near = _box_near(p[se, 0], p[se, 1], (xlo, xlo + side, ylo, ylo + side))
+        te, se = tile[new], site[new]
         lam = np.full(T, np.inf)
-        np.minimum.at(lam, tile[new], near)
+        np.minimum.at(lam, te, _box_near(p[se, 0], p[se, 1], box[:, te]))
         et = np.flatnonzero(lam < np.inf)
         pts = _ranges(st[et], st[et + 1])
         o = self._labels[pts]
