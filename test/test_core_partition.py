@@ -22,15 +22,14 @@ integrated by a high-order triangle rule (for the cell integrals).
 
 import os
 
-import numpy as np
-import pytest
-
 from infopath_ros.core.engine import Team
 from infopath_ros.core.errors import ConfigError
 from infopath_ros.core.field import Region, TruncatedGaussianBasis
 from infopath_ros.core.partition import GridPartition, QuadratureGrid
 from infopath_ros.core.scenario import load_scenario
 from infopath_ros.core.voronoi import polygon_area, voronoi_polygons
+import numpy as np
+import pytest
 
 CONFIG = os.path.join(os.path.dirname(__file__), '..', 'config')
 

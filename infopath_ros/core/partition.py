@@ -59,7 +59,7 @@ _TILE_POINTS = 4
 _MAX_TILES_SIDE = 256
 
 # Margin of the candidate lists as a fraction of the mean site spacing: lists stay
-# valid until a site has travelled half of it.
+# valid while the two largest path lengths since the last rebuild sum to less.
 _MARGIN = 0.3
 
 # Tiles per side of the blocks whose largest reach bounds a list rebuild's search.
@@ -160,6 +160,7 @@ def _read_only(a):
     v.flags.writeable = False
     return v
 
+
 def _ranges(starts, stops):
     """Return the concatenation of ``arange(starts[i], stops[i])`` without a Python loop."""
     lens = stops - starts
@@ -226,11 +227,12 @@ class GridPartition:
         The current sites (read-only copy).
     stats : dict
         About the last update: ``moved`` (sites that moved), ``requeried`` (points
-        whose owner was re-decided because their certificate failed), ``changed`` (points that changed owner), ``ties``
-        (re-decided points whose two nearest sites are within round-off, ``tol``, of
-        each other), ``refreshed`` (moments recomputed from scratch), and two
-        additions: ``scanned`` (of the re-decided points, those compared with their
-        whole candidate list) and ``rebuilt`` (candidate lists rebuilt).
+        whose owner was re-decided because their certificate failed), ``changed``
+        (points that changed owner), ``ties`` (re-decided points whose two nearest
+        sites are within round-off, ``tol``, of each other), ``refreshed`` (moments
+        recomputed from scratch), and two additions: ``scanned`` (of the re-decided
+        points, those compared with their whole candidate list) and ``rebuilt``
+        (candidate lists rebuilt).
 
     Notes
     -----
@@ -238,17 +240,17 @@ class GridPartition:
     ``4 x 4`` lattice points, ~4096 tiles at 256^2), so a tile's points are
     contiguous. Every tile ``T`` keeps a candidate list ``C_T`` sorted by site index.
     Let ``F_T >= min_j max_{q in T} ||q - p_j||`` (the smaller of the farthest-corner
-    distances of the owners of the tile's first and last points), ``mu`` a margin (0.3 of the
-    mean site spacing) and ``R_T = F_T + mu``; at a rebuild ``C_T`` holds at least every
-    site within ``R_T`` of the tile (in fact every site within ``R_b``, the largest
-    ``R_T`` of its block of 4 x 4 tiles, of its nominal square: a superset found row by
-    row of tiles over a disc around each site, without a distance test per pair).
-    While no site has travelled (path length) ``mu / 2`` since, every site outside
-    ``C_T`` is still farther from every point of ``T`` than the site defining ``F_T``,
-    so it owns nothing there: the owner of a point is the argmin of the canonical
-    formula over ``C_T`` alone, lowest index first on exact ties - exactly the brute
-    force result over all sites, with no separate tie pass. The lists are rebuilt
-    when a site has travelled ``mu / 2`` since the last rebuild.
+    distances of the owners of the tile's first and last points), ``mu`` a margin
+    (0.3 of the mean site spacing) and ``R_T = F_T + mu``; at a rebuild ``C_T`` holds every site
+    within ``R_T`` of the tile's box (each site is paired with the tiles of the square
+    of half-side ``R_b`` around it, ``R_b`` the largest ``R_T`` of the block of 8 x 8
+    tiles, then tested exactly). While the two largest path lengths travelled since
+    sum to less than ``mu`` (the site defining ``F_T`` is in the list, an intruder is
+    not), every site outside ``C_T`` is still farther from every point of ``T`` than
+    the site defining ``F_T``, so it owns nothing there: the owner of a point is the
+    argmin of the canonical formula over ``C_T`` alone, lowest index first on exact
+    ties - exactly the brute force result over all sites, with no separate tie pass.
+    Otherwise the lists are rebuilt.
 
     Incremental exactness. Each tile accumulates ``E_T``, the sum over updates of the
     largest step among the sites of its list. A point ``q`` stores its owner ``o``, its
@@ -266,8 +268,8 @@ class GridPartition:
     ``c = E_T + (min(d_other, c3 - E_T) - d_own - tol) / 2``; only the rest (near
     triple points) scan the whole list, in dense ``(K, U)`` blocks grouped by list
     length. A site entering a list at a rebuild is not covered by ``d3``: at that
-    update it is at least its square distance ``lambda`` from every point of the
-    tile, so every point of the tile gets ``c3 <= E_T + lambda`` and
+    update it is at least its distance ``lambda`` from every point of the
+    tile's box, so every point of the tile gets ``c3 <= E_T + lambda`` and
     ``c <= E_T + (lambda - ||q - p_o|| - tol) / 2``. The moments of the points whose
     owner changed move from the old cell to the new one (subtract, add: one
     ``bincount`` over their basis non-zeros). Sites that sit still add nothing to
