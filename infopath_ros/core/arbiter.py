@@ -441,6 +441,7 @@ class Arbiter:
                 self.flag[s] = r
                 self.held[r][s] = self.x[r] + self._ln[r][k] - off
         self.next_entry_x = [self._next_entry(r, self.x[r])[0] for r in range(n)]
+        self._ne_from = list(self.x)             # position each cached edge was found from
         if self._needs_cov:
             self._cov = np.zeros((n, m))
             self._hist = deque([(self.t, self._cov.copy())])
@@ -640,8 +641,36 @@ class Arbiter:
             raise ValueError('step: give positions or progress')
         if self._needs_cov and coverage is None:
             self._accumulate(float(t), self.x)
+        out = self.step_lists(float(t), adv, x, coverage)
+        go = [o >= a for o, a in zip(out, adv)]
+        return StepResult(
+            advance=np.array(out), go=np.array(go),
+            stop_at=np.array([math.inf if g else xr + o for g, xr, o in zip(go, x, out)]))
+
+    def step_lists(self, t, adv, x, coverage=None):
+        """
+        Run :meth:`step` on plain lists without validation (the simulator's fast path).
+
+        Parameters
+        ----------
+        t : float
+            Time [s].
+        adv : list of float
+            Requested advances [m].
+        x : list of float
+            Unrolled positions [m].
+        coverage : optional
+            As in :meth:`step`.
+
+        Returns
+        -------
+        list of float
+            Allowed advances [m].
+
+        """
+        n = self.n
         self.x = x
-        self.t = float(t)
+        self.t = t
         # Algorithm 7: lower the flags of zones whose exit edge has been passed.
         lowered = set()
         for r in range(n):
@@ -667,15 +696,20 @@ class Arbiter:
                 else:
                     out[r] = max(0.0, min(adv[r], w[1] - self.stop_gap - x[r]))
                 continue
-            e_x, _ = self._next_entry(r, x[r])
+            if self._ne_from[r] <= x[r] < self.next_entry_x[r]:
+                e_x = self.next_entry_x[r]
+            else:
+                e_x = self._next_entry(r, x[r])[0]
             if e_x <= x[r] + adv[r]:
                 arriving.append(((e_x - x[r]) / max(adv[r], 1e-300), r))
         for _, r in sorted(woken):
             out[r] = self._walk(r, adv[r], coverage)
         for _, r in sorted(arriving):
             out[r] = self._walk(r, adv[r], coverage)
-        go = [o >= a for o, a in zip(out, adv)]
-        self.next_entry_x = [self._next_entry(r, x[r] + out[r])[0] for r in range(n)]
-        return StepResult(
-            advance=np.array(out), go=np.array(go),
-            stop_at=np.array([math.inf if g else xr + o for g, xr, o in zip(go, x, out)]))
+        ne = self.next_entry_x
+        for r in range(n):
+            xr = x[r] + out[r]
+            if not (self._ne_from[r] <= xr < ne[r]):   # the cached edge is still ahead
+                ne[r] = self._next_entry(r, xr)[0]
+                self._ne_from[r] = xr
+        return out

@@ -45,7 +45,7 @@ from .collision_zones import (as_closed_path, check_starts, compute_collision_zo
 __all__ = [
     'TrajectorySet', 'StudyCase', 'InstanceResult', 'parse_collision_sets',
     'load_collision_sets', 'shape_waypoints', 'make_cases', 'simulate_set',
-    'check_step', 'empirical_margin',
+    'check_step', 'empirical_margin', 'run_study', 'rank_policies',
 ]
 
 
@@ -653,17 +653,24 @@ def simulate_set(tset, cases, policies, *, steps, zones=None, trace=(), stall_fa
             out = np.where(wait, np.clip(stop_x - x, 0.0, adv), adv)
         else:
             out = adv.copy()
-        for b in np.nonzero(trig)[0]:
-            a = arbs[b]
-            res = a.step(t, adv[b], progress=x[b],
-                         coverage=lambda b=b, t=t, k=k: coverage_so_far(b, t, k))
-            out[b] = res.advance
-            ent[b] = a.next_entry_x
-            rel[b] = a.next_release_x
-            wait[b] = a.waiting_mask
-            stop_x[b] = np.where(wait[b], x[b] + res.advance, np.inf)
-            if max(a.waits_for) >= 0 and find_cycle(a.deadlock_edges()) is not None:
-                cycles[b] += 1
+        bs = np.nonzero(trig)[0]
+        if bs.size:
+            advl, xl = adv[bs].tolist(), x[bs].tolist()
+            outs, ents, rels, waits = [], [], [], []
+            for i, b in enumerate(bs.tolist()):
+                a = arbs[b]
+                outs.append(a.step_lists(t, advl[i], xl[i],
+                                         lambda b=b, t=t, k=k: coverage_so_far(b, t, k)))
+                ents.append(a.next_entry_x)
+                rels.append(a.next_release_x)
+                waits.append(a.waiting_mask)
+                if max(a.waits_for) >= 0 and find_cycle(a.deadlock_edges()) is not None:
+                    cycles[b] += 1
+            out[bs] = outs
+            ent[bs] = ents
+            rel[bs] = rels
+            wait[bs] = waits
+            stop_x[bs] = np.where(wait[bs], x[bs] + out[bs], np.inf)
         full = out >= adv
         moving = out > 1e-12
         mbuf[kc] = moving
@@ -719,3 +726,120 @@ def simulate_set(tset, cases, policies, *, steps, zones=None, trace=(), stall_fa
             decisions=int(arbs[b].decisions),
             trace=tr[tr_rows.index(b)] if b in tr_rows else None))
     return results
+
+
+# -- the study ----------------------------------------------------------------------------
+def _study_task(args):
+    """Simulate cases ``lo..hi`` of one set (a picklable unit of work)."""
+    tset, set_index, n_cases, lo, hi, policies, steps, seed, trace_cases = args
+    zones = compute_collision_zones(tset.paths, tset.safety_radius)
+    # Cases depend only on (seed, set) so they are the same however the work is split.
+    cases = make_cases(tset, zones, n_cases, np.random.default_rng([seed, set_index]))
+    sub = cases[lo:hi]
+    trace = [c - lo for c in trace_cases if lo <= c < hi]
+    res = simulate_set(tset, sub, policies, steps=steps, zones=zones, trace=trace)
+    for r in res:
+        r.case += lo
+    return set_index, res, [c.speed_source for c in sub]
+
+
+def run_study(sets, *, n_cases, steps, policies=POLICIES, seed=0, jobs=1, trace_cases=(),
+              split=1, progress=None):
+    """
+    Run the stopping-policy study (thesis §6.6.1) over several trajectory sets.
+
+    Parameters
+    ----------
+    sets : sequence of TrajectorySet
+        Trajectory sets.
+    n_cases : int
+        Random cases per set (100 in the thesis).
+    steps : int
+        Steps per instance (10,000 in the thesis).
+    policies : sequence of str
+        Policies to compare.
+    seed : int
+        Seed; case ``c`` of set ``i`` depends only on ``(seed, i)``.
+    jobs : int
+        Worker processes (``1``: run in this process).
+    trace_cases : iterable of int
+        Case indices whose positions are returned (every set and policy).
+    split : int
+        Tasks per set (finer load balance; each task re-draws the set's cases).
+    progress : callable, optional
+        Called as ``progress(instances_done)`` after each task.
+
+    Returns
+    -------
+    dict
+        ``{set name: [InstanceResult, ...]}`` in set order, and ``'_speed_sources'``: the
+        set of speed-profile sources used (``'speed_lp'`` or ``'constant'``).
+
+    """
+    n_cases, steps, jobs, split = int(n_cases), int(steps), int(jobs), int(split)
+    if n_cases < 1 or steps < 1 or jobs < 1 or split < 1:
+        raise ValueError(f'n_cases, steps, jobs and split must be >= 1, got '
+                         f'{n_cases}, {steps}, {jobs}, {split}')
+    edges = np.linspace(0, n_cases, min(split, n_cases) + 1).astype(int)
+    tasks = [(ts, i, n_cases, int(lo), int(hi), tuple(policies), steps, int(seed),
+              tuple(int(c) for c in trace_cases))
+             for i, ts in enumerate(sets) for lo, hi in zip(edges[:-1], edges[1:])]
+    # Heaviest first (more robots, more zones) for a better balance across workers.
+    tasks.sort(key=lambda a: -len(a[0].paths))
+    out = {ts.name: [] for ts in sets}
+    sources = set()
+
+    def collect(item):
+        i, res, src = item
+        out[sets[i].name].extend(res)
+        sources.update(src)
+        if progress is not None:
+            progress(len(res))
+
+    if jobs == 1:
+        for task in tasks:
+            collect(_study_task(task))
+    else:
+        import concurrent.futures as cf
+        with cf.ProcessPoolExecutor(max_workers=jobs) as ex:
+            for item in ex.map(_study_task, tasks):
+                collect(item)
+    for name in out:
+        out[name].sort(key=lambda r: (r.case, policies.index(r.policy)))
+    out['_speed_sources'] = sorted(sources)
+    return out
+
+
+def rank_policies(margins, *, tol=1e-12):
+    """
+    Rank policies per case by empirical margin (thesis fig. 6-6) and compare pairs (6-7).
+
+    Ties (margins within ``tol``, e.g. runs in which the policies took the same
+    decisions) share the best rank (competition ranking 1, 1, 3, ...).
+
+    Parameters
+    ----------
+    margins : (C, P) array_like
+        Empirical margin of each case under each policy.
+    tol : float
+        Tie tolerance.
+
+    Returns
+    -------
+    ranks : (C, P) int ndarray
+        Rank 1..P of each policy in each case.
+    counts : (P, P) int ndarray
+        ``counts[p, k]``: cases in which policy p ranked ``k + 1``.
+    wins : (P, P) int ndarray
+        ``wins[p, q]``: cases in which policy p's margin beat q's by more than ``tol``.
+
+    """
+    M = np.asarray(margins, dtype=float)
+    if M.ndim != 2:
+        raise ValueError(f'margins: need a (cases, policies) array, got shape {M.shape}')
+    better = M[:, None, :] > M[:, :, None] + tol           # [c, p, q]: q beats p
+    ranks = 1 + better.sum(axis=2)
+    P = M.shape[1]
+    counts = np.stack([np.bincount(ranks[:, p] - 1, minlength=P) for p in range(P)])
+    wins = np.sum(M[:, :, None] > M[:, None, :] + tol, axis=0)
+    return ranks, counts, wins
