@@ -33,18 +33,27 @@ Two kinds of motion:
   creeping for long. This is the workload of the issue's <= 3 ms per step target.
 
 The table gives ms per update (median / mean) over the whole run, then for the engine
-case per phase window of steps. Measured (1000 engine steps, 240@256^2, one core of a
-shared 2-core machine, load ~2)::
+case per window of steps. Measured with this script (one core of a shared 2-core
+machine, load average ~2.5; the Lloyd cases 300 steps, the engine 1000)::
 
-    window      incremental (median / mean)   requeried  scanned  changed
-    0-50        ~ 9 / 12                      35000      16000    7000
-    50-200      ~ 4 / 5                       24000       4500    1600
-    200-500     ~ 1.9 / 2.5                   18000       2300     630
-    500-1000    ~ 1.0 / 1.3                   10000       1000     240
+    case            incremental    full kdtree    reference 7x7
+    10x28@128^2     0.25 / 0.63    7.9 / 6.6       85 / 99
+    240 rand@100^2  0.17 / 0.22    2.4 / 2.4       66 / 71
+    240 rand@256^2  0.61 / 0.90    15 / 15         64 / 64
+    240 zig@256^2   0.68 / 0.95    15 / 15         66 / 80
+    240 engine@256  1.36 / 2.63    16 / 17         63 / 66
 
-(before the candidate-list certificate, the same run cost ~16 / 20, 10 / 10,
-8 / 9 and 5 / 6 ms). ``requeried`` counts the points whose certificate failed and
-were re-decided, ``scanned`` those of them compared with their whole candidate list.
+    engine steps   incremental    requeried  scanned  changed   (before: median / mean)
+    0-50           8.8 / 11.8     35114      16360    6987      16 / 20
+    50-200         3.4 / 4.5      24212       4542    1587      10 / 10
+    200-500        2.0 / 2.5      17983       2331     632      8.5 / 8.9
+    500-1000       1.0 / 1.3       9993        969     242      4.7 / 5.9
+
+("before": the previous certificate, tile-neighbourhood motion bounds and a k-nearest
+candidate search, on the same trajectory.) ``requeried`` counts the points whose
+certificate failed and were re-decided, ``scanned`` those of them compared with their
+whole candidate list, ``changed`` those whose owner changed. The early engine steps
+are expensive because the waypoints start in clusters and move far.
 
 Single core (thread variables set before numpy is imported). Usage::
 
