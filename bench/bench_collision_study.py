@@ -31,13 +31,12 @@ import os
 import sys
 import time
 
-import numpy as np
-
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), '..'))
 
 from infopath_ros.core.arbiter import POLICIES  # noqa: E402
 from infopath_ros.core.collision_study import (  # noqa: E402
     load_collision_sets, rank_policies, run_study)
+import numpy as np  # noqa: E402
 
 
 def main(argv=None):

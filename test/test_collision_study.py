@@ -20,15 +20,14 @@ import dataclasses
 import json
 import os
 
-import numpy as np
-import pytest
-
 from infopath_ros import collision_study_cli
 from infopath_ros.core.arbiter import POLICIES
 from infopath_ros.core.collision_study import (
     check_step, load_collision_sets, make_cases, parse_collision_sets, rank_policies,
     run_study, simulate_set)
 from infopath_ros.core.collision_zones import compute_collision_zones
+import numpy as np
+import pytest
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 SETS = os.path.join(HERE, '..', 'config', 'collision_sets.yaml')

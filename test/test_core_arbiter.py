@@ -14,13 +14,12 @@
 
 """Tests of the zone arbiter: deadlock graph, Algorithm 8 and the stopping policies."""
 
-import numpy as np
-import pytest
-
 from infopath_ros.core.arbiter import (
     Arbiter, choose_option, CONTINUE, creates_cycle, find_cycle, rank_all_time,
     rank_greedy, rank_min_time)
 from infopath_ros.core.collision_zones import compute_collision_zones, PathTiming
+import numpy as np
+import pytest
 
 
 def circle(c, r, n=48, cw=False):
@@ -114,9 +113,9 @@ def _all_time(cov_edge, third=False):
     tce = np.zeros((n, 1))
     tcx = np.zeros((n, 1))
     tcx[1] = 1.0                      # robot 1 covers q for 1 s on its way through
+    edge = np.array(cov_edge + ([False] if third else []))[:, None]
     return rank_all_time(0, te, tx, phi=phi, c=c, tau=tau, elapsed=10.0, tc_enter=tce,
-                         tc_exit=tcx, covers_edge=np.array(cov_edge + ([False] if third
-                                                                        else []))[:, None])
+                         tc_exit=tcx, covers_edge=edge)
 
 
 def test_all_time_by_hand():

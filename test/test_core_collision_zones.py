@@ -14,12 +14,11 @@
 
 """Tests of the collision configurations and zones (SPEC.md §7, thesis §6.2)."""
 
-import numpy as np
-import pytest
-
 from infopath_ros.core.collision_zones import (
     as_closed_path, check_starts, check_theorem7, compute_collision_zones, path_point,
     PathTiming, theorem7_kappa, worst_case_stop_times)
+import numpy as np
+import pytest
 
 
 def circle(c, r, n=40, phase=0.0, cw=False):
@@ -101,7 +100,7 @@ def test_collision_graph_matches_brute_force():
             i, j = np.nonzero(d <= 2 * rad)
             k1 = z.interval_at(r, samples[r][0][i])
             k2 = z.interval_at(r2, samples[r2][0][j])
-            brute |= set((r, int(a), r2, int(b)) for a, b in zip(k1, k2))
+            brute |= {(r, int(a), r2, int(b)) for a, b in zip(k1, k2)}
     exact = set(map(tuple, z.graph_edges.tolist()))
     # Sampling finds a subset of the exact edges; edges it misses must be grazes only.
     assert brute <= exact

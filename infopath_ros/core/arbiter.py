@@ -75,7 +75,7 @@ def find_cycle(edges):
     for u, v in edges:
         adj.setdefault(u, []).append(v)
         adj.setdefault(v, [])
-    colour = {u: 0 for u in adj}           # 0 new, 1 on the stack, 2 done
+    colour = dict.fromkeys(adj, 0)           # 0 new, 1 on the stack, 2 done
     for root in adj:
         if colour[root]:
             continue
@@ -419,7 +419,7 @@ class Arbiter:
         self._st = [zones.starts[r].tolist() for r in range(n)]
         self._ln = [(zones.ends[r] - zones.starts[r]).tolist() for r in range(n)]
         self._zn = [zones.zone_of[r].tolist() for r in range(n)]
-        self._zone_iv = [dict() for _ in range(n)]     # zone -> [(start, length)]
+        self._zone_iv = [{} for _ in range(n)]     # zone -> [(start, length)]
         for r in range(n):
             for a, ln, s in zip(self._st[r], self._ln[r], self._zn[r]):
                 self._zone_iv[r].setdefault(s, []).append((a, ln))
@@ -427,7 +427,7 @@ class Arbiter:
         self.t = float(t0)
         self.t0 = float(t0)
         self.flag = [-1] * zones.n_zones
-        self.held = [dict() for _ in range(n)]         # zone -> unrolled exit position
+        self.held = [{} for _ in range(n)]         # zone -> unrolled exit position
         self.waits_for = [-1] * n
         self.waiting = [None] * n                      # (zone, entry_x, seq)
         self._seq = 0
@@ -468,6 +468,8 @@ class Arbiter:
             return math.inf, math.inf
         L = self._L[r]
         p = self.x[r] % L
+        if len(iv) == 1:
+            return (iv[0][0] - p) % L, iv[0][1]
         return min(((a - p) % L, ln) for a, ln in iv)
 
     @property
@@ -518,12 +520,18 @@ class Arbiter:
         tx[r] = tm.travel_time_scalar(r, x[r], exit_x - x[r])
         dist = {}
         conf = False
+        vmax = tm.max_speeds
         for k in range(n):
             if k == r:
                 continue
             d, ln = self._zone_entry(k, s)
             if d < math.inf:
                 dist[k] = (d, ln)
+                if d >= vmax[k] * tx[r]:
+                    # k cannot reach the zone before r has left it (it needs at least
+                    # d / v_max): no conflict, and its exact T_enter is not needed.
+                    te[k] = d / vmax[k]
+                    continue
                 te[k] = tm.travel_time_scalar(k, x[k], d)
                 if tx[r] > te[k]:
                     conf = True

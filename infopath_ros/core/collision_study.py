@@ -189,8 +189,8 @@ def shape_waypoints(spec, n, *, key='shape'):
         else:
             xy = np.stack([a * np.sin(t), b * np.sin(t) * np.cos(t)], 1)
     else:
-        raise ValueError(f"{key}: unknown shape {kind!r} (circle, ellipse, figure8 or "
-                         "'waypoints')")
+        raise ValueError(f'{key}: unknown shape {kind!r} (circle, ellipse, figure8 or '
+                         'waypoints)')
     g = np.deg2rad(float(spec.get('angle_deg', 0.0)))
     rot = np.array([[np.cos(g), -np.sin(g)], [np.sin(g), np.cos(g)]])
     return as_closed_path(c + xy @ rot.T, name=key)
@@ -574,7 +574,7 @@ def simulate_set(tset, cases, policies, *, steps, zones=None, trace=(), stall_fa
     stall_lim = np.array([stall_factor * cases[case_of[b]].periods.sum() for b in range(B)])
     stalled = np.zeros((B, n), dtype=bool)
     cycles = np.zeros(B, dtype=int)
-    trace = sorted(set(int(c) for c in trace))
+    trace = sorted({int(c) for c in trace})
     tr_rows = [b for b in range(B) if case_of[b] in trace]
     tr = np.zeros((len(tr_rows), steps, n, 2), dtype=np.float32) if tr_rows else None
     iu = np.triu_indices(n, 1)

@@ -631,6 +631,7 @@ class PathTiming:
             self.speeds.append(v)
             self._tcum.append(np.concatenate([[0.0], np.cumsum(self._seg[r][2] / v)]))
         self.periods = np.array([t[-1] for t in self._tcum])
+        self.max_speeds = [float(v.max()) for v in self.speeds]
         # Plain-float copies: the arbiter evaluates single times at events, where
         # bisect on lists is ~50x faster than numpy on 0-d arrays.
         self._fast = [(float(self.lengths[r]), float(self.periods[r]),
