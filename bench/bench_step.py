@@ -20,9 +20,15 @@ A step is what ``Team.step(shaping=True)`` does: measurement, the control law (4
 incremental partition update with its cell moments, plus the SPEC §5 metrics. Cases:
 
 * ``ch4``: the ch. 4 team (10 robots x 28 = 280 waypoints) on its own 256^2 grid;
-* ``240@100``, ``240@256``: 10 robots x 24 waypoints on 100^2 and 256^2 grids.
+* ``240@100``, ``240@256``: 10 robots x 24 waypoints on 100^2 and 256^2 grids, all
+  starting on (almost) the same zig-zag as in ch. 4 - the hardest start for the
+  partition, since ten waypoints sit within millimetres of each other;
+* ``240@256s``: 10 x 24 waypoints on 256^2, each robot starting on its own part of the
+  square (the ch. 5 layout), under the plain informative controller.
 
-Each case first flies its learning lap (not timed), then times the path-shaping steps.
+Each case first flies its learning lap (not timed), then times 1000 path-shaping steps
+and reports the median and mean over all of them and over windows of the run (early
+steps move the waypoints far and cost most).
 Side by side in the same run, the same step with the cell moments computed the
 thesis's way (exact polygon cells, then a 7x7 quadrature per cell,
 ``bench/reference_cells.py``), timed over fewer steps because it is slow. Finally the
@@ -44,13 +50,14 @@ import sys  # noqa: E402
 import time  # noqa: E402
 
 import numpy as np  # noqa: E402
+import yaml  # noqa: E402
 
 _HERE = os.path.dirname(os.path.abspath(__file__))
 sys.path.insert(0, os.path.dirname(_HERE))     # run from a checkout, package not installed
 sys.path.insert(0, _HERE)
 
 from infopath_ros.core.engine import Team  # noqa: E402
-from infopath_ros.core.scenario import load_scenario  # noqa: E402
+from infopath_ros.core.scenario import load_scenario, parse_scenario  # noqa: E402
 from infopath_ros.sim.runner import run  # noqa: E402
 from reference_cells import reference_moments  # noqa: E402
 
@@ -70,11 +77,26 @@ class ReferencePartition:
 
 
 def _learned_team(path, overrides):
-    sc = load_scenario(path, overrides=overrides)
+    sc = _scenario(path, overrides)
     team = Team(sc)
     while np.any(team.laps < sc.learning_laps):
         team.step(shaping=False)
     return sc, team
+
+
+def _scenario(path, overrides):
+    """Load a scenario; ``overrides['-persistent']`` turns persistent sensing off."""
+    overrides = dict(overrides)
+    speed = overrides.pop('-persistent', None)
+    if speed is None:
+        return load_scenario(path, overrides=overrides)
+    with open(path) as f:
+        data = yaml.safe_load(f)
+    data.pop('persistent')
+    for robot in data['robots']:
+        robot['speed'] = speed
+    data.setdefault('quadrature', {})['resolution'] = overrides.pop('quadrature.resolution')
+    return parse_scenario(data)
 
 
 def _time_steps(team, steps):
@@ -94,26 +116,35 @@ def run_case(name, path, overrides, steps, ref_steps):
     ref_team.partition = ReferencePartition(sc.region, sc.basis, ref_team.waypoints)
     ref_team._refresh_cells()
     ref = _time_steps(ref_team, ref_steps)
+    windows = [(a, b) for a, b in ((0, 50), (50, 200), (200, 500), (500, 1000)) if a < steps]
     return {'case': name, 'waypoints': n, 'grid': f'{team.grid.resolution}^2',
             'steps': steps, 'incremental_median_ms': float(np.median(inc)),
             'incremental_mean_ms': float(inc.mean()),
             'incremental_first50_mean_ms': float(inc[:50].mean()),
+            'windows': [{'steps': f'{a}-{min(b, steps)}',
+                         'median_ms': float(np.median(inc[a:b])),
+                         'mean_ms': float(inc[a:b].mean())} for a, b in windows],
             'reference_steps': ref_steps, 'reference_median_ms': float(np.median(ref)),
             'speedup_median': float(np.median(ref) / np.median(inc))}
 
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
-    ap.add_argument('--quick', action='store_true', help='60 steps per case, 5 reference steps')
+    ap.add_argument('--quick', action='store_true',
+                    help='60 steps per case (the early, fast-moving ones), 5 reference steps')
     ap.add_argument('--json', metavar='FILE', help='write the numbers to FILE')
     args = ap.parse_args(argv)
-    steps, ref_steps = (60, 5) if args.quick else (400, 20)
+    steps, ref_steps = (60, 5) if args.quick else (1000, 20)
     ch4 = os.path.join(CONFIG, 'ch4_multi_ipc.yaml')
     n24 = {'robots.path.zigzag.n': 24}
     cases = [
         ('ch4', ch4, {'quadrature.resolution': 256}),
         ('240@100', ch4, dict(n24, **{'quadrature.resolution': 100})),
         ('240@256', ch4, dict(n24, **{'quadrature.resolution': 256})),
+        # the ch. 5 team's layout (each robot zig-zags its own part of the square),
+        # flown by the plain informative controller at 4 m/s
+        ('240@256s', os.path.join(CONFIG, 'ch5_multi_pic.yaml'),
+         {'-persistent': 4.0, 'quadrature.resolution': 256}),
     ]
     rows = []
     for name, path, ov in cases:
@@ -124,6 +155,9 @@ def main(argv=None):
               f' ms (first 50: {r["incremental_first50_mean_ms"]:6.2f}) | reference 7x7 per '
               f'cell: median {r["reference_median_ms"]:7.1f} ms | x{r["speedup_median"]:.0f}',
               flush=True)
+        print('         by shaping steps: ' + ', '.join(
+            f'{w["steps"]}: {w["median_ms"]:.2f}/{w["mean_ms"]:.2f}' for w in r['windows'])
+            + ' (median/mean ms)', flush=True)
     t0 = time.perf_counter()
     run(load_scenario(os.path.join(CONFIG, 'ch2_single_ipc.yaml')), None, quiet=True,
         figures=False)

@@ -32,16 +32,16 @@ import numpy as np
 
 from .core.arbiter import POLICIES
 from .core.collision_study import load_collision_sets, rank_policies, run_study
+from .resources import config_path
 
-DEFAULT_SETS = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))),
-                            'config', 'collision_sets.yaml')
+DEFAULT_SETS = 'collision_sets.yaml'
 
 
 def add_arguments(parser):
     """Add the subcommand's options to an ``argparse`` parser."""
     parser.add_argument('--out', required=True, help='output directory')
     parser.add_argument('--sets', default=DEFAULT_SETS,
-                        help='trajectory sets YAML (default: config/collision_sets.yaml)')
+                        help='trajectory sets YAML (default: the shipped config/collision_sets.yaml)')
     parser.add_argument('--cases', type=int, default=100, help='random cases per set')
     parser.add_argument('--steps', type=int, default=10000, help='steps per instance')
     parser.add_argument('--policies', default=','.join(POLICIES),
@@ -170,7 +170,8 @@ def run(args):
         if bad or not policies:
             raise ValueError(f'--policies: unknown {bad}; choose from {list(POLICIES)}')
         trace_cases = _int_list(args.trace_cases, '--trace-cases') if args.trace else []
-        sets = load_collision_sets(args.sets)
+        sets = load_collision_sets(args.sets if os.path.exists(args.sets)
+                                   or args.sets != DEFAULT_SETS else config_path(DEFAULT_SETS))
     except (OSError, ValueError) as exc:
         print(f'collision-study: {exc}', file=sys.stderr)
         return 1

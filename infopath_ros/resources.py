@@ -1,0 +1,54 @@
+# Copyright 2026 The infopath_ros authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+Where the package's shipped files are, from a checkout or from an install.
+
+Scenario and trajectory-set files live in ``config/`` of the repository; ``pip install``
+and ``colcon build`` both install them to ``<prefix>/share/infopath_ros/config`` (the
+``data_files`` of setup.py). A name is looked up in the checkout first, then in the
+install prefixes: this interpreter's, then the ament prefixes of a sourced workspace.
+"""
+
+import os
+import sys
+
+_PACKAGE = 'infopath_ros'
+
+
+def config_dirs():
+    """Return the candidate ``config`` directories, most specific first."""
+    here = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    dirs = [os.path.join(here, 'config')]
+    prefixes = [sys.prefix] + [p for p in os.environ.get('AMENT_PREFIX_PATH', '').split(
+        os.pathsep) if p]
+    dirs += [os.path.join(p, 'share', _PACKAGE, 'config') for p in prefixes]
+    return dirs
+
+
+def config_path(name):
+    """
+    Return the path of a shipped config file (e.g. ``'collision_sets.yaml'``).
+
+    Raises
+    ------
+    FileNotFoundError
+        Naming every directory looked in.
+
+    """
+    for d in config_dirs():
+        path = os.path.join(d, name)
+        if os.path.isfile(path):
+            return path
+    raise FileNotFoundError(f'{name} not found in any of: {", ".join(config_dirs())}')
