@@ -35,7 +35,7 @@ from .paths import validate_path, zigzag
 
 # Section -> allowed keys. Keeping them in one table makes "unknown key" exact.
 _TOP_KEYS = {'name', 'description', 'dt', 'seed', 'environment', 'quadrature', 'controller',
-             'adaptation', 'phases', 'robots', 'figures', 'persistent'}
+             'adaptation', 'phases', 'robots', 'figures', 'persistent', 'collision'}
 _ENV_KEYS = {'region', 'basis', 'weights'}
 _BASIS_KEYS = {'grid', 'sigma', 'rho_trunc'}
 _QUAD_KEYS = {'resolution'}
@@ -50,6 +50,34 @@ _FIG_KEYS = {'shaping_snapshots', 'learning_snapshots'}
 _PERSIST_KEYS = {'rho', 'c', 'v_min', 'v_max', 'pois', 'tau_dwell', 'profile_every', 'smooth',
                  'smooth_eps', 'switching', 'guard'}
 _POI_KEYS = {'grid', 'points'}
+_COLLISION_KEYS = {'robot_radius', 'safety_radius', 'policy', 'continue_cost'}
+#: Stopping policies of SPEC §7 (names as in ``core.arbiter.POLICIES``).
+COLLISION_POLICIES = ('all_time', 'min_time', 'time_window1', 'time_window3', 'greedy')
+
+
+@dataclass(frozen=True)
+class CollisionConfig:
+    """
+    Collision and deadlock avoidance settings (SPEC §7).
+
+    Attributes
+    ----------
+    robot_radius : (N,) ndarray
+        Physical radius of each robot [m].
+    safety_radius : (N,) ndarray
+        Radius ``rho_safe_r`` of each robot's safety disk [m], ``>= robot_radius``.
+    policy : str
+        Stopping policy: one of ``COLLISION_POLICIES``.
+    continue_cost : str
+        How Min-Time combines the waits of several robots for "continue": ``'sum'``,
+        ``'max'`` or ``'min'``.
+
+    """
+
+    robot_radius: np.ndarray
+    safety_radius: np.ndarray
+    policy: str
+    continue_cost: str
 
 
 @dataclass(frozen=True)
@@ -156,6 +184,8 @@ class Scenario:
     persistent : PersistentConfig or None
         Persistent sensing; None for the plain informative path controller, whose robots
         fly at their constant ``speeds``.
+    collision : CollisionConfig or None
+        Collision and deadlock avoidance; None for robots that ignore each other.
     raw : dict
         The scenario with every default filled in (written to summary.json).
 
@@ -179,6 +209,7 @@ class Scenario:
     shaping_snapshots: tuple
     raw: dict
     persistent: object = None
+    collision: object = None
 
     @property
     def n_robots(self):
@@ -338,13 +369,48 @@ def parse_scenario(data):
         persistent, raw['persistent'] = _parse_persistent(persist_raw, len(paths), region,
                                                           basis, a_true)
         speeds = persistent.v_max.copy()
+    collision = None
+    if d.get('collision') is not None:
+        collision, raw['collision'] = _parse_collision(d['collision'], len(paths), speeds, dt)
 
     return Scenario(name=raw['name'], dt=dt, seed=seed, region=region, basis=basis,
                     a_true=a_true, resolution=resolution, gains=gains, paths=paths,
                     speeds=speeds, starts=starts, a_hat_init=a_hat_init,
                     learning_laps=learning_laps, shaping_steps=shaping_steps,
                     learning_snapshots=learning_snaps, shaping_snapshots=shaping_snaps,
-                    raw=raw, persistent=persistent)
+                    raw=raw, persistent=persistent, collision=collision)
+
+
+def _parse_collision(spec, n_robots, top_speeds, dt):
+    """Validate the ``collision`` section (SPEC §7)."""
+    d = _mapping(spec, 'collision', _COLLISION_KEYS)
+    radius = _per_robot(_required(d, 'robot_radius', 'collision.robot_radius'),
+                        'collision.robot_radius', n_robots, lo=0, lo_open=True)
+    safety = _per_robot(_required(d, 'safety_radius', 'collision.safety_radius'),
+                        'collision.safety_radius', n_robots, lo=0, lo_open=True)
+    small = np.flatnonzero(safety < radius)
+    if small.size:
+        raise ConfigError('collision.safety_radius', float(safety[small[0]]),
+                          f'must be >= the robot radius ({float(radius[small[0]])})')
+    # A robot must not jump over a safety disk in one step (tunnelling).
+    step = top_speeds * dt
+    jump = np.flatnonzero(step >= safety)
+    if jump.size:
+        r = int(jump[0])
+        raise ConfigError('collision.safety_radius', float(safety[r]),
+                          f'robot {r + 1} flies {step[r]:.4g} m per step (speed x dt), which '
+                          'would tunnel through a safety disk: lower the speed or dt')
+    policy = _string(d.get('policy', 'min_time'), 'collision.policy')
+    if policy not in COLLISION_POLICIES:
+        raise ConfigError('collision.policy', policy,
+                          f'must be one of {", ".join(COLLISION_POLICIES)}')
+    cont = _string(d.get('continue_cost', 'sum'), 'collision.continue_cost')
+    if cont not in ('sum', 'max', 'min'):
+        raise ConfigError('collision.continue_cost', cont, "must be 'sum', 'max' or 'min'")
+    cfg = CollisionConfig(robot_radius=radius, safety_radius=safety, policy=policy,
+                          continue_cost=cont)
+    return cfg, {'robot_radius': radius.tolist(), 'safety_radius': safety.tolist(),
+                 'policy': policy, 'continue_cost': cont}
 
 
 def _per_robot(v, key, n, **limits):
