@@ -201,6 +201,9 @@ def build_graph(scenario, options=None):
             shaping_steps=int(sc.shaping_steps), shaping_every=int(o.shaping_every),
             use_speed_profile=pers is not None,
             persistent=bool(pers is not None and pers.switching),
+            guard=bool(pers is not None and pers.guard),
+            pois=_flat(pers.pois) if pers is not None else [0.5, 0.5],
+            guard_radius=float(np.max(pers.rho)) if pers is not None else 0.1,
             tau_dwell=float(pers.tau_dwell) if pers is not None else 0.009,
             altitude_m=float(o.altitude_m))))
         specs.append(NodeSpec('adaptation', 'adaptation', ns, dict(
@@ -231,7 +234,9 @@ def build_graph(scenario, options=None):
         summary_path=str(o.summary_path),
         safety_radii=_floats(getattr(coll, 'rho_safe', [0.0])) if coll is not None else [0.0],
         pose_topic='vehicle/pose' if o.backend == 'kinematic' else 'mocap/pose',
-        persistent=pers is not None), ends_run=True))
+        persistent=pers is not None,
+        **({'rho': _floats(pers.rho), 'c': _floats(pers.c)} if pers is not None else {})),
+        ends_run=True))
     if o.markers:
         mk = dict(team, n_robots=N, region=basis['region'], altitude_m=float(o.altitude_m),
                   persistent=pers is not None, collision=coll is not None)
@@ -251,7 +256,7 @@ def persistent_params(sc):
     out = dict(basis_params(sc), pois=_flat(p.pois), rho=_floats(p.rho), c=_floats(p.c),
                v_min=_floats(p.v_min), v_max=_floats(p.v_max),
                profile_every=int(getattr(p, 'profile_every', 1)),
-               smooth=bool(getattr(p, 'smooth', False)),
+               smooth=bool(p.smooth), switching=bool(p.switching), guard=bool(p.guard),
                learning_laps=int(sc.learning_laps), shaping_steps=int(sc.shaping_steps))
     if getattr(p, 'smooth_eps', None) is not None:
         out['smooth_eps'] = float(p.smooth_eps)

@@ -23,13 +23,16 @@ Named QoS profiles: every publisher and subscription of the package takes one of
   what counts (``setpoint``).
 * :data:`LATCHED` - reliable, transient-local, keep last 1: state a late joiner needs and
   of which only the newest matters (``zones``, ``phase``, ``margins``).
-* :data:`STATE` - reliable, transient-local, keep last 32: per-step state of the lock step
+* :data:`STATE` - reliable, transient-local, keep last 100: per-step state of the lock step
   (``infopath_ros.nodes.common``): ``path``, ``estimate``, ``speed_profile``,
   ``margin_gradient``, ``adaptation_b``, ``measurement``, ``progress``, ``hold``, and in
   simulation ``vehicle/pose`` and ``mocap/pose``. A consumer must see the message of
   *every* step, also when it starts after the first one was sent: with depth 1 a
-  publisher one step ahead would overwrite the step its consumer still waits for. 32
-  steps is far more than the lock step lets a publisher lead.
+  publisher one step ahead would overwrite the step its consumer still waits for. The
+  lock step lets no publisher lead its consumers by more than a few steps; observers
+  outside the loop (``mission``) get 100 steps (1 s at 100 Hz) of slack. (Reliable
+  keep-last does not make a writer wait for a slow reader: what falls out of the
+  history before it is read is lost.)
 
 A reliable publisher also serves best-effort subscriptions, never the reverse: a
 subscription uses the same profile as the publisher, or :data:`SENSOR` to read any.
@@ -49,7 +52,7 @@ LATCHED = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
                      reliability=ReliabilityPolicy.RELIABLE,
                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
-STATE = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=32,
+STATE = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
                    reliability=ReliabilityPolicy.RELIABLE,
                    durability=DurabilityPolicy.TRANSIENT_LOCAL)
 

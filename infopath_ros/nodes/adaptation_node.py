@@ -194,10 +194,13 @@ class AdaptationNode(InfopathNode):
 
     def _weights(self, pos):
         """Return row ``r`` of the consensus weights (4.16)."""
+        return self._weight_matrix(pos)[self.r - 1]
+
+    def _weight_matrix(self, pos):
         c = self.cfg
         if pos is None:
             pos = np.zeros((c.n_robots, 2))
-        return consensus_weights(pos, D_max=self._dmax(), l_const=c.l_const)[self.r - 1]
+        return consensus_weights(pos, D_max=self._dmax(), l_const=c.l_const)
 
     def _step(self, k, pos, lw):
         c = self.cfg
@@ -217,9 +220,10 @@ class AdaptationNode(InfopathNode):
         for j in range(1, c.n_robots + 1):
             if j != r and lw[j - 1] > 0:
                 others[j - 1] = self.store.get(f'estimate{j}', k)
-        # The engine forms lw @ a_hat over all robots (own row weight 0): same sum.
+        # The engine forms lw @ a_hat for the whole team, (N, N) @ (N, m); the same shapes
+        # give the same rounding. Rows of robots out of range (weight 0) stay 0.
         others[r - 1] = self.a_hat
-        nsum = lw @ others
+        nsum = (self._weight_matrix(pos) @ others)[r - 1]
         b = self.store.get('b', k)
         self.a_hat = adaptation_step(self.a_hat[None], self.Lam[None], self.lam[None],
                                      b[None], nsum[None], np.array([lw.sum()]), dt=dt,

@@ -15,8 +15,9 @@
 """
 Simulated time (team): publish ``/clock`` at ``rate`` times real time.
 
-The clock starts at ``t = 0`` once every node of ``expected_nodes`` has published its
-first ``/diagnostics`` (the start barrier: nobody's start-up time is charged to the
+The clock starts at ``t = 0`` once every node of ``expected_nodes`` has said in its
+``/diagnostics`` that every input topic has a matched publisher (the start barrier: a
+late match would miss the first steps, and nobody's start-up time is charged to the
 control loop), or after ``barrier_timeout_s`` (it then says who is missing). It then
 advances in ticks of ``dt`` (the control period) every ``dt / rate`` seconds of steady
 time, so a lock step that cannot keep up makes the followers late (reported by them)
@@ -64,7 +65,8 @@ class ClockNode(InfopathNode):
     def _on_diag(self, msg):
         for st in msg.status:
             name = st.name.split(': ', 1)[-1]
-            self.seen.add(name)
+            if any(kv.key == 'inputs_matched' and kv.value == 'true' for kv in st.values):
+                self.seen.add(name)
 
     def _tick(self):
         c = self.cfg

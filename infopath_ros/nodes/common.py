@@ -216,6 +216,8 @@ class InfopathNode(Node):
             raise ConfigError(self.get_fully_qualified_name(), '', reason)
         self.add_on_set_parameters_callback(self._on_set)
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self._inputs = []
+        self._was_matched = False
         self._drops = {}
         self._last_log = {}
         self._wait = None
@@ -225,14 +227,17 @@ class InfopathNode(Node):
         self._diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', LATCHED)
         self._diag_timer = self.create_timer(self.cfg.diagnostics_period_s,
                                              self.publish_diagnostics, clock=self._steady)
-        # The first status right after start-up (the clock's start barrier waits for it),
-        # from a one-shot timer so that the subclass has finished its __init__.
-        self._first_diag = self.create_timer(0.02, self._first_diagnostics, clock=self._steady)
+        # Until every input has a matched publisher the status goes out every 0.1 s (the
+        # clock's start barrier waits for 'inputs_matched: true' from every node: a lock
+        # step input that matches late would find its first steps gone from the
+        # publisher's history); from a timer, so the subclass has finished its __init__.
+        self._first_diag = self.create_timer(0.1, self._startup_diagnostics,
+                                             clock=self._steady)
 
-    def _first_diagnostics(self):
-        self._first_diag.cancel()
-        self.destroy_timer(self._first_diag)
+    def _startup_diagnostics(self):
         self.publish_diagnostics()
+        if self._was_matched:
+            self._first_diag.cancel()
 
     # -- parameters -----------------------------------------------------------------------
     def check_params(self, values):
@@ -301,7 +306,13 @@ class InfopathNode(Node):
                 handler(msg, value)
             except ValueError as exc:
                 self.reject(topic, exc)
-        return self.create_subscription(msg_type, topic, callback, qos)
+        sub = self.create_subscription(msg_type, topic, callback, qos)
+        self._inputs.append((topic, sub))
+        return sub
+
+    def unmatched_inputs(self):
+        """Return the input topics without any matched publisher yet."""
+        return [t for t, sub in self._inputs if sub.get_publisher_count() == 0]
 
     def reject(self, topic, exc):
         """Count and log (rate-limited) a dropped message."""
@@ -365,7 +376,12 @@ class InfopathNode(Node):
                               message=message,
                               hardware_id=f'robot{self.cfg.robot}' if 'robot' in self._specs
                               else 'team')
-        values = [KeyValue(key=k, value=str(v)) for k, v in self._notes.items()]
+        unmatched = self.unmatched_inputs()
+        self._was_matched = self._was_matched or not unmatched
+        values = [KeyValue(key='inputs_matched', value='true' if self._was_matched else 'false')]
+        if unmatched:
+            values.append(KeyValue(key='unmatched_inputs', value=', '.join(unmatched)))
+        values += [KeyValue(key=k, value=str(v)) for k, v in self._notes.items()]
         if self._wait is not None:
             values.append(KeyValue(key='waiting_for', value=', '.join(self._wait[1])))
             values.append(KeyValue(key='waiting_step', value=str(self._wait[0])))
@@ -464,10 +480,11 @@ class PoseHistory:
 
 def run_node(cls, args=None):
     """
-    Run one node of class ``cls`` until Ctrl-C, an external shutdown or its ``finish()``.
+    Run one node of class ``cls`` until SIGINT/SIGTERM, an external shutdown or ``finish()``.
 
-    The Jazzy idiom: ``rclpy.init``, spin, ``KeyboardInterrupt`` and
-    ``ExternalShutdownException`` end it quietly, ``try_shutdown`` at the end. A
+    The Jazzy idiom, with the signals handled here instead of by rclpy: SIGINT and SIGTERM
+    end the spin loop (within 0.1 s), then the node is destroyed and the context shut
+    down, so a stopped node exits 0 instead of dying inside a ``take``. A
     :class:`~infopath_ros.core.errors.ConfigError` while building the node (a bad
     parameter) is logged as fatal and gives exit code 1.
 
@@ -477,27 +494,34 @@ def run_node(cls, args=None):
         The process exit code.
 
     """
-    rclpy.init(args=args)
+    import signal
+
+    from rclpy.signals import SignalHandlerOptions
+
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    stop = []
+
+    def on_signal(signum, frame):
+        stop.append(signum)
+
+    old = {sig: signal.signal(sig, on_signal) for sig in (signal.SIGINT, signal.SIGTERM)}
     node = None
     code = 0
     try:
         node = cls()
         executor = SingleThreadedExecutor()
         executor.add_node(node)
-        executor.spin_until_future_complete(node.finished)
+        while not stop and not node.finished.done() and rclpy.ok():
+            executor.spin_once(timeout_sec=0.1)
         code = node.exit_code
     except ConfigError as exc:
         rclpy.logging.get_logger(cls.__name__).fatal(f'bad parameter: {exc}')
         code = 1
     except (KeyboardInterrupt, ExternalShutdownException):
         code = 0
-    except RuntimeError:
-        # SIGINT/SIGTERM shut the context down (rclpy's signal handler) while the
-        # executor was taking a message: the shutdown asked for, not a failure.
-        if rclpy.ok():
-            raise
-        code = node.exit_code if node is not None else 0
     finally:
+        for sig, handler in old.items():
+            signal.signal(sig, handler)
         if node is not None:
             node.destroy_node()
         rclpy.try_shutdown()

@@ -129,7 +129,9 @@ class EnvironmentNode(InfopathNode):
 
     def _on_pose(self, j, msg, value):
         pos = value[0][:2]
-        phi = float(self.true_field(pos[None])[0])
+        # The simulator measures the whole team at once, (N, m) @ (m,); the same shapes
+        # give the same rounding, so the lock step stays bit-for-bit equal to it.
+        phi = float(self.true_field(np.tile(pos, (self.cfg.n_robots, 1)))[j - 1])
         if self.cfg.noise_std > 0:
             phi += float(self.rng.normal(scale=self.cfg.noise_std))
         self.pubs[j - 1].publish(cv.cloud_to_msg({'x': [pos[0]], 'y': [pos[1]], 'phi': [phi]},

@@ -37,7 +37,7 @@ import numpy as np
 from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import Path
 from sensor_msgs.msg import PointCloud2
-from std_msgs.msg import Float64MultiArray, String
+from std_msgs.msg import Float64, Float64MultiArray, String
 
 from .. import conversions as cv
 from ..qos import LATCHED, SENSOR, STATE
@@ -54,7 +54,11 @@ PARAMS = (
           check=floats(what='safety_radii', lo=0.0)),
     Param('pose_topic', 'vehicle/pose', "Per-robot pose topic to watch ('vehicle/pose' in "
           "simulation, 'mocap/pose' on hardware)"),
-    Param('persistent', False, 'Record the margins (team topic margins)'),
+    Param('persistent', False, 'Follow persistent sensing: margins, accumulation field'),
+    Param('rho', [0.1], 'Footprint radius of each robot [m] (true margin)',
+          check=floats(what='rho', lo=0.0)),
+    Param('c', [1.0], 'Consumption rate of each robot (true margin)',
+          check=floats(what='c', lo=0.0)),
 )
 
 
@@ -78,7 +82,6 @@ class MissionNode(InfopathNode):
         self.violations = 0
         self.paths = {}
         self.estimates = {}
-        self.margins = None
         self.t_wall0 = time.monotonic()
         self.pub_phase = self.create_publisher(String, 'phase', LATCHED)
         qos = STATE if c.pose_topic == 'vehicle/pose' else SENSOR
@@ -97,11 +100,22 @@ class MissionNode(InfopathNode):
                            lambda m, j=j: (self._k(m), cv.cloud_from_msg(
                                m, fields=('a_hat',), field=f'robot{j}/estimate')['a_hat']),
                            lambda m, v, j=j: self._keep(self.estimates, j, v))
+        self.profiles = {}
+        self.accum = {}
         if c.persistent:
-            self.subscribe(Float64MultiArray, 'margins', LATCHED,
-                           lambda m: cv.multiarray_to_array(m, labels=('robot',),
-                                                            shape=(self.N,), field='margins'),
-                           lambda m, v: setattr(self, 'margins', v))
+            self.pub_margins = self.create_publisher(Float64MultiArray, 'margins', LATCHED)
+            self.pub_margin_true = self.create_publisher(Float64, 'margin_true', LATCHED)
+            self.kprof = 0
+            for j in range(1, self.N + 1):
+                self.subscribe(PointCloud2, self.robot_topic(j, 'speed_profile'), STATE,
+                               lambda m, j=j: (self._k(m), cv.cloud_from_msg(
+                                   m, fields=('x', 'y', 'speed', 'S_hat'),
+                                   field=f'robot{j}/speed_profile')),
+                               lambda m, v, j=j: self._on_profile(j, v))
+            self.subscribe(PointCloud2, 'accumulation', STATE,
+                           lambda m: (self._k(m), cv.cloud_from_msg(
+                               m, fields=('x', 'y', 'phi', 'Z'), field='accumulation')),
+                           lambda m, v: self._keep(self.accum, 0, v))
         self._set_phase('learning')
         self.end_timer = self.create_timer(0.05, self._check_end)
 
@@ -155,6 +169,36 @@ class MissionNode(InfopathNode):
         self.note('min_distance_m', f'{self.min_dist:.4f}')
         self.note('safety_violations', self.violations)
 
+    def _on_profile(self, j, value):
+        self._keep(self.profiles, j, value)
+        while all(self.kprof in self.profiles.get(i, {}) for i in range(1, self.N + 1)):
+            k = self.kprof
+            profs = [self.profiles[i][k] for i in range(1, self.N + 1)]
+            s_hat = np.array([p['S_hat'][0] for p in profs])
+            self.pub_margins.publish(cv.array_to_multiarray(s_hat, ('robot',)))
+            self.note('S_hat', ', '.join(f'{x:.4g}' for x in s_hat))
+            if k in self.accum.get(0, {}):
+                true = self.true_margin(k)
+                if true is not None:
+                    self.pub_margin_true.publish(Float64(data=float(true)))
+                    self.note('margin_true', f'{true:.6g}')
+            self.kprof += 1
+
+    def true_margin(self, k):
+        """Return the true margin of the profiles flown at step k (SPEC (5.1))."""
+        acc = self.accum.get(0, {}).get(k)
+        profs = [self.profiles.get(i, {}).get(k) for i in range(1, self.N + 1)]
+        if acc is None or any(p is None for p in profs):
+            return None
+        from ..core.speed_lp import margin_of_profile
+
+        paths = [np.column_stack([p['x'], p['y']]) for p in profs]
+        speeds = [p['speed'] for p in profs]
+        pois = np.column_stack([acc['x'], acc['y']])
+        rep = margin_of_profile(paths, speeds, pois, acc['phi'], np.asarray(self.cfg.c),
+                                np.asarray(self.cfg.rho))
+        return float(rep.margin)
+
     def final_step(self):
         """Return the step of the mission's final state, or None while learning."""
         if self.shaping_start is None:
@@ -167,8 +211,9 @@ class MissionNode(InfopathNode):
         c = self.cfg
         kf = self.final_step()
         if kf is not None and kf < self.kp:
-            if all(kf in self.paths.get(j, {}) and kf in self.estimates.get(j, {})
-                   for j in range(1, self.N + 1)):
+            need = [self.paths, self.estimates] + ([self.profiles] if c.persistent else [])
+            if all(kf in t.get(j, {}) for t in need for j in range(1, self.N + 1)) and \
+                    (not c.persistent or kf in self.accum.get(0, {})):
                 self._end(kf, complete=True)
                 return
         if c.duration_s > 0:
@@ -188,9 +233,14 @@ class MissionNode(InfopathNode):
             'min_distance_m': self.min_dist if np.isfinite(self.min_dist) else None,
             'min_distance_step': self.min_dist_step,
             'safety_violations': self.violations,
-            'margins': None if self.margins is None else self.margins.tolist(),
+            'margins_est': None, 'margin_true': None, 'Z': None,
             'wall_time_s': time.monotonic() - self.t_wall0,
         }
+        if self.cfg.persistent and complete:
+            summary['margins_est'] = [float(self.profiles[j][kf]['S_hat'][0])
+                                      for j in range(1, self.N + 1)]
+            summary['margin_true'] = self.true_margin(kf)
+            summary['Z'] = self.accum[0][kf]['Z'].tolist()
         for j in range(1, self.N + 1):
             paths, ests = self.paths.get(j, {}), self.estimates.get(j, {})
             kj = kf if complete else (max(paths) if paths else None)

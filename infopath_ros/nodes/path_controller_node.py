@@ -77,6 +77,12 @@ PARAMS = BASIS_PARAMS + (
     Param('persistent', False, 'Persistent informative controller: switch waypoints off '
           'when their motion lowers the estimated margin (3.4)/(5.4)'),
     Param('tau_dwell', 0.009, 'Dwell time of the switch [s]', lo=0.0, hi=3600.0),
+    Param('guard', False, 'Margin guard: stop moves that would lower an estimated margin '
+          '(the simulator\'s Team._guard; needs the persistent nodes)'),
+    Param('pois', [0.5, 0.5], 'Points of interest x0, y0, ... [m] (guard)',
+          check=floats(what='pois', even=True)),
+    Param('guard_radius', 0.1, 'Largest footprint radius of the team [m] (guard)', lo=0.0,
+          lo_open=True, hi=1e6),
     Param('altitude_m', 1.0, 'Altitude of the published path [m]', lo=0.0, hi=1000.0),
 )
 
@@ -102,12 +108,28 @@ class PathControllerNode(InfopathNode):
         self.grid = None
         self.sizes = None
         self.switch = SwitchState.initial(self.n)
-        self.moving = self.n
         self.store = StepStore()
         centres = self.basis.centres
         self._xy = {'x': centres[:, 0], 'y': centres[:, 1]}
         self.pub_path = self.create_publisher(Path, 'path', STATE)
         self.pub_b = self.create_publisher(PointCloud2, 'adaptation_b', STATE)
+        self.guarding = None
+        self._moving_mask = np.ones(self.n, dtype=bool)
+        self.guard_store = StepStore()
+        if c.guard:
+            self.pois = np.asarray(c.pois, dtype=float).reshape(-1, 2)
+            self.pub_proposal = self.create_publisher(PointCloud2, 'proposal', STATE)
+            for j in range(1, c.n_robots + 1):
+                self.subscribe(PointCloud2, self.robot_topic(j, 'proposal'), STATE,
+                               lambda msg, j=j: (self._k(msg), cv.cloud_from_msg(
+                                   msg, fields=('round', 'moving', 'stopped'),
+                                   field=f'robot{j}/proposal')),
+                               lambda msg, v, j=j: self._on_guard_msg('prop', j, v))
+                self.subscribe(PointCloud2, self.robot_topic(j, 'guard'), STATE,
+                               lambda msg, j=j: (self._k(msg), cv.cloud_from_msg(
+                                   msg, fields=('round', 'bad', 'active'),
+                                   n=len(self.pois), field=f'robot{j}/guard')),
+                               lambda msg, v, j=j: self._on_guard_msg('verdict', j, v))
         for j in range(1, c.n_robots + 1):
             self.subscribe(PointCloud2, self.robot_topic(j, 'progress'), STATE,
                            lambda msg, j=j: (self._k(msg), cv.cloud_from_msg(
@@ -183,13 +205,15 @@ class PathControllerNode(InfopathNode):
 
     def _try_step(self):
         c = self.cfg
-        while True:
+        while self.guarding is None:
             k = self.k
-            missing = []
-            if self.shaping_start is None:
-                missing = self.store.missing(k, [f'laps{j}' for j in range(1, c.n_robots + 1)])
+            # Everyone's progress of step k, in every phase: it gives the phase, and it
+            # paces this node with the team (without it, the 'done' phase would run
+            # ahead without bound).
+            missing = self.store.missing(k, [f'laps{j}' for j in range(1, c.n_robots + 1)])
             phase = None if missing else self._phase(k)
-            if phase == 'shaping' and (k - self.shaping_start) % c.shaping_every == 0:
+            moves = phase == 'shaping' and (k - self.shaping_start) % c.shaping_every == 0
+            if moves:
                 names = [f'path{j}' for j in range(1, c.n_robots + 1)] + ['estimate']
                 if c.use_speed_profile:
                     names += ['profile', 'target']
@@ -200,24 +224,21 @@ class PathControllerNode(InfopathNode):
                 self.waiting(k, [_topic_of(n) for n in missing])
                 return
             self.waiting(k, [])
-            self._step(k, phase)
+            self.note('phase', phase)
+            if not moves:
+                self._finish(k, np.zeros_like(self.path), None)
+                continue
+            u, km, kl = self._control(k)
+            if not c.guard:
+                self._finish(k, u, (km, kl))
+                continue
+            self.guarding = {'k': k, 'round': 0, 'u': u, 'moving': self._moving_mask.copy(),
+                             'mom': (km, kl), 'stopped': True}
+            self._propose()
+        self._guard_check()
 
-    def _step(self, k, phase):
-        c = self.cfg
-        b = np.zeros(self.m)
-        if phase == 'shaping' and (k - self.shaping_start) % c.shaping_every == 0:
-            b = self._shape(k)
-        self.k = k + 1
-        self.store.prune(k)
-        self.store.put(f'path{self.r}', self.k, self.path)
-        self.pub_b.publish(cv.cloud_to_msg({'x': self._xy['x'], 'y': self._xy['y'], 'b': b},
-                                           stamp=cv.stamp_of_step(k, epoch_s=c.epoch_s,
-                                                                  dt=c.dt)))
-        self._publish_path()
-        self.note('phase', phase)
-
-    def _shape(self, k):
-        """Move this robot's waypoints by one step of (2.17); return ``b_r`` (4.14)."""
+    def _control(self, k):
+        """Return the waypoint velocities of step k (2.17), capped and switched."""
         c = self.cfg
         paths = [self.store.get(f'path{j}', k) for j in range(1, c.n_robots + 1)]
         sizes = [len(p) for p in paths]
@@ -227,7 +248,6 @@ class PathControllerNode(InfopathNode):
                 self.grid = QuadratureGrid.from_region(self.region, c.resolution)
             self.partition = GridPartition(self.grid, self.basis, allp)
             self.sizes = sizes
-            self.first_update = True
         else:
             self.partition.update(allp)
         off = int(np.sum(sizes[:self.r - 1]))
@@ -235,7 +255,7 @@ class PathControllerNode(InfopathNode):
         km, kl = self.partition.km[sl], self.partition.kl[sl]
         a = self.store.get('estimate', k)
         p = self.path
-        # a per-waypoint row (as the engine's a_hat[robot_of]) keeps the einsum path.
+        # A per-waypoint row (as the engine's a_hat[robot_of]) keeps the einsum path.
         M_hat, L_hat = cell_masses(km, kl, np.tile(a, (self.n, 1)), c.W_s)
         u, _ = waypoint_control(p, p[self.prv], p[self.nxt], M_hat, L_hat, K=c.K, W_n=c.W_n)
         # The cap uses the speed the robot flies now: its current segment's (SPEC §8).
@@ -246,23 +266,141 @@ class PathControllerNode(InfopathNode):
         vmax = c.waypoint_speed_ratio * speed_now
         speed = np.linalg.norm(u, axis=1)
         u *= np.minimum(1.0, vmax / np.maximum(speed, 1e-300))[:, None]
+        moving = np.ones(self.n, dtype=bool)
         if c.persistent:
             grad = self.store.get('gradient', k)
-            on, self.switch = persistent_switch(np.einsum('ij,ij->i', grad, u), self.switch,
+            on, self.switch = persistent_switch(np.einsum('ic,ic->i', grad, u), self.switch,
                                                 self.step_time(k), c.tau_dwell)
-            u[on == 0] = 0.0
-            self.moving = int(on.sum())
-            self.note('waypoints_moving', f'{self.moving}/{self.n}')
+            moving &= on > 0
+        u[~moving] = 0.0
+        self._moving_mask = moving
+        return u, km, kl
+
+    def _finish(self, k, u, mom):
+        """Apply the velocities of step k: publish b of step k and the path of k + 1."""
+        c = self.cfg
         P = c.shaping_every
-        b = adaptation_b(km, kl, p, u, c.W_s, np.array([0, self.n]))[0]
-        self.path = self.region.project(p + (P * c.dt) * u)
-        return P * b
+        b = np.zeros(self.m)
+        if mom is not None:
+            km, kl = mom
+            b = P * adaptation_b(km, kl, self.path, u, c.W_s, np.array([0, self.n]))[0]
+            self.path = self.region.project(self.path + (P * c.dt) * u)
+            moving = np.any(u != 0, axis=1)
+            self.note('waypoints_moving', f'{int(moving.sum())}/{self.n}')
+        self.k = k + 1
+        self.store.prune(k)
+        self.store.put(f'path{self.r}', self.k, self.path)
+        self.pub_b.publish(cv.cloud_to_msg({'x': self._xy['x'], 'y': self._xy['y'], 'b': b},
+                                           stamp=cv.stamp_of_step(k, epoch_s=c.epoch_s,
+                                                                  dt=c.dt)))
+        self._publish_path()
+
+    # -- the margin guard (the simulator's Team._guard, distributed) ----------------------
+    def _propose(self):
+        g = self.guarding
+        c = self.cfg
+        new = self.region.project(self.path + c.dt * g['u'])
+        g['new'] = new
+        n = self.n
+        self.pub_proposal.publish(cv.cloud_to_msg(
+            {'x': new[:, 0], 'y': new[:, 1], 'round': np.full(n, g['round']),
+             'moving': np.full(n, float(g['moving'].any())),
+             'stopped': np.full(n, float(g['stopped']))},
+            stamp=cv.stamp_of_step(g['k'], epoch_s=c.epoch_s, dt=c.dt)))
+
+    def _on_guard_msg(self, kind, j, value):
+        k, d = value
+        self.guard_store.put(f'{kind}{j}:{int(d["round"][0])}', k, d)
+        self._guard_check()
+
+    def _guard_check(self):
+        """
+        Run the guard rounds of the pending step once every robot's messages are in.
+
+        Round ``i``: every path controller proposes its moved path (with whether any of its
+        waypoints still moves and whether it stopped one in round ``i - 1``), every
+        persistent node answers whether its ``S_hat`` would drop and which POIs are then
+        active. With all answers every controller takes the same decision the simulator
+        takes for the whole team: accept (nobody's margin drops), stop the waypoints near
+        the active POIs of the robots whose margin drops and propose again, or - no POI to
+        blame, nothing stopped, three rounds used - stop every waypoint.
+        """
+        c = self.cfg
+        while self.guarding is not None:
+            g = self.guarding
+            k, i = g['k'], g['round']
+            robots = range(1, c.n_robots + 1)
+            names = [f'prop{j}:{i}' for j in robots] + [f'verdict{j}:{i}' for j in robots]
+            missing = self.guard_store.missing(k, names)
+            if missing:
+                self.waiting(k, [f'robot{n[4:].split(":")[0]}/proposal' if n.startswith('prop')
+                                 else f'robot{n[7:].split(":")[0]}/guard' for n in missing])
+                return
+            self.waiting(k, [])
+            props = [self.guard_store.get(f'prop{j}:{i}', k) for j in robots]
+            verdicts = [self.guard_store.get(f'verdict{j}:{i}', k) for j in robots]
+            u = g['u']
+            any_moving = any(p['moving'][0] > 0 for p in props)
+            any_stopped = i == 0 or any(p['stopped'][0] > 0 for p in props)
+            decision = None
+            if not any_moving:
+                decision = 'accept'              # nothing moves: u is 0 already
+            elif not any_stopped:
+                decision = 'stop all'
+            else:
+                bad = [v['bad'][0] > 0 for v in verdicts]
+                if not any(bad):
+                    decision = 'accept'
+                else:
+                    worse = np.zeros(len(self.pois), dtype=bool)
+                    for v, is_bad in zip(verdicts, bad):
+                        if is_bad:
+                            worse |= v['active'] > 0
+                    if not worse.any() or i == 2:
+                        decision = 'stop all'
+                    else:
+                        near = _segments_near(self.path, g['new'], self.pois[worse],
+                                              c.guard_radius, self.nxt, self.prv)
+                        stop = near & g['moving']
+                        g['moving'] = g['moving'] & ~stop
+                        u[stop] = 0.0
+                        g['stopped'] = bool(stop.any())
+                        g['round'] = i + 1
+                        self._propose()
+                        continue
+            if decision == 'stop all':
+                u[:] = 0.0
+            self.guarding = None
+            self.guard_store.prune(k + 1)
+            self._finish(k, u, g['mom'])
+            self._try_step()
+            return
 
     def _publish_path(self):
         c = self.cfg
         self.pub_path.publish(cv.path_to_msg(self.path, stamp=cv.stamp_of_step(
             self.k, epoch_s=c.epoch_s, dt=c.dt), z=c.altitude_m))
         self.note('step', self.k)
+
+
+def _segments_near(old, new, points, radius, nxt, prv):
+    """
+    Return the waypoints one of whose two segments (before or after the move) reaches ``points``.
+
+    The simulator's ``Team._segments_near`` for one closed path (same formula, so the same
+    decisions bit for bit).
+    """
+    near = np.zeros(len(old), dtype=bool)
+    for p in (old, new):
+        a, b = p, p[nxt]
+        ab = b - a
+        den = np.maximum((ab ** 2).sum(axis=1), 1e-300)
+        ap = points[:, None, :] - a[None, :, :]
+        t = np.clip((ap * ab[None]).sum(axis=2) / den[None], 0.0, 1.0)
+        d2 = ((ap - t[..., None] * ab[None]) ** 2).sum(axis=2)
+        seg_hit = np.any(d2 <= (radius * (1 + 1e-9)) ** 2, axis=0)
+        near |= seg_hit | seg_hit[prv]
+    return near
 
 
 def _topic_of(name):

@@ -1,0 +1,172 @@
+# Copyright 2026 The infopath_ros authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+Markers for viewers (team): ``markers`` (visualization_msgs/MarkerArray, frame ``map``).
+
+Namespaces: ``region`` (the boundary), ``paths`` (closed line strip per robot),
+``waypoints`` (spheres), ``vehicles`` (a sphere per robot at its pose), ``footprints``
+(a flat disk of radius ``rho_r`` under each robot, persistent sensing), ``pois`` (one
+cylinder per point of interest, height and colour growing with the accumulation field
+``Z``), ``zones`` (the collision zones' arcs, from ``zones``). Published every
+``period_s`` of steady time from the newest inputs; an observer, never part of the lock
+step (it reads everything best-effort).
+"""
+
+import colorsys
+
+import numpy as np
+from geometry_msgs.msg import Point, PoseStamped
+from nav_msgs.msg import Path
+from sensor_msgs.msg import PointCloud2
+from std_msgs.msg import ColorRGBA
+from visualization_msgs.msg import Marker, MarkerArray
+
+from .. import conversions as cv
+from ..qos import SENSOR
+from .common import InfopathNode, Param, floats, run_node
+
+PARAMS = (
+    Param('n_robots', 1, 'Robots in the team', lo=1, hi=200),
+    Param('region', [0.0, 0.0, 1.0, 0.0, 1.0, 1.0, 0.0, 1.0], 'Region vertices [m]',
+          check=floats(what='region', even=True)),
+    Param('altitude_m', 1.0, 'Altitude of paths and vehicles [m]', lo=0.0, hi=1000.0),
+    Param('period_s', 0.2, 'Publication period [steady s]', lo=0.01, hi=60.0),
+    Param('persistent', False, 'Draw footprints and POIs'),
+    Param('collision', False, 'Draw the collision zones'),
+    Param('rho', [0.1], 'Footprint radius of each robot [m]', check=floats(what='rho', lo=0.0)),
+    Param('z_scale_m', 0.01, 'Cylinder height per unit of Z [m]', lo=0.0, hi=1e3,
+          read_only=False),
+)
+
+
+def robot_colour(j, n):
+    """Return a distinct colour for robot ``j`` of ``n`` (1-based)."""
+    r, g, b = colorsys.hsv_to_rgb((j - 1) / max(n, 1), 0.8, 0.9)
+    return ColorRGBA(r=r, g=g, b=b, a=1.0)
+
+
+class MarkersNode(InfopathNode):
+    """Draw the team's state for viewers (see the module docstring)."""
+
+    def __init__(self, **kwargs):
+        super().__init__('markers', PARAMS, **kwargs)
+        c = self.cfg
+        self.paths = {}
+        self.poses = {}
+        self.accum = None
+        self.zones = None
+        for j in range(1, c.n_robots + 1):
+            self.subscribe(Path, self.robot_topic(j, 'path'), SENSOR,
+                           lambda m, j=j: cv.path_from_msg(m, field=f'robot{j}/path'),
+                           lambda m, v, j=j: self.paths.__setitem__(j, v))
+            self.subscribe(PoseStamped, self.robot_topic(j, 'mocap/pose'), SENSOR,
+                           lambda m: cv.pose_from_msg(m)[0],
+                           lambda m, v, j=j: self.poses.__setitem__(j, v))
+        if c.persistent:
+            self.subscribe(PointCloud2, 'accumulation', SENSOR,
+                           lambda m: cv.cloud_from_msg(m, fields=('x', 'y', 'Z'),
+                                                       field='accumulation'),
+                           lambda m, v: setattr(self, 'accum', v))
+        if c.collision:
+            self.subscribe(PointCloud2, 'zones', SENSOR,
+                           lambda m: cv.cloud_from_msg(m, fields=('x', 'y', 'robot', 'zone'),
+                                                       field='zones'),
+                           lambda m, v: setattr(self, 'zones', v))
+        self.pub = self.create_publisher(MarkerArray, 'markers', SENSOR)
+        self.timer = self.create_timer(c.period_s, self.publish_markers, clock=self._steady)
+
+    def _marker(self, ns, mid, mtype, stamp):
+        m = Marker()
+        m.header.frame_id = cv.FRAME
+        m.header.stamp = stamp
+        m.ns, m.id, m.type, m.action = ns, mid, mtype, Marker.ADD
+        m.pose.orientation.w = 1.0
+        return m
+
+    def build(self):
+        """Return the MarkerArray of the newest inputs."""
+        c = self.cfg
+        stamp = self.get_clock().now().to_msg()
+        z = c.altitude_m
+        out = MarkerArray()
+        reg = np.asarray(c.region, dtype=float).reshape(-1, 2)
+        m = self._marker('region', 0, Marker.LINE_STRIP, stamp)
+        m.scale.x = 0.005
+        m.color = ColorRGBA(r=0.5, g=0.5, b=0.5, a=1.0)
+        m.points = [Point(x=float(x), y=float(y), z=0.0) for x, y in np.vstack([reg, reg[:1]])]
+        out.markers.append(m)
+        for j in range(1, c.n_robots + 1):
+            col = robot_colour(j, c.n_robots)
+            path = self.paths.get(j)
+            if path is not None:
+                m = self._marker('paths', j, Marker.LINE_STRIP, stamp)
+                m.scale.x = 0.004
+                m.color = col
+                m.points = [Point(x=float(x), y=float(y), z=z)
+                            for x, y in np.vstack([path, path[:1]])]
+                out.markers.append(m)
+                m = self._marker('waypoints', j, Marker.SPHERE_LIST, stamp)
+                m.scale.x = m.scale.y = m.scale.z = 0.012
+                m.color = col
+                m.points = [Point(x=float(x), y=float(y), z=z) for x, y in path]
+                out.markers.append(m)
+            pos = self.poses.get(j)
+            if pos is not None:
+                m = self._marker('vehicles', j, Marker.SPHERE, stamp)
+                m.pose.position = Point(x=float(pos[0]), y=float(pos[1]), z=float(pos[2]))
+                m.scale.x = m.scale.y = m.scale.z = 0.05
+                m.color = col
+                out.markers.append(m)
+                if c.persistent:
+                    rho = c.rho[min(j, len(c.rho)) - 1]
+                    m = self._marker('footprints', j, Marker.CYLINDER, stamp)
+                    m.pose.position = Point(x=float(pos[0]), y=float(pos[1]), z=0.001)
+                    m.scale.x = m.scale.y = 2.0 * rho
+                    m.scale.z = 0.002
+                    m.color = ColorRGBA(r=col.r, g=col.g, b=col.b, a=0.3)
+                    out.markers.append(m)
+        if self.accum is not None:
+            zz = self.accum['Z']
+            top = max(float(zz.max()), 1e-9)
+            for i, (x, y, v) in enumerate(zip(self.accum['x'], self.accum['y'], zz)):
+                m = self._marker('pois', i, Marker.CYLINDER, stamp)
+                h = max(float(v) * c.z_scale_m, 0.002)
+                m.pose.position = Point(x=float(x), y=float(y), z=h / 2)
+                m.scale.x = m.scale.y = 0.015
+                m.scale.z = h
+                f = float(v) / top
+                m.color = ColorRGBA(r=f, g=1.0 - f, b=0.2, a=0.9)
+                out.markers.append(m)
+        if self.zones is not None:
+            zs = self.zones
+            m = self._marker('zones', 0, Marker.POINTS, stamp)
+            m.scale.x = m.scale.y = 0.01
+            m.color = ColorRGBA(r=1.0, g=0.3, b=0.0, a=0.8)
+            m.points = [Point(x=float(x), y=float(y), z=z) for x, y in zip(zs['x'], zs['y'])]
+            out.markers.append(m)
+        return out
+
+    def publish_markers(self):
+        """Publish the markers."""
+        self.pub.publish(self.build())
+
+
+def main(args=None):
+    """Run the markers node."""
+    return run_node(MarkersNode, args)
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

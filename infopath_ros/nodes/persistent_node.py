@@ -1,0 +1,274 @@
+# Copyright 2026 The infopath_ros authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+Persistent sensing (per robot): speed profile, estimated margin and its gradient.
+
+Step ``j`` (every ``profile_every``-th, as the simulator's ``Team._update_profile``): with
+every robot's path of step ``j`` and this robot's estimate of step ``j``, robot ``r``
+solves the joint max-margin LP-S (``core.speed_lp.team_profiles``, SPEEDLP §3.2/§7.6)
+with **its own** estimate ``phi_hat_r`` at the points of interest and flies its own
+component. As in the simulator, estimates below ``POI_THRESHOLD`` of the robot's largest
+count as 0 and estimates at or above ``c`` are clipped just below it. Publishes:
+
+* ``speed_profile`` (PointCloud2 at this robot's waypoints ``x, y``: ``speed`` [m/s] of the
+  segment starting there, ``S_hat`` the estimated margin (SPEC (5.2)) and ``period`` [s]
+  in every row);
+* ``margin_gradient`` (PointCloud2 at the waypoints: ``dS_dx, dS_dy``, the envelope
+  gradient of ``S_hat_r`` w.r.t. this robot's waypoints, SPEEDLP §5.3) for the switch.
+
+Between solves, and when the LP does not solve, the last profile is republished with the
+new stamp. Decision: a robot whose own LP fails keeps its own profile (the simulator,
+which solves all at once, keeps every robot's profile when any LP fails).
+
+Margin guard (``guard``, the simulator's ``Team._guard``): in a shaping step the path
+controllers publish their proposed moved paths (``proposal``, rounds 0..2); this node
+re-solves its LP on all proposals with the estimate of its last solve and publishes
+``guard`` (PointCloud2 at the POIs: ``active`` - the POIs active in the new solution - and
+in every row ``bad`` (1 if ``S_hat_r`` would drop) and ``round``). The path controllers
+stop the waypoints near the POIs of the bad robots and propose again (see
+``path_controller_node``).
+"""
+
+import numpy as np
+from nav_msgs.msg import Path
+from sensor_msgs.msg import PointCloud2
+
+from .. import conversions as cv
+from ..core.engine import POI_THRESHOLD
+from ..core.speed_lp import smooth_profile, team_profiles
+from ..qos import STATE
+from .common import InfopathNode, Param, StepStore, WARN, OK, floats, run_node
+from .environment_node import BASIS_PARAMS, make_basis
+
+PARAMS = BASIS_PARAMS + (
+    Param('initial_path', [0.0, 0.0, 1.0, 0.0, 1.0, 1.0], 'Initial path of this robot '
+          '[m]', check=floats(what='initial_path', even=True)),
+    Param('pois', [0.5, 0.5], 'Points of interest x0, y0, ... [m]',
+          check=floats(what='pois', even=True)),
+    Param('rho', [0.1], 'Footprint radius of each robot [m]', check=floats(what='rho', lo=0.0)),
+    Param('c', [1.0], 'Consumption rate of each robot [field units / s]',
+          check=floats(what='c', lo=0.0)),
+    Param('v_min', [0.1], 'Lowest speed of each robot [m/s]', check=floats(what='v_min',
+                                                                          lo=0.0)),
+    Param('v_max', [1.0], 'Highest speed of each robot [m/s]', check=floats(what='v_max',
+                                                                           lo=0.0)),
+    Param('profile_every', 1, 'Re-solve the speed profile every this many steps', lo=1,
+          hi=100000),
+    Param('smooth', False, 'Fly the smoothed (OSQP) profile of SPEEDLP §8'),
+    Param('smooth_eps', 0.05, 'Fraction of the margin the smoothed profile may give up',
+          lo=0.0, hi=1.0),
+    Param('switching', True, 'Compute the margin gradient for the switch (3.4)/(5.4)'),
+    Param('guard', True, 'Answer the path controllers\' margin-guard proposals'),
+    Param('learning_laps', 1, 'Laps every robot learns (informational)', lo=0, hi=100),
+    Param('shaping_steps', 1000, 'Path-shaping steps (informational)', lo=0),
+)
+
+
+class PersistentNode(InfopathNode):
+    """Solve this robot's speed profile in lock step (see the module docstring)."""
+
+    def __init__(self, **kwargs):
+        super().__init__('persistent', PARAMS, robot_scoped=True, **kwargs)
+        c = self.cfg
+        self.region, self.basis = make_basis(c)
+        self.m = self.basis.size
+        self.r = c.robot
+        self.pois = np.asarray(c.pois, dtype=float).reshape(-1, 2)
+        self.poi_basis = self.basis.evaluate(self.pois)
+        self.cc = np.asarray(c.c, dtype=float)
+        self.rho = np.asarray(c.rho, dtype=float)
+        self.vmin = np.asarray(c.v_min, dtype=float)
+        self.vmax = np.asarray(c.v_max, dtype=float)
+        self.n = len(c.initial_path) // 2
+        self.k = 0
+        self.speeds = np.full(self.n, self.vmax[self.r - 1])
+        self.grad = np.zeros((self.n, 2))
+        self.S_hat = np.inf
+        self.period = np.nan
+        self.ph = np.zeros(len(self.pois))
+        self.lp_failures = 0
+        self.clipped = 0
+        self.store = StepStore()
+        self.guard_store = StepStore()
+        self.pub_profile = self.create_publisher(PointCloud2, 'speed_profile', STATE)
+        self.pub_grad = self.create_publisher(PointCloud2, 'margin_gradient', STATE)
+        self.pub_guard = self.create_publisher(PointCloud2, 'guard', STATE)
+        centres = self.basis.centres
+        self._xy = (centres[:, 0], centres[:, 1])
+        for j in range(1, c.n_robots + 1):
+            self.subscribe(Path, self.robot_topic(j, 'path'), STATE,
+                           lambda msg, j=j: (self._k(msg), cv.path_from_msg(
+                               msg, field=f'robot{j}/path')),
+                           lambda msg, v, j=j: self._put(f'path{j}', v))
+            if c.guard:
+                self.subscribe(PointCloud2, self.robot_topic(j, 'proposal'), STATE,
+                               lambda msg, j=j: (self._k(msg), cv.cloud_from_msg(
+                                   msg, fields=('x', 'y', 'round', 'moving', 'stopped'),
+                                   field=f'robot{j}/proposal')),
+                               lambda msg, v, j=j: self._on_proposal(j, v))
+        self.subscribe(PointCloud2, 'estimate', STATE,
+                       lambda msg: (self._k(msg), self._estimate(msg)),
+                       lambda msg, v: self._put('estimate', v))
+
+    def check_params(self, v):
+        """Refuse per-robot arrays of the wrong size and v_min >= v_max."""
+        for key in ('rho', 'c', 'v_min', 'v_max'):
+            if len(v[key]) != v['n_robots']:
+                return f'{key}: expected {v["n_robots"]} entries (one per robot)'
+        if any(lo >= hi for lo, hi in zip(v['v_min'], v['v_max'])):
+            return 'v_min: must be < v_max for every robot (SPEEDLP §2.3)'
+        if min(v['rho']) <= 0 or min(v['v_min']) <= 0:
+            return 'rho, v_min: must be > 0'
+        if v['robot'] > v['n_robots']:
+            return f'robot: {v["robot"]} > n_robots {v["n_robots"]}'
+        return None
+
+    # -- inputs ---------------------------------------------------------------------------
+    def _k(self, msg):
+        return cv.step_of_stamp(msg.header.stamp, epoch_s=self.cfg.epoch_s, dt=self.cfg.dt)
+
+    def _estimate(self, msg):
+        d = cv.cloud_from_msg(msg, fields=('x', 'y', 'a_hat'), n=self.m, field='estimate')
+        if not (np.allclose(d['x'], self._xy[0], atol=1e-9)
+                and np.allclose(d['y'], self._xy[1], atol=1e-9)):
+            raise ValueError("estimate.x/y: the points are not this basis's centres")
+        if np.any(d['a_hat'] < 0):
+            raise ValueError('estimate.a_hat: estimates must be >= 0')
+        return d['a_hat']
+
+    def _put(self, name, value):
+        k, v = value
+        self.store.put(name, k, v)
+        self._try_step()
+
+    def _try_step(self):
+        c = self.cfg
+        while True:
+            k = self.k
+            names = [f'path{j}' for j in range(1, c.n_robots + 1)] + ['estimate']
+            missing = self.store.missing(k, names)
+            if missing:
+                self.waiting(k, [n.replace('path', 'robot') + '/path' if n != 'estimate'
+                                 else n for n in missing])
+                return
+            self.waiting(k, [])
+            if k % c.profile_every == 0:
+                paths = [self.store.get(f'path{j}', k) for j in range(1, c.n_robots + 1)]
+                self._solve(paths, self.store.get('estimate', k))
+            self.store.prune(k)
+            self._publish(k)
+            self.k = k + 1
+
+    # -- the LP ---------------------------------------------------------------------------
+    def _solve(self, paths, a_hat):
+        """Re-solve this robot's profile (``Team._update_profile``, robot r's share)."""
+        c = self.cfg
+        r = self.r - 1
+        # The simulator forms every robot's row at once, (N, m) @ (m, P); the same shapes
+        # give the same rounding (a matrix-vector product rounds differently, and the LP
+        # turns 1e-16 into 1e-13 in the speeds).
+        ph = (np.tile(a_hat, (c.n_robots, 1)) @ self.poi_basis.T)[r]
+        ph = np.where(ph > POI_THRESHOLD * ph.max(), ph, 0.0)
+        ceiling = (1.0 - 1e-6) * float(self.cc.min())
+        if np.any(ph >= ceiling):
+            self.clipped += 1
+            ph = np.minimum(ph, ceiling)
+        rows = np.tile(ph, (c.n_robots, 1))
+        tp = team_profiles(paths, self.pois, rows, self.cc, self.rho, self.vmin, self.vmax,
+                           with_gradient=c.switching)
+        if tp.status[r] != 0:
+            self.lp_failures += 1
+            return
+        self.ph = ph
+        speeds = tp.speeds[r]
+        if c.smooth:
+            speeds = smooth_profile(paths, tp.profiles[r], self.pois, ph, self.cc, self.rho,
+                                    self.vmin, self.vmax, eps=c.smooth_eps).speeds[r]
+        self.speeds = np.asarray(speeds, dtype=float)
+        self.S_hat = float(tp.estimated_margins[r])
+        self.period = float(tp.periods[r])
+        if c.switching:
+            self.grad = np.asarray(tp.gradients[r], dtype=float)
+
+    def _publish(self, k):
+        c = self.cfg
+        stamp = cv.stamp_of_step(k, epoch_s=c.epoch_s, dt=c.dt)
+        path = self.store.get(f'path{self.r}', k)
+        if path is None:
+            path = np.asarray(c.initial_path, dtype=float).reshape(-1, 2)
+        n = len(path)
+        s_hat = self.S_hat if np.isfinite(self.S_hat) else 1e300
+        self.pub_profile.publish(cv.cloud_to_msg(
+            {'x': path[:, 0], 'y': path[:, 1], 'speed': self.speeds,
+             'S_hat': np.full(n, s_hat),
+             'period': np.full(n, self.period if np.isfinite(self.period) else 0.0)},
+            stamp=stamp))
+        self.pub_grad.publish(cv.cloud_to_msg(
+            {'x': path[:, 0], 'y': path[:, 1], 'dS_dx': np.nan_to_num(self.grad[:, 0]),
+             'dS_dy': np.nan_to_num(self.grad[:, 1])}, stamp=stamp))
+        self.note('step', k)
+        self.note('S_hat', f'{self.S_hat:.6g}')
+        self.note('lp_failures', self.lp_failures)
+        self.note('estimate_clipped_steps', self.clipped)
+
+    # -- the guard ------------------------------------------------------------------------
+    def _on_proposal(self, j, value):
+        k, d = value
+        rnd = int(d['round'][0])
+        self.guard_store.put(f'{j}:{rnd}', k, d)
+        c = self.cfg
+        names = [f'{i}:{rnd}' for i in range(1, c.n_robots + 1)]
+        if self.guard_store.missing(k, names):
+            return
+        props = [self.guard_store.get(n, k) for n in names]
+        bad, active = 0.0, np.zeros(len(self.pois))
+        moving = any(p['moving'][0] > 0 for p in props)
+        stopped = rnd == 0 or any(p['stopped'][0] > 0 for p in props)
+        # The path controllers skip the verdict when nothing moves or nothing was stopped
+        # (the simulator's early exits); answer anyway so that nobody waits.
+        if moving and stopped:
+            paths = [np.column_stack([p['x'], p['y']]) for p in props]
+            rows = np.tile(self.ph, (c.n_robots, 1))
+            tp = team_profiles(paths, self.pois, rows, self.cc, self.rho, self.vmin,
+                               self.vmax)
+            new_s = float(tp.estimated_margins[self.r - 1])
+            if np.isfinite(self.S_hat):
+                floor = self.S_hat - 1e-9 * max(1.0, abs(self.S_hat))
+            else:
+                floor = -np.inf
+            if not new_s >= floor:       # NaN (a failed LP) counts as bad
+                bad = 1.0
+                act = tp.profiles[self.r - 1].active_pois
+                active[np.asarray(act, dtype=int)] = 1.0
+        self.pub_guard.publish(cv.cloud_to_msg(
+            {'x': self.pois[:, 0], 'y': self.pois[:, 1], 'active': active,
+             'bad': np.full(len(self.pois), bad), 'round': np.full(len(self.pois), rnd)},
+            stamp=cv.stamp_of_step(k, epoch_s=c.epoch_s, dt=c.dt)))
+        self.guard_store.prune(k)
+
+    def health(self):
+        """Report LP failures."""
+        if self.lp_failures:
+            return WARN, f'{self.lp_failures} LP failures (kept the last profile)'
+        return OK, f'step {self.k}, S_hat {self.S_hat:.4g}'
+
+
+def main(args=None):
+    """Run the persistent-sensing node."""
+    return run_node(PersistentNode, args)
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())
