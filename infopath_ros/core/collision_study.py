@@ -38,13 +38,14 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .arbiter import Arbiter, find_cycle, POLICIES
+from .arbiter import Arbiter, POLICIES
 from .collision_zones import (as_closed_path, check_starts, compute_collision_zones,
                               path_point, PathTiming)
 
 __all__ = [
     'TrajectorySet', 'StudyCase', 'InstanceResult', 'parse_collision_sets',
     'load_collision_sets', 'shape_waypoints', 'make_cases', 'simulate_set',
+    'simulate_sets',
     'check_step', 'empirical_margin', 'run_study', 'rank_policies',
 ]
 
@@ -387,99 +388,180 @@ def empirical_margin(phi, c, coverage, elapsed):
 
 
 # -- batched simulation -------------------------------------------------------------------
-class _Batch:
-    """
-    Paths and per-instance speed profiles of a batch, flattened for one-call lookups.
+def _row_any(mask):
+    """Return ``mask.any(axis=1)`` of a C-contiguous bool array of width 4 or 8 as one view."""
+    w = mask.shape[1]
+    if w == 4:
+        return mask.view(np.uint32).ravel() != 0
+    if w == 8:
+        return mask.view(np.uint64).ravel() != 0
+    return mask.any(axis=1)
 
-    Robot r of instance b has path arrays padded to ``nmax`` segments (padding repeats
-    the end values, so it is never selected) and a profile clock: ``x_from_tau`` maps a
-    clock value to the unrolled arc length reached under the piecewise-constant profile,
-    ``tau_from_x`` is its inverse.
+
+def _has_cycle(waits_for):
+    """Return whether an out-degree-1 graph (``waits_for[r]``, -1: none) has a cycle."""
+    n = len(waits_for)
+    for s in range(n):
+        k = s
+        for _ in range(n):
+            k = waits_for[k]
+            if k < 0:
+                break
+        else:          # n hops without reaching a sink: a node repeated
+            return True
+    return False
+
+
+class _Paths:
+    """
+    Arc-length geometry of one set's paths, for positions on the plane.
+
+    Robot r's segment arrays are padded to ``nmax`` segments (padding repeats the end
+    values, so it is never selected); lookups use one ``searchsorted`` on the rows laid end
+    to end (``r * big_l`` apart) and flat ``take`` gathers (cheaper than fancy indexing).
     """
 
-    def __init__(self, paths, speeds):
-        self.N = len(paths)
-        self.B = len(speeds)
+    def __init__(self, paths):
         segs = []
         for p in paths:
             A = np.asarray(p, dtype=float)
             d = np.roll(A, -1, 0) - A
             la = np.linalg.norm(d, axis=1)
             segs.append((A, d / la[:, None], la))
+        self.N = N = len(segs)
         self.nseg = np.array([s[2].size for s in segs])
-        nmax = int(self.nseg.max())
-        self.nmax = nmax
-        N, B = self.N, self.B
+        self.nmax = nmax = int(self.nseg.max())
         self.L = np.array([s[2].sum() for s in segs])
         self.scum = np.empty((N, nmax + 1))
-        self.A = np.zeros((N, nmax, 2))
-        self.u = np.zeros((N, nmax, 2))
+        A_ = np.zeros((N, nmax, 2))
+        u_ = np.zeros((N, nmax, 2))
         for r, (A, u, la) in enumerate(segs):
             c = np.concatenate([[0.0], np.cumsum(la)])
             self.scum[r] = np.concatenate([c, np.full(nmax - la.size, c[-1])])
-            self.A[r, :la.size], self.u[r, :la.size] = A, u
+            A_[r, :la.size], u_[r, :la.size] = A, u
         self.big_l = float(self.L.max()) + 1.0
-        self.sflat = (self.scum + self.big_l * np.arange(N)[:, None]).ravel()
-        self.v = np.ones((B, N, nmax))
-        for b in range(B):
-            for r in range(N):
-                self.v[b, r, :self.nseg[r]] = speeds[b][r]
-        la_pad = np.diff(self.scum, axis=1)                              # (N, nmax)
-        self.tcum = np.concatenate(
-            [np.zeros((B, N, 1)), np.cumsum(la_pad[None] / self.v, axis=2)], axis=2)
-        self.T = self.tcum[:, :, -1]                                     # (B, N)
-        self.big_t = float(self.T.max()) + 1.0
-        self.row = (np.arange(B)[:, None] * N + np.arange(N)[None, :])   # (B, N)
-        self.tflat = (self.tcum + self.big_t * self.row[:, :, None]).ravel()
-        self.rr = np.broadcast_to(np.arange(N), (B, N))
-        # Flat views and index offsets for x_from_tau (np.take on flat arrays is the
-        # cheapest gather numpy offers for these small batches).
-        self.toff = self.big_t * self.row
-        self.tbase1 = self.row * (nmax + 1) + 1     # searchsorted 'right' minus one
-        self.tflat0 = self.tcum.ravel()
-        self.tbase = self.row * (nmax + 1)
+        r = np.arange(N)
+        self.key_off = self.big_l * r
+        self.sflat = (self.scum + self.key_off[:, None]).ravel()
         self.sflat0 = self.scum.ravel()
-        self.sbase = self.rr * (nmax + 1)
-        self.vflat = self.v.ravel()
-        self.vbase = self.row * nmax
-        self.jmax = np.broadcast_to(self.nseg - 1, (B, N))
-
-    def _seg_of(self, p, r):
-        j = np.searchsorted(self.sflat, p + self.big_l * r, side='right') - 1 \
-            - r * (self.nmax + 1)
-        return np.clip(j, 0, self.nseg[r] - 1)
+        self.sbase = r * (nmax + 1)
+        self.sbase1 = self.sbase + 1        # searchsorted 'right' minus one
+        self.abase = r * nmax
+        self.jmax = self.nseg - 1
+        self.Ax, self.Ay = A_[..., 0].ravel(), A_[..., 1].ravel()
+        self.ux, self.uy = u_[..., 0].ravel(), u_[..., 1].ravel()
 
     def xy(self, x):
-        """Return the plane positions (..., N, 2) of unrolled arc lengths (..., N)."""
+        """Return the plane coordinates ``X, Y`` (..., N) of unrolled arc lengths (..., N)."""
         p = np.mod(x, self.L)
-        r = np.arange(self.N)
-        j = np.searchsorted(self.sflat, p + self.big_l * r, side='right') - 1 \
-            - r * (self.nmax + 1)
-        np.clip(j, 0, self.nseg - 1, out=j)
-        off = p - self.scum[r, j]
-        return self.A[r, j] + off[..., None] * self.u[r, j]
+        j = np.searchsorted(self.sflat, p + self.key_off, side='right') - self.sbase1
+        np.clip(j, 0, self.jmax, out=j)
+        off = p - self.sflat0.take(j + self.sbase)
+        k = j + self.abase
+        return (self.Ax.take(k) + off * self.ux.take(k),
+                self.Ay.take(k) + off * self.uy.take(k))
 
-    def xy_at(self, b, r, x):
-        """Return plane positions of selected (instance, robot, arc length) triples."""
-        p = np.mod(x, self.L[r])
-        j = self._seg_of(p, r)
-        return self.A[r, j] + (p - self.scum[r, j])[..., None] * self.u[r, j]
+
+class _Batch:
+    """
+    Per-slot speed profiles of a batch of instances of several sets, flattened.
+
+    Slot ``(b, r)`` of the ``(B, W)`` state is robot r of instance b; slots beyond the
+    instance's robot count are padding that follow the instance's robot 0 profile and never
+    reach the arbiter. ``x_from_tau`` maps a profile clock to the unrolled arc length
+    under the piecewise-constant profile, ``tau_from_x`` is its inverse.
+
+    ``x_from_tau`` keeps each slot's current segment and checks it with two gathers
+    (the clock moves less than one segment per step), falling back to the next segment and
+    then to a full row comparison; the segment is exactly the one ``searchsorted`` on the
+    slot's own clock row would give, which a ``searchsorted`` on all rows laid end to end
+    (the former method) reproduced up to the rounding of the row offsets (~1e-12 s).
+    """
+
+    def __init__(self, geoms, gid, speeds, width):
+        B, W = len(gid), int(width)
+        nmax = max(g.nmax for g in geoms)
+        scum_p, L_p, nseg_p, poff = [], [], [], []
+        for g in geoms:
+            poff.append(len(L_p))
+            for r in range(g.N):
+                row = g.scum[r]
+                scum_p.append(np.concatenate([row, np.full(nmax - g.nmax, row[-1])]))
+                L_p.append(g.L[r])
+                nseg_p.append(g.nseg[r])
+        scum_p, L_p, nseg_p = np.array(scum_p), np.array(L_p), np.array(nseg_p)
+        self.nrob = np.array([geoms[g].N for g in gid])
+        rr = np.arange(W)[None, :].repeat(B, 0)
+        rr[rr >= self.nrob[:, None]] = 0                                 # padding: robot 0
+        self.pid = np.asarray(poff)[np.asarray(gid)][:, None] + rr       # (B, W)
+        self.B, self.W, self.nmax = B, W, nmax
+        self.scum_p = scum_p
+        self.L = L_p[self.pid]
+        self.nseg = nseg_p[self.pid]
+        self.jmax = self.nseg - 1
+        v = np.ones((B, W, nmax))
+        for b in range(B):
+            for r in range(W):
+                sp = speeds[b][rr[b, r]]
+                v[b, r, :sp.size] = sp
+        self.v = v
+        la_pad = np.diff(scum_p[self.pid], axis=2)                       # (B, W, nmax)
+        self.tcum = np.concatenate([np.zeros((B, W, 1)), np.cumsum(la_pad / v, axis=2)],
+                                   axis=2)
+        self.T = self.tcum[:, :, -1]
+        row = np.arange(B)[:, None] * W + np.arange(W)[None, :]
+        self.tbase = row * (nmax + 1)
+        self.vbase = row * nmax
+        self.sbase = self.pid * (nmax + 1)
+        self.tflat0 = self.tcum.ravel()
+        self.sflat0 = scum_p.ravel()
+        self.vflat = v.ravel()
+        # Bounds that accept segment j for a clock phase: [tcum_j, tcum_{j+1}), open at
+        # both ends of the profile (searchsorted then clip does the same there).
+        lo = self.tcum.copy()
+        lo[:, :, 0] = -np.inf
+        hi = np.full_like(self.tcum, np.inf)
+        hi[:, :, :-1] = self.tcum[:, :, 1:]
+        jj = np.arange(nmax + 1)[None, None, :]
+        hi[jj >= self.jmax[:, :, None]] = np.inf
+        self.lo_chk, self.hi_chk = lo.ravel(), hi.ravel()
+        self.tcum2 = self.tcum.reshape(B * W, nmax + 1)
+        self.jt = np.zeros((B, W), dtype=np.intp)
+        self._jtf, self._tbf, self._jmf = self.jt.ravel(), self.tbase.ravel(), \
+            self.jmax.ravel()
 
     def x_from_tau(self, tau):
-        """Return the unrolled arc lengths (B, N) reached at profile clock ``tau``."""
+        """Return the unrolled arc lengths (B, W) reached at profile clock ``tau``."""
         laps = np.floor(tau / self.T)
         ph = tau - laps * self.T
-        j = np.searchsorted(self.tflat, ph + self.toff, side='right') - self.tbase1
-        np.clip(j, 0, self.jmax, out=j)
+        idx = self.jt + self.tbase
+        ok = (self.lo_chk.take(idx) <= ph) & (ph < self.hi_chk.take(idx))
+        if not ok.all():
+            jtf, phf = self._jtf, ph.ravel()
+            bad = np.flatnonzero(~ok)
+            jb = jtf[bad] + 1
+            phb = phf[bad]
+            ib = jb + self._tbf[bad]
+            ok1 = (jb <= self._jmf[bad]) & (self.lo_chk.take(ib) <= phb) \
+                & (phb < self.hi_chk.take(ib))
+            jtf[bad[ok1]] = jb[ok1]
+            rest = bad[~ok1]
+            if rest.size:
+                jr = np.sum(self.tcum2[rest] <= phf[rest, None], axis=1) - 1
+                jtf[rest] = np.clip(jr, 0, self._jmf[rest])
+            idx = self.jt + self.tbase
+        j = self.jt
         return (laps * self.L + self.sflat0.take(j + self.sbase)
-                + (ph - self.tflat0.take(j + self.tbase)) * self.vflat.take(j + self.vbase))
+                + (ph - self.tflat0.take(idx)) * self.vflat.take(j + self.vbase))
 
     def tau_from_x(self, b, r, x):
-        """Return the profile clock of selected (instance, robot, unrolled x) triples."""
-        laps = np.floor(x / self.L[r])
-        p = x - laps * self.L[r]
-        j = self._seg_of(p, r)
-        return laps * self.T[b, r] + self.tcum[b, r, j] + (p - self.scum[r, j]) \
+        """Return the profile clock of selected (instance, slot, unrolled x) triples."""
+        L = self.L[b, r]
+        laps = np.floor(x / L)
+        p = x - laps * L
+        j = np.sum(self.scum_p[self.pid[b, r]] <= p[:, None], axis=1) - 1
+        j = np.clip(j, 0, self.jmax[b, r])
+        return laps * self.T[b, r] + self.tcum[b, r, j] + (p - self.scum_p[self.pid[b, r], j]) \
             / self.v[b, r, j]
 
 
@@ -522,62 +604,135 @@ def simulate_set(tset, cases, policies, *, steps, zones=None, trace=(), stall_fa
         One per instance, case-major then policy.
 
     """
-    check_step(tset)
+    return simulate_sets([(tset, cases, zones, trace)], policies, steps=steps,
+                         stall_factor=stall_factor, continue_cost=continue_cost,
+                         progress=progress)[0]
+
+
+def simulate_sets(groups, policies, *, steps, stall_factor=3.0, continue_cost='sum',
+                  progress=None):
+    """
+    Simulate the (case, policy) instances of several trajectory sets in one batch.
+
+    All instances advance together as one ``(B, W)`` array (``W`` the largest robot count,
+    rounded up to 4 or 8 so a row's "any" is one integer view); an instance with fewer
+    robots has padding slots that never reach its arbiter and are left out of every
+    measurement. Each instance's result is the same as :func:`simulate_set` of its set
+    alone: every batched operation is element-wise per slot or a reduction over one
+    instance's own robots.
+
+    Parameters
+    ----------
+    groups : sequence of tuple
+        ``(tset, cases, zones, trace)`` per set, as the arguments of :func:`simulate_set`
+        (``zones`` may be ``None``). All sets must share ``dt`` and ``n_pois``.
+    policies : sequence of str
+        Policies, run for every case of every set.
+    steps : int
+        Number of steps.
+    stall_factor, continue_cost, progress
+        As in :func:`simulate_set`.
+
+    Returns
+    -------
+    list of list of InstanceResult
+        Per group, one result per instance, case-major then policy.
+
+    """
     for p in policies:
         if p not in POLICIES:
             raise ValueError(f'policies: unknown policy {p!r}; known: {POLICIES}')
     if int(steps) < 1:
         raise ValueError(f'steps: must be >= 1, got {steps}')
     steps = int(steps)
-    n = len(tset.paths)
-    if zones is None:
-        zones = compute_collision_zones(tset.paths, tset.safety_radius)
-    dt = tset.dt
+    groups = [tuple(g) for g in groups]
+    if not groups:
+        return []
+    for g in groups:
+        check_step(g[0])
+    dt, m = groups[0][0].dt, groups[0][0].n_pois
+    for g in groups:
+        if g[0].dt != dt or g[0].n_pois != m:
+            raise ValueError(f'{g[0].name}: dt {g[0].dt} and n_pois {g[0].n_pois} must equal '
+                             f'those of {groups[0][0].name} ({dt}, {m}) to share a batch')
     P = len(policies)
-    B = len(cases) * P
-    case_of = np.repeat(np.arange(len(cases)), P)
-    pol_of = [policies[i % P] for i in range(B)]
-    bat = _Batch(zones.paths, [cases[case_of[b]].speeds for b in range(B)])
-    timings = [PathTiming(zones.paths, c.speeds, pois=c.pois,
-                          footprint_radius=tset.footprint_radius) for c in cases]
-    tm_of = [timings[case_of[b]] for b in range(B)]
-    cons = np.full(n, tset.consumption)
-    arbs = [Arbiter(zones, tm_of[b], pol_of[b], starts=cases[case_of[b]].starts,
-                    phi=cases[case_of[b]].phi, c=cons, continue_cost=continue_cost)
-            for b in range(B)]
-    x0 = np.array([cases[case_of[b]].starts for b in range(B)])      # (B, N) unrolled
+    geoms, gid, case_of, pol_of, tm_of, arbs, nrob = [], [], [], [], [], [], []
+    starts, lim_of, stall_lim, lp_of, g_rows = [], [], [], [], []
+    for gi, (tset, cases, zones, _) in enumerate(groups):
+        n = len(tset.paths)
+        if zones is None:
+            zones = compute_collision_zones(tset.paths, tset.safety_radius)
+        geoms.append(_Paths(zones.paths))
+        timings = [PathTiming(zones.paths, c.speeds, pois=c.pois,
+                              footprint_radius=tset.footprint_radius) for c in cases]
+        cons = np.full(n, tset.consumption)
+        lo = len(gid)
+        for ci, c in enumerate(cases):
+            for p in policies:
+                gid.append(gi)
+                case_of.append(ci)
+                pol_of.append(p)
+                tm_of.append(timings[ci])
+                nrob.append(n)
+                arbs.append(Arbiter(zones, timings[ci], p, starts=c.starts, phi=c.phi,
+                                    c=cons, continue_cost=continue_cost))
+                starts.append(c.starts)
+                lim_of.append(2.0 * tset.safety_radius)
+                stall_lim.append(stall_factor * c.periods.sum())
+                lp_of.append(c.lp_margin)
+        g_rows.append((lo, len(gid)))
+    B = len(gid)
+    nmax_r = max(nrob) if nrob else 1
+    W = 4 if nmax_r <= 4 else 8 if nmax_r <= 8 else nmax_r
+    speeds = [groups[gid[b]][1][case_of[b]].speeds for b in range(B)]
+    bat = _Batch(geoms, gid, speeds, W)
+    x0 = np.zeros((B, W))
+    for b in range(B):
+        x0[b, :nrob[b]] = starts[b]
     x = x0.copy()
-    tau = np.empty((B, n))
-    for r in range(n):
-        tau[:, r] = bat.tau_from_x(np.arange(B), r, x[:, r])
-    f0 = [[tm_of[b].coverage(r, x0[b, r]) for r in range(n)] for b in range(B)]
-    ent = np.array([a.next_entry_x for a in arbs])
-    rel = np.array([a.next_release_x for a in arbs])
-    wait = np.zeros((B, n), dtype=bool)
-    stop_x = np.full((B, n), np.inf)
-    m = tset.n_pois
-    stand_tot = np.zeros((B, n))          # current standing episode's length [s]
-    stand_beg = np.zeros((B, n))
-    stand_cov = np.zeros((B, n, m))       # coverage while standing, finished episodes
+    bi, ri = np.nonzero(np.ones((B, W), dtype=bool))
+    tau = bat.tau_from_x(bi, ri, x.ravel()).reshape(B, W)
+    f0 = [[tm_of[b].coverage(r, x0[b, r]) for r in range(nrob[b])] for b in range(B)]
+    inf = np.inf
+    pad_inf = [[inf] * (W - k) for k in range(W + 1)]
+    pad_false = [[False] * (W - k) for k in range(W + 1)]
+    # Entering edges of robots that are not waiting (a waiting robot's own edge does not
+    # trigger), and release edges of instances in which someone waits.
+    ent = np.full((B, W), inf)
+    for b in range(B):
+        ent[b, :nrob[b]] = arbs[b].next_entry_x
+    rel = np.full((B, W), inf)
+    wait = np.zeros((B, W), dtype=bool)
+    stop_x = np.full((B, W), inf)
+    stand_tot = np.zeros((B, W))          # current standing episode's length [s]
+    stand_beg = np.zeros((B, W))
+    stand_cov = np.zeros((B, W, m))       # coverage while standing, finished episodes
     episodes = [[] for _ in range(B)]     # window instances: (r, t0, t1, covers)
     win = [b for b in range(B) if arbs[b].window_s is not None]
     win_set = set(win)
     win_col = {b: i for i, b in enumerate(win)}
     wsteps = {b: max(1, int(np.ceil(arbs[b].window_s / dt))) for b in win}
     wmax = max(wsteps.values()) + 1 if win else 1
-    xring = np.zeros((wmax, len(win), n)) if win else None
-    lim = 2.0 * tset.safety_radius
-    min_sep = np.full(B, np.inf)
+    xring = np.zeros((wmax, len(win), W)) if win else None
+    win_idx = np.asarray(win, dtype=np.intp)
+    lim = np.asarray(lim_of)
+    min_sep = np.full(B, inf)
     collisions = np.zeros(B, dtype=int)
-    run = np.zeros((B, n))
-    max_run = np.zeros((B, n))
-    stall_lim = np.array([stall_factor * cases[case_of[b]].periods.sum() for b in range(B)])
-    stalled = np.zeros((B, n), dtype=bool)
+    run = np.zeros((B, W))
+    max_run = np.zeros((B, W))
+    stall_lim = np.asarray(stall_lim)
+    stalled = np.zeros((B, W), dtype=bool)
     cycles = np.zeros(B, dtype=int)
-    trace = sorted({int(c) for c in trace})
-    tr_rows = [b for b in range(B) if case_of[b] in trace]
-    tr = np.zeros((len(tr_rows), steps, n, 2), dtype=np.float32) if tr_rows else None
-    iu = np.triu_indices(n, 1)
+    # Traces: per group, the rows of its traced cases.
+    tr_rows, tr = [], []
+    for gi, (tset, cases, _, trace) in enumerate(groups):
+        lo, hi = g_rows[gi]
+        tc = {int(c) for c in trace}
+        rows = [b - lo for b in range(lo, hi) if case_of[b] in tc]
+        tr_rows.append(rows)
+        tr.append(np.zeros((len(rows), steps, len(tset.paths), 2), dtype=np.float32)
+                  if rows else None)
+    pairs = [np.triu_indices(len(g[0].paths), 1) for g in groups]
     tick = max(1, steps // 100)
     stand_any = False
 
@@ -588,6 +743,7 @@ def simulate_set(tset, cases, policies, *, steps, zones=None, trace=(), stall_fa
         """Coverage (N, m) of instance b over [0, t] (or its window) and the elapsed."""
         tm = tm_of[b]
         xb = x[b]
+        n = nrob[b]
         ongoing = [stand_tot[b, r] * covers(b, r, xb[r]) if stand_tot[b, r] > 0 else 0.0
                    for r in range(n)]
         if b not in win_set:
@@ -612,93 +768,117 @@ def simulate_set(tset, cases, policies, *, steps, zones=None, trace=(), stall_fa
         return tau_b, t - t_lo
 
     chunk = 200
-    xbuf = np.empty((chunk, B, n))
-    mbuf = np.empty((chunk, B, n), dtype=bool)
+    xbuf = np.empty((chunk, B, W))
+    mbuf = np.empty((chunk, B, W), dtype=bool)
 
     def measure(cnt, k_end):
         """Separation, collisions, traces and stop runs of the buffered steps."""
         nonlocal run
-        xs = xbuf[:cnt]
-        xy = bat.xy(xs.reshape(cnt * B, n)).reshape(cnt, B, n, 2)
-        dd = xy[:, :, iu[0]] - xy[:, :, iu[1]]
-        d = np.sqrt(np.min(np.einsum('cbpi,cbpi->cbp', dd, dd), axis=2))     # (cnt, B)
-        np.minimum(min_sep, d.min(axis=0), out=min_sep)
-        collisions[:] += np.sum(d <= lim, axis=0)
-        if tr_rows:
-            tr[:, k_end - cnt:k_end] = np.swapaxes(xy[:, tr_rows], 0, 1)
+        for gi, geo in enumerate(geoms):
+            lo, hi = g_rows[gi]
+            if hi == lo:
+                continue
+            n = geo.N
+            X, Y = geo.xy(xbuf[:cnt, lo:hi, :n])                        # (cnt, Bg, n)
+            i0, i1 = pairs[gi]
+            dx = X[:, :, i0] - X[:, :, i1]
+            dy = Y[:, :, i0] - Y[:, :, i1]
+            d = np.sqrt(np.min(dx * dx + dy * dy, axis=2))               # (cnt, Bg)
+            np.minimum(min_sep[lo:hi], d.min(axis=0), out=min_sep[lo:hi])
+            collisions[lo:hi] += np.sum(d <= lim[lo:hi], axis=0)
+            if tr_rows[gi]:
+                rows = tr_rows[gi]
+                tr[gi][:, k_end - cnt:k_end] = np.swapaxes(
+                    np.stack([X[:, rows], Y[:, rows]], axis=-1), 0, 1)
         # Stop runs: time since the last step in which the robot moved.
         idx = np.arange(cnt)[:, None, None]
         last = np.maximum.accumulate(np.where(mbuf[:cnt], idx, -1), axis=0)
         runs = np.where(last >= 0, (idx - last) * dt, run[None] + (idx + 1) * dt)
-        np.maximum(max_run, runs.max(axis=0), out=max_run)
-        stalled[:] |= runs.max(axis=0) > stall_lim[:, None]
+        rmax = runs.max(axis=0)
+        np.maximum(max_run, rmax, out=max_run)
+        stalled[:] |= rmax > stall_lim[:, None]
         run = runs[-1]
 
+    n_wait = 0
     for k in range(steps):
         t = k * dt
         kc = k % chunk
         xbuf[kc] = x
         if win:
-            xring[k % wmax] = x[win]
+            xring[k % wmax] = x[win_idx]
         # Requested motion: the profile clock runs on by dt.
         tau_req = tau + dt
         adv = bat.x_from_tau(tau_req) - x
         np.maximum(adv, 0.0, out=adv)
         # The arbiter runs where a robot reaches an entering edge, or passes an exit
         # edge while someone waits (flags are otherwise lowered lazily at the next call).
-        any_wait = wait.any(axis=1)
-        trig = np.any(~wait & (x + adv >= ent), axis=1)
-        if any_wait.any():
-            trig |= any_wait & np.any(x >= rel, axis=1)
-            out = np.where(wait, np.clip(stop_x - x, 0.0, adv), adv)
+        if n_wait:
+            trig = _row_any((x + adv >= ent) | (x >= rel))
+            out = np.minimum(np.maximum(stop_x - x, 0.0), adv)
         else:
+            trig = _row_any(x + adv >= ent)
             out = adv.copy()
-        bs = np.nonzero(trig)[0]
+        bs = np.flatnonzero(trig)
         if bs.size:
             advl, xl = adv[bs].tolist(), x[bs].tolist()
             outs, ents, rels, waits = [], [], [], []
             for i, b in enumerate(bs.tolist()):
                 a = arbs[b]
-                outs.append(a.step_lists(t, advl[i], xl[i],
-                                         lambda b=b, t=t, k=k: coverage_so_far(b, t, k)))
-                ents.append(a.next_entry_x)
-                rels.append(a.next_release_x)
-                waits.append(a.waiting_mask)
-                if max(a.waits_for) >= 0 and find_cycle(a.deadlock_edges()) is not None:
+                n = nrob[b]
+                cb = None if a.policy in ('greedy', 'min_time') else \
+                    (lambda b=b, t=t, k=k: coverage_so_far(b, t, k))
+                if n == W:
+                    outs.append(a.step_lists(t, advl[i], xl[i], cb))
+                else:
+                    ai = advl[i]
+                    outs.append(a.step_lists(t, ai[:n], xl[i][:n], cb) + ai[n:])
+                wm = a.waiting_mask
+                ne = a.next_entry_x
+                if True in wm:
+                    ents.append([inf if w else e for e, w in zip(ne, wm)] + pad_inf[n])
+                    rels.append(a.next_release_x + pad_inf[n])
+                else:
+                    ents.append(ne + pad_inf[n])
+                    rels.append(pad_inf[0])
+                if max(a.waits_for) >= 0 and _has_cycle(a.waits_for):
                     cycles[b] += 1
+                waits.append(wm + pad_false[n])
             out[bs] = outs
             ent[bs] = ents
             rel[bs] = rels
-            wait[bs] = waits
-            stop_x[bs] = np.where(wait[bs], x[bs] + out[bs], np.inf)
+            wb_ = np.array(waits)
+            n_wait += int(wb_.sum()) - int(wait[bs].sum())
+            wait[bs] = wb_
+            stop_x[bs] = np.where(wb_, x[bs] + out[bs], inf)
         full = out >= adv
         moving = out > 1e-12
         mbuf[kc] = moving
         x_new = x + out
-        if full.all():
+        all_full = full.all()
+        if all_full:
             tau_new = tau_req
         else:
             tau_new = np.where(full, tau_req, tau)
             part = ~full & moving
-            if np.any(part):
-                bs, rs = np.nonzero(part)
-                tau_new[bs, rs] = bat.tau_from_x(bs, rs, x_new[bs, rs])
+            if part.any():
+                pb, pr = np.nonzero(part)
+                tau_new[pb, pr] = bat.tau_from_x(pb, pr, x_new[pb, pr])
         # Standing: flush episodes of robots that move again, then add this step's.
         if stand_any:
             flush = moving & (stand_tot > 0)
-            if np.any(flush):
+            if flush.any():
                 for b, r in zip(*np.nonzero(flush)):
                     cv = covers(b, r, x[b, r])
                     stand_cov[b, r] += stand_tot[b, r] * cv
                     if b in win_set:
                         episodes[b].append((r, stand_beg[b, r], t, cv))
                 stand_tot[flush] = 0.0
-        if not full.all():
+        if not all_full:
             stand = np.where(full, 0.0, dt - (tau_new - tau))
             new_ep = (stand > 0) & (stand_tot == 0)
             stand_beg[new_ep] = t + dt - stand[new_ep]
             stand_tot += stand
-        stand_any = bool(np.any(stand_tot > 0))
+        stand_any = bool((stand_tot > 0).any())
         x, tau = x_new, tau_new
         if kc == chunk - 1 or k == steps - 1:
             measure(kc + 1, k + 1)
@@ -707,46 +887,72 @@ def simulate_set(tset, cases, policies, *, steps, zones=None, trace=(), stall_fa
     if progress is not None and steps % tick:
         progress(steps % tick)
     elapsed = steps * dt
-    total = np.empty((B, n, m))
-    for b in range(B):
-        for r in range(n):
-            total[b, r] = (tm_of[b].coverage(r, x[b, r]) - f0[b][r] + stand_cov[b, r]
-                           + (stand_tot[b, r] * covers(b, r, x[b, r])
-                              if stand_tot[b, r] > 0 else 0.0))
-    phi = np.array([cases[case_of[b]].phi for b in range(B)])
-    margin = empirical_margin(phi, tset.consumption, total, elapsed)
     results = []
-    for b in range(B):
-        results.append(InstanceResult(
-            case=int(case_of[b]), policy=pol_of[b], collisions=int(collisions[b]),
-            deadlocks=int(stalled[b].sum()), graph_cycles=int(cycles[b]),
-            min_separation=float(min_sep[b]), separation_limit=lim,
-            empirical_margin=float(margin[b]), lp_margin=cases[case_of[b]].lp_margin,
-            stops=int(arbs[b].stops.sum()), max_stop_s=float(max_run[b].max()),
-            decisions=int(arbs[b].decisions),
-            trace=tr[tr_rows.index(b)] if b in tr_rows else None))
+    for gi, (tset, cases, _, _) in enumerate(groups):
+        lo, hi = g_rows[gi]
+        n = len(tset.paths)
+        total = np.empty((hi - lo, n, m))
+        for b in range(lo, hi):
+            for r in range(n):
+                total[b - lo, r] = (tm_of[b].coverage(r, x[b, r]) - f0[b][r]
+                                    + stand_cov[b, r]
+                                    + (stand_tot[b, r] * covers(b, r, x[b, r])
+                                       if stand_tot[b, r] > 0 else 0.0))
+        phi = np.array([cases[case_of[b]].phi for b in range(lo, hi)])
+        margin = empirical_margin(phi, tset.consumption, total, elapsed)
+        res = []
+        for b in range(lo, hi):
+            nb = nrob[b]
+            res.append(InstanceResult(
+                case=int(case_of[b]), policy=pol_of[b], collisions=int(collisions[b]),
+                deadlocks=int(stalled[b, :nb].sum()), graph_cycles=int(cycles[b]),
+                min_separation=float(min_sep[b]), separation_limit=float(lim[b]),
+                empirical_margin=float(margin[b - lo]), lp_margin=lp_of[b],
+                stops=int(arbs[b].stops.sum()), max_stop_s=float(max_run[b, :nb].max()),
+                decisions=int(arbs[b].decisions),
+                trace=(tr[gi][tr_rows[gi].index(b - lo)] if (b - lo) in tr_rows[gi]
+                       else None)))
+        results.append(res)
     return results
 
 
 # -- the study ----------------------------------------------------------------------------
-def _study_task(args):
-    """Simulate cases ``lo..hi`` of one set (a picklable unit of work)."""
-    tset, set_index, n_cases, lo, hi, policies, steps, seed, trace_cases = args
+def _draw_task(args):
+    """Draw the cases of one set (a picklable unit of work)."""
+    tset, set_index, n_cases, seed = args
     zones = compute_collision_zones(tset.paths, tset.safety_radius)
     # Cases depend only on (seed, set) so they are the same however the work is split.
-    cases = make_cases(tset, zones, n_cases, np.random.default_rng([seed, set_index]))
-    sub = cases[lo:hi]
+    return make_cases(tset, zones, n_cases, np.random.default_rng([seed, set_index]))
+
+
+def _sim_task(args):
+    """Simulate cases ``lo..hi`` of every set, batched (a picklable unit of work)."""
+    sets, cases, lo, hi, policies, steps, trace_cases = args
+    batches = {}
+    for i, ts in enumerate(sets):       # one batch per (dt, n_pois); usually one in all
+        batches.setdefault((ts.dt, ts.n_pois), []).append(i)
     trace = [c - lo for c in trace_cases if lo <= c < hi]
-    res = simulate_set(tset, sub, policies, steps=steps, zones=zones, trace=trace)
-    for r in res:
-        r.case += lo
-    return set_index, res, [c.speed_source for c in sub]
+    out = {}
+    for idx in batches.values():
+        groups = [(sets[i], cases[i],
+                   compute_collision_zones(sets[i].paths, sets[i].safety_radius), trace)
+                  for i in idx]
+        for i, res in zip(idx, simulate_sets(groups, policies, steps=steps)):
+            for r in res:
+                r.case += lo
+            out[i] = res
+    return out, sorted({c.speed_source for cs in cases for c in cs})
 
 
 def run_study(sets, *, n_cases, steps, policies=POLICIES, seed=0, jobs=1, trace_cases=(),
               split=1, progress=None):
     """
     Run the stopping-policy study (thesis §6.6.1) over several trajectory sets.
+
+    The cases of each set are drawn first (one task per set); then the cases are split
+    into ``jobs * split`` equal ranges, and each task simulates its range of *every* set
+    in one batch (:func:`simulate_sets`), so the tasks are equally heavy and each pays the
+    per-step Python cost once, not once per set.
 
     Parameters
     ----------
@@ -765,7 +971,7 @@ def run_study(sets, *, n_cases, steps, policies=POLICIES, seed=0, jobs=1, trace_
     trace_cases : iterable of int
         Case indices whose positions are returned (every set and policy).
     split : int
-        Tasks per set (finer load balance; each task re-draws the set's cases).
+        Case ranges per worker (``1`` is the fastest; results do not depend on it).
     progress : callable, optional
         Called as ``progress(instances_done)`` after each task.
 
@@ -780,29 +986,41 @@ def run_study(sets, *, n_cases, steps, policies=POLICIES, seed=0, jobs=1, trace_
     if n_cases < 1 or steps < 1 or jobs < 1 or split < 1:
         raise ValueError(f'n_cases, steps, jobs and split must be >= 1, got '
                          f'{n_cases}, {steps}, {jobs}, {split}')
-    edges = np.linspace(0, n_cases, min(split, n_cases) + 1).astype(int)
-    tasks = [(ts, i, n_cases, int(lo), int(hi), tuple(policies), steps, int(seed),
-              tuple(int(c) for c in trace_cases))
-             for i, ts in enumerate(sets) for lo, hi in zip(edges[:-1], edges[1:])]
-    # Heaviest first (more robots, more zones) for a better balance across workers.
-    tasks.sort(key=lambda a: -len(a[0].paths))
+    sets = list(sets)
+    for ts in sets:
+        check_step(ts)
+    policies = tuple(policies)
+    for p in policies:
+        if p not in POLICIES:
+            raise ValueError(f'policies: unknown policy {p!r}; known: {POLICIES}')
+    draws = [(ts, i, n_cases, int(seed)) for i, ts in enumerate(sets)]
+    edges = np.linspace(0, n_cases, min(jobs * split, n_cases) + 1).astype(int)
+    trace_cases = tuple(int(c) for c in trace_cases)
+
+    def sim_tasks(cases):
+        return [(sets, [cs[lo:hi] for cs in cases], int(lo), int(hi), policies, steps,
+                 trace_cases) for lo, hi in zip(edges[:-1], edges[1:])]
+
     out = {ts.name: [] for ts in sets}
     sources = set()
 
     def collect(item):
-        i, res, src = item
-        out[sets[i].name].extend(res)
+        res, src = item
+        for i, r in res.items():
+            out[sets[i].name].extend(r)
         sources.update(src)
         if progress is not None:
-            progress(len(res))
+            progress(sum(len(r) for r in res.values()))
 
     if jobs == 1:
-        for task in tasks:
-            collect(_study_task(task))
+        cases = [_draw_task(d) for d in draws]
+        for task in sim_tasks(cases):
+            collect(_sim_task(task))
     else:
         import concurrent.futures as cf
         with cf.ProcessPoolExecutor(max_workers=jobs) as ex:
-            for item in ex.map(_study_task, tasks):
+            cases = list(ex.map(_draw_task, draws))
+            for item in ex.map(_sim_task, sim_tasks(cases)):
                 collect(item)
     for name in out:
         out[name].sort(key=lambda r: (r.case, policies.index(r.policy)))
