@@ -176,8 +176,11 @@ def build_graph(scenario, options=None):
     sim = o.sim_time_rate is not None
     common = {'dt': float(sc.dt), 'epoch_s': float(o.epoch_s),
               'stale_timeout_s': float(o.stale_timeout_s)}
-    if sim:
-        common['use_sim_time'] = True
+    # Simulated time only where a node reads the clock: the followers pace the lock step
+    # on it, the mocap delays samples on it, the mission ends on it. The others only use
+    # step stamps, and every /clock tick would cost each of them a callback (at 100 Hz and
+    # a dozen nodes, a visible share of 2 cores).
+    clocked = {'use_sim_time': True} if sim else {}
     pers = _persistent(sc)
     coll = _collision(sc)
     basis = basis_params(sc)
@@ -189,7 +192,7 @@ def build_graph(scenario, options=None):
         speed = float(sc.speeds[r - 1])
         rob = dict(common, robot=r, n_robots=N)
         specs.append(NodeSpec('follower', 'follower', ns, dict(
-            rob, initial_path=_flat(path), start=int(sc.starts[r - 1]), speed=speed,
+            rob, **clocked, initial_path=_flat(path), start=int(sc.starts[r - 1]), speed=speed,
             use_speed_profile=pers is not None, use_arbiter=coll is not None,
             backend='kinematic' if o.backend == 'kinematic' else 'mavlink',
             altitude_m=float(o.altitude_m), pose_qos=pose_qos)))
@@ -222,14 +225,14 @@ def build_graph(scenario, options=None):
             env.update(pois=_flat(pers.pois), rho=_floats(pers.rho), c=_floats(pers.c))
         specs.append(NodeSpec('environment', 'environment', '', env))
         specs.append(NodeSpec('mocap', 'mocap', '', dict(
-            team, n_robots=N, rate_hz=float(o.mocap_rate_hz),
+            team, **(clocked if o.mocap_latency_s > 0 else {}), n_robots=N, rate_hz=float(o.mocap_rate_hz),
             noise_std_m=float(o.mocap_noise_std_m), latency_s=float(o.mocap_latency_s),
             seed=int(sc.seed), pose_qos=pose_qos)))
     if coll is not None:
         specs.append(NodeSpec('collision_arbiter', 'collision_arbiter', '',
                               dict(team, n_robots=N, **collision_params(sc))))
     specs.append(NodeSpec('mission', 'mission', '', dict(
-        team, n_robots=N, learning_laps=int(sc.learning_laps),
+        team, **(clocked if o.duration_s > 0 else {}), n_robots=N, learning_laps=int(sc.learning_laps),
         shaping_steps=int(sc.shaping_steps), duration_s=float(o.duration_s),
         summary_path=str(o.summary_path),
         safety_radii=_floats(getattr(coll, 'rho_safe', [0.0])) if coll is not None else [0.0],

@@ -92,7 +92,8 @@ class EnvironmentNode(InfopathNode):
             self.pubs.append(self.create_publisher(PointCloud2,
                                                    self.robot_topic(j, 'measurement'), STATE))
             self.subscribe(PoseStamped, self.robot_topic(j, 'mocap/pose'), qos,
-                           cv.pose_from_msg, lambda m, v, j=j: self._on_pose(j, m, v))
+                           lambda m, j=j: cv.pose_from_msg(m, field=f'robot{j}/mocap/pose'),
+                           lambda m, v, j=j: self._on_pose(j, m, v))
         self.measured = 0
         if c.persistent:
             self.pois = np.asarray(c.pois, dtype=float).reshape(-1, 2)
@@ -106,7 +107,7 @@ class EnvironmentNode(InfopathNode):
                                lambda m: (cv.step_of_stamp(m.header.stamp,
                                                            epoch_s=self.cfg.epoch_s,
                                                            dt=self.cfg.dt),
-                                          cv.pose_from_msg(m)[0][:2]),
+                                          cv.pose_from_msg(m, field='vehicle/pose')[0][:2]),
                                lambda m, v, j=j: self._on_vehicle(j, v))
             self._publish_z()
 

@@ -29,6 +29,7 @@ import colorsys
 import numpy as np
 from geometry_msgs.msg import Point, PoseStamped
 from nav_msgs.msg import Path
+from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import PointCloud2
 from std_msgs.msg import ColorRGBA
 from visualization_msgs.msg import Marker, MarkerArray
@@ -63,29 +64,43 @@ class MarkersNode(InfopathNode):
     def __init__(self, **kwargs):
         super().__init__('markers', PARAMS, **kwargs)
         c = self.cfg
-        self.paths = {}
-        self.poses = {}
-        self.accum = None
-        self.zones = None
+        # Raw subscriptions: only the newest message of each topic is deserialised, at
+        # the marker rate (deserialising 100 Hz paths would cost more than drawing them).
+        self.raw = {}
+        self.readers = {}
         for j in range(1, c.n_robots + 1):
-            self.subscribe(Path, self.robot_topic(j, 'path'), SENSOR,
-                           lambda m, j=j: cv.path_from_msg(m, field=f'robot{j}/path'),
-                           lambda m, v, j=j: self.paths.__setitem__(j, v))
-            self.subscribe(PoseStamped, self.robot_topic(j, 'mocap/pose'), SENSOR,
-                           lambda m: cv.pose_from_msg(m)[0],
-                           lambda m, v, j=j: self.poses.__setitem__(j, v))
+            self._raw(Path, self.robot_topic(j, 'path'),
+                      lambda m, j=j: cv.path_from_msg(m, field=f'robot{j}/path'))
+            self._raw(PoseStamped, self.robot_topic(j, 'mocap/pose'),
+                      lambda m: cv.pose_from_msg(m)[0])
         if c.persistent:
-            self.subscribe(PointCloud2, 'accumulation', SENSOR,
-                           lambda m: cv.cloud_from_msg(m, fields=('x', 'y', 'Z'),
-                                                       field='accumulation'),
-                           lambda m, v: setattr(self, 'accum', v))
+            self._raw(PointCloud2, 'accumulation',
+                      lambda m: cv.cloud_from_msg(m, fields=('x', 'y', 'Z'),
+                                                  field='accumulation'))
         if c.collision:
-            self.subscribe(PointCloud2, 'zones', SENSOR,
-                           lambda m: cv.cloud_from_msg(m, fields=('x', 'y', 'robot', 'zone'),
-                                                       field='zones'),
-                           lambda m, v: setattr(self, 'zones', v))
+            self._raw(PointCloud2, 'zones',
+                      lambda m: cv.cloud_from_msg(m, fields=('x', 'y', 'robot', 'zone'),
+                                                  field='zones'))
         self.pub = self.create_publisher(MarkerArray, 'markers', SENSOR)
         self.timer = self.create_timer(c.period_s, self.publish_markers, clock=self._steady)
+
+    def _raw(self, msg_type, topic, convert):
+        self.readers[topic] = (msg_type, convert)
+        self.create_subscription(msg_type, topic, lambda data: self.raw.__setitem__(topic, data),
+                                 SENSOR, raw=True)
+
+    def latest(self, topic):
+        """Return the converted newest message of ``topic``, or None (bad ones dropped)."""
+        data = self.raw.get(topic)
+        if data is None:
+            return None
+        msg_type, convert = self.readers[topic]
+        try:
+            return convert(deserialize_message(data, msg_type))
+        except ValueError as exc:
+            self.raw.pop(topic, None)
+            self.reject(topic, exc)
+            return None
 
     def _marker(self, ns, mid, mtype, stamp):
         m = Marker()
@@ -109,7 +124,7 @@ class MarkersNode(InfopathNode):
         out.markers.append(m)
         for j in range(1, c.n_robots + 1):
             col = robot_colour(j, c.n_robots)
-            path = self.paths.get(j)
+            path = self.latest(self.robot_topic(j, 'path'))
             if path is not None:
                 m = self._marker('paths', j, Marker.LINE_STRIP, stamp)
                 m.scale.x = 0.004
@@ -122,7 +137,7 @@ class MarkersNode(InfopathNode):
                 m.color = col
                 m.points = [Point(x=float(x), y=float(y), z=z) for x, y in path]
                 out.markers.append(m)
-            pos = self.poses.get(j)
+            pos = self.latest(self.robot_topic(j, 'mocap/pose'))
             if pos is not None:
                 m = self._marker('vehicles', j, Marker.SPHERE, stamp)
                 m.pose.position = Point(x=float(pos[0]), y=float(pos[1]), z=float(pos[2]))
@@ -137,10 +152,11 @@ class MarkersNode(InfopathNode):
                     m.scale.z = 0.002
                     m.color = ColorRGBA(r=col.r, g=col.g, b=col.b, a=0.3)
                     out.markers.append(m)
-        if self.accum is not None:
-            zz = self.accum['Z']
+        accum = self.latest('accumulation') if c.persistent else None
+        if accum is not None:
+            zz = accum['Z']
             top = max(float(zz.max()), 1e-9)
-            for i, (x, y, v) in enumerate(zip(self.accum['x'], self.accum['y'], zz)):
+            for i, (x, y, v) in enumerate(zip(accum['x'], accum['y'], zz)):
                 m = self._marker('pois', i, Marker.CYLINDER, stamp)
                 h = max(float(v) * c.z_scale_m, 0.002)
                 m.pose.position = Point(x=float(x), y=float(y), z=h / 2)
@@ -149,8 +165,8 @@ class MarkersNode(InfopathNode):
                 f = float(v) / top
                 m.color = ColorRGBA(r=f, g=1.0 - f, b=0.2, a=0.9)
                 out.markers.append(m)
-        if self.zones is not None:
-            zs = self.zones
+        zs = self.latest('zones') if c.collision else None
+        if zs is not None:
             m = self._marker('zones', 0, Marker.POINTS, stamp)
             m.scale.x = m.scale.y = 0.01
             m.color = ColorRGBA(r=1.0, g=0.3, b=0.0, a=0.8)

@@ -82,6 +82,7 @@ class MissionNode(InfopathNode):
         self.violations = 0
         self.paths = {}
         self.estimates = {}
+        self.final_subs = False
         self.t_wall0 = time.monotonic()
         self.pub_phase = self.create_publisher(String, 'phase', LATCHED)
         qos = STATE if c.pose_topic == 'vehicle/pose' else SENSOR
@@ -93,13 +94,6 @@ class MissionNode(InfopathNode):
             self.subscribe(PoseStamped, self.robot_topic(j, c.pose_topic), qos,
                            lambda m: (self._k(m), cv.pose_from_msg(m)[0][:2]),
                            lambda m, v, j=j: self._on_pose(j, v))
-            self.subscribe(Path, self.robot_topic(j, 'path'), STATE,
-                           lambda m, j=j: (self._k(m), cv.path_from_msg(m, field=f'robot{j}/path')),
-                           lambda m, v, j=j: self._keep(self.paths, j, v))
-            self.subscribe(PointCloud2, self.robot_topic(j, 'estimate'), STATE,
-                           lambda m, j=j: (self._k(m), cv.cloud_from_msg(
-                               m, fields=('a_hat',), field=f'robot{j}/estimate')['a_hat']),
-                           lambda m, v, j=j: self._keep(self.estimates, j, v))
         self.profiles = {}
         self.accum = {}
         if c.persistent:
@@ -118,6 +112,26 @@ class MissionNode(InfopathNode):
                            lambda m, v: self._keep(self.accum, 0, v))
         self._set_phase('learning')
         self.end_timer = self.create_timer(0.05, self._check_end)
+
+    def _subscribe_final(self):
+        """
+        Subscribe to the paths and estimates, near the end of the mission.
+
+        They are only needed at the final step, and transient-local history (100 steps)
+        brings the recent ones on subscription; reading every step of them from the start
+        would cost the most expensive deserialisations of the graph for nothing.
+        """
+        if self.final_subs:
+            return
+        self.final_subs = True
+        for j in range(1, self.N + 1):
+            self.subscribe(Path, self.robot_topic(j, 'path'), STATE,
+                           lambda m, j=j: (self._k(m), cv.path_from_msg(m, field=f'robot{j}/path')),
+                           lambda m, v, j=j: self._keep(self.paths, j, v))
+            self.subscribe(PointCloud2, self.robot_topic(j, 'estimate'), STATE,
+                           lambda m, j=j: (self._k(m), cv.cloud_from_msg(
+                               m, fields=('a_hat',), field=f'robot{j}/estimate')['a_hat']),
+                           lambda m, v, j=j: self._keep(self.estimates, j, v))
 
     def _k(self, msg):
         return cv.step_of_stamp(msg.header.stamp, epoch_s=self.cfg.epoch_s, dt=self.cfg.dt)
@@ -210,6 +224,8 @@ class MissionNode(InfopathNode):
             return
         c = self.cfg
         kf = self.final_step()
+        if kf is not None and self.kp >= kf - 50:
+            self._subscribe_final()
         if kf is not None and kf < self.kp:
             need = [self.paths, self.estimates] + ([self.profiles] if c.persistent else [])
             if all(kf in t.get(j, {}) for t in need for j in range(1, self.N + 1)) and \
@@ -218,6 +234,8 @@ class MissionNode(InfopathNode):
                 return
         if c.duration_s > 0:
             now = self.get_clock().now().nanoseconds * 1e-9
+            if now >= c.epoch_s + c.duration_s - 0.5:
+                self._subscribe_final()
             if now >= c.epoch_s + c.duration_s:
                 self._end(None, complete=False)
 

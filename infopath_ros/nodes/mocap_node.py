@@ -49,8 +49,7 @@ PARAMS = (
           hi=10.0, read_only=False),
     Param('noise_std_yaw_rad', 0.0, 'Standard deviation of the yaw noise [rad]', lo=0.0,
           hi=3.2, read_only=False),
-    Param('latency_s', 0.0, 'Delay between capture and publication [s]', lo=0.0, hi=10.0,
-          read_only=False),
+    Param('latency_s', 0.0, 'Delay between capture and publication [s]', lo=0.0, hi=10.0),
     Param('seed', 0, 'Seed of the noise generator', lo=0),
     Param('pose_qos', 'state', "QoS of mocap/pose: 'state' (the lock step needs every "
           "sample) or 'sensor' (best-effort, as real drivers)",
@@ -74,9 +73,12 @@ class MocapNode(InfopathNode):
             self.pubs.append(self.create_publisher(PoseStamped,
                                                    self.robot_topic(j, 'mocap/pose'), qos))
             self.subscribe(PoseStamped, self.robot_topic(j, 'vehicle/pose'), STATE,
-                           cv.pose_from_msg, lambda m, v, j=j: self._on_vehicle(j, m, v))
+                           lambda m, j=j: cv.pose_from_msg(m, field=f'robot{j}/vehicle/pose'),
+                           lambda m, v, j=j: self._on_vehicle(j, m, v))
         self.published = 0
-        self.timer = self.create_timer(max(c.dt / 4, 1e-3), self._flush)
+        # The delay queue needs a timer only with latency (a 400 Hz timer costs CPU).
+        self.timer = self.create_timer(max(c.dt / 4, 1e-3), self._flush) \
+            if c.latency_s > 0 else None
 
     def _on_vehicle(self, j, msg, value):
         c = self.cfg

@@ -1,0 +1,55 @@
+# Copyright 2026 The infopath_ros authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+``infopath params SCENARIO --out DIR``: write the ROS params files of a scenario's graph.
+
+One file per node, ``DIR/<namespace>.<node>.yaml`` (team nodes: ``DIR/<node>.yaml``), in
+the format ``--ros-args --params-file`` reads; ``ros2 run infopath_ros <exe> --ros-args
+--params-file DIR/robot1.adaptation.yaml -r __ns:=/robot1`` starts that node by hand.
+No ROS is needed to write them.
+"""
+
+import sys
+
+from . import params as gp
+
+
+def add_arguments(parser):
+    """Add the ``infopath params`` arguments to an argparse parser."""
+    parser.add_argument('scenario', help='scenario YAML file (see config/)')
+    parser.add_argument('--out', required=True, help='output directory (created if missing)')
+    parser.add_argument('--backend', choices=('kinematic', 'sitl'), default='kinematic',
+                        help='vehicle backend the graph is for')
+    parser.add_argument('--sim-time', type=float, default=None, metavar='RATE',
+                        help='parameters for simulated time at RATE x real time')
+    parser.add_argument('--shaping-every', type=int, default=1, metavar='P',
+                        help='path controllers move the waypoints every P steps')
+    parser.add_argument('--resolution', type=int, default=None,
+                        help="path controllers' quadrature resolution (default: scenario)")
+
+
+def run(args):
+    """Write the params files; print one line per file; return the exit code."""
+    from .core.scenario import load_scenario
+
+    sc = load_scenario(args.scenario)
+    specs = gp.build_graph(sc, gp.GraphOptions(
+        backend=args.backend, sim_time_rate=args.sim_time, shaping_every=args.shaping_every,
+        resolution=args.resolution))
+    written = gp.write_params_files(specs, args.out)
+    for spec in specs:
+        print(f'{spec.executable:18s} {spec.fqn:28s} {written[spec.fqn]}')
+    print(f'{len(written)} params files for {sc.name} in {args.out}', file=sys.stderr)
+    return 0

@@ -1,0 +1,164 @@
+# Copyright 2026 The infopath_ros authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""Messages <-> numpy: round trips, and every bad field refused with its name."""
+
+import math
+
+import numpy as np
+import pytest
+from builtin_interfaces.msg import Time
+from sensor_msgs.msg import PointField
+
+from infopath_ros import conversions as cv
+
+STAMP = Time(sec=12, nanosec=340_000_000)
+
+
+def test_stamps_are_exact_steps_for_any_epoch():
+    rng = np.random.default_rng(0)
+    for epoch in (0.0, 1765660000.125, 1797199461.72):
+        for k in rng.integers(0, 10 ** 7, size=50):
+            st = cv.stamp_of_step(int(k), epoch_s=epoch, dt=0.01)
+            assert cv.step_of_stamp(st, epoch_s=epoch, dt=0.01) == k
+            # Independent: integer nanoseconds.
+            ns = st.sec * 10 ** 9 + st.nanosec
+            assert ns == round(epoch * 1e9) + int(k) * 10 ** 7
+    with pytest.raises(ValueError, match='header.stamp.*not a step time'):
+        cv.step_of_stamp(Time(sec=0, nanosec=5_000_000), epoch_s=0.0, dt=0.01)
+    with pytest.raises(ValueError, match='stamp'):
+        cv.to_stamp(-1.0)
+
+
+def test_pose_round_trip_and_yaw():
+    rng = np.random.default_rng(1)
+    for _ in range(20):
+        p = rng.normal(size=3)
+        yaw = rng.uniform(-math.pi, math.pi)
+        msg = cv.pose_to_msg(p, yaw, stamp=STAMP)
+        q = msg.pose.orientation
+        # Independent: a yaw-only quaternion is (cos(y/2), 0, 0, sin(y/2)).
+        np.testing.assert_allclose([q.w, q.x, q.y, q.z],
+                                   [math.cos(yaw / 2), 0, 0, math.sin(yaw / 2)], atol=1e-15)
+        pos, y2 = cv.pose_from_msg(msg)
+        np.testing.assert_array_equal(pos, p)
+        assert abs(math.remainder(y2 - yaw, 2 * math.pi)) < 1e-12
+    planar = cv.pose_to_msg([1.0, 2.0], stamp=STAMP, z=1.5)
+    assert planar.pose.position.z == 1.5 and planar.header.frame_id == 'map'
+
+
+@pytest.mark.parametrize('field,value', [('x', math.nan), ('y', math.inf), ('z', -math.inf)])
+def test_pose_refuses_non_finite(field, value):
+    msg = cv.pose_to_msg([0.0, 0.0, 0.0], stamp=STAMP)
+    setattr(msg.pose.position, field, value)
+    with pytest.raises(ValueError, match=r'mocap/pose\.position'):
+        cv.pose_from_msg(msg, field='mocap/pose')
+
+
+def test_pose_refuses_bad_quaternion_and_frame():
+    msg = cv.pose_to_msg([0.0, 0.0], stamp=STAMP)
+    msg.pose.orientation.w = 0.5
+    with pytest.raises(ValueError, match='not a unit quaternion'):
+        cv.pose_from_msg(msg)
+    msg = cv.pose_to_msg([0.0, 0.0], stamp=STAMP, frame_id='odom')
+    with pytest.raises(ValueError, match=r"header.frame_id: expected 'map', got 'odom'"):
+        cv.pose_from_msg(msg)
+
+
+def test_path_round_trip_keeps_float64_and_headings():
+    rng = np.random.default_rng(2)
+    pts = rng.uniform(-3, 3, size=(17, 2))
+    msg = cv.path_to_msg(pts, stamp=STAMP, z=2.0)
+    back = cv.path_from_msg(msg, n=17)
+    np.testing.assert_array_equal(back, pts)
+    d = np.roll(pts, -1, axis=0) - pts
+    for ps, heading in zip(msg.poses, np.arctan2(d[:, 1], d[:, 0])):
+        q = ps.pose.orientation
+        assert abs(math.remainder(2 * math.atan2(q.z, q.w) - heading, 2 * math.pi)) < 1e-12
+        assert ps.pose.position.z == 2.0
+
+
+def test_path_refuses_nan_wrong_size_and_short():
+    pts = np.random.default_rng(3).uniform(size=(6, 2))
+    msg = cv.path_to_msg(pts, stamp=STAMP)
+    msg.poses[3].pose.position.y = math.nan
+    with pytest.raises(ValueError, match=r'robot2/path\.poses\[3\]\.position: must be finite'):
+        cv.path_from_msg(msg, field='robot2/path')
+    with pytest.raises(ValueError, match=r'path\.poses: expected 7 waypoints, got 6'):
+        cv.path_from_msg(cv.path_to_msg(pts, stamp=STAMP), n=7)
+    with pytest.raises(ValueError, match='at least|>= 3'):
+        cv.path_from_msg(cv.path_to_msg(pts[:2], stamp=STAMP))
+
+
+def test_multiarray_round_trip_and_layout_checks():
+    a = np.arange(24.0).reshape(2, 3, 4) * 0.5
+    msg = cv.array_to_multiarray(a, ('robot', 'basis', 'k'))
+    assert [d.stride for d in msg.layout.dim] == [24, 12, 4]     # ROS C-order convention
+    np.testing.assert_array_equal(cv.multiarray_to_array(msg, labels=('robot', 'basis', 'k')), a)
+    with pytest.raises(ValueError, match='expected labels'):
+        cv.multiarray_to_array(msg, labels=('robot',))
+    with pytest.raises(ValueError, match=r'expected shape \(2, 5, None\)'):
+        cv.multiarray_to_array(msg, shape=(2, 5, None))
+    bad = cv.array_to_multiarray(a, ('robot', 'basis', 'k'))
+    bad.data = bad.data[:-1]
+    with pytest.raises(ValueError, match='margins.data: expected 24 values, got 23'):
+        cv.multiarray_to_array(bad, field='margins')
+    bad = cv.array_to_multiarray(a, ('robot', 'basis', 'k'))
+    bad.layout.dim[1].stride = 5
+    with pytest.raises(ValueError, match='stride'):
+        cv.multiarray_to_array(bad)
+    bad = cv.array_to_multiarray(a, ('robot', 'basis', 'k'))
+    bad.data[7] = math.inf
+    with pytest.raises(ValueError, match=r'array.data\[7\]: must be finite'):
+        cv.multiarray_to_array(bad)
+
+
+def test_cloud_round_trip_against_struct_packing():
+    import struct
+
+    rng = np.random.default_rng(4)
+    cols = {'x': rng.normal(size=5), 'y': rng.normal(size=5), 'a_hat': rng.uniform(size=5)}
+    msg = cv.cloud_to_msg(cols, stamp=STAMP)
+    # Independent decoding of the documented layout: little-endian float64, field order.
+    raw = bytes(msg.data)
+    vals = struct.unpack('<15d', raw)
+    np.testing.assert_array_equal(np.array(vals).reshape(5, 3),
+                                  np.column_stack([cols['x'], cols['y'], cols['a_hat']]))
+    out = cv.cloud_from_msg(msg, fields=('a_hat', 'x'), n=5)
+    np.testing.assert_array_equal(out['a_hat'], cols['a_hat'])
+    np.testing.assert_array_equal(out['x'], cols['x'])
+
+
+def test_cloud_refuses_nan_sizes_and_layouts():
+    msg = cv.cloud_to_msg({'x': [0.0, 1.0], 'phi': [2.0, 3.0]}, stamp=STAMP)
+    data = bytearray(msg.data)
+    data[8 * 3:8 * 4] = np.array([math.nan]).tobytes()          # phi of point 1
+    msg.data = bytes(data)
+    with pytest.raises(ValueError, match=r'robot1/measurement\.phi\[1\]: must be finite'):
+        cv.cloud_from_msg(msg, fields=('phi',), field='robot1/measurement')
+    ok = cv.cloud_to_msg({'x': [0.0, 1.0], 'phi': [2.0, 3.0]}, stamp=STAMP)
+    with pytest.raises(ValueError, match='expected 3 points, got 2'):
+        cv.cloud_from_msg(ok, fields=('phi',), n=3)
+    with pytest.raises(ValueError, match="no field 'b'"):
+        cv.cloud_from_msg(ok, fields=('b',))
+    trunc = cv.cloud_to_msg({'x': [0.0, 1.0], 'phi': [2.0, 3.0]}, stamp=STAMP)
+    trunc.data = bytes(trunc.data)[:-8]
+    with pytest.raises(ValueError, match='bytes do not match'):
+        cv.cloud_from_msg(trunc, fields=('phi',))
+    f32 = cv.cloud_to_msg({'x': [0.0], 'phi': [2.0]}, stamp=STAMP)
+    f32.fields[1].datatype = PointField.FLOAT32
+    with pytest.raises(ValueError, match='expected one float64'):
+        cv.cloud_from_msg(f32, fields=('phi',))
+    with pytest.raises(ValueError, match=r'cloud\.phi\[0\]: must be finite'):
+        cv.cloud_to_msg({'phi': [math.inf]}, stamp=STAMP)

@@ -1,0 +1,504 @@
+# Copyright 2026 The infopath_ros authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+Every node alone: publish its inputs, wait (with timeouts, spinning) for its outputs.
+
+Each test gives its nodes their own team namespace (``/t<N>``), so transient-local
+messages of one test never reach another. Expected values are computed here
+independently: the basis by its formula (2.28), the adaptation step by solving the
+semi-implicit system directly, the waypoint law with a brute-force Voronoi labelling.
+"""
+
+import itertools
+import math
+import time
+
+import numpy as np
+import pytest
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import PoseStamped
+from nav_msgs.msg import Path
+from rcl_interfaces.msg import Log
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.parameter import Parameter
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from rosgraph_msgs.msg import Clock as ClockMsg
+from sensor_msgs.msg import PointCloud2
+from std_msgs.msg import String
+from visualization_msgs.msg import MarkerArray
+
+from infopath_ros import conversions as cv
+from infopath_ros.core.errors import ConfigError
+from infopath_ros.qos import LATCHED, SENSOR, STATE
+from infopath_ros.nodes.adaptation_node import AdaptationNode
+from infopath_ros.nodes.clock_node import ClockNode
+from infopath_ros.nodes.environment_node import EnvironmentNode
+from infopath_ros.nodes.follower_node import FollowerNode
+from infopath_ros.nodes.markers_node import MarkersNode
+from infopath_ros.nodes.mission_node import MissionNode
+from infopath_ros.nodes.mocap_node import MocapNode
+from infopath_ros.nodes.path_controller_node import PathControllerNode
+from infopath_ros.nodes.persistent_node import PersistentNode
+
+DT = 0.01
+SQUARE = [0.0, 0.0, 1.0, 0.0, 1.0, 1.0, 0.0, 1.0]
+_ids = itertools.count()
+
+
+@pytest.fixture(scope='module', autouse=True)
+def ros():
+    rclpy.init()
+    yield
+    rclpy.try_shutdown()
+
+
+class Harness:
+    """A test node plus the node(s) under test on one executor."""
+
+    def __init__(self):
+        self.team = f'/t{next(_ids)}'
+        self.node = rclpy.create_node(f'harness{self.team[2:]}', namespace=self.team)
+        self.ex = SingleThreadedExecutor()
+        self.ex.add_node(self.node)
+        self.nodes = []
+        self.got = {}
+        self.diag = {}
+        self.logs = []
+        self.node.create_subscription(DiagnosticArray, '/diagnostics', self._on_diag, LATCHED)
+        rosout_qos = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE,
+                                durability=DurabilityPolicy.TRANSIENT_LOCAL)
+        self.node.create_subscription(Log, '/rosout', self.logs.append, rosout_qos)
+
+    def start(self, cls, ns='', **params):
+        """Create a node under test in ``<team>/<ns>`` with parameter overrides."""
+        namespace = f'{self.team}/{ns}' if ns else self.team
+        node = cls(namespace=namespace,
+                   parameter_overrides=[Parameter(k, value=v) for k, v in params.items()])
+        self.ex.add_node(node)
+        self.nodes.append(node)
+        return node
+
+    def _on_diag(self, msg):
+        for st in msg.status:
+            self.diag[st.name] = st
+
+    def status(self, node):
+        """Return the newest DiagnosticStatus of a node under test."""
+        return self.diag.get(f'infopath: {node.get_fully_qualified_name()}')
+
+    def pub(self, msg_type, topic, qos=STATE):
+        return self.node.create_publisher(msg_type, f'{self.team}/{topic}', qos)
+
+    def sub(self, msg_type, topic, qos=STATE):
+        out = self.got.setdefault(topic, [])
+        self.node.create_subscription(msg_type, f'{self.team}/{topic}', out.append, qos)
+        return out
+
+    def wait(self, predicate, timeout=10.0):
+        """Spin until ``predicate()`` or ``timeout``; return its last value."""
+        end = time.monotonic() + timeout
+        while time.monotonic() < end:
+            if predicate():
+                return True
+            self.ex.spin_once(timeout_sec=0.02)
+        return bool(predicate())
+
+    def spin_for(self, seconds):
+        """Spin for a while (only to show that something does *not* happen)."""
+        end = time.monotonic() + seconds
+        while time.monotonic() < end:
+            self.ex.spin_once(timeout_sec=0.02)
+
+    def close(self):
+        for n in self.nodes:
+            self.ex.remove_node(n)
+            n.destroy_node()
+        self.node.destroy_node()
+
+
+@pytest.fixture
+def h():
+    harness = Harness()
+    yield harness
+    harness.close()
+
+
+def stamp(k):
+    return cv.stamp_of_step(k, epoch_s=0.0, dt=DT)
+
+
+def steps_of(msgs):
+    return [cv.step_of_stamp(m.header.stamp, epoch_s=0.0, dt=DT) for m in msgs]
+
+
+def basis_formula(points, grid=(2, 2), sigma=0.4, rho=0.5, box=(0.0, 0.0, 1.0, 1.0)):
+    """(2.28) written out: truncated Gaussians at the centres of a grid of squares."""
+    x0, y0, x1, y1 = box
+    nx, ny = grid
+    cx = x0 + (np.arange(nx) + 0.5) * (x1 - x0) / nx
+    cy = y0 + (np.arange(ny) + 0.5) * (y1 - y0) / ny
+    centres = np.array([(x, y) for y in cy for x in cx])
+    p = np.atleast_2d(points)
+    d2 = ((p[:, None, :] - centres[None]) ** 2).sum(axis=2)
+    g = np.exp(-d2 / (2 * sigma ** 2)) / (2 * math.pi * sigma ** 2)
+    gt = math.exp(-rho ** 2 / (2 * sigma ** 2)) / (2 * math.pi * sigma ** 2)
+    return np.where(d2 < rho ** 2, np.maximum(g - gt, 0.0), 0.0), centres
+
+
+BASIS = dict(region=SQUARE, basis_grid=[2, 2], basis_sigma=0.4, basis_rho_trunc=0.5)
+
+
+def progress_msg(k, laps, target=1, xy=(0.0, 0.0)):
+    return cv.cloud_to_msg({'x': [xy[0]], 'y': [xy[1]], 'target': [target],
+                            'reached': [laps * 4], 'laps': [laps]}, stamp=stamp(k))
+
+
+def basis_cloud(k, values, name, centres):
+    return cv.cloud_to_msg({'x': centres[:, 0], 'y': centres[:, 1], name: values},
+                           stamp=stamp(k))
+
+
+def dropped(h, node, topic):
+    st = h.status(node)
+    return st is not None and any(kv.key == f'dropped[{topic}]' for kv in st.values)
+
+
+# -- follower -------------------------------------------------------------------------------
+
+def test_follower_flies_the_path_across_a_corner(h):
+    node = h.start(FollowerNode, 'robot1', initial_path=SQUARE, start=0, speed=60.0)
+    progress = h.sub(PointCloud2, 'robot1/progress')
+    vehicle = h.sub(PoseStamped, 'robot1/vehicle/pose')
+    assert h.wait(lambda: 0 in steps_of(progress))
+    path_pub = h.pub(Path, 'robot1/path')
+    sq = np.array(SQUARE).reshape(-1, 2)
+    for k in (1, 2):
+        path_pub.publish(cv.path_to_msg(sq, stamp=stamp(k)))
+    assert h.wait(lambda: 2 in steps_of(progress))
+    last = cv.cloud_from_msg(progress[-1], fields=('x', 'y', 'target', 'reached'))
+    # 0.6 m per step: after 1.2 m the robot is 0.2 m up the second side.
+    np.testing.assert_allclose([last['x'][0], last['y'][0]], [1.0, 0.2], atol=1e-12)
+    assert last['target'][0] == 2 and last['reached'][0] == 1
+    assert h.wait(lambda: len(vehicle) >= 3)
+    pos, _ = cv.pose_from_msg(vehicle[-1])
+    np.testing.assert_allclose(pos[:2], [1.0, 0.2], atol=1e-12)
+    assert node.k == 2
+
+
+def test_follower_holds_and_reports_a_stale_path(h):
+    node = h.start(FollowerNode, 'robot1', initial_path=SQUARE, speed=1.0,
+                   stale_timeout_s=0.2, diagnostics_period_s=0.05)
+    progress = h.sub(PointCloud2, 'robot1/progress')
+    assert h.wait(lambda: (st := h.status(node)) is not None and st.level == b'\x03'
+                  and 'path' in st.message)
+    assert steps_of(progress) == [0] and node.k == 0           # held at the start
+
+
+def test_follower_drops_a_nan_path_and_logs_it(h):
+    node = h.start(FollowerNode, 'robot1', initial_path=SQUARE, speed=1.0,
+                   diagnostics_period_s=0.05)
+    progress = h.sub(PointCloud2, 'robot1/progress')
+    path_pub = h.pub(Path, 'robot1/path')
+    bad = cv.path_to_msg(np.array(SQUARE).reshape(-1, 2), stamp=stamp(1))
+    bad.poses[2].pose.position.x = math.nan
+    path_pub.publish(bad)
+    assert h.wait(lambda: dropped(h, node, 'path'))
+    assert h.wait(lambda: any('dropped a message on path' in m.msg and 'poses[2]' in m.msg
+                              for m in h.logs))
+    assert steps_of(progress) == [0]
+    good = cv.path_to_msg(np.array(SQUARE).reshape(-1, 2), stamp=stamp(1))
+    path_pub.publish(good)
+    assert h.wait(lambda: 1 in steps_of(progress))
+    vals = cv.cloud_from_msg(progress[-1], fields=('x', 'y'))
+    np.testing.assert_allclose([vals['x'][0], vals['y'][0]], [DT * 1.0, 0.0], atol=1e-12)
+
+
+def test_follower_refuses_parameters_with_a_reason(h):
+    node = h.start(FollowerNode, 'robot1', initial_path=SQUARE)
+    res = node.set_parameters([Parameter('pose_timeout_s', value=-1.0)])[0]
+    assert not res.successful and 'pose_timeout_s' in res.reason
+    res = node.set_parameters([Parameter('speed', value=2.0)])[0]
+    assert not res.successful and 'read-only' in res.reason
+    res = node.set_parameters([Parameter('stale_timeout_s', value=0.5)])[0]
+    assert res.successful and node.cfg.stale_timeout_s == 0.5
+    with pytest.raises(Exception, match='backend|kinematic'):
+        h.start(FollowerNode, 'robot2', initial_path=SQUARE, backend='warp')
+    with pytest.raises(ConfigError, match='start'):
+        h.start(FollowerNode, 'robot3', initial_path=SQUARE, start=9)
+
+
+# -- mocap and environment -------------------------------------------------------------------
+
+def test_mocap_relays_at_its_rate(h):
+    h.start(MocapNode, n_robots=1, rate_hz=50.0)
+    out = h.sub(PoseStamped, 'robot1/mocap/pose')
+    pub = h.pub(PoseStamped, 'robot1/vehicle/pose')
+    for k in range(6):
+        pub.publish(cv.pose_to_msg([0.1 * k, 0.2, 1.0], 0.3, stamp=stamp(k)))
+    assert h.wait(lambda: len(out) >= 3)
+    h.spin_for(0.2)
+    # 50 Hz out of a 100 Hz stream: every other sample, the capture stamp kept.
+    assert steps_of(out) == [0, 2, 4]
+    for m, k in zip(out, (0, 2, 4)):
+        pos, yaw = cv.pose_from_msg(m)
+        np.testing.assert_array_equal(pos, [0.1 * k, 0.2, 1.0])
+
+
+def test_mocap_noise_has_the_configured_spread(h):
+    h.start(MocapNode, n_robots=1, noise_std_m=0.01, seed=3)
+    out = h.sub(PoseStamped, 'robot1/mocap/pose')
+    pub = h.pub(PoseStamped, 'robot1/vehicle/pose')
+    for k in range(80):
+        pub.publish(cv.pose_to_msg([0.5, 0.5, 1.0], stamp=stamp(k)))
+    assert h.wait(lambda: len(out) >= 80)
+    err = np.array([cv.pose_from_msg(m)[0] for m in out]) - [0.5, 0.5, 1.0]
+    # 240 samples of N(0, 0.01^2): the sample std is within 20 % with overwhelming odds.
+    assert 0.008 < err.std() < 0.012 and abs(err.mean()) < 0.003
+
+
+def test_environment_measures_the_true_field(h):
+    a_true = [10.0, 0.0, 5.0, 2.0]
+    node = h.start(EnvironmentNode, **BASIS, n_robots=2, a_true=a_true)
+    out = h.sub(PointCloud2, 'robot2/measurement')
+    pub = h.pub(PoseStamped, 'robot2/mocap/pose')
+    pts = np.random.default_rng(5).uniform(size=(4, 2))
+    for k, p in enumerate(pts):
+        pub.publish(cv.pose_to_msg(p, stamp=stamp(k)))
+    assert h.wait(lambda: len(out) == 4)
+    K, _ = basis_formula(pts)
+    for m, p, expected in zip(out, pts, K @ a_true):
+        d = cv.cloud_from_msg(m, fields=('x', 'y', 'phi'), n=1)
+        np.testing.assert_allclose([d['x'][0], d['y'][0]], p, atol=0)
+        np.testing.assert_allclose(d['phi'][0], expected, rtol=1e-12)
+    bad = cv.pose_to_msg([0.5, 0.5], stamp=stamp(9))
+    bad.pose.position.x = math.inf
+    pub.publish(bad)
+    assert h.wait(lambda: dropped(h, node, 'robot2/mocap/pose'))
+    assert len(out) == 4
+
+
+def test_environment_refuses_a_wrong_sized_a_true(h):
+    with pytest.raises(ConfigError, match='a_true: expected 4 entries'):
+        h.start(EnvironmentNode, **BASIS, n_robots=1, a_true=[1.0, 2.0])
+
+
+# -- adaptation -------------------------------------------------------------------------------
+
+def test_adaptation_step_matches_the_semi_implicit_law(h):
+    gamma, w, zeta, l_const = 50.0, 3.0, 2.0, 1.5
+    Gamma = [1.0, 2.0, 0.5, 1.0]
+    a0 = [0.1, 0.2, 0.3, 0.4]
+    h.start(AdaptationNode, 'robot1', **BASIS, robot=1, n_robots=2, gamma=gamma, Gamma=Gamma,
+            w=w, zeta=zeta, l_const=l_const, a_hat_init=a0, learning_laps=1)
+    est = h.sub(PointCloud2, 'robot1/estimate')
+    p = np.array([0.3, 0.6])
+    K, centres = basis_formula(p)
+    phi = 7.0
+    b = np.array([0.5, -0.2, 0.0, 0.1])
+    a_nb = np.array([1.0, 0.0, 2.0, 0.5])
+    h.pub(PointCloud2, 'robot1/measurement').publish(
+        cv.cloud_to_msg({'x': [p[0]], 'y': [p[1]], 'phi': [phi]}, stamp=stamp(0)))
+    h.pub(PointCloud2, 'robot1/adaptation_b').publish(basis_cloud(0, b, 'b', centres))
+    h.pub(PointCloud2, 'robot1/progress').publish(progress_msg(0, 0))
+    h.pub(PointCloud2, 'robot2/progress').publish(progress_msg(0, 0))
+    h.pub(PointCloud2, 'robot2/estimate').publish(basis_cloud(0, a_nb, 'a_hat', centres))
+    assert h.wait(lambda: 1 in steps_of(est))
+    got = cv.cloud_from_msg(est[-1], fields=('a_hat',))['a_hat']
+    # (Gamma^-1/dt + gamma Lam + zeta l I) a1 = Gamma^-1 a0/dt + gamma lam - b + zeta l a_nb
+    k = K[0]
+    Lam = DT * w * np.outer(k, k)
+    lam = DT * w * k * phi
+    ginv = 1.0 / np.array(Gamma)
+    A = np.diag(ginv / DT + zeta * l_const) + gamma * Lam
+    rhs = ginv * np.array(a0) / DT + gamma * lam - b + zeta * l_const * a_nb
+    np.testing.assert_allclose(got, np.maximum(np.linalg.solve(A, rhs), 0.0), rtol=1e-12,
+                               atol=1e-14)
+
+
+def test_adaptation_drops_bad_input_and_holds(h):
+    node = h.start(AdaptationNode, 'robot1', **BASIS, robot=1, n_robots=1, gamma=1.0,
+                   Gamma=[1.0] * 4, w=1.0, a_hat_init=[0.0] * 4, stale_timeout_s=0.2,
+                   diagnostics_period_s=0.05)
+    est = h.sub(PointCloud2, 'robot1/estimate')
+    _, centres = basis_formula([0.5, 0.5])
+    h.pub(PointCloud2, 'robot1/measurement').publish(
+        cv.cloud_to_msg({'x': [0.5], 'y': [0.5], 'phi': [1.0]}, stamp=stamp(0)))
+    h.pub(PointCloud2, 'robot1/progress').publish(progress_msg(0, 0))
+    bpub = h.pub(PointCloud2, 'robot1/adaptation_b')
+    bpub.publish(basis_cloud(0, np.zeros(3), 'b', centres[:3]))            # wrong size
+    assert h.wait(lambda: dropped(h, node, 'adaptation_b'))
+    assert h.wait(lambda: (st := h.status(node)) is not None and st.level == b'\x03'
+                  and ' b' in st.message)
+    assert steps_of(est) == [0]
+    bpub.publish(basis_cloud(0, np.zeros(4), 'b', centres))
+    assert h.wait(lambda: 1 in steps_of(est))
+    assert np.all(np.isfinite(cv.cloud_from_msg(est[-1], fields=('a_hat',))['a_hat']))
+
+
+def test_adaptation_refuses_a_wrong_sized_gamma(h):
+    with pytest.raises(ConfigError, match='Gamma: expected 4 entries'):
+        h.start(AdaptationNode, 'robot1', **BASIS, Gamma=[1.0, 1.0], a_hat_init=[0.0] * 4)
+
+
+# -- path controller --------------------------------------------------------------------------
+
+def _brute_force_step(path, a, *, K, W_s, W_n, waypoint_speed_ratio, speed, res):
+    """The waypoint law (2.17) with a brute-force Voronoi labelling of a midpoint grid."""
+    xs = (np.arange(res) + 0.5) / res
+    q = np.array([(x, y) for y in xs for x in xs])
+    wq = 1.0 / res ** 2
+    owner = np.argmin(((q[:, None] - path[None]) ** 2).sum(axis=2), axis=1)
+    phi = basis_formula(q)[0] @ a
+    n = len(path)
+    M = np.array([W_s * wq * phi[owner == i].sum() for i in range(n)])
+    L = np.array([W_s * wq * (q[owner == i] * phi[owner == i, None]).sum(axis=0)
+                  for i in range(n)])
+    alpha = W_n * (np.roll(path, -1, axis=0) + np.roll(path, 1, axis=0) - 2 * path)
+    u = K * (L - M[:, None] * path + alpha) / (M + 2 * W_n)[:, None]
+    sp = np.linalg.norm(u, axis=1)
+    u *= np.minimum(1.0, waypoint_speed_ratio * speed / np.maximum(sp, 1e-300))[:, None]
+    return np.clip(path + DT * u, 0.0, 1.0)
+
+
+def test_path_controller_learning_then_shaping(h):
+    # Off the lattice's symmetry lines, so no grid point is equidistant from two sites.
+    path = np.array([[0.2131, 0.1967], [0.8113, 0.2629], [0.7471, 0.8093], [0.2917, 0.7071]])
+    a = np.array([5.0, 1.0, 0.0, 8.0])
+    gains = dict(K=20.0, W_s=30.0, W_n=2.0, waypoint_speed_ratio=0.9, speed=2.0)
+    h.start(PathControllerNode, 'robot1', **BASIS, robot=1, n_robots=1,
+            initial_path=path.ravel().tolist(), resolution=40, learning_laps=1,
+            shaping_steps=1, **gains)
+    paths = h.sub(Path, 'robot1/path')
+    bs = h.sub(PointCloud2, 'robot1/adaptation_b')
+    prog = h.pub(PointCloud2, 'robot1/progress')
+    prog.publish(progress_msg(0, 0))                         # learning: the path stays
+    assert h.wait(lambda: 1 in steps_of(paths) and bs)
+    np.testing.assert_array_equal(cv.path_from_msg(paths[-1]), path)
+    np.testing.assert_array_equal(cv.cloud_from_msg(bs[-1], fields=('b',))['b'], 0.0)
+    prog.publish(progress_msg(1, 1))                         # shaping needs the estimate
+    h.spin_for(0.2)
+    assert 2 not in steps_of(paths)
+    _, centres = basis_formula([0.5, 0.5])
+    h.pub(PointCloud2, 'robot1/estimate').publish(basis_cloud(1, a, 'a_hat', centres))
+    assert h.wait(lambda: 2 in steps_of(paths))
+    expected = _brute_force_step(path, a, res=40, **gains)
+    np.testing.assert_allclose(cv.path_from_msg(paths[-1]), expected, atol=1e-12)
+    prog.publish(progress_msg(2, 1))                         # done: the path stays again
+    assert h.wait(lambda: 3 in steps_of(paths))
+    np.testing.assert_array_equal(cv.path_from_msg(paths[-1]), cv.path_from_msg(paths[-2]))
+
+
+def test_path_controller_drops_a_foreign_estimate(h):
+    node = h.start(PathControllerNode, 'robot1', **BASIS, robot=1, n_robots=1,
+                   initial_path=SQUARE, learning_laps=0, diagnostics_period_s=0.05)
+    paths = h.sub(Path, 'robot1/path')
+    h.pub(PointCloud2, 'robot1/progress').publish(progress_msg(0, 0))
+    centres = np.array([[0.1, 0.1], [0.9, 0.1], [0.1, 0.9], [0.9, 0.9]])   # not the basis
+    h.pub(PointCloud2, 'robot1/estimate').publish(basis_cloud(0, np.ones(4), 'a_hat',
+                                                              centres))
+    assert h.wait(lambda: dropped(h, node, 'estimate'))
+    assert steps_of(paths) == [0]
+
+
+# -- persistent -------------------------------------------------------------------------------
+
+def test_persistent_profile_is_the_lp_optimum(h):
+    from infopath_ros.core.speed_lp import margin_of_profile
+
+    path = np.array([[0.2, 0.2], [0.8, 0.2], [0.8, 0.8], [0.2, 0.8]])
+    pois = np.array([[0.2, 0.5], [0.8, 0.5], [0.5, 0.2]])
+    a = np.array([5.0, 5.0, 5.0, 5.0])
+    prm = dict(**BASIS, robot=1, n_robots=1, initial_path=path.ravel().tolist(),
+               pois=pois.ravel().tolist(), rho=[0.1], c=[40.0], v_min=[0.2], v_max=[2.0],
+               guard=False)
+    h.start(PersistentNode, 'robot1', **prm)
+    prof = h.sub(PointCloud2, 'robot1/speed_profile')
+    grad = h.sub(PointCloud2, 'robot1/margin_gradient')
+    h.pub(Path, 'robot1/path').publish(cv.path_to_msg(path, stamp=stamp(0)))
+    _, centres = basis_formula([0.5, 0.5])
+    h.pub(PointCloud2, 'robot1/estimate').publish(basis_cloud(0, a, 'a_hat', centres))
+    assert h.wait(lambda: prof and grad)
+    d = cv.cloud_from_msg(prof[-1], fields=('x', 'y', 'speed', 'S_hat'), n=4)
+    assert np.all(d['speed'] >= 0.2 - 1e-9) and np.all(d['speed'] <= 2.0 + 1e-9)
+    # Independent evaluation of the flown profile's margin (SPEC (5.1)) with phi_hat.
+    phi_hat = basis_formula(pois)[0] @ a
+    rep = margin_of_profile([path], [d['speed']], pois, phi_hat, 40.0, 0.1)
+    np.testing.assert_allclose(d['S_hat'][0], rep.margin, rtol=1e-7)
+    # Slower is never worse for coverage: v_min everywhere cannot beat the LP optimum.
+    slow = margin_of_profile([path], [np.full(4, 0.2)], pois, phi_hat, 40.0, 0.1)
+    assert d['S_hat'][0] >= slow.margin - 1e-9
+
+
+# -- mission, clock, markers ------------------------------------------------------------------
+
+def test_mission_phases_summary_and_end(h, tmp_path):
+    out = tmp_path / 'summary.json'
+    node = h.start(MissionNode, n_robots=2, learning_laps=1, shaping_steps=1,
+                   summary_path=str(out), safety_radii=[0.3])
+    phase = h.sub(String, 'phase', LATCHED)
+    pp = [h.pub(PointCloud2, f'robot{j}/progress') for j in (1, 2)]
+    vp = [h.pub(PoseStamped, f'robot{j}/vehicle/pose') for j in (1, 2)]
+    for k, laps in ((0, (0, 0)), (1, (1, 0)), (2, (1, 1)), (3, (1, 1)), (4, (1, 1))):
+        for j in (0, 1):
+            pp[j].publish(progress_msg(k, laps[j]))
+            vp[j].publish(cv.pose_to_msg([0.1 * k, 0.5 * j], stamp=stamp(k)))
+    assert h.wait(lambda: any(m.data == 'shaping' for m in phase))
+    assert node.shaping_start == 2 and node.final_step() == 3
+    _, centres = basis_formula([0.5, 0.5])
+    sq = np.array(SQUARE).reshape(-1, 2)
+    for j in (1, 2):
+        h.pub(Path, f'robot{j}/path').publish(cv.path_to_msg(sq * j, stamp=stamp(3)))
+        h.pub(PointCloud2, f'robot{j}/estimate').publish(
+            basis_cloud(3, np.full(4, float(j)), 'a_hat', centres))
+    assert h.wait(lambda: node.finished.done())
+    import json
+
+    s = json.loads(out.read_text())
+    assert s['complete'] and s['learning_steps'] == 2 and s['final_step'] == 3
+    np.testing.assert_array_equal(s['robots'][1]['final_path'], sq * 2)
+    assert s['robots'][0]['a_hat'] == [1.0] * 4
+    # Robots 0.5 m apart with radii 0.3 + 0.3: every step is a violation.
+    assert s['min_distance_m'] == pytest.approx(0.5) and s['safety_violations'] == 5
+
+
+def test_clock_starts_after_the_barrier(h):
+    h.start(ClockNode, rate=1.0, expected_nodes=[f'{h.team}/nobody'], barrier_timeout_s=0.5)
+    ticks = []
+    h.node.create_subscription(ClockMsg, '/clock', ticks.append, SENSOR)
+    t0 = time.monotonic()
+    assert h.wait(lambda: any(cv.from_stamp(m.clock) > 0 for m in ticks), timeout=5.0)
+    assert time.monotonic() - t0 >= 0.4        # it waited for the (missing) node first
+    assert h.wait(lambda: max(cv.from_stamp(m.clock) for m in ticks) >= 0.1)
+    times = [cv.from_stamp(m.clock) for m in ticks if cv.from_stamp(m.clock) > 0]
+    steps = np.diff(times)
+    np.testing.assert_allclose(steps, DT, atol=1e-9)     # ticks of exactly dt
+
+
+def test_markers_draw_paths_and_vehicles(h):
+    h.start(MarkersNode, n_robots=2, period_s=0.05)
+    arrays = h.sub(MarkerArray, 'markers', SENSOR)
+    sq = np.array(SQUARE).reshape(-1, 2)
+    h.pub(Path, 'robot2/path').publish(cv.path_to_msg(sq * 0.5, stamp=stamp(0)))
+    pose = h.pub(PoseStamped, 'robot1/mocap/pose', SENSOR)
+
+    def drawn():
+        pose.publish(cv.pose_to_msg([0.2, 0.3, 1.0], stamp=stamp(0)))
+        return arrays and {'paths', 'vehicles'} <= {m.ns for m in arrays[-1].markers}
+    assert h.wait(drawn)
+    path = next(m for m in arrays[-1].markers if m.ns == 'paths')
+    assert path.id == 2 and len(path.points) == 5          # closed: the first repeats
+    veh = next(m for m in arrays[-1].markers if m.ns == 'vehicles')
+    assert (veh.pose.position.x, veh.pose.position.y) == (0.2, 0.3)
