@@ -529,13 +529,29 @@ class _Batch:
         self.jt = np.zeros((B, W), dtype=np.intp)
         self._jtf, self._tbf, self._jmf = self.jt.ravel(), self.tbase.ravel(), \
             self.jmax.ravel()
+        self._sbf, self._vbf = self.sbase.ravel(), self.vbase.ravel()
+        # The current segment's values per slot (gathered only when a slot changes
+        # segment, so a step reads contiguous arrays).
+        self._seg = np.zeros((5, B, W))
+        self._load(np.arange(B * W))
+
+    def _load(self, flat):
+        """Gather the segment values of the slots ``flat`` (flat indices) for ``jt``."""
+        j = self._jtf[flat]
+        it = j + self._tbf[flat]
+        sg = self._seg.reshape(5, -1)
+        sg[0, flat] = self.lo_chk.take(it)
+        sg[1, flat] = self.hi_chk.take(it)
+        sg[2, flat] = self.tflat0.take(it)
+        sg[3, flat] = self.sflat0.take(j + self._sbf[flat])
+        sg[4, flat] = self.vflat.take(j + self._vbf[flat])
 
     def x_from_tau(self, tau):
         """Return the unrolled arc lengths (B, W) reached at profile clock ``tau``."""
         laps = np.floor(tau / self.T)
         ph = tau - laps * self.T
-        idx = self.jt + self.tbase
-        ok = (self.lo_chk.take(idx) <= ph) & (ph < self.hi_chk.take(idx))
+        lo, hi, t0, s0, v = self._seg
+        ok = (lo <= ph) & (ph < hi)
         if not ok.all():
             jtf, phf = self._jtf, ph.ravel()
             bad = np.flatnonzero(~ok)
@@ -549,10 +565,8 @@ class _Batch:
             if rest.size:
                 jr = np.sum(self.tcum2[rest] <= phf[rest, None], axis=1) - 1
                 jtf[rest] = np.clip(jr, 0, self._jmf[rest])
-            idx = self.jt + self.tbase
-        j = self.jt
-        return (laps * self.L + self.sflat0.take(j + self.sbase)
-                + (ph - self.tflat0.take(idx)) * self.vflat.take(j + self.vbase))
+            self._load(bad)
+        return laps * self.L + s0 + (ph - t0) * v
 
     def tau_from_x(self, b, r, x):
         """Return the profile clock of selected (instance, slot, unrolled x) triples."""
