@@ -205,6 +205,7 @@ def build_graph(scenario, options=None):
             use_speed_profile=pers is not None,
             persistent=bool(pers is not None and pers.switching),
             guard=bool(pers is not None and pers.guard),
+            collision=coll is not None,
             pois=_flat(pers.pois) if pers is not None else [0.5, 0.5],
             guard_radius=float(np.max(pers.rho)) if pers is not None else 0.1,
             tau_dwell=float(pers.tau_dwell) if pers is not None else 0.009,
@@ -235,7 +236,7 @@ def build_graph(scenario, options=None):
         team, **(clocked if o.duration_s > 0 else {}), n_robots=N, learning_laps=int(sc.learning_laps),
         shaping_steps=int(sc.shaping_steps), duration_s=float(o.duration_s),
         summary_path=str(o.summary_path),
-        safety_radii=_floats(getattr(coll, 'rho_safe', [0.0])) if coll is not None else [0.0],
+        safety_radii=_floats(coll.safety_radius) if coll is not None else [0.0],
         pose_topic='vehicle/pose' if o.backend == 'kinematic' else 'mocap/pose',
         persistent=pers is not None,
         **({'rho': _floats(pers.rho), 'c': _floats(pers.c)} if pers is not None else {})),
@@ -269,11 +270,14 @@ def persistent_params(sc):
 def collision_params(sc):
     """Return the ``collision_arbiter`` node's scenario parameters."""
     c = _collision(sc)
-    out = {'rho_safe': _floats(c.rho_safe), 'policy': str(c.policy),
-           'initial_paths': [], 'path_sizes': [int(len(p)) for p in sc.paths],
-           'starts': [int(s) for s in sc.starts]}
-    out['initial_paths'] = _flat(np.concatenate(sc.paths))
-    return out
+    p = _persistent(sc)
+    vbar = p.v_max if p is not None else sc.speeds
+    return {'region': _flat(sc.region.vertices), 'safety_radius': _floats(c.safety_radius),
+            'policy': str(c.policy), 'continue_cost': str(c.continue_cost),
+            'speed_bound': _floats(vbar),
+            'waypoint_speed_ratio': float(sc.gains.waypoint_speed_ratio),
+            'use_speed_profile': p is not None, 'speeds': _floats(sc.speeds),
+            'learning_laps': int(sc.learning_laps), 'shaping_steps': int(sc.shaping_steps)}
 
 
 def params_document(specs):

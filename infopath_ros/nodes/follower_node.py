@@ -116,7 +116,7 @@ class FollowerNode(InfopathNode):
         if c.use_arbiter:
             self.subscribe(PointCloud2, 'grant', STATE,
                            lambda m: (self._step_of(m), cv.cloud_from_msg(
-                               m, fields=('grant',), n=1, field='grant')['grant'][0]),
+                               m, fields=('flight_s',), n=1, field='grant')['flight_s'][0]),
                            self._on_grant)
         self.pose_seen = None
         if c.backend == 'mavlink':
@@ -142,10 +142,10 @@ class FollowerNode(InfopathNode):
         self._try_advance()
 
     def _on_grant(self, msg, value):
-        k, grant = value
-        if not 0 <= grant <= 1:
-            raise ValueError(f'grant.grant: must be in [0, 1], got {grant}')
-        self.store.put('grant', k, float(grant))
+        k, flight = value
+        if not 0 <= flight <= self.cfg.dt * (1 + 1e-9):
+            raise ValueError(f'grant.flight_s: must be in [0, dt], got {flight}')
+        self.store.put('grant', k, float(flight))
         self._try_advance()
 
     def _on_pose(self, msg, value):
@@ -190,8 +190,9 @@ class FollowerNode(InfopathNode):
                   else np.full(self.n, c.speed))
         flight = c.dt
         if c.use_arbiter:
-            # The grant is the share of the step the robot may fly (0 = hold).
-            flight = c.dt * min(1.0, self.store.get('grant', k))
+            # The grant is the flight time of this step: dt to go, less to stop at a
+            # zone's entering edge, 0 to hold.
+            flight = self.store.get('grant', k)
         pos, tgt, done = advance_along(self.pos[None], np.array([self.target]),
                                        np.array([self.reached]), path,
                                        np.array([0, self.n]), speeds, flight)

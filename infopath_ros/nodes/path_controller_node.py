@@ -77,6 +77,8 @@ PARAMS = BASIS_PARAMS + (
     Param('persistent', False, 'Persistent informative controller: switch waypoints off '
           'when their motion lowers the estimated margin (3.4)/(5.4)'),
     Param('tau_dwell', 0.009, 'Dwell time of the switch [s]', lo=0.0, hi=3600.0),
+    Param('collision', False, 'Collision avoidance: the collision arbiter may refuse '
+          'waypoint moves (move_request / move_reply)'),
     Param('guard', False, 'Margin guard: stop moves that would lower an estimated margin '
           '(the simulator\'s Team._guard; needs the persistent nodes)'),
     Param('pois', [0.5, 0.5], 'Points of interest x0, y0, ... [m] (guard)',
@@ -114,8 +116,16 @@ class PathControllerNode(InfopathNode):
         self.pub_path = self.create_publisher(Path, 'path', STATE)
         self.pub_b = self.create_publisher(PointCloud2, 'adaptation_b', STATE)
         self.guarding = None
+        self.colliding = None
         self._moving_mask = np.ones(self.n, dtype=bool)
         self.guard_store = StepStore()
+        if c.collision:
+            self.pub_request = self.create_publisher(PointCloud2, 'move_request', STATE)
+            self.subscribe(PointCloud2, 'move_reply', STATE,
+                           lambda msg: (self._k(msg), cv.cloud_from_msg(
+                               msg, fields=('stopped',), n=self.n,
+                               field='move_reply')['stopped']),
+                           self._on_reply)
         if c.guard:
             self.pois = np.asarray(c.pois, dtype=float).reshape(-1, 2)
             self.pub_proposal = self.create_publisher(PointCloud2, 'proposal', STATE)
@@ -205,7 +215,7 @@ class PathControllerNode(InfopathNode):
 
     def _try_step(self):
         c = self.cfg
-        while self.guarding is None:
+        while self.guarding is None and self.colliding is None:
             k = self.k
             # Everyone's progress of step k, in every phase: it gives the phase, and it
             # paces this node with the team (without it, the 'done' phase would run
@@ -230,7 +240,7 @@ class PathControllerNode(InfopathNode):
                 continue
             u, km, kl = self._control(k)
             if not c.guard:
-                self._finish(k, u, (km, kl))
+                self._after_moves(k, u, (km, kl))
                 continue
             self.guarding = {'k': k, 'round': 0, 'u': u, 'moving': self._moving_mask.copy(),
                              'mom': (km, kl), 'stopped': True}
@@ -372,9 +382,41 @@ class PathControllerNode(InfopathNode):
                 u[:] = 0.0
             self.guarding = None
             self.guard_store.prune(k + 1)
-            self._finish(k, u, g['mom'])
+            self._after_moves(k, u, g['mom'])
             self._try_step()
             return
+
+    # -- collision avoidance: the arbiter may refuse moves --------------------------------
+    def _after_moves(self, k, u, mom):
+        """Send the moves to the collision arbiter, or apply them."""
+        if not self.cfg.collision:
+            self._finish(k, u, mom)
+            return
+        self.colliding = {'k': k, 'u': u, 'mom': mom}
+        self.pub_request.publish(cv.cloud_to_msg(
+            {'x': self.path[:, 0], 'y': self.path[:, 1], 'ux': u[:, 0], 'uy': u[:, 1]},
+            stamp=cv.stamp_of_step(k, epoch_s=self.cfg.epoch_s, dt=self.cfg.dt)))
+        self._collision_check()
+
+    def _on_reply(self, msg, value):
+        k, stopped = value
+        self.store.put('reply', k, stopped)
+        self._collision_check()
+        self._try_step()
+
+    def _collision_check(self):
+        col = self.colliding
+        if col is None:
+            return
+        stopped = self.store.get('reply', col['k'])
+        if stopped is None:
+            self.waiting(col['k'], ['move_reply'])
+            return
+        u = col['u']
+        u[stopped > 0] = 0.0
+        self.colliding = None
+        self.note('moves_refused', int(np.count_nonzero(stopped)))
+        self._finish(col['k'], u, col['mom'])
 
     def _publish_path(self):
         c = self.cfg

@@ -1,0 +1,274 @@
+# Copyright 2026 The infopath_ros authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+Collision arbiter (team, centralised as in thesis ch. 7): zones, holds and refused moves.
+
+A thin node over ``core.reshaping_zones.ReshapingArbiter`` (collision zones of the current
+paths, flags, Algorithm 8 with the configured stopping policy, and the rule that keeps one
+robot per zone while the paths reshape), called in the simulator's order
+(``engine.Team.step``):
+
+1. step ``k`` starts when every robot's ``progress`` (position, target) and
+   ``speed_profile`` (or constant ``speeds``) and ``path`` of step ``k`` are in; from
+   step 1 on, the positions are first checked against the invariant (``observe``);
+2. in a shaping step each path controller sends the waypoint velocities it wants
+   (``move_request``: PointCloud2 at its waypoints, ``ux, uy``); the arbiter refuses the
+   moves that would put two robots in one zone (``filter_moves``) and answers each robot
+   (``move_reply``: ``stopped`` per waypoint, 1 = refused);
+3. with the paths of step ``k + 1`` it runs the arbiter for the coming flight
+   (``flight_times``) and sends every follower its ``grant`` of step ``k`` (PointCloud2,
+   one point: ``flight_s``, the seconds it may fly in this step: ``dt`` to go, less to
+   stop at a zone's entering edge, 0 to hold).
+
+It publishes the zones for viewers (``zones``, PointCloud2 of points along every zone
+share: ``x, y, robot, zone``) when they change. Time is accumulated step by step
+(``t += dt``) exactly as in the simulator, so the policy sees the same times.
+
+Not yet supported: the coverage-based policies (All-Time, Time-Window), which need the
+robots' estimates at the points of interest; the node refuses them at start.
+"""
+
+import numpy as np
+from nav_msgs.msg import Path
+from sensor_msgs.msg import PointCloud2
+
+from .. import conversions as cv
+from ..core.errors import ConfigError
+from ..core.field import Region
+from ..core.reshaping_zones import ReshapingArbiter
+from ..qos import LATCHED, STATE
+from .common import InfopathNode, OK, Param, StepStore, floats, run_node
+
+PARAMS = (
+    Param('n_robots', 1, 'Robots in the team', lo=1, hi=200),
+    Param('region', [0.0, 0.0, 1.0, 0.0, 1.0, 1.0, 0.0, 1.0], 'Region vertices [m] (the '
+          'projection of moved waypoints)', check=floats(what='region', even=True)),
+    Param('safety_radius', [0.1], 'Safety radius rho_safe of each robot [m]',
+          check=floats(what='safety_radius', lo=0.0)),
+    Param('policy', 'min_time', "Stopping policy: 'min_time' or 'greedy'",
+          check=lambda v: None if v in ('min_time', 'greedy') else
+          f'{v!r}: the graph supports min_time and greedy (the coverage-based policies '
+          'need the estimates at the POIs; not yet available)'),
+    Param('continue_cost', 'sum', "Min-Time's rule for 'continue': 'sum', 'max' or 'min'",
+          check=lambda v: None if v in ('sum', 'max', 'min') else "must be sum, max or min"),
+    Param('speed_bound', [1.0], 'Upper bound of every segment speed of each robot [m/s]',
+          check=floats(what='speed_bound', lo=0.0)),
+    Param('waypoint_speed_ratio', 0.9, 'Waypoint speed cap / robot speed (the largest '
+          'waypoint move per step)', lo=0.0, lo_open=True, hi=1.0),
+    Param('use_speed_profile', False, 'Robots fly speed_profile (else constant speeds)'),
+    Param('speeds', [1.0], 'Constant speed of each robot [m/s] without speed profiles',
+          check=floats(what='speeds', lo=0.0)),
+    Param('learning_laps', 1, 'Laps every robot learns before shaping', lo=0, hi=100),
+    Param('shaping_steps', 1000, 'Path-shaping steps', lo=0),
+    Param('zone_sample_m', 0.01, 'Spacing of the published zone points [m]', lo=1e-4,
+          hi=10.0),
+)
+
+
+class CollisionArbiterNode(InfopathNode):
+    """Run the team's collision arbiter in lock step (see the module docstring)."""
+
+    def __init__(self, **kwargs):
+        super().__init__('collision_arbiter', PARAMS, **kwargs)
+        c = self.cfg
+        self.N = c.n_robots
+        self.region = Region(np.asarray(c.region, dtype=float).reshape(-1, 2))
+        self.k = 0
+        self.t = 0.0
+        self.arb = None
+        self.sizes = None
+        self.shaping_start = None
+        self.pending = None
+        self.store = StepStore()
+        self.zones_version = None
+        self.pub_grant = {}
+        self.pub_reply = {}
+        for j in range(1, self.N + 1):
+            self.pub_grant[j] = self.create_publisher(PointCloud2,
+                                                      self.robot_topic(j, 'grant'), STATE)
+            self.pub_reply[j] = self.create_publisher(PointCloud2,
+                                                      self.robot_topic(j, 'move_reply'), STATE)
+            self.subscribe(PointCloud2, self.robot_topic(j, 'progress'), STATE,
+                           lambda m, j=j: (self._k(m), cv.cloud_from_msg(
+                               m, fields=('x', 'y', 'target', 'laps'), n=1,
+                               field=f'robot{j}/progress')),
+                           lambda m, v, j=j: self._put(f'progress{j}', v))
+            self.subscribe(Path, self.robot_topic(j, 'path'), STATE,
+                           lambda m, j=j: (self._k(m), cv.path_from_msg(
+                               m, field=f'robot{j}/path')),
+                           lambda m, v, j=j: self._put(f'path{j}', v))
+            self.subscribe(PointCloud2, self.robot_topic(j, 'move_request'), STATE,
+                           lambda m, j=j: (self._k(m), cv.cloud_from_msg(
+                               m, fields=('ux', 'uy'), field=f'robot{j}/move_request')),
+                           lambda m, v, j=j: self._put(f'request{j}', v))
+            if c.use_speed_profile:
+                self.subscribe(PointCloud2, self.robot_topic(j, 'speed_profile'), STATE,
+                               lambda m, j=j: (self._k(m), cv.cloud_from_msg(
+                                   m, fields=('speed',), field=f'robot{j}/speed_profile')
+                                   ['speed']),
+                               lambda m, v, j=j: self._put(f'profile{j}', v))
+        self.pub_zones = self.create_publisher(PointCloud2, 'zones', LATCHED)
+
+    def check_params(self, v):
+        """Refuse per-robot arrays of the wrong size."""
+        for key in ('safety_radius', 'speed_bound') + (() if v['use_speed_profile']
+                                                       else ('speeds',)):
+            if len(v[key]) != v['n_robots']:
+                return f'{key}: expected {v["n_robots"]} entries (one per robot)'
+        if min(v['safety_radius']) <= 0:
+            return 'safety_radius: must be > 0'
+        return None
+
+    def _k(self, msg):
+        return cv.step_of_stamp(msg.header.stamp, epoch_s=self.cfg.epoch_s, dt=self.cfg.dt)
+
+    def _put(self, name, value):
+        k, v = value
+        self.store.put(name, k, v)
+        self._try_step()
+
+    # -- the step -------------------------------------------------------------------------
+    def _robots(self, prefix):
+        return [f'{prefix}{j}' for j in range(1, self.N + 1)]
+
+    def _speeds(self, k):
+        c = self.cfg
+        if c.use_speed_profile:
+            return np.concatenate([self.store.get(n, k) for n in self._robots('profile')])
+        return np.repeat(np.asarray(c.speeds, dtype=float), self.sizes)
+
+    def _try_step(self):
+        c = self.cfg
+        while True:
+            k = self.k
+            if self.pending is None:
+                names = self._robots('progress') + self._robots('path')
+                if c.use_speed_profile:
+                    names += self._robots('profile')
+                missing = self.store.missing(k, names)
+                if missing:
+                    self.waiting(k, missing)
+                    return
+                self._begin(k)
+            if self.pending == 'request':
+                missing = self.store.missing(k, self._robots('request'))
+                if missing:
+                    self.waiting(k, missing)
+                    return
+                self._filter(k)
+            missing = self.store.missing(k + 1, self._robots('path'))
+            if missing:
+                self.waiting(k, [f'{n} (step {k + 1})' for n in missing])
+                return
+            self.waiting(k, [])
+            self._grant(k)
+
+    def _begin(self, k):
+        c = self.cfg
+        prog = [self.store.get(n, k) for n in self._robots('progress')]
+        pos = np.array([[p['x'][0], p['y'][0]] for p in prog])
+        target = np.array([int(p['target'][0]) for p in prog], dtype=np.int64)
+        laps = [p['laps'][0] for p in prog]
+        paths = [self.store.get(n, k) for n in self._robots('path')]
+        self.pos, self.target = pos, target
+        self.W = np.concatenate(paths)
+        if self.arb is None:
+            self.sizes = [len(p) for p in paths]
+            self.offsets = np.concatenate([[0], np.cumsum(self.sizes)]).astype(np.int64)
+            vbar = np.asarray(c.speed_bound, dtype=float)
+            try:
+                self.arb = ReshapingArbiter(
+                    self.W, self.offsets, pos, target, self._speeds(k),
+                    safety_radii=np.asarray(c.safety_radius, dtype=float), dt=c.dt,
+                    speed_bound=vbar, policy=c.policy, continue_cost=c.continue_cost,
+                    waypoint_step=c.waypoint_speed_ratio * vbar * c.dt)
+            except ValueError as exc:
+                raise ConfigError('collision', c.policy, str(exc)) from exc
+            self._publish_zones()
+        else:
+            self.arb.observe(pos, target)
+        if self.shaping_start is None and min(laps) >= c.learning_laps:
+            self.shaping_start = k
+        shaping = self.shaping_start is not None and k - self.shaping_start < c.shaping_steps
+        self.pending = 'request' if shaping else 'grant'
+
+    def _filter(self, k):
+        req = [self.store.get(n, k) for n in self._robots('request')]
+        u = np.concatenate([np.column_stack([d['ux'], d['uy']]) for d in req])
+        _, stopped = self.arb.filter_moves(self.W, u, self.pos, self.target, dt=self.cfg.dt,
+                                           project=self.region.project)
+        stamp = cv.stamp_of_step(k, epoch_s=self.cfg.epoch_s, dt=self.cfg.dt)
+        for j in range(1, self.N + 1):
+            a, b = self.offsets[j - 1], self.offsets[j]
+            self.pub_reply[j].publish(cv.cloud_to_msg(
+                {'stopped': stopped[a:b].astype(float)}, stamp=stamp))
+        self.note('moves_refused', int(stopped.sum()))
+        self.pending = 'grant'
+
+    def _grant(self, k):
+        c = self.cfg
+        W1 = np.concatenate([self.store.get(n, k + 1) for n in self._robots('path')])
+        fly = self.arb.flight_times(W1, self.pos, self.target, self._speeds(k), t=self.t)
+        stamp = cv.stamp_of_step(k, epoch_s=c.epoch_s, dt=c.dt)
+        for j in range(1, self.N + 1):
+            self.pub_grant[j].publish(cv.cloud_to_msg({'flight_s': [float(fly[j - 1])]},
+                                                      stamp=stamp))
+        held = int(np.count_nonzero(fly < c.dt))
+        self.note('step', k)
+        self.note('holding', held)
+        self.note('stops', int(self.arb.stops.sum()))
+        self._publish_zones()
+        # The simulator's clock: a float sum of dt per step, not k * dt.
+        self.t += c.dt
+        self.pending = None
+        self.store.prune(k)
+        self.k = k + 1
+
+    def _publish_zones(self):
+        zones = self.arb.zones
+        if zones is self.zones_version:
+            return
+        self.zones_version = zones
+        xs, ys, rs, zs = [], [], [], []
+        for r in range(zones.n_robots):
+            for s in range(zones.n_zones):
+                for a, b in zones.share(r, s):
+                    n = max(2, int(np.ceil((b - a) / self.cfg.zone_sample_m)) + 1)
+                    pts = zones.point(r, np.linspace(a, b, n))
+                    xs.append(pts[:, 0])
+                    ys.append(pts[:, 1])
+                    rs.append(np.full(n, r + 1.0))
+                    zs.append(np.full(n, float(s)))
+        cat = (lambda v: np.concatenate(v) if v else np.zeros(0))
+        self.pub_zones.publish(cv.cloud_to_msg({'x': cat(xs), 'y': cat(ys), 'robot': cat(rs),
+                                                'zone': cat(zs)},
+                                               stamp=cv.stamp_of_step(self.k, epoch_s=self.cfg
+                                                                      .epoch_s, dt=self.cfg.dt)))
+        self.note('zones', zones.n_zones)
+
+    def health(self):
+        """Report holds."""
+        if self.arb is not None and self.arb.holding.any():
+            return OK, f'step {self.k}, holding robots {np.flatnonzero(self.arb.holding) + 1}'
+        return OK, f'step {self.k}'
+
+
+def main(args=None):
+    """Run the collision arbiter node."""
+    return run_node(CollisionArbiterNode, args)
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())
