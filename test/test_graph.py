@@ -1,0 +1,148 @@
+# Copyright 2026 The infopath_ros authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+The whole graph as separate processes, against the in-process simulator.
+
+The lock step makes the graph compute exactly what ``infopath_ros.sim.runner.run``
+computes: the tolerance on final paths, estimates, margins and the accumulation field is
+1e-9 (absolute; the runs agree to the last bit today, the margin is for BLAS builds that
+round a product differently). Timing differs between runs; the result does not.
+"""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+from infopath_ros.core.scenario import load_scenario
+from infopath_ros.sim.runner import run as run_sim
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+TOL = 1e-9
+
+
+def launch(args, out, timeout):
+    cmd = [sys.executable, '-m', 'infopath_ros.launch', *args, '--out', str(out),
+           '--timeout', str(timeout)]
+    return subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=timeout + 30)
+
+
+def compare(summary, sim, persistent):
+    assert summary['complete']
+    assert summary['learning_steps'] == sim['learning_steps']
+    for r, (g, s) in enumerate(zip(summary['robots'], sim['robots'])):
+        np.testing.assert_allclose(g['final_path'], s['final_path'], atol=TOL, rtol=0,
+                                   err_msg=f'robot {r + 1} path')
+        np.testing.assert_allclose(g['a_hat'], s['a_hat'], atol=TOL, rtol=0,
+                                   err_msg=f'robot {r + 1} estimate')
+    if persistent:
+        fm = sim['final_metrics']
+        est = [fm[f'margin_est_r{r + 1}'] for r in range(len(sim['robots']))]
+        np.testing.assert_allclose(summary['margins_est'], est, atol=TOL, rtol=0)
+        np.testing.assert_allclose(summary['margin_true'], sim['margin_true_final'], atol=TOL)
+        np.testing.assert_allclose(summary['Z'], sim['Z_final'], atol=TOL, rtol=0)
+
+
+def test_ch7_processes_agree_with_the_simulator(tmp_path):
+    """ch. 7: learning, then persistent path shaping, margin guard, collision arbiter."""
+    steps = 20
+    res = launch(['config/ch7_hardware.yaml', '--set', f'phases.shaping_steps={steps}',
+                  '--sim-time', '1.0'], tmp_path, timeout=240)
+    assert res.returncode == 0, res.stderr[-3000:] + res.stdout[-3000:]
+    # Every node ran in its own process and every log line carries its node's name.
+    logs = sorted(os.listdir(tmp_path / 'logs'))
+    assert 'robot1.persistent.log' in logs and 'robot2.path_controller.log' in logs
+    assert '[mission] ' in res.stdout and 'mission complete' in res.stdout
+    summary = json.loads((tmp_path / 'summary.json').read_text())
+    sc = load_scenario(os.path.join(ROOT, 'config/ch7_hardware.yaml'),
+                       overrides={'phases.shaping_steps': steps})
+    compare(summary, run_sim(sc, None, quiet=True, figures=False), persistent=True)
+    # Collision avoidance: at no step were two robots closer than their safety distance
+    # (the mission checks the true vehicle poses of every step).
+    rho = sc.collision.safety_radius
+    assert summary['safety_violations'] == 0
+    assert summary['min_distance_m'] > rho[0] + rho[1]
+
+
+def test_composed_graph_agrees_with_the_simulator(tmp_path):
+    """All nodes in one process on one executor: the same numbers (ch. 4.6.1, reduced)."""
+    sets = ['phases.shaping_steps=15', 'quadrature.resolution=48']
+    args = ['config/ch4_6_1_wn_case1.yaml', '--compose', '--no-markers']
+    for s in sets:
+        args += ['--set', s]
+    res = launch(args + ['--sim-time', '2.0'], tmp_path, timeout=120)
+    assert res.returncode == 0, res.stderr[-3000:]
+    summary = json.loads((tmp_path / 'summary.json').read_text())
+    sc = load_scenario(os.path.join(ROOT, 'config/ch4_6_1_wn_case1.yaml'),
+                       overrides={'phases.shaping_steps': 15, 'quadrature.resolution': 48})
+    compare(summary, run_sim(sc, None, quiet=True, figures=False), persistent=False)
+
+
+def test_a_dying_node_fails_the_run(tmp_path):
+    res = launch(['config/ch4_6_1_wn_case1.yaml', '--resolution', '2', '--no-markers'],
+                 tmp_path, timeout=60)
+    assert res.returncode == 1
+    assert 'died' in res.stderr and 'path_controller' in res.stderr
+    assert 'quadrature.resolution' in res.stdout or 'resolution' in res.stdout
+
+
+def test_ctrl_c_stops_every_node(tmp_path):
+    cmd = [sys.executable, '-m', 'infopath_ros.launch', 'config/ch4_6_1_wn_case1.yaml',
+           '--set', 'phases.shaping_steps=100000', '--no-markers', '--sim-time', '0.5',
+           '--out', str(tmp_path)]
+    proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                            text=True)
+    lines = []
+    end = time.monotonic() + 60
+    while time.monotonic() < end:
+        line = proc.stdout.readline()
+        lines.append(line)
+        if 'phase: learning' in line:
+            break
+    else:
+        proc.kill()
+        pytest.fail('the graph did not start: ' + ''.join(lines[-20:]))
+    proc.send_signal(signal.SIGINT)
+    out, _ = proc.communicate(timeout=30)
+    assert proc.returncode == 0, out[-2000:]
+    assert 'SIGINT: stopped the graph' in out
+    # No process of this run is left (their command lines name its params directory).
+    params_dir = str(tmp_path / 'params')
+    left = []
+    for pid in os.listdir('/proc'):
+        if pid.isdigit():
+            try:
+                with open(f'/proc/{pid}/cmdline', 'rb') as f:
+                    if params_dir.encode() in f.read():
+                        left.append(pid)
+            except OSError:
+                pass
+    assert not left
+
+
+def test_record_and_sitl_fail_clearly_until_their_hooks_exist(tmp_path, monkeypatch):
+    from infopath_ros import launch as ln
+
+    monkeypatch.setitem(ln.HOOKS, 'record', 'infopath_ros.no_such_module:hook')
+    with pytest.raises(RuntimeError, match='--record is not yet available'):
+        ln._hook('record', None, [], str(tmp_path))
+    monkeypatch.setitem(ln.HOOKS, 'sitl', 'infopath_ros.launch:no_such_function')
+    with pytest.raises(RuntimeError, match='--backend sitl is not yet available'):
+        ln._hook('sitl', None, [], str(tmp_path))
