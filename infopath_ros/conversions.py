@@ -34,14 +34,15 @@ summaries whose step does not matter (``margins``), with labelled layout dimensi
 
 import math
 
-import numpy as np
 from builtin_interfaces.msg import Time
 from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import Path
+import numpy as np
 from sensor_msgs.msg import PointCloud2, PointField
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 
 from .core.frames import quat_from_euler
+
 
 #: Frame of every position of the package (ENU).
 FRAME = 'map'

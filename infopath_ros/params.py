@@ -226,14 +226,16 @@ def build_graph(scenario, options=None):
             env.update(pois=_flat(pers.pois), rho=_floats(pers.rho), c=_floats(pers.c))
         specs.append(NodeSpec('environment', 'environment', '', env))
         specs.append(NodeSpec('mocap', 'mocap', '', dict(
-            team, **(clocked if o.mocap_latency_s > 0 else {}), n_robots=N, rate_hz=float(o.mocap_rate_hz),
+            team, **(clocked if o.mocap_latency_s > 0 else {}), n_robots=N,
+            rate_hz=float(o.mocap_rate_hz),
             noise_std_m=float(o.mocap_noise_std_m), latency_s=float(o.mocap_latency_s),
             seed=int(sc.seed), pose_qos=pose_qos)))
     if coll is not None:
         specs.append(NodeSpec('collision_arbiter', 'collision_arbiter', '',
                               dict(team, n_robots=N, **collision_params(sc))))
     specs.append(NodeSpec('mission', 'mission', '', dict(
-        team, **(clocked if o.duration_s > 0 else {}), n_robots=N, learning_laps=int(sc.learning_laps),
+        team, **(clocked if o.duration_s > 0 else {}), n_robots=N,
+        learning_laps=int(sc.learning_laps),
         shaping_steps=int(sc.shaping_steps), duration_s=float(o.duration_s),
         summary_path=str(o.summary_path),
         safety_radii=_floats(coll.safety_radius) if coll is not None else [0.0],

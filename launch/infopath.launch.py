@@ -13,7 +13,7 @@
 # limitations under the License.
 
 """
-Launch a scenario's graph on a full ROS 2 install (``ros2 launch infopath_ros infopath.launch.py``).
+Launch a scenario's graph on a full ROS 2 install (``ros2 launch infopath_ros ...``).
 
 A thin mapping of the package's own graph description (``infopath_ros.params.build_graph``)
 onto ``launch_ros`` actions, so that ``infopath launch`` and ``ros2 launch`` start the same

@@ -16,12 +16,12 @@
 
 import math
 
+from builtin_interfaces.msg import Time
+from infopath_ros import conversions as cv
 import numpy as np
 import pytest
-from builtin_interfaces.msg import Time
 from sensor_msgs.msg import PointField
 
-from infopath_ros import conversions as cv
 
 STAMP = Time(sec=12, nanosec=340_000_000)
 

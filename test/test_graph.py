@@ -28,11 +28,11 @@ import subprocess
 import sys
 import time
 
+from infopath_ros.core.scenario import load_scenario
+from infopath_ros.sim.runner import run as run_sim
 import numpy as np
 import pytest
 
-from infopath_ros.core.scenario import load_scenario
-from infopath_ros.sim.runner import run as run_sim
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 TOL = 1e-9

@@ -25,24 +25,10 @@ import itertools
 import math
 import time
 
-import numpy as np
-import pytest
-import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseStamped
-from nav_msgs.msg import Path
-from rcl_interfaces.msg import Log
-from rclpy.executors import SingleThreadedExecutor
-from rclpy.parameter import Parameter
-from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
-from rosgraph_msgs.msg import Clock as ClockMsg
-from sensor_msgs.msg import PointCloud2
-from std_msgs.msg import String
-from visualization_msgs.msg import MarkerArray
-
 from infopath_ros import conversions as cv
 from infopath_ros.core.errors import ConfigError
-from infopath_ros.qos import LATCHED, SENSOR, STATE
 from infopath_ros.nodes.adaptation_node import AdaptationNode
 from infopath_ros.nodes.clock_node import ClockNode
 from infopath_ros.nodes.environment_node import EnvironmentNode
@@ -52,6 +38,20 @@ from infopath_ros.nodes.mission_node import MissionNode
 from infopath_ros.nodes.mocap_node import MocapNode
 from infopath_ros.nodes.path_controller_node import PathControllerNode
 from infopath_ros.nodes.persistent_node import PersistentNode
+from infopath_ros.qos import LATCHED, SENSOR, STATE
+from nav_msgs.msg import Path
+import numpy as np
+import pytest
+from rcl_interfaces.msg import Log
+import rclpy
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.parameter import Parameter
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from rosgraph_msgs.msg import Clock as ClockMsg
+from sensor_msgs.msg import PointCloud2
+from std_msgs.msg import String
+from visualization_msgs.msg import MarkerArray
+
 
 DT = 0.01
 SQUARE = [0.0, 0.0, 1.0, 0.0, 1.0, 1.0, 0.0, 1.0]
@@ -158,7 +158,7 @@ def basis_formula(points, grid=(2, 2), sigma=0.4, rho=0.5, box=(0.0, 0.0, 1.0, 1
     return np.where(d2 < rho ** 2, np.maximum(g - gt, 0.0), 0.0), centres
 
 
-BASIS = dict(region=SQUARE, basis_grid=[2, 2], basis_sigma=0.4, basis_rho_trunc=0.5)
+BASIS = {'region': SQUARE, 'basis_grid': [2, 2], 'basis_sigma': 0.4, 'basis_rho_trunc': 0.5}
 
 
 def progress_msg(k, laps, target=1, xy=(0.0, 0.0)):
@@ -356,7 +356,7 @@ def test_adaptation_refuses_a_wrong_sized_gamma(h):
 # -- path controller --------------------------------------------------------------------------
 
 def _brute_force_step(path, a, *, K, W_s, W_n, waypoint_speed_ratio, speed, res):
-    """The waypoint law (2.17) with a brute-force Voronoi labelling of a midpoint grid."""
+    """Step the waypoint law (2.17) with a brute-force Voronoi labelling of a midpoint grid."""
     xs = (np.arange(res) + 0.5) / res
     q = np.array([(x, y) for y in xs for x in xs])
     wq = 1.0 / res ** 2
@@ -377,7 +377,7 @@ def test_path_controller_learning_then_shaping(h):
     # Off the lattice's symmetry lines, so no grid point is equidistant from two sites.
     path = np.array([[0.2131, 0.1967], [0.8113, 0.2629], [0.7471, 0.8093], [0.2917, 0.7071]])
     a = np.array([5.0, 1.0, 0.0, 8.0])
-    gains = dict(K=20.0, W_s=30.0, W_n=2.0, waypoint_speed_ratio=0.9, speed=2.0)
+    gains = {'K': 20.0, 'W_s': 30.0, 'W_n': 2.0, 'waypoint_speed_ratio': 0.9, 'speed': 2.0}
     h.start(PathControllerNode, 'robot1', **BASIS, robot=1, n_robots=1,
             initial_path=path.ravel().tolist(), resolution=40, learning_laps=1,
             shaping_steps=1, **gains)

@@ -17,15 +17,15 @@
 import argparse
 import math
 
-import numpy as np
-import pytest
-import yaml
-
 from infopath_ros import params as gp
 from infopath_ros import params_cli
 from infopath_ros.core.scenario import load_scenario
 from infopath_ros.launch import node_class
 from infopath_ros.nodes.common import COMMON_PARAMS, ROBOT_PARAMS
+import numpy as np
+import pytest
+import yaml
+
 
 CH4 = 'config/ch4_6_1_wn_case1.yaml'
 CH7 = 'config/ch7_hardware.yaml'
@@ -50,8 +50,8 @@ def same_type(value, default):
     if isinstance(default, str):
         return isinstance(value, str)
     if isinstance(default, list):
-        return isinstance(value, list) and value and all(same_type(v, default[0])
-                                                          for v in value)
+        return isinstance(value, list) and value and all(
+            same_type(v, default[0]) for v in value)
     return False
 
 

@@ -36,15 +36,16 @@ Only neighbours with ``l_rr' > 0`` are waited for. Inputs that do not arrive hol
 estimate (diagnostics STALE after ``stale_timeout_s``).
 """
 
-import numpy as np
 from geometry_msgs.msg import PoseStamped
+import numpy as np
 from sensor_msgs.msg import PointCloud2
 
+from .common import floats, InfopathNode, Param, PoseHistory, run_node, StepStore
+from .environment_node import BASIS_PARAMS, make_basis
 from .. import conversions as cv
 from ..core.engine import adaptation_step, consensus_weights
 from ..qos import SENSOR, STATE
-from .common import InfopathNode, Param, PoseHistory, StepStore, floats, run_node
-from .environment_node import BASIS_PARAMS, make_basis
+
 
 PARAMS = BASIS_PARAMS + (
     Param('gamma', 1.0, 'Adaptation gain gamma (4.15)', lo=0.0, lo_open=True, hi=1e12),
@@ -130,7 +131,7 @@ class AdaptationNode(InfopathNode):
         d = cv.cloud_from_msg(msg, fields=('x', 'y', name), n=self.m, field=field)
         if not (np.allclose(d['x'], self._xy['x'], atol=1e-9)
                 and np.allclose(d['y'], self._xy['y'], atol=1e-9)):
-            raise ValueError(f'{field}.x/y: the points are not this basis\'s centres '
+            raise ValueError(f"{field}.x/y: the points are not this basis's centres "
                              '(a different basis configuration)')
         if name == 'a_hat' and np.any(d[name] < 0):
             raise ValueError(f'{field}.a_hat: estimates must be >= 0')

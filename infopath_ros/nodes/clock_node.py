@@ -29,12 +29,13 @@ but never changes the result. Every other node runs with ``use_sim_time: true``.
 import time
 
 from diagnostic_msgs.msg import DiagnosticArray
-from rosgraph_msgs.msg import Clock as ClockMsg
 from rclpy.clock import Clock, ClockType
+from rosgraph_msgs.msg import Clock as ClockMsg
 
+from .common import InfopathNode, OK, Param, run_node, WARN
 from .. import conversions as cv
 from ..qos import LATCHED, SENSOR
-from .common import InfopathNode, OK, Param, WARN, run_node
+
 
 PARAMS = (
     Param('rate', 1.0, 'Simulated seconds per real second', lo=1e-3, hi=1e4),

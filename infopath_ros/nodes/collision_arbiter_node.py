@@ -40,16 +40,17 @@ Not yet supported: the coverage-based policies (All-Time, Time-Window), which ne
 robots' estimates at the points of interest; the node refuses them at start.
 """
 
-import numpy as np
 from nav_msgs.msg import Path
+import numpy as np
 from sensor_msgs.msg import PointCloud2
 
+from .common import floats, InfopathNode, OK, Param, run_node, StepStore
 from .. import conversions as cv
 from ..core.errors import ConfigError
 from ..core.field import Region
 from ..core.reshaping_zones import ReshapingArbiter
 from ..qos import LATCHED, STATE
-from .common import InfopathNode, OK, Param, StepStore, floats, run_node
+
 
 PARAMS = (
     Param('n_robots', 1, 'Robots in the team', lo=1, hi=200),
@@ -62,7 +63,7 @@ PARAMS = (
           f'{v!r}: the graph supports min_time and greedy (the coverage-based policies '
           'need the estimates at the POIs; not yet available)'),
     Param('continue_cost', 'sum', "Min-Time's rule for 'continue': 'sum', 'max' or 'min'",
-          check=lambda v: None if v in ('sum', 'max', 'min') else "must be sum, max or min"),
+          check=lambda v: None if v in ('sum', 'max', 'min') else 'must be sum, max or min'),
     Param('speed_bound', [1.0], 'Upper bound of every segment speed of each robot [m/s]',
           check=floats(what='speed_bound', lo=0.0)),
     Param('waypoint_speed_ratio', 0.9, 'Waypoint speed cap / robot speed (the largest '

@@ -58,17 +58,18 @@ import math
 import time
 from types import SimpleNamespace
 
-import numpy as np
-import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+import numpy as np
 from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
                                 ParameterType, SetParametersResult)
+import rclpy
 from rclpy.clock import Clock, ClockType
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 
 from ..core.errors import ConfigError
 from ..qos import LATCHED
+
 
 OK, WARN, ERROR, STALE = (DiagnosticStatus.OK, DiagnosticStatus.WARN, DiagnosticStatus.ERROR,
                           DiagnosticStatus.STALE)
@@ -113,8 +114,8 @@ class Param:
         d = ParameterDescriptor(description=self.description, read_only=self.read_only)
         extra = []
         if self.lo is not None or self.hi is not None:
-            extra.append(f'range [{self.lo}, {self.hi}]' + (' (lower end excluded)'
-                                                           if self.lo_open else ''))
+            excl = ' (lower end excluded)' if self.lo_open else ''
+            extra.append(f'range [{self.lo}, {self.hi}]{excl}')
         if isinstance(self.default, bool):
             pass
         elif isinstance(self.default, int) and (self.lo is not None or self.hi is not None):

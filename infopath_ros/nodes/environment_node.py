@@ -27,15 +27,16 @@ Simulated environment (team, simulation only): the true field, the point sensor,
   stamp ``t_{k+1}``) every ``accumulation_every`` steps.
 """
 
-import numpy as np
 from geometry_msgs.msg import PoseStamped
+import numpy as np
 from sensor_msgs.msg import PointCloud2
 
+from .common import floats, InfopathNode, Param, run_node, StepStore
 from .. import conversions as cv
 from ..core.accumulation import coverage_indicators, simulate_accumulation
 from ..core.field import Region, TruncatedGaussianBasis
 from ..qos import SENSOR, STATE
-from .common import InfopathNode, Param, StepStore, floats, run_node
+
 
 BASIS_PARAMS = (
     Param('region', [0.0, 0.0, 1.0, 0.0, 1.0, 1.0, 0.0, 1.0], 'Convex region, vertices '

@@ -15,13 +15,13 @@
 """
 Follower (per robot): move the robot along its path and publish the setpoint (Algorithm 1).
 
-Every control step ``k -> k + 1`` the follower advances its setpoint along the path of
-step ``k + 1`` by the distance of that step - ``speed dt`` with a constant speed, the
-speed profile's segment speeds with ``use_speed_profile`` (the lock step's
-``speed_profile`` of step ``k + 1``), or less when the collision arbiter's ``grant`` of
-step ``k`` allows less - exactly as ``core.paths.advance_along`` moves the simulator's
-robots. It advances once the node clock reaches ``t_{k+1}``, so it paces the whole lock
-step at the control rate (100 Hz with dt = 0.01 s).
+Every control step ``k -> k + 1`` the follower flies its setpoint along the path of step
+``k + 1`` (the waypoints have just moved) for the step's flight time - ``dt``, or the
+collision arbiter's ``grant`` of step ``k`` (``flight_s``: less to stop at a zone's
+entering edge, 0 to hold) - at the segment speeds of step ``k`` (the constant ``speed``,
+or ``speed_profile`` with persistent sensing), exactly as ``core.paths.advance_along``
+moves the simulator's robots. It advances once the node clock reaches ``t_{k+1}``, so it
+paces the whole lock step at the control rate (100 Hz with dt = 0.01 s).
 
 Backends (one setting, nothing downstream knows which runs):
 
@@ -45,16 +45,17 @@ Topics (relative; robot namespace): publishes ``progress`` (PointCloud2, one poi
 import math
 import time
 
-import numpy as np
 from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import Path
+import numpy as np
 from sensor_msgs.msg import PointCloud2
 
+from .common import floats, InfopathNode, OK, Param, run_node, StepStore, WARN
 from .. import conversions as cv
 from ..core.errors import ConfigError
 from ..core.paths import advance_along
 from ..qos import COMMAND, SENSOR, STATE
-from .common import InfopathNode, OK, Param, StepStore, WARN, floats, run_node
+
 
 PROGRESS_FIELDS = ('x', 'y', 'target', 'reached', 'laps')
 
@@ -230,7 +231,6 @@ class FollowerNode(InfopathNode):
         if self.cycles and self.late > 0.01 * self.cycles:
             return WARN, f'{self.late} of {self.cycles} control cycles late'
         return OK, f'step {self.k}'
-
 
 
 def main(args=None):

@@ -26,17 +26,18 @@ step (it reads everything best-effort).
 
 import colorsys
 
-import numpy as np
 from geometry_msgs.msg import Point, PoseStamped
 from nav_msgs.msg import Path
+import numpy as np
 from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import PointCloud2
 from std_msgs.msg import ColorRGBA
 from visualization_msgs.msg import Marker, MarkerArray
 
+from .common import floats, InfopathNode, Param, run_node
 from .. import conversions as cv
 from ..qos import SENSOR
-from .common import InfopathNode, Param, floats, run_node
+
 
 PARAMS = (
     Param('n_robots', 1, 'Robots in the team', lo=1, hi=200),

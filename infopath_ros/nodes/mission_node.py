@@ -33,15 +33,16 @@ import json
 import os
 import time
 
-import numpy as np
 from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import Path
+import numpy as np
 from sensor_msgs.msg import PointCloud2
 from std_msgs.msg import Float64, Float64MultiArray, String
 
+from .common import floats, InfopathNode, OK, Param, run_node, StepStore
 from .. import conversions as cv
 from ..qos import LATCHED, SENSOR, STATE
-from .common import InfopathNode, OK, Param, StepStore, floats, run_node
+
 
 PARAMS = (
     Param('n_robots', 1, 'Robots in the team', lo=1, hi=200),
@@ -126,7 +127,8 @@ class MissionNode(InfopathNode):
         self.final_subs = True
         for j in range(1, self.N + 1):
             self.subscribe(Path, self.robot_topic(j, 'path'), STATE,
-                           lambda m, j=j: (self._k(m), cv.path_from_msg(m, field=f'robot{j}/path')),
+                           lambda m, j=j: (self._k(m), cv.path_from_msg(
+                               m, field=f'robot{j}/path')),
                            lambda m, v, j=j: self._keep(self.paths, j, v))
             self.subscribe(PointCloud2, self.robot_topic(j, 'estimate'), STATE,
                            lambda m, j=j: (self._k(m), cv.cloud_from_msg(

@@ -34,12 +34,13 @@ which the equivalence with the in-process simulator needs.
 import heapq
 import itertools
 
-import numpy as np
 from geometry_msgs.msg import PoseStamped
+import numpy as np
 
+from .common import InfopathNode, Param, run_node
 from .. import conversions as cv
 from ..qos import SENSOR, STATE
-from .common import InfopathNode, Param, run_node
+
 
 PARAMS = (
     Param('n_robots', 1, 'Robots in the team', lo=1, hi=200),

@@ -43,18 +43,19 @@ same flow (stable while ``P dt K`` stays below ~1; K = 90 s^-1 with dt = 0.01 al
 only for the strictest equivalence, P <= 5 in practice for large teams: see bench).
 """
 
-import numpy as np
 from nav_msgs.msg import Path
+import numpy as np
 from sensor_msgs.msg import PointCloud2
 
+from .common import floats, InfopathNode, Param, run_node, StepStore
+from .environment_node import BASIS_PARAMS, make_basis
 from .. import conversions as cv
-from ..core.accumulation import SwitchState, persistent_switch
+from ..core.accumulation import persistent_switch, SwitchState
 from ..core.engine import adaptation_b, cell_masses, waypoint_control
 from ..core.errors import ConfigError
 from ..core.partition import GridPartition, QuadratureGrid
 from ..qos import STATE
-from .common import InfopathNode, Param, StepStore, floats, run_node
-from .environment_node import BASIS_PARAMS, make_basis
+
 
 PARAMS = BASIS_PARAMS + (
     Param('initial_path', [0.0, 0.0, 1.0, 0.0, 1.0, 1.0], 'Initial path of this robot, '
@@ -80,7 +81,7 @@ PARAMS = BASIS_PARAMS + (
     Param('collision', False, 'Collision avoidance: the collision arbiter may refuse '
           'waypoint moves (move_request / move_reply)'),
     Param('guard', False, 'Margin guard: stop moves that would lower an estimated margin '
-          '(the simulator\'s Team._guard; needs the persistent nodes)'),
+          "(the simulator's Team._guard; needs the persistent nodes)"),
     Param('pois', [0.5, 0.5], 'Points of interest x0, y0, ... [m] (guard)',
           check=floats(what='pois', even=True)),
     Param('guard_radius', 0.1, 'Largest footprint radius of the team [m] (guard)', lo=0.0,

@@ -41,16 +41,17 @@ stop the waypoints near the POIs of the bad robots and propose again (see
 ``path_controller_node``).
 """
 
-import numpy as np
 from nav_msgs.msg import Path
+import numpy as np
 from sensor_msgs.msg import PointCloud2
 
+from .common import floats, InfopathNode, OK, Param, run_node, StepStore, WARN
+from .environment_node import BASIS_PARAMS, make_basis
 from .. import conversions as cv
 from ..core.engine import POI_THRESHOLD
 from ..core.speed_lp import smooth_profile, team_profiles
 from ..qos import STATE
-from .common import InfopathNode, Param, StepStore, WARN, OK, floats, run_node
-from .environment_node import BASIS_PARAMS, make_basis
+
 
 PARAMS = BASIS_PARAMS + (
     Param('initial_path', [0.0, 0.0, 1.0, 0.0, 1.0, 1.0], 'Initial path of this robot '
@@ -60,17 +61,17 @@ PARAMS = BASIS_PARAMS + (
     Param('rho', [0.1], 'Footprint radius of each robot [m]', check=floats(what='rho', lo=0.0)),
     Param('c', [1.0], 'Consumption rate of each robot [field units / s]',
           check=floats(what='c', lo=0.0)),
-    Param('v_min', [0.1], 'Lowest speed of each robot [m/s]', check=floats(what='v_min',
-                                                                          lo=0.0)),
-    Param('v_max', [1.0], 'Highest speed of each robot [m/s]', check=floats(what='v_max',
-                                                                           lo=0.0)),
+    Param('v_min', [0.1], 'Lowest speed of each robot [m/s]',
+          check=floats(what='v_min', lo=0.0)),
+    Param('v_max', [1.0], 'Highest speed of each robot [m/s]',
+          check=floats(what='v_max', lo=0.0)),
     Param('profile_every', 1, 'Re-solve the speed profile every this many steps', lo=1,
           hi=100000),
     Param('smooth', False, 'Fly the smoothed (OSQP) profile of SPEEDLP §8'),
     Param('smooth_eps', 0.05, 'Fraction of the margin the smoothed profile may give up',
           lo=0.0, hi=1.0),
     Param('switching', True, 'Compute the margin gradient for the switch (3.4)/(5.4)'),
-    Param('guard', True, 'Answer the path controllers\' margin-guard proposals'),
+    Param('guard', True, "Answer the path controllers' margin-guard proposals"),
     Param('learning_laps', 1, 'Laps every robot learns (informational)', lo=0, hi=100),
     Param('shaping_steps', 1000, 'Path-shaping steps (informational)', lo=0),
 )
