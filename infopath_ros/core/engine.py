@@ -35,6 +35,7 @@ import numpy as np
 from .accumulation import persistent_switch, SwitchState
 from .partition import GridPartition, QuadratureGrid
 from .paths import advance_along
+from .reshaping_zones import ReshapingArbiter
 from .speed_lp import margin_of_profile, smooth_profile, team_profiles
 
 
@@ -236,6 +237,14 @@ class StepMetrics:
     Z_mean: float = None
     Z_max: float = None
     moving_fraction: float = None
+    # Collision avoidance (None without a scenario ``collision`` section): the smallest
+    # distance between two robot centres minus the sum of their safety radii [m] (from
+    # the positions, not the arbiter's bookkeeping), the robots held in this step, the
+    # stops so far (all robots) and the waypoint moves refused in this step.
+    min_separation: float = None
+    holding: int = None
+    collision_stops: int = None
+    moves_refused: int = None
 
 
 class Team:
@@ -290,6 +299,11 @@ class Team:
             self.estimate_clipped = 0
             self._update_profile()
         self._refresh_cells()
+        # -- collision avoidance hook (issue 4, core/reshaping_zones.py) ------------------
+        self.collision = None
+        if sc.collision is not None:
+            self.collision = ReshapingArbiter.for_team(self)
+        # -- end collision avoidance hook --------------------------------------------------
 
     # -- derived state ------------------------------------------------------------------
     @property
@@ -413,6 +427,13 @@ class Team:
             u[~moving] = 0.0
             if self.persistent is not None and self.persistent.guard:
                 moving = self._guard(u, moving)
+            # -- collision avoidance hook: refuse moves that break one robot per zone ----
+            if self.collision is not None:
+                u, refused = self.collision.filter_moves(
+                    self.waypoints, u, self.robot_pos, self.target, dt=dt,
+                    project=sc.region.project)
+                moving = moving & ~refused
+            # -- end collision avoidance hook ---------------------------------------------
             self.moving = moving
         else:
             u = np.zeros_like(self.waypoints)
@@ -428,9 +449,20 @@ class Team:
         self.last_u = u
         if self.persistent is not None:
             self._accumulate(dt)
+        fly = dt
+        # -- collision avoidance hook: the arbiter's go/hold scales each flight time -------
+        if self.collision is not None:
+            fly = self.collision.flight_times(
+                self.waypoints, self.robot_pos, self.target, self.segment_speed, t=self.t,
+                phi=self._collision_phi())
+        # -- end collision avoidance hook -------------------------------------------------
         self.robot_pos, self.target, self.reached = advance_along(
             self.robot_pos, self.target, self.reached, self.waypoints, self.offsets,
-            self.segment_speed, dt)
+            self.segment_speed, fly)
+        # -- collision avoidance hook: verify the invariant on the new positions ----------
+        if self.collision is not None:
+            self.collision.observe(self.robot_pos, self.target)
+        # -- end collision avoidance hook -------------------------------------------------
         self.t += dt
         self.steps += 1
         self._refresh_cells()
@@ -552,7 +584,35 @@ class Team:
             out.Z_mean = float(self.Z.mean())
             out.Z_max = float(self.Z.max())
             out.moving_fraction = float(self.moving.mean())
+        # -- collision avoidance metrics ---------------------------------------------------
+        if self.collision is not None:
+            out.min_separation = self.min_separation()
+            out.holding = int(self.collision.holding.sum())
+            out.collision_stops = int(self.collision.stops.sum())
+            out.moves_refused = int(self.collision.refused)
+        # -- end collision avoidance metrics -----------------------------------------------
         return out
+
+    # -- collision avoidance helpers (issue 4) --------------------------------------------
+    def min_separation(self):
+        """
+        Return ``min_{r<r'} |x_r - x_r'| - rho_safe_r - rho_safe_r'`` [m] from the positions.
+
+        Positive when no two safety disks overlap; ``inf`` for a single robot. Needs the
+        scenario's ``collision`` section (for the safety radii).
+        """
+        rho = self.scenario.collision.safety_radius
+        pos = self.robot_pos
+        d = np.linalg.norm(pos[:, None, :] - pos[None, :, :], axis=2) - rho[:, None] - rho
+        iu = np.triu_indices(len(pos), 1)
+        return float(d[iu].min()) if iu[0].size else float('inf')
+
+    def _collision_phi(self):
+        """Return the mean estimate of phi at the POIs for All-Time (None otherwise)."""
+        if self.persistent is None or not getattr(self.collision, '_coverage', False):
+            return None
+        return self._ph.mean(axis=0) if hasattr(self, '_ph') else None
+    # -- end collision avoidance helpers ---------------------------------------------------
 
     def estimated_field(self, points, robot=0):
         """Return ``phi_hat_r`` of one robot at ``(k, 2)`` points."""
