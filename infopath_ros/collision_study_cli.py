@@ -195,7 +195,7 @@ def run(args):
     wall = time.perf_counter() - t0
     fields = ['set', 'case', 'policy', 'collisions', 'deadlocks', 'graph_cycles',
               'min_separation', 'separation_limit', 'empirical_margin', 'lp_margin', 'stops',
-              'max_stop_s', 'decisions']
+              'max_stop_s', 'decisions', 'stopped_s']
     with open(os.path.join(args.out, 'results.csv'), 'w', newline='', encoding='utf-8') as f:
         w = csv.writer(f)
         w.writerow(fields)

@@ -21,11 +21,12 @@ import json
 import os
 
 from infopath_ros import collision_study_cli
-from infopath_ros.core.arbiter import POLICIES
+from infopath_ros.core import collision_study as cs_mod
+from infopath_ros.core.arbiter import find_cycle, POLICIES
 from infopath_ros.core.collision_study import (
     check_step, load_collision_sets, make_cases, parse_collision_sets, rank_policies,
-    run_study, simulate_set)
-from infopath_ros.core.collision_zones import compute_collision_zones
+    run_study, simulate_set, simulate_sets)
+from infopath_ros.core.collision_zones import compute_collision_zones, PathTiming
 import numpy as np
 import pytest
 
@@ -87,6 +88,77 @@ def test_empirical_margin_matches_trace_riemann_sum(reduced, sets):
         m = np.min(-case.phi + ts.consumption * tau.sum(0) / elapsed)
         # Left Riemann sums err by <= dt per footprint crossing (a handful here).
         assert abs(m - r.empirical_margin) < 0.05
+
+
+def test_stopped_time_matches_trace(reduced):
+    """Standing time from the profile clock vs. steps without motion in the trace."""
+    pick, out = reduced
+    dt = pick[0].dt
+    for ts in pick:
+        for r in out[ts.name]:
+            tr = r.trace.astype(float)
+            still = np.linalg.norm(np.diff(tr, axis=0), axis=2) < 1e-6      # (steps-1, N)
+            from_trace = still.sum() * dt
+            # A stop can begin and end inside a step (partial steps) and the last step
+            # has no successor in the trace: <= 2 dt per stop and per robot.
+            tol = 2 * dt * (r.stops + tr.shape[1]) + 1e-9
+            assert abs(from_trace - r.stopped_s) <= tol
+            assert (r.stopped_s > 0) == (r.stops > 0)
+
+
+def test_batching_sets_together_changes_no_result(sets):
+    """Sets of 2 and 4 robots in one padded batch give exactly their separate results."""
+    pick = [sets[1], sets[5]]
+    groups, alone = [], []
+    for i, ts in zip((1, 5), pick):
+        zones = compute_collision_zones(ts.paths, ts.safety_radius)
+        cases = make_cases(ts, zones, 2, np.random.default_rng([3, i]))
+        groups.append((ts, cases, zones, [1]))
+        alone.append(simulate_set(ts, cases, POLICIES, steps=700, zones=zones, trace=[1]))
+    together = simulate_sets(groups, POLICIES, steps=700)
+    keys = ('case', 'policy', 'collisions', 'deadlocks', 'graph_cycles', 'min_separation',
+            'empirical_margin', 'stops', 'max_stop_s', 'decisions', 'stopped_s')
+    for ra, rt in zip(alone, together):
+        assert len(ra) == len(rt) == 2 * len(POLICIES)
+        for a, b in zip(ra, rt):
+            assert [getattr(a, k) for k in keys] == [getattr(b, k) for k in keys]
+            assert (a.trace is None) == (b.trace is None)
+            if a.trace is not None:
+                np.testing.assert_array_equal(a.trace, b.trace)
+    assert sum(r.stops for r in together[1]) > 0
+
+
+def test_profile_clock_lookup_inverts_path_timing(sets):
+    """x_from_tau (incremental segment) against PathTiming.time, over laps and jumps."""
+    rng = np.random.default_rng(7)
+    ts = sets[2]
+    zones = compute_collision_zones(ts.paths, ts.safety_radius)
+    n = len(ts.paths)
+    speeds = [[rng.uniform(ts.v_min, ts.v_max, len(p)) for p in zones.paths]
+              for _ in range(3)]
+    geo = cs_mod._Paths(zones.paths)
+    bat = cs_mod._Batch([geo], [0, 0, 0], speeds, 4)
+    tau = rng.uniform(0, 20, (3, 4))
+    for k in range(300):
+        # Mostly small steps (the study's case), sometimes jumps over several segments.
+        tau = tau + (rng.uniform(0, 0.02, tau.shape) if k % 50 else rng.uniform(0, 9, tau.shape))
+        x = bat.x_from_tau(tau)
+        for b in range(3):
+            tm = PathTiming(zones.paths, speeds[b])
+            for r in range(n):
+                assert abs(tm.time(r, x[b, r]) - tau[b, r]) < 1e-9
+        back = bat.tau_from_x(np.repeat(np.arange(3), n), np.tile(np.arange(n), 3),
+                              x[:, :n].ravel())
+        np.testing.assert_allclose(back, tau[:, :n].ravel(), rtol=0, atol=1e-9)
+
+
+def test_cycle_check_matches_graph_search():
+    rng = np.random.default_rng(11)
+    for _ in range(500):
+        n = int(rng.integers(2, 7))
+        wf = [int(k) if k != r else -1 for r, k in enumerate(rng.integers(-1, n, n))]
+        edges = [(r, k) for r, k in enumerate(wf) if k >= 0]
+        assert cs_mod._has_cycle(wf) == (find_cycle(edges) is not None)
 
 
 def test_cases_depend_only_on_seed_and_set(sets):

@@ -147,6 +147,7 @@ class InstanceResult:
     stops: int
     max_stop_s: float
     decisions: int
+    stopped_s: float = 0.0
     trace: np.ndarray = field(default=None, repr=False)
 
 
@@ -706,6 +707,7 @@ def simulate_sets(groups, policies, *, steps, stall_factor=3.0, continue_cost='s
     x = x0.copy()
     bi, ri = np.nonzero(np.ones((B, W), dtype=bool))
     tau = bat.tau_from_x(bi, ri, x.ravel()).reshape(B, W)
+    tau0 = tau.copy()
     f0 = [[tm_of[b].coverage(r, x0[b, r]) for r in range(nrob[b])] for b in range(B)]
     inf = np.inf
     pad_inf = [[inf] * (W - k) for k in range(W + 1)]
@@ -901,6 +903,8 @@ def simulate_sets(groups, policies, *, steps, stall_factor=3.0, continue_cost='s
     if progress is not None and steps % tick:
         progress(steps % tick)
     elapsed = steps * dt
+    # The profile clock runs only while a robot moves, so the rest is standing time.
+    stopped = elapsed - (tau - tau0)
     results = []
     for gi, (tset, cases, _, _) in enumerate(groups):
         lo, hi = g_rows[gi]
@@ -924,6 +928,7 @@ def simulate_sets(groups, policies, *, steps, stall_factor=3.0, continue_cost='s
                 empirical_margin=float(margin[b - lo]), lp_margin=lp_of[b],
                 stops=int(arbs[b].stops.sum()), max_stop_s=float(max_run[b, :nb].max()),
                 decisions=int(arbs[b].decisions),
+                stopped_s=float(np.sum(stopped[b, :nb])),
                 trace=(tr[gi][tr_rows[gi].index(b - lo)] if (b - lo) in tr_rows[gi]
                        else None)))
         results.append(res)
