@@ -18,8 +18,13 @@ Benchmark of the full stopping-policy study (thesis §6.6.1).
 Runs ``config/collision_sets.yaml``: 6 sets x 100 cases x 5 policies x 10,000 steps
 (3,000 instances) with ``--jobs`` worker processes, and prints the instance count, the
 steps, the wall time, the collision/deadlock totals and the policy ranking next to the
-thesis's (All-Time first, Min-Time second). ``--quick`` runs 6 sets x 10 cases x 2,000
-steps. Target: <= 60 s for the full study on a 2-core machine.
+thesis's (All-Time first, Min-Time second), with what explains the difference: the
+sole first places and the ties (ties share the best rank), the first places with ties
+broken in the thesis's listing order, and each policy's mean standing time (see the
+"Ranking vs the thesis" notes of :mod:`infopath_ros.core.collision_study`). ``--quick``
+runs 6 sets x 10 cases x 2,000 steps. Target: <= 60 s for the full study on a 2-core
+machine, aim <= 30 s (measured 28 s wall with ``--jobs 2`` at load ~1.3; 63 s before the sets
+were batched together).
 
 Usage::
 
@@ -55,7 +60,7 @@ def main(argv=None):
     t0 = time.perf_counter()
     out = run_study(sets, n_cases=cases, steps=steps, jobs=a.jobs, seed=a.seed)
     wall = time.perf_counter() - t0
-    margins, coll, dead, inst = [], 0, 0, 0
+    margins, stood, coll, dead, inst = [], [], 0, 0, 0
     for ts in sets:
         res = out[ts.name]
         inst += len(res)
@@ -63,7 +68,14 @@ def main(argv=None):
         dead += sum(r.deadlocks > 0 or r.graph_cycles > 0 for r in res)
         margins.append(np.array([[r.empirical_margin for r in res if r.case == c]
                                  for c in range(cases)]))
-    _, counts, wins = rank_policies(np.vstack(margins))
+        stood.append(np.array([[r.stopped_s for r in res if r.case == c]
+                               for c in range(cases)]))
+    M = np.vstack(margins)
+    _, counts, wins = rank_policies(M)
+    top = M >= M.max(axis=1, keepdims=True) - 1e-12
+    sole = top & (top.sum(axis=1, keepdims=True) == 1)
+    listing = np.bincount(top.argmax(axis=1), minlength=len(POLICIES))
+    stand = np.vstack(stood).mean(axis=0)
     print(f'instances {inst}  steps {steps}  jobs {a.jobs}  wall {wall:.1f} s  '
           f'({inst * steps / wall:.3g} instance-steps/s)')
     print(f'collision instances {coll}  deadlock instances {dead}  '
@@ -72,7 +84,10 @@ def main(argv=None):
     print('ranking counts (1st..5th; ties share the best rank):')
     for i in order:
         print(f'  {POLICIES[i]:13s} {counts[i].tolist()}  head-to-head wins '
-              f'{int(wins[i].sum())}')
+              f'{int(wins[i].sum()):4d}  sole first {int(sole[:, i].sum()):3d}  first with '
+              f'ties to the earlier-listed {int(listing[i]):3d}  mean standing '
+              f'{stand[i]:.2f} s')
+    print(f'cases with a tie for first: {int((top.sum(axis=1) > 1).sum())} of {len(M)}')
     i_at, i_mt = POLICIES.index('all_time'), POLICIES.index('min_time')
     print(f'all_time vs min_time: {int(wins[i_at, i_mt])} : {int(wins[i_mt, i_at])}')
     print(f'ours by first places: {[POLICIES[i] for i in order]}')

@@ -41,7 +41,8 @@ def add_arguments(parser):
     """Add the subcommand's options to an ``argparse`` parser."""
     parser.add_argument('--out', required=True, help='output directory')
     parser.add_argument('--sets', default=DEFAULT_SETS,
-                        help='trajectory sets YAML (default: the shipped config/collision_sets.yaml)')
+                        help='trajectory sets YAML (default: the shipped '
+                             'config/collision_sets.yaml)')
     parser.add_argument('--cases', type=int, default=100, help='random cases per set')
     parser.add_argument('--steps', type=int, default=10000, help='steps per instance')
     parser.add_argument('--policies', default=','.join(POLICIES),

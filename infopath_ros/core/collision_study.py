@@ -16,22 +16,69 @@
 The stopping-policy study of thesis §6.6: batched multi-robot traversal under the arbiter.
 
 Every instance (a trajectory set, a case of random POIs with its stabilising speed profile,
-and a stopping policy) is simulated for ``steps`` steps of ``dt`` seconds. All instances of
-one trajectory set share the paths and zones, so they are advanced together as one numpy
-array ``(B, N)`` of unrolled arc lengths; the Python :class:`Arbiter` of an instance runs
-only in the steps in which one of its robots reaches an entering edge or passes an exit
-edge (found vectorised from the arbiter's ``next_entry_x`` / ``next_release_x``).
+and a stopping policy) is simulated for ``steps`` steps of ``dt`` seconds. The instances of
+all sets (sharing ``dt`` and ``n_pois``) are advanced together as one numpy array
+``(B, W)`` of unrolled arc lengths (``W`` the largest robot count; smaller teams are
+padded with slots that never reach an arbiter and are left out of every measurement), so
+the per-step Python cost is paid once for the whole study rather than once per set. The
+Python :class:`Arbiter` of an instance runs only in the steps in which one of its robots
+reaches an entering edge or passes an exit edge while someone waits (found vectorised from
+the arbiter's ``next_entry_x`` / ``next_release_x``). :func:`run_study` splits the *cases*
+(not the sets) across worker processes, so the workers are equally loaded.
 
 Measurements are independent of the arbiter's bookkeeping: separation and collisions come
-from the robots' positions on the plane, stops and stalls from their motion, and the
-empirical margin (SPEC §7, All-Time's ``V(q)`` with the true ``phi``) from coverage
-accumulated per POI: ``min_q [-phi(q) + sum_k c_k coverage_k(q) / elapsed]``.
+from the robots' positions on the plane, stops and stalls from their motion, standing time
+from the profile clock, and the empirical margin (SPEC §7, All-Time's ``V(q)`` with the
+true ``phi``) from coverage accumulated per POI:
+``min_q [-phi(q) + sum_k c_k coverage_k(q) / elapsed]``.
 
 Kinematics. Each robot follows its piecewise-constant speed profile exactly (segment
 boundaries inside a step are honoured): an internal profile clock ``tau_r`` advances by
 ``dt`` while the robot moves and stops while it waits. Coverage over a step is that of the
 position at its start (left Riemann sum, as in the arbiter). ``v_max dt`` must not exceed
 the smallest safety radius (no tunnelling through another robot between samples).
+
+Cost. 40-55 % of the full study's time is the arbiter's per-event Python
+(``Arbiter.step_lists``, ~20-40 us per call, ~630,000 calls; ``_decide`` of All-Time and
+Time-Window with their coverage look-ahead is the largest part); the rest is the batched
+per-step numpy and the measurements.
+
+Ranking vs the thesis (seed 0, 6 sets x 100 cases x 10,000 steps). The thesis ranks
+All-Time first and Min-Time second; here Min-Time has the most first places (373 vs
+All-Time 337) and wins the head-to-head 190:146. What the numbers show:
+
+* Ties decide the first-place counts. In 351 of 600 cases several policies tie exactly for
+  first (in 166 all five do: their decisions left the worst POI's coverage unchanged), and All-Time
+  equals Min-Time in 264 cases. Sole first places: Min-Time 91, All-Time 46. With ties
+  broken in the thesis's listing order (All-Time first) the counts would be All-Time 336,
+  Min-Time 140 -- the thesis's order -- so fig. 6-6 alone cannot separate them; the
+  head-to-head (ties not counted) can, and it does not reproduce fig. 6-7.
+* All-Time's look-ahead (6.5)-(6.7) mostly reduces to "resolve the conflict soonest". In
+  88-96 % of its conflict decisions (per set) the choice is unchanged when the look-ahead
+  coverage terms ``TC_enter``, ``TC_exit`` and ``I * wait`` are set to zero: the worst POI
+  is not covered by r or r' before the conflict ends, so its ``V(q)`` differs between the
+  options only through the evaluation time ``t + T_exit`` in the denominators, and the
+  option that ends sooner wins regardless of how long it makes a robot wait. It agrees
+  with Min-Time's choice in 76-89 % of the decisions.
+* Standing time is what moves the margin, and Min-Time minimises it. Total standing time
+  per instance (sum over robots, 100 s run): Min-Time 12.6 s, All-Time 15.0 s, Time-Window
+  15.2-15.7 s, Greedy 15.8 s; in set 6 39.2 s vs 49.3 s. In 239 of the 336 cases in which
+  All-Time and Min-Time differ, the one that stood less has the larger margin
+  (correlation of the differences -0.59): the max-margin speed profile balances the
+  bottleneck POIs, so time lost standing is lost coverage of them.
+* Geometry: set 6 (four concentric crossing paths, the most zones) gives Min-Time 63:34;
+  sets 1-5 together are near parity (127:112 for Min-Time; set 5 44:39 and set 4 first
+  places 61:59 for All-Time), so which policy "wins" depends on the sets, as the thesis
+  also notes for its one set where Min-Time won. Fig. 6-5's coordinates are not in the
+  OCR copy; ours are our own sets.
+* Per-case outcomes are sensitive to the horizon: the margin is a final-time minimum over
+  POIs averaged over a non-integer number of laps. Ending at 8,000 or 12,000 steps instead
+  of 10,000 flips the All-Time/Min-Time winner in 108 resp. 95 of the 336 differing cases;
+  Min-Time leads at all three (179:135, 190:146, 183:161).
+* Not the cause: our (6.7) uses ``T_exit_r' - T_enter_r`` and adds ``TC_enter_r`` (see
+  :func:`~infopath_ros.core.arbiter.rank_all_time`); at a decision r is at its entering
+  edge, so both differ from the OCR's formula by ~0. The production rates (uniform in
+  ``phi_range``) and POI placement of the thesis are not given; we did not tune them.
 """
 
 from dataclasses import dataclass, field
@@ -670,7 +717,6 @@ def simulate_sets(groups, policies, *, steps, stall_factor=3.0, continue_cost='s
         if g[0].dt != dt or g[0].n_pois != m:
             raise ValueError(f'{g[0].name}: dt {g[0].dt} and n_pois {g[0].n_pois} must equal '
                              f'those of {groups[0][0].name} ({dt}, {m}) to share a batch')
-    P = len(policies)
     geoms, gid, case_of, pol_of, tm_of, arbs, nrob = [], [], [], [], [], [], []
     starts, lim_of, stall_lim, lp_of, g_rows = [], [], [], [], []
     for gi, (tset, cases, zones, _) in enumerate(groups):
