@@ -189,7 +189,12 @@ def test_player_keeps_order_and_timing(graph, tmp_path, rate):
     assert player.play() == len(times)
     wait_for(lambda: len(got) == len(times), 10, 'every message')
     arrivals = np.array([t for t, _ in got.items])
-    assert [m.data for _, m in got.items] == list(range(len(times)))
+    data = [m.data for _, m in got.items]
+    assert sorted(data) == list(range(len(times)))
+    for on_b in (False, True):          # DDS keeps the order per topic, not across topics
+        mine = [d for d in data if (d % 3 == 0) == on_b]
+        assert mine == sorted(mine)
+    arrivals = arrivals[np.argsort(data)]       # arrival of message i, in recorded order
     expected = (times - times[0]) / 1e9 / rate
     err = (arrivals - arrivals[0]) - expected
     # Offsets from the first arrival follow the recorded ones scaled by 1/rate: median within
@@ -351,8 +356,15 @@ def test_player_loops_until_stopped(graph, tmp_path):
     assert done.wait(20), 'loop playback did not stop'
     wait_for(lambda: len(got) >= player.published, 10, 'the published messages')
     data = [m.data for _, m in got.items]
-    # Two full passes in order, then the start of a third.
-    assert data[:2 * n + 3] == list(range(n)) * 2 + [0, 1, 2]
+    # Two full passes in order, then the start of a third. DDS orders messages per topic,
+    # not across topics (a and b interleave within milliseconds at rate 5), so each
+    # topic's own sequence is checked.
+    assert len(data) >= 2 * n + 3
+    for on_b in (False, True):
+        seq = [i for i in range(n) if (i % 3 == 0) == on_b]
+        mine = [d for d in data if (d % 3 == 0) == on_b]
+        assert mine[:2 * len(seq)] == seq * 2
+        assert mine[2 * len(seq):] == seq[:len(mine) - 2 * len(seq)]
     assert player.published < 3 * n
 
 
