@@ -206,16 +206,22 @@ def path_to_msg(points, *, stamp, frame_id=FRAME, z=0.0):
     if p.ndim != 2 or p.shape[1] != 2 or len(p) < 1:
         raise ValueError(f'path.points: expected an (n, 2) array, got shape {p.shape}')
     d = np.roll(p, -1, axis=0) - p
-    yaw = np.arctan2(d[:, 1], d[:, 0])
+    half = 0.5 * np.arctan2(d[:, 1], d[:, 0])
+    # A yaw-only quaternion, vectorised (a numpy call per pose costs more than the pose).
+    qw, qz = np.cos(half).tolist(), np.sin(half).tolist()
     msg = Path()
     msg.header.stamp = stamp
     msg.header.frame_id = frame_id
-    for (x, y), h in zip(p.tolist(), yaw.tolist()):
+    zf = float(z)
+    poses = []
+    for (x, y), w, qzi in zip(p.tolist(), qw, qz):
         ps = PoseStamped()
         ps.header = msg.header
-        ps.pose.position.x, ps.pose.position.y, ps.pose.position.z = x, y, float(z)
-        _set_yaw(ps.pose, h)
-        msg.poses.append(ps)
+        pos, ori = ps.pose.position, ps.pose.orientation
+        pos.x, pos.y, pos.z = x, y, zf
+        ori.w, ori.z = w, qzi
+        poses.append(ps)
+    msg.poses = poses
     return msg
 
 
@@ -252,6 +258,37 @@ def path_from_msg(msg, *, n=None, frame_id=FRAME, field='path', min_points=3):
         i = int(np.flatnonzero(bad)[0])
         raise ValueError(f'{field}.poses[{i}].position: must be finite, got {pts[i].tolist()}')
     return pts
+
+
+def waypoints_to_msg(points, *, stamp, frame_id=FRAME):
+    """
+    Build the lock step's compact path: a PointCloud2 of the waypoints (fields ``x, y``).
+
+    The same closed path as :func:`path_to_msg`, at a fraction of the cost: rclpy takes
+    ~1.5 ms to deserialise a 44-pose ``nav_msgs/Path`` (a Python object per pose) and
+    ~0.05 ms for this cloud, and every robot's path has half a dozen readers per step.
+    """
+    p = _finite(points, 'waypoints.points')
+    if p.ndim != 2 or p.shape[1] != 2:
+        raise ValueError(f'waypoints.points: expected an (n, 2) array, got shape {p.shape}')
+    return cloud_to_msg({'x': p[:, 0], 'y': p[:, 1]}, stamp=stamp, frame_id=frame_id)
+
+
+def waypoints_from_msg(msg, *, n=None, frame_id=FRAME, field='waypoints', min_points=3):
+    """
+    Read a :func:`waypoints_to_msg` cloud as a closed path ``(n, 2)`` [m].
+
+    Raises
+    ------
+    ValueError
+        Wrong frame, size or layout, too few waypoints, or a non-finite coordinate.
+
+    """
+    d = cloud_from_msg(msg, fields=('x', 'y'), n=n, frame_id=frame_id, field=field)
+    if len(d['x']) < min_points:
+        raise ValueError(f'{field}: a closed path needs >= {min_points} waypoints, '
+                         f'got {len(d["x"])}')
+    return np.column_stack([d['x'], d['y']])
 
 
 # -- Float64MultiArray --------------------------------------------------------------------

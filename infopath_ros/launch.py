@@ -26,8 +26,10 @@ infopath_ros.nodes.<exe>_node --ros-args --params-file F -r __ns:=/NS -r __node:
 * ``ROS_AUTOMATIC_DISCOVERY_RANGE`` is set to ``LOCALHOST`` unless
   ``--discovery-range`` says otherwise; ``ROS_DOMAIN_ID`` is inherited.
 * ``--sim-time RATE``: a ``clock`` node publishes ``/clock`` at RATE times real time
-  after a start barrier, and every node runs with ``use_sim_time``. Without it the nodes
-  use the system clock and step 0 is ``--startup-s`` seconds after the launch.
+  after a start barrier, and the nodes that read the clock run with ``use_sim_time``.
+  Without it the nodes use the system clock and step 0 is ``--startup-s`` seconds after
+  the launch; ``--fast`` drops the pacing (step 0 at the system epoch, so no follower
+  ever waits for its time: the lock step runs as fast as the nodes compute).
 * The run ends when the ``mission`` node ends (end of path shaping, or ``--duration``
   seconds of mission time): the launcher then stops every child - SIGINT, wait, SIGTERM,
   wait, SIGKILL - and exits 0. Ctrl-C (SIGINT) or SIGTERM to the launcher stops the
@@ -119,6 +121,9 @@ def add_arguments(parser):
                         help='simulated mocap latency [s]')
     parser.add_argument('--startup-s', type=float, default=8.0,
                         help='without --sim-time: seconds from launch to step 0')
+    parser.add_argument('--fast', action='store_true',
+                        help='no pacing: the lock step runs as fast as the nodes compute '
+                             '(step 0 at the system epoch; for tests and benchmarks)')
     parser.add_argument('--no-markers', action='store_true', help='do not start the markers '
                         'node')
     parser.add_argument('--timeout', type=float, default=0.0, metavar='S',
@@ -138,7 +143,11 @@ def scenario_and_specs(args, run_dir):
             raise ValueError(f'--set: expected KEY=VALUE, got {item!r}')
         overrides[key] = yaml.safe_load(value)
     sc = load_scenario(args.scenario, overrides=overrides)
-    epoch = 0.0 if args.sim_time is not None else \
+    if args.fast and (args.sim_time is not None or args.duration):
+        raise ValueError('--fast: cannot be combined with --sim-time or --duration')
+    # Step 0 at t = 0 with simulated time or --fast (the system clock is then always past
+    # every step time: nothing waits); else --startup-s after now, on the step grid.
+    epoch = 0.0 if args.sim_time is not None or args.fast else \
         float(int((time.time() + args.startup_s) * 100)) / 100.0
     opts = gp.GraphOptions(
         backend=args.backend, sim_time_rate=args.sim_time, epoch_s=epoch,
@@ -347,15 +356,16 @@ def node_class(executable):
 
 def compose(specs, files, *, timeout_s=0.0, extra=()):
     """
-    Run every node in this process on one single-threaded executor.
+    Run every node in this process on one executor (``nodes.common.make_executor``).
 
     The callbacks never block, so one thread serves all (STYLE §4.2). Returns the exit
     code: 0 when the mission ends or on Ctrl-C, 1 on a node that fails to start.
     """
     import rclpy
-    from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+    from rclpy.executors import ExternalShutdownException
 
     from .core.errors import ConfigError
+    from .nodes.common import make_executor
 
     if extra:
         print('infopath launch: --compose runs the extra processes of hooks separately',
@@ -372,7 +382,7 @@ def compose(specs, files, *, timeout_s=0.0, extra=()):
                 nodes.append(cls(namespace=s.namespace or None,
                                  cli_args=['--ros-args', '--params-file', files[s.fqn],
                                            '-r', f'__node:={s.name}']))
-            ex = SingleThreadedExecutor()
+            ex = make_executor()
             for n in nodes:
                 ex.add_node(n)
             ender = [n for n, s in zip(nodes, specs) if s.ends_run]

@@ -162,3 +162,15 @@ def test_cloud_refuses_nan_sizes_and_layouts():
         cv.cloud_from_msg(f32, fields=('phi',))
     with pytest.raises(ValueError, match=r'cloud\.phi\[0\]: must be finite'):
         cv.cloud_to_msg({'phi': [math.inf]}, stamp=STAMP)
+
+
+def test_waypoints_cloud_is_the_same_path():
+    pts = np.random.default_rng(6).uniform(size=(9, 2))
+    msg = cv.waypoints_to_msg(pts, stamp=STAMP)
+    np.testing.assert_array_equal(cv.waypoints_from_msg(msg, n=9), pts)
+    np.testing.assert_array_equal(cv.waypoints_from_msg(msg),
+                                  cv.path_from_msg(cv.path_to_msg(pts, stamp=STAMP)))
+    with pytest.raises(ValueError, match='robot1/waypoints: expected 8 points, got 9'):
+        cv.waypoints_from_msg(msg, n=8, field='robot1/waypoints')
+    with pytest.raises(ValueError, match='>= 3 waypoints'):
+        cv.waypoints_from_msg(cv.waypoints_to_msg(pts[:2], stamp=STAMP))

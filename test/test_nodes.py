@@ -183,10 +183,10 @@ def test_follower_flies_the_path_across_a_corner(h):
     progress = h.sub(PointCloud2, 'robot1/progress')
     vehicle = h.sub(PoseStamped, 'robot1/vehicle/pose')
     assert h.wait(lambda: 0 in steps_of(progress))
-    path_pub = h.pub(Path, 'robot1/path')
+    path_pub = h.pub(PointCloud2, 'robot1/waypoints')
     sq = np.array(SQUARE).reshape(-1, 2)
     for k in (1, 2):
-        path_pub.publish(cv.path_to_msg(sq, stamp=stamp(k)))
+        path_pub.publish(cv.waypoints_to_msg(sq, stamp=stamp(k)))
     assert h.wait(lambda: 2 in steps_of(progress))
     last = cv.cloud_from_msg(progress[-1], fields=('x', 'y', 'target', 'reached'))
     # 0.6 m per step: after 1.2 m the robot is 0.2 m up the second side.
@@ -211,15 +211,17 @@ def test_follower_drops_a_nan_path_and_logs_it(h):
     node = h.start(FollowerNode, 'robot1', initial_path=SQUARE, speed=1.0,
                    diagnostics_period_s=0.05)
     progress = h.sub(PointCloud2, 'robot1/progress')
-    path_pub = h.pub(Path, 'robot1/path')
-    bad = cv.path_to_msg(np.array(SQUARE).reshape(-1, 2), stamp=stamp(1))
-    bad.poses[2].pose.position.x = math.nan
+    path_pub = h.pub(PointCloud2, 'robot1/waypoints')
+    bad = cv.waypoints_to_msg(np.array(SQUARE).reshape(-1, 2), stamp=stamp(1))
+    data = bytearray(bad.data)
+    data[16 * 2:16 * 2 + 8] = np.array([math.nan]).tobytes()    # x of waypoint 2
+    bad.data = bytes(data)
     path_pub.publish(bad)
-    assert h.wait(lambda: dropped(h, node, 'path'))
-    assert h.wait(lambda: any('dropped a message on path' in m.msg and 'poses[2]' in m.msg
+    assert h.wait(lambda: dropped(h, node, 'waypoints'))
+    assert h.wait(lambda: any('dropped a message on waypoints' in m.msg and 'x[2]' in m.msg
                               for m in h.logs))
     assert steps_of(progress) == [0]
-    good = cv.path_to_msg(np.array(SQUARE).reshape(-1, 2), stamp=stamp(1))
+    good = cv.waypoints_to_msg(np.array(SQUARE).reshape(-1, 2), stamp=stamp(1))
     path_pub.publish(good)
     assert h.wait(lambda: 1 in steps_of(progress))
     vals = cv.cloud_from_msg(progress[-1], fields=('x', 'y'))
@@ -381,12 +383,13 @@ def test_path_controller_learning_then_shaping(h):
     h.start(PathControllerNode, 'robot1', **BASIS, robot=1, n_robots=1,
             initial_path=path.ravel().tolist(), resolution=40, learning_laps=1,
             shaping_steps=1, **gains)
-    paths = h.sub(Path, 'robot1/path')
+    paths = h.sub(PointCloud2, 'robot1/waypoints')
+    viewer_paths = h.sub(Path, 'robot1/path')
     bs = h.sub(PointCloud2, 'robot1/adaptation_b')
     prog = h.pub(PointCloud2, 'robot1/progress')
     prog.publish(progress_msg(0, 0))                         # learning: the path stays
     assert h.wait(lambda: 1 in steps_of(paths) and bs)
-    np.testing.assert_array_equal(cv.path_from_msg(paths[-1]), path)
+    np.testing.assert_array_equal(cv.waypoints_from_msg(paths[-1]), path)
     np.testing.assert_array_equal(cv.cloud_from_msg(bs[-1], fields=('b',))['b'], 0.0)
     prog.publish(progress_msg(1, 1))                         # shaping needs the estimate
     h.spin_for(0.2)
@@ -395,16 +398,22 @@ def test_path_controller_learning_then_shaping(h):
     h.pub(PointCloud2, 'robot1/estimate').publish(basis_cloud(1, a, 'a_hat', centres))
     assert h.wait(lambda: 2 in steps_of(paths))
     expected = _brute_force_step(path, a, res=40, **gains)
-    np.testing.assert_allclose(cv.path_from_msg(paths[-1]), expected, atol=1e-12)
+    np.testing.assert_allclose(cv.waypoints_from_msg(paths[-1]), expected, atol=1e-12)
     prog.publish(progress_msg(2, 1))                         # done: the path stays again
     assert h.wait(lambda: 3 in steps_of(paths))
-    np.testing.assert_array_equal(cv.path_from_msg(paths[-1]), cv.path_from_msg(paths[-2]))
+    np.testing.assert_array_equal(cv.waypoints_from_msg(paths[-1]),
+                                  cv.waypoints_from_msg(paths[-2]))
+    # The viewers' nav_msgs/Path: step 0 and the step shaping ended (2), the same path.
+    assert h.wait(lambda: 2 in steps_of(viewer_paths))
+    assert steps_of(viewer_paths) == [0, 2]
+    np.testing.assert_array_equal(cv.path_from_msg(viewer_paths[-1]),
+                                  cv.waypoints_from_msg(paths[-2]))
 
 
 def test_path_controller_drops_a_foreign_estimate(h):
     node = h.start(PathControllerNode, 'robot1', **BASIS, robot=1, n_robots=1,
                    initial_path=SQUARE, learning_laps=0, diagnostics_period_s=0.05)
-    paths = h.sub(Path, 'robot1/path')
+    paths = h.sub(PointCloud2, 'robot1/waypoints')
     h.pub(PointCloud2, 'robot1/progress').publish(progress_msg(0, 0))
     centres = np.array([[0.1, 0.1], [0.9, 0.1], [0.1, 0.9], [0.9, 0.9]])   # not the basis
     h.pub(PointCloud2, 'robot1/estimate').publish(basis_cloud(0, np.ones(4), 'a_hat',
@@ -427,7 +436,7 @@ def test_persistent_profile_is_the_lp_optimum(h):
     h.start(PersistentNode, 'robot1', **prm)
     prof = h.sub(PointCloud2, 'robot1/speed_profile')
     grad = h.sub(PointCloud2, 'robot1/margin_gradient')
-    h.pub(Path, 'robot1/path').publish(cv.path_to_msg(path, stamp=stamp(0)))
+    h.pub(PointCloud2, 'robot1/waypoints').publish(cv.waypoints_to_msg(path, stamp=stamp(0)))
     _, centres = basis_formula([0.5, 0.5])
     h.pub(PointCloud2, 'robot1/estimate').publish(basis_cloud(0, a, 'a_hat', centres))
     assert h.wait(lambda: prof and grad)
@@ -460,7 +469,8 @@ def test_mission_phases_summary_and_end(h, tmp_path):
     _, centres = basis_formula([0.5, 0.5])
     sq = np.array(SQUARE).reshape(-1, 2)
     for j in (1, 2):
-        h.pub(Path, f'robot{j}/path').publish(cv.path_to_msg(sq * j, stamp=stamp(3)))
+        h.pub(PointCloud2, f'robot{j}/waypoints').publish(
+            cv.waypoints_to_msg(sq * j, stamp=stamp(3)))
         h.pub(PointCloud2, f'robot{j}/estimate').publish(
             basis_cloud(3, np.full(4, float(j)), 'a_hat', centres))
     assert h.wait(lambda: node.finished.done())

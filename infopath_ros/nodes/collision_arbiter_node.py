@@ -40,7 +40,6 @@ Not yet supported: the coverage-based policies (All-Time, Time-Window), which ne
 robots' estimates at the points of interest; the node refuses them at start.
 """
 
-from nav_msgs.msg import Path
 import numpy as np
 from sensor_msgs.msg import PointCloud2
 
@@ -106,9 +105,9 @@ class CollisionArbiterNode(InfopathNode):
                                m, fields=('x', 'y', 'target', 'laps'), n=1,
                                field=f'robot{j}/progress')),
                            lambda m, v, j=j: self._put(f'progress{j}', v))
-            self.subscribe(Path, self.robot_topic(j, 'path'), STATE,
-                           lambda m, j=j: (self._k(m), cv.path_from_msg(
-                               m, field=f'robot{j}/path')),
+            self.subscribe(PointCloud2, self.robot_topic(j, 'waypoints'), STATE,
+                           lambda m, j=j: (self._k(m), cv.waypoints_from_msg(
+                               m, field=f'robot{j}/waypoints')),
                            lambda m, v, j=j: self._put(f'path{j}', v))
             self.subscribe(PointCloud2, self.robot_topic(j, 'move_request'), STATE,
                            lambda m, j=j: (self._k(m), cv.cloud_from_msg(

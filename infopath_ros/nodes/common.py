@@ -479,6 +479,27 @@ class PoseHistory:
         return (self._t[-1], self._p[-1]) if self._t else None
 
 
+def make_executor():
+    """
+    Return the executor of a node process: rclpy's ``EventsExecutor`` when available.
+
+    Measured on the ch. 7 graph: the single-threaded executor rebuilds its wait set on
+    every spin, which with a dozen subscriptions per node was the largest share of the
+    CPU per control step; the events executor dispatches each message directly. Both
+    run the callbacks one at a time in this thread, so nothing else changes.
+    ``INFOPATH_EXECUTOR=single`` selects the single-threaded one.
+    """
+    import os
+
+    if os.environ.get('INFOPATH_EXECUTOR', 'events') != 'single':
+        try:
+            from rclpy.experimental import EventsExecutor
+            return EventsExecutor()
+        except ImportError:
+            pass
+    return SingleThreadedExecutor()
+
+
 def run_node(cls, args=None):
     """
     Run one node of class ``cls`` until SIGINT/SIGTERM, an external shutdown or ``finish()``.
@@ -510,7 +531,7 @@ def run_node(cls, args=None):
     code = 0
     try:
         node = cls()
-        executor = SingleThreadedExecutor()
+        executor = make_executor()
         executor.add_node(node)
         while not stop and not node.finished.done() and rclpy.ok():
             executor.spin_once(timeout_sec=0.1)

@@ -46,7 +46,6 @@ import math
 import time
 
 from geometry_msgs.msg import PoseStamped
-from nav_msgs.msg import Path
 import numpy as np
 from sensor_msgs.msg import PointCloud2
 
@@ -106,8 +105,8 @@ class FollowerNode(InfopathNode):
         self.pub_setpoint = self.create_publisher(PoseStamped, 'setpoint', COMMAND)
         self.pub_vehicle = (self.create_publisher(PoseStamped, 'vehicle/pose', STATE)
                             if c.backend == 'kinematic' else None)
-        self.subscribe(Path, 'path', STATE,
-                       lambda m: (self._step_of(m), cv.path_from_msg(m, n=self.n)),
+        self.subscribe(PointCloud2, 'waypoints', STATE,
+                       lambda m: (self._step_of(m), cv.waypoints_from_msg(m, n=self.n)),
                        self._on_path)
         if c.use_speed_profile:
             self.subscribe(PointCloud2, 'speed_profile', STATE,

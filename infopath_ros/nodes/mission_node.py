@@ -34,7 +34,6 @@ import os
 import time
 
 from geometry_msgs.msg import PoseStamped
-from nav_msgs.msg import Path
 import numpy as np
 from sensor_msgs.msg import PointCloud2
 from std_msgs.msg import Float64, Float64MultiArray, String
@@ -56,6 +55,7 @@ PARAMS = (
     Param('pose_topic', 'vehicle/pose', "Per-robot pose topic to watch ('vehicle/pose' in "
           "simulation, 'mocap/pose' on hardware)"),
     Param('persistent', False, 'Follow persistent sensing: margins, accumulation field'),
+    Param('margin_every', 10, 'Publish margin_true every this many steps', lo=1, hi=100000),
     Param('rho', [0.1], 'Footprint radius of each robot [m] (true margin)',
           check=floats(what='rho', lo=0.0)),
     Param('c', [1.0], 'Consumption rate of each robot (true margin)',
@@ -126,9 +126,9 @@ class MissionNode(InfopathNode):
             return
         self.final_subs = True
         for j in range(1, self.N + 1):
-            self.subscribe(Path, self.robot_topic(j, 'path'), STATE,
-                           lambda m, j=j: (self._k(m), cv.path_from_msg(
-                               m, field=f'robot{j}/path')),
+            self.subscribe(PointCloud2, self.robot_topic(j, 'waypoints'), STATE,
+                           lambda m, j=j: (self._k(m), cv.waypoints_from_msg(
+                               m, field=f'robot{j}/waypoints')),
                            lambda m, v, j=j: self._keep(self.paths, j, v))
             self.subscribe(PointCloud2, self.robot_topic(j, 'estimate'), STATE,
                            lambda m, j=j: (self._k(m), cv.cloud_from_msg(
@@ -193,7 +193,8 @@ class MissionNode(InfopathNode):
             s_hat = np.array([p['S_hat'][0] for p in profs])
             self.pub_margins.publish(cv.array_to_multiarray(s_hat, ('robot',)))
             self.note('S_hat', ', '.join(f'{x:.4g}' for x in s_hat))
-            if k in self.accum.get(0, {}):
+            # The true margin costs a chord-length table: every margin_every steps.
+            if k in self.accum.get(0, {}) and k % self.cfg.margin_every == 0:
                 true = self.true_margin(k)
                 if true is not None:
                     self.pub_margin_true.publish(Float64(data=float(true)))

@@ -32,7 +32,8 @@ Step ``k`` (one robot's share of ``core.engine.Team.step``):
   projected onto the region.
 
 Publishes ``adaptation_b`` of step ``k`` (PointCloud2 at the basis centres, field ``b``)
-and ``path`` of step ``k + 1`` (nav_msgs/Path).
+and the path of step ``k + 1``: ``waypoints`` (PointCloud2 ``x, y``, what the lock step
+reads) every step, ``path`` (nav_msgs/Path, for viewers) every ``path_every`` steps.
 
 Rates. The partition is the expensive part (65k grid points at resolution 256).
 ``shaping_every = P > 1`` moves the waypoints only every ``P``-th step, by ``P dt u``
@@ -87,6 +88,8 @@ PARAMS = BASIS_PARAMS + (
     Param('guard_radius', 0.1, 'Largest footprint radius of the team [m] (guard)', lo=0.0,
           lo_open=True, hi=1e6),
     Param('altitude_m', 1.0, 'Altitude of the published path [m]', lo=0.0, hi=1000.0),
+    Param('path_every', 10, 'Publish nav_msgs/Path every this many steps (the lock step '
+          'reads the waypoints cloud of every step)', lo=1, hi=100000),
 )
 
 
@@ -115,9 +118,11 @@ class PathControllerNode(InfopathNode):
         centres = self.basis.centres
         self._xy = {'x': centres[:, 0], 'y': centres[:, 1]}
         self.pub_path = self.create_publisher(Path, 'path', STATE)
+        self.pub_waypoints = self.create_publisher(PointCloud2, 'waypoints', STATE)
         self.pub_b = self.create_publisher(PointCloud2, 'adaptation_b', STATE)
         self.guarding = None
         self.colliding = None
+        self._last_path_k = -10 ** 9
         self._moving_mask = np.ones(self.n, dtype=bool)
         self.guard_store = StepStore()
         if c.collision:
@@ -148,9 +153,9 @@ class PathControllerNode(InfopathNode):
                                field=f'robot{j}/progress')),
                            lambda msg, v, j=j: self._on_progress(j, v))
             if j != self.r:
-                self.subscribe(Path, self.robot_topic(j, 'path'), STATE,
-                               lambda msg, j=j: (self._k(msg), cv.path_from_msg(
-                                   msg, field=f'robot{j}/path')),
+                self.subscribe(PointCloud2, self.robot_topic(j, 'waypoints'), STATE,
+                               lambda msg, j=j: (self._k(msg), cv.waypoints_from_msg(
+                                   msg, field=f'robot{j}/waypoints')),
                                lambda msg, v, j=j: self._put(f'path{j}', v))
         self.subscribe(PointCloud2, 'estimate', STATE,
                        lambda msg: (self._k(msg), self._estimate(msg)),
@@ -420,9 +425,22 @@ class PathControllerNode(InfopathNode):
         self._finish(col['k'], u, col['mom'])
 
     def _publish_path(self):
+        """
+        Publish the path of step ``self.k``: ``waypoints`` every step, ``path`` less often.
+
+        The lock step reads the compact ``waypoints`` cloud; the ``nav_msgs/Path`` (for
+        viewers and outside consumers) goes out every ``path_every`` steps and whenever
+        the path has changed since the last one, at most every ``path_every`` steps, and
+        on the step shaping ends.
+        """
         c = self.cfg
-        self.pub_path.publish(cv.path_to_msg(self.path, stamp=cv.stamp_of_step(
-            self.k, epoch_s=c.epoch_s, dt=c.dt), z=c.altitude_m))
+        stamp = cv.stamp_of_step(self.k, epoch_s=c.epoch_s, dt=c.dt)
+        self.pub_waypoints.publish(cv.waypoints_to_msg(self.path, stamp=stamp))
+        last = self.shaping_start is not None and \
+            self.k == self.shaping_start + c.shaping_steps
+        if self.k - self._last_path_k >= c.path_every or last or self.k == 0:
+            self.pub_path.publish(cv.path_to_msg(self.path, stamp=stamp, z=c.altitude_m))
+            self._last_path_k = self.k
         self.note('step', self.k)
 
 
@@ -448,7 +466,7 @@ def _segments_near(old, new, points, radius, nxt, prv):
 
 def _topic_of(name):
     """Return the topic a StepStore name comes from (for diagnostics)."""
-    for prefix, topic in (('laps', 'progress'), ('path', 'path')):
+    for prefix, topic in (('laps', 'progress'), ('path', 'waypoints')):
         if name.startswith(prefix) and name[len(prefix):].isdigit():
             return f'robot{name[len(prefix):]}/{topic}'
     return {'estimate': 'estimate', 'gradient': 'margin_gradient', 'profile': 'speed_profile',

@@ -41,7 +41,6 @@ stop the waypoints near the POIs of the bad robots and propose again (see
 ``path_controller_node``).
 """
 
-from nav_msgs.msg import Path
 import numpy as np
 from sensor_msgs.msg import PointCloud2
 
@@ -109,9 +108,9 @@ class PersistentNode(InfopathNode):
         centres = self.basis.centres
         self._xy = (centres[:, 0], centres[:, 1])
         for j in range(1, c.n_robots + 1):
-            self.subscribe(Path, self.robot_topic(j, 'path'), STATE,
-                           lambda msg, j=j: (self._k(msg), cv.path_from_msg(
-                               msg, field=f'robot{j}/path')),
+            self.subscribe(PointCloud2, self.robot_topic(j, 'waypoints'), STATE,
+                           lambda msg, j=j: (self._k(msg), cv.waypoints_from_msg(
+                               msg, field=f'robot{j}/waypoints')),
                            lambda msg, v, j=j: self._put(f'path{j}', v))
             if c.guard:
                 self.subscribe(PointCloud2, self.robot_topic(j, 'proposal'), STATE,
@@ -161,7 +160,7 @@ class PersistentNode(InfopathNode):
             names = [f'path{j}' for j in range(1, c.n_robots + 1)] + ['estimate']
             missing = self.store.missing(k, names)
             if missing:
-                self.waiting(k, [n.replace('path', 'robot') + '/path' if n != 'estimate'
+                self.waiting(k, [n.replace('path', 'robot') + '/waypoints' if n != 'estimate'
                                  else n for n in missing])
                 return
             self.waiting(k, [])
