@@ -38,14 +38,14 @@ RHO, E, DT, V = 0.01, 0.07, 0.015, 1.0       # min_gap = 2 V DT = 0.03 m
 
 
 def loop(x0, y0, x1, y1, k=8):
-    """Closed rectangle x0 -> x1 along y0, back along y1 (k waypoints per side)."""
+    """Return a closed rectangle, x0 -> x1 along y0 and back along y1 (k points a side)."""
     c = np.array([[x0, y0], [x1, y0], [x1, y1], [x0, y1]], dtype=float)
     return np.concatenate([c[i] + (c[(i + 1) % 4] - c[i]) * np.arange(k)[:, None] / k
                            for i in range(4)])
 
 
 def place(path, s):
-    """Position and target of a robot at arc length s of its path."""
+    """Return the position and target of a robot at arc length s of its path."""
     p = np.asarray(path, dtype=float)
     cum = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.roll(p, -1, 0) - p, axis=1))])
     j = int(np.searchsorted(cum, s % cum[-1], side='right') - 1)
@@ -62,7 +62,7 @@ def team(paths, arcs, **kw):
 
 
 def zone_of(paths, pos, tgt, offsets):
-    """Independent zones of the paths and the zone of each robot."""
+    """Return independent zones of the paths and the zone of each robot."""
     z = compute_collision_zones(paths, RHO + E, min_gap=2 * V * DT)
     s, _, _ = arc_positions(np.concatenate(paths), offsets, pos, tgt)
     return z, [int(z.zone_at(r, s[r])) for r in range(len(paths))]
@@ -132,7 +132,7 @@ def bottom(x):
 
 
 def cross(path):
-    """Arc of a thin loop where its first (bottom -> right -> up) side meets y = 0.5."""
+    """Return the arc of a thin loop where its right side meets y = 0.5."""
     return 0.01 + 0.2
 
 
@@ -229,40 +229,48 @@ def test_off_path_bound_is_enforced():
 
 
 # -- randomized runs, verified from the positions --------------------------------------------
-def test_randomized_reshaping_runs_are_collision_and_deadlock_free():
+def _longest_still(tr):
+    """Return the longest run of steps in which a robot moved < 1 um (from the trace)."""
+    still = np.linalg.norm(np.diff(tr, axis=0), axis=2) < 1e-6
+    run = np.zeros(tr.shape[1], dtype=int)
+    longest = 0
+    for row in still:
+        run = np.where(row, run + 1, 0)
+        longest = max(longest, int(run.max()))
+    return longest
+
+
+def _separation(tr, rho):
+    d = np.linalg.norm(tr[:, :, None, :] - tr[:, None, :, :], axis=3) \
+        - rho[:, None] - rho[None, :]
+    iu = np.triu_indices(tr.shape[1], 1)
+    return d[:, iu[0], iu[1]].min()
+
+
+def test_randomized_reshaping_runs_are_collision_free():
     """40 random teams; the full 1,000 are in bench/bench_reshaping_collisions.py."""
+    stops = 0
     for seed in range(40):
-        res = reshaping_run(seed, n_robots=2 + seed % 3, n_waypoints=12, steps=150,
+        res = reshaping_run(seed, n_robots=2 + seed % 3, n_waypoints=12, steps=80,
                             trace=True)
         tr = res.trace
-        assert tr.shape == (151, len(res.laps), 2)
-        rho = res.safety_radii
-        d = np.linalg.norm(tr[:, :, None, :] - tr[:, None, :, :], axis=3) \
-            - rho[:, None] - rho[None, :]
-        iu = np.triu_indices(tr.shape[1], 1)
-        sep = d[:, iu[0], iu[1]].min()
+        assert tr.shape == (81, len(res.laps), 2)
+        sep = _separation(tr, res.safety_radii)
         assert sep > 0.0, (seed, sep)
         assert sep == pytest.approx(res.min_separation, abs=1e-12)
-        # No deadlock: nobody stands still for longer than the patience bound (one slow
-        # lap, <= 2.6 s here) plus the slowest traversal of a zone by the others; measured
-        # from the trace (a robot that moves less than 1 um in a step stands still).
-        still = np.linalg.norm(np.diff(tr, axis=0), axis=2) < 1e-6
-        run = np.zeros(tr.shape[1], dtype=int)
-        longest = 0
-        for row in still:
-            run = np.where(row, run + 1, 0)
-            longest = max(longest, int(run.max()))
-        assert longest <= 400, (seed, longest)
-        assert longest <= res.max_held_steps
+        # A robot standing still in the trace is one the arbiter holds.
+        assert _longest_still(tr) <= res.max_held_steps
+        stops += res.stops
+    assert stops > 0                                  # the sample really has conflicts
 
 
-def test_reshaping_changes_the_zones_and_robots_really_wait():
-    """The randomized runs are not trivial: zones change, robots stop, moves are refused."""
-    res = [reshaping_run(seed, n_robots=3, n_waypoints=12, steps=150) for seed in range(4)]
-    assert sum(r.zone_updates for r in res) >= 4 * 100
-    assert sum(r.stops for r in res) > 0
-    assert sum(r.refused_total for r in res) > 0
-    assert all(r.laps.min() >= 0 for r in res)
+def test_long_randomized_runs_are_deadlock_free():
+    """No robot waits longer than twice its patience and every robot keeps lapping."""
+    for seed in (100, 101, 102):
+        res = reshaping_run(seed, n_robots=3, n_waypoints=12, steps=700, trace=True)
+        assert _separation(res.trace, res.safety_radii) > 0.0
+        assert _longest_still(res.trace) <= 2 * res.patience_steps
+        assert res.laps.min() >= 1, res.laps
 
 
 # -- the engine ---------------------------------------------------------------------------

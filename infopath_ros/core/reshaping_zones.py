@@ -115,9 +115,36 @@ from .collision_zones import (
     CollisionZones, PathTiming)
 from .errors import ConfigError
 
-__all__ = ['team_zones', 'arc_positions', 'ReshapingArbiter', 'ReshapingRun', 'random_team', 'reshaping_run']
+__all__ = ['team_zones', 'arc_positions', 'ReshapingArbiter', 'ReshapingRun', 'random_team',
+           'reshaping_run', 'team_phi_estimate']
 
 _COVERAGE_POLICIES = ('all_time', 'time_window1', 'time_window3')
+
+
+def _closed(p, r):
+    """Return ``as_closed_path(p)``, skipping its search for duplicates when there are none."""
+    q = np.asarray(p, dtype=float)
+    if q.ndim == 2 and q.shape[0] >= 3 and q.shape[1] == 2 and np.all(np.isfinite(q)):
+        seg = q[np.r_[1:len(q), 0]] - q
+        if np.all(np.einsum('ij,ij->i', seg, seg) > 1e-24):
+            # No zero-length segment, so as_closed_path would keep every waypoint; it
+            # only remains to see three distinct points (one off both p0 and p1).
+            d0 = np.abs(q - q[0]).max(axis=1)
+            d1 = np.abs(q - q[1]).max(axis=1)
+            if np.any((d0 > 1e-9) & (d1 > 1e-9)):
+                return q
+    return as_closed_path(q, name=f'robot {r}')
+
+
+class _Timing(PathTiming):
+    """A :class:`PathTiming` of paths already validated (no second validation)."""
+
+    def __init__(self, paths, speeds):
+        self.paths = list(paths)
+        self._seg = [_segments(p) for p in self.paths]
+        self.lengths = np.array([sg[3][-1] for sg in self._seg])
+        self.pois = None
+        self.set_speeds(speeds)
 
 
 def team_zones(paths, safety_radii, *, min_gap=1e-6, tol=1e-9):
@@ -149,7 +176,7 @@ def team_zones(paths, safety_radii, *, min_gap=1e-6, tol=1e-9):
         Degenerate path or a path wholly inside zones (Remark 5), naming the robot.
 
     """
-    ps = [as_closed_path(p, name=f'robot {r}') for r, p in enumerate(paths)]
+    ps = [_closed(p, r) for r, p in enumerate(paths)]
     n = len(ps)
     if n < 1:
         raise ValueError('paths: need at least one robot')
@@ -283,10 +310,8 @@ def arc_positions(waypoints, offsets, robot_pos, target):
     t = np.asarray(target, dtype=np.int64)
     sizes = np.diff(off)
     start = off[:-1]
-    nxt = np.empty(len(w), dtype=np.int64)
-    for r in range(len(sizes)):
-        idx = np.arange(start[r], off[r + 1])
-        nxt[idx] = np.roll(idx, -1)
+    nxt = np.arange(1, len(w) + 1)
+    nxt[off[1:] - 1] = start
     seg = np.linalg.norm(w[nxt] - w, axis=1)
     c = np.concatenate([[0.0], np.cumsum(seg)])
     a_i = start + (t - 1) % sizes
@@ -574,10 +599,13 @@ class ReshapingArbiter:
     def _timing(self, zones):
         speeds = []
         for r, (a, b) in enumerate(zip(self.offsets[:-1], self.offsets[1:])):
-            p = self.W[a:b]
-            keep = np.linalg.norm(np.roll(p, -1, axis=0) - p, axis=1) > 1e-12
-            speeds.append(self.speeds[a:b][keep])
-        tm = PathTiming(zones.paths, speeds)
+            spd = self.speeds[a:b]
+            if len(zones.paths[r]) != b - a:
+                # as_closed_path dropped the waypoints that start a zero-length segment.
+                p = self.W[a:b]
+                spd = spd[np.linalg.norm(np.roll(p, -1, axis=0) - p, axis=1) > 1e-12]
+            speeds.append(spd)
+        tm = _Timing(zones.paths, speeds)
         if self._coverage:
             tm.set_pois(self.pois, self.footprint)
         return tm
@@ -919,6 +947,8 @@ class ReshapingRun:
         ``min_t min_{r<r'} |x_r - x_r'| - rho_r - rho_r'`` over all samples [m].
     max_held_steps : int
         Longest wait of any robot [steps].
+    patience_steps : int
+        The arbiter's patience in steps (policy waits end after it).
     laps : (N,) ndarray
         Laps completed by each robot.
     stops, refused_total, fallbacks, zone_updates : int
@@ -936,6 +966,7 @@ class ReshapingRun:
     collisions: int
     min_separation: float
     max_held_steps: int
+    patience_steps: int
     laps: np.ndarray
     stops: int
     refused_total: int
@@ -999,9 +1030,10 @@ def reshaping_run(seed, *, n_robots=None, n_waypoints=None, steps=400, dt=0.01,
 
     The motion is the engine's (``paths.advance_along`` with the per-robot flight times
     of :meth:`ReshapingArbiter.flight_times`). Every waypoint moves by a random smooth
-    velocity (a drift of the whole path towards and away from the team's centre plus
-    per-waypoint oscillations, both of bounded excursion), capped below ``waypoint_speed_ratio`` times its robot's
-    current speed and clipped to the unit square, then filtered by
+    velocity (a drift of the whole path towards and away from the square's centre plus
+    per-waypoint oscillations, both of bounded excursion), capped below
+    ``waypoint_speed_ratio`` times its robot's current speed and clipped to the unit
+    square, then filtered by
     :meth:`ReshapingArbiter.filter_moves`. Segment speeds are redrawn in ``v_range`` every
     ``profile_every`` steps (as a speed-profile update would). Separation is measured from
     the positions.
@@ -1102,7 +1134,9 @@ def reshaping_run(seed, *, n_robots=None, n_waypoints=None, steps=400, dt=0.01,
             out.append(pos.copy())
     return ReshapingRun(
         steps=steps, collisions=int(collisions), min_separation=min_sep,
-        max_held_steps=arb.max_held_steps, laps=reached // nw, stops=int(arb.stops.sum()),
+        max_held_steps=arb.max_held_steps,
+        patience_steps=int(math.ceil(arb.patience_s / dt)), laps=reached // nw,
+        stops=int(arb.stops.sum()),
         refused_total=arb.refused_total, fallbacks=arb.fallbacks,
         zone_updates=arb.zone_updates, trace=np.array(out) if trace else None,
         paths=initial, safety_radii=radii)

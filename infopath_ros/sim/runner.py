@@ -34,6 +34,7 @@ from ..core.paths import path_length
 METRIC_COLUMNS = ('step', 't', 'phase', 'V', 'H', 'mean_waypoint_error_true',
                   'mean_waypoint_error_est', 'param_error_integral', 'consensus_error')
 PERSISTENT_COLUMNS = ('margin_true', 'margin_est', 'Z_mean', 'Z_max', 'moving_fraction')
+COLLISION_COLUMNS = ('min_separation', 'holding', 'collision_stops', 'moves_refused')
 
 
 def metric_columns(scenario):
@@ -44,13 +45,17 @@ def metric_columns(scenario):
     (``margin_est``: the mean of the robots' ``S_hat_r``; with several robots also one
     ``margin_est_r<k>`` column per robot, 1-based), the mean and maximum of the
     accumulation field over the points of interest, and the fraction of waypoints the
-    switching rule lets move.
+    switching rule lets move. Scenarios with a ``collision`` section add the minimum
+    separation (centre distance minus the sum of safety radii, from the positions), the
+    robots held in the step, the stops so far and the waypoint moves refused in the step.
     """
     cols = list(METRIC_COLUMNS)
     if scenario.persistent is not None:
         cols += PERSISTENT_COLUMNS
         if scenario.n_robots > 1:
             cols += [f'margin_est_r{r + 1}' for r in range(scenario.n_robots)]
+    if scenario.collision is not None:
+        cols += COLLISION_COLUMNS
     return cols
 
 
@@ -181,6 +186,14 @@ def run(scenario, out_dir=None, *, quiet=False, figures=True):
         summary['margin_true_final'] = team.margin_true
         summary['lp_failures'] = team.lp_failures
         summary['estimate_clipped_steps'] = team.estimate_clipped
+    if team.collision is not None:
+        ca = team.collision
+        seps = [r['min_separation'] for r in rows]
+        summary['collision'] = {
+            'min_separation': float(min(seps)), 'collisions': int(sum(v <= 0 for v in seps)),
+            'stops': ca.stops.tolist(), 'max_held_steps': int(ca.max_held_steps),
+            'moves_refused_total': int(ca.refused_total), 'fallback_steps': int(ca.fallbacks),
+            'zone_updates': int(ca.zone_updates)}
     if out_dir is not None:
         os.makedirs(out_dir, exist_ok=True)
         with open(os.path.join(out_dir, 'metrics.csv'), 'w', newline='') as f:
@@ -211,6 +224,9 @@ def _row(step, phase, m):
                    Z_mean=m.Z_mean, Z_max=m.Z_max, moving_fraction=m.moving_fraction)
         if len(m.margin_est) > 1:
             row.update({f'margin_est_r{r + 1}': float(v) for r, v in enumerate(m.margin_est)})
+    if m.min_separation is not None:
+        row.update(min_separation=m.min_separation, holding=m.holding,
+                   collision_stops=m.collision_stops, moves_refused=m.moves_refused)
     return row
 
 
