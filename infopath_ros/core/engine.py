@@ -428,11 +428,21 @@ class Team:
             if self.persistent is not None and self.persistent.guard:
                 moving = self._guard(u, moving)
             # -- collision avoidance hook: refuse moves that break one robot per zone ----
-            if self.collision is not None:
+            # Stopping a subset of checked moves gives paths neither check has seen, so
+            # the collision filter and the margin guard alternate until both accept the
+            # same moves (each pass only stops moves, so this ends; with every move
+            # stopped both hold trivially).
+            while self.collision is not None:
                 u, refused = self.collision.filter_moves(
                     self.waypoints, u, self.robot_pos, self.target, dt=dt,
                     project=sc.region.project)
                 moving = moving & ~refused
+                if not refused.any() or self.persistent is None or not self.persistent.guard:
+                    break
+                before = moving
+                moving = self._guard(u, moving)
+                if np.array_equal(moving, before):
+                    break
             # -- end collision avoidance hook ---------------------------------------------
             self.moving = moving
         else:

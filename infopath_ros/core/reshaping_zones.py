@@ -508,6 +508,7 @@ class ReshapingArbiter:
         self._k = 0
         self.max_held_steps = 0
         self.refused = 0
+        self._in_step = False
         self.refused_total = 0
         self.fallbacks = 0
         self.zone_updates = 0
@@ -736,8 +737,10 @@ class ReshapingArbiter:
             stopped |= stop
         if stopped.any() and not moving.any():
             self.fallbacks += 1
-        self.refused = int(stopped.sum())
-        self.refused_total += self.refused
+        # Calls before the same flight (a caller alternating with another check) add up.
+        self.refused = (self.refused if self._in_step else 0) + int(stopped.sum())
+        self._in_step = True
+        self.refused_total += int(stopped.sum())
         return u, stopped
 
     def _sync(self, waypoints, robot_pos, target):
@@ -842,6 +845,9 @@ class ReshapingArbiter:
         spd = np.asarray(segment_speed, dtype=float)
         self._check_speeds(spd)
         self._sync(waypoints, robot_pos, target)
+        if not self._in_step:
+            self.refused = 0                      # no shaping move in this step
+        self._in_step = False
         arb = self.arbiter
         if not np.array_equal(spd, self.speeds):
             self.speeds = spd.copy()
