@@ -23,8 +23,10 @@ sole first places and the ties (ties share the best rank), the first places with
 broken in the thesis's listing order, and each policy's mean standing time (see the
 "Ranking vs the thesis" notes of :mod:`infopath_ros.core.collision_study`). ``--quick``
 runs 6 sets x 10 cases x 2,000 steps. Target: <= 60 s for the full study on a 2-core
-machine, aim <= 30 s (measured 28 s wall with ``--jobs 2`` at load ~1.3; 63 s before the sets
-were batched together).
+machine, aim <= 30 s. Measured with ``--jobs 2``: 28-31 s wall, 44-46 s CPU (at load
+averages 1.2-3.5 from other work); before the sets were batched together and the cases
+split across workers: 63 s wall, 61 s CPU. About half of the CPU is the arbiter's
+per-event Python, so with one free core the study takes ~45 s.
 
 Usage::
 
