@@ -1,0 +1,187 @@
+# Copyright 2026 The infopath_ros authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+MAVLink bridge (per robot): fly one PX4 vehicle from the follower's setpoints.
+
+The MAVLink side is :class:`infopath_ros.mavlink_bridge.BridgeLink` (the rules are in its
+module docstring: engage offboard by PX4's rules, setpoints with velocity and
+acceleration feed-forward, vision forwarding, link loss and re-engage); this node wires
+it to ROS and drives it from a steady-clock timer at ``poll_rate_hz``, so the MAVLink
+timing does not depend on simulated time.
+
+Topics (relative; robot namespace): reads ``setpoint`` (geometry_msgs/PoseStamped,
+COMMAND, map) and ``mocap/pose`` (PoseStamped, ``pose_qos``); publishes
+``vehicle/odometry`` (nav_msgs/Odometry, SENSOR, frame ``map``, child ``robot<r>/base_link``:
+ENU/FLU per REP-103/105, twist in the child frame; xy in map units = metres / ``scale``)
+and ``link_ok`` (std_msgs/Bool, LATCHED: False while no heartbeat came for
+``link_timeout_s``, so the team can keep the robot as an obstacle). /diagnostics carries
+armed, mode, link health, battery, and the stream counters; level ERROR on link loss,
+WARN while not engaged.
+"""
+
+from geometry_msgs.msg import PoseStamped
+from nav_msgs.msg import Odometry
+from std_msgs.msg import Bool
+
+from .common import ERROR, InfopathNode, OK, Param, run_node, WARN
+from .. import conversions as cv
+from ..core.errors import ConfigError
+from ..mavlink_bridge import BridgeLink
+from ..mavlink_link import load_signing_key, parse_connection_string
+from ..qos import COMMAND, LATCHED, SENSOR, STATE
+
+
+def _url_check(value):
+    try:
+        parse_connection_string(value)
+    except ValueError as exc:
+        return str(exc)
+    return None
+
+
+PARAMS = (
+    Param('url', 'udpin:127.0.0.1:14540', 'MAVLink connection: udpin:HOST:PORT (listen; PX4 '
+          'SITL instance i sends to 14540+i), udpout:HOST:PORT or serial:DEVICE[:BAUD]',
+          check=_url_check),
+    Param('target_sysid', 1, 'System id of the vehicle (PX4 SITL instance i: i + 1)', lo=1,
+          hi=255),
+    Param('setpoint_rate_hz', 50.0, 'SET_POSITION_TARGET_LOCAL_NED rate [Hz]', lo=20.0,
+          hi=500.0),
+    Param('mocap_rate_hz', 30.0, 'VISION_POSITION_ESTIMATE rate [Hz]', lo=30.0, hi=50.0),
+    Param('poll_rate_hz', 100.0, 'Rate of the MAVLink poll/send loop [steady Hz]; at least '
+          'the setpoint and mocap rates', lo=20.0, hi=1000.0),
+    Param('signing_key_file', '', 'MAVLink 2 signing key file (32 bytes or 64 hex digits); '
+          'empty: no signing'),
+    Param('altitude_m', 1.5, 'Flight altitude above home [m, ENU z]; replaces the '
+          "setpoint's z", lo=0.0, lo_open=True, hi=500.0),
+    Param('scale', 1.0, 'Vehicle metres per map unit in x and y', lo=0.0, lo_open=True,
+          hi=1e4),
+    Param('link_timeout_s', 1.0, 'No HEARTBEAT for this long = link lost [s]', lo=0.1,
+          hi=10.0),
+    Param('engage', True, 'Arm and enter offboard automatically'),
+    Param('pose_qos', 'state', "QoS of mocap/pose: 'state' (simulation) or 'sensor' "
+          '(a real mocap driver)', check=lambda v: None if v in ('state', 'sensor')
+          else "must be 'state' or 'sensor'"),
+)
+
+
+class MavlinkBridgeNode(InfopathNode):
+    """Bridge one robot's topics to its PX4 vehicle (see the module docstring)."""
+
+    def __init__(self, **kwargs):
+        super().__init__('mavlink_bridge', PARAMS, robot_scoped=True, **kwargs)
+        c = self.cfg
+        if c.poll_rate_hz < max(c.setpoint_rate_hz, c.mocap_rate_hz):
+            raise ConfigError('poll_rate_hz', c.poll_rate_hz,
+                              'must be >= setpoint_rate_hz and mocap_rate_hz')
+        key = None
+        if c.signing_key_file:
+            try:
+                key = load_signing_key(c.signing_key_file)
+            except (OSError, ValueError) as exc:
+                raise ConfigError('signing_key_file', c.signing_key_file, str(exc)) from None
+        try:
+            self.link = BridgeLink(c.url, target_sysid=c.target_sysid, signing_key=key,
+                                   setpoint_rate_hz=c.setpoint_rate_hz,
+                                   vision_rate_hz=c.mocap_rate_hz,
+                                   link_timeout_s=c.link_timeout_s, altitude_m=c.altitude_m,
+                                   scale=c.scale, engage=c.engage)
+        except (OSError, ValueError) as exc:
+            raise ConfigError('url', c.url, str(exc)) from None
+        self.child_frame = f'robot{c.robot}/base_link'
+        self.pub_odom = self.create_publisher(Odometry, 'vehicle/odometry', SENSOR)
+        self.pub_link = self.create_publisher(Bool, 'link_ok', LATCHED)
+        self.subscribe(PoseStamped, 'setpoint', COMMAND, self._pose_of, self._on_setpoint)
+        self.subscribe(PoseStamped, 'mocap/pose', STATE if c.pose_qos == 'state' else SENSOR,
+                       self._pose_of, self._on_mocap)
+        self._last_odom_t = None
+        self._link_state = None
+        self.timer = self.create_timer(1.0 / c.poll_rate_hz, self._loop, clock=self._steady)
+        self._publish_link(False)
+
+    def _now(self):
+        return self._steady.now().nanoseconds * 1e-9
+
+    @staticmethod
+    def _pose_of(msg):
+        pos, yaw = cv.pose_from_msg(msg)
+        o = msg.pose.orientation
+        return pos, yaw, (o.w, o.x, o.y, o.z)
+
+    def _on_setpoint(self, msg, value):
+        pos, yaw, _ = value
+        self.link.set_setpoint(pos[:2], yaw, self._now())
+
+    def _on_mocap(self, msg, value):
+        pos, _, q = value
+        self.link.set_mocap(pos, q, self._now())
+
+    def _publish_link(self, ok):
+        if ok != self._link_state:
+            self._link_state = ok
+            self.pub_link.publish(Bool(data=bool(ok)))
+
+    def _loop(self):
+        now = self._now()
+        self.link.poll(now)
+        self.link.tick(now)
+        self._publish_link(self.link.link_ok)
+        o = self.link.odometry
+        if o is not None and o.t != self._last_odom_t:
+            self._last_odom_t = o.t
+            self.pub_odom.publish(self._odom_msg(o))
+
+    def _odom_msg(self, o):
+        m = Odometry()
+        m.header.stamp = self.get_clock().now().to_msg()
+        m.header.frame_id = cv.FRAME
+        m.child_frame_id = self.child_frame
+        p, q = m.pose.pose.position, m.pose.pose.orientation
+        p.x, p.y, p.z = (float(x) for x in o.position)
+        q.w, q.x, q.y, q.z = (float(x) for x in o.q_enu_flu)
+        v, w = m.twist.twist.linear, m.twist.twist.angular
+        v.x, v.y, v.z = (float(x) for x in o.velocity_flu)
+        w.x, w.y, w.z = (float(x) for x in o.rates_flu)
+        return m
+
+    def health(self):
+        """Report link health, armed state, mode and battery."""
+        b = self.link
+        level, message = b.health()
+        self.note('link_ok', b.link_ok)
+        self.note('armed', b.armed)
+        self.note('mode', b.mode)
+        self.note('battery', 'unknown' if b.battery_remaining is None
+                  else f'{b.battery_remaining:.0%}')
+        if b.voltage_v is not None:
+            self.note('voltage_v', f'{b.voltage_v:.2f}')
+        for k in ('setpoints_sent', 'vision_sent', 'commands_sent', 'refused',
+                  'link_losses', 'malformed', 'foreign'):
+            self.note(k, b.stats[k])
+        return {0: OK, 1: WARN, 2: ERROR}[level], message
+
+    def destroy_node(self):
+        """Close the MAVLink link with the node."""
+        self.link.close()
+        return super().destroy_node()
+
+
+def main(args=None):
+    """Run the MAVLink bridge node."""
+    return run_node(MavlinkBridgeNode, args)
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())
