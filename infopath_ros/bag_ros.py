@@ -481,12 +481,18 @@ def parse_remaps(remaps):
 
 
 def record(directory, *, topics=None, duration_s=None, compression='zstd', max_bytes=None,
-           max_duration_s=None, stop_event=None, context=None, node_name='infopath_recorder'):
+           max_duration_s=None, stop_event=None, context=None, node_name='infopath_recorder',
+           drain_s=0.0, drain_max_s=3.0):
     """
     Record a bag from the live graph until ``duration_s`` passes or ``stop_event`` is set.
 
     rclpy is initialised in a private context (or ``context`` if given), so this also runs
     inside a process that uses rclpy itself. Returns ``{topic: message count}``.
+
+    ``drain_s`` > 0: after the stop, keep recording until no message has arrived for
+    ``drain_s`` seconds (at most ``drain_max_s``). Decision: the launcher stops the graph and
+    the recorder at the same moment, so the messages the nodes published just before they
+    stopped are still in flight or in the reader's cache; draining writes them too.
     """
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
@@ -508,6 +514,8 @@ def record(directory, *, topics=None, duration_s=None, compression='zstd', max_b
             if deadline is not None and time.monotonic() >= deadline:
                 break
             executor.spin_once(timeout_sec=0.05)
+        if drain_s > 0.0:
+            _drain(executor, recorder, context, float(drain_s), float(drain_max_s))
     except KeyboardInterrupt:
         pass
     finally:
@@ -518,6 +526,92 @@ def record(directory, *, topics=None, duration_s=None, compression='zstd', max_b
         if own:
             rclpy.try_shutdown(context=context)
     return counts
+
+
+def _drain(executor, recorder, context, quiet_s, max_s):
+    """Spin until no message arrived for ``quiet_s`` seconds, or ``max_s`` passed."""
+    t_end = time.monotonic() + max_s
+    last_total, t_last = sum(recorder.message_counts.values()), time.monotonic()
+    while context.ok() and time.monotonic() < t_end:
+        executor.spin_once(timeout_sec=0.02)
+        total = sum(recorder.message_counts.values())
+        if total != last_total:
+            last_total, t_last = total, time.monotonic()
+        elif time.monotonic() - t_last >= quiet_s:
+            return
+
+
+def launch_record_hook(args, specs, run_dir):
+    """
+    Return the recorder process of ``infopath launch ... --record DIR`` (launcher hook).
+
+    The contract of ``infopath_ros.launch`` (``HOOKS['record']``): called as
+    ``hook(args, specs, run_dir)`` before the graph starts; returns the list of
+    ``launch.Process`` to start with the graph and stop with it. The recorder is one process,
+    ``python -m infopath_ros.bag_ros DIR``, that records every topic of the graph (``/clock``,
+    ``/diagnostics`` and ``/rosout`` included) with each topic's offered QoS, on the system
+    clock (log times in wall time, as ``ros2 bag record`` without ``--use-sim-time``).
+    SIGINT/SIGTERM from the launcher end it cleanly: it drains the messages still arriving
+    (0.5 s of quiet, at most 3 s, inside the launcher's 5 s grace) and closes the bag, so
+    ``metadata.yaml`` is written.
+
+    Raises
+    ------
+    RuntimeError
+        If ``args.record`` exists and is not an empty directory (the launcher reports it and
+        exits 1 before starting any node).
+    """
+    import os
+    import sys
+
+    from infopath_ros.launch import Process
+
+    directory = os.path.abspath(args.record)
+    if os.path.exists(directory) and (not os.path.isdir(directory) or os.listdir(directory)):
+        raise RuntimeError(f'--record: {directory} exists and is not an empty directory')
+    argv = [sys.executable, '-m', 'infopath_ros.bag_ros', directory, '--drain', '0.5']
+    return [Process('recorder', argv)]
+
+
+def main(argv=None):
+    """
+    Run the recorder process of :func:`launch_record_hook`; return the exit code.
+
+    Arguments are those of ``infopath record`` plus ``--drain S``. rclpy's signal handlers
+    are off: SIGINT and SIGTERM set the stop event, so the bag is always closed.
+    """
+    import argparse
+    import signal
+
+    import rclpy
+    from rclpy.signals import SignalHandlerOptions
+
+    from infopath_ros.bag import BagError
+    from infopath_ros.bag_cli import add_record_arguments
+
+    parser = argparse.ArgumentParser(prog='infopath_ros.bag_ros')
+    add_record_arguments(parser)
+    parser.add_argument('--drain', type=float, default=0.5, metavar='S',
+                        help='after the stop, record until S seconds pass without a message')
+    args = parser.parse_args(argv)
+    stop = threading.Event()
+    for s in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(s, lambda *_: stop.set())
+    context = rclpy.Context()
+    rclpy.init(context=context, signal_handler_options=SignalHandlerOptions.NO)
+    try:
+        counts = record(args.directory, topics=args.topics, duration_s=args.duration,
+                        compression=None if args.compression == 'none' else args.compression,
+                        max_bytes=args.max_bytes, max_duration_s=args.max_duration,
+                        stop_event=stop, context=context, drain_s=args.drain)
+    except (BagError, ValueError) as exc:
+        _LOG.error('recorder: %s', exc)
+        return 1
+    finally:
+        rclpy.try_shutdown(context=context)
+    _LOG.warning('recorder: %d messages on %d topics -> %s', sum(counts.values()), len(counts),
+                 args.directory)
+    return 0
 
 
 def replay(bag_path, *, rate=1.0, loop=False, clock=None, topics=None, remaps=None,
@@ -550,3 +644,8 @@ def replay(bag_path, *, rate=1.0, loop=False, clock=None, topics=None, remaps=No
         node.destroy_node()
         if own:
             rclpy.try_shutdown(context=context)
+
+
+if __name__ == '__main__':
+    logging.basicConfig(level=logging.INFO, format='%(levelname)s %(message)s')
+    raise SystemExit(main())

@@ -1,0 +1,208 @@
+# Copyright 2026 The infopath_ros authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+Bags of the whole graph: ``infopath launch --record``, the sample bag and ``infopath report``.
+
+Cross-checks use an independent reader (rosbags' AnyReader, which decodes from the bag's
+schemas) and an independent PointCloud2 decoding (a numpy structured dtype from the fields);
+the report's numbers must equal them to 1e-12 (both decode the same float64 bytes, so they
+agree exactly; the margin is for the mean's summation order).
+"""
+
+import argparse
+import json
+from pathlib import Path
+import shutil
+import subprocess
+import sys
+
+from infopath_ros import bag, report
+from infopath_ros.bag_ros import launch_record_hook
+import numpy as np
+import pytest
+import rosbags.highlevel as rosbags_highlevel
+
+ROOT = Path(__file__).resolve().parent.parent
+SAMPLE = ROOT / 'bags' / 'ch7_sample'
+TOL = 1e-12
+#: Per-step topics of every robot (one message per lock step, doc/topics.md).
+PER_STEP = ('mocap/pose', 'vehicle/pose', 'progress', 'measurement', 'estimate',
+            'adaptation_b', 'waypoints', 'speed_profile', 'margin_gradient', 'grant')
+
+
+def _independent(directory, topics=None):
+    """Return {topic: [(msgtype, message)]} read by rosbags."""
+    out = {}
+    with rosbags_highlevel.AnyReader([Path(directory)]) as reader:
+        conns = [c for c in reader.connections if topics is None or c.topic in topics]
+        for c, _t, raw in reader.messages(connections=conns):
+            out.setdefault(c.topic, []).append(reader.deserialize(raw, c.msgtype))
+    return out
+
+
+def _cloud(msg):
+    """Decode a PointCloud2 of float64 fields with a numpy structured dtype."""
+    dt = np.dtype({'names': [f.name for f in msg.fields], 'formats': ['<f8'] * len(msg.fields),
+                   'offsets': [f.offset for f in msg.fields], 'itemsize': msg.point_step})
+    return np.frombuffer(bytes(msg.data), dtype=dt, count=msg.width * msg.height)
+
+
+def _stamp_steps(msgs):
+    return [int(round((m.header.stamp.sec + m.header.stamp.nanosec * 1e-9) * 100)) for m in msgs]
+
+
+def _check_per_step_complete(directory, *, min_steps):
+    """Every per-step topic holds steps 0..K exactly once each, K + 1 >= min_steps."""
+    ind = _independent(directory)
+    meta = bag.BagReader(directory).topics
+    for topic, info in meta.items():
+        assert len(ind.get(topic, [])) == info.message_count, topic
+    n_robots = 0
+    for r in (1, 2, 3, 4):
+        if f'/robot{r}/estimate' not in ind:
+            continue
+        n_robots += 1
+        for leaf in PER_STEP:
+            steps = _stamp_steps(ind[f'/robot{r}/{leaf}'])
+            first = 1 if leaf == 'setpoint' else 0
+            assert steps == list(range(first, first + len(steps))), f'robot{r}/{leaf}'
+            assert len(steps) >= min_steps, (f'robot{r}/{leaf}', len(steps))
+    assert n_robots == 2
+    return ind
+
+
+def test_sample_bag_is_small_and_complete():
+    """The committed sample: < 1 MB, every per-step topic without a gap from step 0."""
+    size = sum(p.stat().st_size for p in SAMPLE.iterdir())
+    assert size < 1_000_000
+    _check_per_step_complete(SAMPLE, min_steps=200)
+
+
+def _run_report(bag_dir, out):
+    p = argparse.ArgumentParser()
+    report.add_arguments(p)
+    return report.run(p.parse_args([str(bag_dir), '--out', str(out)]))
+
+
+def test_report_on_the_sample_bag_matches_an_independent_reading(tmp_path):
+    assert _run_report(SAMPLE, tmp_path) == 0
+    summary = json.loads((tmp_path / 'summary.json').read_text())
+    for name in ('paths.png', 'estimates.png', 'margins.png', 'accumulation.png', 'stops.png'):
+        assert name in summary['figures'] and (tmp_path / name).stat().st_size > 5000
+    assert summary['skipped'] == {}
+    ind = _independent(SAMPLE)
+    meta = bag.BagReader(SAMPLE).topics
+    assert {t: v['count'] for t, v in summary['topics'].items()} == {
+        t: i.message_count for t, i in meta.items()}
+    for r in (1, 2):
+        wp = _cloud(ind[f'/robot{r}/waypoints'][-1])
+        np.testing.assert_allclose(summary['final_paths'][str(r)],
+                                   np.column_stack([wp['x'], wp['y']]), atol=TOL, rtol=0)
+        est = _cloud(ind[f'/robot{r}/estimate'][-1])['a_hat']
+        np.testing.assert_allclose(summary['final_estimates'][str(r)], est, atol=TOL, rtol=0)
+        grants = np.array([_cloud(m)['flight_s'][0] for m in ind[f'/robot{r}/grant']])
+        assert summary['held_steps'][str(r)] == int(np.sum(grants < 0.01 - 1e-12))
+    z = _cloud(ind['/accumulation'][-1])['Z']
+    assert summary['final_accumulation']['mean'] == pytest.approx(z.mean(), abs=TOL)
+    assert summary['final_accumulation']['max'] == pytest.approx(z.max(), abs=TOL)
+    m = np.array(ind['/margins'][-1].data, dtype=float)
+    want = [None if x >= 1e299 else float(x) for x in m]
+    assert summary['final_margins'] == want
+    assert summary['final_margin_true'] == pytest.approx(ind['/margin_true'][-1].data, abs=TOL)
+    # Consensus: the spread between the two robots' estimates, brute force over the steps.
+    a1 = {s: _cloud(m)['a_hat'] for s, m in zip(_stamp_steps(ind['/robot1/estimate']),
+                                                ind['/robot1/estimate'])}
+    a2 = {s: _cloud(m)['a_hat'] for s, m in zip(_stamp_steps(ind['/robot2/estimate']),
+                                                ind['/robot2/estimate'])}
+    spread = max(np.max(np.abs(a1[s] - a2[s])) / 2 for s in set(a1) & set(a2))
+    assert summary['max_estimate_spread'] == pytest.approx(spread, abs=TOL)
+    assert summary['duration_s'] > 0
+
+
+def _subset(src, dst, topics):
+    reader = bag.BagReader(src)
+    info = reader.topics
+    with bag.BagWriter(dst) as w:
+        for t in topics:
+            w.add_topic(t, info[t].type, qos=info[t].offered_qos_profiles)
+        for m in reader.messages(topics):
+            w.write(m.topic, m.data, m.log_time_ns)
+
+
+def test_report_skips_figures_of_missing_topics(tmp_path, capsys):
+    _subset(SAMPLE, tmp_path / 'sub', ['/robot1/estimate', '/robot2/estimate', '/margins'])
+    assert _run_report(tmp_path / 'sub', tmp_path / 'out') == 0
+    summary = json.loads((tmp_path / 'out' / 'summary.json').read_text())
+    assert sorted(summary['figures']) == ['estimates.png', 'margins.png']
+    assert set(summary['skipped']) == {'paths.png', 'accumulation.png', 'stops.png'}
+    assert 'waypoints' in summary['skipped']['paths.png']
+    assert 'skipped paths.png' in capsys.readouterr().err
+    assert not (tmp_path / 'out' / 'paths.png').exists()
+
+
+def test_report_on_a_truncated_bag_fails_clearly(tmp_path):
+    d = tmp_path / 'cut'
+    shutil.copytree(SAMPLE, d)
+    f = next(d.glob('*.mcap'))
+    data = f.read_bytes()
+    f.write_bytes(data[:len(data) // 2])
+    r = subprocess.run([sys.executable, '-c', 'import sys, argparse\n'
+                        'from infopath_ros import report\n'
+                        'p = argparse.ArgumentParser(); report.add_arguments(p)\n'
+                        'sys.exit(report.run(p.parse_args(sys.argv[1:])))',
+                        str(d), '--out', str(tmp_path / 'o')],
+                       cwd=ROOT, capture_output=True, text=True, timeout=60)
+    assert r.returncode == 1
+    assert 'infopath report:' in r.stderr and f.name in r.stderr and 'byte offset' in r.stderr
+
+
+def test_record_hook_returns_the_recorder_process_and_refuses_a_used_directory(tmp_path):
+    args = argparse.Namespace(record=str(tmp_path / 'new'))
+    (proc,) = launch_record_hook(args, [], str(tmp_path))
+    assert proc.name == 'recorder' and not proc.ends_run
+    assert proc.argv[:3] == [sys.executable, '-m', 'infopath_ros.bag_ros']
+    assert proc.argv[3] == str(tmp_path / 'new')
+    (tmp_path / 'used').mkdir()
+    (tmp_path / 'used' / 'x').write_text('x')
+    with pytest.raises(RuntimeError, match='not an empty directory'):
+        launch_record_hook(argparse.Namespace(record=str(tmp_path / 'used')), [], '')
+
+
+def test_launch_record_loses_no_message(tmp_path):
+    """
+    Every per-step message the graph published is in the bag.
+
+    The lock step publishes exactly one message per step and topic, stamped t_k = k dt, so
+    "nothing lost" means: every per-step topic holds steps 0..K without a gap or a duplicate,
+    and K reaches at least the last step the mission consumed (``steps_seen`` of its summary:
+    the mission read those steps, so every robot had published them).
+    """
+    bag_dir = tmp_path / 'bag'
+    cmd = [sys.executable, '-m', 'infopath_ros.launch', 'config/ch7_hardware.yaml',
+           '--sim-time', '0.25', '--duration', '0.6', '--record', str(bag_dir),
+           '--out', str(tmp_path / 'run'), '--timeout', '150', '--no-markers']
+    res = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=180)
+    assert res.returncode == 0, res.stderr[-3000:] + res.stdout[-3000:]
+    assert (bag_dir / 'metadata.yaml').is_file()  # closed cleanly
+    summary = json.loads((tmp_path / 'run' / 'summary.json').read_text())
+    assert summary['steps_seen'] >= 50
+    _check_per_step_complete(bag_dir, min_steps=summary['steps_seen'])
+    # The QoS of each publisher is stored: STATE topics reliable, transient-local, markers
+    # best-effort. (DDS discovery does not carry history depth: stored as 0, as rosbag2 does.)
+    topics = bag.BagReader(bag_dir).topics
+    (q,) = topics['/robot1/estimate'].offered_qos_profiles
+    assert (q['reliability'], q['durability']) == ('reliable', 'transient_local')
+    (q,) = topics['/clock'].offered_qos_profiles
+    assert q['reliability'] == 'best_effort'
