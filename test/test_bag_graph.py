@@ -206,3 +206,31 @@ def test_launch_record_loses_no_message(tmp_path):
     assert (q['reliability'], q['durability']) == ('reliable', 'transient_local')
     (q,) = topics['/clock'].offered_qos_profiles
     assert q['reliability'] == 'best_effort'
+
+
+def _leaves(node):
+    if isinstance(node, str):
+        return [node]
+    return _leaves(node['first']) + _leaves(node['second'])
+
+
+def test_foxglove_layout_shows_topics_of_the_sample_bag():
+    """Every panel of the layout is configured and reads a topic the graph records."""
+    layout = json.loads((ROOT / 'config' / 'foxglove_layout.json').read_text())
+    panels = layout['configById']
+    assert sorted(_leaves(layout['layout'])) == sorted(panels)
+    kinds = {pid.split('!')[0] for pid in panels}
+    assert kinds == {'3D', 'Plot', 'RawMessages'}
+    topics = bag.BagReader(SAMPLE).topics
+    (three_d,) = [c for pid, c in panels.items() if pid.startswith('3D!')]
+    assert three_d['followTf'] == 'map'
+    for t in three_d['topics']:
+        assert topics[t].type == 'visualization_msgs/msg/MarkerArray'
+        assert topics[t].message_count > 0
+    (plot,) = [c for pid, c in panels.items() if pid.startswith('Plot!')]
+    plotted = {p['value'].split('.')[0] for p in plot['paths']}
+    assert plotted == {'/margins', '/margin_true'}
+    assert topics['/margins'].type == 'std_msgs/msg/Float64MultiArray'
+    assert topics['/margin_true'].type == 'std_msgs/msg/Float64'
+    (raw,) = [c for pid, c in panels.items() if pid.startswith('RawMessages!')]
+    assert topics[raw['topicPath']].type == 'diagnostic_msgs/msg/DiagnosticArray'
