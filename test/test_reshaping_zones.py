@@ -265,11 +265,11 @@ def test_randomized_reshaping_runs_are_collision_free():
 
 
 def test_long_randomized_runs_are_deadlock_free():
-    """No robot waits longer than twice its patience and every robot keeps lapping."""
+    """No robot waits longer than N patiences (the module's bound); all keep lapping."""
     for seed in (100, 101, 102):
         res = reshaping_run(seed, n_robots=3, n_waypoints=12, steps=700, trace=True)
         assert _separation(res.trace, res.safety_radii) > 0.0
-        assert _longest_still(res.trace) <= 2 * res.patience_steps
+        assert _longest_still(res.trace) <= 3 * res.patience_steps
         assert res.laps.min() >= 1, res.laps
 
 

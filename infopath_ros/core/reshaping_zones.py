@@ -86,8 +86,14 @@ Deadlock freedom. A robot inside a zone is never held: its next entering edge is
 the exit away from it, so it leaves in finite time, and the queue is served in arrival
 order; (ii) by the stopping policy for a robot still to come (zone free): the deadlock
 graph stays acyclic (Algorithm 8), and after ``patience_s`` held seconds a robot no
-longer takes that option (it continues whenever the zone is free). Hence no robot waits
-forever; the waits measured are in ``bench/bench_reshaping_collisions.py``.
+longer takes that option (it continues whenever the zone is free). After its patience a
+robot is served first come, first served, so it waits for at most the ``N - 1`` robots
+ahead of it, each inside the zone for at most one traversal; with the default patience
+(the slowest lap, which bounds a traversal) a wait is at most about ``N`` patiences.
+This bound rests on the holders' progress, which (c3) protects but the engine's motion
+does not make strictly monotone, so it is argued, not proved; it is checked by
+``bench/bench_reshaping_collisions.py`` (waits measured against it, and long runs in which
+every robot must keep lapping).
 
 Assumptions, checked at run time (``RuntimeError`` if the motion breaks them): the
 robots move as above (straight at the target, at most ``vbar_r dt`` per step); segment
