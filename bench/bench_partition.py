@@ -64,7 +64,7 @@ import os
 for _var in ('OMP_NUM_THREADS', 'OPENBLAS_NUM_THREADS', 'MKL_NUM_THREADS'):
     os.environ[_var] = '1'
 
-import argparse  # noqa: E402
+import argparse  # noqa: E402,I100
 import json  # noqa: E402
 import sys  # noqa: E402
 import time  # noqa: E402
@@ -76,7 +76,7 @@ _HERE = os.path.dirname(os.path.abspath(__file__))
 sys.path.insert(0, os.path.dirname(_HERE))     # run from a checkout, package not installed
 sys.path.insert(0, _HERE)
 
-from infopath_ros.core.field import Region, TruncatedGaussianBasis  # noqa: E402
+from infopath_ros.core.field import Region, TruncatedGaussianBasis  # noqa: E402,I100
 from infopath_ros.core.partition import (DEFAULT_RESOLUTION, GridPartition,  # noqa: E402
                                          QuadratureGrid)
 from reference_cells import reference_moments  # noqa: E402

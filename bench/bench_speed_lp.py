@@ -37,7 +37,7 @@ import os
 for _var in ('OMP_NUM_THREADS', 'OPENBLAS_NUM_THREADS', 'MKL_NUM_THREADS'):
     os.environ[_var] = '1'
 
-import argparse  # noqa: E402
+import argparse  # noqa: E402,I100
 import json  # noqa: E402
 import sys  # noqa: E402
 import time  # noqa: E402
@@ -47,7 +47,7 @@ import numpy as np  # noqa: E402
 _HERE = os.path.dirname(os.path.abspath(__file__))
 sys.path.insert(0, os.path.dirname(_HERE))     # run from a checkout, package not installed
 
-from infopath_ros.core.speed_lp import solve_max_margin  # noqa: E402
+from infopath_ros.core.speed_lp import solve_max_margin  # noqa: E402,I100
 
 TARGET_TEAM_MS = 5.0
 
@@ -65,7 +65,8 @@ def team_instance(rng):
     g = (np.arange(8) + 0.5) / 8
     pois = np.array([[x, y] for y in g for x in g])
     phi = rng.uniform(0.5, 1.5, len(pois))
-    return dict(paths=paths, pois=pois, phi=phi, c=20.0, rho=0.08, v_min=0.1, v_max=1.0)
+    return {'paths': paths, 'pois': pois, 'phi': phi, 'c': 20.0,
+            'rho': 0.08, 'v_min': 0.1, 'v_max': 1.0}
 
 
 def single_instance(rng):
@@ -78,7 +79,8 @@ def single_instance(rng):
     g = (np.arange(20) + 0.5) / 20
     pois = np.array([[x, y] for y in g for x in g])
     phi = rng.uniform(0.5, 1.5, len(pois))
-    return dict(paths=[path], pois=pois, phi=phi, c=20.0, rho=0.08, v_min=0.1, v_max=1.0)
+    return {'paths': [path], 'pois': pois, 'phi': phi, 'c': 20.0,
+            'rho': 0.08, 'v_min': 0.1, 'v_max': 1.0}
 
 
 def _solve(inst, **kw):
@@ -124,12 +126,12 @@ def run_case(name, inst, *, reps, fd_coords, rng, step=1e-6):
     fd_ms = 1e3 * (time.perf_counter() - t0) * n_coords / len(pick)
     fd, an = np.array(fd), np.array(an)
     rel = float(np.linalg.norm(fd - an) / max(np.linalg.norm(fd), 1e-300))
-    return dict(case=name, robots=len(inst['paths']),
-                segments=int(sum(len(p) for p in inst['paths'])), pois=len(inst['pois']),
-                margin=prof.margin, uncovered=int(prof.uncovered_pois.size),
-                lp_ms=lp_ms, lp_grad_ms=grad_ms, fd_grad_ms=fd_ms,
-                fd_coords_timed=int(len(pick)), speedup=fd_ms / grad_ms,
-                grad_rel_err=rel, reps=reps)
+    return {'case': name, 'robots': len(inst['paths']),
+            'segments': int(sum(len(p) for p in inst['paths'])), 'pois': len(inst['pois']),
+            'margin': prof.margin, 'uncovered': int(prof.uncovered_pois.size),
+            'lp_ms': lp_ms, 'lp_grad_ms': grad_ms, 'fd_grad_ms': fd_ms,
+            'fd_coords_timed': int(len(pick)), 'speedup': fd_ms / grad_ms,
+            'grad_rel_err': rel, 'reps': reps}
 
 
 def main(argv=None):
@@ -158,7 +160,7 @@ def main(argv=None):
           f'{"met" if ok else "NOT met"}')
     if args.json:
         with open(args.json, 'w', encoding='utf-8') as fh:
-            json.dump(dict(results=rows, target_team_ms=TARGET_TEAM_MS, target_met=ok), fh,
+            json.dump({'results': rows, 'target_team_ms': TARGET_TEAM_MS, 'target_met': ok}, fh,
                       indent=2)
     return 0 if ok else 1
 

@@ -44,7 +44,7 @@ import os
 for _var in ('OMP_NUM_THREADS', 'OPENBLAS_NUM_THREADS', 'MKL_NUM_THREADS'):
     os.environ[_var] = '1'
 
-import argparse  # noqa: E402
+import argparse  # noqa: E402,I100
 import json  # noqa: E402
 import sys  # noqa: E402
 import time  # noqa: E402
@@ -56,7 +56,7 @@ _HERE = os.path.dirname(os.path.abspath(__file__))
 sys.path.insert(0, os.path.dirname(_HERE))     # run from a checkout, package not installed
 sys.path.insert(0, _HERE)
 
-from infopath_ros.core.engine import Team  # noqa: E402
+from infopath_ros.core.engine import Team  # noqa: E402,I100
 from infopath_ros.core.scenario import load_scenario, parse_scenario  # noqa: E402
 from infopath_ros.sim.runner import run  # noqa: E402
 from reference_cells import reference_moments  # noqa: E402

@@ -25,7 +25,7 @@ by ``polygon area / number kept`` (so the area is exact). Returns the same momen
 
 import numpy as np
 
-from infopath_ros.core.voronoi import polygon_area, voronoi_polygons
+from infopath_ros.core.voronoi import polygon_area, voronoi_polygons  # noqa: I100
 
 
 def cell_points(poly, per_side=7):

@@ -14,15 +14,14 @@
 
 """Tests of the accumulation field (6.1), path motion and the persistent switch (3.4)."""
 
-import numpy as np
-import pytest
-
 from infopath_ros.core.accumulation import (
     coverage_indicators, persistent_switch, positions_on_path, simulate_accumulation,
     simulate_profiles, SwitchState,
 )
 from infopath_ros.core.errors import ConfigError
 from infopath_ros.core.speed_lp import margin_of_profile, solve_max_margin
+import numpy as np
+import pytest
 
 
 def _circle(centre, radius, n):
@@ -50,7 +49,7 @@ def _lindley_loop(phi, c, covered, dt, z0):
 
 
 def test_lindley_closed_form_matches_a_plain_loop():
-    """cumsum + minimum.accumulate, chunked (carry over chunks) vs the loop: 1e-12."""
+    """Match a plain loop with cumsum + minimum.accumulate, chunked (carried over): 1e-12."""
     rng = np.random.default_rng(0)
     k, n, m = 3000, 3, 7
     cov = rng.random((k, n, m)) < 0.15

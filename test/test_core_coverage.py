@@ -14,10 +14,9 @@
 
 """Tests of the segment-disk geometry (SPEEDLP §2.2, §5.3)."""
 
+from infopath_ros.core.coverage import chord_lengths, covered_arcs, segment_chords
 import numpy as np
 import pytest
-
-from infopath_ros.core.coverage import chord_lengths, covered_arcs, segment_chords
 
 
 def _brute_chords(waypoints, pois, rho, n_samples=100000):

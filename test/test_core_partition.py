@@ -30,7 +30,6 @@ from infopath_ros.core.scenario import load_scenario
 from infopath_ros.core.voronoi import polygon_area, voronoi_polygons
 import numpy as np
 import pytest
-
 CONFIG = os.path.join(os.path.dirname(__file__), '..', 'config')
 
 SQUARE = Region.unit_square()

@@ -14,11 +14,6 @@
 
 """Tests of the speed-profile LPs (SPEEDLP §2-§8, SPEC §6)."""
 
-import numpy as np
-import osqp
-import pytest
-from scipy import sparse
-
 from infopath_ros.core.accumulation import simulate_profiles
 from infopath_ros.core.coverage import chord_lengths, covered_arcs
 from infopath_ros.core.errors import ConfigError
@@ -26,6 +21,10 @@ from infopath_ros.core.speed_lp import (
     LPStatus, margin_gradient, margin_of_profile, smooth_profile, solve_max_margin,
     solve_min_peak, SpeedProfile, steady_state_peaks, team_profiles,
 )
+import numpy as np
+import osqp
+import pytest
+from scipy import sparse
 
 
 def _circle(centre, radius, n):
@@ -41,7 +40,8 @@ def _single_instance(seed=7):
     rad = 0.35 + rng.uniform(-0.07, 0.07, 10)
     pois = np.c_[0.5 + rad * np.cos(ang), 0.5 + rad * np.sin(ang)]
     phi = rng.uniform(0.5, 1.5, 10)
-    return dict(paths=[path], pois=pois, phi=phi, c=12.0, rho=0.1, v_min=0.1, v_max=1.0)
+    return {'paths': [path], 'pois': pois, 'phi': phi, 'c': 12.0,
+            'rho': 0.1, 'v_min': 0.1, 'v_max': 1.0}
 
 
 def _two_instance(seed=7):
@@ -54,8 +54,8 @@ def _two_instance(seed=7):
     rad = 0.25 + rng.uniform(-0.05, 0.05, 10)
     pois = centres[which] + rad[:, None] * np.c_[np.cos(ang), np.sin(ang)]
     phi = rng.uniform(0.5, 1.5, 10)
-    return dict(paths=paths, pois=pois, phi=phi, c=np.array([12.0, 9.0]), rho=0.1,
-                v_min=0.1, v_max=1.0)
+    return {'paths': paths, 'pois': pois, 'phi': phi, 'c': np.array([12.0, 9.0]), 'rho': 0.1,
+            'v_min': 0.1, 'v_max': 1.0}
 
 
 def _solve(inst, **kw):
@@ -259,7 +259,7 @@ def test_waypoint_gradient_matches_finite_differences_two_robots():
 
 
 def test_c_per_robot_per_poi_matches_scalar_broadcast():
-    """c given as (N, m) equal to the per-robot values gives the same optimum (1e-12)."""
+    """Give the same optimum (1e-12) with c as (N, m) equal to the per-robot values."""
     inst = _two_instance()
     a = _solve(inst)
     b = _solve(dict(inst, c=np.repeat(inst['c'][:, None], 10, axis=1)))
@@ -456,25 +456,25 @@ def test_team_profiles_fly_own_component_of_own_estimate():
 
 
 @pytest.mark.parametrize('change, field', [
-    (dict(v_min=0.0), 'v_min'),
-    (dict(v_min=-0.1), 'v_min'),
-    (dict(v_min=1.0), 'v_min'),
-    (dict(v_min=1.5), 'v_min'),
-    (dict(v_max=np.inf), 'v_max'),
-    (dict(v_max=np.ones(7)), 'v_max'),
-    (dict(c=1.2), r'c\[0, '),
-    (dict(c=np.ones((2, 10))), 'c'),
-    (dict(c=-1.0), 'c'),
-    (dict(rho=0.0), 'rho'),
-    (dict(rho=np.nan), 'rho'),
-    (dict(pois=np.zeros((0, 2)), phi=np.zeros(0)), 'pois'),
-    (dict(pois=np.zeros((10, 3))), 'pois'),
-    (dict(phi=np.ones(9)), 'phi'),
-    (dict(phi=np.r_[np.nan, np.ones(9)]), 'phi'),
-    (dict(paths=[np.zeros((2, 2))]), r'paths\[0\]'),
-    (dict(paths=[np.full((5, 2), np.nan)]), r'paths\[0\]'),
-    (dict(paths=[np.zeros((5, 3))]), r'paths\[0\]'),
-    (dict(paths=[]), 'paths'),
+    ({'v_min': 0.0}, 'v_min'),
+    ({'v_min': -0.1}, 'v_min'),
+    ({'v_min': 1.0}, 'v_min'),
+    ({'v_min': 1.5}, 'v_min'),
+    ({'v_max': np.inf}, 'v_max'),
+    ({'v_max': np.ones(7)}, 'v_max'),
+    ({'c': 1.2}, r'c\[0, '),
+    ({'c': np.ones((2, 10))}, 'c'),
+    ({'c': -1.0}, 'c'),
+    ({'rho': 0.0}, 'rho'),
+    ({'rho': np.nan}, 'rho'),
+    ({'pois': np.zeros((0, 2)), 'phi': np.zeros(0)}, 'pois'),
+    ({'pois': np.zeros((10, 3))}, 'pois'),
+    ({'phi': np.ones(9)}, 'phi'),
+    ({'phi': np.r_[np.nan, np.ones(9)]}, 'phi'),
+    ({'paths': [np.zeros((2, 2))]}, r'paths\[0\]'),
+    ({'paths': [np.full((5, 2), np.nan)]}, r'paths\[0\]'),
+    ({'paths': [np.zeros((5, 3))]}, r'paths\[0\]'),
+    ({'paths': []}, 'paths'),
 ])
 def test_bad_inputs_raise_naming_the_field(change, field):
     """Every bad input raises a ValueError (ConfigError) whose message names the field."""

@@ -248,7 +248,7 @@ def _accumulation_figure(out_dir, rows):
 
 
 def _footprint_figure(out_dir, field, scenario, team):
-    """Final paths with the robots' footprints swept along them, POIs sized by Z."""
+    """Draw the final paths with the footprints swept along them, POIs sized by Z."""
     pc = scenario.persistent
     fig, ax = plt.subplots(figsize=(6.2, 6))
     field.draw(ax)
