@@ -97,8 +97,12 @@ def add_arguments(parser):
                              'path shaping)')
     parser.add_argument('--record', default=None, metavar='DIR',
                         help='record the run into a bag in DIR')
-    parser.add_argument('--compose', action='store_true',
-                        help='run every node in this process on one executor')
+    parser.add_argument('--compose', nargs='?', const='all', choices=('all', 'robot'),
+                        default=None,
+                        help="'all' (the default of a bare --compose): every node in this "
+                             "process on one executor; 'robot': one process per robot "
+                             '(its nodes on one executor, as on its own computer) and one '
+                             'for the team nodes')
     parser.add_argument('--sim-time', type=float, default=None, metavar='RATE',
                         help='drive the graph on simulated time at RATE x real time')
     parser.add_argument('--discovery-range', choices=sorted(DISCOVERY), default='localhost',
@@ -168,6 +172,27 @@ def node_argv(spec, params_file):
     return argv
 
 
+def group_processes(specs, files):
+    """
+    Return one :class:`Process` per robot namespace and one for the team nodes.
+
+    Fewer processes also matter for DDS: with ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``
+    the 45 processes of a 10-robot team did not all discover each other here (some
+    robots' nodes waited for ever for inputs that were published), the 15 of the grouped
+    graph do.
+    """
+    groups = {}
+    for s in specs:
+        groups.setdefault(s.namespace, []).append(s)
+    out = []
+    for ns, members in groups.items():
+        argv = [sys.executable, '-m', 'infopath_ros.nodes.group'] + [
+            f'{s.executable}:{s.name}:{"/" + s.namespace if s.namespace else ""}:'
+            f'{files[s.fqn]}' for s in members]
+        out.append(Process(ns or 'team', argv, ends_run=any(s.ends_run for s in members)))
+    return out
+
+
 def _hook(name, args, specs, run_dir):
     target = HOOKS[name]
     mod_name, _, fn_name = target.partition(':')
@@ -199,14 +224,18 @@ def run(args):
     except RuntimeError as exc:
         print(f'infopath launch: {exc}', file=sys.stderr)
         return 1
-    print(f'infopath launch: {sc.name}: {len(specs)} nodes '
-          f'({"one process" if args.compose else "one process each"}), run directory '
+    how = {'all': 'one process', 'robot': 'one process per robot'}.get(args.compose,
+                                                                        'one process each')
+    print(f'infopath launch: {sc.name}: {len(specs)} nodes ({how}), run directory '
           f'{run_dir}', file=sys.stderr)
-    if args.compose:
+    if args.compose == 'all':
         code = compose(specs, files, timeout_s=args.timeout, extra=extra)
     else:
-        procs = [Process(s.fqn.lstrip('/'), node_argv(s, files[s.fqn]), ends_run=s.ends_run)
-                 for s in specs]
+        if args.compose == 'robot':
+            procs = group_processes(specs, files)
+        else:
+            procs = [Process(s.fqn.lstrip('/'), node_argv(s, files[s.fqn]),
+                             ends_run=s.ends_run) for s in specs]
         code = supervise(procs + extra, log_dir=os.path.join(run_dir, 'logs'),
                          timeout_s=args.timeout)
     summary = os.path.join(run_dir, 'summary.json')

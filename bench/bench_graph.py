@@ -1,0 +1,206 @@
+# Copyright 2026 The infopath_ros authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+r"""
+Benchmark of the ROS 2 graph: control-loop timing of the lock step on this machine.
+
+Run from the repository root (it starts ``infopath launch`` and watches the graph from
+an rclpy observer in this process; DDS stays on loopback):
+
+    ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST ROS_DOMAIN_ID=42 /tmp/venv/bin/python \
+bench/bench_graph.py [--duration 6] [--team-steps 20]
+
+Part 1, ch. 7 (2 robots) at real time on the system clock (step ``k`` is due at
+``epoch + k dt``, dt = 0.01 s, 100 Hz), for ``--duration`` mission seconds:
+
+* per robot, from every ``setpoint`` (stamp ``t_k``, arrival at the observer): the
+  *lateness* ``arrival - t_k``; a control cycle is late when ``lateness > dt`` (its
+  setpoint arrives after the next one was due); the *jitter* is the spread of the
+  intervals between consecutive setpoints (p50/p99/max of ``|interval - dt|``);
+* latency mocap pose -> setpoint: from the arrival of the mocap pose of step ``k`` to
+  the arrival of the first setpoint after it (step ``k + 1``, which the lock step
+  computes from it), p50/p99;
+* the real-time factor: mission time flown per wall second after step 0.
+
+Part 2, the ch. 5 team (10 robots, ``config/ch5_multi_pic.yaml``; ch. 4's if absent) with
+``--fast`` (no pacing: as fast as the nodes compute) and ``--compose robot`` (one process
+per robot: 45 separate processes did not reliably discover each other under LOCALHOST
+discovery here): the real-time factor ``steps * dt / wall`` over learning and
+``--team-steps`` shaping steps (the wall time includes the start-up, so it is a lower
+bound).
+
+The targets (issue 5): ch. 7 at real time with <= 1 % late control cycles at 100 Hz; the
+ch. 5 team at real time. The script prints what it measures; it asserts nothing.
+"""
+
+import argparse
+import functools
+import json
+import os
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+
+import numpy as np
+
+print = functools.partial(print, flush=True)   # noqa: A001 (progress through a pipe)
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+sys.path.insert(0, ROOT)
+
+
+def _observer(n_robots, stop, out):
+    """Record setpoint and mocap arrival times until ``stop`` is set."""
+    import rclpy
+    from geometry_msgs.msg import PoseStamped
+    from rclpy.executors import SingleThreadedExecutor
+
+    from infopath_ros import conversions as cv
+    from infopath_ros.qos import COMMAND, STATE
+
+    rclpy.init()
+    node = rclpy.create_node('bench_observer')
+    for j in range(1, n_robots + 1):
+        for topic, qos in (('setpoint', COMMAND), ('mocap/pose', STATE)):
+            rec = out.setdefault((j, topic), [])
+            node.create_subscription(
+                PoseStamped, f'robot{j}/{topic}',
+                lambda m, rec=rec: rec.append((cv.from_stamp(m.header.stamp), time.time())),
+                qos)
+    ex = SingleThreadedExecutor()
+    ex.add_node(node)
+    while not stop.is_set():
+        ex.spin_once(timeout_sec=0.05)
+    node.destroy_node()
+    rclpy.try_shutdown()
+
+
+def _launch(args, out_dir):
+    cmd = [sys.executable, '-m', 'infopath_ros.launch', *args, '--out', out_dir,
+           '--no-markers']
+    t0 = time.time()
+    res = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True)
+    return res, time.time() - t0
+
+
+def _pct(x, q):
+    return float(np.percentile(x, q)) if len(x) else float('nan')
+
+
+def part1(scenario, duration, startup):
+    from infopath_ros.core.scenario import load_scenario
+
+    sc = load_scenario(os.path.join(ROOT, scenario))
+    N, dt = sc.n_robots, sc.dt
+    rec = {}
+    stop = threading.Event()
+    th = threading.Thread(target=_observer, args=(N, stop, rec), daemon=True)
+    th.start()
+    with tempfile.TemporaryDirectory() as d:
+        res, wall = _launch([scenario, '--duration', str(duration), '--startup-s',
+                             str(startup)], d)
+        stop.set()
+        th.join(5)
+        if res.returncode != 0:
+            print(res.stderr[-2000:])
+            return
+        import yaml
+
+        with open(os.path.join(d, 'params', 'robot1.follower.yaml')) as f:
+            epoch = yaml.safe_load(f)['/robot1/follower']['ros__parameters']['epoch_s']
+        summary = json.load(open(os.path.join(d, 'summary.json')))
+    print(f'== {scenario}: {N} robots at real time, dt = {dt} s, {duration} s of mission')
+    print(f'   steps flown: {summary["steps_seen"]}, learning steps: '
+          f'{summary["learning_steps"]}')
+    late_all, lat_all = [], []
+    for j in range(1, N + 1):
+        sp = sorted(set(rec.get((j, 'setpoint'), [])))
+        mc = sorted(set(rec.get((j, 'mocap/pose'), [])))
+        if len(sp) < 3:
+            print(f'   robot{j}: too few setpoints ({len(sp)})')
+            continue
+        st = np.array([s for s, _ in sp])
+        arr = np.array([a for _, a in sp])
+        late = arr - st
+        # Step 0 is sent at start-up, before the epoch; count the cycles from step 1.
+        cyc = st > epoch + 0.5 * dt
+        n_late = int(np.count_nonzero(late[cyc] > dt))
+        jit = np.abs(np.diff(arr[cyc]) - dt)
+        print(f'   robot{j}: {cyc.sum()} cycles, late {n_late} '
+              f'({100.0 * n_late / max(cyc.sum(), 1):.1f} %), lateness p50 '
+              f'{1e3 * _pct(late[cyc], 50):.1f} ms p99 {1e3 * _pct(late[cyc], 99):.1f} ms; '
+              f'jitter p50 {1e3 * _pct(jit, 50):.2f} ms p99 {1e3 * _pct(jit, 99):.2f} ms '
+              f'max {1e3 * jit.max():.1f} ms')
+        late_all.append((n_late, int(cyc.sum())))
+        # mocap pose k -> setpoint k + 1
+        sp_by = {round((s - epoch) / dt): a for s, a in sp}
+        lat = [sp_by[round((s - epoch) / dt) + 1] - a for s, a in mc
+               if round((s - epoch) / dt) + 1 in sp_by]
+        lat = np.array([x for x in lat if x >= 0])
+        lat_all.extend(lat.tolist())
+        print(f'           latency mocap pose -> setpoint p50 {1e3 * _pct(lat, 50):.1f} ms '
+              f'p99 {1e3 * _pct(lat, 99):.1f} ms')
+    st_all = [s for j in range(1, N + 1) for s, _ in rec.get((j, 'setpoint'), [])]
+    if st_all:
+        last = max(st_all)
+        arr_last = max(a for j in range(1, N + 1) for s, a in rec.get((j, 'setpoint'), [])
+                       if s == last)
+        rtf = (last - epoch) / max(arr_last - epoch, 1e-9)
+        print(f'   real-time factor {rtf:.3f}; late cycles overall '
+              f'{100.0 * sum(a for a, _ in late_all) / max(sum(b for _, b in late_all), 1):.1f} %'
+              f'; launch wall {wall:.1f} s')
+
+
+def part2(scenario, steps, extra):
+    from infopath_ros.core.scenario import load_scenario
+
+    sc = load_scenario(os.path.join(ROOT, scenario))
+    with tempfile.TemporaryDirectory() as d:
+        res, wall = _launch([scenario, '--fast', '--set', f'phases.shaping_steps={steps}',
+                             *extra], d)
+        if res.returncode != 0:
+            print(res.stderr[-2000:])
+            return
+        s = json.load(open(os.path.join(d, 'summary.json')))
+        # Wall time of the lock step itself: from the mission's first to its last step
+        # is not logged; take the mission's own wall time minus the start-up measured
+        # from the logs' first step line.
+    k = s['final_step']
+    print(f'== {scenario}: {sc.n_robots} robots, --fast {" ".join(extra)}')
+    print(f'   {k} steps ({s["learning_steps"]} learning + {steps} shaping) = '
+          f'{k * sc.dt:.2f} s of mission in {s["wall_time_s"]:.1f} s wall (incl. start-up)'
+          f' -> real-time factor >= {k * sc.dt / s["wall_time_s"]:.3f}')
+
+
+def main(argv=None):
+    p = argparse.ArgumentParser(description=__doc__.split('\n')[1])
+    p.add_argument('--scenario', default='config/ch7_hardware.yaml')
+    p.add_argument('--duration', type=float, default=6.0)
+    p.add_argument('--startup', type=float, default=10.0)
+    p.add_argument('--team-steps', type=int, default=20)
+    p.add_argument('--skip-team', action='store_true')
+    a = p.parse_args(argv)
+    part1(a.scenario, a.duration, a.startup)
+    if not a.skip_team:
+        team = 'config/ch5_multi_pic.yaml'
+        if not os.path.exists(os.path.join(ROOT, team)):
+            team = 'config/ch4_multi_ipc.yaml'
+        part2(team, a.team_steps, ['--compose', 'robot'])
+    return 0
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())
