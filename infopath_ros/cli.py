@@ -80,6 +80,12 @@ def build_parser():
     sub = parser.add_subparsers(dest='command', metavar='COMMAND')
     sub.required = True
     _add_sim(sub)
+    _add_module_command(sub, 'launch', '.launch', 'add_arguments', 'run',
+                        'run a scenario as a ROS 2 graph, one process per node')
+    _add_module_command(sub, 'params', '.params_cli', 'add_arguments', 'run',
+                        "write a scenario's per-node ROS parameter files")
+    _add_module_command(sub, 'report', '.report', 'add_arguments', 'run',
+                        'draw thesis-style figures and a summary from a bag')
     _add_module_command(sub, 'record', '.bag_cli', 'add_record_arguments', 'run_record',
                         'record topics of a running graph into a rosbag2-compatible MCAP bag')
     _add_module_command(sub, 'replay', '.bag_cli', 'add_replay_arguments', 'run_replay',

@@ -53,7 +53,10 @@ def _console_scripts():
     raise AssertionError('no console_scripts in setup.py')
 
 
-def test_colcon_build_installs_the_ament_layout(tmp_path):
+@pytest.fixture(scope='module')
+def colcon_install(tmp_path_factory):
+    """Build the package with colcon into a temporary workspace; return the install prefix."""
+    tmp_path = tmp_path_factory.mktemp('colcon')
     colcon = shutil.which('colcon') or os.path.join(os.path.dirname(sys.executable), 'colcon')
     if not os.path.exists(colcon):
         pytest.fail('colcon is missing: it is a test dependency (pip install .[test])')
@@ -68,7 +71,15 @@ def test_colcon_build_installs_the_ament_layout(tmp_path):
                           '--install-base', str(tmp_path / 'install')],
                          cwd=tmp_path, env=env, capture_output=True, text=True, timeout=300)
     assert res.returncode == 0, res.stdout + res.stderr
-    prefix = tmp_path / 'install' / 'infopath_ros'
+    return tmp_path / 'install' / 'infopath_ros'
+
+
+def _site_packages(prefix):
+    return os.pathsep.join(str(p) for p in (prefix / 'lib').glob('python3*/site-packages'))
+
+
+def test_colcon_build_installs_the_ament_layout(colcon_install):
+    prefix = colcon_install
     marker = prefix / 'share' / 'ament_index' / 'resource_index' / 'packages' / 'infopath_ros'
     assert marker.is_file()
     assert (prefix / 'share' / 'infopath_ros' / 'package.xml').is_file()
@@ -79,6 +90,62 @@ def test_colcon_build_installs_the_ament_layout(tmp_path):
     # The installed CLI runs from the install space.
     res = subprocess.run([str(prefix / 'lib' / 'infopath_ros' / 'infopath'), '--help'],
                          capture_output=True, text=True, timeout=60,
-                         env=dict(os.environ, PYTHONPATH=os.pathsep.join(
-                             str(p) for p in (prefix / 'lib').glob('python3*/site-packages'))))
+                         env=dict(os.environ, PYTHONPATH=_site_packages(prefix)))
     assert res.returncode == 0 and 'sim' in res.stdout, res.stderr
+
+
+# The nodes of the ch7 graph that `infopath params` writes parameter files for.
+CH7_NODES = ['follower', 'path_controller', 'adaptation', 'persistent', 'environment', 'mocap',
+             'collision_arbiter', 'mission', 'markers']
+
+
+@pytest.mark.parametrize('exe', CH7_NODES)
+def test_ros2_run_finds_and_starts_every_node(colcon_install, tmp_path, exe):
+    """
+    Resolve the executable as ``ros2 run infopath_ros <exe>`` does, start it, stop it.
+
+    ros2run asks ament_index_python for the package prefix and runs
+    ``<prefix>/lib/infopath_ros/<exe>``. The node starts with the ch7 parameter file of
+    ``infopath params``, must still be running after 3 s (parameters accepted, waiting
+    for its inputs) and must not have raised. (How the graph's processes stop is the
+    launcher's test, test/test_graph.py.)
+    """
+    import signal
+
+    from ament_index_python.packages import get_package_prefix
+
+    env = dict(os.environ, AMENT_PREFIX_PATH=str(colcon_install),
+               PYTHONPATH=_site_packages(colcon_install))
+    code = ('import os, sys; os.environ["AMENT_PREFIX_PATH"] = sys.argv[1]\n'
+            'from ament_index_python.packages import get_package_prefix\n'
+            'print(get_package_prefix("infopath_ros"))')
+    out = subprocess.run([sys.executable, '-c', code, str(colcon_install)], env=env,
+                         capture_output=True, text=True, timeout=60, check=True)
+    prefix = out.stdout.strip()
+    assert os.path.samefile(prefix, colcon_install)
+    path = os.path.join(prefix, 'lib', 'infopath_ros', exe)
+    assert os.access(path, os.X_OK), path
+    assert get_package_prefix  # imported from the installed ament_index_python
+    params = tmp_path / 'params'
+    res = subprocess.run([os.path.join(prefix, 'lib', 'infopath_ros', 'infopath'), 'params',
+                          os.path.join(ROOT, 'config', 'ch7_hardware.yaml'), '--out',
+                          str(params)], env=env, capture_output=True, text=True, timeout=120)
+    assert res.returncode == 0, res.stderr
+    name = f'robot1.{exe}.yaml' if (params / f'robot1.{exe}.yaml').exists() else f'{exe}.yaml'
+    argv = [path, '--ros-args', '--params-file', str(params / name), '-r', f'__node:={exe}']
+    if name.startswith('robot1.'):
+        argv += ['-r', '__ns:=/robot1']
+    proc = subprocess.Popen(argv, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                            text=True)
+    try:
+        with pytest.raises(subprocess.TimeoutExpired):
+            proc.wait(timeout=3.0)
+    finally:
+        proc.send_signal(signal.SIGINT)
+        try:
+            proc.wait(timeout=10)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait(timeout=10)
+    log = proc.stdout.read()
+    assert 'Traceback' not in log, log[-3000:]
