@@ -224,8 +224,8 @@ def run(args):
     except RuntimeError as exc:
         print(f'infopath launch: {exc}', file=sys.stderr)
         return 1
-    how = {'all': 'one process', 'robot': 'one process per robot'}.get(args.compose,
-                                                                        'one process each')
+    how = {'all': 'one process', 'robot': 'one process per robot'}.get(
+        args.compose, 'one process each')
     print(f'infopath launch: {sc.name}: {len(specs)} nodes ({how}), run directory '
           f'{run_dir}', file=sys.stderr)
     if args.compose == 'all':

@@ -28,8 +28,8 @@ import sys
 import rclpy
 from rclpy.signals import SignalHandlerOptions
 
-from ..core.errors import ConfigError
 from .common import make_executor
+from ..core.errors import ConfigError
 
 
 def main(argv=None):
