@@ -20,6 +20,8 @@ parameters, offboard rules, failsafe, vision input); :class:`SimFleet` runs seve
 thread. ``infopath sitl`` (:mod:`infopath_ros.sitl.cli`) runs a fleet from the shell.
 """
 
+from .launch_hook import bridge_port, launch_sitl_hook, sitl_settings
 from .vehicle import px4_ports, PX4Ports, SimFleet, SimVehicle
 
-__all__ = ['PX4Ports', 'SimFleet', 'SimVehicle', 'px4_ports']
+__all__ = ['PX4Ports', 'SimFleet', 'SimVehicle', 'bridge_port', 'launch_sitl_hook',
+           'px4_ports', 'sitl_settings']

@@ -1,0 +1,185 @@
+# Copyright 2026 The infopath_ros authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+``infopath launch SCENARIO --backend sitl``: simulated PX4 vehicles, bridges, truth, mocap.
+
+:func:`launch_sitl_hook` is the launcher's hook (``infopath_ros.launch.HOOKS['sitl']``):
+given the graph the launcher built for ``backend='sitl'`` (the followers fly the
+``mavlink`` backend: they publish ``setpoint`` only and read ``mocap/pose``) it returns the
+extra processes that make the vehicles real:
+
+* ``sitl`` - one process running the N :class:`~infopath_ros.sitl.SimVehicle` in real
+  time on one thread and the ``sitl_truth`` node (:mod:`infopath_ros.sitl.truth_node`)
+  that publishes each vehicle's true pose as ``robot<r>/vehicle/pose`` on the lock-step
+  grid, as the kinematic follower does;
+* ``robot<r>/mavlink_bridge`` - one bridge per vehicle;
+* ``environment`` and ``mocap`` - the simulated sensor and mocap, with the parameters the
+  kinematic backend gives them (the graph leaves them out for hardware), reading
+  ``vehicle/pose`` from ``sitl_truth`` unchanged.
+
+Scale and instances (the launcher's command line has no SITL options, so they are
+environment variables, documented here and in the run's log):
+
+* ``INFOPATH_SITL_SCALE`` - vehicle metres per scenario unit (default 1.0: the scenario's
+  unit square is flown as a 1 m square; speeds in units/s become ``scale`` m/s).
+* ``INFOPATH_SITL_ALTITUDE`` - flight altitude [m] (default 1.0).
+* ``INFOPATH_SITL_FIRST_INSTANCE`` - PX4 instance of robot 1 (default 0: instances
+  ``0 .. N-1``, sysids ``1 .. N``); concurrent runs must use disjoint ranges.
+
+Ports: instance ``i`` binds PX4's ``14580 + i`` and sends to the bridge, which listens on
+:func:`bridge_port` ``(i)`` = ``14540 + i`` (PX4's) for ``i <= 9`` and ``30000 + i``
+beyond (PX4 folds every ``i > 9`` onto 14549, which one listener per vehicle cannot
+share). Each vehicle starts on the ground under its robot's start waypoint.
+"""
+
+import os
+import sys
+
+__all__ = ['bridge_port', 'launch_sitl_hook', 'sitl_settings']
+
+
+def bridge_port(instance):
+    """Return the UDP port the bridge of PX4 instance ``instance`` listens on."""
+    i = int(instance)
+    if not 0 <= i <= 35000:
+        raise ValueError(f'instance must be 0..35000, got {instance}')
+    return 14540 + i if i <= 9 else 30000 + i
+
+
+def sitl_settings(environ=None):
+    """
+    Read the SITL settings from the environment (see the module docstring).
+
+    Returns
+    -------
+    dict
+        ``scale``, ``altitude_m``, ``first_instance``.
+
+    Raises
+    ------
+    ValueError
+        A value that is not a number in its range (the message names the variable).
+
+    """
+    env = os.environ if environ is None else environ
+    out = {}
+    for key, name, default, lo, hi, cast in (
+            ('scale', 'INFOPATH_SITL_SCALE', '1.0', 1e-3, 1e4, float),
+            ('altitude_m', 'INFOPATH_SITL_ALTITUDE', '1.0', 0.1, 500.0, float),
+            ('first_instance', 'INFOPATH_SITL_FIRST_INSTANCE', '0', 0, 250, int)):
+        raw = env.get(name, default)
+        try:
+            value = cast(raw)
+        except ValueError:
+            raise ValueError(f'{name}: expected a number, got {raw!r}') from None
+        if not lo <= value <= hi:
+            raise ValueError(f'{name}: must be in [{lo}, {hi}], got {raw!r}')
+        out[key] = value
+    return out
+
+
+def _team_specs(args, specs):
+    """Return the kinematic graph's environment and mocap specs (same scenario, epoch)."""
+    import yaml
+
+    from .. import params as gp
+    from ..core.scenario import load_scenario
+
+    overrides = {}
+    for item in args.set:
+        key, _, value = item.partition('=')
+        overrides[key] = yaml.safe_load(value)
+    sc = load_scenario(args.scenario, overrides=overrides)
+    p0 = specs[0].parameters
+    opts = gp.GraphOptions(backend='kinematic', epoch_s=float(p0['epoch_s']),
+                           mocap_rate_hz=args.mocap_rate, mocap_noise_std_m=args.mocap_noise,
+                           mocap_latency_s=args.mocap_latency, markers=False)
+    out = []
+    for s in gp.build_graph(sc, opts):
+        if s.executable in ('environment', 'mocap'):
+            s.parameters['pose_qos'] = 'sensor'
+            out.append(s)
+    return out
+
+
+def launch_sitl_hook(args, specs, run_dir):
+    """
+    Return the processes that fly the graph ``specs`` on simulated PX4 vehicles.
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        The ``infopath launch`` arguments (``scenario``, ``set``, ``sim_time``, ``fast``,
+        ``mocap_*``).
+    specs : list of infopath_ros.params.NodeSpec
+        The graph built for ``backend='sitl'``.
+    run_dir : str
+        The run directory (params files go to ``run_dir/params_sitl``).
+
+    Returns
+    -------
+    list of infopath_ros.launch.Process
+
+    Raises
+    ------
+    RuntimeError
+        ``--sim-time`` or ``--fast`` (real vehicles run in real time), a bad SITL setting,
+        or a graph without followers on the ``mavlink`` backend.
+
+    """
+    from .. import params as gp
+    from ..launch import node_argv, Process
+
+    if args.sim_time is not None or args.fast:
+        raise RuntimeError('--backend sitl runs the vehicles in real time: drop --sim-time '
+                           'and --fast')
+    try:
+        cfg = sitl_settings()
+    except ValueError as exc:
+        raise RuntimeError(str(exc)) from None
+    followers = sorted((s for s in specs if s.executable == 'follower'),
+                       key=lambda s: s.parameters['robot'])
+    if not followers or any(s.parameters.get('backend') != 'mavlink' for s in followers):
+        raise RuntimeError('--backend sitl needs followers on the mavlink backend')
+    n = len(followers)
+    first = cfg['first_instance']
+    p0 = followers[0].parameters
+    starts = []
+    for s in followers:
+        path = s.parameters['initial_path']
+        k = int(s.parameters['start'])
+        starts += [float(path[2 * k]), float(path[2 * k + 1])]
+    ports = [bridge_port(first + r) for r in range(n)]
+    sitl_argv = [sys.executable, '-m', 'infopath_ros.sitl.truth_node',
+                 '--first-instance', str(first), '--scale', repr(cfg['scale']),
+                 '--start', ','.join(repr(x) for x in starts),
+                 '--bridge-ports', ','.join(str(p) for p in ports),
+                 '--epoch', repr(float(p0['epoch_s'])), '--dt', repr(float(p0['dt'])),
+                 '--ros-args', '-r', '__node:=sitl_truth']
+    procs = [Process('sitl', sitl_argv)]
+    for r, s in enumerate(followers, start=1):
+        argv = [sys.executable, '-m', 'infopath_ros.nodes.mavlink_bridge_node', '--ros-args',
+                '-r', '__node:=mavlink_bridge', '-r', f'__ns:=/{s.namespace}']
+        for k, v in (('url', f'udpin:127.0.0.1:{ports[r - 1]}'),
+                     ('target_sysid', first + r), ('robot', r), ('n_robots', n),
+                     ('altitude_m', cfg['altitude_m']), ('scale', cfg['scale']),
+                     ('pose_qos', 'sensor')):
+            argv += ['-p', f'{k}:={v!r}' if isinstance(v, float) else f'{k}:={v}']
+        procs.append(Process(f'{s.namespace}/mavlink_bridge', argv))
+    team = _team_specs(args, specs)
+    files = gp.write_params_files(team, os.path.join(run_dir, 'params_sitl'))
+    for s in team:
+        procs.append(Process(s.fqn.lstrip('/'), node_argv(s, files[s.fqn])))
+    return procs

@@ -1,0 +1,119 @@
+# Copyright 2026 The infopath_ros authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""``--backend sitl``: the launch hook's processes and the sitl_truth publisher."""
+
+import argparse
+import os
+import time
+
+from geometry_msgs.msg import PoseStamped
+from infopath_ros import conversions as cv
+from infopath_ros import params as gp
+from infopath_ros.core.scenario import load_scenario
+from infopath_ros.qos import COMMAND, STATE
+from infopath_ros.sitl import bridge_port, launch_sitl_hook, SimVehicle, sitl_settings
+from infopath_ros.sitl.truth_node import TruthPublisher
+import pytest
+import rclpy
+from rclpy.executors import SingleThreadedExecutor
+import yaml
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+CH7 = os.path.join(ROOT, 'config', 'ch7_hardware.yaml')
+
+
+def _args(**kw):
+    base = {'scenario': CH7, 'set': [], 'sim_time': None, 'fast': False, 'mocap_rate': 0.0,
+            'mocap_noise': 0.0, 'mocap_latency': 0.0}
+    base.update(kw)
+    return argparse.Namespace(**base)
+
+
+def test_settings_from_the_environment():
+    assert sitl_settings({}) == {'scale': 1.0, 'altitude_m': 1.0, 'first_instance': 0}
+    got = sitl_settings({'INFOPATH_SITL_SCALE': '3', 'INFOPATH_SITL_FIRST_INSTANCE': '12'})
+    assert got['scale'] == 3.0 and got['first_instance'] == 12
+    for name, bad in (('INFOPATH_SITL_SCALE', 'x'), ('INFOPATH_SITL_ALTITUDE', '-1'),
+                      ('INFOPATH_SITL_FIRST_INSTANCE', '999')):
+        with pytest.raises(ValueError, match=name):
+            sitl_settings({name: bad})
+    assert [bridge_port(i) for i in (0, 9, 10, 42)] == [14540, 14549, 30010, 30042]
+
+
+def test_hook_starts_vehicles_bridges_environment_and_mocap(tmp_path, monkeypatch):
+    monkeypatch.setenv('INFOPATH_SITL_FIRST_INSTANCE', '42')
+    monkeypatch.setenv('INFOPATH_SITL_SCALE', '2.5')
+    sc = load_scenario(CH7)
+    specs = gp.build_graph(sc, gp.GraphOptions(backend='sitl', epoch_s=1234.5))
+    procs = launch_sitl_hook(_args(), specs, str(tmp_path))
+    names = [p.name for p in procs]
+    assert names == ['sitl', 'robot1/mavlink_bridge', 'robot2/mavlink_bridge',
+                     'environment', 'mocap']
+    sitl = procs[0].argv
+    assert sitl[sitl.index('--bridge-ports') + 1] == '30042,30043'
+    assert float(sitl[sitl.index('--epoch') + 1]) == 1234.5
+    starts = [float(x) for x in sitl[sitl.index('--start') + 1].split(',')]
+    for r in (1, 2):
+        path = sc.paths[r - 1][int(sc.starts[r - 1])]
+        assert starts[2 * r - 2:2 * r] == pytest.approx(list(path))
+        argv = procs[r].argv
+        assert f'__ns:=/robot{r}' in argv
+        assert f'url:=udpin:127.0.0.1:{30041 + r}' in argv
+        assert f'target_sysid:={42 + r}' in argv and 'scale:=2.5' in argv
+    for p in procs[3:]:
+        f = p.argv[p.argv.index('--params-file') + 1]
+        params = next(iter(yaml.safe_load(open(f)).values()))['ros__parameters']
+        assert params['pose_qos'] == 'sensor' and params['epoch_s'] == 1234.5
+    with pytest.raises(RuntimeError, match='real time'):
+        launch_sitl_hook(_args(sim_time=2.0), specs, str(tmp_path))
+    kin = gp.build_graph(sc, gp.GraphOptions(backend='kinematic'))
+    with pytest.raises(RuntimeError, match='mavlink'):
+        launch_sitl_hook(_args(), kin, str(tmp_path))
+
+
+def test_truth_publishes_the_true_pose_on_each_setpoint_step():
+    rclpy.init()
+    try:
+        team = f'/truth{os.getpid()}'
+        inst = 120 + os.getpid() % 30
+        v = SimVehicle(inst, lockstep=True, gcs=False, api_port=0, api_remote_port=9,
+                       start_pos_ned=(1.0, 2.0, 0.0))
+        node = rclpy.create_node('sitl_truth', namespace=team)
+        h = rclpy.create_node('h', namespace=team)
+        ex = SingleThreadedExecutor()
+        ex.add_node(node)
+        ex.add_node(h)
+        TruthPublisher(node, [v], scale=2.0, epoch_s=100.0, dt=0.01, republish_s=10.0)
+        got = []
+        h.create_subscription(PoseStamped, 'robot1/vehicle/pose', got.append, STATE)
+        pub = h.create_publisher(PoseStamped, 'robot1/setpoint', COMMAND)
+        end = time.monotonic() + 5.0
+        while pub.get_subscription_count() == 0 and time.monotonic() < end:
+            ex.spin_once(timeout_sec=0.02)
+        stamp = cv.stamp_of_step(7, epoch_s=100.0, dt=0.01)
+        pub.publish(cv.pose_to_msg([0.0, 0.0], 0.0, stamp=stamp, z=1.0))
+        while not got and time.monotonic() < end:
+            ex.spin_once(timeout_sec=0.02)
+        assert got, 'no vehicle/pose'
+        m = got[-1]
+        assert cv.step_of_stamp(m.header.stamp, epoch_s=100.0, dt=0.01) == 7
+        # NED (1, 2, 0) m -> ENU (2, 1, 0) m -> map (1, 0.5) at 2 m per unit.
+        pos, _ = cv.pose_from_msg(m)
+        assert pos == pytest.approx([1.0, 0.5, 0.0], abs=1e-9)
+        v.close()
+        node.destroy_node()
+        h.destroy_node()
+    finally:
+        rclpy.try_shutdown()
