@@ -203,7 +203,7 @@ def test_follower_holds_and_reports_a_stale_path(h):
                    stale_timeout_s=0.2, diagnostics_period_s=0.05)
     progress = h.sub(PointCloud2, 'robot1/progress')
     assert h.wait(lambda: (st := h.status(node)) is not None and st.level == b'\x03'
-                  and 'path' in st.message)
+                  and 'waypoints' in st.message and progress)
     assert steps_of(progress) == [0] and node.k == 0           # held at the start
 
 
@@ -219,7 +219,8 @@ def test_follower_drops_a_nan_path_and_logs_it(h):
     path_pub.publish(bad)
     assert h.wait(lambda: dropped(h, node, 'waypoints'))
     assert h.wait(lambda: any('dropped a message on waypoints' in m.msg and 'x[2]' in m.msg
-                              for m in h.logs))
+                              for m in h.logs) and progress)
+    h.spin_for(0.2)
     assert steps_of(progress) == [0]
     good = cv.waypoints_to_msg(np.array(SQUARE).reshape(-1, 2), stamp=stamp(1))
     path_pub.publish(good)
@@ -343,7 +344,7 @@ def test_adaptation_drops_bad_input_and_holds(h):
     bpub.publish(basis_cloud(0, np.zeros(3), 'b', centres[:3]))            # wrong size
     assert h.wait(lambda: dropped(h, node, 'adaptation_b'))
     assert h.wait(lambda: (st := h.status(node)) is not None and st.level == b'\x03'
-                  and ' b' in st.message)
+                  and ' b' in st.message and est)
     assert steps_of(est) == [0]
     bpub.publish(basis_cloud(0, np.zeros(4), 'b', centres))
     assert h.wait(lambda: 1 in steps_of(est))
@@ -418,7 +419,8 @@ def test_path_controller_drops_a_foreign_estimate(h):
     centres = np.array([[0.1, 0.1], [0.9, 0.1], [0.1, 0.9], [0.9, 0.9]])   # not the basis
     h.pub(PointCloud2, 'robot1/estimate').publish(basis_cloud(0, np.ones(4), 'a_hat',
                                                               centres))
-    assert h.wait(lambda: dropped(h, node, 'estimate'))
+    assert h.wait(lambda: dropped(h, node, 'estimate') and paths)
+    h.spin_for(0.2)
     assert steps_of(paths) == [0]
 
 

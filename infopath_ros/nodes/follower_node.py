@@ -131,7 +131,7 @@ class FollowerNode(InfopathNode):
     # -- inputs ---------------------------------------------------------------------------
     def _on_path(self, msg, value):
         k, path = value
-        self.store.put('path', k, path)
+        self.store.put('waypoints', k, path)
         self._try_advance()
 
     def _on_profile(self, msg, value):
@@ -152,21 +152,13 @@ class FollowerNode(InfopathNode):
         self.pose_seen = (self.get_clock().now().nanoseconds * 1e-9, value[0])
 
     # -- the step -------------------------------------------------------------------------
-    def _needs(self, k):
-        names = ['path']
-        if self.cfg.use_speed_profile:
-            names.append('speed_profile')
-        if self.cfg.use_arbiter:
-            names.append('grant')
-        return names
-
     def _try_advance(self):
         while True:
             k = self.k
             # The step k -> k + 1 flies the path of k + 1 (the waypoints have moved) with
             # the speed profile of step k and the arbiter's grant of step k, as the
             # engine's advance_along after the waypoint update.
-            missing = self.store.missing(k + 1, ['path'])
+            missing = self.store.missing(k + 1, ['waypoints'])
             if self.cfg.use_speed_profile:
                 missing += self.store.missing(k, ['speed_profile'])
             if self.cfg.use_arbiter:
@@ -185,7 +177,7 @@ class FollowerNode(InfopathNode):
 
     def _advance(self, k):
         c = self.cfg
-        path = self.store.get('path', k + 1)
+        path = self.store.get('waypoints', k + 1)
         speeds = (self.store.get('speed_profile', k) if c.use_speed_profile
                   else np.full(self.n, c.speed))
         flight = c.dt
