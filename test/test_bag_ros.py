@@ -405,3 +405,37 @@ def test_qos_adaptation_follows_rosbag2():
     assert parse_remaps(['a:=/b', '/c:=d']) == {'/a': '/b', '/c': '/d'}
     with pytest.raises(ValueError, match='from:=to'):
         parse_remaps(['a=b'])
+
+
+def test_truncated_bag_replays_its_readable_prefix(graph, tmp_path):
+    """A truncated bag: a clear error from the strict reader, and its prefix still replays."""
+    import shutil
+
+    from sensor_msgs.msg import PointCloud2
+
+    src = os.path.join(os.path.dirname(__file__), '..', 'bags', 'ch7_sample')
+    dst = tmp_path / 'cut'
+    shutil.copytree(src, dst)
+    mcap_file = next(dst.glob('*.mcap'))
+    data = mcap_file.read_bytes()
+    mcap_file.write_bytes(data[:len(data) // 2])
+    with pytest.raises(bag.BagError, match=mcap_file.name):
+        list(bag.BagReader(dst).messages())
+    prefix = list(bag.BagReader(dst, on_error='stop').messages())
+    assert 0 < len(prefix)
+    topic = '/robot1/estimate'
+    want = [m for m in prefix if m.topic == topic]
+    assert want, 'the prefix should hold some estimates'
+    got = Collector()
+    listener = graph('cut_listener')
+    listener.create_subscription(PointCloud2, topic.lstrip('/'), got, RELIABLE)
+    player = Player(graph('cut_player'), bag.BagReader(dst, on_error='stop'), rate=20.0,
+                    topics=[topic], wait_for_subscribers_s=10)
+    assert player.play() == len(want)
+    wait_for(lambda: len(got) == len(want), 10, 'the prefix estimates')
+
+    def key(msg):
+        return msg.header.stamp.sec, msg.header.stamp.nanosec, bytes(msg.data)
+
+    assert [key(m) for _, m in got.items] == [
+        key(deserialize_message(m.data, PointCloud2)) for m in want]
