@@ -56,5 +56,5 @@ STATE = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
                    reliability=ReliabilityPolicy.RELIABLE,
                    durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
-#: Profile names as used in ``doc/topics.md``.
+#: Profile names as used in the README's topic contract ("The ROS 2 graph").
 PROFILES = {'SENSOR': SENSOR, 'COMMAND': COMMAND, 'LATCHED': LATCHED, 'STATE': STATE}
