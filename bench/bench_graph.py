@@ -18,7 +18,7 @@ Benchmark of the ROS 2 graph: control-loop timing of the lock step on this machi
 Run from the repository root (it starts ``infopath launch`` and watches the graph from
 an rclpy observer in this process; DDS stays on loopback):
 
-    ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST ROS_DOMAIN_ID=42 /tmp/venv/bin/python \
+    ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST ROS_DOMAIN_ID=42 python \
 bench/bench_graph.py [--duration 6] [--team-steps 20]
 
 Part 1, ch. 7 (2 robots) at real time on the system clock (step ``k`` is due at

@@ -57,7 +57,7 @@ are expensive because the waypoints start in clusters and move far.
 
 Single core (thread variables set before numpy is imported). Usage::
 
-    /tmp/venv/bin/python bench/bench_partition.py [--quick] [--steps N] [--json FILE]
+    python bench/bench_partition.py [--quick] [--steps N] [--json FILE]
 """
 import os
 

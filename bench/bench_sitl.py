@@ -23,7 +23,7 @@ a sink socket this process never reads (the kernel drops what overflows), so the
 are the vehicle's own cost; ports are bound with port 0, so any number of runs can share
 the machine. Target: <= 3 % of a core per vehicle. Usage::
 
-    /tmp/venv/bin/python bench/bench_sitl.py [--quick] [--seconds S] [--json FILE]
+    python bench/bench_sitl.py [--quick] [--seconds S] [--json FILE]
 """
 
 import os

@@ -29,7 +29,7 @@ the agreement of the two gradients.  Target: <= 5 ms for ``team`` with the gradi
 
 Single core (thread variables set before numpy is imported).  Usage::
 
-    /tmp/venv/bin/python bench/bench_speed_lp.py [--quick] [--json FILE]
+    python bench/bench_speed_lp.py [--quick] [--json FILE]
 """
 
 import os
