@@ -46,7 +46,7 @@ def draw_all(out_dir, scenario, team, rows, snapshots, initial_paths):
         keys = sorted(k for p, k in snapshots if p == phase)
         if keys:
             name = f'paths_{phase}.png'
-            _paths_figure(os.path.join(out_dir, name), field, scenario,
+            _paths_figure(out_dir, name, field, scenario,
                           [(k, snapshots[(phase, k)]) for k in keys], title)
             files.append(name)
     if scenario.persistent is not None:
@@ -89,7 +89,17 @@ class _FieldImage:
         return im
 
 
-def _paths_figure(path, field, scenario, snaps, title):
+def _save(fig, out_dir, name, *, tight_layout=False, bbox_tight=False):
+    """Write ``fig`` as ``out_dir/name`` (90 dpi), close it and return ``name``."""
+    if tight_layout:
+        fig.tight_layout()
+    fig.savefig(os.path.join(out_dir, name), dpi=90,
+                bbox_inches='tight' if bbox_tight else None)
+    plt.close(fig)
+    return name
+
+
+def _paths_figure(out_dir, name, field, scenario, snaps, title):
     n = len(snaps)
     cols = min(n, 3)
     rows = (n + cols - 1) // cols
@@ -111,8 +121,7 @@ def _paths_figure(path, field, scenario, snaps, title):
         ax.set_title(f'{title}: {k}')
     fig.colorbar(im, ax=axes.ravel().tolist(), shrink=0.7, label='phi(q)')
     fig.suptitle(f'{scenario.name}: paths over the true field')
-    fig.savefig(path, dpi=90, bbox_inches='tight')
-    plt.close(fig)
+    _save(fig, out_dir, name, bbox_tight=True)
 
 
 def _series(rows, phase, key):
@@ -131,11 +140,7 @@ def _lyapunov_figure(out_dir, rows):
         ax.set_ylabel('V')
         ax.set_title(f'Lyapunov-like function, {phase}')
         ax.grid(alpha=0.3)
-    fig.tight_layout()
-    name = 'lyapunov.png'
-    fig.savefig(os.path.join(out_dir, name), dpi=90)
-    plt.close(fig)
-    return name
+    return _save(fig, out_dir, 'lyapunov.png', tight_layout=True)
 
 
 def _errors_figure(out_dir, rows, n_robots):
@@ -161,11 +166,7 @@ def _errors_figure(out_dir, rows, n_robots):
         axes[2].set_title('Consensus error')
     for ax in axes:
         ax.grid(alpha=0.3)
-    fig.tight_layout()
-    name = 'errors.png'
-    fig.savefig(os.path.join(out_dir, name), dpi=90)
-    plt.close(fig)
-    return name
+    return _save(fig, out_dir, 'errors.png', tight_layout=True)
 
 
 def _estimate_figure(out_dir, field, team):
@@ -185,10 +186,7 @@ def _estimate_figure(out_dir, field, team):
         ax.set_aspect('equal')
         fig.colorbar(e, ax=ax, shrink=0.8)
     fig.colorbar(im, ax=axes[:1 + 2 * len(shown)].tolist()[:-1], shrink=0.8)
-    name = 'field_estimate.png'
-    fig.savefig(os.path.join(out_dir, name), dpi=90)
-    plt.close(fig)
-    return name
+    return _save(fig, out_dir, 'field_estimate.png')
 
 
 def _phase_line(ax, rows):
@@ -221,11 +219,7 @@ def _margin_figure(out_dir, rows, n_robots):
     ax.grid(alpha=0.3)
     ax.legend()
     _phase_line(ax, rows)
-    fig.tight_layout()
-    name = 'margins.png'
-    fig.savefig(os.path.join(out_dir, name), dpi=90)
-    plt.close(fig)
-    return name
+    return _save(fig, out_dir, 'margins.png', tight_layout=True)
 
 
 def _accumulation_figure(out_dir, rows):
@@ -240,11 +234,7 @@ def _accumulation_figure(out_dir, rows):
     ax.grid(alpha=0.3)
     ax.legend()
     _phase_line(ax, rows)
-    fig.tight_layout()
-    name = 'accumulation.png'
-    fig.savefig(os.path.join(out_dir, name), dpi=90)
-    plt.close(fig)
-    return name
+    return _save(fig, out_dir, 'accumulation.png', tight_layout=True)
 
 
 def _footprint_figure(out_dir, field, scenario, team):
@@ -270,7 +260,4 @@ def _footprint_figure(out_dir, field, scenario, team):
     ax.scatter(pc.pois[~kept, 0], pc.pois[~kept, 1], s=4, color='0.6', label='phi = 0')
     ax.set_title(f'{scenario.name}: final paths, footprints, POIs sized by Z')
     ax.legend(loc='upper right', fontsize=7)
-    name = 'paths_footprints.png'
-    fig.savefig(os.path.join(out_dir, name), dpi=90, bbox_inches='tight')
-    plt.close(fig)
-    return name
+    return _save(fig, out_dir, 'paths_footprints.png', bbox_tight=True)
