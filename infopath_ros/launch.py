@@ -35,6 +35,11 @@ infopath_ros.nodes.<exe>_node --ros-args --params-file F -r __ns:=/NS -r __node:
   wait, SIGKILL - and exits 0. Ctrl-C (SIGINT) or SIGTERM to the launcher stops the
   graph the same way (exit 0). If any node exits on its own before the end, the launcher
   stops the others and exits 1 naming it.
+* ``--only team,robot2`` starts only those groups of ``--compose robot`` (one robot per
+  companion computer: each runs ``--only robot<r>``, one computer ``--only team``); all
+  launchers of a run must be given the same scenario and options, and without simulated
+  time the same ``--epoch`` (the Unix time of step 0). A launcher without the team group
+  ends on Ctrl-C, ``--timeout`` or when a node of its groups ends.
 * ``--record DIR`` and ``--backend sitl`` are provided by other modules through hooks
   (:data:`HOOKS`): ``module:function`` called as ``hook(args, specs, run_dir)``, returning a
   list of :class:`Process` to start with the graph (and stop with it). Until such a
@@ -132,6 +137,12 @@ def add_arguments(parser):
                         'node')
     parser.add_argument('--timeout', type=float, default=0.0, metavar='S',
                         help='wall-clock limit of the whole run: stop and exit 1 after S s')
+    parser.add_argument('--only', default=None, metavar='GROUP[,GROUP]',
+                        help="start only these node groups of --compose robot: 'team' "
+                             "and/or 'robot<r>' (one robot per computer; see --epoch)")
+    parser.add_argument('--epoch', type=float, default=None, metavar='T',
+                        help='Unix time of step 0 (default: --startup-s from now); '
+                             'launchers of one team on several computers must agree')
 
 
 def scenario_and_specs(args, run_dir):
@@ -151,8 +162,14 @@ def scenario_and_specs(args, run_dir):
         raise ValueError('--fast: cannot be combined with --sim-time or --duration')
     # Step 0 at t = 0 with simulated time or --fast (the system clock is then always past
     # every step time: nothing waits); else --startup-s after now, on the step grid.
-    epoch = 0.0 if args.sim_time is not None or args.fast else \
-        float(int((time.time() + args.startup_s) * 100)) / 100.0
+    if args.epoch is not None and (args.sim_time is not None or args.fast):
+        raise ValueError('--epoch: cannot be combined with --sim-time or --fast (step 0 '
+                         'is then at t = 0)')
+    if args.epoch is not None:
+        epoch = round(args.epoch, 2)
+    else:
+        epoch = 0.0 if args.sim_time is not None or args.fast else \
+            float(int((time.time() + args.startup_s) * 100)) / 100.0
     opts = gp.GraphOptions(
         backend=args.backend, sim_time_rate=args.sim_time, epoch_s=epoch,
         duration_s=args.duration, summary_path=os.path.join(run_dir, 'summary.json'),
@@ -193,6 +210,26 @@ def group_processes(specs, files):
     return out
 
 
+def select_groups(procs, only):
+    """
+    Return the processes of ``procs`` (from :func:`group_processes`) named in ``only``.
+
+    ``only`` is a comma-separated list of group names, ``team`` or ``robot<r>``. A run
+    without the team group has no mission node to end it: it ends on Ctrl-C, ``--timeout``
+    or a dying node; a robot group's clean exit then ends it too.
+    """
+    names = [x.strip() for x in only.split(',') if x.strip()]
+    by_name = {p.name: p for p in procs}
+    unknown = [x for x in names if x not in by_name]
+    if not names or unknown:
+        raise ValueError(f'--only: unknown group {", ".join(unknown) or repr(only)} '
+                         f'(groups: {", ".join(sorted(by_name))})')
+    chosen = [by_name[x] for x in dict.fromkeys(names)]
+    if not any(p.ends_run for p in chosen):
+        chosen = [Process(p.name, p.argv, p.env, ends_run=True) for p in chosen]
+    return chosen
+
+
 def _hook(name, args, specs, run_dir):
     target = HOOKS[name]
     mod_name, _, fn_name = target.partition(':')
@@ -228,7 +265,15 @@ def run(args):
         args.compose, 'one process each')
     print(f'infopath launch: {sc.name}: {len(specs)} nodes ({how}), run directory '
           f'{run_dir}', file=sys.stderr)
-    if args.compose == 'all':
+    if args.only is not None:
+        try:
+            procs = select_groups(group_processes(specs, files), args.only)
+        except ValueError as exc:
+            print(f'infopath launch: {exc}', file=sys.stderr)
+            return 1
+        code = supervise(procs + extra, log_dir=os.path.join(run_dir, 'logs'),
+                         timeout_s=args.timeout)
+    elif args.compose == 'all':
         code = compose(specs, files, timeout_s=args.timeout, extra=extra)
     else:
         if args.compose == 'robot':

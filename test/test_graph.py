@@ -146,3 +146,44 @@ def test_record_and_sitl_fail_clearly_until_their_hooks_exist(tmp_path, monkeypa
     monkeypatch.setitem(ln.HOOKS, 'sitl', 'infopath_ros.launch:no_such_function')
     with pytest.raises(RuntimeError, match='--backend sitl is not yet available'):
         ln._hook('sitl', None, [], str(tmp_path))
+
+
+def test_one_launcher_per_robot_agrees_with_the_simulator(tmp_path):
+    """``--only``: the team and every robot from launchers of their own, as on 3 computers."""
+    sets = ['--set', 'phases.shaping_steps=10', '--set', 'quadrature.resolution=48']
+    base = [sys.executable, '-m', 'infopath_ros.launch', 'config/ch4_6_1_wn_case1.yaml',
+            '--no-markers', '--sim-time', '2.0', *sets]
+    robots = []
+    try:
+        for r in (1, 2):
+            robots.append(subprocess.Popen(
+                base + ['--only', f'robot{r}', '--out', str(tmp_path / f'robot{r}')],
+                cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True))
+        res = launch(['config/ch4_6_1_wn_case1.yaml', '--no-markers', '--sim-time', '2.0',
+                      *sets, '--only', 'team'], tmp_path / 'team', timeout=150)
+        assert res.returncode == 0, res.stderr[-3000:]
+    finally:
+        outs = []
+        for p in robots:
+            p.send_signal(signal.SIGINT)
+            outs.append(p.communicate(timeout=30)[0])
+    for p, out in zip(robots, outs):
+        assert p.returncode == 0, out[-2000:]
+        assert 'SIGINT: stopped the graph' in out
+    summary = json.loads((tmp_path / 'team' / 'summary.json').read_text())
+    sc = load_scenario(os.path.join(ROOT, 'config/ch4_6_1_wn_case1.yaml'),
+                       overrides={'phases.shaping_steps': 10, 'quadrature.resolution': 48})
+    compare(summary, run_sim(sc, None, quiet=True, figures=False), persistent=False)
+
+
+def test_only_names_unknown_groups_and_epoch_conflicts(tmp_path):
+    from infopath_ros import launch as ln
+
+    procs = [ln.Process('team', ['a'], ends_run=True), ln.Process('robot1', ['b'])]
+    with pytest.raises(ValueError, match='unknown group robot9 .groups: robot1, team'):
+        ln.select_groups(procs, 'robot9')
+    chosen = ln.select_groups(procs, 'robot1')
+    assert [p.name for p in chosen] == ['robot1'] and chosen[0].ends_run
+    assert [p.ends_run for p in ln.select_groups(procs, 'team,robot1')] == [True, False]
+    res = launch(['config/ch7_hardware.yaml', '--fast', '--epoch', '5'], tmp_path, timeout=30)
+    assert res.returncode == 1 and '--epoch: cannot be combined' in res.stderr
