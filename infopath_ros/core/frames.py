@@ -195,6 +195,26 @@ def yaw_ned_to_enu(yaw_ned):
     return yaw_enu_to_ned(yaw_ned)
 
 
+def _hamilton(w1, x1, y1, z1, w2, x2, y2, z2):
+    """Return the components ``(w, x, y, z)`` of the Hamilton product of two quaternions."""
+    return (w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2,
+            w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2,
+            w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2,
+            w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2)
+
+
+def _euler_args(w, x, y, z):
+    """
+    Return the arguments of the Z-Y-X Euler angles of a unit quaternion's components.
+
+    ``(sin_roll_cp, cos_roll_cp, sin_pitch, sin_yaw_cp, cos_yaw_cp)``: roll and yaw are the
+    ``atan2`` of their pairs and pitch the ``asin`` of its (clipped) sine; shared by the
+    array (numpy) and the scalar (math) versions so that both evaluate one formula.
+    """
+    return (2 * (w * x + y * z), 1 - 2 * (x * x + y * y), 2 * (w * y - z * x),
+            2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+
+
 def quat_multiply(p, q):
     """
     Return the Hamilton product ``p * q`` of ``[w, x, y, z]`` quaternions.
@@ -211,12 +231,7 @@ def quat_multiply(p, q):
     """
     a = _quat(p, 'p')
     b = _quat(q, 'q')
-    w1, x1, y1, z1 = np.moveaxis(a, -1, 0)
-    w2, x2, y2, z2 = np.moveaxis(b, -1, 0)
-    return np.stack([w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2,
-                     w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2,
-                     w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2,
-                     w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2], axis=-1)
+    return np.stack(_hamilton(*np.moveaxis(a, -1, 0), *np.moveaxis(b, -1, 0)), axis=-1)
 
 
 def quat_conjugate(q):
@@ -226,10 +241,12 @@ def quat_conjugate(q):
     Parameters
     ----------
     q : (..., 4) array_like
+        Quaternions ``[w, x, y, z]``.
 
     Returns
     -------
     (..., 4) ndarray
+        Their conjugates.
 
     """
     a = _quat(q)
@@ -243,10 +260,12 @@ def quat_normalize(q):
     Parameters
     ----------
     q : (..., 4) array_like
+        Quaternions ``[w, x, y, z]`` of finite non-zero norm.
 
     Returns
     -------
     (..., 4) ndarray
+        Unit quaternions.
 
     Raises
     ------
@@ -268,10 +287,12 @@ def quat_canonical(q):
     Parameters
     ----------
     q : (..., 4) array_like
+        Quaternions ``[w, x, y, z]``.
 
     Returns
     -------
     (..., 4) ndarray
+        The same rotations, negated where ``w < 0``.
 
     """
     a = _quat(q)
@@ -362,6 +383,7 @@ def quat_to_euler(q):
     Parameters
     ----------
     q : (..., 4) array_like
+        Unit quaternions ``q_a_b`` ``[w, x, y, z]``.
 
     Returns
     -------
@@ -369,28 +391,28 @@ def quat_to_euler(q):
         ``(roll, pitch, yaw)`` [rad].
 
     """
-    w, x, y, z = np.moveaxis(_quat(q), -1, 0)
-    roll = np.arctan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
-    pitch = np.arcsin(np.clip(2 * (w * y - z * x), -1.0, 1.0))
-    yaw = np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
-    return roll, pitch, yaw
+    sr, cr, sp, sy, cy = _euler_args(*np.moveaxis(_quat(q), -1, 0))
+    return np.arctan2(sr, cr), np.arcsin(np.clip(sp, -1.0, 1.0)), np.arctan2(sy, cy)
 
 
 def quat_yaw(q):
     """
     Return the Z-Y-X yaw [rad] of unit quaternions.
 
+    The yaw of :func:`quat_to_euler`, without the roll and pitch.
+
     Parameters
     ----------
     q : (..., 4) array_like
+        Unit quaternions ``q_a_b`` ``[w, x, y, z]``.
 
     Returns
     -------
     ndarray
+        Yaw [rad], in ``[-pi, pi]``.
 
     """
-    w, x, y, z = np.moveaxis(_quat(q), -1, 0)
-    return np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+    return np.arctan2(*_euler_args(*np.moveaxis(_quat(q), -1, 0))[3:])
 
 
 def quat_multiply_one(p, q):
@@ -408,12 +430,7 @@ def quat_multiply_one(p, q):
     (4,) ndarray
 
     """
-    w1, x1, y1, z1 = (float(c) for c in p)
-    w2, x2, y2, z2 = (float(c) for c in q)
-    return np.array([w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2,
-                     w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2,
-                     w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2,
-                     w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2])
+    return np.array(_hamilton(*(float(c) for c in p), *(float(c) for c in q)))
 
 
 def quat_rotate_one(q, v):
@@ -458,11 +475,8 @@ def quat_to_euler_one(q):
     tuple of float
 
     """
-    w, x, y, z = (float(c) for c in q)
-    roll = math.atan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
-    pitch = math.asin(max(-1.0, min(1.0, 2 * (w * y - z * x))))
-    yaw = math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
-    return roll, pitch, yaw
+    sr, cr, sp, sy, cy = _euler_args(*(float(c) for c in q))
+    return math.atan2(sr, cr), math.asin(max(-1.0, min(1.0, sp))), math.atan2(sy, cy)
 
 
 def quat_enu_flu_to_ned_frd(q_enu_flu):
