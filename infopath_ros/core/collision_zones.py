@@ -267,6 +267,51 @@ def _merge_circular(lo, hi, L, min_gap):
     return starts, ends, labels
 
 
+def _team_radii(n, safety_radii):
+    """Return the ``(N,)`` safety radii of a team of ``n`` robots, validated (a copy)."""
+    if n < 1:
+        raise ValueError('paths: need at least one robot')
+    rad = np.broadcast_to(np.asarray(safety_radii, dtype=float), (n,)).copy()
+    if not np.all(np.isfinite(rad)) or np.any(rad <= 0):
+        raise ValueError(f'safety_radii: must be finite and > 0, got {rad.tolist()}')
+    return rad
+
+
+def _robot_intervals(r, lo, hi, length, min_gap):
+    """
+    Return robot r's intervals of ``P_r`` (6.4) merged from its segment-pair projections.
+
+    ``(starts, ends, labels)`` as :func:`_merge_circular`; empty arrays if ``lo`` is empty.
+    Refuses a path lying wholly inside ``P_r`` (Remark 5): such a robot could never leave
+    a zone.
+    """
+    if lo.size == 0:
+        return np.zeros(0), np.zeros(0), np.zeros(0, dtype=int)
+    st, en, lab = _merge_circular(lo, hi, length, min_gap)
+    if st.size == 1 and en[0] - st[0] >= length - min_gap:
+        raise ValueError(
+            f'robot {r}: its whole path lies inside collision zones (Remark 5); '
+            'it could never leave a zone')
+    return st, en, lab
+
+
+def _team_zones_result(paths, lengths, rad, starts, ends, offs, comp, edges):
+    """
+    Return the :class:`CollisionZones` of merged intervals and their graph components.
+
+    ``comp[offs[r] + k]`` is the component (zone) of interval ``k`` of robot ``r``; ``edges``
+    the collision-graph edges. ``lengths`` and ``rad`` are made read-only (they are owned).
+    """
+    n = len(paths)
+    zone_of = tuple(comp[offs[r]:offs[r + 1]].astype(int) for r in range(n))
+    for a in (lengths, rad):
+        a.setflags(write=False)
+    return CollisionZones(
+        paths=tuple(paths), lengths=lengths, safety_radii=rad, starts=tuple(starts),
+        ends=tuple(ends), zone_of=zone_of, n_zones=int(comp.max() + 1) if comp.size else 0,
+        graph_edges=np.asarray(edges).astype(int).reshape(-1, 4))
+
+
 @dataclass(frozen=True)
 class CollisionZones:
     """
@@ -290,6 +335,12 @@ class CollisionZones:
         Number of zones.
     graph_edges : (E, 4) int ndarray
         Collision-graph edges ``(r, k, r', k')`` with ``r < r'``.
+
+    Notes
+    -----
+    The methods taking ``(r, pos)`` take a robot index ``r`` and arc lengths ``pos`` [m]
+    of any shape and any real value (taken modulo ``L_r``); their results have the shape
+    of ``pos`` (with a trailing axis of 2 for points).
 
     """
 
@@ -399,21 +450,7 @@ class CollisionZones:
             / self.lengths[r]
 
     def point(self, r, pos):
-        """
-        Return the positions ``psi_r(s)`` [m] of robot r at arc lengths ``pos``.
-
-        Parameters
-        ----------
-        r : int
-            Robot index.
-        pos : array_like
-            Arc lengths [m].
-
-        Returns
-        -------
-        (..., 2) ndarray
-
-        """
+        """Return the positions ``psi_r(s)`` [m], shape ``(..., 2)``, of robot r at ``pos``."""
         return path_point(self.paths[r], pos)
 
 
@@ -463,6 +500,7 @@ def compute_collision_zones(paths, safety_radii, *, min_gap=1e-6, tol=1e-9,
     Returns
     -------
     CollisionZones
+        The intervals of every ``P_r``, their zones and the collision graph.
 
     Raises
     ------
@@ -474,11 +512,7 @@ def compute_collision_zones(paths, safety_radii, *, min_gap=1e-6, tol=1e-9,
     ps = [as_closed_path(p, explicit_closure=explicit_closure, name=f'robot {r}')
           for r, p in enumerate(paths)]
     n = len(ps)
-    if n < 1:
-        raise ValueError('paths: need at least one robot')
-    rad = np.broadcast_to(np.asarray(safety_radii, dtype=float), (n,)).copy()
-    if not np.all(np.isfinite(rad)) or np.any(rad <= 0):
-        raise ValueError(f'safety_radii: must be finite and > 0, got {rad.tolist()}')
+    rad = _team_radii(n, safety_radii)
     if min_gap < 0 or tol < 0:
         raise ValueError(f'min_gap and tol must be >= 0, got {min_gap}, {tol}')
     segs = [_segments(p) for p in ps]
@@ -499,18 +533,9 @@ def compute_collision_zones(paths, safety_radii, *, min_gap=1e-6, tol=1e-9,
             pairs.append((r, ia, r2, ib, ja.size))
     starts, ends, labels = [], [], []
     for r in range(n):
-        if not raw[r]:
-            starts.append(np.zeros(0))
-            ends.append(np.zeros(0))
-            labels.append(np.zeros(0, dtype=int))
-            continue
-        lo = np.concatenate([x[0] for x in raw[r]])
-        hi = np.concatenate([x[1] for x in raw[r]])
-        st, en, lab = _merge_circular(lo, hi, lengths[r], min_gap)
-        if st.size == 1 and en[0] - st[0] >= lengths[r] - min_gap:
-            raise ValueError(
-                f'robot {r}: its whole path lies inside collision zones (Remark 5); '
-                'it could never leave a zone')
+        lo = np.concatenate([x[0] for x in raw[r]] or [np.zeros(0)])
+        hi = np.concatenate([x[1] for x in raw[r]] or [np.zeros(0)])
+        st, en, lab = _robot_intervals(r, lo, hi, lengths[r], min_gap)
         starts.append(st)
         ends.append(en)
         labels.append(lab)
@@ -535,13 +560,8 @@ def compute_collision_zones(paths, safety_radii, *, min_gap=1e-6, tol=1e-9,
                 parent[x] = y
     roots = np.array([find(x) for x in range(offs[-1])], dtype=int)
     _, comp = np.unique(roots, return_inverse=True)
-    zone_of = tuple(comp[offs[r]:offs[r + 1]].astype(int) for r in range(n))
-    for a in (lengths, rad):
-        a.setflags(write=False)
-    return CollisionZones(
-        paths=tuple(ps), lengths=lengths, safety_radii=rad, starts=tuple(starts),
-        ends=tuple(ends), zone_of=zone_of, n_zones=int(comp.max() + 1) if comp.size else 0,
-        graph_edges=np.array(sorted(edges), dtype=int).reshape(-1, 4))
+    return _team_zones_result(ps, lengths, rad, starts, ends, offs, comp,
+                              np.array(sorted(edges), dtype=int))
 
 
 def check_starts(zones, starts):

@@ -117,8 +117,8 @@ import numpy as np
 
 from .arbiter import Arbiter, CONTINUE, creates_cycle, POLICIES
 from .collision_zones import (
-    _line_capsule, _merge_circular, _segment_pair_closest, _segments, as_closed_path,
-    CollisionZones, PathTiming)
+    _line_capsule, _robot_intervals, _segment_pair_closest, _segments, _team_radii,
+    _team_zones_result, as_closed_path, PathTiming)
 from .errors import ConfigError
 
 __all__ = ['team_zones', 'arc_positions', 'ReshapingArbiter', 'ReshapingRun', 'random_team',
@@ -175,6 +175,7 @@ def team_zones(paths, safety_radii, *, min_gap=1e-6, tol=1e-9):
     Returns
     -------
     CollisionZones
+        The team's intervals, zones and collision graph.
 
     Raises
     ------
@@ -184,15 +185,10 @@ def team_zones(paths, safety_radii, *, min_gap=1e-6, tol=1e-9):
     """
     ps = [_closed(p, r) for r, p in enumerate(paths)]
     n = len(ps)
-    if n < 1:
-        raise ValueError('paths: need at least one robot')
-    rad = np.broadcast_to(np.asarray(safety_radii, dtype=float), (n,)).copy()
-    if not np.all(np.isfinite(rad)) or np.any(rad <= 0):
-        raise ValueError(f'safety_radii: must be finite and > 0, got {rad.tolist()}')
+    rad = _team_radii(n, safety_radii)
     segs = [_segments(p) for p in ps]
     lengths = np.array([s[3][-1] for s in segs])
     owner = np.concatenate([np.full(len(p), r) for r, p in enumerate(ps)])
-    local = np.concatenate([np.arange(len(p)) for p in ps])
     A = np.concatenate([s[0] for s in segs])
     U = np.concatenate([s[1] for s in segs])
     la = np.concatenate([s[2] for s in segs])
@@ -224,15 +220,7 @@ def team_zones(paths, safety_radii, *, min_gap=1e-6, tol=1e-9):
     starts, ends = [], []
     for r in range(n):
         m = side_r == r
-        if not m.any():
-            starts.append(np.zeros(0))
-            ends.append(np.zeros(0))
-            continue
-        st, en, lab = _merge_circular(side_lo[m], side_hi[m], lengths[r], min_gap)
-        if st.size == 1 and en[0] - st[0] >= lengths[r] - min_gap:
-            raise ValueError(
-                f'robot {r}: its whole path lies inside collision zones (Remark 5); '
-                'it could never leave a zone')
+        st, en, lab = _robot_intervals(r, side_lo[m], side_hi[m], lengths[r], min_gap)
         starts.append(st)
         ends.append(en)
         side_lab[m] = lab
@@ -255,7 +243,6 @@ def team_zones(paths, safety_radii, *, min_gap=1e-6, tol=1e-9):
             parent = new
     roots = parent
     _, comp = np.unique(roots, return_inverse=True)
-    zone_of = tuple(comp[offs[r]:offs[r + 1]].astype(int) for r in range(n))
     ra, rb = owner[ia], owner[ib]
     ka, kb = side_lab[:na], side_lab[na:]
     swap = ra > rb
@@ -263,13 +250,7 @@ def team_zones(paths, safety_radii, *, min_gap=1e-6, tol=1e-9):
                   np.where(swap, ra, rb), np.where(swap, ka, kb)], 1) if na else \
         np.zeros((0, 4), dtype=int)
     edges = np.unique(e, axis=0) if na else e
-    for a in (lengths, rad):
-        a.setflags(write=False)
-    del local
-    return CollisionZones(
-        paths=tuple(ps), lengths=lengths, safety_radii=rad, starts=tuple(starts),
-        ends=tuple(ends), zone_of=zone_of, n_zones=int(comp.max() + 1) if comp.size else 0,
-        graph_edges=edges.astype(int).reshape(-1, 4))
+    return _team_zones_result(ps, lengths, rad, starts, ends, offs, comp, edges)
 
 
 def team_phi_estimate(team):
