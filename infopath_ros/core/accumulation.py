@@ -125,7 +125,14 @@ def coverage_indicators(positions, pois, rho):
     return d2 <= (r ** 2)[None, :, None]
 
 
-def _consumption_matrix(c, n, m):
+def _broadcast_consumption(c, n, m):
+    """
+    Return the consumption rates ``c_{r,i}`` of (6.1) as an ``(n, m)`` array (robot, POI).
+
+    Accepted: a scalar (every robot, every POI), ``(n,)`` (one rate per robot), ``(m,)``
+    when ``n == 1`` (one robot, a rate per POI) or ``(n, m)``. Only the shape is checked;
+    the callers check the values (the field allows ``c = 0``, the speed LPs need ``c > 0``).
+    """
     cc = np.asarray(c, dtype=float)
     if cc.ndim == 0:
         cc = np.full((n, m), float(cc))
@@ -135,6 +142,11 @@ def _consumption_matrix(c, n, m):
         cc = cc[None, :]
     if cc.shape != (n, m):
         raise ConfigError('c', f'shape {cc.shape}', f'expected a scalar, ({n},) or ({n}, {m})')
+    return cc
+
+
+def _consumption_matrix(c, n, m):
+    cc = _broadcast_consumption(c, n, m)
     _finite(cc, 'c')
     if np.any(cc < 0):
         raise ConfigError('c', float(cc[cc < 0][0]), 'consumption rates must be >= 0')

@@ -55,6 +55,7 @@ import osqp
 from scipy import sparse
 from scipy.optimize import linprog
 
+from .accumulation import _broadcast_consumption
 from .coverage import chord_pairs, covered_arcs
 from .errors import ConfigError
 
@@ -364,17 +365,7 @@ def _phi(phi, m, name='phi'):
 
 
 def _consumption(c, team, phi=None):
-    n, m = team.n_robots, team.n_pois
-    cc = np.asarray(c, dtype=float)
-    if cc.ndim == 0:
-        cc = np.full((n, m), float(cc))
-    elif cc.ndim == 1 and cc.shape[0] == n:
-        cc = np.repeat(cc[:, None], m, axis=1)
-    elif cc.ndim == 1 and n == 1 and cc.shape[0] == m:
-        cc = cc[None, :]
-    elif cc.shape != (n, m):
-        raise ConfigError('c', f'shape {cc.shape}',
-                          f'expected a scalar, ({n},) or ({n}, {m})')
+    cc = _broadcast_consumption(c, team.n_robots, team.n_pois)
     _check_finite(cc, 'c')
     if np.any(cc <= 0):
         r, i = np.argwhere(cc <= 0)[0]
