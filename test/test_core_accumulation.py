@@ -14,6 +14,7 @@
 
 """Tests of the accumulation field (6.1), path motion and the persistent switch (3.4)."""
 
+from _fixtures import single_instance, two_instance
 from infopath_ros.core.accumulation import (
     coverage_indicators, persistent_switch, positions_on_path, simulate_accumulation,
     simulate_profiles, SwitchState,
@@ -22,20 +23,6 @@ from infopath_ros.core.errors import ConfigError
 from infopath_ros.core.speed_lp import margin_of_profile, solve_max_margin
 import numpy as np
 import pytest
-
-
-def _circle(centre, radius, n):
-    th = np.linspace(0, 2 * np.pi, n + 1)[:-1]
-    return np.c_[centre[0] + radius * np.cos(th), centre[1] + radius * np.sin(th)]
-
-
-def _single_instance(seed=7):
-    rng = np.random.default_rng(seed)
-    path = _circle((0.5, 0.5), 0.35, 40)
-    ang = rng.uniform(0, 2 * np.pi, 10)
-    rad = 0.35 + rng.uniform(-0.07, 0.07, 10)
-    pois = np.c_[0.5 + rad * np.cos(ang), 0.5 + rad * np.sin(ang)]
-    return path, pois, rng.uniform(0.5, 1.5, 10)
 
 
 def _lindley_loop(phi, c, covered, dt, z0):
@@ -65,7 +52,8 @@ def test_lindley_closed_form_matches_a_plain_loop():
 
 def test_field_is_bounded_when_the_margin_is_positive():
     """LP-S profile (S* > 0): from Z0 = 20 the excess decays and per-period peaks settle."""
-    path, pois, phi = _single_instance()
+    inst = single_instance()
+    path, pois, phi = inst['paths'][0], inst['pois'], inst['phi']
     prof = solve_max_margin([path], pois, phi, 12.0, 0.1, 0.1, 1.0)
     assert prof.margin > 0
     period = prof.periods[0]
@@ -83,7 +71,8 @@ def test_field_is_bounded_when_the_margin_is_positive():
 
 def test_field_grows_at_rate_max_s_when_the_margin_is_negative():
     """Uniform v_max (S < 0): per-period peaks grow at -S = max_i s_i, to 0.5 %."""
-    path, pois, phi = _single_instance()
+    inst = single_instance()
+    path, pois, phi = inst['paths'][0], inst['pois'], inst['phi']
     rep = margin_of_profile([path], 1.0, pois, phi, 12.0, 0.1)
     assert rep.margin < 0
     period = rep.periods[0]
@@ -98,14 +87,8 @@ def test_field_grows_at_rate_max_s_when_the_margin_is_negative():
 def test_two_robots_stay_below_the_phase_free_bound():
     """§1.3: any phases give Z_i <= B_i = sup_w [phi_i w - sum_r c tau floor(w/T_r)]."""
     rng = np.random.default_rng(7)
-    paths = [_circle((0.38, 0.5), 0.25, 40), _circle((0.62, 0.5), 0.25, 40)]
-    centres = np.array([[0.38, 0.5], [0.62, 0.5]])
-    which = rng.integers(0, 2, 10)
-    ang = rng.uniform(0, 2 * np.pi, 10)
-    pois = centres[which] + (0.25 + rng.uniform(-0.05, 0.05, 10))[:, None] * np.c_[
-        np.cos(ang), np.sin(ang)]
-    phi = rng.uniform(0.5, 1.5, 10)
-    c = np.array([12.0, 9.0])
+    inst = two_instance(rng)        # the phases below continue the same draws
+    paths, pois, phi, c = inst['paths'], inst['pois'], inst['phi'], inst['c']
     prof = solve_max_margin(paths, pois, phi, c, 0.1, 0.1, 1.0)
     assert prof.margin > 0
     rep = margin_of_profile(paths, prof.speeds, pois, phi, c, 0.1)

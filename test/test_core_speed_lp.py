@@ -14,6 +14,7 @@
 
 """Tests of the speed-profile LPs (SPEEDLP §2-§8, SPEC §6)."""
 
+from _fixtures import single_instance, two_instance
 from infopath_ros.core.accumulation import simulate_profiles
 from infopath_ros.core.coverage import chord_lengths, covered_arcs
 from infopath_ros.core.errors import ConfigError
@@ -25,37 +26,6 @@ import numpy as np
 import osqp
 import pytest
 from scipy import sparse
-
-
-def _circle(centre, radius, n):
-    th = np.linspace(0, 2 * np.pi, n + 1)[:-1]
-    return np.c_[centre[0] + radius * np.cos(th), centre[1] + radius * np.sin(th)]
-
-
-def _single_instance(seed=7):
-    """SPEEDLP §6 single-robot set-up (the POIs are random, so only its spirit)."""
-    rng = np.random.default_rng(seed)
-    path = _circle((0.5, 0.5), 0.35, 40)
-    ang = rng.uniform(0, 2 * np.pi, 10)
-    rad = 0.35 + rng.uniform(-0.07, 0.07, 10)
-    pois = np.c_[0.5 + rad * np.cos(ang), 0.5 + rad * np.sin(ang)]
-    phi = rng.uniform(0.5, 1.5, 10)
-    return {'paths': [path], 'pois': pois, 'phi': phi, 'c': 12.0,
-            'rho': 0.1, 'v_min': 0.1, 'v_max': 1.0}
-
-
-def _two_instance(seed=7):
-    """SPEEDLP §6 two-robot set-up: two overlapping circles, c_A = 12, c_B = 9."""
-    rng = np.random.default_rng(seed)
-    centres = np.array([[0.38, 0.5], [0.62, 0.5]])
-    paths = [_circle(centres[0], 0.25, 40), _circle(centres[1], 0.25, 40)]
-    which = rng.integers(0, 2, 10)
-    ang = rng.uniform(0, 2 * np.pi, 10)
-    rad = 0.25 + rng.uniform(-0.05, 0.05, 10)
-    pois = centres[which] + rad[:, None] * np.c_[np.cos(ang), np.sin(ang)]
-    phi = rng.uniform(0.5, 1.5, 10)
-    return {'paths': paths, 'pois': pois, 'phi': phi, 'c': np.array([12.0, 9.0]), 'rho': 0.1,
-            'v_min': 0.1, 'v_max': 1.0}
 
 
 def _solve(inst, **kw):
@@ -81,7 +51,7 @@ def _fd_margin_gradient(inst, coords, step=1e-6):
 
 def test_lp_beats_uniform_vmax_and_its_margin_is_the_flown_margin():
     """§6: uniform v_max is unstable (S < 0), the LP's profile has S* > 0 (to 1e-12)."""
-    inst = _single_instance()
+    inst = single_instance()
     prof = _solve(inst)
     assert prof.status == LPStatus.OK and prof.ok and prof.source == 'lp-s'
     uni = margin_of_profile(inst['paths'], 1.0, inst['pois'], inst['phi'], 12.0, 0.1)
@@ -100,7 +70,7 @@ def test_lp_beats_uniform_vmax_and_its_margin_is_the_flown_margin():
 
 def test_scale_invariance_of_the_margin():
     """§2.3: scaling both speed limits by 3 leaves S* unchanged to 1e-9; T scales by 1/3."""
-    inst = _single_instance(seed=2)
+    inst = single_instance(seed=2)
     base = _solve(inst)
     fast = _solve(dict(inst, v_min=0.3, v_max=3.0))
     assert abs(fast.margin - base.margin) < 1e-9
@@ -190,7 +160,7 @@ def _osqp_lp(inst):
 
 def test_lp_optimum_and_duals_match_an_independent_osqp_solve():
     """OSQP (polished) on the plain LP: |dS| < 1e-8, |d lam| < 1e-6, |d mu| < 1e-6."""
-    inst = _single_instance()
+    inst = single_instance()
     prof = _solve(inst)
     res, lam, mu = _osqp_lp(inst)
     assert res.info.status == 'solved' and res.info.status_polish == 1
@@ -201,7 +171,7 @@ def test_lp_optimum_and_duals_match_an_independent_osqp_solve():
 
 def test_dual_identities():
     """sum(lam) = 1, strong duality S* = sum(mu) - phi.lam, complementary slackness."""
-    for inst in (_single_instance(), _two_instance()):
+    for inst in (single_instance(), two_instance()):
         prof = _solve(inst)
         assert np.all(prof.lam >= -1e-12)
         np.testing.assert_allclose(prof.lam.sum(), 1.0, atol=1e-9)
@@ -214,7 +184,7 @@ def test_dual_identities():
 
 def test_margin_derivative_wrt_phi_is_minus_lambda():
     """dS*/dphi = -lam vs central FD of re-solved LPs (h = 1e-6): abs error < 1e-6."""
-    inst = _single_instance()
+    inst = single_instance()
     prof = _solve(inst, with_gradient=True)
     np.testing.assert_allclose(prof.gradient.phi, -prof.lam, rtol=0, atol=0)
     fd = []
@@ -230,7 +200,7 @@ def test_margin_derivative_wrt_phi_is_minus_lambda():
 
 def test_waypoint_gradient_matches_finite_differences_single_robot():
     """Envelope gradient vs central FD of re-solved LPs (h = 1e-6): relative error < 1e-6."""
-    inst = _single_instance()
+    inst = single_instance()
     prof = _solve(inst, with_gradient=True)
     grad = prof.gradient.waypoints[0]
     coords = [(0, k, d) for k in range(40) for d in range(2)]
@@ -244,7 +214,7 @@ def test_waypoint_gradient_matches_finite_differences_single_robot():
 
 def test_waypoint_gradient_matches_finite_differences_two_robots():
     """Two robots with different c: gradient vs FD on 24 coordinates, relative error < 1e-6."""
-    inst = _two_instance()
+    inst = two_instance()
     prof = _solve(inst, with_gradient=True)
     rng = np.random.default_rng(5)
     coords = [(int(r), int(k), int(d)) for r, k, d in
@@ -260,7 +230,7 @@ def test_waypoint_gradient_matches_finite_differences_two_robots():
 
 def test_c_per_robot_per_poi_matches_scalar_broadcast():
     """Give the same optimum (1e-12) with c as (N, m) equal to the per-robot values."""
-    inst = _two_instance()
+    inst = two_instance()
     a = _solve(inst)
     b = _solve(dict(inst, c=np.repeat(inst['c'][:, None], 10, axis=1)))
     assert abs(a.margin - b.margin) < 1e-12
@@ -268,7 +238,7 @@ def test_c_per_robot_per_poi_matches_scalar_broadcast():
 
 def test_per_segment_speed_limits_are_respected():
     """A slower v_max on a few segments is obeyed by the LP's profile."""
-    inst = _single_instance()
+    inst = single_instance()
     vmax = np.ones(40)
     vmax[5:15] = 0.4
     prof = _solve(dict(inst, v_max=[vmax]))
@@ -285,7 +255,7 @@ def test_per_segment_speed_limits_are_respected():
 
 def test_pois_with_nonpositive_phi_are_dropped():
     """Adding POIs with phi = 0 and phi < 0 leaves S* unchanged; they get lam = 0."""
-    inst = _single_instance()
+    inst = single_instance()
     base = _solve(inst)
     pois = np.vstack([inst['pois'], [[0.85, 0.5], [0.5, 0.85]]])
     phi = np.r_[inst['phi'], 0.0, -1.0]
@@ -297,7 +267,7 @@ def test_pois_with_nonpositive_phi_are_dropped():
 
 def test_no_positive_phi_gives_infinite_margin_and_vmax():
     """All phi <= 0: status OK, margin +inf, v_max everywhere, zero gradient."""
-    inst = _single_instance()
+    inst = single_instance()
     prof = _solve(dict(inst, phi=np.zeros(10)), with_gradient=True)
     assert prof.ok and prof.margin == np.inf
     np.testing.assert_allclose(prof.speeds[0], 1.0)
@@ -306,7 +276,7 @@ def test_no_positive_phi_gives_infinite_margin_and_vmax():
 
 def test_uncovered_poi_is_flagged_and_forces_the_margin():
     """A POI no path reaches forces S* = -phi_far exactly; it is flagged; gradient is zero."""
-    inst = _single_instance()
+    inst = single_instance()
     pois = np.vstack([inst['pois'], [[0.5, 0.5]]])      # circle centre, 0.35 > rho away
     phi = np.r_[inst['phi'], 0.9]
     prof = _solve(dict(inst, pois=pois, phi=phi), with_gradient=True)
@@ -324,7 +294,7 @@ def test_uncovered_poi_is_flagged_and_forces_the_margin():
 
 def test_min_peak_lp_keeps_the_margin_and_predicts_simulated_peaks():
     """LP-Z, sigma = 0.5 S*: margin >= sigma; predicted peaks vs simulation within 1e-3."""
-    inst = _single_instance()
+    inst = single_instance()
     s_star = _solve(inst).margin
     sigma = 0.5 * s_star
     prof = solve_min_peak(inst['paths'][0], inst['pois'], inst['phi'], 12.0, 0.1, 0.1, 1.0,
@@ -346,7 +316,7 @@ def test_min_peak_lp_keeps_the_margin_and_predicts_simulated_peaks():
 
 def test_min_peak_is_never_worse_than_the_max_margin_profile():
     """LP-Z with sigma < S* has peak <= the LP-S profile's peak; sigma > S* is infeasible."""
-    inst = _single_instance()
+    inst = single_instance()
     lps = _solve(inst)
     lps_peak = steady_state_peaks(inst['paths'][0], lps.speeds[0], inst['pois'], inst['phi'],
                                   12.0, 0.1).max()
@@ -389,7 +359,7 @@ def test_peaks_of_a_multi_arc_path_match_simulation():
 
 def test_smooth_profile_keeps_the_margin_and_is_smoother():
     """OSQP accepted: margin >= (1-eps) S* - 1e-3 S*, periods kept, less total variation."""
-    inst = _single_instance()
+    inst = single_instance()
     lp = _solve(inst)
     sm = smooth_profile(inst['paths'], lp, inst['pois'], inst['phi'], 12.0, 0.1, 0.1, 1.0,
                         eps=0.05)
@@ -414,7 +384,7 @@ def test_smooth_profile_keeps_the_margin_and_is_smoother():
 
 def test_smooth_profile_falls_back_to_the_lp_vertex_when_osqp_fails():
     """OSQP stopped after 1 iteration: the LP vertex is flown and its margin reported."""
-    inst = _single_instance()
+    inst = single_instance()
     lp = _solve(inst)
     sm = smooth_profile(inst['paths'], lp, inst['pois'], inst['phi'], 12.0, 0.1, 0.1, 1.0,
                         max_iter=1)
@@ -429,7 +399,7 @@ def test_smooth_profile_falls_back_to_the_lp_vertex_when_osqp_fails():
 
 def test_team_profiles_fly_own_component_of_own_estimate():
     """Robot r flies component r of the LP solved with phi_hat_r; gradients from that LP."""
-    inst = _two_instance()
+    inst = two_instance()
     rng = np.random.default_rng(8)
     est = np.vstack([inst['phi'], inst['phi'] * rng.uniform(0.7, 1.3, 10)])
     team = team_profiles(inst['paths'], inst['pois'], est, inst['c'], 0.1, 0.1, 1.0,
@@ -478,14 +448,14 @@ def test_team_profiles_fly_own_component_of_own_estimate():
 ])
 def test_bad_inputs_raise_naming_the_field(change, field):
     """Every bad input raises a ValueError (ConfigError) whose message names the field."""
-    inst = dict(_single_instance(), **change)
+    inst = dict(single_instance(), **change)
     with pytest.raises(ValueError, match=field):
         _solve(inst)
 
 
 def test_bad_inputs_of_the_other_entry_points():
     """LP-Z margin, smoothing eps, gradient of a non-LP-S profile, team estimate shape."""
-    inst = _single_instance()
+    inst = single_instance()
     lp = _solve(inst)
     with pytest.raises(ConfigError, match='margin'):
         solve_min_peak(inst['paths'][0], inst['pois'], inst['phi'], 12.0, 0.1, 0.1, 1.0,
@@ -506,7 +476,7 @@ def test_bad_inputs_of_the_other_entry_points():
 
 def test_inputs_are_not_mutated():
     """Paths, POIs, phi and limit arrays come back unchanged."""
-    inst = _two_instance()
+    inst = two_instance()
     vmax = [np.ones(40), np.ones(40)]
     copies = [p.copy() for p in inst['paths']], inst['pois'].copy(), inst['phi'].copy()
     prof = _solve(dict(inst, v_max=vmax), with_gradient=True)
@@ -520,9 +490,9 @@ def test_inputs_are_not_mutated():
 def test_direct_highs_path_agrees_with_linprog(monkeypatch):
     """The bundled-HiGHS fast path and scipy.optimize.linprog give the same LP answers."""
     import infopath_ros.core.speed_lp as mod
-    inst = _two_instance()
+    inst = two_instance()
     fast = _solve(inst, with_gradient=True)
-    single = _single_instance()
+    single = single_instance()
     z_fast = solve_min_peak(single['paths'][0], single['pois'], single['phi'], 12.0, 0.1,
                             0.1, 1.0, margin=0.2)
     bad_fast = solve_min_peak(single['paths'][0], single['pois'], single['phi'], 12.0, 0.1,
@@ -546,7 +516,7 @@ def test_direct_highs_path_agrees_with_linprog(monkeypatch):
 
 def test_zero_length_segment_changes_nothing():
     """A duplicated waypoint (zero-length segment) leaves S*, periods and gradients intact."""
-    inst = _single_instance()
+    inst = single_instance()
     base = _solve(inst, with_gradient=True)
     path = np.insert(inst['paths'][0], 7, inst['paths'][0][7], axis=0)
     dup = _solve(dict(inst, paths=[path]), with_gradient=True)

@@ -1,0 +1,107 @@
+# Copyright 2026 The infopath_ros authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+Set-ups shared by the accumulation and speed-LP tests (SPEEDLP §6's instances).
+
+Not a test module (pytest collects ``test_*.py`` only); the tests import it by name, as
+pytest puts this directory on ``sys.path``.
+"""
+
+import numpy as np
+
+
+def circle(centre, radius, n):
+    """
+    Return ``n`` waypoints evenly spaced on a circle, counter-clockwise from angle 0.
+
+    Parameters
+    ----------
+    centre : (2,) array_like
+        Centre [m].
+    radius : float
+        Radius [m].
+    n : int
+        Number of waypoints.
+
+    Returns
+    -------
+    (n, 2) ndarray
+        The waypoints [m] (the closing repeat is not included).
+
+    """
+    th = np.linspace(0, 2 * np.pi, n + 1)[:-1]
+    return np.c_[centre[0] + radius * np.cos(th), centre[1] + radius * np.sin(th)]
+
+
+def single_instance(seed=7):
+    """
+    Return SPEEDLP §6's single-robot set-up (the POIs are random, so only its spirit).
+
+    One robot on a 40-waypoint circle of radius 0.35 about (0.5, 0.5), ten POIs within
+    0.07 of it and production rates in [0.5, 1.5].
+
+    Parameters
+    ----------
+    seed : int or numpy.random.Generator
+        Seed, or a generator to draw from (it is advanced; the draws are the POI angles,
+        the POI radii, then ``phi``).
+
+    Returns
+    -------
+    dict
+        Keys ``paths`` (a list of one path), ``pois``, ``phi``, ``c``, ``rho``, ``v_min``
+        and ``v_max``: the arguments of ``solve_max_margin``.
+
+    """
+    rng = np.random.default_rng(seed)
+    path = circle((0.5, 0.5), 0.35, 40)
+    ang = rng.uniform(0, 2 * np.pi, 10)
+    rad = 0.35 + rng.uniform(-0.07, 0.07, 10)
+    pois = np.c_[0.5 + rad * np.cos(ang), 0.5 + rad * np.sin(ang)]
+    phi = rng.uniform(0.5, 1.5, 10)
+    return {'paths': [path], 'pois': pois, 'phi': phi, 'c': 12.0,
+            'rho': 0.1, 'v_min': 0.1, 'v_max': 1.0}
+
+
+def two_instance(seed=7):
+    """
+    Return SPEEDLP §6's two-robot set-up: two overlapping circles, ``c_A = 12``, ``c_B = 9``.
+
+    Circles of radius 0.25 about (0.38, 0.5) and (0.62, 0.5), 40 waypoints each; each of
+    ten POIs lies within 0.05 of one of them, with production rates in [0.5, 1.5].
+
+    Parameters
+    ----------
+    seed : int or numpy.random.Generator
+        Seed, or a generator to draw from (it is advanced; the draws are the POIs'
+        circles, angles and radii, then ``phi``).
+
+    Returns
+    -------
+    dict
+        The keys of :func:`single_instance`, ``paths`` holding two paths and ``c`` one rate
+        per robot.
+
+    """
+    rng = np.random.default_rng(seed)
+    centres = np.array([[0.38, 0.5], [0.62, 0.5]])
+    paths = [circle(centres[0], 0.25, 40), circle(centres[1], 0.25, 40)]
+    which = rng.integers(0, 2, 10)
+    ang = rng.uniform(0, 2 * np.pi, 10)
+    rad = 0.25 + rng.uniform(-0.05, 0.05, 10)
+    pois = centres[which] + rad[:, None] * np.c_[np.cos(ang), np.sin(ang)]
+    phi = rng.uniform(0.5, 1.5, 10)
+    return {'paths': paths, 'pois': pois, 'phi': phi, 'c': np.array([12.0, 9.0]), 'rho': 0.1,
+            'v_min': 0.1, 'v_max': 1.0}
