@@ -230,7 +230,44 @@ class _Link:
         return self.partner if self.partner is not None else self.default_remote
 
 
-class SimVehicle:
+class _BackgroundRunner:
+    """
+    Start, stop and ``with`` of the real-time thread of a vehicle or a fleet.
+
+    A subclass sets ``self._thread = None`` and ``self._stop = threading.Event()`` and
+    defines ``_loop()`` (the real-time loop, until ``self._stop`` is set), the thread's
+    name ``_thread_name`` and ``close()`` (called on leaving a ``with`` block).
+    """
+
+    def _refuse_while_running(self):
+        """Refuse a manual step while the thread advances the simulation."""
+        if self._thread is not None:
+            raise RuntimeError('step() while the real-time thread runs; call stop() first')
+
+    def start(self):
+        """Run in real time (times ``speedup``) on a background thread (no-op if running)."""
+        if self._thread is not None:
+            return
+        self._stop.clear()
+        self._thread = threading.Thread(target=self._loop, name=self._thread_name,
+                                        daemon=True)
+        self._thread.start()
+
+    def stop(self):
+        """Stop the background thread (if running)."""
+        if self._thread is not None:
+            self._stop.set()
+            self._thread.join(timeout=5.0)
+            self._thread = None
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+
+class SimVehicle(_BackgroundRunner):
     """
     One simulated PX4 SITL quadrotor on MAVLink (see the module docstring for the rules).
 
@@ -471,8 +508,7 @@ class SimVehicle:
             Whole ticks of ``1 / physics_rate_hz`` are run (at least one).
 
         """
-        if self._thread is not None:
-            raise RuntimeError('step() while the real-time thread runs; call stop() first')
+        self._refuse_while_running()
         n = max(1, int(round(float(duration_s) / self.dt)))
         for _ in range(n):
             self.poll()
@@ -484,22 +520,12 @@ class SimVehicle:
         while self.t + self.dt <= t_s + 1e-9:
             self._tick()
 
-    def start(self):
-        """Run in real time (times ``speedup``) on a background thread."""
-        if self._thread is not None:
-            return
-        self._stop.clear()
-        self._thread = threading.Thread(target=_run_loop, args=([self], self.speedup,
-                                                                self._stop, None),
-                                        name=f'sitl-{self.instance}', daemon=True)
-        self._thread.start()
+    @property
+    def _thread_name(self):
+        return f'sitl-{self.instance}'
 
-    def stop(self):
-        """Stop the real-time thread (if running)."""
-        if self._thread is not None:
-            self._stop.set()
-            self._thread.join(timeout=5.0)
-            self._thread = None
+    def _loop(self):
+        _run_loop([self], self.speedup, self._stop, None)
 
     def close(self):
         """Stop and close the sockets."""
@@ -507,12 +533,6 @@ class SimVehicle:
         for link in self.links:
             link.sock.close()
         self._closed = True
-
-    def __enter__(self):
-        return self
-
-    def __exit__(self, *exc):
-        self.close()
 
     # ------------------------------------------------------------------ state access
     def true_state(self):
@@ -1585,7 +1605,7 @@ def _run_loop(vehicles, speedup, stop, duration_s, *, lockstep=False):
         sel.close()
 
 
-class SimFleet:
+class SimFleet(_BackgroundRunner):
     """
     Several :class:`SimVehicle` instances driven by one thread.
 
@@ -1635,8 +1655,7 @@ class SimFleet:
 
     def step(self, duration_s):
         """Advance every vehicle by ``duration_s`` of simulated time, tick by tick."""
-        if self._thread is not None:
-            raise RuntimeError('step() while the real-time thread runs; call stop() first')
+        self._refuse_while_running()
         dt = min(v.dt for v in self.vehicles)
         for _ in range(max(1, int(round(float(duration_s) / dt)))):
             for v in self.vehicles:
@@ -1654,29 +1673,13 @@ class SimFleet:
         _run_loop(self.vehicles, self.speedup, stop_event or self._stop, duration_s,
                   lockstep=self.lockstep)
 
-    def start(self):
-        """Run in real time on a background thread."""
-        if self._thread is not None:
-            return
-        self._stop.clear()
-        self._thread = threading.Thread(target=self.run, name='sitl-fleet', daemon=True)
-        self._thread.start()
+    _thread_name = 'sitl-fleet'
 
-    def stop(self):
-        """Stop the background thread."""
-        if self._thread is not None:
-            self._stop.set()
-            self._thread.join(timeout=5.0)
-            self._thread = None
+    def _loop(self):
+        self.run()
 
     def close(self):
         """Stop and close every vehicle."""
         self.stop()
         for v in self.vehicles:
             v.close()
-
-    def __enter__(self):
-        return self
-
-    def __exit__(self, *exc):
-        self.close()
