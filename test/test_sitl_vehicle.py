@@ -105,6 +105,18 @@ def _vehicle(client=None, **kw):
     raise RuntimeError('no free instance port')
 
 
+def test_a_busy_port_is_an_oserror_for_a_vehicle_and_a_fleet():
+    """The constructors' clean-up after a failed bind lets the OSError through (callers retry)."""
+    held = _vehicle()
+    try:
+        with pytest.raises(OSError):
+            SimVehicle(held.instance, gcs=False, lockstep=True)
+        with pytest.raises(OSError):
+            SimFleet(1, first_instance=held.instance, gcs=False, lockstep=True)
+    finally:
+        held.close()
+
+
 class Rig:
     """A lockstep vehicle and a latched client, with helpers that advance simulated time."""
 

@@ -239,6 +239,11 @@ class _BackgroundRunner:
     name ``_thread_name`` and ``close()`` (called on leaving a ``with`` block).
     """
 
+    # A class default, so that a constructor failing before it sets ``_thread`` can still
+    # close() what it had opened and let its own error (the OSError of a busy port, on
+    # which callers retry) through, not an AttributeError.
+    _thread = None
+
     def _refuse_while_running(self):
         """Refuse a manual step while the thread advances the simulation."""
         if self._thread is not None:
