@@ -46,14 +46,16 @@ def dense(path, h):
     return s, path_point(p, s)
 
 
+def zones_and_samples(seed, rad, h):
+    """Return the zones of ``team`` (seeded) with radii ``rad`` and its paths, dense at h."""
+    paths = team(np.random.default_rng(seed))
+    return compute_collision_zones(paths, rad), [dense(p, h) for p in paths]
+
+
 @pytest.mark.parametrize('seed', [0, 1, 2])
 def test_zones_contain_every_sampled_collision(seed):
-    rng = np.random.default_rng(seed)
-    paths = team(rng)
     rad = np.array([0.02, 0.025, 0.03])
-    z = compute_collision_zones(paths, rad)
-    h = 2e-3
-    samples = [dense(p, h) for p in paths]
+    z, samples = zones_and_samples(seed, rad, 2e-3)
     for r in range(3):
         for r2 in range(r + 1, 3):
             (s1, p1), (s2, p2) = samples[r], samples[r2]
@@ -68,12 +70,9 @@ def test_zones_contain_every_sampled_collision(seed):
 @pytest.mark.parametrize('seed', [0, 3])
 def test_zone_intervals_are_tight(seed):
     """Every point of P_r collides with some point of another path (exact, not inflated)."""
-    rng = np.random.default_rng(seed)
-    paths = team(rng)
     rad = np.array([0.02, 0.025, 0.03])
-    z = compute_collision_zones(paths, rad)
     h = 5e-4
-    samples = [dense(p, h) for p in paths]
+    z, samples = zones_and_samples(seed, rad, h)
     for r in range(3):
         for a, b in zip(z.starts[r], z.ends[r]):
             s = np.linspace(a, b, 25)
@@ -88,11 +87,8 @@ def test_zone_intervals_are_tight(seed):
 
 
 def test_collision_graph_matches_brute_force():
-    rng = np.random.default_rng(5)
-    paths = team(rng)
     rad = 0.025
-    z = compute_collision_zones(paths, rad)
-    samples = [dense(p, 1e-3) for p in paths]
+    z, samples = zones_and_samples(5, rad, 1e-3)
     brute = set()
     for r in range(3):
         for r2 in range(r + 1, 3):
