@@ -51,6 +51,17 @@ _PERSIST_KEYS = {'rho', 'c', 'v_min', 'v_max', 'pois', 'tau_dwell', 'profile_eve
                  'smooth_eps', 'switching', 'guard'}
 _POI_KEYS = {'grid', 'points'}
 _COLLISION_KEYS = {'robot_radius', 'safety_radius', 'policy', 'continue_cost'}
+# Size limits. Decision (SPEC is silent): a value beyond them is a typo, not an experiment,
+# and would exhaust memory or time before anything runs. Each robot's adaptation keeps an
+# m x m matrix and solves with it every step, so m = MAX_BASIS_SIDE^2 = 1024 (8 MB per
+# robot); MAX_POI_SIDE^2 = 10^4 points of interest; MAX_WAYPOINTS per path (and zig-zag
+# passes). Lengths (sigma, rho_trunc) stay where their squares are normal floats, and
+# coordinates within +-1e6 m, where float differences of points still resolve 1e-10 m.
+MAX_BASIS_SIDE = 32
+MAX_POI_SIDE = 100
+MAX_WAYPOINTS = 10000
+MIN_LENGTH, MAX_LENGTH = 1e-9, 1e6
+MAX_COORDINATE = 1e6
 #: Stopping policies of SPEC §7 (names as in ``core.arbiter.POLICIES``).
 COLLISION_POLICIES = ('all_time', 'min_time', 'time_window1', 'time_window3', 'greedy')
 
@@ -241,7 +252,9 @@ def load_scenario(path, *, overrides=None):
     except OSError as exc:
         raise ConfigError('scenario', str(path), f'cannot read the file: {exc.strerror}') from exc
     except yaml.YAMLError as exc:
-        raise ConfigError('scenario', str(path), f'not valid YAML: {exc}') from exc
+        # PyYAML's message spans several lines (with a caret drawing): keep one.
+        raise ConfigError('scenario', str(path),
+                          f'not valid YAML: {" ".join(str(exc).split())}') from exc
     if not isinstance(data, dict):
         raise ConfigError('scenario', str(path), 'the file must hold a mapping')
     data = copy.deepcopy(data)
@@ -258,9 +271,19 @@ def parse_scenario(data):
     Raises
     ------
     ConfigError
-        On the first invalid entry, naming its dotted key and value.
+        On the first invalid entry, naming its dotted key and value. An array value
+        (from the core's own checks) is reported as a list, so the message is one line.
 
     """
+    try:
+        return _parse_scenario(data)
+    except ConfigError as exc:
+        if isinstance(exc.value, (np.ndarray, np.generic)):
+            raise ConfigError(exc.key, exc.value.tolist(), exc.reason) from None
+        raise
+
+
+def _parse_scenario(data):
     d = _mapping(data, 'scenario', _TOP_KEYS)
     raw = {}
     raw['name'] = _string(d.get('name', 'scenario'), 'name')
@@ -270,17 +293,29 @@ def parse_scenario(data):
 
     env = _mapping(_required(d, 'environment', 'environment'), 'environment', _ENV_KEYS)
     region_raw = env.get('region', [[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]])
-    region = Region(np.asarray(_number_array(region_raw, 'environment.region'), dtype=float))
+    corners = np.asarray(_number_array(region_raw, 'environment.region', bound=MAX_COORDINATE),
+                         dtype=float)
+    if corners.ndim == 2 and len(corners) > 1:
+        # A zero-length edge has no normal: Region.halfplanes would divide by zero.
+        same = np.flatnonzero(np.all(corners == np.roll(corners, -1, axis=0), axis=1))
+        if same.size:
+            i = min(int(same[0]) + 1, len(corners) - 1)
+            raise ConfigError(f'environment.region[{i}]', corners[i].tolist(),
+                              'repeats a neighbouring corner (do not close the polygon by '
+                              'repeating the first corner)')
+    region = Region(corners)
     basis_d = _mapping(_required(env, 'basis', 'environment.basis'), 'environment.basis',
                        _BASIS_KEYS)
     grid = _int_list(_required(basis_d, 'grid', 'environment.basis.grid'),
-                     'environment.basis.grid', length=2, lo=1)
-    sigma = _number(_required(basis_d, 'sigma', 'environment.basis.sigma'),
-                    'environment.basis.sigma', lo=0, lo_open=True)
-    rho_trunc = _number(_required(basis_d, 'rho_trunc', 'environment.basis.rho_trunc'),
-                        'environment.basis.rho_trunc', lo=0, lo_open=True)
+                     'environment.basis.grid', length=2, lo=1, hi=MAX_BASIS_SIDE)
+    sigma = _length(_required(basis_d, 'sigma', 'environment.basis.sigma'),
+                    'environment.basis.sigma')
+    rho_trunc = _length(_required(basis_d, 'rho_trunc', 'environment.basis.rho_trunc'),
+                        'environment.basis.rho_trunc')
     basis = TruncatedGaussianBasis.grid(region, grid, sigma, rho_trunc)
-    a_true = weights_from_mapping(_required(env, 'weights', 'environment.weights'), basis.size)
+    a_true = weights_from_mapping(_weights_as_floats(_required(env, 'weights',
+                                                               'environment.weights')),
+                                  basis.size)
     if not np.any(a_true > 0):
         raise ConfigError('environment.weights', env['weights'],
                           'at least one weight must be > 0 (an all-static field)')
@@ -441,7 +476,8 @@ def _parse_persistent(spec, n_robots, region, basis, a_true):
     if len(pd) != 1:
         raise ConfigError('persistent.pois', sorted(pd), "give exactly one of 'grid' or 'points'")
     if 'grid' in pd:
-        nx, ny = _int_list(pd['grid'], 'persistent.pois.grid', length=2, lo=1)
+        nx, ny = _int_list(pd['grid'], 'persistent.pois.grid', length=2, lo=1,
+                           hi=MAX_POI_SIDE)
         xmin, ymin, xmax, ymax = region.bounds
         xs = xmin + (np.arange(nx) + 0.5) * (xmax - xmin) / nx
         ys = ymin + (np.arange(ny) + 0.5) * (ymax - ymin) / ny
@@ -450,7 +486,8 @@ def _parse_persistent(spec, n_robots, region, basis, a_true):
         pois = pois[region.contains(pois)]
         raw_pois = {'grid': [nx, ny]}
     else:
-        pois = np.asarray(_number_array(pd['points'], 'persistent.pois.points'), dtype=float)
+        pois = np.asarray(_number_array(pd['points'], 'persistent.pois.points',
+                                        bound=MAX_COORDINATE), dtype=float)
         if pois.ndim != 2 or pois.shape[1] != 2:
             raise ConfigError('persistent.pois.points', pd['points'], 'must be a list of [x, y]')
         outside = np.flatnonzero(~region.contains(pois, tol=1e-9))
@@ -560,12 +597,15 @@ def _path(spec, key):
     if len(d) != 1:
         raise ConfigError(key, sorted(d), "give exactly one of 'waypoints' or 'zigzag'")
     if 'waypoints' in d:
-        return validate_path(_number_array(d['waypoints'], f'{key}.waypoints'),
-                             key=f'{key}.waypoints')
+        return validate_path(_number_array(d['waypoints'], f'{key}.waypoints',
+                                           bound=MAX_COORDINATE), key=f'{key}.waypoints')
     z = _mapping(d['zigzag'], f'{key}.zigzag', _ZIGZAG_KEYS)
-    box = _number_array(_required(z, 'box', f'{key}.zigzag.box'), f'{key}.zigzag.box')
-    return validate_path(zigzag(_required(z, 'n', f'{key}.zigzag.n'), box,
-                                rows=z.get('rows', 6), axis=z.get('axis', 'x'),
+    box = _number_array(_required(z, 'box', f'{key}.zigzag.box'), f'{key}.zigzag.box',
+                        bound=MAX_COORDINATE)
+    n = _integer(_required(z, 'n', f'{key}.zigzag.n'), f'{key}.zigzag.n', lo=3,
+                 hi=MAX_WAYPOINTS)
+    rows = _integer(z.get('rows', 6), f'{key}.zigzag.rows', lo=2, hi=MAX_WAYPOINTS)
+    return validate_path(zigzag(n, box, rows=rows, axis=z.get('axis', 'x'),
                                 key=f'{key}.zigzag'), key=key)
 
 
@@ -596,13 +636,24 @@ def _string(v, key):
 def _number(v, key, *, lo=None, hi=None, lo_open=False, hi_open=False):
     if isinstance(v, bool) or not isinstance(v, (int, float)):
         raise ConfigError(key, v, 'must be a number')
-    v = float(v)
+    try:
+        v = float(v)
+    except OverflowError:       # an integer beyond the float range (YAML reads any size)
+        raise ConfigError(key, v, 'must be finite') from None
     if not math.isfinite(v):
         raise ConfigError(key, v, 'must be finite')
     if lo is not None and (v < lo or (lo_open and v == lo)):
         raise ConfigError(key, v, f'must be {">" if lo_open else ">="} {lo}')
     if hi is not None and (v > hi or (hi_open and v == hi)):
         raise ConfigError(key, v, f'must be {"<" if hi_open else "<="} {hi}')
+    return v
+
+
+def _length(v, key):
+    """Read a length [m] in (0, MAX_LENGTH], at least MIN_LENGTH (its square must be normal)."""
+    v = _number(v, key, lo=0, lo_open=True, hi=MAX_LENGTH)
+    if v < MIN_LENGTH:
+        raise ConfigError(key, v, f'must be >= {MIN_LENGTH} m')
     return v
 
 
@@ -617,23 +668,51 @@ def _integer(v, key, *, lo=None, hi=None):
     return v
 
 
-def _int_list(v, key, *, length=None, lo=None):
+def _int_list(v, key, *, length=None, lo=None, hi=None):
     if not isinstance(v, list):
         raise ConfigError(key, v, 'must be a list of integers')
     if length is not None and len(v) != length:
         raise ConfigError(key, v, f'must have {length} entries')
-    return [_integer(x, f'{key}[{i}]', lo=lo) for i, x in enumerate(v)]
+    return [_integer(x, f'{key}[{i}]', lo=lo, hi=hi) for i, x in enumerate(v)]
 
 
-def _number_array(v, key):
+def _number_array(v, key, *, bound=None):
+    """
+    Read a non-empty list of numbers or of equally long lists of numbers.
+
+    ``bound`` limits ``|x|`` (coordinates: see ``MAX_COORDINATE``).
+    """
     if not isinstance(v, list) or not v:
         raise ConfigError(key, v, 'must be a non-empty list')
+    lim = {} if bound is None else {'lo': -bound, 'hi': bound}
+    nested = isinstance(v[0], list)
     out = []
     for i, x in enumerate(v):
-        if isinstance(x, list):
-            out.append([_number(y, f'{key}[{i}][{j}]') for j, y in enumerate(x)])
+        if isinstance(x, list) != nested or (nested and len(x) != len(v[0])):
+            like = f'a list of {len(v[0])} numbers' if nested else 'a number'
+            raise ConfigError(f'{key}[{i}]', x, f'must be {like}, like entry 0')
+        if nested:
+            out.append([_number(y, f'{key}[{i}][{j}]', **lim) for j, y in enumerate(x)])
         else:
-            out.append(_number(x, f'{key}[{i}]'))
+            out.append(_number(x, f'{key}[{i}]', **lim))
+    return out
+
+
+def _weights_as_floats(mapping):
+    """
+    Return the ``weights`` mapping with integer values as floats (or refuse them).
+
+    YAML reads integers of any size; beyond the float range they are not weights, and
+    numpy cannot even test them for finiteness. Everything else is left to
+    ``weights_from_mapping``.
+    """
+    if not isinstance(mapping, dict):
+        return mapping
+    out = {}
+    for k, v in mapping.items():
+        if isinstance(v, int) and not isinstance(v, bool):
+            v = _number(v, f'environment.weights.{k}')
+        out[k] = v
     return out
 
 
