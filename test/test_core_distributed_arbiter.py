@@ -21,6 +21,7 @@ the positions on the plane, zone occupancy from the swept arcs and the zone inte
 motion.
 """
 
+import heapq
 import os
 
 from infopath_ros.core.arbiter import find_cycle
@@ -200,7 +201,6 @@ class DuplicatingNetwork(LossyNetwork):
         for m in msgs:
             self._n += 1
             late = step + int(self.rng.integers(1, 12))
-            import heapq
             heapq.heappush(self._heap, (late, True, self._n, m))
 
 

@@ -105,11 +105,15 @@ target every ``retry_s``; acceptors forget a yield not polled for ``lease_s``.
 
 Zero delay. :class:`LossyNetwork` with ``delay_steps=0`` delivers in the same control
 period (in rounds until quiet, releases first), and agents request when the period's
-advance reaches the edge; then the protocol takes the central arbiter's decisions
-wherever those are made one robot at a time from step-start positions (Greedy always;
-Min-Time as long as no chain of yields and no multi-robot deferral is involved, e.g. on
-two robots). :func:`simulate_central` runs the central :class:`~.arbiter.Arbiter` with
-the same kinematics for comparison.
+advance reaches the edge. Then keys order simultaneous requests as the central
+arbiter's ``step`` orders its robots (woken first, then by the fraction of the advance),
+and a Min-Time decision sees times of one instant (the refresh), so the protocol takes
+the central arbiter's decisions: Greedy and Min-Time runs equal the central ones step
+for step on the six study sets (tested). Known exceptions: a yield the acceptor rule
+refuses but the central cycle check allows (a chain of yields), and two entering edges
+of one robot within one period's advance, contested in that period (requests go out one
+edge at a time). :func:`simulate_central` runs the central :class:`~.arbiter.Arbiter`
+with the same kinematics for comparison.
 
 Not covered: All-Time / Time-Window (they need every robot's coverage history in the
 grant; the message has no field for it yet) and paths that reshape (zones are fixed).
