@@ -64,8 +64,10 @@ from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescr
                                 ParameterType, SetParametersResult)
 import rclpy
 from rclpy.clock import Clock, ClockType
+from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
+from rclpy.parameter import Parameter as RosParameter
 
 from ..core.errors import ConfigError
 from ..qos import LATCHED
@@ -130,6 +132,16 @@ class Param:
             d.additional_constraints = '; '.join(extra)
         return d
 
+    def type_reason(self, value):
+        """Return why ``value`` is not of the parameter's ROS type, or None."""
+        want = RosParameter.Type.from_parameter_value(self.default)
+        got = RosParameter.Type.from_parameter_value(value)
+        if got == want:
+            return None
+        doubles = (RosParameter.Type.DOUBLE, RosParameter.Type.DOUBLE_ARRAY)
+        hint = ' (write 5.0, not 5)' if want in doubles else ''
+        return f'must be of type {want.name.lower()}, got {got.name.lower()}{hint}'
+
     def validate(self, value):
         """Return a reason to refuse ``value``, or None (the range is checked here too)."""
         if isinstance(value, (list, tuple)) and isinstance(self.default, (list, tuple)):
@@ -151,8 +163,9 @@ class Param:
 #: Parameters every node has.
 COMMON_PARAMS = (
     Param('dt', 0.01, 'Lock-step period [s] (the scenario dt)', lo=1e-4, hi=1.0),
+    # builtin_interfaces/Time.sec is an int32: no stamp after 2^31 s (January 2038).
     Param('epoch_s', 0.0, 'Time of step 0 [s] on the node clock: 0 with simulated time, '
-          'a wall-clock time otherwise', lo=0.0),
+          'a wall-clock time otherwise', lo=0.0, hi=2.1e9),
     Param('stale_timeout_s', 2.0, 'Inputs missing for this long [steady s] are reported '
           'STALE in the diagnostics', lo=0.01, hi=3600.0, read_only=False),
     Param('log_throttle_s', 5.0, 'At most one log line per this many seconds per topic '
@@ -206,8 +219,19 @@ class InfopathNode(Node):
         self._specs = {p.name: p for p in specs}
         values = {}
         for p in specs:
-            value = self.declare_parameter(p.name, p.default, p.descriptor()).value
-            reason = p.validate(value)
+            try:
+                value = self.declare_parameter(p.name, p.default, p.descriptor()).value
+            except (InvalidParameterTypeException, InvalidParameterValueException):
+                # rclpy refuses a params-file value of the wrong type or outside the declared
+                # range; read it back untyped so that the ConfigError names it.
+                value = self.declare_parameter(p.name, p.default, ParameterDescriptor(
+                    dynamic_typing=True)).value
+                raise ConfigError(f'{self.get_fully_qualified_name()}.{p.name}', value,
+                                  p.type_reason(value) or p.validate(value)
+                                  or 'refused by its descriptor') from None
+            # A params file's empty list has no type: rclpy declares the parameter unset.
+            reason = ('is unset (an empty list [] in a params file has no type, so it '
+                      'leaves the parameter unset)' if value is None else p.validate(value))
             if reason is not None:
                 raise ConfigError(f'{self.get_fully_qualified_name()}.{p.name}', value, reason)
             values[p.name] = list(value) if isinstance(value, (list, tuple)) else value
@@ -508,7 +532,8 @@ def run_node(cls, args=None):
     end the spin loop (within 0.1 s), then the node is destroyed and the context shut
     down, so a stopped node exits 0 instead of dying inside a ``take``. A
     :class:`~infopath_ros.core.errors.ConfigError` while building the node (a bad
-    parameter) is logged as fatal and gives exit code 1.
+    parameter) is logged as fatal and gives exit code 1, and so does a ``--params-file``
+    that rcl cannot parse.
 
     Returns
     -------
@@ -520,7 +545,12 @@ def run_node(cls, args=None):
 
     from rclpy.signals import SignalHandlerOptions
 
-    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    try:
+        rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    except RuntimeError as exc:
+        # rcl refuses an unparsable --params-file (or bad --ros-args) before any node.
+        rclpy.logging.get_logger(cls.__name__).fatal(f'cannot start: {exc}')
+        return 1
     stop = []
 
     def on_signal(signum, frame):
