@@ -26,9 +26,12 @@ host runs its own launcher (``ip netns exec HOST ... python -m infopath_ros.laun
 DDS (Fast DDS 2.14 of ``rmw_fastrtps_cpp``, the PyPI build of Jazzy):
 ``ROS_AUTOMATIC_DISCOVERY_RANGE=SUBNET`` is Fast DDS's default simple discovery, multicast
 239.255.0.1 on every interface; the host namespaces need no multicast route for it (seen
-here). ``LOCALHOST`` alone does not reach the other hosts; ``LOCALHOST`` or ``SUBNET``
-with ``ROS_STATIC_PEERS="10.x.y.1;10.x.y.11;..."`` (unicast discovery, for networks without
-multicast) does - both seen with a talker and a listener in two of these namespaces.
+here). ``LOCALHOST`` alone does not reach the other hosts (seen with a talker and a
+listener, and with the graph: the team's clock waited out its 60 s barrier for every robot
+node); ``LOCALHOST`` with ``ROS_STATIC_PEERS="10.x.y.1;10.x.y.11;..."`` (unicast discovery,
+for networks without multicast) does: the ``static_peers`` case of
+:func:`test_consensus_and_lock_step_across_hosts` (``SUBNET`` with static peers works too,
+seen with the talker and listener).
 Shared memory is no shortcut between the namespaces: with the link of one host down no
 sample reaches it (:func:`test_a_cut_link_holds_the_team_and_heals` checks this on the
 graph, and the interface counters show the traffic on the veth links).
