@@ -57,6 +57,7 @@ import threading
 import time
 
 from . import params as gp
+from .dds_shm import clean_stale_segments
 
 #: Hook of each optional feature: ``'module:function'``, see the module docstring.
 HOOKS = {
@@ -251,6 +252,11 @@ def run(args):
         print(f'infopath launch: {exc}', file=sys.stderr)
         return 1
     os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = DISCOVERY[args.discovery_range]
+    stale = clean_stale_segments()
+    if stale:
+        print(f'infopath launch: removed {len(stale)} stale Fast DDS shared-memory files '
+              f'from /dev/shm (they hang new participants; see infopath_ros/dds_shm.py)',
+              file=sys.stderr)
     files = gp.write_params_files(specs, os.path.join(run_dir, 'params'))
     extra = []
     try:

@@ -29,3 +29,9 @@ else:
     # Domains 1..100 are valid with the default port mapping; derive one from the pid.
     os.environ['ROS_DOMAIN_ID'] = str(1 + os.getpid() % 100)
 os.environ.setdefault('MPLBACKEND', 'Agg')
+
+# Fast DDS shared-memory ports left by killed processes of earlier runs hang new
+# participants (infopath_ros/dds_shm.py): start from segments that are in use only.
+from infopath_ros.dds_shm import clean_stale_segments  # noqa: E402
+
+clean_stale_segments()
