@@ -129,8 +129,9 @@ def add_arguments(parser):
                         help='simulated mocap position noise std [m]')
     parser.add_argument('--mocap-latency', type=float, default=0.0, metavar='S',
                         help='simulated mocap latency [s]')
-    parser.add_argument('--startup-s', type=float, default=8.0,
-                        help='without --sim-time: seconds from launch to step 0')
+    parser.add_argument('--startup-s', type=float, default=None,
+                        help='without --sim-time: seconds from launch to step 0 (default 8, '
+                             '20 with --backend sitl: the vehicles take off meanwhile)')
     parser.add_argument('--fast', action='store_true',
                         help='no pacing: the lock step runs as fast as the nodes compute '
                              '(step 0 at the system epoch; for tests and benchmarks)')
@@ -138,6 +139,13 @@ def add_arguments(parser):
                         'node')
     parser.add_argument('--timeout', type=float, default=0.0, metavar='S',
                         help='wall-clock limit of the whole run: stop and exit 1 after S s')
+    sitl = parser.add_argument_group('--backend sitl')
+    sitl.add_argument('--sitl-scale', type=float, default=None, metavar='S',
+                      help='vehicle metres per scenario unit (default 1)')
+    sitl.add_argument('--sitl-altitude', type=float, default=None, metavar='M',
+                      help='flight altitude [m] (default 1)')
+    sitl.add_argument('--sitl-first-instance', type=int, default=None, metavar='I',
+                      help='PX4 instance of robot 1 (default 0; concurrent runs: disjoint)')
     parser.add_argument('--only', default=None, metavar='GROUP[,GROUP]',
                         help="start only these node groups of --compose robot: 'team' "
                              "and/or 'robot<r>' (one robot per computer; see --epoch)")
@@ -169,8 +177,10 @@ def scenario_and_specs(args, run_dir):
     if args.epoch is not None:
         epoch = round(args.epoch, 2)
     else:
+        startup = args.startup_s if args.startup_s is not None else \
+            (20.0 if args.backend == 'sitl' else 8.0)
         epoch = 0.0 if args.sim_time is not None or args.fast else \
-            float(int((time.time() + args.startup_s) * 100)) / 100.0
+            float(int((time.time() + startup) * 100)) / 100.0
     opts = gp.GraphOptions(
         backend=args.backend, sim_time_rate=args.sim_time, epoch_s=epoch,
         duration_s=args.duration, summary_path=os.path.join(run_dir, 'summary.json'),

@@ -240,7 +240,7 @@ def build_graph(scenario, options=None):
         summary_path=str(o.summary_path),
         safety_radii=_floats(coll.safety_radius) if coll is not None else [0.0],
         pose_topic='vehicle/pose' if o.backend == 'kinematic' else 'mocap/pose',
-        persistent=pers is not None,
+        persistent=pers is not None, track_setpoints=o.backend != 'kinematic',
         **({'rho': _floats(pers.rho), 'c': _floats(pers.c)} if pers is not None else {})),
         ends_run=True))
     if o.markers:

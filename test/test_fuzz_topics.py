@@ -400,7 +400,8 @@ CASES = {
         FollowerNode, 'robot1', {'robot': 1, 'n_robots': 1,
                                  'initial_path': LOW.ravel().tolist(),
                                  'use_speed_profile': True, 'use_arbiter': True,
-                                 'backend': 'mavlink', 'pose_timeout_s': 30.0},
+                                 'backend': 'mavlink', 'pose_timeout_s': 30.0,
+                                 'wait_engaged': False, 'max_catchup': 0.0},
         _follower_inputs, 3, [('robot1/progress', PointCloud2, STATE, _bytes)],
         lambda outs, node: {1, 2, 3} <= set(steps_of(outs[0])), None),
     'environment': (

@@ -38,7 +38,7 @@ from infopath_ros.nodes.mission_node import MissionNode
 from infopath_ros.nodes.mocap_node import MocapNode
 from infopath_ros.nodes.path_controller_node import PathControllerNode
 from infopath_ros.nodes.persistent_node import PersistentNode
-from infopath_ros.qos import LATCHED, SENSOR, STATE
+from infopath_ros.qos import COMMAND, LATCHED, SENSOR, STATE
 from nav_msgs.msg import Path
 import numpy as np
 import pytest
@@ -49,7 +49,7 @@ from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import PointCloud2
-from std_msgs.msg import String
+from std_msgs.msg import Bool, String
 from visualization_msgs.msg import MarkerArray
 
 
@@ -196,6 +196,37 @@ def test_follower_flies_the_path_across_a_corner(h):
     pos, _ = cv.pose_from_msg(vehicle[-1])
     np.testing.assert_allclose(pos[:2], [1.0, 0.2], atol=1e-12)
     assert node.k == 2
+
+
+def test_mavlink_follower_streams_its_setpoint_until_engaged_then_catches_up_capped(h):
+    """
+    Hold until the bridge says ``engaged``, then catch up at most 2x real time.
+
+    Meanwhile the mavlink backend repeats its setpoint (PX4's pre-offboard stream).
+    """
+    node = h.start(FollowerNode, 'robot1', initial_path=SQUARE, start=0, speed=60.0,
+                   backend='mavlink', pose_timeout_s=30.0, keepalive_s=0.02, max_catchup=2.0,
+                   diagnostics_period_s=0.05)
+    setpoints = h.sub(PoseStamped, 'robot1/setpoint', COMMAND)
+    path_pub = h.pub(PointCloud2, 'robot1/waypoints')
+    pose_pub = h.pub(PoseStamped, 'robot1/mocap/pose')
+    engaged_pub = h.pub(Bool, 'robot1/engaged', LATCHED)
+    sq = np.array(SQUARE).reshape(-1, 2)
+    steps = 30
+    for k in range(1, steps + 1):
+        path_pub.publish(cv.waypoints_to_msg(sq, stamp=stamp(k)))
+    pose_pub.publish(cv.pose_to_msg([0.0, 0.0, 1.0], stamp=stamp(0)))
+    # Not engaged: the step-0 setpoint repeats (every keepalive_s), the robot holds.
+    assert h.wait(lambda: len(setpoints) >= 10, timeout=5.0)
+    assert set(steps_of(setpoints)) == {0} and node.k == 0
+    assert h.wait(lambda: 'engaged' in {kv.key: kv.value for kv in
+                                        h.status(node).values}.get('waiting_for', ''))
+    engaged_pub.publish(Bool(data=True))
+    t0 = time.monotonic()
+    assert h.wait(lambda: node.k == steps, timeout=10.0)
+    wall = time.monotonic() - t0
+    # Epoch 0 is long past: every step is "late", yet no faster than 2x real time.
+    assert wall >= (steps - 1) * DT / 2.0 - 1e-3, wall
 
 
 def test_follower_holds_and_reports_a_stale_path(h):

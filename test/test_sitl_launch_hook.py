@@ -41,23 +41,22 @@ def _args(**kw):
     return argparse.Namespace(**base)
 
 
-def test_settings_from_the_environment():
-    assert sitl_settings({}) == {'scale': 1.0, 'altitude_m': 1.0, 'first_instance': 0}
-    got = sitl_settings({'INFOPATH_SITL_SCALE': '3', 'INFOPATH_SITL_FIRST_INSTANCE': '12'})
+def test_settings_from_the_launcher_options():
+    assert sitl_settings(_args()) == {'scale': 1.0, 'altitude_m': 1.0, 'first_instance': 0}
+    got = sitl_settings(_args(sitl_scale=3.0, sitl_first_instance=12))
     assert got['scale'] == 3.0 and got['first_instance'] == 12
-    for name, bad in (('INFOPATH_SITL_SCALE', 'x'), ('INFOPATH_SITL_ALTITUDE', '-1'),
-                      ('INFOPATH_SITL_FIRST_INSTANCE', '999')):
-        with pytest.raises(ValueError, match=name):
-            sitl_settings({name: bad})
+    for name, bad in (('sitl_scale', float('nan')), ('sitl_altitude', -1.0),
+                      ('sitl_first_instance', 999)):
+        with pytest.raises(ValueError, match='--' + name.replace('_', '-')):
+            sitl_settings(_args(**{name: bad}))
     assert [bridge_port(i) for i in (0, 9, 10, 42)] == [14540, 14549, 30010, 30042]
 
 
-def test_hook_starts_vehicles_bridges_environment_and_mocap(tmp_path, monkeypatch):
-    monkeypatch.setenv('INFOPATH_SITL_FIRST_INSTANCE', '42')
-    monkeypatch.setenv('INFOPATH_SITL_SCALE', '2.5')
+def test_hook_starts_vehicles_bridges_environment_and_mocap(tmp_path):
     sc = load_scenario(CH7)
     specs = gp.build_graph(sc, gp.GraphOptions(backend='sitl', epoch_s=1234.5))
-    procs = launch_sitl_hook(_args(), specs, str(tmp_path))
+    procs = launch_sitl_hook(_args(sitl_first_instance=42, sitl_scale=2.5), specs,
+                             str(tmp_path))
     names = [p.name for p in procs]
     assert names == ['sitl', 'robot1/mavlink_bridge', 'robot2/mavlink_bridge',
                      'environment', 'mocap']

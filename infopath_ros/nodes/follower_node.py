@@ -29,9 +29,14 @@ Backends (one setting, nothing downstream knows which runs):
   the vehicle and publishes ``vehicle/pose`` (the simulated truth that ``mocap`` and
   ``environment`` read).
 * ``mavlink`` - the follower only publishes ``setpoint``; a MAVLink bridge flies it and a
-  mocap system (or the bridge) publishes ``mocap/pose``. The follower watches that pose:
-  when it goes stale (``pose_timeout_s``) the follower holds (does not advance) and
-  says so in its diagnostics.
+  mocap system (or the bridge) publishes ``mocap/pose``. The follower holds (does not
+  advance) and says so in its diagnostics while that pose is stale (``pose_timeout_s``)
+  and, with ``wait_engaged``, until the bridge reports the vehicle ``engaged`` (armed in
+  OFFBOARD); meanwhile it repeats its current setpoint every ``keepalive_s``, because
+  PX4 needs a setpoint stream before it enters OFFBOARD and the bridge streams only what
+  it has heard. A follower that is behind its step times (it held, or the graph was
+  slow) catches up at most ``max_catchup`` times real time, so the setpoint never runs
+  away from the vehicle faster than that.
 
 Holding is safe in both: the setpoint stays where the robot is.
 
@@ -39,7 +44,7 @@ Topics (relative; robot namespace): publishes ``progress`` (PointCloud2, one poi
 ``x, y`` [m], ``target`` (waypoint index), ``reached`` (waypoints reached, counts laps),
 ``laps``), ``setpoint`` (PoseStamped), ``vehicle/pose``
 (kinematic only); reads ``path``, ``speed_profile`` (optional), ``grant`` (optional),
-``mocap/pose`` (mavlink only).
+``mocap/pose`` and ``engaged`` (std_msgs/Bool; mavlink only).
 """
 
 import math
@@ -48,12 +53,13 @@ import time
 from geometry_msgs.msg import PoseStamped
 import numpy as np
 from sensor_msgs.msg import PointCloud2
+from std_msgs.msg import Bool
 
 from .common import floats, InfopathNode, OK, Param, run_node, StepStore, WARN
 from .. import conversions as cv
 from ..core.errors import ConfigError
 from ..core.paths import advance_along
-from ..qos import COMMAND, SENSOR, STATE
+from ..qos import COMMAND, LATCHED, SENSOR, STATE
 
 
 PROGRESS_FIELDS = ('x', 'y', 'target', 'reached', 'laps')
@@ -78,6 +84,11 @@ PARAMS = (
     Param('pose_qos', 'state', "QoS of mocap/pose: 'state' (simulation) or 'sensor' "
           '(a real mocap driver)', check=lambda v: None if v in ('state', 'sensor')
           else "must be 'state' or 'sensor'"),
+    Param('wait_engaged', True, "mavlink backend: hold until the bridge's 'engaged' is True"),
+    Param('keepalive_s', 0.05, 'mavlink backend: repeat the current setpoint this often '
+          'while holding [steady s]', lo=0.005, hi=0.45),
+    Param('max_catchup', 2.0, 'mavlink backend: behind the step times, advance at most '
+          'this many times real time (0 = no limit)', lo=0.0, hi=100.0),
 )
 
 
@@ -119,9 +130,12 @@ class FollowerNode(InfopathNode):
                                m, fields=('flight_s',), n=1, field='grant')['flight_s'][0]),
                            self._on_grant)
         self.pose_seen = None
+        self.engaged = False
+        self._last_advance = None
         if c.backend == 'mavlink':
             self.subscribe(PoseStamped, 'mocap/pose', STATE if c.pose_qos == 'state' else SENSOR,
                            cv.pose_from_msg, self._on_pose)
+            self.subscribe(Bool, 'engaged', LATCHED, lambda m: bool(m.data), self._on_engaged)
         self.timer = self.create_timer(c.dt, self._try_advance)
         self._publish_state()
 
@@ -151,6 +165,13 @@ class FollowerNode(InfopathNode):
     def _on_pose(self, msg, value):
         self.pose_seen = (self.get_clock().now().nanoseconds * 1e-9, value[0])
 
+    def _on_engaged(self, msg, value):
+        if value != self.engaged:
+            self.get_logger().info('vehicle engaged: following the path' if value
+                                   else 'vehicle not engaged: holding')
+        self.engaged = value
+        self._try_advance()
+
     # -- the step -------------------------------------------------------------------------
     def _try_advance(self):
         while True:
@@ -164,16 +185,32 @@ class FollowerNode(InfopathNode):
             if self.cfg.use_arbiter:
                 missing += self.store.missing(k, ['grant'])
             now = self.get_clock().now().nanoseconds * 1e-9
-            if not missing and self.cfg.backend == 'mavlink':
+            mav = self.cfg.backend == 'mavlink'
+            if not missing and mav:
                 if self.pose_seen is None or now - self.pose_seen[0] > self.cfg.pose_timeout_s:
                     missing.append('mocap/pose')
+                if self.cfg.wait_engaged and not self.engaged:
+                    missing.append('engaged')
             if missing:
                 self.waiting(k, missing)
+                self._keepalive()
                 return
             self.waiting(k, [])
             if now + 1e-9 < self.step_time(k + 1):
+                self._keepalive()
+                return
+            if mav and self.cfg.max_catchup > 0 and self._last_advance is not None and \
+                    time.monotonic() - self._last_advance < self.cfg.dt / self.cfg.max_catchup:
                 return
             self._advance(k)
+            self._last_advance = time.monotonic()
+
+    def _keepalive(self):
+        """Repeat the current setpoint (mavlink: the bridge streams what it hears)."""
+        if self.cfg.backend == 'mavlink' and \
+                time.monotonic() - self._last_publish >= self.cfg.keepalive_s:
+            self.pub_setpoint.publish(self._setpoint_msg())
+            self._last_publish = time.monotonic()
 
     def _advance(self, k):
         c = self.cfg
@@ -198,17 +235,22 @@ class FollowerNode(InfopathNode):
             self.late += 1
         self._publish_state()
 
+    def _setpoint_msg(self):
+        """Return the setpoint of the current step (yaw towards the target waypoint)."""
+        c = self.cfg
+        d = self.path_now[self.target] - self.pos
+        yaw = math.atan2(d[1], d[0]) if np.hypot(*d) > 1e-12 else 0.0
+        return cv.pose_to_msg(self.pos, yaw, z=c.altitude_m,
+                              stamp=cv.stamp_of_step(self.k, epoch_s=c.epoch_s, dt=c.dt))
+
     def _publish_state(self):
         c = self.cfg
         stamp = cv.stamp_of_step(self.k, epoch_s=c.epoch_s, dt=c.dt)
-        goal = self.path_now[self.target]
-        d = goal - self.pos
-        yaw = math.atan2(d[1], d[0]) if np.hypot(*d) > 1e-12 else 0.0
         self.pub_progress.publish(cv.cloud_to_msg(
             {'x': [self.pos[0]], 'y': [self.pos[1]], 'target': [self.target],
              'reached': [self.reached], 'laps': [self.reached // self.n]},
             stamp=stamp))
-        sp = cv.pose_to_msg(self.pos, yaw, stamp=stamp, z=c.altitude_m)
+        sp = self._setpoint_msg()
         self.pub_setpoint.publish(sp)
         if self.pub_vehicle is not None:
             self.pub_vehicle.publish(sp)

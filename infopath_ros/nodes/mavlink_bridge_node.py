@@ -25,8 +25,10 @@ Topics (relative; robot namespace): reads ``setpoint`` (geometry_msgs/PoseStampe
 COMMAND, map) and ``mocap/pose`` (PoseStamped, ``pose_qos``); publishes
 ``vehicle/odometry`` (nav_msgs/Odometry, SENSOR, frame ``map``, child ``robot<r>/base_link``:
 ENU/FLU per REP-103/105, twist in the child frame; xy in map units = metres / ``scale``)
-and ``link_ok`` (std_msgs/Bool, LATCHED: False while no heartbeat came for
-``link_timeout_s``, so the team can keep the robot as an obstacle). /diagnostics carries
+``link_ok`` (std_msgs/Bool, LATCHED: False while no heartbeat came for
+``link_timeout_s``, so the team can keep the robot as an obstacle) and ``engaged``
+(std_msgs/Bool, LATCHED: link up, armed and in OFFBOARD - the vehicle flies the setpoints;
+the follower's ``mavlink`` backend holds until it is True). /diagnostics carries
 armed, mode, link health, battery, and the stream counters; level ERROR on link loss,
 WARN while not engaged.
 """
@@ -103,6 +105,8 @@ class MavlinkBridgeNode(InfopathNode):
         self.child_frame = f'robot{c.robot}/base_link'
         self.pub_odom = self.create_publisher(Odometry, 'vehicle/odometry', SENSOR)
         self.pub_link = self.create_publisher(Bool, 'link_ok', LATCHED)
+        self.pub_engaged = self.create_publisher(Bool, 'engaged', LATCHED)
+        self._engaged_state = None
         self.subscribe(PoseStamped, 'setpoint', COMMAND, self._pose_of, self._on_setpoint)
         self.subscribe(PoseStamped, 'mocap/pose', STATE if c.pose_qos == 'state' else SENSOR,
                        self._pose_of, self._on_mocap)
@@ -138,6 +142,13 @@ class MavlinkBridgeNode(InfopathNode):
         self.link.poll(now)
         self.link.tick(now)
         self._publish_link(self.link.link_ok)
+        engaged = self.link.offboard_engaged
+        if engaged != self._engaged_state:
+            self._engaged_state = engaged
+            self.pub_engaged.publish(Bool(data=bool(engaged)))
+            self.get_logger().info('vehicle engaged: flying the setpoints' if engaged
+                                   else 'vehicle not engaged (disarmed, not in OFFBOARD or '
+                                        'no link)')
         o = self.link.odometry
         if o is not None and o.t != self._last_odom_t:
             self._last_odom_t = o.t

@@ -25,6 +25,12 @@ shaping_steps`` - or at ``duration_s`` of mission time, whichever comes first - 
 closest approach, safety violations) and ends its process with exit code 0, which ends a
 launched run.
 
+With ``track_setpoints`` (the ``sitl`` backend, hardware) it also reads every robot's
+``setpoint`` and reports the tracking error of the vehicles: for every step ``k`` the
+horizontal distance between the pose of step ``k`` (``pose_topic``: the mocap pose of the
+vehicle when the setpoint of step ``k`` reached it) and the setpoint of step ``k``, in map
+units; the summary gives its p50, p99 and max per robot (``tracking_error``).
+
 The mission node decides nothing the robots need: they derive the phase themselves from
 the same ``progress`` messages, so every robot's nodes can run on its own computer.
 """
@@ -40,7 +46,7 @@ from std_msgs.msg import Float64, Float64MultiArray, String
 
 from .common import floats, InfopathNode, OK, Param, run_node, StepStore
 from .. import conversions as cv
-from ..qos import LATCHED, SENSOR, STATE
+from ..qos import COMMAND, LATCHED, SENSOR, STATE
 
 
 PARAMS = (
@@ -60,6 +66,8 @@ PARAMS = (
           check=floats(what='rho', lo=0.0)),
     Param('c', [1.0], 'Consumption rate of each robot (true margin)',
           check=floats(what='c', lo=0.0)),
+    Param('track_setpoints', False, 'Measure the tracking error pose vs setpoint of every '
+          'step (vehicles that fly their setpoints: sitl, hardware)'),
 )
 
 
@@ -97,6 +105,12 @@ class MissionNode(InfopathNode):
                            lambda m, v, j=j: self._on_pose(j, v))
         self.profiles = {}
         self.accum = {}
+        self.track = {j: ({}, {}, []) for j in range(1, self.N + 1)}
+        if c.track_setpoints:
+            for j in range(1, self.N + 1):
+                self.subscribe(PoseStamped, self.robot_topic(j, 'setpoint'), COMMAND,
+                               lambda m: (self._k(m), cv.pose_from_msg(m)[0][:2]),
+                               lambda m, v, j=j: self._on_tracked(j, 1, v))
         if c.persistent:
             self.pub_margins = self.create_publisher(Float64MultiArray, 'margins', LATCHED)
             self.pub_margin_true = self.create_publisher(Float64, 'margin_true', LATCHED)
@@ -167,8 +181,34 @@ class MissionNode(InfopathNode):
         self.store.prune(self.kp - 1)
         self._check_end()
 
+    def _on_tracked(self, j, which, value):
+        """Pair the pose (``which`` 0) and the setpoint (1) of a step: the tracking error."""
+        k, pos = value
+        poses, setpoints, errors = self.track[j]
+        mine, other = (poses, setpoints) if which == 0 else (setpoints, poses)
+        if k in other:
+            errors.append(float(np.hypot(*(other.pop(k) - pos))))
+        else:
+            mine[k] = pos
+            for old in [i for i in mine if i < k - 200]:
+                del mine[old]
+
+    def tracking_error(self):
+        """Return per robot the tracking error's ``p50``, ``p99``, ``max``, ``n`` (map units)."""
+        out = []
+        for j in range(1, self.N + 1):
+            e = np.asarray(self.track[j][2])
+            row = {'n': int(e.size), 'p50': None, 'p99': None, 'max': None}
+            if e.size:
+                row.update(p50=float(np.percentile(e, 50)), p99=float(np.percentile(e, 99)),
+                           max=float(e.max()))
+            out.append(row)
+        return out
+
     def _on_pose(self, j, value):
         k, pos = value
+        if self.cfg.track_setpoints:
+            self._on_tracked(j, 0, value)
         self.pose_store.put(f'pose{j}', k, pos)
         names = [f'pose{i}' for i in range(1, self.N + 1)]
         while not self.pose_store.missing(self.kpose, names):
@@ -256,6 +296,7 @@ class MissionNode(InfopathNode):
             'safety_violations': self.violations,
             'margins_est': None, 'margin_true': None, 'Z': None,
             'wall_time_s': time.monotonic() - self.t_wall0,
+            'tracking_error': self.tracking_error() if self.cfg.track_setpoints else None,
         }
         if self.cfg.persistent and complete:
             summary['margins_est'] = [float(self.profiles[j][kf]['S_hat'][0])

@@ -29,13 +29,12 @@ extra processes that make the vehicles real:
   kinematic backend gives them (the graph leaves them out for hardware), reading
   ``vehicle/pose`` from ``sitl_truth`` unchanged.
 
-Scale and instances (the launcher's command line has no SITL options, so they are
-environment variables, documented here and in the run's log):
+Scale and instances are the launcher's options (checked by :func:`sitl_settings`):
 
-* ``INFOPATH_SITL_SCALE`` - vehicle metres per scenario unit (default 1.0: the scenario's
-  unit square is flown as a 1 m square; speeds in units/s become ``scale`` m/s).
-* ``INFOPATH_SITL_ALTITUDE`` - flight altitude [m] (default 1.0).
-* ``INFOPATH_SITL_FIRST_INSTANCE`` - PX4 instance of robot 1 (default 0: instances
+* ``--sitl-scale S`` - vehicle metres per scenario unit (default 1.0: the scenario's
+  unit square is flown as a 1 m square; speeds in units/s become ``S`` m/s).
+* ``--sitl-altitude M`` - flight altitude [m] (default 1.0).
+* ``--sitl-first-instance I`` - PX4 instance of robot 1 (default 0: instances
   ``0 .. N-1``, sysids ``1 .. N``); concurrent runs must use disjoint ranges.
 
 Ports: instance ``i`` binds PX4's ``14580 + i`` and sends to the bridge, which listens on
@@ -58,9 +57,9 @@ def bridge_port(instance):
     return 14540 + i if i <= 9 else 30000 + i
 
 
-def sitl_settings(environ=None):
+def sitl_settings(args):
     """
-    Read the SITL settings from the environment (see the module docstring).
+    Check the SITL options of the launcher's ``args`` (see the module docstring).
 
     Returns
     -------
@@ -70,22 +69,19 @@ def sitl_settings(environ=None):
     Raises
     ------
     ValueError
-        A value that is not a number in its range (the message names the variable).
+        A value out of its range (the message names the option and the value).
 
     """
-    env = os.environ if environ is None else environ
     out = {}
-    for key, name, default, lo, hi, cast in (
-            ('scale', 'INFOPATH_SITL_SCALE', '1.0', 1e-3, 1e4, float),
-            ('altitude_m', 'INFOPATH_SITL_ALTITUDE', '1.0', 0.1, 500.0, float),
-            ('first_instance', 'INFOPATH_SITL_FIRST_INSTANCE', '0', 0, 250, int)):
-        raw = env.get(name, default)
-        try:
-            value = cast(raw)
-        except ValueError:
-            raise ValueError(f'{name}: expected a number, got {raw!r}') from None
-        if not lo <= value <= hi:
-            raise ValueError(f'{name}: must be in [{lo}, {hi}], got {raw!r}')
+    for key, option, default, lo, hi in (
+            ('scale', 'sitl_scale', 1.0, 1e-3, 1e4),
+            ('altitude_m', 'sitl_altitude', 1.0, 0.1, 500.0),
+            ('first_instance', 'sitl_first_instance', 0, 0, 250)):
+        value = getattr(args, option, None)
+        value = default if value is None else value
+        if not (lo <= value <= hi):   # also refuses NaN
+            raise ValueError(f'--{option.replace("_", "-")}: must be in [{lo}, {hi}], '
+                             f'got {value!r}')
         out[key] = value
     return out
 
@@ -146,7 +142,7 @@ def launch_sitl_hook(args, specs, run_dir):
         raise RuntimeError('--backend sitl runs the vehicles in real time: drop --sim-time '
                            'and --fast')
     try:
-        cfg = sitl_settings()
+        cfg = sitl_settings(args)
     except ValueError as exc:
         raise RuntimeError(str(exc)) from None
     followers = sorted((s for s in specs if s.executable == 'follower'),
