@@ -183,9 +183,6 @@ def test_record_hook_returns_the_recorder_process_and_refuses_a_used_directory(t
         launch_record_hook(argparse.Namespace(record=str(tmp_path / 'used')), [], '')
 
 
-@pytest.mark.xfail(reason='open (issue 7): with --record the ch7 graph often does not come up '
-                          '(start barrier or launch timeout); without it test_graph passes',
-                   strict=False)
 def test_launch_record_loses_no_message(tmp_path):
     """
     Every per-step message the graph published is in the bag.
@@ -202,11 +199,7 @@ def test_launch_record_loses_no_message(tmp_path):
     res = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=120)
     assert res.returncode == 0, res.stderr[-3000:] + res.stdout[-3000:]
     assert (bag_dir / 'metadata.yaml').is_file()  # closed cleanly
-    if 'starting without' in res.stdout:
-        # The clock's start barrier gave up: the graph itself did not come up (a loaded
-        # machine or a graph regression, which test_graph reports), so there is no lock-step
-        # run whose recording could be checked. Not a recorder failure.
-        pytest.skip('the graph did not come up (clock barrier timed out); see test_graph')
+    assert 'starting without' not in res.stdout, 'the graph did not come up'
     summary = json.loads((tmp_path / 'run' / 'summary.json').read_text())
     # The simulated clock does not wait for a lagging lock step (a loaded machine), so the
     # mission may have seen fewer than the 50 steps of its 0.5 s; 10 keeps the check real.
