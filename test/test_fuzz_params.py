@@ -69,15 +69,6 @@ NODES = {
 #: value)``. A fuzz case that hits one is not a new failure; each has a strict xfail
 #: test below, which turns into a failure once the bug is fixed (then drop the entry).
 KNOWN_BUGS = (
-    # BASIS_PARAMS (environment_node.py): basis_grid has no upper bound, so a typo'd
-    # grid allocates the basis (MemoryError) in the nodes without a per-basis array to
-    # cross-check its size against; a tiny basis_sigma divides by sigma^2 = 0
-    # (ZeroDivisionError) where the basis is evaluated at start (persistent, environment).
-    *((e, 'basis_grid', lambda v: isinstance(v, list) and any(
-        isinstance(x, int) and x > 10 ** 4 for x in v))
-      for e in ('path_controller', 'persistent')),
-    *((e, 'basis_sigma', lambda v: isinstance(v, float) and 0 < v < 1e-150)
-      for e in ('environment', 'persistent')),
     # mission_node.py: pose_topic is not checked to be a topic name (rclpy's
     # InvalidTopicNameException), safety_radii not checked to have 1 or N entries
     # (numpy's broadcast ValueError).
@@ -88,10 +79,6 @@ KNOWN_BUGS = (
 
 #: One value per known bug, for the strict xfail tests (the ch. 7 team has 2 robots).
 KNOWN_BUG_CASES = (
-    ('path_controller', 'basis_grid', [10 ** 18, 10 ** 18]),
-    ('persistent', 'basis_grid', [10 ** 6, 10 ** 6]),
-    ('environment', 'basis_sigma', 1e-300),
-    ('persistent', 'basis_sigma', 1e-300),
     ('mission', 'pose_topic', 'state '),
     ('mission', 'pose_topic', ''),
     ('mission', 'safety_radii', [0.09, 0.09, 0.09]),
@@ -269,6 +256,43 @@ def test_the_checker_is_strict():
     assert names_parameter(ConfigError('/a/b', '', 'rho, v_min: must be > 0'), 'rho')
     assert not names_parameter(ConfigError('/a/b', '', 'Gamma: expected 4'), 'gamma')
     assert not names_parameter(ConfigError('/a/b', '', 'v_min: must be > 0'), 'min')
+
+
+#: Basis values at and beyond the scenario reader's limits (MAX_BASIS_SIDE, MIN_LENGTH,
+#: MAX_LENGTH), with the scenario key each one corresponds to.
+BASIS_EDGES = (
+    ('basis_grid', 'grid', [[32, 1], [1, 32], [33, 5], [5, 33], [10 ** 6, 10 ** 6],
+                            [10 ** 18, 10 ** 18]]),
+    ('basis_sigma', 'sigma', [1e-9, 1e6, 0.99e-9, 1e-300, 5e-324, 1.01e6]),
+    ('basis_rho_trunc', 'rho_trunc', [1e-9, 1e6, 0.99e-9, 1e-300, 1.01e6]),
+)
+
+
+@pytest.mark.parametrize('name,key,values', BASIS_EDGES, ids=[b[0] for b in BASIS_EDGES])
+def test_basis_parameters_have_the_scenario_limits(name, key, values):
+    # Independent reference: the scenario reader, which refuses a basis that would
+    # exhaust memory or underflow sigma^2. The nodes' BASIS_PARAMS (environment,
+    # adaptation, path controller, persistent) must refuse exactly the same values.
+    kinds = [e for e in NODES if any(p.name == name for p in NODES[e][1])]
+    assert sorted(kinds) == ['adaptation', 'environment', 'path_controller', 'persistent']
+    for value in values:
+        try:
+            load_scenario(SCENARIO, overrides={f'environment.basis.{key}': value})
+            scenario_ok = True
+        except ConfigError as exc:
+            # Only a refusal of the basis value itself (a tiny sigma also leaves no POI
+            # with phi > 0 in this scenario: a later, unrelated refusal).
+            scenario_ok = not re.fullmatch(rf'environment\.basis\.{key}(\[\d+\])?', exc.key)
+        for executable in kinds:
+            p = next(q for q in param_specs(executable) if q.name == name)
+            assert (p.validate(value) is None) == scenario_ok, (executable, name, value)
+            if scenario_ok and name != 'basis_grid':
+                # The limit itself starts the node (a grid changes the per-basis sizes).
+                kind, out = _outcome(executable, dict(base_params(executable), **{name: value}))
+                assert kind == 'ok' and out[name] == value, (executable, name, value, out)
+            elif not scenario_ok:
+                kind, out = _outcome(executable, dict(base_params(executable), **{name: value}))
+                assert kind == 'config' and names_parameter(out, name), (executable, value, out)
 
 
 def _tunable(executable):
