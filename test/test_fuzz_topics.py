@@ -64,12 +64,6 @@ CENTRES = basis_formula([0.5, 0.5])[1]
 #: The fuzz runs skip them; each has a strict xfail test below, which fails once the bug
 #: is fixed (then drop the entry).
 KNOWN_BUGS = {
-    ('collision_arbiter', 'robot1/move_request', 'no points'):
-        "accepted: move_request is read without the size of the robot's path (n=), "
-        'the arbiter then refuses nothing or stalls the step',
-    ('collision_arbiter', 'robot1/move_request', 'one point too many'): 'the same',
-    ('collision_arbiter', 'robot2/move_request', 'no points'): 'the same: no grant',
-    ('collision_arbiter', 'robot2/move_request', 'one point too many'): 'the same',
     ('mission', 'robot1/speed_profile', 'no points'):
         'accepted, then IndexError (S_hat[0]) in the handler of the next profile',
     ('mission', 'robot2/speed_profile', 'no points'): 'IndexError in the handler',
@@ -556,6 +550,47 @@ def test_guard_proposals_of_the_persistent_node_are_dropped(h):
     assert h.wait(lambda: guard)                            # a good one is answered
 
 
+def test_the_arbiter_checks_early_requests_and_later_paths_against_the_first_path():
+    # A move_request that comes before any path of its robot has no size to be checked
+    # against: it is held, then checked once the path fixes the size. A later path of
+    # another size is dropped. Either way the grants and replies are the reference's.
+    reference_out, _ = reference('collision_arbiter')
+    cls, ns, params, inputs, steps, outputs, done, _ = CASES['collision_arbiter']
+    h = Harness()
+    try:
+        node = h.start(cls, ns, diagnostics_period_s=0.05, log_throttle_s=60.0, **params)
+        outs = [h.sub(typ, topic, qos) for topic, typ, qos, _ in outputs]
+        pubs = {}
+
+        def publish(topic, msg):
+            if topic not in pubs:
+                pubs[topic] = h.pub(type(msg), topic, STATE)
+            pubs[topic].publish(msg)
+
+        for k in range(steps):
+            msgs = inputs(k)
+            if k == 0:
+                req = next(m for t, m, _ in msgs if t == 'robot2/move_request')
+                tab = _table(req)
+                publish('robot2/move_request', _with_table(req, np.vstack([tab, tab[-1:]])))
+                publish('robot2/move_request', req)
+                assert h.wait(lambda: len(node.early.get(2, [])) == 2, timeout=5.0)
+                assert drop_counts(h, node).get('robot2/move_request', 0) == 0
+            if k == 1:
+                five = np.vstack([LOW, [[0.2, 0.02]]])        # a valid path, one point more
+                publish('robot1/waypoints', cv.waypoints_to_msg(five, stamp=stamp(k)))
+            for topic, msg, _ in msgs:
+                publish(topic, msg)
+        assert h.wait(lambda: done(outs, node), timeout=10.0)
+        h.spin_for(0.1)
+        want = {'robot2/move_request': 1, 'robot1/waypoints': 1}
+        assert h.wait(lambda: drop_counts(h, node) == want, timeout=2.0), drop_counts(h, node)
+        assert not node.early
+        assert [[key(m) for m in out] for out, (*_, key) in zip(outs, outputs)] == reference_out
+    finally:
+        h.close()
+
+
 # -- markers: the newest message of each topic, converted at the marker rate ----------------
 
 def test_markers_drop_bad_inputs_and_draw_nothing_from_them(h):
@@ -637,7 +672,6 @@ _DROP_ONLY = {
 
 #: One representative per known bug (the others are the same code path).
 SHOWN_BUGS = (
-    ('collision_arbiter', 'robot2/move_request', 'no points'),
     ('mission', 'robot2/speed_profile', 'no points'),
     ('mission', 'robot1/estimate', 'no points'),
     ('mission', 'accumulation', 'no points'),

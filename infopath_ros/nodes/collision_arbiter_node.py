@@ -36,6 +36,14 @@ It publishes the zones for viewers (``zones``, PointCloud2 of points along every
 share: ``x, y, robot, zone``) when they change. Time is accumulated step by step
 (``t += dt``) exactly as in the simulator, so the policy sees the same times.
 
+Sizes (SPEC is silent; decision): a robot's path keeps the number of waypoints of the
+first path of it the arbiter accepts (reshaping moves waypoints, it never adds or removes
+one), so a later ``waypoints`` of another size is dropped, and so is a ``move_request``
+that has not one velocity per waypoint of that robot's path. A request that arrives
+before any path of its robot is held until that path fixes the size, then checked. A
+dropped input is counted and logged; the step waits for a good one (the arbiter never
+guesses a velocity).
+
 Not yet supported: the coverage-based policies (All-Time, Time-Window), which need the
 robots' estimates at the points of interest; the node refuses them at start.
 """
@@ -49,6 +57,9 @@ from ..core.errors import ConfigError
 from ..core.field import Region
 from ..core.reshaping_zones import ReshapingArbiter
 from ..qos import LATCHED, STATE
+
+#: Move requests held per robot while no path of it has come (see the module docstring).
+EARLY_REQUESTS = 64
 
 
 PARAMS = (
@@ -92,6 +103,8 @@ class CollisionArbiterNode(InfopathNode):
         self.shaping_start = None
         self.pending = None
         self.store = StepStore()
+        self.n_wp = {}          # robot -> waypoints of its path (fixed by its first path)
+        self.early = {}         # robot -> [(k, request)] that came before any path of it
         self.zones_version = None
         self.pub_grant = {}
         self.pub_reply = {}
@@ -107,12 +120,13 @@ class CollisionArbiterNode(InfopathNode):
                            lambda m, v, j=j: self._put(f'progress{j}', v))
             self.subscribe(PointCloud2, self.robot_topic(j, 'waypoints'), STATE,
                            lambda m, j=j: (self._k(m), cv.waypoints_from_msg(
-                               m, field=f'robot{j}/waypoints')),
-                           lambda m, v, j=j: self._put(f'path{j}', v))
+                               m, n=self.n_wp.get(j), field=f'robot{j}/waypoints')),
+                           lambda m, v, j=j: self._put_path(j, v))
             self.subscribe(PointCloud2, self.robot_topic(j, 'move_request'), STATE,
                            lambda m, j=j: (self._k(m), cv.cloud_from_msg(
-                               m, fields=('ux', 'uy'), field=f'robot{j}/move_request')),
-                           lambda m, v, j=j: self._put(f'request{j}', v))
+                               m, fields=('ux', 'uy'), n=self.n_wp.get(j),
+                               field=f'robot{j}/move_request')),
+                           lambda m, v, j=j: self._put_request(j, v))
             if c.use_speed_profile:
                 self.subscribe(PointCloud2, self.robot_topic(j, 'speed_profile'), STATE,
                                lambda m, j=j: (self._k(m), cv.cloud_from_msg(
@@ -138,6 +152,34 @@ class CollisionArbiterNode(InfopathNode):
         k, v = value
         self.store.put(name, k, v)
         self._try_step()
+
+    def _put_path(self, j, value):
+        if j not in self.n_wp:
+            self.n_wp[j] = len(value[1])
+            self._check_early(j)
+        self._put(f'path{j}', value)
+
+    def _put_request(self, j, value):
+        if j in self.n_wp:
+            self._put(f'request{j}', value)
+            return
+        # No path of robot j yet, so no size to check the request against: hold it (a
+        # bounded number; a flood of them before any path is dropped).
+        held = self.early.setdefault(j, [])
+        if len(held) >= EARLY_REQUESTS:
+            raise ValueError(f'robot{j}/move_request: no path of robot {j} yet to check its '
+                             f'size against ({EARLY_REQUESTS} requests held already)')
+        held.append(value)
+
+    def _check_early(self, j):
+        """Store robot j's held requests of the right size; count the others as dropped."""
+        n = self.n_wp[j]
+        for k, d in self.early.pop(j, []):
+            if len(d['ux']) != n:
+                self.reject(self.robot_topic(j, 'move_request'), ValueError(
+                    f'robot{j}/move_request: expected {n} points, got {len(d["ux"])}'))
+            else:
+                self.store.put(f'request{j}', k, d)
 
     # -- the step -------------------------------------------------------------------------
     def _robots(self, prefix):
