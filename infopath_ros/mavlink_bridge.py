@@ -318,9 +318,14 @@ class BridgeLink:
             raise ValueError(f'setpoint: expected a finite (2,) or (3,) position and yaw, '
                              f'got {position_map!r}, {yaw_enu!r}')
         pos = np.array([p[0] * self.scale, p[1] * self.scale, self.altitude_m])
-        if self._sp is None or not np.array_equal(self._sp[1], pos):
-            self._sp_prev2 = self._sp_prev
-            self._sp_prev = self._sp
+        if self._sp is not None and np.array_equal(self._sp[1], pos):
+            # A repeat (a holding follower keeps the stream alive) keeps the time of its
+            # first arrival: re-timing it would make the next move look instantaneous and
+            # its finite-difference velocity huge.
+            self._sp = (self._sp[0], pos, float(yaw_enu))
+            return
+        self._sp_prev2 = self._sp_prev
+        self._sp_prev = self._sp
         self._sp = (float(now), pos, float(yaw_enu))
 
     def set_mocap(self, position_map, q_enu_flu, now, *, z=None):

@@ -320,3 +320,15 @@ def test_signing_key_must_match():
 def test_bad_settings_are_refused_by_name(kw):
     with pytest.raises(ValueError, match=next(iter(kw))):
         BridgeLink('udpin:127.0.0.1:0', **kw)
+
+
+def test_repeated_setpoints_keep_the_feedforward_velocity_true(pair):
+    """A holding follower repeats its setpoint; the next move's velocity is not inflated."""
+    b = pair.b
+    b.set_setpoint([0.0, 0.0], 0.0, 10.00)
+    b.set_setpoint([0.0, 0.0], 0.0, 10.04)   # a keep-alive repeat, 40 ms later
+    b.set_setpoint([0.03, 0.0], 0.0, 10.05)  # the next step: 3 cm in 50 ms
+    np.testing.assert_allclose(b.velocity_feedforward(10.05), [0.6, 0.0, 0.0], atol=1e-9)
+    # And while holding past the feed-forward timeout, no velocity is commanded.
+    b.set_setpoint([0.03, 0.0], 0.0, 10.40)
+    np.testing.assert_allclose(b.velocity_feedforward(10.40), 0.0)

@@ -77,6 +77,9 @@ def test_hook_starts_vehicles_bridges_environment_and_mocap(tmp_path):
         assert params['pose_qos'] == 'sensor' and params['epoch_s'] == 1234.5
     with pytest.raises(RuntimeError, match='real time'):
         launch_sitl_hook(_args(sim_time=2.0), specs, str(tmp_path))
+    with pytest.raises(RuntimeError, match='--fast'):
+        launch_sitl_hook(_args(fast=True), specs, str(tmp_path))
+    assert len(launch_sitl_hook(_args(sim_time=0.2), specs, str(tmp_path))) == 5
     kin = gp.build_graph(sc, gp.GraphOptions(backend='kinematic'))
     with pytest.raises(RuntimeError, match='mavlink'):
         launch_sitl_hook(_args(), kin, str(tmp_path))

@@ -35,8 +35,8 @@ Backends (one setting, nothing downstream knows which runs):
   OFFBOARD); meanwhile it repeats its current setpoint every ``keepalive_s``, because
   PX4 needs a setpoint stream before it enters OFFBOARD and the bridge streams only what
   it has heard. A follower that is behind its step times (it held, or the graph was
-  slow) catches up at most ``max_catchup`` times real time, so the setpoint never runs
-  away from the vehicle faster than that.
+  slow) catches up at most ``max_catchup`` times the clock's rate, so the setpoint never
+  runs away from the vehicle faster than that.
 
 Holding is safe in both: the setpoint stays where the robot is.
 
@@ -88,7 +88,7 @@ PARAMS = (
     Param('keepalive_s', 0.05, 'mavlink backend: repeat the current setpoint this often '
           'while holding [steady s]', lo=0.005, hi=0.45),
     Param('max_catchup', 2.0, 'mavlink backend: behind the step times, advance at most '
-          'this many times real time (0 = no limit)', lo=0.0, hi=100.0),
+          'this many times the node clock rate (0 = no limit)', lo=0.0, hi=100.0),
 )
 
 
@@ -199,11 +199,13 @@ class FollowerNode(InfopathNode):
             if now + 1e-9 < self.step_time(k + 1):
                 self._keepalive()
                 return
+            # The cap is on the node clock: with simulated time slower than real time
+            # (a slow-motion flight) it is a multiple of the simulated rate.
             if mav and self.cfg.max_catchup > 0 and self._last_advance is not None and \
-                    time.monotonic() - self._last_advance < self.cfg.dt / self.cfg.max_catchup:
+                    now - self._last_advance < self.cfg.dt / self.cfg.max_catchup - 1e-9:
                 return
             self._advance(k)
-            self._last_advance = time.monotonic()
+            self._last_advance = now
 
     def _keepalive(self):
         """Repeat the current setpoint (mavlink: the bridge streams what it hears)."""

@@ -73,6 +73,9 @@ PARAMS = (
     Param('link_timeout_s', 1.0, 'No HEARTBEAT for this long = link lost [s]', lo=0.1,
           hi=10.0),
     Param('engage', True, 'Arm and enter offboard automatically'),
+    Param('mocap_max_age_s', 0.1, 'Forward a mocap pose to the vehicle only if its stamp is '
+          'at most this old [node-clock s]: the estimator takes it as a measurement of now',
+          lo=0.005, hi=5.0, read_only=False),
     Param('pose_qos', 'state', "QoS of mocap/pose: 'state' (simulation) or 'sensor' "
           '(a real mocap driver)', check=lambda v: None if v in ('state', 'sensor')
           else "must be 'state' or 'sensor'"),
@@ -111,6 +114,7 @@ class MavlinkBridgeNode(InfopathNode):
         self.subscribe(PoseStamped, 'mocap/pose', STATE if c.pose_qos == 'state' else SENSOR,
                        self._pose_of, self._on_mocap)
         self._last_odom_t = None
+        self.stale_mocap = 0
         self._link_state = None
         self.timer = self.create_timer(1.0 / c.poll_rate_hz, self._loop, clock=self._steady)
         self._publish_link(False)
@@ -129,6 +133,14 @@ class MavlinkBridgeNode(InfopathNode):
         self.link.set_setpoint(pos[:2], yaw, self._now())
 
     def _on_mocap(self, msg, value):
+        # The vehicle's estimator fuses a vision pose as a measurement of the present, so a
+        # pose stamped long ago (a lagging lock step publishes the pose of step k, stamped
+        # t_k, late) would drag its estimate back to where it was: not forwarded.
+        stamp_ns = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+        age = (self.get_clock().now().nanoseconds - stamp_ns) * 1e-9
+        if age > self.cfg.mocap_max_age_s:
+            self.stale_mocap += 1
+            return
         pos, _, q = value
         self.link.set_mocap(pos, q, self._now())
 
@@ -178,6 +190,7 @@ class MavlinkBridgeNode(InfopathNode):
                   else f'{b.battery_remaining:.0%}')
         if b.voltage_v is not None:
             self.note('voltage_v', f'{b.voltage_v:.2f}')
+        self.note('mocap_too_old', self.stale_mocap)
         for k in ('setpoints_sent', 'vision_sent', 'commands_sent', 'refused',
                   'link_losses', 'malformed', 'foreign'):
             self.note(k, b.stats[k])

@@ -37,6 +37,14 @@ Scale and instances are the launcher's options (checked by :func:`sitl_settings`
 * ``--sitl-first-instance I`` - PX4 instance of robot 1 (default 0: instances
   ``0 .. N-1``, sysids ``1 .. N``); concurrent runs must use disjoint ranges.
 
+Slow motion: ``--sim-time RATE`` with ``RATE <= 1`` flies the scenario at ``RATE`` times
+its speeds (the graph runs on simulated time, the vehicles in real time). The thesis's
+speeds (up to 3 units/s, ch. 7) around zig-zag corners 0.13 units apart need far more
+than a PX4 quadrotor's 3 m/s^2 of horizontal acceleration (MPC_ACC_HOR) in a 1 m arena;
+at ``RATE = 0.1`` they need ~1/100 of it. The simulated mocap's stamps are then simulated
+time: the bridge forwards only fresh poses (``mocap_max_age_s``), so the vehicles fly on
+their own GPS-aided estimate.
+
 Ports: instance ``i`` binds PX4's ``14580 + i`` and sends to the bridge, which listens on
 :func:`bridge_port` ``(i)`` = ``14540 + i`` (PX4's) for ``i <= 9`` and ``30000 + i``
 beyond (PX4 folds every ``i > 9`` onto 14549, which one listener per vehicle cannot
@@ -131,16 +139,19 @@ def launch_sitl_hook(args, specs, run_dir):
     Raises
     ------
     RuntimeError
-        ``--sim-time`` or ``--fast`` (real vehicles run in real time), a bad SITL setting,
+        ``--fast`` or ``--sim-time`` above 1 (real vehicles run in real time), a bad SITL
+        setting,
         or a graph without followers on the ``mavlink`` backend.
 
     """
     from .. import params as gp
     from ..launch import node_argv, Process
 
-    if args.sim_time is not None or args.fast:
-        raise RuntimeError('--backend sitl runs the vehicles in real time: drop --sim-time '
-                           'and --fast')
+    if args.fast:
+        raise RuntimeError('--backend sitl runs the vehicles in real time: drop --fast')
+    if args.sim_time is not None and not 0.0 < args.sim_time <= 1.0:
+        raise RuntimeError(f'--backend sitl: --sim-time must be in (0, 1] (a slow-motion '
+                           f'flight; the vehicles run in real time), got {args.sim_time}')
     try:
         cfg = sitl_settings(args)
     except ValueError as exc:
