@@ -70,13 +70,8 @@ KNOWN_BUGS = {
     ('mission', 'robot1/estimate', 'no points'): 'accepted: an empty estimate in the summary',
     ('mission', 'robot2/estimate', 'no points'): 'the same',
     ('mission', 'accumulation', 'no points'): 'accepted: no points of interest',
-    ('persistent', 'robot1/waypoints', 'one point too many'):
-        'accepted: its own path is read without n=, the profile no longer fits it',
     ('path_controller_guard', 'robot1/proposal', 'no points'):
         'IndexError (round[0]) in the handler: the node dies',
-    ('persistent_guard', 'robot1/proposal', 'no points'): 'the same',
-    ('persistent_guard', 'robot1/proposal', 'one point too many'):
-        'accepted: proposals are read without n=, a path of another size goes into the LP',
     ('markers', 'accumulation', 'no points'):
         'ValueError (max of an empty Z) in the marker timer: the node dies',
 }
@@ -538,7 +533,9 @@ def test_guard_proposals_of_the_persistent_node_are_dropped(h):
     n = len(PATH1)
     msg = cloud(0, x=PATH1[:, 0], y=PATH1[:, 1], round=np.zeros(n), moving=np.ones(n),
                 stopped=np.ones(n))
-    bad = [(label, m) for label, m in variants(msg, np.random.default_rng(84), {})
+    half = (lambda msg, tab: _with_table(msg, tab + [[0.0, 0.0, 0.5, 0.0, 0.0]]))
+    extra = [('negative round', _negative(2)), ('half round', half)]
+    bad = [(label, m) for label, m in variants(msg, np.random.default_rng(84), {'extra': extra})
            if ('persistent_guard', 'robot1/proposal', label) not in KNOWN_BUGS]
     pub = h.pub(PointCloud2, 'robot1/proposal')
     for _, m in bad:
@@ -548,6 +545,70 @@ def test_guard_proposals_of_the_persistent_node_are_dropped(h):
     assert not guard                                        # no verdict on a bad proposal
     pub.publish(msg)
     assert h.wait(lambda: guard)                            # a good one is answered
+
+
+def _persistent_pair(*, with_bad):
+    """
+    Run robot 1's persistent node of a team of 2 over steps 0 and 1 and one guard round.
+
+    ``with_bad``: robot 2's proposal (and a copy of one point more) arrive before any path
+    of robot 2, and a path of robot 2 of one point more precedes its good path of step 1.
+    Returns the guard verdicts and profiles (stamp, bytes) and the drop counts.
+    """
+    params = dict(**BASIS, robot=1, n_robots=2, initial_path=PATH1.ravel().tolist(),
+                  guard=True, pois=POIS.ravel().tolist(), rho=[0.1, 0.1], c=[50.0, 50.0],
+                  v_min=[0.2, 0.2], v_max=[2.0, 2.0])
+    h = Harness()
+    try:
+        node = h.start(PersistentNode, 'robot1', diagnostics_period_s=0.05,
+                       log_throttle_s=60.0, **params)
+        guard = h.sub(PointCloud2, 'robot1/guard')
+        profiles = h.sub(PointCloud2, 'robot1/speed_profile')
+        pub = {t: h.pub(PointCloud2, t) for t in ('robot1/waypoints', 'robot2/waypoints',
+                                                  'robot1/estimate', 'robot1/proposal',
+                                                  'robot2/proposal')}
+        n = len(HIGH)
+
+        def proposal(path):
+            return cloud(0, x=path[:, 0], y=path[:, 1], round=np.zeros(len(path)),
+                         moving=np.ones(len(path)), stopped=np.ones(len(path)))
+        moved2 = HIGH + [[0.02, -0.02]] * n
+        if with_bad:
+            pub['robot2/proposal'].publish(proposal(np.vstack([moved2, moved2[-1:]])))
+            pub['robot2/proposal'].publish(proposal(moved2))
+            assert h.wait(lambda: len(node.early.get(2, [])) == 2, timeout=5.0)
+            assert not guard and not drop_counts(h, node)
+        for k in (0, 1):
+            pub['robot1/waypoints'].publish(cv.waypoints_to_msg(PATH1, stamp=stamp(k)))
+            if with_bad and k == 1:
+                five = np.vstack([HIGH, [[0.95, 0.7]]])        # a valid path, one point more
+                pub['robot2/waypoints'].publish(cv.waypoints_to_msg(five, stamp=stamp(k)))
+            pub['robot2/waypoints'].publish(cv.waypoints_to_msg(HIGH, stamp=stamp(k)))
+            pub['robot1/estimate'].publish(basis_cloud(k, [5.0, 5.0, 5.0 + k, 5.0], 'a_hat',
+                                                       CENTRES))
+            assert h.wait(lambda: k in steps_of(profiles), timeout=5.0), k
+            if k == 0:
+                if not with_bad:
+                    pub['robot2/proposal'].publish(proposal(moved2))
+                pub['robot1/proposal'].publish(proposal(PATH1 + [[0.01, 0.01]] * n))
+                assert h.wait(lambda: guard, timeout=5.0)
+        h.spin_for(0.1)
+        want = {'robot2/proposal': 1, 'robot2/waypoints': 1} if with_bad else {}
+        assert h.wait(lambda: drop_counts(h, node) == want, timeout=2.0), drop_counts(h, node)
+        assert not node.early
+        return [_bytes(m) for m in guard], [_bytes(m) for m in profiles]
+    finally:
+        h.close()
+
+
+def test_persistent_checks_early_proposals_and_later_paths_against_the_first_path():
+    # A proposal of another robot ahead of any path of it is held, then checked against
+    # that path's size; a later path of another size is dropped. The verdict and the
+    # profiles are those of a run fed only the good messages in the usual order.
+    got = _persistent_pair(with_bad=True)
+    ref = _persistent_pair(with_bad=False)
+    assert len(ref[0]) == 1 and len(ref[1]) == 2
+    assert got == ref
 
 
 def test_the_arbiter_checks_early_requests_and_later_paths_against_the_first_path():
@@ -675,10 +736,7 @@ SHOWN_BUGS = (
     ('mission', 'robot2/speed_profile', 'no points'),
     ('mission', 'robot1/estimate', 'no points'),
     ('mission', 'accumulation', 'no points'),
-    ('persistent', 'robot1/waypoints', 'one point too many'),
     ('path_controller_guard', 'robot1/proposal', 'no points'),
-    ('persistent_guard', 'robot1/proposal', 'no points'),
-    ('persistent_guard', 'robot1/proposal', 'one point too many'),
     ('markers', 'accumulation', 'no points'),
 )
 
