@@ -27,9 +27,13 @@ Rules it follows (PX4's, §5 of the contract):
   then, in OFFBOARD, ARM. Each command waits for its COMMAND_ACK for ``ack_timeout_s``;
   a timeout or a refusal retries after a backoff that doubles from ``ack_timeout_s`` up
   to ``max_backoff_s`` (bounded; the bridge never gives up while engaged).
-* **Link health.** The link is up while a HEARTBEAT of the target (sysid, compid 1)
-  arrived within ``link_timeout_s`` (1 s). On loss the engage sequence restarts from the
-  stream warm-up when heartbeats come back (a rebooted vehicle is disarmed in Hold).
+* **Link health.** The link comes up with a HEARTBEAT of the target (sysid, compid 1)
+  and stays up while *any* message of the target arrived within ``link_timeout_s``
+  (1 s). PX4 sends HEARTBEAT at 1 Hz only, so a heartbeat-only timeout of 1 s fires on
+  every late heartbeat (measured: ~100 false losses in a 2-minute flight); its onboard
+  streams (50-100 Hz) prove the link alive as well and let a real loss be noticed within
+  1 s. On loss the engage sequence restarts from the stream warm-up when heartbeats come
+  back (a rebooted vehicle is disarmed in Hold).
 * **Setpoints.** SET_POSITION_TARGET_LOCAL_NED, frame LOCAL_NED, type_mask 2048
   (position + velocity + acceleration + yaw; yaw rate ignored). The follower publishes
   positions only, so the feed-forwards are finite differences of the last three distinct
@@ -390,6 +394,8 @@ class BridgeLink:
 
     def _handle(self, msg, now):
         kind = msg.get_type()
+        if msg.get_srcComponent() == 1 and self.link_ok:
+            self.last_heartbeat = now   # any message of the autopilot: the link is alive
         if kind == 'HEARTBEAT':
             if msg.get_srcComponent() != 1 or msg.autopilot == M.MAV_AUTOPILOT_INVALID:
                 return
@@ -530,7 +536,7 @@ class BridgeLink:
         """Return ``(level, message)`` with level 0 OK, 1 WARN, 2 ERROR (diagnostic levels)."""
         if not self.link_ok:
             return 2, ('no heartbeat from the vehicle' if self.last_heartbeat is None
-                       else f'link lost (no heartbeat for > {self.link_timeout_s:g} s)')
+                       else f'link lost (nothing heard for > {self.link_timeout_s:g} s)')
         if not self.offboard_engaged:
             return 1, f'link up, {"armed" if self.armed else "disarmed"} in {self.mode}'
         return 0, 'armed in OFFBOARD'
