@@ -72,8 +72,6 @@ KNOWN_BUGS = {
     ('mission', 'accumulation', 'no points'): 'accepted: no points of interest',
     ('path_controller_guard', 'robot1/proposal', 'no points'):
         'IndexError (round[0]) in the handler: the node dies',
-    ('markers', 'accumulation', 'no points'):
-        'ValueError (max of an empty Z) in the marker timer: the node dies',
 }
 
 
@@ -664,7 +662,8 @@ def test_markers_drop_bad_inputs_and_draw_nothing_from_them(h):
         'robot1/mocap/pose': (PoseStamped, cv.pose_to_msg([0.2, 0.3, 1.0], stamp=stamp(0)),
                               'vehicles', {'stamped': False}),
         'accumulation': (PointCloud2, cloud(0, x=POIS[:, 0], y=POIS[:, 1], Z=[1.0, 2.0]),
-                         'pois', {'stamped': False, 'sized': False}),
+                         'pois', {'stamped': False, 'sized': False,
+                                  'extra': [('negative Z', _negative(2))]}),
         'zones': (PointCloud2, cloud(0, x=[0.1, 0.2], y=[0.1, 0.1], robot=[1.0, 1.0],
                                      zone=[0.0, 0.0]), 'zones',
                   {'stamped': False, 'sized': False}),
@@ -695,6 +694,39 @@ def test_markers_drop_bad_inputs_and_draw_nothing_from_them(h):
             assert ns not in {mk.ns for mk in arrays[-1].markers}, (topic, label)
     finite = [v for mk in arrays[-1].markers for p in mk.points for v in (p.x, p.y, p.z)]
     assert np.all(np.isfinite(finite))
+
+
+def test_markers_outlive_bytes_that_do_not_deserialise_and_a_failed_drawing(h, monkeypatch):
+    # Neither can come from a well-typed publisher, so they are put in place directly:
+    # raw bytes that are not a PointCloud2 (rclpy raises RuntimeError, not ValueError),
+    # and a drawing that raises. Each is one drop of its topic; the timer goes on and
+    # the other topics are drawn.
+    node = h.start(MarkersNode, n_robots=1, period_s=0.05, persistent=True, collision=True,
+                   rho=[0.1], diagnostics_period_s=0.05, log_throttle_s=60.0)
+    arrays = h.sub(MarkerArray, 'markers', SENSOR)
+    pose = h.pub(PoseStamped, 'robot1/mocap/pose', SENSOR)
+    acc = h.pub(PointCloud2, 'accumulation', SENSOR)
+
+    def drawn(ns):
+        pose.publish(cv.pose_to_msg([0.2, 0.3, 1.0], stamp=stamp(0)))
+        acc.publish(cloud(0, x=POIS[:, 0], y=POIS[:, 1], Z=[1.0, 2.0]))
+        return bool(arrays) and ns <= {mk.ns for mk in arrays[-1].markers}
+    assert h.wait(lambda: drawn({'vehicles', 'pois'}), timeout=5.0)
+    h.spin_for(0.2)                                 # nothing more in flight
+    node.raw['accumulation'] = b'\x00\x01\x00\x00\xff\xff\xff\xff'
+    assert h.wait(lambda: drop_counts(h, node).get('accumulation') == 1, timeout=5.0)
+
+    def broken(*args):
+        raise ZeroDivisionError('a drawing bug')
+    monkeypatch.setattr(node, '_pois', broken)
+    assert h.wait(lambda: drawn({'vehicles'}) and drop_counts(h, node).get('accumulation') == 2,
+                  timeout=5.0), drop_counts(h, node)
+    before = len(arrays)
+    h.spin_for(0.2)                                 # the timer is still running
+    assert len(arrays) > before
+    assert 'pois' not in {mk.ns for mk in arrays[-1].markers}
+    assert {'vehicles', 'footprints', 'region'} <= {mk.ns for mk in arrays[-1].markers}
+    assert 'ZeroDivisionError' in node.drops['accumulation'][1]
 
 
 # -- the known bugs, one test each: strict xfail, so a fix shows up as a failure ----------
@@ -737,7 +769,6 @@ SHOWN_BUGS = (
     ('mission', 'robot1/estimate', 'no points'),
     ('mission', 'accumulation', 'no points'),
     ('path_controller_guard', 'robot1/proposal', 'no points'),
-    ('markers', 'accumulation', 'no points'),
 )
 
 

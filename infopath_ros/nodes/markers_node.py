@@ -22,6 +22,13 @@ cylinder per point of interest, height and colour growing with the accumulation 
 ``Z``), ``zones`` (the collision zones' arcs, from ``zones``). Published every
 ``period_s`` of steady time from the newest inputs; an observer, never part of the lock
 step (it reads everything best-effort).
+
+Bad input: the newest message of a topic that does not deserialise, does not convert
+(wrong frame, layout, a non-finite value; an ``accumulation`` without POIs or with a
+``Z < 0``, which (6.1) never gives) or cannot be drawn is dropped, counted and logged,
+and nothing of that topic is drawn until a good one comes (a viewer must not show a
+value the node knows is stale as if it were current). The other topics are drawn as
+usual and the timer goes on.
 """
 
 import colorsys
@@ -75,9 +82,7 @@ class MarkersNode(InfopathNode):
             self._raw(PoseStamped, self.robot_topic(j, 'mocap/pose'),
                       lambda m: cv.pose_from_msg(m)[0])
         if c.persistent:
-            self._raw(PointCloud2, 'accumulation',
-                      lambda m: cv.cloud_from_msg(m, fields=('x', 'y', 'Z'),
-                                                  field='accumulation'))
+            self._raw(PointCloud2, 'accumulation', _accumulation)
         if c.collision:
             self._raw(PointCloud2, 'zones',
                       lambda m: cv.cloud_from_msg(m, fields=('x', 'y', 'robot', 'zone'),
@@ -97,11 +102,35 @@ class MarkersNode(InfopathNode):
             return None
         msg_type, convert = self.readers[topic]
         try:
-            return convert(deserialize_message(data, msg_type))
+            try:
+                msg = deserialize_message(data, msg_type)
+            except RuntimeError as exc:      # rclpy's RMWError: not a CDR msg_type
+                raise ValueError(f'{topic}: cannot deserialise a {msg_type.__name__}: '
+                                 f'{exc}') from exc
+            return convert(msg)
         except ValueError as exc:
             self.raw.pop(topic, None)
             self.reject(topic, exc)
             return None
+
+    def _draw(self, topic, draw):
+        """
+        Return the markers ``draw(value)`` makes of the newest value of ``topic``.
+
+        No markers without a (good) value. A value that converted but cannot be drawn is
+        dropped like a bad one: whatever the drawing raises, the timer (and the other
+        topics' markers) go on.
+        """
+        value = self.latest(topic)
+        if value is None:
+            return []
+        try:
+            return draw(value)
+        except Exception as exc:     # an observer must outlive any input it is given
+            self.raw.pop(topic, None)
+            self.reject(topic, ValueError(f'{topic}: cannot draw it: '
+                                          f'{type(exc).__name__}: {exc}'))
+            return []
 
     def _marker(self, ns, mid, mtype, stamp):
         m = Marker()
@@ -115,7 +144,6 @@ class MarkersNode(InfopathNode):
         """Return the MarkerArray of the newest inputs."""
         c = self.cfg
         stamp = self.get_clock().now().to_msg()
-        z = c.altitude_m
         out = MarkerArray()
         reg = np.asarray(c.region, dtype=float).reshape(-1, 2)
         m = self._marker('region', 0, Marker.LINE_STRIP, stamp)
@@ -125,59 +153,89 @@ class MarkersNode(InfopathNode):
         out.markers.append(m)
         for j in range(1, c.n_robots + 1):
             col = robot_colour(j, c.n_robots)
-            path = self.latest(self.robot_topic(j, 'path'))
-            if path is not None:
-                m = self._marker('paths', j, Marker.LINE_STRIP, stamp)
-                m.scale.x = 0.004
-                m.color = col
-                m.points = [Point(x=float(x), y=float(y), z=z)
-                            for x, y in np.vstack([path, path[:1]])]
-                out.markers.append(m)
-                m = self._marker('waypoints', j, Marker.SPHERE_LIST, stamp)
-                m.scale.x = m.scale.y = m.scale.z = 0.012
-                m.color = col
-                m.points = [Point(x=float(x), y=float(y), z=z) for x, y in path]
-                out.markers.append(m)
-            pos = self.latest(self.robot_topic(j, 'mocap/pose'))
-            if pos is not None:
-                m = self._marker('vehicles', j, Marker.SPHERE, stamp)
-                m.pose.position = Point(x=float(pos[0]), y=float(pos[1]), z=float(pos[2]))
-                m.scale.x = m.scale.y = m.scale.z = 0.05
-                m.color = col
-                out.markers.append(m)
-                if c.persistent:
-                    rho = c.rho[min(j, len(c.rho)) - 1]
-                    m = self._marker('footprints', j, Marker.CYLINDER, stamp)
-                    m.pose.position = Point(x=float(pos[0]), y=float(pos[1]), z=0.001)
-                    m.scale.x = m.scale.y = 2.0 * rho
-                    m.scale.z = 0.002
-                    m.color = ColorRGBA(r=col.r, g=col.g, b=col.b, a=0.3)
-                    out.markers.append(m)
-        accum = self.latest('accumulation') if c.persistent else None
-        if accum is not None:
-            zz = accum['Z']
-            top = max(float(zz.max()), 1e-9)
-            for i, (x, y, v) in enumerate(zip(accum['x'], accum['y'], zz)):
-                m = self._marker('pois', i, Marker.CYLINDER, stamp)
-                h = max(float(v) * c.z_scale_m, 0.002)
-                m.pose.position = Point(x=float(x), y=float(y), z=h / 2)
-                m.scale.x = m.scale.y = 0.015
-                m.scale.z = h
-                f = float(v) / top
-                m.color = ColorRGBA(r=f, g=1.0 - f, b=0.2, a=0.9)
-                out.markers.append(m)
-        zs = self.latest('zones') if c.collision else None
-        if zs is not None:
-            m = self._marker('zones', 0, Marker.POINTS, stamp)
-            m.scale.x = m.scale.y = 0.01
-            m.color = ColorRGBA(r=1.0, g=0.3, b=0.0, a=0.8)
-            m.points = [Point(x=float(x), y=float(y), z=z) for x, y in zip(zs['x'], zs['y'])]
-            out.markers.append(m)
+            out.markers += self._draw(self.robot_topic(j, 'path'),
+                                      lambda path, j=j, col=col: self._path(j, path, col,
+                                                                            stamp))
+            out.markers += self._draw(self.robot_topic(j, 'mocap/pose'),
+                                      lambda pos, j=j, col=col: self._vehicle(j, pos, col,
+                                                                              stamp))
+        if c.persistent:
+            out.markers += self._draw('accumulation', lambda a: self._pois(a, stamp))
+        if c.collision:
+            out.markers += self._draw('zones', lambda zs: self._zones(zs, stamp))
         return out
+
+    def _path(self, j, path, col, stamp):
+        z = self.cfg.altitude_m
+        m = self._marker('paths', j, Marker.LINE_STRIP, stamp)
+        m.scale.x = 0.004
+        m.color = col
+        m.points = [Point(x=float(x), y=float(y), z=z) for x, y in np.vstack([path, path[:1]])]
+        w = self._marker('waypoints', j, Marker.SPHERE_LIST, stamp)
+        w.scale.x = w.scale.y = w.scale.z = 0.012
+        w.color = col
+        w.points = [Point(x=float(x), y=float(y), z=z) for x, y in path]
+        return [m, w]
+
+    def _vehicle(self, j, pos, col, stamp):
+        c = self.cfg
+        m = self._marker('vehicles', j, Marker.SPHERE, stamp)
+        m.pose.position = Point(x=float(pos[0]), y=float(pos[1]), z=float(pos[2]))
+        m.scale.x = m.scale.y = m.scale.z = 0.05
+        m.color = col
+        out = [m]
+        if c.persistent:
+            rho = c.rho[min(j, len(c.rho)) - 1]
+            m = self._marker('footprints', j, Marker.CYLINDER, stamp)
+            m.pose.position = Point(x=float(pos[0]), y=float(pos[1]), z=0.001)
+            m.scale.x = m.scale.y = 2.0 * rho
+            m.scale.z = 0.002
+            m.color = ColorRGBA(r=col.r, g=col.g, b=col.b, a=0.3)
+            out.append(m)
+        return out
+
+    def _pois(self, accum, stamp):
+        """Draw a cylinder per POI; colour ``Z / max Z`` (``Z >= 0`` and >= 1 POI checked)."""
+        zz = accum['Z']
+        top = max(float(zz.max()), 1e-9)
+        out = []
+        for i, (x, y, v) in enumerate(zip(accum['x'], accum['y'], zz)):
+            m = self._marker('pois', i, Marker.CYLINDER, stamp)
+            h = max(float(v) * self.cfg.z_scale_m, 0.002)
+            m.pose.position = Point(x=float(x), y=float(y), z=h / 2)
+            m.scale.x = m.scale.y = 0.015
+            m.scale.z = h
+            f = float(v) / top
+            m.color = ColorRGBA(r=f, g=1.0 - f, b=0.2, a=0.9)
+            out.append(m)
+        return out
+
+    def _zones(self, zs, stamp):
+        m = self._marker('zones', 0, Marker.POINTS, stamp)
+        m.scale.x = m.scale.y = 0.01
+        m.color = ColorRGBA(r=1.0, g=0.3, b=0.0, a=0.8)
+        m.points = [Point(x=float(x), y=float(y), z=self.cfg.altitude_m)
+                    for x, y in zip(zs['x'], zs['y'])]
+        return [m]
 
     def publish_markers(self):
         """Publish the markers."""
         self.pub.publish(self.build())
+
+
+def _accumulation(msg):
+    """
+    Read ``accumulation`` (``x, y, Z`` at the POIs): at least one POI and ``Z >= 0``.
+
+    (6.1) keeps ``Z >= 0`` and the environment publishes it at every POI, so an empty
+    cloud or a negative ``Z`` is a bad message, not a state to draw.
+    """
+    d = cv.cloud_from_msg(msg, fields=('x', 'y', 'Z'), field='accumulation')
+    if len(d['Z']) == 0:
+        raise ValueError('accumulation: expected >= 1 point of interest, got 0')
+    if np.any(d['Z'] < 0):
+        raise ValueError(f'accumulation.Z: must be >= 0 (6.1), got {float(d["Z"].min())}')
+    return d
 
 
 def main(args=None):
