@@ -68,21 +68,10 @@ NODES = {
 #: Known bugs in node files, owned elsewhere: ``(executable, parameter, predicate on the
 #: value)``. A fuzz case that hits one is not a new failure; each has a strict xfail
 #: test below, which turns into a failure once the bug is fixed (then drop the entry).
-KNOWN_BUGS = (
-    # mission_node.py: pose_topic is not checked to be a topic name (rclpy's
-    # InvalidTopicNameException), safety_radii not checked to have 1 or N entries
-    # (numpy's broadcast ValueError).
-    ('mission', 'pose_topic', lambda v: isinstance(v, str)
-     and v not in ('vehicle/pose', 'mocap/pose', 'x', 'warp')),
-    ('mission', 'safety_radii', lambda v: isinstance(v, list) and len(v) not in (1, 2)),
-)
+KNOWN_BUGS = ()
 
 #: One value per known bug, for the strict xfail tests (the ch. 7 team has 2 robots).
-KNOWN_BUG_CASES = (
-    ('mission', 'pose_topic', 'state '),
-    ('mission', 'pose_topic', ''),
-    ('mission', 'safety_radii', [0.09, 0.09, 0.09]),
-)
+KNOWN_BUG_CASES = ()
 
 _ids = iter(range(10 ** 6))
 

@@ -64,14 +64,6 @@ CENTRES = basis_formula([0.5, 0.5])[1]
 #: The fuzz runs skip them; each has a strict xfail test below, which fails once the bug
 #: is fixed (then drop the entry).
 KNOWN_BUGS = {
-    ('mission', 'robot1/speed_profile', 'no points'):
-        'accepted, then IndexError (S_hat[0]) in the handler of the next profile',
-    ('mission', 'robot2/speed_profile', 'no points'): 'IndexError in the handler',
-    ('mission', 'robot1/estimate', 'no points'): 'accepted: an empty estimate in the summary',
-    ('mission', 'robot2/estimate', 'no points'): 'the same',
-    ('mission', 'accumulation', 'no points'): 'accepted: no points of interest',
-    ('path_controller_guard', 'robot1/proposal', 'no points'):
-        'IndexError (round[0]) in the handler: the node dies',
 }
 
 
@@ -765,10 +757,6 @@ _DROP_ONLY = {
 
 #: One representative per known bug (the others are the same code path).
 SHOWN_BUGS = (
-    ('mission', 'robot2/speed_profile', 'no points'),
-    ('mission', 'robot1/estimate', 'no points'),
-    ('mission', 'accumulation', 'no points'),
-    ('path_controller_guard', 'robot1/proposal', 'no points'),
 )
 
 

@@ -41,12 +41,42 @@ import time
 
 from geometry_msgs.msg import PoseStamped
 import numpy as np
+from rclpy.exceptions import InvalidTopicNameException
+from rclpy.validate_topic_name import validate_topic_name
 from sensor_msgs.msg import PointCloud2
 from std_msgs.msg import Float64, Float64MultiArray, String
 
 from .common import floats, InfopathNode, OK, Param, run_node, StepStore
 from .. import conversions as cv
 from ..qos import COMMAND, LATCHED, SENSOR, STATE
+
+
+def _relative_topic(name):
+    """Return why ``name`` is not a relative ROS topic name (``robot<r>/<name>``), or None."""
+    if not isinstance(name, str):
+        return f'pose_topic: expected a topic name, got {name!r}'
+    if name.startswith(('/', '~')) or '{' in name or '//' in name or name.endswith('/'):
+        return f'pose_topic: expected a relative topic name like vehicle/pose, got {name!r}'
+    try:
+        validate_topic_name(name)
+    except InvalidTopicNameException as exc:
+        # rclpy's message draws a caret on further lines: keep the first.
+        return f'pose_topic: {str(exc).splitlines()[0].rstrip(": ")} ({name!r})'
+    return None
+
+
+def _cloud(msg, fields, field, *, min_points):
+    """
+    Read a cloud whose size the mission does not know, refusing fewer than ``min_points``.
+
+    The mission has no parameter that fixes the sizes of paths, estimates or POIs; an
+    empty one would end in an IndexError (``S_hat[0]``) or an empty summary entry.
+    """
+    d = cv.cloud_from_msg(msg, fields=fields, field=field)
+    got = len(d[fields[0]])
+    if got < min_points:
+        raise ValueError(f'{field}: expected >= {min_points} points, got {got}')
+    return d
 
 
 PARAMS = (
@@ -59,7 +89,8 @@ PARAMS = (
     Param('safety_radii', [0.0], 'Safety radius of each robot [m] (one entry: all)',
           check=floats(what='safety_radii', lo=0.0)),
     Param('pose_topic', 'vehicle/pose', "Per-robot pose topic to watch ('vehicle/pose' in "
-          "simulation, 'mocap/pose' on hardware)"),
+          "simulation, 'mocap/pose' on hardware), relative to robot<r>",
+          check=_relative_topic),
     Param('persistent', False, 'Follow persistent sensing: margins, accumulation field'),
     Param('margin_every', 10, 'Publish margin_true every this many steps', lo=1, hi=100000),
     Param('rho', [0.1], 'Footprint radius of each robot [m] (true margin)',
@@ -117,16 +148,23 @@ class MissionNode(InfopathNode):
             self.kprof = 0
             for j in range(1, self.N + 1):
                 self.subscribe(PointCloud2, self.robot_topic(j, 'speed_profile'), STATE,
-                               lambda m, j=j: (self._k(m), cv.cloud_from_msg(
-                                   m, fields=('x', 'y', 'speed', 'S_hat'),
-                                   field=f'robot{j}/speed_profile')),
+                               lambda m, j=j: (self._k(m), _cloud(
+                                   m, ('x', 'y', 'speed', 'S_hat'),
+                                   f'robot{j}/speed_profile', min_points=3)),
                                lambda m, v, j=j: self._on_profile(j, v))
             self.subscribe(PointCloud2, 'accumulation', STATE,
-                           lambda m: (self._k(m), cv.cloud_from_msg(
-                               m, fields=('x', 'y', 'phi', 'Z'), field='accumulation')),
+                           lambda m: (self._k(m), _cloud(
+                               m, ('x', 'y', 'phi', 'Z'), 'accumulation', min_points=1)),
                            lambda m, v: self._keep(self.accum, 0, v))
         self._set_phase('learning')
         self.end_timer = self.create_timer(0.05, self._check_end)
+
+    def check_params(self, v):
+        """Refuse safety radii that are neither one for all robots nor one per robot."""
+        if len(v['safety_radii']) not in (1, v['n_robots']):
+            return (f'safety_radii: expected 1 or {v["n_robots"]} entries (n_robots), '
+                    f'got {len(v["safety_radii"])}')
+        return None
 
     def _subscribe_final(self):
         """
@@ -145,8 +183,8 @@ class MissionNode(InfopathNode):
                                m, field=f'robot{j}/waypoints')),
                            lambda m, v, j=j: self._keep(self.paths, j, v))
             self.subscribe(PointCloud2, self.robot_topic(j, 'estimate'), STATE,
-                           lambda m, j=j: (self._k(m), cv.cloud_from_msg(
-                               m, fields=('a_hat',), field=f'robot{j}/estimate')['a_hat']),
+                           lambda m, j=j: (self._k(m), _cloud(
+                               m, ('a_hat',), f'robot{j}/estimate', min_points=1)['a_hat']),
                            lambda m, v, j=j: self._keep(self.estimates, j, v))
 
     def _k(self, msg):

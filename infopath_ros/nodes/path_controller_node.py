@@ -137,9 +137,7 @@ class PathControllerNode(InfopathNode):
             self.pub_proposal = self.create_publisher(PointCloud2, 'proposal', STATE)
             for j in range(1, c.n_robots + 1):
                 self.subscribe(PointCloud2, self.robot_topic(j, 'proposal'), STATE,
-                               lambda msg, j=j: (self._k(msg), cv.cloud_from_msg(
-                                   msg, fields=('round', 'moving', 'stopped'),
-                                   field=f'robot{j}/proposal')),
+                               lambda msg, j=j: (self._k(msg), _proposal(msg, j)),
                                lambda msg, v, j=j: self._on_guard_msg('prop', j, v))
                 self.subscribe(PointCloud2, self.robot_topic(j, 'guard'), STATE,
                                lambda msg, j=j: (self._k(msg), cv.cloud_from_msg(
@@ -462,6 +460,19 @@ def _segments_near(old, new, points, radius, nxt, prv):
         seg_hit = np.any(d2 <= (radius * (1 + 1e-9)) ** 2, axis=0)
         near |= seg_hit | seg_hit[prv]
     return near
+
+
+def _proposal(msg, j):
+    """
+    Read robot ``j``'s guard proposal: its ``round, moving, stopped`` (one value each).
+
+    Its size does not matter here (only the flags are read, the moved path is the
+    robot's own), but a proposal must have a point to carry them.
+    """
+    d = cv.cloud_from_msg(msg, fields=('round', 'moving', 'stopped'), field=f'robot{j}/proposal')
+    if len(d['round']) == 0:
+        raise ValueError(f'robot{j}/proposal: expected >= 1 point (the flags), got 0')
+    return d
 
 
 def _topic_of(name):
