@@ -209,6 +209,8 @@ def build_graph(scenario, options=None):
             pois=_flat(pers.pois) if pers is not None else [0.5, 0.5],
             guard_radius=float(np.max(pers.rho)) if pers is not None else 0.1,
             tau_dwell=float(pers.tau_dwell) if pers is not None else 0.009,
+            # Both backends simulate the sensor from the scenario's a: V is known (SPEC §5).
+            lyapunov=True, a_true=_floats(sc.a_true), Gamma=_floats(g.Gamma),
             altitude_m=float(o.altitude_m))))
         specs.append(NodeSpec('adaptation', 'adaptation', ns, dict(
             rob, **basis, gamma=float(g.gamma), Gamma=_floats(g.Gamma), w=float(g.w),

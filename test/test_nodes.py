@@ -545,3 +545,55 @@ def test_markers_draw_paths_and_vehicles(h):
     assert path.id == 2 and len(path.points) == 5          # closed: the first repeats
     veh = next(m for m in arrays[-1].markers if m.ns == 'vehicles')
     assert (veh.pose.position.x, veh.pose.position.y) == (0.2, 0.3)
+
+
+def test_path_controllers_publish_shares_of_v_that_sum_to_the_simulators_v(h):
+    """
+    Two path controllers in lock step: their ``lyapunov`` shares sum to ``Team``'s V.
+
+    The controllers get the parameters the launcher gives them (``params.build_graph``),
+    the progress and estimates of ``core.engine.Team`` at every step, and each other's
+    waypoints (which they publish themselves). At every step ``k`` the sum over the robots
+    of the published V (and H) must equal the simulator's V (and H) of the state after
+    ``k`` steps to 1e-9 relative (both sum the same moments, in another order).
+    """
+    import os
+
+    from infopath_ros.core.engine import Team
+    from infopath_ros.core.scenario import load_scenario
+    from infopath_ros.params import build_graph, GraphOptions
+
+    root = os.path.join(os.path.dirname(os.path.abspath(__file__)), '..')
+    sc = load_scenario(os.path.join(root, 'config', 'ch4_6_1_wn_case1.yaml'), overrides={
+        'phases.learning_laps': 0, 'phases.shaping_steps': 4, 'adaptation.a_hat_init': 30.0})
+    team = Team(sc, resolution=24)
+    rng = np.random.default_rng(71)
+    # Different estimates per robot, so each share's estimate term is its own.
+    team.a_hat = rng.uniform(0.0, 100.0, size=team.a_hat.shape)
+    team._refresh_cells()                  # the estimated cell masses of these estimates
+    specs = [s for s in build_graph(sc, GraphOptions(resolution=24))
+             if s.executable == 'path_controller']
+    for s in specs:
+        prm = {k: v for k, v in s.parameters.items() if k != 'use_sim_time'}
+        assert prm['lyapunov'] and prm['a_true'] == sc.a_true.tolist()
+        h.start(PathControllerNode, s.namespace, **prm)
+    shares = [h.sub(PointCloud2, f'robot{r}/lyapunov') for r in (1, 2)]
+    progress = [h.pub(PointCloud2, f'robot{r}/progress') for r in (1, 2)]
+    estimate = [h.pub(PointCloud2, f'robot{r}/estimate') for r in (1, 2)]
+    centres = sc.basis.centres
+    for k in range(sc.shaping_steps):
+        want = team.metrics()
+        for r in (0, 1):
+            progress[r].publish(progress_msg(k, 0))
+            estimate[r].publish(basis_cloud(k, team.a_hat[r], 'a_hat', centres))
+        assert h.wait(lambda: all(k in steps_of(s) for s in shares)), k
+        got = [cv.cloud_from_msg(s[-1], fields=('V', 'H'), n=1) for s in shares]
+        assert all(steps_of(s) == list(range(k + 1)) for s in shares)
+        np.testing.assert_allclose(sum(g['V'][0] for g in got), want.V, rtol=1e-9)
+        np.testing.assert_allclose(sum(g['H'][0] for g in got), want.H, rtol=1e-9)
+        # Each share: its H plus its own estimate term (Gamma = I here).
+        for r, g in enumerate(got):
+            a_tilde = team.a_hat[r] - sc.a_true
+            np.testing.assert_allclose(g['V'][0] - g['H'][0], 0.5 * a_tilde @ a_tilde,
+                                       rtol=1e-9)
+        team.step(shaping=True)

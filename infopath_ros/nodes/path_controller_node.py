@@ -35,6 +35,21 @@ Publishes ``adaptation_b`` of step ``k`` (PointCloud2 at the basis centres, fiel
 and the path of step ``k + 1``: ``waypoints`` (PointCloud2 ``x, y``, what the lock step
 reads) every step, ``path`` (nav_msgs/Path, for viewers) every ``path_every`` steps.
 
+With ``lyapunov`` (simulation: it needs the true parameters ``a_true``) it also publishes
+this robot's share of the Lyapunov-like function V (SPEC §5, (4.19)) of the state of step
+``k`` on ``lyapunov`` (PointCloud2, one point, fields ``V, H``, stamp ``t_k``), on every
+step it computes the cell moments (the moving shaping steps) and from those moments, so
+it costs a few dot products:
+
+    H_r = sum_{i in r} [ (W_s / 2) (kq_i - 2 p_i . kl_i + |p_i|^2 km_i) . a
+                         + (W_n / 2) |p_{i+1} - p_i|^2 ]                     (4.2)
+    V_r = H_r + (1/2) (a_hat_r - a)^T Gamma^-1 (a_hat_r - a)
+
+with this robot's waypoints ``p_i`` and estimate ``a_hat_r`` of step ``k``. The sum over
+the robots is V of the whole team (``core.engine.Team.metrics``, the state after ``k``
+steps). Decision: nothing in the learning phase - the controller computes no moments
+then (the paths stay, so H is constant there and V changes only through the estimates).
+
 Rates. The partition is the expensive part (65k grid points at resolution 256).
 ``shaping_every = P > 1`` moves the waypoints only every ``P``-th step, by ``P dt u``
 (and publishes ``P b`` on that step, 0 on the others, so the adaptation integrates the
@@ -88,6 +103,14 @@ PARAMS = BASIS_PARAMS + (
     Param('guard_radius', 0.1, 'Largest footprint radius of the team [m] (guard)', lo=0.0,
           lo_open=True, hi=1e6),
     Param('altitude_m', 1.0, 'Altitude of the published path [m]', lo=0.0, hi=1000.0),
+    Param('lyapunov', False, "Publish this robot's share of V (4.19) on 'lyapunov' "
+          'whenever the cell moments are computed; needs the true a_true (simulation)'),
+    Param('a_true', [1.0], 'True parameters a of phi = K^T a, one per basis function '
+          '(lyapunov only: V is evaluated with the true phi, SPEC §5)',
+          check=floats(what='a_true', lo=0.0)),
+    Param('Gamma', [1.0], 'Diagonal of the adaptation gain Gamma, one entry per basis '
+          "function (lyapunov only; the adaptation node's Gamma)",
+          check=floats(what='Gamma', lo=1e-300)),
     Param('path_every', 10, 'Publish nav_msgs/Path every this many steps (the lock step '
           'reads the waypoints cloud of every step)', lo=1, hi=100000),
 )
@@ -120,6 +143,10 @@ class PathControllerNode(InfopathNode):
         self.pub_path = self.create_publisher(Path, 'path', STATE)
         self.pub_waypoints = self.create_publisher(PointCloud2, 'waypoints', STATE)
         self.pub_b = self.create_publisher(PointCloud2, 'adaptation_b', STATE)
+        if c.lyapunov:
+            self.a_true = np.asarray(c.a_true, dtype=float)
+            self.gamma_inv = 1.0 / np.asarray(c.Gamma, dtype=float)
+            self.pub_lyapunov = self.create_publisher(PointCloud2, 'lyapunov', STATE)
         self.guarding = None
         self.colliding = None
         self._last_path_k = -10 ** 9
@@ -171,9 +198,14 @@ class PathControllerNode(InfopathNode):
         self._publish_path()
 
     def check_params(self, v):
-        """Refuse a robot index outside the team."""
+        """Refuse a robot index outside the team and per-basis arrays of the wrong size."""
         if v['robot'] > v['n_robots']:
             return f'robot: {v["robot"]} > n_robots {v["n_robots"]}'
+        if v['lyapunov']:
+            m = v['basis_grid'][0] * v['basis_grid'][1]
+            for key in ('a_true', 'Gamma'):
+                if len(v[key]) != m:
+                    return f'{key}: expected {m} entries (basis_grid), got {len(v[key])}'
         return None
 
     # -- inputs ---------------------------------------------------------------------------
@@ -269,6 +301,8 @@ class PathControllerNode(InfopathNode):
         km, kl = self.partition.km[sl], self.partition.kl[sl]
         a = self.store.get('estimate', k)
         p = self.path
+        if c.lyapunov:
+            self._publish_lyapunov(k, sl, a)
         # A per-waypoint row (as the engine's a_hat[robot_of]) keeps the einsum path.
         M_hat, L_hat = cell_masses(km, kl, np.tile(a, (self.n, 1)), c.W_s)
         u, _ = waypoint_control(p, p[self.prv], p[self.nxt], M_hat, L_hat, K=c.K, W_n=c.W_n)
@@ -289,6 +323,28 @@ class PathControllerNode(InfopathNode):
         u[~moving] = 0.0
         self._moving_mask = moving
         return u, km, kl
+
+    def _publish_lyapunov(self, k, sl, a_hat):
+        """
+        Publish this robot's share of V and H of step ``k`` (module docstring, (4.2), (4.19)).
+
+        The moments are those of the partition of step ``k`` that the control law uses. A
+        value that overflows (absurd but finite parameters) is not published: a cloud
+        must be finite, and the step must not fail over a diagnostic output.
+        """
+        c, part, p = self.cfg, self.partition, self.path
+        second = part.kq[sl] - 2.0 * np.einsum('ic,icm->im', p, part.kl[sl]) \
+            + (p ** 2).sum(axis=1)[:, None] * part.km[sl]
+        with np.errstate(over='ignore', invalid='ignore'):
+            H = 0.5 * c.W_s * float((second @ self.a_true).sum()) \
+                + 0.5 * c.W_n * float(((p[self.nxt] - p) ** 2).sum())
+            V = H + 0.5 * float(((a_hat - self.a_true) ** 2 * self.gamma_inv).sum())
+        if not (np.isfinite(V) and np.isfinite(H)):
+            self.note('lyapunov', f'step {k}: not finite, not published')
+            return
+        self.pub_lyapunov.publish(cv.cloud_to_msg(
+            {'V': [V], 'H': [H]}, stamp=cv.stamp_of_step(k, epoch_s=c.epoch_s, dt=c.dt)))
+        self.note('V', f'{V:.9g}')
 
     def _finish(self, k, u, mom):
         """Apply the velocities of step k: publish b of step k and the path of k + 1."""
