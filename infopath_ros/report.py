@@ -22,12 +22,19 @@ topics are in the bag (else the summary's ``skipped`` names the figure and why):
 
 * ``paths.png``: every robot's closed path (``robot<r>/waypoints``) at up to six snapshot
   times spread evenly over the bag, with its mocap track (``robot<r>/mocap/pose``);
-* ``estimates.png``: consensus, the spread between robots' estimates
-  ``max_r |a_hat_r - mean_r a_hat_r|`` (inf-norm over the basis) per step, and, if the bag
-  has the true phi at the basis centres (``accumulation`` at points coinciding with the
-  centres, to 1e-9 m), the estimate error ``max_i |a_hat_r,i - phi(c_i)|``. Decision: the
-  true parameters are not a topic, so without that coincidence only the spread is drawn
-  (the summary says so);
+* ``estimates.png``: the estimate error of every robot, ``||a_hat_r - a|| / ||a||``
+  (relative L2 over the basis; absolute if ``a = 0``), against the true parameters of
+  ``field_truth`` (published once by the environment in simulation), and the consensus
+  error ``sum_r sum_{r' != r} ||a_hat_r - a_hat_r'||`` (SPEC §5 with unit weights
+  ``l_rr' = 1``: the simulator's ``consensus_error`` when ``D_max`` is infinite and
+  ``l_const = 1``, as in ch. 7), per step (stamps of ``robot<r>/estimate``). Without
+  ``field_truth`` (hardware) only the consensus error is drawn and the summary says so;
+* ``lyapunov.png``: V of the team (SPEC §5, (4.19)), the sum of the robots' shares
+  ``robot<r>/lyapunov`` at the steps every robot published one (the path controllers
+  publish them on the shaping steps that move the waypoints), each robot's share, and
+  H (4.2) below. The summary reports whether V never rose over those steps: its largest
+  relative rise ``max_k (V_{k+1} - V_k) / |V_k|`` (0 if it never rose) and
+  ``V_non_increasing`` (that rise at most ``V_RISE_TOL``, floating-point round-off);
 * ``margins.png``: estimated margins ``margins`` (S_hat_r, 5.2) and the true margin
   ``margin_true`` (5.1); the sentinel 1e300 (no profile yet) is drawn as a gap;
 * ``accumulation.png``: mean and max of Z over the points of interest (6.1);
@@ -49,6 +56,8 @@ import numpy as np
 _SENTINEL = 1e299
 #: Snapshots drawn in paths.png.
 _SNAPSHOTS = 6
+#: Relative rises of V up to this count as non-increasing (round-off of sums of ~1e5 terms).
+V_RISE_TOL = 1e-9
 
 _DTYPES = {1: 'i1', 2: 'u1', 3: 'i2', 4: 'u2', 5: 'i4', 6: 'u4', 7: 'f4', 8: 'f8'}
 
@@ -103,7 +112,7 @@ def load_bag(path):
     t0 = t1 = None
     wanted = [n for n in topics if n.rsplit('/', 1)[-1] in
               ('waypoints', 'estimate', 'accumulation', 'grant', 'zones', 'margins',
-               'margin_true') or n.endswith('/mocap/pose')]
+               'margin_true', 'lyapunov', 'field_truth') or n.endswith('/mocap/pose')]
     for topic, typ, msg, lt in reader.decoded(wanted or None):
         t0 = lt if t0 is None else min(t0, lt)
         t1 = lt if t1 is None else max(t1, lt)
@@ -147,37 +156,103 @@ def _team(series, leaf):
     return None
 
 
-def estimate_series(estimates, accumulation=None):
-    """
-    Return ``(t, spread, error)`` of robots' estimates over the steps all robots published.
+def _by_step(items, column):
+    """Return ``{rounded stamp: value of column}`` of one robot's cloud series."""
+    return {round(t, 6): v[column] for t, v in items}
 
-    ``spread[k] = max_r max_i |a_hat_r,i - mean_r a_hat_r,i|``; ``error[k, r] = max_i
-    |a_hat_r,i - phi(c_i)|`` when ``accumulation`` holds phi at points equal to the centres
-    (to 1e-9 m), else None.
+
+def _common(series):
+    """Return the stamps every robot's series has, sorted, and the per-robot dicts."""
+    dicts = list(series)
+    common = sorted(set.intersection(*(set(d) for d in dicts))) if dicts else []
+    return common, dicts
+
+
+def estimate_series(estimates, truth=None):
     """
-    by_t = [{round(t, 6): v['a_hat'] for t, v in items} for items in estimates.values()]
-    common = sorted(set.intersection(*(set(d) for d in by_t))) if by_t else []
-    a = np.array([[d[t] for d in by_t] for t in common])  # (steps, robots, m)
-    if a.size == 0:
-        return np.array([]), np.array([]), None
+    Return ``(t, spread, consensus, error)`` over the steps every robot published.
+
+    Parameters
+    ----------
+    estimates : dict
+        ``{r: [(t_s, cloud with 'a_hat')]}`` (``robot<r>/estimate``).
+    truth : (m,) array_like, optional
+        The true parameters ``a`` (``field_truth``), in the estimates' basis order.
+
+    Returns
+    -------
+    t : (steps,) ndarray
+        Stamps [s].
+    spread : (steps,) ndarray
+        ``max_r max_i |a_hat_r,i - mean_r a_hat_r,i|``.
+    consensus : (steps,) ndarray
+        ``sum_r sum_{r' != r} ||a_hat_r - a_hat_r'||`` (SPEC §5 with ``l_rr' = 1``).
+    error : (steps, robots) ndarray or None
+        ``||a_hat_r - a|| / ||a||`` (``||a_hat_r - a||`` if ``a = 0``); None without truth.
+
+    Raises
+    ------
+    ValueError
+        ``truth`` does not have one entry per basis function of the estimates.
+
+    """
+    common, dicts = _common(_by_step(items, 'a_hat') for items in estimates.values())
+    if not common:
+        return np.array([]), np.array([]), np.array([]), None
+    a = np.array([[d[t] for d in dicts] for t in common])  # (steps, robots, m)
     spread = np.abs(a - a.mean(axis=1, keepdims=True)).max(axis=(1, 2))
+    consensus = np.linalg.norm(a[:, :, None, :] - a[:, None, :, :], axis=3).sum(axis=(1, 2))
     error = None
-    if accumulation:
-        first = next(iter(estimates.values()))[0][1]
-        centres = np.column_stack([first['x'], first['y']])
-        acc = {round(t, 6): v for t, v in accumulation}
-        ts = [t for t in common if t in acc]
-        if ts:
-            v0 = acc[ts[0]]
-            pois = np.column_stack([v0['x'], v0['y']])
-            d = np.linalg.norm(centres[:, None, :] - pois[None, :, :], axis=2)
-            j = d.argmin(axis=1)
-            if np.all(d[np.arange(len(j)), j] < 1e-9):
-                idx = [common.index(t) for t in ts]
-                phi = np.array([acc[t]['phi'][j] for t in ts])
-                error = np.abs(a[idx] - phi[:, None, :]).max(axis=2)
-                return np.array(ts), spread[idx], error
-    return np.array(common), spread, error
+    if truth is not None:
+        a_true = np.asarray(truth, dtype=float)
+        if a_true.shape != a.shape[2:]:
+            raise ValueError(f'field_truth: expected {a.shape[2]} parameters like the '
+                             f'estimates, got {a_true.size}')
+        norm = float(np.linalg.norm(a_true))
+        error = np.linalg.norm(a - a_true, axis=2) / (norm if norm > 0 else 1.0)
+    return np.array(common), spread, consensus, error
+
+
+def lyapunov_series(shares):
+    """
+    Return ``(t, V, H, V_r)``: the team's V and H and every robot's share of V.
+
+    Parameters
+    ----------
+    shares : dict
+        ``{r: [(t_s, cloud with 'V' and 'H')]}`` (``robot<r>/lyapunov``).
+
+    Returns
+    -------
+    t : (steps,) ndarray
+        The stamps every robot published a share at [s].
+    V, H : (steps,) ndarray
+        Sums over the robots (SPEC §5: V of the whole team, (4.19); H, (4.2)).
+    V_r : (steps, robots) ndarray
+
+    """
+    common, vs = _common(_by_step(items, 'V') for items in shares.values())
+    _, hs = _common(_by_step(items, 'H') for items in shares.values())
+    if not common:
+        return np.array([]), np.array([]), np.array([]), np.zeros((0, len(shares)))
+    v_r = np.array([[float(d[t][0]) for d in vs] for t in common])
+    h_r = np.array([[float(d[t][0]) for d in hs] for t in common])
+    return np.array(common), v_r.sum(axis=1), h_r.sum(axis=1), v_r
+
+
+def max_relative_rise(values):
+    """
+    Return ``max_k (v_{k+1} - v_k) / |v_k|``, or 0 if the series never rises.
+
+    A rise from ``v_k = 0`` counts as infinite. Fewer than two values never rise.
+    """
+    v = np.asarray(values, dtype=float)
+    if v.size < 2:
+        return 0.0
+    rise = np.diff(v)
+    with np.errstate(divide='ignore', invalid='ignore'):
+        rel = np.where(rise > 0, rise / np.abs(v[:-1]), 0.0)
+    return float(max(rel.max(), 0.0))
 
 
 def zone_occupancy(zones, poses):
@@ -224,8 +299,11 @@ def report(bag, out_dir):
 
     Summary keys: ``bag``, ``duration_s``, ``topics`` ({name: {type, count}}), ``figures``
     (written), ``skipped`` ({figure: reason}), ``final_paths`` ({robot: [[x, y], ...]}),
-    ``final_estimates``, ``final_margins`` (S_hat_r, None for the sentinel),
-    ``final_margin_true``, ``final_accumulation`` ({mean, max}), ``max_estimate_spread``,
+    ``final_estimates``, ``final_estimate_errors`` ({robot: relative error}, with
+    ``field_truth``), ``final_consensus_error``, ``max_estimate_spread``, ``final_V``,
+    ``final_H``, ``final_V_per_robot``, ``V_steps``, ``V_max_relative_rise``,
+    ``V_non_increasing`` (with ``robot<r>/lyapunov``), ``final_margins`` (S_hat_r, None
+    for the sentinel), ``final_margin_true``, ``final_accumulation`` ({mean, max}),
     ``held_steps`` ({robot: steps with flight_s < dt}).
     """
     import matplotlib
@@ -272,27 +350,69 @@ def report(bag, out_dir):
         summary['skipped']['paths.png'] = 'no robot<r>/waypoints topic'
 
     est, acc = _robots(s, 'estimate'), _team(s, 'accumulation')
+    truth = _team(s, 'field_truth')
     if est:
         summary['final_estimates'] = {str(r): v[-1][1]['a_hat'].tolist() for r, v in est.items()}
-        t, spread, error = estimate_series(est, acc)
+        a_true = None
+        if truth:
+            first, tr = next(iter(est.values()))[0][1], truth[-1][1]
+            if len(tr['a']) == len(first['a_hat']) and np.allclose(
+                    [tr['x'], tr['y']], [first['x'], first['y']], rtol=0, atol=1e-9):
+                a_true = tr['a']
+            else:
+                summary['estimate_error_note'] = ('field_truth is not at the centres of '
+                                                  'the estimates: no estimate error')
+        t, spread, consensus, error = estimate_series(est, a_true)
         if t.size:
-            fig, ax = plt.subplots(figsize=(6, 3.5))
-            ax.plot(t, spread, label='spread between robots (consensus)')
+            fig, axes = plt.subplots(2 if error is not None else 1, 1, figsize=(6, 5),
+                                     squeeze=False, sharex=True)
             if error is not None:
                 for ri, r in enumerate(est):
-                    ax.plot(t, error[:, ri], label=f'error robot {r}')
-            else:
-                summary['estimate_error_note'] = ('true parameters not in the bag: only the '
-                                                  'spread between robots is drawn')
-            ax.set_xlabel('t [s]')
-            ax.set_ylabel('max |.| over the basis')
-            ax.legend(fontsize=7)
+                    axes[0][0].plot(t, error[:, ri], label=f'robot {r}')
+                axes[0][0].set_ylabel('||a_hat_r - a|| / ||a||')
+                axes[0][0].legend(fontsize=7)
+                summary['final_estimate_errors'] = {str(r): float(error[-1, ri])
+                                                    for ri, r in enumerate(est)}
+            elif not truth:
+                summary['estimate_error_note'] = ('no field_truth topic (the true parameters, '
+                                                  'simulation only): only the consensus '
+                                                  'error is drawn')
+            axes[-1][0].plot(t, consensus, label='consensus error')
+            axes[-1][0].set_ylabel("sum_r sum_r' ||a_hat_r - a_hat_r'||")
+            axes[-1][0].set_xlabel('t [s]')
             save(fig, 'estimates.png')
             summary['max_estimate_spread'] = float(spread.max())
+            summary['final_consensus_error'] = float(consensus[-1])
         else:
             summary['skipped']['estimates.png'] = "no step with every robot's estimate"
     else:
         summary['skipped']['estimates.png'] = 'no robot<r>/estimate topic'
+
+    shares = _robots(s, 'lyapunov')
+    t, V, H, v_r = lyapunov_series(shares) if shares else (np.array([]),) * 4
+    if t.size:
+        # Three panels: a share is about V / N, and on V's axis its changes would vanish.
+        fig, axes = plt.subplots(3, 1, figsize=(6, 6.5), sharex=True)
+        axes[0].plot(t, V, 'k', label='V (team)')
+        for ri, r in enumerate(shares):
+            axes[1].plot(t, v_r[:, ri], label=f'robot {r}')
+        axes[2].plot(t, H, 'k--', label='H (team)')
+        for ax, label in zip(axes, ('V (team)', 'V_r (share)', 'H (team)')):
+            ax.set_ylabel(label)
+            ax.legend(fontsize=7)
+        axes[2].set_xlabel('t [s]')
+        save(fig, 'lyapunov.png')
+        rise = max_relative_rise(V)
+        summary.update(final_V=float(V[-1]), final_H=float(H[-1]),
+                       final_V_per_robot={str(r): float(v_r[-1, ri])
+                                          for ri, r in enumerate(shares)},
+                       V_steps=int(t.size), V_max_relative_rise=rise,
+                       V_non_increasing=bool(rise <= V_RISE_TOL))
+    elif shares or any(n.endswith('/lyapunov') for n in data['topics']):
+        summary['skipped']['lyapunov.png'] = ("no step with every robot's robot<r>/lyapunov "
+                                              '(published while shaping)')
+    else:
+        summary['skipped']['lyapunov.png'] = 'no robot<r>/lyapunov topic'
 
     margins, mtrue = _team(s, 'margins'), _team(s, 'margin_true')
     if margins or mtrue:

@@ -104,7 +104,10 @@ def test_report_on_the_sample_bag_matches_an_independent_reading(tmp_path):
     summary = json.loads((tmp_path / 'summary.json').read_text())
     for name in ('paths.png', 'estimates.png', 'margins.png', 'accumulation.png', 'stops.png'):
         assert name in summary['figures'] and (tmp_path / name).stat().st_size > 5000
-    assert summary['skipped'] == {}
+    # Learning only: the path controllers publish V from the first shaping step on.
+    assert summary['skipped'] == {
+        'lyapunov.png': "no step with every robot's robot<r>/lyapunov (published while shaping)"}
+    assert 'estimate_error_note' not in summary        # the sample has field_truth
     ind = _independent(SAMPLE)
     meta = bag.BagReader(SAMPLE).topics
     assert {t: v['count'] for t, v in summary['topics'].items()} == {
@@ -149,7 +152,9 @@ def test_report_skips_figures_of_missing_topics(tmp_path, capsys):
     assert _run_report(tmp_path / 'sub', tmp_path / 'out') == 0
     summary = json.loads((tmp_path / 'out' / 'summary.json').read_text())
     assert sorted(summary['figures']) == ['estimates.png', 'margins.png']
-    assert set(summary['skipped']) == {'paths.png', 'accumulation.png', 'stops.png'}
+    assert set(summary['skipped']) == {'paths.png', 'accumulation.png', 'stops.png',
+                                       'lyapunov.png'}
+    assert 'field_truth' in summary['estimate_error_note']
     assert 'waypoints' in summary['skipped']['paths.png']
     assert 'skipped paths.png' in capsys.readouterr().err
     assert not (tmp_path / 'out' / 'paths.png').exists()

@@ -25,6 +25,13 @@ Simulated environment (team, simulation only): the true field, the point sensor,
   for the step, exactly (the Lindley form of ``core.accumulation.simulate_accumulation``,
   (6.1)), and publishes ``accumulation`` (PointCloud2 ``x, y, phi, Z`` at the POIs,
   stamp ``t_{k+1}``) every ``accumulation_every`` steps.
+* The truth, for reports: ``field_truth`` (PointCloud2 at the basis centres, fields
+  ``x, y, a``: the true parameters ``a`` of ``phi = K^T a``, stamp ``t_0``), once at start,
+  latched, so a recorder or report that joins later still gets it. Decision: the truth
+  is a topic of the environment (which alone knows it) rather than a parameter of the
+  mission, so ``infopath report`` computes the estimate errors from a bag alone (the
+  recorded ``robot<r>/estimate`` of every step against this), and the mission keeps
+  reading estimates only near the end.
 """
 
 from geometry_msgs.msg import PoseStamped
@@ -36,7 +43,7 @@ from .. import conversions as cv
 from ..core.accumulation import coverage_indicators, simulate_accumulation
 from ..core.field import Region, TruncatedGaussianBasis
 from ..core.scenario import MAX_BASIS_SIDE, MAX_LENGTH, MIN_LENGTH
-from ..qos import SENSOR, STATE
+from ..qos import LATCHED, SENSOR, STATE
 
 
 def _basis_grid(v):
@@ -113,6 +120,11 @@ class EnvironmentNode(InfopathNode):
                            lambda m, j=j: cv.pose_from_msg(m, field=f'robot{j}/mocap/pose'),
                            lambda m, v, j=j: self._on_pose(j, m, v))
         self.measured = 0
+        centres = self.basis.centres
+        self.pub_truth = self.create_publisher(PointCloud2, 'field_truth', LATCHED)
+        self.pub_truth.publish(cv.cloud_to_msg(
+            {'x': centres[:, 0], 'y': centres[:, 1], 'a': self.a_true},
+            stamp=cv.stamp_of_step(0, epoch_s=c.epoch_s, dt=c.dt)))
         if c.persistent:
             self.pois = np.asarray(c.pois, dtype=float).reshape(-1, 2)
             self.phi_pois = self.basis.evaluate(self.pois) @ self.a_true

@@ -1,0 +1,181 @@
+# Copyright 2026 The infopath_ros authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+
+"""
+``infopath report``'s V and estimate-error figures against the in-process simulator.
+
+A fresh ch. 7 graph is recorded (``infopath launch --record``) with no learning lap and 20
+path-shaping steps (~10 s), so every robot's path controller publishes its share of V on
+every step; the committed sample bag (``bags/ch7_sample``, learning only) has the
+estimates of 200+ learning steps and the truth (``field_truth``). The lock step makes the
+graph compute what the simulator computes, so the tolerance is 1e-9 relative (1e-12
+absolute for values near 0); the runs agree to the last bits today.
+"""
+
+import json
+from pathlib import Path
+import subprocess
+import sys
+
+from infopath_ros import report
+from infopath_ros.core.engine import Team
+from infopath_ros.core.scenario import load_scenario
+from infopath_ros.sim.runner import run as run_sim
+import numpy as np
+import pytest
+from test_bag_graph import _cloud, _independent, _stamp_steps
+
+ROOT = Path(__file__).resolve().parent.parent
+SCENARIO = ROOT / 'config' / 'ch7_hardware.yaml'
+SAMPLE = ROOT / 'bags' / 'ch7_sample'
+SHAPING = 20
+OVERRIDES = {'phases.learning_laps': 0, 'phases.shaping_steps': SHAPING}
+RTOL, ATOL = 1e-9, 1e-12
+
+
+@pytest.fixture(scope='module')
+def shaping_bag(tmp_path_factory):
+    """Record the ch. 7 graph over 20 shaping steps; return (bag, report summary)."""
+    d = tmp_path_factory.mktemp('shaping')
+    cmd = [sys.executable, '-m', 'infopath_ros.launch', str(SCENARIO), '--sim-time', '1.0',
+           '--record', str(d / 'bag'), '--out', str(d / 'run'), '--timeout', '90']
+    for key, value in OVERRIDES.items():
+        cmd += ['--set', f'{key}={value}']
+    res = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=150)
+    assert res.returncode == 0, res.stderr[-3000:] + res.stdout[-3000:]
+    assert json.loads((d / 'run' / 'summary.json').read_text())['complete']
+    summary = report.report(d / 'bag', d / 'report')
+    assert summary == json.loads((d / 'report' / 'summary.json').read_text())
+    return d, summary
+
+
+def _errors(a_hat, a_true):
+    return np.linalg.norm(a_hat - a_true, axis=-1) / np.linalg.norm(a_true)
+
+
+def test_v_of_the_recorded_graph_is_the_simulators_v(shaping_bag):
+    d, summary = shaping_bag
+    assert 'lyapunov.png' in summary['figures'] and summary['skipped'] == {}
+    assert (d / 'report' / 'lyapunov.png').stat().st_size > 5000
+    sim = run_sim(load_scenario(SCENARIO, overrides=OVERRIDES), quiet=True, figures=False)
+    rows = sim['history']
+    ind = _independent(d / 'bag', topics={'/robot1/lyapunov', '/robot2/lyapunov'})
+    shares = []
+    for r in (1, 2):
+        msgs = ind[f'/robot{r}/lyapunov']
+        # One share per shaping step k = 0 .. 19 (the state of step k; step 20 is 'done').
+        assert _stamp_steps(msgs) == list(range(SHAPING)), r
+        shares.append(np.array([[_cloud(m)['V'][0], _cloud(m)['H'][0]] for m in msgs]))
+    total = shares[0] + shares[1]
+    want = np.array([[rows[k]['V'], rows[k]['H']] for k in range(SHAPING)])
+    np.testing.assert_allclose(total, want, rtol=RTOL, atol=0)
+    # The report's numbers: its V is that sum, its rise check that of the simulator's V.
+    assert summary['V_steps'] == SHAPING
+    assert summary['final_V'] == pytest.approx(total[-1, 0], rel=1e-15)
+    assert summary['final_H'] == pytest.approx(total[-1, 1], rel=1e-15)
+    for r in (1, 2):
+        assert summary['final_V_per_robot'][str(r)] == shares[r - 1][-1, 0]
+    rises = [max(0.0, (b - a) / abs(a)) for a, b in zip(want[:-1, 0], want[1:, 0])]
+    assert summary['V_max_relative_rise'] == pytest.approx(max(rises), abs=ATOL)
+    assert summary['V_non_increasing'] == (max(rises) <= report.V_RISE_TOL)
+
+
+def test_estimate_errors_of_the_recorded_graph_are_the_simulators(shaping_bag):
+    d, summary = shaping_bag
+    assert 'estimates.png' in summary['figures']
+    sc = load_scenario(SCENARIO, overrides=OVERRIDES)
+    team = Team(sc)
+    a_hat, consensus = [team.a_hat.copy()], [team.metrics().consensus_error]
+    for _ in range(SHAPING):
+        m = team.step(shaping=True)
+        a_hat.append(team.a_hat.copy())
+        consensus.append(m.consensus_error)
+    data = report.load_bag(d / 'bag')
+    (truth,) = [v['a'] for _, v in data['series']['/field_truth']]
+    np.testing.assert_array_equal(truth, sc.a_true)
+    t, _, got_consensus, error = report.estimate_series(
+        report._robots(data['series'], 'estimate'), truth)
+    steps = np.round(t / sc.dt).astype(int)
+    assert list(steps[:SHAPING + 1]) == list(range(SHAPING + 1))
+    np.testing.assert_allclose(error[:SHAPING + 1], _errors(np.array(a_hat), sc.a_true),
+                               rtol=RTOL, atol=ATOL)
+    # ch. 7: D_max infinite and l_const = 1, so the unit-weight consensus error is the
+    # simulator's.
+    assert np.isinf(sc.gains.D_max) and sc.gains.l_const == 1.0
+    np.testing.assert_allclose(got_consensus[:SHAPING + 1], consensus, rtol=RTOL, atol=ATOL)
+    # The summary's final errors: the newest estimates in the bag, read independently.
+    ind = _independent(d / 'bag', topics={'/robot1/estimate', '/robot2/estimate'})
+    for r in (1, 2):
+        last = _cloud(ind[f'/robot{r}/estimate'][-1])['a_hat']
+        assert summary['final_estimate_errors'][str(r)] == pytest.approx(
+            _errors(last, sc.a_true), rel=1e-12)
+
+
+def test_estimate_errors_of_the_sample_bag_are_the_simulators_over_learning(tmp_path):
+    summary = report.report(SAMPLE, tmp_path)
+    assert 'estimates.png' in summary['figures']
+    sc = load_scenario(SCENARIO)
+    data = report.load_bag(SAMPLE)
+    (truth,) = [v for _, v in data['series']['/field_truth']]
+    np.testing.assert_array_equal(truth['a'], sc.a_true)
+    np.testing.assert_array_equal(np.column_stack([truth['x'], truth['y']]), sc.basis.centres)
+    t, _, consensus, error = report.estimate_series(
+        report._robots(data['series'], 'estimate'), truth['a'])
+    steps = np.round(t / sc.dt).astype(int)
+    assert list(steps) == list(range(len(steps))) and len(steps) >= 200
+    team = Team(sc)
+    want_err, want_cons = [_errors(team.a_hat, sc.a_true)], [team.metrics().consensus_error]
+    for _ in steps[1:]:
+        m = team.step(shaping=False)
+        want_err.append(_errors(team.a_hat, sc.a_true))
+        want_cons.append(m.consensus_error)
+    assert np.all(team.laps < sc.learning_laps)           # learning throughout
+    np.testing.assert_allclose(error, want_err, rtol=RTOL, atol=ATOL)
+    np.testing.assert_allclose(consensus, want_cons, rtol=RTOL, atol=ATOL)
+    # Two seconds of learning (part of the first lap) already lower the error by > 10 %.
+    assert error[-1].max() < 0.9 * error[0].min()
+    assert summary['final_estimate_errors'] == {'1': error[-1, 0], '2': error[-1, 1]}
+
+
+def test_series_helpers_against_loops():
+    rng = np.random.default_rng(17)
+    est = {r: [(0.01 * k, {'a_hat': rng.uniform(0, 5, 6)}) for k in range(7)] for r in (1, 2, 3)}
+    del est[2][3]                                      # robot 2 misses step 3
+    a = rng.uniform(0, 5, 6)
+    t, spread, consensus, error = report.estimate_series(est, a)
+    assert np.allclose(t, [0.01 * k for k in (0, 1, 2, 4, 5, 6)])
+    for i, k in enumerate((0, 1, 2, 4, 5, 6)):
+        rows = {r: {round(tt, 6): v['a_hat'] for tt, v in est[r]}[round(0.01 * k, 6)]
+                for r in est}
+        c = sum(np.sqrt(sum((x - y) ** 2 for x, y in zip(rows[r], rows[q])))
+                for r in rows for q in rows if q != r)
+        assert consensus[i] == pytest.approx(c, rel=1e-12)
+        mean = sum(rows.values()) / 3
+        assert spread[i] == pytest.approx(max(abs(rows[r] - mean).max() for r in rows))
+        for j, r in enumerate(rows):
+            assert error[i, j] == pytest.approx(
+                np.sqrt(((rows[r] - a) ** 2).sum() / (a ** 2).sum()), rel=1e-12)
+    with pytest.raises(ValueError, match='field_truth: expected 6'):
+        report.estimate_series(est, a[:5])
+    shares = {r: [(0.01 * k, {'V': [10.0 * r - k], 'H': [float(r)]}) for k in range(4)]
+              for r in (1, 2)}
+    t, V, H, v_r = report.lyapunov_series(shares)
+    np.testing.assert_array_equal(V, [30.0 - 2 * k for k in range(4)])
+    np.testing.assert_array_equal(H, [3.0] * 4)
+    assert v_r.shape == (4, 2)
+    assert report.max_relative_rise([4.0, 3.0, 3.0, 1.0]) == 0.0
+    assert report.max_relative_rise([4.0, 5.0, 3.0, 3.3]) == pytest.approx(0.25)
+    assert report.max_relative_rise([0.0, 1.0]) == np.inf
+    assert report.max_relative_rise([2.0]) == 0.0
