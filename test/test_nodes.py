@@ -324,6 +324,19 @@ def test_environment_measures_the_true_field(h):
     assert len(out) == 4
 
 
+def test_environment_publishes_the_truth_once_latched(h):
+    a_true = [10.0, 0.0, 5.0, 2.0]
+    h.start(EnvironmentNode, **BASIS, n_robots=1, a_true=a_true)
+    h.spin_for(0.2)                        # a late subscriber still gets it (latched)
+    truth = h.sub(PointCloud2, 'field_truth', LATCHED)
+    assert h.wait(lambda: truth)
+    h.spin_for(0.2)
+    assert len(truth) == 1 and steps_of(truth) == [0]
+    d = cv.cloud_from_msg(truth[0], fields=('x', 'y', 'a'), n=4)
+    np.testing.assert_array_equal(np.column_stack([d['x'], d['y']]), basis_formula([0, 0])[1])
+    np.testing.assert_array_equal(d['a'], a_true)
+
+
 def test_environment_refuses_a_wrong_sized_a_true(h):
     with pytest.raises(ConfigError, match='a_true: expected 4 entries'):
         h.start(EnvironmentNode, **BASIS, n_robots=1, a_true=[1.0, 2.0])
