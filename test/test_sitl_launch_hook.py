@@ -15,7 +15,10 @@
 """``--backend sitl``: the launch hook's processes and the sitl_truth publisher."""
 
 import argparse
+import json
 import os
+import subprocess
+import sys
 import time
 
 from geometry_msgs.msg import PoseStamped
@@ -25,6 +28,7 @@ from infopath_ros.core.scenario import load_scenario
 from infopath_ros.qos import COMMAND, STATE
 from infopath_ros.sitl import bridge_port, launch_sitl_hook, SimVehicle, sitl_settings
 from infopath_ros.sitl.truth_node import TruthPublisher
+import numpy as np
 import pytest
 import rclpy
 from rclpy.executors import SingleThreadedExecutor
@@ -119,3 +123,35 @@ def test_truth_publishes_the_true_pose_on_each_setpoint_step():
         h.destroy_node()
     finally:
         rclpy.try_shutdown()
+
+
+def test_ch7_flown_by_two_simulated_quadrotors_through_their_bridges(tmp_path):
+    """
+    The ch. 7 mission end to end on SITL vehicles, bridges and mocap, in slow motion.
+
+    ``--sim-time 0.1``: the graph runs at a tenth of the thesis's speeds, which the
+    vehicles can track (see ``launch_hook``). The vehicles are real-time rigid bodies
+    under PX4-like control, so the estimates and paths are not the kinematic simulator's
+    (the measurements are taken where the vehicles really are); what must hold is that
+    the mission completes, the vehicles track their setpoints, and no two vehicles ever
+    touch (distance > the sum of the robot radii, from the mocap poses of every step).
+    """
+    inst = 20 + os.getpid() % 40
+    out = tmp_path / 'run'
+    cmd = [sys.executable, '-m', 'infopath_ros.launch', CH7, '--backend', 'sitl',
+           '--sim-time', '0.1', '--compose', 'robot', '--set', 'phases.shaping_steps=20',
+           '--sitl-first-instance', str(inst), '--no-markers', '--out', str(out),
+           '--timeout', '240']
+    res = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=300)
+    assert res.returncode == 0, res.stderr[-3000:] + res.stdout[-3000:]
+    assert 'vehicle engaged: following the path' in res.stdout
+    summary = json.loads((out / 'summary.json').read_text())
+    assert summary['complete'] and summary['learning_steps'] > 0
+    sc = load_scenario(CH7)
+    assert summary['min_distance_m'] > float(np.sum(sc.collision.robot_radius))
+    for r, te in enumerate(summary['tracking_error'], start=1):
+        # Every step's pose is paired with its setpoint; p50 of a few cm in a 1 m arena.
+        assert te['n'] >= summary['final_step'], (r, te)
+        assert te['p50'] < 0.08 and te['p99'] < 0.6, (r, te)
+    for rob in summary['robots']:
+        assert np.all(np.isfinite(rob['a_hat'])) and len(rob['final_path']) == 44
