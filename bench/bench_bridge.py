@@ -226,7 +226,7 @@ class Feeder:
 
         self.n = n
         self.starts = starts
-        self.node = rclpy.create_node(f'bench_bridge_feeder_{os.getpid()}')
+        self.node = rclpy.create_node(f'bench_bridge_feeder_{os.getpid()}_{n}')
         self.sp_pubs = [self.node.create_publisher(PoseStamped, f'robot{r}/setpoint', COMMAND)
                         for r in range(1, n + 1)]
         self.mocap_pubs = [self.node.create_publisher(PoseStamped, f'robot{r}/mocap/pose',
