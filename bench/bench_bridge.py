@@ -35,7 +35,9 @@ When every bridge reports armed in OFFBOARD (or after ``--engage-timeout``; who 
 is printed) it measures for ``--seconds``:
 
 * CPU of each process from ``/proc/<pid>/stat`` (utime + stime) over wall time: the
-  sitl process per vehicle, each bridge (mean, max), this feeder, the total;
+  sitl process per vehicle (and its vehicles' thread alone, from
+  ``/proc/<pid>/task/<tid>/stat``), each bridge (mean, max), this feeder, the total, and
+  what the rest of the machine used meanwhile (``/proc/stat`` busy time minus ours);
 * the setpoint and vision rates each bridge achieved (differences of its diagnostics
   counters over the diagnostics stamps) against the configured rates;
 * from the vehicles' side (the sitl process is run through this script, which wraps
@@ -104,12 +106,17 @@ def _sitl_child(argv):
     stop = threading.Event()
 
     def report():
+        fleet_tid = None
         while not stop.wait(REPORT_PERIOD_S):
             if not made:
                 continue
+            if fleet_tid is None:
+                # truth_node runs the vehicles on the thread it names 'sitl-fleet'.
+                fleet_tid = next((t.native_id for t in threading.enumerate()
+                                  if t.name == 'sitl-fleet'), None)
             # Read without the vehicles' lock: a torn snapshot costs a sample, not the run.
             vs = list(made)
-            line = {'w': time.monotonic(), 's': min(v.t for v in vs),
+            line = {'w': time.monotonic(), 's': min(v.t for v in vs), 'tid': fleet_tid,
                     'overruns': [v.stats['overruns'] for v in vs],
                     'rx': [v.stats['messages'] for v in vs],
                     'fused': [v.stats['vision_fused'] for v in vs],
@@ -129,10 +136,15 @@ def _sitl_child(argv):
 _CLK_TCK = os.sysconf('SC_CLK_TCK')
 
 
-def cpu_seconds(pid):
-    """Return utime + stime [s] of process ``pid`` (all its threads) from /proc, or None."""
+def cpu_seconds(pid, tid=None):
+    """
+    Return utime + stime [s] of process ``pid`` from /proc, or None when it is gone.
+
+    All its threads, or only thread ``tid`` (``/proc/<pid>/task/<tid>/stat``).
+    """
+    path = f'/proc/{pid}/stat' if tid is None else f'/proc/{pid}/task/{tid}/stat'
     try:
-        with open(f'/proc/{pid}/stat') as f:
+        with open(path) as f:
             text = f.read()
     except OSError:
         return None
@@ -365,14 +377,17 @@ def run_case(n, *, seconds, first_instance, engage_timeout_s, log_dir):
                 print(f'N={n}: {c.name} exited with {c.popen.returncode}:\n{c.tail()}',
                       file=sys.stderr)
         feeder.spin_for(1.0)   # settle: the engage commands and the climb start
-        pids = {c.name: c.pid for c in children}
-        cpu0 = {k: cpu_seconds(p) for k, p in pids.items()}
+        pids = {c.name: (c.pid, None) for c in children}
+        tid = children[0].lines[-1].get('tid') if children[0].lines else None
+        if tid is not None:
+            pids['fleet'] = (children[0].pid, tid)
+        cpu0 = {k: cpu_seconds(*p) for k, p in pids.items()}
         cpu0['feeder'] = cpu_seconds(os.getpid())
         busy0 = machine_busy_seconds()
         w0, r0, pub0, mc0 = (time.monotonic(), feeder.ros_now(), feeder.published,
                              feeder.mocap_sent)
         feeder.spin_for(seconds)
-        cpu1 = {k: cpu_seconds(p) for k, p in pids.items()}
+        cpu1 = {k: cpu_seconds(*p) for k, p in pids.items()}
         cpu1['feeder'] = cpu_seconds(os.getpid())
         busy1 = machine_busy_seconds()
         w1, r1, pub1, mc1 = (time.monotonic(), feeder.ros_now(), feeder.published,
@@ -424,6 +439,7 @@ def run_case(n, *, seconds, first_instance, engage_timeout_s, log_dir):
             'engaged': n - len(not_engaged), 'engage_s': engage_s,
             'configured_hz': {'setpoint': sp_hz, 'vision': ev_hz, 'poll': poll_hz},
             'cpu_sitl': cpu['sitl'], 'cpu_per_vehicle': cpu['sitl'] / n,
+            'cpu_fleet_thread': cpu.get('fleet', float('nan')),
             'cpu_bridge_mean': sum(bcpu) / n, 'cpu_bridge_max': max(bcpu),
             'cpu_feeder': cpu['feeder'], 'cpu_total': total,
             'cpu_machine': (busy1 - busy0) / wall, 'cpu_others': (busy1 - busy0) / wall - total,
@@ -439,11 +455,12 @@ def print_rows(rows, *, domain):
     c = rows[0]['configured_hz']
     print(f'SITL vehicles + MAVLink bridges as the launcher runs them ({os.cpu_count()} CPUs, '
           f'ROS_DOMAIN_ID {domain}, DDS on loopback, feeder at {FEED_HZ:g} Hz)')
-    print(f'CPU in % of one core (others: the rest of the machine in the same window); '
+    print("CPU in % of one core: %/veh the sitl process / N, thread its vehicles' thread / N "
+          '(the rest is sitl_truth and DDS), others the rest of the machine in the window; '
           f'bridge rates in Hz (configured: setpoint {c["setpoint"]:g}, vision '
           f'{c["vision"]:g}); rx, sim/wall, lag, overruns and altitude from the vehicles')
-    print(f'{"N":>3} {"engaged":>7} {"%/veh":>6} {"%/bridge":>8} {"max":>5} {"feeder":>6} '
-          f'{"total":>6} {"others":>6} {"sp min":>6} {"sp avg":>6} {"ev min":>6} '
+    print(f'{"N":>3} {"engaged":>7} {"%/veh":>6} {"thread":>6} {"%/bridge":>8} {"max":>5} '
+          f'{"feeder":>6} {"total":>6} {"others":>6} {"sp min":>6} {"sp avg":>6} {"ev min":>6} '
           f'{"ev avg":>6} {"rx/veh":>6} {"sim/wall":>8} {"lag ms":>6} {"ovr":>3} '
           f'{"alt min":>7} {"load":>9} {"RT":>3}')
     nan = float('nan')
@@ -451,6 +468,7 @@ def print_rows(rows, *, domain):
         v = r['vehicles']
         rx = sum(v['rx_hz']) / len(v['rx_hz']) if v else nan
         print(f'{r["n"]:>3} {r["engaged"]:>3}/{r["n"]:<3} {100 * r["cpu_per_vehicle"]:>6.1f} '
+              f'{100 * r["cpu_fleet_thread"] / r["n"]:>6.1f} '
               f'{100 * r["cpu_bridge_mean"]:>8.1f} {100 * r["cpu_bridge_max"]:>5.1f} '
               f'{100 * r["cpu_feeder"]:>6.1f} {100 * r["cpu_total"]:>6.1f} '
               f'{100 * r["cpu_others"]:>6.1f} '
