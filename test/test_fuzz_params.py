@@ -65,14 +65,6 @@ NODES = {
     'clock': (clock_node.ClockNode, clock_node.PARAMS, False),
 }
 
-#: Known bugs in node files, owned elsewhere: ``(executable, parameter, predicate on the
-#: value)``. A fuzz case that hits one is not a new failure; each has a strict xfail
-#: test below, which turns into a failure once the bug is fixed (then drop the entry).
-KNOWN_BUGS = ()
-
-#: One value per known bug, for the strict xfail tests (the ch. 7 team has 2 robots).
-KNOWN_BUG_CASES = ()
-
 _ids = iter(range(10 ** 6))
 
 
@@ -174,10 +166,6 @@ def names_parameter(exc, name):
     return re.search(rf'(?<![\w.]){re.escape(name)}(?![\w])', str(exc)) is not None
 
 
-def known_bug(executable, name, value):
-    return any(e == executable and n == name and pred(value) for e, n, pred in KNOWN_BUGS)
-
-
 def _outcome(executable, params):
     """Return ``('ok', node_cfg)`` or ``('config', exc)``; other exceptions propagate."""
     try:
@@ -212,8 +200,7 @@ def test_random_bad_parameters_are_refused_naming_them(executable):
         try:
             kind, out = _outcome(executable, params)
         except Exception as exc:           # the property: nothing but ConfigError
-            if not known_bug(executable, p.name, value):
-                failures.append(f'{p.name}={value!r}: {type(exc).__name__}: {exc}')
+            failures.append(f'{p.name}={value!r}: {type(exc).__name__}: {exc}')
             continue
         if kind == 'config':
             if not names_parameter(out, p.name):
@@ -223,15 +210,6 @@ def test_random_bad_parameters_are_refused_naming_them(executable):
         elif out[p.name] != value:
             failures.append(f'{p.name}={value!r}: accepted as {out[p.name]!r}')
     assert not failures, f'{executable}:\n' + '\n'.join(failures)
-
-
-@pytest.mark.parametrize('executable,name,value', KNOWN_BUG_CASES,
-                         ids=[f'{e}.{n}={v!r}'[:40] for e, n, v in KNOWN_BUG_CASES])
-@pytest.mark.xfail(strict=True, reason='known bug in a node file, see KNOWN_BUGS')
-def test_known_bugs_still_crash_instead_of_a_config_error(executable, name, value):
-    assert known_bug(executable, name, value)
-    kind, out = _outcome(executable, dict(base_params(executable), **{name: value}))
-    assert kind == 'config' and names_parameter(out, name), out
 
 
 def test_the_checker_is_strict():

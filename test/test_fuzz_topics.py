@@ -60,13 +60,6 @@ HIGH = LOW + 0.55                                                             # 
 CENTRES = basis_formula([0.5, 0.5])[1]
 
 
-#: Known bugs in node files (owned elsewhere): ``(case, topic, variant) -> what happens``.
-#: The fuzz runs skip them; each has a strict xfail test below, which fails once the bug
-#: is fixed (then drop the entry).
-KNOWN_BUGS = {
-}
-
-
 @pytest.fixture(scope='module', autouse=True)
 def ros():
     rclpy.init()
@@ -402,19 +395,11 @@ CASES = {
 }
 
 
-def _wanted(name, topic, label, only, *, sent):
-    if only is not None:
-        return (topic, label) == only and not sent
-    return (name, topic, label) not in KNOWN_BUGS
-
-
-def run_case(h, name, rng=None, *, only=None):
+def run_case(h, name, rng=None):
     """
     Run one case; with ``rng``, a burst of bad variants precedes every good message.
 
-    Known bugs are skipped; ``only=(topic, variant)`` sends that one bad message alone
-    (at its first step). Returns the outputs (keys of messages, per output topic), the
-    final value and the node.
+    Returns the outputs (keys of messages, per output topic), the final value and the node.
     """
     cls, ns, params, inputs, steps, outputs, done, final = CASES[name]
     node = h.start(cls, ns, diagnostics_period_s=0.05, log_throttle_s=60.0, **params)
@@ -426,20 +411,18 @@ def run_case(h, name, rng=None, *, only=None):
         for topic, msg, flags in inputs(k):
             if topic not in pubs:
                 pubs[topic] = h.pub(type(msg), topic, STATE)
-            bad = [] if rng is None else [
-                (label, m) for label, m in variants(msg, rng, flags)
-                if _wanted(name, topic, label, only, sent=topic in expected)]
+            bad = [] if rng is None else list(variants(msg, rng, flags))
             if bad:
                 for label, m in bad:
                     pubs[topic].publish(m)
                 expected[topic] = expected.get(topic, 0) + len(bad)
                 labels.setdefault(topic, []).extend(label for label, _ in bad)
                 ok = h.wait(lambda: drop_counts(h, node).get(topic, 0) >= expected[topic],
-                            timeout=1.0 if only else 5.0)
+                            timeout=5.0)
                 assert ok, (f'{name}: {topic}: {drop_counts(h, node).get(topic, 0)} of '
                             f'{expected[topic]} bad messages counted ({labels[topic]})')
             pubs[topic].publish(msg)
-    assert h.wait(lambda: done(outs, node), timeout=3.0 if only else 10.0), \
+    assert h.wait(lambda: done(outs, node), timeout=10.0), \
         f'{name}: no output'
     h.spin_for(0.1)        # let any late output (there must be none) arrive
     if rng is not None:
@@ -501,8 +484,7 @@ def test_guard_and_collision_inputs_of_the_path_controller_are_dropped(h):
         # The path controller reads only round/moving/stopped of a proposal (the moved
         # path is its own): its size does not matter to it.
         flags = {'sized': topic != 'robot1/proposal'}
-        bad = [(label, m) for label, m in variants(msg, rng, flags)
-               if ('path_controller_guard', topic, label) not in KNOWN_BUGS]
+        bad = list(variants(msg, rng, flags))
         pub = h.pub(PointCloud2, topic)
         for _, m in bad:
             pub.publish(m)
@@ -525,8 +507,7 @@ def test_guard_proposals_of_the_persistent_node_are_dropped(h):
                 stopped=np.ones(n))
     half = (lambda msg, tab: _with_table(msg, tab + [[0.0, 0.0, 0.5, 0.0, 0.0]]))
     extra = [('negative round', _negative(2)), ('half round', half)]
-    bad = [(label, m) for label, m in variants(msg, np.random.default_rng(84), {'extra': extra})
-           if ('persistent_guard', 'robot1/proposal', label) not in KNOWN_BUGS]
+    bad = list(variants(msg, np.random.default_rng(84), {'extra': extra}))
     pub = h.pub(PointCloud2, 'robot1/proposal')
     for _, m in bad:
         pub.publish(m)
@@ -566,7 +547,7 @@ def _persistent_pair(*, with_bad):
         if with_bad:
             pub['robot2/proposal'].publish(proposal(np.vstack([moved2, moved2[-1:]])))
             pub['robot2/proposal'].publish(proposal(moved2))
-            assert h.wait(lambda: len(node.early.get(2, [])) == 2, timeout=5.0)
+            assert h.wait(lambda: len(node.sizes_of.early.get(2, [])) == 2, timeout=5.0)
             assert not guard and not drop_counts(h, node)
         for k in (0, 1):
             pub['robot1/waypoints'].publish(cv.waypoints_to_msg(PATH1, stamp=stamp(k)))
@@ -585,7 +566,7 @@ def _persistent_pair(*, with_bad):
         h.spin_for(0.1)
         want = {'robot2/proposal': 1, 'robot2/waypoints': 1} if with_bad else {}
         assert h.wait(lambda: drop_counts(h, node) == want, timeout=2.0), drop_counts(h, node)
-        assert not node.early
+        assert not node.sizes_of.early
         return [_bytes(m) for m in guard], [_bytes(m) for m in profiles]
     finally:
         h.close()
@@ -625,7 +606,7 @@ def test_the_arbiter_checks_early_requests_and_later_paths_against_the_first_pat
                 tab = _table(req)
                 publish('robot2/move_request', _with_table(req, np.vstack([tab, tab[-1:]])))
                 publish('robot2/move_request', req)
-                assert h.wait(lambda: len(node.early.get(2, [])) == 2, timeout=5.0)
+                assert h.wait(lambda: len(node.sizes_of.early.get(2, [])) == 2, timeout=5.0)
                 assert drop_counts(h, node).get('robot2/move_request', 0) == 0
             if k == 1:
                 five = np.vstack([LOW, [[0.2, 0.02]]])        # a valid path, one point more
@@ -636,7 +617,7 @@ def test_the_arbiter_checks_early_requests_and_later_paths_against_the_first_pat
         h.spin_for(0.1)
         want = {'robot2/move_request': 1, 'robot1/waypoints': 1}
         assert h.wait(lambda: drop_counts(h, node) == want, timeout=2.0), drop_counts(h, node)
-        assert not node.early
+        assert not node.sizes_of.early
         assert [[key(m) for m in out] for out, (*_, key) in zip(outs, outputs)] == reference_out
     finally:
         h.close()
@@ -669,8 +650,7 @@ def test_markers_drop_bad_inputs_and_draw_nothing_from_them(h):
     for topic, (typ, msg, ns, flags) in good.items():
         pub = h.pub(typ, topic, SENSOR)
         bad = [(label, m) for label, m in variants(msg, rng, flags)
-               if ('markers', topic, label) not in KNOWN_BUGS
-               and not (topic == 'zones' and label == 'no points')]   # no zones: valid
+               if not (topic == 'zones' and label == 'no points')]   # no zones: valid
         for label, m in bad:
             assert h.wait(lambda: drawn(pub, msg, ns), timeout=5.0), topic   # the good one
             count = drop_counts(h, node).get(topic, 0)
@@ -719,68 +699,6 @@ def test_markers_outlive_bytes_that_do_not_deserialise_and_a_failed_drawing(h, m
     assert 'pois' not in {mk.ns for mk in arrays[-1].markers}
     assert {'vehicles', 'footprints', 'region'} <= {mk.ns for mk in arrays[-1].markers}
     assert 'ZeroDivisionError' in node.drops['accumulation'][1]
-
-
-# -- the known bugs, one test each: strict xfail, so a fix shows up as a failure ----------
-
-def _guard_pc(h):
-    return h.start(PathControllerNode, 'robot1', **BASIS, robot=1, n_robots=1,
-                   initial_path=PATH1.ravel().tolist(), learning_laps=0, persistent=True,
-                   guard=True, collision=True, pois=POIS.ravel().tolist(),
-                   diagnostics_period_s=0.05, log_throttle_s=60.0)
-
-
-def _guard_persistent(h):
-    return h.start(PersistentNode, 'robot1', **BASIS, robot=1, n_robots=1,
-                   initial_path=PATH1.ravel().tolist(), guard=True,
-                   diagnostics_period_s=0.05, log_throttle_s=60.0, **PERSISTENT_PARAMS)
-
-
-def _markers(h):
-    return h.start(MarkersNode, n_robots=1, period_s=0.05, persistent=True, collision=True,
-                   rho=[0.1], diagnostics_period_s=0.05, log_throttle_s=60.0)
-
-
-def _proposal():
-    n = len(PATH1)
-    return cloud(0, x=PATH1[:, 0], y=PATH1[:, 1], round=np.zeros(n), moving=np.ones(n),
-                 stopped=np.ones(n))
-
-
-#: Drop-only known bugs: case -> (start the node, the good message, its QoS).
-_DROP_ONLY = {
-    'path_controller_guard': (_guard_pc, _proposal, STATE),
-    'persistent_guard': (_guard_persistent, _proposal, STATE),
-    'markers': (_markers, lambda: cloud(0, x=POIS[:, 0], y=POIS[:, 1], Z=[1.0, 2.0]),
-                SENSOR),
-}
-
-#: One representative per known bug (the others are the same code path).
-SHOWN_BUGS = (
-)
-
-
-@pytest.mark.parametrize('bug', SHOWN_BUGS, ids=['/'.join(b) for b in SHOWN_BUGS])
-@pytest.mark.xfail(strict=True, reason='known bug in a node file, see KNOWN_BUGS')
-def test_known_bug_is_still_there(bug):
-    assert bug in KNOWN_BUGS
-    name, topic, label = bug
-    h = Harness()
-    try:
-        if name in CASES:
-            got = run_case(h, name, np.random.default_rng(86), only=(topic, label))[:2]
-            assert got == reference(name)
-            return
-        start, good, qos = _DROP_ONLY[name]
-        node = start(h)
-        msg = good()
-        bad = dict(variants(msg, np.random.default_rng(86), {}))[label]
-        pub = h.pub(type(msg), topic, qos)
-        assert h.wait(lambda: (pub.publish(bad), drop_counts(h, node).get(topic, 0) >= 1)[1],
-                      timeout=1.0)
-        h.spin_for(0.2)                       # a crash in a timer shows up here
-    finally:
-        h.close()
 
 
 def test_a_message_that_slipped_through_would_change_the_output(h, monkeypatch):

@@ -51,7 +51,7 @@ robots' estimates at the points of interest; the node refuses them at start.
 import numpy as np
 from sensor_msgs.msg import PointCloud2
 
-from .common import floats, InfopathNode, OK, Param, run_node, StepStore
+from .common import floats, InfopathNode, OK, Param, PathSizes, run_node, StepStore
 from .. import conversions as cv
 from ..core.errors import ConfigError
 from ..core.field import Region
@@ -103,8 +103,9 @@ class CollisionArbiterNode(InfopathNode):
         self.shaping_start = None
         self.pending = None
         self.store = StepStore()
-        self.n_wp = {}          # robot -> waypoints of its path (fixed by its first path)
-        self.early = {}         # robot -> [(k, request)] that came before any path of it
+        self.sizes_of = PathSizes(self, 'move_request',
+                                  lambda j, v: self._put(f'request{j}', v),
+                                  lambda d: len(d['ux']), limit=EARLY_REQUESTS)
         self.zones_version = None
         self.pub_grant = {}
         self.pub_reply = {}
@@ -120,13 +121,13 @@ class CollisionArbiterNode(InfopathNode):
                            lambda m, v, j=j: self._put(f'progress{j}', v))
             self.subscribe(PointCloud2, self.robot_topic(j, 'waypoints'), STATE,
                            lambda m, j=j: (self._k(m), cv.waypoints_from_msg(
-                               m, n=self.n_wp.get(j), field=f'robot{j}/waypoints')),
+                               m, n=self.sizes_of.get(j), field=f'robot{j}/waypoints')),
                            lambda m, v, j=j: self._put_path(j, v))
             self.subscribe(PointCloud2, self.robot_topic(j, 'move_request'), STATE,
                            lambda m, j=j: (self._k(m), cv.cloud_from_msg(
-                               m, fields=('ux', 'uy'), n=self.n_wp.get(j),
+                               m, fields=('ux', 'uy'), n=self.sizes_of.get(j),
                                field=f'robot{j}/move_request')),
-                           lambda m, v, j=j: self._put_request(j, v))
+                           lambda m, v, j=j: self.sizes_of.put(j, v))
             if c.use_speed_profile:
                 self.subscribe(PointCloud2, self.robot_topic(j, 'speed_profile'), STATE,
                                lambda m, j=j: (self._k(m), cv.cloud_from_msg(
@@ -154,32 +155,8 @@ class CollisionArbiterNode(InfopathNode):
         self._try_step()
 
     def _put_path(self, j, value):
-        if j not in self.n_wp:
-            self.n_wp[j] = len(value[1])
-            self._check_early(j)
+        self.sizes_of.path(j, len(value[1]))
         self._put(f'path{j}', value)
-
-    def _put_request(self, j, value):
-        if j in self.n_wp:
-            self._put(f'request{j}', value)
-            return
-        # No path of robot j yet, so no size to check the request against: hold it (a
-        # bounded number; a flood of them before any path is dropped).
-        held = self.early.setdefault(j, [])
-        if len(held) >= EARLY_REQUESTS:
-            raise ValueError(f'robot{j}/move_request: no path of robot {j} yet to check its '
-                             f'size against ({EARLY_REQUESTS} requests held already)')
-        held.append(value)
-
-    def _check_early(self, j):
-        """Store robot j's held requests of the right size; count the others as dropped."""
-        n = self.n_wp[j]
-        for k, d in self.early.pop(j, []):
-            if len(d['ux']) != n:
-                self.reject(self.robot_topic(j, 'move_request'), ValueError(
-                    f'robot{j}/move_request: expected {n} points, got {len(d["ux"])}'))
-            else:
-                self.store.put(f'request{j}', k, d)
 
     # -- the step -------------------------------------------------------------------------
     def _robots(self, prefix):

@@ -464,6 +464,70 @@ class StepStore:
                 del d[j]
 
 
+class PathSizes:
+    """
+    Every robot's number of waypoints, fixed by the first path of it a node accepts.
+
+    No parameter gives another robot's path size, so a team node checks a robot's
+    per-waypoint messages (move requests, proposals) against the size of that robot's
+    first path. A message that comes before any path of its robot is held (at most
+    ``limit`` per robot; beyond that it is refused) and checked when the path comes.
+
+    Parameters
+    ----------
+    node : InfopathNode
+        Counts refusals (:meth:`InfopathNode.reject`).
+    what : str
+        The held messages' topic name under the robot (``'move_request'``).
+    handle : callable
+        ``handle(j, (k, value))``: take a message of the right size.
+    count : callable
+        ``count(value) -> int``: its number of waypoints.
+    limit : int
+        Messages held per robot before its first path.
+    known : dict, optional
+        Sizes known from the start (the node's own robot).
+
+    """
+
+    def __init__(self, node, what, handle, count, *, limit=64, known=None):
+        self.node, self.what, self.handle, self.count = node, what, handle, count
+        self.limit = int(limit)
+        self.n = dict(known or {})
+        self.early = {}
+
+    def get(self, j):
+        """Return robot ``j``'s size, or None before its first path."""
+        return self.n.get(j)
+
+    def path(self, j, size):
+        """Note robot ``j``'s path of ``size`` waypoints; release what waited for it."""
+        if j in self.n:
+            return
+        self.n[j] = int(size)
+        topic = self.node.robot_topic(j, self.what)
+        for k, value in self.early.pop(j, []):
+            try:
+                got = self.count(value)
+                if got != self.n[j]:
+                    raise ValueError(f'robot{j}/{self.what}: expected {self.n[j]} points, '
+                                     f'got {got}')
+                self.handle(j, (k, value))
+            except ValueError as exc:     # counted on the message's topic, not the path's
+                self.node.reject(topic, exc)
+
+    def put(self, j, value):
+        """Take robot ``j``'s message ``(k, value)`` now, or hold it until its path."""
+        if j in self.n:
+            self.handle(j, value)
+            return
+        held = self.early.setdefault(j, [])
+        if len(held) >= self.limit:
+            raise ValueError(f'robot{j}/{self.what}: no path of robot {j} yet to check its '
+                             f'size against ({self.limit} held already)')
+        held.append(value)
+
+
 class PoseHistory:
     """
     Recent poses of one robot, for the lock step.

@@ -52,7 +52,7 @@ is held until that path fixes the size, then checked.
 import numpy as np
 from sensor_msgs.msg import PointCloud2
 
-from .common import floats, InfopathNode, OK, Param, run_node, StepStore, WARN
+from .common import floats, InfopathNode, OK, Param, PathSizes, run_node, StepStore, WARN
 from .environment_node import BASIS_PARAMS, make_basis
 from .. import conversions as cv
 from ..core.engine import POI_THRESHOLD
@@ -113,8 +113,8 @@ class PersistentNode(InfopathNode):
         self.clipped = 0
         self.store = StepStore()
         self.guard_store = StepStore()
-        self.n_wp = {self.r: self.n}   # robot -> waypoints (another's: its first path)
-        self.early = {}                # robot -> [(k, proposal)] before any path of it
+        self.sizes_of = PathSizes(self, 'proposal', self._on_proposal, lambda d: len(d['x']),
+                                  limit=EARLY_PROPOSALS, known={self.r: self.n})
         self.pub_profile = self.create_publisher(PointCloud2, 'speed_profile', STATE)
         self.pub_grad = self.create_publisher(PointCloud2, 'margin_gradient', STATE)
         self.pub_guard = self.create_publisher(PointCloud2, 'guard', STATE)
@@ -123,12 +123,12 @@ class PersistentNode(InfopathNode):
         for j in range(1, c.n_robots + 1):
             self.subscribe(PointCloud2, self.robot_topic(j, 'waypoints'), STATE,
                            lambda msg, j=j: (self._k(msg), cv.waypoints_from_msg(
-                               msg, n=self.n_wp.get(j), field=f'robot{j}/waypoints')),
+                               msg, n=self.sizes_of.get(j), field=f'robot{j}/waypoints')),
                            lambda msg, v, j=j: self._put_path(j, v))
             if c.guard:
                 self.subscribe(PointCloud2, self.robot_topic(j, 'proposal'), STATE,
                                lambda msg, j=j: (self._k(msg), self._proposal(msg, j)),
-                               lambda msg, v, j=j: self._put_proposal(j, v))
+                               lambda msg, v, j=j: self.sizes_of.put(j, v))
         self.subscribe(PointCloud2, 'estimate', STATE,
                        lambda msg: (self._k(msg), self._estimate(msg)),
                        lambda msg, v: self._put('estimate', v))
@@ -165,46 +165,20 @@ class PersistentNode(InfopathNode):
         self._try_step()
 
     def _put_path(self, j, value):
-        if j not in self.n_wp:
-            self.n_wp[j] = len(value[1])
-            self._check_early(j)
+        self.sizes_of.path(j, len(value[1]))
         self._put(f'path{j}', value)
 
     def _proposal(self, msg, j):
         """Read robot ``j``'s proposal; check its size when that robot's size is known."""
         field = f'robot{j}/proposal'
         d = cv.cloud_from_msg(msg, fields=('x', 'y', 'round', 'moving', 'stopped'),
-                              n=self.n_wp.get(j), field=field)
+                              n=self.sizes_of.get(j), field=field)
         if len(d['x']) < 3:
             raise ValueError(f'{field}: a moved path needs >= 3 waypoints, got {len(d["x"])}')
         rnd = d['round'][0]
         if rnd < 0 or rnd != np.floor(rnd):
             raise ValueError(f'{field}.round: expected a whole number >= 0, got {rnd}')
         return d
-
-    def _put_proposal(self, j, value):
-        if j in self.n_wp:
-            self._on_proposal(j, value)
-            return
-        # No path of robot j yet, so no size to check the proposal against: hold it (a
-        # bounded number; a flood of them before any path is dropped).
-        held = self.early.setdefault(j, [])
-        if len(held) >= EARLY_PROPOSALS:
-            raise ValueError(f'robot{j}/proposal: no path of robot {j} yet to check its size '
-                             f'against ({EARLY_PROPOSALS} proposals held already)')
-        held.append(value)
-
-    def _check_early(self, j):
-        """Answer robot j's held proposals of the right size; count the others as dropped."""
-        n = self.n_wp[j]
-        for k, d in self.early.pop(j, []):
-            try:
-                if len(d['x']) != n:
-                    raise ValueError(f'robot{j}/proposal: expected {n} points, '
-                                     f'got {len(d["x"])}')
-                self._on_proposal(j, (k, d))
-            except ValueError as exc:    # counted on the proposal's topic, not the path's
-                self.reject(self.robot_topic(j, 'proposal'), exc)
 
     def _try_step(self):
         c = self.cfg
