@@ -79,12 +79,70 @@ def make_vehicles(ns):
     return out
 
 
+class _PoseCodec:
+    """
+    Read a setpoint's stamp from, and write a pose as, serialized ``PoseStamped`` (CDR).
+
+    Why: at 10 robots and 100 Hz the ``sitl_truth`` node takes 1000 setpoints and
+    publishes 1000 poses a second in the process of the vehicles' real-time thread;
+    building, converting and taking Python messages (and the numpy frame maths) cost
+    ~0.2 ms of GIL-holding work per setpoint (measured with cProfile), which starved the
+    vehicles' thread. The serialized form is a fixed layout: a 4-byte encapsulation
+    header, ``header.stamp`` (int32 sec, uint32 nanosec), ``frame_id`` (uint32 length
+    with the NUL, the bytes, padding to 8), then 7 float64 (position, orientation).
+    Decision: the layout is checked once against ``rclpy.serialization`` on a message
+    with distinct values; where it differs (another RMW's encoding) :attr:`ok` is False
+    and the caller keeps to Python messages.
+    """
+
+    def __init__(self, frame_id):
+        import struct
+
+        from geometry_msgs.msg import PoseStamped
+        from rclpy.serialization import deserialize_message, serialize_message
+
+        self._deserialize = deserialize_message
+        self._type = PoseStamped
+        frame = frame_id.encode() + b'\0'
+        pad = (-(12 + len(frame))) % 8
+        self._head = struct.Struct('<4siI')
+        self._body = struct.Struct('<7d')
+        self._frame = struct.pack('<I', len(frame)) + frame + b'\0' * pad
+        self._stamp_le, self._stamp_be = struct.Struct('<iI'), struct.Struct('>iI')
+        probe = PoseStamped()
+        probe.header.stamp.sec, probe.header.stamp.nanosec = 1_700_000_123, 456_789_012
+        probe.header.frame_id = frame_id
+        o, q = probe.pose.position, probe.pose.orientation
+        o.x, o.y, o.z, q.w, q.x, q.y, q.z = 1.5, -2.25, 3.125, 0.5, -0.5, 0.25, -0.75
+        ref = serialize_message(probe)
+        self._encap = ref[:4]
+        mine = self.encode(1_700_000_123, 456_789_012, 1.5, -2.25, 3.125, 0.5, -0.5, 0.25,
+                           -0.75)
+        self.ok = (mine == ref and self.stamp(ref) == (1_700_000_123, 456_789_012))
+
+    def encode(self, sec, nanosec, x, y, z, qw, qx, qy, qz):
+        """Return the serialized PoseStamped (``frame_id`` of the constructor)."""
+        return (self._head.pack(self._encap, sec, nanosec) + self._frame
+                + self._body.pack(x, y, z, qx, qy, qz, qw))
+
+    def stamp(self, data):
+        """Return ``(sec, nanosec)`` of a serialized PoseStamped."""
+        if len(data) < 12:
+            # Not the fixed layout: let rclpy decode it (raises on garbage).
+            st = self._deserialize(data, self._type).header.stamp
+            return int(st.sec), int(st.nanosec)
+        # Byte 1 of the encapsulation header: 1 = little endian, 0 = big endian.
+        return (self._stamp_le if data[1] & 1 else self._stamp_be).unpack_from(data, 4)
+
+
 class TruthPublisher:
     """Publish the vehicles' true poses on the follower's steps (see the module docstring)."""
 
     def __init__(self, node, vehicles, *, scale, epoch_s, dt, republish_s=0.1):
         from geometry_msgs.msg import PoseStamped
+        from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
 
+        from .. import conversions as cv
         from ..qos import COMMAND, STATE
 
         self.node = node
@@ -92,26 +150,75 @@ class TruthPublisher:
         self.scale = float(scale)
         self.epoch_s = float(epoch_s)
         self.dt = float(dt)
-        self.pubs = [node.create_publisher(PoseStamped, f'robot{r}/vehicle/pose', STATE)
+        self._codec = _PoseCodec(cv.FRAME)
+        # No QoS-event handlers: rclpy's default ones (incompatible QoS / type warnings)
+        # are two waitables per entity that the executor re-adds to its wait set on every
+        # wake, 40 of them at 10 robots, which cost more than the callbacks (cProfile).
+        # Both ends of these topics take their QoS from ``infopath_ros.qos``.
+        quiet_pub = PublisherEventCallbacks(use_default_callbacks=False)
+        quiet_sub = SubscriptionEventCallbacks(use_default_callbacks=False)
+        self.pubs = [node.create_publisher(PoseStamped, f'robot{r}/vehicle/pose', STATE,
+                                           event_callbacks=quiet_pub)
                      for r in range(1, len(vehicles) + 1)]
         self.last_stamp = [None] * len(vehicles)
         for r in range(len(vehicles)):
+            # Raw: only the stamp is read, and the pose is sent serialized (_PoseCodec).
             node.create_subscription(PoseStamped, f'robot{r + 1}/setpoint',
-                                     lambda m, r=r: self.on_setpoint(r, m), COMMAND)
+                                     lambda m, r=r: self.on_setpoint(r, m), COMMAND,
+                                     event_callbacks=quiet_sub, raw=self._codec.ok)
         node.create_timer(float(republish_s), self.republish)
+
+    def true_pose(self, r):
+        """
+        Return robot ``r``'s (0-based) true pose ``(x, y, z, yaw)`` in the ``map`` frame.
+
+        ``x, y`` in scenario units (ENU metres / ``scale``), ``z`` in metres, yaw the
+        Z-Y-X yaw of the ENU/FLU attitude. Scalar maths on the NED/FRD truth, the same
+        as :meth:`SimVehicle.true_pose_enu` then :func:`frames.quat_yaw` (tested): ENU
+        is ``(east, north, -down)``, and the body x axis (FLU and FRD share it) has NED
+        components ``(1 - 2 (y^2 + z^2), 2 (x y + w z))`` (north, east), so the ENU yaw is
+        ``atan2(north, east)``.
+
+        Raises
+        ------
+        ValueError
+            The truth is not finite (as ``conversions.pose_to_msg``).
+
+        """
+        s = self.vehicles[r].true_state()
+        n, e, d = s.pos.tolist()
+        w, x, y, z = s.q.tolist()
+        yaw = math.atan2(1.0 - 2.0 * (y * y + z * z), 2.0 * (x * y + w * z))
+        out = (e / self.scale, n / self.scale, -d, yaw)
+        if not all(map(math.isfinite, out)):
+            raise ValueError(f'robot{r + 1} true pose: not finite: {out}')
+        return out
 
     def pose_msg(self, r, stamp):
         """Return robot ``r``'s (0-based) true pose as a PoseStamped stamped ``stamp``."""
         from .. import conversions as cv
 
-        p, q = self.vehicles[r].true_pose_enu()
-        return cv.pose_to_msg([p[0] / self.scale, p[1] / self.scale],
-                              float(frames.quat_yaw(q)), stamp=stamp, z=float(p[2]))
+        x, y, z, yaw = self.true_pose(r)
+        return cv.pose_to_msg([x, y], yaw, stamp=stamp, z=z)
+
+    def _publish(self, r, sec, nanosec):
+        if not self._codec.ok:
+            from builtin_interfaces.msg import Time
+
+            self.pubs[r].publish(self.pose_msg(r, Time(sec=sec, nanosec=nanosec)))
+            return
+        x, y, z, yaw = self.true_pose(r)
+        self.pubs[r].publish(self._codec.encode(sec, nanosec, x, y, z, math.cos(0.5 * yaw),
+                                                0.0, 0.0, math.sin(0.5 * yaw)))
 
     def on_setpoint(self, r, msg):
         """Publish the true pose of the step the follower has just published."""
-        self.last_stamp[r] = msg.header.stamp
-        self.pubs[r].publish(self.pose_msg(r, msg.header.stamp))
+        if isinstance(msg, bytes):
+            sec, nanosec = self._codec.stamp(msg)
+        else:
+            sec, nanosec = int(msg.header.stamp.sec), int(msg.header.stamp.nanosec)
+        self.last_stamp[r] = (sec, nanosec)
+        self._publish(r, sec, nanosec)
 
     def republish(self):
         """Republish each robot's newest step (step 0 before any setpoint) with the pose now."""
@@ -119,8 +226,9 @@ class TruthPublisher:
 
         for r, stamp in enumerate(self.last_stamp):
             if stamp is None:
-                stamp = cv.stamp_of_step(0, epoch_s=self.epoch_s, dt=self.dt)
-            self.pubs[r].publish(self.pose_msg(r, stamp))
+                st = cv.stamp_of_step(0, epoch_s=self.epoch_s, dt=self.dt)
+                stamp = (int(st.sec), int(st.nanosec))
+            self._publish(r, *stamp)
 
 
 def main(argv=None):
@@ -129,6 +237,7 @@ def main(argv=None):
     import sys
 
     import rclpy
+    from rclpy.executors import SingleThreadedExecutor
     from rclpy.signals import SignalHandlerOptions
 
     ns, rest = parse_args(sys.argv[1:] if argv is None else argv)
@@ -141,12 +250,17 @@ def main(argv=None):
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda s, f: signals.append(s))
     node = rclpy.create_node('sitl_truth')
+    # One executor for the node's life: rclpy.spin_once(node) adds and removes the node
+    # on the global executor every call, which wakes and rebuilds its wait set each time.
+    executor = SingleThreadedExecutor()
+    executor.add_node(node)
     try:
         TruthPublisher(node, vehicles, scale=ns.scale, epoch_s=ns.epoch, dt=ns.dt)
         thread.start()
         while not signals and rclpy.ok():
-            rclpy.spin_once(node, timeout_sec=0.1)
+            executor.spin_once(timeout_sec=0.1)
     finally:
+        executor.shutdown(timeout_sec=1.0)
         stop.set()
         if thread.is_alive():
             thread.join(timeout=5.0)
