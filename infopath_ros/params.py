@@ -34,6 +34,8 @@ import os
 
 import numpy as np
 
+from .core.errors import ConfigError
+
 #: Executable names of the per-robot and team nodes, in start order.
 ROBOT_EXECUTABLES = ('follower', 'path_controller', 'adaptation', 'persistent')
 TEAM_EXECUTABLES = ('environment', 'mocap', 'collision_arbiter', 'mission', 'markers',
@@ -272,16 +274,37 @@ def persistent_params(sc):
 
 
 def collision_params(sc):
-    """Return the ``collision_arbiter`` node's scenario parameters."""
+    """
+    Return the ``collision_arbiter`` node's scenario parameters.
+
+    With persistent sensing they include what the coverage policies (All-Time,
+    Time-Window) need: the basis, the points of interest, footprints, consumption rates
+    and ``profile_every`` (the steps whose estimates give phi).
+
+    Raises
+    ------
+    ConfigError
+        A coverage policy without a persistent section (``collision.policy``), as the
+        simulator's ``ReshapingArbiter.for_team``.
+
+    """
     c = _collision(sc)
     p = _persistent(sc)
+    policy = str(c.policy)
+    if p is None and policy in ('all_time', 'time_window1', 'time_window3'):
+        raise ConfigError('collision.policy', policy,
+                          'needs a persistent section (its points of interest)')
     vbar = p.v_max if p is not None else sc.speeds
-    return {'region': _flat(sc.region.vertices), 'safety_radius': _floats(c.safety_radius),
-            'policy': str(c.policy), 'continue_cost': str(c.continue_cost),
-            'speed_bound': _floats(vbar),
-            'waypoint_speed_ratio': float(sc.gains.waypoint_speed_ratio),
-            'use_speed_profile': p is not None, 'speeds': _floats(sc.speeds),
-            'learning_laps': int(sc.learning_laps), 'shaping_steps': int(sc.shaping_steps)}
+    out = {'region': _flat(sc.region.vertices), 'safety_radius': _floats(c.safety_radius),
+           'policy': policy, 'continue_cost': str(c.continue_cost),
+           'speed_bound': _floats(vbar),
+           'waypoint_speed_ratio': float(sc.gains.waypoint_speed_ratio),
+           'use_speed_profile': p is not None, 'speeds': _floats(sc.speeds),
+           'learning_laps': int(sc.learning_laps), 'shaping_steps': int(sc.shaping_steps)}
+    if p is not None:
+        out.update(basis_params(sc), pois=_flat(p.pois), rho=_floats(p.rho), c=_floats(p.c),
+                   profile_every=int(getattr(p, 'profile_every', 1)))
+    return out
 
 
 def params_document(specs):

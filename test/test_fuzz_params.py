@@ -239,9 +239,11 @@ BASIS_EDGES = (
 def test_basis_parameters_have_the_scenario_limits(name, key, values):
     # Independent reference: the scenario reader, which refuses a basis that would
     # exhaust memory or underflow sigma^2. The nodes' BASIS_PARAMS (environment,
-    # adaptation, path controller, persistent) must refuse exactly the same values.
+    # adaptation, path controller, persistent, collision arbiter) must refuse exactly the
+    # same values.
     kinds = [e for e in NODES if any(p.name == name for p in NODES[e][1])]
-    assert sorted(kinds) == ['adaptation', 'environment', 'path_controller', 'persistent']
+    assert sorted(kinds) == ['adaptation', 'collision_arbiter', 'environment',
+                             'path_controller', 'persistent']
     for value in values:
         try:
             load_scenario(SCENARIO, overrides={f'environment.basis.{key}': value})

@@ -81,6 +81,29 @@ def test_ch7_processes_agree_with_the_simulator(tmp_path):
     assert summary['min_distance_m'] > rho[0] + rho[1]
 
 
+@pytest.mark.parametrize('policy', ['all_time', 'time_window1'])
+def test_ch7_coverage_policy_processes_agree_with_the_simulator(tmp_path, policy):
+    """
+    ch. 7 with All-Time / Time-Window: the arbiter ranks with the estimates at the POIs.
+
+    Plumbing and bits: the arbiter gets the basis and POIs, waits for every robot's
+    estimate of each profile step and forms phi as the simulator does. (In these 10
+    shaping steps Min-Time would give the same numbers; test_nodes checks that the
+    node's grants follow phi.)
+    """
+    sets = {'phases.shaping_steps': 10, 'collision.policy': policy}
+    args = ['config/ch7_hardware.yaml', '--sim-time', '1.0']
+    for key, value in sets.items():
+        args += ['--set', f'{key}={value}']
+    res = launch(args, tmp_path, timeout=150)
+    assert res.returncode == 0, res.stderr[-3000:] + res.stdout[-3000:]
+    summary = json.loads((tmp_path / 'summary.json').read_text())
+    sc = load_scenario(os.path.join(ROOT, 'config/ch7_hardware.yaml'), overrides=sets)
+    assert sc.collision.policy == policy
+    compare(summary, run_sim(sc, None, quiet=True, figures=False), persistent=True)
+    assert summary['safety_violations'] == 0
+
+
 def test_composed_graph_agrees_with_the_simulator(tmp_path):
     """All nodes in one process on one executor: the same numbers (ch. 4.6.1, reduced)."""
     sets = ['phases.shaping_steps=15', 'quadrature.resolution=48']

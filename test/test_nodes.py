@@ -610,3 +610,98 @@ def test_path_controllers_publish_shares_of_v_that_sum_to_the_simulators_v(h):
             np.testing.assert_allclose(g['V'][0] - g['H'][0], 0.5 * a_tilde @ a_tilde,
                                        rtol=1e-9)
         team.step(shaping=True)
+
+
+# -- collision arbiter, coverage policies -----------------------------------------------------
+
+ARB_PATHS = (np.array([[0.3, 0.5], [0.9, 0.5], [0.9, 0.8], [0.3, 0.8]]),
+             np.array([[0.5, 0.3], [0.5, 0.9], [0.2, 0.9], [0.2, 0.3]]))
+ARB_POIS = np.array([[0.57, 0.6], [0.82, 0.22]])
+
+
+def _all_time_reference(phis):
+    """Grants, positions and targets of a ReshapingArbiter driven directly, phi per step."""
+    from infopath_ros.core.paths import advance_along
+    from infopath_ros.core.reshaping_zones import ReshapingArbiter
+
+    W, off = np.concatenate(ARB_PATHS), np.array([0, 4, 8])
+    pos, tgt, reached = np.array([[0.38, 0.5], [0.5, 0.38]]), np.array([1, 1]), np.zeros(2, int)
+    spd = np.ones(8)
+    arb = ReshapingArbiter(W, off, pos, tgt, spd, safety_radii=[0.03, 0.03], dt=DT,
+                           speed_bound=[1.0, 1.0], policy='all_time',
+                           waypoint_step=[0.9 * DT, 0.9 * DT], pois=ARB_POIS,
+                           footprint_radius=[0.1, 0.1], c=[50.0, 50.0], phi=phis[0])
+    out, t = [], 0.0
+    for k, phi in enumerate(phis):
+        if k:
+            arb.observe(pos, tgt)
+        fly = arb.flight_times(W, pos, tgt, spd, t=t, phi=phi)
+        out.append((fly, pos, tgt))
+        pos, tgt, reached = advance_along(pos, tgt, reached, W, off, spd, fly)
+        t += DT
+    return out
+
+
+#: Estimates of robots 1 and 2 that make All-Time hold robot 1 (A) or robot 2 (B) when
+#: their paths meet (step 5).
+EST_A = ([0.0, 0.0, 0.0, 20.0], [0.0, 0.0, 0.0, 10.0])
+EST_B = ([0.0, 20.0, 0.0, 0.0], [0.0, 10.0, 0.0, 0.0])
+
+
+@pytest.mark.parametrize('before,after,held', [(EST_A, EST_A, 0), (EST_B, EST_B, 1),
+                                               (EST_A, EST_B, 1), (EST_B, EST_A, 0)])
+def test_all_time_arbiter_ranks_by_the_teams_estimates_of_the_step(h, before, after, held):
+    """
+    All-Time: the node's grants are the arbiter's with the mean estimate of each step.
+
+    The estimates change between steps 4 and 5, where the robots meet: a node that used
+    another step's estimates (or none) would hold the other robot.
+    """
+    from infopath_ros.nodes.collision_arbiter_node import CollisionArbiterNode
+
+    steps, meet = 9, 5
+    K, centres = basis_formula(ARB_POIS)
+    est = [before if k < meet else after for k in range(steps)]
+    # The engine's phi (Team._update_profile): per robot a_hat @ K(pois)^T, mean over the
+    # robots (here no value is below 1e-3 of its robot's largest but 0, none reaches c).
+    phis = [(np.array(e) @ K.T).mean(axis=0) for e in est]
+    ref = _all_time_reference(phis)
+    flown = np.array([r[0] for r in ref])
+    assert np.all(flown[meet:, held] == 0) and np.all(flown[:, 1 - held] == DT)
+    node = h.start(CollisionArbiterNode, **BASIS, n_robots=2, safety_radius=[0.03, 0.03],
+                   policy='all_time', speed_bound=[1.0, 1.0], use_speed_profile=True,
+                   learning_laps=0, shaping_steps=0, pois=ARB_POIS.ravel().tolist(),
+                   rho=[0.1, 0.1], c=[50.0, 50.0])
+    grants = {j: h.sub(PointCloud2, f'robot{j}/grant') for j in (1, 2)}
+    pubs = {(j, t): h.pub(PointCloud2, f'robot{j}/{t}') for j in (1, 2)
+            for t in ('progress', 'waypoints', 'speed_profile', 'estimate')}
+    for j in (1, 2):
+        pubs[j, 'waypoints'].publish(cv.waypoints_to_msg(ARB_PATHS[j - 1], stamp=stamp(0)))
+    for k, (_, pos, tgt) in enumerate(ref):
+        for j in (1, 2):
+            p = ARB_PATHS[j - 1]
+            pubs[j, 'progress'].publish(progress_msg(k, 0, target=int(tgt[j - 1]),
+                                                     xy=pos[j - 1]))
+            pubs[j, 'speed_profile'].publish(cv.cloud_to_msg(
+                {'x': p[:, 0], 'y': p[:, 1], 'speed': np.ones(4)}, stamp=stamp(k)))
+            pubs[j, 'estimate'].publish(basis_cloud(k, est[k][j - 1], 'a_hat', centres))
+            pubs[j, 'waypoints'].publish(cv.waypoints_to_msg(p, stamp=stamp(k + 1)))
+        assert h.wait(lambda: all(k in steps_of(grants[j]) for j in (1, 2))), f'step {k}'
+    np.testing.assert_allclose(node.phi, phis[-1], rtol=1e-12, atol=0)
+    for j in (1, 2):
+        got = {s: cv.cloud_from_msg(m, fields=('flight_s',), n=1)['flight_s'][0]
+               for s, m in zip(steps_of(grants[j]), grants[j])}
+        np.testing.assert_allclose([got[k] for k in range(steps)], flown[:, j - 1],
+                                   atol=1e-12, rtol=0, err_msg=f'robot {j}')
+
+
+def test_coverage_arbiter_refuses_to_run_without_speed_profiles(h):
+    from infopath_ros.nodes.collision_arbiter_node import CollisionArbiterNode
+
+    with pytest.raises(ConfigError, match='time_window1.*needs persistent sensing'):
+        h.start(CollisionArbiterNode, n_robots=1, policy='time_window1',
+                use_speed_profile=False)
+    with pytest.raises(ConfigError, match='rho: expected 2 entries'):
+        h.start(CollisionArbiterNode, **BASIS, n_robots=2, safety_radius=[0.03, 0.03],
+                policy='all_time', speed_bound=[1.0, 1.0], use_speed_profile=True,
+                rho=[0.1], c=[50.0, 50.0])

@@ -158,3 +158,32 @@ def test_bad_parameters_are_refused_with_reasons():
         node.destroy_node()
     finally:
         rclpy.try_shutdown()
+
+
+def test_coverage_arbiter_gets_the_persistent_pois_and_basis():
+    sc = load_scenario(CH7, overrides={'collision.policy': 'all_time'})
+    by = {s.fqn: s.parameters for s in gp.build_graph(sc)}
+    arb, per = by['/collision_arbiter'], by['/robot1/persistent']
+    assert arb['policy'] == 'all_time' and arb['use_speed_profile'] is True
+    for key in ('pois', 'rho', 'c', 'profile_every', 'region', 'basis_grid', 'basis_sigma',
+                'basis_rho_trunc'):
+        assert arb[key] == per[key], key
+    np.testing.assert_array_equal(np.reshape(arb['pois'], (-1, 2)), sc.persistent.pois)
+
+
+def test_coverage_arbiter_without_persistent_sensing_is_refused():
+    from infopath_ros.core.errors import ConfigError
+    from infopath_ros.core.scenario import parse_scenario
+
+    with open('config/ch4_multi_ipc.yaml') as f:
+        d = yaml.safe_load(f)
+    d['robots']['count'] = 2
+    d['robots']['speed'] = 1.0
+    d['collision'] = {'robot_radius': 0.01, 'safety_radius': 0.02, 'policy': 'time_window1'}
+    sc = parse_scenario(d)
+    with pytest.raises(ConfigError,
+                       match=r"collision\.policy: needs a persistent section.*'time_window1'"):
+        gp.build_graph(sc)
+    d['collision']['policy'] = 'min_time'
+    arb = {s.fqn: s.parameters for s in gp.build_graph(parse_scenario(d))}['/collision_arbiter']
+    assert 'pois' not in arb and arb['use_speed_profile'] is False

@@ -44,15 +44,31 @@ before any path of its robot is held until that path fixes the size, then checke
 dropped input is counted and logged; the step waits for a good one (the arbiter never
 guesses a velocity).
 
-Not yet supported: the coverage-based policies (All-Time, Time-Window), which need the
-robots' estimates at the points of interest; the node refuses them at start.
+Coverage policies (All-Time, Time-Window; ``core.reshaping_zones.ReshapingArbiter.for_team``):
+the arbiter also needs the points of interest (``pois``), the footprints (``rho``), the
+consumption rates (``c``) and the team's mean estimate of ``phi`` there. So it subscribes
+to every robot's ``estimate`` (PointCloud2 at the basis centres, ``a_hat``), and in every
+step ``k`` with ``k % profile_every == 0`` (the steps of the simulator's
+``Team._update_profile``) the estimates of step ``k`` are a required input of the step.
+From them it forms ``phi`` exactly as the simulator does (same operations, same order, so
+the same bits): ``ph = A_hat @ K(pois)^T`` over the ``(N, m)`` stack of the estimates, each
+robot's values below ``POI_THRESHOLD`` of its largest set to 0, values at or above
+``c_min`` clipped to ``(1 - 1e-6) c_min``, then the mean over robots. The arbiter is built
+with the phi of step 0 and every ``flight_times`` of step ``k`` gets the phi of the last
+such step ``<= k``. A coverage policy needs ``use_speed_profile`` (the scenario's
+persistent section); without it the node refuses to start. Decision (the arbiter cannot see
+the persistent nodes' LPs): the simulator keeps the phi of its last *successful* profile
+solve, the node uses the estimates of every solve step whether its LP solved or not; the
+two differ only after an LP failure (counted by the persistent nodes).
 """
 
 import numpy as np
 from sensor_msgs.msg import PointCloud2
 
 from .common import floats, InfopathNode, OK, Param, PathSizes, run_node, StepStore
+from .environment_node import BASIS_PARAMS, make_basis
 from .. import conversions as cv
+from ..core.engine import POI_THRESHOLD
 from ..core.errors import ConfigError
 from ..core.field import Region
 from ..core.reshaping_zones import ReshapingArbiter
@@ -61,17 +77,18 @@ from ..qos import LATCHED, STATE
 #: Move requests held per robot while no path of it has come (see the module docstring).
 EARLY_REQUESTS = 64
 
+#: The policies that rank by coverage of the points of interest (need the estimates).
+COVERAGE_POLICIES = ('all_time', 'time_window1', 'time_window3')
+POLICIES = ('min_time', 'greedy') + COVERAGE_POLICIES
 
-PARAMS = (
+
+# The basis's region is also the projection of moved waypoints.
+PARAMS = BASIS_PARAMS + (
     Param('n_robots', 1, 'Robots in the team', lo=1, hi=200),
-    Param('region', [0.0, 0.0, 1.0, 0.0, 1.0, 1.0, 0.0, 1.0], 'Region vertices [m] (the '
-          'projection of moved waypoints)', check=floats(what='region', even=True)),
     Param('safety_radius', [0.1], 'Safety radius rho_safe of each robot [m]',
           check=floats(what='safety_radius', lo=0.0)),
-    Param('policy', 'min_time', "Stopping policy: 'min_time' or 'greedy'",
-          check=lambda v: None if v in ('min_time', 'greedy') else
-          f'{v!r}: the graph supports min_time and greedy (the coverage-based policies '
-          'need the estimates at the POIs; not yet available)'),
+    Param('policy', 'min_time', 'Stopping policy: ' + ', '.join(POLICIES),
+          check=lambda v: None if v in POLICIES else f'must be one of {", ".join(POLICIES)}'),
     Param('continue_cost', 'sum', "Min-Time's rule for 'continue': 'sum', 'max' or 'min'",
           check=lambda v: None if v in ('sum', 'max', 'min') else 'must be sum, max or min'),
     Param('speed_bound', [1.0], 'Upper bound of every segment speed of each robot [m/s]',
@@ -83,6 +100,14 @@ PARAMS = (
           check=floats(what='speeds', lo=0.0)),
     Param('learning_laps', 1, 'Laps every robot learns before shaping', lo=0, hi=100),
     Param('shaping_steps', 1000, 'Path-shaping steps', lo=0),
+    Param('pois', [0.5, 0.5], 'Points of interest x0, y0, ... [m] (coverage policies)',
+          check=floats(what='pois', even=True)),
+    Param('rho', [0.1], 'Footprint radius of each robot [m] (coverage policies)',
+          check=floats(what='rho', lo=0.0)),
+    Param('c', [1.0], 'Consumption rate of each robot [field units / s] (coverage '
+          'policies)', check=floats(what='c', lo=0.0)),
+    Param('profile_every', 1, 'The persistent nodes re-solve every this many steps (the '
+          'estimates of those steps give phi)', lo=1, hi=100000),
     Param('zone_sample_m', 0.01, 'Spacing of the published zone points [m]', lo=1e-4,
           hi=10.0),
 )
@@ -96,6 +121,14 @@ class CollisionArbiterNode(InfopathNode):
         c = self.cfg
         self.N = c.n_robots
         self.region = Region(np.asarray(c.region, dtype=float).reshape(-1, 2))
+        self.coverage = c.policy in COVERAGE_POLICIES
+        self.phi = None
+        if self.coverage:
+            _, basis = make_basis(c)
+            self.m = basis.size
+            self.pois = np.asarray(c.pois, dtype=float).reshape(-1, 2)
+            self.poi_basis = basis.evaluate(self.pois)
+            self._xy = (basis.centres[:, 0], basis.centres[:, 1])
         self.k = 0
         self.t = 0.0
         self.arb = None
@@ -134,20 +167,42 @@ class CollisionArbiterNode(InfopathNode):
                                    m, fields=('speed',), field=f'robot{j}/speed_profile')
                                    ['speed']),
                                lambda m, v, j=j: self._put(f'profile{j}', v))
+            if self.coverage:
+                self.subscribe(PointCloud2, self.robot_topic(j, 'estimate'), STATE,
+                               lambda m, j=j: (self._k(m), self._estimate(m, j)),
+                               lambda m, v, j=j: self._put(f'estimate{j}', v))
         self.pub_zones = self.create_publisher(PointCloud2, 'zones', LATCHED)
 
     def check_params(self, v):
-        """Refuse per-robot arrays of the wrong size."""
-        for key in ('safety_radius', 'speed_bound') + (() if v['use_speed_profile']
-                                                       else ('speeds',)):
+        """Refuse per-robot arrays of the wrong size, a coverage policy without profiles."""
+        coverage = v['policy'] in COVERAGE_POLICIES
+        keys = ('safety_radius', 'speed_bound') + (() if v['use_speed_profile']
+                                                   else ('speeds',))
+        for key in keys + (('rho', 'c') if coverage else ()):
             if len(v[key]) != v['n_robots']:
                 return f'{key}: expected {v["n_robots"]} entries (one per robot)'
         if min(v['safety_radius']) <= 0:
             return 'safety_radius: must be > 0'
+        if coverage:
+            if not v['use_speed_profile']:
+                return (f'policy: {v["policy"]!r} needs persistent sensing (its points of '
+                        'interest and speed profiles; use_speed_profile is false)')
+            if min(v['rho']) <= 0 or min(v['c']) <= 0:
+                return 'rho, c: must be > 0 (coverage policies)'
         return None
 
     def _k(self, msg):
         return cv.step_of_stamp(msg.header.stamp, epoch_s=self.cfg.epoch_s, dt=self.cfg.dt)
+
+    def _estimate(self, msg, j):
+        field = f'robot{j}/estimate'
+        d = cv.cloud_from_msg(msg, fields=('x', 'y', 'a_hat'), n=self.m, field=field)
+        if not (np.allclose(d['x'], self._xy[0], atol=1e-9)
+                and np.allclose(d['y'], self._xy[1], atol=1e-9)):
+            raise ValueError(f"{field}.x/y: the points are not this basis's centres")
+        if np.any(d['a_hat'] < 0):
+            raise ValueError(f'{field}.a_hat: estimates must be >= 0')
+        return d['a_hat']
 
     def _put(self, name, value):
         k, v = value
@@ -176,6 +231,8 @@ class CollisionArbiterNode(InfopathNode):
                 names = self._robots('progress') + self._robots('path')
                 if c.use_speed_profile:
                     names += self._robots('profile')
+                if self.coverage and k % c.profile_every == 0:
+                    names += self._robots('estimate')
                 missing = self.store.missing(k, names)
                 if missing:
                     self.waiting(k, missing)
@@ -203,16 +260,22 @@ class CollisionArbiterNode(InfopathNode):
         paths = [self.store.get(n, k) for n in self._robots('path')]
         self.pos, self.target = pos, target
         self.W = np.concatenate(paths)
+        if self.coverage and k % c.profile_every == 0:
+            self.phi = self._team_phi(k)
         if self.arb is None:
             self.sizes = [len(p) for p in paths]
             self.offsets = np.concatenate([[0], np.cumsum(self.sizes)]).astype(np.int64)
             vbar = np.asarray(c.speed_bound, dtype=float)
+            kw = {}
+            if self.coverage:
+                kw = {'pois': self.pois, 'footprint_radius': np.asarray(c.rho, dtype=float),
+                      'c': np.asarray(c.c, dtype=float), 'phi': self.phi}
             try:
                 self.arb = ReshapingArbiter(
                     self.W, self.offsets, pos, target, self._speeds(k),
                     safety_radii=np.asarray(c.safety_radius, dtype=float), dt=c.dt,
                     speed_bound=vbar, policy=c.policy, continue_cost=c.continue_cost,
-                    waypoint_step=c.waypoint_speed_ratio * vbar * c.dt)
+                    waypoint_step=c.waypoint_speed_ratio * vbar * c.dt, **kw)
             except ValueError as exc:
                 raise ConfigError('collision', c.policy, str(exc)) from exc
             self._publish_zones()
@@ -222,6 +285,18 @@ class CollisionArbiterNode(InfopathNode):
             self.shaping_start = k
         shaping = self.shaping_start is not None and k - self.shaping_start < c.shaping_steps
         self.pending = 'request' if shaping else 'grant'
+
+    def _team_phi(self, k):
+        """Return the team's mean estimate of phi at the POIs from the estimates of step k."""
+        # Team._update_profile and team_phi_estimate, operation for operation: one
+        # (N, m) @ (m, P) product (a matrix-vector product per robot rounds differently).
+        A = np.stack([self.store.get(n, k) for n in self._robots('estimate')])
+        ph = A @ self.poi_basis.T
+        ph = np.where(ph > POI_THRESHOLD * ph.max(axis=1, keepdims=True), ph, 0.0)
+        ceiling = (1.0 - 1e-6) * float(np.asarray(self.cfg.c, dtype=float).min())
+        if np.any(ph >= ceiling):
+            ph = np.minimum(ph, ceiling)
+        return ph.mean(axis=0)
 
     def _filter(self, k):
         req = [self.store.get(n, k) for n in self._robots('request')]
@@ -239,7 +314,8 @@ class CollisionArbiterNode(InfopathNode):
     def _grant(self, k):
         c = self.cfg
         W1 = np.concatenate([self.store.get(n, k + 1) for n in self._robots('path')])
-        fly = self.arb.flight_times(W1, self.pos, self.target, self._speeds(k), t=self.t)
+        fly = self.arb.flight_times(W1, self.pos, self.target, self._speeds(k), t=self.t,
+                                    phi=self.phi)
         stamp = cv.stamp_of_step(k, epoch_s=c.epoch_s, dt=c.dt)
         for j in range(1, self.N + 1):
             self.pub_grant[j].publish(cv.cloud_to_msg({'flight_s': [float(fly[j - 1])]},
