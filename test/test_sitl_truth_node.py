@@ -120,5 +120,6 @@ def test_codec_reads_big_endian_and_odd_frames(node):
     # A big-endian (CDR_BE, encapsulation 0x0000) sample of the same stamp.
     be = b'\x00\x00\x00\x00' + struct.pack('>iI', -3, 999_999_999) + b'\x00' * 8
     assert codec.stamp(be) == (-3, 999_999_999)
-    with pytest.raises(Exception):
+    # Too short for a stamp: handed to rclpy, which refuses it.
+    with pytest.raises(RuntimeError):
         codec.stamp(b'\x00\x01')

@@ -118,7 +118,11 @@ class _PoseCodec:
         self._encap = ref[:4]
         mine = self.encode(1_700_000_123, 456_789_012, 1.5, -2.25, 3.125, 0.5, -0.5, 0.25,
                            -0.75)
-        self.ok = (mine == ref and self.stamp(ref) == (1_700_000_123, 456_789_012))
+        # The padding bytes of rclpy's output are not defined (seen non-zero): skip them.
+        cut, rest = 4 + 12 + len(frame), 4 + 12 + len(frame) + pad
+        self.ok = (len(mine) == len(ref) and mine[:cut] == ref[:cut]
+                   and mine[rest:] == ref[rest:]
+                   and self.stamp(ref) == (1_700_000_123, 456_789_012))
 
     def encode(self, sec, nanosec, x, y, z, qw, qx, qy, qz):
         """Return the serialized PoseStamped (``frame_id`` of the constructor)."""
