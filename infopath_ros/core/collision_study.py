@@ -86,7 +86,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .arbiter import Arbiter, POLICIES
-from .collision_zones import (as_closed_path, check_starts, compute_collision_zones,
+from .collision_zones import (as_closed_path, compute_collision_zones, draw_free_starts,
                               path_point, PathTiming)
 
 __all__ = [
@@ -393,16 +393,8 @@ def make_cases(tset, zones, n_cases, rng, *, max_tries=200):
                 break
         else:
             raise ValueError(f'{tset.name}: no stabilising case found in {max_tries} draws')
-        for _try in range(10000):
-            st = np.array([rng.uniform(0, lengths[r]) for r in range(n)])
-            if any(zones.interval_at(r, st[r]) >= 0 for r in range(n)):
-                continue
-            try:
-                check_starts(zones, st)
-            except ValueError:
-                continue
-            break
-        else:
+        st = draw_free_starts(zones, rng)
+        if st is None:
             raise ValueError(f'{tset.name}: no collision-free start found')
         cases.append(StudyCase(pois=pois, phi=phi, speeds=tuple(speeds), periods=periods,
                                lp_margin=margin, starts=st, speed_source=src))

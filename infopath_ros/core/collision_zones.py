@@ -564,6 +564,32 @@ def compute_collision_zones(paths, safety_radii, *, min_gap=1e-6, tol=1e-9,
                               np.array(sorted(edges), dtype=int))
 
 
+def draw_free_starts(zones, rng, *, max_tries=10000):
+    """
+    Draw start positions outside every zone that :func:`check_starts` accepts.
+
+    Each try draws every robot's arc length uniformly on its path, in robot order (so a
+    seeded ``rng`` gives the same starts wherever this is called).
+
+    Returns
+    -------
+    (N,) ndarray or None
+        Arc lengths [m], or None after ``max_tries`` refused draws.
+
+    """
+    n = zones.n_robots
+    for _ in range(int(max_tries)):
+        st = np.array([rng.uniform(0, zones.lengths[r]) for r in range(n)])
+        if any(zones.interval_at(r, st[r]) >= 0 for r in range(n)):
+            continue
+        try:
+            check_starts(zones, st)
+        except ValueError:
+            continue
+        return st
+    return None
+
+
 def check_starts(zones, starts):
     """
     Refuse start positions that overlap or share a collision zone.

@@ -127,7 +127,8 @@ import math
 import numpy as np
 
 from .arbiter import Arbiter, CONTINUE, rank_min_time
-from .collision_zones import check_starts, compute_collision_zones, path_point, PathTiming
+from .collision_zones import (check_starts, compute_collision_zones, draw_free_starts,
+                              path_point, PathTiming)
 
 __all__ = [
     'MESSAGE_KINDS', 'DISTRIBUTED_POLICIES', 'Message', 'request_key', 'ArbiterAgent',
@@ -1085,15 +1086,8 @@ def draw_speeds_and_starts(zones, rng, *, v_min, v_max, max_tries=10000):
     """
     if not (0 < v_min <= v_max and math.isfinite(v_max)):
         raise ValueError(f'v_min, v_max: need 0 < v_min <= v_max, got {v_min}, {v_max}')
-    n = zones.n_robots
     speeds = [rng.uniform(v_min, v_max, len(p)) for p in zones.paths]
-    for _ in range(int(max_tries)):
-        st = np.array([rng.uniform(0, zones.lengths[r]) for r in range(n)])
-        if any(zones.interval_at(r, st[r]) >= 0 for r in range(n)):
-            continue
-        try:
-            check_starts(zones, st)
-        except ValueError:
-            continue
-        return speeds, st
-    raise ValueError(f'no collision-free start outside the zones in {max_tries} draws')
+    st = draw_free_starts(zones, rng, max_tries=max_tries)
+    if st is None:
+        raise ValueError(f'no collision-free start outside the zones in {max_tries} draws')
+    return speeds, st
