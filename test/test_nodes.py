@@ -530,6 +530,39 @@ def test_mission_phases_summary_and_end(h, tmp_path):
     assert s['min_distance_m'] == pytest.approx(0.5) and s['safety_violations'] == 5
 
 
+def test_mission_tracking_error_pairs_each_steps_first_pose_and_setpoint(h):
+    """One sample per step, whatever repeats: |pose_k - setpoint_k| of the first of each."""
+    node = h.start(MissionNode, n_robots=1, learning_laps=5, shaping_steps=1,
+                   pose_topic='mocap/pose', track_setpoints=True)
+    poses = h.pub(PoseStamped, 'robot1/mocap/pose', SENSOR)
+    sps = h.pub(PoseStamped, 'robot1/setpoint', COMMAND)
+    # Both topics are volatile: a warm-up step (100), repeated until the node has its
+    # sample, makes sure the two are connected before the steps that are checked.
+    warm = cv.pose_to_msg([0.0, 0.0], stamp=stamp(100))
+    assert h.wait(lambda: (sps.publish(warm), poses.publish(warm),
+                           len(node.track[1][2]) == 1)[-1], timeout=10.0)
+    expected = []
+    for k in range(6):
+        sp, truth = np.array([0.1 * k, 0.0]), np.array([0.1 * k - 0.01 * k, 0.02])
+        expected.append(float(np.hypot(*(truth - sp))))
+        first, later = (poses, sps) if k % 2 else (sps, poses)
+        msg = {poses: cv.pose_to_msg(truth, stamp=stamp(k)),
+               sps: cv.pose_to_msg(sp, stamp=stamp(k))}
+        first.publish(msg[first])
+        later.publish(msg[later])
+        # Repeats of the step (a holding follower, a republishing truth): not new samples.
+        sps.publish(cv.pose_to_msg(sp + 1.0, stamp=stamp(k)))
+        poses.publish(cv.pose_to_msg(truth - 1.0, stamp=stamp(k)))
+        # Let the node take them (its queues keep the last 10 per topic).
+        assert h.wait(lambda: k in node.track[1][3], timeout=5.0)
+    assert h.wait(lambda: len(node.track[1][2]) == 7), (node.track, node.drops)
+    h.spin_for(0.2)
+    te = node.tracking_error()[0]
+    assert te['n'] == 7
+    np.testing.assert_allclose(sorted(node.track[1][2]), sorted([0.0] + expected), atol=1e-12)
+    assert te['max'] == pytest.approx(max(expected))
+
+
 def test_clock_starts_after_the_barrier(h):
     h.start(ClockNode, rate=1.0, expected_nodes=[f'{h.team}/nobody'], barrier_timeout_s=0.5)
     ticks = []

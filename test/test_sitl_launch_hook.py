@@ -151,7 +151,7 @@ def test_ch7_flown_by_two_simulated_quadrotors_through_their_bridges(tmp_path):
     assert summary['min_distance_m'] > float(np.sum(sc.collision.robot_radius))
     for r, te in enumerate(summary['tracking_error'], start=1):
         # Every step's pose is paired with its setpoint; p50 of a few cm in a 1 m arena.
-        assert te['n'] >= summary['final_step'], (r, te)
+        assert summary['final_step'] - 5 <= te['n'] <= summary['final_step'] + 1, (r, te)
         assert te['p50'] < 0.08 and te['p99'] < 0.6, (r, te)
     for rob in summary['robots']:
         assert np.all(np.isfinite(rob['a_hat'])) and len(rob['final_path']) == 44

@@ -136,7 +136,7 @@ class MissionNode(InfopathNode):
                            lambda m, v, j=j: self._on_pose(j, v))
         self.profiles = {}
         self.accum = {}
-        self.track = {j: ({}, {}, []) for j in range(1, self.N + 1)}
+        self.track = {j: ({}, {}, [], set()) for j in range(1, self.N + 1)}
         if c.track_setpoints:
             for j in range(1, self.N + 1):
                 self.subscribe(PoseStamped, self.robot_topic(j, 'setpoint'), COMMAND,
@@ -220,13 +220,23 @@ class MissionNode(InfopathNode):
         self._check_end()
 
     def _on_tracked(self, j, which, value):
-        """Pair the pose (``which`` 0) and the setpoint (1) of a step: the tracking error."""
+        """
+        Pair the pose (``which`` 0) and the setpoint (1) of a step: the tracking error.
+
+        One sample per step: the first pose and the first setpoint of it (a holding
+        follower repeats its setpoint, and the SITL truth republishes its newest pose).
+        """
         k, pos = value
-        poses, setpoints, errors = self.track[j]
+        poses, setpoints, errors, done = self.track[j]
+        if k in done:
+            return
         mine, other = (poses, setpoints) if which == 0 else (setpoints, poses)
         if k in other:
             errors.append(float(np.hypot(*(other.pop(k) - pos))))
-        else:
+            done.add(k)
+            if len(done) > 400:
+                done.difference_update([i for i in done if i < k - 200])
+        elif k not in mine:
             mine[k] = pos
             for old in [i for i in mine if i < k - 200]:
                 del mine[old]
