@@ -40,7 +40,7 @@ from .speed_lp import margin_of_profile, smooth_profile, team_profiles
 
 
 #: Relative threshold on ``phi_hat`` below which a point is not of interest (see
-#: ``Team._update_profile``).
+#: :func:`estimate_at_pois`).
 POI_THRESHOLD = 1e-3
 
 
@@ -72,6 +72,41 @@ def cell_masses(km, kl, a_rows, W_s):
     if a.ndim == 1:
         return W_s * (km @ a), W_s * (kl @ a)
     return W_s * np.einsum('im,im->i', km, a), W_s * np.einsum('icm,im->ic', kl, a)
+
+
+def estimate_at_pois(a_hat, poi_basis, c):
+    """
+    Return the robots' estimates of phi at the points of interest, as the speed LPs take them.
+
+    ``a_hat @ poi_basis.T`` (one ``(N, m) @ (m, P)`` product: every caller forms the whole
+    team's rows, so the rounding is the same everywhere), then the two readings of the
+    model: "points of interest satisfy phi_hat(q) > 0" (3.2) with a tolerance - values
+    below ``POI_THRESHOLD`` times a robot's largest count as 0 (an estimate of a zero
+    parameter converges to 0 from above and leaves values of 1e-7 that no path needs to
+    cover) - and ``c > phi`` (SPEC §6): values at or above ``min(c)`` are clipped just
+    below it.
+
+    Parameters
+    ----------
+    a_hat : (N, m) array_like
+        Every robot's parameter estimate.
+    poi_basis : (P, m) array_like
+        The basis at the points of interest.
+    c : array_like
+        Consumption rates (their minimum bounds the estimates).
+
+    Returns
+    -------
+    ph : (N, P) ndarray
+    clipped : bool
+        Some value was clipped.
+
+    """
+    ph = np.asarray(a_hat, dtype=float) @ np.asarray(poi_basis, dtype=float).T
+    ph = np.where(ph > POI_THRESHOLD * ph.max(axis=1, keepdims=True), ph, 0.0)
+    ceiling = (1.0 - 1e-6) * float(np.min(c))
+    clipped = bool(np.any(ph >= ceiling))
+    return (np.minimum(ph, ceiling) if clipped else ph), clipped
 
 
 def waypoint_control(p, p_prev, p_next, M_hat, L_hat, *, K, W_n):
@@ -340,15 +375,8 @@ class Team:
         """
         pc = self.persistent
         paths = self.paths()
-        ph = self.a_hat @ self.poi_basis.T
-        # "Points of interest satisfy phi_hat(q) > 0" (3.2), read with a tolerance: an
-        # estimate of a zero parameter converges to 0 from above and leaves values of
-        # 1e-7 that would count as interest no path ever needs to cover.
-        ph = np.where(ph > POI_THRESHOLD * ph.max(axis=1, keepdims=True), ph, 0.0)
-        ceiling = (1.0 - 1e-6) * float(pc.c.min())
-        if np.any(ph >= ceiling):
-            self.estimate_clipped += 1
-            ph = np.minimum(ph, ceiling)
+        ph, clipped = estimate_at_pois(self.a_hat, self.poi_basis, pc.c)
+        self.estimate_clipped += int(clipped)
         tp = team_profiles(paths, pc.pois, ph, pc.c, pc.rho, pc.v_min, pc.v_max,
                            with_gradient=pc.switching)
         if not all(st == 0 for st in tp.status):

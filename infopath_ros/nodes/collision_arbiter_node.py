@@ -68,7 +68,7 @@ from sensor_msgs.msg import PointCloud2
 from .common import floats, InfopathNode, OK, Param, PathSizes, run_node, StepStore
 from .environment_node import BASIS_PARAMS, make_basis
 from .. import conversions as cv
-from ..core.engine import POI_THRESHOLD
+from ..core.engine import estimate_at_pois
 from ..core.errors import ConfigError
 from ..core.field import Region
 from ..core.reshaping_zones import ReshapingArbiter
@@ -291,12 +291,7 @@ class CollisionArbiterNode(InfopathNode):
         # Team._update_profile and team_phi_estimate, operation for operation: one
         # (N, m) @ (m, P) product (a matrix-vector product per robot rounds differently).
         A = np.stack([self.store.get(n, k) for n in self._robots('estimate')])
-        ph = A @ self.poi_basis.T
-        ph = np.where(ph > POI_THRESHOLD * ph.max(axis=1, keepdims=True), ph, 0.0)
-        ceiling = (1.0 - 1e-6) * float(np.asarray(self.cfg.c, dtype=float).min())
-        if np.any(ph >= ceiling):
-            ph = np.minimum(ph, ceiling)
-        return ph.mean(axis=0)
+        return estimate_at_pois(A, self.poi_basis, self.cfg.c)[0].mean(axis=0)
 
     def _filter(self, k):
         req = [self.store.get(n, k) for n in self._robots('request')]

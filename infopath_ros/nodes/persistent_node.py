@@ -55,7 +55,7 @@ from sensor_msgs.msg import PointCloud2
 from .common import floats, InfopathNode, OK, Param, PathSizes, run_node, StepStore, WARN
 from .environment_node import BASIS_PARAMS, make_basis
 from .. import conversions as cv
-from ..core.engine import POI_THRESHOLD
+from ..core.engine import estimate_at_pois
 from ..core.speed_lp import smooth_profile, team_profiles
 from ..qos import STATE
 
@@ -206,12 +206,9 @@ class PersistentNode(InfopathNode):
         # The simulator forms every robot's row at once, (N, m) @ (m, P); the same shapes
         # give the same rounding (a matrix-vector product rounds differently, and the LP
         # turns 1e-16 into 1e-13 in the speeds).
-        ph = (np.tile(a_hat, (c.n_robots, 1)) @ self.poi_basis.T)[r]
-        ph = np.where(ph > POI_THRESHOLD * ph.max(), ph, 0.0)
-        ceiling = (1.0 - 1e-6) * float(self.cc.min())
-        if np.any(ph >= ceiling):
-            self.clipped += 1
-            ph = np.minimum(ph, ceiling)
+        ph, clipped = estimate_at_pois(np.tile(a_hat, (c.n_robots, 1)), self.poi_basis, self.cc)
+        ph = ph[r]
+        self.clipped += int(clipped)
         rows = np.tile(ph, (c.n_robots, 1))
         tp = team_profiles(paths, self.pois, rows, self.cc, self.rho, self.vmin, self.vmax,
                            with_gradient=c.switching)
