@@ -856,6 +856,45 @@ class DistributedRun:
     overruns: int = 0
 
 
+class _Flight:
+    """
+    The step model both runners share: robots on fixed closed paths, on profile clocks.
+
+    Each step every robot requests the arc it would fly in ``dt`` at its profile speed
+    (:meth:`requests`), is allowed some of it (:meth:`fly`), and its profile clock
+    ``tau`` advances by ``dt`` if it flew all of it, else to where it stopped.
+    """
+
+    def __init__(self, zones, speeds, s0, dt, steps):
+        n, nz = zones.n_robots, zones.n_zones
+        self.dt = dt
+        self.prof = [_Profile(zones.paths[r], speeds[r]) for r in range(n)]
+        self.x = s0.tolist()
+        self.tau = [self.prof[r].tau_from_x(self.x[r]) for r in range(n)]
+        self.tau_req = None
+        self.prog = np.empty((steps + 1, n))
+        self.held = np.zeros((steps, n, nz), dtype=bool)
+        self.waits = np.full((steps, n), -1, dtype=int)
+        self.limited = np.zeros((steps, n), dtype=bool)
+
+    def requests(self, k):
+        """Record step ``k``'s positions; return each robot's requested advance [m]."""
+        self.prog[k] = self.x
+        self.tau_req = [v + self.dt for v in self.tau]
+        return [max(p.x_from_tau(t) - x, 0.0)
+                for p, t, x in zip(self.prof, self.tau_req, self.x)]
+
+    def fly(self, k, r, out, adv):
+        """Move robot ``r`` by ``out`` of its requested ``adv`` in step ``k``."""
+        if out >= adv:
+            self.tau[r] = self.tau_req[r]
+        else:
+            self.limited[k, r] = True
+            if out > 0.0:
+                self.tau[r] = self.prof[r].tau_from_x(self.x[r] + out)
+        self.x[r] += out
+
+
 def _check_inputs(zones, speeds, starts, dt, steps):
     n = zones.n_robots
     if len(speeds) != n:
@@ -929,24 +968,16 @@ def simulate_distributed(paths, speeds, starts, *, safety_radii, dt, steps, netw
         zones = compute_collision_zones(paths, safety_radii)
     dt, steps = float(dt), int(steps)
     s0 = _check_inputs(zones, speeds, starts, dt, steps)
-    n, nz = zones.n_robots, zones.n_zones
+    n = zones.n_robots
     net = network if network is not None else LossyNetwork()
     agents = [ArbiterAgent(r, zones, speeds[r], start=s0[r], policy=policy, **agent_kw)
               for r in range(n)]
-    prof = [_Profile(zones.paths[r], speeds[r]) for r in range(n)]
-    x = s0.tolist()
-    tau = [prof[r].tau_from_x(x[r]) for r in range(n)]
-    prog = np.empty((steps + 1, n))
-    held = np.zeros((steps, n, nz), dtype=bool)
-    waits = np.full((steps, n), -1, dtype=int)
-    limited = np.zeros((steps, n), dtype=bool)
+    fl = _Flight(zones, speeds, s0, dt, steps)
     for k in range(steps):
         t = k * dt
-        prog[k] = x
-        tau_req = [v + dt for v in tau]
-        adv = [max(prof[r].x_from_tau(tau_req[r]) - x[r], 0.0) for r in range(n)]
+        adv = fl.requests(k)
         for r in range(n):
-            net.send(agents[r].update(t, x[r], adv[r]), k)
+            net.send(agents[r].update(t, fl.x[r], adv[r]), k)
         rounds = 0
         while True:
             msgs = net.deliver(k)
@@ -961,17 +992,11 @@ def simulate_distributed(paths, speeds, starts, *, safety_radii, dt, steps, netw
             a = agents[r]
             out = a.allowance()
             for s in a.held:
-                held[k, r, s] = True
-            waits[k, r] = a.waits_for
-            if out >= adv[r]:
-                tau[r] = tau_req[r]
-            else:
-                limited[k, r] = True
-                if out > 0.0:
-                    tau[r] = prof[r].tau_from_x(x[r] + out)
-            x[r] += out
-    prog[steps] = x
-    return _finish(zones, prog, held, waits, limited, [a.stops for a in agents],
+                fl.held[k, r, s] = True
+            fl.waits[k, r] = a.waits_for
+            fl.fly(k, r, out, adv[r])
+    fl.prog[steps] = fl.x
+    return _finish(zones, fl.prog, fl.held, fl.waits, fl.limited, [a.stops for a in agents],
                    sum(a.decisions for a in agents), messages_sent=net.sent,
                    messages_lost=net.lost, messages_delivered=net.delivered,
                    sent_by_kind=dict(net.sent_by_kind),
@@ -999,35 +1024,21 @@ def simulate_central(paths, speeds, starts, *, safety_radii, dt, steps, policy='
         zones = compute_collision_zones(paths, safety_radii)
     dt, steps = float(dt), int(steps)
     s0 = _check_inputs(zones, speeds, starts, dt, steps)
-    n, nz = zones.n_robots, zones.n_zones
+    n = zones.n_robots
     timing = PathTiming(zones.paths, [np.asarray(v, dtype=float) for v in speeds])
     arb = Arbiter(zones, timing, policy, starts=s0, continue_cost=continue_cost)
-    prof = [_Profile(zones.paths[r], speeds[r]) for r in range(n)]
-    x = s0.tolist()
-    tau = [prof[r].tau_from_x(x[r]) for r in range(n)]
-    prog = np.empty((steps + 1, n))
-    held = np.zeros((steps, n, nz), dtype=bool)
-    waits = np.full((steps, n), -1, dtype=int)
-    limited = np.zeros((steps, n), dtype=bool)
+    fl = _Flight(zones, speeds, s0, dt, steps)
     for k in range(steps):
-        prog[k] = x
-        tau_req = [v + dt for v in tau]
-        adv = [max(prof[r].x_from_tau(tau_req[r]) - x[r], 0.0) for r in range(n)]
-        out = arb.step_lists(k * dt, adv, list(x))
+        adv = fl.requests(k)
+        out = arb.step_lists(k * dt, adv, list(fl.x))
         for s, h in enumerate(arb.flag):
             if h >= 0:
-                held[k, h, s] = True
-        waits[k] = arb.waits_for
+                fl.held[k, h, s] = True
+        fl.waits[k] = arb.waits_for
         for r in range(n):
-            if out[r] >= adv[r]:
-                tau[r] = tau_req[r]
-            else:
-                limited[k, r] = True
-                if out[r] > 0.0:
-                    tau[r] = prof[r].tau_from_x(x[r] + out[r])
-            x[r] += out[r]
-    prog[steps] = x
-    return _finish(zones, prog, held, waits, limited, arb.stops, arb.decisions)
+            fl.fly(k, r, out[r], adv[r])
+    fl.prog[steps] = fl.x
+    return _finish(zones, fl.prog, fl.held, fl.waits, fl.limited, arb.stops, arb.decisions)
 
 
 def swept_zones(zones, progress):
