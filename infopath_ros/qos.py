@@ -34,6 +34,13 @@ Named QoS profiles: every publisher and subscription of the package takes one of
   keep-last does not make a writer wait for a slow reader: what falls out of the
   history before it is read is lost.)
 
+* :data:`TRACK` - :data:`STATE` with depth 1000 (10 s at 100 Hz): the one-point
+  per-step streams that observers outside the lock step follow step by step
+  (``progress``, ``vehicle/pose``). Nothing throttles the team to an observer's pace, so
+  a starved observer (a loaded machine, a paused process) falls behind; measured: the
+  mission stopped for 4 s lost steps of a depth-100 history. The messages are ~100
+  bytes, so the deeper history costs ~100 kB per publisher.
+
 A reliable publisher also serves best-effort subscriptions, never the reverse: a
 subscription uses the same profile as the publisher, or :data:`SENSOR` to read any.
 """
@@ -56,5 +63,10 @@ STATE = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
                    reliability=ReliabilityPolicy.RELIABLE,
                    durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
+TRACK = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
+                   reliability=ReliabilityPolicy.RELIABLE,
+                   durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
 #: Profile names as used in the README's topic contract ("The ROS 2 graph").
-PROFILES = {'SENSOR': SENSOR, 'COMMAND': COMMAND, 'LATCHED': LATCHED, 'STATE': STATE}
+PROFILES = {'SENSOR': SENSOR, 'COMMAND': COMMAND, 'LATCHED': LATCHED, 'STATE': STATE,
+            'TRACK': TRACK}

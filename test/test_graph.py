@@ -46,6 +46,7 @@ def launch(args, out, timeout):
 
 def compare(summary, sim, persistent):
     assert summary['complete']
+    assert not summary['phase_start_uncertain']
     assert summary['learning_steps'] == sim['learning_steps']
     for r, (g, s) in enumerate(zip(summary['robots'], sim['robots'])):
         np.testing.assert_allclose(g['final_path'], s['final_path'], atol=TOL, rtol=0,
@@ -100,6 +101,62 @@ def test_ch7_coverage_policy_processes_agree_with_the_simulator(tmp_path, policy
     summary = json.loads((tmp_path / 'summary.json').read_text())
     sc = load_scenario(os.path.join(ROOT, 'config/ch7_hardware.yaml'), overrides=sets)
     assert sc.collision.policy == policy
+    compare(summary, run_sim(sc, None, quiet=True, figures=False), persistent=True)
+    assert summary['safety_violations'] == 0
+
+
+def _pids_of_run(run_dir, name):
+    """Return the pids whose command line names ``run_dir``'s params file of ``name``."""
+    needle = os.path.join(str(run_dir), 'params', f'{name}.yaml').encode()
+    pids = []
+    for pid in os.listdir('/proc'):
+        if pid.isdigit():
+            try:
+                with open(f'/proc/{pid}/cmdline', 'rb') as f:
+                    if needle in f.read():
+                        pids.append(int(pid))
+            except OSError:
+                pass
+    return pids
+
+
+def test_a_paused_observer_loses_no_step(tmp_path):
+    """
+    The mission paused (SIGSTOP) for 4 s mid-run: it catches up, loses nothing, agrees.
+
+    Nothing throttles the team to an observer's pace; a starved mission once lost steps
+    of a depth-100 history and waited for ever (a CI timeout). ``progress`` and
+    ``vehicle/pose`` keep 1000 steps (qos.TRACK): 4 s of team progress fits.
+    """
+    steps = 20
+    cmd = [sys.executable, '-m', 'infopath_ros.launch', 'config/ch7_hardware.yaml',
+           '--set', f'phases.shaping_steps={steps}', '--sim-time', '1.0', '--no-markers',
+           '--out', str(tmp_path), '--timeout', '240']
+    proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                            text=True)
+    lines = []
+    try:
+        for line in proc.stdout:
+            lines.append(line)
+            if 'clock started' in line:
+                break
+        time.sleep(1.0)
+        pids = _pids_of_run(tmp_path, 'mission')
+        assert len(pids) == 1, ''.join(lines)
+        os.kill(pids[0], signal.SIGSTOP)
+        time.sleep(4.0)
+        os.kill(pids[0], signal.SIGCONT)
+        out, _ = proc.communicate(timeout=270)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    out = ''.join(lines) + out
+    assert proc.returncode == 0, out[-3000:]
+    summary = json.loads((tmp_path / 'summary.json').read_text())
+    assert not {'progress', 'pose', 'final'} & set(summary['steps_lost']), summary['steps_lost']
+    sc = load_scenario(os.path.join(ROOT, 'config/ch7_hardware.yaml'),
+                       overrides={'phases.shaping_steps': steps})
     compare(summary, run_sim(sc, None, quiet=True, figures=False), persistent=True)
     assert summary['safety_violations'] == 0
 

@@ -530,6 +530,70 @@ def test_mission_phases_summary_and_end(h, tmp_path):
     assert s['min_distance_m'] == pytest.approx(0.5) and s['safety_violations'] == 5
 
 
+def test_mission_skips_lost_steps_instead_of_waiting_for_ever(h, tmp_path):
+    """
+    A step that fell out of a publisher's history (a later one arrived) is skipped, counted.
+
+    The mission is an observer: nothing throttles the team to its pace, and a starved
+    mission once waited for ever for a step that could no longer come (CI timed out
+    after 240 s at step 0 of its log). Robot 2's progress of steps 2 and 3 and its pose
+    of step 3 are lost; its laps cross 1 inside the gap, so the phase change is uncertain
+    and taken at the earliest possible step, 2.
+    """
+    out = tmp_path / 'summary.json'
+    node = h.start(MissionNode, n_robots=2, learning_laps=1, shaping_steps=2,
+                   summary_path=str(out), safety_radii=[0.1])
+    pp = [h.pub(PointCloud2, f'robot{j}/progress') for j in (1, 2)]
+    vp = [h.pub(PoseStamped, f'robot{j}/vehicle/pose') for j in (1, 2)]
+    laps = {1: [0, 1, 1, 1, 1, 1, 1], 2: [0, 0, None, None, 1, 1, 1]}
+    for k in range(7):
+        for j in (1, 2):
+            if laps[j][k] is not None:
+                pp[j - 1].publish(progress_msg(k, laps[j][k]))
+            if not (j == 2 and k == 3):
+                vp[j - 1].publish(cv.pose_to_msg([0.1 * k, 0.5 * j], stamp=stamp(k)))
+    assert h.wait(lambda: node.kp == 7 and node.kpose == 7), (node.kp, node.kpose)
+    assert node.shaping_start == 2 and node.phase_start_uncertain
+    assert node.steps_lost == {'progress': 2, 'pose': 1}
+    _, centres = basis_formula([0.5, 0.5])
+    sq = np.array(SQUARE).reshape(-1, 2)
+    for j in (1, 2):
+        h.pub(PointCloud2, f'robot{j}/waypoints').publish(
+            cv.waypoints_to_msg(sq * j, stamp=stamp(4)))
+        h.pub(PointCloud2, f'robot{j}/estimate').publish(
+            basis_cloud(4, np.full(4, float(j)), 'a_hat', centres))
+    assert h.wait(lambda: node.finished.done())
+    import json
+
+    s = json.loads(out.read_text())
+    assert s['complete'] and s['final_step'] == 4 and s['learning_steps'] == 2
+    assert s['steps_lost'] == {'progress': 2, 'pose': 1} and s['phase_start_uncertain']
+    assert any('is lost' in m.msg for m in h.logs)
+
+
+def test_mission_ends_incomplete_when_the_final_state_is_lost(h, tmp_path):
+    """The final step's paths fell out of the history: the run ends, marked incomplete."""
+    out = tmp_path / 'summary.json'
+    node = h.start(MissionNode, n_robots=1, learning_laps=0, shaping_steps=1,
+                   summary_path=str(out))
+    pp = h.pub(PointCloud2, 'robot1/progress')
+    for k in range(3):
+        pp.publish(progress_msg(k, 0))
+    assert h.wait(lambda: node.kp == 3)
+    assert node.final_step() == 1
+    _, centres = basis_formula([0.5, 0.5])
+    sq = np.array(SQUARE).reshape(-1, 2)
+    # Step 1 (the final one) never comes: step 2 is what the history still holds.
+    h.pub(PointCloud2, 'robot1/waypoints').publish(cv.waypoints_to_msg(sq, stamp=stamp(2)))
+    h.pub(PointCloud2, 'robot1/estimate').publish(
+        basis_cloud(2, np.full(4, 1.0), 'a_hat', centres))
+    assert h.wait(lambda: node.finished.done())
+    import json
+
+    s = json.loads(out.read_text())
+    assert not s['complete'] and s['steps_lost'] == {'final': 1}
+
+
 def test_mission_tracking_error_pairs_each_steps_first_pose_and_setpoint(h):
     """One sample per step, whatever repeats: |pose_k - setpoint_k| of the first of each."""
     node = h.start(MissionNode, n_robots=1, learning_laps=5, shaping_steps=1,

@@ -106,11 +106,13 @@ def test_ros2_run_finds_and_starts_every_node(colcon_install, tmp_path, exe):
 
     ros2run asks ament_index_python for the package prefix and runs
     ``<prefix>/lib/infopath_ros/<exe>``. The node starts with the ch7 parameter file of
-    ``infopath params``, must still be running after 3 s (parameters accepted, waiting
-    for its inputs) and must not have raised. (How the graph's processes stop is the
-    launcher's test, test/test_graph.py.)
+    ``infopath params``, must say ``started`` (parameters accepted; within 60 s, because a
+    loaded machine can take many seconds to import rclpy), must still be running 1 s
+    later (waiting for its inputs), must exit 0 on SIGINT and must not have raised. (How
+    the graph's processes stop is the launcher's test, test/test_graph.py.)
     """
     import signal
+    import threading
 
     from ament_index_python.packages import get_package_prefix
 
@@ -137,9 +139,20 @@ def test_ros2_run_finds_and_starts_every_node(colcon_install, tmp_path, exe):
         argv += ['-r', '__ns:=/robot1']
     proc = subprocess.Popen(argv, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
                             text=True)
+    lines, up = [], threading.Event()
+
+    def read():
+        for line in proc.stdout:
+            lines.append(line)
+            if ']: started' in line:
+                up.set()
+
+    reader = threading.Thread(target=read, daemon=True)
+    reader.start()
     try:
+        assert up.wait(timeout=60.0), 'no "started" within 60 s: ' + ''.join(lines)[-3000:]
         with pytest.raises(subprocess.TimeoutExpired):
-            proc.wait(timeout=3.0)
+            proc.wait(timeout=1.0)
     finally:
         proc.send_signal(signal.SIGINT)
         try:
@@ -147,5 +160,7 @@ def test_ros2_run_finds_and_starts_every_node(colcon_install, tmp_path, exe):
         except subprocess.TimeoutExpired:
             proc.kill()
             proc.wait(timeout=10)
-    log = proc.stdout.read()
+        reader.join(timeout=10)
+    log = ''.join(lines)
+    assert proc.returncode == 0, log[-3000:]
     assert 'Traceback' not in log, log[-3000:]

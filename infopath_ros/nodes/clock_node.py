@@ -73,13 +73,15 @@ class ClockNode(InfopathNode):
         c = self.cfg
         if not self.started:
             missing = self.expected - self.seen
-            if missing and time.monotonic() - self.t0 < c.barrier_timeout_s:
+            waited = time.monotonic() - self.t0
+            if missing and waited < c.barrier_timeout_s:
                 self.waiting(0, sorted(missing))
                 return
             if missing:
                 self.get_logger().warning(f'starting without {sorted(missing)}')
             self.started = True
             self.waiting(0, [])
+            self.get_logger().info(f'clock started after {waited:.1f} s')
             self.start_wall = time.monotonic()
         self.ticks += 1
         self.pub.publish(ClockMsg(clock=cv.to_stamp(self.ticks * c.dt)))

@@ -246,6 +246,7 @@ class InfopathNode(Node):
         self._drops = {}
         self._last_log = {}
         self._wait = None
+        self._last_stale_log = (None, -math.inf)
         self._notes = {}
         self.finished = rclpy.task.Future()
         self.exit_code = 0
@@ -394,6 +395,7 @@ class InfopathNode(Node):
             k, missing, waited = stale
             level, message = STALE, (f'step {k} waits {waited:.1f} s for '
                                      f'{", ".join(missing)}; holding')
+            self._log_stale(k, message)
         elif self._drops and _LEVEL_ORDER[level] < 1:
             level = WARN
             message = f'{message}; dropped bad messages'
@@ -417,6 +419,19 @@ class InfopathNode(Node):
         arr.header.stamp = self.get_clock().now().to_msg()
         arr.status = [st]
         self._diag_pub.publish(arr)
+
+    def _log_stale(self, k, message):
+        # Also in the log, not only on /diagnostics: a stalled lock step must be readable
+        # from the launcher's output alone (CI keeps nothing else). Once when a step goes
+        # stale, then every 30 s while it stays so; not while the clock has not yet
+        # passed the step (the start barrier holds every node at step 0 by design).
+        if self.get_clock().now().nanoseconds * 1e-9 <= self.step_time(k):
+            return
+        now = time.monotonic()
+        last_k, last_t = self._last_stale_log
+        if k != last_k or now - last_t >= 30.0:
+            self._last_stale_log = (k, now)
+            self.get_logger().warning(message)
 
     def finish(self, code=0):
         """End the node's ``main()`` with exit code ``code`` (the mission's end)."""
@@ -448,6 +463,10 @@ class StepStore:
     def missing(self, k, names):
         """Return the names without a value at step ``k``."""
         return [n for n in names if int(k) not in self._d.get(n, {})]
+
+    def steps(self, name):
+        """Return the steps held of ``name``."""
+        return list(self._d.get(name, {}))
 
     def latest(self, name):
         """Return ``(k, value)`` of the newest step of ``name``, or None."""
@@ -625,6 +644,9 @@ def run_node(cls, args=None):
     code = 0
     try:
         node = cls()
+        # One line when the parameters are accepted: whoever started the process (a test,
+        # a supervisor) can tell a node that is up from one still importing.
+        node.get_logger().info('started')
         executor = make_executor()
         executor.add_node(node)
         while not stop and not node.finished.done() and rclpy.ok():

@@ -59,7 +59,7 @@ from .common import floats, InfopathNode, OK, Param, run_node, StepStore, WARN
 from .. import conversions as cv
 from ..core.errors import ConfigError
 from ..core.paths import advance_along
-from ..qos import COMMAND, LATCHED, SENSOR, STATE
+from ..qos import COMMAND, LATCHED, SENSOR, STATE, TRACK
 
 
 PROGRESS_FIELDS = ('x', 'y', 'target', 'reached', 'laps')
@@ -112,9 +112,9 @@ class FollowerNode(InfopathNode):
         self.path_now = path
         self.late = 0
         self.cycles = 0
-        self.pub_progress = self.create_publisher(PointCloud2, 'progress', STATE)
+        self.pub_progress = self.create_publisher(PointCloud2, 'progress', TRACK)
         self.pub_setpoint = self.create_publisher(PoseStamped, 'setpoint', COMMAND)
-        self.pub_vehicle = (self.create_publisher(PoseStamped, 'vehicle/pose', STATE)
+        self.pub_vehicle = (self.create_publisher(PoseStamped, 'vehicle/pose', TRACK)
                             if c.backend == 'kinematic' else None)
         self.subscribe(PointCloud2, 'waypoints', STATE,
                        lambda m: (self._step_of(m), cv.waypoints_from_msg(m, n=self.n)),

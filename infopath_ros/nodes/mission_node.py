@@ -23,7 +23,8 @@ distance of a pair is the sum of their ``safety_radii``), and at step ``K_L +
 shaping_steps`` - or at ``duration_s`` of mission time, whichever comes first - writes
 ``summary_path`` (JSON: final paths and estimates of every robot, learning steps,
 closest approach, safety violations) and ends its process with exit code 0, which ends a
-launched run.
+launched run. Every ``progress_log_s`` of wall time it logs the step it has reached and
+the pace, so that a slow run and a stuck one tell themselves apart in the log.
 
 With ``track_setpoints`` (the ``sitl`` backend, hardware) it also reads every robot's
 ``setpoint`` and reports the tracking error of the vehicles: for every step ``k`` the
@@ -36,6 +37,7 @@ the same ``progress`` messages, so every robot's nodes can run on its own comput
 """
 
 import json
+import math
 import os
 import time
 
@@ -48,7 +50,7 @@ from std_msgs.msg import Float64, Float64MultiArray, String
 
 from .common import floats, InfopathNode, OK, Param, run_node, StepStore
 from .. import conversions as cv
-from ..qos import COMMAND, LATCHED, SENSOR, STATE
+from ..qos import COMMAND, LATCHED, SENSOR, STATE, TRACK
 
 
 def _relative_topic(name):
@@ -63,6 +65,18 @@ def _relative_topic(name):
         # rclpy's message draws a caret on further lines: keep the first.
         return f'pose_topic: {str(exc).splitlines()[0].rstrip(": ")} ({name!r})'
     return None
+
+
+def _gone(store, name, k):
+    """
+    Tell whether step ``k`` of ``name`` will never arrive: a later step already has.
+
+    A reliable reader gets one writer's samples in order, so a step that is missing while
+    a later one is held fell out of the writer's history (an observer more than the
+    history depth behind) and is lost for good.
+    """
+    newest = store.latest(name)
+    return newest is not None and newest[0] > k
 
 
 def _cloud(msg, fields, field, *, min_points):
@@ -97,6 +111,8 @@ PARAMS = (
           check=floats(what='rho', lo=0.0)),
     Param('c', [1.0], 'Consumption rate of each robot (true margin)',
           check=floats(what='c', lo=0.0)),
+    Param('progress_log_s', 10.0, 'Log the step, phase and pace every this many seconds '
+          'of wall time (0: never)', lo=0.0),
     Param('track_setpoints', False, 'Measure the tracking error pose vs setpoint of every '
           'step (vehicles that fly their setpoints: sitl, hardware)'),
 )
@@ -120,14 +136,18 @@ class MissionNode(InfopathNode):
         self.min_dist = np.inf
         self.min_dist_step = -1
         self.violations = 0
+        self.steps_lost = {}
+        self._lost_logged = {}
+        self.last_laps = {}
+        self.phase_start_uncertain = False
         self.paths = {}
         self.estimates = {}
         self.final_subs = False
         self.t_wall0 = time.monotonic()
         self.pub_phase = self.create_publisher(String, 'phase', LATCHED)
-        qos = STATE if c.pose_topic == 'vehicle/pose' else SENSOR
+        qos = TRACK if c.pose_topic == 'vehicle/pose' else SENSOR
         for j in range(1, self.N + 1):
-            self.subscribe(PointCloud2, self.robot_topic(j, 'progress'), STATE,
+            self.subscribe(PointCloud2, self.robot_topic(j, 'progress'), TRACK,
                            lambda m, j=j: (self._k(m), cv.cloud_from_msg(
                                m, fields=('laps',), n=1, field=f'robot{j}/progress')['laps'][0]),
                            lambda m, v, j=j: self._on_progress(j, v))
@@ -158,6 +178,9 @@ class MissionNode(InfopathNode):
                            lambda m, v: self._keep(self.accum, 0, v))
         self._set_phase('learning')
         self.end_timer = self.create_timer(0.05, self._check_end)
+        self._logged = (self.t_wall0, 0)
+        if c.progress_log_s > 0:
+            self.create_timer(c.progress_log_s, self._log_progress, clock=self._steady)
 
     def check_params(self, v):
         """Refuse safety radii that are neither one for all robots nor one per robot."""
@@ -197,6 +220,18 @@ class MissionNode(InfopathNode):
             self.get_logger().info(f'phase: {phase} (step {self.kp})')
             self.note('phase', phase)
 
+    def _log_progress(self):
+        # A run that is slow and one that is stuck look alike in a log without this line.
+        now = time.monotonic()
+        t, k = self._logged
+        pace = (self.kp - k) * self.cfg.dt / max(now - t, 1e-9)
+        self._logged = (now, self.kp)
+        newest = [self.store.latest(f'laps{j}') for j in range(1, self.N + 1)]
+        ahead = max((n[0] for n in newest if n is not None), default=-1)
+        self.get_logger().info(f'step {self.kp} ({self.phase}; newest progress: step '
+                               f'{ahead}), {pace:.2f}x real time over the last '
+                               f'{now - t:.0f} s')
+
     def _keep(self, table, j, value):
         k, v = value
         table.setdefault(j, {})[k] = v
@@ -204,20 +239,64 @@ class MissionNode(InfopathNode):
             del table[j][old]
         self._check_end()
 
+    def _lost(self, stream, k, names):
+        """Count and log (rate-limited) a step that will never arrive on some inputs."""
+        self.steps_lost[stream] = self.steps_lost.get(stream, 0) + 1
+        self.note('steps_lost', ', '.join(f'{s}: {n}' for s, n in self.steps_lost.items()))
+        now = time.monotonic()
+        if now - self._lost_logged.get(stream, -math.inf) >= self.cfg.log_throttle_s:
+            self._lost_logged[stream] = now
+            self.get_logger().warning(
+                f'step {k} of {", ".join(names)} is lost (its publisher has sent later '
+                f'steps; this observer fell behind its history): skipped '
+                f'({self.steps_lost[stream]} {stream} steps lost so far)')
+
     def _on_progress(self, j, value):
         k, laps = value
         self.store.put(f'laps{j}', k, laps)
-        c = self.cfg
         names = [f'laps{i}' for i in range(1, self.N + 1)]
-        while not self.store.missing(self.kp, names):
+        while True:
+            missing = self.store.missing(self.kp, names)
+            if missing and not all(_gone(self.store, n, self.kp) for n in missing):
+                break
+            if missing:
+                self._lost('progress', self.kp, missing)
             if self.shaping_start is None:
-                laps = [self.store.get(n, self.kp) for n in names]
-                if min(laps) >= c.learning_laps:
-                    self.shaping_start = self.kp
-                    self._set_phase('shaping')
+                self._phase_of_step(names, missing)
+            for n in names:
+                if n not in missing:
+                    self.last_laps[n] = self.store.get(n, self.kp)
             self.kp += 1
         self.store.prune(self.kp - 1)
         self._check_end()
+
+    def _phase_of_step(self, names, missing):
+        """
+        Start shaping at step ``kp`` once every robot has flown ``learning_laps`` laps.
+
+        A lost step of a robot is bounded by its laps before (last seen) and after (the
+        next step held): laps never decrease. Decision when the bounds straddle the
+        threshold: shaping starts at the earliest possible step, and the summary says
+        ``phase_start_uncertain``.
+        """
+        L = self.cfg.learning_laps
+        lo, hi = [], []
+        for n in names:
+            if n in missing:
+                lo.append(self.last_laps.get(n, 0.0))
+                hi.append(self.store.get(n, min(i for i in self.store.steps(n)
+                                                if i > self.kp)))
+            else:
+                lo.append(self.store.get(n, self.kp))
+                hi.append(lo[-1])
+        if min(hi) < L:
+            return
+        if min(lo) < L:
+            self.phase_start_uncertain = True
+            self.get_logger().warning(f'the step learning ended is lost; shaping is taken '
+                                      f'to start at step {self.kp}, the earliest possible')
+        self.shaping_start = self.kp
+        self._set_phase('shaping')
 
     def _on_tracked(self, j, which, value):
         """
@@ -259,8 +338,13 @@ class MissionNode(InfopathNode):
             self._on_tracked(j, 0, value)
         self.pose_store.put(f'pose{j}', k, pos)
         names = [f'pose{i}' for i in range(1, self.N + 1)]
-        while not self.pose_store.missing(self.kpose, names):
-            if self.N > 1:
+        while True:
+            missing = self.pose_store.missing(self.kpose, names)
+            if missing:
+                if not all(_gone(self.pose_store, n, self.kpose) for n in missing):
+                    break
+                self._lost('pose', self.kpose, missing)
+            elif self.N > 1:
                 p = np.array([self.pose_store.get(n, self.kpose) for n in names])
                 d = np.linalg.norm(p[:, None] - p[None], axis=2)
                 iu = np.triu_indices(self.N, 1)
@@ -275,8 +359,15 @@ class MissionNode(InfopathNode):
 
     def _on_profile(self, j, value):
         self._keep(self.profiles, j, value)
-        while all(self.kprof in self.profiles.get(i, {}) for i in range(1, self.N + 1)):
+        while True:
             k = self.kprof
+            missing = [i for i in range(1, self.N + 1) if k not in self.profiles.get(i, {})]
+            if missing:
+                if not all(max(self.profiles.get(i, {}), default=-1) > k for i in missing):
+                    break
+                self._lost('speed_profile', k, [f'robot{i}/speed_profile' for i in missing])
+                self.kprof += 1
+                continue
             profs = [self.profiles[i][k] for i in range(1, self.N + 1)]
             s_hat = np.array([p['S_hat'][0] for p in profs])
             self.pub_margins.publish(cv.array_to_multiarray(s_hat, ('robot',)))
@@ -319,9 +410,16 @@ class MissionNode(InfopathNode):
             self._subscribe_final()
         if kf is not None and kf < self.kp:
             need = [self.paths, self.estimates] + ([self.profiles] if c.persistent else [])
-            if all(kf in t.get(j, {}) for t in need for j in range(1, self.N + 1)) and \
-                    (not c.persistent or kf in self.accum.get(0, {})):
+            tables = [(t, j) for t in need for j in range(1, self.N + 1)]
+            if c.persistent:
+                tables.append((self.accum, 0))
+            if all(kf in t.get(j, {}) for t, j in tables):
                 self._end(kf, complete=True)
+                return
+            if any(kf not in t.get(j, {}) and max(t.get(j, {}), default=-1) > kf
+                   for t, j in tables):
+                self._lost('final', kf, ['the final state'])
+                self._end(None, complete=False)
                 return
         if c.duration_s > 0:
             now = self.get_clock().now().nanoseconds * 1e-9
@@ -345,6 +443,8 @@ class MissionNode(InfopathNode):
             'margins_est': None, 'margin_true': None, 'Z': None,
             'wall_time_s': time.monotonic() - self.t_wall0,
             'tracking_error': self.tracking_error() if self.cfg.track_setpoints else None,
+            'steps_lost': dict(self.steps_lost),
+            'phase_start_uncertain': self.phase_start_uncertain,
         }
         if self.cfg.persistent and complete:
             summary['margins_est'] = [float(self.profiles[j][kf]['S_hat'][0])
