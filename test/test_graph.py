@@ -120,15 +120,13 @@ def _pids_of_run(run_dir, name):
     return pids
 
 
-def test_a_paused_observer_loses_no_step(tmp_path):
+def _run_with_a_pause(tmp_path, name, pause_s, steps=20):
     """
-    The mission paused (SIGSTOP) for 4 s mid-run: it catches up, loses nothing, agrees.
+    Run ch. 7 as separate processes and pause node ``name`` (SIGSTOP) for ``pause_s``.
 
-    Nothing throttles the team to an observer's pace; a starved mission once lost steps
-    of a depth-100 history and waited for ever (a CI timeout). ``progress`` and
-    ``vehicle/pose`` keep 1000 steps (qos.TRACK): 4 s of team progress fits.
+    The pause starts 1 s after the clock has started. Returns the summary, after
+    checking that the run agrees with the simulator and had no safety violation.
     """
-    steps = 20
     cmd = [sys.executable, '-m', 'infopath_ros.launch', 'config/ch7_hardware.yaml',
            '--set', f'phases.shaping_steps={steps}', '--sim-time', '1.0', '--no-markers',
            '--out', str(tmp_path), '--timeout', '240']
@@ -141,10 +139,10 @@ def test_a_paused_observer_loses_no_step(tmp_path):
             if 'clock started' in line:
                 break
         time.sleep(1.0)
-        pids = _pids_of_run(tmp_path, 'mission')
+        pids = _pids_of_run(tmp_path, name)
         assert len(pids) == 1, ''.join(lines)
         os.kill(pids[0], signal.SIGSTOP)
-        time.sleep(4.0)
+        time.sleep(pause_s)
         os.kill(pids[0], signal.SIGCONT)
         out, _ = proc.communicate(timeout=270)
     finally:
@@ -154,11 +152,36 @@ def test_a_paused_observer_loses_no_step(tmp_path):
     out = ''.join(lines) + out
     assert proc.returncode == 0, out[-3000:]
     summary = json.loads((tmp_path / 'summary.json').read_text())
-    assert not {'progress', 'pose', 'final'} & set(summary['steps_lost']), summary['steps_lost']
     sc = load_scenario(os.path.join(ROOT, 'config/ch7_hardware.yaml'),
                        overrides={'phases.shaping_steps': steps})
     compare(summary, run_sim(sc, None, quiet=True, figures=False), persistent=True)
     assert summary['safety_violations'] == 0
+    return summary, out
+
+
+def test_a_paused_observer_loses_no_step(tmp_path):
+    """
+    The mission paused (SIGSTOP) for 4 s mid-run: it catches up, loses nothing, agrees.
+
+    Nothing throttles the team to an observer's pace; a starved mission once lost steps
+    of a depth-100 history and waited for ever (a CI timeout). ``progress`` and
+    ``vehicle/pose`` keep 1000 steps (qos.TRACK): 4 s of team progress fits.
+    """
+    summary, _ = _run_with_a_pause(tmp_path, 'mission', 4.0)
+    assert not {'progress', 'pose', 'final'} & set(summary['steps_lost']), summary['steps_lost']
+
+
+@pytest.mark.parametrize('name', ['robot2.follower', 'mocap'])
+def test_a_robot_that_stops_or_a_mocap_dropout_holds_the_team(tmp_path, name):
+    """
+    A robot that stops moving (its follower paused 3 s), or the mocap relay silent 3 s.
+
+    The lock step holds every robot where it is until the missing step arrives (no
+    motion, so no collision), the stalled inputs are named in the log, and the run then
+    carries on to exactly the simulator's result.
+    """
+    _, out = _run_with_a_pause(tmp_path, name, 3.0)
+    assert 'waits' in out and 'holding' in out, out[-3000:]
 
 
 def test_composed_graph_agrees_with_the_simulator(tmp_path):
