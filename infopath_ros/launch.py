@@ -34,7 +34,9 @@ infopath_ros.nodes.<exe>_node --ros-args --params-file F -r __ns:=/NS -r __node:
   seconds of mission time): the launcher then stops every child - SIGINT, wait, SIGTERM,
   wait, SIGKILL - and exits 0. Ctrl-C (SIGINT) or SIGTERM to the launcher stops the
   graph the same way (exit 0). If any node exits on its own before the end, the launcher
-  stops the others and exits 1 naming it.
+  stops the others and exits 1 naming it - or, with ``--respawn N``, starts it again
+  after ``--respawn-delay`` seconds, up to N times per node (what a restarted node
+  recovers is in the README's fault table).
 * ``--only team,robot2`` starts only those groups of ``--compose robot`` (one robot per
   companion computer: each runs ``--only robot<r>``, one computer ``--only team``); all
   launchers of a run must be given the same scenario and options, and without simulated
@@ -137,6 +139,11 @@ def add_arguments(parser):
                              '(step 0 at the system epoch; for tests and benchmarks)')
     parser.add_argument('--no-markers', action='store_true', help='do not start the markers '
                         'node')
+    parser.add_argument('--respawn', type=int, default=0, metavar='N',
+                        help='restart a node process that dies, up to N times each (default '
+                             '0: a dying node stops the graph)')
+    parser.add_argument('--respawn-delay', type=float, default=1.0, metavar='S',
+                        help='seconds between a death and its restart (default 1)')
     parser.add_argument('--timeout', type=float, default=0.0, metavar='S',
                         help='wall-clock limit of the whole run: stop and exit 1 after S s')
     sitl = parser.add_argument_group('--backend sitl')
@@ -288,7 +295,8 @@ def run(args):
             print(f'infopath launch: {exc}', file=sys.stderr)
             return 1
         code = supervise(procs + extra, log_dir=os.path.join(run_dir, 'logs'),
-                         timeout_s=args.timeout)
+                         timeout_s=args.timeout, respawn=args.respawn,
+                         respawn_delay_s=args.respawn_delay)
     elif args.compose == 'all':
         code = compose(specs, files, timeout_s=args.timeout, extra=extra)
     else:
@@ -298,7 +306,8 @@ def run(args):
             procs = [Process(s.fqn.lstrip('/'), node_argv(s, files[s.fqn]),
                              ends_run=s.ends_run) for s in specs]
         code = supervise(procs + extra, log_dir=os.path.join(run_dir, 'logs'),
-                         timeout_s=args.timeout)
+                         timeout_s=args.timeout, respawn=args.respawn,
+                         respawn_delay_s=args.respawn_delay)
     summary = os.path.join(run_dir, 'summary.json')
     if code == 0 and os.path.exists(summary):
         print(f'infopath launch: summary in {summary}', file=sys.stderr)
@@ -306,7 +315,8 @@ def run(args):
 
 
 class _Child:
-    def __init__(self, proc, log_dir, out):
+    def __init__(self, proc, log_dir, out, *, restarts=0):
+        self.restarts = restarts
         self.p = proc
         env = dict(os.environ, PYTHONUNBUFFERED='1', RCUTILS_COLORIZED_OUTPUT='0',
                    **proc.env)
@@ -315,7 +325,8 @@ class _Child:
         env['PYTHONPATH'] = os.pathsep.join([root] + [x for x in
                                                       env.get('PYTHONPATH', '').split(os.pathsep)
                                                       if x])
-        self.log = open(os.path.join(log_dir, proc.name.replace('/', '.') + '.log'), 'w')
+        self.log = open(os.path.join(log_dir, proc.name.replace('/', '.') + '.log'),
+                        'a' if restarts else 'w')
         self.popen = subprocess.Popen(proc.argv, stdout=subprocess.PIPE,
                                       stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
                                       env=env, start_new_session=True)
@@ -340,14 +351,17 @@ class _Child:
 _OUT_LOCK = threading.Lock()
 
 
-def supervise(procs, *, log_dir, timeout_s=0.0, out=None, grace_s=5.0):
+def supervise(procs, *, log_dir, timeout_s=0.0, out=None, grace_s=5.0, respawn=0,
+              respawn_delay_s=1.0):
     """
     Start ``procs``, wait for the end of the run, stop everything; return the exit code.
 
     The run ends when a process with ``ends_run`` exits 0 (exit 0), when a process exits
     on its own otherwise (exit 1: "a node died"), on SIGINT/SIGTERM (exit 0) or after
-    ``timeout_s`` of wall time (exit 1). Stopping: SIGINT to every child, ``grace_s`` to
-    exit, SIGTERM, 2 s more, SIGKILL.
+    ``timeout_s`` of wall time (exit 1). With ``respawn = N > 0`` a process that dies is
+    started again after ``respawn_delay_s`` (its log goes on in the same file), up to N
+    times; its N + 1-th death ends the run as above. Stopping: SIGINT to every child,
+    ``grace_s`` to exit, SIGTERM, 2 s more, SIGKILL.
     """
     out = out or sys.stdout
     os.makedirs(log_dir, exist_ok=True)
@@ -366,18 +380,29 @@ def supervise(procs, *, log_dir, timeout_s=0.0, out=None, grace_s=5.0):
         for p in procs:
             children.append(_Child(p, log_dir, out))
         t0 = time.monotonic()
+        pending = []            # (time to restart, index, restarts so far)
         while not stop.is_set():
-            for ch in children:
+            for i, ch in enumerate(children):
                 rc = ch.popen.poll()
-                if rc is None:
+                if rc is None or any(p[1] == i for p in pending):
                     continue
                 if ch.p.ends_run and rc == 0:
                     reason['end'] = ch.p.name
+                elif ch.restarts < respawn:
+                    print(f'infopath launch: node {ch.p.name} died (exit code {rc}); '
+                          f'restarting it in {respawn_delay_s:g} s ({ch.restarts + 1} of '
+                          f'{respawn})', file=sys.stderr)
+                    pending.append((time.monotonic() + respawn_delay_s, i, ch.restarts + 1))
+                    continue
                 else:
                     reason['died'] = (ch.p.name, rc)
                     code = 1
                 stop.set()
                 break
+            for due, i, n in [p for p in pending if p[0] <= time.monotonic()]:
+                pending.remove((due, i, n))
+                children[i].close()
+                children[i] = _Child(children[i].p, log_dir, out, restarts=n)
             if timeout_s and time.monotonic() - t0 > timeout_s:
                 reason['timeout'] = timeout_s
                 code = 1

@@ -120,16 +120,28 @@ def _pids_of_run(run_dir, name):
     return pids
 
 
-def _run_with_a_pause(tmp_path, name, pause_s, steps=20):
-    """
-    Run ch. 7 as separate processes and pause node ``name`` (SIGSTOP) for ``pause_s``.
+def _pause(seconds):
+    def fault(pid):
+        os.kill(pid, signal.SIGSTOP)
+        time.sleep(seconds)
+        os.kill(pid, signal.SIGCONT)
+    return fault
 
-    The pause starts 1 s after the clock has started. Returns the summary, after
-    checking that the run agrees with the simulator and had no safety violation.
+
+def _kill(pid):
+    os.kill(pid, signal.SIGKILL)
+
+
+def _run_with_a_fault(tmp_path, name, fault, *, steps=20, args=()):
+    """
+    Run ch. 7 as separate processes and apply ``fault(pid)`` to node ``name``.
+
+    The fault comes 1 s after the clock has started. Returns the summary and the output,
+    after checking that the run agrees with the simulator and had no safety violation.
     """
     cmd = [sys.executable, '-m', 'infopath_ros.launch', 'config/ch7_hardware.yaml',
            '--set', f'phases.shaping_steps={steps}', '--sim-time', '1.0', '--no-markers',
-           '--out', str(tmp_path), '--timeout', '240']
+           '--out', str(tmp_path), '--timeout', '240', *args]
     proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
                             text=True)
     lines = []
@@ -141,9 +153,7 @@ def _run_with_a_pause(tmp_path, name, pause_s, steps=20):
         time.sleep(1.0)
         pids = _pids_of_run(tmp_path, name)
         assert len(pids) == 1, ''.join(lines)
-        os.kill(pids[0], signal.SIGSTOP)
-        time.sleep(pause_s)
-        os.kill(pids[0], signal.SIGCONT)
+        fault(pids[0])
         out, _ = proc.communicate(timeout=270)
     finally:
         if proc.poll() is None:
@@ -167,7 +177,7 @@ def test_a_paused_observer_loses_no_step(tmp_path):
     of a depth-100 history and waited for ever (a CI timeout). ``progress`` and
     ``vehicle/pose`` keep 1000 steps (qos.TRACK): 4 s of team progress fits.
     """
-    summary, _ = _run_with_a_pause(tmp_path, 'mission', 4.0)
+    summary, _ = _run_with_a_fault(tmp_path, 'mission', _pause(4.0))
     assert not {'progress', 'pose', 'final'} & set(summary['steps_lost']), summary['steps_lost']
 
 
@@ -180,8 +190,24 @@ def test_a_robot_that_stops_or_a_mocap_dropout_holds_the_team(tmp_path, name):
     motion, so no collision), the stalled inputs are named in the log, and the run then
     carries on to exactly the simulator's result.
     """
-    _, out = _run_with_a_pause(tmp_path, name, 3.0)
+    _, out = _run_with_a_fault(tmp_path, name, _pause(3.0))
     assert 'waits' in out and 'holding' in out, out[-3000:]
+
+
+@pytest.mark.parametrize('name', ['mocap', 'clock', 'environment'])
+def test_a_killed_node_is_restarted_and_the_run_carries_on(tmp_path, name):
+    """
+    ``--respawn``: SIGKILL mid-run, restarted 1 s later, and the run equals the simulator.
+
+    The mocap relay and the environment read the transient-local history of the poses
+    (1000 steps) and serve the steps still wanted; the clock resumes from the simulated
+    time of the nodes' diagnostics instead of going back to 0. Meanwhile the lock step
+    holds every robot where it is.
+    """
+    _, out = _run_with_a_fault(tmp_path, name, _kill, args=['--respawn', '1'])
+    assert f'node {name} died (exit code -9); restarting it' in out, out[-3000:]
+    if name == 'clock':
+        assert 'resuming the clock' in out, out[-3000:]
 
 
 def test_composed_graph_agrees_with_the_simulator(tmp_path):
@@ -290,3 +316,26 @@ def test_only_names_unknown_groups_and_epoch_conflicts(tmp_path):
     assert [p.ends_run for p in ln.select_groups(procs, 'team,robot1')] == [True, False]
     res = launch(['config/ch7_hardware.yaml', '--fast', '--epoch', '5'], tmp_path, timeout=30)
     assert res.returncode == 1 and '--epoch: cannot be combined' in res.stderr
+
+
+def test_respawn_restarts_up_to_n_times_then_fails_the_run(tmp_path, capsys):
+    """The supervisor starts a dying process N more times, then stops with exit 1."""
+    import io
+
+    from infopath_ros import launch as ln
+
+    starts = tmp_path / 'starts'
+    code = ('import sys; open(sys.argv[1], "a").write("x"); print("up"); sys.exit(3)')
+    dying = ln.Process('dying', [sys.executable, '-c', code, str(starts)])
+    steady = ln.Process('steady', [sys.executable, '-c', 'import time; time.sleep(60)'])
+    out = io.StringIO()
+    t0 = time.monotonic()
+    rc = ln.supervise([dying, steady], log_dir=str(tmp_path / 'logs'), out=out, respawn=2,
+                      respawn_delay_s=0.2, grace_s=2.0)
+    assert rc == 1 and time.monotonic() - t0 < 30
+    assert starts.read_text() == 'xxx'                  # the first start and 2 restarts
+    err = capsys.readouterr().err
+    assert err.count('restarting it in 0.2 s') == 2 and '(2 of 2)' in err
+    assert 'node dying died (exit code 3); stopped the graph' in err
+    # One log file per process, the restarts appended to it.
+    assert (tmp_path / 'logs' / 'dying.log').read_text().count('up') == 3

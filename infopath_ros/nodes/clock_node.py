@@ -23,6 +23,11 @@ advances in ticks of ``dt`` (the control period) every ``dt / rate`` seconds of 
 time, so a lock step that cannot keep up makes the followers late (reported by them)
 but never changes the result. Every other node runs with ``use_sim_time: true``.
 
+A restarted clock (``infopath launch --respawn``) finds the run in progress from the
+stamps of the latched diagnostics of the nodes on simulated time (key ``sim_time``;
+their clocks stay at 0 until the first tick) and resumes at the newest of them, without
+the barrier: time never goes back.
+
 ``/clock`` is the one topic that must be absolute (rclpy's time source reads it).
 """
 
@@ -60,17 +65,27 @@ class ClockNode(InfopathNode):
         self.pub = self.create_publisher(ClockMsg, '/clock', SENSOR)
         self.create_subscription(DiagnosticArray, '/diagnostics', self._on_diag, LATCHED)
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
-        self.pub.publish(ClockMsg(clock=cv.to_stamp(0.0)))
+        self.resume_t = 0.0
         self.tick_timer = self.create_timer(c.dt / c.rate, self._tick, clock=self._steady)
 
     def _on_diag(self, msg):
         for st in msg.status:
             name = st.name.split(': ', 1)[-1]
+            if any(kv.key == 'sim_time' and kv.value == 'true' for kv in st.values):
+                # A simulated-time stamp after t = 0 is a run in progress (node time stays
+                # 0 until the first tick): a restarted clock resumes there.
+                self.resume_t = max(self.resume_t, cv.from_stamp(msg.header.stamp))
             if any(kv.key == 'inputs_matched' and kv.value == 'true' for kv in st.values):
                 self.seen.add(name)
 
     def _tick(self):
         c = self.cfg
+        if not self.started and self.resume_t > 0.0:
+            self.ticks = int(round(self.resume_t / c.dt))
+            self.started = True
+            self.start_wall = time.monotonic()
+            self.get_logger().warning(f'a run is in progress: resuming the clock at '
+                                      f't = {self.ticks * c.dt:.2f} s (step {self.ticks})')
         if not self.started:
             missing = self.expected - self.seen
             waited = time.monotonic() - self.t0

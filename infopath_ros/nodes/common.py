@@ -406,6 +406,9 @@ class InfopathNode(Node):
         unmatched = self.unmatched_inputs()
         self._was_matched = self._was_matched or not unmatched
         values = [KeyValue(key='inputs_matched', value='true' if self._was_matched else 'false')]
+        if self.get_parameter('use_sim_time').value:
+            # The stamp is then simulated time (the clock node resumes a run from it).
+            values.append(KeyValue(key='sim_time', value='true'))
         if unmatched:
             values.append(KeyValue(key='unmatched_inputs', value=', '.join(unmatched)))
         values += [KeyValue(key=k, value=str(v)) for k, v in self._notes.items()]
