@@ -38,6 +38,8 @@ from .core.errors import ConfigError
 
 #: Executable names of the per-robot and team nodes, in start order.
 ROBOT_EXECUTABLES = ('follower', 'path_controller', 'adaptation', 'persistent')
+#: Executables that checkpoint their state for a restart (the mission keeps it).
+CHECKPOINTED = ('follower', 'path_controller', 'adaptation', 'persistent')
 TEAM_EXECUTABLES = ('environment', 'mocap', 'collision_arbiter', 'mission', 'markers',
                     'clock')
 
@@ -245,6 +247,8 @@ def build_graph(scenario, options=None):
         safety_radii=_floats(coll.safety_radius) if coll is not None else [0.0],
         pose_topic='vehicle/pose' if o.backend == 'kinematic' else 'mocap/pose',
         persistent=pers is not None, track_setpoints=o.backend != 'kinematic',
+        keep_checkpoints=[s.fqn.lstrip('/') for s in specs
+                          if s.executable in CHECKPOINTED] or [''],
         **({'rho': _floats(pers.rho), 'c': _floats(pers.c)} if pers is not None else {})),
         ends_run=True))
     if o.markers:

@@ -132,16 +132,20 @@ def _kill(pid):
     os.kill(pid, signal.SIGKILL)
 
 
-def _run_with_a_fault(tmp_path, name, fault, *, steps=20, args=()):
+def _run_with_a_fault(tmp_path, name, fault, *, sets=None, delay_s=1.0, args=()):
     """
     Run ch. 7 as separate processes and apply ``fault(pid)`` to node ``name``.
 
-    The fault comes 1 s after the clock has started. Returns the summary and the output,
-    after checking that the run agrees with the simulator and had no safety violation.
+    The fault comes ``delay_s`` after the clock has started. Returns the summary and the
+    output, after checking that the run agrees with the simulator and had no safety
+    violation.
     """
+    sets = sets or {'phases.shaping_steps': 20}
     cmd = [sys.executable, '-m', 'infopath_ros.launch', 'config/ch7_hardware.yaml',
-           '--set', f'phases.shaping_steps={steps}', '--sim-time', '1.0', '--no-markers',
-           '--out', str(tmp_path), '--timeout', '240', *args]
+           '--sim-time', '1.0', '--no-markers', '--out', str(tmp_path), '--timeout', '240',
+           *args]
+    for key, value in sets.items():
+        cmd += ['--set', f'{key}={value}']
     proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
                             text=True)
     lines = []
@@ -150,7 +154,7 @@ def _run_with_a_fault(tmp_path, name, fault, *, steps=20, args=()):
             lines.append(line)
             if 'clock started' in line:
                 break
-        time.sleep(1.0)
+        time.sleep(delay_s)
         pids = _pids_of_run(tmp_path, name)
         assert len(pids) == 1, ''.join(lines)
         fault(pids[0])
@@ -162,8 +166,7 @@ def _run_with_a_fault(tmp_path, name, fault, *, steps=20, args=()):
     out = ''.join(lines) + out
     assert proc.returncode == 0, out[-3000:]
     summary = json.loads((tmp_path / 'summary.json').read_text())
-    sc = load_scenario(os.path.join(ROOT, 'config/ch7_hardware.yaml'),
-                       overrides={'phases.shaping_steps': steps})
+    sc = load_scenario(os.path.join(ROOT, 'config/ch7_hardware.yaml'), overrides=sets)
     compare(summary, run_sim(sc, None, quiet=True, figures=False), persistent=True)
     assert summary['safety_violations'] == 0
     return summary, out
@@ -208,6 +211,30 @@ def test_a_killed_node_is_restarted_and_the_run_carries_on(tmp_path, name):
     assert f'node {name} died (exit code -9); restarting it' in out, out[-3000:]
     if name == 'clock':
         assert 'resuming the clock' in out, out[-3000:]
+
+
+@pytest.mark.parametrize('name, sets', [
+    ('robot2.follower', None),
+    ('robot2.adaptation', None),
+    # Shaping from step 0, so that the kill lands while the paths move.
+    ('robot2.path_controller', {'phases.learning_laps': 0, 'phases.shaping_steps': 400}),
+    ('robot1.persistent', {'phases.learning_laps': 0, 'phases.shaping_steps': 400}),
+])
+def test_a_killed_robot_node_recovers_from_its_checkpoint(tmp_path, name, sets):
+    """
+    SIGKILL 4 s into the run (past step 100), ``--respawn 1``: the node takes its state back.
+
+    Its inputs' histories (100 steps) no longer hold step 0, so it cannot compute from
+    the start: it takes the newest checkpoint from the mission (every 50 steps), computes
+    the steps since from the histories, and the run equals the simulator (to 1e-9; the
+    path controller rebuilds its partition, which agrees to round-off).
+    """
+    _, out = _run_with_a_fault(tmp_path, name, _kill, sets=sets, delay_s=4.0,
+                               args=['--respawn', '1'])
+    restored = [line for line in out.splitlines() if 'restored from the checkpoint of step'
+                in line and name.replace('.', '/') in line]
+    assert restored, out[-3000:]
+    assert int(restored[0].split('step ')[1].split(':')[0]) >= 100, restored
 
 
 def test_composed_graph_agrees_with_the_simulator(tmp_path):

@@ -216,6 +216,11 @@ def test_mavlink_follower_streams_its_setpoint_until_engaged_then_catches_up_cap
     for k in range(1, steps + 1):
         path_pub.publish(cv.waypoints_to_msg(sq, stamp=stamp(k)))
     pose_pub.publish(cv.pose_to_msg([0.0, 0.0, 1.0], stamp=stamp(0)))
+    # Nothing before the bridge's first word (it could be a restart next to a flying
+    # vehicle); the bridge says 'not engaged' when it starts.
+    h.spin_for(0.3)
+    assert not setpoints
+    engaged_pub.publish(Bool(data=False))
     # Not engaged: the step-0 setpoint repeats (every keepalive_s), the robot holds.
     assert h.wait(lambda: len(setpoints) >= 10, timeout=5.0)
     assert set(steps_of(setpoints)) == {0} and node.k == 0
@@ -227,6 +232,58 @@ def test_mavlink_follower_streams_its_setpoint_until_engaged_then_catches_up_cap
     wall = time.monotonic() - t0
     # Epoch 0 is long past: every step is "late", yet no faster than 2x real time.
     assert wall >= (steps - 1) * DT / 2.0 - 1e-3, wall
+
+
+def test_a_restarted_mavlink_follower_never_sends_the_vehicle_back_to_its_start(h):
+    """
+    First word from the bridge is 'engaged': a restart beside a flying vehicle.
+
+    The follower sends no setpoint (the initial pose would fly the vehicle back) until
+    its checkpoint is back; then it streams the restored state.
+    """
+    import io
+
+    from std_msgs.msg import UInt8MultiArray
+
+    node = h.start(FollowerNode, 'robot1', initial_path=SQUARE, start=0, speed=1.0,
+                   backend='mavlink', pose_timeout_s=30.0, keepalive_s=0.02)
+    setpoints = h.sub(PoseStamped, 'robot1/setpoint', COMMAND)
+    h.pub(Bool, 'robot1/engaged', LATCHED).publish(Bool(data=True))
+    h.spin_for(0.5)
+    assert not setpoints and node.k == 0
+    buf = io.BytesIO()
+    np.savez(buf, k=np.int64(120), pos=np.array([0.5, 0.0]), target=np.int64(1),
+             reached=np.int64(4), path_now=np.array(SQUARE).reshape(-1, 2),
+             late=np.int64(0), cycles=np.int64(120))
+    h.pub(UInt8MultiArray, 'robot1/follower/restore', LATCHED).publish(
+        UInt8MultiArray(data=buf.getvalue()))
+    assert h.wait(lambda: len(setpoints) > 0)
+    assert node.k == 120 and node.restored_from == 120
+    assert steps_of(setpoints)[0] == 120
+    np.testing.assert_allclose(cv.pose_from_msg(setpoints[0])[0][:2], [0.5, 0.0])
+
+
+def test_a_malformed_or_old_checkpoint_is_not_taken(h):
+    """Bytes that are no .npz (or one without 'k') are refused, counted; an old one ignored."""
+    import io
+
+    from std_msgs.msg import UInt8MultiArray
+
+    node = h.start(AdaptationNode, 'robot1', **BASIS, robot=1, n_robots=1, gamma=1.0,
+                   Gamma=[1.0] * 4, w=1.0, a_hat_init=[0.0] * 4)
+    pub = h.pub(UInt8MultiArray, 'robot1/adaptation/restore', LATCHED)
+    pub.publish(UInt8MultiArray(data=b'not a checkpoint'))
+    assert h.wait(lambda: node.drops.get('~/restore', (0,))[0] == 1)
+    buf = io.BytesIO()
+    np.savez(buf, a_hat=np.ones(4))
+    pub.publish(UInt8MultiArray(data=buf.getvalue()))
+    assert h.wait(lambda: node.drops.get('~/restore', (0,))[0] == 2)
+    buf = io.BytesIO()
+    np.savez(buf, k=np.int64(0), a_hat=np.full(4, 7.0), Lam=np.eye(4), lam=np.ones(4),
+             param_err=np.float64(0), shaping=np.bool_(False))
+    pub.publish(UInt8MultiArray(data=buf.getvalue()))
+    h.spin_for(0.3)
+    assert node.restored_from is None and not np.any(node.a_hat == 7.0)
 
 
 def test_follower_holds_and_reports_a_stale_path(h):

@@ -33,21 +33,23 @@ Step ``k`` (the order of ``core.engine.Team.step``, one robot's share):
    (PointCloud2, one point per basis function: its centre ``x, y`` and ``a_hat``).
 
 Only neighbours with ``l_rr' > 0`` are waited for. Inputs that do not arrive hold the
-estimate (diagnostics STALE after ``stale_timeout_s``).
+estimate (diagnostics STALE after ``stale_timeout_s``). Checkpoint (``nodes.common``):
+``a_hat``, ``Lambda``, ``lambda``, the parameter-error integral and the phase.
 """
 
 from geometry_msgs.msg import PoseStamped
 import numpy as np
 from sensor_msgs.msg import PointCloud2
 
-from .common import floats, InfopathNode, Param, PoseHistory, run_node, StepStore
+from .common import (CHECKPOINT_PARAMS, floats, InfopathNode, Param, PoseHistory, run_node,
+                     StepStore)
 from .environment_node import BASIS_PARAMS, make_basis
 from .. import conversions as cv
 from ..core.engine import adaptation_step, consensus_weights
 from ..qos import SENSOR, STATE
 
 
-PARAMS = BASIS_PARAMS + (
+PARAMS = BASIS_PARAMS + CHECKPOINT_PARAMS + (
     Param('gamma', 1.0, 'Adaptation gain gamma (4.15)', lo=0.0, lo_open=True, hi=1e12),
     Param('Gamma', [1.0], 'Diagonal of Gamma, one entry per basis function (4.17)',
           check=floats(what='Gamma', lo=1e-300)),
@@ -109,7 +111,22 @@ class AdaptationNode(InfopathNode):
                            lambda msg: (cv.from_stamp(msg.header.stamp),
                                         cv.pose_from_msg(msg)[0][:2]),
                            lambda msg, v, j=j: self._on_pose(j, v))
+        self.enable_checkpoints()
         self._publish()
+
+    def checkpoint_state(self):
+        """Return the estimate and the integrals of step ``k`` (``nodes.common``)."""
+        return {'a_hat': self.a_hat, 'Lam': self.Lam, 'lam': self.lam,
+                'param_err': np.float64(self.param_err), 'shaping': np.bool_(self.shaping)}
+
+    def restore_state(self, state):
+        """Take back a checkpoint, republish its estimate and compute on."""
+        self.k = int(state['k'])
+        self.a_hat, self.Lam, self.lam = state['a_hat'], state['Lam'], state['lam']
+        self.param_err = float(state['param_err'])
+        self.shaping = bool(state['shaping'])
+        self._publish()
+        self._try_step()
 
     def check_params(self, v):
         """Refuse per-basis arrays of the wrong size and a team without consensus."""
@@ -233,6 +250,7 @@ class AdaptationNode(InfopathNode):
         self.k = k + 1
         self.store.prune(k)
         self._publish()
+        self.checkpoint(self.k)
 
     def _publish(self):
         c = self.cfg

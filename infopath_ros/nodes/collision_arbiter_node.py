@@ -75,7 +75,7 @@ from ..core.reshaping_zones import ReshapingArbiter
 from ..qos import LATCHED, STATE
 
 #: Move requests held per robot while no path of it has come (see the module docstring).
-EARLY_REQUESTS = 64
+EARLY_REQUESTS = 128
 
 #: The policies that rank by coverage of the points of interest (need the estimates).
 COVERAGE_POLICIES = ('all_time', 'time_window1', 'time_window3')

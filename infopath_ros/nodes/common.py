@@ -47,6 +47,16 @@ paces the followers. An input that does not arrive holds the step: the node repo
 what it waits for in its diagnostics (level STALE after ``stale_timeout_s``) and keeps
 its last output (the follower keeps the robot where it is).
 
+Checkpoints. A node with state that its inputs cannot give back (an estimate, a path, a
+position along it) calls :meth:`InfopathNode.enable_checkpoints`: every
+``checkpoint_every`` steps it publishes its state (an ``.npz`` of arrays, no pickle) on
+``~/checkpoint`` (std_msgs/UInt8MultiArray, latched); the mission keeps the newest of
+every such node and serves it back on ``<node>/restore`` (latched). A restarted node
+(``infopath launch --respawn``) takes it if it is ahead of where the node is, then
+computes the steps since from its inputs' transient-local histories: checkpoints every
+50 steps and histories of 100 make the recovered node compute what the lost one would
+have (the team holds while a lock-step node is missing, so the gap does not grow).
+
 Diagnostics. Every node publishes ``diagnostic_msgs/DiagnosticArray`` on
 ``/diagnostics`` (the one absolute name, by ROS convention, with ``/clock`` and
 ``/rosout``) every ``diagnostics_period_s`` of steady time, and once at start-up, which
@@ -54,9 +64,11 @@ the ``clock`` node uses as its start barrier.
 """
 
 from dataclasses import dataclass
+import io
 import math
 import time
 from types import SimpleNamespace
+import zipfile
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 import numpy as np
@@ -68,6 +80,7 @@ from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValu
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter as RosParameter
+from std_msgs.msg import UInt8MultiArray
 
 from ..core.errors import ConfigError
 from ..qos import LATCHED
@@ -172,6 +185,13 @@ COMMON_PARAMS = (
           'for dropped messages', lo=0.0, hi=3600.0, read_only=False),
     Param('diagnostics_period_s', 1.0, 'Period of /diagnostics [steady s]', lo=0.05,
           hi=60.0),
+)
+
+#: Parameters of the nodes that checkpoint their state (module docstring).
+CHECKPOINT_PARAMS = (
+    Param('checkpoint_every', 50, 'Publish the state on ~/checkpoint every this many '
+          'steps (0: never); keep it below the 100 steps of the input histories',
+          lo=0, hi=99),
 )
 
 #: Parameters every per-robot node has.
@@ -382,6 +402,46 @@ class InfopathNode(Node):
         """Set a key/value shown in the diagnostics."""
         self._notes[key] = value
 
+    # -- checkpoints ----------------------------------------------------------------------
+    def enable_checkpoints(self):
+        """Publish ``~/checkpoint`` and take ``~/restore`` (call from ``__init__``)."""
+        self._ckpt_pub = self.create_publisher(UInt8MultiArray, '~/checkpoint', LATCHED)
+        self.create_subscription(UInt8MultiArray, '~/restore', self._on_restore, LATCHED)
+        self.restored_from = None
+
+    def checkpoint_state(self):
+        """Return the state to keep: ``{name: array}`` (override; ``k`` is added)."""
+        raise NotImplementedError
+
+    def restore_state(self, state):
+        """Take back a state of :meth:`checkpoint_state` at step ``state['k']`` (override)."""
+        raise NotImplementedError
+
+    def checkpoint(self, k):
+        """Publish the state at step ``k`` when ``k`` is a multiple of ``checkpoint_every``."""
+        every = self.cfg.checkpoint_every
+        if every <= 0 or k % every:
+            return
+        buf = io.BytesIO()
+        np.savez(buf, k=np.int64(k), **self.checkpoint_state())
+        self._ckpt_pub.publish(UInt8MultiArray(data=buf.getvalue()))
+
+    def _on_restore(self, msg):
+        try:
+            with np.load(io.BytesIO(bytes(msg.data)), allow_pickle=False) as z:
+                state = {name: z[name] for name in z.files}
+            k = int(state['k'])
+        except (ValueError, OSError, KeyError, EOFError, zipfile.BadZipFile) as exc:
+            self.reject('~/restore', ValueError(f'restore: not a checkpoint ({exc})'))
+            return
+        if k <= self.k:
+            return                  # our own newest checkpoint, or one we are past
+        self.restore_state(state)
+        self.restored_from = k
+        self.get_logger().warning(f'restored from the checkpoint of step {k}: computing '
+                                  'on from there')
+        self.note('restored_from_step', k)
+
     # -- diagnostics ----------------------------------------------------------------------
     def health(self):
         """Return ``(level, message)`` of the node itself (override; default OK)."""
@@ -492,8 +552,10 @@ class PathSizes:
 
     No parameter gives another robot's path size, so a team node checks a robot's
     per-waypoint messages (move requests, proposals) against the size of that robot's
-    first path. A message that comes before any path of its robot is held (at most
-    ``limit`` per robot; beyond that it is refused) and checked when the path comes.
+    first path. A message that comes before any path of its robot is held and checked
+    when the path comes: at most ``limit`` per robot, the newest (a restarted node gets
+    a whole 100-step history of them at once, and the newest is the one still wanted),
+    so beyond the limit the oldest held one is refused.
 
     Parameters
     ----------
@@ -512,7 +574,7 @@ class PathSizes:
 
     """
 
-    def __init__(self, node, what, handle, count, *, limit=64, known=None):
+    def __init__(self, node, what, handle, count, *, limit=128, known=None):
         self.node, self.what, self.handle, self.count = node, what, handle, count
         self.limit = int(limit)
         self.n = dict(known or {})
@@ -544,10 +606,12 @@ class PathSizes:
             self.handle(j, value)
             return
         held = self.early.setdefault(j, [])
-        if len(held) >= self.limit:
-            raise ValueError(f'robot{j}/{self.what}: no path of robot {j} yet to check its '
-                             f'size against ({self.limit} held already)')
         held.append(value)
+        if len(held) > self.limit:
+            k, _ = held.pop(0)
+            raise ValueError(f'robot{j}/{self.what}: no path of robot {j} yet to check its '
+                             f'size against; {self.limit} newer ones held, the one of step '
+                             f'{k} dropped')
 
 
 class PoseHistory:

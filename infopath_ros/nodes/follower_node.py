@@ -38,7 +38,8 @@ Backends (one setting, nothing downstream knows which runs):
   slow) catches up at most ``max_catchup`` times the clock's rate, so the setpoint never
   runs away from the vehicle faster than that.
 
-Holding is safe in both: the setpoint stays where the robot is.
+Holding is safe in both: the setpoint stays where the robot is. Checkpoint
+(``nodes.common``): the position, target, waypoints reached and the path flown.
 
 Topics (relative; robot namespace): publishes ``progress`` (PointCloud2, one point:
 ``x, y`` [m], ``target`` (waypoint index), ``reached`` (waypoints reached, counts laps),
@@ -55,7 +56,8 @@ import numpy as np
 from sensor_msgs.msg import PointCloud2
 from std_msgs.msg import Bool
 
-from .common import floats, InfopathNode, OK, Param, run_node, StepStore, WARN
+from .common import (CHECKPOINT_PARAMS, floats, InfopathNode, OK, Param, run_node, StepStore,
+                     WARN)
 from .. import conversions as cv
 from ..core.errors import ConfigError
 from ..core.paths import advance_along
@@ -64,7 +66,7 @@ from ..qos import COMMAND, LATCHED, SENSOR, STATE, TRACK
 
 PROGRESS_FIELDS = ('x', 'y', 'target', 'reached', 'laps')
 
-PARAMS = (
+PARAMS = CHECKPOINT_PARAMS + (
     Param('initial_path', [0.0, 0.0, 1.0, 0.0, 1.0, 1.0], 'Initial path of this robot, '
           'x0, y0, x1, y1, ... [m, ENU map]', check=floats(what='initial_path', even=True)),
     Param('start', 0, 'Index of the waypoint the robot starts on', lo=0),
@@ -131,13 +133,36 @@ class FollowerNode(InfopathNode):
                            self._on_grant)
         self.pose_seen = None
         self.engaged = False
+        # mavlink: no setpoint before the bridge's first 'engaged' tells a fresh start
+        # (False) from a restart next to a flying vehicle (True), which must not be sent
+        # back to the initial pose; it stays silent until its checkpoint is back (the
+        # bridge keeps streaming the last setpoint it heard).
+        self._silent = c.backend == 'mavlink'
+        self._engaged_seen = False
         self._last_advance = None
         if c.backend == 'mavlink':
             self.subscribe(PoseStamped, 'mocap/pose', STATE if c.pose_qos == 'state' else SENSOR,
                            cv.pose_from_msg, self._on_pose)
             self.subscribe(Bool, 'engaged', LATCHED, lambda m: bool(m.data), self._on_engaged)
         self.timer = self.create_timer(c.dt, self._try_advance)
+        self.enable_checkpoints()
         self._publish_state()
+
+    def checkpoint_state(self):
+        """Return the robot's place on its path at step ``k`` (``nodes.common``)."""
+        return {'pos': self.pos, 'target': np.int64(self.target),
+                'reached': np.int64(self.reached), 'path_now': self.path_now,
+                'late': np.int64(self.late), 'cycles': np.int64(self.cycles)}
+
+    def restore_state(self, state):
+        """Take back a checkpoint, republish the robot's state and fly on."""
+        self.k = int(state['k'])
+        self.pos, self.path_now = state['pos'], state['path_now']
+        self.target, self.reached = int(state['target']), int(state['reached'])
+        self.late, self.cycles = int(state['late']), int(state['cycles'])
+        self._silent = False
+        self._publish_state()
+        self._try_advance()
 
     def _step_of(self, msg):
         return cv.step_of_stamp(msg.header.stamp, epoch_s=self.cfg.epoch_s, dt=self.cfg.dt)
@@ -166,6 +191,13 @@ class FollowerNode(InfopathNode):
         self.pose_seen = (self.get_clock().now().nanoseconds * 1e-9, value[0])
 
     def _on_engaged(self, msg, value):
+        if not self._engaged_seen:
+            self._engaged_seen = True
+            if value and self.restored_from is None and self.k == 0:
+                self.get_logger().warning('the vehicle is already engaged: a restarted '
+                                          'follower; silent until its checkpoint is back')
+            else:
+                self._silent = False
         if value != self.engaged:
             self.get_logger().info('vehicle engaged: following the path' if value
                                    else 'vehicle not engaged: holding')
@@ -209,7 +241,7 @@ class FollowerNode(InfopathNode):
 
     def _keepalive(self):
         """Repeat the current setpoint (mavlink: the bridge streams what it hears)."""
-        if self.cfg.backend == 'mavlink' and \
+        if self.cfg.backend == 'mavlink' and not self._silent and \
                 time.monotonic() - self._last_publish >= self.cfg.keepalive_s:
             self.pub_setpoint.publish(self._setpoint_msg())
             self._last_publish = time.monotonic()
@@ -236,6 +268,7 @@ class FollowerNode(InfopathNode):
         if lateness > c.dt:
             self.late += 1
         self._publish_state()
+        self.checkpoint(self.k)
 
     def _setpoint_msg(self):
         """Return the setpoint of the current step (yaw towards the target waypoint)."""
@@ -253,7 +286,8 @@ class FollowerNode(InfopathNode):
              'reached': [self.reached], 'laps': [self.reached // self.n]},
             stamp=stamp))
         sp = self._setpoint_msg()
-        self.pub_setpoint.publish(sp)
+        if not self._silent:
+            self.pub_setpoint.publish(sp)
         if self.pub_vehicle is not None:
             self.pub_vehicle.publish(sp)
         self.note('step', self.k)

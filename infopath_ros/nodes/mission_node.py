@@ -24,7 +24,9 @@ shaping_steps`` - or at ``duration_s`` of mission time, whichever comes first - 
 ``summary_path`` (JSON: final paths and estimates of every robot, learning steps,
 closest approach, safety violations) and ends its process with exit code 0, which ends a
 launched run. Every ``progress_log_s`` of wall time it logs the step it has reached and
-the pace, so that a slow run and a stuck one tell themselves apart in the log.
+the pace, so that a slow run and a stuck one tell themselves apart in the log. It also
+keeps the newest checkpoint of every node of ``keep_checkpoints`` for a restarted node
+to take back (``nodes.common``).
 
 With ``track_setpoints`` (the ``sitl`` backend, hardware) it also reads every robot's
 ``setpoint`` and reports the tracking error of the vehicles: for every step ``k`` the
@@ -46,7 +48,7 @@ import numpy as np
 from rclpy.exceptions import InvalidTopicNameException
 from rclpy.validate_topic_name import validate_topic_name
 from sensor_msgs.msg import PointCloud2
-from std_msgs.msg import Float64, Float64MultiArray, String
+from std_msgs.msg import Float64, Float64MultiArray, String, UInt8MultiArray
 
 from .common import floats, InfopathNode, OK, Param, run_node, StepStore
 from .. import conversions as cv
@@ -111,6 +113,8 @@ PARAMS = (
           check=floats(what='rho', lo=0.0)),
     Param('c', [1.0], 'Consumption rate of each robot (true margin)',
           check=floats(what='c', lo=0.0)),
+    Param('keep_checkpoints', [''], 'Nodes whose checkpoints to keep, relative names '
+          "like 'robot1/adaptation' (['']: none; see nodes.common)"),
     Param('progress_log_s', 10.0, 'Log the step, phase and pace every this many seconds '
           'of wall time (0: never)', lo=0.0),
     Param('track_setpoints', False, 'Measure the tracking error pose vs setpoint of every '
@@ -176,6 +180,7 @@ class MissionNode(InfopathNode):
                            lambda m: (self._k(m), _cloud(
                                m, ('x', 'y', 'phi', 'Z'), 'accumulation', min_points=1)),
                            lambda m, v: self._keep(self.accum, 0, v))
+        self._keep_checkpoints([n for n in c.keep_checkpoints if n])
         self._set_phase('learning')
         self.end_timer = self.create_timer(0.05, self._check_end)
         self._logged = (self.t_wall0, 0)
@@ -219,6 +224,24 @@ class MissionNode(InfopathNode):
             self.pub_phase.publish(String(data=phase))
             self.get_logger().info(f'phase: {phase} (step {self.kp})')
             self.note('phase', phase)
+
+    def _keep_checkpoints(self, names):
+        """
+        Keep the newest checkpoint of every node of ``names`` and serve it back.
+
+        The mission is the team's observer and runs outside every robot: a robot node
+        that dies and restarts finds its state here (``<node>/restore``, latched). A
+        restarted mission gets the newest checkpoints again from the nodes' latched
+        ``~/checkpoint``.
+        """
+        self.kept = {}
+        for name in names:
+            pub = self.create_publisher(UInt8MultiArray, f'{name}/restore', LATCHED)
+
+            def keep(msg, name=name, pub=pub):
+                self.kept[name] = len(msg.data)
+                pub.publish(msg)
+            self.create_subscription(UInt8MultiArray, f'{name}/checkpoint', keep, LATCHED)
 
     def _log_progress(self):
         # A run that is slow and one that is stuck look alike in a log without this line.

@@ -63,7 +63,7 @@ from nav_msgs.msg import Path
 import numpy as np
 from sensor_msgs.msg import PointCloud2
 
-from .common import floats, InfopathNode, Param, run_node, StepStore
+from .common import CHECKPOINT_PARAMS, floats, InfopathNode, Param, run_node, StepStore
 from .environment_node import BASIS_PARAMS, make_basis
 from .. import conversions as cv
 from ..core.accumulation import persistent_switch, SwitchState
@@ -73,7 +73,7 @@ from ..core.partition import GridPartition, QuadratureGrid
 from ..qos import STATE
 
 
-PARAMS = BASIS_PARAMS + (
+PARAMS = BASIS_PARAMS + CHECKPOINT_PARAMS + (
     Param('initial_path', [0.0, 0.0, 1.0, 0.0, 1.0, 1.0], 'Initial path of this robot, '
           'x0, y0, x1, y1, ... [m]', check=floats(what='initial_path', even=True)),
     Param('resolution', 128, 'Quadrature lattice points per side of the region box',
@@ -195,7 +195,36 @@ class PathControllerNode(InfopathNode):
                            lambda msg: (self._k(msg), self._gradient(msg)),
                            lambda msg, v: self._put('gradient', v))
         self.store.put(f'path{self.r}', 0, self.path)
+        self.enable_checkpoints()
         self._publish_path()
+
+    def checkpoint_state(self):
+        """Return the path of step ``k``, the phase and the switches (``nodes.common``)."""
+        return {'path': self.path, 'shaping_start': np.int64(
+                    -1 if self.shaping_start is None else self.shaping_start),
+                'switch_on': self.switch.on, 'switch_t_up': self.switch.t_up,
+                'moving_mask': self._moving_mask, 'last_path_k': np.int64(self._last_path_k)}
+
+    def restore_state(self, state):
+        """
+        Take back a checkpoint, republish its path and shape on.
+
+        The joint partition is rebuilt from the waypoints at the next moving step: the
+        incremental one equals a fresh one in its labels exactly and in its moments to
+        round-off (``core.partition.GridPartition.update``), so the recovered run agrees
+        with an uninterrupted one to round-off, not bit for bit.
+        """
+        self.k = int(state['k'])
+        self.path = state['path'].copy()
+        start = int(state['shaping_start'])
+        self.shaping_start = None if start < 0 else start
+        self.switch = SwitchState(on=state['switch_on'].copy(), t_up=state['switch_t_up'].copy())
+        self._moving_mask = state['moving_mask'].copy()
+        self._last_path_k = int(state['last_path_k'])
+        self.partition = None
+        self.store.put(f'path{self.r}', self.k, self.path)
+        self._publish_path()
+        self._try_step()
 
     def check_params(self, v):
         """Refuse a robot index outside the team and per-basis arrays of the wrong size."""
@@ -364,6 +393,7 @@ class PathControllerNode(InfopathNode):
                                            stamp=cv.stamp_of_step(k, epoch_s=c.epoch_s,
                                                                   dt=c.dt)))
         self._publish_path()
+        self.checkpoint(self.k)
 
     # -- the margin guard (the simulator's Team._guard, distributed) ----------------------
     def _propose(self):

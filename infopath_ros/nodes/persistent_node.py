@@ -52,7 +52,8 @@ is held until that path fixes the size, then checked.
 import numpy as np
 from sensor_msgs.msg import PointCloud2
 
-from .common import floats, InfopathNode, OK, Param, PathSizes, run_node, StepStore, WARN
+from .common import (CHECKPOINT_PARAMS, floats, InfopathNode, OK, Param, PathSizes, run_node,
+                     StepStore, WARN)
 from .environment_node import BASIS_PARAMS, make_basis
 from .. import conversions as cv
 from ..core.engine import estimate_at_pois
@@ -60,10 +61,10 @@ from ..core.speed_lp import smooth_profile, team_profiles
 from ..qos import STATE
 
 #: Proposals held per robot while no path of it has come (see the module docstring).
-EARLY_PROPOSALS = 64
+EARLY_PROPOSALS = 128
 
 
-PARAMS = BASIS_PARAMS + (
+PARAMS = BASIS_PARAMS + CHECKPOINT_PARAMS + (
     Param('initial_path', [0.0, 0.0, 1.0, 0.0, 1.0, 1.0], 'Initial path of this robot '
           '[m]', check=floats(what='initial_path', even=True)),
     Param('pois', [0.5, 0.5], 'Points of interest x0, y0, ... [m]',
@@ -132,6 +133,21 @@ class PersistentNode(InfopathNode):
         self.subscribe(PointCloud2, 'estimate', STATE,
                        lambda msg: (self._k(msg), self._estimate(msg)),
                        lambda msg, v: self._put('estimate', v))
+        self.enable_checkpoints()
+
+    def checkpoint_state(self):
+        """Return the profile of the last solve and the counters (``nodes.common``)."""
+        return {'speeds': self.speeds, 'grad': self.grad, 'S_hat': np.float64(self.S_hat),
+                'period': np.float64(self.period), 'ph': self.ph,
+                'lp_failures': np.int64(self.lp_failures), 'clipped': np.int64(self.clipped)}
+
+    def restore_state(self, state):
+        """Take back a checkpoint and solve on from its step."""
+        self.k = int(state['k'])
+        self.speeds, self.grad, self.ph = state['speeds'], state['grad'], state['ph']
+        self.S_hat, self.period = float(state['S_hat']), float(state['period'])
+        self.lp_failures, self.clipped = int(state['lp_failures']), int(state['clipped'])
+        self._try_step()
 
     def check_params(self, v):
         """Refuse per-robot arrays of the wrong size and v_min >= v_max."""
@@ -197,6 +213,7 @@ class PersistentNode(InfopathNode):
             self.store.prune(k)
             self._publish(k)
             self.k = k + 1
+            self.checkpoint(self.k)
 
     # -- the LP ---------------------------------------------------------------------------
     def _solve(self, paths, a_hat):
