@@ -132,6 +132,45 @@ def _kill(pid):
     os.kill(pid, signal.SIGKILL)
 
 
+def _kill_after_checkpoint(name, k_min=100, timeout_s=120.0):
+    """
+    Return a fault that SIGKILLs node ``name`` once it has checkpointed step >= ``k_min``.
+
+    Past step 100 its inputs' histories (100 steps) no longer hold step 0: the restarted
+    node can only recover from the checkpoint. Watched with a node of this process.
+    """
+    import io
+
+    import rclpy
+    from std_msgs.msg import UInt8MultiArray
+
+    from infopath_ros.qos import LATCHED
+
+    def fault(pid):
+        ctx = rclpy.Context()
+        rclpy.init(context=ctx)
+        try:
+            node = rclpy.create_node('fault_watch', context=ctx)
+            seen = []
+
+            def on(msg):
+                with np.load(io.BytesIO(bytes(msg.data)), allow_pickle=False) as z:
+                    seen.append(int(z['k']))
+            node.create_subscription(UInt8MultiArray, '/' + name.replace('.', '/')
+                                     + '/checkpoint', on, LATCHED)
+            ex = rclpy.executors.SingleThreadedExecutor(context=ctx)
+            ex.add_node(node)
+            end = time.monotonic() + timeout_s
+            while not (seen and max(seen) >= k_min) and time.monotonic() < end:
+                ex.spin_once(timeout_sec=0.01)
+            assert seen and max(seen) >= k_min, f'{name}: checkpoints seen {seen}'
+            os.kill(pid, signal.SIGKILL)
+            node.destroy_node()
+        finally:
+            rclpy.try_shutdown(context=ctx)
+    return fault
+
+
 def _run_with_a_fault(tmp_path, name, fault, *, sets=None, delay_s=1.0, args=()):
     """
     Run ch. 7 as separate processes and apply ``fault(pid)`` to node ``name``.
@@ -213,24 +252,30 @@ def test_a_killed_node_is_restarted_and_the_run_carries_on(tmp_path, name):
         assert 'resuming the clock' in out, out[-3000:]
 
 
+# Shaping from step 0, so that the kill lands while the paths move.
+SHAPING = {'phases.learning_laps': 0, 'phases.shaping_steps': 160}
+
+
 @pytest.mark.parametrize('name, sets', [
     ('robot2.follower', None),
     ('robot2.adaptation', None),
-    # Shaping from step 0, so that the kill lands while the paths move.
-    ('robot2.path_controller', {'phases.learning_laps': 0, 'phases.shaping_steps': 400}),
-    ('robot1.persistent', {'phases.learning_laps': 0, 'phases.shaping_steps': 400}),
+    ('robot2.path_controller', SHAPING),
+    ('robot1.persistent', SHAPING),
+    ('collision_arbiter', SHAPING),
 ])
 def test_a_killed_robot_node_recovers_from_its_checkpoint(tmp_path, name, sets):
     """
-    SIGKILL 4 s into the run (past step 100), ``--respawn 1``: the node takes its state back.
+    SIGKILL just after step 100, ``--respawn 1``: the node takes its state back, carries on.
 
     Its inputs' histories (100 steps) no longer hold step 0, so it cannot compute from
     the start: it takes the newest checkpoint from the mission (every 50 steps), computes
     the steps since from the histories, and the run equals the simulator (to 1e-9; the
-    path controller rebuilds its partition, which agrees to round-off).
+    path controller rebuilds its partition, which agrees to round-off; the arbiter
+    rejoins at the step the robots hold at with a fresh arbiter, which decides as the
+    lost one did here because no robot was queued at an edge then).
     """
-    _, out = _run_with_a_fault(tmp_path, name, _kill, sets=sets, delay_s=4.0,
-                               args=['--respawn', '1'])
+    _, out = _run_with_a_fault(tmp_path, name, _kill_after_checkpoint(name), sets=sets,
+                               delay_s=0.0, args=['--respawn', '1'])
     restored = [line for line in out.splitlines() if 'restored from the checkpoint of step'
                 in line and name.replace('.', '/') in line]
     assert restored, out[-3000:]

@@ -60,12 +60,19 @@ persistent section); without it the node refuses to start. Decision (the arbiter
 the persistent nodes' LPs): the simulator keeps the phi of its last *successful* profile
 solve, the node uses the estimates of every solve step whether its LP solved or not; the
 two differ only after an LP failure (counted by the persistent nodes).
+
+Restart (``infopath launch --respawn``): the checkpoint is the clock ``t`` and the
+phase; a restarted arbiter rejoins at the step the robots hold at and builds the
+arbiter afresh there (:meth:`CollisionArbiterNode.restore_state`). Safe (one robot per
+zone holds at every step, so it holds there), but not bit for bit the uninterrupted
+run when a robot was queued at an edge at the time.
 """
 
 import numpy as np
 from sensor_msgs.msg import PointCloud2
 
-from .common import floats, InfopathNode, OK, Param, PathSizes, run_node, StepStore
+from .common import (CHECKPOINT_PARAMS, floats, InfopathNode, OK, Param, PathSizes, run_node,
+                     StepStore)
 from .environment_node import BASIS_PARAMS, make_basis
 from .. import conversions as cv
 from ..core.engine import estimate_at_pois
@@ -83,7 +90,7 @@ POLICIES = ('min_time', 'greedy') + COVERAGE_POLICIES
 
 
 # The basis's region is also the projection of moved waypoints.
-PARAMS = BASIS_PARAMS + (
+PARAMS = BASIS_PARAMS + CHECKPOINT_PARAMS + (
     Param('n_robots', 1, 'Robots in the team', lo=1, hi=200),
     Param('safety_radius', [0.1], 'Safety radius rho_safe of each robot [m]',
           check=floats(what='safety_radius', lo=0.0)),
@@ -172,6 +179,42 @@ class CollisionArbiterNode(InfopathNode):
                                lambda m, j=j: (self._k(m), self._estimate(m, j)),
                                lambda m, v, j=j: self._put(f'estimate{j}', v))
         self.pub_zones = self.create_publisher(PointCloud2, 'zones', LATCHED)
+        self.enable_checkpoints()
+
+    def checkpoint_state(self):
+        """Return the clock and the phase of step ``k`` (``nodes.common``; module notes)."""
+        return {'t': np.float64(self.t), 'shaping_start': np.int64(
+            -1 if self.shaping_start is None else self.shaping_start)}
+
+    def restore_state(self, state):
+        """
+        Rejoin the team at the newest step every robot's progress is held for.
+
+        The robots hold there, waiting for this node. The arbiter is built afresh on that
+        step's paths and positions, which keep one robot per zone (the lost arbiter kept
+        them so; the constructor checks it): flags and queues start anew, so a robot
+        that was waiting at an edge asks again. The time is the checkpoint's plus ``dt``
+        per step since, summed as the simulator sums it, and the phase comes from the
+        checkpoint or from the laps of the steps since.
+        """
+        c = self.cfg
+        k0 = int(state['k'])
+        held = [set(self.store.steps(n)) for n in self._robots('progress')]
+        common = set.intersection(*held) if held else set()
+        k = max([i for i in common if i >= k0], default=k0)
+        start = int(state['shaping_start'])
+        self.shaping_start = None if start < 0 else start
+        t = float(state['t'])
+        for i in range(k0, k):
+            if self.shaping_start is None and i in common and min(
+                    self.store.get(f'progress{j}', i)['laps'][0]
+                    for j in range(1, self.N + 1)) >= c.learning_laps:
+                self.shaping_start = i
+            t += c.dt
+        self.k, self.t = k, t
+        self.arb, self.pending = None, None
+        self.store.prune(k)
+        self._try_step()
 
     def check_params(self, v):
         """Refuse per-robot arrays of the wrong size, a coverage policy without profiles."""
@@ -325,6 +368,7 @@ class CollisionArbiterNode(InfopathNode):
         self.pending = None
         self.store.prune(k)
         self.k = k + 1
+        self.checkpoint(self.k)
 
     def _publish_zones(self):
         zones = self.arb.zones
