@@ -39,7 +39,8 @@ from .core.errors import ConfigError
 #: Executable names of the per-robot and team nodes, in start order.
 ROBOT_EXECUTABLES = ('follower', 'path_controller', 'adaptation', 'persistent')
 #: Executables that checkpoint their state for a restart (the mission keeps it).
-CHECKPOINTED = ('follower', 'path_controller', 'adaptation', 'persistent', 'collision_arbiter')
+CHECKPOINTED = ('follower', 'path_controller', 'adaptation', 'persistent', 'collision_arbiter',
+                'environment')
 TEAM_EXECUTABLES = ('environment', 'mocap', 'collision_arbiter', 'mission', 'markers',
                     'clock')
 

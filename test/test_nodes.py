@@ -394,6 +394,42 @@ def test_environment_publishes_the_truth_once_latched(h):
     np.testing.assert_array_equal(d['a'], a_true)
 
 
+def test_a_restarted_environment_takes_z_back_from_its_checkpoint(h):
+    """
+    The Z of a node restored from the checkpoint of step 50 equals the uninterrupted one.
+
+    A second node (namespace ``copy``) gets the first one's checkpoint of step 50 on its
+    ``restore`` and only the poses from step 40 on (older ones would have fallen out of
+    a history); at step 60 both have the same Z, bit for bit, and the copy says so.
+    """
+    import io
+
+    from std_msgs.msg import UInt8MultiArray
+
+    params = dict(**BASIS, n_robots=1, a_true=[10.0, 0.0, 5.0, 2.0], persistent=True,
+                  pois=[0.2, 0.2, 0.8, 0.8, 0.5, 0.1], rho=[0.15], c=[20.0],
+                  checkpoint_every=50)
+    first = h.start(EnvironmentNode, **params)
+    copy = h.start(EnvironmentNode, 'copy', **params)
+    ckpts = h.sub(UInt8MultiArray, 'environment/checkpoint', LATCHED)
+    restore = h.pub(UInt8MultiArray, 'copy/environment/restore', LATCHED)
+    poses = [h.pub(PoseStamped, f'{ns}robot1/vehicle/pose', STATE) for ns in ('', 'copy/')]
+    path = np.column_stack([np.linspace(0.1, 0.9, 61), np.linspace(0.2, 0.8, 61)])
+    for k in range(61):
+        poses[0].publish(cv.pose_to_msg(path[k], stamp=stamp(k)))
+    assert h.wait(lambda: first.kz == 61)
+    assert h.wait(lambda: ckpts)
+    with np.load(io.BytesIO(bytes(ckpts[-1].data)), allow_pickle=False) as z:
+        assert int(z['k']) == 50
+    restore.publish(ckpts[-1])
+    assert h.wait(lambda: copy.restored_from == 50)
+    for k in range(40, 61):
+        poses[1].publish(cv.pose_to_msg(path[k], stamp=stamp(k)))
+    assert h.wait(lambda: copy.kz == 61)
+    np.testing.assert_array_equal(copy.Z, first.Z)
+    assert first.Z.max() > 0
+
+
 def test_environment_refuses_a_wrong_sized_a_true(h):
     with pytest.raises(ConfigError, match='a_true: expected 4 entries'):
         h.start(EnvironmentNode, **BASIS, n_robots=1, a_true=[1.0, 2.0])

@@ -24,7 +24,8 @@ Simulated environment (team, simulation only): the true field, the point sensor,
   at the POIs over ``[t_k, t_{k+1})`` with the footprints ``||q - p_r|| <= rho_r`` held
   for the step, exactly (the Lindley form of ``core.accumulation.simulate_accumulation``,
   (6.1)), and publishes ``accumulation`` (PointCloud2 ``x, y, phi, Z`` at the POIs,
-  stamp ``t_{k+1}``) every ``accumulation_every`` steps.
+  stamp ``t_{k+1}``) every ``accumulation_every`` steps. Checkpoint (``nodes.common``):
+  ``Z``, its step and the noise generator's state.
 * The truth, for reports: ``field_truth`` (PointCloud2 at the basis centres, fields
   ``x, y, a``: the true parameters ``a`` of ``phi = K^T a``, stamp ``t_0``), once at start,
   latched, so a recorder or report that joins later still gets it. Decision: the truth
@@ -34,11 +35,13 @@ Simulated environment (team, simulation only): the true field, the point sensor,
   reading estimates only near the end.
 """
 
+import json
+
 from geometry_msgs.msg import PoseStamped
 import numpy as np
 from sensor_msgs.msg import PointCloud2
 
-from .common import floats, InfopathNode, Param, run_node, StepStore
+from .common import CHECKPOINT_PARAMS, floats, InfopathNode, Param, run_node, StepStore
 from .. import conversions as cv
 from ..core.accumulation import coverage_indicators, simulate_accumulation
 from ..core.field import Region, TruncatedGaussianBasis
@@ -83,7 +86,7 @@ def make_basis(cfg):
     return region, basis
 
 
-PARAMS = BASIS_PARAMS + (
+PARAMS = BASIS_PARAMS + CHECKPOINT_PARAMS + (
     Param('n_robots', 1, 'Robots in the team', lo=1, hi=200),
     Param('a_true', [1.0], 'True parameters a of phi = K^T a, one per basis function',
           check=floats(what='a_true', lo=0.0)),
@@ -139,7 +142,28 @@ class EnvironmentNode(InfopathNode):
                                                            dt=self.cfg.dt),
                                           cv.pose_from_msg(m, field='vehicle/pose')[0][:2]),
                                lambda m, v, j=j: self._on_vehicle(j, v))
+            self.enable_checkpoints()
             self._publish_z()
+
+    @property
+    def k(self):
+        """The accumulation's next step (what a checkpoint is compared with)."""
+        return self.kz
+
+    def checkpoint_state(self):
+        """Return Z of step ``kz`` and the noise generator's state (``nodes.common``)."""
+        return {'Z': self.Z, 'measured': np.int64(self.measured),
+                'rng': np.array(json.dumps(self.rng.bit_generator.state))}
+
+    def restore_state(self, state):
+        """Take back a checkpoint, republish its Z and integrate on."""
+        self.kz = int(state['k'])
+        self.Z = state['Z'].copy()
+        self.measured = int(state['measured'])
+        self.rng.bit_generator.state = json.loads(str(state['rng']))
+        self.store.prune(self.kz)
+        self._publish_z()
+        self._integrate()
 
     def check_params(self, v):
         """Refuse a parameter set whose sizes disagree."""
@@ -173,6 +197,9 @@ class EnvironmentNode(InfopathNode):
     def _on_vehicle(self, j, value):
         k, pos = value
         self.store.put(f'robot{j}', k, pos)
+        self._integrate()
+
+    def _integrate(self):
         names = [f'robot{i}' for i in range(1, self.cfg.n_robots + 1)]
         while True:
             missing = self.store.missing(self.kz, names)
@@ -188,6 +215,7 @@ class EnvironmentNode(InfopathNode):
             self.kz += 1
             if self.kz % self.cfg.accumulation_every == 0:
                 self._publish_z()
+            self.checkpoint(self.kz)
 
     def _publish_z(self):
         stamp = cv.stamp_of_step(self.kz, epoch_s=self.cfg.epoch_s, dt=self.cfg.dt)
