@@ -518,6 +518,7 @@ def compose(specs, files, *, timeout_s=0.0, extra=()):
         code = 0
     finally:
         for n in nodes:
+            n.on_shutdown()
             n.destroy_node()
         rclpy.try_shutdown()
     return code

@@ -268,7 +268,7 @@ def test_a_killed_robot_node_recovers_from_its_checkpoint(tmp_path, name, sets):
     SIGKILL just after step 100, ``--respawn 1``: the node takes its state back, carries on.
 
     Its inputs' histories (100 steps) no longer hold step 0, so it cannot compute from
-    the start: it takes the newest checkpoint from the mission (every 50 steps), computes
+    the start: it takes the newest checkpoint from the mission (every 20 steps), computes
     the steps since from the histories, and the run equals the simulator (to 1e-9; the
     path controller rebuilds its partition, which agrees to round-off; the arbiter
     rejoins at the step the robots hold at with a fresh arbiter, which decides as the
@@ -324,6 +324,9 @@ def test_ctrl_c_stops_every_node(tmp_path):
     out, _ = proc.communicate(timeout=30)
     assert proc.returncode == 0, out[-2000:]
     assert 'SIGINT: stopped the graph' in out
+    # The mission still wrote its summary, marked incomplete.
+    summary = json.loads((tmp_path / 'summary.json').read_text())
+    assert summary['complete'] is False and summary['steps_seen'] >= 0
     # No process of this run is left (their command lines name its params directory).
     params_dir = str(tmp_path / 'params')
     left = []

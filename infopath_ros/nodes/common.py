@@ -54,8 +54,11 @@ position along it) calls :meth:`InfopathNode.enable_checkpoints`: every
 every such node and serves it back on ``<node>/restore`` (latched). A restarted node
 (``infopath launch --respawn``) takes it if it is ahead of where the node is, then
 computes the steps since from its inputs' transient-local histories: checkpoints every
-50 steps and histories of 100 make the recovered node compute what the lost one would
-have (the team holds while a lock-step node is missing, so the gap does not grow).
+20 steps and histories of 100 messages make the recovered node compute what the lost
+one would have (the team holds while a lock-step node is missing, so the gap does not
+grow; the margin guard sends up to 3 rounds of messages a step, hence 20, not 50:
+measured, a soak's robot restored 42 steps back waited for guard verdicts that had
+fallen out of their histories).
 
 Diagnostics. Every node publishes ``diagnostic_msgs/DiagnosticArray`` on
 ``/diagnostics`` (the one absolute name, by ROS convention, with ``/clock`` and
@@ -189,9 +192,9 @@ COMMON_PARAMS = (
 
 #: Parameters of the nodes that checkpoint their state (module docstring).
 CHECKPOINT_PARAMS = (
-    Param('checkpoint_every', 50, 'Publish the state on ~/checkpoint every this many '
-          'steps (0: never); keep it below the 100 steps of the input histories',
-          lo=0, hi=99),
+    Param('checkpoint_every', 20, 'Publish the state on ~/checkpoint every this many '
+          'steps (0: never); times the 3 margin-guard rounds a step, keep it below the '
+          '100 messages of the input histories', lo=0, hi=99),
 )
 
 #: Parameters every per-robot node has.
@@ -496,6 +499,9 @@ class InfopathNode(Node):
             self._last_stale_log = (k, now)
             self.get_logger().warning(message)
 
+    def on_shutdown(self):
+        """Run once when the process stops the node, before it is destroyed (override)."""
+
     def finish(self, code=0):
         """End the node's ``main()`` with exit code ``code`` (the mission's end)."""
         self.exit_code = code
@@ -728,6 +734,7 @@ def run_node(cls, args=None):
         for sig, handler in old.items():
             signal.signal(sig, handler)
         if node is not None:
+            node.on_shutdown()
             node.destroy_node()
         rclpy.try_shutdown()
     return code

@@ -63,6 +63,7 @@ def main(argv=None):
         for s, h in old.items():
             signal.signal(s, h)
         for n in nodes:
+            n.on_shutdown()
             n.destroy_node()
         rclpy.try_shutdown()
     return code

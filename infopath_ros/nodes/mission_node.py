@@ -23,7 +23,8 @@ distance of a pair is the sum of their ``safety_radii``), and at step ``K_L +
 shaping_steps`` - or at ``duration_s`` of mission time, whichever comes first - writes
 ``summary_path`` (JSON: final paths and estimates of every robot, learning steps,
 closest approach, safety violations) and ends its process with exit code 0, which ends a
-launched run. Every ``progress_log_s`` of wall time it logs the step it has reached and
+launched run; a run stopped before (Ctrl-C, SIGTERM) writes it too, marked
+incomplete. Every ``progress_log_s`` of wall time it logs the step it has reached and
 the pace, so that a slow run and a stuck one tell themselves apart in the log. It also
 keeps the newest checkpoint of every node of ``keep_checkpoints`` for a restarted node
 to take back (``nodes.common``).
@@ -493,6 +494,11 @@ class MissionNode(InfopathNode):
                                f'{self.min_dist:.4f} m, {self.violations} safety violations')
         self.summary = summary
         self.finish(0)
+
+    def on_shutdown(self):
+        """Write the summary of a run stopped before its end (Ctrl-C, SIGTERM), incomplete."""
+        if not self.finished.done():
+            self._end(None, complete=False)
 
     def health(self):
         """Report the phase and separation."""
