@@ -592,6 +592,18 @@ def test_persistent_profile_is_the_lp_optimum(h):
 
 # -- mission, clock, markers ------------------------------------------------------------------
 
+def publish_final_state(h, k, robots):
+    """Publish robot j's path (SQUARE scaled by j) and estimate (all j) of step k."""
+    _, centres = basis_formula([0.5, 0.5])
+    sq = np.array(SQUARE).reshape(-1, 2)
+    for j in robots:
+        h.pub(PointCloud2, f'robot{j}/waypoints').publish(
+            cv.waypoints_to_msg(sq * j, stamp=stamp(k)))
+        h.pub(PointCloud2, f'robot{j}/estimate').publish(
+            basis_cloud(k, np.full(4, float(j)), 'a_hat', centres))
+    return sq
+
+
 def test_mission_phases_summary_and_end(h, tmp_path):
     out = tmp_path / 'summary.json'
     node = h.start(MissionNode, n_robots=2, learning_laps=1, shaping_steps=1,
@@ -605,13 +617,7 @@ def test_mission_phases_summary_and_end(h, tmp_path):
             vp[j].publish(cv.pose_to_msg([0.1 * k, 0.5 * j], stamp=stamp(k)))
     assert h.wait(lambda: any(m.data == 'shaping' for m in phase))
     assert node.shaping_start == 2 and node.final_step() == 3
-    _, centres = basis_formula([0.5, 0.5])
-    sq = np.array(SQUARE).reshape(-1, 2)
-    for j in (1, 2):
-        h.pub(PointCloud2, f'robot{j}/waypoints').publish(
-            cv.waypoints_to_msg(sq * j, stamp=stamp(3)))
-        h.pub(PointCloud2, f'robot{j}/estimate').publish(
-            basis_cloud(3, np.full(4, float(j)), 'a_hat', centres))
+    sq = publish_final_state(h, 3, (1, 2))
     assert h.wait(lambda: node.finished.done())
     import json
 
@@ -648,13 +654,7 @@ def test_mission_skips_lost_steps_instead_of_waiting_for_ever(h, tmp_path):
     assert h.wait(lambda: node.kp == 7 and node.kpose == 7), (node.kp, node.kpose)
     assert node.shaping_start == 2 and node.phase_start_uncertain
     assert node.steps_lost == {'progress': 2, 'pose': 1}
-    _, centres = basis_formula([0.5, 0.5])
-    sq = np.array(SQUARE).reshape(-1, 2)
-    for j in (1, 2):
-        h.pub(PointCloud2, f'robot{j}/waypoints').publish(
-            cv.waypoints_to_msg(sq * j, stamp=stamp(4)))
-        h.pub(PointCloud2, f'robot{j}/estimate').publish(
-            basis_cloud(4, np.full(4, float(j)), 'a_hat', centres))
+    publish_final_state(h, 4, (1, 2))
     assert h.wait(lambda: node.finished.done())
     import json
 
@@ -674,12 +674,8 @@ def test_mission_ends_incomplete_when_the_final_state_is_lost(h, tmp_path):
         pp.publish(progress_msg(k, 0))
     assert h.wait(lambda: node.kp == 3)
     assert node.final_step() == 1
-    _, centres = basis_formula([0.5, 0.5])
-    sq = np.array(SQUARE).reshape(-1, 2)
     # Step 1 (the final one) never comes: step 2 is what the history still holds.
-    h.pub(PointCloud2, 'robot1/waypoints').publish(cv.waypoints_to_msg(sq, stamp=stamp(2)))
-    h.pub(PointCloud2, 'robot1/estimate').publish(
-        basis_cloud(2, np.full(4, 1.0), 'a_hat', centres))
+    publish_final_state(h, 2, (1,))
     assert h.wait(lambda: node.finished.done())
     import json
 
