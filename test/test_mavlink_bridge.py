@@ -300,6 +300,7 @@ def _clamped(pair):
 
 
 def test_signing_key_must_match():
+    """Same key: engages. No key or a wrong one on the bridge: refused. Keyless vehicle: PX4's."""
     key = bytes(range(32))
     p = Pair(signing_key=key, vehicle_kw={'signing_key': key})
     try:
@@ -312,6 +313,19 @@ def test_signing_key_must_match():
         assert q.b.link_ok and not q.v.armed and q.v.mode != 'OFFBOARD'
     finally:
         q.close()
+    wrong = bytes(range(1, 33))
+    r = Pair(signing_key=wrong, vehicle_kw={'signing_key': key})  # a wrongly signed one
+    try:
+        r.run(4.0, each=_hover(r))
+        assert r.b.link_ok and not r.v.armed and r.v.mode != 'OFFBOARD'
+    finally:
+        r.close()
+    # Without a key on the vehicle, PX4 takes signed and unsigned messages alike.
+    u = Pair(signing_key=key)
+    try:
+        assert u.until(lambda: u.b.offboard_engaged, 6.0, each=_hover(u)) is not None
+    finally:
+        u.close()
 
 
 @pytest.mark.parametrize('kw', [{'setpoint_rate_hz': 10.0}, {'vision_rate_hz': 60.0},
