@@ -439,6 +439,14 @@ class InfopathNode(Node):
             return
         if k <= self.k:
             return                  # our own newest checkpoint, or one we are past
+        mine = self.checkpoint_state()
+        odd = sorted(set(state) - {'k'} ^ set(mine)) + sorted(
+            n for n in mine if n in state and np.shape(state[n]) != np.shape(mine[n]))
+        if odd:
+            # Another configuration's state (other sizes), or not this kind of node's.
+            self.reject('~/restore', ValueError(f'restore: not the state of this node (fields '
+                                                f'{odd} missing, extra or of other sizes)'))
+            return
         self.restore_state(state)
         self.restored_from = k
         self.get_logger().warning(f'restored from the checkpoint of step {k}: computing '
