@@ -155,3 +155,81 @@ def test_ch7_flown_by_two_simulated_quadrotors_through_their_bridges(tmp_path):
         assert te['p50'] < 0.08 and te['p99'] < 0.6, (r, te)
     for rob in summary['robots']:
         assert np.all(np.isfinite(rob['a_hat'])) and len(rob['final_path']) == 44
+
+
+def test_a_cut_vehicle_link_is_noticed_held_and_healed(tmp_path):
+    """
+    Robot 2's vehicle link cut for 3 s mid-flight (``sitl/radio``), then restored.
+
+    Its bridge reports ``link_ok: False`` within 1 s of the cut (PX4's link timeout)
+    and ``engaged: False``; the follower holds, so the lock step holds the whole team
+    and robot 2 stays where it is, an obstacle the others never reach; the vehicle
+    (offboard lost: Hold, PX4's fallback without RC) resumes OFFBOARD once the stream
+    is back, the bridge re-engages and the mission completes with no two vehicles
+    touching.
+    """
+    from std_msgs.msg import Bool, Int32MultiArray
+
+    from infopath_ros.qos import LATCHED
+
+    inst = 60 + os.getpid() % 40
+    out = tmp_path / 'run'
+    cmd = [sys.executable, '-m', 'infopath_ros.launch', CH7, '--backend', 'sitl',
+           '--sim-time', '0.2', '--compose', 'robot', '--set', 'phases.shaping_steps=10',
+           '--sitl-first-instance', str(inst), '--no-markers', '--out', str(out),
+           '--timeout', '240']
+    proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                            text=True)
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx)
+    lines = []
+    try:
+        node = rclpy.create_node('fault_radio', context=ctx)
+        ex = SingleThreadedExecutor(context=ctx)
+        ex.add_node(node)
+        events = []
+        for topic in ('link_ok', 'engaged'):
+            node.create_subscription(Bool, f'/robot2/{topic}', lambda m, t=topic: events.append(
+                (time.monotonic(), t, m.data)), LATCHED)
+        radio = node.create_publisher(Int32MultiArray, '/sitl/radio', LATCHED)
+
+        def spin_until(pred, timeout):
+            end = time.monotonic() + timeout
+            while time.monotonic() < end and not pred():
+                ex.spin_once(timeout_sec=0.02)
+            return pred()
+
+        assert spin_until(lambda: ('engaged', True) in [(t, v) for _, t, v in events], 120), \
+            events
+        spin_until(lambda: False, 3.0)                      # flying the learning lap
+        t_cut = time.monotonic()
+        radio.publish(Int32MultiArray(data=[2, 0]))
+        assert spin_until(lambda: any(t == 'link_ok' and not v and at > t_cut
+                                      for at, t, v in events), 5.0), events
+        lost = min(at for at, t, v in events if t == 'link_ok' and not v and at > t_cut)
+        spin_until(lambda: False, 3.0 - (time.monotonic() - t_cut))
+        t_heal = time.monotonic()
+        radio.publish(Int32MultiArray(data=[2, 1]))
+        assert spin_until(lambda: any(t == 'engaged' and v and at > t_heal
+                                      for at, t, v in events), 30.0), events
+        back = min(at for at, t, v in events if t == 'engaged' and v and at > t_heal)
+        node.destroy_node()
+        out_text, _ = proc.communicate(timeout=270)
+        lines.append(out_text)
+    finally:
+        rclpy.try_shutdown(context=ctx)
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    text = ''.join(lines)
+    assert proc.returncode == 0, text[-3000:]
+    assert 'robot2: vehicle link cut' in text and 'robot2: vehicle link restored' in text
+    # Noticed within 1 s (plus the bridge's 20 ms loop and DDS delivery).
+    assert lost - t_cut < 1.3, lost - t_cut
+    assert any(t == 'engaged' and not v and t_cut < at < t_heal for at, t, v in events)
+    summary = json.loads((out / 'summary.json').read_text())
+    assert summary['complete']
+    sc = load_scenario(CH7)
+    assert summary['min_distance_m'] > float(np.sum(sc.collision.robot_radius))
+    print(f'link loss noticed after {lost - t_cut:.2f} s, re-engaged {back - t_heal:.2f} s '
+          f'after the heal; closest approach {summary["min_distance_m"]:.3f}')

@@ -27,7 +27,9 @@ pose of every step. Every 0.1 s the newest step is republished with the current 
 setpoint (a volatile topic) still gives the follower the fresh ``mocap/pose`` it waits
 for.
 The vehicles start on the ground under their robots' start points; each sends to its
-bridge's port (``--bridge-ports``).
+bridge's port (``--bridge-ports``). Fault injection: ``sitl/radio``
+(std_msgs/Int32MultiArray ``[r, 0]`` / ``[r, 1]``, latched) cuts and restores robot
+``r``'s vehicle link both ways.
 
 Usage: ``python -m infopath_ros.sitl.truth_node --first-instance I --scale S
 --start x1,y1,x2,y2,... --bridge-ports p1,p2,... --epoch E --dt DT [--ros-args ...]``.
@@ -171,6 +173,21 @@ class TruthPublisher:
                                      lambda m, r=r: self.on_setpoint(r, m), COMMAND,
                                      event_callbacks=quiet_sub, raw=self._codec.ok)
         node.create_timer(float(republish_s), self.republish)
+        from std_msgs.msg import Int32MultiArray
+
+        from ..qos import LATCHED
+        node.create_subscription(Int32MultiArray, 'sitl/radio', self.on_radio, LATCHED)
+
+    def on_radio(self, msg):
+        """Cut (``[r, 0]``) or restore (``[r, 1]``) robot ``r``'s vehicle link (a fault)."""
+        if len(msg.data) != 2 or not 1 <= msg.data[0] <= len(self.vehicles):
+            self.node.get_logger().warning(f'sitl/radio: expected [robot 1..'
+                                           f'{len(self.vehicles)}, 0 or 1], got '
+                                           f'{list(msg.data)}; ignored')
+            return
+        r, up = int(msg.data[0]), bool(msg.data[1])
+        self.vehicles[r - 1].radio_up = up
+        self.node.get_logger().warning(f'robot{r}: vehicle link {"restored" if up else "cut"}')
 
     def true_pose(self, r):
         """

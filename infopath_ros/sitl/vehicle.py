@@ -47,6 +47,8 @@ One :class:`SimVehicle` is one ``px4 -i <instance>``:
   ``fuse_mocap=True``.
 * **Time**: real time (optionally ``speedup`` times faster) on a background thread, or
   ``lockstep=True``: time moves only in :meth:`SimVehicle.step`.
+* **Faults**: ``radio_up = False`` drops every datagram in and out (a cut link); the
+  vehicle flies on as PX4 would without its offboard stream (``COM_OF_LOSS_T``).
 
 Decisions where the contract is silent (each is tested):
 
@@ -355,8 +357,11 @@ class SimVehicle(_BackgroundRunner):
         self.stats = {'datagrams': 0, 'messages': 0, 'malformed': 0, 'ignored_target': 0,
                       'dropped_no_partner': 0, 'handler_errors': 0, 'sent': 0,
                       'mocap_ignored': 0, 'vision_fused': 0, 'rejected_setpoints': 0,
-                      'send_errors': 0, 'overruns': 0}
+                      'send_errors': 0, 'overruns': 0, 'radio_dropped': 0}
         self.statustexts = []
+        #: False cuts every link of the vehicle both ways (a radio out of range, a broken
+        #: cable): a fault to inject, as a simulator's failure plugin would.
+        self.radio_up = True
 
         self._builders = self._make_builders()
         self.links = []
@@ -447,6 +452,9 @@ class SimVehicle(_BackgroundRunner):
             except OSError:
                 # ICMP port-unreachable for an earlier send, reported on this socket.
                 continue
+            if not self.radio_up:
+                self.stats['radio_dropped'] += 1
+                continue
             self._on_datagram(link, data, addr)
 
     def poll(self):
@@ -480,6 +488,9 @@ class SimVehicle(_BackgroundRunner):
                 self.stats['handler_errors'] += 1
 
     def _send(self, link, msg, dest=None):
+        if not self.radio_up:
+            self.stats['radio_dropped'] += 1
+            return
         try:
             data = link.codec.pack(msg)
         except Exception:
