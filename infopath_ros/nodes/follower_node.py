@@ -136,8 +136,9 @@ class FollowerNode(InfopathNode):
         # mavlink: no setpoint before the bridge's first 'engaged' tells a fresh start
         # (False) from a restart next to a flying vehicle (True), which must not be sent
         # back to the initial pose; it stays silent until its checkpoint is back (the
-        # bridge keeps streaming the last setpoint it heard).
-        self._silent = c.backend == 'mavlink'
+        # bridge keeps streaming the last setpoint it heard). Without wait_engaged (no
+        # bridge of ours says 'engaged') the follower cannot tell, and streams at once.
+        self._silent = c.backend == 'mavlink' and c.wait_engaged
         self._engaged_seen = False
         self._last_advance = None
         if c.backend == 'mavlink':
