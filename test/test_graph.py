@@ -137,7 +137,9 @@ def _kill_after_checkpoint(name, k_min=100, timeout_s=120.0):
     Return a fault that SIGKILLs node ``name`` once it has checkpointed step >= ``k_min``.
 
     Past step 100 its inputs' histories (100 steps) no longer hold step 0: the restarted
-    node can only recover from the checkpoint. Watched with a node of this process.
+    node can only recover from the checkpoint. Watched with a node of this process,
+    created here, before the launch, so that discovery is done when the checkpoints
+    come (under load a late watcher saw the checkpoint only after the run had ended).
     """
     import io
 
@@ -146,27 +148,28 @@ def _kill_after_checkpoint(name, k_min=100, timeout_s=120.0):
 
     from infopath_ros.qos import LATCHED
 
-    def fault(pid):
-        ctx = rclpy.Context()
-        rclpy.init(context=ctx)
-        try:
-            node = rclpy.create_node('fault_watch', context=ctx)
-            seen = []
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx)
+    node = rclpy.create_node('fault_watch', context=ctx)
+    seen = []
 
-            def on(msg):
-                with np.load(io.BytesIO(bytes(msg.data)), allow_pickle=False) as z:
-                    seen.append(int(z['k']))
-            node.create_subscription(UInt8MultiArray, '/' + name.replace('.', '/')
-                                     + '/checkpoint', on, LATCHED)
-            ex = rclpy.executors.SingleThreadedExecutor(context=ctx)
-            ex.add_node(node)
+    def on(msg):
+        with np.load(io.BytesIO(bytes(msg.data)), allow_pickle=False) as z:
+            seen.append(int(z['k']))
+    node.create_subscription(UInt8MultiArray, '/' + name.replace('.', '/') + '/checkpoint',
+                             on, LATCHED)
+    ex = rclpy.executors.SingleThreadedExecutor(context=ctx)
+    ex.add_node(node)
+
+    def fault(pid):
+        try:
             end = time.monotonic() + timeout_s
             while not (seen and max(seen) >= k_min) and time.monotonic() < end:
                 ex.spin_once(timeout_sec=0.01)
             assert seen and max(seen) >= k_min, f'{name}: checkpoints seen {seen}'
             os.kill(pid, signal.SIGKILL)
-            node.destroy_node()
         finally:
+            node.destroy_node()
             rclpy.try_shutdown(context=ctx)
     return fault
 
@@ -253,7 +256,7 @@ def test_a_killed_node_is_restarted_and_the_run_carries_on(tmp_path, name):
 
 
 # Shaping from step 0, so that the kill lands while the paths move.
-SHAPING = {'phases.learning_laps': 0, 'phases.shaping_steps': 160}
+SHAPING = {'phases.learning_laps': 0, 'phases.shaping_steps': 300}
 
 
 @pytest.mark.parametrize('name, sets', [
