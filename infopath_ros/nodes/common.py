@@ -542,8 +542,8 @@ class StepStore:
         return [n for n in names if int(k) not in self._d.get(n, {})]
 
     def steps(self, name):
-        """Return the steps held of ``name``."""
-        return list(self._d.get(name, {}))
+        """Return the steps held of ``name`` (a live view, not a copy)."""
+        return self._d.get(name, {}).keys()
 
     def latest(self, name):
         """Return ``(k, value)`` of the newest step of ``name``, or None."""

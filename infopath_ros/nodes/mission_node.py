@@ -70,16 +70,15 @@ def _relative_topic(name):
     return None
 
 
-def _gone(store, name, k):
+def _gone(steps, k):
     """
-    Tell whether step ``k`` of ``name`` will never arrive: a later step already has.
+    Tell whether step ``k`` will never arrive on an input of which ``steps`` are held.
 
     A reliable reader gets one writer's samples in order, so a step that is missing while
     a later one is held fell out of the writer's history (an observer more than the
     history depth behind) and is lost for good.
     """
-    newest = store.latest(name)
-    return newest is not None and newest[0] > k
+    return max(steps, default=-1) > k
 
 
 def _cloud(msg, fields, field, *, min_points):
@@ -235,14 +234,10 @@ class MissionNode(InfopathNode):
         restarted mission gets the newest checkpoints again from the nodes' latched
         ``~/checkpoint``.
         """
-        self.kept = {}
         for name in names:
             pub = self.create_publisher(UInt8MultiArray, f'{name}/restore', LATCHED)
-
-            def keep(msg, name=name, pub=pub):
-                self.kept[name] = len(msg.data)
-                pub.publish(msg)
-            self.create_subscription(UInt8MultiArray, f'{name}/checkpoint', keep, LATCHED)
+            self.create_subscription(UInt8MultiArray, f'{name}/checkpoint', pub.publish,
+                                     LATCHED)
 
     def _log_progress(self):
         # A run that is slow and one that is stuck look alike in a log without this line.
@@ -275,16 +270,26 @@ class MissionNode(InfopathNode):
                 f'steps; this observer fell behind its history): skipped '
                 f'({self.steps_lost[stream]} {stream} steps lost so far)')
 
+    def _ready(self, stream, k, held):
+        """
+        Return the inputs of step ``k`` that are lost (``[]``: none), or None to wait.
+
+        ``held`` maps each input to the steps held of it; a missing step of an input
+        whose later steps are held never comes (:func:`_gone`), and is counted lost.
+        """
+        missing = [n for n, steps in held.items() if k not in steps]
+        if not all(_gone(held[n], k) for n in missing):
+            return None
+        if missing:
+            self._lost(stream, k, missing)
+        return missing
+
     def _on_progress(self, j, value):
         k, laps = value
         self.store.put(f'laps{j}', k, laps)
         names = [f'laps{i}' for i in range(1, self.N + 1)]
-        while True:
-            missing = self.store.missing(self.kp, names)
-            if missing and not all(_gone(self.store, n, self.kp) for n in missing):
-                break
-            if missing:
-                self._lost('progress', self.kp, missing)
+        while (missing := self._ready('progress', self.kp,
+                                      {n: self.store.steps(n) for n in names})) is not None:
             if self.shaping_start is None:
                 self._phase_of_step(names, missing)
             for n in names:
@@ -362,13 +367,9 @@ class MissionNode(InfopathNode):
             self._on_tracked(j, 0, value)
         self.pose_store.put(f'pose{j}', k, pos)
         names = [f'pose{i}' for i in range(1, self.N + 1)]
-        while True:
-            missing = self.pose_store.missing(self.kpose, names)
-            if missing:
-                if not all(_gone(self.pose_store, n, self.kpose) for n in missing):
-                    break
-                self._lost('pose', self.kpose, missing)
-            elif self.N > 1:
+        while (missing := self._ready('pose', self.kpose, {
+                n: self.pose_store.steps(n) for n in names})) is not None:
+            if not missing and self.N > 1:
                 p = np.array([self.pose_store.get(n, self.kpose) for n in names])
                 d = np.linalg.norm(p[:, None] - p[None], axis=2)
                 iu = np.triu_indices(self.N, 1)
@@ -383,13 +384,11 @@ class MissionNode(InfopathNode):
 
     def _on_profile(self, j, value):
         self._keep(self.profiles, j, value)
-        while True:
+        while (missing := self._ready('speed_profile', self.kprof, {
+                f'robot{i}/speed_profile': self.profiles.get(i, {})
+                for i in range(1, self.N + 1)})) is not None:
             k = self.kprof
-            missing = [i for i in range(1, self.N + 1) if k not in self.profiles.get(i, {})]
             if missing:
-                if not all(max(self.profiles.get(i, {}), default=-1) > k for i in missing):
-                    break
-                self._lost('speed_profile', k, [f'robot{i}/speed_profile' for i in missing])
                 self.kprof += 1
                 continue
             profs = [self.profiles[i][k] for i in range(1, self.N + 1)]
@@ -440,8 +439,7 @@ class MissionNode(InfopathNode):
             if all(kf in t.get(j, {}) for t, j in tables):
                 self._end(kf, complete=True)
                 return
-            if any(kf not in t.get(j, {}) and max(t.get(j, {}), default=-1) > kf
-                   for t, j in tables):
+            if any(kf not in t.get(j, {}) and _gone(t.get(j, {}), kf) for t, j in tables):
                 self._lost('final', kf, ['the final state'])
                 self._end(None, complete=False)
                 return
