@@ -125,6 +125,15 @@ def test_truth_publishes_the_true_pose_on_each_setpoint_step():
         rclpy.try_shutdown()
 
 
+def sitl_launch(out, *, first_instance, rate, shaping_steps):
+    """Return the command line of ch. 7 on SITL vehicles at ``rate`` x the thesis's speed."""
+    return [sys.executable, '-m', 'infopath_ros.launch', CH7, '--backend', 'sitl',
+            '--sim-time', str(rate), '--compose', 'robot',
+            '--set', f'phases.shaping_steps={shaping_steps}',
+            '--sitl-first-instance', str(first_instance), '--no-markers', '--out', str(out),
+            '--timeout', '240']
+
+
 def test_ch7_flown_by_two_simulated_quadrotors_through_their_bridges(tmp_path):
     """
     The ch. 7 mission end to end on SITL vehicles, bridges and mocap, in slow motion.
@@ -136,12 +145,8 @@ def test_ch7_flown_by_two_simulated_quadrotors_through_their_bridges(tmp_path):
     the mission completes, the vehicles track their setpoints, and no two vehicles ever
     touch (distance > the sum of the robot radii, from the mocap poses of every step).
     """
-    inst = 20 + os.getpid() % 40
     out = tmp_path / 'run'
-    cmd = [sys.executable, '-m', 'infopath_ros.launch', CH7, '--backend', 'sitl',
-           '--sim-time', '0.1', '--compose', 'robot', '--set', 'phases.shaping_steps=20',
-           '--sitl-first-instance', str(inst), '--no-markers', '--out', str(out),
-           '--timeout', '240']
+    cmd = sitl_launch(out, first_instance=20 + os.getpid() % 40, rate=0.1, shaping_steps=20)
     res = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=300)
     assert res.returncode == 0, res.stderr[-3000:] + res.stdout[-3000:]
     assert 'vehicle engaged: following the path' in res.stdout
@@ -172,12 +177,8 @@ def test_a_cut_vehicle_link_is_noticed_held_and_healed(tmp_path):
 
     from infopath_ros.qos import LATCHED
 
-    inst = 60 + os.getpid() % 40
     out = tmp_path / 'run'
-    cmd = [sys.executable, '-m', 'infopath_ros.launch', CH7, '--backend', 'sitl',
-           '--sim-time', '0.2', '--compose', 'robot', '--set', 'phases.shaping_steps=10',
-           '--sitl-first-instance', str(inst), '--no-markers', '--out', str(out),
-           '--timeout', '240']
+    cmd = sitl_launch(out, first_instance=60 + os.getpid() % 40, rate=0.2, shaping_steps=10)
     proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
                             text=True)
     ctx = rclpy.Context()
