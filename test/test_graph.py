@@ -105,9 +105,9 @@ def test_ch7_coverage_policy_processes_agree_with_the_simulator(tmp_path, policy
     assert summary['safety_violations'] == 0
 
 
-def _pids_of_run(run_dir, name):
-    """Return the pids whose command line names ``run_dir``'s params file of ``name``."""
-    needle = os.path.join(str(run_dir), 'params', f'{name}.yaml').encode()
+def _pids_naming(text):
+    """Return the pids of the processes whose command line contains ``text``."""
+    needle = str(text).encode()
     pids = []
     for pid in os.listdir('/proc'):
         if pid.isdigit():
@@ -197,7 +197,7 @@ def _run_with_a_fault(tmp_path, name, fault, *, sets=None, delay_s=1.0, args=())
             if 'clock started' in line:
                 break
         time.sleep(delay_s)
-        pids = _pids_of_run(tmp_path, name)
+        pids = _pids_naming(tmp_path / 'params' / f'{name}.yaml')
         assert len(pids) == 1, ''.join(lines)
         fault(pids[0])
         out, _ = proc.communicate(timeout=270)
@@ -331,17 +331,7 @@ def test_ctrl_c_stops_every_node(tmp_path):
     summary = json.loads((tmp_path / 'summary.json').read_text())
     assert summary['complete'] is False and summary['steps_seen'] >= 0
     # No process of this run is left (their command lines name its params directory).
-    params_dir = str(tmp_path / 'params')
-    left = []
-    for pid in os.listdir('/proc'):
-        if pid.isdigit():
-            try:
-                with open(f'/proc/{pid}/cmdline', 'rb') as f:
-                    if params_dir.encode() in f.read():
-                        left.append(pid)
-            except OSError:
-                pass
-    assert not left
+    assert not _pids_naming(tmp_path / 'params')
 
 
 def test_record_and_sitl_fail_clearly_until_their_hooks_exist(tmp_path, monkeypatch):
