@@ -41,8 +41,8 @@ from geometry_msgs.msg import PoseStamped
 import numpy as np
 from sensor_msgs.msg import PointCloud2
 
-from .common import (CHECKPOINT_PARAMS, floats, InfopathNode, Param, PoseHistory, run_node,
-                     StepStore)
+from .common import (basis_values, CHECKPOINT_PARAMS, floats, InfopathNode, Param, PoseHistory,
+                     run_node, StepStore)
 from .environment_node import BASIS_PARAMS, make_basis
 from .. import conversions as cv
 from ..core.engine import adaptation_step, consensus_weights
@@ -93,7 +93,8 @@ class AdaptationNode(InfopathNode):
                            msg, fields=('x', 'y', 'phi'), n=1, field='measurement')),
                        lambda msg, v: self._put('measurement', v))
         self.subscribe(PointCloud2, 'adaptation_b', STATE,
-                       lambda msg: (self._k(msg), self._basis_cloud(msg, 'b', 'adaptation_b')),
+                       lambda msg: (self._k(msg), basis_values(
+                           msg, self.basis.centres, 'b', 'adaptation_b')),
                        lambda msg, v: self._put('b', v))
         for j in range(1, c.n_robots + 1):
             self.subscribe(PointCloud2, self.robot_topic(j, 'progress'), STATE,
@@ -104,8 +105,8 @@ class AdaptationNode(InfopathNode):
             if j == self.r:
                 continue
             self.subscribe(PointCloud2, self.robot_topic(j, 'estimate'), STATE,
-                           lambda msg, j=j: (self._k(msg), self._basis_cloud(
-                               msg, 'a_hat', f'robot{j}/estimate')),
+                           lambda msg, j=j: (self._k(msg), basis_values(
+                               msg, self.basis.centres, 'a_hat', f'robot{j}/estimate')),
                            lambda msg, v, j=j: self._put(f'estimate{j}', v))
             self.subscribe(PoseStamped, self.robot_topic(j, 'mocap/pose'), qos,
                            lambda msg: (cv.from_stamp(msg.header.stamp),
@@ -143,16 +144,6 @@ class AdaptationNode(InfopathNode):
     # -- inputs ---------------------------------------------------------------------------
     def _k(self, msg):
         return cv.step_of_stamp(msg.header.stamp, epoch_s=self.cfg.epoch_s, dt=self.cfg.dt)
-
-    def _basis_cloud(self, msg, name, field):
-        d = cv.cloud_from_msg(msg, fields=('x', 'y', name), n=self.m, field=field)
-        if not (np.allclose(d['x'], self._xy['x'], atol=1e-9)
-                and np.allclose(d['y'], self._xy['y'], atol=1e-9)):
-            raise ValueError(f"{field}.x/y: the points are not this basis's centres "
-                             '(a different basis configuration)')
-        if name == 'a_hat' and np.any(d[name] < 0):
-            raise ValueError(f'{field}.a_hat: estimates must be >= 0')
-        return d[name]
 
     def _put(self, name, value):
         k, v = value

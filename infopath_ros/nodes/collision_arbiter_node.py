@@ -71,8 +71,8 @@ run when a robot was queued at an edge at the time.
 import numpy as np
 from sensor_msgs.msg import PointCloud2
 
-from .common import (CHECKPOINT_PARAMS, floats, InfopathNode, OK, Param, PathSizes, run_node,
-                     StepStore)
+from .common import (basis_values, CHECKPOINT_PARAMS, floats, InfopathNode, OK, Param, PathSizes,
+                     run_node, StepStore)
 from .environment_node import BASIS_PARAMS, make_basis
 from .. import conversions as cv
 from ..core.engine import estimate_at_pois
@@ -132,10 +132,9 @@ class CollisionArbiterNode(InfopathNode):
         self.phi = None
         if self.coverage:
             _, basis = make_basis(c)
-            self.m = basis.size
             self.pois = np.asarray(c.pois, dtype=float).reshape(-1, 2)
             self.poi_basis = basis.evaluate(self.pois)
-            self._xy = (basis.centres[:, 0], basis.centres[:, 1])
+            self.centres = basis.centres
         self.k = 0
         self.t = 0.0
         self.arb = None
@@ -176,7 +175,8 @@ class CollisionArbiterNode(InfopathNode):
                                lambda m, v, j=j: self._put(f'profile{j}', v))
             if self.coverage:
                 self.subscribe(PointCloud2, self.robot_topic(j, 'estimate'), STATE,
-                               lambda m, j=j: (self._k(m), self._estimate(m, j)),
+                               lambda m, j=j: (self._k(m), basis_values(
+                                   m, self.centres, 'a_hat', f'robot{j}/estimate')),
                                lambda m, v, j=j: self._put(f'estimate{j}', v))
         self.pub_zones = self.create_publisher(PointCloud2, 'zones', LATCHED)
         self.enable_checkpoints()
@@ -236,16 +236,6 @@ class CollisionArbiterNode(InfopathNode):
 
     def _k(self, msg):
         return cv.step_of_stamp(msg.header.stamp, epoch_s=self.cfg.epoch_s, dt=self.cfg.dt)
-
-    def _estimate(self, msg, j):
-        field = f'robot{j}/estimate'
-        d = cv.cloud_from_msg(msg, fields=('x', 'y', 'a_hat'), n=self.m, field=field)
-        if not (np.allclose(d['x'], self._xy[0], atol=1e-9)
-                and np.allclose(d['y'], self._xy[1], atol=1e-9)):
-            raise ValueError(f"{field}.x/y: the points are not this basis's centres")
-        if np.any(d['a_hat'] < 0):
-            raise ValueError(f'{field}.a_hat: estimates must be >= 0')
-        return d['a_hat']
 
     def _put(self, name, value):
         k, v = value

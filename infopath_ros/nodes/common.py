@@ -517,6 +517,25 @@ class InfopathNode(Node):
             self.finished.set_result(code)
 
 
+def basis_values(msg, centres, name, field):
+    """
+    Read field ``name`` of a cloud at the basis centres (``estimate``, ``adaptation_b``).
+
+    Refuses a cloud of another size or at other points (a different basis
+    configuration), and a negative estimate (``a_hat``), naming ``field``.
+    """
+    from .. import conversions as cv
+
+    d = cv.cloud_from_msg(msg, fields=('x', 'y', name), n=len(centres), field=field)
+    if not (np.allclose(d['x'], centres[:, 0], atol=1e-9)
+            and np.allclose(d['y'], centres[:, 1], atol=1e-9)):
+        raise ValueError(f"{field}.x/y: the points are not this basis's centres "
+                         '(a different basis configuration)')
+    if name == 'a_hat' and np.any(d[name] < 0):
+        raise ValueError(f'{field}.a_hat: estimates must be >= 0')
+    return d[name]
+
+
 class StepStore:
     """
     Inputs of the lock step, by name and step.

@@ -63,7 +63,8 @@ from nav_msgs.msg import Path
 import numpy as np
 from sensor_msgs.msg import PointCloud2
 
-from .common import CHECKPOINT_PARAMS, floats, InfopathNode, Param, run_node, StepStore
+from .common import (basis_values, CHECKPOINT_PARAMS, floats, InfopathNode, Param, run_node,
+                     StepStore)
 from .environment_node import BASIS_PARAMS, make_basis
 from .. import conversions as cv
 from ..core.accumulation import persistent_switch, SwitchState
@@ -183,7 +184,8 @@ class PathControllerNode(InfopathNode):
                                    msg, field=f'robot{j}/waypoints')),
                                lambda msg, v, j=j: self._put(f'path{j}', v))
         self.subscribe(PointCloud2, 'estimate', STATE,
-                       lambda msg: (self._k(msg), self._estimate(msg)),
+                       lambda msg: (self._k(msg), basis_values(
+                           msg, self.basis.centres, 'a_hat', 'estimate')),
                        lambda msg, v: self._put('estimate', v))
         if c.use_speed_profile:
             self.subscribe(PointCloud2, 'speed_profile', STATE,
@@ -240,15 +242,6 @@ class PathControllerNode(InfopathNode):
     # -- inputs ---------------------------------------------------------------------------
     def _k(self, msg):
         return cv.step_of_stamp(msg.header.stamp, epoch_s=self.cfg.epoch_s, dt=self.cfg.dt)
-
-    def _estimate(self, msg):
-        d = cv.cloud_from_msg(msg, fields=('x', 'y', 'a_hat'), n=self.m, field='estimate')
-        if not (np.allclose(d['x'], self._xy['x'], atol=1e-9)
-                and np.allclose(d['y'], self._xy['y'], atol=1e-9)):
-            raise ValueError("estimate.x/y: the points are not this basis's centres")
-        if np.any(d['a_hat'] < 0):
-            raise ValueError('estimate.a_hat: estimates must be >= 0')
-        return d['a_hat']
 
     def _gradient(self, msg):
         d = cv.cloud_from_msg(msg, fields=('dS_dx', 'dS_dy'), n=self.n,

@@ -52,8 +52,8 @@ is held until that path fixes the size, then checked.
 import numpy as np
 from sensor_msgs.msg import PointCloud2
 
-from .common import (CHECKPOINT_PARAMS, floats, InfopathNode, OK, Param, PathSizes, run_node,
-                     StepStore, WARN)
+from .common import (basis_values, CHECKPOINT_PARAMS, floats, InfopathNode, OK, Param, PathSizes,
+                     run_node, StepStore, WARN)
 from .environment_node import BASIS_PARAMS, make_basis
 from .. import conversions as cv
 from ..core.engine import estimate_at_pois
@@ -95,7 +95,6 @@ class PersistentNode(InfopathNode):
         super().__init__('persistent', PARAMS, robot_scoped=True, **kwargs)
         c = self.cfg
         self.region, self.basis = make_basis(c)
-        self.m = self.basis.size
         self.r = c.robot
         self.pois = np.asarray(c.pois, dtype=float).reshape(-1, 2)
         self.poi_basis = self.basis.evaluate(self.pois)
@@ -119,8 +118,6 @@ class PersistentNode(InfopathNode):
         self.pub_profile = self.create_publisher(PointCloud2, 'speed_profile', STATE)
         self.pub_grad = self.create_publisher(PointCloud2, 'margin_gradient', STATE)
         self.pub_guard = self.create_publisher(PointCloud2, 'guard', STATE)
-        centres = self.basis.centres
-        self._xy = (centres[:, 0], centres[:, 1])
         for j in range(1, c.n_robots + 1):
             self.subscribe(PointCloud2, self.robot_topic(j, 'waypoints'), STATE,
                            lambda msg, j=j: (self._k(msg), cv.waypoints_from_msg(
@@ -131,7 +128,8 @@ class PersistentNode(InfopathNode):
                                lambda msg, j=j: (self._k(msg), self._proposal(msg, j)),
                                lambda msg, v, j=j: self.sizes_of.put(j, v))
         self.subscribe(PointCloud2, 'estimate', STATE,
-                       lambda msg: (self._k(msg), self._estimate(msg)),
+                       lambda msg: (self._k(msg), basis_values(
+                           msg, self.basis.centres, 'a_hat', 'estimate')),
                        lambda msg, v: self._put('estimate', v))
         self.enable_checkpoints()
 
@@ -165,15 +163,6 @@ class PersistentNode(InfopathNode):
     # -- inputs ---------------------------------------------------------------------------
     def _k(self, msg):
         return cv.step_of_stamp(msg.header.stamp, epoch_s=self.cfg.epoch_s, dt=self.cfg.dt)
-
-    def _estimate(self, msg):
-        d = cv.cloud_from_msg(msg, fields=('x', 'y', 'a_hat'), n=self.m, field='estimate')
-        if not (np.allclose(d['x'], self._xy[0], atol=1e-9)
-                and np.allclose(d['y'], self._xy[1], atol=1e-9)):
-            raise ValueError("estimate.x/y: the points are not this basis's centres")
-        if np.any(d['a_hat'] < 0):
-            raise ValueError('estimate.a_hat: estimates must be >= 0')
-        return d['a_hat']
 
     def _put(self, name, value):
         k, v = value
