@@ -132,12 +132,14 @@ def _kill(pid):
     os.kill(pid, signal.SIGKILL)
 
 
-def _kill_after_checkpoint(name, k_min=100, timeout_s=120.0):
+def _kill_after_checkpoint(name, k_min=120, timeout_s=120.0):
     """
     Return a fault that SIGKILLs node ``name`` once it has checkpointed step >= ``k_min``.
 
-    Past step 100 its inputs' histories (100 steps) no longer hold step 0: the restarted
-    node can only recover from the checkpoint. Watched with a node of this process,
+    Well past step 100 its inputs' histories (100 steps) no longer hold step 0: the
+    restarted node can only recover from the checkpoint (killed at step 100 itself, one
+    restarted node still found step 0 in a history and computed from there, which is
+    exact too, but not what this tests). Watched with a node of this process,
     created here, before the launch, so that discovery is done when the checkpoints
     come (under load a late watcher saw the checkpoint only after the run had ended).
     """
@@ -268,7 +270,7 @@ SHAPING = {'phases.learning_laps': 0, 'phases.shaping_steps': 300}
 ])
 def test_a_killed_robot_node_recovers_from_its_checkpoint(tmp_path, name, sets):
     """
-    SIGKILL just after step 100, ``--respawn 1``: the node takes its state back, carries on.
+    SIGKILL just after step 120, ``--respawn 1``: the node takes its state back, carries on.
 
     Its inputs' histories (100 steps) no longer hold step 0, so it cannot compute from
     the start: it takes the newest checkpoint from the mission (every 20 steps), computes
