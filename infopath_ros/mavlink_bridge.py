@@ -40,7 +40,13 @@ Rules it follows (PX4's, §5 of the contract):
   setpoints: velocity ``(p2 - p1) / (t2 - t1)`` (backward), acceleration the second
   divided difference ``2 (v21 - v10) / (t2 - t0)``; both zero when the setpoints are more
   than ``ff_timeout_s`` apart or old, and clipped to ``max_ff_speed`` / ``max_ff_accel``
-  (a jump of the setpoint is not a velocity). Without the acceleration term a 0.5 m/s,
+  (a jump of the setpoint is not a velocity). The times ``t`` are the setpoints' own
+  stamps when ``stamp_rate`` is given (stamp seconds per real second: 1 on the system
+  clock, ``R`` for a graph on simulated time at ``R`` x real time), else their arrival
+  times. Stamps are exact; arrival times carry the graph's and DDS's jitter, and at 10
+  setpoints a second a 30 ms jitter is a 30 % error of the velocity and a much larger one
+  of its second difference (measured: a vehicle fed arrival-time differences ran 0.18 m
+  ahead of its setpoint at twice its speed). Without the acceleration term a 0.5 m/s,
   1 m circle is flown 0.16 m too wide (the velocity loop's lag turns the velocity late).
 * **Vision.** The mocap pose goes out as VISION_POSITION_ESTIMATE (PX4's EKF2 fuses
   external vision, not ATT_POS_MOCAP), stamped with the pose's own time, only while the
@@ -200,6 +206,9 @@ class BridgeLink:
         Command retry: first wait and the bound of the doubling backoff.
     ff_timeout_s : float
         Setpoints further apart than this give no velocity feed-forward.
+    stamp_rate : float or None
+        Stamp seconds per real second of the setpoints' stamps (see the module docstring);
+        None: difference arrival times.
     vision_timeout_s : float
         Do not forward a mocap pose older than this.
     max_ff_speed, max_ff_accel : float
@@ -215,7 +224,7 @@ class BridgeLink:
                  vision_rate_hz=30.0, link_timeout_s=1.0, altitude_m=1.5, scale=1.0,
                  warmup_s=1.3, ack_timeout_s=0.3, max_backoff_s=2.0, ff_timeout_s=0.2,
                  vision_timeout_s=0.2, max_ff_speed=5.0, max_ff_accel=3.0, engage=True,
-                 source_system=None, source_component=191):
+                 source_system=None, source_component=191, stamp_rate=None):
         checks = (('target_sysid', target_sysid, 1 <= int(target_sysid) <= 255, '1..255'),
                   ('setpoint_rate_hz', setpoint_rate_hz, 20.0 <= setpoint_rate_hz <= 500.0,
                    'in [20, 500] Hz (PX4 wants > 2 Hz; the bridge promises >= 20)'),
@@ -230,7 +239,12 @@ class BridgeLink:
                   ('ack_timeout_s', ack_timeout_s, 0.01 <= ack_timeout_s <= 10.0,
                    'in [0.01, 10] s'),
                   ('max_backoff_s', max_backoff_s, ack_timeout_s <= max_backoff_s <= 60.0,
-                   'in [ack_timeout_s, 60] s'))
+                   'in [ack_timeout_s, 60] s'),
+                  ('ff_timeout_s', ff_timeout_s, 0.01 <= ff_timeout_s <= 10.0,
+                   'in [0.01, 10] s'),
+                  ('stamp_rate', 1.0 if stamp_rate is None else stamp_rate,
+                   1e-3 <= (1.0 if stamp_rate is None else stamp_rate) <= 1e3,
+                   'None or in [1e-3, 1e3] stamp seconds per second'))
         for name, value, ok, why in checks:
             if not (isinstance(value, (int, float)) and math.isfinite(value) and ok):
                 raise ValueError(f'{name}: must be {why}, got {value!r}')
@@ -247,6 +261,7 @@ class BridgeLink:
         self.ack_timeout_s = float(ack_timeout_s)
         self.max_backoff_s = float(max_backoff_s)
         self.ff_timeout_s = float(ff_timeout_s)
+        self.stamp_rate = None if stamp_rate is None else float(stamp_rate)
         self.vision_timeout_s = float(vision_timeout_s)
         self.max_ff_speed = float(max_ff_speed)
         self.max_ff_accel = float(max_ff_accel)
@@ -268,7 +283,7 @@ class BridgeLink:
         self.odometry = None
         self._lpn = None
         self._att = None
-        self._sp = None          # (t, pos_enu_m (3,), yaw_enu)
+        self._sp = None          # (arrival, pos_enu_m (3,), yaw_enu, t of the differences)
         self._sp_prev = None
         self._sp_prev2 = None
         self._mocap = None       # (t, pos_enu_m, q_enu_flu)
@@ -302,7 +317,7 @@ class BridgeLink:
         self.transport.close()
 
     # ------------------------------------------------------------------ inputs (ROS side)
-    def set_setpoint(self, position_map, yaw_enu, now):
+    def set_setpoint(self, position_map, yaw_enu, now, stamp=None):
         """
         Take a follower setpoint (map ENU; ``z`` is replaced by ``altitude_m``).
 
@@ -314,6 +329,8 @@ class BridgeLink:
             Heading [rad, ENU, from x towards y].
         now : float
             Time of arrival [s, the caller's clock].
+        stamp : float, optional
+            The setpoint's stamp [s]; used with ``stamp_rate`` (module docstring).
 
         """
         p = np.asarray(position_map, dtype=float)
@@ -326,11 +343,14 @@ class BridgeLink:
             # A repeat (a holding follower keeps the stream alive) keeps the time of its
             # first arrival: re-timing it would make the next move look instantaneous and
             # its finite-difference velocity huge.
-            self._sp = (self._sp[0], pos, float(yaw_enu))
+            self._sp = (self._sp[0], pos, float(yaw_enu), self._sp[3])
             return
+        t = float(now)
+        if self.stamp_rate is not None and stamp is not None:
+            t = float(stamp) / self.stamp_rate
         self._sp_prev2 = self._sp_prev
         self._sp_prev = self._sp
-        self._sp = (float(now), pos, float(yaw_enu))
+        self._sp = (float(now), pos, float(yaw_enu), t)
 
     def set_mocap(self, position_map, q_enu_flu, now, *, z=None):
         """Take a mocap pose (map ENU; ``z`` in metres, defaulting to ``position_map[2]``)."""
@@ -345,8 +365,8 @@ class BridgeLink:
         """Return the feed-forward velocity [m/s, ENU] of the current setpoint."""
         if self._sp is None or self._sp_prev is None:
             return np.zeros(3)
-        (t1, p1, _), (t0, p0, _) = self._sp, self._sp_prev
-        if t1 - t0 <= 1e-6 or t1 - t0 > self.ff_timeout_s or now - t1 > self.ff_timeout_s:
+        (a1, p1, _, t1), (_, p0, _, t0) = self._sp, self._sp_prev
+        if t1 - t0 <= 1e-6 or t1 - t0 > self.ff_timeout_s or now - a1 > self.ff_timeout_s:
             return np.zeros(3)
         v = (p1 - p0) / (t1 - t0)
         speed = float(np.linalg.norm(v))
@@ -356,9 +376,10 @@ class BridgeLink:
         """Return the feed-forward acceleration [m/s^2, ENU] (second divided difference)."""
         if self._sp is None or self._sp_prev is None or self._sp_prev2 is None:
             return np.zeros(3)
-        (t2, p2, _), (t1, p1, _), (t0, p0, _) = self._sp, self._sp_prev, self._sp_prev2
+        (a2, p2, _, t2), (_, p1, _, t1), (_, p0, _, t0) = \
+            self._sp, self._sp_prev, self._sp_prev2
         if min(t2 - t1, t1 - t0) <= 1e-6 or t2 - t0 > 2 * self.ff_timeout_s \
-                or now - t2 > self.ff_timeout_s:
+                or now - a2 > self.ff_timeout_s:
             return np.zeros(3)
         a = 2.0 * ((p2 - p1) / (t2 - t1) - (p1 - p0) / (t1 - t0)) / (t2 - t0)
         norm = float(np.linalg.norm(a))
@@ -486,7 +507,7 @@ class BridgeLink:
             self._engage(now)
 
     def _send_setpoint(self, now):
-        _, pos, yaw = self._sp
+        _, pos, yaw, _ = self._sp
         p = frames.enu_to_ned(pos)
         v = frames.enu_to_ned(self.velocity_feedforward(now))
         a = frames.enu_to_ned(self.acceleration_feedforward(now))

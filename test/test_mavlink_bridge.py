@@ -336,6 +336,38 @@ def test_bad_settings_are_refused_by_name(kw):
         BridgeLink('udpin:127.0.0.1:0', **kw)
 
 
+def test_stamped_setpoints_give_exact_feedforwards_whatever_their_arrival_jitter():
+    """
+    ``stamp_rate``: differences of the stamps, not of the jittery arrival times.
+
+    A graph on simulated time at 0.1 x real time: 3 cm per 10 ms step of stamps is 0.3 m/s;
+    arrivals 100 +- 40 ms apart. Without stamps the same stream gives wrong feed-forwards.
+    """
+    rng = np.random.default_rng(0)
+    arrivals = 10.0 + np.cumsum(0.1 + rng.uniform(-0.04, 0.04, 12))
+    stamped = BridgeLink('udpin:127.0.0.1:0', stamp_rate=0.1, ff_timeout_s=0.3)
+    timed = BridgeLink('udpin:127.0.0.1:0', ff_timeout_s=0.3)
+    try:
+        worst = 0.0
+        for k, now in enumerate(arrivals):
+            for b in (stamped, timed):
+                b.set_setpoint([0.03 * k, 0.0], 0.0, now, stamp=0.01 * k)
+            if k >= 2:
+                np.testing.assert_allclose(stamped.velocity_feedforward(now), [0.3, 0.0, 0.0],
+                                           atol=1e-9)
+                np.testing.assert_allclose(stamped.acceleration_feedforward(now), 0.0,
+                                           atol=1e-9)
+                worst = max(worst, abs(timed.velocity_feedforward(now)[0] - 0.3))
+        assert worst > 0.05
+        # Stale (no setpoint for longer than ff_timeout_s): no feed-forward either way.
+        assert not np.any(stamped.velocity_feedforward(arrivals[-1] + 0.31))
+    finally:
+        stamped.close()
+        timed.close()
+    with pytest.raises(ValueError, match='stamp_rate'):
+        BridgeLink('udpin:127.0.0.1:0', stamp_rate=0.0)
+
+
 def test_repeated_setpoints_keep_the_feedforward_velocity_true(pair):
     """A holding follower repeats its setpoint; the next move's velocity is not inflated."""
     b = pair.b

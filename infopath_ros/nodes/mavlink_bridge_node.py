@@ -79,6 +79,11 @@ PARAMS = (
     Param('pose_qos', 'state', "QoS of mocap/pose: 'state' (simulation) or 'sensor' "
           '(a real mocap driver)', check=lambda v: None if v in ('state', 'sensor')
           else "must be 'state' or 'sensor'"),
+    Param('stamp_rate', 1.0, "Stamp seconds per real second of the setpoints' stamps, for "
+          'the feed-forward differences (R with --sim-time R; 0: arrival times)',
+          check=lambda v: None if v == 0 or 1e-3 <= v <= 1e3 else 'must be 0 or in [1e-3, 1e3]'),
+    Param('ff_timeout_s', 0.2, 'Setpoints further apart or older than this give no '
+          'feed-forward [steady s]', lo=0.01, hi=10.0),
 )
 
 
@@ -102,7 +107,9 @@ class MavlinkBridgeNode(InfopathNode):
                                    setpoint_rate_hz=c.setpoint_rate_hz,
                                    vision_rate_hz=c.mocap_rate_hz,
                                    link_timeout_s=c.link_timeout_s, altitude_m=c.altitude_m,
-                                   scale=c.scale, engage=c.engage)
+                                   scale=c.scale, engage=c.engage,
+                                   ff_timeout_s=c.ff_timeout_s,
+                                   stamp_rate=c.stamp_rate or None)
         except (OSError, ValueError) as exc:
             raise ConfigError('url', c.url, str(exc)) from None
         self.child_frame = f'robot{c.robot}/base_link'
@@ -130,7 +137,8 @@ class MavlinkBridgeNode(InfopathNode):
 
     def _on_setpoint(self, msg, value):
         pos, yaw, _ = value
-        self.link.set_setpoint(pos[:2], yaw, self._now())
+        self.link.set_setpoint(pos[:2], yaw, self._now(),
+                               stamp=msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9)
 
     def _on_mocap(self, msg, value):
         # The vehicle's estimator fuses a vision pose as a measurement of the present, so a
