@@ -153,6 +153,12 @@ def add_arguments(parser):
                       help='flight altitude [m] (default 1)')
     sitl.add_argument('--sitl-first-instance', type=int, default=None, metavar='I',
                       help='PX4 instance of robot 1 (default 0; concurrent runs: disjoint)')
+    sitl.add_argument('--sitl-accel', type=float, default=None, metavar='A',
+                      help='horizontal acceleration [m/s^2] the smoothed setpoints may ask '
+                           "of a vehicle (default 1.5, half of PX4's MPC_ACC_HOR)")
+    sitl.add_argument('--sitl-tracking-error', type=float, default=None, metavar='E',
+                      help="PX4's tracking error on smoothed setpoints [m] that the "
+                           "arbiter's safety radii allow for (default 0.03)")
     parser.add_argument('--only', default=None, metavar='GROUP[,GROUP]',
                         help="start only these node groups of --compose robot: 'team' "
                              "and/or 'robot<r>' (one robot per computer; see --epoch)")
@@ -194,6 +200,9 @@ def scenario_and_specs(args, run_dir):
         shaping_every=args.shaping_every, resolution=args.resolution,
         mocap_rate_hz=args.mocap_rate, mocap_noise_std_m=args.mocap_noise,
         mocap_latency_s=args.mocap_latency, markers=not args.no_markers)
+    if args.backend == 'sitl':
+        from .sitl.launch_hook import tracking_settings
+        opts.smooth_steps, opts.tracking_margin = tracking_settings(sc, args)
     return sc, gp.build_graph(sc, opts)
 
 
@@ -524,13 +533,18 @@ def compose(specs, files, *, timeout_s=0.0, extra=()):
     return code
 
 
-def main(argv=None):
-    """Run ``infopath launch`` standalone (``python -m infopath_ros.launch``)."""
+def build_parser():
+    """Return the ``infopath launch`` argument parser."""
     import argparse
 
     parser = argparse.ArgumentParser(prog='infopath launch', description=__doc__.split('\n')[1])
     add_arguments(parser)
-    return run(parser.parse_args(argv))
+    return parser
+
+
+def main(argv=None):
+    """Run ``infopath launch`` standalone (``python -m infopath_ros.launch``)."""
+    return run(build_parser().parse_args(argv))
 
 
 if __name__ == '__main__':

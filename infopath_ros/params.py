@@ -109,6 +109,12 @@ class GraphOptions:
         Inputs missing this long are reported STALE.
     markers : bool
         Start the ``markers`` node (viewers).
+    smooth_steps : list of int or None
+        Per robot, the follower's setpoint smoothing (``follower_node``); None: none.
+    tracking_margin : list of float or None
+        Per robot, added to its safety radius in the collision arbiter (map units): how
+        far its vehicle may be from its lock-step position; None: 0. The mission still
+        checks the scenario's safety radii.
 
     """
 
@@ -125,6 +131,8 @@ class GraphOptions:
     altitude_m: float = 1.0
     stale_timeout_s: float = 2.0
     markers: bool = True
+    smooth_steps: object = None
+    tracking_margin: object = None
 
 
 def _flat(points):
@@ -200,7 +208,8 @@ def build_graph(scenario, options=None):
             rob, **clocked, initial_path=_flat(path), start=int(sc.starts[r - 1]), speed=speed,
             use_speed_profile=pers is not None, use_arbiter=coll is not None,
             backend='kinematic' if o.backend == 'kinematic' else 'mavlink',
-            altitude_m=float(o.altitude_m), pose_qos=pose_qos)))
+            altitude_m=float(o.altitude_m), pose_qos=pose_qos,
+            smooth_steps=int(o.smooth_steps[r - 1]) if o.smooth_steps is not None else 0)))
         specs.append(NodeSpec('path_controller', 'path_controller', ns, dict(
             rob, **basis, initial_path=_flat(path),
             resolution=int(o.resolution or sc.resolution), K=float(g.K), W_s=float(g.W_s),
@@ -238,8 +247,12 @@ def build_graph(scenario, options=None):
             noise_std_m=float(o.mocap_noise_std_m), latency_s=float(o.mocap_latency_s),
             seed=int(sc.seed), pose_qos=pose_qos)))
     if coll is not None:
+        arb = collision_params(sc)
+        if o.tracking_margin is not None:
+            rho = np.broadcast_to(arb['safety_radius'], (N,))
+            arb['safety_radius'] = _floats(rho + np.asarray(o.tracking_margin, dtype=float))
         specs.append(NodeSpec('collision_arbiter', 'collision_arbiter', '',
-                              dict(team, n_robots=N, **collision_params(sc))))
+                              dict(team, n_robots=N, **arb)))
     specs.append(NodeSpec('mission', 'mission', '', dict(
         team, **(clocked if o.duration_s > 0 else {}), n_robots=N,
         learning_laps=int(sc.learning_laps),
@@ -260,8 +273,11 @@ def build_graph(scenario, options=None):
         specs.append(NodeSpec('markers', 'markers', '', mk))
     if sim:
         expected = [s.fqn for s in specs]
+        engaged = ([f'/robot{r}/engaged' for r in range(1, N + 1)] if o.backend == 'sitl'
+                   else [''])
         specs.append(NodeSpec('clock', 'clock', '', {
-            'dt': float(sc.dt), 'rate': float(o.sim_time_rate), 'expected_nodes': expected}))
+            'dt': float(sc.dt), 'rate': float(o.sim_time_rate), 'expected_nodes': expected,
+            'engaged_topics': engaged}))
     return specs
 
 

@@ -27,7 +27,8 @@ import os
 
 from infopath_ros.core.engine import (
     adaptation_b, adaptation_step, cell_masses, consensus_weights, Team, waypoint_control)
-from infopath_ros.core.paths import advance_along, path_length, zigzag
+from infopath_ros.core.paths import (advance_along, path_length, trailing_mean_offset_bound,
+                                     zigzag)
 from infopath_ros.core.scenario import load_scenario, parse_scenario
 from infopath_ros.sim.runner import run
 import numpy as np
@@ -330,6 +331,22 @@ def test_traversal_keeps_each_segments_speed():
     # A robot given no time holds.
     pos2, tgt2, _ = advance_along(pos, np.array([0]), done, p, np.array([0, 4]), v, 0.0)
     np.testing.assert_array_equal(pos2, pos)
+
+
+def test_a_trailing_mean_stays_within_its_offset_bound():
+    """|mean of x(t - j dt), j = 0..N - x(t)| <= v dt N / 2, tight flying straight."""
+    rng = np.random.default_rng(2)
+    dt, vmax = 0.01, 2.0
+    for n in (1, 4, 9):
+        bound = trailing_mean_offset_bound(vmax, dt, n)
+        for _ in range(50):
+            # A random walk at speeds <= vmax, holds and reversals included.
+            steps = rng.normal(size=(n, 2))
+            steps *= (vmax * dt * rng.choice([0.0, 0.5, 1.0], n) / np.hypot(*steps.T))[:, None]
+            x = np.vstack([np.zeros((1, 2)), np.cumsum(steps, axis=0)])
+            assert np.hypot(*(x.mean(axis=0) - x[-1])) <= bound + 1e-15
+        line = np.arange(n + 1) * vmax * dt
+        assert abs(line.mean() - line[-1]) == pytest.approx(bound)
 
 
 def test_engine_is_deterministic():

@@ -29,6 +29,7 @@ from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseStamped
 from infopath_ros import conversions as cv
 from infopath_ros.core.errors import ConfigError
+from infopath_ros.core.paths import trailing_mean_offset_bound
 from infopath_ros.nodes.adaptation_node import AdaptationNode
 from infopath_ros.nodes.clock_node import ClockNode
 from infopath_ros.nodes.environment_node import EnvironmentNode
@@ -38,7 +39,7 @@ from infopath_ros.nodes.mission_node import MissionNode
 from infopath_ros.nodes.mocap_node import MocapNode
 from infopath_ros.nodes.path_controller_node import PathControllerNode
 from infopath_ros.nodes.persistent_node import PersistentNode
-from infopath_ros.qos import COMMAND, LATCHED, SENSOR, STATE
+from infopath_ros.qos import COMMAND, LATCHED, SENSOR, STATE, TRACK
 from nav_msgs.msg import Path
 import numpy as np
 import pytest
@@ -196,6 +197,61 @@ def test_follower_flies_the_path_across_a_corner(h):
     pos, _ = cv.pose_from_msg(vehicle[-1])
     np.testing.assert_allclose(pos[:2], [1.0, 0.2], atol=1e-12)
     assert node.k == 2
+
+
+def _on_square(s):
+    """Return the point at arc length ``s`` along SQUARE (side 1, counter-clockwise from 0, 0)."""
+    corners = np.array(SQUARE + SQUARE[:2]).reshape(-1, 2)
+    s = s % 4.0
+    i = int(s)
+    return corners[i] + (s - i) * (corners[i + 1] - corners[i])
+
+
+def test_a_smoothed_setpoint_is_the_mean_of_the_robots_last_positions(h):
+    """
+    ``smooth_steps`` N: setpoint_k = mean of the robot's positions of steps k - N .. k.
+
+    Its start stands for the steps before 0. Checked against the square's arc length in
+    closed form, through a corner and a hold of the arbiter, and against the offset bound.
+    """
+    v, n = 30.0, 4
+    h.start(FollowerNode, 'robot1', initial_path=SQUARE, start=0, speed=v,
+            use_arbiter=True, smooth_steps=n)
+    progress = h.sub(PointCloud2, 'robot1/progress')
+    vehicle = h.sub(PoseStamped, 'robot1/vehicle/pose')
+    path_pub = h.pub(PointCloud2, 'robot1/waypoints')
+    grant_pub = h.pub(PointCloud2, 'robot1/grant')
+    sq = np.array(SQUARE).reshape(-1, 2)
+    steps = 16
+    held = set(range(6, 12))       # grants 0: the robot stands at steps 6 .. 12
+    for k in range(steps):
+        path_pub.publish(cv.waypoints_to_msg(sq, stamp=stamp(k + 1)))
+        grant_pub.publish(cv.cloud_to_msg({'flight_s': [0.0 if k in held else DT]},
+                                          stamp=stamp(k)))
+    every = set(range(steps + 1))
+    assert h.wait(lambda: every <= set(steps_of(progress)) and every <= set(steps_of(vehicle)),
+                  timeout=10.0)
+    s, arc = 0.0, []
+    for k in range(steps + 1):
+        arc.append(s)
+        s += 0.0 if k in held else v * DT
+    xs = {k: cv.cloud_from_msg(m, fields=('x', 'y')) for k, m in zip(steps_of(progress),
+                                                                     progress)}
+    sps = {k: cv.pose_from_msg(m)[0][:2] for k, m in zip(steps_of(vehicle), vehicle)}
+    bound = trailing_mean_offset_bound(v, DT, n)
+    for k in range(steps + 1):
+        x = _on_square(arc[k])
+        np.testing.assert_allclose([xs[k]['x'][0], xs[k]['y'][0]], x, atol=1e-9)
+        window = [_on_square(arc[max(k - j, 0)]) for j in range(n + 1)]
+        np.testing.assert_allclose(sps[k], np.mean(window, axis=0), atol=1e-9,
+                                   err_msg=f'step {k}')
+        assert np.hypot(*(sps[k] - x)) <= bound + 1e-12
+    # The corner at (1, 0) is reached at step 3 + 1/3: the setpoint cuts it.
+    assert sps[5][0] < 1.0 and sps[5][1] > 0
+    # Held: the setpoint comes to rest on the robot N steps into the hold, not before.
+    x6 = xs[6]['x'].tolist() + xs[6]['y'].tolist()
+    np.testing.assert_allclose(sps[6 + n], x6, atol=1e-9)
+    assert np.hypot(*(sps[6 + n - 1] - x6)) > 1e-3
 
 
 def test_mavlink_follower_streams_its_setpoint_until_engaged_then_catches_up_capped(h):
@@ -691,20 +747,29 @@ def test_mission_ends_incomplete_when_the_final_state_is_lost(h, tmp_path):
 
 
 def test_mission_tracking_error_pairs_each_steps_first_pose_and_setpoint(h):
-    """One sample per step, whatever repeats: |pose_k - setpoint_k| of the first of each."""
+    """
+    One sample per step, whatever repeats: |pose_k - setpoint_k| of the first of each.
+
+    And the plan offset: |pose_k - progress_k|, the lock-step position of step k.
+    """
     node = h.start(MissionNode, n_robots=1, learning_laps=5, shaping_steps=1,
                    pose_topic='mocap/pose', track_setpoints=True)
     poses = h.pub(PoseStamped, 'robot1/mocap/pose', SENSOR)
     sps = h.pub(PoseStamped, 'robot1/setpoint', COMMAND)
+    progress = h.pub(PointCloud2, 'robot1/progress', TRACK)
+    track = node.track[1, 'setpoint']
     # Both topics are volatile: a warm-up step (100), repeated until the node has its
     # sample, makes sure the two are connected before the steps that are checked.
     warm = cv.pose_to_msg([0.0, 0.0], stamp=stamp(100))
     assert h.wait(lambda: (sps.publish(warm), poses.publish(warm),
-                           len(node.track[1][2]) == 1)[-1], timeout=10.0)
-    expected = []
+                           len(track[2]) == 1)[-1], timeout=10.0)
+    expected, offsets = [], []
     for k in range(6):
         sp, truth = np.array([0.1 * k, 0.0]), np.array([0.1 * k - 0.01 * k, 0.02])
+        plan = sp + [0.0, -0.03 * k]
         expected.append(float(np.hypot(*(truth - sp))))
+        offsets.append(float(np.hypot(*(truth - plan))))
+        progress.publish(progress_msg(k, 0, xy=plan))
         first, later = (poses, sps) if k % 2 else (sps, poses)
         msg = {poses: cv.pose_to_msg(truth, stamp=stamp(k)),
                sps: cv.pose_to_msg(sp, stamp=stamp(k))}
@@ -714,13 +779,16 @@ def test_mission_tracking_error_pairs_each_steps_first_pose_and_setpoint(h):
         sps.publish(cv.pose_to_msg(sp + 1.0, stamp=stamp(k)))
         poses.publish(cv.pose_to_msg(truth - 1.0, stamp=stamp(k)))
         # Let the node take them (its queues keep the last 10 per topic).
-        assert h.wait(lambda: k in node.track[1][3], timeout=5.0)
-    assert h.wait(lambda: len(node.track[1][2]) == 7), (node.track, node.drops)
+        assert h.wait(lambda: k in track[3], timeout=5.0)
+    assert h.wait(lambda: len(track[2]) == 7), (node.track, node.drops)
+    assert h.wait(lambda: len(node.track[1, 'progress'][2]) == 6)
     h.spin_for(0.2)
     te = node.tracking_error()[0]
     assert te['n'] == 7
-    np.testing.assert_allclose(sorted(node.track[1][2]), sorted([0.0] + expected), atol=1e-12)
+    np.testing.assert_allclose(sorted(track[2]), sorted([0.0] + expected), atol=1e-12)
     assert te['max'] == pytest.approx(max(expected))
+    np.testing.assert_allclose(node.track[1, 'progress'][2], offsets, atol=1e-12)
+    assert node.tracking_error('progress')[0]['max'] == pytest.approx(max(offsets))
 
 
 def test_clock_starts_after_the_barrier(h):
@@ -734,6 +802,21 @@ def test_clock_starts_after_the_barrier(h):
     times = [cv.from_stamp(m.clock) for m in ticks if cv.from_stamp(m.clock) > 0]
     steps = np.diff(times)
     np.testing.assert_allclose(steps, DT, atol=1e-9)     # ticks of exactly dt
+
+
+def test_clock_waits_until_every_vehicle_is_engaged(h):
+    """``engaged_topics``: no tick while one bridge's ``engaged`` is missing or False."""
+    node = h.start(ClockNode, rate=1.0, engaged_topics=['robot1/engaged', 'robot2/engaged'])
+    ticks = []
+    h.node.create_subscription(ClockMsg, '/clock', ticks.append, SENSOR)
+    one, two = (h.pub(Bool, f'robot{r}/engaged', LATCHED) for r in (1, 2))
+    one.publish(Bool(data=True))
+    two.publish(Bool(data=False))
+    assert h.wait(lambda: node.engaged == {'robot1/engaged': True, 'robot2/engaged': False})
+    h.spin_for(0.3)
+    assert not ticks and not node.started
+    two.publish(Bool(data=True))
+    assert h.wait(lambda: any(cv.from_stamp(m.clock) > 0 for m in ticks), timeout=5.0)
 
 
 def test_markers_draw_paths_and_vehicles(h):

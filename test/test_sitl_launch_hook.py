@@ -23,10 +23,12 @@ import time
 
 from geometry_msgs.msg import PoseStamped
 from infopath_ros import conversions as cv
+from infopath_ros import launch
 from infopath_ros import params as gp
 from infopath_ros.core.scenario import load_scenario
 from infopath_ros.qos import COMMAND, STATE
 from infopath_ros.sitl import bridge_port, launch_sitl_hook, SimVehicle, sitl_settings
+from infopath_ros.sitl.launch_hook import tracking_settings
 from infopath_ros.sitl.truth_node import TruthPublisher
 import numpy as np
 import pytest
@@ -46,7 +48,8 @@ def _args(**kw):
 
 
 def test_settings_from_the_launcher_options():
-    assert sitl_settings(_args()) == {'scale': 1.0, 'altitude_m': 1.0, 'first_instance': 0}
+    assert sitl_settings(_args()) == {'scale': 1.0, 'altitude_m': 1.0, 'first_instance': 0,
+                                      'accel': 1.5, 'tracking_error': 0.03}
     got = sitl_settings(_args(sitl_scale=3.0, sitl_first_instance=12))
     assert got['scale'] == 3.0 and got['first_instance'] == 12
     for name, bad in (('sitl_scale', float('nan')), ('sitl_altitude', -1.0),
@@ -54,6 +57,53 @@ def test_settings_from_the_launcher_options():
         with pytest.raises(ValueError, match='--' + name.replace('_', '-')):
             sitl_settings(_args(**{name: bad}))
     assert [bridge_port(i) for i in (0, 9, 10, 42)] == [14540, 14549, 30010, 30042]
+    with pytest.raises(ValueError, match='--sim-time'):
+        sitl_settings(_args(sim_time=2.0))
+
+
+@pytest.mark.parametrize('rate, scale', [(0.1, 1.0), (0.08, 1.0), (0.05, 1.0), (0.05, 3.0)])
+def test_smoothed_setpoints_ask_at_most_the_acceleration_limit(rate, scale):
+    """
+    ``tracking_settings``: N steps of trailing mean keep a reversal at v_max within A.
+
+    Independent of the derivation: a robot flying 1-D at v_max reverses dead at one step;
+    its trailing mean, flown at the SITL scale and rate, is differentiated twice in real
+    time. The arbiter's margin is the offset bound plus the allowance.
+    """
+    sc = load_scenario(CH7)
+    args = _args(sim_time=rate, sitl_scale=scale, sitl_accel=1.5)
+    steps, margin = tracking_settings(sc, args)
+    v, dt = float(sc.persistent.v_max[0]), float(sc.dt)
+    n = steps[0]
+    x = np.concatenate([np.arange(0, 200), 200 - np.arange(1, 200)]) * v * dt     # units
+    mean = np.convolve(x, np.ones(n + 1) / (n + 1), mode='valid')
+    real_dt = dt / rate
+    acc = np.abs(np.diff(mean * scale, 2)) / real_dt ** 2
+    assert acc.max() <= 1.5 * (1 + 1e-9)
+    assert acc.max() >= 0.45 * 1.5   # and not far more cautious than asked
+    assert margin[0] == pytest.approx(v * dt * n / 2 + 0.03 / scale)
+
+
+def test_a_flight_whose_widened_safety_disks_overlap_at_the_start_is_refused():
+    """At 0.2 x the thesis's speeds the margin (0.27 units) leaves no flyable zones."""
+    with pytest.raises(ValueError, match=r'--sim-time 0\.2 .*radii to \[0\.36, 0\.36\]; then '):
+        tracking_settings(load_scenario(CH7), _args(sim_time=0.2))
+    assert launch.main([CH7, '--backend', 'sitl', '--sim-time', '0.2']) == 1
+
+
+def test_the_sitl_graph_smooths_setpoints_and_widens_the_arbiters_radii(tmp_path):
+    """The sitl graph: followers smooth, the arbiter adds the margin, the mission does not."""
+    args = launch.build_parser().parse_args([CH7, '--backend', 'sitl', '--sim-time', '0.1'])
+    sc, specs = launch.scenario_and_specs(args, str(tmp_path))
+    by = {s.fqn: s.parameters for s in specs}
+    assert [by[f'/robot{r}/follower']['smooth_steps'] for r in (1, 2)] == [4, 4]
+    assert by['/collision_arbiter']['safety_radius'] == pytest.approx([0.18, 0.18])
+    assert by['/mission']['safety_radii'] == pytest.approx([0.09, 0.09])
+    assert by['/clock']['engaged_topics'] == ['/robot1/engaged', '/robot2/engaged']
+    kin = launch.scenario_and_specs(launch.build_parser().parse_args([CH7]), str(tmp_path))[1]
+    by = {s.fqn: s.parameters for s in kin}
+    assert by['/robot1/follower']['smooth_steps'] == 0
+    assert by['/collision_arbiter']['safety_radius'] == pytest.approx([0.09, 0.09])
 
 
 def test_hook_starts_vehicles_bridges_environment_and_mocap(tmp_path):
@@ -178,7 +228,7 @@ def test_a_cut_vehicle_link_is_noticed_held_and_healed(tmp_path):
     from infopath_ros.qos import LATCHED
 
     out = tmp_path / 'run'
-    cmd = sitl_launch(out, first_instance=60 + os.getpid() % 40, rate=0.2, shaping_steps=10)
+    cmd = sitl_launch(out, first_instance=60 + os.getpid() % 40, rate=0.1, shaping_steps=10)
     proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
                             text=True)
     ctx = rclpy.Context()

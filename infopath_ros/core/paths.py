@@ -201,6 +201,19 @@ def advance_along(robot_pos, target, travelled, waypoints, offsets, segment_spee
     return pos, tgt, done
 
 
+def trailing_mean_offset_bound(v_max, dt, steps):
+    """
+    Return how far a trailing mean of a robot's positions can be from it: ``v_max dt N / 2``.
+
+    The mean of the positions at the ``N + 1`` times ``t - j dt``, ``j = 0 .. N`` (the
+    follower's ``smooth_steps`` N) is within ``mean_j |x(t - j dt) - x(t)| <= v_max dt
+    mean_j j = v_max dt N / 2`` of ``x(t)``, whatever the path, holds and speeds, since
+    the robot never flies faster than ``v_max``; a robot flying straight at ``v_max``
+    reaches it.
+    """
+    return v_max * dt * steps / 2.0
+
+
 def _int_at_least(v, lo, key):
     if isinstance(v, bool) or not isinstance(v, (int, np.integer)):
         raise ConfigError(key, v, 'must be an integer')

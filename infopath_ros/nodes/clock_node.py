@@ -18,7 +18,10 @@ Simulated time (team): publish ``/clock`` at ``rate`` times real time.
 The clock starts at ``t = 0`` once every node of ``expected_nodes`` has said in its
 ``/diagnostics`` that every input topic has a matched publisher (the start barrier: a
 late match would miss the first steps, and nobody's start-up time is charged to the
-control loop), or after ``barrier_timeout_s`` (it then says who is missing). It then
+control loop) and every latched Bool of ``engaged_topics`` is True (``--backend sitl``:
+each vehicle's bridge says it flies offboard, so no follower starts behind a clock that
+ran while its vehicle took off and then has to catch up), or after
+``barrier_timeout_s`` (it then says who is missing). It then
 advances in ticks of ``dt`` (the control period) every ``dt / rate`` seconds of steady
 time, so a lock step that cannot keep up makes the followers late (reported by them)
 but never changes the result. Every other node runs with ``use_sim_time: true``.
@@ -36,6 +39,7 @@ import time
 from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.clock import Clock, ClockType
 from rosgraph_msgs.msg import Clock as ClockMsg
+from std_msgs.msg import Bool
 
 from .common import InfopathNode, OK, Param, run_node, WARN
 from .. import conversions as cv
@@ -45,6 +49,8 @@ from ..qos import LATCHED, SENSOR
 PARAMS = (
     Param('rate', 1.0, 'Simulated seconds per real second', lo=1e-3, hi=1e4),
     Param('expected_nodes', [''], 'Fully qualified names of the nodes to wait for before '
+          "the clock starts (['']: none)"),
+    Param('engaged_topics', [''], 'Latched std_msgs/Bool topics that must be True before '
           "the clock starts (['']: none)"),
     Param('barrier_timeout_s', 60.0, 'Start anyway after this long [steady s]', lo=0.0,
           hi=3600.0),
@@ -64,6 +70,10 @@ class ClockNode(InfopathNode):
         self.ticks = 0
         self.pub = self.create_publisher(ClockMsg, '/clock', SENSOR)
         self.create_subscription(DiagnosticArray, '/diagnostics', self._on_diag, LATCHED)
+        self.engaged = {t: False for t in c.engaged_topics if t}
+        for t in self.engaged:
+            self.subscribe(Bool, t, LATCHED, lambda m: bool(m.data),
+                           lambda m, v, t=t: self.engaged.__setitem__(t, v))
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
         self.resume_t = 0.0
         self.tick_timer = self.create_timer(c.dt / c.rate, self._tick, clock=self._steady)
@@ -87,7 +97,8 @@ class ClockNode(InfopathNode):
             self.get_logger().warning(f'a run is in progress: resuming the clock at '
                                       f't = {self.ticks * c.dt:.2f} s (step {self.ticks})')
         if not self.started:
-            missing = self.expected - self.seen
+            missing = (self.expected - self.seen) | {t for t, v in self.engaged.items()
+                                                     if not v}
             waited = time.monotonic() - self.t0
             if missing and waited < c.barrier_timeout_s:
                 self.waiting(0, sorted(missing))

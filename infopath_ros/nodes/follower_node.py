@@ -41,13 +41,23 @@ Backends (one setting, nothing downstream knows which runs):
 Holding is safe in both: the setpoint stays where the robot is. Checkpoint
 (``nodes.common``): the position, target, waypoints reached and the path flown.
 
-Topics (relative; robot namespace): publishes ``progress`` (PointCloud2, one point:
-``x, y`` [m], ``target`` (waypoint index), ``reached`` (waypoints reached, counts laps),
-``laps``), ``setpoint`` (PoseStamped), ``vehicle/pose``
-(kinematic only); reads ``path``, ``speed_profile`` (optional), ``grant`` (optional),
-``mocap/pose`` and ``engaged`` (std_msgs/Bool; mavlink only).
+Smoothing (``smooth_steps`` N > 0; the SITL launcher sets it): the lock-step trajectory
+turns its corners in zero time and stops dead at a hold, which no quadrotor can fly
+(PX4 overshoots a 0.5 m/s dead stop by 0.3 m). The setpoint is instead the trailing mean
+of that trajectory, the mean of the robot's positions of the ``N + 1`` steps ``k - N ..
+k``. Its velocity is continuous and its acceleration at most ``|dv| / (N dt)`` for any
+velocity change ``dv`` (a corner, a stop, a hold by the arbiter), and it is within
+``core.paths.trailing_mean_offset_bound`` (``v_max dt N / 2``) of the robot's position,
+the margin the launcher adds to the arbiter's safety radii. ``progress`` (what the
+arbiter and the lock step see) is unchanged. Decision: a trailing, not a centred, mean:
+a centred one needs the robot's future, which a hold of the arbiter or the end of a
+phase changes without notice, and a prediction that turns out wrong is a dead stop
+again (measured: 0.14 m overshoot at such a stop, against 0.025 m of offset saved). The
+past positions are not checkpointed; a restored follower starts them at its restored
+position.
 """
 
+import collections
 import math
 import time
 
@@ -91,6 +101,9 @@ PARAMS = CHECKPOINT_PARAMS + (
           'while holding [steady s]', lo=0.005, hi=0.45),
     Param('max_catchup', 2.0, 'mavlink backend: behind the step times, advance at most '
           'this many times the node clock rate (0 = no limit)', lo=0.0, hi=100.0),
+    Param('smooth_steps', 0, 'The setpoint (and a kinematic vehicle) is the mean of the '
+          "robot's positions of now and this many steps before (0: its position)",
+          lo=0, hi=1000),
 )
 
 
@@ -112,6 +125,8 @@ class FollowerNode(InfopathNode):
         self.reached = 0
         self.store = StepStore()
         self.path_now = path
+        self._past = collections.deque([self.pos.copy()] * c.smooth_steps,
+                                       maxlen=c.smooth_steps)
         self.late = 0
         self.cycles = 0
         self.pub_progress = self.create_publisher(PointCloud2, 'progress', TRACK)
@@ -161,6 +176,7 @@ class FollowerNode(InfopathNode):
         self.pos, self.path_now = state['pos'], state['path_now']
         self.target, self.reached = int(state['target']), int(state['reached'])
         self.late, self.cycles = int(state['late']), int(state['cycles'])
+        self._past.extend([self.pos.copy()] * self.cfg.smooth_steps)
         self._silent = False
         self._publish_state()
         self._try_advance()
@@ -257,6 +273,8 @@ class FollowerNode(InfopathNode):
             # The grant is the flight time of this step: dt to go, less to stop at a
             # zone's entering edge, 0 to hold.
             flight = self.store.get('grant', k)
+        if c.smooth_steps:
+            self._past.append(self.pos.copy())
         pos, tgt, done = advance_along(self.pos[None], np.array([self.target]),
                                        np.array([self.reached]), path,
                                        np.array([0, self.n]), speeds, flight)
@@ -271,16 +289,23 @@ class FollowerNode(InfopathNode):
         self._publish_state()
         self.checkpoint(self.k)
 
+    def reference(self):
+        """Return the setpoint position of the current step (see Smoothing above)."""
+        if not self.cfg.smooth_steps:
+            return self.pos
+        return (np.sum(self._past, axis=0) + self.pos) / (self.cfg.smooth_steps + 1)
+
     def _setpoint_msg(self):
         """Return the setpoint of the current step (yaw towards the target waypoint)."""
         c = self.cfg
         d = self.path_now[self.target] - self.pos
         yaw = math.atan2(d[1], d[0]) if np.hypot(*d) > 1e-12 else 0.0
-        return cv.pose_to_msg(self.pos, yaw, z=c.altitude_m,
+        return cv.pose_to_msg(self._reference, yaw, z=c.altitude_m,
                               stamp=cv.stamp_of_step(self.k, epoch_s=c.epoch_s, dt=c.dt))
 
     def _publish_state(self):
         c = self.cfg
+        self._reference = self.reference()
         stamp = cv.stamp_of_step(self.k, epoch_s=c.epoch_s, dt=c.dt)
         self.pub_progress.publish(cv.cloud_to_msg(
             {'x': [self.pos[0]], 'y': [self.pos[1]], 'target': [self.target],

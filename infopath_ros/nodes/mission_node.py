@@ -33,7 +33,10 @@ With ``track_setpoints`` (the ``sitl`` backend, hardware) it also reads every ro
 ``setpoint`` and reports the tracking error of the vehicles: for every step ``k`` the
 horizontal distance between the pose of step ``k`` (``pose_topic``: the mocap pose of the
 vehicle when the setpoint of step ``k`` reached it) and the setpoint of step ``k``, in map
-units; the summary gives its p50, p99 and max per robot (``tracking_error``).
+units; the summary gives its p50, p99 and max per robot (``tracking_error``). The same
+for the pose against the robot's lock-step position of step ``k`` (``progress``: where the
+arbiter plans it to be) is ``plan_offset``; it bounds how far the arbiter's safety
+distances are off for real vehicles (the tracking error plus the setpoint's smoothing).
 
 The mission node decides nothing the robots need: they derive the phase themselves from
 the same ``progress`` messages, so every robot's nodes can run on its own computer.
@@ -153,19 +156,21 @@ class MissionNode(InfopathNode):
         for j in range(1, self.N + 1):
             self.subscribe(PointCloud2, self.robot_topic(j, 'progress'), TRACK,
                            lambda m, j=j: (self._k(m), cv.cloud_from_msg(
-                               m, fields=('laps',), n=1, field=f'robot{j}/progress')['laps'][0]),
+                               m, fields=('x', 'y', 'laps'), n=1,
+                               field=f'robot{j}/progress')),
                            lambda m, v, j=j: self._on_progress(j, v))
             self.subscribe(PoseStamped, self.robot_topic(j, c.pose_topic), qos,
                            lambda m: (self._k(m), cv.pose_from_msg(m)[0][:2]),
                            lambda m, v, j=j: self._on_pose(j, v))
         self.profiles = {}
         self.accum = {}
-        self.track = {j: ({}, {}, [], set()) for j in range(1, self.N + 1)}
+        self.track = {(j, ref): ({}, {}, [], set()) for j in range(1, self.N + 1)
+                      for ref in ('setpoint', 'progress')}
         if c.track_setpoints:
             for j in range(1, self.N + 1):
                 self.subscribe(PoseStamped, self.robot_topic(j, 'setpoint'), COMMAND,
                                lambda m: (self._k(m), cv.pose_from_msg(m)[0][:2]),
-                               lambda m, v, j=j: self._on_tracked(j, 1, v))
+                               lambda m, v, j=j: self._on_tracked((j, 'setpoint'), 1, v))
         if c.persistent:
             self.pub_margins = self.create_publisher(Float64MultiArray, 'margins', LATCHED)
             self.pub_margin_true = self.create_publisher(Float64, 'margin_true', LATCHED)
@@ -285,7 +290,10 @@ class MissionNode(InfopathNode):
         return missing
 
     def _on_progress(self, j, value):
-        k, laps = value
+        k, cloud = value
+        laps = cloud['laps'][0]
+        if self.cfg.track_setpoints:
+            self._on_tracked((j, 'progress'), 1, (k, np.array([cloud['x'][0], cloud['y'][0]])))
         self.store.put(f'laps{j}', k, laps)
         names = [f'laps{i}' for i in range(1, self.N + 1)]
         while (missing := self._ready('progress', self.kp,
@@ -327,15 +335,16 @@ class MissionNode(InfopathNode):
         self.shaping_start = self.kp
         self._set_phase('shaping')
 
-    def _on_tracked(self, j, which, value):
+    def _on_tracked(self, key, which, value):
         """
-        Pair the pose (``which`` 0) and the setpoint (1) of a step: the tracking error.
+        Pair the pose (``which`` 0) and the reference (1) of a step: the tracking error.
 
-        One sample per step: the first pose and the first setpoint of it (a holding
-        follower repeats its setpoint, and the SITL truth republishes its newest pose).
+        ``key`` is ``(robot, 'setpoint' or 'progress')``. One sample per step: the first
+        pose and the first reference of it (a holding follower repeats its setpoint, and
+        the SITL truth republishes its newest pose).
         """
         k, pos = value
-        poses, setpoints, errors, done = self.track[j]
+        poses, setpoints, errors, done = self.track[key]
         if k in done:
             return
         mine, other = (poses, setpoints) if which == 0 else (setpoints, poses)
@@ -349,11 +358,11 @@ class MissionNode(InfopathNode):
             for old in [i for i in mine if i < k - 200]:
                 del mine[old]
 
-    def tracking_error(self):
-        """Return per robot the tracking error's ``p50``, ``p99``, ``max``, ``n`` (map units)."""
+    def tracking_error(self, ref='setpoint'):
+        """Return per robot the pose's distance to ``ref``: ``p50``, ``p99``, ``max``, ``n``."""
         out = []
         for j in range(1, self.N + 1):
-            e = np.asarray(self.track[j][2])
+            e = np.asarray(self.track[j, ref][2])
             row = {'n': int(e.size), 'p50': None, 'p99': None, 'max': None}
             if e.size:
                 row.update(p50=float(np.percentile(e, 50)), p99=float(np.percentile(e, 99)),
@@ -364,7 +373,8 @@ class MissionNode(InfopathNode):
     def _on_pose(self, j, value):
         k, pos = value
         if self.cfg.track_setpoints:
-            self._on_tracked(j, 0, value)
+            self._on_tracked((j, 'setpoint'), 0, value)
+            self._on_tracked((j, 'progress'), 0, value)
         self.pose_store.put(f'pose{j}', k, pos)
         names = [f'pose{i}' for i in range(1, self.N + 1)]
         while (missing := self._ready('pose', self.kpose, {
@@ -465,6 +475,8 @@ class MissionNode(InfopathNode):
             'margins_est': None, 'margin_true': None, 'Z': None,
             'wall_time_s': time.monotonic() - self.t_wall0,
             'tracking_error': self.tracking_error() if self.cfg.track_setpoints else None,
+            'plan_offset': (self.tracking_error('progress') if self.cfg.track_setpoints
+                            else None),
             'steps_lost': dict(self.steps_lost),
             'phase_start_uncertain': self.phase_start_uncertain,
         }

@@ -54,7 +54,7 @@ share). Each vehicle starts on the ground under its robot's start waypoint.
 import os
 import sys
 
-__all__ = ['bridge_port', 'launch_sitl_hook', 'sitl_settings']
+__all__ = ['bridge_port', 'launch_sitl_hook', 'sitl_settings', 'tracking_settings']
 
 
 def bridge_port(instance):
@@ -72,7 +72,7 @@ def sitl_settings(args):
     Returns
     -------
     dict
-        ``scale``, ``altitude_m``, ``first_instance``.
+        ``scale``, ``altitude_m``, ``first_instance``, ``accel``, ``tracking_error``.
 
     Raises
     ------
@@ -80,11 +80,17 @@ def sitl_settings(args):
         A value out of its range (the message names the option and the value).
 
     """
+    rate = getattr(args, 'sim_time', None)
+    if rate is not None and not 0.0 < rate <= 1.0:
+        raise ValueError(f'--backend sitl: --sim-time must be in (0, 1] (a slow-motion '
+                         f'flight; the vehicles run in real time), got {rate}')
     out = {}
     for key, option, default, lo, hi in (
             ('scale', 'sitl_scale', 1.0, 1e-3, 1e4),
             ('altitude_m', 'sitl_altitude', 1.0, 0.1, 500.0),
-            ('first_instance', 'sitl_first_instance', 0, 0, 250)):
+            ('first_instance', 'sitl_first_instance', 0, 0, 250),
+            ('accel', 'sitl_accel', 1.5, 0.05, 20.0),
+            ('tracking_error', 'sitl_tracking_error', 0.03, 0.0, 100.0)):
         value = getattr(args, option, None)
         value = default if value is None else value
         if not (lo <= value <= hi):   # also refuses NaN
@@ -92,6 +98,80 @@ def sitl_settings(args):
                              f'got {value!r}')
         out[key] = value
     return out
+
+
+def tracking_settings(scenario, args):
+    """
+    Return per robot the follower's ``smooth_steps`` and the arbiter's tracking margin.
+
+    A robot's fastest speed ``v`` (units/s: its persistent ``v_max``, else its constant
+    speed) is flown at ``u = v S R`` m/s (``--sitl-scale`` S, ``--sim-time`` R, 1 without).
+    Its smoothed setpoint (``follower_node``, Smoothing: the mean of the last ``N + 1``
+    steps) asks at most ``2 u / T`` of the vehicle over a window of ``T`` real seconds (a
+    reversal, the worst velocity change), so ``T = 2 u / A`` keeps it within
+    ``--sitl-accel`` A: ``N = ceil(T R / dt)`` steps (T R simulated seconds). The setpoint
+    is then within ``core.paths.trailing_mean_offset_bound(v, dt, N)`` of the robot's
+    lock-step position, and the vehicle within ``--sitl-tracking-error`` E (metres, so
+    ``E / S`` units) of the setpoint, as measured (README); their sum is added to the
+    robot's safety radius in the arbiter, so two vehicles are at least the scenario's
+    safety distance apart whenever their lock-step positions keep the arbiter's.
+
+    Returns
+    -------
+    smooth_steps : list of int
+    tracking_margin : list of float
+        Map units.
+
+    Raises
+    ------
+    ValueError
+        A bad SITL option (:func:`sitl_settings`).
+
+    """
+    import math
+
+    import numpy as np
+
+    from ..core.paths import trailing_mean_offset_bound
+
+    cfg = sitl_settings(args)
+    rate = 1.0 if args.sim_time is None else float(args.sim_time)
+    pers = getattr(scenario, 'persistent', None)
+    fastest = np.broadcast_to(pers.v_max if pers is not None else scenario.speeds,
+                              (scenario.n_robots,))
+    dt = float(scenario.dt)
+    steps, margin = [], []
+    for v in fastest:
+        window_s = 2.0 * v * cfg['scale'] * rate / cfg['accel']
+        n = math.ceil(window_s * rate / dt - 1e-9)
+        steps.append(n)
+        margin.append(trailing_mean_offset_bound(float(v), dt, n)
+                      + cfg['tracking_error'] / cfg['scale'])
+    coll = getattr(scenario, 'collision', None)
+    if coll is not None:
+        _check_widened_starts(scenario, np.broadcast_to(coll.safety_radius, (len(margin),))
+                              + np.asarray(margin), rate, steps)
+    return steps, margin
+
+
+def _check_widened_starts(scenario, radii, rate, steps):
+    """Refuse a flight whose widened safety disks overlap, or share a zone, at the starts."""
+    import numpy as np
+
+    from ..core.collision_zones import check_starts, compute_collision_zones
+
+    starts = []
+    for path, k in zip(scenario.paths, scenario.starts):
+        seg = np.hypot(*np.diff(np.asarray(path, dtype=float), axis=0).T)
+        starts.append(float(np.sum(seg[:int(k)])))
+    try:         # either refuses: no zone can be left, or the starts overlap / share one
+        check_starts(compute_collision_zones(list(scenario.paths), radii), starts)
+    except ValueError as exc:
+        raise ValueError(
+            f'--backend sitl: at --sim-time {rate:g} the setpoints are smoothed over up to '
+            f'{max(steps)} steps and the arbiter widens the safety radii to '
+            f'{np.round(radii, 4).tolist()}; then {exc}. Fly slower (a smaller --sim-time), '
+            f'or allow more (--sitl-accel) or a larger arena (--sitl-scale)') from None
 
 
 def _team_specs(args, specs):
@@ -149,9 +229,6 @@ def launch_sitl_hook(args, specs, run_dir):
 
     if args.fast:
         raise RuntimeError('--backend sitl runs the vehicles in real time: drop --fast')
-    if args.sim_time is not None and not 0.0 < args.sim_time <= 1.0:
-        raise RuntimeError(f'--backend sitl: --sim-time must be in (0, 1] (a slow-motion '
-                           f'flight; the vehicles run in real time), got {args.sim_time}')
     try:
         cfg = sitl_settings(args)
     except ValueError as exc:
@@ -161,6 +238,7 @@ def launch_sitl_hook(args, specs, run_dir):
     if not followers or any(s.parameters.get('backend') != 'mavlink' for s in followers):
         raise RuntimeError('--backend sitl needs followers on the mavlink backend')
     n = len(followers)
+    rate = 1.0 if args.sim_time is None else float(args.sim_time)
     first = cfg['first_instance']
     p0 = followers[0].parameters
     starts = []
@@ -182,7 +260,9 @@ def launch_sitl_hook(args, specs, run_dir):
         for k, v in (('url', f'udpin:127.0.0.1:{ports[r - 1]}'),
                      ('target_sysid', first + r), ('robot', r), ('n_robots', n),
                      ('altitude_m', cfg['altitude_m']), ('scale', cfg['scale']),
-                     ('pose_qos', 'sensor')):
+                     ('pose_qos', 'sensor'), ('stamp_rate', rate),
+                     # A step's setpoint comes every dt / rate real seconds.
+                     ('ff_timeout_s', max(0.2, 3.0 * float(p0['dt']) / rate))):
             argv += ['-p', f'{k}:={v!r}' if isinstance(v, float) else f'{k}:={v}']
         procs.append(Process(f'{s.namespace}/mavlink_bridge', argv))
     team = _team_specs(args, specs)
