@@ -84,7 +84,7 @@ def test_smoothed_setpoints_ask_at_most_the_acceleration_limit(rate, scale):
     assert margin[0] == pytest.approx(v * dt * n / 2 + 0.03 / scale)
 
 
-def test_a_flight_whose_widened_safety_disks_overlap_at_the_start_is_refused():
+def test_a_flight_whose_widened_safety_disks_leave_no_flyable_zone_is_refused():
     """At 0.2 x the thesis's speeds the margin (0.27 units) leaves no flyable zones."""
     with pytest.raises(ValueError, match=r'--sim-time 0\.2 .*radii to \[0\.36, 0\.36\]; then '):
         tracking_settings(load_scenario(CH7), _args(sim_time=0.2))
