@@ -204,10 +204,15 @@ def test_ch7_flown_by_two_simulated_quadrotors_through_their_bridges(tmp_path):
     assert summary['complete'] and summary['learning_steps'] > 0
     sc = load_scenario(CH7)
     assert summary['min_distance_m'] > float(np.sum(sc.collision.robot_radius))
-    for r, te in enumerate(summary['tracking_error'], start=1):
+    for r, (te, po) in enumerate(zip(summary['tracking_error'], summary['plan_offset']),
+                                 start=1):
         # Every step's pose is paired with its setpoint; p50 of a few cm in a 1 m arena.
+        # Measured with smoothed, stamped setpoints: p99 ~0.1 m (0.23-0.29 m before).
         assert summary['final_step'] - 5 <= te['n'] <= summary['final_step'] + 1, (r, te)
-        assert te['p50'] < 0.08 and te['p99'] < 0.6, (r, te)
+        assert te['p50'] < 0.08 and te['p99'] < 0.25, (r, te)
+        assert po['n'] == te['n'] and po['p99'] < 0.3, (r, po)
+        print(f'robot {r}: tracking p50/p99/max {te["p50"]:.3f}/{te["p99"]:.3f}/'
+              f'{te["max"]:.3f}, plan offset max {po["max"]:.3f}')
     for rob in summary['robots']:
         assert np.all(np.isfinite(rob['a_hat'])) and len(rob['final_path']) == 44
 
