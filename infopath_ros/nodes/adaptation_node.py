@@ -89,23 +89,23 @@ class AdaptationNode(InfopathNode):
         self.pub = self.create_publisher(PointCloud2, 'estimate', STATE)
         qos = STATE if c.pose_qos == 'state' else SENSOR
         self.subscribe(PointCloud2, 'measurement', STATE,
-                       lambda msg: (self._k(msg), cv.cloud_from_msg(
+                       lambda msg: (self.step_of(msg), cv.cloud_from_msg(
                            msg, fields=('x', 'y', 'phi'), n=1, field='measurement')),
                        lambda msg, v: self._put('measurement', v))
         self.subscribe(PointCloud2, 'adaptation_b', STATE,
-                       lambda msg: (self._k(msg), basis_values(
+                       lambda msg: (self.step_of(msg), basis_values(
                            msg, self.basis.centres, 'b', 'adaptation_b')),
                        lambda msg, v: self._put('b', v))
         for j in range(1, c.n_robots + 1):
             self.subscribe(PointCloud2, self.robot_topic(j, 'progress'), STATE,
-                           lambda msg, j=j: (self._k(msg), cv.cloud_from_msg(
+                           lambda msg, j=j: (self.step_of(msg), cv.cloud_from_msg(
                                msg, fields=('laps',), n=1, field=f'robot{j}/progress')
                                ['laps'][0]),
                            lambda msg, v, j=j: self._put(f'laps{j}', v))
             if j == self.r:
                 continue
             self.subscribe(PointCloud2, self.robot_topic(j, 'estimate'), STATE,
-                           lambda msg, j=j: (self._k(msg), basis_values(
+                           lambda msg, j=j: (self.step_of(msg), basis_values(
                                msg, self.basis.centres, 'a_hat', f'robot{j}/estimate')),
                            lambda msg, v, j=j: self._put(f'estimate{j}', v))
             self.subscribe(PoseStamped, self.robot_topic(j, 'mocap/pose'), qos,
@@ -142,9 +142,6 @@ class AdaptationNode(InfopathNode):
         return None
 
     # -- inputs ---------------------------------------------------------------------------
-    def _k(self, msg):
-        return cv.step_of_stamp(msg.header.stamp, epoch_s=self.cfg.epoch_s, dt=self.cfg.dt)
-
     def _put(self, name, value):
         k, v = value
         self.store.put(name, k, v)

@@ -154,28 +154,28 @@ class CollisionArbiterNode(InfopathNode):
             self.pub_reply[j] = self.create_publisher(PointCloud2,
                                                       self.robot_topic(j, 'move_reply'), STATE)
             self.subscribe(PointCloud2, self.robot_topic(j, 'progress'), STATE,
-                           lambda m, j=j: (self._k(m), cv.cloud_from_msg(
+                           lambda m, j=j: (self.step_of(m), cv.cloud_from_msg(
                                m, fields=('x', 'y', 'target', 'laps'), n=1,
                                field=f'robot{j}/progress')),
                            lambda m, v, j=j: self._put(f'progress{j}', v))
             self.subscribe(PointCloud2, self.robot_topic(j, 'waypoints'), STATE,
-                           lambda m, j=j: (self._k(m), cv.waypoints_from_msg(
+                           lambda m, j=j: (self.step_of(m), cv.waypoints_from_msg(
                                m, n=self.sizes_of.get(j), field=f'robot{j}/waypoints')),
                            lambda m, v, j=j: self._put_path(j, v))
             self.subscribe(PointCloud2, self.robot_topic(j, 'move_request'), STATE,
-                           lambda m, j=j: (self._k(m), cv.cloud_from_msg(
+                           lambda m, j=j: (self.step_of(m), cv.cloud_from_msg(
                                m, fields=('ux', 'uy'), n=self.sizes_of.get(j),
                                field=f'robot{j}/move_request')),
                            lambda m, v, j=j: self.sizes_of.put(j, v))
             if c.use_speed_profile:
                 self.subscribe(PointCloud2, self.robot_topic(j, 'speed_profile'), STATE,
-                               lambda m, j=j: (self._k(m), cv.cloud_from_msg(
+                               lambda m, j=j: (self.step_of(m), cv.cloud_from_msg(
                                    m, fields=('speed',), field=f'robot{j}/speed_profile')
                                    ['speed']),
                                lambda m, v, j=j: self._put(f'profile{j}', v))
             if self.coverage:
                 self.subscribe(PointCloud2, self.robot_topic(j, 'estimate'), STATE,
-                               lambda m, j=j: (self._k(m), basis_values(
+                               lambda m, j=j: (self.step_of(m), basis_values(
                                    m, self.centres, 'a_hat', f'robot{j}/estimate')),
                                lambda m, v, j=j: self._put(f'estimate{j}', v))
         self.pub_zones = self.create_publisher(PointCloud2, 'zones', LATCHED)
@@ -233,9 +233,6 @@ class CollisionArbiterNode(InfopathNode):
             if min(v['rho']) <= 0 or min(v['c']) <= 0:
                 return 'rho, c: must be > 0 (coverage policies)'
         return None
-
-    def _k(self, msg):
-        return cv.step_of_stamp(msg.header.stamp, epoch_s=self.cfg.epoch_s, dt=self.cfg.dt)
 
     def _put(self, name, value):
         k, v = value

@@ -85,6 +85,7 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter as RosParameter
 from std_msgs.msg import UInt8MultiArray
 
+from .. import conversions as cv
 from ..core.errors import ConfigError
 from ..qos import LATCHED
 
@@ -335,6 +336,10 @@ class InfopathNode(Node):
             return f'{parent}/{name}' if parent else f'/{name}'
         return name
 
+    def step_of(self, msg):
+        """Return the lock-step index ``k`` of a message's stamp ``t = epoch_s + k dt``."""
+        return cv.step_of_stamp(msg.header.stamp, epoch_s=self.cfg.epoch_s, dt=self.cfg.dt)
+
     def robot_topic(self, j, name):
         """Return the topic ``name`` of robot ``j`` (1-based) as seen from this node."""
         if 'robot' in self._specs and j == self.cfg.robot:
@@ -524,8 +529,6 @@ def basis_values(msg, centres, name, field):
     Refuses a cloud of another size or at other points (a different basis
     configuration), and a negative estimate (``a_hat``), naming ``field``.
     """
-    from .. import conversions as cv
-
     d = cv.cloud_from_msg(msg, fields=('x', 'y', name), n=len(centres), field=field)
     if not (np.allclose(d['x'], centres[:, 0], atol=1e-9)
             and np.allclose(d['y'], centres[:, 1], atol=1e-9)):

@@ -137,9 +137,7 @@ class EnvironmentNode(InfopathNode):
             self.pub_z = self.create_publisher(PointCloud2, 'accumulation', STATE)
             for j in range(1, c.n_robots + 1):
                 self.subscribe(PoseStamped, self.robot_topic(j, 'vehicle/pose'), STATE,
-                               lambda m: (cv.step_of_stamp(m.header.stamp,
-                                                           epoch_s=self.cfg.epoch_s,
-                                                           dt=self.cfg.dt),
+                               lambda m: (self.step_of(m),
                                           cv.pose_from_msg(m, field='vehicle/pose')[0][:2]),
                                lambda m, v, j=j: self._on_vehicle(j, v))
             self.enable_checkpoints()

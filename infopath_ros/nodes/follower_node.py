@@ -134,16 +134,16 @@ class FollowerNode(InfopathNode):
         self.pub_vehicle = (self.create_publisher(PoseStamped, 'vehicle/pose', TRACK)
                             if c.backend == 'kinematic' else None)
         self.subscribe(PointCloud2, 'waypoints', STATE,
-                       lambda m: (self._step_of(m), cv.waypoints_from_msg(m, n=self.n)),
+                       lambda m: (self.step_of(m), cv.waypoints_from_msg(m, n=self.n)),
                        self._on_path)
         if c.use_speed_profile:
             self.subscribe(PointCloud2, 'speed_profile', STATE,
-                           lambda m: (self._step_of(m), cv.cloud_from_msg(
+                           lambda m: (self.step_of(m), cv.cloud_from_msg(
                                m, fields=('speed',), n=self.n, field='speed_profile')['speed']),
                            self._on_profile)
         if c.use_arbiter:
             self.subscribe(PointCloud2, 'grant', STATE,
-                           lambda m: (self._step_of(m), cv.cloud_from_msg(
+                           lambda m: (self.step_of(m), cv.cloud_from_msg(
                                m, fields=('flight_s',), n=1, field='grant')['flight_s'][0]),
                            self._on_grant)
         self.pose_seen = None
@@ -180,9 +180,6 @@ class FollowerNode(InfopathNode):
         self._silent = False
         self._publish_state()
         self._try_advance()
-
-    def _step_of(self, msg):
-        return cv.step_of_stamp(msg.header.stamp, epoch_s=self.cfg.epoch_s, dt=self.cfg.dt)
 
     # -- inputs ---------------------------------------------------------------------------
     def _on_path(self, msg, value):

@@ -156,7 +156,7 @@ class PathControllerNode(InfopathNode):
         if c.collision:
             self.pub_request = self.create_publisher(PointCloud2, 'move_request', STATE)
             self.subscribe(PointCloud2, 'move_reply', STATE,
-                           lambda msg: (self._k(msg), cv.cloud_from_msg(
+                           lambda msg: (self.step_of(msg), cv.cloud_from_msg(
                                msg, fields=('stopped',), n=self.n,
                                field='move_reply')['stopped']),
                            self._on_reply)
@@ -165,36 +165,36 @@ class PathControllerNode(InfopathNode):
             self.pub_proposal = self.create_publisher(PointCloud2, 'proposal', STATE)
             for j in range(1, c.n_robots + 1):
                 self.subscribe(PointCloud2, self.robot_topic(j, 'proposal'), STATE,
-                               lambda msg, j=j: (self._k(msg), _proposal(msg, j)),
+                               lambda msg, j=j: (self.step_of(msg), _proposal(msg, j)),
                                lambda msg, v, j=j: self._on_guard_msg('prop', j, v))
                 self.subscribe(PointCloud2, self.robot_topic(j, 'guard'), STATE,
-                               lambda msg, j=j: (self._k(msg), cv.cloud_from_msg(
+                               lambda msg, j=j: (self.step_of(msg), cv.cloud_from_msg(
                                    msg, fields=('round', 'bad', 'active'),
                                    n=len(self.pois), field=f'robot{j}/guard')),
                                lambda msg, v, j=j: self._on_guard_msg('verdict', j, v))
         for j in range(1, c.n_robots + 1):
             self.subscribe(PointCloud2, self.robot_topic(j, 'progress'), STATE,
-                           lambda msg, j=j: (self._k(msg), cv.cloud_from_msg(
+                           lambda msg, j=j: (self.step_of(msg), cv.cloud_from_msg(
                                msg, fields=('laps', 'target'), n=1,
                                field=f'robot{j}/progress')),
                            lambda msg, v, j=j: self._on_progress(j, v))
             if j != self.r:
                 self.subscribe(PointCloud2, self.robot_topic(j, 'waypoints'), STATE,
-                               lambda msg, j=j: (self._k(msg), cv.waypoints_from_msg(
+                               lambda msg, j=j: (self.step_of(msg), cv.waypoints_from_msg(
                                    msg, field=f'robot{j}/waypoints')),
                                lambda msg, v, j=j: self._put(f'path{j}', v))
         self.subscribe(PointCloud2, 'estimate', STATE,
-                       lambda msg: (self._k(msg), basis_values(
+                       lambda msg: (self.step_of(msg), basis_values(
                            msg, self.basis.centres, 'a_hat', 'estimate')),
                        lambda msg, v: self._put('estimate', v))
         if c.use_speed_profile:
             self.subscribe(PointCloud2, 'speed_profile', STATE,
-                           lambda msg: (self._k(msg), cv.cloud_from_msg(
+                           lambda msg: (self.step_of(msg), cv.cloud_from_msg(
                                msg, fields=('speed',), n=self.n, field='speed_profile')['speed']),
                            lambda msg, v: self._put('profile', v))
         if c.persistent:
             self.subscribe(PointCloud2, 'margin_gradient', STATE,
-                           lambda msg: (self._k(msg), self._gradient(msg)),
+                           lambda msg: (self.step_of(msg), self._gradient(msg)),
                            lambda msg, v: self._put('gradient', v))
         self.store.put(f'path{self.r}', 0, self.path)
         self.enable_checkpoints()
@@ -240,9 +240,6 @@ class PathControllerNode(InfopathNode):
         return None
 
     # -- inputs ---------------------------------------------------------------------------
-    def _k(self, msg):
-        return cv.step_of_stamp(msg.header.stamp, epoch_s=self.cfg.epoch_s, dt=self.cfg.dt)
-
     def _gradient(self, msg):
         d = cv.cloud_from_msg(msg, fields=('dS_dx', 'dS_dy'), n=self.n,
                               field='margin_gradient')

@@ -120,15 +120,15 @@ class PersistentNode(InfopathNode):
         self.pub_guard = self.create_publisher(PointCloud2, 'guard', STATE)
         for j in range(1, c.n_robots + 1):
             self.subscribe(PointCloud2, self.robot_topic(j, 'waypoints'), STATE,
-                           lambda msg, j=j: (self._k(msg), cv.waypoints_from_msg(
+                           lambda msg, j=j: (self.step_of(msg), cv.waypoints_from_msg(
                                msg, n=self.sizes_of.get(j), field=f'robot{j}/waypoints')),
                            lambda msg, v, j=j: self._put_path(j, v))
             if c.guard:
                 self.subscribe(PointCloud2, self.robot_topic(j, 'proposal'), STATE,
-                               lambda msg, j=j: (self._k(msg), self._proposal(msg, j)),
+                               lambda msg, j=j: (self.step_of(msg), self._proposal(msg, j)),
                                lambda msg, v, j=j: self.sizes_of.put(j, v))
         self.subscribe(PointCloud2, 'estimate', STATE,
-                       lambda msg: (self._k(msg), basis_values(
+                       lambda msg: (self.step_of(msg), basis_values(
                            msg, self.basis.centres, 'a_hat', 'estimate')),
                        lambda msg, v: self._put('estimate', v))
         self.enable_checkpoints()
@@ -161,9 +161,6 @@ class PersistentNode(InfopathNode):
         return None
 
     # -- inputs ---------------------------------------------------------------------------
-    def _k(self, msg):
-        return cv.step_of_stamp(msg.header.stamp, epoch_s=self.cfg.epoch_s, dt=self.cfg.dt)
-
     def _put(self, name, value):
         k, v = value
         self.store.put(name, k, v)
