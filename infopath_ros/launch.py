@@ -57,6 +57,7 @@ import sys
 import tempfile
 import threading
 import time
+import uuid
 
 from . import params as gp
 from .dds_shm import clean_stale_segments
@@ -197,6 +198,7 @@ def scenario_and_specs(args, run_dir):
     opts = gp.GraphOptions(
         backend=args.backend, sim_time_rate=args.sim_time, epoch_s=epoch,
         duration_s=args.duration, summary_path=os.path.join(run_dir, 'summary.json'),
+        state_dir=os.path.join(run_dir, 'mission_state'), run_id=uuid.uuid4().hex,
         shaping_every=args.shaping_every, resolution=args.resolution,
         mocap_rate_hz=args.mocap_rate, mocap_noise_std_m=args.mocap_noise,
         mocap_latency_s=args.mocap_latency, markers=not args.no_markers)

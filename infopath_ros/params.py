@@ -115,6 +115,9 @@ class GraphOptions:
         Per robot, added to its safety radius in the collision arbiter (map units): how
         far its vehicle may be from its lock-step position; None: 0. The mission still
         checks the scenario's safety radii.
+    state_dir, run_id : str
+        Where the mission keeps its state for a restart, and this run's id
+        (``mission_node``); '' = no state.
 
     """
 
@@ -133,6 +136,8 @@ class GraphOptions:
     markers: bool = True
     smooth_steps: object = None
     tracking_margin: object = None
+    state_dir: str = ''
+    run_id: str = ''
 
 
 def _flat(points):
@@ -257,7 +262,7 @@ def build_graph(scenario, options=None):
         team, **(clocked if o.duration_s > 0 else {}), n_robots=N,
         learning_laps=int(sc.learning_laps),
         shaping_steps=int(sc.shaping_steps), duration_s=float(o.duration_s),
-        summary_path=str(o.summary_path),
+        summary_path=str(o.summary_path), state_dir=str(o.state_dir), run_id=str(o.run_id),
         safety_radii=_floats(coll.safety_radius) if coll is not None else [0.0],
         pose_topic='vehicle/pose' if o.backend == 'kinematic' else 'mocap/pose',
         persistent=pers is not None, track_setpoints=o.backend != 'kinematic',

@@ -176,6 +176,25 @@ def _kill_after_checkpoint(name, k_min=120, timeout_s=120.0):
     return fault
 
 
+def _kill_when_the_mission_state_reaches(state_file, k_min, timeout_s=200.0):
+    """Return a fault that SIGKILLs once the mission's state file says step >= ``k_min``."""
+    def fault(pid):
+        end = time.monotonic() + timeout_s
+        k = -1
+        while time.monotonic() < end:
+            try:
+                with np.load(state_file) as z:
+                    k = int(z['kp'])
+            except (OSError, ValueError, KeyError, EOFError):
+                pass
+            if k >= k_min:
+                os.kill(pid, signal.SIGKILL)
+                return
+            time.sleep(0.05)
+        raise AssertionError(f'the mission state never reached step {k_min} (last {k})')
+    return fault
+
+
 def _run_with_a_fault(tmp_path, name, fault, *, sets=None, delay_s=1.0, args=()):
     """
     Run ch. 7 as separate processes and apply ``fault(pid)`` to node ``name``.
@@ -285,6 +304,31 @@ def test_a_killed_robot_node_recovers_from_its_checkpoint(tmp_path, name, sets):
                 in line and name.replace('.', '/') in line]
     assert restored, out[-3000:]
     assert int(restored[0].split('step ')[1].split(':')[0]) >= 100, restored
+
+
+def test_the_team_process_killed_late_carries_on_from_the_missions_files(tmp_path):
+    """
+    ``--compose robot``: SIGKILL the team process after step 1100, ``--respawn 1``.
+
+    The mission dies with the clock, the arbiter, the environment and the mocap relay,
+    and with it every checkpoint it kept. By then the histories no longer hold steps
+    0-99: without its files the mission would count them lost and start its tallies
+    afresh, and the arbiter and environment would wait for ever. The new mission takes
+    its tallies back from ``mission.npz``, serves the kept checkpoints from its files, and
+    the run equals the simulator.
+    """
+    fault = _kill_when_the_mission_state_reaches(tmp_path / 'mission_state' / 'mission.npz',
+                                                 1100)
+    summary, out = _run_with_a_fault(tmp_path, 'mission', fault, delay_s=0.0,
+                                     args=['--respawn', '1', '--compose', 'robot'],
+                                     sets={'phases.shaping_steps': 600})
+    assert 'took back the tallies of step' in out, out[-3000:]
+    took = int(out.split('took back the tallies of step ')[1].split(' ')[0])
+    assert took >= 1100 - 200, took          # its state was at most a period old
+    assert not {'progress', 'pose', 'final'} & set(summary['steps_lost']), summary
+    for name in ('collision_arbiter', 'environment'):
+        assert any('restored from the checkpoint of step' in line and f'[{name}]' in line
+                   for line in out.splitlines()), (name, out[-3000:])
 
 
 def test_composed_graph_agrees_with_the_simulator(tmp_path):

@@ -21,6 +21,7 @@ independently: the basis by its formula (2.28), the adaptation step by solving t
 semi-implicit system directly, the waypoint law with a brute-force Voronoi labelling.
 """
 
+import io
 import itertools
 import math
 import time
@@ -50,7 +51,7 @@ from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import PointCloud2
-from std_msgs.msg import Bool, String
+from std_msgs.msg import Bool, String, UInt8MultiArray
 from visualization_msgs.msg import MarkerArray
 
 
@@ -744,6 +745,56 @@ def test_mission_ends_incomplete_when_the_final_state_is_lost(h, tmp_path):
 
     s = json.loads(out.read_text())
     assert not s['complete'] and s['steps_lost'] == {'final': 1}
+
+
+def test_a_restarted_mission_takes_back_its_tallies_and_serves_the_checkpoints(h, tmp_path):
+    """
+    ``state_dir``: a mission started again in the same run carries on where it was.
+
+    Its tallies (steps reached, where shaping began, closest approach, violations) come
+    back from ``mission.npz`` and the checkpoints it kept are served at once; a mission
+    of another ``run_id`` takes nothing and removes what it found.
+    """
+    state = tmp_path / 'state'
+    kw = {'n_robots': 2, 'learning_laps': 1, 'shaping_steps': 50, 'safety_radii': [0.3],
+          'state_dir': str(state), 'run_id': 'run-a', 'state_period_s': 0.05,
+          'keep_checkpoints': ['robot1/follower']}
+    node = h.start(MissionNode, **kw)
+    pp = [h.pub(PointCloud2, f'robot{j}/progress', TRACK) for j in (1, 2)]
+    vp = [h.pub(PoseStamped, f'robot{j}/vehicle/pose', TRACK) for j in (1, 2)]
+    gap = {3: 0.4}                                   # closest (and a violation) at step 3
+    for k, laps in enumerate(((0, 0), (1, 0), (1, 1), (1, 1), (1, 1), (1, 1))):
+        for j in (0, 1):
+            pp[j].publish(progress_msg(k, laps[j]))
+            vp[j].publish(cv.pose_to_msg([0.0, gap.get(k, 1.0) * j], stamp=stamp(k)))
+    blob = io.BytesIO()
+    np.savez(blob, k=np.int64(20), pos=np.zeros(2))
+    h.pub(UInt8MultiArray, 'robot1/follower/checkpoint', LATCHED).publish(
+        UInt8MultiArray(data=blob.getvalue()))
+    saved = state / 'checkpoints' / 'robot1__follower.npz'
+
+    def written():
+        if not saved.exists() or not (state / 'mission.npz').exists():
+            return False
+        with np.load(state / 'mission.npz') as z:
+            return int(z['kp']) == 6 and int(z['kpose']) == 6
+    assert h.wait(written), (node.kp, node.kpose)
+    assert saved.read_bytes() == blob.getvalue()
+    h.ex.remove_node(node)
+    node.destroy_node()
+
+    again = h.start(MissionNode, **kw)
+    restores = h.sub(UInt8MultiArray, 'robot1/follower/restore', LATCHED)
+    assert h.wait(lambda: restores and bytes(restores[-1].data) == blob.getvalue())
+    h.spin_for(0.3)                  # the publishers' histories bring steps 0..5 again
+    assert (again.kp, again.kpose, again.shaping_start, again.phase) == (6, 6, 2, 'shaping')
+    assert (again.min_dist, again.min_dist_step, again.violations) == (0.4, 3, 1)
+    h.ex.remove_node(again)
+    again.destroy_node()
+
+    other = h.start(MissionNode, **dict(kw, run_id='run-b'))
+    assert other.kp == 0 and other.shaping_start is None
+    assert not saved.exists() and not (state / 'mission.npz').exists()
 
 
 def test_mission_tracking_error_pairs_each_steps_first_pose_and_setpoint(h):

@@ -38,6 +38,18 @@ for the pose against the robot's lock-step position of step ``k`` (``progress``:
 arbiter plans it to be) is ``plan_offset``; it bounds how far the arbiter's safety
 distances are off for real vehicles (the tracking error plus the setpoint's smoothing).
 
+A restarted mission (``infopath launch --respawn``) carries on from ``state_dir``: every
+``state_period_s`` it writes its tallies (the steps it has reached, the phase and where
+shaping began, closest approach, violations, steps lost, tracking errors) to
+``mission.npz`` and the newest checkpoint it keeps of every node to
+``checkpoints/<node>.npz``, each file replaced atomically, all under this run's
+``run_id``. A mission that finds files of its ``run_id`` takes its tallies back, serves
+the checkpoints on ``<node>/restore`` at once (so nodes restarted with it, e.g. the whole
+team process, recover too), and reads the steps since from the 1000-step histories. Files
+of another run are removed. Without it, a mission restarted after the first 1000 steps
+had lost where shaping began and every tally before. Decision: the tallies are whole
+arrays rewritten each period (a 30-minute 10-robot soak writes under 2 MB).
+
 The mission node decides nothing the robots need: they derive the phase themselves from
 the same ``progress`` messages, so every robot's nodes can run on its own computer.
 """
@@ -46,6 +58,7 @@ import json
 import math
 import os
 import time
+import zipfile
 
 from geometry_msgs.msg import PoseStamped
 import numpy as np
@@ -71,6 +84,14 @@ def _relative_topic(name):
         # rclpy's message draws a caret on further lines: keep the first.
         return f'pose_topic: {str(exc).splitlines()[0].rstrip(": ")} ({name!r})'
     return None
+
+
+def _write_atomic(path, write):
+    """Write ``path`` through ``write(file)`` to a temporary file, then rename it."""
+    tmp = f'{path}.tmp'
+    with open(tmp, 'wb') as f:
+        write(f)
+    os.replace(tmp, path)
 
 
 def _gone(steps, k):
@@ -122,7 +143,16 @@ PARAMS = (
           'of wall time (0: never)', lo=0.0),
     Param('track_setpoints', False, 'Measure the tracking error pose vs setpoint of every '
           'step (vehicles that fly their setpoints: sitl, hardware)'),
+    Param('state_dir', '', "Directory of the mission's state and kept checkpoints, for a "
+          "restarted mission ('' = none)"),
+    Param('run_id', '', 'This run: state of another run_id in state_dir is not taken'),
+    Param('state_period_s', 1.0, 'Write the state every this many seconds [steady s]',
+          lo=0.05, hi=3600.0),
 )
+
+#: The mission's scalar tallies written to ``mission.npz`` (see the module docstring).
+TALLIES = ('kp', 'kpose', 'kprof', 'min_dist', 'min_dist_step', 'violations',
+           'phase_start_uncertain', 't_wall0')
 
 
 class MissionNode(InfopathNode):
@@ -138,6 +168,7 @@ class MissionNode(InfopathNode):
         self.pose_store = StepStore()
         self.kp = 0
         self.kpose = 0
+        self.kprof = 0
         self.shaping_start = None
         self.phase = None
         self.min_dist = np.inf
@@ -155,12 +186,12 @@ class MissionNode(InfopathNode):
         qos = TRACK if c.pose_topic == 'vehicle/pose' else SENSOR
         for j in range(1, self.N + 1):
             self.subscribe(PointCloud2, self.robot_topic(j, 'progress'), TRACK,
-                           lambda m, j=j: (self._k(m), cv.cloud_from_msg(
+                           lambda m, j=j: (self.step_of(m), cv.cloud_from_msg(
                                m, fields=('x', 'y', 'laps'), n=1,
                                field=f'robot{j}/progress')),
                            lambda m, v, j=j: self._on_progress(j, v))
             self.subscribe(PoseStamped, self.robot_topic(j, c.pose_topic), qos,
-                           lambda m: (self._k(m), cv.pose_from_msg(m)[0][:2]),
+                           lambda m: (self.step_of(m), cv.pose_from_msg(m)[0][:2]),
                            lambda m, v, j=j: self._on_pose(j, v))
         self.profiles = {}
         self.accum = {}
@@ -169,24 +200,27 @@ class MissionNode(InfopathNode):
         if c.track_setpoints:
             for j in range(1, self.N + 1):
                 self.subscribe(PoseStamped, self.robot_topic(j, 'setpoint'), COMMAND,
-                               lambda m: (self._k(m), cv.pose_from_msg(m)[0][:2]),
+                               lambda m: (self.step_of(m), cv.pose_from_msg(m)[0][:2]),
                                lambda m, v, j=j: self._on_tracked((j, 'setpoint'), 1, v))
         if c.persistent:
             self.pub_margins = self.create_publisher(Float64MultiArray, 'margins', LATCHED)
             self.pub_margin_true = self.create_publisher(Float64, 'margin_true', LATCHED)
-            self.kprof = 0
             for j in range(1, self.N + 1):
                 self.subscribe(PointCloud2, self.robot_topic(j, 'speed_profile'), STATE,
-                               lambda m, j=j: (self._k(m), _cloud(
+                               lambda m, j=j: (self.step_of(m), _cloud(
                                    m, ('x', 'y', 'speed', 'S_hat'),
                                    f'robot{j}/speed_profile', min_points=3)),
                                lambda m, v, j=j: self._on_profile(j, v))
             self.subscribe(PointCloud2, 'accumulation', STATE,
-                           lambda m: (self._k(m), _cloud(
+                           lambda m: (self.step_of(m), _cloud(
                                m, ('x', 'y', 'phi', 'Z'), 'accumulation', min_points=1)),
                            lambda m, v: self._keep(self.accum, 0, v))
+        self._kept = {}
         self._keep_checkpoints([n for n in c.keep_checkpoints if n])
         self._set_phase('learning')
+        self._restore_files()
+        if c.state_dir:
+            self.create_timer(c.state_period_s, self._write_state, clock=self._steady)
         self.end_timer = self.create_timer(0.05, self._check_end)
         self._logged = (self.t_wall0, 0)
         if c.progress_log_s > 0:
@@ -212,16 +246,13 @@ class MissionNode(InfopathNode):
         self.final_subs = True
         for j in range(1, self.N + 1):
             self.subscribe(PointCloud2, self.robot_topic(j, 'waypoints'), STATE,
-                           lambda m, j=j: (self._k(m), cv.waypoints_from_msg(
+                           lambda m, j=j: (self.step_of(m), cv.waypoints_from_msg(
                                m, field=f'robot{j}/waypoints')),
                            lambda m, v, j=j: self._keep(self.paths, j, v))
             self.subscribe(PointCloud2, self.robot_topic(j, 'estimate'), STATE,
-                           lambda m, j=j: (self._k(m), _cloud(
+                           lambda m, j=j: (self.step_of(m), _cloud(
                                m, ('a_hat',), f'robot{j}/estimate', min_points=1)['a_hat']),
                            lambda m, v, j=j: self._keep(self.estimates, j, v))
-
-    def _k(self, msg):
-        return cv.step_of_stamp(msg.header.stamp, epoch_s=self.cfg.epoch_s, dt=self.cfg.dt)
 
     def _set_phase(self, phase):
         if phase != self.phase:
@@ -239,10 +270,98 @@ class MissionNode(InfopathNode):
         restarted mission gets the newest checkpoints again from the nodes' latched
         ``~/checkpoint``.
         """
+        self._restore_pubs = {}
         for name in names:
             pub = self.create_publisher(UInt8MultiArray, f'{name}/restore', LATCHED)
-            self.create_subscription(UInt8MultiArray, f'{name}/checkpoint', pub.publish,
-                                     LATCHED)
+            self._restore_pubs[name] = pub
+            self.create_subscription(UInt8MultiArray, f'{name}/checkpoint',
+                                     lambda m, name=name, pub=pub: self._on_checkpoint(
+                                         name, pub, m), LATCHED)
+
+    def _on_checkpoint(self, name, pub, msg):
+        pub.publish(msg)
+        if self.cfg.state_dir:
+            self._kept[name] = (bytes(msg.data), True)
+
+    # -- state of a restarted mission -------------------------------------------------------
+    def _state_path(self, *parts):
+        return os.path.join(self.cfg.state_dir, *parts)
+
+    def _checkpoint_file(self, name):
+        return self._state_path('checkpoints', name.replace('/', '__') + '.npz')
+
+    def _write_state(self):
+        """Write the tallies and the newest kept checkpoints (atomically, each file)."""
+        state = {f: np.asarray(getattr(self, f)) for f in TALLIES}
+        state.update(run_id=np.asarray(self.cfg.run_id),
+                     shaping_start=np.int64(-1 if self.shaping_start is None
+                                            else self.shaping_start),
+                     lost_names=np.asarray(list(self.steps_lost), dtype=str),
+                     lost_counts=np.asarray(list(self.steps_lost.values()), dtype=np.int64),
+                     laps_names=np.asarray(list(self.last_laps), dtype=str),
+                     laps_values=np.asarray(list(self.last_laps.values()), dtype=float))
+        for (j, ref), (_, _, errors, _) in self.track.items():
+            state[f'track_{j}_{ref}'] = np.asarray(errors, dtype=float)
+        try:
+            os.makedirs(self._state_path('checkpoints'), exist_ok=True)
+            _write_atomic(self._state_path('mission.npz'), lambda f: np.savez(f, **state))
+            for name, (data, dirty) in list(self._kept.items()):
+                if dirty:
+                    _write_atomic(self._checkpoint_file(name), lambda f: f.write(data))
+                    self._kept[name] = (data, False)
+        except OSError as exc:
+            self.reject('state_dir', ValueError(f'state_dir: cannot write the state ({exc})'))
+
+    def _restore_files(self):
+        """Take back the tallies and serve the checkpoints of this run (module docstring)."""
+        c = self.cfg
+        if not c.state_dir:
+            return
+        path = self._state_path('mission.npz')
+        state = None
+        if os.path.exists(path):
+            try:
+                with np.load(path, allow_pickle=False) as z:
+                    state = {n: z[n] for n in z.files}
+                if c.run_id == '' or str(state['run_id']) != c.run_id:
+                    state = None
+            except (ValueError, OSError, KeyError, EOFError, zipfile.BadZipFile) as exc:
+                self.get_logger().warning(f'state_dir: {path} is not a mission state '
+                                          f'({exc}); starting afresh')
+                state = None
+        if state is None:
+            # A fresh run: whatever another run left here is never taken.
+            kept = self._state_path('checkpoints')
+            for name in os.listdir(kept) if os.path.isdir(kept) else []:
+                os.remove(os.path.join(kept, name))
+            if os.path.exists(path):
+                os.remove(path)
+            return
+        for f in TALLIES:
+            setattr(self, f, state[f].item())
+        k0 = int(state['shaping_start'])
+        self.shaping_start = None if k0 < 0 else k0
+        self.steps_lost = dict(zip(state['lost_names'].tolist(),
+                                   state['lost_counts'].tolist()))
+        self.last_laps = dict(zip(state['laps_names'].tolist(),
+                                  state['laps_values'].tolist()))
+        for (j, ref), entry in self.track.items():
+            entry[2].extend(state.get(f'track_{j}_{ref}', np.zeros(0)).tolist())
+        served = []
+        for name, pub in self._restore_pubs.items():
+            try:
+                with open(self._checkpoint_file(name), 'rb') as f:
+                    data = f.read()
+            except OSError:
+                continue
+            self._kept[name] = (data, False)
+            pub.publish(UInt8MultiArray(data=data))
+            served.append(name)
+        if self.shaping_start is not None:
+            self._set_phase('shaping')
+        self.get_logger().warning(
+            f'a run in progress: took back the tallies of step {self.kp} (phase {self.phase})'
+            f' and served {len(served)} checkpoints from {c.state_dir}')
 
     def _log_progress(self):
         # A run that is slow and one that is stuck look alike in a log without this line.
@@ -495,10 +614,8 @@ class MissionNode(InfopathNode):
         if self.cfg.summary_path:
             d = os.path.dirname(os.path.abspath(self.cfg.summary_path))
             os.makedirs(d, exist_ok=True)
-            tmp = self.cfg.summary_path + '.tmp'
-            with open(tmp, 'w') as f:
-                json.dump(summary, f, indent=1)
-            os.replace(tmp, self.cfg.summary_path)
+            _write_atomic(self.cfg.summary_path,
+                          lambda f: f.write(json.dumps(summary, indent=1).encode()))
         self.get_logger().info(f'mission {"complete" if complete else "ended"} at step '
                                f'{kf if complete else self.kp}; closest approach '
                                f'{self.min_dist:.4f} m, {self.violations} safety violations')
