@@ -55,6 +55,12 @@ phase changes without notice, and a prediction that turns out wrong is a dead st
 again (measured: 0.14 m overshoot at such a stop, against 0.025 m of offset saved). The
 past positions are not checkpointed; a restored follower starts them at its restored
 position.
+
+Topics (relative; robot namespace): publishes ``progress`` (PointCloud2, one point:
+``x, y`` [m], ``target`` (waypoint index), ``reached`` (waypoints reached, counts laps),
+``laps``), ``setpoint`` (PoseStamped), ``vehicle/pose``
+(kinematic only); reads ``path``, ``speed_profile`` (optional), ``grant`` (optional),
+``mocap/pose`` and ``engaged`` (std_msgs/Bool; mavlink only).
 """
 
 import collections
