@@ -795,6 +795,15 @@ def test_a_restarted_mission_takes_back_its_tallies_and_serves_the_checkpoints(h
     other = h.start(MissionNode, **dict(kw, run_id='run-b'))
     assert other.kp == 0 and other.shaping_start is None
     assert not saved.exists() and not (state / 'mission.npz').exists()
+    h.ex.remove_node(other)
+    other.destroy_node()
+    # Not a mission state (a truncated file, another npz): a fresh start, no traceback.
+    for bad in (b'PK\x03\x04 truncated', blob.getvalue()):
+        (state / 'mission.npz').write_bytes(bad)
+        fresh = h.start(MissionNode, **kw)
+        assert fresh.kp == 0 and not (state / 'mission.npz').exists()
+        h.ex.remove_node(fresh)
+        fresh.destroy_node()
 
 
 def test_mission_tracking_error_pairs_each_steps_first_pose_and_setpoint(h):

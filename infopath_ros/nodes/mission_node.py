@@ -35,8 +35,8 @@ horizontal distance between the pose of step ``k`` (``pose_topic``: the mocap po
 vehicle when the setpoint of step ``k`` reached it) and the setpoint of step ``k``, in map
 units; the summary gives its p50, p99 and max per robot (``tracking_error``). The same
 for the pose against the robot's lock-step position of step ``k`` (``progress``: where the
-arbiter plans it to be) is ``plan_offset``; it bounds how far the arbiter's safety
-distances are off for real vehicles (the tracking error plus the setpoint's smoothing).
+arbiter plans it to be) is ``plan_offset``: how far real vehicles are from where the
+arbiter's safety distances hold (the tracking error plus the setpoint's smoothing).
 
 A restarted mission (``infopath launch --respawn``) carries on from ``state_dir``: every
 ``state_period_s`` it writes its tallies (the steps it has reached, the phase and where
@@ -153,6 +153,9 @@ PARAMS = (
 #: The mission's scalar tallies written to ``mission.npz`` (see the module docstring).
 TALLIES = ('kp', 'kpose', 'kprof', 'min_dist', 'min_dist_step', 'violations',
            'phase_start_uncertain', 't_wall0')
+#: And the rest of ``mission.npz`` (the tracking errors, ``track_<r>_<ref>``, may be absent).
+STATE_KEYS = ('run_id', 'shaping_start', 'lost_names', 'lost_counts', 'laps_names',
+              'laps_values')
 
 
 class MissionNode(InfopathNode):
@@ -323,6 +326,9 @@ class MissionNode(InfopathNode):
             try:
                 with np.load(path, allow_pickle=False) as z:
                     state = {n: z[n] for n in z.files}
+                absent = set(TALLIES + STATE_KEYS) - set(state)
+                if absent:
+                    raise KeyError(f'no {sorted(absent)}')
                 if c.run_id == '' or str(state['run_id']) != c.run_id:
                     state = None
             except (ValueError, OSError, KeyError, EOFError, zipfile.BadZipFile) as exc:
