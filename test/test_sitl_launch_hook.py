@@ -175,11 +175,12 @@ def test_truth_publishes_the_true_pose_on_each_setpoint_step():
         rclpy.try_shutdown()
 
 
-def sitl_launch(out, *, first_instance, rate, shaping_steps):
+def sitl_launch(out, *, first_instance, rate, shaping_steps, learning_laps=1):
     """Return the command line of ch. 7 on SITL vehicles at ``rate`` x the thesis's speed."""
     return [sys.executable, '-m', 'infopath_ros.launch', CH7, '--backend', 'sitl',
             '--sim-time', str(rate), '--compose', 'robot',
             '--set', f'phases.shaping_steps={shaping_steps}',
+            '--set', f'phases.learning_laps={learning_laps}',
             '--sitl-first-instance', str(first_instance), '--no-markers', '--out', str(out),
             '--timeout', '240']
 
@@ -233,7 +234,9 @@ def test_a_cut_vehicle_link_is_noticed_held_and_healed(tmp_path):
     from infopath_ros.qos import LATCHED
 
     out = tmp_path / 'run'
-    cmd = sitl_launch(out, first_instance=60 + os.getpid() % 40, rate=0.1, shaping_steps=10)
+    # Shaping from step 0 (no learning lap: 60 s less): 100 steps, 10 s of flight at 0.1.
+    cmd = sitl_launch(out, first_instance=60 + os.getpid() % 40, rate=0.1, shaping_steps=100,
+                      learning_laps=0)
     proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
                             text=True)
     ctx = rclpy.Context()
@@ -257,7 +260,7 @@ def test_a_cut_vehicle_link_is_noticed_held_and_healed(tmp_path):
 
         assert spin_until(lambda: ('engaged', True) in [(t, v) for _, t, v in events], 120), \
             events
-        spin_until(lambda: False, 3.0)                      # flying the learning lap
+        spin_until(lambda: False, 3.0)                      # flying
         t_cut = time.monotonic()
         radio.publish(Int32MultiArray(data=[2, 0]))
         assert spin_until(lambda: any(t == 'link_ok' and not v and at > t_cut
