@@ -49,7 +49,8 @@ def _args(**kw):
 
 def test_settings_from_the_launcher_options():
     assert sitl_settings(_args()) == {'scale': 1.0, 'altitude_m': 1.0, 'first_instance': 0,
-                                      'accel': 1.5, 'tracking_error': 0.03}
+                                      'accel': 1.5, 'tracking_error': 0.03, 'rate': 1.0}
+    assert sitl_settings(_args(sim_time=0.1))['rate'] == 0.1
     got = sitl_settings(_args(sitl_scale=3.0, sitl_first_instance=12))
     assert got['scale'] == 3.0 and got['first_instance'] == 12
     for name, bad in (('sitl_scale', float('nan')), ('sitl_altitude', -1.0),

@@ -138,7 +138,7 @@ class MavlinkBridgeNode(InfopathNode):
     def _on_setpoint(self, msg, value):
         pos, yaw, _ = value
         self.link.set_setpoint(pos[:2], yaw, self._now(),
-                               stamp=msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9)
+                               stamp=cv.from_stamp(msg.header.stamp))
 
     def _on_mocap(self, msg, value):
         # The vehicle's estimator fuses a vision pose as a measurement of the present, so a

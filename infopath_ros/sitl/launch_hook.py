@@ -72,7 +72,8 @@ def sitl_settings(args):
     Returns
     -------
     dict
-        ``scale``, ``altitude_m``, ``first_instance``, ``accel``, ``tracking_error``.
+        ``scale``, ``altitude_m``, ``first_instance``, ``accel``, ``tracking_error``, and
+        ``rate`` (``--sim-time``, 1.0 without: simulated seconds per real second).
 
     Raises
     ------
@@ -84,7 +85,7 @@ def sitl_settings(args):
     if rate is not None and not 0.0 < rate <= 1.0:
         raise ValueError(f'--backend sitl: --sim-time must be in (0, 1] (a slow-motion '
                          f'flight; the vehicles run in real time), got {rate}')
-    out = {}
+    out = {'rate': 1.0 if rate is None else float(rate)}
     for key, option, default, lo, hi in (
             ('scale', 'sitl_scale', 1.0, 1e-3, 1e4),
             ('altitude_m', 'sitl_altitude', 1.0, 0.1, 500.0),
@@ -137,7 +138,7 @@ def tracking_settings(scenario, args):
     from ..core.paths import trailing_mean_offset_bound
 
     cfg = sitl_settings(args)
-    rate = 1.0 if args.sim_time is None else float(args.sim_time)
+    rate = cfg['rate']
     pers = getattr(scenario, 'persistent', None)
     fastest = np.broadcast_to(pers.v_max if pers is not None else scenario.speeds,
                               (scenario.n_robots,))
@@ -240,7 +241,7 @@ def launch_sitl_hook(args, specs, run_dir):
     if not followers or any(s.parameters.get('backend') != 'mavlink' for s in followers):
         raise RuntimeError('--backend sitl needs followers on the mavlink backend')
     n = len(followers)
-    rate = 1.0 if args.sim_time is None else float(args.sim_time)
+    rate = cfg['rate']
     first = cfg['first_instance']
     p0 = followers[0].parameters
     starts = []
