@@ -48,6 +48,18 @@ Rules it follows (PX4's, §5 of the contract):
   of its second difference (measured: a vehicle fed arrival-time differences ran 0.18 m
   ahead of its setpoint at twice its speed). Without the acceleration term a 0.5 m/s,
   1 m circle is flown 0.16 m too wide (the velocity loop's lag turns the velocity late).
+* **Streams.** PX4 sends about 390 messages a second on its onboard link (section 3 of
+  the contract); the bridge reads four of them (HEARTBEAT, LOCAL_POSITION_NED,
+  ATTITUDE_QUATERNION, SYS_STATUS, besides the COMMAND_ACKs). With ``quiet_streams`` it
+  switches the others in :data:`~infopath_ros.mavlink_link.PX4_ONBOARD_STREAMS` off
+  with ``MAV_CMD_SET_MESSAGE_INTERVAL(id, -1)`` each time the link comes up, as MAVROS
+  and MAVSDK set the rates of what they read; decoding what nobody reads was the
+  largest part of a bridge's CPU and building it the largest part of a simulated
+  vehicle's (measured: ``bench/bench_bridge.py``). The commands are not waited for (a
+  vehicle that refuses one keeps that stream, which costs CPU, not safety); if a
+  switched-off stream still arrives more than a second later (a lost command, a vehicle
+  rebooted inside the link timeout), they are sent again, the wait doubling up to
+  ``max_backoff_s``.
 * **Vision.** The mocap pose goes out as VISION_POSITION_ESTIMATE (PX4's EKF2 fuses
   external vision, not ATT_POS_MOCAP), stamped with the pose's own time, only while the
   pose is fresher than ``vision_timeout_s`` (a stale pose is worse than none).
@@ -67,7 +79,7 @@ import numpy as np
 
 from .core import frames
 from .mavlink_link import Codec, mavlink as M, open_link, parse_connection_string, \
-    px4_mode_name, PX4_MODES
+    px4_mode_name, PX4_MODES, PX4_ONBOARD_STREAMS
 
 __all__ = ['BridgeLink', 'Odometry', 'TYPE_MASK_POS_VEL_ACC_YAW']
 
@@ -76,6 +88,12 @@ TYPE_MASK_POS_VEL_ACC_YAW = 2048
 
 _CMD_ARM = M.MAV_CMD_COMPONENT_ARM_DISARM
 _CMD_MODE = M.MAV_CMD_DO_SET_MODE
+
+#: What :class:`BridgeLink` reads of the vehicle's streams (HEARTBEAT is not a stream).
+READ_STREAMS = ('LOCAL_POSITION_NED', 'ATTITUDE_QUATERNION', 'SYS_STATUS')
+#: The message ids ``quiet_streams`` switches off: the onboard streams nobody reads here.
+QUIET_STREAM_IDS = frozenset(getattr(M, f'MAVLINK_MSG_ID_{name}')
+                             for name in PX4_ONBOARD_STREAMS if name not in READ_STREAMS)
 
 
 @dataclass
@@ -215,6 +233,9 @@ class BridgeLink:
         Clips of the feed-forwards [m/s, m/s^2] (a jump of the setpoint is not a velocity).
     engage : bool
         Arm and enter offboard automatically.
+    quiet_streams : bool
+        Switch off the vehicle's onboard streams the bridge does not read (see the module
+        docstring).
     source_system, source_component : int
         Our ids (default: the target's system, MAV_COMP_ID_ONBOARD_COMPUTER 191).
 
@@ -224,7 +245,8 @@ class BridgeLink:
                  vision_rate_hz=30.0, link_timeout_s=1.0, altitude_m=1.5, scale=1.0,
                  warmup_s=1.3, ack_timeout_s=0.3, max_backoff_s=2.0, ff_timeout_s=0.2,
                  vision_timeout_s=0.2, max_ff_speed=5.0, max_ff_accel=3.0, engage=True,
-                 source_system=None, source_component=191, stamp_rate=None):
+                 source_system=None, source_component=191, stamp_rate=None,
+                 quiet_streams=True):
         checks = (('target_sysid', target_sysid, 1 <= int(target_sysid) <= 255, '1..255'),
                   ('setpoint_rate_hz', setpoint_rate_hz, 20.0 <= setpoint_rate_hz <= 500.0,
                    'in [20, 500] Hz (PX4 wants > 2 Hz; the bridge promises >= 20)'),
@@ -266,6 +288,7 @@ class BridgeLink:
         self.max_ff_speed = float(max_ff_speed)
         self.max_ff_accel = float(max_ff_accel)
         self.engage = bool(engage)
+        self.quiet_streams = bool(quiet_streams)
         src = self.target if source_system is None else int(source_system)
         self.codec = Codec(src, int(source_component), signing_key=signing_key)
         self.transport = (_SerialTransport(url) if spec.kind == 'serial'
@@ -273,7 +296,7 @@ class BridgeLink:
         self.stats = {'datagrams': 0, 'messages': 0, 'malformed': 0, 'foreign': 0,
                       'setpoints_sent': 0, 'vision_sent': 0, 'commands_sent': 0,
                       'acks': 0, 'refused': 0, 'link_losses': 0, 'engaged': 0,
-                      'vision_stale': 0}
+                      'vision_stale': 0, 'stream_commands': 0, 'unread': 0}
         self.last_heartbeat = None
         self.link_ok = False
         self.armed = False
@@ -294,6 +317,9 @@ class BridgeLink:
         self._pending = None     # (command, deadline)
         self._next_try = -math.inf
         self._backoff = self.ack_timeout_s
+        self._quiet_due = None   # when to (re)send the stream switch-offs; None: not due
+        self._quiet_check = math.inf   # an unread stream after this means: send again
+        self._quiet_wait = 1.0
         self.events = []
 
     # ------------------------------------------------------------------ properties
@@ -417,11 +443,21 @@ class BridgeLink:
         kind = msg.get_type()
         if msg.get_srcComponent() == 1 and self.link_ok:
             self.last_heartbeat = now   # any message of the autopilot: the link is alive
+        if msg.get_msgId() in QUIET_STREAM_IDS:
+            self.stats['unread'] += 1
+            if self.quiet_streams and now > self._quiet_check:
+                # Still streaming a second after the switch-off: send it again, later.
+                self._quiet_check = math.inf
+                self._quiet_due = now + self._quiet_wait
+                self._quiet_wait = min(2.0 * self._quiet_wait, self.max_backoff_s)
+            return
         if kind == 'HEARTBEAT':
             if msg.get_srcComponent() != 1 or msg.autopilot == M.MAV_AUTOPILOT_INVALID:
                 return
             if not self.link_ok:
                 self.events.append((now, 'link up'))
+                self._quiet_due = now
+                self._quiet_wait = 1.0
             self.last_heartbeat = now
             self.link_ok = True
             self.armed = bool(msg.base_mode & M.MAV_MODE_FLAG_SAFETY_ARMED)
@@ -503,6 +539,15 @@ class BridgeLink:
                 self._send_vision()
             else:
                 self.stats['vision_stale'] += 1
+        if self.quiet_streams and self.link_ok and self._quiet_due is not None \
+                and now >= self._quiet_due:
+            self._quiet_due = None
+            self._quiet_check = now + 1.0
+            for msg_id in sorted(QUIET_STREAM_IDS):
+                if self._send(M.MAVLink_command_long_message(
+                        self.target, 1, M.MAV_CMD_SET_MESSAGE_INTERVAL, 0, msg_id, -1.0,
+                        0.0, 0.0, 0.0, 0.0, 0.0)):
+                    self.stats['stream_commands'] += 1
         if self.engage:
             self._engage(now)
 

@@ -39,7 +39,8 @@ from pymavlink.dialects.v20 import common as mavlink
 
 __all__ = ['mavlink', 'LinkSpec', 'parse_connection_string', 'open_link', 'Codec',
            'load_signing_key', 'setup_signing', 'signing_timestamp', 'PX4_MODES',
-           'px4_custom_mode', 'px4_mode_name', 'px4_mode_from_custom']
+           'px4_custom_mode', 'px4_mode_name', 'px4_mode_from_custom',
+           'PX4_ONBOARD_STREAMS']
 
 #: PX4 ``main_mode``/``sub_mode`` pairs (``px4_custom_mode.h``) by the name QGC shows.
 PX4_MODES = {
@@ -50,6 +51,24 @@ PX4_MODES = {
     'ACRO': (5, 0), 'OFFBOARD': (6, 0), 'STABILIZED': (7, 0),
 }
 _MODE_BY_PAIR = {v: k for k, v in PX4_MODES.items()}
+
+#: The messages PX4 streams by default on its onboard (API) link, 14580+i
+#: (``configure_streams_to_default()``, PX4_MAVLINK.md section 3), those of pymavlink's
+#: common dialect. A companion computer switches off what it does not read with
+#: ``MAV_CMD_SET_MESSAGE_INTERVAL(id, -1)``, as MAVROS and MAVSDK set the rates of theirs.
+PX4_ONBOARD_STREAMS = (
+    'TIMESYNC', 'CAMERA_TRIGGER', 'HIGHRES_IMU', 'LOCAL_POSITION_NED', 'ATTITUDE',
+    'ALTITUDE', 'DISTANCE_SENSOR', 'MOUNT_ORIENTATION', 'OBSTACLE_DISTANCE', 'ODOMETRY',
+    'ADSB_VEHICLE', 'ATTITUDE_QUATERNION', 'ATTITUDE_TARGET', 'BATTERY_STATUS',
+    'EFI_STATUS', 'ESTIMATOR_STATUS', 'EXTENDED_SYS_STATE', 'GIMBAL_DEVICE_ATTITUDE_STATUS',
+    'GIMBAL_MANAGER_STATUS', 'GIMBAL_DEVICE_SET_ATTITUDE', 'GLOBAL_POSITION_INT',
+    'GPS2_RAW', 'GPS_GLOBAL_ORIGIN', 'GPS_RAW_INT', 'GPS_STATUS', 'HOME_POSITION',
+    'HYGROMETER_SENSOR', 'NAV_CONTROLLER_OUTPUT', 'OPEN_DRONE_ID_LOCATION',
+    'OPTICAL_FLOW_RAD', 'ORBIT_EXECUTION_STATUS', 'PING', 'POSITION_TARGET_GLOBAL_INT',
+    'POSITION_TARGET_LOCAL_NED', 'RAW_RPM', 'RC_CHANNELS', 'SCALED_PRESSURE',
+    'SERVO_OUTPUT_RAW', 'SYS_STATUS', 'SYSTEM_TIME', 'VFR_HUD', 'VIBRATION', 'WIND_COV',
+    'DEBUG', 'DEBUG_VECT', 'NAMED_VALUE_FLOAT',
+)
 
 # 2015-01-01T00:00:00Z, the signing epoch, in Unix seconds.
 _SIGNING_EPOCH_S = 1420070400

@@ -378,3 +378,62 @@ def test_repeated_setpoints_keep_the_feedforward_velocity_true(pair):
     # And while holding past the feed-forward timeout, no velocity is commanded.
     b.set_setpoint([0.03, 0.0], 0.0, 10.40)
     np.testing.assert_allclose(b.velocity_feedforward(10.40), 0.0)
+
+
+def _received_types(pair, seconds, each=None):
+    """Run ``seconds`` and return the types of the vehicle's messages the bridge decoded."""
+    seen = []
+    handle = pair.b._handle
+
+    def spy(msg, now):
+        seen.append(msg.get_type())
+        return handle(msg, now)
+
+    pair.b._handle = spy
+    try:
+        pair.run(seconds, each=each)
+    finally:
+        pair.b._handle = handle
+    return seen
+
+
+def test_unread_streams_are_switched_off_at_link_up_and_again_after_a_reboot():
+    from collections import Counter
+
+    from infopath_ros.mavlink_bridge import QUIET_STREAM_IDS, READ_STREAMS
+
+    kept = set(READ_STREAMS) | {'HEARTBEAT', 'COMMAND_ACK'}
+    loud = Pair(quiet_streams=False)
+    quiet = Pair()
+    try:
+        # Without it: PX4's whole onboard set, ~390 messages a second, most unread.
+        before = Counter(_received_types(loud, 2.0))
+        assert sum(before.values()) / 2.0 > 300
+        assert {'ATTITUDE', 'HIGHRES_IMU', 'GLOBAL_POSITION_INT'} <= set(before)
+        assert loud.b.stats['stream_commands'] == 0
+        # With it: after link-up only what the bridge reads still comes, at PX4's rates.
+        quiet.run(1.0)
+        assert quiet.b.link_ok
+        assert quiet.b.stats['stream_commands'] == len(QUIET_STREAM_IDS)
+        after = Counter(_received_types(quiet, 2.0))
+        assert set(after) <= kept, set(after) - kept
+        assert after['LOCAL_POSITION_NED'] / 2.0 == pytest.approx(30.0, abs=2.0)
+        assert after['ATTITUDE_QUATERNION'] / 2.0 == pytest.approx(50.0, abs=2.0)
+        # The vehicle says so (MAV_CMD_GET_MESSAGE_INTERVAL's state, independent of us).
+        api = quiet.v.links[0]
+        assert api.name == 'api' and api.streams[mav.MAVLINK_MSG_ID_ATTITUDE][0] is None
+        assert all(api.streams[i][0] is None for i in QUIET_STREAM_IDS if i in api.streams)
+        # A reboot inside the link timeout (the streams never stop): the bridge notices
+        # the unread streams a second later and sends the switch-offs again.
+        quiet.restart_vehicle()
+        rebooted = Counter(_received_types(quiet, 3.0))
+        assert quiet.b.link_ok and quiet.b.stats['link_losses'] == 0
+        assert quiet.b.stats['stream_commands'] == 2 * len(QUIET_STREAM_IDS)
+        assert set(Counter(_received_types(quiet, 1.0))) <= kept
+        assert 'ATTITUDE' in rebooted
+        # And it still engages and flies as before.
+        took = quiet.until(lambda: quiet.b.offboard_engaged, 6.0, each=_hover(quiet))
+        assert took is not None, quiet.b.events
+    finally:
+        loud.close()
+        quiet.close()

@@ -84,6 +84,8 @@ PARAMS = (
           check=lambda v: None if v == 0 or 1e-3 <= v <= 1e3 else 'must be 0 or in [1e-3, 1e3]'),
     Param('ff_timeout_s', 0.2, 'Setpoints further apart or older than this give no '
           'feed-forward [steady s]', lo=0.01, hi=10.0),
+    Param('quiet_streams', True, "Switch off the vehicle's onboard streams the bridge does "
+          'not read (SET_MESSAGE_INTERVAL -1 at each link-up)'),
 )
 
 
@@ -109,7 +111,8 @@ class MavlinkBridgeNode(InfopathNode):
                                    link_timeout_s=c.link_timeout_s, altitude_m=c.altitude_m,
                                    scale=c.scale, engage=c.engage,
                                    ff_timeout_s=c.ff_timeout_s,
-                                   stamp_rate=c.stamp_rate or None)
+                                   stamp_rate=c.stamp_rate or None,
+                                   quiet_streams=c.quiet_streams)
         except (OSError, ValueError) as exc:
             raise ConfigError('url', c.url, str(exc)) from None
         self.child_frame = f'robot{c.robot}/base_link'
@@ -200,7 +203,7 @@ class MavlinkBridgeNode(InfopathNode):
             self.note('voltage_v', f'{b.voltage_v:.2f}')
         self.note('mocap_too_old', self.stale_mocap)
         for k in ('setpoints_sent', 'vision_sent', 'commands_sent', 'refused',
-                  'link_losses', 'malformed', 'foreign'):
+                  'link_losses', 'malformed', 'foreign', 'stream_commands', 'unread'):
             self.note(k, b.stats[k])
         return {0: OK, 1: WARN, 2: ERROR}[level], message
 
