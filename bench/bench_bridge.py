@@ -17,10 +17,12 @@ Benchmark of the CPU per simulated PX4 vehicle and per MAVLink bridge, as the la
 
 For N vehicles (default cases N = 1 and N = 10) it starts the processes of
 ``infopath launch --backend sitl`` (:mod:`infopath_ros.sitl.launch_hook`): one ``sitl``
-process (:mod:`infopath_ros.sitl.truth_node`: N SimVehicles in real time on one thread
-plus the ``sitl_truth`` node) and one ``mavlink_bridge`` node process per vehicle, at the
-bridge's default rates (50 Hz setpoints, 30 Hz vision, 100 Hz poll), with the launcher's
-argv, instances ``--first-instance ..`` (default 60, bridge ports ``30000 + i``). This
+process (:mod:`infopath_ros.sitl.truth_node`: the ``sitl_truth`` node, and N SimVehicles
+in real time on one thread of its child process, :mod:`infopath_ros.sitl.fleet_process`)
+and one ``mavlink_bridge`` node process per vehicle, at the bridge's default rates (50 Hz
+setpoints, 30 Hz vision, 100 Hz poll; ``--all-streams``: without switching off the
+vehicle's streams it does not read), with the launcher's argv, instances
+``--first-instance ..`` (default 60, bridge ports ``30000 + i``). This
 process stands in for the followers and the mocap: an rclpy node publishes every robot's
 ``setpoint`` (COMMAND, stamped now) at 100 Hz, the point of a slow hover circle (0.2 m
 radius, 10 s period, at 1 m) about the robot's start point, and republishes each true
@@ -35,16 +37,17 @@ When every bridge reports armed in OFFBOARD (or after ``--engage-timeout``; who 
 is printed) it measures for ``--seconds``:
 
 * CPU of each process from ``/proc/<pid>/stat`` (utime + stime) over wall time: the
-  sitl process per vehicle (and its vehicles' thread alone, from
-  ``/proc/<pid>/task/<tid>/stat``), each bridge (mean, max), this feeder, the total, and
-  what the rest of the machine used meanwhile (``/proc/stat`` busy time minus ours);
+  sitl process with its vehicles' child per vehicle (and the child alone), each bridge
+  (mean, max), this feeder, the total, and what the rest of the machine used meanwhile
+  (``/proc/stat`` busy time minus ours);
 * the setpoint and vision rates each bridge achieved (differences of its diagnostics
   counters over the diagnostics stamps) against the configured rates;
 * from the vehicles' side (the sitl process is run through this script, which wraps
   ``truth_node.main`` unchanged and adds a thread printing the vehicles' clock and
-  counters 10 times a second): simulated over wall time, the spread of ``wall - sim``
-  (how late the vehicles' ticks ran), the real-time loop's overruns (> 0.5 s behind),
-  the MAVLink messages each vehicle received per second, armed, mode and true altitude.
+  counters from their shared state 10 times a second): simulated over wall time, the
+  spread of ``wall - sim`` (how late the vehicles' ticks ran), the real-time loop's
+  overruns (> 0.5 s behind), the MAVLink messages each vehicle received per second,
+  armed, mode and true altitude.
 
 Verdict ``real time: yes`` when every bridge stayed engaged with no link loss, achieved
 >= 95 % of both configured rates, no vehicle overran, the tick lag spread stayed
@@ -53,7 +56,7 @@ DDS stays on loopback (ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST) in ROS_DOMAIN_ID
 the environment or derived from the pid. It asserts nothing. Usage::
 
     python bench/bench_bridge.py [--quick] [--cases 1,10] [--seconds S]
-                                 [--first-instance I] [--json FILE]
+                                 [--first-instance I] [--all-streams] [--json FILE]
 """
 
 import os
@@ -95,33 +98,29 @@ def _sitl_child(argv):
     from infopath_ros.sitl import truth_node
 
     made = []
-    make = truth_node.make_vehicles
+    fleet_cls = truth_node.FleetProcess
 
-    def make_and_keep(ns):
-        vehicles = make(ns)
-        made.extend(vehicles)
-        return vehicles
+    def make_and_keep(*args, **kwargs):
+        fleet = fleet_cls(*args, **kwargs)
+        made.append(fleet)
+        return fleet
 
-    truth_node.make_vehicles = make_and_keep
+    truth_node.FleetProcess = make_and_keep
     stop = threading.Event()
 
     def report():
-        fleet_tid = None
         while not stop.wait(REPORT_PERIOD_S):
             if not made:
                 continue
-            if fleet_tid is None:
-                # truth_node runs the vehicles on the thread it names 'sitl-fleet'.
-                fleet_tid = next((t.native_id for t in threading.enumerate()
-                                  if t.name == 'sitl-fleet'), None)
-            # Read without the vehicles' lock: a torn snapshot costs a sample, not the run.
-            vs = list(made)
-            line = {'w': time.monotonic(), 's': min(v.t for v in vs), 'tid': fleet_tid,
-                    'overruns': [v.stats['overruns'] for v in vs],
-                    'rx': [v.stats['messages'] for v in vs],
-                    'fused': [v.stats['vision_fused'] for v in vs],
-                    'armed': [bool(v.armed) for v in vs], 'mode': [v.nav for v in vs],
-                    'z': [round(float(v.true_pose_enu()[0][2]), 3) for v in vs]}
+            fleet = made[0]
+            try:
+                st = fleet.status()
+            except RuntimeError:
+                continue   # the vehicles' process is gone: the run says so
+            line = {'w': time.monotonic(), 's': min(st['t']), 'fleet_pid': fleet.pid,
+                    'overruns': st['overruns'], 'rx': st['messages'],
+                    'fused': st['vision_fused'], 'armed': st['armed'], 'mode': st['mode'],
+                    'z': [round(z, 3) for z in st['z']]}
             sys.stdout.write(json.dumps(line) + '\n')
             sys.stdout.flush()
 
@@ -136,15 +135,10 @@ def _sitl_child(argv):
 _CLK_TCK = os.sysconf('SC_CLK_TCK')
 
 
-def cpu_seconds(pid, tid=None):
-    """
-    Return utime + stime [s] of process ``pid`` from /proc, or None when it is gone.
-
-    All its threads, or only thread ``tid`` (``/proc/<pid>/task/<tid>/stat``).
-    """
-    path = f'/proc/{pid}/stat' if tid is None else f'/proc/{pid}/task/{tid}/stat'
+def cpu_seconds(pid):
+    """Return utime + stime [s] of process ``pid`` (all its threads), or None when gone."""
     try:
-        with open(path) as f:
+        with open(f'/proc/{pid}/stat') as f:
             text = f.read()
     except OSError:
         return None
@@ -336,7 +330,7 @@ def bridge_defaults():
     return d['setpoint_rate_hz'], d['mocap_rate_hz'], d['poll_rate_hz']
 
 
-def run_case(n, *, seconds, first_instance, engage_timeout_s, log_dir):
+def run_case(n, *, seconds, first_instance, engage_timeout_s, log_dir, quiet_streams=True):
     """Start N vehicles and N bridges, feed them, measure; return the row (a dict)."""
     from infopath_ros.sitl import bridge_port
 
@@ -359,7 +353,8 @@ def run_case(n, *, seconds, first_instance, engage_timeout_s, log_dir):
                     '--ros-args', '-r', '__node:=mavlink_bridge', '-r', f'__ns:=/robot{r}']
             for k, v in (('url', f'udpin:127.0.0.1:{ports[r - 1]}'),
                          ('target_sysid', first_instance + r), ('robot', r), ('n_robots', n),
-                         ('altitude_m', ALTITUDE_M), ('scale', 1.0), ('pose_qos', 'sensor')):
+                         ('altitude_m', ALTITUDE_M), ('scale', 1.0), ('pose_qos', 'sensor'),
+                         ('quiet_streams', quiet_streams)):
                 argv += ['-p', f'{k}:={v!r}' if isinstance(v, float) else f'{k}:={v}']
             children.append(Child(f'robot{r}/mavlink_bridge', argv, log_dir))
         t_start = time.monotonic()
@@ -377,17 +372,17 @@ def run_case(n, *, seconds, first_instance, engage_timeout_s, log_dir):
                 print(f'N={n}: {c.name} exited with {c.popen.returncode}:\n{c.tail()}',
                       file=sys.stderr)
         feeder.spin_for(1.0)   # settle: the engage commands and the climb start
-        pids = {c.name: (c.pid, None) for c in children}
-        tid = children[0].lines[-1].get('tid') if children[0].lines else None
-        if tid is not None:
-            pids['fleet'] = (children[0].pid, tid)
-        cpu0 = {k: cpu_seconds(*p) for k, p in pids.items()}
+        pids = {c.name: c.pid for c in children}
+        fleet_pid = children[0].lines[-1].get('fleet_pid') if children[0].lines else None
+        if fleet_pid is not None:
+            pids['fleet'] = fleet_pid
+        cpu0 = {k: cpu_seconds(p) for k, p in pids.items()}
         cpu0['feeder'] = cpu_seconds(os.getpid())
         busy0 = machine_busy_seconds()
         w0, r0, pub0, mc0 = (time.monotonic(), feeder.ros_now(), feeder.published,
                              feeder.mocap_sent)
         feeder.spin_for(seconds)
-        cpu1 = {k: cpu_seconds(*p) for k, p in pids.items()}
+        cpu1 = {k: cpu_seconds(p) for k, p in pids.items()}
         cpu1['feeder'] = cpu_seconds(os.getpid())
         busy1 = machine_busy_seconds()
         w1, r1, pub1, mc1 = (time.monotonic(), feeder.ros_now(), feeder.published,
@@ -426,7 +421,9 @@ def run_case(n, *, seconds, first_instance, engage_timeout_s, log_dir):
     sp = [b['setpoint_hz'] for b in bridges]
     ev = [b['vision_hz'] for b in bridges]
     bcpu = [b['cpu'] for b in bridges]
-    total = cpu['sitl'] + sum(bcpu) + cpu['feeder']
+    # The sitl process's own CPU does not count its child's: the vehicles' process.
+    sitl = cpu['sitl'] + cpu.get('fleet', float('nan'))
+    total = sitl + sum(bcpu) + cpu['feeder']
     checks = {
         'engaged': not not_engaged and all(b['stayed_engaged'] for b in bridges),
         'no_link_loss': all(b['link_losses'] == 0 for b in bridges),
@@ -438,8 +435,8 @@ def run_case(n, *, seconds, first_instance, engage_timeout_s, log_dir):
     return {'n': n, 'seconds': wall, 'first_instance': first_instance,
             'engaged': n - len(not_engaged), 'engage_s': engage_s,
             'configured_hz': {'setpoint': sp_hz, 'vision': ev_hz, 'poll': poll_hz},
-            'cpu_sitl': cpu['sitl'], 'cpu_per_vehicle': cpu['sitl'] / n,
-            'cpu_fleet_thread': cpu.get('fleet', float('nan')),
+            'cpu_sitl': sitl, 'cpu_per_vehicle': sitl / n,
+            'cpu_fleet': cpu.get('fleet', float('nan')), 'cpu_truth': cpu['sitl'],
             'cpu_bridge_mean': sum(bcpu) / n, 'cpu_bridge_max': max(bcpu),
             'cpu_feeder': cpu['feeder'], 'cpu_total': total,
             'cpu_machine': (busy1 - busy0) / wall, 'cpu_others': (busy1 - busy0) / wall - total,
@@ -455,11 +452,11 @@ def print_rows(rows, *, domain):
     c = rows[0]['configured_hz']
     print(f'SITL vehicles + MAVLink bridges as the launcher runs them ({os.cpu_count()} CPUs, '
           f'ROS_DOMAIN_ID {domain}, DDS on loopback, feeder at {FEED_HZ:g} Hz)')
-    print("CPU in % of one core: %/veh the sitl process / N, thread its vehicles' thread / N "
+    print("CPU in % of one core: %/veh the sitl processes / N, fleet the vehicles' process / N "
           '(the rest is sitl_truth and DDS), others the rest of the machine in the window; '
           f'bridge rates in Hz (configured: setpoint {c["setpoint"]:g}, vision '
           f'{c["vision"]:g}); rx, sim/wall, lag, overruns and altitude from the vehicles')
-    print(f'{"N":>3} {"engaged":>7} {"%/veh":>6} {"thread":>6} {"%/bridge":>8} {"max":>5} '
+    print(f'{"N":>3} {"engaged":>7} {"%/veh":>6} {"fleet":>6} {"%/bridge":>8} {"max":>5} '
           f'{"feeder":>6} {"total":>6} {"others":>6} {"sp min":>6} {"sp avg":>6} {"ev min":>6} '
           f'{"ev avg":>6} {"rx/veh":>6} {"sim/wall":>8} {"lag ms":>6} {"ovr":>3} '
           f'{"alt min":>7} {"load":>9} {"RT":>3}')
@@ -468,7 +465,7 @@ def print_rows(rows, *, domain):
         v = r['vehicles']
         rx = sum(v['rx_hz']) / len(v['rx_hz']) if v else nan
         print(f'{r["n"]:>3} {r["engaged"]:>3}/{r["n"]:<3} {100 * r["cpu_per_vehicle"]:>6.1f} '
-              f'{100 * r["cpu_fleet_thread"] / r["n"]:>6.1f} '
+              f'{100 * r["cpu_fleet"] / r["n"]:>6.1f} '
               f'{100 * r["cpu_bridge_mean"]:>8.1f} {100 * r["cpu_bridge_max"]:>5.1f} '
               f'{100 * r["cpu_feeder"]:>6.1f} {100 * r["cpu_total"]:>6.1f} '
               f'{100 * r["cpu_others"]:>6.1f} '
@@ -506,6 +503,8 @@ def main(argv=None):
     ap.add_argument('--engage-timeout', type=float, default=60.0,
                     help='seconds to wait for every bridge to engage (default 60)')
     ap.add_argument('--json', default=None, help='also write the rows to this file')
+    ap.add_argument('--all-streams', action='store_true',
+                    help="bridges with quiet_streams off: the vehicles' whole onboard set")
     args = ap.parse_args(argv)
     try:
         cases = [int(x) for x in args.cases.split(',') if x.strip()]
@@ -530,7 +529,8 @@ def main(argv=None):
         with tempfile.TemporaryDirectory(prefix='bench_bridge_') as log_dir:
             for n in cases:
                 rows.append(run_case(n, seconds=seconds, first_instance=args.first_instance,
-                                     engage_timeout_s=args.engage_timeout, log_dir=log_dir))
+                                     engage_timeout_s=args.engage_timeout, log_dir=log_dir,
+                                     quiet_streams=not args.all_streams))
     except KeyboardInterrupt:
         print('interrupted: every process stopped', file=sys.stderr)
         return 130

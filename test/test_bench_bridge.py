@@ -68,9 +68,9 @@ def test_bench_bridge_quick_one_vehicle(tmp_path):
     assert math.isclose(row['cpu_per_vehicle'], row['cpu_sitl'])
     for key in ('cpu_sitl', 'cpu_bridge_mean', 'cpu_feeder'):
         assert 0.0 < row[key] < os.cpu_count(), (key, row[key])
-    # The vehicles' thread is a part of the sitl process (one clock tick of slack: the two
-    # are read one after the other).
-    assert 0.0 < row['cpu_fleet_thread'] <= row['cpu_sitl'] + 0.01 / row['seconds']
+    # The sitl share is its two processes: sitl_truth and the vehicles' child, each busy.
+    assert row['cpu_fleet'] > 0.0 and row['cpu_truth'] > 0.0, row
+    assert math.isclose(row['cpu_sitl'], row['cpu_fleet'] + row['cpu_truth'])
     assert math.isclose(row['cpu_total'],
                         row['cpu_sitl'] + row['cpu_bridge_mean'] + row['cpu_feeder'])
     assert 4.0 < row['seconds'] < 8.0

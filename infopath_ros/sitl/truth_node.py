@@ -16,7 +16,8 @@
 The ``sitl`` process of ``--backend sitl``: N simulated PX4 vehicles and their true poses.
 
 Runs the vehicles (:class:`~infopath_ros.sitl.SimVehicle`, instances
-``first .. first + N - 1``, real time, one thread) and the ``sitl_truth`` node, which
+``first .. first + N - 1``, real time, one thread of a child process of their own,
+:mod:`~infopath_ros.sitl.fleet_process`) and the ``sitl_truth`` node, which
 publishes each vehicle's true pose as ``robot<r>/vehicle/pose`` (PoseStamped, STATE, ENU,
 frame ``map``: xy in scenario units = metres / ``scale``, z in metres, yaw-only
 orientation). The pose of step ``k`` is published when the follower's ``setpoint`` of
@@ -29,7 +30,8 @@ for.
 The vehicles start on the ground under their robots' start points; each sends to its
 bridge's port (``--bridge-ports``). Fault injection: ``sitl/radio``
 (std_msgs/Int32MultiArray ``[r, 0]`` / ``[r, 1]``, latched) cuts and restores robot
-``r``'s vehicle link both ways.
+``r``'s vehicle link both ways. If the vehicles' process dies, so does this one (exit
+code 1, logged), and the launcher reports it.
 
 Usage: ``python -m infopath_ros.sitl.truth_node --first-instance I --scale S
 --start x1,y1,x2,y2,... --bridge-ports p1,p2,... --epoch E --dt DT [--ros-args ...]``.
@@ -37,9 +39,9 @@ Usage: ``python -m infopath_ros.sitl.truth_node --first-instance I --scale S
 
 import argparse
 import math
-import threading
 
-from .vehicle import _run_loop, SimVehicle
+from .fleet_process import FleetProcess
+from .vehicle import SimVehicle
 from ..core import frames
 from ..core.errors import ConfigError
 
@@ -253,7 +255,7 @@ class TruthPublisher:
 
 
 def main(argv=None):
-    """Run the vehicles and the truth publisher until SIGINT/SIGTERM."""
+    """Run the vehicles (a child process) and the truth publisher until SIGINT/SIGTERM."""
     import signal
     import sys
 
@@ -262,10 +264,11 @@ def main(argv=None):
     from rclpy.signals import SignalHandlerOptions
 
     ns, rest = parse_args(sys.argv[1:] if argv is None else argv)
-    vehicles = make_vehicles(ns)
-    stop = threading.Event()
-    thread = threading.Thread(target=_run_loop, args=(vehicles, 1.0, stop, None),
-                              name='sitl-fleet', daemon=True)
+    try:
+        fleet = FleetProcess(ns)
+    except (OSError, RuntimeError) as exc:
+        print(f'sitl_truth: the vehicles did not start: {exc}', file=sys.stderr)
+        return 1
     rclpy.init(args=['sitl_truth'] + rest, signal_handler_options=SignalHandlerOptions.NO)
     signals = []
     for sig in (signal.SIGINT, signal.SIGTERM):
@@ -275,21 +278,22 @@ def main(argv=None):
     # on the global executor every call, which wakes and rebuilds its wait set each time.
     executor = SingleThreadedExecutor()
     executor.add_node(node)
+    code = 0
     try:
-        TruthPublisher(node, vehicles, scale=ns.scale, epoch_s=ns.epoch, dt=ns.dt)
-        thread.start()
+        TruthPublisher(node, fleet.vehicles, scale=ns.scale, epoch_s=ns.epoch, dt=ns.dt)
         while not signals and rclpy.ok():
             executor.spin_once(timeout_sec=0.1)
+            if not fleet.alive():
+                node.get_logger().fatal(f'the vehicles process exited (code '
+                                        f'{fleet.process.exitcode}): no vehicle flies')
+                code = 1
+                break
     finally:
         executor.shutdown(timeout_sec=1.0)
-        stop.set()
-        if thread.is_alive():
-            thread.join(timeout=5.0)
-        for v in vehicles:
-            v.close()
+        fleet.close()
         node.destroy_node()
         rclpy.try_shutdown()
-    return 0
+    return code
 
 
 if __name__ == '__main__':

@@ -1582,8 +1582,13 @@ SimVehicle._handlers = {
 }
 
 
-def _run_loop(vehicles, speedup, stop, duration_s, *, lockstep=False):
-    """Drive vehicles on one thread: a selector for the sockets, a deadline for the ticks."""
+def _run_loop(vehicles, speedup, stop, duration_s, *, lockstep=False, on_advance=None):
+    """
+    Drive vehicles on one thread: a selector for the sockets, a deadline for the ticks.
+
+    ``on_advance()``, if given, is called after every pass that advanced the simulated
+    clock (the shared-state copy of :mod:`~infopath_ros.sitl.fleet_process`).
+    """
     sel = selectors.DefaultSelector()
     for v in vehicles:
         for link in v.links:
@@ -1592,11 +1597,14 @@ def _run_loop(vehicles, speedup, stop, duration_s, *, lockstep=False):
         t0_wall = time.monotonic()
         t0_sim = min(v.t for v in vehicles)
         dt = min(v.dt for v in vehicles)
+        last_due = None
         while not stop.is_set():
             if lockstep:
                 for v in vehicles:
                     v.poll()
                     v._tick()
+                if on_advance is not None:
+                    on_advance()
                 now_sim = t0_sim + min(v.t - t0_sim for v in vehicles)
                 if duration_s is not None and now_sim - t0_sim >= duration_s:
                     break
@@ -1613,6 +1621,9 @@ def _run_loop(vehicles, speedup, stop, duration_s, *, lockstep=False):
                     v.t = now_sim - dt
                 v.advance_to(now_sim)
             next_due = min(v.t + v.dt for v in vehicles)
+            if on_advance is not None and next_due != last_due:
+                last_due = next_due
+                on_advance()
             timeout = max(0.0, (next_due - now_sim) / speedup)
             for key, _ in sel.select(min(timeout, 0.1)):
                 veh, link = key.data
