@@ -188,8 +188,10 @@ class FleetProcess:
         if reply is None or reply[0] != 'ok':
             self.close()
             if reply is None:
-                raise RuntimeError(f'the vehicles process did not start (exit code '
-                                   f'{self.process.exitcode}, {start_timeout_s:g} s)')
+                code = self.process.exitcode
+                raise RuntimeError('the vehicles process did not start ('
+                                   + (f'no answer in {start_timeout_s:g} s' if code is None
+                                      else f'exit code {code}') + ')')
             kind, text = reply[1], reply[2]
             builtin = getattr(builtins, kind, None)
             if isinstance(builtin, type) and issubclass(builtin, OSError):
