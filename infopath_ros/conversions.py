@@ -124,14 +124,28 @@ def _frame(header, frame_id, field):
                          f'got {header.frame_id!r}')
 
 
-def _yaw_of(q, field):
-    v = np.array([q.w, q.x, q.y, q.z], dtype=float)
-    _finite(v, f'{field}.orientation')
-    norm = float(np.linalg.norm(v))
+def _checked_pose(frame, x, y, z, qw, qx, qy, qz, frame_id, field):
+    """
+    Return ``(position (3,) ndarray, yaw)`` of a pose's fields, checked.
+
+    Scalar maths (a pose is read per message at 100 Hz in several nodes: numpy's
+    per-call cost on 3- and 4-vectors was most of it). The errors name the field as
+    :func:`_finite` does: ``pose.position[1]: must be finite, got nan``.
+    """
+    if frame_id is not None and frame != frame_id:
+        raise ValueError(f'{field}.header.frame_id: expected {frame_id!r}, got {frame!r}')
+    for i, v in enumerate((x, y, z)):
+        if not math.isfinite(v):
+            raise ValueError(f'{field}.position[{i}]: must be finite, got {v!r}')
+    for i, v in enumerate((qw, qx, qy, qz)):
+        if not math.isfinite(v):
+            raise ValueError(f'{field}.orientation[{i}]: must be finite, got {v!r}')
+    norm = math.sqrt(qw * qw + qx * qx + qy * qy + qz * qz)
     if abs(norm - 1.0) > _QUAT_NORM_TOL:
         raise ValueError(f'{field}.orientation: not a unit quaternion (norm {norm:.6g})')
-    w, x, y, z = v / norm
-    return math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+    w, x_, y_, z_ = qw / norm, qx / norm, qy / norm, qz / norm
+    yaw = math.atan2(2 * (w * z_ + x_ * y_), 1 - 2 * (y_ * y_ + z_ * z_))
+    return np.array([x, y, z], dtype=float), yaw
 
 
 def _set_yaw(pose, yaw):
@@ -187,10 +201,121 @@ def pose_from_msg(msg, *, frame_id=FRAME, field='pose'):
         Wrong frame, non-finite position or orientation, or a non-unit quaternion.
 
     """
-    _frame(msg.header, frame_id, field)
-    p = msg.pose.position
-    pos = _finite([p.x, p.y, p.z], f'{field}.position')
-    return pos, _yaw_of(msg.pose.orientation, field)
+    p, q = msg.pose.position, msg.pose.orientation
+    return _checked_pose(msg.header.frame_id, p.x, p.y, p.z, q.w, q.x, q.y, q.z, frame_id,
+                         field)
+
+
+class PoseStampedCodec:
+    """
+    Read and write serialized ``geometry_msgs/PoseStamped`` (CDR) without rclpy messages.
+
+    Why: a node that takes 100 poses a second builds six Python message objects for
+    each (PoseStamped, Header, Time, Pose, Point, Quaternion) before it reads seven
+    floats; with a raw subscription (``create_subscription(..., raw=True)``) it gets the
+    bytes and this reads them (``bench/bench_bridge.py``: the bridge's and the SITL
+    truth's hot paths). The serialized form is a fixed layout: a 4-byte encapsulation
+    header (byte 1: 1 little endian, 0 big endian), ``header.stamp`` (int32 sec, uint32
+    nanosec), ``frame_id`` (uint32 length with the NUL, the bytes, padding to 8 from the
+    end of the encapsulation header), then 7 float64 (position, orientation x y z w).
+    Decision: the layout is checked once against ``rclpy.serialization`` on a message
+    with distinct values; where it differs (another RMW's encoding) :attr:`ok` is False
+    and the caller keeps to Python messages. A sample that does not fit the layout is
+    handed to rclpy's deserializer (which raises on garbage).
+
+    Parameters
+    ----------
+    frame_id : str
+        The frame :meth:`encode` writes.
+
+    """
+
+    def __init__(self, frame_id=FRAME):
+        import struct
+
+        from rclpy.serialization import deserialize_message, serialize_message
+
+        self._deserialize = deserialize_message
+        frame = frame_id.encode() + b'\0'
+        pad = (-(12 + len(frame))) % 8
+        self._head = struct.Struct('<4siI')
+        self._frame = struct.pack('<I', len(frame)) + frame + b'\0' * pad
+        self._stamp_le, self._stamp_be = struct.Struct('<iI'), struct.Struct('>iI')
+        self._len_le, self._len_be = struct.Struct('<I'), struct.Struct('>I')
+        self._body_le, self._body_be = struct.Struct('<7d'), struct.Struct('>7d')
+        probe = PoseStamped()
+        probe.header.stamp.sec, probe.header.stamp.nanosec = 1_700_000_123, 456_789_012
+        probe.header.frame_id = frame_id
+        o, q = probe.pose.position, probe.pose.orientation
+        o.x, o.y, o.z, q.w, q.x, q.y, q.z = 1.5, -2.25, 3.125, 0.5, -0.5, 0.25, -0.75
+        ref = serialize_message(probe)
+        self._encap = ref[:4]
+        mine = self.encode(1_700_000_123, 456_789_012, 1.5, -2.25, 3.125, 0.5, -0.5, 0.25,
+                           -0.75)
+        # The padding bytes of rclpy's output are not defined (seen non-zero): skip them.
+        cut, rest = 4 + 12 + len(frame), 4 + 12 + len(frame) + pad
+        self.ok = (len(mine) == len(ref) and mine[:cut] == ref[:cut]
+                   and mine[rest:] == ref[rest:]
+                   and self.stamp(ref) == (1_700_000_123, 456_789_012)
+                   and self.decode(ref) == (1_700_000_123, 456_789_012, frame_id, 1.5,
+                                            -2.25, 3.125, 0.5, -0.5, 0.25, -0.75))
+
+    def encode(self, sec, nanosec, x, y, z, qw, qx, qy, qz):
+        """Return the serialized PoseStamped (``frame_id`` of the constructor)."""
+        return (self._head.pack(self._encap, sec, nanosec) + self._frame
+                + self._body_le.pack(x, y, z, qx, qy, qz, qw))
+
+    def stamp(self, data):
+        """Return ``(sec, nanosec)`` of a serialized PoseStamped."""
+        if len(data) < 12:
+            st = self._deserialize(data, PoseStamped).header.stamp
+            return int(st.sec), int(st.nanosec)
+        return (self._stamp_le if data[1] & 1 else self._stamp_be).unpack_from(data, 4)
+
+    def decode(self, data):
+        """Return ``(sec, nanosec, frame_id, x, y, z, qw, qx, qy, qz)`` of a sample."""
+        little = len(data) > 1 and data[1] & 1
+        if len(data) >= 16:
+            n = (self._len_le if little else self._len_be).unpack_from(data, 12)[0]
+            body = 4 + 12 + n + (-(12 + n)) % 8
+            if n >= 1 and len(data) == body + 56 and data[16 + n - 1] == 0:
+                sec, nanosec = (self._stamp_le if little else self._stamp_be).unpack_from(
+                    data, 4)
+                x, y, z, qx, qy, qz, qw = (self._body_le if little
+                                           else self._body_be).unpack_from(data, body)
+                frame = bytes(data[16:16 + n - 1]).decode('utf-8', 'replace')
+                return sec, nanosec, frame, x, y, z, qw, qx, qy, qz
+        m = self._deserialize(bytes(data), PoseStamped)
+        p, q = m.pose.position, m.pose.orientation
+        return (int(m.header.stamp.sec), int(m.header.stamp.nanosec), m.header.frame_id,
+                p.x, p.y, p.z, q.w, q.x, q.y, q.z)
+
+
+def pose_from_raw(data, codec, *, frame_id=FRAME, field='pose'):
+    """
+    Read a serialized ``PoseStamped`` as :func:`pose_from_msg` reads the message.
+
+    Returns
+    -------
+    position : (3,) ndarray
+    yaw : float
+    q : tuple
+        ``(w, x, y, z)`` as sent.
+    stamp_ns : int
+        ``header.stamp`` [ns].
+
+    Raises
+    ------
+    ValueError
+        As :func:`pose_from_msg`, and for bytes that are no PoseStamped.
+
+    """
+    try:
+        sec, nanosec, frame, x, y, z, qw, qx, qy, qz = codec.decode(data)
+    except Exception as exc:   # rclpy's deserializer raises RuntimeError / others
+        raise ValueError(f'{field}: not a serialized PoseStamped ({exc})') from None
+    pos, yaw = _checked_pose(frame, x, y, z, qw, qx, qy, qz, frame_id, field)
+    return pos, yaw, (qw, qx, qy, qz), sec * 1_000_000_000 + nanosec
 
 
 # -- paths --------------------------------------------------------------------------------

@@ -174,3 +174,56 @@ def test_waypoints_cloud_is_the_same_path():
         cv.waypoints_from_msg(msg, n=8, field='robot1/waypoints')
     with pytest.raises(ValueError, match='>= 3 waypoints'):
         cv.waypoints_from_msg(cv.waypoints_to_msg(pts[:2], stamp=STAMP))
+
+
+def test_a_serialized_pose_reads_as_the_message_does():
+    import rclpy
+    from rclpy.serialization import serialize_message
+
+    from infopath_ros.conversions import pose_from_raw, PoseStampedCodec
+
+    rclpy.init()
+    try:
+        codec = PoseStampedCodec()
+        assert codec.ok
+        rng = np.random.default_rng(5)
+        for k in range(100):
+            yaw = float(rng.uniform(-np.pi, np.pi))
+            pos = rng.uniform(-100, 100, 3)
+            msg = cv.pose_to_msg(pos, yaw, stamp=cv.to_stamp(1e9 + k * 0.37))
+            data = serialize_message(msg)
+            got_pos, got_yaw, q, stamp_ns = pose_from_raw(data, codec)
+            ref_pos, ref_yaw = cv.pose_from_msg(msg)
+            assert got_pos.tolist() == ref_pos.tolist() and got_yaw == ref_yaw
+            o = msg.pose.orientation
+            assert q == (o.w, o.x, o.y, o.z)
+            assert stamp_ns == msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec
+        # Every refusal of the message reader, with the same words.
+        bad = [('header.frame_id', {'frame': 'odom'}),
+               (r'position\[1\]: must be finite', {'y': float('nan')}),
+               (r'orientation\[0\]: must be finite', {'qw': float('inf')}),
+               ('not a unit quaternion', {'qw': 0.5})]
+        for match, change in bad:
+            msg = cv.pose_to_msg([1.0, 2.0, 3.0], 0.0, stamp=cv.to_stamp(5.0))
+            msg.header.frame_id = change.get('frame', 'map')
+            msg.pose.position.y = change.get('y', 2.0)
+            msg.pose.orientation.w = change.get('qw', 1.0)
+            with pytest.raises(ValueError, match=match):
+                cv.pose_from_msg(msg)
+            with pytest.raises(ValueError, match=match):
+                pose_from_raw(serialize_message(msg), codec)
+        # Another frame name (another layout length) still reads; garbage is refused.
+        other = PoseStampedCodec('a_long_frame_name')
+        data = other.encode(7, 8, 1.0, 2.0, 3.0, 1.0, 0.0, 0.0, 0.0)
+        assert pose_from_raw(data, codec, frame_id='a_long_frame_name')[0].tolist() == [
+            1.0, 2.0, 3.0]
+        # A big-endian sample (CDR_BE, encapsulation 0x0000), built by hand.
+        import struct
+        be = (b'\x00\x00\x00\x00' + struct.pack('>iI', 3, 4) + struct.pack('>I', 4) + b'map\0'
+              + struct.pack('>7d', -1.0, 0.5, 2.0, 0.0, 0.0, 0.0, 1.0))
+        assert codec.decode(be) == (3, 4, 'map', -1.0, 0.5, 2.0, 1.0, 0.0, 0.0, 0.0)
+        for junk in (b'', b'\x00\x01\x00\x00', bytes(range(40)), data[:-3]):
+            with pytest.raises(ValueError, match='pose'):
+                pose_from_raw(junk, codec)
+    finally:
+        rclpy.try_shutdown()

@@ -23,7 +23,7 @@ from builtin_interfaces.msg import Time
 from geometry_msgs.msg import PoseStamped
 from infopath_ros import conversions as cv
 from infopath_ros.core import frames
-from infopath_ros.sitl.truth_node import _PoseCodec, TruthPublisher
+from infopath_ros.sitl.truth_node import TruthPublisher
 import numpy as np
 import pytest
 import rclpy
@@ -86,7 +86,7 @@ def test_non_finite_truth_is_refused(node):
 
 
 def test_codec_matches_rclpy_serialization(node):
-    codec = _PoseCodec(cv.FRAME)
+    codec = cv.PoseStampedCodec(cv.FRAME)
     assert codec.ok, 'the fixed CDR layout differs from this RMW: the fast path is off'
     rng = np.random.default_rng(11)
     for _ in range(50):
@@ -110,7 +110,7 @@ def test_codec_matches_rclpy_serialization(node):
 
 
 def test_codec_reads_big_endian_and_odd_frames(node):
-    codec = _PoseCodec('a_longer_frame')
+    codec = cv.PoseStampedCodec('a_longer_frame')
     assert codec.ok
     m = PoseStamped()
     m.header.frame_id = 'a_longer_frame'

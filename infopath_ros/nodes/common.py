@@ -347,12 +347,13 @@ class InfopathNode(Node):
         return self.team_topic(f'robot{j}/{name}')
 
     # -- input ----------------------------------------------------------------------------
-    def subscribe(self, msg_type, topic, qos, convert, handler):
+    def subscribe(self, msg_type, topic, qos, convert, handler, *, raw=False):
         """
         Subscribe with validation: ``handler(msg, value)`` gets ``convert(msg)``.
 
         A ``ValueError`` from ``convert`` (or from ``handler``) drops the message; it is
-        counted in the diagnostics and logged, rate-limited per topic.
+        counted in the diagnostics and logged, rate-limited per topic. With ``raw`` the
+        message is its serialized bytes (``convert`` decodes them).
         """
         def callback(msg):
             try:
@@ -360,7 +361,7 @@ class InfopathNode(Node):
                 handler(msg, value)
             except ValueError as exc:
                 self.reject(topic, exc)
-        sub = self.create_subscription(msg_type, topic, callback, qos)
+        sub = self.create_subscription(msg_type, topic, callback, qos, raw=raw)
         self._inputs.append((topic, sub))
         return sub
 

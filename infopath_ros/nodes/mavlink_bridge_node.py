@@ -120,9 +120,14 @@ class MavlinkBridgeNode(InfopathNode):
         self.pub_link = self.create_publisher(Bool, 'link_ok', LATCHED)
         self.pub_engaged = self.create_publisher(Bool, 'engaged', LATCHED)
         self._engaged_state = None
-        self.subscribe(PoseStamped, 'setpoint', COMMAND, self._pose_of, self._on_setpoint)
+        # Raw: the two 100 Hz inputs are read from their bytes (cv.PoseStampedCodec), the
+        # largest part of the bridge's work after the executor's own.
+        self._codec = cv.PoseStampedCodec()
+        raw = self._codec.ok
+        self.subscribe(PoseStamped, 'setpoint', COMMAND, self._pose_of, self._on_setpoint,
+                       raw=raw)
         self.subscribe(PoseStamped, 'mocap/pose', STATE if c.pose_qos == 'state' else SENSOR,
-                       self._pose_of, self._on_mocap)
+                       self._pose_of, self._on_mocap, raw=raw)
         self._last_odom_t = None
         self.stale_mocap = 0
         self._link_state = None
@@ -132,27 +137,27 @@ class MavlinkBridgeNode(InfopathNode):
     def _now(self):
         return self._steady.now().nanoseconds * 1e-9
 
-    @staticmethod
-    def _pose_of(msg):
+    def _pose_of(self, msg):
+        """Return ``(position, yaw, q (w, x, y, z), stamp [ns])`` of a pose or its bytes."""
+        if isinstance(msg, bytes):
+            return cv.pose_from_raw(msg, self._codec)
         pos, yaw = cv.pose_from_msg(msg)
-        o = msg.pose.orientation
-        return pos, yaw, (o.w, o.x, o.y, o.z)
+        o, st = msg.pose.orientation, msg.header.stamp
+        return pos, yaw, (o.w, o.x, o.y, o.z), st.sec * 1_000_000_000 + st.nanosec
 
     def _on_setpoint(self, msg, value):
-        pos, yaw, _ = value
-        self.link.set_setpoint(pos[:2], yaw, self._now(),
-                               stamp=cv.from_stamp(msg.header.stamp))
+        pos, yaw, _, stamp_ns = value
+        self.link.set_setpoint(pos[:2], yaw, self._now(), stamp=stamp_ns * 1e-9)
 
     def _on_mocap(self, msg, value):
         # The vehicle's estimator fuses a vision pose as a measurement of the present, so a
         # pose stamped long ago (a lagging lock step publishes the pose of step k, stamped
         # t_k, late) would drag its estimate back to where it was: not forwarded.
-        stamp_ns = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+        pos, _, q, stamp_ns = value
         age = (self.get_clock().now().nanoseconds - stamp_ns) * 1e-9
         if age > self.cfg.mocap_max_age_s:
             self.stale_mocap += 1
             return
-        pos, _, q = value
         self.link.set_mocap(pos, q, self._now())
 
     def _publish_link(self, ok):

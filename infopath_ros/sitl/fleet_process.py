@@ -209,7 +209,7 @@ class FleetProcess:
 
     def row(self, r):
         """
-        Return a copy of the shared row (:data:`FIELDS`) of vehicle ``r`` (0-based).
+        Return a copy of the shared state of vehicle ``r`` (0-based), as :data:`FIELDS`.
 
         Raises
         ------

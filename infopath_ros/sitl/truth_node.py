@@ -83,66 +83,6 @@ def make_vehicles(ns):
     return out
 
 
-class _PoseCodec:
-    """
-    Read a setpoint's stamp from, and write a pose as, serialized ``PoseStamped`` (CDR).
-
-    Why: at 10 robots and 100 Hz the ``sitl_truth`` node takes 1000 setpoints and
-    publishes 1000 poses a second in the process of the vehicles' real-time thread;
-    building, converting and taking Python messages (and the numpy frame maths) cost
-    ~0.2 ms of GIL-holding work per setpoint (measured with cProfile), which starved the
-    vehicles' thread. The serialized form is a fixed layout: a 4-byte encapsulation
-    header, ``header.stamp`` (int32 sec, uint32 nanosec), ``frame_id`` (uint32 length
-    with the NUL, the bytes, padding to 8), then 7 float64 (position, orientation).
-    Decision: the layout is checked once against ``rclpy.serialization`` on a message
-    with distinct values; where it differs (another RMW's encoding) :attr:`ok` is False
-    and the caller keeps to Python messages.
-    """
-
-    def __init__(self, frame_id):
-        import struct
-
-        from geometry_msgs.msg import PoseStamped
-        from rclpy.serialization import deserialize_message, serialize_message
-
-        self._deserialize = deserialize_message
-        self._type = PoseStamped
-        frame = frame_id.encode() + b'\0'
-        pad = (-(12 + len(frame))) % 8
-        self._head = struct.Struct('<4siI')
-        self._body = struct.Struct('<7d')
-        self._frame = struct.pack('<I', len(frame)) + frame + b'\0' * pad
-        self._stamp_le, self._stamp_be = struct.Struct('<iI'), struct.Struct('>iI')
-        probe = PoseStamped()
-        probe.header.stamp.sec, probe.header.stamp.nanosec = 1_700_000_123, 456_789_012
-        probe.header.frame_id = frame_id
-        o, q = probe.pose.position, probe.pose.orientation
-        o.x, o.y, o.z, q.w, q.x, q.y, q.z = 1.5, -2.25, 3.125, 0.5, -0.5, 0.25, -0.75
-        ref = serialize_message(probe)
-        self._encap = ref[:4]
-        mine = self.encode(1_700_000_123, 456_789_012, 1.5, -2.25, 3.125, 0.5, -0.5, 0.25,
-                           -0.75)
-        # The padding bytes of rclpy's output are not defined (seen non-zero): skip them.
-        cut, rest = 4 + 12 + len(frame), 4 + 12 + len(frame) + pad
-        self.ok = (len(mine) == len(ref) and mine[:cut] == ref[:cut]
-                   and mine[rest:] == ref[rest:]
-                   and self.stamp(ref) == (1_700_000_123, 456_789_012))
-
-    def encode(self, sec, nanosec, x, y, z, qw, qx, qy, qz):
-        """Return the serialized PoseStamped (``frame_id`` of the constructor)."""
-        return (self._head.pack(self._encap, sec, nanosec) + self._frame
-                + self._body.pack(x, y, z, qx, qy, qz, qw))
-
-    def stamp(self, data):
-        """Return ``(sec, nanosec)`` of a serialized PoseStamped."""
-        if len(data) < 12:
-            # Not the fixed layout: let rclpy decode it (raises on garbage).
-            st = self._deserialize(data, self._type).header.stamp
-            return int(st.sec), int(st.nanosec)
-        # Byte 1 of the encapsulation header: 1 = little endian, 0 = big endian.
-        return (self._stamp_le if data[1] & 1 else self._stamp_be).unpack_from(data, 4)
-
-
 class TruthPublisher:
     """Publish the vehicles' true poses on the follower's steps (see the module docstring)."""
 
@@ -158,7 +98,9 @@ class TruthPublisher:
         self.scale = float(scale)
         self.epoch_s = float(epoch_s)
         self.dt = float(dt)
-        self._codec = _PoseCodec(cv.FRAME)
+        # Why raw: see conversions.PoseStampedCodec (1000 setpoints and poses a second at 10
+        # robots, in the process the vehicles' real-time loop shared, measured with cProfile).
+        self._codec = cv.PoseStampedCodec(cv.FRAME)
         # No QoS-event handlers: rclpy's default ones (incompatible QoS / type warnings)
         # are two waitables per entity that the executor re-adds to its wait set on every
         # wake, 40 of them at 10 robots, which cost more than the callbacks (cProfile).
@@ -170,7 +112,7 @@ class TruthPublisher:
                      for r in range(1, len(vehicles) + 1)]
         self.last_stamp = [None] * len(vehicles)
         for r in range(len(vehicles)):
-            # Raw: only the stamp is read, and the pose is sent serialized (_PoseCodec).
+            # Raw: only the stamp is read, and the pose is sent serialized.
             node.create_subscription(PoseStamped, f'robot{r + 1}/setpoint',
                                      lambda m, r=r: self.on_setpoint(r, m), COMMAND,
                                      event_callbacks=quiet_sub, raw=self._codec.ok)
