@@ -26,7 +26,11 @@ Rules it follows (PX4's, §5 of the contract):
   > 2 Hz, the vehicle's rule) since the link came up, DO_SET_MODE(OFFBOARD) is sent,
   then, in OFFBOARD, ARM. Each command waits for its COMMAND_ACK for ``ack_timeout_s``;
   a timeout or a refusal retries after a backoff that doubles from ``ack_timeout_s`` up
-  to ``max_backoff_s`` (bounded; the bridge never gives up while engaged).
+  to ``max_backoff_s`` (bounded; the bridge never gives up while engaged). An accepted
+  command is confirmed by the next HEARTBEAT (PX4 reports mode and armed state only
+  there, at 1 Hz): the bridge waits for it, at most ``confirm_s``, before it sends the
+  next command or the same one again (it used to re-send DO_SET_MODE on every poll until
+  the heartbeat came: ~170 commands per engage, measured).
 * **Link health.** The link comes up with a HEARTBEAT of the target (sysid, compid 1)
   and stays up while *any* message of the target arrived within ``link_timeout_s``
   (1 s). PX4 sends HEARTBEAT at 1 Hz only, so a heartbeat-only timeout of 1 s fires on
@@ -222,6 +226,8 @@ class BridgeLink:
         Setpoint stream time before DO_SET_MODE(OFFBOARD) (> 1 s, PX4's rule).
     ack_timeout_s, max_backoff_s : float
         Command retry: first wait and the bound of the doubling backoff.
+    confirm_s : float
+        Longest wait after an accepted command for the HEARTBEAT that shows its effect.
     ff_timeout_s : float
         Setpoints further apart than this give no velocity feed-forward.
     stamp_rate : float or None
@@ -243,7 +249,8 @@ class BridgeLink:
 
     def __init__(self, url, *, target_sysid=1, signing_key=None, setpoint_rate_hz=50.0,
                  vision_rate_hz=30.0, link_timeout_s=1.0, altitude_m=1.5, scale=1.0,
-                 warmup_s=1.3, ack_timeout_s=0.3, max_backoff_s=2.0, ff_timeout_s=0.2,
+                 warmup_s=1.3, ack_timeout_s=0.3, max_backoff_s=2.0, confirm_s=1.5,
+                 ff_timeout_s=0.2,
                  vision_timeout_s=0.2, max_ff_speed=5.0, max_ff_accel=3.0, engage=True,
                  source_system=None, source_component=191, stamp_rate=None,
                  quiet_streams=True):
@@ -262,6 +269,7 @@ class BridgeLink:
                    'in [0.01, 10] s'),
                   ('max_backoff_s', max_backoff_s, ack_timeout_s <= max_backoff_s <= 60.0,
                    'in [ack_timeout_s, 60] s'),
+                  ('confirm_s', confirm_s, 0.0 <= confirm_s <= 10.0, 'in [0, 10] s'),
                   ('ff_timeout_s', ff_timeout_s, 0.01 <= ff_timeout_s <= 10.0,
                    'in [0.01, 10] s'),
                   ('stamp_rate', 1.0 if stamp_rate is None else stamp_rate,
@@ -282,6 +290,7 @@ class BridgeLink:
         self.warmup_s = float(warmup_s)
         self.ack_timeout_s = float(ack_timeout_s)
         self.max_backoff_s = float(max_backoff_s)
+        self.confirm_s = float(confirm_s)
         self.ff_timeout_s = float(ff_timeout_s)
         self.stamp_rate = None if stamp_rate is None else float(stamp_rate)
         self.vision_timeout_s = float(vision_timeout_s)
@@ -317,6 +326,7 @@ class BridgeLink:
         self._pending = None     # (command, deadline)
         self._next_try = -math.inf
         self._backoff = self.ack_timeout_s
+        self._confirming = False   # an accepted command waits for the next HEARTBEAT
         self._quiet_due = None   # when to (re)send the stream switch-offs; None: not due
         self._quiet_check = math.inf   # an unread stream after this means: send again
         self._quiet_wait = 1.0
@@ -462,6 +472,9 @@ class BridgeLink:
             self.link_ok = True
             self.armed = bool(msg.base_mode & M.MAV_MODE_FLAG_SAFETY_ARMED)
             self.custom_mode = int(msg.custom_mode)
+            if self._confirming:
+                self._confirming = False
+                self._next_try = now   # the state is known again: go on at once
         elif kind == 'LOCAL_POSITION_NED':
             self._lpn = (now, np.array([msg.x, msg.y, msg.z]),
                          np.array([msg.vx, msg.vy, msg.vz]))
@@ -482,7 +495,8 @@ class BridgeLink:
                 self._pending = None
                 if msg.result == M.MAV_RESULT_ACCEPTED:
                     self._backoff = self.ack_timeout_s
-                    self._next_try = now
+                    self._confirming = True
+                    self._next_try = now + self.confirm_s
                 else:
                     self.stats['refused'] += 1
                     self.events.append((now, f'command {msg.command} refused: {msg.result}'))
@@ -514,6 +528,7 @@ class BridgeLink:
             self._stream_since = None
             self._pending = None
             self._backoff = self.ack_timeout_s
+            self._confirming = False
             self._next_try = -math.inf
 
     # ------------------------------------------------------------------ MAVLink out

@@ -133,6 +133,9 @@ def test_arms_and_enters_offboard_by_px4_rules(pair):
     assert t_off - first_sp[0] > 1.0
     assert t_arm >= t_off
     assert pair.b.stats['refused'] == 0
+    # One DO_SET_MODE, one ARM: each accepted command waits for the heartbeat that shows
+    # its effect instead of being re-sent every poll (it was ~170 commands).
+    assert pair.b.stats['commands_sent'] == 2, pair.b.stats
     assert pair.b.stats['setpoints_sent'] / (t_arm - first_sp[0]) >= 20.0
     level, _ = pair.b.health()
     assert level == 0
