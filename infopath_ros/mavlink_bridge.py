@@ -57,9 +57,9 @@ Rules it follows (PX4's, §5 of the contract):
   ATTITUDE_QUATERNION, SYS_STATUS, besides the COMMAND_ACKs). With ``quiet_streams`` it
   switches the others in :data:`~infopath_ros.mavlink_link.PX4_ONBOARD_STREAMS` off
   with ``MAV_CMD_SET_MESSAGE_INTERVAL(id, -1)`` each time the link comes up, as MAVROS
-  and MAVSDK set the rates of what they read; decoding what nobody reads was the
-  largest part of a bridge's CPU and building it the largest part of a simulated
-  vehicle's (measured: ``bench/bench_bridge.py``). The commands are not waited for (a
+  and MAVSDK set the rates of what they read; decoding what nobody reads was a fifth of
+  a bridge's Python time (cProfile on thread CPU time, ``bench/bench_bridge.py``'s one
+  vehicle). The commands are not waited for (a
   vehicle that refuses one keeps that stream, which costs CPU, not safety); if a
   switched-off stream still arrives more than a second later (a lost command, a vehicle
   rebooted inside the link timeout), they are sent again, the wait doubling up to
