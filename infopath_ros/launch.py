@@ -272,6 +272,11 @@ def _hook(name, args, specs, run_dir):
 
 def run(args):
     """Run ``infopath launch``; return the exit code."""
+    import faulthandler
+
+    # SIGUSR1 prints every thread's stack: a launcher that does not stop can be asked
+    # where it is (the multi-host test does so before it kills one).
+    faulthandler.register(signal.SIGUSR1)
     run_dir = args.out or tempfile.mkdtemp(prefix='infopath_launch_')
     os.makedirs(run_dir, exist_ok=True)
     try:

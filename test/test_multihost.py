@@ -263,7 +263,13 @@ def launchers(net, scenario, opts, out, *, timeout, discovery='subnet', env=()):
 
 
 def stop(procs):
-    """SIGINT to every launcher still running, then wait (SIGKILL after 30 s)."""
+    """
+    SIGINT to every launcher still running, then wait (SIGKILL after 30 s).
+
+    A launcher that has not stopped after 30 s is first sent SIGUSR1, which makes it
+    print every thread's stack into its log (``faulthandler``): where it hung shows in
+    the failure's output (robot1's launcher once did not stop in a CI run; not seen since).
+    """
     for p, _ in procs.values():
         if p.poll() is None:
             p.send_signal(signal.SIGINT)
@@ -271,6 +277,8 @@ def stop(procs):
         try:
             p.wait(timeout=30)
         except subprocess.TimeoutExpired:
+            p.send_signal(signal.SIGUSR1)
+            time.sleep(1.0)
             p.kill()
             p.wait()
 
