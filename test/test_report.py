@@ -115,10 +115,16 @@ def test_estimate_errors_of_the_recorded_graph_are_the_simulators(shaping_bag):
     # simulator's.
     assert np.isinf(sc.gains.D_max) and sc.gains.l_const == 1.0
     np.testing.assert_allclose(got_consensus[:SHAPING + 1], consensus, rtol=RTOL, atol=ATOL)
-    # The summary's final errors: the newest estimates in the bag, read independently.
+    # The summary's final errors: the estimates of the newest step that every robot's
+    # estimate in the bag has, read independently. (The newest estimate of each robot is
+    # not it: the recording can stop between the two robots' messages of a step, and one
+    # step later the estimate differs by ~1e-12, which once failed a CI run.)
     ind = _independent(d / 'bag', topics={'/robot1/estimate', '/robot2/estimate'})
+    by_step = {r: dict(zip(_stamp_steps(ind[f'/robot{r}/estimate']),
+                           ind[f'/robot{r}/estimate'])) for r in (1, 2)}
+    last_common = max(set(by_step[1]) & set(by_step[2]))
     for r in (1, 2):
-        last = _cloud(ind[f'/robot{r}/estimate'][-1])['a_hat']
+        last = _cloud(by_step[r][last_common])['a_hat']
         assert summary['final_estimate_errors'][str(r)] == pytest.approx(
             _errors(last, sc.a_true), rel=1e-12)
 
