@@ -738,13 +738,35 @@ def test_mission_ends_incomplete_when_the_final_state_is_lost(h, tmp_path):
         pp.publish(progress_msg(k, 0))
     assert h.wait(lambda: node.kp == 3)
     assert node.final_step() == 1
-    # Step 1 (the final one) never comes: step 2 is what the history still holds.
+    # Step 1 (the final one) never comes: step 2 is what the history still holds. The
+    # mission gives it final_grace_s (2 s) to come after all, then ends incomplete.
+    t0 = time.monotonic()
     publish_final_state(h, 2, (1,))
     assert h.wait(lambda: node.finished.done())
+    assert time.monotonic() - t0 >= 2.0
     import json
 
     s = json.loads(out.read_text())
     assert not s['complete'] and s['steps_lost'] == {'final': 1}
+
+
+def test_a_final_step_overtaken_by_a_later_one_still_completes_the_mission(h, tmp_path):
+    """A late reader took step 2 before step 1 (the final one): within the grace, done."""
+    out = tmp_path / 'summary.json'
+    node = h.start(MissionNode, n_robots=1, learning_laps=0, shaping_steps=1,
+                   summary_path=str(out))
+    pp = h.pub(PointCloud2, 'robot1/progress')
+    for k in range(3):
+        pp.publish(progress_msg(k, 0))
+    assert h.wait(lambda: node.kp == 3)
+    publish_final_state(h, 2, (1,))
+    assert not h.wait(lambda: node.finished.done(), timeout=0.5)
+    publish_final_state(h, 1, (1,))
+    assert h.wait(lambda: node.finished.done())
+    import json
+
+    s = json.loads(out.read_text())
+    assert s['complete'] and s['final_step'] == 1 and 'final' not in s['steps_lost']
 
 
 def test_a_restarted_mission_takes_back_its_tallies_and_serves_the_checkpoints(h, tmp_path):

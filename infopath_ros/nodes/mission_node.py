@@ -141,6 +141,8 @@ PARAMS = (
           "like 'robot1/adaptation' (['']: none; see nodes.common)"),
     Param('progress_log_s', 10.0, 'Log the step, phase and pace every this many seconds '
           'of wall time (0: never)', lo=0.0),
+    Param('final_grace_s', 2.0, 'Wait this long [wall s] for a final step that a later '
+          'one overtook before calling it lost', lo=0.0, hi=600.0),
     Param('track_setpoints', False, 'Measure the tracking error pose vs setpoint of every '
           'step (vehicles that fly their setpoints: sitl, hardware)'),
     Param('state_dir', '', "Directory of the mission's state and kept checkpoints, for a "
@@ -184,6 +186,7 @@ class MissionNode(InfopathNode):
         self.paths = {}
         self.estimates = {}
         self.final_subs = False
+        self._final_gone_since = None   # when a later step overtook the final one
         self.t_wall0 = time.monotonic()
         self.pub_phase = self.create_publisher(String, 'phase', LATCHED)
         qos = TRACK if c.pose_topic == 'vehicle/pose' else SENSOR
@@ -575,6 +578,14 @@ class MissionNode(InfopathNode):
                 self._end(kf, complete=True)
                 return
             if any(kf not in t.get(j, {}) and _gone(t.get(j, {}), kf) for t, j in tables):
+                # These readers are created near the end (_subscribe_final). Once a late
+                # reader on another host took a newer step before the final one (a CI
+                # run across network namespaces, static peers): so the final step gets
+                # final_grace_s to arrive before it counts as lost.
+                if self._final_gone_since is None:
+                    self._final_gone_since = time.monotonic()
+                if time.monotonic() - self._final_gone_since < c.final_grace_s:
+                    return
                 self._lost('final', kf, ['the final state'])
                 self._end(None, complete=False)
                 return
