@@ -728,8 +728,8 @@ def test_mission_skips_lost_steps_instead_of_waiting_for_ever(h, tmp_path):
     assert any('is lost' in m.msg for m in h.logs)
 
 
-def test_mission_ends_incomplete_when_the_final_state_is_lost(h, tmp_path):
-    """The final step's paths fell out of the history: the run ends, marked incomplete."""
+def _mission_past_its_final_step(h, tmp_path):
+    """Start a one-robot mission whose final step is 1 and feed it the progress of 0-2."""
     out = tmp_path / 'summary.json'
     node = h.start(MissionNode, n_robots=1, learning_laps=0, shaping_steps=1,
                    summary_path=str(out))
@@ -738,6 +738,12 @@ def test_mission_ends_incomplete_when_the_final_state_is_lost(h, tmp_path):
         pp.publish(progress_msg(k, 0))
     assert h.wait(lambda: node.kp == 3)
     assert node.final_step() == 1
+    return node, out
+
+
+def test_mission_ends_incomplete_when_the_final_state_is_lost(h, tmp_path):
+    """The final step's paths fell out of the history: the run ends, marked incomplete."""
+    node, out = _mission_past_its_final_step(h, tmp_path)
     # Step 1 (the final one) never comes: step 2 is what the history still holds. The
     # mission gives it final_grace_s (2 s) to come after all, then ends incomplete.
     t0 = time.monotonic()
@@ -752,13 +758,7 @@ def test_mission_ends_incomplete_when_the_final_state_is_lost(h, tmp_path):
 
 def test_a_final_step_overtaken_by_a_later_one_still_completes_the_mission(h, tmp_path):
     """A late reader took step 2 before step 1 (the final one): within the grace, done."""
-    out = tmp_path / 'summary.json'
-    node = h.start(MissionNode, n_robots=1, learning_laps=0, shaping_steps=1,
-                   summary_path=str(out))
-    pp = h.pub(PointCloud2, 'robot1/progress')
-    for k in range(3):
-        pp.publish(progress_msg(k, 0))
-    assert h.wait(lambda: node.kp == 3)
+    node, out = _mission_past_its_final_step(h, tmp_path)
     publish_final_state(h, 2, (1,))
     assert not h.wait(lambda: node.finished.done(), timeout=0.5)
     publish_final_state(h, 1, (1,))
