@@ -207,9 +207,9 @@ class FleetProcess:
         """Return whether the vehicles' process still runs."""
         return self.process.is_alive()
 
-    def row(self, r):
+    def _copy(self, index):
         """
-        Return a copy of the shared state of vehicle ``r`` (0-based), as :data:`FIELDS`.
+        Return a copy of ``self._rows[index]``, taken under the child's lock.
 
         Raises
         ------
@@ -221,18 +221,17 @@ class FleetProcess:
             raise RuntimeError('the vehicles process holds its state lock for > '
                                f'{_LOCK_TIMEOUT_S:g} s')
         try:
-            return self._rows[r].copy()
+            return self._rows[index].copy()
         finally:
             self._lock.release()
 
+    def row(self, r):
+        """Return a copy of the shared state of vehicle ``r`` (0-based), as :data:`FIELDS`."""
+        return self._copy(r)
+
     def status(self):
         """Return every vehicle's row as a dict of lists (modes by name, ``z`` ENU up)."""
-        if not self._lock.acquire(timeout=_LOCK_TIMEOUT_S):
-            raise RuntimeError('the vehicles process holds its state lock')
-        try:
-            rows = self._rows.copy()
-        finally:
-            self._lock.release()
+        rows = self._copy(slice(None))
         out = {name: rows[:, i].tolist() for name, i in _COL.items()}
         out['mode'] = [_MODES[int(m)] if 0 <= m < len(_MODES) else None
                        for m in out['mode']]
