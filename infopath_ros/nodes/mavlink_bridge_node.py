@@ -120,8 +120,9 @@ class MavlinkBridgeNode(InfopathNode):
         self.pub_link = self.create_publisher(Bool, 'link_ok', LATCHED)
         self.pub_engaged = self.create_publisher(Bool, 'engaged', LATCHED)
         self._engaged_state = None
-        # Raw: the two 100 Hz inputs are read from their bytes (cv.PoseStampedCodec), the
-        # largest part of the bridge's work after the executor's own.
+        # Raw: the two 100 Hz inputs are read from their bytes (cv.PoseStampedCodec):
+        # building their Python messages and checking them with numpy were about a sixth
+        # of the bridge's Python time (cProfile, thread CPU time).
         self._codec = cv.PoseStampedCodec()
         raw = self._codec.ok
         self.subscribe(PoseStamped, 'setpoint', COMMAND, self._pose_of, self._on_setpoint,

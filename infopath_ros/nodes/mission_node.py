@@ -578,10 +578,10 @@ class MissionNode(InfopathNode):
                 self._end(kf, complete=True)
                 return
             if any(kf not in t.get(j, {}) and _gone(t.get(j, {}), kf) for t, j in tables):
-                # These readers are created near the end (_subscribe_final). Once a late
-                # reader on another host took a newer step before the final one (a CI
-                # run across network namespaces, static peers): so the final step gets
-                # final_grace_s to arrive before it counts as lost.
+                # _gone assumes in-order delivery, but these readers are created near the
+                # end (_subscribe_final), and one on another host once took a newer step
+                # before the final one (a CI run across network namespaces, static
+                # peers). So the final step gets final_grace_s before it counts as lost.
                 if self._final_gone_since is None:
                     self._final_gone_since = time.monotonic()
                 if time.monotonic() - self._final_gone_since < c.final_grace_s:
