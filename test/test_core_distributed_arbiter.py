@@ -28,8 +28,10 @@ from infopath_ros.core.arbiter import find_cycle
 from infopath_ros.core.collision_study import load_collision_sets, simulate_set, StudyCase
 from infopath_ros.core.collision_zones import compute_collision_zones, PathTiming
 from infopath_ros.core.distributed_arbiter import (
-    ArbiterAgent, draw_speeds_and_starts, LossyNetwork, Message, request_key,
+    ArbiterAgent, draw_speeds_and_starts, LockStepAgent, LossyNetwork, Message,
+    MESSAGE_COLUMNS, MESSAGE_KINDS, messages_from_array, messages_to_array, request_key,
     simulate_central, simulate_distributed, swept_zones)
+from infopath_ros.core.paths import advance_along
 import numpy as np
 import pytest
 
@@ -377,3 +379,121 @@ def test_bad_inputs_are_refused(sets):
     with pytest.raises(ValueError, match='tunnel'):
         simulate_distributed(ts.paths, sp, [0.0, 1.0], safety_radii=ts.safety_radius,
                              dt=1.0, steps=10, zones=zones)
+
+
+# -- the lock-step agent (what nodes/arbiter_agent_node.py runs) and its messages -------
+
+CROSS = (np.array([[0.3, 0.5], [0.9, 0.5], [0.9, 0.8], [0.3, 0.8]]),
+         np.array([[0.5, 0.3], [0.5, 0.9], [0.2, 0.9], [0.2, 0.3]]))
+
+
+def test_message_rows_round_trip_bit_for_bit():
+    rng = np.random.default_rng(3)
+    msgs = []
+    for i in range(200):
+        kind = MESSAGE_KINDS[i % len(MESSAGE_KINDS)]
+        src, dst = (0, 1) if i % 2 else (1, 0)
+        key = ()
+        if kind in ('request', 'grant'):
+            owner = src if kind == 'request' else dst
+            key = request_key(rng.uniform(0, 100), int(rng.integers(2)), rng.uniform(0, 100),
+                              rng.uniform(0, 5), owner)
+            key = (np.nextafter(key[0], np.inf),) + key[1:]     # a Lamport-bumped time
+        msgs.append(Message(kind=kind, src=src, dst=dst, seq=i + 1, t=rng.uniform(0, 100),
+                            zone=int(rng.integers(3)), key=key,
+                            te=np.inf if i % 3 == 0 else rng.uniform(0, 9),
+                            tx=np.inf if i % 5 == 0 else rng.uniform(0, 9),
+                            yid=int(rng.integers(-1, 50)), accepted=bool(i % 2),
+                            done=bool(i % 3)))
+    rows = messages_to_array(msgs)
+    assert rows.shape == (200, len(MESSAGE_COLUMNS)) and np.all(np.isfinite(rows))
+    assert messages_from_array(rows.ravel(), n_robots=2, n_zones=3) == msgs
+
+
+@pytest.mark.parametrize('column,value,match', [
+    ('kind', 6, 'kind: must be an integer'), ('kind', 0.5, 'kind: must be an integer'),
+    ('src', 2, 'src: must be an integer'), ('dst', 1, 'dst: 1 is its sender'),
+    ('zone', 3, 'zone: must be an integer'), ('seq', 0, 'seq: must be an integer'),
+    ('t', np.nan, 't: must be finite'), ('te', np.inf, 'te: must be finite'),
+    ('te', -0.5, 'te: must be >= 0 or -1'), ('accepted', 2, 'accepted: must be an integer'),
+    ('key_robot', 0, 'key_robot: 0 is not the requester 1'),
+])
+def test_message_rows_that_no_agent_sends_are_refused(column, value, match):
+    m = Message(kind='request', src=1, dst=0, seq=4, t=1.0, zone=2,
+                key=request_key(1.0, 1, 1.0, 0.5, 1))
+    rows = messages_to_array([m])
+    rows[0, MESSAGE_COLUMNS.index(column)] = value
+    with pytest.raises(ValueError, match=r'messages\[0\]\.' + match):
+        messages_from_array(rows, n_robots=2, n_zones=3)
+    with pytest.raises(ValueError, match='not rows of 16'):
+        messages_from_array(np.zeros(17), n_robots=2, n_zones=3)
+
+
+def _fly_lock_step(agents, paths, speeds, steps, dt):
+    """advance_along under the agents' flights; zero delay (rounds until quiet)."""
+    W, off = np.concatenate(paths), np.array([0, len(paths[0]), len(paths[0]) + len(paths[1])])
+    pos = np.array([p[0] for p in paths])
+    tgt, reached = np.ones(2, dtype=np.int64), np.zeros(2, dtype=np.int64)
+    xs, dist = [], []
+    for k in range(steps):
+        queue = []
+        for r, a in enumerate(agents):
+            queue += a.step(k * dt, reached[r], tgt[r], pos[r])[1]
+        xs.append([a.x for a in agents])
+        queue.sort(key=lambda m: m.kind != 'release')     # as LossyNetwork delivers
+        while queue:
+            m = queue.pop(0)
+            queue += agents[m.dst].receive(m)
+        flight = np.array([a.flight() for a in agents])
+        pos, tgt, reached = advance_along(pos, tgt, reached, W, off, np.concatenate(speeds),
+                                          flight)
+        dist.append(np.linalg.norm(pos[0] - pos[1]))
+    return np.array(xs), np.array(dist)
+
+
+@pytest.mark.parametrize('policy', ['greedy', 'min_time'])
+@pytest.mark.parametrize('lookahead', [0.0, 0.05])
+def test_lock_step_agents_fly_as_the_simulated_agents(policy, lookahead):
+    """
+    The lock-step agents under the follower's model fly as the simulated agents do.
+
+    The follower's model: advance_along, progress as waypoints reached and a position;
+    simulate_distributed's: a profile clock per robot.
+    """
+    dt, steps = 0.01, 600
+    speeds = [np.ones(4), np.array([1.0, 0.8, 1.2, 1.0])]
+    ref = simulate_distributed(CROSS, speeds, [0.0, 0.0], safety_radii=[0.03, 0.03], dt=dt,
+                               steps=steps, policy=policy, lookahead_s=lookahead)
+    agents = [LockStepAgent(r, CROSS, [0, 0], safety_radii=[0.03, 0.03], speeds=speeds[r],
+                            dt=dt, speed_bound=1.2, policy=policy, lookahead_s=lookahead)
+              for r in range(2)]
+    xs, dist = _fly_lock_step(agents, CROSS, speeds, steps, dt)
+    np.testing.assert_allclose(xs, ref.progress[:steps], atol=1e-9, rtol=0)
+    assert ref.limited.any()                   # the robots did meet at a crossing
+    assert dist.min() > 0.06 and sum(a.agent.overruns for a in agents) == 0
+
+
+def test_lock_step_agent_takes_a_new_profile_and_refuses_a_moved_path():
+    a = LockStepAgent(0, CROSS, [0, 0], safety_radii=[0.03, 0.03], speeds=np.ones(4),
+                      dt=0.01, speed_bound=2.0)
+    f, _ = a.step(0.0, 0, 1, (0.3, 0.5))
+    assert f == 0.01
+    a.set_speeds([2.0, 1.0, 1.0, 1.0])
+    assert a.agent.timing.travel_time_scalar(0, 0.0, 0.1) == pytest.approx(0.05)
+    # Two laps and a bit: 2 * 1.8 m + 0.6 m + 0.1 m along segment 1.
+    assert a.position(9, 2, (0.9, 0.6)) == pytest.approx(2 * 1.8 + 0.7)
+    with pytest.raises(ValueError, match=r'progress.x, y: .* off segment 1'):
+        a.position(9, 2, (0.95, 0.6))
+    with pytest.raises(ValueError, match='progress.target: 3 is not the waypoint after'):
+        a.position(9, 3, (0.9, 0.6))
+    a.step(0.01, 9, 2, (0.9, 0.6))
+    with pytest.raises(ValueError, match='behind the last one'):
+        a.position(9, 2, (0.9, 0.55))
+    with pytest.raises(ValueError, match='speeds: need 4 finite speeds > 0'):
+        a.set_speeds([1.0, 0.0, 1.0, 1.0])
+    with pytest.raises(ValueError, match=r'speed_bound: a period .* \(robots could tunnel'):
+        LockStepAgent(0, CROSS, [0, 0], safety_radii=[0.03, 0.03], speeds=np.ones(4),
+                      dt=0.01, speed_bound=4.0)
+    with pytest.raises(ValueError, match='starts\\[1\\]: must be a waypoint index'):
+        LockStepAgent(0, CROSS, [0, 4], safety_radii=[0.03, 0.03], speeds=np.ones(4),
+                      dt=0.01, speed_bound=1.0)

@@ -131,7 +131,8 @@ from .collision_zones import (check_starts, compute_collision_zones, draw_free_s
                               path_point, PathTiming)
 
 __all__ = [
-    'MESSAGE_KINDS', 'DISTRIBUTED_POLICIES', 'Message', 'request_key', 'ArbiterAgent',
+    'MESSAGE_KINDS', 'MESSAGE_COLUMNS', 'DISTRIBUTED_POLICIES', 'Message', 'request_key',
+    'messages_to_array', 'messages_from_array', 'ArbiterAgent', 'LockStepAgent',
     'LossyNetwork', 'DistributedRun', 'simulate_distributed', 'simulate_central',
     'draw_speeds_and_starts', 'swept_zones',
 ]
@@ -226,6 +227,114 @@ def request_key(t, cls, t_arrival, frac, robot, granted_max=None):
     if granted_max is not None and key <= granted_max:
         key = (math.nextafter(granted_max[0], _INF),) + key[1:]
     return key
+
+
+#: Columns of one message row (:func:`messages_to_array`).
+MESSAGE_COLUMNS = ('kind', 'src', 'dst', 'seq', 't', 'zone', 'key_t', 'key_cls',
+                   'key_arrival', 'key_frac', 'key_robot', 'te', 'tx', 'yid', 'accepted',
+                   'done')
+_KEYED = ('request', 'grant')
+
+
+def messages_to_array(msgs):
+    """
+    Return messages as rows of floats, one per message (:data:`MESSAGE_COLUMNS`).
+
+    ``kind`` is its index in :data:`MESSAGE_KINDS`; booleans are 0/1; a message without a
+    key (not ``request``/``grant``) has zeros in the key columns; a ``te``/``tx`` of
+    ``inf`` (never) is -1, so that every value is finite (the package's topics refuse
+    inf). Each value is a float64 read back exactly by :func:`messages_from_array` (the
+    keys compare bit for bit).
+
+    Parameters
+    ----------
+    msgs : sequence of Message
+
+    Returns
+    -------
+    (len(msgs), len(MESSAGE_COLUMNS)) ndarray
+
+    """
+    out = np.zeros((len(msgs), len(MESSAGE_COLUMNS)))
+    for i, m in enumerate(msgs):
+        key = m.key if m.kind in _KEYED else (0.0,) * 5
+        te, tx = (-1.0 if math.isinf(v) else v for v in (m.te, m.tx))
+        out[i] = (MESSAGE_KINDS.index(m.kind), m.src, m.dst, m.seq, m.t, m.zone, *key,
+                  te, tx, m.yid, m.accepted, m.done)
+    return out
+
+
+def messages_from_array(rows, *, n_robots, n_zones):
+    """
+    Return the messages of :func:`messages_to_array` rows, refusing what no agent sends.
+
+    Parameters
+    ----------
+    rows : array_like
+        ``(n, len(MESSAGE_COLUMNS))`` values, or the same flattened.
+    n_robots, n_zones : int
+        The team's size and number of zones (indices must lie below them).
+
+    Returns
+    -------
+    list of Message
+
+    Raises
+    ------
+    ValueError
+        Naming the row and column: a length that is not a whole number of rows, a value
+        that is not finite, an index that is not an integer in range (``kind``, ``src``,
+        ``dst``, ``zone``, ``key_cls``, ``key_robot``, ``yid``), ``src == dst``,
+        ``seq < 1``, a non-0/1 flag, a negative ``te``/``tx`` other than -1, or a key
+        whose robot is not the requester.
+
+    """
+    a = np.asarray(rows, dtype=float)
+    w = len(MESSAGE_COLUMNS)
+    if a.ndim == 1:
+        if a.size % w:
+            raise ValueError(f'messages: {a.size} values are not rows of {w}')
+        a = a.reshape(-1, w)
+    if a.ndim != 2 or a.shape[1] != w:
+        raise ValueError(f'messages: expected rows of {w} values, got shape {a.shape}')
+    col = {c: i for i, c in enumerate(MESSAGE_COLUMNS)}
+    bad = ~np.isfinite(a)
+    if bad.any():
+        i, j = np.argwhere(bad)[0]
+        raise ValueError(f'messages[{i}].{MESSAGE_COLUMNS[j]}: must be finite, got {a[i, j]}')
+    ranges = {'kind': (0, len(MESSAGE_KINDS) - 1), 'src': (0, n_robots - 1),
+              'dst': (0, n_robots - 1), 'zone': (0, n_zones - 1), 'key_cls': (0, 1),
+              'key_robot': (0, n_robots - 1), 'yid': (-1, math.inf), 'seq': (1, math.inf),
+              'accepted': (0, 1), 'done': (0, 1)}
+    for name, (lo, hi) in ranges.items():
+        v = a[:, col[name]]
+        wrong = (v != np.round(v)) | (v < lo) | (v > hi)
+        if wrong.any():
+            i = int(np.flatnonzero(wrong)[0])
+            raise ValueError(f'messages[{i}].{name}: must be an integer in [{lo}, {hi}], '
+                             f'got {v[i]}')
+    out = []
+    for i, row in enumerate(a.tolist()):
+        kind = MESSAGE_KINDS[int(row[0])]
+        src, dst = int(row[1]), int(row[2])
+        if src == dst:
+            raise ValueError(f'messages[{i}].dst: {dst} is its sender')
+        te, tx = row[11], row[12]
+        for name, v in (('te', te), ('tx', tx)):
+            if v < 0 and v != -1.0:
+                raise ValueError(f'messages[{i}].{name}: must be >= 0 or -1 (never), got {v}')
+        key = ()
+        if kind in _KEYED:
+            key = (row[6], int(row[7]), row[8], row[9], int(row[10]))
+            owner = src if kind == 'request' else dst
+            if key[4] != owner:
+                raise ValueError(f'messages[{i}].key_robot: {key[4]} is not the requester '
+                                 f'{owner} of this {kind}')
+        out.append(Message(kind=kind, src=src, dst=dst, seq=int(row[3]), t=row[4],
+                           zone=int(row[5]), key=key, te=_INF if te == -1.0 else te,
+                           tx=_INF if tx == -1.0 else tx,
+                           yid=int(row[13]), accepted=bool(row[14]), done=bool(row[15])))
+    return out
 
 
 class _Profile:
@@ -698,12 +807,13 @@ class ArbiterAgent:
         self._maybe_request(out)
         return out
 
-    def allowance(self):
+    def allowance(self, *, count=True):
         """
         Return how far the robot may travel in this period [m].
 
         The planned advance, cut ``stop_gap`` short of the first entering edge the robot
-        has not committed to. Counts a stop the first time a visit cuts it.
+        has not committed to. Counts a stop the first time a visit cuts it (with
+        ``count``; a caller that looks before the answers are in passes False).
 
         Returns
         -------
@@ -714,10 +824,32 @@ class ArbiterAgent:
             return self._adv
         entry = self._visit(self._vc)[0]
         allow = max(0.0, min(self._adv, entry - self.stop_gap - self.x))
-        if allow < self._adv and self._visit_stop != self._vc:
+        if count and allow < self._adv and self._visit_stop != self._vc:
             self._visit_stop = self._vc
             self.stops += 1
         return allow
+
+    def set_speeds(self, speeds):
+        """
+        Replace this robot's speed profile (the persistent node re-solves it).
+
+        Only the times change: ``T_enter``/``T_exit`` in later grants, the look-ahead
+        window and Min-Time's decisions. Locks, requests and yields are kept; their
+        safety never depends on the speeds. The yield budget stays the one set at
+        construction.
+
+        Parameters
+        ----------
+        speeds : (n_r,) array_like
+            Speed per segment [m/s], finite and > 0.
+
+        Raises
+        ------
+        ValueError
+            Another number of segments, or a speed that is not finite and > 0.
+
+        """
+        self.timing.set_speeds([np.asarray(speeds, dtype=float)])
 
     @property
     def waits_for(self):
@@ -735,6 +867,180 @@ class ArbiterAgent:
     def requesting(self):
         """Return the zone of the pending request, or -1."""
         return -1 if self._req is None else self._req['zone']
+
+
+class LockStepAgent:
+    """
+    The :class:`ArbiterAgent` of a robot that flies lock-step periods along a fixed path.
+
+    What ``nodes.arbiter_agent_node`` runs for its robot: the follower (``nodes.follower``)
+    reports its place as the waypoints it has reached and its position on the segment it
+    flies; this turns that into the agent's unrolled arc length, runs the agent for the
+    period, and returns the seconds the follower may fly (the central arbiter's ``grant``:
+    ``dt`` to go on, less to stop ``stop_gap`` short of an entering edge it has no lock
+    for, 0 to hold). The follower flies those seconds at its segment speeds, which is
+    where the allowance ends, as :func:`~.paths.advance_along` flies.
+
+    Decision (SPEC is silent; the thesis's distributed implementation ran on fixed paths):
+    paths do not move. :meth:`position` refuses a position that is off its segment of the
+    path by more than ``off_path_m``, or behind the last one, so a path that reshapes
+    under the agent is an error, not a silent overrun. The zones are those of every
+    robot's path with the safety radii, as the central arbiter computes them.
+
+    Parameters
+    ----------
+    robot : int
+        This robot (0-based).
+    paths : sequence of (n_j, 2) array_like
+        Every robot's closed path [m] (shared state: the zones need them all).
+    starts : sequence of int
+        Every robot's start waypoint index (``check_starts`` refuses two robots in one
+        zone or overlapping at the start).
+    safety_radii : float or (N,) array_like
+        ``rho_safe`` [m].
+    speeds : (n_r,) array_like
+        This robot's initial speed per segment [m/s].
+    dt : float
+        Lock-step period [s].
+    speed_bound : float
+        Largest speed any robot flies [m/s]; ``speed_bound dt`` must not exceed the
+        smallest safety radius (a robot could jump over a zone in one period).
+    off_path_m : float
+        Tolerance of :meth:`position` [m].
+    **agent_kw
+        Passed to :class:`ArbiterAgent` (``policy``, ``lookahead_s``, ``retry_s``, ...).
+
+    """
+
+    def __init__(self, robot, paths, starts, *, safety_radii, speeds, dt, speed_bound,
+                 off_path_m=1e-6, **agent_kw):
+        zones = compute_collision_zones(paths, safety_radii)
+        n = zones.n_robots
+        r = int(robot)
+        if not 0 <= r < n:
+            raise ValueError(f'robot: must be in [0, {n}), got {robot}')
+        for j, (given, kept) in enumerate(zip(paths, zones.paths)):
+            if len(given) != len(kept):
+                raise ValueError(f'paths[{j}]: has repeated consecutive waypoints (the '
+                                 "follower's waypoint count would not match)")
+        if len(starts) != n:
+            raise ValueError(f'starts: need {n} waypoint indices, got {len(starts)}')
+        self.dt = float(dt)
+        if not (math.isfinite(self.dt) and self.dt > 0):
+            raise ValueError(f'dt: must be finite and > 0, got {dt}')
+        if not (speed_bound > 0 and speed_bound * self.dt <= float(np.min(zones.safety_radii))):
+            raise ValueError(
+                f'speed_bound: a period speed_bound*dt = {speed_bound * self.dt:.4g} m must be '
+                f'> 0 and at most the smallest safety radius '
+                f'{float(np.min(zones.safety_radii)):.4g} m (robots could tunnel)')
+        self.off_path_m = float(off_path_m)
+        self.zones, self.robot = zones, r
+        self.path = zones.paths[r]
+        seg = np.linalg.norm(np.roll(self.path, -1, axis=0) - self.path, axis=1)
+        self.scum = np.concatenate([[0.0], np.cumsum(seg)])
+        self.L = float(self.scum[-1])
+        arcs = []
+        for j, k in enumerate(starts):
+            if not (int(k) == k and 0 <= k < len(zones.paths[j])):
+                raise ValueError(f'starts[{j}]: must be a waypoint index of robot {j}, got {k}')
+            d = np.linalg.norm(np.roll(zones.paths[j], -1, axis=0) - zones.paths[j], axis=1)
+            arcs.append(float(np.sum(d[:int(k)])))
+        check_starts(zones, arcs)
+        self.start = int(starts[r])
+        self.speeds = None
+        self.set_speeds(speeds)
+        self.agent = ArbiterAgent(r, zones, self.speeds, start=arcs[r], **agent_kw)
+        self.x = arcs[r]
+
+    def set_speeds(self, speeds):
+        """Take a new speed profile (:meth:`ArbiterAgent.set_speeds`) if it changed."""
+        v = np.asarray(speeds, dtype=float)
+        if self.speeds is not None and v.shape == self.speeds.shape and np.array_equal(
+                v, self.speeds):
+            return
+        if v.shape != (len(self.path),) or not np.all(np.isfinite(v)) or np.any(v <= 0):
+            raise ValueError(f'speeds: need {len(self.path)} finite speeds > 0, got '
+                             f'{v.shape[0] if v.ndim == 1 else v.shape} values')
+        self.speeds = v
+        self._prof = _Profile(self.path, v)
+        if hasattr(self, 'agent'):
+            self.agent.set_speeds(v)
+
+    def position(self, reached, target, xy):
+        """
+        Return the unrolled arc length of a follower's ``progress`` [m].
+
+        ``reached`` waypoints after the start one, the last reached is
+        ``m = start + reached`` (mod ``n``), and the robot flies towards ``m + 1``:
+        ``x = (m // n) L + s_m + |xy - w_m|``. Rounding can put a held robot a hair
+        behind where it was; that is taken as where it was.
+
+        Raises
+        ------
+        ValueError
+            ``target`` is not the waypoint after the last reached, ``xy`` is off that
+            segment by more than ``off_path_m``, or behind the last position by more.
+
+        """
+        n = len(self.path)
+        m = self.start + int(reached)
+        if reached < 0 or target != (m + 1) % n:
+            raise ValueError(f'progress.target: {target} is not the waypoint after the '
+                             f'{reached} reached from waypoint {self.start} (expected '
+                             f'{(m + 1) % n})')
+        a, b = self.path[m % n], self.path[(m + 1) % n]
+        p = np.asarray(xy, dtype=float)
+        u = b - a
+        s = min(max(float(np.dot(p - a, u) / np.dot(u, u)), 0.0), 1.0)
+        off = float(np.linalg.norm(p - (a + s * u)))
+        if off > self.off_path_m:
+            raise ValueError(f'progress.x, y: {p.tolist()} is {off:.3g} m off segment '
+                             f'{m % n} of the path (the distributed arbiter needs fixed '
+                             'paths)')
+        x = (m // n) * self.L + float(self.scum[m % n]) + float(np.linalg.norm(p - a))
+        if x < self.x - self.off_path_m:
+            raise ValueError(f'progress: arc length {x:.6g} m is behind the last one '
+                             f'{self.x:.6g} m (a robot never flies backwards)')
+        return max(x, self.x)
+
+    def step(self, t, reached, target, xy):
+        """
+        Run the agent for the period starting at ``t``; return ``(flight_s, messages)``.
+
+        ``flight_s`` is ``dt`` when the agent allows the whole period's advance at the
+        profile, else the profile time from the position to the allowance's end
+        (``tau(x + allow) - tau(x)``, clipped to ``[0, dt]``); it is the flight as things
+        stand before any answer (:meth:`flight` gives the final one).
+        """
+        x = self.position(reached, target, xy)
+        self.x = x
+        self._tau = self._prof.tau_from_x(x)
+        self._adv = max(self._prof.x_from_tau(self._tau + self.dt) - x, 0.0)
+        msgs = self.agent.update(t, x, self._adv)
+        return self.flight(final=False), msgs
+
+    def flight(self, *, final=True):
+        """
+        Return the seconds the robot may fly in the current period, from the agent's state.
+
+        Answers that came in since :meth:`step` can only lengthen it (a grant commits a
+        zone), so a node may wait a little for them before it sends the follower its
+        grant; the call for the flight it sends is the ``final`` one, which counts a stop
+        (:meth:`ArbiterAgent.allowance`).
+        """
+        allow = self.agent.allowance(count=final)
+        if allow >= self._adv:
+            return self.dt
+        return min(max(self._prof.tau_from_x(self.x + allow) - self._tau, 0.0), self.dt)
+
+    @property
+    def waiting(self):
+        """Whether the agent awaits an answer (a grant or a yield's acknowledgement)."""
+        return self.agent.requesting >= 0 or self.agent.proposes >= 0
+
+    def receive(self, msg):
+        """Handle a message for this robot (:meth:`ArbiterAgent.receive`)."""
+        return self.agent.receive(msg)
 
 
 class LossyNetwork:
