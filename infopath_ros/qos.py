@@ -41,6 +41,11 @@ Named QoS profiles: every publisher and subscription of the package takes one of
   mission stopped for 4 s lost steps of a depth-100 history. The messages are ~100
   bytes, so the deeper history costs ~100 kB per publisher.
 
+* :data:`PROTOCOL` - reliable, volatile, keep last 100: the arbiter agents' messages
+  (``arbiter/messages``). Every batch counts while it is new (so reliable, and deep
+  enough for a burst of every agent's batches of a step), none is of use to a late
+  joiner (the protocol resends what is unanswered), so volatile.
+
 A reliable publisher also serves best-effort subscriptions, never the reverse: a
 subscription uses the same profile as the publisher, or :data:`SENSOR` to read any.
 """
@@ -67,6 +72,10 @@ TRACK = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
                    reliability=ReliabilityPolicy.RELIABLE,
                    durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
+PROTOCOL = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
+                      reliability=ReliabilityPolicy.RELIABLE,
+                      durability=DurabilityPolicy.VOLATILE)
+
 #: Profile names as used in the README's topic contract ("The ROS 2 graph").
 PROFILES = {'SENSOR': SENSOR, 'COMMAND': COMMAND, 'LATCHED': LATCHED, 'STATE': STATE,
-            'TRACK': TRACK}
+            'TRACK': TRACK, 'PROTOCOL': PROTOCOL}

@@ -34,9 +34,10 @@ import sys
 
 from infopath_ros.core.errors import ConfigError
 from infopath_ros.core.scenario import load_scenario
-from infopath_ros.nodes import (adaptation_node, clock_node, collision_arbiter_node,
-                                environment_node, follower_node, markers_node, mission_node,
-                                mocap_node, path_controller_node, persistent_node)
+from infopath_ros.nodes import (adaptation_node, arbiter_agent_node, clock_node,
+                                collision_arbiter_node, environment_node, follower_node,
+                                markers_node, mission_node, mocap_node, path_controller_node,
+                                persistent_node)
 from infopath_ros.nodes.common import COMMON_PARAMS, ROBOT_PARAMS
 from infopath_ros.params import build_graph, GraphOptions, write_params_files
 import numpy as np
@@ -60,6 +61,7 @@ NODES = {
     'mocap': (mocap_node.MocapNode, mocap_node.PARAMS, False),
     'collision_arbiter': (collision_arbiter_node.CollisionArbiterNode,
                           collision_arbiter_node.PARAMS, False),
+    'arbiter_agent': (arbiter_agent_node.ArbiterAgentNode, arbiter_agent_node.PARAMS, True),
     'mission': (mission_node.MissionNode, mission_node.PARAMS, False),
     'markers': (markers_node.MarkersNode, markers_node.PARAMS, False),
     'clock': (clock_node.ClockNode, clock_node.PARAMS, False),
@@ -77,6 +79,10 @@ def ros():
 
 def _graph():
     specs = build_graph(load_scenario(SCENARIO), GraphOptions(sim_time_rate=1.0))
+    # The arbiter agents: of the scenario's learning lap, with distributed arbitration.
+    specs += [s for s in build_graph(load_scenario(SCENARIO, overrides={
+        'phases.shaping_steps': 0}), GraphOptions(sim_time_rate=1.0, arbiter='distributed'))
+        if s.executable == 'arbiter_agent']
     base = {}
     for s in specs:
         if s.executable not in base:

@@ -35,6 +35,7 @@ import math
 from geometry_msgs.msg import PoseStamped
 from infopath_ros import conversions as cv
 from infopath_ros.nodes.adaptation_node import AdaptationNode
+from infopath_ros.nodes.arbiter_agent_node import ArbiterAgentNode
 from infopath_ros.nodes.collision_arbiter_node import CollisionArbiterNode
 from infopath_ros.nodes.environment_node import EnvironmentNode
 from infopath_ros.nodes.follower_node import FollowerNode
@@ -268,6 +269,14 @@ def _arbiter_inputs(k):
     return out
 
 
+def _agent_inputs(k):
+    return [
+        ('robot1/progress', progress_msg(k, 0, target=1, xy=LOW[0] + [0.01 * k, 0.0]), {}),
+        ('robot1/speed_profile', cloud(k, x=LOW[:, 0], y=LOW[:, 1], speed=[0.5, 0.6, 0.7, 0.8]),
+         {'extra': [('negative speed', _negative(2))]}),
+    ]
+
+
 def _follower_inputs(k):
     grant_too_long = (lambda msg, tab: _with_table(msg, tab * 0 + 2 * DT))
     return [
@@ -368,6 +377,14 @@ CASES = {
                              ('robot2/grant', PointCloud2, STATE, _bytes),
                              ('robot1/move_reply', PointCloud2, STATE, _bytes)],
         lambda outs, node: {0, 1, 2} <= set(steps_of(outs[1])), None),
+    'arbiter_agent': (
+        ArbiterAgentNode, 'robot1', {'robot': 1, 'n_robots': 2,
+                                     'paths': np.concatenate([LOW, HIGH]).ravel().tolist(),
+                                     'path_sizes': [4, 4], 'starts': [0, 0],
+                                     'safety_radius': [0.05, 0.05], 'speed_bound': 1.0,
+                                     'use_speed_profile': True},
+        _agent_inputs, 3, [('robot1/grant', PointCloud2, STATE, _bytes)],
+        lambda outs, node: {0, 1, 2} <= set(steps_of(outs[0])), None),
     'follower': (
         FollowerNode, 'robot1', {'robot': 1, 'n_robots': 1,
                                  'initial_path': LOW.ravel().tolist(),

@@ -1063,3 +1063,87 @@ def test_coverage_arbiter_refuses_to_run_without_speed_profiles(h):
         h.start(CollisionArbiterNode, **BASIS, n_robots=2, safety_radius=[0.03, 0.03],
                 policy='all_time', speed_bound=[1.0, 1.0], use_speed_profile=True,
                 rho=[0.1], c=[50.0, 50.0])
+
+
+# -- arbiter agents (distributed arbitration) ----------------------------------------------
+
+def _agents(h, **params):
+    from infopath_ros.nodes.arbiter_agent_node import ArbiterAgentNode
+
+    flat = np.concatenate(ARB_PATHS).ravel().tolist()
+    return [h.start(ArbiterAgentNode, ns=f'robot{j}', robot=j, n_robots=2, paths=flat,
+                    path_sizes=[4, 4], starts=[0, 0], safety_radius=[0.03, 0.03],
+                    speed_bound=1.0, seed=j, **params) for j in (1, 2)]
+
+
+def _progress(k, pos, tgt, reached):
+    return cv.cloud_to_msg({'x': [pos[0]], 'y': [pos[1]], 'target': [tgt],
+                            'reached': [reached], 'laps': [reached // 4]}, stamp=stamp(k))
+
+
+@pytest.mark.parametrize('policy,drop', [('greedy', 0.0), ('min_time', 0.0),
+                                         ('min_time', 0.3)])
+def test_arbiter_agents_keep_crossing_robots_apart_by_message_alone(h, policy, drop):
+    """
+    Two agents, no central arbiter, robots on crossing paths that meet at once.
+
+    The harness plays both followers (advance_along with each grant). Checked from the
+    positions alone: the safety disks never overlap, both robots keep lapping, one of
+    them was held; with 30 % of the messages lost on purpose as well.
+    """
+    from infopath_ros.core.paths import advance_along
+
+    nodes = _agents(h, policy=policy, drop_prob=drop)
+    grants = {j: h.sub(PointCloud2, f'robot{j}/grant') for j in (1, 2)}
+    pubs = {j: h.pub(PointCloud2, f'robot{j}/progress') for j in (1, 2)}
+    W, off, spd = np.concatenate(ARB_PATHS), np.array([0, 4, 8]), np.ones(8)
+    pos = np.array([ARB_PATHS[0][0], ARB_PATHS[1][0]])
+    tgt, reached = np.array([1, 1]), np.zeros(2, dtype=np.int64)
+    dist, cut = [], 0
+    for k in range(400):
+        for j in (1, 2):
+            pubs[j].publish(_progress(k, pos[j - 1], int(tgt[j - 1]), int(reached[j - 1])))
+        assert h.wait(lambda: all(k in steps_of(grants[j]) for j in (1, 2))), f'step {k}'
+        fly = np.array([cv.cloud_from_msg(grants[j][steps_of(grants[j]).index(k)],
+                                          fields=('flight_s',), n=1)['flight_s'][0]
+                        for j in (1, 2)])
+        assert np.all((fly >= 0) & (fly <= DT))
+        cut += int(np.any(fly < DT))
+        pos, tgt, reached = advance_along(pos, tgt, reached, W, off, spd, fly)
+        dist.append(float(np.linalg.norm(pos[0] - pos[1])))
+    assert min(dist) > 0.06                           # rho_1 + rho_2
+    assert cut > 0 and np.all(reached >= 4)           # held at a crossing, still lapping
+    s = [n.summary() for n in nodes]
+    assert all(x['overruns'] == 0 for x in s)
+    assert all(x['sent']['request'] > 0 and x['received']['grant'] > 0 for x in s)
+    assert (sum(x['lost_on_purpose'] for x in s) > 0) == (drop > 0)
+
+
+def test_arbiter_agent_refuses_bad_messages_and_a_place_off_its_path(h):
+    from std_msgs.msg import Float64MultiArray
+
+    from infopath_ros.core.distributed_arbiter import messages_to_array, Message
+    from infopath_ros.nodes.arbiter_agent_node import MESSAGE_LABELS
+    from infopath_ros.qos import PROTOCOL
+
+    node = _agents(h)[0]
+    grants = h.sub(PointCloud2, 'robot1/grant')
+    msgs = h.pub(Float64MultiArray, 'arbiter/messages', PROTOCOL)
+    rows = messages_to_array([Message(kind='release', src=1, dst=0, seq=1, t=0.0, zone=0)])
+    rows[0, 4] = np.nan
+    topic = f'{h.team}/arbiter/messages'
+    assert h.wait(lambda: msgs.get_subscription_count() >= 2)
+    msgs.publish(cv.array_to_multiarray(np.zeros((1, 3)), MESSAGE_LABELS))
+    assert h.wait(lambda: node.drops.get(topic, (0,))[0] == 1)
+    assert 'expected shape' in node.drops[topic][1]
+    bad = Float64MultiArray(data=rows.ravel().tolist())
+    bad.layout = cv.array_to_multiarray(np.zeros((1, 16)), MESSAGE_LABELS).layout
+    msgs.publish(bad)
+    assert h.wait(lambda: node.drops.get(topic, (0,))[0] == 2)
+    # A place 0.1 m off the path: refused, no grant; the right one then gets its grant.
+    prog = h.pub(PointCloud2, 'robot1/progress')
+    prog.publish(_progress(0, (0.4, 0.6), 1, 0))
+    assert h.wait(lambda: dropped(h, node, 'progress'))
+    assert 'off segment 0' in node.drops['progress'][1] and not grants
+    prog.publish(_progress(0, (0.3, 0.5), 1, 0))
+    assert h.wait(lambda: steps_of(grants) == [0])

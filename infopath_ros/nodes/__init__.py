@@ -26,6 +26,7 @@ EXECUTABLES = {
     'path_controller': 'infopath_ros.nodes.path_controller_node:main',
     'persistent': 'infopath_ros.nodes.persistent_node:main',
     'collision_arbiter': 'infopath_ros.nodes.collision_arbiter_node:main',
+    'arbiter_agent': 'infopath_ros.nodes.arbiter_agent_node:main',
     'follower': 'infopath_ros.nodes.follower_node:main',
     'environment': 'infopath_ros.nodes.environment_node:main',
     'mocap': 'infopath_ros.nodes.mocap_node:main',
