@@ -122,6 +122,10 @@ def add_arguments(parser):
     parser.add_argument('--set', action='append', default=[], metavar='KEY=VALUE',
                         help='override a scenario entry, e.g. phases.shaping_steps=50 '
                              '(YAML value; repeatable)')
+    parser.add_argument('--arbiter', choices=gp.ARBITERS, default='central',
+                        help="collision arbitration: 'central' (one collision_arbiter for "
+                             "the team) or 'distributed' (an arbiter_agent per robot; "
+                             'fixed paths: shaping_steps 0, greedy or min_time)')
     parser.add_argument('--shaping-every', type=int, default=1, metavar='P',
                         help='path controllers move the waypoints every P steps')
     parser.add_argument('--resolution', type=int, default=None,
@@ -170,17 +174,13 @@ def add_arguments(parser):
 
 def scenario_and_specs(args, run_dir):
     """Load the scenario and build its node specs for ``args``."""
-    import yaml
-
     from .core.scenario import load_scenario
 
-    overrides = {}
-    for item in args.set:
-        key, sep, value = item.partition('=')
-        if not sep or not key:
-            raise ValueError(f'--set: expected KEY=VALUE, got {item!r}')
-        overrides[key] = yaml.safe_load(value)
-    sc = load_scenario(args.scenario, overrides=overrides)
+    sc = load_scenario(args.scenario, overrides=gp.parse_sets(args.set))
+    if args.arbiter == 'distributed' and args.respawn:
+        raise ValueError('--respawn: cannot be combined with --arbiter distributed (an '
+                         'arbiter agent keeps no checkpoint: a restarted one would replay '
+                         "its robot's history and could grant a zone its robot is in)")
     if args.fast and (args.sim_time is not None or args.duration):
         raise ValueError('--fast: cannot be combined with --sim-time or --duration')
     # Step 0 at t = 0 with simulated time or --fast (the system clock is then always past
@@ -201,7 +201,8 @@ def scenario_and_specs(args, run_dir):
         state_dir=os.path.join(run_dir, 'mission_state'), run_id=uuid.uuid4().hex,
         shaping_every=args.shaping_every, resolution=args.resolution,
         mocap_rate_hz=args.mocap_rate, mocap_noise_std_m=args.mocap_noise,
-        mocap_latency_s=args.mocap_latency, markers=not args.no_markers)
+        mocap_latency_s=args.mocap_latency, markers=not args.no_markers,
+        arbiter=args.arbiter)
     if args.backend == 'sitl':
         from .sitl.launch_hook import tracking_settings
         opts.smooth_steps, opts.tracking_margin = tracking_settings(sc, args)

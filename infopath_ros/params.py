@@ -23,9 +23,10 @@ parameters as ROS params files (:func:`write_params_files`), and
 ROS install. No rclpy here: the description is plain data.
 
 The graph per robot ``r`` (namespace ``robot<r>``): ``follower``, ``adaptation``,
-``path_controller`` (+ ``persistent`` with persistent sensing); team (root namespace):
-``environment``, ``mocap`` (simulation backends), ``mission``, ``markers``, ``clock`` (with
-simulated time), ``collision_arbiter`` (with collision avoidance).
+``path_controller`` (+ ``persistent`` with persistent sensing, + ``arbiter_agent`` with
+distributed collision arbitration); team (root namespace): ``environment``, ``mocap``
+(simulation backends), ``mission``, ``markers``, ``clock`` (with simulated time),
+``collision_arbiter`` (with central collision arbitration, the default).
 """
 
 from dataclasses import dataclass, field
@@ -37,10 +38,12 @@ import numpy as np
 from .core.errors import ConfigError
 
 #: Executable names of the per-robot and team nodes, in start order.
-ROBOT_EXECUTABLES = ('follower', 'path_controller', 'adaptation', 'persistent')
+ROBOT_EXECUTABLES = ('follower', 'path_controller', 'adaptation', 'persistent', 'arbiter_agent')
 #: Executables that checkpoint their state for a restart (the mission keeps it).
 CHECKPOINTED = ('follower', 'path_controller', 'adaptation', 'persistent', 'collision_arbiter',
                 'environment')
+#: The collision arbitration modes (:class:`GraphOptions`).
+ARBITERS = ('central', 'distributed')
 TEAM_EXECUTABLES = ('environment', 'mocap', 'collision_arbiter', 'mission', 'markers',
                     'clock')
 
@@ -118,6 +121,10 @@ class GraphOptions:
     state_dir, run_id : str
         Where the mission keeps its state for a restart, and this run's id
         (``mission_node``); '' = no state.
+    arbiter : str
+        With a collision section: ``'central'`` (the team's ``collision_arbiter``, thesis
+        ch. 7) or ``'distributed'`` (an ``arbiter_agent`` per robot, thesis §6.6.2; fixed
+        paths, Greedy or Min-Time: :func:`agent_params`).
 
     """
 
@@ -138,6 +145,28 @@ class GraphOptions:
     tracking_margin: object = None
     state_dir: str = ''
     run_id: str = ''
+    arbiter: str = 'central'
+
+
+def parse_sets(items):
+    """
+    Return the scenario overrides of ``--set KEY=VALUE`` items (values are YAML).
+
+    Raises
+    ------
+    ValueError
+        An item without ``=`` or without a key.
+
+    """
+    import yaml
+
+    overrides = {}
+    for item in items:
+        key, sep, value = item.partition('=')
+        if not sep or not key:
+            raise ValueError(f'--set: expected KEY=VALUE, got {item!r}')
+        overrides[key] = yaml.safe_load(value)
+    return overrides
 
 
 def _flat(points):
@@ -189,6 +218,8 @@ def build_graph(scenario, options=None):
     o = options or GraphOptions()
     if o.backend not in ('kinematic', 'sitl'):
         raise ValueError(f"backend: expected 'kinematic' or 'sitl', got {o.backend!r}")
+    if o.arbiter not in ARBITERS:
+        raise ValueError(f"arbiter: expected 'central' or 'distributed', got {o.arbiter!r}")
     g = sc.gains
     N = sc.n_robots
     sim = o.sim_time_rate is not None
@@ -224,7 +255,9 @@ def build_graph(scenario, options=None):
             use_speed_profile=pers is not None,
             persistent=bool(pers is not None and pers.switching),
             guard=bool(pers is not None and pers.guard),
-            collision=coll is not None,
+            # Moves are filtered by the central arbiter only (the distributed one needs
+            # fixed paths: no move to filter).
+            collision=coll is not None and o.arbiter == 'central',
             pois=_flat(pers.pois) if pers is not None else [0.5, 0.5],
             guard_radius=float(np.max(pers.rho)) if pers is not None else 0.1,
             tau_dwell=float(pers.tau_dwell) if pers is not None else 0.009,
@@ -239,6 +272,9 @@ def build_graph(scenario, options=None):
         if pers is not None:
             specs.append(NodeSpec('persistent', 'persistent', ns, dict(
                 rob, **persistent_params(sc), initial_path=_flat(path))))
+        if coll is not None and o.arbiter == 'distributed':
+            specs.append(NodeSpec('arbiter_agent', 'arbiter_agent', ns, dict(
+                rob, **agent_params(sc, r, o.tracking_margin))))
     team = dict(common)
     if o.backend == 'kinematic':
         env = dict(team, **basis, n_robots=N, a_true=_floats(sc.a_true), seed=int(sc.seed),
@@ -251,11 +287,9 @@ def build_graph(scenario, options=None):
             rate_hz=float(o.mocap_rate_hz),
             noise_std_m=float(o.mocap_noise_std_m), latency_s=float(o.mocap_latency_s),
             seed=int(sc.seed), pose_qos=pose_qos)))
-    if coll is not None:
+    if coll is not None and o.arbiter == 'central':
         arb = collision_params(sc)
-        if o.tracking_margin is not None:
-            rho = np.broadcast_to(arb['safety_radius'], (N,))
-            arb['safety_radius'] = _floats(rho + np.asarray(o.tracking_margin, dtype=float))
+        arb['safety_radius'] = _arbiter_radii(sc, o.tracking_margin)
         specs.append(NodeSpec('collision_arbiter', 'collision_arbiter', '',
                               dict(team, n_robots=N, **arb)))
     specs.append(NodeSpec('mission', 'mission', '', dict(
@@ -331,6 +365,45 @@ def collision_params(sc):
         out.update(basis_params(sc), pois=_flat(p.pois), rho=_floats(p.rho), c=_floats(p.c),
                    profile_every=int(getattr(p, 'profile_every', 1)))
     return out
+
+
+def _arbiter_radii(sc, tracking_margin):
+    """Return the arbiter's safety radii: the scenario's plus the tracking margins."""
+    rho = np.broadcast_to(np.asarray(sc.collision.safety_radius, dtype=float), (sc.n_robots,))
+    if tracking_margin is not None:
+        rho = rho + np.asarray(tracking_margin, dtype=float)
+    return _floats(rho)
+
+
+def agent_params(sc, robot, tracking_margin=None):
+    """
+    Return robot ``robot``'s (1-based) ``arbiter_agent`` scenario parameters.
+
+    Raises
+    ------
+    ConfigError
+        What the distributed arbiter cannot do (``core.distributed_arbiter``): shaping
+        steps (``phases.shaping_steps``: its zones are those of fixed paths) or a policy
+        other than Greedy and Min-Time (``collision.policy``: the coverage policies need
+        every robot's coverage history).
+
+    """
+    c = _collision(sc)
+    p = _persistent(sc)
+    if int(sc.shaping_steps) > 0:
+        raise ConfigError('phases.shaping_steps', sc.shaping_steps,
+                          'the distributed arbiter needs fixed paths (set it to 0)')
+    if str(c.policy) not in ('greedy', 'min_time'):
+        raise ConfigError('collision.policy', c.policy,
+                          "the distributed arbiter supports 'greedy' and 'min_time'")
+    vbar = p.v_max if p is not None else sc.speeds
+    return {'paths': _flat(np.concatenate(sc.paths)),
+            'path_sizes': [len(q) for q in sc.paths],
+            'starts': [int(k) for k in sc.starts],
+            'safety_radius': _arbiter_radii(sc, tracking_margin),
+            'speed_bound': float(np.max(vbar)), 'policy': str(c.policy),
+            'continue_cost': str(c.continue_cost), 'use_speed_profile': p is not None,
+            'speeds': [float(sc.speeds[robot - 1])]}
 
 
 def params_document(specs):

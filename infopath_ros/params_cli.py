@@ -38,16 +38,20 @@ def add_arguments(parser):
                         help='path controllers move the waypoints every P steps')
     parser.add_argument('--resolution', type=int, default=None,
                         help="path controllers' quadrature resolution (default: scenario)")
+    parser.add_argument('--arbiter', choices=gp.ARBITERS, default='central',
+                        help='collision arbitration (as infopath launch --arbiter)')
+    parser.add_argument('--set', action='append', default=[], metavar='KEY=VALUE',
+                        help='override a scenario entry (as infopath launch --set)')
 
 
 def run(args):
     """Write the params files; print one line per file; return the exit code."""
     from .core.scenario import load_scenario
 
-    sc = load_scenario(args.scenario)
+    sc = load_scenario(args.scenario, overrides=gp.parse_sets(args.set))
     specs = gp.build_graph(sc, gp.GraphOptions(
         backend=args.backend, sim_time_rate=args.sim_time, shaping_every=args.shaping_every,
-        resolution=args.resolution))
+        resolution=args.resolution, arbiter=args.arbiter))
     written = gp.write_params_files(specs, args.out)
     for spec in specs:
         print(f'{spec.executable:18s} {spec.fqn:28s} {written[spec.fqn]}')

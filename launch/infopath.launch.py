@@ -19,7 +19,8 @@ A thin mapping of the package's own graph description (``infopath_ros.params.bui
 onto ``launch_ros`` actions, so that ``infopath launch`` and ``ros2 launch`` start the same
 nodes with the same parameters. Arguments: ``scenario`` (a YAML file), ``backend``
 (``kinematic`` | ``sitl``), ``sim_time_rate`` (empty: system clock), ``duration``
-(mission seconds, 0: until the end of path shaping), ``summary`` (JSON path).
+(mission seconds, 0: until the end of path shaping), ``summary`` (JSON path),
+``arbiter`` (``central`` | ``distributed``: an arbiter agent per robot, fixed paths).
 The mission node's exit ends the launch.
 """
 
@@ -44,7 +45,8 @@ def _graph(context):
     specs = gp.build_graph(sc, gp.GraphOptions(
         backend=arg('backend'), sim_time_rate=float(rate) if rate else None,
         epoch_s=0.0 if rate else float(int((time.time() + 8.0) * 100)) / 100.0,
-        duration_s=float(arg('duration')), summary_path=arg('summary')))
+        duration_s=float(arg('duration')), summary_path=arg('summary'),
+        arbiter=arg('arbiter')))
     return [Node(package='infopath_ros', executable=s.executable, name=s.name,
                  namespace=s.namespace or None, parameters=[s.parameters], output='screen',
                  on_exit=Shutdown() if s.ends_run else None)
@@ -59,6 +61,7 @@ def generate_launch_description():
         DeclareLaunchArgument('sim_time_rate', default_value=''),
         DeclareLaunchArgument('duration', default_value='0.0'),
         DeclareLaunchArgument('summary', default_value=''),
+        DeclareLaunchArgument('arbiter', default_value='central'),
         SetEnvironmentVariable('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST'),
         OpaqueFunction(function=_graph),
     ])

@@ -82,6 +82,51 @@ def test_ch7_processes_agree_with_the_simulator(tmp_path):
     assert summary['min_distance_m'] > rho[0] + rho[1]
 
 
+def test_ch7_with_distributed_arbitration_is_safe_and_near_the_simulator(tmp_path):
+    """
+    ch. 7's learning lap (fixed paths) with an arbiter agent per robot, no central arbiter.
+
+    The agents decide by message as answers arrive, the simulator's central arbiter at
+    one instant, so a robot may stop a few steps earlier or later: the run is held to the
+    safety distance at every step (the mission checks the true poses) and to the
+    simulator within what those steps change (the lap's length within 2 %, estimates
+    within 1e-3; measured: 3 steps, 2e-5).
+    """
+    sets = {'phases.shaping_steps': 0}
+    res = launch(['config/ch7_hardware.yaml', '--set', 'phases.shaping_steps=0', '--arbiter',
+                  'distributed', '--sim-time', '1.0', '--no-markers'], tmp_path, timeout=240)
+    assert res.returncode == 0, res.stderr[-3000:] + res.stdout[-3000:]
+    logs = sorted(os.listdir(tmp_path / 'logs'))
+    assert 'robot2.arbiter_agent.log' in logs and 'collision_arbiter.log' not in logs
+    summary = json.loads((tmp_path / 'summary.json').read_text())
+    sc = load_scenario(os.path.join(ROOT, 'config/ch7_hardware.yaml'), overrides=sets)
+    sim = run_sim(sc, None, quiet=True, figures=False)
+    rho = sc.collision.safety_radius
+    assert summary['complete'] and summary['safety_violations'] == 0
+    assert summary['min_distance_m'] > rho[0] + rho[1]
+    assert abs(summary['learning_steps'] - sim['learning_steps']) <= 0.02 * sim['learning_steps']
+    for g, s in zip(summary['robots'], sim['robots']):
+        np.testing.assert_allclose(g['a_hat'], s['a_hat'], atol=1e-3, rtol=0)
+    for r in (1, 2):
+        text = (tmp_path / 'logs' / f'robot{r}.arbiter_agent.log').read_text()
+        line = [x for x in text.splitlines() if 'arbiter agent:' in x][-1]
+        assert ' 0 overruns' in line and "'request': 0" not in line, line
+
+
+def test_distributed_arbitration_refuses_what_it_cannot_do(tmp_path):
+    res = launch(['config/ch7_hardware.yaml', '--arbiter', 'distributed', '--fast'], tmp_path,
+                 timeout=30)
+    assert res.returncode == 1
+    assert 'phases.shaping_steps: the distributed arbiter needs fixed paths' in res.stderr
+    res = launch(['config/ch7_hardware.yaml', '--arbiter', 'distributed', '--set',
+                  'phases.shaping_steps=0', '--set', 'collision.policy=all_time', '--fast'],
+                 tmp_path, timeout=30)
+    assert res.returncode == 1 and "supports 'greedy' and 'min_time'" in res.stderr
+    res = launch(['config/ch7_hardware.yaml', '--arbiter', 'distributed', '--set',
+                  'phases.shaping_steps=0', '--respawn', '1', '--fast'], tmp_path, timeout=30)
+    assert res.returncode == 1 and '--respawn: cannot be combined' in res.stderr
+
+
 @pytest.mark.parametrize('policy', ['all_time', 'time_window1'])
 def test_ch7_coverage_policy_processes_agree_with_the_simulator(tmp_path, policy):
     """

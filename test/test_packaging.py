@@ -94,9 +94,10 @@ def test_colcon_build_installs_the_ament_layout(colcon_install):
     assert res.returncode == 0 and 'sim' in res.stdout, res.stderr
 
 
-# The nodes of the ch7 graph that `infopath params` writes parameter files for.
+# The nodes of the ch7 graph that `infopath params` writes parameter files for (the arbiter
+# agents: of its learning lap with --arbiter distributed).
 CH7_NODES = ['follower', 'path_controller', 'adaptation', 'persistent', 'environment', 'mocap',
-             'collision_arbiter', 'mission', 'markers']
+             'collision_arbiter', 'mission', 'markers', 'arbiter_agent']
 
 
 @pytest.mark.parametrize('exe', CH7_NODES)
@@ -131,7 +132,10 @@ def test_ros2_run_finds_and_starts_every_node(colcon_install, tmp_path, exe):
     params = tmp_path / 'params'
     res = subprocess.run([os.path.join(prefix, 'lib', 'infopath_ros', 'infopath'), 'params',
                           os.path.join(ROOT, 'config', 'ch7_hardware.yaml'), '--out',
-                          str(params)], env=env, capture_output=True, text=True, timeout=120)
+                          str(params)] + (['--arbiter', 'distributed', '--set',
+                                           'phases.shaping_steps=0']
+                                          if exe == 'arbiter_agent' else []),
+                         env=env, capture_output=True, text=True, timeout=120)
     assert res.returncode == 0, res.stderr
     name = f'robot1.{exe}.yaml' if (params / f'robot1.{exe}.yaml').exists() else f'{exe}.yaml'
     argv = [path, '--ros-args', '--params-file', str(params / name), '-r', f'__node:={exe}']
