@@ -177,10 +177,6 @@ def scenario_and_specs(args, run_dir):
     from .core.scenario import load_scenario
 
     sc = load_scenario(args.scenario, overrides=gp.parse_sets(args.set))
-    if args.arbiter == 'distributed' and args.respawn:
-        raise ValueError('--respawn: cannot be combined with --arbiter distributed (an '
-                         'arbiter agent keeps no checkpoint: a restarted one would replay '
-                         "its robot's history and could grant a zone its robot is in)")
     if args.fast and (args.sim_time is not None or args.duration):
         raise ValueError('--fast: cannot be combined with --sim-time or --duration')
     # Step 0 at t = 0 with simulated time or --fast (the system clock is then always past

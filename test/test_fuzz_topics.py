@@ -383,8 +383,11 @@ CASES = {
                                      'path_sizes': [4, 4], 'starts': [0, 0],
                                      'safety_radius': [0.05, 0.05], 'speed_bound': 1.0,
                                      'use_speed_profile': True},
-        _agent_inputs, 3, [('robot1/grant', PointCloud2, STATE, _bytes)],
-        lambda outs, node: {0, 1, 2} <= set(steps_of(outs[0])), None),
+        # One step: the agent starts at the newest progress of its first settle_s (a
+        # restart's history comes in a burst), and a harness that sends three steps at
+        # once looks like one.
+        _agent_inputs, 1, [('robot1/grant', PointCloud2, STATE, _bytes)],
+        lambda outs, node: steps_of(outs[0]) == [0], None),
     'follower': (
         FollowerNode, 'robot1', {'robot': 1, 'n_robots': 1,
                                  'initial_path': LOW.ravel().tolist(),

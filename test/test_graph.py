@@ -82,9 +82,12 @@ def test_ch7_processes_agree_with_the_simulator(tmp_path):
     assert summary['min_distance_m'] > rho[0] + rho[1]
 
 
-def test_ch7_with_distributed_arbitration_is_safe_and_near_the_simulator(tmp_path):
+DISTRIBUTED = {'phases.shaping_steps': 0}
+
+
+def _check_distributed(tmp_path):
     """
-    ch. 7's learning lap (fixed paths) with an arbiter agent per robot, no central arbiter.
+    Check a ch. 7 learning lap under distributed arbitration; return the agents' logs.
 
     The agents decide by message as answers arrive, the simulator's central arbiter at
     one instant, so a robot may stop a few steps earlier or later: the run is held to the
@@ -92,14 +95,8 @@ def test_ch7_with_distributed_arbitration_is_safe_and_near_the_simulator(tmp_pat
     simulator within what those steps change (the lap's length within 2 %, estimates
     within 1e-3; measured: 3 steps, 2e-5).
     """
-    sets = {'phases.shaping_steps': 0}
-    res = launch(['config/ch7_hardware.yaml', '--set', 'phases.shaping_steps=0', '--arbiter',
-                  'distributed', '--sim-time', '1.0', '--no-markers'], tmp_path, timeout=240)
-    assert res.returncode == 0, res.stderr[-3000:] + res.stdout[-3000:]
-    logs = sorted(os.listdir(tmp_path / 'logs'))
-    assert 'robot2.arbiter_agent.log' in logs and 'collision_arbiter.log' not in logs
     summary = json.loads((tmp_path / 'summary.json').read_text())
-    sc = load_scenario(os.path.join(ROOT, 'config/ch7_hardware.yaml'), overrides=sets)
+    sc = load_scenario(os.path.join(ROOT, 'config/ch7_hardware.yaml'), overrides=DISTRIBUTED)
     sim = run_sim(sc, None, quiet=True, figures=False)
     rho = sc.collision.safety_radius
     assert summary['complete'] and summary['safety_violations'] == 0
@@ -107,10 +104,37 @@ def test_ch7_with_distributed_arbitration_is_safe_and_near_the_simulator(tmp_pat
     assert abs(summary['learning_steps'] - sim['learning_steps']) <= 0.02 * sim['learning_steps']
     for g, s in zip(summary['robots'], sim['robots']):
         np.testing.assert_allclose(g['a_hat'], s['a_hat'], atol=1e-3, rtol=0)
+    logs = {}
     for r in (1, 2):
-        text = (tmp_path / 'logs' / f'robot{r}.arbiter_agent.log').read_text()
-        line = [x for x in text.splitlines() if 'arbiter agent:' in x][-1]
+        logs[r] = (tmp_path / 'logs' / f'robot{r}.arbiter_agent.log').read_text()
+        line = [x for x in logs[r].splitlines() if 'arbiter agent:' in x][-1]
         assert ' 0 overruns' in line and "'request': 0" not in line, line
+    return logs
+
+
+def test_ch7_with_distributed_arbitration_is_safe_and_near_the_simulator(tmp_path):
+    """ch. 7's learning lap (fixed paths), an arbiter agent per robot, no central arbiter."""
+    res = launch(['config/ch7_hardware.yaml', '--set', 'phases.shaping_steps=0', '--arbiter',
+                  'distributed', '--sim-time', '1.0', '--no-markers'], tmp_path, timeout=240)
+    assert res.returncode == 0, res.stderr[-3000:] + res.stdout[-3000:]
+    logs = sorted(os.listdir(tmp_path / 'logs'))
+    assert 'robot2.arbiter_agent.log' in logs and 'collision_arbiter.log' not in logs
+    _check_distributed(tmp_path)
+
+
+def test_a_killed_arbiter_agent_rejoins_and_the_run_stays_safe(tmp_path):
+    """
+    SIGKILL of robot 1's arbiter agent 2 s into the lap, ``--respawn 1``.
+
+    Every robot holds while it is missing (the lock step); the new agent starts where
+    its robot is, from the burst of its robot's places, and the lap completes safe.
+    """
+    _, out = _run_with_a_fault(tmp_path, 'robot1.arbiter_agent', _kill, sets=DISTRIBUTED,
+                               delay_s=2.0, args=('--arbiter', 'distributed', '--respawn', '1'),
+                               agree=False)
+    assert 'node robot1/arbiter_agent died (exit code -9); restarting it' in out, out[-3000:]
+    logs = _check_distributed(tmp_path)
+    assert 'rejoined at step' in logs[1], logs[1][-2000:]
 
 
 def test_distributed_arbitration_refuses_what_it_cannot_do(tmp_path):
@@ -122,9 +146,6 @@ def test_distributed_arbitration_refuses_what_it_cannot_do(tmp_path):
                   'phases.shaping_steps=0', '--set', 'collision.policy=all_time', '--fast'],
                  tmp_path, timeout=30)
     assert res.returncode == 1 and "supports 'greedy' and 'min_time'" in res.stderr
-    res = launch(['config/ch7_hardware.yaml', '--arbiter', 'distributed', '--set',
-                  'phases.shaping_steps=0', '--respawn', '1', '--fast'], tmp_path, timeout=30)
-    assert res.returncode == 1 and '--respawn: cannot be combined' in res.stderr
 
 
 @pytest.mark.parametrize('policy', ['all_time', 'time_window1'])
@@ -240,13 +261,13 @@ def _kill_when_the_mission_state_reaches(state_file, k_min, timeout_s=200.0):
     return fault
 
 
-def _run_with_a_fault(tmp_path, name, fault, *, sets=None, delay_s=1.0, args=()):
+def _run_with_a_fault(tmp_path, name, fault, *, sets=None, delay_s=1.0, args=(), agree=True):
     """
     Run ch. 7 as separate processes and apply ``fault(pid)`` to node ``name``.
 
     The fault comes ``delay_s`` after the clock has started. Returns the summary and the
-    output, after checking that the run agrees with the simulator and had no safety
-    violation.
+    output, after checking (with ``agree``) that the run agrees with the simulator and
+    had no safety violation.
     """
     sets = sets or {'phases.shaping_steps': 20}
     cmd = [sys.executable, '-m', 'infopath_ros.launch', 'config/ch7_hardware.yaml',
@@ -274,9 +295,10 @@ def _run_with_a_fault(tmp_path, name, fault, *, sets=None, delay_s=1.0, args=())
     out = ''.join(lines) + out
     assert proc.returncode == 0, out[-3000:]
     summary = json.loads((tmp_path / 'summary.json').read_text())
-    sc = load_scenario(os.path.join(ROOT, 'config/ch7_hardware.yaml'), overrides=sets)
-    compare(summary, run_sim(sc, None, quiet=True, figures=False), persistent=True)
-    assert summary['safety_violations'] == 0
+    if agree:
+        sc = load_scenario(os.path.join(ROOT, 'config/ch7_hardware.yaml'), overrides=sets)
+        compare(summary, run_sim(sc, None, quiet=True, figures=False), persistent=True)
+        assert summary['safety_violations'] == 0
     return summary, out
 
 

@@ -1147,3 +1147,47 @@ def test_arbiter_agent_refuses_bad_messages_and_a_place_off_its_path(h):
     assert 'off segment 0' in node.drops['progress'][1] and not grants
     prog.publish(_progress(0, (0.3, 0.5), 1, 0))
     assert h.wait(lambda: steps_of(grants) == [0])
+
+
+def test_a_restarted_arbiter_agent_rejoins_where_its_robot_is_and_keeps_its_zone(h):
+    """
+    A restarted agent starts at the newest of its robot's places, keeping its zone.
+
+    It gets them as a burst of history: no grant for the older steps, the zone its
+    robot is inside held, so the other robot waits at the edge; from the positions:
+    never closer than 0.06 m.
+    """
+    from infopath_ros.core.paths import advance_along
+
+    nodes = _agents(h, policy='greedy')
+    grants = {j: h.sub(PointCloud2, f'robot{j}/grant') for j in (1, 2)}
+    pubs = {j: h.pub(PointCloud2, f'robot{j}/progress') for j in (1, 2)}
+    # Robot 1 reaches the crossing (0.5, 0.5) at step 5, robot 2 is 0.1 m short of it at
+    # step 3; each agent hears only these histories, all at once.
+    for k in range(6):
+        pubs[1].publish(_progress(k, (0.3 + 0.04 * k, 0.5), 1, 0))
+    for k in range(4):
+        pubs[2].publish(_progress(k, (0.5, 0.3 + 0.0333 * k), 1, 0))
+    assert h.wait(lambda: grants[1] and grants[2])
+    assert steps_of(grants[1]) == [5] and steps_of(grants[2]) == [3]
+    assert nodes[0].lsa.agent.held and nodes[0].lsa.x == pytest.approx(0.2)
+    W, off, spd = np.concatenate(ARB_PATHS), np.array([0, 4, 8]), np.ones(8)
+    pos, tgt, reached = np.array([[0.5, 0.5], [0.5, 0.3999]]), np.array([1, 1]), np.zeros(2)
+    step, cut, dist = [5, 3], 0, []
+    for _ in range(60):
+        fly = []
+        for j in (1, 2):
+            assert h.wait(lambda: step[j - 1] in dict(zip(steps_of(grants[j]), grants[j]))), j
+            got = dict(zip(steps_of(grants[j]), grants[j]))
+            fly.append(cv.cloud_from_msg(got[step[j - 1]], fields=('flight_s',),
+                                         n=1)['flight_s'][0])
+        cut += int(fly[1] < DT)
+        pos, tgt, reached = advance_along(pos, tgt, reached.astype(np.int64), W, off, spd,
+                                          np.array(fly))
+        dist.append(float(np.linalg.norm(pos[0] - pos[1])))
+        step = [s + 1 for s in step]
+        for j in (1, 2):
+            pubs[j].publish(_progress(step[j - 1], pos[j - 1], int(tgt[j - 1]),
+                                      int(reached[j - 1])))
+    assert cut > 0 and min(dist) > 0.06
+    assert all(n.summary()['overruns'] == 0 for n in nodes)

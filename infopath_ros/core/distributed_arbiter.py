@@ -949,8 +949,23 @@ class LockStepAgent:
         self.start = int(starts[r])
         self.speeds = None
         self.set_speeds(speeds)
+        self._agent_kw = agent_kw
         self.agent = ArbiterAgent(r, zones, self.speeds, start=arcs[r], **agent_kw)
         self.x = arcs[r]
+
+    def rejoin(self, t, reached, target, xy):
+        """
+        Start the agent afresh at a follower's place (a restarted node; the robot holds).
+
+        Safe without any of the lost agent's state: the new agent holds the zone its robot
+        is inside (no other robot can be in it: the lost agent held it), and a zone it
+        had a lock for but had not entered yet it simply asks for again. What is lost is
+        liveness bookkeeping only (deferred requests it owed, yields): the peers resend.
+        """
+        x = self.position(reached, target, xy)
+        self.agent = ArbiterAgent(self.robot, self.zones, self.speeds, start=x, t0=t,
+                                  **self._agent_kw)
+        self.x = x
 
     def set_speeds(self, speeds):
         """Take a new speed profile (:meth:`ArbiterAgent.set_speeds`) if it changed."""

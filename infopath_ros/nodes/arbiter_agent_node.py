@@ -41,9 +41,16 @@ injection: safety never depends on delivery, only progress does).
 
 Fixed paths (``LockStepAgent``): a ``progress`` off the robot's initial path is refused
 and counted, and the step waits (the follower holds). The launcher refuses shaping steps
-and the coverage policies with this arbiter. Not checkpointed: the launcher refuses
-``--respawn`` with it (a restarted agent would replay the robot's position history and
-could grant a zone its robot is inside).
+and the coverage policies with this arbiter.
+
+Start and restart (``infopath launch --respawn``). Nothing is checkpointed. The node
+first collects ``progress`` for ``settle_s`` after the first one (a restarted node gets
+the history of the robot's places in one burst; the follower holds at the newest, whose
+grant it waits for) and starts at the newest step: at step 0 as built, later with the
+agent built afresh at the robot's place (``LockStepAgent.rejoin``; safe, see there).
+Replaying the history instead would be unsafe: the agent would believe its robot
+outside a zone it is inside, and grant it. Until then it answers no message (the peers
+resend) and publishes no grant, so every robot holds (the lock step).
 """
 
 import numpy as np
@@ -91,6 +98,9 @@ PARAMS = (
     Param('drop_prob', 0.0, 'Fault injection: lose each outgoing message with this '
           'probability', lo=0.0, hi=1.0, read_only=False),
     Param('seed', 0, 'Seed of drop_prob', lo=0),
+    Param('settle_s', 0.3, 'At start, take the newest progress that came within this '
+          'long [steady s] of the first (a restart: its history comes in a burst)',
+          lo=0.01, hi=10.0),
 )
 
 
@@ -128,7 +138,8 @@ class ArbiterAgentNode(InfopathNode):
                               str(exc) if key == head else f'with these paths: {exc}') from exc
         self.n_zones = self.lsa.zones.n_zones
         self.rng = np.random.default_rng(c.seed)
-        self.k = 0
+        self.k = None                # the step to grant next; None until settled
+        self.newest = None           # newest progress step while settling
         self.store = StepStore()
         self.pending = None          # the step whose grant awaits answers
         self.sent = dict.fromkeys(MESSAGE_KINDS, 0)
@@ -157,6 +168,9 @@ class ArbiterAgentNode(InfopathNode):
         self.timer = self.create_timer(max(c.answer_wait_s, 1e-3), self._on_deadline,
                                        clock=self._steady)
         self.timer.cancel()
+        self.settle_timer = self.create_timer(c.settle_s, self._settled,
+                                              clock=self._steady)
+        self.settle_timer.cancel()
 
     def check_params(self, v):
         """Refuse per-robot arrays of the wrong size."""
@@ -181,11 +195,42 @@ class ArbiterAgentNode(InfopathNode):
     # -- inputs ---------------------------------------------------------------------------
     def _put(self, name, value):
         k, v = value
+        if self.k is None:
+            self.store.put(name, k, v)
+            if name == 'progress':
+                if self.newest is None:
+                    self.settle_timer.reset()
+                self.newest = k if self.newest is None else max(self.newest, k)
+            return
         if k >= self.k:
             self.store.put(name, k, v)
         self._try_step()
 
+    def _settled(self):
+        """Start at the newest progress collected (module docstring)."""
+        self.settle_timer.cancel()
+        k = self.newest
+        prog = self.store.get('progress', k)
+        if k > 0:
+            try:
+                self.lsa.rejoin(k * self.cfg.dt, int(prog['reached'][0]),
+                                int(prog['target'][0]), (prog['x'][0], prog['y'][0]))
+            except ValueError as exc:
+                self.reject('progress', exc)
+                self.newest = None          # wait for a good place
+                self.store.prune(k + 1)
+                return
+            self.get_logger().warning(
+                f'rejoined at step {k}: the agent starts afresh where the robot is '
+                f'(holding zones {sorted(self.lsa.agent.held)})')
+            self.note('rejoined_at_step', k)
+        self.k = k
+        self.store.prune(k)
+        self._try_step()
+
     def _on_messages(self, msg, msgs):
+        if self.k is None:
+            return                          # not started: the peers resend
         out = []
         for m in msgs:
             if m.dst == self.r:
@@ -265,7 +310,7 @@ class ArbiterAgentNode(InfopathNode):
     def summary(self):
         """Return the protocol counts (also the last log line)."""
         a = self.lsa.agent
-        return {'steps': self.k, 'stops': a.stops, 'decisions': a.decisions,
+        return {'steps': self.k or 0, 'stops': a.stops, 'decisions': a.decisions,
                 'overruns': a.overruns, 'cut_steps': self.held_steps, 'sent': dict(self.sent),
                 'received': dict(self.received), 'lost_on_purpose': self.lost}
 
@@ -276,6 +321,8 @@ class ArbiterAgentNode(InfopathNode):
             return WARN, f'step {self.k}: {a.overruns} overruns (motion disobeyed the grant)'
         state = ('waiting for an answer' if self.lsa.waiting else
                  f'holding zones {sorted(a.held)}' if a.held else 'no zone')
+        if self.k is None:
+            return OK, 'starting: collecting progress'
         return OK, f'step {self.k}, {state}'
 
     def on_shutdown(self):
