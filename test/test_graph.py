@@ -85,9 +85,12 @@ def test_ch7_processes_agree_with_the_simulator(tmp_path):
 DISTRIBUTED = {'phases.shaping_steps': 0}
 
 
-def _check_distributed(tmp_path):
+def _check_distributed(tmp_path, agent_logs=None):
     """
     Check a ch. 7 learning lap under distributed arbitration; return the agents' logs.
+
+    ``agent_logs``: ``{robot: log file}`` where the agents' lines are (default: their
+    own logs in the run directory).
 
     The agents decide by message as answers arrive, the simulator's central arbiter at
     one instant, so a robot may stop a few steps earlier or later: the run is held to the
@@ -106,7 +109,8 @@ def _check_distributed(tmp_path):
         np.testing.assert_allclose(g['a_hat'], s['a_hat'], atol=1e-3, rtol=0)
     logs = {}
     for r in (1, 2):
-        logs[r] = (tmp_path / 'logs' / f'robot{r}.arbiter_agent.log').read_text()
+        path = (agent_logs or {}).get(r, tmp_path / 'logs' / f'robot{r}.arbiter_agent.log')
+        logs[r] = path.read_text()
         line = [x for x in logs[r].splitlines() if 'arbiter agent:' in x][-1]
         assert ' 0 overruns' in line and "'request': 0" not in line, line
     return logs

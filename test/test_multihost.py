@@ -51,7 +51,7 @@ import time
 from infopath_ros.core.scenario import load_scenario
 from infopath_ros.sim.runner import run as run_sim
 import pytest
-from test_graph import compare
+from test_graph import _check_distributed, compare
 
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
@@ -384,9 +384,16 @@ class Progress:
         return min(got) if got else None
 
 
-def test_a_cut_link_holds_the_team_and_heals(net, tmp_path):
+@pytest.mark.parametrize('arbiter', ['central', 'distributed'])
+def test_a_cut_link_holds_the_team_and_heals(net, tmp_path, arbiter):
     """
     ch. 7 (arbiter, 2 robots) on 3 hosts; robot2's link down for 4 s mid-learning.
+
+    With ``arbiter='distributed'`` there is no team arbiter: each robot's agent runs on
+    its robot's host and they decide by message across the link (the learning lap only:
+    fixed paths). The run must then be safe and near the simulator's
+    (``test_graph._check_distributed``), not equal to it: who stops first at a zone
+    depends on when the answers arrive.
 
     While the link is down no step of robot2 reaches the team, and the lock step holds
     robot1 too (it needs robot2's estimate and progress); after the link is back the run
@@ -403,8 +410,9 @@ def test_a_cut_link_holds_the_team_and_heals(net, tmp_path):
     back in 0.3 s, with the same numbers at the end.
     """
     outage_s, cut_step = 4.0, 300
-    steps = 20
-    opts = ['--no-markers', '--sim-time', '2.0', '--set', f'phases.shaping_steps={steps}']
+    steps = 20 if arbiter == 'central' else 0
+    opts = ['--no-markers', '--sim-time', '2.0', '--set', f'phases.shaping_steps={steps}',
+            '--arbiter', arbiter]
     sc = load_scenario(os.path.join(ROOT, 'config/ch7_hardware.yaml'),
                        overrides={'phases.shaping_steps': steps})
     mon = net.popen('team', [sys.executable, '-c', MONITOR, str(sc.dt), 'robot1', 'robot2'])
@@ -450,6 +458,12 @@ def test_a_cut_link_holds_the_team_and_heals(net, tmp_path):
     # sample of robot2 that reached robot1 but not the monitor before the cut).
     assert k1_heal <= k2_cut + 2, report
     assert t_back is not None, report
+    if arbiter == 'distributed':
+        # A robot launcher runs its robot's nodes in one process, with one log.
+        logs = _check_distributed(tmp_path / 'team', {
+            r: tmp_path / f'robot{r}' / 'logs' / f'robot{r}.log' for r in (1, 2)})
+        assert all('received 0,' not in text for text in logs.values()), logs
+        return
     summary = json.loads((tmp_path / 'team' / 'summary.json').read_text())
     compare(summary, run_sim(sc, None, quiet=True, figures=False), persistent=True)
     rho = sc.collision.safety_radius
