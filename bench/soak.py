@@ -18,12 +18,15 @@ Soak: a team flies for a long time under random faults; what was lost, hit, stuc
 Run from the repository root (not in CI; DDS stays on loopback):
 
     ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST ROS_DOMAIN_ID=43 python bench/soak.py \
-[--scenario config/ch5_multi_pic.yaml] [--minutes 30] [--fault-every 45] [--seed 0]
+[--scenario config/ch5_multi_pic.yaml] [--minutes 30] [--fault-every 45] [--seed 0] \
+[--arbiter central|distributed]
 
 It starts ``infopath launch SCENARIO --compose robot --respawn 1000 --sim-time 1`` (one
 process per robot, as on its own computer, plus the team's), with path shaping that
-outlasts the soak, and after the clock has started injects, at exponentially distributed
-intervals of mean ``--fault-every`` seconds, one fault drawn at random:
+outlasts the soak (with ``--arbiter distributed``, whose zones need fixed paths: learning
+laps that outlast it, an arbiter agent per robot), and after the clock has started
+injects, at exponentially distributed intervals of mean ``--fault-every`` seconds, one
+fault drawn at random:
 
 * ``pause``: SIGSTOP a process (a robot's or the team's) for 1-5 s, then SIGCONT (a robot
   that stops moving, a starved or frozen computer);
@@ -39,7 +42,7 @@ At the end it stops the run (SIGINT: the mission writes its summary) and reports
 * deadlocks: stretches of >= ``--stall-s`` (60) seconds in which the mission's step did
   not advance while no pause was in effect (the mission logs its step every 10 s);
 * restarts and recoveries: the launcher's ``restarting`` and the nodes' ``restored from
-  the checkpoint`` lines;
+  the checkpoint`` lines (and the arbiter agents' ``rejoined at step``);
 * peak memory (sum of the run's processes' RSS, and the largest single one) and CPU (the
   run's processes' CPU time over the wall time, in cores), sampled every 5 s;
 * the mission's pace (steps per wall second).
@@ -122,6 +125,7 @@ class Watch(threading.Thread):
         self.steps = []          # (wall time, mission step)
         self.restarts = 0
         self.restored = 0
+        self.rejoined = 0
 
     def run(self):
         for line in self.proc.stdout:
@@ -135,6 +139,8 @@ class Watch(threading.Thread):
                 self.restarts += 1
             elif 'restored from the checkpoint' in line:
                 self.restored += 1
+            elif 'rejoined at step' in line:
+                self.rejoined += 1
         self.log.close()
 
 
@@ -163,6 +169,7 @@ def main(argv=None):
     ap.add_argument('--stall-s', type=float, default=60.0)
     ap.add_argument('--seed', type=int, default=0)
     ap.add_argument('--out', default='out/soak')
+    ap.add_argument('--arbiter', choices=('central', 'distributed'), default='central')
     args = ap.parse_args(argv)
     os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
     rng = random.Random(args.seed)
@@ -172,7 +179,11 @@ def main(argv=None):
     wall = args.minutes * 60.0
     cmd = [sys.executable, '-m', 'infopath_ros.launch', args.scenario, '--compose', 'robot',
            '--respawn', '1000', '--sim-time', '1.0', '--no-markers', '--out', run_dir,
-           '--set', 'phases.shaping_steps=100000000', '--timeout', str(wall + 600)]
+           '--timeout', str(wall + 600), '--arbiter', args.arbiter]
+    if args.arbiter == 'central':
+        cmd += ['--set', 'phases.shaping_steps=100000000']
+    else:
+        cmd += ['--set', 'phases.shaping_steps=0', '--set', 'phases.learning_laps=100']
     proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
                             text=True)
     watch = Watch(proc, os.path.join(args.out, 'launch.log'))
@@ -242,7 +253,9 @@ def main(argv=None):
     report = {
         'scenario': args.scenario, 'minutes': round(span / 60.0, 2), 'seed': args.seed,
         'launcher_exit_code': proc.returncode,
+        'arbiter': args.arbiter,
         'faults': faults, 'restarts': watch.restarts, 'restored': watch.restored,
+        'agents_rejoined': watch.rejoined,
         # Safety distances come from the scenario's collision section; without one the
         # mission counts nothing, and only the closest approach says how close they came.
         'collisions': summary.get('safety_violations') if has_safety else None,

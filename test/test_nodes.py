@@ -1126,7 +1126,7 @@ def test_arbiter_agent_refuses_bad_messages_and_a_place_off_its_path(h):
     from infopath_ros.nodes.arbiter_agent_node import MESSAGE_LABELS
     from infopath_ros.qos import PROTOCOL
 
-    node = _agents(h)[0]
+    node = _agents(h, use_speed_profile=True)[0]
     grants = h.sub(PointCloud2, 'robot1/grant')
     msgs = h.pub(Float64MultiArray, 'arbiter/messages', PROTOCOL)
     rows = messages_to_array([Message(kind='release', src=1, dst=0, seq=1, t=0.0, zone=0)])
@@ -1140,7 +1140,12 @@ def test_arbiter_agent_refuses_bad_messages_and_a_place_off_its_path(h):
     bad.layout = cv.array_to_multiarray(np.zeros((1, 16)), MESSAGE_LABELS).layout
     msgs.publish(bad)
     assert h.wait(lambda: node.drops.get(topic, (0,))[0] == 2)
-    # A place 0.1 m off the path: refused, no grant; the right one then gets its grant.
+    # A place 0.1 m off the path: refused, no grant; the right one then gets its grant
+    # (with the step's speed profile, which came once and is kept).
+    profile = h.pub(PointCloud2, 'robot1/speed_profile')
+    p = ARB_PATHS[0]
+    profile.publish(cv.cloud_to_msg({'x': p[:, 0], 'y': p[:, 1], 'speed': np.ones(4)},
+                                    stamp=stamp(0)))
     prog = h.pub(PointCloud2, 'robot1/progress')
     prog.publish(_progress(0, (0.4, 0.6), 1, 0))
     assert h.wait(lambda: dropped(h, node, 'progress'))

@@ -218,7 +218,7 @@ class ArbiterAgentNode(InfopathNode):
             except ValueError as exc:
                 self.reject('progress', exc)
                 self.newest = None          # wait for a good place
-                self.store.prune(k + 1)
+                self.store.discard('progress', k)
                 return
             self.get_logger().warning(
                 f'rejoined at step {k}: the agent starts afresh where the robot is '
@@ -271,9 +271,9 @@ class ArbiterAgentNode(InfopathNode):
                                             int(prog['target'][0]),
                                             (prog['x'][0], prog['y'][0]))
             except ValueError as exc:
-                # A place off the fixed path (or a bad profile): the follower holds on
-                # this step until a good input comes; nothing of it reached the agent.
-                self.store.prune(k + 1)
+                # A place off the fixed path: the follower holds on this step until a
+                # good one comes (the agent took nothing of it; the profile is kept).
+                self.store.discard('progress', k)
                 self.reject('progress', exc)
                 return
             self._send(out)

@@ -544,8 +544,9 @@ class StepStore:
     """
     Inputs of the lock step, by name and step.
 
-    ``put(name, k, value)`` keeps a value; ``have(k, names)`` lists the names still
-    missing for step ``k``; ``prune(k)`` forgets steps before ``k``. A repeated
+    ``put(name, k, value)`` keeps a value; ``missing(k, names)`` lists the names still
+    missing for step ``k``; ``prune(k)`` forgets steps before ``k``, ``discard(name,
+    k)`` one value found bad when it was used. A repeated
     ``(name, k)`` keeps the first value (publishers re-send, never revise, a step).
     """
 
@@ -575,6 +576,10 @@ class StepStore:
             return None
         k = max(d)
         return k, d[k]
+
+    def discard(self, name, k):
+        """Forget the value of ``name`` at step ``k`` (one found bad on use)."""
+        self._d.get(name, {}).pop(int(k), None)
 
     def prune(self, k):
         """Forget everything before step ``k``."""
