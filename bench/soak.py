@@ -23,15 +23,18 @@ Run from the repository root (not in CI; DDS stays on loopback):
 
 It starts ``infopath launch SCENARIO --compose robot --respawn 1000 --sim-time 1`` (one
 process per robot, as on its own computer, plus the team's), with path shaping that
-outlasts the soak (with ``--arbiter distributed``, whose zones need fixed paths: learning
-laps that outlast it, an arbiter agent per robot), and after the clock has started
-injects, at exponentially distributed intervals of mean ``--fault-every`` seconds, one
-fault drawn at random:
+outlasts the soak, and after the clock has started injects, at exponentially distributed
+intervals of mean ``--fault-every`` seconds, one fault drawn at random:
 
 * ``pause``: SIGSTOP a process (a robot's or the team's) for 1-5 s, then SIGCONT (a robot
   that stops moving, a starved or frozen computer);
 * ``kill``: SIGKILL a robot's process; the launcher restarts it after 1 s and its nodes
   take their state back from the mission's checkpoints.
+
+With ``--arbiter distributed`` (an arbiter agent per robot; its zones need fixed paths,
+so learning laps outlast the soak instead of shaping) every node has its own process (a
+robot's agent and its follower must not restart together: ``arbiter_agent_node``), and
+the faults hit single nodes: a pause of any node, a kill of a robot's node.
 
 At the end it stops the run (SIGINT: the mission writes its summary) and reports:
 
@@ -81,12 +84,23 @@ def _run_pids(params_dir):
 
 
 def _group_of(cmd, params_dir):
-    """Return the node group (``team``, ``robot<r>``) of a group process's command line."""
-    if os.path.join(params_dir, 'mission.yaml') in cmd:
-        return 'team'
+    """
+    Return the fault target of a process's command line, or None.
+
+    A group process of ``--compose robot`` is ``team`` or ``robot<r>``; a process of one
+    node (``--arbiter distributed``) is its params file's name, ``robot<r>.<node>`` or
+    ``<node>`` for a team node.
+    """
+    if ' -m infopath_ros.nodes.group ' in f' {cmd} ':
+        if os.path.join(params_dir, 'mission.yaml') in cmd:
+            return 'team'
+        for part in cmd.split():
+            if part.startswith('follower:'):
+                return part.split(':')[2].strip('/')
+        return None
     for part in cmd.split():
-        if part.startswith('follower:'):
-            return part.split(':')[2].strip('/')
+        if part.startswith(params_dir + os.sep) and part.endswith('.yaml'):
+            return os.path.basename(part)[:-len('.yaml')]
     return None
 
 
@@ -177,7 +191,8 @@ def main(argv=None):
     params_dir = os.path.join(run_dir, 'params')
     os.makedirs(args.out, exist_ok=True)
     wall = args.minutes * 60.0
-    cmd = [sys.executable, '-m', 'infopath_ros.launch', args.scenario, '--compose', 'robot',
+    cmd = [sys.executable, '-m', 'infopath_ros.launch', args.scenario,
+           *(['--compose', 'robot'] if args.arbiter == 'central' else []),
            '--respawn', '1000', '--sim-time', '1.0', '--no-markers', '--out', run_dir,
            '--timeout', str(wall + 600), '--arbiter', args.arbiter]
     if args.arbiter == 'central':
@@ -216,7 +231,7 @@ def main(argv=None):
                     if g is not None:
                         groups[g] = pid
                 kind = rng.choice(['pause', 'kill'])
-                robots = sorted(g for g in groups if g != 'team')
+                robots = sorted(g for g in groups if g.startswith('robot'))
                 target = rng.choice(robots if kind == 'kill' else sorted(groups))
                 pid = groups[target]
                 elapsed = round(now - t0, 1)

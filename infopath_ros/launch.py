@@ -177,6 +177,11 @@ def scenario_and_specs(args, run_dir):
     from .core.scenario import load_scenario
 
     sc = load_scenario(args.scenario, overrides=gp.parse_sets(args.set))
+    if args.arbiter == 'distributed' and args.respawn and args.compose:
+        raise ValueError('--respawn: with --arbiter distributed only for one process per '
+                         "node (no --compose): a robot's arbiter agent and its follower must "
+                         'not restart together, the grants of the steps the follower flies '
+                         'again from its checkpoint died with the agent')
     if args.fast and (args.sim_time is not None or args.duration):
         raise ValueError('--fast: cannot be combined with --sim-time or --duration')
     # Step 0 at t = 0 with simulated time or --fast (the system clock is then always past
@@ -373,8 +378,9 @@ def supervise(procs, *, log_dir, timeout_s=0.0, out=None, grace_s=5.0, respawn=0
     on its own otherwise (exit 1: "a node died"), on SIGINT/SIGTERM (exit 0) or after
     ``timeout_s`` of wall time (exit 1). With ``respawn = N > 0`` a process that dies is
     started again after ``respawn_delay_s`` (its log goes on in the same file), up to N
-    times; its N + 1-th death ends the run as above. Stopping: SIGINT to every child,
-    ``grace_s`` to exit, SIGTERM, 2 s more, SIGKILL.
+    times; its N + 1-th death ends the run as above, and so does an exit with
+    ``params.EXIT_UNRECOVERABLE`` (a node that found the run cannot go on). Stopping:
+    SIGINT to every child, ``grace_s`` to exit, SIGTERM, 2 s more, SIGKILL.
     """
     out = out or sys.stdout
     os.makedirs(log_dir, exist_ok=True)
@@ -401,7 +407,7 @@ def supervise(procs, *, log_dir, timeout_s=0.0, out=None, grace_s=5.0, respawn=0
                     continue
                 if ch.p.ends_run and rc == 0:
                     reason['end'] = ch.p.name
-                elif ch.restarts < respawn:
+                elif ch.restarts < respawn and rc != gp.EXIT_UNRECOVERABLE:
                     print(f'infopath launch: node {ch.p.name} died (exit code {rc}); '
                           f'restarting it in {respawn_delay_s:g} s ({ch.restarts + 1} of '
                           f'{respawn})', file=sys.stderr)

@@ -150,6 +150,11 @@ def test_distributed_arbitration_refuses_what_it_cannot_do(tmp_path):
                   'phases.shaping_steps=0', '--set', 'collision.policy=all_time', '--fast'],
                  tmp_path, timeout=30)
     assert res.returncode == 1 and "supports 'greedy' and 'min_time'" in res.stderr
+    res = launch(['config/ch7_hardware.yaml', '--arbiter', 'distributed', '--set',
+                  'phases.shaping_steps=0', '--compose', 'robot', '--respawn', '1', '--fast'],
+                 tmp_path, timeout=30)
+    assert res.returncode == 1
+    assert '--respawn: with --arbiter distributed only for one process per node' in res.stderr
 
 
 @pytest.mark.parametrize('policy', ['all_time', 'time_window1'])
@@ -510,7 +515,7 @@ def test_respawn_restarts_up_to_n_times_then_fails_the_run(tmp_path, capsys):
     from infopath_ros import launch as ln
 
     starts = tmp_path / 'starts'
-    code = ('import sys; open(sys.argv[1], "a").write("x"); print("up"); sys.exit(3)')
+    code = ('import sys; open(sys.argv[1], "a").write("x"); print("up"); sys.exit(2)')
     dying = ln.Process('dying', [sys.executable, '-c', code, str(starts)])
     steady = ln.Process('steady', [sys.executable, '-c', 'import time; time.sleep(60)'])
     out = io.StringIO()
@@ -521,6 +526,16 @@ def test_respawn_restarts_up_to_n_times_then_fails_the_run(tmp_path, capsys):
     assert starts.read_text() == 'xxx'                  # the first start and 2 restarts
     err = capsys.readouterr().err
     assert err.count('restarting it in 0.2 s') == 2 and '(2 of 2)' in err
-    assert 'node dying died (exit code 3); stopped the graph' in err
+    assert 'node dying died (exit code 2); stopped the graph' in err
     # One log file per process, the restarts appended to it.
     assert (tmp_path / 'logs' / 'dying.log').read_text().count('up') == 3
+    # A node that found the run unrecoverable is never restarted.
+    from infopath_ros.params import EXIT_UNRECOVERABLE
+
+    starts.unlink()
+    code = f'import sys; open(sys.argv[1], "a").write("x"); sys.exit({EXIT_UNRECOVERABLE})'
+    dying = ln.Process('dying', [sys.executable, '-c', code, str(starts)])
+    rc = ln.supervise([dying, steady], log_dir=str(tmp_path / 'logs'), out=out, respawn=2,
+                      respawn_delay_s=0.2, grace_s=2.0)
+    assert rc == 1 and starts.read_text() == 'x'
+    assert f'node dying died (exit code {EXIT_UNRECOVERABLE}); stopped' in capsys.readouterr().err

@@ -1196,3 +1196,25 @@ def test_a_restarted_arbiter_agent_rejoins_where_its_robot_is_and_keeps_its_zone
                                       int(reached[j - 1])))
     assert cut > 0 and min(dist) > 0.06
     assert all(n.summary()['overruns'] == 0 for n in nodes)
+
+
+def test_an_agent_restarted_with_its_follower_stops_the_run_unrecoverably(h):
+    """
+    An agent whose robot is far behind the team ends the run, granting nothing.
+
+    The follower restarted from its checkpoint and would fly steps again that the lost
+    agent granted. The agent says so and ends with EXIT_UNRECOVERABLE (never restarted).
+    """
+    from infopath_ros.params import EXIT_UNRECOVERABLE
+
+    nodes = _agents(h)
+    grants = h.sub(PointCloud2, 'robot1/grant')
+    pubs = {j: h.pub(PointCloud2, f'robot{j}/progress') for j in (1, 2)}
+    for k in range(40):
+        pubs[2].publish(_progress(k, (0.5, 0.3 + 0.001 * k), 1, 0))
+    assert h.wait(lambda: nodes[1].k == 40)           # started at 39, granted it
+    pubs[1].publish(_progress(30, (0.31, 0.5), 1, 0))
+    assert h.wait(lambda: nodes[0].finished.done())
+    assert nodes[0].exit_code == EXIT_UNRECOVERABLE and not grants
+    assert h.wait(lambda: any('its follower restarted from a checkpoint' in m.msg
+                              for m in h.logs))

@@ -40,3 +40,8 @@ def test_groups_are_read_from_the_launchers_command_lines():
     assert soak._group_of(robot, params) == 'robot3'
     assert soak._group_of(team, params) == 'team'
     assert soak._group_of('python -m something else', params) is None
+    # One process per node (--arbiter distributed): the node's params file names it.
+    node = ('python -m infopath_ros.nodes.arbiter_agent_node --ros-args --params-file '
+            '/run/params/robot2.arbiter_agent.yaml -r __node:=arbiter_agent')
+    assert soak._group_of(node, params) == 'robot2.arbiter_agent'
+    assert soak._group_of(node.replace('robot2.arbiter_agent', 'mission'), params) == 'mission'

@@ -51,6 +51,15 @@ agent built afresh at the robot's place (``LockStepAgent.rejoin``; safe, see the
 Replaying the history instead would be unsafe: the agent would believe its robot
 outside a zone it is inside, and grant it. Until then it answers no message (the peers
 resend) and publishes no grant, so every robot holds (the lock step).
+
+A follower restarted *with* its agent (one process, or both killed) starts again from
+its checkpoint, steps behind the team, and would fly those steps again with grants the
+new agent decides afresh by message, unlike the lost ones: its past would change under
+the other robots' fixed pasts. The agent tells this case by the other robots'
+``progress`` (read while it settles; the lock step keeps the team within
+``REPLAY_LAG`` steps): its robot more than that behind, it logs FATAL and exits with
+``params.EXIT_UNRECOVERABLE``, which the launcher never restarts (and the launcher
+refuses ``--respawn`` with ``--compose`` in this mode).
 """
 
 import numpy as np
@@ -63,10 +72,13 @@ from ..core.distributed_arbiter import (DISTRIBUTED_POLICIES, LockStepAgent,
                                         MESSAGE_COLUMNS, MESSAGE_KINDS, messages_from_array,
                                         messages_to_array)
 from ..core.errors import ConfigError
+from ..params import EXIT_UNRECOVERABLE
 from ..qos import PROTOCOL, STATE
 
 #: Dimension labels of a message batch.
 MESSAGE_LABELS = ('message', 'field')
+#: Steps a robot may be behind the newest of the team in the lock step (its pipeline).
+REPLAY_LAG = 3
 
 PARAMS = (
     Param('paths', [0.0, 0.0, 1.0, 0.0, 1.0, 1.0], "Every robot's path, robot after robot, "
@@ -171,6 +183,12 @@ class ArbiterAgentNode(InfopathNode):
         self.settle_timer = self.create_timer(c.settle_s, self._settled,
                                               clock=self._steady)
         self.settle_timer.cancel()
+        # The team's newest steps, while settling only (module docstring).
+        self.team_newest = {}
+        self._team_subs = [self.subscribe(
+            PointCloud2, self.robot_topic(j, 'progress'), STATE,
+            lambda m: self.step_of(m), lambda m, k, j=j: self._on_team(j, k))
+            for j in range(1, c.n_robots + 1) if j != c.robot]
 
     def check_params(self, v):
         """Refuse per-robot arrays of the wrong size."""
@@ -206,10 +224,25 @@ class ArbiterAgentNode(InfopathNode):
             self.store.put(name, k, v)
         self._try_step()
 
+    def _on_team(self, j, k):
+        self.team_newest[j] = max(k, self.team_newest.get(j, k))
+
     def _settled(self):
         """Start at the newest progress collected (module docstring)."""
         self.settle_timer.cancel()
         k = self.newest
+        team = max(self.team_newest.values(), default=k)
+        if k < team - REPLAY_LAG:
+            self.get_logger().fatal(
+                f'robot {self.cfg.robot} is at step {k}, the team at step {team}: its '
+                'follower restarted from a checkpoint, and the grants of the steps it flies '
+                'again died with the previous agent (decided by message, they cannot be '
+                'decided again); the run cannot go on safely')
+            self.finish(EXIT_UNRECOVERABLE)
+            return
+        for sub in self._team_subs:
+            self.unsubscribe(sub)
+        self._team_subs = []
         prog = self.store.get('progress', k)
         if k > 0:
             try:

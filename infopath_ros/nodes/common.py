@@ -365,6 +365,11 @@ class InfopathNode(Node):
         self._inputs.append((topic, sub))
         return sub
 
+    def unsubscribe(self, sub):
+        """Destroy a subscription of :meth:`subscribe` (no longer an input)."""
+        self._inputs = [(t, s) for t, s in self._inputs if s is not sub]
+        self.destroy_subscription(sub)
+
     def unmatched_inputs(self):
         """Return the input topics without any matched publisher yet."""
         return [t for t, sub in self._inputs if sub.get_publisher_count() == 0]
