@@ -177,11 +177,11 @@ def scenario_and_specs(args, run_dir):
     from .core.scenario import load_scenario
 
     sc = load_scenario(args.scenario, overrides=gp.parse_sets(args.set))
-    if args.arbiter == 'distributed' and args.respawn and args.compose:
+    if args.arbiter == 'distributed' and args.respawn and (args.compose or args.only):
         raise ValueError('--respawn: with --arbiter distributed only for one process per '
-                         "node (no --compose): a robot's arbiter agent and its follower must "
-                         'not restart together, the grants of the steps the follower flies '
-                         'again from its checkpoint died with the agent')
+                         "node (no --compose, no --only): a robot's arbiter agent and its "
+                         'follower must not restart together, the grants of the steps the '
+                         'follower flies again from its checkpoint died with the agent')
     if args.fast and (args.sim_time is not None or args.duration):
         raise ValueError('--fast: cannot be combined with --sim-time or --duration')
     # Step 0 at t = 0 with simulated time or --fast (the system clock is then always past
