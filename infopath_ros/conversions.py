@@ -571,3 +571,27 @@ def cloud_from_msg(msg, *, fields, n=None, frame_id=FRAME, field='cloud'):
         col = raw[:, f.offset:f.offset + 8].copy().view('<f8').ravel()
         out[name] = _finite(col, f'{field}.{name}')
     return out
+
+
+# -- collision zones ----------------------------------------------------------------------
+
+def zones_to_msg(zones, *, sample_m, stamp, frame_id=FRAME):
+    """
+    Build the ``zones`` cloud of collision zones: points along every robot's share.
+
+    Columns ``x, y`` [m], ``robot`` (1-based) and ``zone``, every share sampled at most
+    ``sample_m`` apart, both ends included (``core.collision_zones.CollisionZones``).
+    """
+    xs, ys, rs, zs = [], [], [], []
+    for r in range(zones.n_robots):
+        for s in range(zones.n_zones):
+            for a, b in zones.share(r, s):
+                n = max(2, int(np.ceil((b - a) / sample_m)) + 1)
+                pts = zones.point(r, np.linspace(a, b, n))
+                xs.append(pts[:, 0])
+                ys.append(pts[:, 1])
+                rs.append(np.full(n, r + 1.0))
+                zs.append(np.full(n, float(s)))
+    cat = (lambda v: np.concatenate(v) if v else np.zeros(0))
+    return cloud_to_msg({'x': cat(xs), 'y': cat(ys), 'robot': cat(rs), 'zone': cat(zs)},
+                        stamp=stamp, frame_id=frame_id)

@@ -1218,3 +1218,23 @@ def test_an_agent_restarted_with_its_follower_stops_the_run_unrecoverably(h):
     assert nodes[0].exit_code == EXIT_UNRECOVERABLE and not grants
     assert h.wait(lambda: any('its follower restarted from a checkpoint' in m.msg
                               for m in h.logs))
+
+
+def test_robot_1s_agent_shows_the_teams_zones(h):
+    """The zones cloud: both robots' shares, every point within rho_1 + rho_2 of the other path."""
+    zones = h.sub(PointCloud2, 'zones', LATCHED)
+    _agents(h)
+    assert h.wait(lambda: zones)
+    assert len(zones) == 1                                  # robot 2's agent shows none
+    d = cv.cloud_from_msg(zones[0], fields=('x', 'y', 'robot', 'zone'))
+    assert set(d['robot']) == {1.0, 2.0} and len(d['x']) > 10
+
+    def distance_to_path(p, path):
+        a, b = path, np.roll(path, -1, axis=0)
+        u = b - a
+        s = np.clip(((p - a) * u).sum(axis=1) / (u * u).sum(axis=1), 0.0, 1.0)
+        return np.min(np.linalg.norm(p - (a + s[:, None] * u), axis=1))
+
+    for x, y, r in zip(d['x'], d['y'], d['robot']):
+        other = ARB_PATHS[1 if r == 1.0 else 0]
+        assert distance_to_path(np.array([x, y]), other) <= 0.06 + 1e-6

@@ -41,7 +41,8 @@ injection: safety never depends on delivery, only progress does).
 
 Fixed paths (``LockStepAgent``): a ``progress`` off the robot's initial path is refused
 and counted, and the step waits (the follower holds). The launcher refuses shaping steps
-and the coverage policies with this arbiter.
+and the coverage policies with this arbiter. Robot 1's agent publishes the team's zones
+once (``zones``, LATCHED, as the central arbiter does) for the markers and viewers.
 
 Start and restart (``infopath launch --respawn``). Nothing is checkpointed. The node
 first collects ``progress`` for ``settle_s`` after the first one (a restarted node gets
@@ -73,7 +74,7 @@ from ..core.distributed_arbiter import (DISTRIBUTED_POLICIES, LockStepAgent,
                                         messages_to_array)
 from ..core.errors import ConfigError
 from ..params import EXIT_UNRECOVERABLE
-from ..qos import PROTOCOL, STATE
+from ..qos import LATCHED, PROTOCOL, STATE
 
 #: Dimension labels of a message batch.
 MESSAGE_LABELS = ('message', 'field')
@@ -110,6 +111,8 @@ PARAMS = (
     Param('drop_prob', 0.0, 'Fault injection: lose each outgoing message with this '
           'probability', lo=0.0, hi=1.0, read_only=False),
     Param('seed', 0, 'Seed of drop_prob', lo=0),
+    Param('zone_sample_m', 0.01, 'Spacing of the published zone points [m] (robot 1)',
+          lo=1e-4, hi=10.0),
     Param('settle_s', 0.3, 'At start, take the newest progress that came within this '
           'long [steady s] of the first (a restart: its history comes in a burst)',
           lo=0.01, hi=10.0),
@@ -149,6 +152,14 @@ class ArbiterAgentNode(InfopathNode):
             raise ConfigError(f'{self.get_fully_qualified_name()}.{key}', getattr(c, key),
                               str(exc) if key == head else f'with these paths: {exc}') from exc
         self.n_zones = self.lsa.zones.n_zones
+        if c.robot == 1:
+            # The zones are the team's (every agent has them); one agent shows them, in
+            # the central arbiter's format, for the markers and viewers.
+            self.pub_zones = self.create_publisher(PointCloud2, self.team_topic('zones'),
+                                                   LATCHED)
+            self.pub_zones.publish(cv.zones_to_msg(
+                self.lsa.zones, sample_m=c.zone_sample_m,
+                stamp=cv.stamp_of_step(0, epoch_s=c.epoch_s, dt=c.dt)))
         self.rng = np.random.default_rng(c.seed)
         self.k = None                # the step to grant next; None until settled
         self.newest = None           # newest progress step while settling

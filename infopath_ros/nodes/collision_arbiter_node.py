@@ -362,21 +362,9 @@ class CollisionArbiterNode(InfopathNode):
         if zones is self.zones_version:
             return
         self.zones_version = zones
-        xs, ys, rs, zs = [], [], [], []
-        for r in range(zones.n_robots):
-            for s in range(zones.n_zones):
-                for a, b in zones.share(r, s):
-                    n = max(2, int(np.ceil((b - a) / self.cfg.zone_sample_m)) + 1)
-                    pts = zones.point(r, np.linspace(a, b, n))
-                    xs.append(pts[:, 0])
-                    ys.append(pts[:, 1])
-                    rs.append(np.full(n, r + 1.0))
-                    zs.append(np.full(n, float(s)))
-        cat = (lambda v: np.concatenate(v) if v else np.zeros(0))
-        self.pub_zones.publish(cv.cloud_to_msg({'x': cat(xs), 'y': cat(ys), 'robot': cat(rs),
-                                                'zone': cat(zs)},
-                                               stamp=cv.stamp_of_step(self.k, epoch_s=self.cfg
-                                                                      .epoch_s, dt=self.cfg.dt)))
+        self.pub_zones.publish(cv.zones_to_msg(
+            zones, sample_m=self.cfg.zone_sample_m,
+            stamp=cv.stamp_of_step(self.k, epoch_s=self.cfg.epoch_s, dt=self.cfg.dt)))
         self.note('zones', zones.n_zones)
 
     def health(self):
