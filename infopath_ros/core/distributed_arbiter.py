@@ -127,8 +127,8 @@ import math
 import numpy as np
 
 from .arbiter import Arbiter, CONTINUE, rank_min_time
-from .collision_zones import (check_starts, compute_collision_zones, draw_free_starts,
-                              path_point, PathTiming)
+from .collision_zones import (_segments, check_starts, compute_collision_zones,
+                              draw_free_starts, path_point, PathTiming)
 
 __all__ = [
     'MESSAGE_KINDS', 'MESSAGE_COLUMNS', 'DISTRIBUTED_POLICIES', 'Message', 'request_key',
@@ -936,15 +936,14 @@ class LockStepAgent:
         self.off_path_m = float(off_path_m)
         self.zones, self.robot = zones, r
         self.path = zones.paths[r]
-        seg = np.linalg.norm(np.roll(self.path, -1, axis=0) - self.path, axis=1)
-        self.scum = np.concatenate([[0.0], np.cumsum(seg)])
+        cums = [_segments(p)[3] for p in zones.paths]      # arc length at each waypoint
+        self.scum = cums[r]
         self.L = float(self.scum[-1])
         arcs = []
         for j, k in enumerate(starts):
             if not (int(k) == k and 0 <= k < len(zones.paths[j])):
                 raise ValueError(f'starts[{j}]: must be a waypoint index of robot {j}, got {k}')
-            d = np.linalg.norm(np.roll(zones.paths[j], -1, axis=0) - zones.paths[j], axis=1)
-            arcs.append(float(np.sum(d[:int(k)])))
+            arcs.append(float(cums[j][int(k)]))
         check_starts(zones, arcs)
         self.start = int(starts[r])
         self.speeds = None
