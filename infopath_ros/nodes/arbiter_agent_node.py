@@ -67,7 +67,8 @@ import numpy as np
 from sensor_msgs.msg import PointCloud2
 from std_msgs.msg import Float64MultiArray
 
-from .common import floats, InfopathNode, OK, Param, run_node, StepStore, WARN
+from .common import (floats, InfopathNode, OK, Param, positive_speeds, run_node, StepStore,
+                     WARN)
 from .. import conversions as cv
 from ..core.distributed_arbiter import (DISTRIBUTED_POLICIES, LockStepAgent,
                                         MESSAGE_COLUMNS, MESSAGE_KINDS, messages_from_array,
@@ -107,7 +108,7 @@ PARAMS = (
     Param('lease_s', 2.0, 'Forget an accepted yield not polled for this long [s]',
           lo=1e-3, hi=600.0),
     Param('answer_wait_s', 0.01, "Hold a cut grant this long [steady s] for the peers' "
-          'answers', lo=0.0, hi=1.0, read_only=False),
+          'answers (the period of a timer made at start: read-only)', lo=0.0, hi=1.0),
     Param('drop_prob', 0.0, 'Fault injection: lose each outgoing message with this '
           'probability', lo=0.0, hi=1.0, read_only=False),
     Param('seed', 0, 'Seed of drop_prob', lo=0),
@@ -117,12 +118,6 @@ PARAMS = (
           'long [steady s] of the first (a restart: its history comes in a burst)',
           lo=0.01, hi=10.0),
 )
-
-
-def _positive(speeds):
-    if np.any(speeds <= 0):
-        raise ValueError(f'speed_profile.speed: speeds must be > 0, got {speeds.min()}')
-    return speeds
 
 
 class ArbiterAgentNode(InfopathNode):
@@ -185,7 +180,7 @@ class ArbiterAgentNode(InfopathNode):
                        lambda m, v: self._put('progress', v))
         if c.use_speed_profile:
             self.subscribe(PointCloud2, 'speed_profile', STATE,
-                           lambda m: (self.step_of(m), _positive(cv.cloud_from_msg(
+                           lambda m: (self.step_of(m), positive_speeds(cv.cloud_from_msg(
                                m, fields=('speed',), n=own, field='speed_profile')['speed'])),
                            lambda m, v: self._put('speed_profile', v))
         self.timer = self.create_timer(max(c.answer_wait_s, 1e-3), self._on_deadline,

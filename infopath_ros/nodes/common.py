@@ -528,6 +528,13 @@ class InfopathNode(Node):
             self.finished.set_result(code)
 
 
+def positive_speeds(speeds, field='speed_profile.speed'):
+    """Return ``speeds`` if every one is > 0 (a lock-step input), else raise ValueError."""
+    if np.any(speeds <= 0):
+        raise ValueError(f'{field}: speeds must be > 0, got {np.min(speeds)}')
+    return speeds
+
+
 def basis_values(msg, centres, name, field):
     """
     Read field ``name`` of a cloud at the basis centres (``estimate``, ``adaptation_b``).

@@ -72,8 +72,8 @@ import numpy as np
 from sensor_msgs.msg import PointCloud2
 from std_msgs.msg import Bool
 
-from .common import (CHECKPOINT_PARAMS, floats, InfopathNode, OK, Param, run_node, StepStore,
-                     WARN)
+from .common import (CHECKPOINT_PARAMS, floats, InfopathNode, OK, Param, positive_speeds,
+                     run_node, StepStore, WARN)
 from .. import conversions as cv
 from ..core.errors import ConfigError
 from ..core.paths import advance_along
@@ -195,9 +195,7 @@ class FollowerNode(InfopathNode):
 
     def _on_profile(self, msg, value):
         k, speed = value
-        if np.any(speed <= 0):
-            raise ValueError('speed_profile.speed: speeds must be > 0')
-        self.store.put('speed_profile', k, speed)
+        self.store.put('speed_profile', k, positive_speeds(speed))
         self._try_advance()
 
     def _on_grant(self, msg, value):
