@@ -21,6 +21,7 @@ computes: the tolerance on final paths, estimates, margins and the accumulation 
 round a product differently). Timing differs between runs; the result does not.
 """
 
+import functools
 import json
 import os
 import signal
@@ -85,6 +86,13 @@ def test_ch7_processes_agree_with_the_simulator(tmp_path):
 DISTRIBUTED = {'phases.shaping_steps': 0}
 
 
+@functools.lru_cache(maxsize=1)
+def _distributed_reference():
+    """Return the learning-lap scenario and its simulator run (run once per session)."""
+    sc = load_scenario(os.path.join(ROOT, 'config/ch7_hardware.yaml'), overrides=DISTRIBUTED)
+    return sc, run_sim(sc, None, quiet=True, figures=False)
+
+
 def _check_distributed(tmp_path, agent_logs=None):
     """
     Check a ch. 7 learning lap under distributed arbitration; return the agents' logs.
@@ -99,8 +107,7 @@ def _check_distributed(tmp_path, agent_logs=None):
     within 1e-3; measured: 3 steps, 2e-5).
     """
     summary = json.loads((tmp_path / 'summary.json').read_text())
-    sc = load_scenario(os.path.join(ROOT, 'config/ch7_hardware.yaml'), overrides=DISTRIBUTED)
-    sim = run_sim(sc, None, quiet=True, figures=False)
+    sc, sim = _distributed_reference()
     rho = sc.collision.safety_radius
     assert summary['complete'] and summary['safety_violations'] == 0
     assert summary['min_distance_m'] > rho[0] + rho[1]
