@@ -100,6 +100,34 @@ QUIET_STREAM_IDS = frozenset(getattr(M, f'MAVLINK_MSG_ID_{name}')
                              for name in PX4_ONBOARD_STREAMS if name not in READ_STREAMS)
 
 
+_ZERO3 = (0.0, 0.0, 0.0)
+_NAN21 = [math.nan] * 21
+
+
+def _clip_norm(v, limit):
+    """Return the 3-tuple ``v`` scaled down to Euclidean norm ``limit`` if it is longer."""
+    norm = math.sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2])
+    return tuple(c * (limit / norm) for c in v) if norm > limit else v
+
+
+def _finite_floats(values, sizes):
+    """Return ``values`` as a tuple of finite floats if its length is in ``sizes``, else None."""
+    try:
+        out = tuple(float(c) for c in values)
+    except (TypeError, ValueError):
+        return None
+    return out if len(out) in sizes and all(map(math.isfinite, out)) else None
+
+
+def _unit_quat(q):
+    """Return the 4-tuple ``q`` scaled to unit norm, as :func:`frames.quat_normalize` does."""
+    c = _finite_floats(q, (4,))
+    n = math.sqrt(math.fsum(x * x for x in c)) if c is not None else math.nan
+    if not (math.isfinite(n) and n >= 1e-12):
+        raise ValueError(f'q must have a finite non-zero norm, got {list(q)}')
+    return tuple(x / n for x in c)
+
+
 @dataclass
 class Odometry:
     """
@@ -369,13 +397,12 @@ class BridgeLink:
             The setpoint's stamp [s]; used with ``stamp_rate`` (module docstring).
 
         """
-        p = np.asarray(position_map, dtype=float)
-        if p.shape not in ((2,), (3,)) or not np.all(np.isfinite(p)) \
-                or not math.isfinite(yaw_enu):
+        p = _finite_floats(position_map, (2, 3))
+        if p is None or not math.isfinite(yaw_enu):
             raise ValueError(f'setpoint: expected a finite (2,) or (3,) position and yaw, '
                              f'got {position_map!r}, {yaw_enu!r}')
-        pos = np.array([p[0] * self.scale, p[1] * self.scale, self.altitude_m])
-        if self._sp is not None and np.array_equal(self._sp[1], pos):
+        pos = (p[0] * self.scale, p[1] * self.scale, self.altitude_m)
+        if self._sp is not None and self._sp[1] == pos:
             # A repeat (a holding follower keeps the stream alive) keeps the time of its
             # first arrival: re-timing it would make the next move look instantaneous and
             # its finite-difference velocity huge.
@@ -390,36 +417,43 @@ class BridgeLink:
 
     def set_mocap(self, position_map, q_enu_flu, now, *, z=None):
         """Take a mocap pose (map ENU; ``z`` in metres, defaulting to ``position_map[2]``)."""
-        p = np.asarray(position_map, dtype=float)
-        q = frames.quat_normalize(np.asarray(q_enu_flu, dtype=float))
-        if p.shape != (3,) or not np.all(np.isfinite(p)):
+        p = _finite_floats(position_map, (3,))
+        q = _unit_quat(q_enu_flu)
+        if p is None:
             raise ValueError(f'mocap pose: expected a finite (3,) position, got {position_map!r}')
-        pos = np.array([p[0] * self.scale, p[1] * self.scale, p[2] if z is None else z])
+        pos = (p[0] * self.scale, p[1] * self.scale, p[2] if z is None else float(z))
         self._mocap = (float(now), pos, q)
 
     def velocity_feedforward(self, now):
         """Return the feed-forward velocity [m/s, ENU] of the current setpoint."""
-        if self._sp is None or self._sp_prev is None:
-            return np.zeros(3)
-        (a1, p1, _, t1), (_, p0, _, t0) = self._sp, self._sp_prev
-        if t1 - t0 <= 1e-6 or t1 - t0 > self.ff_timeout_s or now - a1 > self.ff_timeout_s:
-            return np.zeros(3)
-        v = (p1 - p0) / (t1 - t0)
-        speed = float(np.linalg.norm(v))
-        return v * (self.max_ff_speed / speed) if speed > self.max_ff_speed else v
+        return np.array(self._velocity_ff(now))
 
     def acceleration_feedforward(self, now):
         """Return the feed-forward acceleration [m/s^2, ENU] (second divided difference)."""
+        return np.array(self._acceleration_ff(now))
+
+    # Scalar arithmetic on 3-tuples: these run for every setpoint sent (50 Hz per vehicle),
+    # where numpy's per-call cost on 3-vectors was most of the bridge's own Python time.
+    def _velocity_ff(self, now):
+        if self._sp is None or self._sp_prev is None:
+            return _ZERO3
+        (a1, p1, _, t1), (_, p0, _, t0) = self._sp, self._sp_prev
+        h = t1 - t0
+        if h <= 1e-6 or h > self.ff_timeout_s or now - a1 > self.ff_timeout_s:
+            return _ZERO3
+        return _clip_norm(tuple((b - a) / h for a, b in zip(p0, p1)), self.max_ff_speed)
+
+    def _acceleration_ff(self, now):
         if self._sp is None or self._sp_prev is None or self._sp_prev2 is None:
-            return np.zeros(3)
+            return _ZERO3
         (a2, p2, _, t2), (_, p1, _, t1), (_, p0, _, t0) = \
             self._sp, self._sp_prev, self._sp_prev2
-        if min(t2 - t1, t1 - t0) <= 1e-6 or t2 - t0 > 2 * self.ff_timeout_s \
+        h21, h10, h20 = t2 - t1, t1 - t0, t2 - t0
+        if min(h21, h10) <= 1e-6 or h20 > 2 * self.ff_timeout_s \
                 or now - a2 > self.ff_timeout_s:
-            return np.zeros(3)
-        a = 2.0 * ((p2 - p1) / (t2 - t1) - (p1 - p0) / (t1 - t0)) / (t2 - t0)
-        norm = float(np.linalg.norm(a))
-        return a * (self.max_ff_accel / norm) if norm > self.max_ff_accel else a
+            return _ZERO3
+        a = tuple(2.0 * ((c - b) / h21 - (b - a) / h10) / h20 for a, b, c in zip(p0, p1, p2))
+        return _clip_norm(a, self.max_ff_accel)
 
     # ------------------------------------------------------------------ MAVLink in
     def poll(self, now):
@@ -476,12 +510,11 @@ class BridgeLink:
                 self._confirming = False
                 self._next_try = now   # the state is known again: go on at once
         elif kind == 'LOCAL_POSITION_NED':
-            self._lpn = (now, np.array([msg.x, msg.y, msg.z]),
-                         np.array([msg.vx, msg.vy, msg.vz]))
+            self._lpn = (now, (msg.x, msg.y, msg.z), (msg.vx, msg.vy, msg.vz))
             self._update_odometry(now)
         elif kind == 'ATTITUDE_QUATERNION':
-            self._att = (now, np.array([msg.q1, msg.q2, msg.q3, msg.q4]),
-                         np.array([msg.rollspeed, msg.pitchspeed, msg.yawspeed]))
+            self._att = (now, (msg.q1, msg.q2, msg.q3, msg.q4),
+                         (msg.rollspeed, msg.pitchspeed, msg.yawspeed))
         elif kind == 'SYS_STATUS':
             self.battery_remaining = None if msg.battery_remaining < 0 else \
                 msg.battery_remaining / 100.0
@@ -504,20 +537,23 @@ class BridgeLink:
                     self._backoff = min(2.0 * self._backoff, self.max_backoff_s)
 
     def _update_odometry(self, now):
+        # Scalar arithmetic, as for the setpoints (30 Hz per vehicle); frames' *_one
+        # functions are tested against the array versions.
         t, pos_ned, vel_ned = self._lpn
-        q_ned = self._att[1] if self._att is not None else np.array([1.0, 0, 0, 0])
-        rates = self._att[2] if self._att is not None else np.zeros(3)
-        if not (np.all(np.isfinite(pos_ned)) and np.all(np.isfinite(vel_ned))
-                and np.all(np.isfinite(q_ned)) and np.linalg.norm(q_ned) > 0.5):
+        q_ned, rates = (self._att[1:] if self._att is not None
+                        else ((1.0, 0.0, 0.0, 0.0), _ZERO3))
+        values = tuple(pos_ned) + tuple(vel_ned) + tuple(q_ned) + tuple(rates)
+        if not (all(map(math.isfinite, values)) and math.fsum(c * c for c in q_ned) > 0.25):
             raise ValueError('non-finite vehicle state')
-        pos = frames.ned_to_enu(pos_ned)
-        q = frames.quat_ned_frd_to_enu_flu(frames.quat_normalize(q_ned))
-        v_enu = frames.ned_to_enu(vel_ned)
-        v_flu = frames.quat_rotate(frames.quat_conjugate(q), v_enu)
-        self.odometry = Odometry(t=now, position=np.array([pos[0] / self.scale,
-                                                           pos[1] / self.scale, pos[2]]),
-                                 q_enu_flu=q, velocity_flu=v_flu,
-                                 rates_flu=frames.frd_to_flu(rates), velocity_enu=v_enu)
+        e, n, u = frames.ned_to_enu_one(pos_ned)
+        q = frames.quat_ned_frd_to_enu_flu_one(_unit_quat(q_ned))
+        v_enu = frames.ned_to_enu_one(vel_ned)
+        w, x, y, z = q
+        v_flu = frames.quat_rotate_one((w, -x, -y, -z), v_enu)
+        self.odometry = Odometry(t=now, position=np.array([e / self.scale, n / self.scale, u]),
+                                 q_enu_flu=np.array(q), velocity_flu=v_flu,
+                                 rates_flu=np.array(frames.frd_to_flu_one(rates)),
+                                 velocity_enu=np.array(v_enu))
 
     def _check_link(self, now):
         if self.link_ok and (self.last_heartbeat is None
@@ -568,12 +604,11 @@ class BridgeLink:
 
     def _send_setpoint(self, now):
         _, pos, yaw, _ = self._sp
-        p = frames.enu_to_ned(pos)
-        v = frames.enu_to_ned(self.velocity_feedforward(now))
-        a = frames.enu_to_ned(self.acceleration_feedforward(now))
+        ned = frames.enu_to_ned_one
         msg = M.MAVLink_set_position_target_local_ned_message(
             int(now * 1000) & 0xFFFFFFFF, self.target, 1, M.MAV_FRAME_LOCAL_NED,
-            TYPE_MASK_POS_VEL_ACC_YAW, *p, *v, *a, frames.yaw_enu_to_ned(yaw), 0.0)
+            TYPE_MASK_POS_VEL_ACC_YAW, *ned(pos), *ned(self._velocity_ff(now)),
+            *ned(self._acceleration_ff(now)), frames.yaw_enu_to_ned_one(yaw), 0.0)
         if self._send(msg):
             self.stats['setpoints_sent'] += 1
             if self.link_ok and self._stream_since is None:
@@ -581,10 +616,10 @@ class BridgeLink:
 
     def _send_vision(self):
         t, pos, q = self._mocap
-        p = frames.enu_to_ned(pos)
-        roll, pitch, yaw = frames.quat_to_euler(frames.quat_enu_flu_to_ned_frd(q))
+        roll, pitch, yaw = frames.quat_to_euler_one(frames.quat_enu_flu_to_ned_frd_one(q))
         msg = M.MAVLink_vision_position_estimate_message(
-            int(t * 1e6) & 0xFFFFFFFFFFFFFFFF, *p, roll, pitch, yaw, [math.nan] * 21, 0)
+            int(t * 1e6) & 0xFFFFFFFFFFFFFFFF, *frames.enu_to_ned_one(pos), roll, pitch, yaw,
+            _NAN21, 0)
         if self._send(msg):
             self.stats['vision_sent'] += 1
 

@@ -179,3 +179,32 @@ def test_inputs_are_not_mutated_and_bad_shapes_raise():
         frames.quat_enu_flu_to_ned_frd([1.0, 0.0, 0.0])
     with pytest.raises(ValueError, match='norm'):
         frames.quat_normalize([0.0, 0.0, 0.0, 0.0])
+
+
+def test_scalar_one_versions_equal_the_array_versions():
+    # The bridge converts every setpoint and pose with the *_one functions: they must be
+    # the array functions, component for component (w >= 0 choice and yaw wrap included).
+    rng = np.random.default_rng(7)
+    qs = _random_quats(rng, 300)
+    qs[:5] = [[1, 0, 0, 0], [0, 1, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1], [-1, 0, 0, 0]]
+    vs = rng.normal(scale=10.0, size=(300, 3))
+    yaws = np.concatenate([rng.uniform(-10, 10, 295), [-np.pi, np.pi, 0.0, np.pi / 2,
+                                                       -np.pi / 2]])
+    for q, v, yaw in zip(qs, vs, yaws):
+        np.testing.assert_allclose(frames.quat_enu_flu_to_ned_frd_one(q),
+                                   frames.quat_enu_flu_to_ned_frd(q), atol=1e-15)
+        np.testing.assert_allclose(frames.quat_ned_frd_to_enu_flu_one(q),
+                                   frames.quat_ned_frd_to_enu_flu(q), atol=1e-15)
+        assert frames.enu_to_ned_one(v) == tuple(frames.enu_to_ned(v))
+        assert frames.ned_to_enu_one(v) == tuple(frames.ned_to_enu(v))
+        assert frames.frd_to_flu_one(v) == tuple(frames.frd_to_flu(v))
+        assert frames.yaw_enu_to_ned_one(yaw) == pytest.approx(
+            float(frames.yaw_enu_to_ned(yaw)), abs=1e-15)
+        np.testing.assert_allclose(frames.quat_rotate_one(q, v), frames.quat_rotate(q, v),
+                                   atol=1e-12)
+        np.testing.assert_allclose(frames.quat_to_euler_one(q), frames.quat_to_euler(q),
+                                   atol=1e-12)
+    # Round trips of the scalar versions.
+    q = tuple(qs[7])
+    _same_rotation(frames.quat_ned_frd_to_enu_flu_one(frames.quat_enu_flu_to_ned_frd_one(q)),
+                   q, atol=1e-14)

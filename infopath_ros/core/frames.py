@@ -48,6 +48,8 @@ _S = np.sqrt(0.5)
 Q_NED_ENU = np.array([0.0, _S, _S, 0.0])
 #: Rotation FRD -> FLU as a quaternion ``[w, x, y, z]`` (180 deg about x).
 Q_FLU_FRD = np.array([0.0, 1.0, 0.0, 0.0])
+_Q_NED_ENU = tuple(Q_NED_ENU.tolist())
+_Q_FLU_FRD = tuple(Q_FLU_FRD.tolist())
 
 
 def _vec3(v, name):
@@ -136,6 +138,56 @@ def frd_to_flu(v):
 
     """
     return flu_to_frd(v)
+
+
+def enu_to_ned_one(v):
+    """
+    Return :func:`enu_to_ned` of one vector as a tuple of floats.
+
+    Scalar arithmetic, for per-message conversions (the bridge's setpoints and poses).
+
+    Parameters
+    ----------
+    v : (3,) sequence of float
+
+    Returns
+    -------
+    tuple of float
+
+    """
+    return float(v[1]), float(v[0]), -float(v[2])
+
+
+def ned_to_enu_one(v):
+    """
+    Return :func:`ned_to_enu` of one vector as a tuple of floats (see :func:`enu_to_ned_one`).
+
+    Parameters
+    ----------
+    v : (3,) sequence of float
+
+    Returns
+    -------
+    tuple of float
+
+    """
+    return enu_to_ned_one(v)
+
+
+def frd_to_flu_one(v):
+    """
+    Return :func:`frd_to_flu` (also :func:`flu_to_frd`) of one vector as a tuple of floats.
+
+    Parameters
+    ----------
+    v : (3,) sequence of float
+
+    Returns
+    -------
+    tuple of float
+
+    """
+    return float(v[0]), -float(v[1]), -float(v[2])
 
 
 def wrap_pi(angle):
@@ -477,6 +529,71 @@ def quat_to_euler_one(q):
     """
     sr, cr, sp, sy, cy = _euler_args(*(float(c) for c in q))
     return math.atan2(sr, cr), math.asin(max(-1.0, min(1.0, sp))), math.atan2(sy, cy)
+
+
+def _canonical_one(w, x, y, z):
+    return (w, x, y, z) if w >= 0.0 else (-w, -x, -y, -z)
+
+
+def yaw_enu_to_ned_one(yaw_enu):
+    """
+    Return :func:`yaw_enu_to_ned` of one heading as a float (scalar arithmetic).
+
+    Parameters
+    ----------
+    yaw_enu : float
+        Yaw [rad, ENU/FLU].
+
+    Returns
+    -------
+    float
+        Yaw [rad, NED/FRD] in ``[-pi, pi)``.
+
+    """
+    return (0.5 * math.pi - float(yaw_enu) + math.pi) % (2.0 * math.pi) - math.pi
+
+
+def quat_enu_flu_to_ned_frd_one(q_enu_flu):
+    """
+    Return :func:`quat_enu_flu_to_ned_frd` of one quaternion as a tuple (scalar arithmetic).
+
+    The same two Hamilton products (``_hamilton``) and the same ``w >= 0`` choice, for
+    the bridge's per-message conversions (numpy's per-call cost on 4-vectors dominated).
+
+    Parameters
+    ----------
+    q_enu_flu : (4,) array_like
+        Unit quaternion ``[w, x, y, z]``.
+
+    Returns
+    -------
+    tuple of float
+        ``q_ned_frd``, ``w >= 0``.
+
+    """
+    q = _hamilton(*_Q_NED_ENU, *(float(c) for c in q_enu_flu))
+    return _canonical_one(*_hamilton(*q, *_Q_FLU_FRD))
+
+
+def quat_ned_frd_to_enu_flu_one(q_ned_frd):
+    """
+    Return :func:`quat_ned_frd_to_enu_flu` of one quaternion as a tuple (scalar arithmetic).
+
+    Parameters
+    ----------
+    q_ned_frd : (4,) array_like
+        Unit quaternion ``[w, x, y, z]``.
+
+    Returns
+    -------
+    tuple of float
+        ``q_enu_flu``, ``w >= 0``.
+
+    """
+    w, x, y, z = _Q_NED_ENU
+    q = _hamilton(w, -x, -y, -z, *(float(c) for c in q_ned_frd))
+    w, x, y, z = _Q_FLU_FRD
+    return _canonical_one(*_hamilton(*q, w, -x, -y, -z))
 
 
 def quat_enu_flu_to_ned_frd(q_enu_flu):

@@ -266,6 +266,8 @@ class InfopathNode(Node):
         self.add_on_set_parameters_callback(self._on_set)
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
         self._inputs = []
+        self._polled = []
+        self._poll_node = None
         self._was_matched = False
         self._drops = {}
         self._last_log = {}
@@ -347,13 +349,22 @@ class InfopathNode(Node):
         return self.team_topic(f'robot{j}/{name}')
 
     # -- input ----------------------------------------------------------------------------
-    def subscribe(self, msg_type, topic, qos, convert, handler, *, raw=False):
+    def subscribe(self, msg_type, topic, qos, convert, handler, *, raw=False, polled=False):
         """
         Subscribe with validation: ``handler(msg, value)`` gets ``convert(msg)``.
 
         A ``ValueError`` from ``convert`` (or from ``handler``) drops the message; it is
         counted in the diagnostics and logged, rate-limited per topic. With ``raw`` the
         message is its serialized bytes (``convert`` decodes them).
+
+        With ``polled`` no callback runs per message: the messages wait in the
+        subscription's history (its QoS depth) until the node's own loop calls
+        :meth:`take_polled`, which handles them in arrival order. Why: on this machine an
+        executor wake costs 60-200 us of CPU before any work (``bench/bench_rclpy_floor.py``),
+        so a node that uses 100 Hz inputs in a slower loop (the MAVLink bridge sends at 50
+        and 30 Hz) pays a wake per message for nothing. The subscription lives on a helper
+        node that no executor spins (no wake-ups), under the topic name this node resolves
+        (its namespace and remappings).
         """
         def callback(msg):
             try:
@@ -361,14 +372,48 @@ class InfopathNode(Node):
                 handler(msg, value)
             except ValueError as exc:
                 self.reject(topic, exc)
-        sub = self.create_subscription(msg_type, topic, callback, qos, raw=raw)
+        if polled:
+            if self._poll_node is None:
+                self._poll_node = rclpy.create_node(
+                    f'{self.get_name()}_polled', namespace=self.get_namespace(),
+                    context=self.context, use_global_arguments=False, enable_rosout=False,
+                    start_parameter_services=False)
+            sub = self._poll_node.create_subscription(msg_type, self.resolve_topic_name(topic),
+                                                      callback, qos, raw=raw)
+            self._polled.append(sub)
+        else:
+            sub = self.create_subscription(msg_type, topic, callback, qos, raw=raw)
         self._inputs.append((topic, sub))
         return sub
+
+    def take_polled(self):
+        """Handle every message waiting on the ``polled`` subscriptions; return how many."""
+        n = 0
+        for sub in self._polled:
+            while True:
+                with sub.handle:
+                    got = sub.handle.take_message(sub.msg_type, sub.raw)
+                if got is None:
+                    break
+                sub.callback(got[0])
+                n += 1
+        return n
 
     def unsubscribe(self, sub):
         """Destroy a subscription of :meth:`subscribe` (no longer an input)."""
         self._inputs = [(t, s) for t, s in self._inputs if s is not sub]
-        self.destroy_subscription(sub)
+        if sub in self._polled:
+            self._polled.remove(sub)
+            self._poll_node.destroy_subscription(sub)
+        else:
+            self.destroy_subscription(sub)
+
+    def destroy_node(self):
+        """Destroy the node and the helper node of its ``polled`` subscriptions."""
+        if self._poll_node is not None:
+            self._poll_node.destroy_node()
+            self._poll_node = None
+        super().destroy_node()
 
     def unmatched_inputs(self):
         """Return the input topics without any matched publisher yet."""

@@ -18,8 +18,11 @@ MAVLink bridge (per robot): fly one PX4 vehicle from the follower's setpoints.
 The MAVLink side is :class:`infopath_ros.mavlink_bridge.BridgeLink` (the rules are in its
 module docstring: engage offboard by PX4's rules, setpoints with velocity and
 acceleration feed-forward, vision forwarding, link loss and re-engage); this node wires
-it to ROS and drives it from a steady-clock timer at ``poll_rate_hz``, so the MAVLink
-timing does not depend on simulated time.
+it to ROS and drives it from a steady-clock timer at ``poll_rate_hz`` (50 Hz, the
+setpoint rate), so the MAVLink timing does not depend on simulated time. Each run of the
+loop first takes the setpoints and mocap poses that arrived since the last (they are
+``polled`` subscriptions: no executor wake per 100 Hz message), then reads and sends
+MAVLink.
 
 Topics (relative; robot namespace): reads ``setpoint`` (geometry_msgs/PoseStamped,
 COMMAND, map) and ``mocap/pose`` (PoseStamped, ``pose_qos``); publishes
@@ -62,7 +65,7 @@ PARAMS = (
     Param('setpoint_rate_hz', 50.0, 'SET_POSITION_TARGET_LOCAL_NED rate [Hz]', lo=20.0,
           hi=500.0),
     Param('mocap_rate_hz', 30.0, 'VISION_POSITION_ESTIMATE rate [Hz]', lo=30.0, hi=50.0),
-    Param('poll_rate_hz', 100.0, 'Rate of the MAVLink poll/send loop [steady Hz]; at least '
+    Param('poll_rate_hz', 50.0, 'Rate of the MAVLink poll/send loop [steady Hz]; at least '
           'the setpoint and mocap rates', lo=20.0, hi=1000.0),
     Param('signing_key_file', '', 'MAVLink 2 signing key file (32 bytes or 64 hex digits); '
           'empty: no signing'),
@@ -124,11 +127,13 @@ class MavlinkBridgeNode(InfopathNode):
         # building their Python messages and checking them with numpy were about a sixth
         # of the bridge's Python time (cProfile, thread CPU time).
         self._codec = cv.PoseStampedCodec()
+        # Polled: the loop takes what arrived (in order) instead of a wake per message;
+        # both come at 100 Hz and go out at 50 and 30 Hz (InfopathNode.subscribe).
         raw = self._codec.ok
         self.subscribe(PoseStamped, 'setpoint', COMMAND, self._pose_of, self._on_setpoint,
-                       raw=raw)
+                       raw=raw, polled=True)
         self.subscribe(PoseStamped, 'mocap/pose', STATE if c.pose_qos == 'state' else SENSOR,
-                       self._pose_of, self._on_mocap, raw=raw)
+                       self._pose_of, self._on_mocap, raw=raw, polled=True)
         self._last_odom_t = None
         self.stale_mocap = 0
         self._link_state = None
@@ -168,6 +173,7 @@ class MavlinkBridgeNode(InfopathNode):
 
     def _loop(self):
         now = self._now()
+        self.take_polled()
         self.link.poll(now)
         self.link.tick(now)
         self._publish_link(self.link.link_ok)
