@@ -122,3 +122,43 @@ def test_bridge_node_refuses_bad_parameters(name, value):
                           parameter_overrides=[Parameter(name, value=value),
                                                Parameter('url', value='udpin:127.0.0.1:0')]
                           if name != 'url' else [Parameter(name, value=value)])
+
+
+def test_polled_subscriptions_wait_for_the_loop_keep_order_remaps_and_validation():
+    # The bridge's inputs are polled (InfopathNode.subscribe(polled=True)): no callback
+    # runs until the node's loop calls take_polled, which then hands every message over
+    # in arrival order through the same validation, under this node's remapped name.
+    from infopath_ros.nodes.common import InfopathNode
+
+    team = f'/bp{next(_ids)}_{os.getpid()}'
+    node = InfopathNode('polled_probe', (), namespace=f'{team}/robot1',
+                        cli_args=['--ros-args', '-r', 'pose_in:=renamed'])
+    h = rclpy.create_node(f'hp{next(_ids)}', namespace=team)
+    ex = SingleThreadedExecutor()
+    ex.add_node(node)
+    ex.add_node(h)
+    got = []
+    sub = node.subscribe(PoseStamped, 'pose_in', COMMAND,
+                         lambda m: float(cv.pose_from_msg(m)[0][0]),
+                         lambda m, x: got.append(x), polled=True)
+    pub = h.create_publisher(PoseStamped, 'robot1/renamed', COMMAND)
+    try:
+        assert sub.topic_name == f'{team}/robot1/renamed'
+        assert sub not in list(node.subscriptions)   # nothing the executor wakes for
+        assert _spin_until(ex, lambda: not node.unmatched_inputs(), 10.0)
+        stamp = h.get_clock().now().to_msg()
+        for x in (0.0, 1.0, math.nan, 3.0, 4.0):
+            m = cv.pose_to_msg([0.0, 0.0], 0.0, stamp=stamp)
+            m.pose.position.x = x
+            pub.publish(m)
+        _spin_until(ex, lambda: False, 0.3)
+        assert got == []                           # waiting for the loop
+        assert _spin_until(ex, lambda: node.take_polled() >= 0 and len(got) == 4
+                           and 'pose_in' in node.drops, 5.0)
+        assert got == [0.0, 1.0, 3.0, 4.0]
+        assert node.drops['pose_in'][0] == 1 and 'finite' in node.drops['pose_in'][1]
+        assert node.take_polled() == 0
+    finally:
+        ex.shutdown()
+        node.destroy_node()
+        h.destroy_node()
