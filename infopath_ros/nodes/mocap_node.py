@@ -17,28 +17,21 @@ Simulated motion capture (team, simulation only): publish each robot's pose as a
 
 Reads every robot's true ``robot<j>/vehicle/pose`` and publishes ``robot<j>/mocap/pose``
 (``geometry_msgs/PoseStamped``, ENU, frame ``map``), the topic a real mocap driver
-publishes on hardware:
-
-* ``rate_hz`` - samples are taken on the grid ``epoch + i / rate_hz`` of vehicle-pose
-  stamps (0: every vehicle pose, i.e. the control rate);
-* ``noise_std_m`` / ``noise_std_yaw_rad`` - Gaussian noise on position / yaw, from a
-  generator seeded with ``seed`` (one stream per robot, so the noise does not depend
-  on the order in which robots' messages arrive);
-* ``latency_s`` - a sample is published this long (node clock) after its capture
-  time; its stamp stays the capture time, as a mocap driver stamps it.
+publishes on hardware. Which poses are sampled, their noise and their delay are
+:class:`infopath_ros.core.mocap.MocapModel`'s (``rate_hz``, ``noise_std_m``,
+``noise_std_yaw_rad``, ``latency_s``, ``seed``; the delay on the node clock). With
+``--backend sitl`` the ``sitl`` process samples its vehicles with the same model and
+this node is not started.
 
 With zero noise and latency and ``rate_hz = 0`` the mocap pose *is* the vehicle pose,
 which the equivalence with the in-process simulator needs.
 """
 
-import heapq
-import itertools
-
 from geometry_msgs.msg import PoseStamped
-import numpy as np
 
 from .common import InfopathNode, Param, run_node
 from .. import conversions as cv
+from ..core.mocap import MocapModel
 from ..qos import SENSOR, STATE
 
 
@@ -65,10 +58,9 @@ class MocapNode(InfopathNode):
         super().__init__('mocap', PARAMS, **kwargs)
         c = self.cfg
         qos = STATE if c.pose_qos == 'state' else SENSOR
-        self.rngs = [np.random.default_rng([c.seed, j]) for j in range(c.n_robots)]
-        self.next_sample = [None] * c.n_robots
-        self.queue = []
-        self.counter = itertools.count()
+        self.model = MocapModel(c.n_robots, rate_hz=c.rate_hz, noise_std_m=c.noise_std_m,
+                                noise_std_yaw_rad=c.noise_std_yaw_rad, latency_s=c.latency_s,
+                                seed=c.seed)
         self.pubs = []
         for j in range(1, c.n_robots + 1):
             self.pubs.append(self.create_publisher(PoseStamped,
@@ -81,39 +73,31 @@ class MocapNode(InfopathNode):
         self.timer = self.create_timer(max(c.dt / 4, 1e-3), self._flush) \
             if c.latency_s > 0 else None
 
+    def on_params_changed(self):
+        """Give the model the noise, which is tunable at runtime."""
+        self.model.noise_std_m = self.cfg.noise_std_m
+        self.model.noise_std_yaw_rad = self.cfg.noise_std_yaw_rad
+
     def _on_vehicle(self, j, msg, value):
-        c = self.cfg
         t = cv.from_stamp(msg.header.stamp)
-        if c.rate_hz > 0:
-            nxt = self.next_sample[j - 1]
-            if nxt is not None and t + 1e-9 < nxt:
-                return
-            period = 1.0 / c.rate_hz
-            base = nxt if nxt is not None else t
-            # The next sample time on the rate grid after t.
-            self.next_sample[j - 1] = base + period * (np.floor((t - base) / period + 1e-9) + 1)
-        pos, yaw = value
-        rng = self.rngs[j - 1]
-        if c.noise_std_m > 0:
-            pos = pos + rng.normal(scale=c.noise_std_m, size=3) * np.array([1.0, 1.0, 1.0])
-        if c.noise_std_yaw_rad > 0:
-            yaw = yaw + rng.normal(scale=c.noise_std_yaw_rad)
-        out = cv.pose_to_msg(pos, yaw, stamp=msg.header.stamp)
-        if c.latency_s <= 0:
+        sample = self.model.capture(j - 1, t, *value)
+        if sample is None:
+            return
+        out = cv.pose_to_msg(*sample, stamp=msg.header.stamp)
+        if self.cfg.latency_s <= 0:
             self.pubs[j - 1].publish(out)
             self.published += 1
             return
-        heapq.heappush(self.queue, (t + c.latency_s, next(self.counter), j, out))
+        self.model.hold(t, (j, out))
         self._flush()
 
     def _flush(self):
         now = self.get_clock().now().nanoseconds * 1e-9
-        while self.queue and self.queue[0][0] <= now + 1e-9:
-            _, _, j, out = heapq.heappop(self.queue)
+        for j, out in self.model.due(now):
             self.pubs[j - 1].publish(out)
             self.published += 1
         self.note('published', self.published)
-        self.note('queued', len(self.queue))
+        self.note('queued', self.model.held)
 
 
 def main(args=None):
