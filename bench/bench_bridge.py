@@ -17,21 +17,21 @@ Benchmark of the CPU per simulated PX4 vehicle and per MAVLink bridge, as the la
 
 For N vehicles (default cases N = 1 and N = 10) it starts the processes of
 ``infopath launch --backend sitl`` (:mod:`infopath_ros.sitl.launch_hook`): one ``sitl``
-process (:mod:`infopath_ros.sitl.truth_node`: the ``sitl_truth`` node, and N SimVehicles
+process (:mod:`infopath_ros.sitl.truth_node`: the ``sitl_truth`` node, which is also the
+simulated mocap, rate 0, no noise or latency as the launcher's default; and N SimVehicles
 in real time on one thread of its child process, :mod:`infopath_ros.sitl.fleet_process`)
 and one ``mavlink_bridge`` node process per vehicle, at the bridge's default rates (50 Hz
-setpoints, 30 Hz vision, 100 Hz poll; ``--all-streams``: without switching off the
+setpoints, 30 Hz vision, 50 Hz loop; ``--all-streams``: without switching off the
 vehicle's streams it does not read), with the launcher's argv, instances
 ``--first-instance ..`` (default 60, bridge ports ``30000 + i``). This
-process stands in for the followers and the mocap: an rclpy node publishes every robot's
+process stands in for the followers: an rclpy node publishes every robot's
 ``setpoint`` (COMMAND, stamped now) at 100 Hz, the point of a slow hover circle (0.2 m
-radius, 10 s period, at 1 m) about the robot's start point, and republishes each true
-``vehicle/pose`` of ``sitl_truth`` as ``mocap/pose`` (SENSOR) at once with its stamp, as
-the launcher's mocap does (rate 0, no noise or latency). Decision: the mocap is the true
-pose, not the commanded point: a vision pose at 1 m fed to a vehicle still on the ground
-is fused by its estimator, which then believes it is flying and never climbs (measured:
-0.01 m after 6 s of OFFBOARD). It reads ``/diagnostics`` for each bridge's ``armed``,
-``mode`` and counters.
+radius, 10 s period, at 1 m) about the robot's start point; ``sitl_truth`` answers each
+with the vehicle's ``mocap/pose`` (the true pose: a vision pose at the commanded point,
+1 m up, fed to a vehicle still on the ground would be fused by its estimator, which then
+believes it is flying and never climbs; measured: 0.01 m after 6 s of OFFBOARD). Nobody
+reads ``vehicle/pose`` here (the launcher's environment does), so it is not published.
+It reads ``/diagnostics`` for each bridge's ``armed``, ``mode`` and counters.
 
 When every bridge reports armed in OFFBOARD (or after ``--engage-timeout``; who did not
 is printed) it measures for ``--seconds``:
@@ -80,7 +80,7 @@ import time  # noqa: E402
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 sys.path.insert(0, ROOT)
 
-FEED_HZ = 100.0          # the follower's control rate (dt = 0.01 s) and the mocap's
+FEED_HZ = 100.0          # the follower's control rate (dt = 0.01 s), so the mocap's
 CIRCLE_RADIUS_M = 0.2
 CIRCLE_PERIOD_S = 10.0
 ALTITUDE_M = 1.0         # the launcher's default --sitl-altitude
@@ -220,7 +220,7 @@ def stop_children(children, *, grace_s=5.0):
 
 
 class Feeder:
-    """The followers' setpoints, the simulated mocap and a /diagnostics listener for N robots."""
+    """The followers' setpoints and a /diagnostics listener for N robots."""
 
     def __init__(self, n, starts):
         from diagnostic_msgs.msg import DiagnosticArray
@@ -228,19 +228,13 @@ class Feeder:
         import rclpy
 
         from infopath_ros.nodes.common import make_executor
-        from infopath_ros.qos import COMMAND, LATCHED, SENSOR, STATE
+        from infopath_ros.qos import COMMAND, LATCHED
 
         self.n = n
         self.starts = starts
         self.node = rclpy.create_node(f'bench_bridge_feeder_{os.getpid()}_{n}')
         self.sp_pubs = [self.node.create_publisher(PoseStamped, f'robot{r}/setpoint', COMMAND)
                         for r in range(1, n + 1)]
-        self.mocap_pubs = [self.node.create_publisher(PoseStamped, f'robot{r}/mocap/pose',
-                                                      SENSOR) for r in range(1, n + 1)]
-        self.mocap_sent = 0
-        for r in range(n):
-            self.node.create_subscription(PoseStamped, f'robot{r + 1}/vehicle/pose',
-                                          lambda m, r=r: self._on_truth(r, m), STATE)
         self.diag = {r: [] for r in range(1, n + 1)}   # (stamp [s], level, message, values)
         self.node.create_subscription(DiagnosticArray, '/diagnostics', self._on_diag, LATCHED)
         self.t0 = time.monotonic()
@@ -262,12 +256,6 @@ class Feeder:
                 [x0 + CIRCLE_RADIUS_M * math.cos(a), y0 + CIRCLE_RADIUS_M * math.sin(a)], 0.0,
                 stamp=stamp, z=ALTITUDE_M))
         self.published += 1
-
-    def _on_truth(self, r, msg):
-        # The simulated mocap of the launcher (rate 0, no noise, no latency): every true
-        # pose goes out at once with its capture stamp.
-        self.mocap_pubs[r].publish(msg)
-        self.mocap_sent += 1
 
     def _on_diag(self, msg):
         t = msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
@@ -379,14 +367,12 @@ def run_case(n, *, seconds, first_instance, engage_timeout_s, log_dir, quiet_str
         cpu0 = {k: cpu_seconds(p) for k, p in pids.items()}
         cpu0['feeder'] = cpu_seconds(os.getpid())
         busy0 = machine_busy_seconds()
-        w0, r0, pub0, mc0 = (time.monotonic(), feeder.ros_now(), feeder.published,
-                             feeder.mocap_sent)
+        w0, r0, pub0 = time.monotonic(), feeder.ros_now(), feeder.published
         feeder.spin_for(seconds)
         cpu1 = {k: cpu_seconds(p) for k, p in pids.items()}
         cpu1['feeder'] = cpu_seconds(os.getpid())
         busy1 = machine_busy_seconds()
-        w1, r1, pub1, mc1 = (time.monotonic(), feeder.ros_now(), feeder.published,
-                             feeder.mocap_sent)
+        w1, r1, pub1 = time.monotonic(), feeder.ros_now(), feeder.published
         wall = w1 - w0
         cpu = {k: (cpu1[k] - cpu0[k]) / wall if cpu0[k] is not None and cpu1[k] is not None
                else float('nan') for k in cpu0}
@@ -440,7 +426,7 @@ def run_case(n, *, seconds, first_instance, engage_timeout_s, log_dir, quiet_str
             'cpu_bridge_mean': sum(bcpu) / n, 'cpu_bridge_max': max(bcpu),
             'cpu_feeder': cpu['feeder'], 'cpu_total': total,
             'cpu_machine': (busy1 - busy0) / wall, 'cpu_others': (busy1 - busy0) / wall - total,
-            'feed_hz': (pub1 - pub0) / wall, 'mocap_hz': (mc1 - mc0) / wall / n,
+            'feed_hz': (pub1 - pub0) / wall,
             'setpoint_hz_min': min(sp),
             'setpoint_hz_mean': sum(sp) / n, 'vision_hz_min': min(ev),
             'vision_hz_mean': sum(ev) / n, 'bridges': bridges, 'vehicles': veh,
@@ -480,7 +466,9 @@ def print_rows(rows, *, domain):
         print(f'N={r["n"]}: real time: {"yes" if r["real_time"] else "no"}'
               + (f' (failed: {", ".join(failed)})' if failed else '')
               + f'; {r["seconds"]:.1f} s measured after {r["engage_s"]:.1f} s to engage, '
-              f'feeder {r["feed_hz"]:.0f} Hz, mocap {r["mocap_hz"]:.0f} Hz per robot')
+              f'feeder {r["feed_hz"]:.0f} Hz, vision fused '
+              + (f'{min(r["vehicles"]["fused_hz"]):.0f} Hz at the slowest vehicle'
+                 if r['vehicles'] else 'unknown'))
     print(f'real time = every bridge engaged throughout with no link loss, setpoint and '
           f'vision rates >= {100 * RATE_OK:g} % of configured, no vehicle overrun, tick lag '
           f'spread <= {1000 * LAG_OK_S:g} ms, total < {100 * CPU_OK * os.cpu_count():g} %')

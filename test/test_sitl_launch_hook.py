@@ -25,8 +25,9 @@ from geometry_msgs.msg import PoseStamped
 from infopath_ros import conversions as cv
 from infopath_ros import launch
 from infopath_ros import params as gp
+from infopath_ros.core.mocap import MocapModel
 from infopath_ros.core.scenario import load_scenario
-from infopath_ros.qos import COMMAND, STATE
+from infopath_ros.qos import COMMAND, SENSOR, STATE
 from infopath_ros.sitl import bridge_port, launch_sitl_hook, SimVehicle, sitl_settings
 from infopath_ros.sitl.launch_hook import tracking_settings
 from infopath_ros.sitl.truth_node import TruthPublisher
@@ -113,9 +114,21 @@ def test_hook_starts_vehicles_bridges_environment_and_mocap(tmp_path):
     procs = launch_sitl_hook(_args(sitl_first_instance=42, sitl_scale=2.5), specs,
                              str(tmp_path))
     names = [p.name for p in procs]
-    assert names == ['sitl', 'robot1/mavlink_bridge', 'robot2/mavlink_bridge',
-                     'environment', 'mocap']
+    # The sitl process is the mocap as well (no mocap node).
+    assert names == ['sitl', 'robot1/mavlink_bridge', 'robot2/mavlink_bridge', 'environment']
     sitl = procs[0].argv
+    assert [sitl[sitl.index(f'--mocap-{k}') + 1] for k in
+            ('rate', 'noise', 'noise-yaw', 'latency', 'seed')] == \
+        ['0.0', '0.0', '0.0', '0.0', str(sc.seed)]
+    assert 'use_sim_time:=true' not in sitl
+    noisy = launch_sitl_hook(_args(mocap_rate=50.0, mocap_noise=0.002, mocap_latency=0.02,
+                                   sim_time=0.1), specs, str(tmp_path))[0].argv
+    assert [float(noisy[noisy.index(f'--mocap-{k}') + 1]) for k in
+            ('rate', 'noise', 'latency')] == [50.0, 0.002, 0.02]
+    assert noisy[-2:] == ['-p', 'use_sim_time:=true']   # the delay runs on the clock
+    from infopath_ros.sitl.truth_node import parse_args
+    ns, rest = parse_args(noisy[3:])
+    assert (ns.mocap_rate, ns.mocap_latency) == (50.0, 0.02) and '__node:=sitl_truth' in rest
     assert sitl[sitl.index('--bridge-ports') + 1] == '30042,30043'
     assert float(sitl[sitl.index('--epoch') + 1]) == 1234.5
     starts = [float(x) for x in sitl[sitl.index('--start') + 1].split(',')]
@@ -134,7 +147,7 @@ def test_hook_starts_vehicles_bridges_environment_and_mocap(tmp_path):
         launch_sitl_hook(_args(sim_time=2.0), specs, str(tmp_path))
     with pytest.raises(RuntimeError, match='--fast'):
         launch_sitl_hook(_args(fast=True), specs, str(tmp_path))
-    assert len(launch_sitl_hook(_args(sim_time=0.2), specs, str(tmp_path))) == 5
+    assert len(launch_sitl_hook(_args(sim_time=0.2), specs, str(tmp_path))) == 4
     kin = gp.build_graph(sc, gp.GraphOptions(backend='kinematic'))
     with pytest.raises(RuntimeError, match='mavlink'):
         launch_sitl_hook(_args(), kin, str(tmp_path))
@@ -152,23 +165,46 @@ def test_truth_publishes_the_true_pose_on_each_setpoint_step():
         ex = SingleThreadedExecutor()
         ex.add_node(node)
         ex.add_node(h)
-        TruthPublisher(node, [v], scale=2.0, epoch_s=100.0, dt=0.01, republish_s=10.0)
-        got = []
-        h.create_subscription(PoseStamped, 'robot1/vehicle/pose', got.append, STATE)
+        # The delay runs on the node clock (here the system clock): an epoch of now.
+        epoch = float(int(time.time()))
+        tp = TruthPublisher(node, [v], scale=2.0, epoch_s=epoch, dt=0.01, republish_s=10.0,
+                            mocap=MocapModel(1, latency_s=0.05))
+        got, mocap = [], []
+        h.create_subscription(PoseStamped, 'robot1/mocap/pose',
+                              lambda m: mocap.append((time.time(), m)), SENSOR)
         pub = h.create_publisher(PoseStamped, 'robot1/setpoint', COMMAND)
         end = time.monotonic() + 5.0
-        while pub.get_subscription_count() == 0 and time.monotonic() < end:
-            ex.spin_once(timeout_sec=0.02)
-        stamp = cv.stamp_of_step(7, epoch_s=100.0, dt=0.01)
-        pub.publish(cv.pose_to_msg([0.0, 0.0], 0.0, stamp=stamp, z=1.0))
-        while not got and time.monotonic() < end:
-            ex.spin_once(timeout_sec=0.02)
-        assert got, 'no vehicle/pose'
-        m = got[-1]
-        assert cv.step_of_stamp(m.header.stamp, epoch_s=100.0, dt=0.01) == 7
-        # NED (1, 2, 0) m -> ENU (2, 1, 0) m -> map (1, 0.5) at 2 m per unit.
-        pos, _ = cv.pose_from_msg(m)
-        assert pos == pytest.approx([1.0, 0.5, 0.0], abs=1e-9)
+
+        def spin_until(pred):
+            while not pred() and time.monotonic() < end:
+                ex.spin_once(timeout_sec=0.02)
+            return pred()
+
+        assert spin_until(lambda: pub.get_subscription_count() > 0)
+
+        def step():
+            k = int((time.time() - epoch) / 0.01)   # the step of now
+            pub.publish(cv.pose_to_msg([0.0, 0.0], 0.0, z=1.0,
+                                       stamp=cv.stamp_of_step(k, epoch_s=epoch, dt=0.01)))
+            return k
+
+        # Nobody reads vehicle/pose yet: only the mocap goes out, its latency after the
+        # capture (the stamp) on the node clock.
+        step()
+        assert spin_until(lambda: mocap), 'no mocap/pose'
+        arrived, m = mocap[-1]
+        assert arrived - cv.from_stamp(m.header.stamp) >= 0.05 - 1e-3
+        assert tp.truth_read == [False]
+        h.create_subscription(PoseStamped, 'robot1/vehicle/pose', got.append, STATE)
+        assert spin_until(lambda: node.count_subscribers(f'{team}/robot1/vehicle/pose') > 0)
+        k = step()
+        assert spin_until(lambda: got and len(mocap) >= 2), 'no vehicle/pose'
+        for m in (got[-1], mocap[-1][1]):
+            assert cv.step_of_stamp(m.header.stamp, epoch_s=epoch, dt=0.01) == k
+            # NED (1, 2, 0) m -> ENU (2, 1, 0) m -> map (1, 0.5) at 2 m per unit.
+            pos, _ = cv.pose_from_msg(m)
+            assert pos == pytest.approx([1.0, 0.5, 0.0], abs=1e-9)
+        assert tp.truth_read == [True]
         v.close()
         node.destroy_node()
         h.destroy_node()

@@ -96,6 +96,67 @@ OK, WARN, ERROR, STALE = (DiagnosticStatus.OK, DiagnosticStatus.WARN, Diagnostic
 _LEVEL_ORDER = {OK: 0, WARN: 1, ERROR: 2, STALE: 3}
 
 
+class PolledSubscriptions:
+    """
+    Subscriptions of ``node`` that its own loop reads (:meth:`take`), with no callback per message.
+
+    Why: on this machine an executor wake costs 60-200 us of CPU before any work
+    (``bench/bench_rclpy_floor.py``), so a node that uses 100 Hz inputs in a slower loop
+    (the MAVLink bridge sends at 50 and 30 Hz; ``sitl_truth`` answers 1000 setpoints a
+    second at 10 robots) pays a wake per message for little. The messages wait in each
+    subscription's history (its QoS depth); :meth:`take` hands every waiting one to the
+    subscription's callback, in arrival order per subscription. The subscriptions live on
+    a helper node (created on first use, in ``node``'s context and namespace, without
+    parameter services or rosout) that no executor spins, under the topic names ``node``
+    resolves (its namespace and remappings, ``Node.resolve_topic_name``).
+    """
+
+    def __init__(self, node):
+        self.node = node
+        self.subs = []
+        self._helper = None
+
+    def create(self, msg_type, topic, callback, qos, *, raw=False, **kwargs):
+        """Create and return a polled subscription (arguments of ``create_subscription``)."""
+        if self._helper is None:
+            self._helper = rclpy.create_node(
+                f'{self.node.get_name()}_polled', namespace=self.node.get_namespace(),
+                context=self.node.context, use_global_arguments=False, enable_rosout=False,
+                start_parameter_services=False)
+        sub = self._helper.create_subscription(msg_type, self.node.resolve_topic_name(topic),
+                                               callback, qos, raw=raw, **kwargs)
+        self.subs.append(sub)
+        return sub
+
+    def take(self):
+        """Hand every waiting message to its subscription's callback; return how many."""
+        n = 0
+        for sub in self.subs:
+            while True:
+                with sub.handle:
+                    got = sub.handle.take_message(sub.msg_type, sub.raw)
+                if got is None:
+                    break
+                sub.callback(got[0])
+                n += 1
+        return n
+
+    def destroy(self, sub):
+        """Destroy ``sub`` if it is one of these; return whether it was."""
+        if sub not in self.subs:
+            return False
+        self.subs.remove(sub)
+        self._helper.destroy_subscription(sub)
+        return True
+
+    def close(self):
+        """Destroy the helper node and its subscriptions."""
+        if self._helper is not None:
+            self._helper.destroy_node()
+            self._helper = None
+        self.subs = []
+
+
 @dataclass(frozen=True)
 class Param:
     """
@@ -266,8 +327,7 @@ class InfopathNode(Node):
         self.add_on_set_parameters_callback(self._on_set)
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
         self._inputs = []
-        self._polled = []
-        self._poll_node = None
+        self._polled = PolledSubscriptions(self)
         self._was_matched = False
         self._drops = {}
         self._last_log = {}
@@ -359,12 +419,8 @@ class InfopathNode(Node):
 
         With ``polled`` no callback runs per message: the messages wait in the
         subscription's history (its QoS depth) until the node's own loop calls
-        :meth:`take_polled`, which handles them in arrival order. Why: on this machine an
-        executor wake costs 60-200 us of CPU before any work (``bench/bench_rclpy_floor.py``),
-        so a node that uses 100 Hz inputs in a slower loop (the MAVLink bridge sends at 50
-        and 30 Hz) pays a wake per message for nothing. The subscription lives on a helper
-        node that no executor spins (no wake-ups), under the topic name this node resolves
-        (its namespace and remappings).
+        :meth:`take_polled`, which handles them in arrival order
+        (:class:`PolledSubscriptions`).
         """
         def callback(msg):
             try:
@@ -373,14 +429,7 @@ class InfopathNode(Node):
             except ValueError as exc:
                 self.reject(topic, exc)
         if polled:
-            if self._poll_node is None:
-                self._poll_node = rclpy.create_node(
-                    f'{self.get_name()}_polled', namespace=self.get_namespace(),
-                    context=self.context, use_global_arguments=False, enable_rosout=False,
-                    start_parameter_services=False)
-            sub = self._poll_node.create_subscription(msg_type, self.resolve_topic_name(topic),
-                                                      callback, qos, raw=raw)
-            self._polled.append(sub)
+            sub = self._polled.create(msg_type, topic, callback, qos, raw=raw)
         else:
             sub = self.create_subscription(msg_type, topic, callback, qos, raw=raw)
         self._inputs.append((topic, sub))
@@ -388,31 +437,17 @@ class InfopathNode(Node):
 
     def take_polled(self):
         """Handle every message waiting on the ``polled`` subscriptions; return how many."""
-        n = 0
-        for sub in self._polled:
-            while True:
-                with sub.handle:
-                    got = sub.handle.take_message(sub.msg_type, sub.raw)
-                if got is None:
-                    break
-                sub.callback(got[0])
-                n += 1
-        return n
+        return self._polled.take()
 
     def unsubscribe(self, sub):
         """Destroy a subscription of :meth:`subscribe` (no longer an input)."""
         self._inputs = [(t, s) for t, s in self._inputs if s is not sub]
-        if sub in self._polled:
-            self._polled.remove(sub)
-            self._poll_node.destroy_subscription(sub)
-        else:
+        if not self._polled.destroy(sub):
             self.destroy_subscription(sub)
 
     def destroy_node(self):
         """Destroy the node and the helper node of its ``polled`` subscriptions."""
-        if self._poll_node is not None:
-            self._poll_node.destroy_node()
-            self._poll_node = None
+        self._polled.close()
         super().destroy_node()
 
     def unmatched_inputs(self):

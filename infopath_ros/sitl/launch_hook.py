@@ -21,13 +21,15 @@ given the graph the launcher built for ``backend='sitl'`` (the followers fly the
 extra processes that make the vehicles real:
 
 * ``sitl`` - one process running the N :class:`~infopath_ros.sitl.SimVehicle` in real
-  time on one thread and the ``sitl_truth`` node (:mod:`infopath_ros.sitl.truth_node`)
-  that publishes each vehicle's true pose as ``robot<r>/vehicle/pose`` on the lock-step
-  grid, as the kinematic follower does;
+  time (a child process of its own) and the ``sitl_truth`` node
+  (:mod:`infopath_ros.sitl.truth_node`) that samples each vehicle's true pose on the
+  lock-step grid, as the kinematic follower does, and publishes it as the simulated
+  mocap ``robot<r>/mocap/pose`` (the ``mocap`` node's parameters: rate, noise, latency,
+  seed) and as ``robot<r>/vehicle/pose``;
 * ``robot<r>/mavlink_bridge`` - one bridge per vehicle;
-* ``environment`` and ``mocap`` - the simulated sensor and mocap, with the parameters the
-  kinematic backend gives them (the graph leaves them out for hardware), reading
-  ``vehicle/pose`` from ``sitl_truth`` unchanged.
+* ``environment`` - the simulated sensor, with the parameters the kinematic backend
+  gives it (the graph leaves it out for hardware), reading ``vehicle/pose`` from
+  ``sitl_truth``.
 
 Scale and instances are the launcher's options (checked by :func:`sitl_settings`):
 
@@ -254,8 +256,18 @@ def launch_sitl_hook(args, specs, run_dir):
                  '--first-instance', str(first), '--scale', repr(cfg['scale']),
                  '--start', ','.join(repr(x) for x in starts),
                  '--bridge-ports', ','.join(str(p) for p in ports),
-                 '--epoch', repr(float(p0['epoch_s'])), '--dt', repr(float(p0['dt'])),
-                 '--ros-args', '-r', '__node:=sitl_truth']
+                 '--epoch', repr(float(p0['epoch_s'])), '--dt', repr(float(p0['dt']))]
+    # The sitl process is the mocap too (truth_node): the mocap node's parameters.
+    team = {s.executable: s for s in _team_specs(args, specs)}
+    m = team.pop('mocap').parameters
+    sitl_argv += ['--mocap-rate', repr(float(m['rate_hz'])),
+                  '--mocap-noise', repr(float(m['noise_std_m'])),
+                  '--mocap-noise-yaw', repr(float(m.get('noise_std_yaw_rad', 0.0))),
+                  '--mocap-latency', repr(float(m['latency_s'])),
+                  '--mocap-seed', str(int(m['seed'])), '--ros-args', '-r', '__node:=sitl_truth']
+    if m['latency_s'] > 0 and args.sim_time is not None:
+        # The delay is simulated time, as the mocap node's (the stamps are).
+        sitl_argv += ['-p', 'use_sim_time:=true']
     procs = [Process('sitl', sitl_argv)]
     for r, s in enumerate(followers, start=1):
         argv = [sys.executable, '-m', 'infopath_ros.nodes.mavlink_bridge_node', '--ros-args',
@@ -268,8 +280,7 @@ def launch_sitl_hook(args, specs, run_dir):
                      ('ff_timeout_s', max(0.2, 3.0 * float(p0['dt']) / rate))):
             argv += ['-p', f'{k}:={v!r}' if isinstance(v, float) else f'{k}:={v}']
         procs.append(Process(f'{s.namespace}/mavlink_bridge', argv))
-    team = _team_specs(args, specs)
-    files = gp.write_params_files(team, os.path.join(run_dir, 'params_sitl'))
-    for s in team:
+    files = gp.write_params_files(list(team.values()), os.path.join(run_dir, 'params_sitl'))
+    for s in team.values():
         procs.append(Process(s.fqn.lstrip('/'), node_argv(s, files[s.fqn])))
     return procs

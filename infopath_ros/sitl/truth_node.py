@@ -17,14 +17,28 @@ The ``sitl`` process of ``--backend sitl``: N simulated PX4 vehicles and their t
 
 Runs the vehicles (:class:`~infopath_ros.sitl.SimVehicle`, instances
 ``first .. first + N - 1``, real time, one thread of a child process of their own,
-:mod:`~infopath_ros.sitl.fleet_process`) and the ``sitl_truth`` node, which
-publishes each vehicle's true pose as ``robot<r>/vehicle/pose`` (PoseStamped, STATE, ENU,
-frame ``map``: xy in scenario units = metres / ``scale``, z in metres, yaw-only
-orientation). The pose of step ``k`` is published when the follower's ``setpoint`` of
-step ``k`` arrives, with its stamp, as the kinematic follower publishes ``vehicle/pose``
-with its setpoint: the lock step stays paced by the followers and every node finds the
-pose of every step. Every 0.1 s the newest step is republished with the current pose
-(step 0 before any setpoint), so a truth process that starts after the follower's first
+:mod:`~infopath_ros.sitl.fleet_process`) and the ``sitl_truth`` node, which samples each
+vehicle's true pose (ENU, frame ``map``: xy in scenario units = metres / ``scale``, z in
+metres, yaw-only orientation) when the follower's ``setpoint`` of step ``k`` arrives
+(the setpoints are taken every 5 ms, :class:`~infopath_ros.nodes.common.PolledSubscriptions`),
+with its stamp, as the kinematic follower publishes its pose with its setpoint: the lock
+step stays paced by the followers and every node finds the pose of every step. It
+publishes
+
+* ``robot<r>/mocap/pose`` (PoseStamped, SENSOR): the simulated mocap of the vehicle,
+  sampled by :class:`~infopath_ros.core.mocap.MocapModel` with the scenario's mocap
+  settings (``--mocap-rate``, ``--mocap-noise``, ``--mocap-noise-yaw``,
+  ``--mocap-latency``, ``--mocap-seed``; the delay on the node clock, so with latency
+  the launcher gives this node ``use_sim_time``), as a simulator's mocap plugin does.
+  Why here and not in the ``mocap`` node: relaying the truth through a node of its own
+  cost a publication and a delivery more per robot and step (2000 rclpy events a
+  second at 10 robots, measured with ``bench/bench_bridge.py``);
+* ``robot<r>/vehicle/pose`` (PoseStamped, STATE): the truth itself, for the
+  ``environment`` (the accumulation field), from the first time it has a subscriber on
+  (nobody reads it in a bench of vehicles and bridges alone).
+
+Every 0.1 s (steady clock) the newest step is republished with the current pose (step 0
+before any setpoint), so a truth process that starts after the follower's first
 setpoint (a volatile topic) still gives the follower the fresh ``mocap/pose`` it waits
 for.
 The vehicles start on the ground under their robots' start points; each sends to its
@@ -34,7 +48,9 @@ bridge's port (``--bridge-ports``). Fault injection: ``sitl/radio``
 code 1, logged), and the launcher reports it.
 
 Usage: ``python -m infopath_ros.sitl.truth_node --first-instance I --scale S
---start x1,y1,x2,y2,... --bridge-ports p1,p2,... --epoch E --dt DT [--ros-args ...]``.
+--start x1,y1,x2,y2,... --bridge-ports p1,p2,... --epoch E --dt DT [--mocap-rate HZ]
+[--mocap-noise M] [--mocap-noise-yaw RAD] [--mocap-latency S] [--mocap-seed K]
+[--ros-args ...]``.
 """
 
 import argparse
@@ -44,6 +60,7 @@ from .fleet_process import FleetProcess
 from .vehicle import SimVehicle
 from ..core import frames
 from ..core.errors import ConfigError
+from ..core.mocap import MocapModel
 
 
 def _floats(text):
@@ -60,12 +77,31 @@ def parse_args(argv):
                    required=True)
     p.add_argument('--epoch', type=float, required=True)
     p.add_argument('--dt', type=float, default=0.01)
+    p.add_argument('--mocap-rate', type=float, default=0.0)
+    p.add_argument('--mocap-noise', type=float, default=0.0)
+    p.add_argument('--mocap-noise-yaw', type=float, default=0.0)
+    p.add_argument('--mocap-latency', type=float, default=0.0)
+    p.add_argument('--mocap-seed', type=int, default=0)
     ns, rest = p.parse_known_args(argv)
     if len(ns.start) % 2 or len(ns.start) // 2 != len(ns.bridge_ports):
         raise ConfigError('start', ns.start, 'needs one x, y pair per bridge port')
     if not (ns.scale > 0 and math.isfinite(ns.scale)):
         raise ConfigError('scale', ns.scale, 'must be a finite number > 0')
+    mocap_model(ns)   # refuses a bad mocap setting before anything starts
     return ns, rest
+
+
+def mocap_model(ns):
+    """Return the :class:`MocapModel` of the parsed ``--mocap-*`` arguments."""
+    try:
+        return MocapModel(len(ns.bridge_ports), rate_hz=ns.mocap_rate,
+                          noise_std_m=ns.mocap_noise, noise_std_yaw_rad=ns.mocap_noise_yaw,
+                          latency_s=ns.mocap_latency, seed=ns.mocap_seed)
+    except ConfigError as exc:
+        option = {'rate_hz': '--mocap-rate', 'noise_std_m': '--mocap-noise',
+                  'noise_std_yaw_rad': '--mocap-noise-yaw', 'latency_s': '--mocap-latency',
+                  'seed': '--mocap-seed'}.get(exc.key, exc.key)
+        raise ConfigError(option, exc.value, exc.reason) from None
 
 
 def make_vehicles(ns):
@@ -86,12 +122,15 @@ def make_vehicles(ns):
 class TruthPublisher:
     """Publish the vehicles' true poses on the follower's steps (see the module docstring)."""
 
-    def __init__(self, node, vehicles, *, scale, epoch_s, dt, republish_s=0.1):
+    def __init__(self, node, vehicles, *, scale, epoch_s, dt, republish_s=0.1, mocap=None,
+                 poll_s=0.005):
         from geometry_msgs.msg import PoseStamped
+        from rclpy.clock import Clock, ClockType
         from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
 
         from .. import conversions as cv
-        from ..qos import COMMAND, STATE
+        from ..nodes.common import PolledSubscriptions
+        from ..qos import COMMAND, SENSOR, STATE
 
         self.node = node
         self.vehicles = vehicles
@@ -110,17 +149,34 @@ class TruthPublisher:
         self.pubs = [node.create_publisher(PoseStamped, f'robot{r}/vehicle/pose', STATE,
                                            event_callbacks=quiet_pub)
                      for r in range(1, len(vehicles) + 1)]
+        self.mocap_pubs = [node.create_publisher(PoseStamped, f'robot{r}/mocap/pose', SENSOR,
+                                                 event_callbacks=quiet_pub)
+                           for r in range(1, len(vehicles) + 1)]
+        self.mocap = MocapModel(len(vehicles)) if mocap is None else mocap
+        self.truth_read = [False] * len(vehicles)   # vehicle/pose has had a subscriber
         self.last_stamp = [None] * len(vehicles)
+        # Polled every poll_s (PolledSubscriptions: a wake per 5 ms instead of one per
+        # setpoint, 1000 a second at 10 robots). Raw: only the stamp is read, and the
+        # pose is sent serialized.
+        self._polled = PolledSubscriptions(node)
         for r in range(len(vehicles)):
-            # Raw: only the stamp is read, and the pose is sent serialized.
-            node.create_subscription(PoseStamped, f'robot{r + 1}/setpoint',
-                                     lambda m, r=r: self.on_setpoint(r, m), COMMAND,
-                                     event_callbacks=quiet_sub, raw=self._codec.ok)
-        node.create_timer(float(republish_s), self.republish)
+            self._polled.create(PoseStamped, f'robot{r + 1}/setpoint',
+                                lambda m, r=r: self.on_setpoint(r, m), COMMAND,
+                                event_callbacks=quiet_sub, raw=self._codec.ok)
+        steady = Clock(clock_type=ClockType.STEADY_TIME)
+        node.create_timer(float(poll_s), self._polled.take, clock=steady)
+        node.create_timer(float(republish_s), self.republish, clock=steady)
+        if self.mocap.latency_s > 0:
+            # The delay is on the node clock (simulated time with use_sim_time).
+            node.create_timer(max(self.dt / 4, 1e-3), self.flush)
         from std_msgs.msg import Int32MultiArray
 
         from ..qos import LATCHED
         node.create_subscription(Int32MultiArray, 'sitl/radio', self.on_radio, LATCHED)
+
+    def close(self):
+        """Destroy the setpoint subscriptions' helper node."""
+        self._polled.close()
 
     def on_radio(self, msg):
         """Cut (``[r, 0]``) or restore (``[r, 1]``) robot ``r``'s vehicle link (a fault)."""
@@ -159,22 +215,38 @@ class TruthPublisher:
             raise ValueError(f'robot{r + 1} true pose: not finite: {out}')
         return out
 
-    def pose_msg(self, r, stamp):
-        """Return robot ``r``'s (0-based) true pose as a PoseStamped stamped ``stamp``."""
-        from .. import conversions as cv
-
-        x, y, z, yaw = self.true_pose(r)
-        return cv.pose_to_msg([x, y], yaw, stamp=stamp, z=z)
-
-    def _publish(self, r, sec, nanosec):
+    def _encode(self, sec, nanosec, pos, yaw):
+        """Return a PoseStamped of ``pos`` and yaw, serialized if the codec can."""
         if not self._codec.ok:
             from builtin_interfaces.msg import Time
 
-            self.pubs[r].publish(self.pose_msg(r, Time(sec=sec, nanosec=nanosec)))
-            return
+            from .. import conversions as cv
+
+            return cv.pose_to_msg(pos, yaw, stamp=Time(sec=sec, nanosec=nanosec))
+        return self._codec.encode(sec, nanosec, pos[0], pos[1], pos[2], math.cos(0.5 * yaw),
+                                  0.0, 0.0, math.sin(0.5 * yaw))
+
+    def _publish(self, r, sec, nanosec):
         x, y, z, yaw = self.true_pose(r)
-        self.pubs[r].publish(self._codec.encode(sec, nanosec, x, y, z, math.cos(0.5 * yaw),
-                                                0.0, 0.0, math.sin(0.5 * yaw)))
+        pos = (x, y, z)
+        if self.truth_read[r] or self.pubs[r].get_subscription_count() > 0:
+            self.truth_read[r] = True
+            self.pubs[r].publish(self._encode(sec, nanosec, pos, yaw))
+        t = sec + nanosec * 1e-9
+        sample = self.mocap.capture(r, t, pos, yaw)
+        if sample is None:
+            return
+        if self.mocap.latency_s > 0:
+            self.mocap.hold(t, (r, sec, nanosec) + sample)
+            self.flush()
+        else:
+            self.mocap_pubs[r].publish(self._encode(sec, nanosec, *sample))
+
+    def flush(self):
+        """Publish the mocap samples whose latency has passed on the node clock."""
+        for r, sec, nanosec, pos, yaw in self.mocap.due(
+                self.node.get_clock().now().nanoseconds * 1e-9):
+            self.mocap_pubs[r].publish(self._encode(sec, nanosec, pos, yaw))
 
     def on_setpoint(self, r, msg):
         """Publish the true pose of the step the follower has just published."""
@@ -221,8 +293,10 @@ def main(argv=None):
     executor = SingleThreadedExecutor()
     executor.add_node(node)
     code = 0
+    truth = None
     try:
-        TruthPublisher(node, fleet.vehicles, scale=ns.scale, epoch_s=ns.epoch, dt=ns.dt)
+        truth = TruthPublisher(node, fleet.vehicles, scale=ns.scale, epoch_s=ns.epoch,
+                               dt=ns.dt, mocap=mocap_model(ns))
         while not signals and rclpy.ok():
             executor.spin_once(timeout_sec=0.1)
             if not fleet.alive():
@@ -233,6 +307,8 @@ def main(argv=None):
     finally:
         executor.shutdown(timeout_sec=1.0)
         fleet.close()
+        if truth is not None:
+            truth.close()
         node.destroy_node()
         rclpy.try_shutdown()
     return code
