@@ -23,7 +23,7 @@ import sys
 import time
 
 from infopath_ros.mavlink_link import Codec, mavlink as mav
-from infopath_ros.sitl.fleet_process import FleetProcess
+from infopath_ros.sitl.fleet_process import FleetProcess, VEHICLE_NICE
 from infopath_ros.sitl.vehicle import px4_ports
 import numpy as np
 import pytest
@@ -100,6 +100,10 @@ def test_the_vehicles_run_in_their_own_process_and_share_their_truth(fleet_and_s
         assert np.linalg.norm(s.q) == pytest.approx(1.0)
     st = fleet.status()
     assert st['mode'] == ['AUTO.LOITER'] * 2 and st['armed'] == [False, False]
+    # Ahead of the software under test where the OS allows it (root here), else as we are.
+    mine = os.getpriority(os.PRIO_PROCESS, 0)
+    want = VEHICLE_NICE if os.geteuid() == 0 else mine
+    assert os.getpriority(os.PRIO_PROCESS, fleet.pid) == want
     # The child's clock runs in real time (read twice through the shared rows).
     t0, w0 = min(fleet.status()['t']), time.monotonic()
     time.sleep(0.5)

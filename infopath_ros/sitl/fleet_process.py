@@ -96,6 +96,28 @@ class _VehicleView:
         self._fleet._radio[self._r] = 1 if up else 0
 
 
+#: The vehicles' process's nice value (lower is sooner; see :func:`_raise_priority`).
+VEHICLE_NICE = -10
+
+
+def _raise_priority():
+    """
+    Run the vehicles ahead of the software they are flown by, where the OS allows it.
+
+    Why: the simulated vehicles stand in for hardware with computers of their own, so the
+    graph and the bridges under test must not be able to make their physics late. On a
+    full machine (10 vehicles and 10 bridges use ~80 % of this machine's 2 cores) the
+    scheduler let the vehicles' ticks run 70-270 ms late now and then behind a burst of
+    ROS callbacks (``bench/bench_bridge.py``'s tick lag spread). A lower nice value needs
+    CAP_SYS_NICE (root here); without it the vehicles run at the normal priority and the
+    bench says whether they kept time.
+    """
+    try:
+        os.setpriority(os.PRIO_PROCESS, 0, VEHICLE_NICE)
+    except OSError:
+        pass
+
+
 def _child_main(conn, ns_dict, rows_raw, control_raw, lock, parent_pid):
     """Run the vehicles in the child (the target of :class:`FleetProcess`)."""
     import argparse
@@ -104,6 +126,7 @@ def _child_main(conn, ns_dict, rows_raw, control_raw, lock, parent_pid):
     from .vehicle import _run_loop
 
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    _raise_priority()
     ns = argparse.Namespace(**ns_dict)
     try:
         vehicles = truth_node.make_vehicles(ns)
