@@ -148,11 +148,16 @@ def cpu_seconds(pid):
 
 
 def machine_busy_seconds():
-    """Return the CPU seconds all cores spent busy (everything but idle and iowait)."""
+    """
+    Return ``(busy, steal)``: CPU seconds all cores spent busy (all but idle and iowait).
+
+    ``steal`` (part of ``busy``) is the time the hypervisor gave this VM's cores to
+    others: a run with much of it measured a contended host, not this code.
+    """
     with open('/proc/stat') as f:
         v = [int(x) for x in f.readline().split()[1:]]
     # user nice system idle iowait irq softirq steal (guest time is inside user already)
-    return (sum(v[:8]) - v[3] - v[4]) / _CLK_TCK
+    return (sum(v[:8]) - v[3] - v[4]) / _CLK_TCK, v[7] / _CLK_TCK
 
 
 class Child:
@@ -366,12 +371,12 @@ def run_case(n, *, seconds, first_instance, engage_timeout_s, log_dir, quiet_str
             pids['fleet'] = fleet_pid
         cpu0 = {k: cpu_seconds(p) for k, p in pids.items()}
         cpu0['feeder'] = cpu_seconds(os.getpid())
-        busy0 = machine_busy_seconds()
+        busy0, steal0 = machine_busy_seconds()
         w0, r0, pub0 = time.monotonic(), feeder.ros_now(), feeder.published
         feeder.spin_for(seconds)
         cpu1 = {k: cpu_seconds(p) for k, p in pids.items()}
         cpu1['feeder'] = cpu_seconds(os.getpid())
-        busy1 = machine_busy_seconds()
+        busy1, steal1 = machine_busy_seconds()
         w1, r1, pub1 = time.monotonic(), feeder.ros_now(), feeder.published
         wall = w1 - w0
         cpu = {k: (cpu1[k] - cpu0[k]) / wall if cpu0[k] is not None and cpu1[k] is not None
@@ -426,6 +431,7 @@ def run_case(n, *, seconds, first_instance, engage_timeout_s, log_dir, quiet_str
             'cpu_bridge_mean': sum(bcpu) / n, 'cpu_bridge_max': max(bcpu),
             'cpu_feeder': cpu['feeder'], 'cpu_total': total,
             'cpu_machine': (busy1 - busy0) / wall, 'cpu_others': (busy1 - busy0) / wall - total,
+            'cpu_steal': (steal1 - steal0) / wall,
             'feed_hz': (pub1 - pub0) / wall,
             'setpoint_hz_min': min(sp),
             'setpoint_hz_mean': sum(sp) / n, 'vision_hz_min': min(ev),
@@ -439,11 +445,13 @@ def print_rows(rows, *, domain):
     print(f'SITL vehicles + MAVLink bridges as the launcher runs them ({os.cpu_count()} CPUs, '
           f'ROS_DOMAIN_ID {domain}, DDS on loopback, feeder at {FEED_HZ:g} Hz)')
     print("CPU in % of one core: %/veh the sitl processes / N, fleet the vehicles' process / N "
-          '(the rest is sitl_truth and DDS), others the rest of the machine in the window; '
+          '(the rest is sitl_truth and DDS), others the rest of the machine in the window '
+          '(steal: of which the hypervisor gave to other VMs); '
           f'bridge rates in Hz (configured: setpoint {c["setpoint"]:g}, vision '
           f'{c["vision"]:g}); rx, sim/wall, lag, overruns and altitude from the vehicles')
     print(f'{"N":>3} {"engaged":>7} {"%/veh":>6} {"fleet":>6} {"%/bridge":>8} {"max":>5} '
-          f'{"feeder":>6} {"total":>6} {"others":>6} {"sp min":>6} {"sp avg":>6} {"ev min":>6} '
+          f'{"feeder":>6} {"total":>6} {"others":>6} {"steal":>5} {"sp min":>6} {"sp avg":>6} '
+          f'{"ev min":>6} '
           f'{"ev avg":>6} {"rx/veh":>6} {"sim/wall":>8} {"lag ms":>6} {"ovr":>3} '
           f'{"alt min":>7} {"load":>9} {"RT":>3}')
     nan = float('nan')
@@ -454,7 +462,7 @@ def print_rows(rows, *, domain):
               f'{100 * r["cpu_fleet"] / r["n"]:>6.1f} '
               f'{100 * r["cpu_bridge_mean"]:>8.1f} {100 * r["cpu_bridge_max"]:>5.1f} '
               f'{100 * r["cpu_feeder"]:>6.1f} {100 * r["cpu_total"]:>6.1f} '
-              f'{100 * r["cpu_others"]:>6.1f} '
+              f'{100 * r["cpu_others"]:>6.1f} {100 * r["cpu_steal"]:>5.1f} '
               f'{r["setpoint_hz_min"]:>6.1f} {r["setpoint_hz_mean"]:>6.1f} '
               f'{r["vision_hz_min"]:>6.1f} {r["vision_hz_mean"]:>6.1f} {rx:>6.1f} '
               f'{v.get("sim_over_wall", nan):>8.3f} {1000 * v.get("lag_spread_s", nan):>6.1f} '
