@@ -135,6 +135,7 @@ class MavlinkBridgeNode(InfopathNode):
         self.subscribe(PoseStamped, 'mocap/pose', STATE if c.pose_qos == 'state' else SENSOR,
                        self._pose_of, self._on_mocap, raw=raw, polled=True)
         self._last_odom_t = None
+        self._odom = None
         self.stale_mocap = 0
         self._link_state = None
         self.timer = self.create_timer(1.0 / c.poll_rate_hz, self._loop, clock=self._steady)
@@ -190,10 +191,14 @@ class MavlinkBridgeNode(InfopathNode):
             self.pub_odom.publish(self._odom_msg(o))
 
     def _odom_msg(self, o):
-        m = Odometry()
+        # One message, refilled: building an Odometry (two 36-float covariances) for each
+        # of the 30 a second was the largest part of the bridge's own publishing (cProfile).
+        m = self._odom
+        if m is None:
+            m = self._odom = Odometry()
+            m.header.frame_id = cv.FRAME
+            m.child_frame_id = self.child_frame
         m.header.stamp = self.get_clock().now().to_msg()
-        m.header.frame_id = cv.FRAME
-        m.child_frame_id = self.child_frame
         p, q = m.pose.pose.position, m.pose.pose.orientation
         p.x, p.y, p.z = (float(x) for x in o.position)
         q.w, q.x, q.y, q.z = (float(x) for x in o.q_enu_flu)
