@@ -45,7 +45,8 @@ is printed) it measures for ``--seconds``:
 * from the vehicles' side (the sitl process is run through this script, which wraps
   ``truth_node.main`` unchanged and adds a thread printing the vehicles' clock and
   counters from their shared state 10 times a second): simulated over wall time, the
-  spread of ``wall - sim`` (how late the vehicles' ticks ran), the real-time loop's
+  spread of ``wall - sim`` (how late the vehicles' ticks ran; ``wall`` the vehicles'
+  process's own clock reading at each copy of its state), the real-time loop's
   overruns (> 0.5 s behind), the MAVLink messages each vehicle received per second,
   armed, mode and true altitude.
 
@@ -117,7 +118,8 @@ def _sitl_child(argv):
                 st = fleet.status()
             except RuntimeError:
                 continue   # the vehicles' process is gone: the run says so
-            line = {'w': time.monotonic(), 's': min(st['t']), 'fleet_pid': fleet.pid,
+            line = {'w': time.monotonic(), 's': min(st['t']), 'tw': st['wall'][0],
+                    'fleet_pid': fleet.pid,
                     'overruns': st['overruns'], 'rx': st['messages'],
                     'fused': st['vision_fused'], 'armed': st['armed'], 'mode': st['mode'],
                     'z': [round(z, 3) for z in st['z']]}
@@ -398,8 +400,11 @@ def run_case(n, *, seconds, first_instance, engage_timeout_s, log_dir, quiet_str
         if len(lines) >= 2:
             a, b = lines[0], lines[-1]
             dw = b['w'] - a['w']
-            lag = [s['w'] - s['s'] for s in lines]
-            veh = {'sim_over_wall': (b['s'] - a['s']) / dw,
+            # Lag from the vehicles' own clock reading at each copy ('tw'), not this
+            # reader's: a reader delayed by its process's rclpy thread (the GIL) or the
+            # scheduler would add its own lateness.
+            lag = [s['tw'] - s['s'] for s in lines]
+            veh = {'sim_over_wall': (b['s'] - a['s']) / (b['tw'] - a['tw']),
                    'lag_spread_s': max(lag) - min(lag),
                    'overruns': max(y - x for x, y in zip(a['overruns'], b['overruns'])),
                    'rx_hz': [(y - x) / dw for x, y in zip(a['rx'], b['rx'])],

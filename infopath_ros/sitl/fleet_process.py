@@ -29,7 +29,8 @@ state is inherited), which creates the vehicles exactly as an in-process
 (a busy port) through a pipe, and runs :func:`~infopath_ros.sitl.vehicle._run_loop`
 in real time. After each advance of the simulated clock it copies every vehicle's
 state into the shared rows (:data:`FIELDS`) under one cross-process lock, so a reader
-never sees half of one tick and half of the next; and it applies the radio flags
+never sees half of one tick and half of the next (if a reader holds the lock, the copy
+waits for the next pass rather than the ticks for the reader); and it applies the radio flags
 (faults: ``sitl/radio``) the parent sets in a shared byte per vehicle.
 
 Lifetime: the parent's :meth:`FleetProcess.close` sets the shared stop byte and joins
@@ -45,6 +46,7 @@ import multiprocessing
 import os
 import signal
 import threading
+import time
 
 import numpy as np
 
@@ -54,10 +56,11 @@ __all__ = ['FIELDS', 'FleetProcess']
 
 #: The columns of a vehicle's shared row: simulated time [s], true NED position [m],
 #: true attitude quaternion NED/FRD ``[w, x, y, z]``, armed (0/1), the PX4 mode (its
-#: index in :data:`~infopath_ros.mavlink_link.PX4_MODES`, -1 unknown) and three of the
-#: vehicle's counters.
+#: index in :data:`~infopath_ros.mavlink_link.PX4_MODES`, -1 unknown), three of the
+#: vehicle's counters, and the child's ``time.monotonic()`` when it made the copy (so a
+#: reader can tell how late the ticks ran without its own scheduling in the figure).
 FIELDS = ('t', 'n', 'e', 'd', 'qw', 'qx', 'qy', 'qz', 'armed', 'mode', 'overruns',
-          'messages', 'vision_fused')
+          'messages', 'vision_fused', 'wall')
 _COL = {name: i for i, name in enumerate(FIELDS)}
 _MODES = tuple(PX4_MODES)
 _MODE_INDEX = {name: float(i) for i, name in enumerate(_MODES)}
@@ -144,10 +147,15 @@ def _child_main(conn, ns_dict, rows_raw, control_raw, lock, parent_pid):
             stop.set()
         for v, up in zip(vehicles, control[1:].tolist()):
             v.radio_up = bool(up)
+        wall = time.monotonic()   # when this copy was made: how late the ticks ran
         snapshot = [[v.t, *v._truth.pos.tolist(), *v._truth.q.tolist(), float(v.armed),
                      _MODE_INDEX.get(v.nav, -1.0), v.stats['overruns'], v.stats['messages'],
-                     v.stats['vision_fused']] for v in vehicles]
-        if lock.acquire(timeout=_LOCK_TIMEOUT_S):
+                     v.stats['vision_fused'], wall] for v in vehicles]
+        # Never wait for a reader: the parent (nice 0, an rclpy thread beside it) can be
+        # descheduled or wait for its GIL while it holds the lock, and a blocked copy
+        # would make the vehicles' ticks late (priority inversion). A copy skipped now
+        # is made at the next pass, a tick later.
+        if lock.acquire(block=False):
             try:
                 rows[:] = snapshot
             finally:

@@ -20,7 +20,8 @@ Runs the vehicles (:class:`~infopath_ros.sitl.SimVehicle`, instances
 :mod:`~infopath_ros.sitl.fleet_process`) and the ``sitl_truth`` node, which samples each
 vehicle's true pose (ENU, frame ``map``: xy in scenario units = metres / ``scale``, z in
 metres, yaw-only orientation) when the follower's ``setpoint`` of step ``k`` arrives
-(the setpoints are taken every 5 ms, :class:`~infopath_ros.nodes.common.PolledSubscriptions`),
+(the setpoints are taken every 10 ms, one step of the control rate:
+:class:`~infopath_ros.nodes.common.PolledSubscriptions`),
 with its stamp, as the kinematic follower publishes its pose with its setpoint: the lock
 step stays paced by the followers and every node finds the pose of every step. It
 publishes
@@ -123,7 +124,7 @@ class TruthPublisher:
     """Publish the vehicles' true poses on the follower's steps (see the module docstring)."""
 
     def __init__(self, node, vehicles, *, scale, epoch_s, dt, republish_s=0.1, mocap=None,
-                 poll_s=0.005):
+                 poll_s=0.01):
         from geometry_msgs.msg import PoseStamped
         from rclpy.clock import Clock, ClockType
         from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
@@ -155,9 +156,10 @@ class TruthPublisher:
         self.mocap = MocapModel(len(vehicles)) if mocap is None else mocap
         self.truth_read = [False] * len(vehicles)   # vehicle/pose has had a subscriber
         self.last_stamp = [None] * len(vehicles)
-        # Polled every poll_s (PolledSubscriptions: a wake per 5 ms instead of one per
-        # setpoint, 1000 a second at 10 robots). Raw: only the stamp is read, and the
-        # pose is sent serialized.
+        # Polled every poll_s (PolledSubscriptions): one wake per 10 ms, as one robot's
+        # setpoints cost before, instead of one per setpoint (1000 a second at 10 robots);
+        # a pose goes out at most 10 ms later. Raw: only the stamp is read, and the pose
+        # is sent serialized.
         self._polled = PolledSubscriptions(node)
         for r in range(len(vehicles)):
             self._polled.create(PoseStamped, f'robot{r + 1}/setpoint',
