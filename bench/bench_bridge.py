@@ -33,8 +33,10 @@ believes it is flying and never climbs; measured: 0.01 m after 6 s of OFFBOARD).
 reads ``vehicle/pose`` here (the launcher's environment does), so it is not published.
 It reads ``/diagnostics`` for each bridge's ``armed``, ``mode`` and counters.
 
-When every bridge reports armed in OFFBOARD (or after ``--engage-timeout``; who did not
-is printed) it measures for ``--seconds``:
+Before each case it measures the machine's speed (:func:`wake_cost_us`: the CPU of one
+wake of a bare Python sleep loop, which on this VM varied 2.5x within a day). When every
+bridge reports armed in OFFBOARD (or after ``--engage-timeout``; who did not is printed)
+it measures for ``--seconds``:
 
 * CPU of each process from ``/proc/<pid>/stat`` (utime + stime) over wall time: the
   sitl process with its vehicles' child per vehicle (and the child alone), each bridge
@@ -325,11 +327,31 @@ def bridge_defaults():
     return d['setpoint_rate_hz'], d['mocap_rate_hz'], d['poll_rate_hz']
 
 
+def wake_cost_us(rate_hz=300.0, seconds=1.0):
+    """
+    Return the CPU [us] of one wake of a bare Python sleep loop at ``rate_hz``: the speed probe.
+
+    Why: on this VM the price of a wake (and with it of every rclpy event) changed by
+    2.5x within one day (61 to 151 us, the hypervisor's load; the steal time showed
+    little of it), and with it whether 10 vehicles and 10 bridges fit in real time; each
+    row carries the price it was measured at.
+    """
+    n = int(rate_hz * seconds)
+    c0, nxt = time.process_time(), time.monotonic()
+    for _ in range(n):
+        nxt += 1.0 / rate_hz
+        d = nxt - time.monotonic()
+        if d > 0:
+            time.sleep(d)
+    return 1e6 * (time.process_time() - c0) / n
+
+
 def run_case(n, *, seconds, first_instance, engage_timeout_s, log_dir, quiet_streams=True):
     """Start N vehicles and N bridges, feed them, measure; return the row (a dict)."""
     from infopath_ros.sitl import bridge_port
 
     sp_hz, ev_hz, poll_hz = bridge_defaults()
+    wake_us = wake_cost_us()
     starts = [(SPACING_M * r, 0.0) for r in range(n)]
     ports = [bridge_port(first_instance + r) for r in range(n)]
     load0 = os.getloadavg()[0]
@@ -441,7 +463,8 @@ def run_case(n, *, seconds, first_instance, engage_timeout_s, log_dir, quiet_str
             'setpoint_hz_min': min(sp),
             'setpoint_hz_mean': sum(sp) / n, 'vision_hz_min': min(ev),
             'vision_hz_mean': sum(ev) / n, 'bridges': bridges, 'vehicles': veh,
-            'load': [load0, load1], 'checks': checks, 'real_time': all(checks.values())}
+            'load': [load0, load1], 'wake_us': wake_us, 'checks': checks,
+            'real_time': all(checks.values())}
 
 
 def print_rows(rows, *, domain):
@@ -453,12 +476,13 @@ def print_rows(rows, *, domain):
           '(the rest is sitl_truth and DDS), others the rest of the machine in the window '
           '(steal: of which the hypervisor gave to other VMs); '
           f'bridge rates in Hz (configured: setpoint {c["setpoint"]:g}, vision '
-          f'{c["vision"]:g}); rx, sim/wall, lag, overruns and altitude from the vehicles')
+          f'{c["vision"]:g}); rx, sim/wall, lag, overruns and altitude from the vehicles; '
+          'wake: us of CPU per wake of a bare Python sleep loop just before (the speed probe)')
     print(f'{"N":>3} {"engaged":>7} {"%/veh":>6} {"fleet":>6} {"%/bridge":>8} {"max":>5} '
           f'{"feeder":>6} {"total":>6} {"others":>6} {"steal":>5} {"sp min":>6} {"sp avg":>6} '
           f'{"ev min":>6} '
           f'{"ev avg":>6} {"rx/veh":>6} {"sim/wall":>8} {"lag ms":>6} {"ovr":>3} '
-          f'{"alt min":>7} {"load":>9} {"RT":>3}')
+          f'{"alt min":>7} {"load":>9} {"wake":>5} {"RT":>3}')
     nan = float('nan')
     for r in rows:
         v = r['vehicles']
@@ -472,7 +496,7 @@ def print_rows(rows, *, domain):
               f'{r["vision_hz_min"]:>6.1f} {r["vision_hz_mean"]:>6.1f} {rx:>6.1f} '
               f'{v.get("sim_over_wall", nan):>8.3f} {1000 * v.get("lag_spread_s", nan):>6.1f} '
               f'{v.get("overruns", -1):>3} {min(v.get("z_m", [nan])):>7.2f} '
-              f'{r["load"][0]:>4.1f}/{r["load"][1]:<4.1f} '
+              f'{r["load"][0]:>4.1f}/{r["load"][1]:<4.1f} {r["wake_us"]:>5.0f} '
               f'{"yes" if r["real_time"] else "no":>3}')
     for r in rows:
         failed = [k for k, ok in r['checks'].items() if not ok]
