@@ -108,12 +108,13 @@ def _raise_priority():
     Run the vehicles ahead of the software they are flown by, where the OS allows it.
 
     Why: the simulated vehicles stand in for hardware with computers of their own, so the
-    graph and the bridges under test must not be able to make their physics late. On a
-    full machine (10 vehicles and 10 bridges use ~80 % of this machine's 2 cores) the
-    scheduler let the vehicles' ticks run 70-270 ms late now and then behind a burst of
-    ROS callbacks (``bench/bench_bridge.py``'s tick lag spread). A lower nice value needs
-    CAP_SYS_NICE (root here); without it the vehicles run at the normal priority and the
-    bench says whether they kept time.
+    graph and the bridges under test should not be able to make their physics late on a
+    full machine (10 vehicles and 10 bridges use 65-80 % of this machine's 2 cores). A
+    margin, not the fix of the late ticks that were measured (70-270 ms at 10 vehicles:
+    the copy below waited for a descheduled reader's lock); since that fix 10 vehicles
+    kept time at nice 0 too (``bench/bench_bridge.py``, two runs). A lower nice value
+    needs CAP_SYS_NICE (root here); without it the vehicles run at the normal priority
+    and the bench says whether they kept time.
     """
     try:
         os.setpriority(os.PRIO_PROCESS, 0, VEHICLE_NICE)

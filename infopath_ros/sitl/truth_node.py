@@ -33,7 +33,8 @@ publishes
   the launcher gives this node ``use_sim_time``), as a simulator's mocap plugin does.
   Why here and not in the ``mocap`` node: relaying the truth through a node of its own
   cost a publication and a delivery more per robot and step (2000 rclpy events a
-  second at 10 robots, measured with ``bench/bench_bridge.py``);
+  second at 10 robots; ``bench/bench_bridge.py``'s 10 vehicles + 10 bridges used 184 %
+  of the 2 cores with the relay, 153-171 % without, in two runs each);
 * ``robot<r>/vehicle/pose`` (PoseStamped, STATE): the truth itself, for the
   ``environment`` (the accumulation field), from the first time it has a subscriber on
   (nobody reads it in a bench of vehicles and bridges alone).
