@@ -22,7 +22,9 @@ Cases:
 * ``single-400``: one robot, 400 segments (a closed 10-row lawnmower), 20 x 20 POIs.
 
 For each case: median wall-clock ms of ``solve_max_margin`` without and with the
-gradient (geometry + assembly + HiGHS + recovery [+ gradient]), and the cost of the same
+gradient (geometry + assembly + HiGHS + recovery [+ gradient]; the geometry cache is
+emptied before every call, as when the paths move every step), the LP again on unmoved
+paths (the cache serves the geometry, as in the learning phase), and the cost of the same
 gradient by central finite differences of re-solved LPs (timed on a subset of the
 coordinates in the same run and extrapolated to all of them), with the speed-up and
 the agreement of the two gradients.  Target: <= 5 ms for ``team`` with the gradient.
@@ -47,7 +49,8 @@ import numpy as np  # noqa: E402
 _HERE = os.path.dirname(os.path.abspath(__file__))
 sys.path.insert(0, os.path.dirname(_HERE))     # run from a checkout, package not installed
 
-from infopath_ros.core.speed_lp import solve_max_margin  # noqa: E402,I100
+from infopath_ros.core import speed_lp  # noqa: E402,I100
+from infopath_ros.core.speed_lp import solve_max_margin  # noqa: E402
 
 TARGET_TEAM_MS = 5.0
 
@@ -83,6 +86,12 @@ def single_instance(rng):
             'rho': 0.08, 'v_min': 0.1, 'v_max': 1.0}
 
 
+def _solve_moved(inst, **kw):
+    """Solve as on paths that moved since the last solve: no cached geometry."""
+    speed_lp._GEOMETRY_CACHE.clear()
+    return _solve(inst, **kw)
+
+
 def _solve(inst, **kw):
     return solve_max_margin(inst['paths'], inst['pois'], inst['phi'], inst['c'], inst['rho'],
                             inst['v_min'], inst['v_max'], **kw)
@@ -105,8 +114,9 @@ def run_case(name, inst, *, reps, fd_coords, rng, step=1e-6):
     """Time one case; return a result dict."""
     prof = _solve(inst, with_gradient=True)
     n_coords = 2 * sum(len(p) for p in inst['paths'])
-    lp_ms, grad_ms = _median_ms([lambda: _solve(inst),
-                                 lambda: _solve(inst, with_gradient=True)], reps)
+    lp_ms, grad_ms, same_ms = _median_ms([lambda: _solve_moved(inst),
+                                          lambda: _solve_moved(inst, with_gradient=True),
+                                          lambda: _solve(inst)], reps)
     # Finite differences on a random subset of coordinates, timed in the same run.
     robots = np.repeat(np.arange(len(inst['paths'])), [2 * len(p) for p in inst['paths']])
     pick = rng.choice(n_coords, size=min(fd_coords, n_coords), replace=False)
@@ -129,7 +139,8 @@ def run_case(name, inst, *, reps, fd_coords, rng, step=1e-6):
     return {'case': name, 'robots': len(inst['paths']),
             'segments': int(sum(len(p) for p in inst['paths'])), 'pois': len(inst['pois']),
             'margin': prof.margin, 'uncovered': int(prof.uncovered_pois.size),
-            'lp_ms': lp_ms, 'lp_grad_ms': grad_ms, 'fd_grad_ms': fd_ms,
+            'lp_ms': lp_ms, 'lp_grad_ms': grad_ms, 'lp_same_paths_ms': same_ms,
+            'fd_grad_ms': fd_ms,
             'fd_coords_timed': int(len(pick)), 'speedup': fd_ms / grad_ms,
             'grad_rel_err': rel, 'reps': reps}
 
@@ -147,13 +158,14 @@ def main(argv=None):
                      rng=rng),
             run_case('single-400 (1x400, 20x20)', single_instance(rng), reps=reps,
                      fd_coords=fd_coords, rng=rng)]
-    head = (f'{"case":<27}{"S*":>9}{"LP ms":>9}{"LP+grad ms":>12}{"FD grad ms":>12}'
-            f'{"speed-up":>10}{"grad rel err":>14}')
+    head = (f'{"case":<27}{"S*":>9}{"LP ms":>9}{"LP+grad ms":>12}{"LP unmoved":>12}'
+            f'{"FD grad ms":>12}{"speed-up":>10}{"grad rel err":>14}')
     print(head)
     print('-' * len(head))
     for r in rows:
         print(f'{r["case"]:<27}{r["margin"]:>9.4f}{r["lp_ms"]:>9.2f}{r["lp_grad_ms"]:>12.2f}'
-              f'{r["fd_grad_ms"]:>12.0f}{r["speedup"]:>9.0f}x{r["grad_rel_err"]:>14.1e}')
+              f'{r["lp_same_paths_ms"]:>12.2f}{r["fd_grad_ms"]:>12.0f}{r["speedup"]:>9.0f}x'
+              f'{r["grad_rel_err"]:>14.1e}')
     ok = rows[0]['lp_grad_ms'] <= TARGET_TEAM_MS
     print(f'\nmedian of {reps} runs; FD timed on {rows[0]["fd_coords_timed"]} coordinates '
           f'per case and extrapolated; target team LP+grad <= {TARGET_TEAM_MS} ms: '

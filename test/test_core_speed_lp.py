@@ -528,3 +528,76 @@ def test_zero_length_segment_changes_nothing():
     np.testing.assert_allclose(g[7] + g[8], base.gradient.waypoints[0][7], atol=1e-8)
     np.testing.assert_allclose(np.delete(g, [7, 8], axis=0),
                                np.delete(base.gradient.waypoints[0], 7, axis=0), atol=1e-8)
+
+
+def test_lp_matrix_is_scipys_canonical_csc():
+    """The direct CSC assembly gives scipy's arrays, zeros kept and duplicates summed."""
+    from infopath_ros.core.speed_lp import _Matrix
+
+    rng = np.random.default_rng(7)
+    for dup in (False, True):
+        pos = rng.choice(40 * 30, size=300, replace=False)
+        rows, cols = np.divmod(pos, 30)
+        vals = rng.normal(size=300)
+        vals[::17] = 0.0                        # explicit zeros stay, as in scipy
+        if dup:
+            rows, cols = np.append(rows, rows[:5]), np.append(cols, cols[:5])
+            vals = np.append(vals, np.ones(5))
+        mine = _Matrix.from_triplets(rows, cols, vals, (40, 30))
+        ref = sparse.csc_array((vals, (rows, cols)), shape=(40, 30))
+        ref.sum_duplicates()
+        assert np.array_equal(mine.indptr, ref.indptr)
+        assert np.array_equal(mine.indices, ref.indices)
+        assert np.array_equal(mine.data, ref.data)
+        assert np.array_equal(mine.scipy().toarray(), ref.toarray())
+
+
+def test_geometry_cache_is_exact_and_read_only():
+    """A cached geometry equals a fresh one, cannot be written, and follows moved paths."""
+    import infopath_ros.core.speed_lp as mod
+
+    inst = two_instance()
+    team = mod._team(inst['paths'], inst['pois'], inst['rho'])
+    first = mod._geometry(team, with_derivatives=True)
+    again = mod._geometry(mod._team([p.copy() for p in inst['paths']], inst['pois'],
+                                    inst['rho']))
+    assert again is first                       # a request without derivatives is served
+    with pytest.raises(ValueError):
+        first.length[0] = 1.0
+    fresh = chord_pairs_of(team)
+    for name in ('poi', 'seg', 'length', 'd_p0', 'd_p1'):
+        assert np.array_equal(getattr(first, name), getattr(fresh, name))
+    moved = [p.copy() for p in inst['paths']]
+    moved[0][3] += 0.05
+    other = mod._geometry(mod._team(moved, inst['pois'], inst['rho']))
+    assert other is not first
+    ref = chord_pairs_of(mod._team(moved, inst['pois'], inst['rho']))
+    assert np.array_equal(other.length, ref.length)
+    # An LP on the moved paths sees the moved geometry, not the cached one: it equals
+    # the solve with an empty cache, and differs from the unmoved one.
+    cached = _solve(dict(inst, paths=moved))
+    mod._GEOMETRY_CACHE.clear()
+    cold = _solve(dict(inst, paths=moved))
+    assert np.array_equal(cached.periods, cold.periods)
+    assert not np.array_equal(cached.periods, _solve(inst).periods)
+
+
+def chord_pairs_of(team):
+    from infopath_ros.core.coverage import chord_pairs
+
+    return chord_pairs(team.p0, team.p1, team.pois, team.rho[team.robot],
+                       with_derivatives=True)
+
+
+def test_team_profiles_share_one_solve_per_distinct_estimate():
+    """Equal estimates share one LP result; a row differing in one bit gets its own."""
+    inst = two_instance()
+    rows = np.vstack([inst['phi'], inst['phi'], inst['phi']])
+    rows[2, 0] = np.nextafter(rows[2, 0], np.inf)
+    paths = inst['paths'] + [inst['paths'][0] + 0.01]
+    c = np.append(inst['c'], 10.0)
+    team = team_profiles(paths, inst['pois'], rows, c, 0.1, 0.1, 1.0)
+    assert team.profiles[0] is team.profiles[1]
+    assert team.profiles[2] is not team.profiles[0]
+    alone = solve_max_margin(paths, inst['pois'], rows[2], c, 0.1, 0.1, 1.0)
+    assert team.profiles[2].margin == alone.margin

@@ -45,9 +45,11 @@ Conventions used throughout:
   descent cannot see it, so callers should check ``uncovered_pois``.
 """
 
+import collections
 import dataclasses
 from dataclasses import dataclass, field
 import enum
+import threading
 from typing import NamedTuple, Optional
 
 import numpy as np
@@ -428,11 +430,40 @@ def _speeds(speeds, team, name='speeds'):
     return v
 
 
+_GEOMETRY_CACHE = collections.OrderedDict()
+_GEOMETRY_CACHE_SIZE = 8
+
+
 def _geometry(team, *, with_derivatives=False, kappa_max=1e6):
-    """Return the sparse chord pairs of every (POI, segment of any robot)."""
+    """
+    Return the sparse chord pairs of every (POI, segment of any robot).
+
+    The last few results are kept, keyed by the exact bytes of the segments, POIs and
+    radii: while the paths do not move (the learning phase, every waypoint a guard
+    stopped) every step's LP, gradient and margin of the flown profile share one
+    geometry instead of recomputing it (``chord_pairs`` was 6 % of a ch. 7 run).  A
+    result with derivatives also serves a request without.  The cached arrays are made
+    read-only, so a caller that tried to change one would raise rather than corrupt the
+    next step's geometry.
+    """
     rho = team.rho[team.robot]
-    return chord_pairs(team.p0, team.p1, team.pois, rho, with_derivatives=with_derivatives,
+    key = (team.p0.tobytes(), team.p1.tobytes(), team.pois.tobytes(), rho.tobytes(),
+           team.p0.shape, team.pois.shape, float(kappa_max))
+    geom = _GEOMETRY_CACHE.get(key)
+    if geom is not None and (geom.d_p0 is not None or not with_derivatives):
+        _GEOMETRY_CACHE.move_to_end(key)
+        return geom
+    geom = chord_pairs(team.p0, team.p1, team.pois, rho, with_derivatives=with_derivatives,
                        kappa_max=kappa_max)
+    for f in dataclasses.fields(geom):
+        arr = getattr(geom, f.name)
+        if isinstance(arr, np.ndarray):
+            arr.setflags(write=False)
+    _GEOMETRY_CACHE[key] = geom
+    _GEOMETRY_CACHE.move_to_end(key)
+    while len(_GEOMETRY_CACHE) > _GEOMETRY_CACHE_SIZE:
+        _GEOMETRY_CACHE.popitem(last=False)
+    return geom
 
 
 def _directions(team):
@@ -521,17 +552,62 @@ class _LPResult(NamedTuple):
     message: str
 
 
-def _highs_direct(cost, a_ub, b_ub, a_eq, b_eq, bounds):
+_HIGHS_OPTIONS = (('output_flag', False), ('presolve', 'off'), ('solver', 'simplex'),
+                  ('simplex_strategy', 1))
+_highs_local = threading.local()
+
+
+def _highs_solver():
+    """Return this thread's HiGHS instance, its options set once (passModel resets the rest)."""
+    solver = getattr(_highs_local, 'solver', None)
+    if solver is None:
+        solver = _highs_core._Highs()
+        for key, val in _HIGHS_OPTIONS:
+            solver.setOptionValue(key, val)
+        _highs_local.solver = solver
+    return solver
+
+
+class _Matrix(NamedTuple):
+    """A sparse LP matrix in canonical CSC form (sorted row indices, no duplicates)."""
+
+    indptr: np.ndarray
+    indices: np.ndarray
+    data: np.ndarray
+    shape: tuple
+
+    @classmethod
+    def from_triplets(cls, rows, cols, vals, shape):
+        """
+        Compress ``(row, col, value)`` triplets.
+
+        The same arrays as ``scipy.sparse.csc_array((vals, (rows, cols)))``, whose
+        construction was 12 % of a ch. 7 run; positions given twice are summed through
+        scipy as it does.
+        """
+        order = np.lexsort((rows, cols))
+        r, c = rows[order], cols[order]
+        if r.size > 1 and np.any((r[1:] == r[:-1]) & (c[1:] == c[:-1])):
+            a = sparse.csc_array((vals, (rows, cols)), shape=shape)
+            return cls(a.indptr, a.indices, a.data, shape)
+        indptr = np.zeros(shape[1] + 1, dtype=np.int32)
+        np.cumsum(np.bincount(c, minlength=shape[1]), out=indptr[1:])
+        return cls(indptr, r.astype(np.int32), np.asarray(vals, dtype=float)[order], shape)
+
+    @classmethod
+    def from_scipy(cls, a):
+        """Take a ``scipy.sparse`` matrix."""
+        a = sparse.csc_array(a)
+        return cls(a.indptr, a.indices, a.data, a.shape)
+
+    def scipy(self):
+        """Return the matrix as a ``scipy.sparse.csc_array``."""
+        return sparse.csc_array((self.data, self.indices, self.indptr), shape=self.shape)
+
+
+def _highs_direct(cost, A, n_ub, lo, hi, bounds):
     """Solve with the HiGHS dual simplex that scipy bundles, without linprog's wrapper."""
     h = _highs_core
-    n_ub = a_ub.shape[0]
-    if a_eq is None:
-        A = sparse.csc_array(a_ub)
-        lo, hi = np.full(n_ub, -np.inf), np.asarray(b_ub, dtype=float)
-    else:
-        A = sparse.vstack([a_ub, a_eq], format='csc')
-        lo = np.concatenate([np.full(n_ub, -np.inf), b_eq])
-        hi = np.concatenate([b_ub, b_eq])
     lp = h.HighsLp()
     lp.num_col_ = cost.size
     lp.num_row_ = lo.size
@@ -546,10 +622,7 @@ def _highs_direct(cost, a_ub, b_ub, a_eq, b_eq, bounds):
     lp.a_matrix_.start_ = A.indptr
     lp.a_matrix_.index_ = A.indices
     lp.a_matrix_.value_ = A.data
-    solver = h._Highs()
-    for key, val in (('output_flag', False), ('presolve', 'off'), ('solver', 'simplex'),
-                     ('simplex_strategy', 1)):
-        solver.setOptionValue(key, val)
+    solver = _highs_solver()
     solver.passModel(lp)
     run = solver.run()
     model = solver.getModelStatus()
@@ -565,27 +638,37 @@ def _highs_direct(cost, a_ub, b_ub, a_eq, b_eq, bounds):
     return _LPResult(0, np.asarray(sol.col_value, dtype=float), dual[:n_ub], dual[n_ub:], text)
 
 
-def _linprog(cost, a_ub, b_ub, a_eq, b_eq, bounds, method):
+def _linprog(cost, A, n_ub, b_ub, b_eq, bounds, method):
     """
-    Solve ``min cost.x`` s.t. ``a_ub x <= b_ub``, ``a_eq x = b_eq``, bounds.
+    Solve ``min cost.x`` s.t. ``A[:n_ub] x <= b_ub``, ``A[n_ub:] x = b_eq``, bounds.
 
-    For ``'highs-ds'`` the HiGHS dual simplex bundled with scipy is called directly when
-    its binding is importable: linprog's Python wrapper cost ~1.4 ms of ~5.4 ms on the
-    ch. 5 team (bench/bench_speed_lp.py) and the numbers are identical.  Any failure of
-    that private binding falls back to ``scipy.optimize.linprog``.  HiGHS presolve is
-    off: it costs more than it saves on these small LPs.
+    ``A`` is a :class:`_Matrix`, the inequality rows first.  For ``'highs-ds'`` the
+    HiGHS dual simplex bundled with scipy is called directly when its binding is
+    importable: linprog's Python wrapper cost ~1.4 ms of ~5.4 ms on the ch. 5 team
+    (bench/bench_speed_lp.py) and the numbers are identical.  Any failure of that
+    private binding falls back to ``scipy.optimize.linprog``.  HiGHS presolve is off: it
+    costs more than it saves on these small LPs.  One HiGHS instance per thread serves
+    every solve (``passModel`` replaces its model, basis and solution: the results are
+    those of a fresh instance, bit for bit).
     """
+    b_ub = np.asarray(b_ub, dtype=float)
     if method == 'highs-ds' and _USE_DIRECT_HIGHS and _highs_core is not None:
+        lo = np.concatenate([np.full(n_ub, -np.inf), b_eq])
+        hi = np.concatenate([b_ub, b_eq])
         try:
-            return _highs_direct(cost, a_ub, b_ub, a_eq, b_eq, bounds)
+            return _highs_direct(cost, A, n_ub, lo, hi, bounds)
         except (AttributeError, TypeError, RuntimeError, ValueError):
-            pass
+            _highs_local.solver = None       # a failed instance is not reused
+    a = A.scipy()
+    a_ub, a_eq = a[:n_ub], a[n_ub:]
+    if a_eq.shape[0] == 0:
+        a_eq = b_eq = None
     options = {'presolve': False} if method in ('highs-ds', 'highs') else None
     res = linprog(cost, A_ub=a_ub, b_ub=b_ub, A_eq=a_eq, b_eq=b_eq, bounds=bounds,
                   method=method, options=options)
     if res.status != 0:
         return _LPResult(int(res.status), None, None, None, str(res.message))
-    eq = None if a_eq is None else np.asarray(res.eqlin.marginals, dtype=float)
+    eq = np.zeros(0) if a_eq is None else np.asarray(res.eqlin.marginals, dtype=float)
     return _LPResult(0, res.x, np.asarray(res.ineqlin.marginals, dtype=float), eq,
                      str(res.message))
 
@@ -620,25 +703,26 @@ def _solve_lps(team, geom, p, cc, a, b, method):
     tpair = np.flatnonzero(cma)
     tr, tc = np.divmod(tpair, n_rob)
     n_v = n_y + n_rob + 1
+    n_ub = mk + n_y
     col_t = n_y + team.robot
     jr = np.arange(n_y)
-    rows = np.concatenate([rr, tr, np.arange(mk), mk + jr, mk + jr])
-    cols = np.concatenate([cj, n_y + tc, np.full(mk, n_v - 1), jr, col_t])
-    vals = np.concatenate([-cm, -cma[tpair], np.ones(mk), np.ones(n_y), a - b])
-    a_ub = sparse.csc_array((vals, (rows, cols)), shape=(mk + n_y, n_v))
-    b_ub = np.concatenate([-p[ki], np.zeros(n_y)])
+    # One matrix: the margin and bound rows (<=), then the period rows l_r^T y_r = 1.
     la = team.robot_sum(team.seg_len * a)
-    a_eq = sparse.csc_array((np.concatenate([team.seg_len, la]),
-                             (np.concatenate([team.robot, np.arange(n_rob)]),
-                              np.concatenate([jr, n_y + np.arange(n_rob)]))),
-                            shape=(n_rob, n_v))
+    rows = np.concatenate([rr, tr, np.arange(mk), mk + jr, mk + jr,
+                           n_ub + team.robot, n_ub + np.arange(n_rob)])
+    cols = np.concatenate([cj, n_y + tc, np.full(mk, n_v - 1), jr, col_t,
+                           jr, n_y + np.arange(n_rob)])
+    vals = np.concatenate([-cm, -cma[tpair], np.ones(mk), np.ones(n_y), a - b,
+                           team.seg_len, la])
+    A = _Matrix.from_triplets(rows, cols, vals, (n_ub + n_rob, n_v))
+    b_ub = np.concatenate([-p[ki], np.zeros(n_y)])
     b_eq = np.ones(n_rob)
     bounds = np.zeros((n_v, 2))
     bounds[:, 1] = np.inf
     bounds[-1, 0] = -np.inf
     cost = np.zeros(n_v)
     cost[-1] = -1.0
-    res = _linprog(cost, a_ub, b_ub, a_eq, b_eq, bounds, method)
+    res = _linprog(cost, A, n_ub, b_ub, b_eq, bounds, method)
     status = LPStatus(res.status)
     if status != LPStatus.OK:
         return _nan_profile(team, status, res.message, kept, uncovered)
@@ -844,14 +928,18 @@ def team_profiles(paths, pois, phi_hat_per_robot, c, rho, v_min, v_max, *, metho
     cc = _consumption(c, team, ph.max(axis=0))
     lo, hi = _speed_limits(v_min, v_max, team)
     geom = _geometry(team, with_derivatives=with_gradient, kappa_max=kappa_max)
-    uniq, inverse = np.unique(ph, axis=0, return_inverse=True)
-    solved = []
-    for row in uniq:
-        prof = _solve_lps(team, geom, row, cc, 1.0 / hi, 1.0 / lo, method)
-        if with_gradient and prof.ok:
-            prof = _replace(prof, gradient=_gradient(team, geom, prof, cc))
-        solved.append(prof)
-    profiles = [solved[k] for k in np.ravel(inverse)]
+    # Robots with equal estimates share a solve. A scan of the rows, not
+    # np.unique(axis=0): that was 7 % of a ch. 7 run for N = 2.
+    first = {}
+    profiles = []
+    for row in ph:
+        key = row.tobytes()
+        if key not in first:
+            prof = _solve_lps(team, geom, row, cc, 1.0 / hi, 1.0 / lo, method)
+            if with_gradient and prof.ok:
+                prof = _replace(prof, gradient=_gradient(team, geom, prof, cc))
+            first[key] = prof
+        profiles.append(first[key])
     speeds = [profiles[r].speeds[r].copy() for r in range(n)]
     alphas = [profiles[r].alphas[r].copy() for r in range(n)]
     periods = np.array([profiles[r].periods[r] for r in range(n)])
@@ -1029,13 +1117,13 @@ def solve_min_peak(path, pois, phi, c, rho, v_min, v_max, *, margin, method='hig
     ki = np.flatnonzero(kept)
     marg = cc[0, ki, None] * M[ki] - (p[ki, None] + sigma) * team.seg_len[None, :]
     nx = X.shape[0]
-    a_ub = sparse.csc_array(np.block([[X, -np.ones((nx, 1))],
-                                      [-marg, np.zeros((ki.size, 1))]]))
+    A = _Matrix.from_scipy(np.block([[X, -np.ones((nx, 1))],
+                                     [-marg, np.zeros((ki.size, 1))]]))
     b_ub = np.zeros(nx + ki.size)
     bounds = np.column_stack([np.append(a, 0.0), np.append(b, np.inf)])
     cost = np.zeros(n + 1)
     cost[-1] = 1.0
-    res = _linprog(cost, a_ub, b_ub, None, None, bounds, method)
+    res = _linprog(cost, A, A.shape[0], b_ub, np.zeros(0), bounds, method)
     status = LPStatus(res.status)
     if status != LPStatus.OK:
         return _nan_profile(team, status, res.message, kept, uncovered, source='lp-z')
