@@ -40,6 +40,9 @@ discovery here): the real-time factor ``steps * dt / wall`` over learning and
 ``--team-steps`` shaping steps (the wall time includes the start-up, so it is a lower
 bound).
 
+Part 3 (``--cpu-split STEPS``): ch. 7 with ``--fast``, one process per node, over
+learning and ``STEPS`` shaping steps: each node's CPU time from /proc, per step.
+
 The targets (issue 5): ch. 7 at real time with <= 1 % late control cycles at 100 Hz; the
 ch. 5 team at real time. The script prints what it measures; it asserts nothing.
 """
@@ -185,6 +188,87 @@ def part2(scenario, steps, extra):
           f' -> real-time factor >= {k * sc.dt / s["wall_time_s"]:.3f}')
 
 
+def _proc_table():
+    """Return ``{pid: (ppid, cpu_s, cmdline)}`` of every process, read from /proc."""
+    tick = os.sysconf('SC_CLK_TCK')
+    out = {}
+    for name in os.listdir('/proc'):
+        if not name.isdigit():
+            continue
+        try:
+            with open(f'/proc/{name}/stat', encoding='ascii', errors='replace') as fh:
+                stat = fh.read()
+            with open(f'/proc/{name}/cmdline', 'rb') as fh:
+                cmd = fh.read().split(b'\0')
+        except OSError:
+            continue
+        fields = stat[stat.rindex(')') + 2:].split()
+        # fields[1] is the ppid; utime and stime are fields 14 and 15 of stat (1-based).
+        out[int(name)] = (int(fields[1]), (int(fields[11]) + int(fields[12])) / tick,
+                          [c.decode(errors='replace') for c in cmd if c])
+    return out
+
+
+def _node_name(cmd):
+    for arg in cmd:
+        if arg.startswith('__node:='):
+            return arg.split('=', 1)[1]
+    for arg in cmd:
+        if arg.startswith('infopath_ros.'):
+            return arg.rsplit('.', 1)[-1]
+    return os.path.basename(cmd[0]) if cmd else '?'
+
+
+def cpu_split(scenario, steps):
+    """
+    Part 3: where the graph's CPU goes, one process per node, ``--fast`` (no pacing).
+
+    Polls /proc every 0.1 s for the launcher's descendants and keeps each one's last
+    CPU time (user + system); a process's CPU after its last poll is not counted, so the
+    shares are lower bounds, the total within one poll period per process.
+    """
+    from infopath_ros.core.scenario import load_scenario
+
+    sc = load_scenario(os.path.join(ROOT, scenario))
+    with tempfile.TemporaryDirectory() as d:
+        cmd = [sys.executable, '-m', 'infopath_ros.launch', scenario, '--fast', '--set',
+               f'phases.shaping_steps={steps}', '--out', d, '--no-markers']
+        proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.DEVNULL,
+                                stderr=subprocess.PIPE, text=True)
+        seen = {}
+        t0 = time.time()
+        while proc.poll() is None:
+            table = _proc_table()
+            kids, frontier = set(), {proc.pid}
+            while frontier:
+                frontier = {p for p, (pp, _, _) in table.items() if pp in frontier} - kids
+                kids |= frontier
+            for pid in kids:
+                _, cpu, cmdl = table[pid]
+                # An exited, not yet reaped process has no command line: keep its name.
+                name = seen[pid][1] if pid in seen and not cmdl else _node_name(cmdl)
+                seen[pid] = (cpu, name)
+            time.sleep(0.1)
+        wall = time.time() - t0
+        err = proc.stderr.read()
+        if proc.returncode != 0:
+            print(err[-2000:])
+            return
+        s = json.load(open(os.path.join(d, 'summary.json')))
+    k = s['final_step']
+    per = {}
+    for cpu, name in seen.values():
+        per[name] = per.get(name, 0.0) + cpu
+    total = sum(per.values())
+    print(f'== CPU split, {scenario} --fast, one process per node: {k} steps '
+          f'({s["learning_steps"]} learning + {steps} shaping) in {wall:.1f} s wall')
+    print(f'   {total:.1f} s of CPU = {1e3 * total / max(k, 1):.1f} ms per {1e3 * sc.dt:.0f} ms '
+          f'step (2 cores give {2e3 * sc.dt:.0f} ms)')
+    for name, cpu in sorted(per.items(), key=lambda kv: -kv[1]):
+        print(f'   {name:<24}{cpu:>7.1f} s  {100 * cpu / total:>5.1f} %  '
+              f'{1e3 * cpu / max(k, 1):>6.2f} ms/step')
+
+
 def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__.split('\n')[1])
     p.add_argument('--scenario', default='config/ch7_hardware.yaml')
@@ -192,8 +276,13 @@ def main(argv=None):
     p.add_argument('--startup', type=float, default=10.0)
     p.add_argument('--team-steps', type=int, default=20)
     p.add_argument('--skip-team', action='store_true')
+    p.add_argument('--cpu-split', type=int, metavar='SHAPING_STEPS', default=0,
+                   help='also run part 3: the CPU per node over learning and this many '
+                        'shaping steps, --fast')
     a = p.parse_args(argv)
     part1(a.scenario, a.duration, a.startup)
+    if a.cpu_split:
+        cpu_split(a.scenario, a.cpu_split)
     if not a.skip_team:
         team = 'config/ch5_multi_pic.yaml'
         if not os.path.exists(os.path.join(ROOT, team)):
