@@ -305,8 +305,10 @@ def test_cli_record_then_replay_in_subprocesses(graph, tmp_path):
             'from infopath_ros import bag_cli\n'
             'p = argparse.ArgumentParser(); bag_cli.add_record_arguments(p)\n'
             'sys.exit(bag_cli.run_record(p.parse_args(sys.argv[1:])))\n')
+    # 8 s, not 2: the duration runs from the recorder's start, and a CI run on the loaded
+    # 2-core machine once took longer than 2 s to discover this process (the bag was empty).
     proc = subprocess.run(
-        [sys.executable, '-c', code, str(out), '--topics', '/latched', '--duration', '2'],
+        [sys.executable, '-c', code, str(out), '--topics', '/latched', '--duration', '8'],
         cwd=ROOT, env=dict(os.environ), capture_output=True, text=True, timeout=60)
     assert proc.returncode == 0, proc.stderr
     reader = bag.BagReader(out)

@@ -552,6 +552,32 @@ def test_adaptation_drops_bad_input_and_holds(h):
     assert np.all(np.isfinite(cv.cloud_from_msg(est[-1], fields=('a_hat',))['a_hat']))
 
 
+def test_adaptation_reads_the_neighbours_poses_only_when_d_max_needs_them(h):
+    """D_max = 0 (l_const for every pair): no mocap subscription; D_max > 0: the step waits."""
+    kw = dict(BASIS, n_robots=2, gamma=1.0, Gamma=[1.0] * 4, w=1.0, zeta=1.0,
+              a_hat_init=[0.0] * 4)
+    const = h.start(AdaptationNode, 'robot1', robot=1, l_const=1.0, **kw)
+    ranged = h.start(AdaptationNode, 'robot2', robot=2, D_max=0.5, stale_timeout_s=0.2,
+                     diagnostics_period_s=0.05, **kw)
+    topics = {n: {s.topic_name for s in n.subscriptions} for n in (const, ranged)}
+    assert not any(t.endswith('/robot2/mocap/pose') for t in topics[const])
+    assert any(t.endswith('/robot1/mocap/pose') for t in topics[ranged])
+    est = h.sub(PointCloud2, 'robot2/estimate')
+    _, centres = basis_formula([0.5, 0.5])
+    h.pub(PointCloud2, 'robot2/measurement').publish(
+        cv.cloud_to_msg({'x': [0.5], 'y': [0.5], 'phi': [1.0]}, stamp=stamp(0)))
+    h.pub(PointCloud2, 'robot2/adaptation_b').publish(basis_cloud(0, np.zeros(4), 'b', centres))
+    for j in (1, 2):
+        h.pub(PointCloud2, f'robot{j}/progress').publish(progress_msg(0, 0))
+    h.pub(PointCloud2, 'robot1/estimate').publish(basis_cloud(0, np.ones(4), 'a_hat', centres))
+    assert h.wait(lambda: est and (st := h.status(ranged)) is not None
+                  and 'robot1/mocap/pose' in st.message)
+    assert 1 not in steps_of(est)
+    h.pub(PoseStamped, 'robot1/mocap/pose').publish(
+        cv.pose_to_msg([0.6, 0.5, 1.0], stamp=stamp(0)))
+    assert h.wait(lambda: 1 in steps_of(est))
+
+
 def test_adaptation_refuses_a_wrong_sized_gamma(h):
     with pytest.raises(ConfigError, match='Gamma: expected 4 entries'):
         h.start(AdaptationNode, 'robot1', **BASIS, Gamma=[1.0, 1.0], a_hat_init=[0.0] * 4)

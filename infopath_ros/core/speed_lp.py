@@ -432,6 +432,7 @@ def _speeds(speeds, team, name='speeds'):
 
 _GEOMETRY_CACHE = collections.OrderedDict()
 _GEOMETRY_CACHE_SIZE = 8
+_GEOMETRY_LOCK = threading.Lock()
 
 
 def _geometry(team, *, with_derivatives=False, kappa_max=1e6):
@@ -449,20 +450,22 @@ def _geometry(team, *, with_derivatives=False, kappa_max=1e6):
     rho = team.rho[team.robot]
     key = (team.p0.tobytes(), team.p1.tobytes(), team.pois.tobytes(), rho.tobytes(),
            team.p0.shape, team.pois.shape, float(kappa_max))
-    geom = _GEOMETRY_CACHE.get(key)
-    if geom is not None and (geom.d_p0 is not None or not with_derivatives):
-        _GEOMETRY_CACHE.move_to_end(key)
-        return geom
+    with _GEOMETRY_LOCK:
+        geom = _GEOMETRY_CACHE.get(key)
+        if geom is not None and (geom.d_p0 is not None or not with_derivatives):
+            _GEOMETRY_CACHE.move_to_end(key)
+            return geom
     geom = chord_pairs(team.p0, team.p1, team.pois, rho, with_derivatives=with_derivatives,
                        kappa_max=kappa_max)
     for f in dataclasses.fields(geom):
         arr = getattr(geom, f.name)
         if isinstance(arr, np.ndarray):
             arr.setflags(write=False)
-    _GEOMETRY_CACHE[key] = geom
-    _GEOMETRY_CACHE.move_to_end(key)
-    while len(_GEOMETRY_CACHE) > _GEOMETRY_CACHE_SIZE:
-        _GEOMETRY_CACHE.popitem(last=False)
+    with _GEOMETRY_LOCK:           # the nodes' executors may run callbacks in threads
+        _GEOMETRY_CACHE[key] = geom
+        _GEOMETRY_CACHE.move_to_end(key)
+        while len(_GEOMETRY_CACHE) > _GEOMETRY_CACHE_SIZE:
+            _GEOMETRY_CACHE.popitem(last=False)
     return geom
 
 

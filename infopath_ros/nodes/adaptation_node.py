@@ -23,7 +23,10 @@ Step ``k`` (the order of ``core.engine.Team.step``, one robot's share):
    ``learning_laps`` laps, else 0 (the phase comes from every robot's ``progress``);
 2. the consensus weights ``l_rr'`` (4.16) from the robots' positions of step ``k`` (own:
    the measurement's position; others: their ``mocap/pose``), or ``l_const`` for every
-   pair when ``D_max = 0`` (the thesis's "very large" D_max);
+   pair when ``D_max = 0`` (the thesis's "very large" D_max). With ``D_max = 0`` (a
+   read-only parameter) no position is used, so the node does not subscribe to the
+   others' ``mocap/pose``: on ch. 5 that is 9 deliveries per robot and step, 9000 a
+   second for the team;
 3. ``b_r`` (4.14) of step ``k`` from this robot's path controller (``adaptation_b``).
    Decision: the path controller computes it, because it owns the cell moments of the
    joint partition and the waypoint velocities actually applied (capped and switched);
@@ -108,10 +111,11 @@ class AdaptationNode(InfopathNode):
                            lambda msg, j=j: (self.step_of(msg), basis_values(
                                msg, self.basis.centres, 'a_hat', f'robot{j}/estimate')),
                            lambda msg, v, j=j: self._put(f'estimate{j}', v))
-            self.subscribe(PoseStamped, self.robot_topic(j, 'mocap/pose'), qos,
-                           lambda msg: (cv.from_stamp(msg.header.stamp),
-                                        cv.pose_from_msg(msg)[0][:2]),
-                           lambda msg, v, j=j: self._on_pose(j, v))
+            if c.D_max > 0:
+                self.subscribe(PoseStamped, self.robot_topic(j, 'mocap/pose'), qos,
+                               lambda msg: (cv.from_stamp(msg.header.stamp),
+                                            cv.pose_from_msg(msg)[0][:2]),
+                               lambda msg, v, j=j: self._on_pose(j, v))
         self.enable_checkpoints()
         self._publish()
 
