@@ -254,7 +254,7 @@ def test_replay_into_fresh_adaptation_and_path_controllers_reproduces_the_bag(tm
     Fresh ``adaptation`` and ``path_controller`` processes of both robots (parameters
     rebuilt from the scenario, as the sample's launch built them) get, replayed from the
     bag at 2x, every topic they subscribe to that the bag holds and that they do not publish
-    themselves: measurement, mocap/pose, progress, speed_profile, margin_gradient, grant,
+    themselves: measurement, progress, speed_profile, margin_gradient, grant,
     ... (the followers', environment's, persistent nodes' and arbiter's recorded outputs).
     The lock step makes their outputs a function of those inputs only, so the estimates and
     waypoints they publish must equal the recorded ones at every common step, to 1e-9
@@ -322,7 +322,9 @@ def test_replay_into_fresh_adaptation_and_path_controllers_reproduces_the_bag(tm
                                                           node.get_node_names_and_namespaces())
         in_bag = set(bag.BagReader(SAMPLE).topics)
         inputs = sorted((subs - pubs - {'/parameter_events', '/clock'}) & in_bag)
-        assert {'/robot1/measurement', '/robot2/mocap/pose', '/robot1/progress'} <= set(inputs)
+        assert {'/robot1/measurement', '/robot1/progress', '/robot1/speed_profile'} <= set(inputs)
+        # ch. 7 has D_max = 0 ("very large"): the adaptations read no neighbour's pose.
+        assert not any(t.endswith('mocap/pose') for t in inputs)
         assert not set(inputs) & set(outputs)
         player = Player(player_node, bag.BagReader(SAMPLE), rate=2.0, topics=inputs,
                         wait_for_subscribers_s=30.0, wait_for_acked_s=10.0)
