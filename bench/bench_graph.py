@@ -91,9 +91,13 @@ def _observer(n_robots, stop, out):
     rclpy.try_shutdown()
 
 
+def _launch_cmd(args, out_dir):
+    return [sys.executable, '-m', 'infopath_ros.launch', *args, '--out', out_dir,
+            '--no-markers']
+
+
 def _launch(args, out_dir):
-    cmd = [sys.executable, '-m', 'infopath_ros.launch', *args, '--out', out_dir,
-           '--no-markers']
+    cmd = _launch_cmd(args, out_dir)
     t0 = time.time()
     res = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True)
     return res, time.time() - t0
@@ -231,10 +235,11 @@ def cpu_split(scenario, steps):
 
     sc = load_scenario(os.path.join(ROOT, scenario))
     with tempfile.TemporaryDirectory() as d:
-        cmd = [sys.executable, '-m', 'infopath_ros.launch', scenario, '--fast', '--set',
-               f'phases.shaping_steps={steps}', '--out', d, '--no-markers']
-        proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.DEVNULL,
-                                stderr=subprocess.PIPE, text=True)
+        cmd = _launch_cmd([scenario, '--fast', '--set', f'phases.shaping_steps={steps}'], d)
+        # The launcher's log goes to a file: a pipe nobody reads while polling would fill
+        # and stop the launcher.
+        log = open(os.path.join(d, 'launch.log'), 'w+', encoding='utf-8')
+        proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=log)
         seen = {}
         t0 = time.time()
         while proc.poll() is None:
@@ -250,7 +255,9 @@ def cpu_split(scenario, steps):
                 seen[pid] = (cpu, name)
             time.sleep(0.1)
         wall = time.time() - t0
-        err = proc.stderr.read()
+        log.seek(0)
+        err = log.read()
+        log.close()
         if proc.returncode != 0:
             print(err[-2000:])
             return

@@ -86,7 +86,9 @@ class AdaptationNode(InfopathNode):
         self.k = 0
         self.shaping = False
         self.store = StepStore()
-        self.poses = {j: PoseHistory() for j in range(1, c.n_robots + 1) if j != self.r}
+        # The neighbours' poses, only where the weights use positions (a finite D_max).
+        self.poses = ({j: PoseHistory() for j in range(1, c.n_robots + 1) if j != self.r}
+                      if np.isfinite(self._dmax()) else {})
         centres = self.basis.centres
         self._xy = {'x': centres[:, 0], 'y': centres[:, 1]}
         self.pub = self.create_publisher(PointCloud2, 'estimate', STATE)
@@ -111,7 +113,7 @@ class AdaptationNode(InfopathNode):
                            lambda msg, j=j: (self.step_of(msg), basis_values(
                                msg, self.basis.centres, 'a_hat', f'robot{j}/estimate')),
                            lambda msg, v, j=j: self._put(f'estimate{j}', v))
-            if c.D_max > 0:
+            if j in self.poses:
                 self.subscribe(PoseStamped, self.robot_topic(j, 'mocap/pose'), qos,
                                lambda msg: (cv.from_stamp(msg.header.stamp),
                                             cv.pose_from_msg(msg)[0][:2]),
