@@ -33,6 +33,7 @@ summaries whose step does not matter (``margins``), with labelled layout dimensi
 """
 
 import math
+import struct
 
 from builtin_interfaces.msg import Time
 from geometry_msgs.msg import PoseStamped
@@ -231,8 +232,6 @@ class PoseStampedCodec:
     """
 
     def __init__(self, frame_id=FRAME):
-        import struct
-
         from rclpy.serialization import deserialize_message, serialize_message
 
         self._deserialize = deserialize_message
@@ -559,18 +558,270 @@ def cloud_from_msg(msg, *, fields, n=None, frame_id=FRAME, field='cloud'):
         raise ValueError(f'{field}.data: {len(msg.data)} bytes do not match point_step '
                          f'{msg.point_step} x {msg.width} x {msg.height}')
     by_name = {f.name: f for f in msg.fields}
-    raw = np.frombuffer(bytes(msg.data), dtype=np.uint8).reshape(count, msg.point_step) \
-        if count else np.zeros((0, msg.point_step), dtype=np.uint8)
+    step = int(msg.point_step)
+    data = msg.data if isinstance(msg.data, bytes) else bytes(msg.data)
+    table = None
+    if step % 8 == 0 and count:
+        # The clouds of this package: float64 columns at multiples of 8, read in one view.
+        table = np.frombuffer(data, dtype='<f8').reshape(count, step // 8)
+    raw = None
     out = {}
     for name in fields:
         f = by_name.get(name)
         if f is None:
             raise ValueError(f'{field}.fields: no field {name!r} (has {sorted(by_name)})')
-        if f.datatype != PointField.FLOAT64 or f.count != 1 or f.offset + 8 > msg.point_step:
+        if f.datatype != PointField.FLOAT64 or f.count != 1 or f.offset + 8 > step:
             raise ValueError(f'{field}.fields[{name}]: expected one float64 inside the point')
-        col = raw[:, f.offset:f.offset + 8].copy().view('<f8').ravel()
-        out[name] = _finite(col, f'{field}.{name}')
+        if table is not None and f.offset % 8 == 0:
+            col = table[:, f.offset // 8].copy()
+        else:
+            if raw is None:
+                raw = np.frombuffer(data, dtype=np.uint8).reshape(count, step) \
+                    if count else np.zeros((0, step), dtype=np.uint8)
+            col = raw[:, f.offset:f.offset + 8].copy().view('<f8').ravel()
+        if not np.isfinite(col).all():
+            _finite(col, f'{field}.{name}')
+        out[name] = col
     return out
+
+
+class _Stamp:
+    __slots__ = ('sec', 'nanosec')
+
+    def __init__(self, sec, nanosec):
+        self.sec, self.nanosec = sec, nanosec
+
+
+class _Header:
+    __slots__ = ('stamp', 'frame_id')
+
+    def __init__(self, stamp, frame_id):
+        self.stamp, self.frame_id = stamp, frame_id
+
+
+class _Field:
+    __slots__ = ('name', 'offset', 'datatype', 'count')
+
+    def __init__(self, name, offset, datatype, count):
+        self.name, self.offset, self.datatype, self.count = name, offset, datatype, count
+
+
+class CloudView:
+    """
+    A decoded ``sensor_msgs/PointCloud2``: its attributes, read from the serialized bytes.
+
+    What :func:`cloud_from_msg` and the nodes read of a cloud (``header.stamp.sec``,
+    ``header.stamp.nanosec``, ``header.frame_id``, ``height``, ``width``, ``fields``
+    (``name``, ``offset``, ``datatype``, ``count``), ``is_bigendian``, ``point_step``,
+    ``row_step``, ``data`` as ``bytes``, ``is_dense``) without building the rclpy
+    message. Read-only by convention; not a message (it cannot be published).
+    """
+
+    __slots__ = ('header', 'height', 'width', 'fields', 'is_bigendian', 'point_step',
+                 'row_step', 'data', 'is_dense')
+
+
+class _NotLayout(Exception):
+    """The bytes do not follow the little-endian CDR layout the codec reads."""
+
+
+class PointCloud2Codec:
+    """
+    Read and write serialized ``sensor_msgs/PointCloud2`` (CDR) without rclpy messages.
+
+    Why: every lock-step input but the poses is a cloud, and the graph moves about a
+    hundred of them per 10 ms step. Measured on a 44-waypoint ``x, y`` cloud (this
+    machine, 2026-12-22): rclpy's deserialisation into a message took 45 us and
+    :func:`waypoints_from_msg` 37 us; building the message (:func:`waypoints_to_msg`)
+    71 us and serialising it 20 us. :meth:`decode` reads the bytes into a
+    :class:`CloudView` that every reader of this module accepts as it accepts the
+    message; :meth:`encode` writes float64 columns straight to bytes, which
+    ``Publisher.publish`` sends as they are.
+
+    The layout (plain CDR, XCDR1, as Fast DDS writes it): a 4-byte encapsulation header
+    (byte 1 is 1 for little endian), then ``header`` (int32 sec, uint32 nanosec, a string:
+    uint32 length with the NUL, the bytes), ``height``, ``width``, ``fields`` (uint32
+    count; per field a string ``name``, uint32 ``offset``, uint8 ``datatype``, uint32
+    ``count``), bool ``is_bigendian``, uint32 ``point_step`` and ``row_step``, ``data``
+    (uint32 length, the bytes) and bool ``is_dense``; every uint32 aligned to 4 from the
+    end of the encapsulation header. Decision, as :class:`PoseStampedCodec`: the layout
+    is checked once against ``rclpy.serialization`` on a cloud with distinct values;
+    where it differs (another RMW's encoding) :attr:`ok` is False and the callers keep to
+    rclpy's messages. Bytes that do not fit the layout (big-endian encapsulation, a
+    truncated sample) go to rclpy's deserialiser, and what it cannot read raises
+    ``ValueError``. Bytes after ``is_dense`` (the padding a DDS sample may carry) are
+    ignored, as rclpy ignores them.
+    """
+
+    def __init__(self):
+        from rclpy.serialization import deserialize_message, serialize_message
+
+        self._deserialize = deserialize_message
+        self._u32 = struct.Struct('<I')
+        self._head = struct.Struct('<iII')
+        self._u32x3 = struct.Struct('<III')
+        self._field_tail = struct.Struct('<IB')
+        self._prefix = {}
+        probe = cloud_to_msg({'x': [1.5, -2.25, 3.0], 'phi': [0.125, 7.0, -1e-300]},
+                             stamp=Time(sec=1_700_000_123, nanosec=456_789_012),
+                             frame_id='a_frame')
+        probe.height, probe.width = 1, 3
+        ref = serialize_message(probe)
+        mine = self.encode(['x', 'phi'], np.column_stack([[1.5, -2.25, 3.0],
+                                                          [0.125, 7.0, -1e-300]]),
+                           1_700_000_123, 456_789_012, 'a_frame')
+        # The padding bytes of rclpy's output are not defined (seen non-zero): compare
+        # the decoded views and the bytes rclpy reads back from ours.
+        try:
+            view = self._read(ref)
+            back = deserialize_message(mine, PointCloud2)
+        except Exception:                           # noqa: BLE001 (any failure: not ok)
+            self.ok = False
+            return
+        self.ok = (len(mine) == len(ref) and _same_cloud(view, probe)
+                   and _same_cloud(back, probe))
+
+    def _align(self, pos):
+        return pos + (-(pos - 4)) % 4
+
+    def _read(self, b):
+        if len(b) < 28 or b[1] != 1:
+            raise _NotLayout
+        sec, nanosec, n = self._head.unpack_from(b, 4)
+        pos = 16 + n
+        if n < 1 or pos > len(b) or b[pos - 1] != 0:
+            raise _NotLayout
+        frame = b[16:pos - 1].decode('utf-8')
+        pos = self._align(pos)
+        height, width, nf = self._u32x3.unpack_from(b, pos)
+        pos += 12
+        if 16 * nf > len(b) - pos:
+            raise _NotLayout
+        fields = []
+        for _ in range(nf):
+            (ln,) = self._u32.unpack_from(b, pos)
+            end = pos + 4 + ln
+            if ln < 1 or end > len(b) or b[end - 1] != 0:
+                raise _NotLayout
+            name = b[pos + 4:end - 1].decode('utf-8')
+            pos = self._align(end)
+            offset, datatype = self._field_tail.unpack_from(b, pos)
+            pos = self._align(pos + 5)
+            (count,) = self._u32.unpack_from(b, pos)
+            pos += 4
+            fields.append(_Field(name, offset, datatype, count))
+        big = b[pos]
+        pos = self._align(pos + 1)
+        point_step, row_step, nd = self._u32x3.unpack_from(b, pos)
+        pos += 12
+        if pos + nd + 1 > len(b) or big > 1 or b[pos + nd] > 1:
+            raise _NotLayout
+        v = CloudView()
+        v.header = _Header(_Stamp(sec, nanosec), frame)
+        v.height, v.width, v.fields = height, width, fields
+        v.is_bigendian, v.point_step, v.row_step = bool(big), point_step, row_step
+        v.data, v.is_dense = b[pos:pos + nd], bool(b[pos + nd])
+        return v
+
+    def decode(self, data):
+        """
+        Return a :class:`CloudView` of serialized bytes (or the rclpy message they hold).
+
+        Raises
+        ------
+        ValueError
+            The bytes are not a serialized PointCloud2.
+
+        """
+        data = bytes(data)
+        try:
+            return self._read(data)
+        except (_NotLayout, UnicodeDecodeError, IndexError, struct.error):
+            pass
+        try:
+            return self._deserialize(data, PointCloud2)
+        except Exception as exc:                    # noqa: BLE001 (rclpy raises several)
+            raise ValueError(f'not a serialized sensor_msgs/PointCloud2 ({len(data)} '
+                             f'bytes): {exc}') from None
+
+    def encode(self, names, table, sec, nanosec, frame_id):
+        """
+        Serialize an ``(n, len(names))`` float64 table as :func:`cloud_to_msg` builds it.
+
+        No checks: :func:`cloud_to_bytes` validates.
+        """
+        key = (tuple(names), frame_id)
+        prefix = self._prefix.get(key)
+        if prefix is None:
+            frame = frame_id.encode('utf-8') + b'\0'
+            head = self._u32.pack(len(frame)) + frame
+            head += b'\0' * ((-(12 + len(head))) % 4)
+            block = self._u32.pack(len(names))
+            for j, name in enumerate(names):
+                s = name.encode('utf-8') + b'\0'
+                block += self._u32.pack(len(s)) + s + b'\0' * ((-len(s)) % 4)
+                block += self._field_tail.pack(8 * j, PointField.FLOAT64) + b'\0' * 3
+                block += self._u32.pack(1)
+            prefix = (head, block + b'\0' * 4, 8 * len(names))
+            self._prefix[key] = prefix
+        head, block, step = prefix
+        n = len(table)
+        data = np.ascontiguousarray(table, dtype='<f8').tobytes()
+        return b''.join((b'\x00\x01\x00\x00', self._head.pack(sec, nanosec, 0)[:8], head,
+                         self._u32x3.pack(1, n, 0)[:8], block,
+                         self._u32x3.pack(step, step * n, len(data)), data, b'\x01'))
+
+
+def _same_cloud(a, b):
+    """Whether two clouds (messages or views) agree in every attribute."""
+    fa = [(f.name, f.offset, f.datatype, f.count) for f in a.fields]
+    fb = [(f.name, f.offset, f.datatype, f.count) for f in b.fields]
+    return (fa == fb and int(a.header.stamp.sec) == int(b.header.stamp.sec)
+            and int(a.header.stamp.nanosec) == int(b.header.stamp.nanosec)
+            and a.header.frame_id == b.header.frame_id and a.height == b.height
+            and a.width == b.width and bool(a.is_bigendian) == bool(b.is_bigendian)
+            and a.point_step == b.point_step and a.row_step == b.row_step
+            and bytes(a.data) == bytes(b.data) and bool(a.is_dense) == bool(b.is_dense))
+
+
+_CODEC = []
+
+
+def cloud_codec():
+    """Return the process's :class:`PointCloud2Codec` (built, and checked, on first use)."""
+    if not _CODEC:
+        _CODEC.append(PointCloud2Codec())
+    return _CODEC[0]
+
+
+def cloud_to_bytes(columns, *, stamp, frame_id=FRAME):
+    """
+    Serialize what :func:`cloud_to_msg` builds, checked the same way; return ``bytes``.
+
+    Through :class:`PointCloud2Codec` where its layout check passed, else through rclpy.
+    """
+    codec = cloud_codec()
+    if not codec.ok:
+        from rclpy.serialization import serialize_message
+        return serialize_message(cloud_to_msg(columns, stamp=stamp, frame_id=frame_id))
+    names = list(columns)
+    if not names:
+        raise ValueError('cloud: needs at least one column')
+    cols = [_finite(np.asarray(columns[k], dtype=float).ravel(), f'cloud.{k}') for k in names]
+    n = len(cols[0])
+    for k, c in zip(names, cols):
+        if len(c) != n:
+            raise ValueError(f'cloud.{k}: expected {n} values like {names[0]!r}, got {len(c)}')
+    table = np.column_stack(cols) if n else np.zeros((0, len(names)))
+    return codec.encode(names, table, int(stamp.sec), int(stamp.nanosec), frame_id)
+
+
+def waypoints_to_bytes(points, *, stamp, frame_id=FRAME):
+    """Serialize what :func:`waypoints_to_msg` builds; return ``bytes``."""
+    p = _finite(points, 'waypoints.points')
+    if p.ndim != 2 or p.shape[1] != 2:
+        raise ValueError(f'waypoints.points: expected an (n, 2) array, got shape {p.shape}')
+    return cloud_to_bytes({'x': p[:, 0], 'y': p[:, 1]}, stamp=stamp, frame_id=frame_id)
 
 
 # -- collision zones ----------------------------------------------------------------------

@@ -227,3 +227,82 @@ def test_a_serialized_pose_reads_as_the_message_does():
                 pose_from_raw(junk, codec)
     finally:
         rclpy.try_shutdown()
+
+
+def _cloud_attrs(c):
+    """Every attribute of a cloud (rclpy message or CloudView), as plain values."""
+    return (int(c.header.stamp.sec), int(c.header.stamp.nanosec), c.header.frame_id,
+            int(c.height), int(c.width),
+            [(f.name, int(f.offset), int(f.datatype), int(f.count)) for f in c.fields],
+            bool(c.is_bigendian), int(c.point_step), int(c.row_step), bytes(c.data),
+            bool(c.is_dense))
+
+
+def test_serialized_clouds_read_and_write_as_rclpy_does():
+    from rclpy.serialization import deserialize_message, serialize_message
+    from sensor_msgs.msg import PointCloud2
+
+    codec = cv.cloud_codec()
+    assert codec.ok
+    rng = np.random.default_rng(11)
+    names = ['x', 'y', 'phi', 'a_hat', 'dS_dx', 'flight_s', 'Z']
+    for trial in range(60):
+        # Names and frames of every length mod 4 move the padding; n = 0 too.
+        cols = {k: rng.normal(size=trial % 7) for k in rng.permutation(names)[:1 + trial % 5]}
+        frame = 'map' if trial % 3 else 'f' * (trial % 9)
+        stamp = Time(sec=int(rng.integers(0, 2**31 - 1)), nanosec=int(rng.integers(0, 10**9)))
+        msg = cv.cloud_to_msg(cols, stamp=stamp, frame_id=frame)
+        view = codec.decode(serialize_message(msg))
+        assert isinstance(view, cv.CloudView)
+        assert _cloud_attrs(view) == _cloud_attrs(msg)
+        mine = cv.cloud_to_bytes(cols, stamp=stamp, frame_id=frame)
+        assert _cloud_attrs(deserialize_message(mine, PointCloud2)) == _cloud_attrs(msg)
+        want = list(cols)[::-1]
+        got, ref = (cv.cloud_from_msg(c, fields=want, frame_id=frame) for c in (view, msg))
+        for k in want:
+            assert got[k].tolist() == ref[k].tolist() == cols[k].tolist()
+    pts = rng.uniform(size=(44, 2))
+    data = cv.waypoints_to_bytes(pts, stamp=STAMP)
+    np.testing.assert_array_equal(cv.waypoints_from_msg(codec.decode(data), n=44), pts)
+    # Clouds this package never writes (other types, offsets, rows, flags) read the same.
+    odd = PointCloud2()
+    odd.header.stamp, odd.header.frame_id = STAMP, 'map'
+    odd.height, odd.width, odd.point_step, odd.row_step = 2, 3, 13, 39
+    odd.fields = [PointField(name='i', offset=0, datatype=PointField.UINT8, count=1),
+                  PointField(name='phi', offset=1, datatype=PointField.FLOAT64, count=1),
+                  PointField(name='w', offset=9, datatype=PointField.FLOAT32, count=1)]
+    odd.is_bigendian, odd.is_dense = True, False
+    odd.data = bytes(rng.integers(0, 256, size=78, dtype=np.uint8))
+    view = codec.decode(serialize_message(odd))
+    assert _cloud_attrs(view) == _cloud_attrs(odd)
+    odd.is_bigendian = False
+    odd.data = bytes(13) * 6                      # finite values: 0.0 everywhere
+    ok_view = codec.decode(serialize_message(odd))
+    assert cv.cloud_from_msg(ok_view, fields=('phi',))['phi'].tolist() == [0.0] * 6
+    # The readers refuse a view with the words they use for the message.
+    for c in (odd, ok_view):
+        with pytest.raises(ValueError, match=r"fields\[w\]: expected one float64"):
+            cv.cloud_from_msg(c, fields=('w',))
+    nan = bytearray(serialize_message(cv.cloud_to_msg({'x': [0.0, 1.0], 'phi': [2.0, 3.0]},
+                                                      stamp=STAMP)))
+    nan[-1 - 8:-1] = np.array([math.nan]).tobytes()        # phi of point 1, before is_dense
+    with pytest.raises(ValueError, match=r'robot1/measurement\.phi\[1\]: must be finite'):
+        cv.cloud_from_msg(codec.decode(bytes(nan)), fields=('phi',), field='robot1/measurement')
+    # Bytes outside the layout go to rclpy; what it cannot read is a ValueError.
+    good = serialize_message(msg)
+    for junk in (b'', b'\x00\x01\x00\x00', bytes(range(40)), good[:-3]):
+        with pytest.raises(ValueError, match='not a serialized sensor_msgs/PointCloud2'):
+            codec.decode(junk)
+    # Trailing bytes (a DDS sample's padding) are ignored, as rclpy ignores them.
+    padded = good + b'\0' * 3
+    assert _cloud_attrs(codec.decode(padded)) == _cloud_attrs(
+        deserialize_message(padded, PointCloud2)) == _cloud_attrs(msg)
+    # The writer refuses what cloud_to_msg refuses.
+    with pytest.raises(ValueError, match=r'cloud\.phi\[0\]: must be finite'):
+        cv.cloud_to_bytes({'phi': [math.inf]}, stamp=STAMP)
+    with pytest.raises(ValueError, match="cloud.y: expected 2 values like 'x', got 1"):
+        cv.cloud_to_bytes({'x': [0.0, 1.0], 'y': [1.0]}, stamp=STAMP)
+    with pytest.raises(ValueError, match='needs at least one column'):
+        cv.cloud_to_bytes({}, stamp=STAMP)
+    with pytest.raises(ValueError, match=r'expected an \(n, 2\) array'):
+        cv.waypoints_to_bytes(np.zeros((4, 3)), stamp=STAMP)

@@ -249,8 +249,8 @@ class AdaptationNode(InfopathNode):
     def _publish(self):
         c = self.cfg
         stamp = cv.stamp_of_step(self.k, epoch_s=c.epoch_s, dt=c.dt)
-        self.pub.publish(cv.cloud_to_msg({'x': self._xy['x'], 'y': self._xy['y'],
-                                          'a_hat': self.a_hat}, stamp=stamp))
+        self.pub.publish(cv.cloud_to_bytes({'x': self._xy['x'], 'y': self._xy['y'],
+                                            'a_hat': self.a_hat}, stamp=stamp))
         self.note('step', self.k)
         self.note('phase', 'shaping' if self.shaping else 'learning')
         self.note('param_error_integral', f'{self.param_err:.6g}')

@@ -334,7 +334,7 @@ class ArbiterAgentNode(InfopathNode):
         flight = self.lsa.flight()
         if flight < c.dt:
             self.held_steps += 1
-        self.pub_grant.publish(cv.cloud_to_msg(
+        self.pub_grant.publish(cv.cloud_to_bytes(
             {'flight_s': [flight]}, stamp=cv.stamp_of_step(k, epoch_s=c.epoch_s, dt=c.dt)))
         self.pending = None
         self.store.prune(k + 1)

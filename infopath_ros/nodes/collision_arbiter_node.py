@@ -331,7 +331,7 @@ class CollisionArbiterNode(InfopathNode):
         stamp = cv.stamp_of_step(k, epoch_s=self.cfg.epoch_s, dt=self.cfg.dt)
         for j in range(1, self.N + 1):
             a, b = self.offsets[j - 1], self.offsets[j]
-            self.pub_reply[j].publish(cv.cloud_to_msg(
+            self.pub_reply[j].publish(cv.cloud_to_bytes(
                 {'stopped': stopped[a:b].astype(float)}, stamp=stamp))
         self.note('moves_refused', int(stopped.sum()))
         self.pending = 'grant'
@@ -343,8 +343,8 @@ class CollisionArbiterNode(InfopathNode):
                                     phi=self.phi)
         stamp = cv.stamp_of_step(k, epoch_s=c.epoch_s, dt=c.dt)
         for j in range(1, self.N + 1):
-            self.pub_grant[j].publish(cv.cloud_to_msg({'flight_s': [float(fly[j - 1])]},
-                                                      stamp=stamp))
+            self.pub_grant[j].publish(cv.cloud_to_bytes({'flight_s': [float(fly[j - 1])]},
+                                                        stamp=stamp))
         held = int(np.count_nonzero(fly < c.dt))
         self.note('step', k)
         self.note('holding', held)

@@ -83,6 +83,7 @@ from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValu
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter as RosParameter
+from sensor_msgs.msg import PointCloud2
 from std_msgs.msg import UInt8MultiArray
 
 from .. import conversions as cv
@@ -421,9 +422,21 @@ class InfopathNode(Node):
         subscription's history (its QoS depth) until the node's own loop calls
         :meth:`take_polled`, which handles them in arrival order
         (:class:`PolledSubscriptions`).
+
+        A ``PointCloud2`` input (every lock-step input but the poses) is taken as bytes
+        and read by :class:`~infopath_ros.conversions.PointCloud2Codec`: ``convert`` and
+        ``handler`` get a :class:`~infopath_ros.conversions.CloudView` with the
+        message's attributes instead of the rclpy message, at a fraction of rclpy's
+        deserialisation (where the codec's layout check failed, the message itself).
         """
+        decode = None
+        if msg_type is PointCloud2 and not raw and cv.cloud_codec().ok:
+            decode, raw = cv.cloud_codec().decode, True
+
         def callback(msg):
             try:
+                if decode is not None:
+                    msg = decode(msg)
                 value = convert(msg)
                 handler(msg, value)
             except ValueError as exc:

@@ -125,7 +125,7 @@ class EnvironmentNode(InfopathNode):
         self.measured = 0
         centres = self.basis.centres
         self.pub_truth = self.create_publisher(PointCloud2, 'field_truth', LATCHED)
-        self.pub_truth.publish(cv.cloud_to_msg(
+        self.pub_truth.publish(cv.cloud_to_bytes(
             {'x': centres[:, 0], 'y': centres[:, 1], 'a': self.a_true},
             stamp=cv.stamp_of_step(0, epoch_s=c.epoch_s, dt=c.dt)))
         if c.persistent:
@@ -187,8 +187,8 @@ class EnvironmentNode(InfopathNode):
         phi = float(self.true_field(np.tile(pos, (self.cfg.n_robots, 1)))[j - 1])
         if self.cfg.noise_std > 0:
             phi += float(self.rng.normal(scale=self.cfg.noise_std))
-        self.pubs[j - 1].publish(cv.cloud_to_msg({'x': [pos[0]], 'y': [pos[1]], 'phi': [phi]},
-                                                 stamp=msg.header.stamp))
+        self.pubs[j - 1].publish(cv.cloud_to_bytes({'x': [pos[0]], 'y': [pos[1]], 'phi': [phi]},
+                                                   stamp=msg.header.stamp))
         self.measured += 1
         self.note('measurements', self.measured)
 
@@ -217,8 +217,8 @@ class EnvironmentNode(InfopathNode):
 
     def _publish_z(self):
         stamp = cv.stamp_of_step(self.kz, epoch_s=self.cfg.epoch_s, dt=self.cfg.dt)
-        self.pub_z.publish(cv.cloud_to_msg({'x': self.pois[:, 0], 'y': self.pois[:, 1],
-                                            'phi': self.phi_pois, 'Z': self.Z}, stamp=stamp))
+        self.pub_z.publish(cv.cloud_to_bytes({'x': self.pois[:, 0], 'y': self.pois[:, 1],
+                                              'phi': self.phi_pois, 'Z': self.Z}, stamp=stamp))
         self.note('Z_max', f'{float(self.Z.max()):.6g}')
         self.note('accumulation_step', self.kz)
 

@@ -308,7 +308,7 @@ class FollowerNode(InfopathNode):
         c = self.cfg
         self._reference = self.reference()
         stamp = cv.stamp_of_step(self.k, epoch_s=c.epoch_s, dt=c.dt)
-        self.pub_progress.publish(cv.cloud_to_msg(
+        self.pub_progress.publish(cv.cloud_to_bytes(
             {'x': [self.pos[0]], 'y': [self.pos[1]], 'target': [self.target],
              'reached': [self.reached], 'laps': [self.reached // self.n]},
             stamp=stamp))

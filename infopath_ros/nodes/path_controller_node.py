@@ -361,7 +361,7 @@ class PathControllerNode(InfopathNode):
         if not (np.isfinite(V) and np.isfinite(H)):
             self.note('lyapunov', f'step {k}: not finite, not published')
             return
-        self.pub_lyapunov.publish(cv.cloud_to_msg(
+        self.pub_lyapunov.publish(cv.cloud_to_bytes(
             {'V': [V], 'H': [H]}, stamp=cv.stamp_of_step(k, epoch_s=c.epoch_s, dt=c.dt)))
         self.note('V', f'{V:.9g}')
 
@@ -379,9 +379,9 @@ class PathControllerNode(InfopathNode):
         self.k = k + 1
         self.store.prune(k)
         self.store.put(f'path{self.r}', self.k, self.path)
-        self.pub_b.publish(cv.cloud_to_msg({'x': self._xy['x'], 'y': self._xy['y'], 'b': b},
-                                           stamp=cv.stamp_of_step(k, epoch_s=c.epoch_s,
-                                                                  dt=c.dt)))
+        self.pub_b.publish(cv.cloud_to_bytes({'x': self._xy['x'], 'y': self._xy['y'], 'b': b},
+                                             stamp=cv.stamp_of_step(k, epoch_s=c.epoch_s,
+                                                                    dt=c.dt)))
         self._publish_path()
         self.checkpoint(self.k)
 
@@ -392,7 +392,7 @@ class PathControllerNode(InfopathNode):
         new = self.region.project(self.path + c.dt * g['u'])
         g['new'] = new
         n = self.n
-        self.pub_proposal.publish(cv.cloud_to_msg(
+        self.pub_proposal.publish(cv.cloud_to_bytes(
             {'x': new[:, 0], 'y': new[:, 1], 'round': np.full(n, g['round']),
              'moving': np.full(n, float(g['moving'].any())),
              'stopped': np.full(n, float(g['stopped']))},
@@ -473,7 +473,7 @@ class PathControllerNode(InfopathNode):
             self._finish(k, u, mom)
             return
         self.colliding = {'k': k, 'u': u, 'mom': mom}
-        self.pub_request.publish(cv.cloud_to_msg(
+        self.pub_request.publish(cv.cloud_to_bytes(
             {'x': self.path[:, 0], 'y': self.path[:, 1], 'ux': u[:, 0], 'uy': u[:, 1]},
             stamp=cv.stamp_of_step(k, epoch_s=self.cfg.epoch_s, dt=self.cfg.dt)))
         self._collision_check()
@@ -509,7 +509,7 @@ class PathControllerNode(InfopathNode):
         """
         c = self.cfg
         stamp = cv.stamp_of_step(self.k, epoch_s=c.epoch_s, dt=c.dt)
-        self.pub_waypoints.publish(cv.waypoints_to_msg(self.path, stamp=stamp))
+        self.pub_waypoints.publish(cv.waypoints_to_bytes(self.path, stamp=stamp))
         last = self.shaping_start is not None and \
             self.k == self.shaping_start + c.shaping_steps
         if self.k - self._last_path_k >= c.path_every or last or self.k == 0:

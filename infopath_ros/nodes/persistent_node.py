@@ -237,12 +237,12 @@ class PersistentNode(InfopathNode):
             path = np.asarray(c.initial_path, dtype=float).reshape(-1, 2)
         n = len(path)
         s_hat = self.S_hat if np.isfinite(self.S_hat) else 1e300
-        self.pub_profile.publish(cv.cloud_to_msg(
+        self.pub_profile.publish(cv.cloud_to_bytes(
             {'x': path[:, 0], 'y': path[:, 1], 'speed': self.speeds,
              'S_hat': np.full(n, s_hat),
              'period': np.full(n, self.period if np.isfinite(self.period) else 0.0)},
             stamp=stamp))
-        self.pub_grad.publish(cv.cloud_to_msg(
+        self.pub_grad.publish(cv.cloud_to_bytes(
             {'x': path[:, 0], 'y': path[:, 1], 'dS_dx': np.nan_to_num(self.grad[:, 0]),
              'dS_dy': np.nan_to_num(self.grad[:, 1])}, stamp=stamp))
         self.note('step', k)
@@ -279,7 +279,7 @@ class PersistentNode(InfopathNode):
                 bad = 1.0
                 act = tp.profiles[self.r - 1].active_pois
                 active[np.asarray(act, dtype=int)] = 1.0
-        self.pub_guard.publish(cv.cloud_to_msg(
+        self.pub_guard.publish(cv.cloud_to_bytes(
             {'x': self.pois[:, 0], 'y': self.pois[:, 1], 'active': active,
              'bad': np.full(len(self.pois), bad), 'round': np.full(len(self.pois), rnd)},
             stamp=cv.stamp_of_step(k, epoch_s=c.epoch_s, dt=c.dt)))
