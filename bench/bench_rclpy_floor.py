@@ -27,9 +27,17 @@ the events it handled and the CPU per event:
 * ``subscribe``: an empty callback for ``PoseStamped`` at ``--rate`` Hz, the message
   deserialized into Python objects;
 * ``subscribe_raw``: the same with ``raw=True`` (the serialized bytes, as the bridge
-  and ``sitl_truth`` now take their poses).
+  and ``sitl_truth`` now take their poses);
+* ``cloud_pub_msg`` / ``cloud_pub_bytes``: a timer publishing a 44-waypoint ``x, y``
+  cloud (the lock step's ``waypoints``) built as an rclpy message
+  (``conversions.waypoints_to_msg``) / written straight to bytes
+  (``conversions.waypoints_to_bytes``, what the nodes publish);
+* ``cloud_sub_msg`` / ``cloud_sub_codec``: a subscriber reading that cloud into its
+  ``(44, 2)`` array from the rclpy message / from the bytes through
+  ``conversions.PointCloud2Codec`` (what ``nodes.common`` does for every cloud input).
 
-The subscriber cases start a ``publish`` process beside them (not measured). Why: the
+The subscriber cases start a publisher process beside them (``publish``, or
+``cloud_pub_bytes`` for the cloud cases; not measured). Why: the
 ``bench_bridge.py`` rows explain where 10 vehicles + 10 bridges spend the machine by
 the number of ROS messages they move; this is the price per message. DDS stays on
 loopback (ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST) in a ROS_DOMAIN_ID derived from the
@@ -52,7 +60,8 @@ import time  # noqa: E402
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 sys.path.insert(0, ROOT)
 
-CASES = ('idle', 'timer', 'publish', 'subscribe', 'subscribe_raw')
+CASES = ('idle', 'timer', 'publish', 'subscribe', 'subscribe_raw', 'cloud_pub_msg',
+         'cloud_pub_bytes', 'cloud_sub_msg', 'cloud_sub_codec')
 TOPIC = 'bench_rclpy_floor'
 
 
@@ -86,6 +95,29 @@ def run_case(case, rate_hz, seconds):
     elif case in ('subscribe', 'subscribe_raw'):
         node.create_subscription(PoseStamped, TOPIC, tick, QoSProfile(depth=10),
                                  raw=case == 'subscribe_raw')
+    elif case.startswith('cloud_'):
+        import numpy as np
+        from sensor_msgs.msg import PointCloud2
+
+        from infopath_ros import conversions as cv
+
+        pts = np.random.default_rng(0).uniform(size=(44, 2))
+        if case.startswith('cloud_pub'):
+            pub = node.create_publisher(PointCloud2, TOPIC + '_cloud', QoSProfile(depth=10))
+            write = cv.waypoints_to_msg if case == 'cloud_pub_msg' else cv.waypoints_to_bytes
+
+            def send_cloud():
+                pub.publish(write(pts, stamp=cv.to_stamp(1.0)))
+                tick()
+            node.create_timer(1.0 / rate_hz, send_cloud)
+        else:
+            codec = cv.cloud_codec() if case == 'cloud_sub_codec' else None
+
+            def read(msg):
+                cv.waypoints_from_msg(codec.decode(msg) if codec else msg, n=44)
+                tick()
+            node.create_subscription(PointCloud2, TOPIC + '_cloud', read,
+                                     QoSProfile(depth=10), raw=codec is not None)
     # Let discovery settle before the window opens.
     end = time.monotonic() + 1.0
     while time.monotonic() < end:
@@ -132,9 +164,10 @@ def main(argv=None):
     rows = []
     for case in cases:
         feeder = None
-        if case.startswith('subscribe'):
+        if case.startswith(('subscribe', 'cloud_sub')):
+            source = 'publish' if case.startswith('subscribe') else 'cloud_pub_bytes'
             feeder = subprocess.Popen([sys.executable, os.path.abspath(__file__), '--child',
-                                       'publish', '--rate', repr(args.rate), '--seconds',
+                                       source, '--rate', repr(args.rate), '--seconds',
                                        repr(args.seconds + 4.0)], cwd=ROOT,
                                       stdout=subprocess.DEVNULL)
         try:
@@ -145,9 +178,9 @@ def main(argv=None):
                 feeder.wait()
     print(f'rclpy floor ({os.cpu_count()} CPUs, ROS_DOMAIN_ID {os.environ["ROS_DOMAIN_ID"]}, '
           f'{args.seconds:g} s per case; CPU in % of one core, all threads of the process)')
-    print(f'{"case":<14} {"rate Hz":>8} {"events/s":>9} {"CPU %":>6} {"us/event":>9}')
+    print(f'{"case":<16} {"rate Hz":>8} {"events/s":>9} {"CPU %":>6} {"us/event":>9}')
     for r in rows:
-        print(f'{r["case"]:<14} {r["rate_hz"]:>8.0f} {r["events_per_s"]:>9.1f} '
+        print(f'{r["case"]:<16} {r["rate_hz"]:>8.0f} {r["events_per_s"]:>9.1f} '
               f'{100 * r["cpu"]:>6.1f} {r["us_per_event"]:>9.1f}')
     return 0
 

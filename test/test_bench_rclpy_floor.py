@@ -25,17 +25,19 @@ BENCH = os.path.join(ROOT, 'bench', 'bench_rclpy_floor.py')
 
 def test_the_floor_bench_counts_timer_ticks_and_received_messages():
     res = subprocess.run([sys.executable, BENCH, '--rate', '100', '--seconds', '2',
-                          '--cases', 'idle,timer,subscribe_raw'], cwd=ROOT,
-                         capture_output=True, text=True, timeout=120)
+                          '--cases', 'idle,timer,subscribe_raw,cloud_sub_codec'],
+                         cwd=ROOT, capture_output=True, text=True, timeout=120)
     assert res.returncode == 0, res.stderr[-3000:]
     rows = {m.group(1): (float(m.group(2)), float(m.group(3)), float(m.group(4)))
             for m in re.finditer(r'^(\w+)\s+\d+\s+([\d.]+)\s+([\d.]+)\s+(\S+)$', res.stdout,
                                  re.M)}
-    assert set(rows) == {'idle', 'timer', 'subscribe_raw'}, res.stdout
+    assert set(rows) == {'idle', 'timer', 'subscribe_raw', 'cloud_sub_codec'}, res.stdout
     # A 100 Hz timer fires about 100 times a second; the publisher beside the raw
     # subscriber sends at 100 Hz and (loopback, depth 10) nearly all of it arrives.
     assert 80 <= rows['timer'][0] <= 105, rows
     assert 60 <= rows['subscribe_raw'][0] <= 105, rows
+    # The cloud case reads every waypoint cloud it gets (a bad read would raise).
+    assert 60 <= rows['cloud_sub_codec'][0] <= 105, rows
     assert rows['idle'][0] == 0.0
     # A process that handles events costs CPU, a measured share of one core.
     assert 0 < rows['timer'][1] < 100 and 0 < rows['subscribe_raw'][1] < 100
