@@ -281,7 +281,7 @@ def test_serialized_clouds_read_and_write_as_rclpy_does():
     assert cv.cloud_from_msg(ok_view, fields=('phi',))['phi'].tolist() == [0.0] * 6
     # The readers refuse a view with the words they use for the message.
     for c in (odd, ok_view):
-        with pytest.raises(ValueError, match=r"fields\[w\]: expected one float64"):
+        with pytest.raises(ValueError, match=r'fields\[w\]: expected one float64'):
             cv.cloud_from_msg(c, fields=('w',))
     nan = bytearray(serialize_message(cv.cloud_to_msg({'x': [0.0, 1.0], 'phi': [2.0, 3.0]},
                                                       stamp=STAMP)))

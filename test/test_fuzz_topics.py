@@ -492,19 +492,17 @@ def test_guard_and_collision_inputs_of_the_path_controller_are_dropped(h):
     n = len(PATH1)
     good = {
         'robot1/move_reply': cloud(0, stopped=np.zeros(n)),
-        'robot1/proposal': cloud(0, x=PATH1[:, 0], y=PATH1[:, 1], round=np.zeros(n),
-                                 moving=np.ones(n), stopped=np.ones(n)),
         'robot1/guard': cloud(0, x=POIS[:, 0], y=POIS[:, 1], round=[0.0, 0.0],
-                              bad=[0.0, 0.0], active=[0.0, 0.0]),
+                              bad=[0.0, 0.0], active=[0.0, 0.0], moving=[1.0, 1.0],
+                              stopped=[1.0, 1.0]),
         'robot1/margin_gradient': cloud(0, x=PATH1[:, 0], y=PATH1[:, 1], dS_dx=np.ones(n),
                                         dS_dy=np.ones(n)),
     }
     expected = {}
+    # The proposals are not among its inputs: the verdicts carry the team's flags.
+    assert not [t for t, _ in node._inputs if t.endswith('proposal')]
     for topic, msg in good.items():
-        # The path controller reads only round/moving/stopped of a proposal (the moved
-        # path is its own): its size does not matter to it.
-        flags = {'sized': topic != 'robot1/proposal'}
-        bad = list(variants(msg, rng, flags))
+        bad = list(variants(msg, rng, {'sized': True}))
         pub = h.pub(PointCloud2, topic)
         for _, m in bad:
             pub.publish(m)

@@ -164,14 +164,10 @@ class PathControllerNode(InfopathNode):
             self.pois = np.asarray(c.pois, dtype=float).reshape(-1, 2)
             self.pub_proposal = self.create_publisher(PointCloud2, 'proposal', STATE)
             for j in range(1, c.n_robots + 1):
-                self.subscribe(PointCloud2, self.robot_topic(j, 'proposal'), STATE,
-                               lambda msg, j=j: (self.step_of(msg), _proposal(msg, j)),
-                               lambda msg, v, j=j: self._on_guard_msg('prop', j, v))
                 self.subscribe(PointCloud2, self.robot_topic(j, 'guard'), STATE,
-                               lambda msg, j=j: (self.step_of(msg), cv.cloud_from_msg(
-                                   msg, fields=('round', 'bad', 'active'),
-                                   n=len(self.pois), field=f'robot{j}/guard')),
-                               lambda msg, v, j=j: self._on_guard_msg('verdict', j, v))
+                               lambda msg, j=j: (self.step_of(msg), _verdict(
+                                   msg, len(self.pois), f'robot{j}/guard')),
+                               lambda msg, v, j=j: self._on_verdict(j, v))
         for j in range(1, c.n_robots + 1):
             self.subscribe(PointCloud2, self.robot_topic(j, 'progress'), STATE,
                            lambda msg, j=j: (self.step_of(msg), cv.cloud_from_msg(
@@ -398,9 +394,9 @@ class PathControllerNode(InfopathNode):
              'stopped': np.full(n, float(g['stopped']))},
             stamp=cv.stamp_of_step(g['k'], epoch_s=c.epoch_s, dt=c.dt)))
 
-    def _on_guard_msg(self, kind, j, value):
+    def _on_verdict(self, j, value):
         k, d = value
-        self.guard_store.put(f'{kind}{j}:{int(d["round"][0])}', k, d)
+        self.guard_store.put(f'verdict{j}:{int(d["round"][0])}', k, d)
         self._guard_check()
 
     def _guard_check(self):
@@ -409,29 +405,30 @@ class PathControllerNode(InfopathNode):
 
         Round ``i``: every path controller proposes its moved path (with whether any of its
         waypoints still moves and whether it stopped one in round ``i - 1``), every
-        persistent node answers whether its ``S_hat`` would drop and which POIs are then
-        active. With all answers every controller takes the same decision the simulator
+        persistent node answers whether its ``S_hat`` would drop, which POIs are then
+        active, and the team's flags of the proposals it checked (any waypoint moving, any
+        stopped). With all answers every controller takes the same decision the simulator
         takes for the whole team: accept (nobody's margin drops), stop the waypoints near
         the active POIs of the robots whose margin drops and propose again, or - no POI to
-        blame, nothing stopped, three rounds used - stop every waypoint.
+        blame, nothing stopped, three rounds used - stop every waypoint. Every verdict
+        of a round was formed from the same proposals, so the flags are read from all of
+        them (any).
         """
         c = self.cfg
         while self.guarding is not None:
             g = self.guarding
             k, i = g['k'], g['round']
             robots = range(1, c.n_robots + 1)
-            names = [f'prop{j}:{i}' for j in robots] + [f'verdict{j}:{i}' for j in robots]
+            names = [f'verdict{j}:{i}' for j in robots]
             missing = self.guard_store.missing(k, names)
             if missing:
-                self.waiting(k, [f'robot{n[4:].split(":")[0]}/proposal' if n.startswith('prop')
-                                 else f'robot{n[7:].split(":")[0]}/guard' for n in missing])
+                self.waiting(k, [f'robot{n[7:].split(":")[0]}/guard' for n in missing])
                 return
             self.waiting(k, [])
-            props = [self.guard_store.get(f'prop{j}:{i}', k) for j in robots]
             verdicts = [self.guard_store.get(f'verdict{j}:{i}', k) for j in robots]
             u = g['u']
-            any_moving = any(p['moving'][0] > 0 for p in props)
-            any_stopped = i == 0 or any(p['stopped'][0] > 0 for p in props)
+            any_moving = any(v['moving'][0] > 0 for v in verdicts)
+            any_stopped = any(v['stopped'][0] > 0 for v in verdicts)
             decision = None
             if not any_moving:
                 decision = 'accept'              # nothing moves: u is 0 already
@@ -538,17 +535,15 @@ def _segments_near(old, new, points, radius, nxt, prv):
     return near
 
 
-def _proposal(msg, j):
+def _verdict(msg, m, field):
     """
-    Read robot ``j``'s guard proposal: its ``round, moving, stopped`` (one value each).
+    Read a persistent node's guard verdict.
 
-    Its size does not matter here (only the flags are read, the moved path is the
-    robot's own), but a proposal must have a point to carry them.
+    Per POI ``active``; ``round``, ``bad`` and the team's flags ``moving``, ``stopped``
+    (the same in every row; the first is used).
     """
-    d = cv.cloud_from_msg(msg, fields=('round', 'moving', 'stopped'), field=f'robot{j}/proposal')
-    if len(d['round']) == 0:
-        raise ValueError(f'robot{j}/proposal: expected >= 1 point (the flags), got 0')
-    return d
+    return cv.cloud_from_msg(msg, fields=('round', 'bad', 'active', 'moving', 'stopped'),
+                             n=m, field=field)
 
 
 def _topic_of(name):

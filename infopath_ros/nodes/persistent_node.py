@@ -36,9 +36,12 @@ Margin guard (``guard``, the simulator's ``Team._guard``): in a shaping step the
 controllers publish their proposed moved paths (``proposal``, rounds 0..2); this node
 re-solves its LP on all proposals with the estimate of its last solve and publishes
 ``guard`` (PointCloud2 at the POIs: ``active`` - the POIs active in the new solution - and
-in every row ``bad`` (1 if ``S_hat_r`` would drop) and ``round``). The path controllers
-stop the waypoints near the POIs of the bad robots and propose again (see
-``path_controller_node``).
+in every row ``bad`` (1 if ``S_hat_r`` would drop), ``round``, and the team's flags of the
+round's proposals, ``moving`` (1 if any waypoint of the team still moves) and ``stopped``
+(1 in round 0, or if a controller stopped a waypoint in the round before)). The path
+controllers decide from the verdicts alone (the flags spare each of them reading every
+robot's proposal: N² deliveries a round), stop the waypoints near the POIs of the bad
+robots and propose again (see ``path_controller_node``).
 
 Sizes (SPEC is silent; decision): this robot's path has the waypoints of
 ``initial_path``; another robot's path keeps those of the first path of it the node
@@ -279,9 +282,11 @@ class PersistentNode(InfopathNode):
                 bad = 1.0
                 act = tp.profiles[self.r - 1].active_pois
                 active[np.asarray(act, dtype=int)] = 1.0
+        m = len(self.pois)
         self.pub_guard.publish(cv.cloud_to_bytes(
             {'x': self.pois[:, 0], 'y': self.pois[:, 1], 'active': active,
-             'bad': np.full(len(self.pois), bad), 'round': np.full(len(self.pois), rnd)},
+             'bad': np.full(m, bad), 'round': np.full(m, rnd),
+             'moving': np.full(m, float(moving)), 'stopped': np.full(m, float(stopped))},
             stamp=cv.stamp_of_step(k, epoch_s=c.epoch_s, dt=c.dt)))
         self.guard_store.prune(k)
 
