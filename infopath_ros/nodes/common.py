@@ -536,13 +536,14 @@ class InfopathNode(Node):
     def _on_restore(self, msg):
         try:
             with np.load(io.BytesIO(bytes(msg.data)), allow_pickle=False) as z:
+                # The mission echoes every checkpoint back: read k alone for those.
+                k = int(z['k'])
+                if k <= self.k:
+                    return          # our own newest checkpoint, or one we are past
                 state = {name: z[name] for name in z.files}
-            k = int(state['k'])
         except (ValueError, OSError, KeyError, EOFError, zipfile.BadZipFile) as exc:
             self.reject('~/restore', ValueError(f'restore: not a checkpoint ({exc})'))
             return
-        if k <= self.k:
-            return                  # our own newest checkpoint, or one we are past
         mine = self.checkpoint_state()
         odd = sorted(set(state) - {'k'} ^ set(mine)) + sorted(
             n for n in mine if n in state and np.shape(state[n]) != np.shape(mine[n]))
