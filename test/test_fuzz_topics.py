@@ -228,7 +228,6 @@ def _adaptation_inputs(k):
         ('robot1/adaptation_b', basis_cloud(k, np.array([0.5, -0.2, 0.0, 0.1]) * (k + 1),
                                             'b', CENTRES), {}),
         ('robot1/progress', progress_msg(k, 0), {}),
-        ('robot2/progress', progress_msg(k, 0), {}),
         ('robot2/estimate', basis_cloud(k, [1.0, 0.0, 2.0 + k, 0.5], 'a_hat', CENTRES),
          {'extra': [('negative estimate', _negative(2))]}),
         ('robot2/mocap/pose', cv.pose_to_msg([0.4, 0.5 + 0.01 * k], stamp=stamp(k)),

@@ -337,14 +337,14 @@ def test_a_malformed_or_old_checkpoint_is_not_taken(h):
     assert h.wait(lambda: node.drops.get('~/restore', (0,))[0] == 2)
     buf = io.BytesIO()
     np.savez(buf, k=np.int64(0), a_hat=np.full(4, 7.0), Lam=np.eye(4), lam=np.ones(4),
-             param_err=np.float64(0), shaping=np.bool_(False))
+             param_err=np.float64(0), learned=np.bool_(False))
     pub.publish(UInt8MultiArray(data=buf.getvalue()))
     h.spin_for(0.3)
     assert node.restored_from is None and not np.any(node.a_hat == 7.0)
     # Another basis (9 functions, not 4): refused, not taken.
     buf = io.BytesIO()
     np.savez(buf, k=np.int64(40), a_hat=np.full(9, 7.0), Lam=np.eye(9), lam=np.ones(9),
-             param_err=np.float64(0), shaping=np.bool_(False))
+             param_err=np.float64(0), learned=np.bool_(False))
     pub.publish(UInt8MultiArray(data=buf.getvalue()))
     assert h.wait(lambda: node.drops.get('~/restore', (0,))[0] == 3)
     assert node.restored_from is None and node.k == 0 and 'a_hat' in node.drops['~/restore'][1]
@@ -530,6 +530,33 @@ def test_adaptation_step_matches_the_semi_implicit_law(h):
     rhs = ginv * np.array(a0) / DT + gamma * lam - b + zeta * l_const * a_nb
     np.testing.assert_allclose(got, np.maximum(np.linalg.solve(A, rhs), 0.0), rtol=1e-12,
                                atol=1e-14)
+
+
+def test_adaptation_weighs_data_by_its_own_laps_alone(h):
+    """Its robot has flown its lap, robot 2 has not: w_r = 0, without robot 2's progress."""
+    gamma, w, zeta, l_const = 50.0, 3.0, 2.0, 1.5
+    Gamma, a0 = [1.0, 2.0, 0.5, 1.0], [0.1, 0.2, 0.3, 0.4]
+    node = h.start(AdaptationNode, 'robot1', **BASIS, robot=1, n_robots=2, gamma=gamma,
+                   Gamma=Gamma, w=w, zeta=zeta, l_const=l_const, a_hat_init=a0,
+                   learning_laps=1)
+    assert [t for t, _ in node._inputs if t.endswith('progress')] == ['progress']
+    est = h.sub(PointCloud2, 'robot1/estimate')
+    K, centres = basis_formula([0.3, 0.6])
+    b = np.array([0.5, -0.2, 0.0, 0.1])
+    a_nb = np.array([1.0, 0.0, 2.0, 0.5])
+    h.pub(PointCloud2, 'robot1/measurement').publish(
+        cv.cloud_to_msg({'x': [0.3], 'y': [0.6], 'phi': [7.0]}, stamp=stamp(0)))
+    h.pub(PointCloud2, 'robot1/adaptation_b').publish(basis_cloud(0, b, 'b', centres))
+    h.pub(PointCloud2, 'robot1/progress').publish(progress_msg(0, 1))
+    h.pub(PointCloud2, 'robot2/estimate').publish(basis_cloud(0, a_nb, 'a_hat', centres))
+    assert h.wait(lambda: 1 in steps_of(est))
+    got = cv.cloud_from_msg(est[-1], fields=('a_hat',))['a_hat']
+    ginv = 1.0 / np.array(Gamma)                   # the law with w_r = 0: no data term
+    A = np.diag(ginv / DT + zeta * l_const)
+    rhs = ginv * np.array(a0) / DT - b + zeta * l_const * a_nb
+    np.testing.assert_allclose(got, np.maximum(np.linalg.solve(A, rhs), 0.0), rtol=1e-12,
+                               atol=1e-14)
+    assert node.learned and np.all(node.Lam == 0.0)
 
 
 def test_adaptation_drops_bad_input_and_holds(h):

@@ -19,8 +19,11 @@ Step ``k`` (the order of ``core.engine.Team.step``, one robot's share):
 
 1. the point measurement ``phi(p_r)`` of step ``k`` (``measurement``: where and what) adds
    ``w_r dt K K^T`` and ``w_r dt K phi`` to ``Lambda_r``, ``lambda_r`` (4.11)-(4.12);
-   ``w_r = w`` while the team learns and this robot has flown fewer than
-   ``learning_laps`` laps, else 0 (the phase comes from every robot's ``progress``);
+   ``w_r = w`` while this robot has flown fewer than ``learning_laps`` laps (its own
+   ``progress``), else 0. Decision: the team's phase is not read. Shaping begins only
+   once every robot has flown its laps (SPEC §8, ``sim.runner``), so the simulator's
+   "learning and fewer laps" is "fewer laps" alone, and the other robots' progress
+   would cost N - 1 deliveries per robot and step (90 a step on ch. 5) for nothing;
 2. the consensus weights ``l_rr'`` (4.16) from the robots' positions of step ``k`` (own:
    the measurement's position; others: their ``mocap/pose``), or ``l_const`` for every
    pair when ``D_max = 0`` (the thesis's "very large" D_max). With ``D_max = 0`` (a
@@ -37,7 +40,8 @@ Step ``k`` (the order of ``core.engine.Team.step``, one robot's share):
 
 Only neighbours with ``l_rr' > 0`` are waited for. Inputs that do not arrive hold the
 estimate (diagnostics STALE after ``stale_timeout_s``). Checkpoint (``nodes.common``):
-``a_hat``, ``Lambda``, ``lambda``, the parameter-error integral and the phase.
+``a_hat``, ``Lambda``, ``lambda``, the parameter-error integral and whether this robot
+has flown its learning laps.
 """
 
 from geometry_msgs.msg import PoseStamped
@@ -84,7 +88,7 @@ class AdaptationNode(InfopathNode):
         self.lam = np.zeros(m)
         self.param_err = 0.0
         self.k = 0
-        self.shaping = False
+        self.learned = False               # this robot has flown its learning laps
         self.store = StepStore()
         # The neighbours' poses, only where the weights use positions (a finite D_max).
         self.poses = ({j: PoseHistory() for j in range(1, c.n_robots + 1) if j != self.r}
@@ -101,12 +105,11 @@ class AdaptationNode(InfopathNode):
                        lambda msg: (self.step_of(msg), basis_values(
                            msg, self.basis.centres, 'b', 'adaptation_b')),
                        lambda msg, v: self._put('b', v))
+        self.subscribe(PointCloud2, 'progress', STATE,
+                       lambda msg: (self.step_of(msg), cv.cloud_from_msg(
+                           msg, fields=('laps',), n=1, field='progress')['laps'][0]),
+                       lambda msg, v: self._put('laps', v))
         for j in range(1, c.n_robots + 1):
-            self.subscribe(PointCloud2, self.robot_topic(j, 'progress'), STATE,
-                           lambda msg, j=j: (self.step_of(msg), cv.cloud_from_msg(
-                               msg, fields=('laps',), n=1, field=f'robot{j}/progress')
-                               ['laps'][0]),
-                           lambda msg, v, j=j: self._put(f'laps{j}', v))
             if j == self.r:
                 continue
             self.subscribe(PointCloud2, self.robot_topic(j, 'estimate'), STATE,
@@ -124,14 +127,14 @@ class AdaptationNode(InfopathNode):
     def checkpoint_state(self):
         """Return the estimate and the integrals of step ``k`` (``nodes.common``)."""
         return {'a_hat': self.a_hat, 'Lam': self.Lam, 'lam': self.lam,
-                'param_err': np.float64(self.param_err), 'shaping': np.bool_(self.shaping)}
+                'param_err': np.float64(self.param_err), 'learned': np.bool_(self.learned)}
 
     def restore_state(self, state):
         """Take back a checkpoint, republish its estimate and compute on."""
         self.k = int(state['k'])
         self.a_hat, self.Lam, self.lam = state['a_hat'], state['Lam'], state['lam']
         self.param_err = float(state['param_err'])
-        self.shaping = bool(state['shaping'])
+        self.learned = bool(state['learned'])
         self._publish()
         self._try_step()
 
@@ -162,7 +165,7 @@ class AdaptationNode(InfopathNode):
         c = self.cfg
         while True:
             k = self.k
-            names = ['measurement', 'b'] + [f'laps{j}' for j in range(1, c.n_robots + 1)]
+            names = ['measurement', 'b', 'laps']
             missing = self.store.missing(k, names)
             pos = None
             if not missing:
@@ -217,10 +220,9 @@ class AdaptationNode(InfopathNode):
     def _step(self, k, pos, lw):
         c = self.cfg
         r = self.r
-        L = c.learning_laps
-        laps = np.array([self.store.get(f'laps{j}', k) for j in range(1, c.n_robots + 1)])
-        self.shaping = self.shaping or bool(np.all(laps >= L))
-        w_r = c.w if (not self.shaping and laps[r - 1] < L) else 0.0
+        learning = self.store.get('laps', k) < c.learning_laps
+        self.learned = self.learned or not learning
+        w_r = c.w if learning else 0.0
         meas = self.store.get('measurement', k)
         kv = self.basis.evaluate(np.array([[meas['x'][0], meas['y'][0]]]))
         phi = meas['phi']
@@ -252,7 +254,7 @@ class AdaptationNode(InfopathNode):
         self.pub.publish(cv.cloud_to_bytes({'x': self._xy['x'], 'y': self._xy['y'],
                                             'a_hat': self.a_hat}, stamp=stamp))
         self.note('step', self.k)
-        self.note('phase', 'shaping' if self.shaping else 'learning')
+        self.note('phase', 'learned' if self.learned else 'learning')
         self.note('param_error_integral', f'{self.param_err:.6g}')
 
 
