@@ -665,6 +665,27 @@ def test_path_controller_learning_then_shaping(h):
                                   cv.waypoints_from_msg(paths[-2]))
 
 
+def test_path_controller_reads_the_other_robots_progress_until_shaping_begins(h):
+    node = h.start(PathControllerNode, 'robot1', **BASIS, robot=1, n_robots=2,
+                   initial_path=SQUARE, learning_laps=1, shaping_steps=0)
+    paths = h.sub(PointCloud2, 'robot1/waypoints')
+    own, other = h.pub(PointCloud2, 'robot1/progress'), h.pub(PointCloud2, 'robot2/progress')
+    own.publish(progress_msg(0, 1))
+    h.spin_for(0.2)
+    assert steps_of(paths) == [0]                   # the phase needs robot 2's laps
+    other.publish(progress_msg(0, 0))
+    assert h.wait(lambda: 1 in steps_of(paths))     # robot 2 learns: still learning
+    assert node.shaping_start is None
+    own.publish(progress_msg(1, 1))
+    other.publish(progress_msg(1, 1))
+    assert h.wait(lambda: 2 in steps_of(paths)) and node.shaping_start == 1
+    # The phase is fixed now: robot 2's progress is no longer an input or awaited.
+    assert [t for t, _ in node._inputs if t.endswith('progress')] == ['progress']
+    for k in (2, 3):
+        own.publish(progress_msg(k, 1))
+    assert h.wait(lambda: 4 in steps_of(paths))
+
+
 def test_path_controller_drops_a_foreign_estimate(h):
     node = h.start(PathControllerNode, 'robot1', **BASIS, robot=1, n_robots=1,
                    initial_path=SQUARE, learning_laps=0, diagnostics_period_s=0.05)

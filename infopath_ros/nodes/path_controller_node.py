@@ -19,7 +19,8 @@ Step ``k`` (one robot's share of ``core.engine.Team.step``):
 
 * the phase: learning while some robot has flown fewer than ``learning_laps`` laps
   (every robot's ``progress`` of step ``k``), then ``shaping_steps`` path-shaping steps,
-  then done (the path stays);
+  then done (the path stays); from the first shaping step on, only this robot's
+  ``progress`` is read;
 * learning: the path stays; ``b = 0``;
 * shaping: the joint Voronoi partition (4.1) of *all* robots' waypoints of step ``k``
   (``core.partition.GridPartition``, updated incrementally), this robot's estimated cell
@@ -168,12 +169,15 @@ class PathControllerNode(InfopathNode):
                                lambda msg, j=j: (self.step_of(msg), _verdict(
                                    msg, len(self.pois), f'robot{j}/guard')),
                                lambda msg, v, j=j: self._on_verdict(j, v))
+        self._others_progress = []     # dropped once shaping begins (see _phase)
         for j in range(1, c.n_robots + 1):
-            self.subscribe(PointCloud2, self.robot_topic(j, 'progress'), STATE,
-                           lambda msg, j=j: (self.step_of(msg), cv.cloud_from_msg(
-                               msg, fields=('laps', 'target'), n=1,
-                               field=f'robot{j}/progress')),
-                           lambda msg, v, j=j: self._on_progress(j, v))
+            sub = self.subscribe(PointCloud2, self.robot_topic(j, 'progress'), STATE,
+                                 lambda msg, j=j: (self.step_of(msg), cv.cloud_from_msg(
+                                     msg, fields=('laps', 'target'), n=1,
+                                     field=f'robot{j}/progress')),
+                                 lambda msg, v, j=j: self._on_progress(j, v))
+            if j != self.r:
+                self._others_progress.append(sub)
             if j != self.r:
                 self.subscribe(PointCloud2, self.robot_topic(j, 'waypoints'), STATE,
                                lambda msg, j=j: (self.step_of(msg), cv.waypoints_from_msg(
@@ -216,6 +220,8 @@ class PathControllerNode(InfopathNode):
         self.path = state['path'].copy()
         start = int(state['shaping_start'])
         self.shaping_start = None if start < 0 else start
+        if self.shaping_start is not None:
+            self._drop_others_progress()
         self.switch = SwitchState(on=state['switch_on'].copy(), t_up=state['switch_t_up'].copy())
         self._moving_mask = state['moving_mask'].copy()
         self._last_path_k = int(state['last_path_k'])
@@ -262,16 +268,32 @@ class PathControllerNode(InfopathNode):
             if min(laps) < c.learning_laps:
                 return 'learning'
             self.shaping_start = k
+            self._drop_others_progress()
         return 'shaping' if k - self.shaping_start < c.shaping_steps else 'done'
+
+    def _drop_others_progress(self):
+        """
+        Unsubscribe from the other robots' progress once the phase is fixed.
+
+        Decision: after shaping begins the phase is a count of steps, and this node is
+        paced by its own robot's progress (which the lock step paces) and, while the
+        paths move, by every robot's waypoints; the others' progress would cost
+        N - 1 deliveries per step (90 a step on ch. 5) for nothing.
+        """
+        for sub in self._others_progress:
+            self.unsubscribe(sub)
+        self._others_progress = []
 
     def _try_step(self):
         c = self.cfg
         while self.guarding is None and self.colliding is None:
             k = self.k
-            # Everyone's progress of step k, in every phase: it gives the phase, and it
-            # paces this node with the team (without it, the 'done' phase would run
-            # ahead without bound).
-            missing = self.store.missing(k, [f'laps{j}' for j in range(1, c.n_robots + 1)])
+            # Everyone's progress of step k until shaping begins (it gives the phase),
+            # then this robot's: it paces this node with the team (without it, the
+            # 'done' phase would run ahead without bound).
+            laps = [f'laps{j}' for j in range(1, c.n_robots + 1)] \
+                if self.shaping_start is None else [f'laps{self.r}']
+            missing = self.store.missing(k, laps)
             phase = None if missing else self._phase(k)
             moves = phase == 'shaping' and (k - self.shaping_start) % c.shaping_every == 0
             if moves:
