@@ -392,10 +392,14 @@ def waypoints_to_msg(points, *, stamp, frame_id=FRAME):
     ~1.5 ms to deserialise a 44-pose ``nav_msgs/Path`` (a Python object per pose) and
     ~0.05 ms for this cloud, and every robot's path has half a dozen readers per step.
     """
+    return cloud_to_msg(_waypoint_columns(points), stamp=stamp, frame_id=frame_id)
+
+
+def _waypoint_columns(points):
     p = _finite(points, 'waypoints.points')
     if p.ndim != 2 or p.shape[1] != 2:
         raise ValueError(f'waypoints.points: expected an (n, 2) array, got shape {p.shape}')
-    return cloud_to_msg({'x': p[:, 0], 'y': p[:, 1]}, stamp=stamp, frame_id=frame_id)
+    return {'x': p[:, 0], 'y': p[:, 1]}
 
 
 def waypoints_from_msg(msg, *, n=None, frame_id=FRAME, field='waypoints', min_points=3):
@@ -487,6 +491,19 @@ def multiarray_to_array(msg, *, labels=None, shape=None, field='array'):
 
 # -- PointCloud2 --------------------------------------------------------------------------
 
+def _cloud_table(columns):
+    """Check the columns of a cloud; return their names and the ``(n, k)`` float table."""
+    names = list(columns)
+    if not names:
+        raise ValueError('cloud: needs at least one column')
+    cols = [_finite(np.asarray(columns[k], dtype=float).ravel(), f'cloud.{k}') for k in names]
+    n = len(cols[0])
+    for k, c in zip(names, cols):
+        if len(c) != n:
+            raise ValueError(f'cloud.{k}: expected {n} values like {names[0]!r}, got {len(c)}')
+    return names, (np.column_stack(cols) if n else np.zeros((0, len(names))))
+
+
 def cloud_to_msg(columns, *, stamp, frame_id=FRAME):
     """
     Build a ``sensor_msgs/PointCloud2`` with one ``float64`` field per column.
@@ -500,14 +517,8 @@ def cloud_to_msg(columns, *, stamp, frame_id=FRAME):
     frame_id : str
 
     """
-    names = list(columns)
-    if not names:
-        raise ValueError('cloud: needs at least one column')
-    cols = [_finite(np.asarray(columns[k], dtype=float).ravel(), f'cloud.{k}') for k in names]
-    n = len(cols[0])
-    for k, c in zip(names, cols):
-        if len(c) != n:
-            raise ValueError(f'cloud.{k}: expected {n} values like {names[0]!r}, got {len(c)}')
+    names, table = _cloud_table(columns)
+    n = len(table)
     msg = PointCloud2()
     msg.header.stamp = stamp
     msg.header.frame_id = frame_id
@@ -518,7 +529,6 @@ def cloud_to_msg(columns, *, stamp, frame_id=FRAME):
     msg.point_step = 8 * len(names)
     msg.row_step = msg.point_step * n
     msg.is_dense = True
-    table = np.column_stack(cols) if n else np.zeros((0, len(names)))
     msg.data = np.ascontiguousarray(table, dtype='<f8').tobytes()
     return msg
 
@@ -660,6 +670,8 @@ class PointCloud2Codec:
         self._u32 = struct.Struct('<I')
         self._head = struct.Struct('<iII')
         self._u32x3 = struct.Struct('<III')
+        self._stamp = struct.Struct('<iI')
+        self._u32x2 = struct.Struct('<II')
         self._field_tail = struct.Struct('<IB')
         self._prefix = {}
         probe = cloud_to_msg({'x': [1.5, -2.25, 3.0], 'phi': [0.125, 7.0, -1e-300]},
@@ -767,8 +779,8 @@ class PointCloud2Codec:
         head, block, step = prefix
         n = len(table)
         data = np.ascontiguousarray(table, dtype='<f8').tobytes()
-        return b''.join((b'\x00\x01\x00\x00', self._head.pack(sec, nanosec, 0)[:8], head,
-                         self._u32x3.pack(1, n, 0)[:8], block,
+        return b''.join((b'\x00\x01\x00\x00', self._stamp.pack(sec, nanosec), head,
+                         self._u32x2.pack(1, n), block,
                          self._u32x3.pack(step, step * n, len(data)), data, b'\x01'))
 
 
@@ -804,24 +816,13 @@ def cloud_to_bytes(columns, *, stamp, frame_id=FRAME):
     if not codec.ok:
         from rclpy.serialization import serialize_message
         return serialize_message(cloud_to_msg(columns, stamp=stamp, frame_id=frame_id))
-    names = list(columns)
-    if not names:
-        raise ValueError('cloud: needs at least one column')
-    cols = [_finite(np.asarray(columns[k], dtype=float).ravel(), f'cloud.{k}') for k in names]
-    n = len(cols[0])
-    for k, c in zip(names, cols):
-        if len(c) != n:
-            raise ValueError(f'cloud.{k}: expected {n} values like {names[0]!r}, got {len(c)}')
-    table = np.column_stack(cols) if n else np.zeros((0, len(names)))
+    names, table = _cloud_table(columns)
     return codec.encode(names, table, int(stamp.sec), int(stamp.nanosec), frame_id)
 
 
 def waypoints_to_bytes(points, *, stamp, frame_id=FRAME):
     """Serialize what :func:`waypoints_to_msg` builds; return ``bytes``."""
-    p = _finite(points, 'waypoints.points')
-    if p.ndim != 2 or p.shape[1] != 2:
-        raise ValueError(f'waypoints.points: expected an (n, 2) array, got shape {p.shape}')
-    return cloud_to_bytes({'x': p[:, 0], 'y': p[:, 1]}, stamp=stamp, frame_id=frame_id)
+    return cloud_to_bytes(_waypoint_columns(points), stamp=stamp, frame_id=frame_id)
 
 
 # -- collision zones ----------------------------------------------------------------------

@@ -178,7 +178,6 @@ class PathControllerNode(InfopathNode):
                                  lambda msg, v, j=j: self._on_progress(j, v))
             if j != self.r:
                 self._others_progress.append(sub)
-            if j != self.r:
                 self.subscribe(PointCloud2, self.robot_topic(j, 'waypoints'), STATE,
                                lambda msg, j=j: (self.step_of(msg), cv.waypoints_from_msg(
                                    msg, field=f'robot{j}/waypoints')),
