@@ -30,7 +30,8 @@ Named QoS profiles: every publisher and subscription of the package takes one of
   *every* step, also when it starts after the first one was sent: with depth 1 a
   publisher one step ahead would overwrite the step its consumer still waits for. The
   lock step lets no publisher lead its consumers by more than a few steps; observers
-  outside the loop (``mission``) get 100 steps (1 s at 100 Hz) of slack. (Reliable
+  outside the loop (``mission``) read it with :data:`TRACK` (a 1000-deep queue of
+  their own; what a new reader gets back is the writer's 100). (Reliable
   keep-last does not make a writer wait for a slow reader: what falls out of the
   history before it is read is lost.)
 

@@ -767,6 +767,16 @@ def test_mission_phases_summary_and_end(h, tmp_path):
     assert s['min_distance_m'] == pytest.approx(0.5) and s['safety_violations'] == 5
 
 
+def test_mission_keeps_1000_steps_of_what_its_final_state_needs(h):
+    """A starved mission must not lose the final step from its own readers' queues."""
+    node = h.start(MissionNode, n_robots=2, learning_laps=1, shaping_steps=1,
+                   persistent=True, rho=[0.1, 0.1], c=[50.0, 50.0], safety_radii=[0.3])
+    node._subscribe_final()
+    depth = {t.split('/')[-1]: s.qos_profile.depth for t, s in node._inputs}
+    for name in ('waypoints', 'estimate', 'speed_profile', 'accumulation', 'progress'):
+        assert depth[name] == 1000, (name, depth)
+
+
 def test_mission_skips_lost_steps_instead_of_waiting_for_ever(h, tmp_path):
     """
     A step that fell out of a publisher's history (a later one arrived) is skipped, counted.

@@ -85,10 +85,16 @@ def test_accumulation_is_integrated_and_bounded_once_stable(ch3):
     z_max = _series(ch3, 'Z_max')
     z_mean = _series(ch3, 'Z_mean')
     assert np.all(z_mean <= z_max + 1e-12) and np.all(z_mean >= 0)
-    # Stable at the end: over the last 150 steps the peak does not grow.
+    # Stable at the end: the peak does not grow. Z_max rises and falls with every lap
+    # (0.94 s, 94 steps, at the end), so compare the peaks of two windows longer than a
+    # lap, not two instants: Z_max[-1] against Z_max[-150] only compares two phases of
+    # the lap (on 2026-12-22, another machine's rounding moved them: 25.5 against 24.4,
+    # with window peaks 31.2 against 36.9).
     true = _series(ch3, 'margin_true')
     assert true[-150:].min() > 0
-    assert z_max[-1] <= z_max[-150] + 1e-9
+    period_steps = ch3['robots'][0]['period'] / ch3['scenario']['dt']
+    assert 150 > period_steps
+    assert z_max[-150:].max() <= z_max[-300:-150].max() + 1e-9
     assert len(ch3['Z_final']) == len(ch3['pois'])
 
 

@@ -69,7 +69,7 @@ from std_msgs.msg import Float64, Float64MultiArray, String, UInt8MultiArray
 
 from .common import floats, InfopathNode, OK, Param, run_node, StepStore
 from .. import conversions as cv
-from ..qos import COMMAND, LATCHED, SENSOR, STATE, TRACK
+from ..qos import COMMAND, LATCHED, SENSOR, TRACK
 
 
 def _relative_topic(name):
@@ -212,12 +212,12 @@ class MissionNode(InfopathNode):
             self.pub_margins = self.create_publisher(Float64MultiArray, 'margins', LATCHED)
             self.pub_margin_true = self.create_publisher(Float64, 'margin_true', LATCHED)
             for j in range(1, self.N + 1):
-                self.subscribe(PointCloud2, self.robot_topic(j, 'speed_profile'), STATE,
+                self.subscribe(PointCloud2, self.robot_topic(j, 'speed_profile'), TRACK,
                                lambda m, j=j: (self.step_of(m), _cloud(
                                    m, ('x', 'y', 'speed', 'S_hat'),
                                    f'robot{j}/speed_profile', min_points=3)),
                                lambda m, v, j=j: self._on_profile(j, v))
-            self.subscribe(PointCloud2, 'accumulation', STATE,
+            self.subscribe(PointCloud2, 'accumulation', TRACK,
                            lambda m: (self.step_of(m), _cloud(
                                m, ('x', 'y', 'phi', 'Z'), 'accumulation', min_points=1)),
                            lambda m, v: self._keep(self.accum, 0, v))
@@ -245,17 +245,20 @@ class MissionNode(InfopathNode):
 
         They are only needed at the final step, and transient-local history (100 steps)
         brings the recent ones on subscription; reading every step of them from the start
-        would cost the most expensive deserialisations of the graph for nothing.
+        would cost the most expensive deserialisations of the graph for nothing. The
+        readers keep 1000 steps (``TRACK``; the writers' 100 is what a new reader gets
+        back): a CI run lost the final step when the mission, starved for more than 100
+        steps of a 68-steps-a-second graph, found it pushed out of its own 100-deep queue.
         """
         if self.final_subs:
             return
         self.final_subs = True
         for j in range(1, self.N + 1):
-            self.subscribe(PointCloud2, self.robot_topic(j, 'waypoints'), STATE,
+            self.subscribe(PointCloud2, self.robot_topic(j, 'waypoints'), TRACK,
                            lambda m, j=j: (self.step_of(m), cv.waypoints_from_msg(
                                m, field=f'robot{j}/waypoints')),
                            lambda m, v, j=j: self._keep(self.paths, j, v))
-            self.subscribe(PointCloud2, self.robot_topic(j, 'estimate'), STATE,
+            self.subscribe(PointCloud2, self.robot_topic(j, 'estimate'), TRACK,
                            lambda m, j=j: (self.step_of(m), _cloud(
                                m, ('a_hat',), f'robot{j}/estimate', min_points=1)['a_hat']),
                            lambda m, v, j=j: self._keep(self.estimates, j, v))
