@@ -690,8 +690,8 @@ class PointCloud2Codec:
         except Exception:                           # noqa: BLE001 (any failure: not ok)
             self.ok = False
             return
-        self.ok = (len(mine) == len(ref) and _same_cloud(view, probe)
-                   and _same_cloud(back, probe))
+        self.ok = (len(mine) == len(ref) and _cloud_attrs(view) == _cloud_attrs(probe)
+                   and _cloud_attrs(back) == _cloud_attrs(probe))
 
     def _align(self, pos):
         return pos + (-(pos - 4)) % 4
@@ -784,16 +784,13 @@ class PointCloud2Codec:
                          self._u32x3.pack(step, step * n, len(data)), data, b'\x01'))
 
 
-def _same_cloud(a, b):
-    """Whether two clouds (messages or views) agree in every attribute."""
-    fa = [(f.name, f.offset, f.datatype, f.count) for f in a.fields]
-    fb = [(f.name, f.offset, f.datatype, f.count) for f in b.fields]
-    return (fa == fb and int(a.header.stamp.sec) == int(b.header.stamp.sec)
-            and int(a.header.stamp.nanosec) == int(b.header.stamp.nanosec)
-            and a.header.frame_id == b.header.frame_id and a.height == b.height
-            and a.width == b.width and bool(a.is_bigendian) == bool(b.is_bigendian)
-            and a.point_step == b.point_step and a.row_step == b.row_step
-            and bytes(a.data) == bytes(b.data) and bool(a.is_dense) == bool(b.is_dense))
+def _cloud_attrs(c):
+    """Every attribute of a cloud (rclpy message or :class:`CloudView`), as plain values."""
+    return (int(c.header.stamp.sec), int(c.header.stamp.nanosec), c.header.frame_id,
+            int(c.height), int(c.width),
+            [(f.name, int(f.offset), int(f.datatype), int(f.count)) for f in c.fields],
+            bool(c.is_bigendian), int(c.point_step), int(c.row_step), bytes(c.data),
+            bool(c.is_dense))
 
 
 _CODEC = []

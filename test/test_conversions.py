@@ -229,15 +229,6 @@ def test_a_serialized_pose_reads_as_the_message_does():
         rclpy.try_shutdown()
 
 
-def _cloud_attrs(c):
-    """Every attribute of a cloud (rclpy message or CloudView), as plain values."""
-    return (int(c.header.stamp.sec), int(c.header.stamp.nanosec), c.header.frame_id,
-            int(c.height), int(c.width),
-            [(f.name, int(f.offset), int(f.datatype), int(f.count)) for f in c.fields],
-            bool(c.is_bigendian), int(c.point_step), int(c.row_step), bytes(c.data),
-            bool(c.is_dense))
-
-
 def test_serialized_clouds_read_and_write_as_rclpy_does():
     from rclpy.serialization import deserialize_message, serialize_message
     from sensor_msgs.msg import PointCloud2
@@ -254,9 +245,9 @@ def test_serialized_clouds_read_and_write_as_rclpy_does():
         msg = cv.cloud_to_msg(cols, stamp=stamp, frame_id=frame)
         view = codec.decode(serialize_message(msg))
         assert isinstance(view, cv.CloudView)
-        assert _cloud_attrs(view) == _cloud_attrs(msg)
+        assert cv._cloud_attrs(view) == cv._cloud_attrs(msg)
         mine = cv.cloud_to_bytes(cols, stamp=stamp, frame_id=frame)
-        assert _cloud_attrs(deserialize_message(mine, PointCloud2)) == _cloud_attrs(msg)
+        assert cv._cloud_attrs(deserialize_message(mine, PointCloud2)) == cv._cloud_attrs(msg)
         want = list(cols)[::-1]
         got, ref = (cv.cloud_from_msg(c, fields=want, frame_id=frame) for c in (view, msg))
         for k in want:
@@ -274,7 +265,7 @@ def test_serialized_clouds_read_and_write_as_rclpy_does():
     odd.is_bigendian, odd.is_dense = True, False
     odd.data = bytes(rng.integers(0, 256, size=78, dtype=np.uint8))
     view = codec.decode(serialize_message(odd))
-    assert _cloud_attrs(view) == _cloud_attrs(odd)
+    assert cv._cloud_attrs(view) == cv._cloud_attrs(odd)
     odd.is_bigendian = False
     odd.data = bytes(13) * 6                      # finite values: 0.0 everywhere
     ok_view = codec.decode(serialize_message(odd))
@@ -295,8 +286,8 @@ def test_serialized_clouds_read_and_write_as_rclpy_does():
             codec.decode(junk)
     # Trailing bytes (a DDS sample's padding) are ignored, as rclpy ignores them.
     padded = good + b'\0' * 3
-    assert _cloud_attrs(codec.decode(padded)) == _cloud_attrs(
-        deserialize_message(padded, PointCloud2)) == _cloud_attrs(msg)
+    assert cv._cloud_attrs(codec.decode(padded)) == cv._cloud_attrs(
+        deserialize_message(padded, PointCloud2)) == cv._cloud_attrs(msg)
     # The writer refuses what cloud_to_msg refuses.
     with pytest.raises(ValueError, match=r'cloud\.phi\[0\]: must be finite'):
         cv.cloud_to_bytes({'phi': [math.inf]}, stamp=STAMP)

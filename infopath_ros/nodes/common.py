@@ -430,8 +430,10 @@ class InfopathNode(Node):
         deserialisation (where the codec's layout check failed, the message itself).
         """
         decode = None
-        if msg_type is PointCloud2 and not raw and cv.cloud_codec().ok:
-            decode, raw = cv.cloud_codec().decode, True
+        if msg_type is PointCloud2 and not raw:
+            codec = cv.cloud_codec()
+            if codec.ok:
+                decode, raw = codec.decode, True
 
         def callback(msg):
             try:
