@@ -12,20 +12,28 @@
 # See the License for the specific language governing permissions and
 # limitations under the License.
 
-"""Tests of the speed-profile LPs (SPEEDLP §2-§8, SPEC §6)."""
+"""Tests of the speed-profile LPs (SPEEDLP §2-§9, SPEC §6)."""
 
-from _fixtures import single_instance, two_instance
+import os
+
+from _fixtures import circle, single_instance, two_instance
 from infopath_ros.core.accumulation import simulate_profiles
 from infopath_ros.core.coverage import chord_lengths, covered_arcs
+from infopath_ros.core.engine import Team
 from infopath_ros.core.errors import ConfigError
+from infopath_ros.core.scenario import load_scenario
 from infopath_ros.core.speed_lp import (
-    LPStatus, margin_gradient, margin_of_profile, smooth_profile, solve_max_margin,
-    solve_min_peak, SpeedProfile, steady_state_peaks, team_profiles,
+    LPStatus, margin_gradient, margin_lower_bounds, margin_of_profile, smooth_profile,
+    solve_max_margin, solve_min_peak, SpeedProfile, steady_state_peaks, team_profiles,
+    WarmStart,
 )
 import numpy as np
 import osqp
 import pytest
 from scipy import sparse
+from scipy.optimize import linprog
+
+CONFIG = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), 'config')
 
 
 def _solve(inst, **kw):
@@ -405,7 +413,7 @@ def test_team_profiles_fly_own_component_of_own_estimate():
     team = team_profiles(inst['paths'], inst['pois'], est, inst['c'], 0.1, 0.1, 1.0,
                          with_gradient=True)
     for r in range(2):
-        own = _solve(dict(inst, phi=est[r]), with_gradient=True)
+        own = _solve(dict(inst, phi=est[r]), with_gradient=True, flown=True)
         np.testing.assert_allclose(team.speeds[r], own.speeds[r], rtol=1e-12)
         np.testing.assert_allclose(team.estimated_margins[r], own.margin, atol=1e-12)
         np.testing.assert_allclose(team.gradients[r], own.gradient.waypoints[r], atol=1e-12)
@@ -413,7 +421,7 @@ def test_team_profiles_fly_own_component_of_own_estimate():
     # With agreeing estimates the team flies the joint optimum.
     same = team_profiles(inst['paths'], inst['pois'], np.vstack([inst['phi']] * 2),
                          inst['c'], 0.1, 0.1, 1.0)
-    joint = _solve(inst)
+    joint = _solve(inst, flown=True)
     for r in range(2):
         np.testing.assert_allclose(same.speeds[r], joint.speeds[r], rtol=1e-12)
     flown = margin_of_profile(inst['paths'], same.speeds, inst['pois'], inst['phi'],
@@ -601,3 +609,198 @@ def test_team_profiles_share_one_solve_per_distinct_estimate():
     assert team.profiles[2] is not team.profiles[0]
     alone = solve_max_margin(paths, inst['pois'], rows[2], c, 0.1, 0.1, 1.0)
     assert team.profiles[2].margin == alone.margin
+
+
+# ---------------------------------------------------------------------------------------
+# Warm starts, the flown-profile rule and the guard's certificate (SPEEDLP §9)
+
+
+def _random_team(rng, n_robots=3, n_seg=16, m=20):
+    paths = [circle(rng.uniform(0.3, 0.7, 2), rng.uniform(0.15, 0.3), n_seg)
+             for _ in range(n_robots)]
+    pois = rng.uniform(0.1, 0.9, (m, 2))
+    phi = rng.uniform(0.2, 1.5, m)
+    c = rng.uniform(8.0, 14.0, n_robots)
+    return paths, pois, phi, c
+
+
+def _two_stage_by_linprog(paths, pois, phi, c, rho, v_min, v_max):
+    """Solve the flown rule independently: scipy linprog on the y-form of SPEEDLP §5.1."""
+    from infopath_ros.core.coverage import chord_pairs
+    n = len(paths)
+    p0 = np.concatenate(paths)
+    p1 = np.concatenate([np.roll(p, -1, axis=0) for p in paths])
+    robot = np.repeat(np.arange(n), [len(p) for p in paths])
+    J, m = len(p0), len(pois)
+    geom = chord_pairs(p0, p1, pois, np.full(J, rho))
+    cm = np.zeros((m, J))
+    np.add.at(cm, (geom.poi, geom.seg), c[robot[geom.seg]] * geom.length)
+    seg_len = np.hypot(*(p1 - p0).T)
+    a, b = 1.0 / v_max, 1.0 / v_min
+    # x = [y (J), t (n), S]
+    nv = J + n + 1
+    e = np.eye(J)
+    tcol = np.zeros((J, n))
+    tcol[np.arange(J), robot] = 1.0
+    a_ub = np.vstack([np.hstack([-cm, np.zeros((m, n)), np.ones((m, 1))]),
+                      np.hstack([-e, a * tcol, np.zeros((J, 1))]),
+                      np.hstack([e, -b * tcol, np.zeros((J, 1))])])
+    b_ub = np.concatenate([-phi, np.zeros(2 * J)])
+    a_eq = np.zeros((n, nv))
+    a_eq[robot, np.arange(J)] = seg_len
+    bounds = [(0, None)] * (J + n) + [(None, None)]
+    cost = np.zeros(nv)
+    cost[-1] = -1.0
+    first = linprog(cost, A_ub=a_ub, b_ub=b_ub, A_eq=a_eq, b_eq=np.ones(n), bounds=bounds,
+                    method='highs')
+    s_star = first.x[-1]
+    cost2 = np.concatenate([-cm.sum(axis=0), np.zeros(n + 1)])
+    bounds[-1] = (s_star - 1e-9, None)
+    second = linprog(cost2, A_ub=a_ub, b_ub=b_ub, A_eq=a_eq, b_eq=np.ones(n), bounds=bounds,
+                     method='highs')
+    return s_star, -second.fun
+
+
+def test_the_flown_profile_keeps_the_optimum_and_consumes_the_most():
+    """Rule of _solve_lps: margin S* to 1e-9, total consumption that of an independent LP."""
+    rng = np.random.default_rng(11)
+    for _ in range(6):
+        paths, pois, phi, c = _random_team(rng)
+        flown = solve_max_margin(paths, pois, phi, c, 0.1, 0.1, 1.0, flown=True)
+        vertex = solve_max_margin(paths, pois, phi, c, 0.1, 0.1, 1.0)
+        s_star, most = _two_stage_by_linprog(paths, pois, phi, c, 0.1, 0.1, 1.0)
+        assert abs(flown.margin - s_star) <= 1e-9 * max(1.0, abs(s_star))
+        assert flown.margin == vertex.margin
+        flown_margin = margin_of_profile(paths, flown.speeds, pois, phi, c, 0.1).margin
+        assert flown_margin >= s_star - 1e-8
+
+        def consumed(prof):
+            tau = margin_of_profile(paths, prof.speeds, pois, phi, c, 0.1).tau
+            return float(np.sum(c[:, None] * tau / prof.periods[:, None]))
+        # The rule maximises sum_i sum_r c_ri tau_ri / T_r over the optimal face (up to
+        # its 1e-6 tie-break); the first stage's vertex never consumes more.
+        assert consumed(flown) == pytest.approx(most, rel=1e-5)
+        assert consumed(vertex) <= consumed(flown) * (1 + 1e-5)
+
+
+def test_warm_starts_return_the_cold_optimum_as_the_lp_changes():
+    """
+    SPEEDLP §9.1: a solve from the last basis returns the cold solve's optimum.
+
+    Along a random walk of the estimate (learning: only the right-hand side moves) and of
+    the waypoints (shaping: the matrix moves): the value to 1e-9, the active POIs (the
+    dual) exactly, the flown profile to 1e-7 m/s (the rule leaves no freedom but the
+    solver's tolerances), and fewer simplex iterations than the cold solves.
+    """
+    rng = np.random.default_rng(5)
+    paths, pois, phi, c = _random_team(rng)
+    est = np.vstack([phi * rng.uniform(0.8, 1.2, phi.size) for _ in paths])
+    warm, cold_count = WarmStart(), WarmStart()
+    for step in range(40):
+        est = np.abs(est + rng.normal(0, 2e-3, est.shape))
+        if step >= 20:
+            paths = [p + rng.normal(0, 5e-4, p.shape) for p in paths]
+        w = team_profiles(paths, pois, est, c, 0.1, 0.1, 1.0, with_gradient=True, warm=warm)
+        k = team_profiles(paths, pois, est, c, 0.1, 0.1, 1.0, with_gradient=True,
+                          warm=cold_count if step == 0 else None)
+        ref = team_profiles(paths, pois, est, c, 0.1, 0.1, 1.0, warm=WarmStart())
+        np.testing.assert_allclose(w.estimated_margins, k.estimated_margins, rtol=0, atol=1e-9)
+        for r in range(len(paths)):
+            np.testing.assert_array_equal(w.profiles[r].active_pois, k.profiles[r].active_pois)
+            np.testing.assert_allclose(w.speeds[r], k.speeds[r], rtol=0, atol=1e-7)
+            np.testing.assert_allclose(w.gradients[r], k.gradients[r], rtol=0, atol=1e-6)
+        assert ref.estimated_margins.tolist() == k.estimated_margins.tolist()
+    assert warm.warm == 39 * len(paths) and warm.cold == len(paths)
+    per_warm = (warm.iterations - cold_count.iterations) / (39 * len(paths))
+    assert per_warm < 0.8 * cold_count.iterations / len(paths)
+
+
+def test_a_warm_store_starts_cold_when_the_lp_changes_shape():
+    """Another kept-POI set or another number of segments: no basis of the wrong shape."""
+    rng = np.random.default_rng(2)
+    paths, pois, phi, c = _random_team(rng, n_robots=1)
+    warm = WarmStart()
+    solve_max_margin(paths, pois, phi, c, 0.1, 0.1, 1.0, warm=warm)
+    phi2 = phi.copy()
+    phi2[0] = 0.0                                  # one POI fewer is kept
+    prof = solve_max_margin(paths, pois, phi2, c, 0.1, 0.1, 1.0, warm=warm)
+    assert warm.cold == 2 and warm.warm == 0
+    again = solve_max_margin(paths, pois, phi2, c, 0.1, 0.1, 1.0, warm=warm)
+    assert warm.warm == 1 and abs(again.margin - prof.margin) <= 1e-12
+    warm.clear()
+    solve_max_margin(paths, pois, phi2, c, 0.1, 0.1, 1.0, warm=warm)
+    assert warm.cold == 3
+
+
+def test_the_guard_certificate_bounds_the_moved_optimum_from_below():
+    """SPEEDLP §9.2: the last profile on moved paths never claims more than the moved LP."""
+    rng = np.random.default_rng(9)
+    held = 0
+    for _ in range(5):
+        paths, pois, phi, c = _random_team(rng)
+        est = np.vstack([phi * rng.uniform(0.8, 1.2, phi.size) for _ in paths])
+        tp = team_profiles(paths, pois, est, c, 0.1, 0.1, 1.0)
+        same = margin_lower_bounds(paths, tp.profiles, pois, est, c, 0.1)
+        # On the paths it was solved on, the flown profile reaches its optimum.
+        np.testing.assert_allclose(same, tp.estimated_margins, rtol=0, atol=1e-8)
+        for scale in (1e-4, 1e-3, 1e-2):
+            moved = [p + rng.normal(0, scale, p.shape) for p in paths]
+            lb = margin_lower_bounds(moved, tp.profiles, pois, est, c, 0.1)
+            opt = team_profiles(moved, pois, est, c, 0.1, 0.1, 1.0).estimated_margins
+            assert np.all(lb <= opt + 1e-9)
+            held += int(np.sum(lb >= tp.estimated_margins - 1e-9))
+    assert held > 0          # the certificate does answer some moves
+
+
+def test_the_guard_decides_as_the_lps_would_on_ch7():
+    """
+    The certificate and the warm guard give the verdicts of cold solves, step for step.
+
+    ch. 7 from shaping's first step: every guard round is recomputed with a cold LP for
+    every robot, and the set of moving waypoints after the guard must be the same.
+    """
+    sc = load_scenario(os.path.join(CONFIG, 'ch7_hardware.yaml'),
+                       overrides={'phases.learning_laps': 0})
+    team = Team(sc)
+    checked = 0
+    orig = team._guard
+
+    def guard(u, moving, **kw):
+        nonlocal checked
+        u_copy = u.copy()
+        got = orig(u, moving, **kw)
+        # The reference: the same rule with a cold LP in every round, no certificate.
+        ref_u, ref_moving = u_copy, moving.copy()
+        pc, dt = sc.persistent, sc.dt
+        finite = np.isfinite(team.S_hat)
+        s_hat = np.where(finite, team.S_hat, 0.0)
+        floor = np.where(finite, s_hat - 1e-9 * np.maximum(1.0, np.abs(s_hat)), -np.inf)
+        for _ in range(kw.get('rounds', 3)):
+            if not ref_moving.any():
+                break
+            new = sc.region.project(team.waypoints + dt * ref_u)
+            paths = [new[a:b] for a, b in zip(team.offsets[:-1], team.offsets[1:])]
+            tp = team_profiles(paths, pc.pois, team._ph, pc.c, pc.rho, pc.v_min, pc.v_max)
+            bad = ~(tp.estimated_margins >= floor)
+            if not bad.any():
+                break
+            worse = np.zeros(len(pc.pois), dtype=bool)
+            for r in np.flatnonzero(bad):
+                worse[tp.profiles[r].active_pois] = True
+            stop = team._segments_near(team.waypoints, new, pc.pois[worse],
+                                       float(pc.rho.max())) & ref_moving
+            if not worse.any() or not stop.any():
+                ref_moving[:] = False
+                break
+            ref_moving &= ~stop
+            ref_u[stop] = 0.0
+        else:
+            ref_moving[:] = False
+        np.testing.assert_array_equal(got, ref_moving)
+        checked += 1
+        return got
+
+    team._guard = guard
+    for _ in range(60):
+        team.step(shaping=True)
+    assert checked >= 50 and team.guard_certified > 0

@@ -36,7 +36,8 @@ from .accumulation import persistent_switch, SwitchState
 from .partition import GridPartition, QuadratureGrid
 from .paths import advance_along
 from .reshaping_zones import ReshapingArbiter
-from .speed_lp import margin_of_profile, smooth_profile, team_profiles
+from .speed_lp import (margin_lower_bounds, margin_of_profile, smooth_profile, team_profiles,
+                       WarmStart)
 
 
 #: Relative threshold on ``phi_hat`` below which a point is not of interest (see
@@ -332,6 +333,11 @@ class Team:
             self.margin_grad = np.zeros_like(self.waypoints)
             self.lp_failures = 0
             self.estimate_clipped = 0
+            # The flown profiles' LPs and the guard's trial LPs each start from the last
+            # basis of their own kind (speed_lp.WarmStart), as a persistent node does.
+            self._warm_profile = WarmStart()
+            self._warm_guard = WarmStart()
+            self.guard_certified = 0        # guard rounds answered by the bound, no LP
             self._update_profile()
         self._refresh_cells()
         # -- collision avoidance hook (issue 4, core/reshaping_zones.py) ------------------
@@ -378,7 +384,7 @@ class Team:
         ph, clipped = estimate_at_pois(self.a_hat, self.poi_basis, pc.c)
         self.estimate_clipped += int(clipped)
         tp = team_profiles(paths, pc.pois, ph, pc.c, pc.rho, pc.v_min, pc.v_max,
-                           with_gradient=pc.switching)
+                           with_gradient=pc.switching, warm=self._warm_profile)
         if not all(st == 0 for st in tp.status):
             self.lp_failures += 1
             return
@@ -532,17 +538,25 @@ class Team:
         """
         pc, dt = self.persistent, self.scenario.dt
         old = self.waypoints
+        finite = np.isfinite(self.S_hat)
+        # S_hat = +inf (nothing of interest yet) cannot be lowered by a move.
+        floor = np.where(finite, self.S_hat - 1e-9 * np.maximum(1.0, np.abs(
+            np.where(finite, self.S_hat, 0.0))), -np.inf)
         for _ in range(rounds):
             if not moving.any():
                 return moving
             new = self.scenario.region.project(old + dt * u)
             paths = [new[a:b] for a, b in zip(self.offsets[:-1], self.offsets[1:])]
-            tp = team_profiles(paths, pc.pois, self._ph, pc.c, pc.rho, pc.v_min, pc.v_max)
+            # SPEEDLP §9.2: each robot's last optimal profile flown on the moved paths is
+            # feasible there; if its margin stays above the floor, so does the optimum,
+            # and the solve would answer "no drop": the same verdict, without an LP.
+            if np.all(margin_lower_bounds(paths, self._lp.profiles, pc.pois, self._ph, pc.c,
+                                          pc.rho) >= floor):
+                self.guard_certified += 1
+                return moving
+            tp = team_profiles(paths, pc.pois, self._ph, pc.c, pc.rho, pc.v_min, pc.v_max,
+                               warm=self._warm_guard, flown=False)
             new_s = np.asarray(tp.estimated_margins, dtype=float)
-            finite = np.isfinite(self.S_hat)
-            # S_hat = +inf (nothing of interest yet) cannot be lowered by a move.
-            floor = np.where(finite, self.S_hat - 1e-9 * np.maximum(1.0, np.abs(
-                np.where(finite, self.S_hat, 0.0))), -np.inf)
             bad = ~(new_s >= floor)                    # NaN (a failed LP) counts as bad
             if not bad.any():
                 return moving

@@ -68,11 +68,13 @@ except ImportError:         # pragma: no cover - depends on the scipy build
 
 __all__ = [
     'LPStatus', 'MarginGradient', 'MarginReport', 'SmoothProfile', 'SpeedProfile',
-    'TeamProfiles', 'margin_gradient', 'margin_of_profile', 'smooth_profile',
+    'TeamProfiles', 'WarmStart', 'margin_gradient', 'margin_lower_bounds',
+    'margin_of_profile', 'smooth_profile',
     'solve_max_margin', 'solve_min_peak', 'steady_state_peaks', 'team_profiles',
 ]
 
 _ACTIVE_TOL = 1e-9
+_TIE_BREAK = 1e-6
 _USE_DIRECT_HIGHS = True
 
 
@@ -534,6 +536,54 @@ def _margin_from(team, geom, alpha, p, cc):
     return MarginReport(margin, s, tau, periods, kept, _uncovered(geom, kept))
 
 
+def margin_lower_bounds(paths, profiles, pois, phi_rows, c, rho):
+    """
+    Certify, without a solve, that moved paths keep each LP's optimum above a floor.
+
+    SPEEDLP §9.2: robot ``k``'s last optimal profile (every robot's slowness
+    ``alpha_k``, from ``profiles[k].alphas``), flown on the moved ``paths``, is a feasible
+    point of the moved LP-S (its fractions ``y = alpha / (l'^T alpha)`` obey the same
+    bounds), so its margin there bounds the moved optimum from below::
+
+        S_lb,k = min_i ( sum_r c_ri (M'_r alpha_kr)_i / (l'_r^T alpha_kr) - phi_k,i )
+               <= S*'_k
+
+    over the POIs with ``phi_k,i > 0``.  One geometry for all rows, then one sparse
+    product per row: no LP.
+
+    Parameters
+    ----------
+    paths : list of (n_r, 2) array_like
+        The moved paths [m].
+    profiles : list of SpeedProfile
+        An ``OK`` LP-S result per row (rows whose profile is not ``OK`` get ``-inf``).
+    pois : (m, 2) array_like
+        POIs [m].
+    phi_rows : (K, m) array_like
+        The estimate each row's LP was solved with.
+    c, rho
+        As for ``solve_max_margin``.
+
+    Returns
+    -------
+    (K,) ndarray
+        ``S_lb,k``; ``+inf`` for a row with no POI of ``phi > 0``.
+
+    """
+    team = _team(paths, pois, rho)
+    ph = np.asarray(phi_rows, dtype=float)
+    if ph.ndim != 2 or ph.shape[1] != team.n_pois or ph.shape[0] != len(profiles):
+        raise ConfigError('phi_rows', f'shape {ph.shape}',
+                          f'expected ({len(profiles)}, {team.n_pois})')
+    cc = _consumption(c, team)
+    geom = _geometry(team)
+    out = np.full(len(profiles), -np.inf)
+    for k, prof in enumerate(profiles):
+        if prof.ok and [len(a) for a in prof.alphas] == list(team.n_seg):
+            out[k] = _margin_from(team, geom, np.concatenate(prof.alphas), ph[k], cc).margin
+    return out
+
+
 # ---------------------------------------------------------------------------------------
 # LP-S
 
@@ -553,6 +603,7 @@ class _LPResult(NamedTuple):
     ub_marginals: Optional[np.ndarray]
     eq_marginals: Optional[np.ndarray]
     message: str
+    iterations: int = 0
 
 
 _HIGHS_OPTIONS = (('output_flag', False), ('presolve', 'off'), ('solver', 'simplex'),
@@ -608,40 +659,124 @@ class _Matrix(NamedTuple):
         return sparse.csc_array((self.data, self.indices, self.indptr), shape=self.shape)
 
 
-def _highs_direct(cost, A, n_ub, lo, hi, bounds):
-    """Solve with the HiGHS dual simplex that scipy bundles, without linprog's wrapper."""
+class WarmStart:
+    """
+    The last optimal bases of a caller's LPs, so that the next solve starts from them.
+
+    One store per caller and purpose (``engine.Team`` keeps one for the flown profiles and
+    one for the margin guard; a persistent node does the same for its robot), one slot per
+    robot row of ``team_profiles``.  A slot keeps the basis HiGHS ended with and the
+    shape and kept-POI set of its LP; a solve whose LP has another shape or another kept
+    set starts cold.  SPEEDLP §9.1: between two steps the LP changes little (learning:
+    only ``p``; shaping: the chord lengths of the moved segments), so the dual simplex
+    from the last optimal basis needs a few pivots where a cold solve needs 70-160.
+
+    Attributes
+    ----------
+    warm, cold : int
+        Solves that started from a kept basis, and solves that started cold.
+    iterations : int
+        Simplex iterations of all solves (both stages).
+
+    """
+
+    def __init__(self):
+        self._slots = {}
+        self.warm = 0
+        self.cold = 0
+        self.iterations = 0
+
+    def _get(self, slot, key):
+        kept = self._slots.get(slot)
+        return kept[1] if kept is not None and kept[0] == key else None
+
+    def _put(self, slot, key, basis):
+        self._slots[slot] = (key, basis)
+
+    def _copy(self, src, dst):
+        if src in self._slots:
+            self._slots[dst] = self._slots[src]
+
+    def clear(self):
+        """Forget every basis (the next solves start cold)."""
+        self._slots.clear()
+
+
+def _highs_direct(cost, A, n_ub, lo, hi, bounds, *, basis=None, second=None):
+    """
+    Solve with the HiGHS dual simplex that scipy bundles, without linprog's wrapper.
+
+    ``basis`` (a ``HighsBasis`` of an LP of the same shape) starts the dual simplex from
+    it.  ``second = (cost2, col)`` then solves a second stage from the first's optimal
+    basis with the primal simplex: ``min cost2.x`` with column ``col`` (the margin)
+    bounded below by the first stage's optimum; its primal replaces the first stage's
+    (``x[col]`` set to that optimum), the duals stay the first stage's (``_solve_lps``).
+    Returns the result and the first stage's optimal basis.
+    """
     h = _highs_core
-    lp = h.HighsLp()
-    lp.num_col_ = cost.size
-    lp.num_row_ = lo.size
-    lp.a_matrix_.num_col_ = cost.size
-    lp.a_matrix_.num_row_ = lo.size
-    lp.a_matrix_.format_ = h.MatrixFormat.kColwise
-    lp.col_cost_ = cost
-    lp.col_lower_ = np.ascontiguousarray(bounds[:, 0])
-    lp.col_upper_ = np.ascontiguousarray(bounds[:, 1])
-    lp.row_lower_ = lo
-    lp.row_upper_ = hi
-    lp.a_matrix_.start_ = A.indptr
-    lp.a_matrix_.index_ = A.indices
-    lp.a_matrix_.value_ = A.data
     solver = _highs_solver()
-    solver.passModel(lp)
+    n = cost.size
+    # The array form of passModel: filling a HighsLp's members converted every array
+    # element by element (0.2-0.5 ms per LP, as much as a warm solve).  HiGHS takes the
+    # column starts without the final count, and an integrality array (all continuous).
+    status = solver.passModel(
+        n, lo.size, A.data.size, 1, 1, 0.0, cost, np.ascontiguousarray(bounds[:, 0]),
+        np.ascontiguousarray(bounds[:, 1]), lo, hi, np.ascontiguousarray(A.indptr[:-1]),
+        A.indices, A.data, _continuous(n))
+    if status == h.HighsStatus.kError:
+        raise RuntimeError('HiGHS refused the model')
+    if basis is not None:
+        solver.setBasis(basis)
     run = solver.run()
     model = solver.getModelStatus()
+    iterations = solver.getInfo().simplex_iteration_count
     text = f'HiGHS dual simplex: {solver.modelStatusToString(model)}'
-    codes = {h.HighsModelStatus.kOptimal: 0, h.HighsModelStatus.kIterationLimit: 1,
-             h.HighsModelStatus.kTimeLimit: 1, h.HighsModelStatus.kInfeasible: 2,
-             h.HighsModelStatus.kUnbounded: 3, h.HighsModelStatus.kUnboundedOrInfeasible: 3}
-    code = 4 if run == h.HighsStatus.kError else codes.get(model, 4)
+    code = 4 if run == h.HighsStatus.kError else _highs_codes().get(model, 4)
     if code != 0:
-        return _LPResult(code, None, None, None, text)
+        return _LPResult(code, None, None, None, text, iterations), None
     sol = solver.getSolution()
     dual = np.asarray(sol.row_dual, dtype=float)
-    return _LPResult(0, np.asarray(sol.col_value, dtype=float), dual[:n_ub], dual[n_ub:], text)
+    x = np.asarray(sol.col_value, dtype=float)
+    optimal = solver.getBasis()
+    if second is not None:
+        cost2, col = second
+        floor = x[col]
+        solver.changeColsCost(cost.size, np.arange(cost.size, dtype=np.int32), cost2)
+        solver.changeColBounds(col, floor, np.inf)
+        solver.setOptionValue('simplex_strategy', 4)      # primal: the basis is feasible
+        run = solver.run()
+        solver.setOptionValue('simplex_strategy', 1)
+        iterations += solver.getInfo().simplex_iteration_count
+        if run == h.HighsStatus.kError or solver.getModelStatus() != h.HighsModelStatus.kOptimal:
+            return _LPResult(4, None, None, None, 'HiGHS: the second stage failed',
+                             iterations), None
+        x = np.asarray(solver.getSolution().col_value, dtype=float)
+        x[col] = floor                      # the first stage's optimum, exactly
+    return _LPResult(0, x, dual[:n_ub], dual[n_ub:], text, iterations), optimal
 
 
-def _linprog(cost, A, n_ub, b_ub, b_eq, bounds, method):
+_CODES = {}
+_CONTINUOUS = {}
+
+
+def _continuous(n):
+    arr = _CONTINUOUS.get(n)
+    if arr is None:
+        arr = _CONTINUOUS[n] = np.zeros(n, dtype=np.int32)
+    return arr
+
+
+def _highs_codes():
+    if not _CODES:
+        h = _highs_core
+        _CODES.update({h.HighsModelStatus.kOptimal: 0, h.HighsModelStatus.kIterationLimit: 1,
+                       h.HighsModelStatus.kTimeLimit: 1, h.HighsModelStatus.kInfeasible: 2,
+                       h.HighsModelStatus.kUnbounded: 3,
+                       h.HighsModelStatus.kUnboundedOrInfeasible: 3})
+    return _CODES
+
+
+def _linprog(cost, A, n_ub, b_ub, b_eq, bounds, method, *, basis=None, second=None):
     """
     Solve ``min cost.x`` s.t. ``A[:n_ub] x <= b_ub``, ``A[n_ub:] x = b_eq``, bounds.
 
@@ -649,17 +784,19 @@ def _linprog(cost, A, n_ub, b_ub, b_eq, bounds, method):
     HiGHS dual simplex bundled with scipy is called directly when its binding is
     importable: linprog's Python wrapper cost ~1.4 ms of ~5.4 ms on the ch. 5 team
     (bench/bench_speed_lp.py) and the numbers are identical.  Any failure of that
-    private binding falls back to ``scipy.optimize.linprog``.  HiGHS presolve is off: it
-    costs more than it saves on these small LPs.  One HiGHS instance per thread serves
-    every solve (``passModel`` replaces its model, basis and solution: the results are
-    those of a fresh instance, bit for bit).
+    private binding falls back to ``scipy.optimize.linprog`` (which starts cold and
+    solves ``second`` as a second LP).  HiGHS presolve is off: it costs more than it
+    saves on these small LPs.  One HiGHS instance per thread serves every solve
+    (``passModel`` replaces its model, basis and solution).  ``basis`` and ``second``
+    as for :func:`_highs_direct`.  Returns the result and the optimal basis (None from
+    the fallback).
     """
     b_ub = np.asarray(b_ub, dtype=float)
     if method == 'highs-ds' and _USE_DIRECT_HIGHS and _highs_core is not None:
         lo = np.concatenate([np.full(n_ub, -np.inf), b_eq])
         hi = np.concatenate([b_ub, b_eq])
         try:
-            return _highs_direct(cost, A, n_ub, lo, hi, bounds)
+            return _highs_direct(cost, A, n_ub, lo, hi, bounds, basis=basis, second=second)
         except (AttributeError, TypeError, RuntimeError, ValueError):
             _highs_local.solver = None       # a failed instance is not reused
     a = A.scipy()
@@ -670,14 +807,45 @@ def _linprog(cost, A, n_ub, b_ub, b_eq, bounds, method):
     res = linprog(cost, A_ub=a_ub, b_ub=b_ub, A_eq=a_eq, b_eq=b_eq, bounds=bounds,
                   method=method, options=options)
     if res.status != 0:
-        return _LPResult(int(res.status), None, None, None, str(res.message))
+        return _LPResult(int(res.status), None, None, None, str(res.message)), None
     eq = np.zeros(0) if a_eq is None else np.asarray(res.eqlin.marginals, dtype=float)
-    return _LPResult(0, res.x, np.asarray(res.ineqlin.marginals, dtype=float), eq,
-                     str(res.message))
+    x = res.x
+    if second is not None:
+        cost2, col = second
+        floor = x[col]
+        bounds2 = np.array(bounds, dtype=float)
+        bounds2[col, 0] = floor
+        res2 = linprog(cost2, A_ub=a_ub, b_ub=b_ub, A_eq=a_eq, b_eq=b_eq, bounds=bounds2,
+                       method=method, options=options)
+        if res2.status != 0:
+            return _LPResult(4, None, None, None, 'the second stage failed'), None
+        x = np.array(res2.x)
+        x[col] = floor
+    return _LPResult(0, x, np.asarray(res.ineqlin.marginals, dtype=float), eq,
+                     str(res.message)), None
 
 
-def _solve_lps(team, geom, p, cc, a, b, method):
-    """Solve LP-S (SPEEDLP §3.2, assembly §5.1) on prepared geometry."""
+def _solve_lps(team, geom, p, cc, a, b, method, *, warm=None, slot=0, flown=False):
+    """
+    Solve LP-S (SPEEDLP §3.2, assembly §5.1) on prepared geometry.
+
+    ``warm`` (a :class:`WarmStart`) starts the dual simplex from the basis its ``slot``
+    ended with, when the LP has the same shape and kept POIs, and keeps the new optimal
+    basis there.  The optimal value is unique, so it does not depend on the start (to
+    the solver's tolerance); the dual ``lam`` was unique on every LP of the thesis
+    scenarios (the active POIs and the gradient's ``lam`` agree with a cold solve); the
+    primal ``y`` was not (95 % of the ch. 7 LPs are dual degenerate: many profiles reach
+    ``S*``).  So with ``flown=True`` the profile is chosen by a rule of the data alone,
+    never by the solver's path: among the profiles of maximal margin, the one whose
+    robots consume the most in total, ``max sum_r sum_i c_ri (M_r y_r)_i`` subject to
+    ``S >= S*`` (a second stage, solved from the first's optimal basis by the primal
+    simplex).  Ties of that objective between segments of equal coverage are broken by
+    a relative weight ``1e-6 j / J`` on the flat segment index ``j``.  The duals
+    (``lam``, ``mu``; the gradient, SPEEDLP §5.3) stay the first stage's: any optimal
+    primal with any optimal dual is a KKT pair of LP-S.  Without ``flown`` the profile
+    is the first stage's vertex (enough for the margin guard, which reads only the
+    value and the active POIs).
+    """
     n_rob, m = team.n_robots, team.n_pois
     n_y = int(team.offset[-1])
     kept = p > 0
@@ -725,7 +893,24 @@ def _solve_lps(team, geom, p, cc, a, b, method):
     bounds[-1, 0] = -np.inf
     cost = np.zeros(n_v)
     cost[-1] = -1.0
-    res = _linprog(cost, A, n_ub, b_ub, b_eq, bounds, method)
+    second = None
+    if flown:
+        weight = np.bincount(cj, weights=cm, minlength=n_y)
+        weight = weight * (1.0 + _TIE_BREAK * np.arange(1, n_y + 1) / n_y)
+        cost2 = np.concatenate([-weight, -team.robot_sum(weight * a), [0.0]])
+        second = (cost2, n_v - 1)
+    key = (n_ub + n_rob, n_v, kept.tobytes())
+    basis = warm._get(slot, key) if warm is not None else None
+    res, optimal = _linprog(cost, A, n_ub, b_ub, b_eq, bounds, method, basis=basis,
+                            second=second)
+    if warm is not None:
+        warm.iterations += res.iterations
+        if basis is None:
+            warm.cold += 1
+        else:
+            warm.warm += 1
+        if optimal is not None:
+            warm._put(slot, key, optimal)
     status = LPStatus(res.status)
     if status != LPStatus.OK:
         return _nan_profile(team, status, res.message, kept, uncovered)
@@ -767,7 +952,7 @@ def _gradient(team, geom, prof, cc):
 
 
 def solve_max_margin(paths, pois, phi, c, rho, v_min, v_max, *, method='highs-ds',
-                     with_gradient=False, kappa_max=1e6):
+                     with_gradient=False, kappa_max=1e6, flown=False, warm=None):
     """
     Maximise the stability margin over rectangular-basis speed profiles (LP-S).
 
@@ -802,6 +987,12 @@ def solve_max_margin(paths, pois, phi, c, rho, v_min, v_max, *, method='highs-ds
         Also fill ``gradient`` (as ``margin_gradient``), reusing the geometry.
     kappa_max : float, keyword-only
         Tangency cap of the chord derivatives (``coverage`` module).
+    flown : bool, keyword-only
+        Return the profile ``team_profiles`` flies (the rule of ``_solve_lps``: of the
+        profiles of maximal margin, the one that consumes the most) instead of the
+        vertex HiGHS's dual simplex stops at.
+    warm : WarmStart, optional
+        Start from the basis of this store's slot 0 and keep the new one there.
 
     Returns
     -------
@@ -819,7 +1010,7 @@ def solve_max_margin(paths, pois, phi, c, rho, v_min, v_max, *, method='highs-ds
     cc = _consumption(c, team, p)
     lo, hi = _speed_limits(v_min, v_max, team)
     geom = _geometry(team, with_derivatives=with_gradient, kappa_max=kappa_max)
-    prof = _solve_lps(team, geom, p, cc, 1.0 / hi, 1.0 / lo, method)
+    prof = _solve_lps(team, geom, p, cc, 1.0 / hi, 1.0 / lo, method, warm=warm, flown=flown)
     if with_gradient and prof.ok:
         prof = _replace(prof, gradient=_gradient(team, geom, prof, cc))
     return prof
@@ -884,7 +1075,7 @@ def margin_gradient(paths, profile, pois, phi, c, rho, *, kappa_max=1e6):
 
 
 def team_profiles(paths, pois, phi_hat_per_robot, c, rho, v_min, v_max, *, method='highs-ds',
-                  with_gradient=False, kappa_max=1e6):
+                  with_gradient=False, kappa_max=1e6, warm=None, flown=True):
     """
     Choose the profile each robot flies when the robots' estimates differ.
 
@@ -897,6 +1088,11 @@ def team_profiles(paths, pois, phi_hat_per_robot, c, rho, v_min, v_max, *, metho
     LP-S optimum.  Before consensus the combination is not optimal for any single
     estimate; evaluate what it achieves with ``margin_of_profile(paths, speeds, ...)``.
     Robots with identical estimates share one solve.
+
+    Which optimal profile (LP-S is dual degenerate on most steps: many profiles reach
+    ``S*``): with ``flown`` (the default) the rule of ``_solve_lps``, the profile of
+    maximal margin that consumes the most in total, a function of the data alone, so a
+    warm-started solve and a cold one fly the same profile.
 
     Parameters
     ----------
@@ -914,6 +1110,13 @@ def team_profiles(paths, pois, phi_hat_per_robot, c, rho, v_min, v_max, *, metho
         Also return ``dS_hat_r/dp`` of each robot's own waypoints.
     kappa_max : float, keyword-only
         Tangency cap.
+    warm : WarmStart, optional
+        Start every robot's solve from the basis its last solve in this store ended with
+        (slot ``r``, robot ``r``'s row); None solves cold.
+    flown : bool, keyword-only
+        Choose the flown profile by the rule above (a second, warm-started stage).
+        False returns the first stage's vertex: enough where only the margins and the
+        active POIs are read (the margin guard).
 
     Returns
     -------
@@ -935,14 +1138,19 @@ def team_profiles(paths, pois, phi_hat_per_robot, c, rho, v_min, v_max, *, metho
     # np.unique(axis=0): that was 7 % of a ch. 7 run for N = 2.
     first = {}
     profiles = []
-    for row in ph:
+    for r, row in enumerate(ph):
         key = row.tobytes()
         if key not in first:
-            prof = _solve_lps(team, geom, row, cc, 1.0 / hi, 1.0 / lo, method)
+            prof = _solve_lps(team, geom, row, cc, 1.0 / hi, 1.0 / lo, method, warm=warm,
+                              slot=r, flown=flown)
             if with_gradient and prof.ok:
                 prof = _replace(prof, gradient=_gradient(team, geom, prof, cc))
-            first[key] = prof
-        profiles.append(first[key])
+            first[key] = (prof, r)
+        elif warm is not None:
+            # Robot r's slot holds the basis of the solve it flies, as a robot solving
+            # alone (a persistent node) would keep it.
+            warm._copy(first[key][1], r)
+        profiles.append(first[key][0])
     speeds = [profiles[r].speeds[r].copy() for r in range(n)]
     alphas = [profiles[r].alphas[r].copy() for r in range(n)]
     periods = np.array([profiles[r].periods[r] for r in range(n)])
@@ -1126,7 +1334,7 @@ def solve_min_peak(path, pois, phi, c, rho, v_min, v_max, *, margin, method='hig
     bounds = np.column_stack([np.append(a, 0.0), np.append(b, np.inf)])
     cost = np.zeros(n + 1)
     cost[-1] = 1.0
-    res = _linprog(cost, A, A.shape[0], b_ub, np.zeros(0), bounds, method)
+    res, _ = _linprog(cost, A, A.shape[0], b_ub, np.zeros(0), bounds, method)
     status = LPStatus(res.status)
     if status != LPStatus.OK:
         return _nan_profile(team, status, res.message, kept, uncovered, source='lp-z')

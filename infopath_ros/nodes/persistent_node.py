@@ -60,7 +60,7 @@ from .common import (basis_values, CHECKPOINT_PARAMS, floats, InfopathNode, OK, 
 from .environment_node import BASIS_PARAMS, make_basis
 from .. import conversions as cv
 from ..core.engine import estimate_at_pois
-from ..core.speed_lp import smooth_profile, team_profiles
+from ..core.speed_lp import margin_lower_bounds, smooth_profile, team_profiles, WarmStart
 from ..qos import STATE
 
 #: Proposals held per robot while no path of it has come (see the module docstring).
@@ -112,6 +112,11 @@ class PersistentNode(InfopathNode):
         self.S_hat = np.inf
         self.period = np.nan
         self.ph = np.zeros(len(self.pois))
+        # As engine.Team: the flown profile's LP and the guard's trial LPs each start from
+        # the last basis of their kind; the last profile certifies moves without an LP.
+        self.warm_profile = WarmStart()
+        self.warm_guard = WarmStart()
+        self.last_profile = None
         self.lp_failures = 0
         self.clipped = 0
         self.store = StepStore()
@@ -217,11 +222,12 @@ class PersistentNode(InfopathNode):
         self.clipped += int(clipped)
         rows = np.tile(ph, (c.n_robots, 1))
         tp = team_profiles(paths, self.pois, rows, self.cc, self.rho, self.vmin, self.vmax,
-                           with_gradient=c.switching)
+                           with_gradient=c.switching, warm=self.warm_profile)
         if tp.status[r] != 0:
             self.lp_failures += 1
             return
         self.ph = ph
+        self.last_profile = tp.profiles[r]
         speeds = tp.speeds[r]
         if c.smooth:
             speeds = smooth_profile(paths, tp.profiles[r], self.pois, ph, self.cc, self.rho,
@@ -270,14 +276,21 @@ class PersistentNode(InfopathNode):
         # (the simulator's early exits); answer anyway so that nobody waits.
         if moving and stopped:
             paths = [np.column_stack([p['x'], p['y']]) for p in props]
-            rows = np.tile(self.ph, (c.n_robots, 1))
-            tp = team_profiles(paths, self.pois, rows, self.cc, self.rho, self.vmin,
-                               self.vmax)
-            new_s = float(tp.estimated_margins[self.r - 1])
             if np.isfinite(self.S_hat):
                 floor = self.S_hat - 1e-9 * max(1.0, abs(self.S_hat))
             else:
                 floor = -np.inf
+            # The bound of the last profile on the moved paths answers "no drop" as the
+            # LP would (Team._guard); after a restore there is no last profile yet.
+            new_s = -np.inf
+            if self.last_profile is not None:
+                new_s = float(margin_lower_bounds(paths, [self.last_profile], self.pois,
+                                                  self.ph[None], self.cc, self.rho)[0])
+            if not new_s >= floor:
+                rows = np.tile(self.ph, (c.n_robots, 1))
+                tp = team_profiles(paths, self.pois, rows, self.cc, self.rho, self.vmin,
+                                   self.vmax, warm=self.warm_guard, flown=False)
+                new_s = float(tp.estimated_margins[self.r - 1])
             if not new_s >= floor:       # NaN (a failed LP) counts as bad
                 bad = 1.0
                 act = tp.profiles[self.r - 1].active_pois
