@@ -29,6 +29,14 @@ gradient by central finite differences of re-solved LPs (timed on a subset of th
 coordinates in the same run and extrapolated to all of them), with the speed-up and
 the agreement of the two gradients.  Target: <= 5 ms for ``team`` with the gradient.
 
+Then the solves the simulator and the persistent nodes make (SPEEDLP §9), each from a
+``WarmStart`` that holds the last basis: ``warm, estimate moved`` (learning: the paths
+stand still, ``phi`` moves by 0.1 % between calls; the flown profile's two stages and
+the gradient), ``warm, paths moved`` (shaping: every waypoint moves by up to 0.3 mm between calls),
+``warm value`` (the margin guard's trial solve: paths moved, value and active POIs only)
+and ``cold flown`` (the flown profile's two stages from no basis).  Target of the warm
+solves: <= 1 ms for ``team``.
+
 Single core (thread variables set before numpy is imported).  Usage::
 
     python bench/bench_speed_lp.py [--quick] [--json FILE]
@@ -50,9 +58,10 @@ _HERE = os.path.dirname(os.path.abspath(__file__))
 sys.path.insert(0, os.path.dirname(_HERE))     # run from a checkout, package not installed
 
 from infopath_ros.core import speed_lp  # noqa: E402,I100
-from infopath_ros.core.speed_lp import solve_max_margin  # noqa: E402
+from infopath_ros.core.speed_lp import solve_max_margin, WarmStart  # noqa: E402
 
 TARGET_TEAM_MS = 5.0
+TARGET_WARM_MS = 1.0
 
 
 def team_instance(rng):
@@ -134,6 +143,7 @@ def run_case(name, inst, *, reps, fd_coords, rng, step=1e-6):
         fd.append((vals[0] - vals[1]) / (2 * step))
         an.append(prof.gradient.waypoints[r][k, d])
     fd_ms = 1e3 * (time.perf_counter() - t0) * n_coords / len(pick)
+    warm = _warm_cases(inst, reps)
     fd, an = np.array(fd), np.array(an)
     rel = float(np.linalg.norm(fd - an) / max(np.linalg.norm(fd), 1e-300))
     return {'case': name, 'robots': len(inst['paths']),
@@ -142,7 +152,35 @@ def run_case(name, inst, *, reps, fd_coords, rng, step=1e-6):
             'lp_ms': lp_ms, 'lp_grad_ms': grad_ms, 'lp_same_paths_ms': same_ms,
             'fd_grad_ms': fd_ms,
             'fd_coords_timed': int(len(pick)), 'speedup': fd_ms / grad_ms,
-            'grad_rel_err': rel, 'reps': reps}
+            'grad_rel_err': rel, 'reps': reps, **warm}
+
+
+def _warm_cases(inst, reps):
+    """Time the warm-started solves of SPEEDLP §9 (see the module docstring)."""
+    phis = [inst['phi'], inst['phi'] * 1.001]
+    # A shaping step: each waypoint moves by at most dt x its speed cap (~0.3 mm on ch. 5).
+    jitter = np.random.default_rng(1)
+    moved = [inst['paths'], [p + jitter.uniform(-3e-4, 3e-4, p.shape) for p in inst['paths']]]
+    stores = [WarmStart() for _ in range(3)]
+    turn = [0, 0, 0]
+
+    def alternate(k, fn):
+        def call():
+            turn[k] ^= 1
+            return fn(turn[k])
+        return call
+
+    fns = [alternate(0, lambda i: _solve(dict(inst, phi=phis[i]), with_gradient=True,
+                                         flown=True, warm=stores[0])),
+           alternate(1, lambda i: _solve_moved(dict(inst, paths=moved[i]), with_gradient=True,
+                                               flown=True, warm=stores[1])),
+           alternate(2, lambda i: _solve_moved(dict(inst, paths=moved[i]), warm=stores[2])),
+           lambda: _solve_moved(inst, with_gradient=True, flown=True)]
+    rhs, paths, value, cold = _median_ms(fns, reps)
+    solves = max(1, stores[1].warm + stores[1].cold)
+    return {'warm_estimate_moved_ms': rhs, 'warm_paths_moved_ms': paths,
+            'warm_value_ms': value, 'cold_flown_ms': cold,
+            'warm_iterations_per_solve': stores[1].iterations / solves}
 
 
 def main(argv=None):
@@ -166,15 +204,42 @@ def main(argv=None):
         print(f'{r["case"]:<27}{r["margin"]:>9.4f}{r["lp_ms"]:>9.2f}{r["lp_grad_ms"]:>12.2f}'
               f'{r["lp_same_paths_ms"]:>12.2f}{r["fd_grad_ms"]:>12.0f}{r["speedup"]:>9.0f}x'
               f'{r["grad_rel_err"]:>14.1e}')
+    head = (f'{"case":<27}{"warm, estimate moved":>22}{"warm, paths moved":>19}'
+            f'{"warm value":>12}{"cold flown":>12}')
+    print('\n' + head)
+    print('-' * len(head))
+    for r in rows:
+        print(f'{r["case"]:<27}{r["warm_estimate_moved_ms"]:>19.2f} ms'
+              f'{r["warm_paths_moved_ms"]:>16.2f} ms{r["warm_value_ms"]:>9.2f} ms'
+              f'{r["cold_flown_ms"]:>9.2f} ms')
     ok = rows[0]['lp_grad_ms'] <= TARGET_TEAM_MS
+    warm_ok = max(rows[0]['warm_estimate_moved_ms'], rows[0]['warm_paths_moved_ms']) \
+        <= TARGET_WARM_MS
     print(f'\nmedian of {reps} runs; FD timed on {rows[0]["fd_coords_timed"]} coordinates '
           f'per case and extrapolated; target team LP+grad <= {TARGET_TEAM_MS} ms: '
-          f'{"met" if ok else "NOT met"}')
+          f'{"met" if ok else "NOT met"}; target team warm <= {TARGET_WARM_MS} ms: '
+          f'{"met" if warm_ok else "NOT met"}')
     if args.json:
         with open(args.json, 'w', encoding='utf-8') as fh:
-            json.dump({'results': rows, 'target_team_ms': TARGET_TEAM_MS, 'target_met': ok}, fh,
-                      indent=2)
-    return 0 if ok else 1
+            json.dump({'results': rows, 'target_team_ms': TARGET_TEAM_MS, 'target_met': ok,
+                       'target_warm_ms': TARGET_WARM_MS, 'target_warm_met': warm_ok,
+                       **provenance()}, fh, indent=2)
+    return 0 if ok and warm_ok else 1
+
+
+def provenance():
+    """Return the date and commit of this measurement (for documents built from it)."""
+    import datetime
+    import subprocess
+    try:
+        commit = subprocess.run(['git', 'rev-parse', '--short', 'HEAD'], cwd=_HERE,
+                                capture_output=True, text=True, check=True).stdout.strip()
+        dirty = subprocess.run(['git', 'status', '--porcelain', '--untracked-files=no'],
+                               cwd=_HERE, capture_output=True, text=True).stdout.strip()
+    except (OSError, subprocess.CalledProcessError):
+        commit, dirty = 'unknown', ''
+    return {'date': datetime.datetime.now(datetime.timezone.utc).isoformat(timespec='seconds'),
+            'commit': commit + ('+changes' if dirty else '')}
 
 
 if __name__ == '__main__':

@@ -654,33 +654,35 @@ def _two_stage_by_linprog(paths, pois, phi, c, rho, v_min, v_max):
     first = linprog(cost, A_ub=a_ub, b_ub=b_ub, A_eq=a_eq, b_eq=np.ones(n), bounds=bounds,
                     method='highs')
     s_star = first.x[-1]
-    cost2 = np.concatenate([-cm.sum(axis=0), np.zeros(n + 1)])
-    bounds[-1] = (s_star - 1e-9, None)
+    # Shortest periods (t_r times the period at v_max), then 1e-3 x the consumption.
+    la = np.bincount(robot, weights=seg_len * a)
+    w = 1e-3 * cm.sum(axis=0) / c.max() * (1 + 1e-6 * np.arange(1, J + 1) / J)
+    cost2 = -np.concatenate([w, la, [0.0]])
+    bounds[-1] = (s_star, None)
     second = linprog(cost2, A_ub=a_ub, b_ub=b_ub, A_eq=a_eq, b_eq=np.ones(n), bounds=bounds,
                      method='highs')
-    return s_star, -second.fun
+    return s_star, -second.fun, la, w
 
 
-def test_the_flown_profile_keeps_the_optimum_and_consumes_the_most():
-    """Rule of _solve_lps: margin S* to 1e-9, total consumption that of an independent LP."""
+def test_the_flown_profile_keeps_the_optimum_with_the_shortest_periods():
+    """Rule of _solve_lps: margin S* to 1e-9, its objective that of an independent LP."""
     rng = np.random.default_rng(11)
     for _ in range(6):
         paths, pois, phi, c = _random_team(rng)
         flown = solve_max_margin(paths, pois, phi, c, 0.1, 0.1, 1.0, flown=True)
         vertex = solve_max_margin(paths, pois, phi, c, 0.1, 0.1, 1.0)
-        s_star, most = _two_stage_by_linprog(paths, pois, phi, c, 0.1, 0.1, 1.0)
+        s_star, best, la, w = _two_stage_by_linprog(paths, pois, phi, c, 0.1, 0.1, 1.0)
         assert abs(flown.margin - s_star) <= 1e-9 * max(1.0, abs(s_star))
         assert flown.margin == vertex.margin
         flown_margin = margin_of_profile(paths, flown.speeds, pois, phi, c, 0.1).margin
         assert flown_margin >= s_star - 1e-8
 
-        def consumed(prof):
-            tau = margin_of_profile(paths, prof.speeds, pois, phi, c, 0.1).tau
-            return float(np.sum(c[:, None] * tau / prof.periods[:, None]))
-        # The rule maximises sum_i sum_r c_ri tau_ri / T_r over the optimal face (up to
-        # its 1e-6 tie-break); the first stage's vertex never consumes more.
-        assert consumed(flown) == pytest.approx(most, rel=1e-5)
-        assert consumed(vertex) <= consumed(flown) * (1 + 1e-5)
+        def objective(prof):
+            return float(np.sum(la / prof.periods) + w @ np.concatenate(prof.y))
+
+        assert objective(flown) == pytest.approx(best, rel=1e-7)
+        # The vertex's profile is one of the optimal face's: never shorter periods.
+        assert np.sum(la / vertex.periods) <= np.sum(la / flown.periods) + 2e-3
 
 
 def test_warm_starts_return_the_cold_optimum_as_the_lp_changes():

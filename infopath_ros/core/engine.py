@@ -333,9 +333,9 @@ class Team:
             self.margin_grad = np.zeros_like(self.waypoints)
             self.lp_failures = 0
             self.estimate_clipped = 0
-            # The flown profiles' LPs and the guard's trial LPs each start from the last
-            # basis of their own kind (speed_lp.WarmStart), as a persistent node does.
-            self._warm_profile = WarmStart()
+            # The guard's trial LPs start from the last basis of their kind
+            # (speed_lp.WarmStart), as a persistent node's do: they read only the value
+            # and the active POIs, which do not depend on the start.
             self._warm_guard = WarmStart()
             self.guard_certified = 0        # guard rounds answered by the bound, no LP
             self._update_profile()
@@ -383,8 +383,11 @@ class Team:
         paths = self.paths()
         ph, clipped = estimate_at_pois(self.a_hat, self.poi_basis, pc.c)
         self.estimate_clipped += int(clipped)
+        # The flown profile is the cold dual simplex's vertex (flown=False, no warm start):
+        # the rule that makes warm and cold solves fly the same profile changes the
+        # results (docs/speed_lp.md), so it is not the default yet.
         tp = team_profiles(paths, pc.pois, ph, pc.c, pc.rho, pc.v_min, pc.v_max,
-                           with_gradient=pc.switching, warm=self._warm_profile)
+                           with_gradient=pc.switching, flown=False)
         if not all(st == 0 for st in tp.status):
             self.lp_failures += 1
             return

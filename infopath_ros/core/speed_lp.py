@@ -74,7 +74,7 @@ __all__ = [
 ]
 
 _ACTIVE_TOL = 1e-9
-_TIE_BREAK = 1e-6
+_TIE_BREAK = 1e-3
 _USE_DIRECT_HIGHS = True
 
 
@@ -836,11 +836,13 @@ def _solve_lps(team, geom, p, cc, a, b, method, *, warm=None, slot=0, flown=Fals
     scenarios (the active POIs and the gradient's ``lam`` agree with a cold solve); the
     primal ``y`` was not (95 % of the ch. 7 LPs are dual degenerate: many profiles reach
     ``S*``).  So with ``flown=True`` the profile is chosen by a rule of the data alone,
-    never by the solver's path: among the profiles of maximal margin, the one whose
-    robots consume the most in total, ``max sum_r sum_i c_ri (M_r y_r)_i`` subject to
-    ``S >= S*`` (a second stage, solved from the first's optimal basis by the primal
-    simplex).  Ties of that objective between segments of equal coverage are broken by
-    a relative weight ``1e-6 j / J`` on the flat segment index ``j``.  The duals
+    never by the solver's path: among the profiles of maximal margin, the one with the
+    shortest periods, ``max sum_r t_r l_r^T a_r`` (``t_r = 1 / T_r``; every steady-state
+    peak of the field grows with the period, SPEEDLP §2.3), plus ``1e-3`` times the
+    team's consumption ``sum_r sum_i c_ri (M_r y_r)_i / max c`` so that no freedom is
+    left (ties of it broken by ``1e-6 j / J`` on the flat segment index ``j``), subject
+    to ``S >= S*`` (a second stage, solved from the first's optimal basis by the primal
+    simplex).  The duals
     (``lam``, ``mu``; the gradient, SPEEDLP §5.3) stay the first stage's: any optimal
     primal with any optimal dual is a KKT pair of LP-S.  Without ``flown`` the profile
     is the first stage's vertex (enough for the margin guard, which reads only the
@@ -895,9 +897,13 @@ def _solve_lps(team, geom, p, cc, a, b, method, *, warm=None, slot=0, flown=Fals
     cost[-1] = -1.0
     second = None
     if flown:
-        weight = np.bincount(cj, weights=cm, minlength=n_y)
-        weight = weight * (1.0 + _TIE_BREAK * np.arange(1, n_y + 1) / n_y)
-        cost2 = np.concatenate([-weight, -team.robot_sum(weight * a), [0.0]])
+        # Shortest periods first: max sum_r t_r l_r^T a (each term <= 1: t_r = 1 / T_r and
+        # l_r^T a the period at v_max); then, to leave no freedom, the most consumption
+        # (sum_i c (M y)_i scaled to <= 1 by the largest consumption rate), weighted
+        # _TIE_BREAK, its ties broken by the flat segment index.
+        weight = np.bincount(cj, weights=cm, minlength=n_y) / max(float(cc.max()), 1e-300)
+        weight = _TIE_BREAK * weight * (1.0 + 1e-6 * np.arange(1, n_y + 1) / n_y)
+        cost2 = np.concatenate([-weight, -(la + team.robot_sum(weight * a)), [0.0]])
         second = (cost2, n_v - 1)
     key = (n_ub + n_rob, n_v, kept.tobytes())
     basis = warm._get(slot, key) if warm is not None else None

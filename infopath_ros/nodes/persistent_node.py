@@ -112,9 +112,8 @@ class PersistentNode(InfopathNode):
         self.S_hat = np.inf
         self.period = np.nan
         self.ph = np.zeros(len(self.pois))
-        # As engine.Team: the flown profile's LP and the guard's trial LPs each start from
-        # the last basis of their kind; the last profile certifies moves without an LP.
-        self.warm_profile = WarmStart()
+        # As engine.Team: the guard's trial LPs start from the last basis of their kind,
+        # and the last profile certifies moves without an LP.
         self.warm_guard = WarmStart()
         self.last_profile = None
         self.lp_failures = 0
@@ -222,7 +221,7 @@ class PersistentNode(InfopathNode):
         self.clipped += int(clipped)
         rows = np.tile(ph, (c.n_robots, 1))
         tp = team_profiles(paths, self.pois, rows, self.cc, self.rho, self.vmin, self.vmax,
-                           with_gradient=c.switching, warm=self.warm_profile)
+                           with_gradient=c.switching, flown=False)
         if tp.status[r] != 0:
             self.lp_failures += 1
             return
