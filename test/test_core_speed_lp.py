@@ -413,7 +413,7 @@ def test_team_profiles_fly_own_component_of_own_estimate():
     team = team_profiles(inst['paths'], inst['pois'], est, inst['c'], 0.1, 0.1, 1.0,
                          with_gradient=True)
     for r in range(2):
-        own = _solve(dict(inst, phi=est[r]), with_gradient=True, flown=True)
+        own = _solve(dict(inst, phi=est[r]), with_gradient=True)
         np.testing.assert_allclose(team.speeds[r], own.speeds[r], rtol=1e-12)
         np.testing.assert_allclose(team.estimated_margins[r], own.margin, atol=1e-12)
         np.testing.assert_allclose(team.gradients[r], own.gradient.waypoints[r], atol=1e-12)
@@ -421,7 +421,7 @@ def test_team_profiles_fly_own_component_of_own_estimate():
     # With agreeing estimates the team flies the joint optimum.
     same = team_profiles(inst['paths'], inst['pois'], np.vstack([inst['phi']] * 2),
                          inst['c'], 0.1, 0.1, 1.0)
-    joint = _solve(inst, flown=True)
+    joint = _solve(inst)
     for r in range(2):
         np.testing.assert_allclose(same.speeds[r], joint.speeds[r], rtol=1e-12)
     flown = margin_of_profile(inst['paths'], same.speeds, inst['pois'], inst['phi'],
@@ -702,10 +702,11 @@ def test_warm_starts_return_the_cold_optimum_as_the_lp_changes():
         est = np.abs(est + rng.normal(0, 2e-3, est.shape))
         if step >= 20:
             paths = [p + rng.normal(0, 5e-4, p.shape) for p in paths]
-        w = team_profiles(paths, pois, est, c, 0.1, 0.1, 1.0, with_gradient=True, warm=warm)
+        w = team_profiles(paths, pois, est, c, 0.1, 0.1, 1.0, with_gradient=True, warm=warm,
+                          flown=True)
         k = team_profiles(paths, pois, est, c, 0.1, 0.1, 1.0, with_gradient=True,
-                          warm=cold_count if step == 0 else None)
-        ref = team_profiles(paths, pois, est, c, 0.1, 0.1, 1.0, warm=WarmStart())
+                          warm=cold_count if step == 0 else None, flown=True)
+        ref = team_profiles(paths, pois, est, c, 0.1, 0.1, 1.0, warm=WarmStart(), flown=True)
         np.testing.assert_allclose(w.estimated_margins, k.estimated_margins, rtol=0, atol=1e-9)
         for r in range(len(paths)):
             np.testing.assert_array_equal(w.profiles[r].active_pois, k.profiles[r].active_pois)
@@ -741,7 +742,7 @@ def test_the_guard_certificate_bounds_the_moved_optimum_from_below():
     for _ in range(5):
         paths, pois, phi, c = _random_team(rng)
         est = np.vstack([phi * rng.uniform(0.8, 1.2, phi.size) for _ in paths])
-        tp = team_profiles(paths, pois, est, c, 0.1, 0.1, 1.0)
+        tp = team_profiles(paths, pois, est, c, 0.1, 0.1, 1.0, flown=True)
         same = margin_lower_bounds(paths, tp.profiles, pois, est, c, 0.1)
         # On the paths it was solved on, the flown profile reaches its optimum.
         np.testing.assert_allclose(same, tp.estimated_margins, rtol=0, atol=1e-8)

@@ -663,9 +663,9 @@ class WarmStart:
     """
     The last optimal bases of a caller's LPs, so that the next solve starts from them.
 
-    One store per caller and purpose (``engine.Team`` keeps one for the flown profiles and
-    one for the margin guard; a persistent node does the same for its robot), one slot per
-    robot row of ``team_profiles``.  A slot keeps the basis HiGHS ended with and the
+    One store per caller and purpose (``engine.Team`` keeps one for the margin guard's
+    trial LPs, a persistent node one for its robot's), one slot per robot row of
+    ``team_profiles``.  A slot keeps the basis HiGHS ended with and the
     shape and kept-POI set of its LP; a solve whose LP has another shape or another kept
     set starts cold.  SPEEDLP §9.1: between two steps the LP changes little (learning:
     only ``p``; shaping: the chord lengths of the moved segments), so the dual simplex
@@ -842,11 +842,10 @@ def _solve_lps(team, geom, p, cc, a, b, method, *, warm=None, slot=0, flown=Fals
     team's consumption ``sum_r sum_i c_ri (M_r y_r)_i / max c`` so that no freedom is
     left (ties of it broken by ``1e-6 j / J`` on the flat segment index ``j``), subject
     to ``S >= S*`` (a second stage, solved from the first's optimal basis by the primal
-    simplex).  The duals
-    (``lam``, ``mu``; the gradient, SPEEDLP §5.3) stay the first stage's: any optimal
-    primal with any optimal dual is a KKT pair of LP-S.  Without ``flown`` the profile
-    is the first stage's vertex (enough for the margin guard, which reads only the
-    value and the active POIs).
+    simplex).  The duals (``lam``, ``mu``; the gradient, SPEEDLP §5.3) stay the first
+    stage's: any optimal primal with any optimal dual is a KKT pair of LP-S.  Without
+    ``flown`` the profile is the first stage's vertex (what the simulator and the nodes
+    fly today, and all the margin guard needs: the value and the active POIs).
     """
     n_rob, m = team.n_robots, team.n_pois
     n_y = int(team.offset[-1])
@@ -1081,7 +1080,7 @@ def margin_gradient(paths, profile, pois, phi, c, rho, *, kappa_max=1e6):
 
 
 def team_profiles(paths, pois, phi_hat_per_robot, c, rho, v_min, v_max, *, method='highs-ds',
-                  with_gradient=False, kappa_max=1e6, warm=None, flown=True):
+                  with_gradient=False, kappa_max=1e6, warm=None, flown=False):
     """
     Choose the profile each robot flies when the robots' estimates differ.
 
@@ -1096,9 +1095,10 @@ def team_profiles(paths, pois, phi_hat_per_robot, c, rho, v_min, v_max, *, metho
     Robots with identical estimates share one solve.
 
     Which optimal profile (LP-S is dual degenerate on most steps: many profiles reach
-    ``S*``): with ``flown`` (the default) the rule of ``_solve_lps``, the profile of
-    maximal margin that consumes the most in total, a function of the data alone, so a
-    warm-started solve and a cold one fly the same profile.
+    ``S*``): by default the vertex HiGHS's dual simplex stops at, which depends on where
+    it starts (so a warm start can change it); with ``flown`` the rule of ``_solve_lps``
+    (shortest periods among the profiles of maximal margin), a function of the data
+    alone, so a warm-started solve and a cold one fly the same profile.
 
     Parameters
     ----------
@@ -1120,9 +1120,9 @@ def team_profiles(paths, pois, phi_hat_per_robot, c, rho, v_min, v_max, *, metho
         Start every robot's solve from the basis its last solve in this store ended with
         (slot ``r``, robot ``r``'s row); None solves cold.
     flown : bool, keyword-only
-        Choose the flown profile by the rule above (a second, warm-started stage).
-        False returns the first stage's vertex: enough where only the margins and the
-        active POIs are read (the margin guard).
+        Choose the profile by the rule above (a second, warm-started stage).  False
+        returns the first stage's vertex: the simulator's and the nodes' choice today
+        (docs/speed_lp.md), and all the margin guard needs (margins and active POIs).
 
     Returns
     -------
