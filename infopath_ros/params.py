@@ -329,6 +329,7 @@ def persistent_params(sc):
                v_min=_floats(p.v_min), v_max=_floats(p.v_max),
                profile_every=int(getattr(p, 'profile_every', 1)),
                smooth=bool(p.smooth), switching=bool(p.switching), guard=bool(p.guard),
+               shortest_period=bool(getattr(p, 'shortest_period', False)),
                learning_laps=int(sc.learning_laps), shaping_steps=int(sc.shaping_steps))
     if getattr(p, 'smooth_eps', None) is not None:
         out['smooth_eps'] = float(p.smooth_eps)

@@ -765,11 +765,11 @@ def test_the_guard_decides_as_the_lps_would_on_ch7():
     sc = load_scenario(os.path.join(CONFIG, 'ch7_hardware.yaml'),
                        overrides={'phases.learning_laps': 0})
     team = Team(sc)
-    checked = 0
+    checked = asked = 0
     orig = team._guard
 
     def guard(u, moving, **kw):
-        nonlocal checked
+        nonlocal checked, asked
         u_copy = u.copy()
         got = orig(u, moving, **kw)
         # The reference: the same rule with a cold LP in every round, no certificate.
@@ -784,6 +784,7 @@ def test_the_guard_decides_as_the_lps_would_on_ch7():
             new = sc.region.project(team.waypoints + dt * ref_u)
             paths = [new[a:b] for a, b in zip(team.offsets[:-1], team.offsets[1:])]
             tp = team_profiles(paths, pc.pois, team._ph, pc.c, pc.rho, pc.v_min, pc.v_max)
+            asked += len(paths)
             bad = ~(tp.estimated_margins >= floor)
             if not bad.any():
                 break
@@ -806,4 +807,5 @@ def test_the_guard_decides_as_the_lps_would_on_ch7():
     team._guard = guard
     for _ in range(60):
         team.step(shaping=True)
-    assert checked >= 50 and team.guard_certified > 0
+    # Some rows were certified: fewer LPs than robots x rounds.
+    assert checked >= 50 and team.guard_rows_solved < asked

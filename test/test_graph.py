@@ -83,6 +83,26 @@ def test_ch7_processes_agree_with_the_simulator(tmp_path):
     assert summary['min_distance_m'] > rho[0] + rho[1]
 
 
+def test_ch7_with_the_shortest_period_rule_agrees_with_the_simulator(tmp_path):
+    """
+    ``persistent.shortest_period``: each node's warm-started LPs fly what the simulator's do.
+
+    The rule leaves the solver no choice, so the graph (one warm store per node) equals
+    the simulator (one store per robot) as with cold solves: shaping from step 0, the
+    kill of ``robot1.persistent``'s checkpoint path is the restore test's business.
+    """
+    sets = ['phases.learning_laps=0', 'phases.shaping_steps=40', 'persistent.shortest_period=true']
+    res = launch(['config/ch7_hardware.yaml', *sum((['--set', x] for x in sets), []),
+                  '--sim-time', '1.0'], tmp_path, timeout=240)
+    assert res.returncode == 0, res.stderr[-3000:] + res.stdout[-3000:]
+    summary = json.loads((tmp_path / 'summary.json').read_text())
+    sc = load_scenario(os.path.join(ROOT, 'config/ch7_hardware.yaml'), overrides={
+        'phases.learning_laps': 0, 'phases.shaping_steps': 40,
+        'persistent.shortest_period': True})
+    assert sc.persistent.shortest_period
+    compare(summary, run_sim(sc, None, quiet=True, figures=False), persistent=True)
+
+
 DISTRIBUTED = {'phases.shaping_steps': 0}
 
 

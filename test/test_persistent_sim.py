@@ -163,3 +163,31 @@ def test_unreachable_points_of_interest_are_reported_not_hidden():
     sc = parse_scenario(d)
     phi = sc.basis.evaluate(sc.persistent.pois) @ sc.a_true
     assert s['margin_true_final'] == pytest.approx(-phi.max(), rel=1e-9)
+
+
+def test_the_shortest_period_rule_keeps_the_guarantees(ch3):
+    """
+    ``persistent.shortest_period`` on ch. 3: the same properties as the default.
+
+    V never rises in shaping, the estimated margin is never lowered by the paths, the
+    reported margin is that of the profile flown, and where both runs solve the same
+    LP they find the same optimum (the rule only chooses among optimal profiles).
+    """
+    sc = _load('ch3_single_pic.yaml', **{'persistent.shortest_period': True})
+    out = run(sc, quiet=True, figures=False)
+    V = _series(out, 'V', 'shaping')
+    assert np.diff(V).max() <= 1e-9 * max(1.0, abs(V).max())
+    est = _series(out, 'margin_est', 'shaping')
+    assert np.diff(est).min() > -2e-3
+    assert est[-1] > est[0] + 1.0
+    path = np.array(out['robots'][0]['final_path'])
+    speeds = np.array(out['robots'][0]['speed_profile'])
+    pc = sc.persistent
+    phi = sc.basis.evaluate(pc.pois) @ sc.a_true
+    rep = margin_of_profile([path], [speeds], pc.pois, phi, pc.c, pc.rho)
+    assert abs(rep.margin - out['margin_true_final']) <= 1e-9
+    # Until a point is of interest both runs fly v_max, so the first LP they solve is the
+    # same (same estimate, same paths): the same optimal margin.
+    a, b = _series(out, 'margin_est'), _series(ch3, 'margin_est')
+    k = int(np.flatnonzero(np.isfinite(b))[0])
+    assert np.isfinite(a[k]) and abs(a[k] - b[k]) <= 1e-9 * max(1.0, abs(b[k]))

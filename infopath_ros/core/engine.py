@@ -36,8 +36,7 @@ from .accumulation import persistent_switch, SwitchState
 from .partition import GridPartition, QuadratureGrid
 from .paths import advance_along
 from .reshaping_zones import ReshapingArbiter
-from .speed_lp import (margin_lower_bounds, margin_of_profile, smooth_profile, team_profiles,
-                       WarmStart)
+from .speed_lp import guard_margins, margin_of_profile, smooth_profile, team_profiles, WarmStart
 
 
 #: Relative threshold on ``phi_hat`` below which a point is not of interest (see
@@ -337,7 +336,8 @@ class Team:
             # (speed_lp.WarmStart), as a persistent node's do: they read only the value
             # and the active POIs, which do not depend on the start.
             self._warm_guard = WarmStart()
-            self.guard_certified = 0        # guard rounds answered by the bound, no LP
+            self._warm_profile = WarmStart() if pc.shortest_period else None
+            self.guard_rows_solved = 0      # guard LPs solved (the others were certified)
             self._update_profile()
         self._refresh_cells()
         # -- collision avoidance hook (issue 4, core/reshaping_zones.py) ------------------
@@ -383,11 +383,12 @@ class Team:
         paths = self.paths()
         ph, clipped = estimate_at_pois(self.a_hat, self.poi_basis, pc.c)
         self.estimate_clipped += int(clipped)
-        # The flown profile is the cold dual simplex's vertex (flown=False, no warm start):
-        # the rule that makes warm and cold solves fly the same profile changes the
-        # results (docs/speed_lp.md), so it is not the default yet.
+        # By default the flown profile is the cold dual simplex's vertex; with
+        # persistent.shortest_period the data's rule, warm-started (it changes the
+        # results, docs/speed_lp.md, so it is not the default).
         tp = team_profiles(paths, pc.pois, ph, pc.c, pc.rho, pc.v_min, pc.v_max,
-                           with_gradient=pc.switching, flown=False)
+                           with_gradient=pc.switching, flown=pc.shortest_period,
+                           warm=self._warm_profile)
         if not all(st == 0 for st in tp.status):
             self.lp_failures += 1
             return
@@ -550,22 +551,18 @@ class Team:
                 return moving
             new = self.scenario.region.project(old + dt * u)
             paths = [new[a:b] for a, b in zip(self.offsets[:-1], self.offsets[1:])]
-            # SPEEDLP §9.2: each robot's last optimal profile flown on the moved paths is
-            # feasible there; if its margin stays above the floor, so does the optimum,
-            # and the solve would answer "no drop": the same verdict, without an LP.
-            if np.all(margin_lower_bounds(paths, self._lp.profiles, pc.pois, self._ph, pc.c,
-                                          pc.rho) >= floor):
-                self.guard_certified += 1
-                return moving
-            tp = team_profiles(paths, pc.pois, self._ph, pc.c, pc.rho, pc.v_min, pc.v_max,
-                               warm=self._warm_guard, flown=False)
-            new_s = np.asarray(tp.estimated_margins, dtype=float)
-            bad = ~(new_s >= floor)                    # NaN (a failed LP) counts as bad
+            # SPEEDLP §9.2: a robot whose last profile keeps its floor on the moved paths
+            # needs no LP (guard_margins); the verdicts are those of cold LPs.
+            verdict = guard_margins(paths, pc.pois, self._ph, pc.c, pc.rho, pc.v_min,
+                                    pc.v_max, floors=floor, last=self._lp.profiles,
+                                    warm=self._warm_guard)
+            self.guard_rows_solved += int(verdict.solved.sum())
+            bad = verdict.bad
             if not bad.any():
                 return moving
             worse = np.zeros(len(pc.pois), dtype=bool)
             for r in np.flatnonzero(bad):
-                worse[tp.profiles[r].active_pois] = True
+                worse[verdict.active[r]] = True
             if not worse.any():
                 break
             near = self._segments_near(old, new, pc.pois[worse], float(pc.rho.max()))

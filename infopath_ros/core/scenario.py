@@ -48,7 +48,7 @@ _PATH_KEYS = {'waypoints', 'zigzag'}
 _ZIGZAG_KEYS = {'n', 'box', 'rows', 'axis'}
 _FIG_KEYS = {'shaping_snapshots', 'learning_snapshots'}
 _PERSIST_KEYS = {'rho', 'c', 'v_min', 'v_max', 'pois', 'tau_dwell', 'profile_every', 'smooth',
-                 'smooth_eps', 'switching', 'guard'}
+                 'smooth_eps', 'switching', 'guard', 'shortest_period'}
 _POI_KEYS = {'grid', 'points'}
 _COLLISION_KEYS = {'robot_radius', 'safety_radius', 'policy', 'continue_cost'}
 # Size limits. Decision (SPEC is silent): a value beyond them is a typo, not an experiment,
@@ -120,6 +120,11 @@ class PersistentConfig:
     guard : bool
         Also check each step's moves against the margin itself, not only its gradient
         (``engine.Team._guard``): the estimated margin then never drops through a move.
+    shortest_period : bool
+        Fly, of the profiles of maximal margin, the one with the shortest periods (a rule
+        of the data, so its LPs can start from the last basis: ``speed_lp._solve_lps``,
+        docs/speed_lp.md) instead of the vertex a cold dual simplex stops at.  Off by
+        default: it changes the results.
 
     """
 
@@ -134,6 +139,7 @@ class PersistentConfig:
     smooth_eps: float
     switching: bool
     guard: bool = True
+    shortest_period: bool = False
 
 
 @dataclass(frozen=True)
@@ -510,17 +516,20 @@ def _parse_persistent(spec, n_robots, region, basis, a_true):
     smooth = d.get('smooth', False)
     switching = d.get('switching', True)
     guard = d.get('guard', True)
-    for key, v in (('smooth', smooth), ('switching', switching), ('guard', guard)):
+    shortest = d.get('shortest_period', False)
+    for key, v in (('smooth', smooth), ('switching', switching), ('guard', guard),
+                   ('shortest_period', shortest)):
         if not isinstance(v, bool):
             raise ConfigError(f'persistent.{key}', v, 'must be true or false')
     eps = _number(d.get('smooth_eps', 0.05), 'persistent.smooth_eps', lo=0, hi=1, hi_open=True)
     cfg = PersistentConfig(rho=rho, c=c, v_min=v_min, v_max=v_max, pois=pois,
                            tau_dwell=tau_dwell, profile_every=every, smooth=smooth,
-                           smooth_eps=eps, switching=switching, guard=guard)
+                           smooth_eps=eps, switching=switching, guard=guard,
+                           shortest_period=shortest)
     raw = {'rho': rho.tolist(), 'c': c.tolist(), 'v_min': v_min.tolist(),
            'v_max': v_max.tolist(), 'pois': raw_pois, 'tau_dwell': tau_dwell,
            'profile_every': every, 'smooth': smooth, 'smooth_eps': eps, 'switching': switching,
-           'guard': guard}
+           'guard': guard, 'shortest_period': shortest}
     return cfg, raw
 
 

@@ -67,8 +67,9 @@ except ImportError:         # pragma: no cover - depends on the scipy build
     _highs_core = None
 
 __all__ = [
-    'LPStatus', 'MarginGradient', 'MarginReport', 'SmoothProfile', 'SpeedProfile',
-    'TeamProfiles', 'WarmStart', 'margin_gradient', 'margin_lower_bounds',
+    'GuardVerdict', 'LPStatus', 'MarginGradient', 'MarginReport', 'SmoothProfile',
+    'SpeedProfile', 'TeamProfiles', 'WarmStart', 'guard_margins', 'margin_gradient',
+    'margin_lower_bounds',
     'margin_of_profile', 'smooth_profile',
     'solve_max_margin', 'solve_min_peak', 'steady_state_peaks', 'team_profiles',
 ]
@@ -329,12 +330,18 @@ def _team(paths, pois, rho):
         if w.shape[0] < 3:
             raise ConfigError(f'paths[{r}]', f'{w.shape[0]} waypoints',
                               'a closed path needs at least 3 waypoints')
-        _check_finite(w, f'paths[{r}]')
         arrs.append(w)
     n_seg = np.array([w.shape[0] for w in arrs])
     offset = np.concatenate([[0], np.cumsum(n_seg)])
     p0 = np.concatenate(arrs)
-    p1 = np.concatenate([np.roll(w, -1, axis=0) for w in arrs])
+    if not np.isfinite(p0).all():           # one check for all; the message names the path
+        for r, w in enumerate(arrs):
+            _check_finite(w, f'paths[{r}]')
+    # Each segment ends where the next begins, the last one of a path at its start (the
+    # same values as rolling each path, without a roll per robot).
+    nxt = np.arange(1, offset[-1] + 1)
+    nxt[offset[1:] - 1] = offset[:-1]
+    p1 = p0[nxt]
     seg_len = np.hypot(*(p1 - p0).T)
     robot = np.repeat(np.arange(len(arrs)), n_seg)
     prev = np.arange(offset[-1]) - 1
@@ -536,6 +543,94 @@ def _margin_from(team, geom, alpha, p, cc):
     return MarginReport(margin, s, tau, periods, kept, _uncovered(geom, kept))
 
 
+class GuardVerdict(NamedTuple):
+    """
+    The margin guard's answer for every row (see :func:`guard_margins`).
+
+    Attributes
+    ----------
+    bad : (K,) ndarray of bool
+        The moved paths would lower row ``k``'s optimum below its floor (a failed LP
+        counts as bad).
+    margins : (K,) ndarray
+        The moved optimum where it was solved, else the certified lower bound.
+    active : list of (k,) ndarray of int
+        The POIs active in the moved solution of each bad row (empty for the others).
+    solved : (K,) ndarray of bool
+        Rows that needed an LP (the others were certified by their last profile).
+
+    """
+
+    bad: np.ndarray
+    margins: np.ndarray
+    active: list
+    solved: np.ndarray
+
+
+def guard_margins(paths, pois, phi_rows, c, rho, v_min, v_max, *, floors, last=None,
+                  warm=None):
+    """
+    Answer the margin guard, whether the moved paths lower any robot's estimated margin.
+
+    Row ``k`` is robot ``k``'s LP-S with its estimate ``phi_rows[k]``.  Its last optimal
+    profile ``last[k]``, flown on the moved paths, is feasible there (SPEEDLP §9.2), so
+    its margin there (``margin_lower_bounds``) bounds the moved optimum from below: where
+    it is at or above ``floors[k]`` the row cannot be bad and needs no LP.  Only the other
+    rows are solved (from ``warm``'s slot ``k``; rows with equal estimates share a
+    solve).  The verdict does not depend on the certificate or the warm start: the
+    optimal value is unique, and the active POIs come from the dual, which was unique
+    on every LP measured (docs/speed_lp.md).
+
+    Parameters
+    ----------
+    paths : list of (n_r, 2) array_like
+        The moved paths [m].
+    pois, c, rho, v_min, v_max
+        As for ``solve_max_margin``.
+    phi_rows : (K, m) array_like
+        The estimate of each row (``c > phi`` at every kept POI).
+    floors : (K,) array_like
+        The margin each row must keep (``-inf``: nothing to keep).
+    last : list of SpeedProfile, optional
+        Each row's last optimal profile (None entries, or no list: no certificate).
+    warm : WarmStart, optional
+        Start each solved row from its slot's last basis.
+
+    Returns
+    -------
+    GuardVerdict
+
+    """
+    team = _team(paths, pois, rho)
+    ph = np.asarray(phi_rows, dtype=float)
+    if ph.ndim != 2 or ph.shape[1] != team.n_pois:
+        raise ConfigError('phi_rows', f'shape {ph.shape}', f'expected (K, {team.n_pois})')
+    _check_finite(ph, 'phi_rows')
+    floors = np.asarray(floors, dtype=float)
+    if floors.shape != (ph.shape[0],):
+        raise ConfigError('floors', f'shape {floors.shape}', f'expected ({ph.shape[0]},)')
+    cc = _consumption(c, team, ph.max(axis=0))
+    lo, hi = _speed_limits(v_min, v_max, team)
+    geom = _geometry(team)
+    margins = _lower_bounds(team, geom, last or [None] * len(ph), ph, cc)
+    solved = ~(margins >= floors)
+    active = [np.zeros(0, dtype=int) for _ in range(len(ph))]
+    first = {}
+    for k in np.flatnonzero(solved):
+        key = ph[k].tobytes()
+        if key not in first:
+            first[key] = (_solve_lps(team, geom, ph[k], cc, 1.0 / hi, 1.0 / lo, 'highs-ds',
+                                     warm=warm, slot=int(k)), int(k))
+        elif warm is not None:
+            warm._copy(first[key][1], int(k))
+        prof = first[key][0]
+        margins[k] = prof.margin
+        if not prof.margin >= floors[k]:
+            active[k] = prof.active_pois
+    bad = ~(margins >= floors)                  # NaN (a failed LP) counts as bad
+    return GuardVerdict(bad, margins, active, solved)
+
+
 def margin_lower_bounds(paths, profiles, pois, phi_rows, c, rho):
     """
     Certify, without a solve, that moved paths keep each LP's optimum above a floor.
@@ -556,7 +651,8 @@ def margin_lower_bounds(paths, profiles, pois, phi_rows, c, rho):
     paths : list of (n_r, 2) array_like
         The moved paths [m].
     profiles : list of SpeedProfile
-        An ``OK`` LP-S result per row (rows whose profile is not ``OK`` get ``-inf``).
+        An ``OK`` LP-S result per row (rows whose profile is None or not ``OK``, or was
+        solved on paths of other sizes, get ``-inf``).
     pois : (m, 2) array_like
         POIs [m].
     phi_rows : (K, m) array_like
@@ -575,11 +671,13 @@ def margin_lower_bounds(paths, profiles, pois, phi_rows, c, rho):
     if ph.ndim != 2 or ph.shape[1] != team.n_pois or ph.shape[0] != len(profiles):
         raise ConfigError('phi_rows', f'shape {ph.shape}',
                           f'expected ({len(profiles)}, {team.n_pois})')
-    cc = _consumption(c, team)
-    geom = _geometry(team)
+    return _lower_bounds(team, _geometry(team), profiles, ph, _consumption(c, team))
+
+
+def _lower_bounds(team, geom, profiles, ph, cc):
     out = np.full(len(profiles), -np.inf)
     for k, prof in enumerate(profiles):
-        if prof.ok and [len(a) for a in prof.alphas] == list(team.n_seg):
+        if prof is not None and prof.ok and [len(a) for a in prof.alphas] == list(team.n_seg):
             out[k] = _margin_from(team, geom, np.concatenate(prof.alphas), ph[k], cc).margin
     return out
 
@@ -707,11 +805,13 @@ def _highs_direct(cost, A, n_ub, lo, hi, bounds, *, basis=None, second=None):
     Solve with the HiGHS dual simplex that scipy bundles, without linprog's wrapper.
 
     ``basis`` (a ``HighsBasis`` of an LP of the same shape) starts the dual simplex from
-    it.  ``second = (cost2, col)`` then solves a second stage from the first's optimal
-    basis with the primal simplex: ``min cost2.x`` with column ``col`` (the margin)
-    bounded below by the first stage's optimum; its primal replaces the first stage's
-    (``x[col]`` set to that optimum), the duals stay the first stage's (``_solve_lps``).
-    Returns the result and the first stage's optimal basis.
+    it.  ``second = (cost2, col, basis2)`` then solves a second stage: ``min cost2.x`` with
+    column ``col`` (the margin) bounded below by the first stage's optimum, by the dual
+    simplex from ``basis2`` (the last second stage's basis) or, without it, by the
+    primal simplex from the first stage's optimal basis.  Its primal replaces the first
+    stage's (``x[col]`` set to that optimum), the duals stay the first stage's
+    (``_solve_lps``).  Returns the result and the optimal basis (with a second stage,
+    the pair of both stages' bases).
     """
     h = _highs_core
     solver = _highs_solver()
@@ -739,11 +839,16 @@ def _highs_direct(cost, A, n_ub, lo, hi, bounds, *, basis=None, second=None):
     x = np.asarray(sol.col_value, dtype=float)
     optimal = solver.getBasis()
     if second is not None:
-        cost2, col = second
+        cost2, col, basis2 = second
         floor = x[col]
         solver.changeColsCost(cost.size, np.arange(cost.size, dtype=np.int32), cost2)
         solver.changeColBounds(col, floor, np.inf)
-        solver.setOptionValue('simplex_strategy', 4)      # primal: the basis is feasible
+        if basis2 is not None:
+            # The last second stage's optimal basis stays dual feasible while its costs
+            # (the geometry) stand still: the dual simplex from it, as for the first.
+            solver.setBasis(basis2)
+        else:
+            solver.setOptionValue('simplex_strategy', 4)  # primal: this basis is feasible
         run = solver.run()
         solver.setOptionValue('simplex_strategy', 1)
         iterations += solver.getInfo().simplex_iteration_count
@@ -752,6 +857,7 @@ def _highs_direct(cost, A, n_ub, lo, hi, bounds, *, basis=None, second=None):
                              iterations), None
         x = np.asarray(solver.getSolution().col_value, dtype=float)
         x[col] = floor                      # the first stage's optimum, exactly
+        optimal = (optimal, solver.getBasis())
     return _LPResult(0, x, dual[:n_ub], dual[n_ub:], text, iterations), optimal
 
 
@@ -811,7 +917,7 @@ def _linprog(cost, A, n_ub, b_ub, b_eq, bounds, method, *, basis=None, second=No
     eq = np.zeros(0) if a_eq is None else np.asarray(res.eqlin.marginals, dtype=float)
     x = res.x
     if second is not None:
-        cost2, col = second
+        cost2, col, _ = second
         floor = x[col]
         bounds2 = np.array(bounds, dtype=float)
         bounds2[col, 0] = floor
@@ -903,9 +1009,11 @@ def _solve_lps(team, geom, p, cc, a, b, method, *, warm=None, slot=0, flown=Fals
         weight = np.bincount(cj, weights=cm, minlength=n_y) / max(float(cc.max()), 1e-300)
         weight = _TIE_BREAK * weight * (1.0 + 1e-6 * np.arange(1, n_y + 1) / n_y)
         cost2 = np.concatenate([-weight, -(la + team.robot_sum(weight * a)), [0.0]])
-        second = (cost2, n_v - 1)
     key = (n_ub + n_rob, n_v, kept.tobytes())
     basis = warm._get(slot, key) if warm is not None else None
+    basis, basis2 = basis if isinstance(basis, tuple) else (basis, None)
+    if flown:
+        second = (cost2, n_v - 1, basis2)
     res, optimal = _linprog(cost, A, n_ub, b_ub, b_eq, bounds, method, basis=basis,
                             second=second)
     if warm is not None:

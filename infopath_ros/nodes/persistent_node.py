@@ -60,7 +60,7 @@ from .common import (basis_values, CHECKPOINT_PARAMS, floats, InfopathNode, OK, 
 from .environment_node import BASIS_PARAMS, make_basis
 from .. import conversions as cv
 from ..core.engine import estimate_at_pois
-from ..core.speed_lp import margin_lower_bounds, smooth_profile, team_profiles, WarmStart
+from ..core.speed_lp import guard_margins, smooth_profile, team_profiles, WarmStart
 from ..qos import STATE
 
 #: Proposals held per robot while no path of it has come (see the module docstring).
@@ -86,6 +86,8 @@ PARAMS = BASIS_PARAMS + CHECKPOINT_PARAMS + (
           lo=0.0, hi=1.0),
     Param('switching', True, 'Compute the margin gradient for the switch (3.4)/(5.4)'),
     Param('guard', True, "Answer the path controllers' margin-guard proposals"),
+    Param('shortest_period', False, 'Fly the max-margin profile with the shortest periods '
+          '(warm-started) instead of the cold dual simplex vertex'),
     Param('learning_laps', 1, 'Laps every robot learns (informational)', lo=0, hi=100),
     Param('shaping_steps', 1000, 'Path-shaping steps (informational)', lo=0),
 )
@@ -115,6 +117,7 @@ class PersistentNode(InfopathNode):
         # As engine.Team: the guard's trial LPs start from the last basis of their kind,
         # and the last profile certifies moves without an LP.
         self.warm_guard = WarmStart()
+        self.warm_profile = WarmStart() if c.shortest_period else None
         self.last_profile = None
         self.lp_failures = 0
         self.clipped = 0
@@ -221,7 +224,8 @@ class PersistentNode(InfopathNode):
         self.clipped += int(clipped)
         rows = np.tile(ph, (c.n_robots, 1))
         tp = team_profiles(paths, self.pois, rows, self.cc, self.rho, self.vmin, self.vmax,
-                           with_gradient=c.switching, flown=False)
+                           with_gradient=c.switching, flown=c.shortest_period,
+                           warm=self.warm_profile)
         if tp.status[r] != 0:
             self.lp_failures += 1
             return
@@ -281,19 +285,12 @@ class PersistentNode(InfopathNode):
                 floor = -np.inf
             # The bound of the last profile on the moved paths answers "no drop" as the
             # LP would (Team._guard); after a restore there is no last profile yet.
-            new_s = -np.inf
-            if self.last_profile is not None:
-                new_s = float(margin_lower_bounds(paths, [self.last_profile], self.pois,
-                                                  self.ph[None], self.cc, self.rho)[0])
-            if not new_s >= floor:
-                rows = np.tile(self.ph, (c.n_robots, 1))
-                tp = team_profiles(paths, self.pois, rows, self.cc, self.rho, self.vmin,
-                                   self.vmax, warm=self.warm_guard, flown=False)
-                new_s = float(tp.estimated_margins[self.r - 1])
-            if not new_s >= floor:       # NaN (a failed LP) counts as bad
+            verdict = guard_margins(paths, self.pois, self.ph[None], self.cc, self.rho,
+                                    self.vmin, self.vmax, floors=[floor],
+                                    last=[self.last_profile], warm=self.warm_guard)
+            if verdict.bad[0]:
                 bad = 1.0
-                act = tp.profiles[self.r - 1].active_pois
-                active[np.asarray(act, dtype=int)] = 1.0
+                active[np.asarray(verdict.active[0], dtype=int)] = 1.0
         m = len(self.pois)
         self.pub_guard.publish(cv.cloud_to_bytes(
             {'x': self.pois[:, 0], 'y': self.pois[:, 1], 'active': active,
