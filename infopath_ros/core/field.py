@@ -90,11 +90,19 @@ class Region:
             Offsets, so that ``A @ q <= b`` for every ``q`` inside.
 
         """
-        v = self.vertices
-        e = np.roll(v, -1, axis=0) - v
-        n = np.column_stack([e[:, 1], -e[:, 0]])
-        n /= np.linalg.norm(n, axis=1, keepdims=True)
-        return n, np.einsum('ij,ij->i', n, v)
+        # Computed once: the simulator projects the waypoints several times a step.
+        cached = self.__dict__.get('_halfplanes')
+        if cached is None:
+            v = self.vertices
+            e = np.roll(v, -1, axis=0) - v
+            n = np.column_stack([e[:, 1], -e[:, 0]])
+            n /= np.linalg.norm(n, axis=1, keepdims=True)
+            b = np.einsum('ij,ij->i', n, v)
+            n.setflags(write=False)
+            b.setflags(write=False)
+            cached = (n, b)
+            object.__setattr__(self, '_halfplanes', cached)
+        return cached
 
     def contains(self, points, *, tol=1e-12):
         """Return a boolean mask of the ``(n, 2)`` points inside the region (boundary in)."""
