@@ -105,3 +105,15 @@ def two_instance(seed=7):
     phi = rng.uniform(0.5, 1.5, 10)
     return {'paths': paths, 'pois': pois, 'phi': phi, 'c': np.array([12.0, 9.0]), 'rho': 0.1,
             'v_min': 0.1, 'v_max': 1.0}
+
+
+def bench_module(name):
+    """Import ``bench/<name>.py`` (the benchmarks are scripts, not a package)."""
+    import importlib.util
+    import os
+    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    path = os.path.join(root, 'bench', f'{name}.py')
+    spec = importlib.util.spec_from_file_location(name, path)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod

@@ -14,10 +14,10 @@
 
 """``bench/compare_runs.py``: two simulator runs side by side, read from their files."""
 
-import importlib.util
 import json
 import os
 
+from _fixtures import bench_module
 from infopath_ros.core.scenario import load_scenario
 from infopath_ros.sim.runner import run
 import pytest
@@ -26,11 +26,7 @@ ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
 
 def _module():
-    spec = importlib.util.spec_from_file_location(
-        'compare_runs', os.path.join(ROOT, 'bench', 'compare_runs.py'))
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+    return bench_module('compare_runs')
 
 
 def test_two_runs_are_compared_from_their_files(tmp_path, capsys):

@@ -19,21 +19,18 @@ A child that burns a known amount of CPU must be found under this process, with 
 command line's node name, and with the CPU time ``os.wait4`` reports for it.
 """
 
-import importlib.util
 import os
 import subprocess
 import sys
 import time
 
+from _fixtures import bench_module
+
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
 
 def _bench():
-    spec = importlib.util.spec_from_file_location(
-        'bench_graph', os.path.join(ROOT, 'bench', 'bench_graph.py'))
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+    return bench_module('bench_graph')
 
 
 def test_node_names_come_from_the_launch_command_lines():
