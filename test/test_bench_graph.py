@@ -26,8 +26,6 @@ import time
 
 from _fixtures import bench_module
 
-ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-
 
 def _bench():
     return bench_module('bench_graph')
