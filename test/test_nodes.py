@@ -767,6 +767,50 @@ def test_mission_phases_summary_and_end(h, tmp_path):
     assert s['min_distance_m'] == pytest.approx(0.5) and s['safety_violations'] == 5
 
 
+def test_mission_keeps_the_final_step_while_the_paths_run_ahead_of_its_progress(h, tmp_path):
+    """
+    The final-state streams 120 steps ahead of the mission's own progress: nothing lost.
+
+    A CI run (a node killed and restarted, the mission starved) lost the final step: the
+    paths and estimates ran 173 steps ahead of the mission's progress, and pruning them
+    by their newest step dropped the final one before the progress reached it.
+    """
+    out = tmp_path / 'summary.json'
+    node = h.start(MissionNode, n_robots=2, learning_laps=1, shaping_steps=1,
+                   summary_path=str(out), safety_radii=[0.01], final_grace_s=0.5)
+    pp = [h.pub(PointCloud2, f'robot{j}/progress') for j in (1, 2)]
+    vp = [h.pub(PoseStamped, f'robot{j}/vehicle/pose') for j in (1, 2)]
+
+    def progress(ks):
+        for k in ks:
+            for j in (0, 1):
+                pp[j].publish(progress_msg(k, 0 if k == 0 else 1))
+                vp[j].publish(cv.pose_to_msg([0.1 * k, 0.5 * j], stamp=stamp(k)))
+
+    progress(range(2))
+    assert h.wait(lambda: node.final_step() == 2 and node.final_subs)
+    _, centres = basis_formula([0.5, 0.5])
+    sq = np.array(SQUARE).reshape(-1, 2)
+    wp = [h.pub(PointCloud2, f'robot{j}/waypoints') for j in (1, 2)]
+    est = [h.pub(PointCloud2, f'robot{j}/estimate') for j in (1, 2)]
+    assert h.wait(lambda: all(p.get_subscription_count() > 0 for p in wp + est))
+    for k in range(2, 122):
+        for j in (1, 2):
+            wp[j - 1].publish(cv.waypoints_to_msg(sq * j * (1 + 1e-3 * k), stamp=stamp(k)))
+            est[j - 1].publish(basis_cloud(k, np.full(4, float(j + k)), 'a_hat', centres))
+    assert h.wait(lambda: all(max(node.paths.get(j, {0: 0})) == 121 for j in (1, 2)))
+    assert not node.finished.done()              # the progress has not reached step 2
+    progress(range(2, 4))
+    assert h.wait(lambda: node.finished.done())
+    import json
+
+    s = json.loads(out.read_text())
+    assert s['complete'] and s['final_step'] == 2, s
+    np.testing.assert_allclose(s['robots'][1]['final_path'], sq * 2 * 1.002)
+    assert s['robots'][0]['a_hat'] == [3.0] * 4
+    assert node.steps_lost.get('final', 0) == 0
+
+
 def test_mission_keeps_1000_steps_of_what_its_final_state_needs(h):
     """A starved mission must not lose the final step from its own readers' queues."""
     node = h.start(MissionNode, n_robots=2, learning_laps=1, shaping_steps=1,

@@ -388,10 +388,21 @@ class MissionNode(InfopathNode):
                                f'{now - t:.0f} s')
 
     def _keep(self, table, j, value):
+        """
+        Keep step ``k`` of a final-state stream, and prune what the mission no longer needs.
+
+        Pruning goes by the mission's own progress, never by the newest sample: these
+        streams can run far ahead of a starved mission's progress (a CI run lost the final
+        step when they ran 173 steps ahead and a prune by the newest sample dropped it),
+        and the final step is never pruned.
+        """
         k, v = value
         table.setdefault(j, {})[k] = v
-        for old in [i for i in table[j] if i < k - 64]:
-            del table[j][old]
+        floor = min(k, self.kp) - 64
+        kf = self.final_step()
+        if min(table[j]) < floor:
+            for old in [i for i in table[j] if i < floor and i != kf]:
+                del table[j][old]
         self._check_end()
 
     def _lost(self, stream, k, names):
