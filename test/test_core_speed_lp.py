@@ -23,9 +23,9 @@ from infopath_ros.core.engine import Team
 from infopath_ros.core.errors import ConfigError
 from infopath_ros.core.scenario import load_scenario
 from infopath_ros.core.speed_lp import (
-    LPStatus, margin_gradient, margin_lower_bounds, margin_of_profile, smooth_profile,
-    solve_max_margin, solve_min_peak, SpeedProfile, steady_state_peaks, team_profiles,
-    WarmStart,
+    guard_margins, LPStatus, margin_gradient, margin_lower_bounds, margin_of_profile,
+    smooth_profile, solve_max_margin, solve_min_peak, SpeedProfile, steady_state_peaks,
+    team_profiles, WarmStart,
 )
 import numpy as np
 import osqp
@@ -753,6 +753,11 @@ def test_the_guard_certificate_bounds_the_moved_optimum_from_below():
             assert np.all(lb <= opt + 1e-9)
             held += int(np.sum(lb >= tp.estimated_margins - 1e-9))
     assert held > 0          # the certificate does answer some moves
+    with pytest.raises(ConfigError, match='last'):
+        guard_margins(paths, pois, est, c, 0.1, 0.1, 1.0, floors=np.zeros(len(paths)),
+                      last=tp.profiles[:1])
+    with pytest.raises(ConfigError, match='floors'):
+        guard_margins(paths, pois, est, c, 0.1, 0.1, 1.0, floors=[0.0])
 
 
 def test_the_guard_decides_as_the_lps_would_on_ch7():

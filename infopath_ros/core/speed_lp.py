@@ -609,6 +609,8 @@ def guard_margins(paths, pois, phi_rows, c, rho, v_min, v_max, *, floors, last=N
     floors = np.asarray(floors, dtype=float)
     if floors.shape != (ph.shape[0],):
         raise ConfigError('floors', f'shape {floors.shape}', f'expected ({ph.shape[0]},)')
+    if last is not None and len(last) != ph.shape[0]:
+        raise ConfigError('last', f'{len(last)} profiles', f'expected {ph.shape[0]}, one a row')
     cc = _consumption(c, team, ph.max(axis=0))
     lo, hi = _speed_limits(v_min, v_max, team)
     geom = _geometry(team)
