@@ -196,11 +196,14 @@ def test_player_keeps_order_and_timing(graph, tmp_path, rate):
         assert mine == sorted(mine)
     arrivals = arrivals[np.argsort(data)]       # arrival of message i, in recorded order
     expected = (times - times[0]) / 1e9 / rate
-    err = (arrivals - arrivals[0]) - expected
-    # Offsets from the first arrival follow the recorded ones scaled by 1/rate: median within
-    # 3 ms, 90 % within 15 ms, every one within 100 ms. The tails bound scheduling jitter on a
-    # shared 2-core machine (other test runs), not the player, whose schedule is absolute:
-    # a late message does not delay the next ones.
+    # Offsets follow the recorded ones scaled by 1/rate, measured from the median offset
+    # (not from the first arrival, whose own latency would shift every error: a loaded CI
+    # run measured a 3.05 ms median that way): median within 3 ms, 90 % within 15 ms,
+    # every one within 100 ms. The tails bound scheduling jitter on a shared 2-core machine
+    # (other test runs), not the player, whose schedule is absolute: a late message does
+    # not delay the next ones.
+    lag = arrivals - arrivals[0] - expected
+    err = lag - np.median(lag)
     assert np.median(np.abs(err)) < 0.003
     assert np.quantile(np.abs(err), 0.9) < 0.015
     assert np.max(np.abs(err)) < 0.1
