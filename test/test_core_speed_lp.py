@@ -17,13 +17,14 @@
 import os
 
 from _fixtures import circle, single_instance, two_instance
+from infopath_ros.core import engine as engine_module
 from infopath_ros.core.accumulation import simulate_profiles
 from infopath_ros.core.coverage import chord_lengths, covered_arcs
 from infopath_ros.core.engine import Team
 from infopath_ros.core.errors import ConfigError
 from infopath_ros.core.scenario import load_scenario
 from infopath_ros.core.speed_lp import (
-    guard_margins, LPStatus, margin_gradient, margin_lower_bounds, margin_of_profile,
+    guard_floors, guard_margins, LPStatus, margin_gradient, margin_lower_bounds, margin_of_profile,
     smooth_profile, solve_max_margin, solve_min_peak, SpeedProfile, steady_state_peaks,
     team_profiles, WarmStart,
 )
@@ -692,7 +693,8 @@ def test_warm_starts_return_the_cold_optimum_as_the_lp_changes():
     Along a random walk of the estimate (learning: only the right-hand side moves) and of
     the waypoints (shaping: the matrix moves): the value to 1e-9, the active POIs (the
     dual) exactly, the flown profile to 1e-7 m/s (the rule leaves no freedom but the
-    solver's tolerances), and fewer simplex iterations than the cold solves.
+    solver's tolerances), and fewer simplex iterations than the cold solves.  Some of
+    the learning steps' solves are the kept basis's own (no HiGHS run).
     """
     rng = np.random.default_rng(5)
     paths, pois, phi, c = _random_team(rng)
@@ -714,8 +716,43 @@ def test_warm_starts_return_the_cold_optimum_as_the_lp_changes():
             np.testing.assert_allclose(w.gradients[r], k.gradients[r], rtol=0, atol=1e-6)
         assert ref.estimated_margins.tolist() == k.estimated_margins.tolist()
     assert warm.warm == 39 * len(paths) and warm.cold == len(paths)
+    # While only the estimate moved, the kept basis often answered without HiGHS
+    # (_Kept.resolve); once the paths move it cannot.
+    assert 5 <= warm.reused < 19 * len(paths)
     per_warm = (warm.iterations - cold_count.iterations) / (39 * len(paths))
     assert per_warm < 0.8 * cold_count.iterations / len(paths)
+
+
+def test_the_kept_basis_answers_only_while_it_stays_optimal():
+    """
+    SPEEDLP §9.1: re-solving from the kept basis without HiGHS, and only where valid.
+
+    A tiny change of the estimate keeps the basis optimal: the answer is the basis's
+    own (``reused``) and equals a cold solve.  A large one makes it infeasible: HiGHS
+    runs, and the answer is again a cold solve's.
+    """
+    rng = np.random.default_rng(11)
+    paths, pois, phi, c = _random_team(rng)
+    warm = WarmStart()
+    first = solve_max_margin(paths, pois, phi, c, 0.1, 0.1, 1.0, flown=True, warm=warm)
+    # The active POIs' production falls to a fifth: another POI binds, the basis changes.
+    drop = np.ones(phi.size)
+    drop[first.active_pois] = 0.2
+    for scale, reused in ((1 + 1e-7 * rng.uniform(-1, 1, phi.size), 1), (drop, 0)):
+        before = warm.reused
+        moved = phi * scale
+        got = solve_max_margin(paths, pois, moved, c, 0.1, 0.1, 1.0, flown=True, warm=warm,
+                               with_gradient=True)
+        ref = solve_max_margin(paths, pois, moved, c, 0.1, 0.1, 1.0, flown=True,
+                               with_gradient=True)
+        assert warm.reused - before == reused
+        assert abs(got.margin - ref.margin) <= 1e-9
+        np.testing.assert_array_equal(got.active_pois, ref.active_pois)
+        np.testing.assert_allclose(got.lam, ref.lam, rtol=0, atol=1e-9)
+        for g, r in zip(got.speeds, ref.speeds):
+            np.testing.assert_allclose(g, r, rtol=0, atol=1e-7)
+        for g, r in zip(got.gradient.waypoints, ref.gradient.waypoints):
+            np.testing.assert_allclose(g, r, rtol=0, atol=1e-6)
 
 
 def test_a_warm_store_starts_cold_when_the_lp_changes_shape():
@@ -760,18 +797,30 @@ def test_the_guard_certificate_bounds_the_moved_optimum_from_below():
         guard_margins(paths, pois, est, c, 0.1, 0.1, 1.0, floors=[0.0])
 
 
-def test_the_guard_decides_as_the_lps_would_on_ch7():
+@pytest.mark.parametrize('name, steps', [('ch7_hardware', 60), ('ch5_multi_pic', 12)])
+def test_the_guard_decides_as_the_lps_would(name, steps, monkeypatch):
     """
-    The certificate and the warm guard give the verdicts of cold solves, step for step.
+    The certificate, the warm guard and its early end give the verdicts of cold solves.
 
-    ch. 7 from shaping's first step: every guard round is recomputed with a cold LP for
-    every robot, and the set of moving waypoints after the guard must be the same.
+    From shaping's first step every guard round is recomputed with a cold LP for every
+    robot, and the set of moving waypoints after the guard must be the same.  Rounds that
+    end with every waypoint stopped leave rows unsolved (``enough``); both scenarios
+    have some.
     """
-    sc = load_scenario(os.path.join(CONFIG, 'ch7_hardware.yaml'),
+    sc = load_scenario(os.path.join(CONFIG, f'{name}.yaml'),
                        overrides={'phases.learning_laps': 0})
     team = Team(sc)
-    checked = asked = 0
+    checked = asked = undecided = 0
     orig = team._guard
+    verdicts = engine_module.guard_margins
+
+    def counted(*args, **kw):
+        nonlocal undecided
+        verdict = verdicts(*args, **kw)
+        undecided += int((~verdict.decided).sum())
+        return verdict
+
+    monkeypatch.setattr(engine_module, 'guard_margins', counted)
 
     def guard(u, moving, **kw):
         nonlocal checked, asked
@@ -780,9 +829,7 @@ def test_the_guard_decides_as_the_lps_would_on_ch7():
         # The reference: the same rule with a cold LP in every round, no certificate.
         ref_u, ref_moving = u_copy, moving.copy()
         pc, dt = sc.persistent, sc.dt
-        finite = np.isfinite(team.S_hat)
-        s_hat = np.where(finite, team.S_hat, 0.0)
-        floor = np.where(finite, s_hat - 1e-9 * np.maximum(1.0, np.abs(s_hat)), -np.inf)
+        floor = guard_floors(team.S_hat)
         for _ in range(kw.get('rounds', 3)):
             if not ref_moving.any():
                 break
@@ -810,7 +857,8 @@ def test_the_guard_decides_as_the_lps_would_on_ch7():
         return got
 
     team._guard = guard
-    for _ in range(60):
+    for _ in range(steps):
         team.step(shaping=True)
-    # Some rows were certified: fewer LPs than robots x rounds.
-    assert checked >= 50 and team.guard_rows_solved < asked
+    # Some rows were certified or left undecided: fewer LPs than robots x rounds.
+    assert checked >= 0.8 * steps and team.guard_rows_solved < asked
+    assert undecided > 0

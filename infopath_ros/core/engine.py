@@ -28,6 +28,7 @@ The per-robot pieces (:func:`waypoint_control`, :func:`adaptation_b`,
 nodes call exactly what the in-process simulator calls.
 """
 
+import collections
 from dataclasses import dataclass
 
 import numpy as np
@@ -36,7 +37,8 @@ from .accumulation import persistent_switch, SwitchState
 from .partition import GridPartition, QuadratureGrid
 from .paths import advance_along
 from .reshaping_zones import ReshapingArbiter
-from .speed_lp import guard_margins, margin_of_profile, smooth_profile, team_profiles, WarmStart
+from .speed_lp import (guard_floors, guard_margins, margin_of_profile, smooth_profile,
+                       team_profiles, WarmStart)
 
 
 #: Relative threshold on ``phi_hat`` below which a point is not of interest (see
@@ -334,8 +336,10 @@ class Team:
             self.estimate_clipped = 0
             # The guard's trial LPs start from the last basis of their kind
             # (speed_lp.WarmStart), as a persistent node's do: they read only the value
-            # and the active POIs, which do not depend on the start.
-            self._warm_guard = WarmStart()
+            # and the active POIs, which do not depend on the start.  One store per
+            # round: round k's moved paths are closest to the last step's round k (the
+            # moves stopped in earlier rounds differ), 1-2 pivots instead of ~80 on ch. 5.
+            self._warm_guard = collections.defaultdict(WarmStart)
             self._warm_profile = WarmStart() if pc.shortest_period else None
             self.guard_rows_solved = 0      # guard LPs solved (the others were certified)
             self._update_profile()
@@ -542,32 +546,39 @@ class Team:
         """
         pc, dt = self.persistent, self.scenario.dt
         old = self.waypoints
-        finite = np.isfinite(self.S_hat)
-        # S_hat = +inf (nothing of interest yet) cannot be lowered by a move.
-        floor = np.where(finite, self.S_hat - 1e-9 * np.maximum(1.0, np.abs(
-            np.where(finite, self.S_hat, 0.0))), -np.inf)
-        for _ in range(rounds):
+        floor = guard_floors(self.S_hat)
+        radius = float(pc.rho.max())
+        for rnd in range(rounds):
             if not moving.any():
                 return moving
             new = self.scenario.region.project(old + dt * u)
             paths = [new[a:b] for a, b in zip(self.offsets[:-1], self.offsets[1:])]
+            worse = np.zeros(len(pc.pois), dtype=bool)
+            stop = np.zeros_like(moving)
+
+            def enough(k, active, last_round=rnd == rounds - 1):
+                # The rows not yet solved cannot change the answer once every moving
+                # waypoint stops: in the last round one bad row does that, in the
+                # others the segments near the bad rows' active POIs may cover them.
+                if last_round:
+                    return True
+                fresh = active[~worse[active]]
+                worse[fresh] = True
+                if fresh.size:
+                    stop[:] |= self._segments_near(old, new, pc.pois[fresh], radius) & moving
+                return np.array_equal(stop, moving)
+
             # SPEEDLP §9.2: a robot whose last profile keeps its floor on the moved paths
             # needs no LP (guard_margins); the verdicts are those of cold LPs.
             verdict = guard_margins(paths, pc.pois, self._ph, pc.c, pc.rho, pc.v_min,
                                     pc.v_max, floors=floor, last=self._lp.profiles,
-                                    warm=self._warm_guard)
+                                    warm=self._warm_guard[rnd], enough=enough)
             self.guard_rows_solved += int(verdict.solved.sum())
-            bad = verdict.bad
-            if not bad.any():
+            if not verdict.bad.any():
                 return moving
-            worse = np.zeros(len(pc.pois), dtype=bool)
-            for r in np.flatnonzero(bad):
-                worse[verdict.active[r]] = True
-            if not worse.any():
-                break
-            near = self._segments_near(old, new, pc.pois[worse], float(pc.rho.max()))
-            stop = near & moving
-            if not stop.any():
+            # stop: the waypoints one of whose segments (before or after the move)
+            # reaches a POI active in a bad row's new solution.
+            if not worse.any() or not stop.any():
                 break
             moving = moving & ~stop
             u[stop] = 0.0

@@ -557,7 +557,11 @@ class GuardVerdict(NamedTuple):
     active : list of (k,) ndarray of int
         The POIs active in the moved solution of each bad row (empty for the others).
     solved : (K,) ndarray of bool
-        Rows that needed an LP (the others were certified by their last profile).
+        Rows that needed an LP and got one (the others were certified by their last
+        profile, or left undecided).
+    decided : (K,) ndarray of bool
+        Rows whose verdict is known: all of them, unless ``enough`` ended the solves
+        early (an undecided row has ``bad`` False and its lower bound in ``margins``).
 
     """
 
@@ -565,10 +569,37 @@ class GuardVerdict(NamedTuple):
     margins: np.ndarray
     active: list
     solved: np.ndarray
+    decided: np.ndarray
+
+
+def guard_floors(s_hat):
+    """
+    Return the margin each robot's moved LP must keep: ``S_hat`` less a relative 1e-9.
+
+    The slack absorbs the solver's tolerance, so a move that leaves the optimum where it
+    is never counts as a drop; ``S_hat = +inf`` (nothing of interest yet) cannot be
+    lowered, its floor is ``-inf``.  The one formula of the simulator's guard
+    (``engine.Team._guard``) and the persistent node's.
+
+    Parameters
+    ----------
+    s_hat : float or (K,) array_like
+        The estimated margins now.
+
+    Returns
+    -------
+    ndarray
+        The floors, the shape of ``s_hat``.
+
+    """
+    s = np.asarray(s_hat, dtype=float)
+    finite = np.isfinite(s)
+    kept = np.where(finite, s, 0.0)
+    return np.where(finite, kept - 1e-9 * np.maximum(1.0, np.abs(kept)), -np.inf)
 
 
 def guard_margins(paths, pois, phi_rows, c, rho, v_min, v_max, *, floors, last=None,
-                  warm=None):
+                  warm=None, enough=None):
     """
     Answer the margin guard, whether the moved paths lower any robot's estimated margin.
 
@@ -595,6 +626,11 @@ def guard_margins(paths, pois, phi_rows, c, rho, v_min, v_max, *, floors, last=N
         Each row's last optimal profile (None entries, or no list: no certificate).
     warm : WarmStart, optional
         Start each solved row from its slot's last basis.
+    enough : callable, optional
+        ``enough(k, active_k) -> bool``, called for every bad row in row order; True
+        leaves the rows not yet solved undecided.  For a caller whose answer no further
+        bad row can change (``engine.Team._guard``: in its last round one bad row stops
+        every waypoint), so that it pays for no LP it does not read.
 
     Returns
     -------
@@ -615,10 +651,12 @@ def guard_margins(paths, pois, phi_rows, c, rho, v_min, v_max, *, floors, last=N
     lo, hi = _speed_limits(v_min, v_max, team)
     geom = _geometry(team)
     margins = _lower_bounds(team, geom, last or [None] * len(ph), ph, cc)
-    solved = ~(margins >= floors)
+    decided = margins >= floors
+    solved = np.zeros(len(ph), dtype=bool)
+    bad = np.zeros(len(ph), dtype=bool)
     active = [np.zeros(0, dtype=int) for _ in range(len(ph))]
     first = {}
-    for k in np.flatnonzero(solved):
+    for k in np.flatnonzero(~decided):
         key = ph[k].tobytes()
         if key not in first:
             first[key] = (_solve_lps(team, geom, ph[k], cc, 1.0 / hi, 1.0 / lo, 'highs-ds',
@@ -627,10 +665,13 @@ def guard_margins(paths, pois, phi_rows, c, rho, v_min, v_max, *, floors, last=N
             warm._copy(first[key][1], int(k))
         prof = first[key][0]
         margins[k] = prof.margin
-        if not prof.margin >= floors[k]:
+        solved[k] = decided[k] = True
+        if not prof.margin >= floors[k]:        # NaN (a failed LP) counts as bad
+            bad[k] = True
             active[k] = prof.active_pois
-    bad = ~(margins >= floors)                  # NaN (a failed LP) counts as bad
-    return GuardVerdict(bad, margins, active, solved)
+            if enough is not None and enough(int(k), active[k]):
+                break
+    return GuardVerdict(bad, margins, active, solved, decided)
 
 
 def margin_lower_bounds(paths, profiles, pois, phi_rows, c, rho):
@@ -775,6 +816,9 @@ class WarmStart:
     ----------
     warm, cold : int
         Solves that started from a kept basis, and solves that started cold.
+    reused : int
+        Warm solves answered by the kept basis itself, without HiGHS (only the row
+        bounds had changed and its basic solution stayed feasible, ``_Kept.resolve``).
     iterations : int
         Simplex iterations of all solves (both stages).
 
@@ -784,6 +828,7 @@ class WarmStart:
         self._slots = {}
         self.warm = 0
         self.cold = 0
+        self.reused = 0
         self.iterations = 0
 
     def _get(self, slot, key):
@@ -802,19 +847,149 @@ class WarmStart:
         self._slots.clear()
 
 
+_FEASIBILITY_TOL = 1e-9
+
+
+def _statuses(basis):
+    """Return a HiGHS basis's column and row statuses as int arrays (``HighsBasisStatus``)."""
+    return (np.fromiter(map(int, basis.col_status), dtype=np.int8),
+            np.fromiter(map(int, basis.row_status), dtype=np.int8))
+
+
+class _Kept:
+    """
+    An optimal basis of an LP, and what re-solving from it without HiGHS needs.
+
+    SPEEDLP §9.1: where only the row bounds change (the learning phase: ``p``; a step
+    whose paths did not move), the optimal basis stays dual feasible, and if its basic
+    solution ``x_B = B^-1 (r - N x_N)`` is still primal feasible it is still optimal:
+    HiGHS would stop there after no pivot.  :meth:`resolve` computes that solution with
+    a sparse LU of ``B`` kept from the first re-solve; the duals are the kept ones (they
+    depend on ``B`` and the costs only).  Any other change (the matrix, the costs, a
+    column bound other than the second stage's margin floor) or a basic value outside
+    its bounds by more than ``_FEASIBILITY_TOL`` returns None, and the caller runs HiGHS
+    from the basis.
+    """
+
+    def __init__(self, A, cost, bounds, bases, dual, cost2=None):
+        self.A, self.cost, self.bounds, self.cost2 = A, cost, bounds, cost2
+        self.bases = bases                  # (first stage's, second stage's or None)
+        self.dual = dual
+        self._lu = [None] * len(bases)      # per stage: statuses and the LU of B
+        self._cols = None                   # the column of every entry of A
+
+    def same_lp(self, cost, A, bounds, cost2):
+        k = self.A
+        if k.shape != A.shape or not (np.array_equal(k.indptr, A.indptr)
+                                      and np.array_equal(k.indices, A.indices)
+                                      and np.array_equal(k.data, A.data)):
+            return False
+        if not (np.array_equal(self.cost, cost) and np.array_equal(self.bounds, bounds)):
+            return False
+        if (cost2 is None) != (self.cost2 is None):
+            return False
+        return cost2 is None or np.array_equal(self.cost2, cost2)
+
+    def _matvec(self, x):
+        if self._cols is None:
+            self._cols = np.repeat(np.arange(self.A.shape[1]), np.diff(self.A.indptr))
+        return np.bincount(self.A.indices, weights=self.A.data * x[self._cols],
+                           minlength=self.A.shape[0])
+
+    def _factor(self, stage):
+        if self._lu[stage] is None:
+            self._lu[stage] = False         # a free nonbasic, an odd basis: HiGHS
+            col_st, row_st = _statuses(self.bases[stage])
+            basic = np.flatnonzero(col_st == 1)
+            fixed_rows = np.flatnonzero(row_st != 1)
+            if basic.size and basic.size == fixed_rows.size and not np.any(col_st == 3) \
+                    and not np.any(row_st[fixed_rows] >= 3):
+                # B = A[fixed rows, basic columns], cut from the CSC arrays (scipy's
+                # fancy indexing cost ten times more).
+                ip, k = self.A.indptr, basic.size
+                counts = ip[basic + 1] - ip[basic]
+                first = np.cumsum(counts) - counts
+                at = np.repeat(ip[basic] - first, counts) + np.arange(counts.sum())
+                new_row = np.full(self.A.shape[0], -1)
+                new_row[fixed_rows] = np.arange(k)
+                rows = new_row[self.A.indices[at]]
+                keep = rows >= 0
+                indptr = np.zeros(k + 1, dtype=np.int32)
+                np.cumsum(np.bincount(np.repeat(np.arange(k), counts)[keep], minlength=k),
+                          out=indptr[1:])
+                from scipy.sparse.linalg import splu
+                try:
+                    lu = splu(sparse.csc_array((self.A.data[at][keep], rows[keep], indptr),
+                                               shape=(k, k)), permc_spec='COLAMD')
+                except RuntimeError:        # singular (it should not be): HiGHS
+                    lu = None
+                if lu is not None:
+                    self._lu[stage] = (col_st == 2, col_st == 0, basic, fixed_rows,
+                                       row_st[fixed_rows] == 2, lu)
+        return self._lu[stage]
+
+    def _primal(self, stage, lo, hi, col_lo, col_hi):
+        fac = self._factor(stage)
+        if fac is False:
+            return None
+        at_hi, at_lo, basic, fixed_rows, row_hi, lu = fac
+        x = np.where(at_hi, col_hi, np.where(at_lo, col_lo, 0.0))
+        x[basic] = 0.0
+        r = np.where(row_hi, hi[fixed_rows], lo[fixed_rows])
+        if not (np.isfinite(x).all() and np.isfinite(r).all()):
+            return None
+        x[basic] = lu.solve(r - self._matvec(x)[fixed_rows])
+        tol = _FEASIBILITY_TOL * (1.0 + np.abs(x))
+        if np.any(x < col_lo - tol) or np.any(x > col_hi + tol):
+            return None
+        act = self._matvec(x)
+        tol = _FEASIBILITY_TOL * (1.0 + np.abs(act))
+        if np.any(act < lo - tol) or np.any(act > hi + tol):
+            return None
+        return x
+
+    def resolve(self, n_ub, lo, hi, second):
+        """Return the ``_LPResult`` of the kept basis on new row bounds, or None."""
+        col_lo, col_hi = self.bounds[:, 0], self.bounds[:, 1]
+        x = self._primal(0, lo, hi, col_lo, col_hi)
+        if x is None:
+            return None
+        if second is not None:
+            col = second[1]
+            floor = x[col]
+            col_lo2 = col_lo.copy()
+            col_lo2[col] = floor
+            x = self._primal(1, lo, hi, col_lo2, col_hi)
+            if x is None:
+                return None
+            x[col] = floor
+        d = self.dual
+        return _LPResult(0, x, d[:n_ub], d[n_ub:], 'HiGHS dual simplex: Optimal (kept basis)',
+                         0)
+
+
 def _highs_direct(cost, A, n_ub, lo, hi, bounds, *, basis=None, second=None):
     """
     Solve with the HiGHS dual simplex that scipy bundles, without linprog's wrapper.
 
-    ``basis`` (a ``HighsBasis`` of an LP of the same shape) starts the dual simplex from
-    it.  ``second = (cost2, col, basis2)`` then solves a second stage: ``min cost2.x`` with
-    column ``col`` (the margin) bounded below by the first stage's optimum, by the dual
-    simplex from ``basis2`` (the last second stage's basis) or, without it, by the
-    primal simplex from the first stage's optimal basis.  Its primal replaces the first
-    stage's (``x[col]`` set to that optimum), the duals stay the first stage's
-    (``_solve_lps``).  Returns the result and the optimal basis (with a second stage,
-    the pair of both stages' bases).
+    ``basis`` (a :class:`_Kept` of an LP of the same shape) starts the dual simplex
+    from its first stage's basis; where the LP differs from the kept one only in its row
+    bounds, :meth:`_Kept.resolve` may answer without HiGHS.  ``second = (cost2, col)``
+    then solves a second stage: ``min cost2.x`` with column ``col`` (the margin) bounded
+    below by the first stage's optimum, by the dual simplex from the kept second stage's
+    basis or, without one, by the primal simplex from the first stage's optimal basis.
+    Its primal replaces the first stage's (``x[col]`` set to that optimum), the duals
+    stay the first stage's (``_solve_lps``).  Returns the result and the new
+    :class:`_Kept`.
     """
+    cost2 = None if second is None else second[0]
+    basis2 = None
+    if basis is not None:
+        if basis.same_lp(cost, A, bounds, cost2):
+            res = basis.resolve(n_ub, lo, hi, second)
+            if res is not None:
+                return res, basis
+        basis, basis2 = basis.bases[0], (basis.bases[1] if len(basis.bases) > 1 else None)
     h = _highs_core
     solver = _highs_solver()
     n = cost.size
@@ -839,9 +1014,9 @@ def _highs_direct(cost, A, n_ub, lo, hi, bounds, *, basis=None, second=None):
     sol = solver.getSolution()
     dual = np.asarray(sol.row_dual, dtype=float)
     x = np.asarray(sol.col_value, dtype=float)
-    optimal = solver.getBasis()
+    optimal = (solver.getBasis(),)
     if second is not None:
-        cost2, col, basis2 = second
+        col = second[1]
         floor = x[col]
         solver.changeColsCost(cost.size, np.arange(cost.size, dtype=np.int32), cost2)
         solver.changeColBounds(col, floor, np.inf)
@@ -859,8 +1034,9 @@ def _highs_direct(cost, A, n_ub, lo, hi, bounds, *, basis=None, second=None):
                              iterations), None
         x = np.asarray(solver.getSolution().col_value, dtype=float)
         x[col] = floor                      # the first stage's optimum, exactly
-        optimal = (optimal, solver.getBasis())
-    return _LPResult(0, x, dual[:n_ub], dual[n_ub:], text, iterations), optimal
+        optimal += (solver.getBasis(),)
+    kept = _Kept(A, cost, bounds, optimal, dual, cost2)
+    return _LPResult(0, x, dual[:n_ub], dual[n_ub:], text, iterations), kept
 
 
 _CODES = {}
@@ -896,8 +1072,8 @@ def _linprog(cost, A, n_ub, b_ub, b_eq, bounds, method, *, basis=None, second=No
     solves ``second`` as a second LP).  HiGHS presolve is off: it costs more than it
     saves on these small LPs.  One HiGHS instance per thread serves every solve
     (``passModel`` replaces its model, basis and solution).  ``basis`` and ``second``
-    as for :func:`_highs_direct`.  Returns the result and the optimal basis (None from
-    the fallback).
+    as for :func:`_highs_direct`.  Returns the result and the new :class:`_Kept` (None
+    from the fallback).
     """
     b_ub = np.asarray(b_ub, dtype=float)
     if method == 'highs-ds' and _USE_DIRECT_HIGHS and _highs_core is not None:
@@ -919,7 +1095,7 @@ def _linprog(cost, A, n_ub, b_ub, b_eq, bounds, method, *, basis=None, second=No
     eq = np.zeros(0) if a_eq is None else np.asarray(res.eqlin.marginals, dtype=float)
     x = res.x
     if second is not None:
-        cost2, col, _ = second
+        cost2, col = second
         floor = x[col]
         bounds2 = np.array(bounds, dtype=float)
         bounds2[col, 0] = floor
@@ -1013,9 +1189,8 @@ def _solve_lps(team, geom, p, cc, a, b, method, *, warm=None, slot=0, flown=Fals
         cost2 = np.concatenate([-weight, -(la + team.robot_sum(weight * a)), [0.0]])
     key = (n_ub + n_rob, n_v, kept.tobytes())
     basis = warm._get(slot, key) if warm is not None else None
-    basis, basis2 = basis if isinstance(basis, tuple) else (basis, None)
     if flown:
-        second = (cost2, n_v - 1, basis2)
+        second = (cost2, n_v - 1)
     res, optimal = _linprog(cost, A, n_ub, b_ub, b_eq, bounds, method, basis=basis,
                             second=second)
     if warm is not None:
@@ -1024,6 +1199,7 @@ def _solve_lps(team, geom, p, cc, a, b, method, *, warm=None, slot=0, flown=Fals
             warm.cold += 1
         else:
             warm.warm += 1
+            warm.reused += int(optimal is basis)
         if optimal is not None:
             warm._put(slot, key, optimal)
     status = LPStatus(res.status)

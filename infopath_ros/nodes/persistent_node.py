@@ -52,6 +52,8 @@ keeps its last profile and verdicts. A proposal that arrives before any path of 
 is held until that path fixes the size, then checked.
 """
 
+import collections
+
 import numpy as np
 from sensor_msgs.msg import PointCloud2
 
@@ -60,7 +62,7 @@ from .common import (basis_values, CHECKPOINT_PARAMS, floats, InfopathNode, OK, 
 from .environment_node import BASIS_PARAMS, make_basis
 from .. import conversions as cv
 from ..core.engine import estimate_at_pois
-from ..core.speed_lp import guard_margins, smooth_profile, team_profiles, WarmStart
+from ..core.speed_lp import guard_floors, guard_margins, smooth_profile, team_profiles, WarmStart
 from ..qos import STATE
 
 #: Proposals held per robot while no path of it has come (see the module docstring).
@@ -114,9 +116,9 @@ class PersistentNode(InfopathNode):
         self.S_hat = np.inf
         self.period = np.nan
         self.ph = np.zeros(len(self.pois))
-        # As engine.Team: the guard's trial LPs start from the last basis of their kind,
-        # and the last profile certifies moves without an LP.
-        self.warm_guard = WarmStart()
+        # As engine.Team: the guard's trial LPs start from the last basis of their kind
+        # (one store per round), and the last profile certifies moves without an LP.
+        self.warm_guard = collections.defaultdict(WarmStart)
         self.warm_profile = WarmStart() if c.shortest_period else None
         self.last_profile = None
         self.lp_failures = 0
@@ -279,15 +281,11 @@ class PersistentNode(InfopathNode):
         # (the simulator's early exits); answer anyway so that nobody waits.
         if moving and stopped:
             paths = [np.column_stack([p['x'], p['y']]) for p in props]
-            if np.isfinite(self.S_hat):
-                floor = self.S_hat - 1e-9 * max(1.0, abs(self.S_hat))
-            else:
-                floor = -np.inf
             # The bound of the last profile on the moved paths answers "no drop" as the
             # LP would (Team._guard); after a restore there is no last profile yet.
             verdict = guard_margins(paths, self.pois, self.ph[None], self.cc, self.rho,
-                                    self.vmin, self.vmax, floors=[floor],
-                                    last=[self.last_profile], warm=self.warm_guard)
+                                    self.vmin, self.vmax, floors=guard_floors([self.S_hat]),
+                                    last=[self.last_profile], warm=self.warm_guard[rnd])
             if verdict.bad[0]:
                 bad = 1.0
                 active[np.asarray(verdict.active[0], dtype=int)] = 1.0
