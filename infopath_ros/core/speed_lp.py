@@ -850,10 +850,29 @@ class WarmStart:
 _FEASIBILITY_TOL = 1e-9
 
 
-def _statuses(basis):
-    """Return a HiGHS basis's column and row statuses as int arrays (``HighsBasisStatus``)."""
-    return (np.fromiter(map(int, basis.col_status), dtype=np.int8),
-            np.fromiter(map(int, basis.row_status), dtype=np.int8))
+def _layout(solver, x, row_value, col_lo, col_hi, lo, hi):
+    """
+    Return the basis HiGHS just ended with, as :meth:`_Kept.resolve` reads it.
+
+    ``getBasicVariables`` numbers a column ``j >= 0`` and a row ``-1 - i``; a nonbasic
+    column sits at the bound its value equals, a nonbasic row at the bound nearer its
+    activity (one cheap call: converting the basis's status lists cost 0.2 ms).
+    """
+    bv = np.asarray(solver.getBasicVariables()[1])
+    basic = np.sort(bv[bv >= 0])
+    nonbasic = np.ones(x.size, dtype=bool)
+    nonbasic[basic] = False
+    at_hi = nonbasic & (x == col_hi)
+    at_lo = nonbasic & ~at_hi & (x == col_lo)
+    free = nonbasic & ~at_hi & ~at_lo
+    basic_rows = np.zeros(lo.size, dtype=bool)
+    basic_rows[-1 - bv[bv < 0]] = True
+    fixed_rows = np.flatnonzero(~basic_rows)
+    rv = row_value[fixed_rows]
+    row_hi = np.abs(rv - hi[fixed_rows]) <= np.abs(rv - lo[fixed_rows])
+    if free.any() or basic.size != fixed_rows.size or not basic.size:
+        return None                         # a free nonbasic or an odd basis: HiGHS
+    return at_hi, at_lo, basic, fixed_rows, row_hi
 
 
 class _Kept:
@@ -871,11 +890,12 @@ class _Kept:
     from the basis.
     """
 
-    def __init__(self, A, cost, bounds, bases, dual, cost2=None):
+    def __init__(self, A, cost, bounds, bases, dual, cost2=None, layouts=None):
         self.A, self.cost, self.bounds, self.cost2 = A, cost, bounds, cost2
         self.bases = bases                  # (first stage's, second stage's or None)
         self.dual = dual
-        self._lu = [None] * len(bases)      # per stage: statuses and the LU of B
+        self._layouts = layouts or (None,) * len(bases)
+        self._lu = [None] * len(bases)      # per stage: the layout and the LU of B
         self._cols = None                   # the column of every entry of A
 
     def same_lp(self, cost, A, bounds, cost2):
@@ -898,12 +918,10 @@ class _Kept:
 
     def _factor(self, stage):
         if self._lu[stage] is None:
-            self._lu[stage] = False         # a free nonbasic, an odd basis: HiGHS
-            col_st, row_st = _statuses(self.bases[stage])
-            basic = np.flatnonzero(col_st == 1)
-            fixed_rows = np.flatnonzero(row_st != 1)
-            if basic.size and basic.size == fixed_rows.size and not np.any(col_st == 3) \
-                    and not np.any(row_st[fixed_rows] >= 3):
+            self._lu[stage] = False         # no layout, or a singular B: HiGHS
+            layout = self._layouts[stage]
+            if layout is not None:
+                at_hi, at_lo, basic, fixed_rows, row_hi = layout
                 # B = A[fixed rows, basic columns], cut from the CSC arrays (scipy's
                 # fancy indexing cost ten times more).
                 ip, k = self.A.indptr, basic.size
@@ -921,11 +939,10 @@ class _Kept:
                 try:
                     lu = splu(sparse.csc_array((self.A.data[at][keep], rows[keep], indptr),
                                                shape=(k, k)), permc_spec='COLAMD')
-                except RuntimeError:        # singular (it should not be): HiGHS
+                except RuntimeError:        # singular (it should not be)
                     lu = None
                 if lu is not None:
-                    self._lu[stage] = (col_st == 2, col_st == 0, basic, fixed_rows,
-                                       row_st[fixed_rows] == 2, lu)
+                    self._lu[stage] = layout + (lu,)
         return self._lu[stage]
 
     def _primal(self, stage, lo, hi, col_lo, col_hi):
@@ -968,7 +985,7 @@ class _Kept:
                          0)
 
 
-def _highs_direct(cost, A, n_ub, lo, hi, bounds, *, basis=None, second=None):
+def _highs_direct(cost, A, n_ub, lo, hi, bounds, *, basis=None, second=None, keep=False):
     """
     Solve with the HiGHS dual simplex that scipy bundles, without linprog's wrapper.
 
@@ -980,7 +997,7 @@ def _highs_direct(cost, A, n_ub, lo, hi, bounds, *, basis=None, second=None):
     basis or, without one, by the primal simplex from the first stage's optimal basis.
     Its primal replaces the first stage's (``x[col]`` set to that optimum), the duals
     stay the first stage's (``_solve_lps``).  Returns the result and the new
-    :class:`_Kept`.
+    :class:`_Kept` (with what :meth:`_Kept.resolve` needs only if ``keep``).
     """
     cost2 = None if second is None else second[0]
     basis2 = None
@@ -1015,6 +1032,9 @@ def _highs_direct(cost, A, n_ub, lo, hi, bounds, *, basis=None, second=None):
     dual = np.asarray(sol.row_dual, dtype=float)
     x = np.asarray(sol.col_value, dtype=float)
     optimal = (solver.getBasis(),)
+    col_lo, col_hi = bounds[:, 0], bounds[:, 1]
+    layouts = (_layout(solver, x, np.asarray(sol.row_value, dtype=float), col_lo, col_hi,
+                       lo, hi),) if keep else None
     if second is not None:
         col = second[1]
         floor = x[col]
@@ -1032,10 +1052,16 @@ def _highs_direct(cost, A, n_ub, lo, hi, bounds, *, basis=None, second=None):
         if run == h.HighsStatus.kError or solver.getModelStatus() != h.HighsModelStatus.kOptimal:
             return _LPResult(4, None, None, None, 'HiGHS: the second stage failed',
                              iterations), None
-        x = np.asarray(solver.getSolution().col_value, dtype=float)
-        x[col] = floor                      # the first stage's optimum, exactly
+        sol = solver.getSolution()
+        x = np.asarray(sol.col_value, dtype=float)
         optimal += (solver.getBasis(),)
-    kept = _Kept(A, cost, bounds, optimal, dual, cost2)
+        if keep:
+            col_lo = col_lo.copy()
+            col_lo[col] = floor
+            layouts += (_layout(solver, x, np.asarray(sol.row_value, dtype=float), col_lo,
+                                col_hi, lo, hi),)
+        x[col] = floor                      # the first stage's optimum, exactly
+    kept = _Kept(A, cost, bounds, optimal, dual, cost2, layouts)
     return _LPResult(0, x, dual[:n_ub], dual[n_ub:], text, iterations), kept
 
 
@@ -1060,7 +1086,8 @@ def _highs_codes():
     return _CODES
 
 
-def _linprog(cost, A, n_ub, b_ub, b_eq, bounds, method, *, basis=None, second=None):
+def _linprog(cost, A, n_ub, b_ub, b_eq, bounds, method, *, basis=None, second=None,
+             keep=False):
     """
     Solve ``min cost.x`` s.t. ``A[:n_ub] x <= b_ub``, ``A[n_ub:] x = b_eq``, bounds.
 
@@ -1071,8 +1098,8 @@ def _linprog(cost, A, n_ub, b_ub, b_eq, bounds, method, *, basis=None, second=No
     private binding falls back to ``scipy.optimize.linprog`` (which starts cold and
     solves ``second`` as a second LP).  HiGHS presolve is off: it costs more than it
     saves on these small LPs.  One HiGHS instance per thread serves every solve
-    (``passModel`` replaces its model, basis and solution).  ``basis`` and ``second``
-    as for :func:`_highs_direct`.  Returns the result and the new :class:`_Kept` (None
+    (``passModel`` replaces its model, basis and solution).  ``basis``, ``second`` and
+    ``keep`` as for :func:`_highs_direct`.  Returns the result and the new :class:`_Kept` (None
     from the fallback).
     """
     b_ub = np.asarray(b_ub, dtype=float)
@@ -1080,7 +1107,8 @@ def _linprog(cost, A, n_ub, b_ub, b_eq, bounds, method, *, basis=None, second=No
         lo = np.concatenate([np.full(n_ub, -np.inf), b_eq])
         hi = np.concatenate([b_ub, b_eq])
         try:
-            return _highs_direct(cost, A, n_ub, lo, hi, bounds, basis=basis, second=second)
+            return _highs_direct(cost, A, n_ub, lo, hi, bounds, basis=basis, second=second,
+                                 keep=keep)
         except (AttributeError, TypeError, RuntimeError, ValueError):
             _highs_local.solver = None       # a failed instance is not reused
     a = A.scipy()
@@ -1192,7 +1220,7 @@ def _solve_lps(team, geom, p, cc, a, b, method, *, warm=None, slot=0, flown=Fals
     if flown:
         second = (cost2, n_v - 1)
     res, optimal = _linprog(cost, A, n_ub, b_ub, b_eq, bounds, method, basis=basis,
-                            second=second)
+                            second=second, keep=warm is not None)
     if warm is not None:
         warm.iterations += res.iterations
         if basis is None:
