@@ -37,6 +37,17 @@ One :class:`SimVehicle` is one ``px4 -i <instance>``:
   system or component are ignored (counted).
 * **Parameters** (§4): list/read/set with PX4's bytewise INT32 encoding and
   ``_HASH_CHECK``; controller parameters (``MPC_*``, ``MC_*``) take effect at once.
+  MAVLink FTP serves ``@PARAM/param.pck`` (``?withdefaults=1``, ``start``, ``count``) as
+  PX4 main's ``mavlink_ftp.cpp`` does (three server-numbered sessions per link); every
+  other FTP request gets PX4's NAK at once (see :meth:`SimVehicle._on_file_transfer_protocol`).
+* **Texts** (docs/sitl_ground_station.md): STATUSTEXT is chunked as PX4's stream does
+  (:meth:`SimVehicle.statustext`), with PX4's wording, severity and trailing tab:
+  "Armed by external command", "Takeoff detected", "Landing detected", "Disarmed by ...",
+  "Landing at current position", "Returning to launch", the takeoff altitude texts, and
+  mode rejections with PX4's display names (:data:`PX4_MODE_DISPLAY_NAMES`).
+* **Takeoff** (:meth:`SimVehicle._takeoff_target`): ``takeoff_rule='minimum'`` (default)
+  raises a low altitude to current + ``MIS_TAKEOFF_ALT`` as PX4 did before 2023;
+  ``'default'`` is PX4 main. Latitude/longitude 0, 0 (MAVProxy's "unset") take off here.
 * **Offboard** (§5): a stream of setpoints at > 2 Hz (gaps < 0.5 s) running for > 1 s
   makes offboard available; loss for ``COM_OF_LOSS_T`` triggers ``COM_OBL_RC_ACT``.
   SET_POSITION_TARGET_LOCAL_NED (frames LOCAL_NED and BODY_NED) and _GLOBAL_INT honour
@@ -70,7 +81,11 @@ Decisions where the contract is silent (each is tested):
   GPS is fused or vision was fused in the last 5 s (``EKF2_NOAID_TOUT``); the
   VISION_POSITION health bit wants vision within 1 s.
 * PROTOCOL_VERSION is not in pymavlink's ``common`` dialect, so REQUEST_MESSAGE(300) is
-  DENIED; the FTP capability is not advertised (QGC would try component metadata).
+  DENIED. The FTP capability bit stays off although the FTP server runs (PX4 sets it):
+  QGC reads the bit and would then try component metadata, which the simulator lacks;
+  MAVProxy and pymavlink's ``mavftp`` try FTP without looking at it.
+* Commander prints a DO_SET_MODE rejection only for requests from component 190 (as PX4
+  does); takeoff and return rejections are always printed, at most once per second.
 """
 
 from collections import namedtuple
@@ -129,7 +144,21 @@ _INT32, _REAL32, _UINT32 = (M.MAV_PARAM_TYPE_INT32, M.MAV_PARAM_TYPE_REAL32,
 
 _MANUAL_MODES = frozenset({'MANUAL', 'ALTCTL', 'POSCTL', 'ACRO', 'STABILIZED'})
 _AUTO_ALWAYS_REJECTED = frozenset({'AUTO.MISSION', 'AUTO.FOLLOW_TARGET', 'AUTO.PRECLAND',
-                                   'AUTO.VTOL_TAKEOFF', 'AUTO.READY', 'POSCTL.ORBIT'})
+                                   'POSCTL.ORBIT'})
+# AUTO sub modes Commander's DO_SET_MODE switch does not know ("Unsupported auto mode").
+_UNSUPPORTED_AUTO = frozenset({'AUTO.READY', 'AUTO.VTOL_TAKEOFF'})
+
+#: The names PX4 shows for its modes in texts (commander ``ModeUtil/conversions.hpp``,
+#: ``mode_util::nav_state_names``), e.g. "Switching to Position is currently not available".
+PX4_MODE_DISPLAY_NAMES = {
+    'MANUAL': 'Manual', 'ALTCTL': 'Altitude', 'POSCTL': 'Position', 'POSCTL.ORBIT': 'Orbit',
+    'AUTO.TAKEOFF': 'Takeoff', 'AUTO.LOITER': 'Hold',
+    'AUTO.MISSION': 'Mission', 'AUTO.RTL': 'Return', 'AUTO.LAND': 'Land',
+    'AUTO.FOLLOW_TARGET': 'Follow Target', 'AUTO.PRECLAND': 'Precision Landing',
+    'AUTO.VTOL_TAKEOFF': 'VTOL Takeoff', 'ACRO': 'Acro', 'OFFBOARD': 'Offboard',
+    'STABILIZED': 'Stabilized',
+}
+TAKEOFF_RULES = ('minimum', 'default')
 _ARMABLE_MODES = frozenset({'AUTO.LOITER', 'AUTO.TAKEOFF', 'OFFBOARD'})
 
 _SP_GAP_S = 0.5         # > 2 Hz: consecutive setpoints less than 0.5 s apart
@@ -139,6 +168,8 @@ _NOAID_TIMEOUT_S = 5.0  # EKF2_NOAID_TOUT: dead-reckoning keeps position valid t
 _CF_W = 4.0             # complementary-filter natural frequency [rad/s], damping 1
 _YAW_TAU_S = 0.5
 _PARTNER_REMOTE_DELAY_S = 3.0
+_STATUSTEXT_CHUNK = 50        # STATUSTEXT.text is char[50]
+_STATUSTEXT_MAX_BYTES = 126   # PX4 mavlink_log_s.text is char[127], NUL included
 _NAN3 = (float('nan'),) * 3
 
 
@@ -206,6 +237,168 @@ def px4_ports(instance):
 
 _Stream = namedtuple('_Stream', 'name msg_id')
 
+# MAVLink FTP (https://mavlink.io/en/services/ftp.html; PX4 src/modules/mavlink/mavlink_ftp.h).
+FTP_PAYLOAD_LEN = 251
+FTP_HEADER_LEN = 12
+FTP_MAX_DATA = FTP_PAYLOAD_LEN - FTP_HEADER_LEN  # 239, PX4 kMaxDataLength
+FTP_OP = {'None': 0, 'TerminateSession': 1, 'ResetSessions': 2, 'ListDirectory': 3,
+          'OpenFileRO': 4, 'ReadFile': 5, 'CreateFile': 6, 'WriteFile': 7, 'RemoveFile': 8,
+          'CreateDirectory': 9, 'RemoveDirectory': 10, 'OpenFileWO': 11, 'TruncateFile': 12,
+          'Rename': 13, 'CalcFileCRC32': 14, 'BurstReadFile': 15, 'ListDirectoryWithTime': 16,
+          'Ack': 128, 'Nak': 129}
+FTP_ERR = {'None': 0, 'Fail': 1, 'FailErrno': 2, 'InvalidDataSize': 3, 'InvalidSession': 4,
+           'NoSessionsAvailable': 5, 'EOF': 6, 'UnknownCommand': 7, 'FileExists': 8,
+           'FileProtected': 9, 'FileNotFound': 10}
+_FTP_HDR = struct.Struct('<HBBBBBBI')  # seq, session, opcode, size, req_opcode, burst, pad, offset
+FTP_MAX_SESSIONS = 3       # PX4 mavlink_ftp.h kMaxSessions, per MAVLink instance
+_FTP_IDLE_CLOSE_S = 30.0   # PX4 closes every session after 30 s without a request
+_PARAM_PCK_PATH = '@PARAM/param.pck'
+_PARAM_PCK_MAGIC, _PARAM_PCK_MAGIC_DEFAULTS = 0x671B, 0x671C
+
+
+class _FtpSession:
+    """One open FTP session: PX4's ``SessionInfo`` with a read-only ``param.pck`` file."""
+
+    def __init__(self, sid, owner, data):
+        self.id = sid
+        self.owner = owner  # (sysid, compid) of the client that opened it
+        self.data = data
+
+
+class _FtpServer:
+    """The MAVLink FTP server of one link (PX4 keeps one ``MavlinkFTP`` per instance)."""
+
+    def __init__(self):
+        self.sessions = []
+        self.next_id = 0          # PX4 _next_session_id: the server picks session ids
+        self.last_reply = None    # (reply seq, client, payload) of the last small reply
+        self.last_request_t = -math.inf
+
+    def find(self, sid, client):
+        for ses in self.sessions:
+            if ses.id == sid and ses.owner == client:
+                return ses
+        return None
+
+    def allocate_id(self):
+        used = {ses.id for ses in self.sessions}
+        while self.next_id in used:
+            self.next_id = (self.next_id + 1) & 0xFF
+        sid = self.next_id
+        self.next_id = (self.next_id + 1) & 0xFF
+        return sid
+
+    def close(self, ses=None):
+        """Close one session (or all); as in PX4 this drops the cached reply."""
+        self.sessions = [] if ses is None else [x for x in self.sessions if x is not ses]
+        self.last_reply = None
+
+
+def _ftp_payload(seq, session, opcode, req_opcode, offset, data=b'', burst_complete=0):
+    """Pack an FTP payload (header + data, NUL-padded to 251 bytes) as a list of ints."""
+    if len(data) > FTP_MAX_DATA:
+        raise ValueError(f'FTP data of {len(data)} bytes exceeds {FTP_MAX_DATA}')
+    raw = _FTP_HDR.pack(seq & 0xFFFF, session, opcode, len(data), req_opcode, burst_complete,
+                        0, offset) + bytes(data)
+    return list(raw.ljust(FTP_PAYLOAD_LEN, b'\0'))
+
+
+def param_pck(names, values, *, start=0, count=0, defaults=None,
+              block_size=FTP_MAX_DATA):
+    """
+    Pack parameters as PX4 serves ``@PARAM/param.pck`` over MAVLink FTP.
+
+    The format is ArduPilot's ``AP_Filesystem_Param`` one, as PX4 writes it
+    (``src/modules/mavlink/mavlink_ftp_param.cpp``, ``ParamPckFile``): header ``<HHH``
+    magic (0x671B, 0x671C with defaults), entries in this file, parameters in total; then
+    per entry ``type | flags << 4`` (3 INT32, 4 FLOAT; flag 1 = a default follows),
+    ``common_len | (name_len - 1) << 4`` (name bytes shared with the previous entry), the
+    rest of the name, the value (4 bytes LE) and, with defaults, the default if it differs.
+    Zero bytes before an entry pad it so that its value (and default) never straddle a
+    read block of ``block_size`` bytes.
+
+    Parameters
+    ----------
+    names : sequence of str
+        Parameter names in PX4 order (sorted), at most 16 characters.
+    values : mapping
+        ``name -> (MAV_PARAM_TYPE, value)``; INT32 values are packed as int32, REAL32 as
+        float32.
+    start, count : int
+        The ``?start=&count=`` query: first entry index, number of entries (0 = all).
+    defaults : mapping, optional
+        ``name -> value``; given, the file is the ``?withdefaults=1`` one.
+    block_size : int
+        The reader's block size (PX4 passes its FTP data size, 239).
+
+    Returns
+    -------
+    bytes
+
+    """
+    total = len(names)
+    if not 0 <= start < total or not 0 <= count < 0xFFFF or block_size < 1:
+        raise ValueError(f'param.pck: start {start} / count {count} out of range for '
+                         f'{total} parameters')
+    chosen = list(names[start:start + count] if count else names[start:])
+    out = bytearray(struct.pack('<HHH', _PARAM_PCK_MAGIC if defaults is None
+                                else _PARAM_PCK_MAGIC_DEFAULTS, len(chosen), total))
+    prev = b''
+    for name in chosen:
+        raw = name.encode('ascii')
+        common = 0
+        while common < min(len(raw), len(prev)) and raw[common] == prev[common]:
+            common += 1
+        rest = raw[common:]
+        if not rest:  # the encoding cannot express an empty suffix
+            common -= 1
+            rest = raw[common:]
+        if len(raw) > 16 or not rest:
+            raise ValueError(f'param.pck: cannot pack parameter name {name!r}')
+        ptype, value = values[name]
+        fmt = '<i' if ptype == _INT32 else '<f'
+        val = struct.pack(fmt, int(value) if ptype == _INT32 else float(value))
+        extra = b''
+        if defaults is not None:
+            dval = struct.pack(fmt, int(defaults[name]) if ptype == _INT32
+                               else float(defaults[name]))
+            if dval != val:
+                extra = dval
+        ptag = 3 if ptype == _INT32 else 4
+        entry = bytes([ptag | (0x10 if extra else 0), common | ((len(rest) - 1) << 4)]) \
+            + rest + val + extra
+        data_len = len(val) + len(extra)
+        end_mod = (len(out) + len(entry)) % block_size
+        if 0 < end_mod < data_len:
+            out += bytes(data_len - end_mod)
+        out += entry
+        prev = raw
+    return bytes(out)
+
+
+def _has_parent_ref(path):
+    """PX4 ``_validatePath``: a ``..`` path component is refused (FileProtected)."""
+    return '..' in path.split('/')
+
+
+def _parse_param_pck_query(path):
+    """Return ``(start, count, with_defaults)`` of a param.pck path, or None if not one."""
+    if path != _PARAM_PCK_PATH and not path.startswith(_PARAM_PCK_PATH + '?'):
+        return None
+    args = {'start': 0, 'count': 0, 'withdefaults': 0}
+    query = path[len(_PARAM_PCK_PATH) + 1:]
+    for item in filter(None, query.split('&')):
+        key, _, val = item.partition('=')
+        if key in args:
+            # strtoul: leading digits, 0 if none
+            digits = ''
+            for ch in val:
+                if not ch.isdigit():
+                    break
+                digits += ch
+            args[key] = int(digits or '0')
+    return args['start'], args['count'], args['withdefaults']
+
 
 class _Link:
     """One MAVLink instance of the vehicle: socket, codec, partner and stream table."""
@@ -223,6 +416,9 @@ class _Link:
         for msg_id, rate in self.defaults.items():
             self.streams[msg_id] = [1.0 / rate, 0.0]
         self.sent = 0
+        # PX4 STATUSTEXT stream: one message id counter per link, 1..65535 (0 = unchunked).
+        self.statustext_id = 1
+        self.ftp = _FtpServer()
 
     @property
     def address(self):
@@ -315,6 +511,11 @@ class SimVehicle(_BackgroundRunner):
         Noise source; with ``gps_noise_m`` > 0 the GPS is noisy.
     gps_noise_m : float
         GPS position noise standard deviation [m].
+    takeoff_rule : {'minimum', 'default'}
+        How NAV_TAKEOFF treats its altitude (see :meth:`_takeoff_target`): ``'minimum'``
+        (PX4 up to the 2023 navigator rework: at least ``MIS_TAKEOFF_ALT`` above the
+        current altitude, "Using minimum takeoff altitude"), or ``'default'`` (PX4 main: the
+        altitude as given, ``MIS_TAKEOFF_ALT`` only when none is given).
 
     """
 
@@ -323,8 +524,11 @@ class SimVehicle(_BackgroundRunner):
                  remote_host='127.0.0.1', gcs=True, home=DEFAULT_HOME, lockstep=False,
                  speedup=1.0, physics_rate_hz=100.0, gps=True, fuse_mocap=False, params=None,
                  quad=dyn.QuadParams(), signing_key=None, start_pos_ned=(0.0, 0.0, 0.0),
-                 rng=None, gps_noise_m=0.0):
+                 rng=None, gps_noise_m=0.0, takeoff_rule='minimum'):
         ports = px4_ports(instance)
+        if takeoff_rule not in TAKEOFF_RULES:
+            raise ConfigError('takeoff_rule', takeoff_rule, f'must be one of {TAKEOFF_RULES}')
+        self.takeoff_rule = takeoff_rule
         self.instance = int(instance)
         self.sysid = self.instance + 1
         self.compid = 1
@@ -346,6 +550,7 @@ class SimVehicle(_BackgroundRunner):
         self._rng = rng if rng is not None else np.random.default_rng(self.instance)
         self.gps_noise_m = float(gps_noise_m)
         self.params = _param_table(self.instance, self.gps)
+        self._param_defaults = {k: v[1] for k, v in self.params.items()}
         for name, value in dict(params or {}).items():
             if name not in self.params:
                 raise ConfigError(f'params.{name}', value, 'is not a parameter of this vehicle')
@@ -357,7 +562,8 @@ class SimVehicle(_BackgroundRunner):
         self.stats = {'datagrams': 0, 'messages': 0, 'malformed': 0, 'ignored_target': 0,
                       'dropped_no_partner': 0, 'handler_errors': 0, 'sent': 0,
                       'mocap_ignored': 0, 'vision_fused': 0, 'rejected_setpoints': 0,
-                      'send_errors': 0, 'overruns': 0, 'radio_dropped': 0}
+                      'send_errors': 0, 'overruns': 0, 'radio_dropped': 0,
+                      'ftp_requests': 0, 'ftp_naks': 0}
         self.statustexts = []
         #: False cuts every link of the vehicle both ways (a radio out of range, a broken
         #: cable): a fault to inject, as a simulator's failure plugin would.
@@ -402,6 +608,9 @@ class SimVehicle(_BackgroundRunner):
         self._armed_at = 0.0
         self._took_off = False
         self._landed_since = 0.0
+        self._was_landed = bool(self._truth.landed)
+        self._last_reject_print = -math.inf
+        self._cmd_source = (0, 0)
         self._sp_last = -math.inf
         self._sp_stream_start = -math.inf
         self._sp_received = None
@@ -508,10 +717,44 @@ class SimVehicle(_BackgroundRunner):
             self._send(link, msg)
 
     def statustext(self, severity, text):
-        """Send a STATUSTEXT on every link (and keep it in :attr:`statustexts`)."""
-        self.statustexts.append((self.t, int(severity), text))
+        """
+        Send a text on every link as PX4's STATUSTEXT stream does; keep it in :attr:`statustexts`.
+
+        PX4 (``src/modules/mavlink/streams/STATUSTEXT.hpp``, ``mavlink_log_s.text`` is
+        ``char[127]``): the text is cut at 126 bytes and sent in chunks of 50 bytes. Every
+        message of a link takes the next ``id`` of that link's counter (1..65535, never 0,
+        which marks an unchunked text) and all its chunks share it, with ``chunk_seq``
+        0, 1, ... The last chunk is NUL-padded: a text of exactly 50 or 100 bytes is followed
+        by an empty chunk, so that a ground station knows it is complete. An empty text sends
+        nothing.
+
+        Parameters
+        ----------
+        severity : int
+            MAV_SEVERITY (0 emergency .. 7 debug).
+        text : str
+            The message; PX4 texts that also exist as events end in a tab, as PX4 sends them.
+
+        """
+        if not isinstance(text, str):
+            raise TypeError(f'statustext text must be a str, not {type(text).__name__}')
+        if isinstance(severity, bool) or not isinstance(severity, int) \
+                or not 0 <= severity <= 7:
+            raise ValueError(f'statustext severity must be an int MAV_SEVERITY 0..7, '
+                             f'not {severity!r}')
+        raw = text.encode('utf-8', 'replace')[:_STATUSTEXT_MAX_BYTES]
+        self.statustexts.append((self.t, severity, raw.decode('utf-8', 'ignore')))
         del self.statustexts[:-100]
-        self._send_all(M.MAVLink_statustext_message(severity, text.encode()[:50], 0, 0))
+        if not raw:
+            return
+        chunks = [raw[i:i + _STATUSTEXT_CHUNK] for i in range(0, len(raw), _STATUSTEXT_CHUNK)]
+        if len(raw) % _STATUSTEXT_CHUNK == 0:
+            chunks.append(b'')
+        for link in self.links:
+            msg_id = link.statustext_id
+            link.statustext_id = msg_id % 0xFFFF + 1
+            for seq, chunk in enumerate(chunks):
+                self._send(link, M.MAVLink_statustext_message(severity, chunk, msg_id, seq))
 
     # ------------------------------------------------------------------ time
     def step(self, duration_s):
@@ -651,12 +894,12 @@ class SimVehicle(_BackgroundRunner):
         if not self._local_position_valid():
             return 'no local position'
         if self.nav not in _ARMABLE_MODES:
-            return f'not allowed in {self.nav}'
+            return f'not allowed in {PX4_MODE_DISPLAY_NAMES[self.nav]}'
         if self.nav == 'OFFBOARD' and not self._offboard_available():
             return 'no offboard signal'
         return None
 
-    def _enter_mode(self, name, *, user=True):
+    def _enter_mode(self, name, *, user=True, takeoff=_NAN3):
         est = self.estimate()
         if user:
             self.user_mode = name
@@ -668,22 +911,84 @@ class SimVehicle(_BackgroundRunner):
             # Setpoints before the switch only refreshed proof of life (PX4_MAVLINK §5).
             self._offboard_sp = None
         if name == 'AUTO.TAKEOFF':
-            home_d = self._home_ned[2]
-            self._mode_data['target'] = np.array([est.pos[0], est.pos[1],
-                                                  home_d - self.param('MIS_TAKEOFF_ALT')])
+            self._mode_data['target'] = self._takeoff_target(est, *takeoff)
 
-    def _set_mode_request(self, name):
-        """Return the MAV_RESULT of a mode change request (and apply it if accepted)."""
-        if name in _MANUAL_MODES or name in _AUTO_ALWAYS_REJECTED:
-            self.statustext(M.MAV_SEVERITY_CRITICAL, f'Switching to {name} is currently '
-                                                     'not available')
+    def _takeoff_target(self, est, alt_amsl, lat, lon):
+        """
+        Return the takeoff target [m, NED] for a requested AMSL altitude and lat/lon (NaN: none).
+
+        Altitude, by :attr:`takeoff_rule` (both copy ``src/modules/navigator/takeoff.cpp``,
+        ``Takeoff::set_takeoff_position``):
+
+        * ``'minimum'`` (PX4 before PR #20908, 2023): the floor is the current altitude +
+          ``MIS_TAKEOFF_ALT``. No altitude: climb to the floor, INFO "Using minimum takeoff
+          altitude: 2.50 m". An altitude more than 0.1 m below the floor is raised to it
+          with the same text as CRITICAL.
+        * ``'default'`` (PX4 main): no altitude: current + ``MIS_TAKEOFF_ALT``, INFO "Using
+          default takeoff altitude: 2.5 m"; an altitude is used as given.
+
+        Both: a target below the current altitude becomes the current altitude, CRITICAL
+        "Already higher than takeoff altitude".
+
+        Position (``src/modules/navigator/navigator_main.cpp``, ``VEHICLE_CMD_NAV_TAKEOFF``):
+        lat/lon both finite -> that point; otherwise the current position. A pair of exact
+        zeros is the current position as well: MAVProxy and other MAVLink tools send 0 for
+        "unset", and PX4 main treats a zero-initialised pair that way since PR #28792 (2026;
+        older PX4 flew to 0 N 0 E, which this simulator does not copy).
+        """
+        cur_alt = self.origin[2] - float(est.pos[2])
+        mis = self.param('MIS_TAKEOFF_ALT')
+        if self.takeoff_rule == 'minimum':
+            floor = cur_alt + mis
+            if math.isfinite(alt_amsl):
+                target = alt_amsl
+                if target < floor:
+                    if target < floor - 0.1:
+                        self.statustext(M.MAV_SEVERITY_CRITICAL,
+                                        f'Using minimum takeoff altitude: {mis:.2f} m\t')
+                    target = floor
+            else:
+                target = floor
+                self.statustext(M.MAV_SEVERITY_INFO,
+                                f'Using minimum takeoff altitude: {mis:.2f} m\t')
+        elif math.isfinite(alt_amsl):
+            target = alt_amsl
+        else:
+            target = cur_alt + mis
+            self.statustext(M.MAV_SEVERITY_INFO, f'Using default takeoff altitude: {mis:.1f} m\t')
+        if target < cur_alt:
+            target = cur_alt
+            self.statustext(M.MAV_SEVERITY_CRITICAL, 'Already higher than takeoff altitude\t')
+        north, east = float(est.pos[0]), float(est.pos[1])
+        if math.isfinite(lat) and math.isfinite(lon) and not (lat == 0.0 and lon == 0.0):
+            ned = frames.geodetic_to_ned(lat, lon, self.origin[2], *self.origin)
+            north, east = float(ned[0]), float(ned[1])
+        return np.array([north, east, self.origin[2] - target])
+
+    def _reject_mode(self, name):
+        """PX4 ``Commander::printRejectMode``: CRITICAL text, at most once per second."""
+        if self.t - self._last_reject_print > 1.0:
+            self._last_reject_print = self.t
+            self.statustext(M.MAV_SEVERITY_CRITICAL, f'Switching to {PX4_MODE_DISPLAY_NAMES[name]}'
+                                                     ' is currently not available\t')
+
+    def _set_mode_request(self, name, *, announce=True):
+        """
+        Return the MAV_RESULT of a mode change request (and apply it if accepted).
+
+        ``announce``: print PX4's rejection text (Commander prints it for DO_SET_MODE only
+        when the request came from component 190, MAV_COMP_ID_MISSIONPLANNER).
+        """
+        if name in _UNSUPPORTED_AUTO:
+            # Commander DO_SET_MODE: an AUTO sub mode outside its switch.
+            self.statustext(M.MAV_SEVERITY_CRITICAL, 'Unsupported auto mode\t')
             return M.MAV_RESULT_TEMPORARILY_REJECTED
-        if name == 'OFFBOARD' and not self._offboard_available():
-            self.statustext(M.MAV_SEVERITY_CRITICAL, 'Switching to Offboard is currently not '
-                                                     'available: no offboard signal')
-            return M.MAV_RESULT_TEMPORARILY_REJECTED
-        if name in ('AUTO.LOITER', 'AUTO.TAKEOFF', 'AUTO.RTL') and \
-                not self._local_position_valid():
+        if (name in _MANUAL_MODES or name in _AUTO_ALWAYS_REJECTED
+                or (name == 'OFFBOARD' and not self._offboard_available())
+                or (name in ('AUTO.LOITER', 'AUTO.TAKEOFF', 'AUTO.RTL')
+                    and not self._local_position_valid())):
+            if announce:
+                self._reject_mode(name)
             return M.MAV_RESULT_TEMPORARILY_REJECTED
         if name == self.nav and self._failsafe is None:
             self.user_mode = name
@@ -707,13 +1012,19 @@ class SimVehicle(_BackgroundRunner):
     def _disarm(self, reason):
         self.armed = False
         self._failsafe = None
-        self.statustext(M.MAV_SEVERITY_INFO, f'Disarmed by {reason}')
+        self.statustext(M.MAV_SEVERITY_INFO, f'Disarmed by {reason}\t')
         if self.nav in ('AUTO.LAND', 'AUTO.RTL', 'AUTO.TAKEOFF') and self._truth.landed:
             self._enter_mode('AUTO.LOITER')
 
     def _update_modes(self):
         t = self.t
         s = self._truth
+        # Commander::landDetectorUpdate: the land detector's edges, announced while armed.
+        if s.landed != self._was_landed:
+            self._was_landed = bool(s.landed)
+            if self.armed:
+                self.statustext(M.MAV_SEVERITY_INFO, 'Landing detected\t' if s.landed
+                                else 'Takeoff detected\t')
         if self.armed and not s.landed:
             self._took_off = True
         if self.armed:
@@ -1173,6 +1484,7 @@ class SimVehicle(_BackgroundRunner):
             p = [msg.param1, msg.param2, msg.param3, msg.param4, msg.param5, msg.param6,
                  msg.param7]
         handler = _COMMANDS.get(msg.command)
+        self._cmd_source = (msg.get_srcSystem(), msg.get_srcComponent())
         after = None
         if handler is None:
             result = M.MAV_RESULT_UNSUPPORTED
@@ -1199,6 +1511,8 @@ class SimVehicle(_BackgroundRunner):
                 self.statustext(M.MAV_SEVERITY_CRITICAL, f'Arming denied: {reason}')
                 return M.MAV_RESULT_TEMPORARILY_REJECTED
             self._arm()
+            # Commander::arm (reason command_external: the command came over MAVLink).
+            self.statustext(M.MAV_SEVERITY_INFO, 'Armed by external command\t')
             return M.MAV_RESULT_ACCEPTED
         if p[0] == 0.0:
             if not self.armed:
@@ -1219,33 +1533,39 @@ class SimVehicle(_BackgroundRunner):
             sub = 4  # PX4: AUTO without a sub mode means Mission.
         name = _MODE_NAMES.get((main, sub))
         if name is None:
+            if main == 4:
+                self.statustext(M.MAV_SEVERITY_CRITICAL, 'Unsupported auto mode\t')
+                return M.MAV_RESULT_TEMPORARILY_REJECTED
             return M.MAV_RESULT_DENIED
-        return self._set_mode_request(name)
+        # Commander prints the rejection of a DO_SET_MODE only for component 190.
+        return self._set_mode_request(name, announce=self._cmd_source[1] == 190)
 
     def _cmd_takeoff(self, link, p):
+        # Commander: switch to Takeoff or print the rejection; navigator sets the target.
         if not self._local_position_valid():
+            self._reject_mode('AUTO.TAKEOFF')
             return M.MAV_RESULT_TEMPORARILY_REJECTED
-        self._enter_mode('AUTO.TAKEOFF')
-        target = self._mode_data['target']
-        if math.isfinite(p[4]) and math.isfinite(p[5]):
-            ned = frames.geodetic_to_ned(p[4], p[5], self.origin[2], *self.origin)
-            target[:2] = ned[:2]
-        if math.isfinite(p[6]):
-            target[2] = self.origin[2] - p[6]
+        lat, lon = float(p[4]), float(p[5])
+        if abs(lat) > 90.0 or abs(lon) > 180.0:
+            return M.MAV_RESULT_DENIED  # not a position on Earth
+        self._enter_mode('AUTO.TAKEOFF', takeoff=(float(p[6]), lat, lon))
         if math.isfinite(p[3]):
             self._hold_sp = dyn.Setpoint.hold(self._hold_sp.pos, math.radians(p[3]))
         return M.MAV_RESULT_ACCEPTED
 
     def _cmd_land(self, link, p):
         self._enter_mode('AUTO.LAND')
+        self.statustext(M.MAV_SEVERITY_INFO, 'Landing at current position\t')
         if math.isfinite(p[3]):
             self._hold_sp = dyn.Setpoint.hold(self._hold_sp.pos, math.radians(p[3]))
         return M.MAV_RESULT_ACCEPTED
 
     def _cmd_rtl(self, link, p):
         if not self._local_position_valid():
+            self._reject_mode('AUTO.RTL')
             return M.MAV_RESULT_TEMPORARILY_REJECTED
         self._enter_mode('AUTO.RTL')
+        self.statustext(M.MAV_SEVERITY_INFO, 'Returning to launch\t')
         return M.MAV_RESULT_ACCEPTED
 
     def _cmd_terminate(self, link, p):
@@ -1298,6 +1618,7 @@ class SimVehicle(_BackgroundRunner):
             return
         main, sub = (msg.custom_mode >> 16) & 0xFF, (msg.custom_mode >> 24) & 0xFF
         p = [float(msg.base_mode), float(main), float(sub)] + [0.0] * 4
+        self._cmd_source = (msg.get_srcSystem(), msg.get_srcComponent())
         result = self._cmd_set_mode(link, p)
         self._ack(link, msg, M.MAV_CMD_DO_SET_MODE, result)
 
@@ -1503,6 +1824,135 @@ class SimVehicle(_BackgroundRunner):
                                                          msg.get_srcComponent(), 0,
                                                          msg.mission_type))
 
+    # -- MAVLink FTP (PX4 src/modules/mavlink/mavlink_ftp.cpp, one session per link)
+    def param_pck(self, path=_PARAM_PCK_PATH):
+        """
+        Return the bytes PX4 would serve for ``@PARAM/param.pck[?start=&count=&withdefaults=]``.
+
+        Raises ValueError for another path or a query PX4 refuses (start past the end,
+        count >= 65535, withdefaults not 0/1).
+        """
+        query = _parse_param_pck_query(path)
+        if query is None:
+            raise ValueError(f'{path!r} is not {_PARAM_PCK_PATH}[?start=&count=&withdefaults=]')
+        start, count, with_defaults = query
+        if with_defaults > 1:
+            raise ValueError(f'param.pck: withdefaults must be 0 or 1, got {with_defaults}')
+        return param_pck(self._param_names, self.params, start=start, count=count,
+                         defaults=self._param_defaults if with_defaults else None)
+
+    def _ftp_reply(self, link, dest, seq, session, opcode, req_opcode, offset, data=b'',
+                   burst_complete=0):
+        payload = _ftp_payload(seq, session, opcode, req_opcode, offset, data, burst_complete)
+        srv = link.ftp
+        if len(data) <= 4 and not (opcode == FTP_OP['Nak']
+                                   and data[:1] == bytes([FTP_ERR['NoSessionsAvailable']])):
+            # PX4 keeps its last small reply and resends it when the request is repeated.
+            srv.last_reply = (seq & 0xFFFF, dest, payload)
+        self._send(link, M.MAVLink_file_transfer_protocol_message(0, dest[0], dest[1],
+                                                                  payload))
+
+    def _on_file_transfer_protocol(self, link, msg):
+        """
+        Serve MAVLink FTP as PX4 main's ``MavlinkFTP`` (``src/modules/mavlink/mavlink_ftp.cpp``).
+
+        The only file is the virtual ``@PARAM/param.pck`` (read-only here; PX4 also accepts
+        an upload): Open/Read/Burst/Terminate/Reset work as in PX4, with up to three
+        sessions per link whose ids the server allocates and which belong to the client
+        that opened them. Every other request gets PX4's NAK at once: FileNotFound for
+        other paths, FileProtected for writes (PX4 allows them only below its storage
+        directory, which the simulator does not have), UnknownCommand for unknown opcodes.
+        """
+        if not self._for_me(msg.target_system, msg.target_component):
+            return
+        raw = bytes(msg.payload)
+        seq, sid, opcode, size, _, _, _, offset = _FTP_HDR.unpack_from(raw)
+        client = (msg.get_srcSystem(), msg.get_srcComponent())
+        srv = link.ftp
+        self.stats['ftp_requests'] += 1
+        if self.t - srv.last_request_t > _FTP_IDLE_CLOSE_S and srv.sessions:
+            srv.close()
+        srv.last_request_t = self.t
+
+        def reply(err, data=b'', reply_sid=sid, err_no=None):
+            if err == 'None':
+                self._ftp_reply(link, client, seq + 1, reply_sid, FTP_OP['Ack'], opcode, offset,
+                                data)
+                return
+            self.stats['ftp_naks'] += 1
+            body = bytes([FTP_ERR[err]]) if err_no is None else bytes([FTP_ERR[err], err_no])
+            self._ftp_reply(link, client, seq + 1, sid, FTP_OP['Nak'], opcode, offset, body)
+
+        if size > FTP_MAX_DATA:
+            return reply('InvalidDataSize')
+        last = srv.last_reply
+        if last is not None and last[0] == (seq + 1) & 0xFFFF and last[1] == client:
+            self._send(link, M.MAVLink_file_transfer_protocol_message(0, client[0], client[1],
+                                                                      last[2]))
+            return None
+        srv.last_reply = None
+        data = raw[FTP_HEADER_LEN:FTP_HEADER_LEN + size]
+        path = data.split(b'\0', 1)[0].decode('ascii', 'replace')
+        ses = srv.find(sid, client)
+        if opcode == FTP_OP['None']:
+            return reply('None', data)
+        if opcode == FTP_OP['ResetSessions']:
+            srv.close()  # every session of every client, as the protocol specifies
+            return reply('None')
+        if opcode == FTP_OP['TerminateSession']:
+            if ses is None:
+                return reply('InvalidSession')
+            srv.close(ses)
+            return reply('None')
+        if opcode in (FTP_OP['OpenFileRO'], FTP_OP['CreateFile'], FTP_OP['OpenFileWO']):
+            if len(srv.sessions) >= FTP_MAX_SESSIONS:
+                return reply('NoSessionsAvailable')
+            if opcode != FTP_OP['OpenFileRO'] or _has_parent_ref(path):
+                return reply('FileProtected')
+            if _parse_param_pck_query(path) is None:
+                return reply('FileNotFound')
+            try:
+                pck = self.param_pck(path)
+            except ValueError:
+                return reply('FailErrno', err_no=errno.EINVAL)
+            ses = _FtpSession(srv.allocate_id(), client, pck)
+            srv.sessions.append(ses)
+            return reply('None', struct.pack('<I', len(pck)), reply_sid=ses.id)
+        if opcode == FTP_OP['ReadFile']:
+            if ses is None:
+                return reply('InvalidSession')
+            chunk = ses.data[offset:offset + size]  # PX4 reads the size asked for
+            return reply('None', chunk) if chunk else reply('EOF')
+        if opcode == FTP_OP['BurstReadFile']:
+            if ses is None:
+                return reply('InvalidSession')
+            self._ftp_burst(link, ses, seq + 1, offset, size or FTP_MAX_DATA)
+            return None
+        if opcode == FTP_OP['WriteFile']:
+            return reply('InvalidSession' if ses is None else 'FileProtected')
+        if opcode in (FTP_OP['RemoveFile'], FTP_OP['CreateDirectory'],
+                      FTP_OP['RemoveDirectory'], FTP_OP['TruncateFile'], FTP_OP['Rename']):
+            return reply('FileProtected')
+        if opcode in (FTP_OP['ListDirectory'], FTP_OP['ListDirectoryWithTime'],
+                      FTP_OP['CalcFileCRC32']):
+            return reply('FileProtected' if _has_parent_ref(path) else 'FileNotFound')
+        return reply('UnknownCommand')
+
+    def _ftp_burst(self, link, ses, seq, offset, block):
+        """Stream a burst as PX4's ``MavlinkFTP::send``: ACK data packets, then NAK EOF."""
+        while True:
+            chunk = ses.data[offset:offset + block]
+            if not chunk:
+                self.stats['ftp_naks'] += 1
+                self._ftp_reply(link, ses.owner, seq, ses.id, FTP_OP['Nak'],
+                                FTP_OP['BurstReadFile'], offset, bytes([FTP_ERR['EOF']]),
+                                burst_complete=1)
+                return
+            self._ftp_reply(link, ses.owner, seq, ses.id, FTP_OP['Ack'],
+                            FTP_OP['BurstReadFile'], offset, chunk)
+            seq += 1
+            offset += len(chunk)
+
     def _on_setup_signing(self, link, msg):
         if not self._for_me(msg.target_system, msg.target_component):
             return
@@ -1579,6 +2029,7 @@ SimVehicle._handlers = {
     M.MAVLINK_MSG_ID_TIMESYNC: SimVehicle._on_timesync,
     M.MAVLINK_MSG_ID_MISSION_REQUEST_LIST: SimVehicle._on_mission_request_list,
     M.MAVLINK_MSG_ID_SETUP_SIGNING: SimVehicle._on_setup_signing,
+    M.MAVLINK_MSG_ID_FILE_TRANSFER_PROTOCOL: SimVehicle._on_file_transfer_protocol,
 }
 
 
