@@ -23,7 +23,8 @@
   <exec_depend>python3-scipy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
-  <!-- osqp, pymavlink, mcap and mcap-ros2-support come from pip (setup.py lists them). -->
+  <!-- osqp, pymavlink, mcap, mcap-ros2-support and foxglove-sdk come from pip (setup.py
+       lists them). -->
 
   <test_depend>python3-pytest</test_depend>
 

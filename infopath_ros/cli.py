@@ -90,6 +90,9 @@ def build_parser():
                         'record topics of a running graph into a rosbag2-compatible MCAP bag')
     _add_module_command(sub, 'replay', '.bag_cli', 'add_replay_arguments', 'run_replay',
                         'publish a bag with its recorded timing and QoS')
+    _add_module_command(sub, 'view', '.view', 'add_arguments', 'run',
+                        'serve the live graph, or a bag with playback controls, to Foxglove '
+                        '/ Lichtblick over a WebSocket (foxglove-sdk)')
     _add_module_command(sub, 'collision-study', '.collision_study_cli', 'add_arguments', 'run',
                         "reproduce the thesis's collision-avoidance policy study (section 6.6)")
     _add_module_command(sub, 'sitl', '.sitl.cli', 'add_arguments', 'run',

@@ -36,16 +36,16 @@ infopath_ros.nodes.<exe>_node --ros-args --params-file F -r __ns:=/NS -r __node:
   graph the same way (exit 0). If any node exits on its own before the end, the launcher
   stops the others and exits 1 naming it - or, with ``--respawn N``, starts it again
   after ``--respawn-delay`` seconds, up to N times per node (what a restarted node
-  recovers is in the README's fault table).
+  recovers is in docs/faults.md).
 * ``--only team,robot2`` starts only those groups of ``--compose robot`` (one robot per
   companion computer: each runs ``--only robot<r>``, one computer ``--only team``); all
   launchers of a run must be given the same scenario and options, and without simulated
   time the same ``--epoch`` (the Unix time of step 0). A launcher without the team group
   ends on Ctrl-C, ``--timeout`` or when a node of its groups ends.
-* ``--record DIR`` and ``--backend sitl`` are provided by other modules through hooks
-  (:data:`HOOKS`): ``module:function`` called as ``hook(args, specs, run_dir)``, returning a
-  list of :class:`Process` to start with the graph (and stop with it). Until such a
-  module exists the option fails with "not yet available" (exit 1).
+* ``--record DIR``, ``--backend sitl`` and ``--view [PORT]`` are provided by other modules
+  through hooks (:data:`HOOKS`): ``module:function`` called as ``hook(args, specs,
+  run_dir)``, returning a list of :class:`Process` to start with the graph (and stop with
+  it). Until such a module exists the option fails with "not yet available" (exit 1).
 """
 
 from dataclasses import dataclass, field
@@ -66,7 +66,9 @@ from .dds_shm import clean_stale_segments
 HOOKS = {
     'record': 'infopath_ros.bag_ros:launch_record_hook',
     'sitl': 'infopath_ros.sitl:launch_sitl_hook',
+    'view': 'infopath_ros.view:launch_view_hook',
 }
+_HOOK_OPTIONS = {'record': '--record', 'sitl': '--backend sitl', 'view': '--view'}
 
 DISCOVERY = {'localhost': 'LOCALHOST', 'subnet': 'SUBNET', 'off': 'OFF',
              'system_default': 'SYSTEM_DEFAULT'}
@@ -106,6 +108,12 @@ def add_arguments(parser):
                              'path shaping)')
     parser.add_argument('--record', default=None, metavar='DIR',
                         help='record the run into a bag in DIR')
+    parser.add_argument('--view', type=int, nargs='?', const=8765, default=None,
+                        metavar='PORT',
+                        help='serve the graph to Foxglove / Lichtblick on ws://HOST:PORT '
+                             '(infopath view; default port 8765, 0: any free port)')
+    parser.add_argument('--view-host', default='127.0.0.1', metavar='HOST',
+                        help='interface of --view (default 127.0.0.1, this machine only)')
     parser.add_argument('--compose', nargs='?', const='all', choices=('all', 'robot'),
                         default=None,
                         help="'all' (the default of a bare --compose): every node in this "
@@ -267,8 +275,8 @@ def _hook(name, args, specs, run_dir):
     try:
         fn = getattr(importlib.import_module(mod_name), fn_name)
     except (ImportError, AttributeError):
-        raise RuntimeError(f'{"--record" if name == "record" else "--backend sitl"} is not '
-                           f'yet available (no {target})') from None
+        raise RuntimeError(f'{_HOOK_OPTIONS[name]} is not yet available (no {target})') \
+            from None
     return list(fn(args, specs, run_dir))
 
 
@@ -299,6 +307,8 @@ def run(args):
             extra += _hook('sitl', args, specs, run_dir)
         if args.record:
             extra += _hook('record', args, specs, run_dir)
+        if args.view is not None:
+            extra += _hook('view', args, specs, run_dir)
     except RuntimeError as exc:
         print(f'infopath launch: {exc}', file=sys.stderr)
         return 1
