@@ -1,7 +1,7 @@
 # Thesis ch. 3 (section 3.4.2): one robot, persistent informative controller
 # (figs. 3-2 .. 3-8). SPEC.md §9, row "ch3 single PIC". The thesis gives neither the
 # consumption rate nor the speed limits: c = 200 and speeds in [0.4, 4] m/s are our
-# choice (documented in the README), picked so the true margin starts negative (most
+# choice (documented in docs/scenarios.md), picked so the true margin starts negative (most
 # points of interest lie off the zig-zag's narrow footprint) and can become positive.
 name: ch3_single_pic
 description: Single robot, 70 waypoints, persistent informative controller (thesis section 3.4.2)

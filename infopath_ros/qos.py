@@ -77,6 +77,6 @@ PROTOCOL = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
                       reliability=ReliabilityPolicy.RELIABLE,
                       durability=DurabilityPolicy.VOLATILE)
 
-#: Profile names as used in the README's topic contract ("The ROS 2 graph").
+#: Profile names as used in the topic contract (docs/graph.md, "QoS profiles").
 PROFILES = {'SENSOR': SENSOR, 'COMMAND': COMMAND, 'LATCHED': LATCHED, 'STATE': STATE,
             'TRACK': TRACK, 'PROTOCOL': PROTOCOL}

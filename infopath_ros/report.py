@@ -15,8 +15,8 @@
 """
 ``infopath report BAG --out DIR``: thesis-style figures and a summary.json from a bag.
 
-Reads a bag of ``infopath launch ... --record`` (topic contract: the README, "The ROS 2
-graph") with
+Reads a bag of ``infopath launch ... --record`` (topic contract: docs/graph.md,
+"Topics") with
 :class:`infopath_ros.bag.BagReader` (no ROS installation needed) and draws, each only if its
 topics are in the bag (else the summary's ``skipped`` names the figure and why):
 

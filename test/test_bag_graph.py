@@ -40,7 +40,7 @@ import rosbags.highlevel as rosbags_highlevel
 ROOT = Path(__file__).resolve().parent.parent
 SAMPLE = ROOT / 'bags' / 'ch7_sample'
 TOL = 1e-12
-#: Per-step topics of every robot (one message per lock step; README topic table).
+#: Per-step topics of every robot (one message per lock step; docs/graph.md, "Topics").
 PER_STEP = ('mocap/pose', 'vehicle/pose', 'progress', 'measurement', 'estimate',
             'adaptation_b', 'waypoints', 'speed_profile', 'margin_gradient', 'grant')
 

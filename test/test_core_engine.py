@@ -20,7 +20,7 @@ same nearest-waypoint labels, that the controller integrates over, so the quadra
 error is common to both and cancels out of the monotonicity; what remains is float
 round-off of sums of ~1e5 terms, hence ``dV <= 1e-10 * max|V|``. Discrete time is not
 given slack: with ``K dt <= 1`` every step is a damped Jacobi step on a quadratic whose
-Hessian is bounded by twice its diagonal, which cannot increase H (README, "Numerics").
+Hessian is bounded by twice its diagonal, which cannot increase H (docs/numerics.md).
 """
 
 import os

@@ -64,7 +64,7 @@ def test_first_order_switch_alone_chatters_and_the_guard_removes_it():
     """The thesis's rule (3.4) without the guard lets the margin fall through moves."""
     sc = _load('ch3_single_pic.yaml', **{'phases.shaping_steps': 120, 'persistent.guard': False})
     est = _series(run(sc, quiet=True, figures=False), 'margin_est', 'shaping')
-    assert np.diff(est).min() < -0.5       # measured: -4.4 (README, "Persistent sensing")
+    assert np.diff(est).min() < -0.5       # docs/persistent.md
 
 
 def test_reported_margin_is_that_of_the_profile_flown(ch3):

@@ -102,7 +102,7 @@ are checked, not bounded. ``E_r`` trades zone size (stops) against refused moves
 robot (c1). Its default is a third of the largest waypoint move per step: on ch7 the
 off-path distance never exceeded 5.6 mm with moves of up to 27 mm per step, and
 ``E = 9 mm`` refuses few moves there while ``E = 27 mm`` merges the inner passes into one
-large zone (see README / the report: 4x the waits).
+large zone (docs/collision.md).
 
 Cost: one zone computation per shaping step (plus one per refusal round) and an arbiter
 rebuild; about 1-3 ms for 2-4 robots with 20-44 waypoints each (see the benchmark).

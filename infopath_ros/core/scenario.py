@@ -15,7 +15,7 @@
 """
 Scenario files: schema, validation and the validated scenario.
 
-A scenario (YAML, README "Scenario files") describes one experiment: the environment,
+A scenario (YAML, docs/scenarios.md) describes one experiment: the environment,
 the gains named as in SPEC.md, the robots and their initial paths, and the phases. It
 is validated completely before anything runs: an unknown key, a wrong type, an
 out-of-range value, an empty or non-convex region, fewer than 3 waypoints - each is

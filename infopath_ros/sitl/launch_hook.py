@@ -115,7 +115,7 @@ def tracking_settings(scenario, args):
     ``--sitl-accel`` A: ``N = ceil(T R / dt)`` steps (T R simulated seconds). The setpoint
     is then within ``core.paths.trailing_mean_offset_bound(v, dt, N)`` of the robot's
     lock-step position (a bound), and ``--sitl-tracking-error`` E (metres, so ``E / S``
-    units) is allowed for PX4's tracking of the setpoint (an allowance: the README
+    units) is allowed for PX4's tracking of the setpoint (an allowance: docs/px4.md
     compares it with the measured ``plan_offset``, which exceeds it where the lock step
     stalls). Their sum is added to the robot's safety radius in the arbiter, so two
     vehicles keep the scenario's safety distance whenever their lock-step positions keep
