@@ -21,6 +21,7 @@ diagnostics to stderr. rclpy is imported lazily, only by subcommands that start 
 """
 
 import argparse
+import os
 import sys
 
 
@@ -37,6 +38,9 @@ def _add_sim(sub):
                    help='quadrature points per side (overrides quadrature.resolution)')
     p.add_argument('--no-figures', action='store_true', help='skip the PNG figures')
     p.add_argument('--quiet', action='store_true', help='no progress bar')
+    p.add_argument('--lp-threads', type=int, default=min(2, os.cpu_count() or 1),
+                   help="solve up to N of a step's independent speed LPs at once (the "
+                        'results do not depend on it; default: %(default)s)')
     p.set_defaults(func=_run_sim)
 
 
@@ -52,7 +56,12 @@ def _run_sim(args):
     if args.resolution is not None:
         overrides['quadrature.resolution'] = args.resolution
     scenario = load_scenario(args.scenario, overrides=overrides)
-    summary = run(scenario, args.out, quiet=args.quiet, figures=not args.no_figures)
+    if args.lp_threads < 1:
+        print(f'infopath sim: --lp-threads must be >= 1 (got {args.lp_threads})',
+              file=sys.stderr)
+        return 2
+    summary = run(scenario, args.out, quiet=args.quiet, figures=not args.no_figures,
+                  lp_threads=args.lp_threads)
     fm = summary['final_metrics']
     print(f'{scenario.name}: {summary["learning_steps"]} learning + '
           f'{summary["shaping_steps"]} shaping steps in {summary["wall_time_s"]:.1f} s; '

@@ -14,6 +14,7 @@
 
 """Tests of the speed-profile LPs (SPEEDLP §2-§9, SPEC §6)."""
 
+import dataclasses
 import os
 
 from _fixtures import circle, single_instance, two_instance
@@ -25,8 +26,8 @@ from infopath_ros.core.errors import ConfigError
 from infopath_ros.core.scenario import load_scenario
 from infopath_ros.core.speed_lp import (
     guard_floors, guard_margins, LPStatus, margin_gradient, margin_lower_bounds, margin_of_profile,
-    smooth_profile, solve_max_margin, solve_min_peak, SpeedProfile, steady_state_peaks,
-    team_profiles, WarmStart,
+    set_lp_threads, smooth_profile, solve_max_margin, solve_min_peak, SpeedProfile,
+    steady_state_peaks, team_profiles, WarmStart,
 )
 import numpy as np
 import osqp
@@ -862,3 +863,32 @@ def test_the_guard_decides_as_the_lps_would(name, steps, monkeypatch):
     # Some rows were certified or left undecided: fewer LPs than robots x rounds.
     assert checked >= 0.8 * steps and team.guard_rows_solved < asked
     assert undecided > 0
+
+
+def test_threads_change_no_result():
+    """
+    ``set_lp_threads``: the rows' solves in threads give the answers of one thread.
+
+    ch. 5 from shaping's first step (10 robots, each with its own estimate): the update
+    LPs and the guard's trial LPs of 6 steps, in one thread and in three, bit for bit.
+    """
+    def run(threads):
+        previous = set_lp_threads(threads)
+        try:
+            sc = load_scenario(os.path.join(CONFIG, 'ch5_multi_pic.yaml'),
+                               overrides={'phases.learning_laps': 0})
+            team = Team(sc)
+            rows = [team.step(shaping=True) for _ in range(6)]
+            return rows, team.waypoints.copy(), team.S_hat.copy(), team.guard_rows_solved
+        finally:
+            set_lp_threads(previous)
+
+    one, three = run(1), run(3)
+    for a, b in zip(one[0], three[0]):
+        for f in dataclasses.fields(a):
+            np.testing.assert_array_equal(getattr(a, f.name), getattr(b, f.name), f.name)
+    np.testing.assert_array_equal(one[1], three[1])
+    np.testing.assert_array_equal(one[2], three[2])
+    assert one[3] == three[3] > 0
+    with pytest.raises(ConfigError, match='lp_threads'):
+        set_lp_threads(0)

@@ -46,9 +46,11 @@ Conventions used throughout:
 """
 
 import collections
+import concurrent.futures
 import dataclasses
 from dataclasses import dataclass, field
 import enum
+import itertools
 import threading
 from typing import NamedTuple, Optional
 
@@ -655,22 +657,31 @@ def guard_margins(paths, pois, phi_rows, c, rho, v_min, v_max, *, floors, last=N
     solved = np.zeros(len(ph), dtype=bool)
     bad = np.zeros(len(ph), dtype=bool)
     active = [np.zeros(0, dtype=int) for _ in range(len(ph))]
+    rows = [int(k) for k in np.flatnonzero(~decided)]
+    # Rows with equal estimates share a solve: the first of each is solved (in threads
+    # where set_lp_threads allows), in row order.
+    firsts = {}
+    for k in rows:
+        firsts.setdefault(ph[k].tobytes(), k)
+    unique = list(firsts.values())
     first = {}
-    for k in np.flatnonzero(~decided):
-        key = ph[k].tobytes()
-        if key not in first:
-            first[key] = (_solve_lps(team, geom, ph[k], cc, 1.0 / hi, 1.0 / lo, 'highs-ds',
-                                     warm=warm, slot=int(k)), int(k))
-        elif warm is not None:
-            warm._copy(first[key][1], int(k))
-        prof = first[key][0]
-        margins[k] = prof.margin
-        solved[k] = decided[k] = True
-        if not prof.margin >= floors[k]:        # NaN (a failed LP) counts as bad
-            bad[k] = True
-            active[k] = prof.active_pois
-            if enough is not None and enough(int(k), active[k]):
-                break
+    with _InOrder(lambda k: _solve_lps(team, geom, ph[k], cc, 1.0 / hi, 1.0 / lo,
+                                       'highs-ds', warm=warm, slot=k), unique) as solves:
+        results = iter(solves)
+        for k in rows:
+            key = ph[k].tobytes()
+            if key not in first:
+                first[key] = (next(results), k)
+            elif warm is not None:
+                warm._copy(first[key][1], k)
+            prof = first[key][0]
+            margins[k] = prof.margin
+            solved[k] = decided[k] = True
+            if not prof.margin >= floors[k]:    # NaN (a failed LP) counts as bad
+                bad[k] = True
+                active[k] = prof.active_pois
+                if enough is not None and enough(k, active[k]):
+                    break
     return GuardVerdict(bad, margins, active, solved, decided)
 
 
@@ -763,6 +774,82 @@ def _highs_solver():
     return solver
 
 
+_LP_THREADS = 1
+_THREADS_FROM = 3
+_POOL = None
+_POOL_LOCK = threading.Lock()
+
+
+def set_lp_threads(n):
+    """
+    Solve up to ``n`` independent LPs of one call at once (default 1: no threads).
+
+    ``team_profiles`` (one LP per robot with its own estimate) and ``guard_margins``
+    (one per uncertified row) then run their rows' solves, where there are at least
+    three, in a pool of ``n`` threads: HiGHS releases the GIL while it runs, each thread
+    has its own HiGHS instance, and a row's answer depends only on its inputs and its
+    own warm slot, so the results are the same for every ``n``.  Returns the previous
+    value.
+    """
+    global _LP_THREADS, _POOL
+    n = int(n)
+    if n < 1:
+        raise ConfigError('lp_threads', n, 'must be >= 1')
+    with _POOL_LOCK:
+        old, _LP_THREADS = _LP_THREADS, n
+        if _POOL is not None and n != old:
+            _POOL.shutdown(wait=True)
+            _POOL = None
+    return old
+
+
+def _pool():
+    global _POOL
+    with _POOL_LOCK:
+        if _POOL is None:
+            _POOL = concurrent.futures.ThreadPoolExecutor(
+                max_workers=_LP_THREADS, thread_name_prefix='infopath-lp')
+        return _POOL
+
+
+class _InOrder:
+    """
+    ``fn(item)`` for each item, in order, up to ``set_lp_threads`` solves ahead.
+
+    Iterate it inside ``with``: leaving the block (also by ``break``) waits for the
+    solves still running, so none of them writes a warm slot after the caller returned.
+    """
+
+    def __init__(self, fn, items):
+        self.fn, self.items = fn, list(items)
+        self._pending = collections.deque()
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        while self._pending:
+            self._pending.popleft().exception()   # wait; an error was already raised
+        return False
+
+    def __iter__(self):
+        # With two rows (ch. 7) handing them to threads cost more than the overlap of
+        # the two HiGHS runs saved (ch. 7: 15.5 -> 18.0 s); from three on it pays.
+        if _LP_THREADS <= 1 or len(self.items) < _THREADS_FROM:
+            yield from map(self.fn, self.items)
+            return
+        pool = _pool()
+        todo = iter(self.items)
+        for item in itertools.islice(todo, _LP_THREADS):
+            self._pending.append(pool.submit(self.fn, item))
+        while self._pending:
+            result = self._pending.popleft().result()
+            nxt = next(todo, _InOrder)
+            if nxt is not _InOrder:
+                self._pending.append(pool.submit(self.fn, nxt))
+            yield result
+
+
 class _Matrix(NamedTuple):
     """A sparse LP matrix in canonical CSC form (sorted row indices, no duplicates)."""
 
@@ -826,6 +913,7 @@ class WarmStart:
 
     def __init__(self):
         self._slots = {}
+        self._lock = threading.Lock()
         self.warm = 0
         self.cold = 0
         self.reused = 0
@@ -1222,14 +1310,15 @@ def _solve_lps(team, geom, p, cc, a, b, method, *, warm=None, slot=0, flown=Fals
     res, optimal = _linprog(cost, A, n_ub, b_ub, b_eq, bounds, method, basis=basis,
                             second=second, keep=warm is not None)
     if warm is not None:
-        warm.iterations += res.iterations
-        if basis is None:
-            warm.cold += 1
-        else:
-            warm.warm += 1
-            warm.reused += int(optimal is basis)
-        if optimal is not None:
-            warm._put(slot, key, optimal)
+        with warm._lock:                # rows may be solved in threads (set_lp_threads)
+            warm.iterations += res.iterations
+            if basis is None:
+                warm.cold += 1
+            else:
+                warm.warm += 1
+                warm.reused += int(optimal is basis)
+            if optimal is not None:
+                warm._put(slot, key, optimal)
     status = LPStatus(res.status)
     if status != LPStatus.OK:
         return _nan_profile(team, status, res.message, kept, uncovered)
@@ -1454,18 +1543,28 @@ def team_profiles(paths, pois, phi_hat_per_robot, c, rho, v_min, v_max, *, metho
     cc = _consumption(c, team, ph.max(axis=0))
     lo, hi = _speed_limits(v_min, v_max, team)
     geom = _geometry(team, with_derivatives=with_gradient, kappa_max=kappa_max)
-    # Robots with equal estimates share a solve. A scan of the rows, not
-    # np.unique(axis=0): that was 7 % of a ch. 7 run for N = 2.
+
+    def solve(r):
+        prof = _solve_lps(team, geom, ph[r], cc, 1.0 / hi, 1.0 / lo, method, warm=warm,
+                          slot=r, flown=flown)
+        if with_gradient and prof.ok:
+            prof = _replace(prof, gradient=_gradient(team, geom, prof, cc))
+        return prof
+
+    # Robots with equal estimates share a solve (a scan of the rows, not
+    # np.unique(axis=0): that was 7 % of a ch. 7 run for N = 2); the others are solved
+    # in threads where set_lp_threads allows.
+    firsts = {}
+    for r, row in enumerate(ph):
+        firsts.setdefault(row.tobytes(), r)
+    with _InOrder(solve, firsts.values()) as solves:
+        solved = dict(zip(firsts.values(), solves))
     first = {}
     profiles = []
     for r, row in enumerate(ph):
         key = row.tobytes()
         if key not in first:
-            prof = _solve_lps(team, geom, row, cc, 1.0 / hi, 1.0 / lo, method, warm=warm,
-                              slot=r, flown=flown)
-            if with_gradient and prof.ok:
-                prof = _replace(prof, gradient=_gradient(team, geom, prof, cc))
-            first[key] = (prof, r)
+            first[key] = (solved[r], r)
         elif warm is not None:
             # Robot r's slot holds the basis of the solve it flies, as a robot solving
             # alone (a persistent node) would keep it.

@@ -30,6 +30,7 @@ import numpy as np
 
 from ..core.engine import Team
 from ..core.paths import path_length
+from ..core.speed_lp import set_lp_threads
 
 METRIC_COLUMNS = ('step', 't', 'phase', 'V', 'H', 'mean_waypoint_error_true',
                   'mean_waypoint_error_est', 'param_error_integral', 'consensus_error')
@@ -94,7 +95,7 @@ def learning_step_bound(scenario):
     return int(math.ceil(laps * max(per))) + 2
 
 
-def run(scenario, out_dir=None, *, quiet=False, figures=True):
+def run(scenario, out_dir=None, *, quiet=False, figures=True, lp_threads=1):
     """
     Run a scenario and write its outputs.
 
@@ -109,6 +110,9 @@ def run(scenario, out_dir=None, *, quiet=False, figures=True):
         No progress bar.
     figures : bool
         Draw the PNG figures.
+    lp_threads : int
+        Solve up to this many of a step's independent speed LPs at once
+        (``speed_lp.set_lp_threads``; the results do not depend on it).
 
     Returns
     -------
@@ -117,7 +121,15 @@ def run(scenario, out_dir=None, *, quiet=False, figures=True):
         (metrics rows) and ``'snapshots'`` when called from Python.
 
     """
-    t0 = time.perf_counter()
+    previous = set_lp_threads(lp_threads)
+    try:
+        return _run(scenario, out_dir, quiet, figures, lp_threads)
+    finally:
+        set_lp_threads(previous)
+
+
+def _run(scenario, out_dir, quiet, figures, lp_threads):
+    t0, cpu0 = time.perf_counter(), time.process_time()
     team = Team(scenario)
     initial_paths = team.paths()
     rows = [_row(0, 'learning', team.metrics())]
@@ -152,6 +164,7 @@ def run(scenario, out_dir=None, *, quiet=False, figures=True):
     snapshots[('shaping', scenario.shaping_steps)] = _snap(team)
     progress.close()
     wall = time.perf_counter() - t0
+    cpu = time.process_time() - cpu0
 
     summary = {
         'scenario': scenario.raw,
@@ -172,6 +185,8 @@ def run(scenario, out_dir=None, *, quiet=False, figures=True):
         'field_error_final': _field_errors(team),
         'quadrature': {'resolution': team.grid.resolution, 'points': int(team.grid.size)},
         'wall_time_s': wall,
+        'cpu_time_s': cpu,
+        'lp_threads': int(lp_threads),
     }
     if scenario.persistent is not None:
         pc = scenario.persistent
