@@ -59,6 +59,7 @@ sys.path.insert(0, os.path.dirname(_HERE))     # run from a checkout, package no
 
 from infopath_ros.core import speed_lp  # noqa: E402,I100
 from infopath_ros.core.speed_lp import solve_max_margin, WarmStart  # noqa: E402
+from infopath_ros.resources import provenance  # noqa: E402
 
 TARGET_TEAM_MS = 5.0
 TARGET_WARM_MS = 1.0
@@ -225,21 +226,6 @@ def main(argv=None):
                        'target_warm_ms': TARGET_WARM_MS, 'target_warm_met': warm_ok,
                        **provenance()}, fh, indent=2)
     return 0 if ok and warm_ok else 1
-
-
-def provenance():
-    """Return the date and commit of this measurement (for documents built from it)."""
-    import datetime
-    import subprocess
-    try:
-        commit = subprocess.run(['git', 'rev-parse', '--short', 'HEAD'], cwd=_HERE,
-                                capture_output=True, text=True, check=True).stdout.strip()
-        dirty = subprocess.run(['git', 'status', '--porcelain', '--untracked-files=no'],
-                               cwd=_HERE, capture_output=True, text=True).stdout.strip()
-    except (OSError, subprocess.CalledProcessError):
-        commit, dirty = 'unknown', ''
-    return {'date': datetime.datetime.now(datetime.timezone.utc).isoformat(timespec='seconds'),
-            'commit': commit + ('+changes' if dirty else '')}
 
 
 if __name__ == '__main__':

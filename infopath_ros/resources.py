@@ -52,3 +52,25 @@ def config_path(name):
         if os.path.isfile(path):
             return path
     raise FileNotFoundError(f'{name} not found in any of: {", ".join(config_dirs())}')
+
+
+def provenance():
+    """
+    Return the date and the code of a measurement, for the documents built from it.
+
+    ``{'date': ISO 8601 UTC, 'commit': short hash}`` of the checkout this package runs
+    from, ``+changes`` appended when tracked files differ from it; ``'unknown'`` for an
+    installed copy (no git work tree around it).
+    """
+    import datetime
+    import subprocess
+    here = os.path.dirname(os.path.abspath(__file__))
+    try:
+        commit = subprocess.run(['git', 'rev-parse', '--short', 'HEAD'], cwd=here,
+                                capture_output=True, text=True, check=True).stdout.strip()
+        dirty = subprocess.run(['git', 'status', '--porcelain', '--untracked-files=no'],
+                               cwd=here, capture_output=True, text=True).stdout.strip()
+    except (OSError, subprocess.CalledProcessError):
+        commit, dirty = 'unknown', ''
+    return {'date': datetime.datetime.now(datetime.timezone.utc).isoformat(timespec='seconds'),
+            'commit': commit + ('+changes' if dirty else '')}

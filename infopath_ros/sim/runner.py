@@ -31,6 +31,7 @@ import numpy as np
 from ..core.engine import Team
 from ..core.paths import path_length
 from ..core.speed_lp import set_lp_threads
+from ..resources import provenance
 
 METRIC_COLUMNS = ('step', 't', 'phase', 'V', 'H', 'mean_waypoint_error_true',
                   'mean_waypoint_error_est', 'param_error_integral', 'consensus_error')
@@ -187,6 +188,7 @@ def _run(scenario, out_dir, quiet, figures, lp_threads):
         'wall_time_s': wall,
         'cpu_time_s': cpu,
         'lp_threads': int(lp_threads),
+        'code': provenance(),
     }
     if scenario.persistent is not None:
         pc = scenario.persistent
