@@ -19,7 +19,7 @@ Prints (and with ``--markdown FILE`` appends) one row per scenario: learning ste
 and CPU time per step, LP threads, the final true margin, V, H, mean Z, the largest
 distance between the final waypoints of the two runs, and whether their ``metrics.csv``
 files are byte-identical; under the table, the commits the runs were made with (a run
-of code older than the ``code`` stamp of summary.json: its folder's name).  Use it
+of code older than the ``code`` stamp of summary.json: its folder as given).  Use it
 to show what a change of the step did to a scenario's results (both runs made by
 ``infopath sim SCENARIO --out DIR --no-figures``)::
 
@@ -53,7 +53,7 @@ def _final(run_dir):
             'ms_per_step': 1e3 * summary['wall_time_s'] / steps,
             'cpu_ms_per_step': 1e3 * summary.get('cpu_time_s', float('nan')) / steps,
             'lp_threads': summary.get('lp_threads', 1),
-            'commit': code.get('commit', os.path.basename(os.path.normpath(run_dir))),
+            'commit': code.get('commit', os.path.normpath(run_dir)),
             'date': code.get('date', ''),
             'margin_true': value('margin_true'), 'V': value('V'), 'H': value('H'),
             'Z_mean': value('Z_mean'), 'paths': paths}
