@@ -29,9 +29,14 @@ def test_the_step_is_split_into_its_parts(tmp_path):
     assert mod.main([os.path.join(ROOT, 'config', 'ch3_single_pic.yaml'), '--steps', '20',
                      '--markdown', str(out)]) == 0
     text = out.read_text()
-    rows = {line.split('|')[1].strip(): line for line in text.splitlines()
+    part_lines = text.split('\n\n')[0].splitlines()
+    rows = {line.split('|')[1].strip(): line for line in part_lines
             if line.startswith('| ') and 'part of the step' not in line}
     assert len(rows) == len(mod.PARTS) + 1
+    guard = dict(re.findall(r'^\| ([^|]+?) \| (\d+)', text, re.M))
+    assert int(guard['calls (one or two a step)']) >= 20
+    assert int(guard['rows (robots x rounds)']) == int(guard['rounds'])   # one robot
+    assert int(guard['rows solved and bad']) <= int(guard['rows solved'])
     whole = [k for k in rows if k.startswith('whole step')][0]
     assert re.search(r'\(175 learning, 20 shaping steps\)', whole)
     for label, line in rows.items():
