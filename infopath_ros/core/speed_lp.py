@@ -913,6 +913,7 @@ class WarmStart:
 
     def __init__(self):
         self._slots = {}
+        self._asm = {}                  # slot -> (geometry, inputs, _Assembly)
         self._lock = threading.Lock()
         self.warm = 0
         self.cold = 0
@@ -930,9 +931,17 @@ class WarmStart:
         if src in self._slots:
             self._slots[dst] = self._slots[src]
 
+    def _assembly(self, slot, geom, inputs):
+        kept = self._asm.get(slot)
+        return kept[2] if kept is not None and kept[0] is geom and kept[1] == inputs else None
+
+    def _keep_assembly(self, slot, geom, inputs, asm):
+        self._asm[slot] = (geom, inputs, asm)
+
     def clear(self):
         """Forget every basis (the next solves start cold)."""
         self._slots.clear()
+        self._asm.clear()
 
 
 _FEASIBILITY_TOL = 1e-9
@@ -987,6 +996,9 @@ class _Kept:
         self._cols = None                   # the column of every entry of A
 
     def same_lp(self, cost, A, bounds, cost2):
+        if A is self.A and cost is self.cost and bounds is self.bounds \
+                and cost2 is self.cost2:
+            return True                     # the kept assembly (WarmStart._assembly)
         k = self.A
         if k.shape != A.shape or not (np.array_equal(k.indptr, A.indptr)
                                       and np.array_equal(k.indices, A.indices)
@@ -1225,6 +1237,71 @@ def _linprog(cost, A, n_ub, b_ub, b_eq, bounds, method, *, basis=None, second=No
                      str(res.message)), None
 
 
+class _Assembly(NamedTuple):
+    """LP-S's arrays that do not depend on ``p`` (``_assemble``)."""
+
+    ki: np.ndarray
+    mk: int
+    rr: np.ndarray
+    cj: np.ndarray
+    cm: np.ndarray
+    A: '_Matrix'
+    n_ub: int
+    n_v: int
+    bounds: np.ndarray
+    cost: np.ndarray
+    cost2: Optional[np.ndarray]
+
+
+def _assemble(team, geom, kept, cc, a, b, flown):
+    """Assemble LP-S (SPEEDLP §3.2, §5.1) for the kept POIs, all but its right-hand side."""
+    n_rob = team.n_robots
+    n_y = int(team.offset[-1])
+    ki = np.flatnonzero(kept)
+    mk = ki.size
+    # Margin-row entries c_ri M_r,ij on the covered pairs of kept POIs, rows renumbered.
+    row_of = np.cumsum(kept) - 1
+    use = kept[geom.poi]
+    rr = row_of[geom.poi[use]]
+    cj = geom.seg[use]
+    cm = cc[team.robot[cj], geom.poi[use]] * geom.length[use]
+    # Shifted Charnes--Cooper variables z = y - a t >= 0 turn the two bound rows per
+    # segment (a t <= y <= b t, §3.2) into one row z <= (b - a) t, which halves the
+    # rows HiGHS sees without changing the LP: x = [z, t, S].
+    cma = np.bincount(rr * n_rob + team.robot[cj], weights=cm * a[cj],
+                      minlength=mk * n_rob)                    # (mk, N) flat
+    tpair = np.flatnonzero(cma)
+    tr, tc = np.divmod(tpair, n_rob)
+    n_v = n_y + n_rob + 1
+    n_ub = mk + n_y
+    col_t = n_y + team.robot
+    jr = np.arange(n_y)
+    # One matrix: the margin and bound rows (<=), then the period rows l_r^T y_r = 1.
+    la = team.robot_sum(team.seg_len * a)
+    rows = np.concatenate([rr, tr, np.arange(mk), mk + jr, mk + jr,
+                           n_ub + team.robot, n_ub + np.arange(n_rob)])
+    cols = np.concatenate([cj, n_y + tc, np.full(mk, n_v - 1), jr, col_t,
+                           jr, n_y + np.arange(n_rob)])
+    vals = np.concatenate([-cm, -cma[tpair], np.ones(mk), np.ones(n_y), a - b,
+                           team.seg_len, la])
+    A = _Matrix.from_triplets(rows, cols, vals, (n_ub + n_rob, n_v))
+    bounds = np.zeros((n_v, 2))
+    bounds[:, 1] = np.inf
+    bounds[-1, 0] = -np.inf
+    cost = np.zeros(n_v)
+    cost[-1] = -1.0
+    cost2 = None
+    if flown:
+        # Shortest periods first: max sum_r t_r l_r^T a (each term <= 1: t_r = 1 / T_r and
+        # l_r^T a the period at v_max); then, to leave no freedom, the most consumption
+        # (sum_i c (M y)_i scaled to <= 1 by the largest consumption rate), weighted
+        # _TIE_BREAK, its ties broken by the flat segment index.
+        weight = np.bincount(cj, weights=cm, minlength=n_y) / max(float(cc.max()), 1e-300)
+        weight = _TIE_BREAK * weight * (1.0 + 1e-6 * np.arange(1, n_y + 1) / n_y)
+        cost2 = np.concatenate([-weight, -(la + team.robot_sum(weight * a)), [0.0]])
+    return _Assembly(ki, mk, rr, cj, cm, A, n_ub, n_v, bounds, cost, cost2)
+
+
 def _solve_lps(team, geom, p, cc, a, b, method, *, warm=None, slot=0, flown=False):
     """
     Solve LP-S (SPEEDLP §3.2, assembly §5.1) on prepared geometry.
@@ -1259,50 +1336,18 @@ def _solve_lps(team, geom, p, cc, a, b, method, *, warm=None, slot=0, flown=Fals
                             team.split(alpha), team.split(y), np.zeros(m), np.zeros(n_rob),
                             np.full(m, np.nan), np.zeros(0, dtype=int), uncovered, kept,
                             'no POI with phi > 0: the margin is +inf, flying at v_max')
-    ki = np.flatnonzero(kept)
-    mk = ki.size
-    # Margin-row entries c_ri M_r,ij on the covered pairs of kept POIs, rows renumbered.
-    row_of = np.cumsum(kept) - 1
-    use = kept[geom.poi]
-    rr = row_of[geom.poi[use]]
-    cj = geom.seg[use]
-    cm = cc[team.robot[cj], geom.poi[use]] * geom.length[use]
-    # Shifted Charnes--Cooper variables z = y - a t >= 0 turn the two bound rows per
-    # segment (a t <= y <= b t, §3.2) into one row z <= (b - a) t, which halves the
-    # rows HiGHS sees without changing the LP: x = [z, t, S].
-    cma = np.bincount(rr * n_rob + team.robot[cj], weights=cm * a[cj],
-                      minlength=mk * n_rob)                    # (mk, N) flat
-    tpair = np.flatnonzero(cma)
-    tr, tc = np.divmod(tpair, n_rob)
-    n_v = n_y + n_rob + 1
-    n_ub = mk + n_y
-    col_t = n_y + team.robot
-    jr = np.arange(n_y)
-    # One matrix: the margin and bound rows (<=), then the period rows l_r^T y_r = 1.
-    la = team.robot_sum(team.seg_len * a)
-    rows = np.concatenate([rr, tr, np.arange(mk), mk + jr, mk + jr,
-                           n_ub + team.robot, n_ub + np.arange(n_rob)])
-    cols = np.concatenate([cj, n_y + tc, np.full(mk, n_v - 1), jr, col_t,
-                           jr, n_y + np.arange(n_rob)])
-    vals = np.concatenate([-cm, -cma[tpair], np.ones(mk), np.ones(n_y), a - b,
-                           team.seg_len, la])
-    A = _Matrix.from_triplets(rows, cols, vals, (n_ub + n_rob, n_v))
+    # The assembly depends on the geometry, the kept set, c and the speed limits, not on
+    # p: a warm slot keeps it while they stand still (learning), ~0.15 ms a solve.
+    inputs = (kept.tobytes(), cc.tobytes(), a.tobytes(), b.tobytes(), bool(flown))
+    asm = warm._assembly(slot, geom, inputs) if warm is not None else None
+    if asm is None:
+        asm = _assemble(team, geom, kept, cc, a, b, flown)
+        if warm is not None:
+            warm._keep_assembly(slot, geom, inputs, asm)
+    ki, mk, rr, cj, cm, A, n_ub, n_v, bounds, cost, cost2 = asm
     b_ub = np.concatenate([-p[ki], np.zeros(n_y)])
     b_eq = np.ones(n_rob)
-    bounds = np.zeros((n_v, 2))
-    bounds[:, 1] = np.inf
-    bounds[-1, 0] = -np.inf
-    cost = np.zeros(n_v)
-    cost[-1] = -1.0
     second = None
-    if flown:
-        # Shortest periods first: max sum_r t_r l_r^T a (each term <= 1: t_r = 1 / T_r and
-        # l_r^T a the period at v_max); then, to leave no freedom, the most consumption
-        # (sum_i c (M y)_i scaled to <= 1 by the largest consumption rate), weighted
-        # _TIE_BREAK, its ties broken by the flat segment index.
-        weight = np.bincount(cj, weights=cm, minlength=n_y) / max(float(cc.max()), 1e-300)
-        weight = _TIE_BREAK * weight * (1.0 + 1e-6 * np.arange(1, n_y + 1) / n_y)
-        cost2 = np.concatenate([-weight, -(la + team.robot_sum(weight * a)), [0.0]])
     key = (n_ub + n_rob, n_v, kept.tobytes())
     basis = warm._get(slot, key) if warm is not None else None
     if flown:
