@@ -61,7 +61,7 @@ sys.path.insert(0, os.path.dirname(_HERE))     # run from a checkout, package no
 
 from infopath_ros.core import speed_lp  # noqa: E402,I100
 from infopath_ros.core.speed_lp import solve_max_margin, WarmStart  # noqa: E402
-from infopath_ros.resources import provenance  # noqa: E402
+from infopath_ros.resources import emit_table, provenance  # noqa: E402
 
 TARGET_TEAM_MS = 5.0
 TARGET_WARM_MS = 1.0
@@ -232,8 +232,7 @@ def main(argv=None):
           f'{TARGET_WARM_MS} ms: {"met" if warm_ok else "NOT met"}; team warm on moved '
           f'paths <= {TARGET_WARM_MS} ms: {"met" if moved_ok else "not met"}')
     if args.markdown:
-        with open(args.markdown, 'a', encoding='utf-8') as fh:
-            fh.write(markdown(rows, reps, ok, warm_ok, moved_ok))
+        emit_table(markdown(rows, reps, ok, warm_ok, moved_ok), args.markdown)
     if args.json:
         with open(args.json, 'w', encoding='utf-8') as fh:
             json.dump({'results': rows, 'target_team_ms': TARGET_TEAM_MS, 'target_met': ok,

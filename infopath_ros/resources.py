@@ -74,3 +74,11 @@ def provenance():
         commit, dirty = 'unknown', ''
     return {'date': datetime.datetime.now(datetime.timezone.utc).isoformat(timespec='seconds'),
             'commit': commit + ('+changes' if dirty else '')}
+
+
+def emit_table(text, markdown=None):
+    """Print a generated Markdown table and, given a file name, append it there too."""
+    print(text)
+    if markdown:
+        with open(markdown, 'a', encoding='utf-8') as fh:
+            fh.write(text)

@@ -278,7 +278,21 @@ def graph_uses_sim_time(node, wait_s=2.0):
         time.sleep(0.05)
 
 
-class GraphView:
+class _Served:
+    """What both views share: the server and its channels (``server``, ``channels``)."""
+
+    @property
+    def port(self):
+        """The TCP port the server listens on."""
+        return self.server.port
+
+    @property
+    def topics(self):
+        """Topic -> type of every served topic."""
+        return {t: ty for t, (ty, _id) in self.channels.topics.items()}
+
+
+class GraphView(_Served):
     """
     Serve the live graph that ``node`` sees to Foxglove clients.
 
@@ -337,16 +351,6 @@ class GraphView:
             self.server.stop()
             raise
         self._graph_timer = node.create_timer(float(discovery_period_s), self._graph_tick)
-
-    @property
-    def port(self):
-        """The TCP port the server listens on."""
-        return self.server.port
-
-    @property
-    def topics(self):
-        """Topic -> type of every advertised topic."""
-        return {t: ty for t, (ty, _id) in self.channels.topics.items()}
 
     def on_client_subscribed(self):
         """Nothing to start: live data flows all the time."""
@@ -443,7 +447,7 @@ def bag_time_range(reader):
     return first, last
 
 
-class BagView:
+class BagView(_Served):
     """
     Serve a bag to Foxglove clients with playback control (play, pause, seek, speed).
 
@@ -525,16 +529,6 @@ class BagView:
         self._thread = threading.Thread(target=self._run, name='infopath-view-player',
                                         daemon=True)
         self._thread.start()
-
-    @property
-    def port(self):
-        """The TCP port the server listens on."""
-        return self.server.port
-
-    @property
-    def topics(self):
-        """Topic -> type of every served topic."""
-        return {t: ty for t, (ty, _id) in self.channels.topics.items()}
 
     @property
     def status(self):

@@ -20,6 +20,7 @@ pytest puts this directory on ``sys.path``.
 """
 
 import numpy as np
+import pytest
 
 
 def circle(centre, radius, n):
@@ -117,3 +118,58 @@ def bench_module(name):
     mod = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(mod)
     return mod
+
+
+def sim_vehicle(next_instance, client=None, **kw):
+    """
+    Return a ``SimVehicle`` (lock-stepped, no GCS link) on the next instance that is free.
+
+    ``next_instance()`` gives the next candidate of the calling test file's own range, so
+    that two test files rarely try the same ports; up to 60 are tried.  With ``client``
+    (a socket test client with a ``port``) the vehicle's API link sends to it.
+    """
+    from infopath_ros.sitl import SimVehicle
+    kw.setdefault('gcs', False)
+    kw.setdefault('lockstep', True)
+    if client is not None:
+        kw.setdefault('api_remote_port', client.port)
+    for _ in range(60):
+        try:
+            return SimVehicle(next_instance(), **kw)
+        except OSError:
+            continue
+    raise RuntimeError('no free instance port')
+
+
+@pytest.fixture(name='graph')
+def ros_graph():
+    """
+    Yield a node factory; the nodes spin in a background thread of a private context.
+
+    A test file that imports this function has the fixture ``graph``.
+    """
+    import threading
+
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+
+    context = rclpy.Context()
+    rclpy.init(context=context)
+    # One executor thread: fewer threads contending for the GIL with the code under test.
+    executor = SingleThreadedExecutor(context=context)
+    thread = threading.Thread(target=executor.spin, daemon=True)
+    nodes = []
+
+    def make_node(name):
+        node = rclpy.create_node(name, context=context)
+        executor.add_node(node)
+        nodes.append(node)
+        return node
+
+    thread.start()
+    yield make_node
+    executor.shutdown()
+    thread.join(timeout=5)          # before the context goes: the spin thread still uses it
+    for node in nodes:
+        node.destroy_node()
+    rclpy.try_shutdown(context=context)

@@ -29,14 +29,13 @@ import sys
 import threading
 import time
 
+from _fixtures import ros_graph  # noqa: F401  (the graph fixture)
 from geometry_msgs.msg import PoseStamped
 from infopath_ros import bag, bag_cli
 from infopath_ros.bag_ros import Player, Recorder
 from nav_msgs.msg import Odometry
 import numpy as np
 import pytest
-import rclpy
-from rclpy.executors import SingleThreadedExecutor
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.serialization import deserialize_message, serialize_message
 from rosgraph_msgs.msg import Clock
@@ -53,31 +52,6 @@ def wait_for(predicate, timeout_s, what):
         if time.monotonic() > deadline:
             pytest.fail(f'timed out after {timeout_s} s waiting for {what}')
         time.sleep(0.005)
-
-
-@pytest.fixture
-def graph():
-    """Yield a node factory; the nodes spin in a background thread of a private context."""
-    context = rclpy.Context()
-    rclpy.init(context=context)
-    # One executor thread: fewer threads contending for the GIL with the player.
-    executor = SingleThreadedExecutor(context=context)
-    thread = threading.Thread(target=executor.spin, daemon=True)
-    nodes = []
-
-    def make_node(name):
-        node = rclpy.create_node(name, context=context)
-        executor.add_node(node)
-        nodes.append(node)
-        return node
-
-    thread.start()
-    yield make_node
-    executor.shutdown()
-    for node in nodes:
-        node.destroy_node()
-    rclpy.try_shutdown(context=context)
-    thread.join(timeout=5)
 
 
 class Collector:

@@ -32,6 +32,7 @@ import socket
 import struct
 import time
 
+from _fixtures import sim_vehicle
 from infopath_ros.core.errors import ConfigError
 from infopath_ros.sitl import SimVehicle
 from infopath_ros.sitl.vehicle import param_pck, PX4_MODE_DISPLAY_NAMES
@@ -86,18 +87,15 @@ class Client:
         self.sock.close()
 
 
-def _vehicle(client, **kw):
-    kw.setdefault('gcs', False)
-    kw.setdefault('lockstep', True)
-    kw.setdefault('api_remote_port', client.port)
-    for _ in range(60):
-        inst = _BASE + _next[0] % 60
-        _next[0] += 1
-        try:
-            return SimVehicle(inst, **kw)
-        except OSError:
-            continue
-    raise RuntimeError('no free instance port')
+def _next_instance():
+    inst = _BASE + _next[0] % 60
+    _next[0] += 1
+    return inst
+
+
+def _vehicle(client=None, **kw):
+    """Create a vehicle on the next free instance of this file's range."""
+    return sim_vehicle(_next_instance, client, **kw)
 
 
 class Rig:

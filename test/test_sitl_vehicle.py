@@ -35,6 +35,7 @@ import subprocess
 import sys
 import textwrap
 
+from _fixtures import sim_vehicle
 from infopath_ros.sitl import px4_ports, SimFleet, SimVehicle
 import numpy as np
 from pymavlink.dialects.v20 import common as mav
@@ -89,20 +90,15 @@ class Client:
         self.sock.close()
 
 
+def _next_instance():
+    inst = _BASE + _next[0] % 60
+    _next[0] += 1
+    return inst
+
+
 def _vehicle(client=None, **kw):
-    """Create a vehicle on the next free instance of this run's range."""
-    kw.setdefault('gcs', False)
-    kw.setdefault('lockstep', True)
-    if client is not None:
-        kw.setdefault('api_remote_port', client.port)
-    for _ in range(60):
-        inst = _BASE + _next[0] % 60
-        _next[0] += 1
-        try:
-            return SimVehicle(inst, **kw)
-        except OSError:
-            continue
-    raise RuntimeError('no free instance port')
+    """Create a vehicle on the next free instance of this file's range."""
+    return sim_vehicle(_next_instance, client, **kw)
 
 
 def test_a_busy_port_is_an_oserror_for_a_vehicle_and_a_fleet():

@@ -34,11 +34,11 @@ import sys
 import threading
 import time
 
+from _fixtures import ros_graph  # noqa: F401  (the graph fixture)
 from geometry_msgs.msg import PoseStamped
 from infopath_ros import bag, cli, launch, view
 import pytest
 import rclpy
-from rclpy.executors import SingleThreadedExecutor
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.serialization import deserialize_message, serialize_message
 from rosgraph_msgs.msg import Clock
@@ -133,30 +133,6 @@ class Client:
 
     def close(self):
         self._connection.__exit__(None, None, None)
-
-
-@pytest.fixture
-def graph():
-    """Yield a node factory; the nodes spin in a background thread of a private context."""
-    context = rclpy.Context()
-    rclpy.init(context=context)
-    executor = SingleThreadedExecutor(context=context)
-    thread = threading.Thread(target=executor.spin, daemon=True)
-    nodes = []
-
-    def make_node(name):
-        node = rclpy.create_node(name, context=context)
-        executor.add_node(node)
-        nodes.append(node)
-        return node
-
-    thread.start()
-    yield make_node
-    executor.shutdown()
-    thread.join(timeout=5)          # before the context goes: the spin thread still uses it
-    for node in nodes:
-        node.destroy_node()
-    rclpy.try_shutdown(context=context)
 
 
 @pytest.fixture
