@@ -13,13 +13,20 @@
 # limitations under the License.
 
 """
-Set-ups shared by the accumulation and speed-LP tests (SPEEDLP §6's instances).
+Set-ups shared by several test files.
+
+SPEEDLP §6's instances, the benches as modules, a private rclpy graph, simulated vehicles
+on free ports and a MAVLink ground station.
 
 Not a test module (pytest collects ``test_*.py`` only); the tests import it by name, as
 pytest puts this directory on ``sys.path``.
 """
 
+import os
+import socket
+
 import numpy as np
+from pymavlink.dialects.v20 import common
 import pytest
 
 
@@ -120,13 +127,30 @@ def bench_module(name):
     return mod
 
 
-def sim_vehicle(next_instance, client=None, **kw):
+class Instances:
+    """
+    PX4 instance numbers for one test file: 60 from a base that differs per run and file.
+
+    Two test files (or two runs) then rarely try the same ports.
+    """
+
+    def __init__(self, lo, span, mul):
+        self.base = lo + (os.getpid() * mul) % span
+        self.count = 0
+
+    def take(self, n=1):
+        """Return the first of ``n`` consecutive instances and move past them."""
+        first = self.base + self.count % 60
+        self.count += n
+        return first
+
+
+def sim_vehicle(instances, client=None, **kw):
     """
     Return a ``SimVehicle`` (lock-stepped, no GCS link) on the next instance that is free.
 
-    ``next_instance()`` gives the next candidate of the calling test file's own range, so
-    that two test files rarely try the same ports; up to 60 are tried.  With ``client``
-    (a socket test client with a ``port``) the vehicle's API link sends to it.
+    ``instances`` (an :class:`Instances`) gives the candidates; up to 60 are tried.  With
+    ``client`` (a socket test client with a ``port``) the vehicle's API link sends to it.
     """
     from infopath_ros.sitl import SimVehicle
     kw.setdefault('gcs', False)
@@ -135,7 +159,7 @@ def sim_vehicle(next_instance, client=None, **kw):
         kw.setdefault('api_remote_port', client.port)
     for _ in range(60):
         try:
-            return SimVehicle(next_instance(), **kw)
+            return SimVehicle(instances.take(), **kw)
         except OSError:
             continue
     raise RuntimeError('no free instance port')
@@ -173,3 +197,57 @@ def ros_graph():
     for node in nodes:
         node.destroy_node()
     rclpy.try_shutdown(context=context)
+
+
+class MavClient:
+    """A pymavlink ground station (255/190 unless told) on a loopback UDP port (0: any)."""
+
+    def __init__(self, port=0, sysid=255, compid=190):
+        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 22)
+        self.sock.bind(('127.0.0.1', port))
+        self.sock.setblocking(False)
+        self.port = self.sock.getsockname()[1]
+        self.mav = common.MAVLink(None, srcSystem=sysid, srcComponent=compid)
+        self.mav.robust_parsing = True
+        self.rx = common.MAVLink(None)
+        self.rx.robust_parsing = True
+        self.msgs = []
+        self.raw = []
+        self.sources = set()
+
+    def send(self, msg, addr):
+        """Pack ``msg`` as this ground station and send it to ``addr``."""
+        self.sock.sendto(msg.pack(self.mav), addr)
+
+    def send_raw(self, data, addr):
+        """Send bytes as they are."""
+        self.sock.sendto(data, addr)
+
+    def drain(self):
+        """Read every datagram waiting; return the messages parsed from them."""
+        new = []
+        while True:
+            try:
+                data, addr = self.sock.recvfrom(65535)
+            except BlockingIOError:
+                break
+            self.raw.append(data)
+            self.sources.add(addr)
+            for m in self.rx.parse_buffer(data) or []:
+                if m.get_type() != 'BAD_DATA':
+                    new.append(m)
+        self.msgs.extend(new)
+        return new
+
+    def of(self, mtype):
+        """Return the messages of one type received so far."""
+        return [m for m in self.msgs if m.get_type() == mtype]
+
+    def texts(self):
+        """Return ``(severity, text)`` of every STATUSTEXT received so far."""
+        return [(m.severity, m.text) for m in self.of('STATUSTEXT')]
+
+    def close(self):
+        """Close the socket."""
+        self.sock.close()

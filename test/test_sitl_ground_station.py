@@ -27,12 +27,10 @@ simulated time and reads what arrived. The client is plain pymavlink.
 
 import errno
 import math
-import os
-import socket
 import struct
 import time
 
-from _fixtures import sim_vehicle
+from _fixtures import Instances, MavClient as Client, sim_vehicle
 from infopath_ros.core.errors import ConfigError
 from infopath_ros.sitl import SimVehicle
 from infopath_ros.sitl.vehicle import param_pck, PX4_MODE_DISPLAY_NAMES
@@ -41,61 +39,16 @@ from pymavlink import mavftp, mavutil
 from pymavlink.dialects.v20 import common as mav
 import pytest
 
-_BASE = 30 + (os.getpid() * 53) % 160
-_next = [0]
+_INSTANCES = Instances(30, 160, 53)
 
 HOME_ALT = 488.0  # DEFAULT_HOME altitude [m AMSL]
 HOLD = 50593792   # custom_mode of AUTO.LOITER
 INFO, CRITICAL = mav.MAV_SEVERITY_INFO, mav.MAV_SEVERITY_CRITICAL
 
 
-class Client:
-    """A pymavlink ground station on an ephemeral loopback port."""
-
-    def __init__(self, sysid=255, compid=190):
-        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 22)
-        self.sock.bind(('127.0.0.1', 0))
-        self.sock.setblocking(False)
-        self.port = self.sock.getsockname()[1]
-        self.mav = mav.MAVLink(None, srcSystem=sysid, srcComponent=compid)
-        self.rx = mav.MAVLink(None)
-        self.rx.robust_parsing = True
-        self.msgs = []
-
-    def send(self, msg, addr):
-        self.sock.sendto(msg.pack(self.mav), addr)
-
-    def drain(self):
-        new = []
-        while True:
-            try:
-                data, _ = self.sock.recvfrom(65535)
-            except BlockingIOError:
-                break
-            new += [m for m in self.rx.parse_buffer(data) or [] if m.get_type() != 'BAD_DATA']
-        self.msgs += new
-        return new
-
-    def of(self, mtype):
-        return [m for m in self.msgs if m.get_type() == mtype]
-
-    def texts(self):
-        return [(m.severity, m.text) for m in self.of('STATUSTEXT')]
-
-    def close(self):
-        self.sock.close()
-
-
-def _next_instance():
-    inst = _BASE + _next[0] % 60
-    _next[0] += 1
-    return inst
-
-
 def _vehicle(client=None, **kw):
     """Create a vehicle on the next free instance of this file's range."""
-    return sim_vehicle(_next_instance, client, **kw)
+    return sim_vehicle(_INSTANCES, client, **kw)
 
 
 class Rig:

@@ -35,70 +35,18 @@ import subprocess
 import sys
 import textwrap
 
-from _fixtures import sim_vehicle
+from _fixtures import Instances, MavClient as Client, sim_vehicle
 from infopath_ros.sitl import px4_ports, SimFleet, SimVehicle
 import numpy as np
 from pymavlink.dialects.v20 import common as mav
 import pytest
 
-_BASE = 20 + (os.getpid() * 37) % 180
-_next = [0]
-
-
-class Client:
-    """A pymavlink ground station (255/190) on an ephemeral loopback port."""
-
-    def __init__(self, port=0, sysid=255, compid=190):
-        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 22)
-        self.sock.bind(('127.0.0.1', port))
-        self.sock.setblocking(False)
-        self.port = self.sock.getsockname()[1]
-        self.mav = mav.MAVLink(None, srcSystem=sysid, srcComponent=compid)
-        self.mav.robust_parsing = True
-        self.rx = mav.MAVLink(None)
-        self.rx.robust_parsing = True
-        self.msgs = []
-        self.raw = []
-        self.sources = set()
-
-    def send(self, msg, addr):
-        self.sock.sendto(msg.pack(self.mav), addr)
-
-    def send_raw(self, data, addr):
-        self.sock.sendto(data, addr)
-
-    def drain(self):
-        new = []
-        while True:
-            try:
-                data, addr = self.sock.recvfrom(65535)
-            except BlockingIOError:
-                break
-            self.raw.append(data)
-            self.sources.add(addr)
-            for m in self.rx.parse_buffer(data) or []:
-                if m.get_type() != 'BAD_DATA':
-                    new.append(m)
-        self.msgs.extend(new)
-        return new
-
-    def of(self, mtype):
-        return [m for m in self.msgs if m.get_type() == mtype]
-
-    def close(self):
-        self.sock.close()
-
-
-def _next_instance():
-    inst = _BASE + _next[0] % 60
-    _next[0] += 1
-    return inst
+_INSTANCES = Instances(20, 180, 37)
 
 
 def _vehicle(client=None, **kw):
     """Create a vehicle on the next free instance of this file's range."""
-    return sim_vehicle(_next_instance, client, **kw)
+    return sim_vehicle(_INSTANCES, client, **kw)
 
 
 def test_a_busy_port_is_an_oserror_for_a_vehicle_and_a_fleet():
@@ -506,8 +454,7 @@ def test_fleet_side_by_side_keeps_ids_and_ports_apart():
     clients = [Client() for _ in range(3)]
     fleet = None
     for _ in range(20):
-        first = _BASE + _next[0] % 60
-        _next[0] += 3
+        first = _INSTANCES.take(3)
         try:
             fleet = SimFleet(3, first_instance=first, lockstep=True, gcs=False,
                              api_remote_port=sink.port)
@@ -890,8 +837,7 @@ def test_cli_runs_a_lockstep_fleet_and_reports_usage_errors(capsys):
 
     parser = cli.add_arguments(argparse.ArgumentParser())
     for _ in range(20):
-        first = _BASE + _next[0] % 60
-        _next[0] += 2
+        first = _INSTANCES.take(2)
         args = parser.parse_args(['--instances', '2', '--first-instance', str(first),
                                   '--lockstep', '--duration', '2', '--no-gcs'])
         rc = cli.run(args)
