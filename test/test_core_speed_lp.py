@@ -892,3 +892,11 @@ def test_threads_change_no_result():
     assert one[3] == three[3] > 0
     with pytest.raises(ConfigError, match='lp_threads'):
         set_lp_threads(0)
+
+
+def test_guard_floors_keep_a_relative_slack_and_no_floor_for_infinite_margins():
+    """The floor is S_hat - 1e-9 max(1, |S_hat|); +inf (nothing of interest) and NaN: none."""
+    got = guard_floors([1.0, -2.0, 3e3, 0.0, np.inf, np.nan])
+    want = [1.0 - 1e-9, -2.0 - 2e-9, 3e3 - 3e-6, -1e-9, -np.inf, -np.inf]
+    np.testing.assert_allclose(got, want, rtol=0, atol=1e-15)
+    assert guard_floors(0.5).shape == ()

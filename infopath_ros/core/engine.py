@@ -338,7 +338,7 @@ class Team:
             # (speed_lp.WarmStart), as a persistent node's do: they read only the value
             # and the active POIs, which do not depend on the start.  One store per
             # round: round k's moved paths are closest to the last step's round k (the
-            # moves stopped in earlier rounds differ), 1-2 pivots instead of ~80 on ch. 5.
+            # moves stopped in earlier rounds differ), so fewer pivots (docs/speed_lp.md).
             self._warm_guard = collections.defaultdict(WarmStart)
             self._warm_profile = WarmStart() if pc.shortest_period else None
             self.guard_rows_solved = 0      # guard LPs solved (the others were certified)
