@@ -27,6 +27,7 @@ import json
 import os
 from pathlib import Path
 import re
+import shutil
 import signal
 import struct
 import subprocess
@@ -492,3 +493,80 @@ def test_launch_with_view_serves_the_ch7_graph_and_the_layouts_topics(tmp_path):
         rc = proc.wait(timeout=60)
         reader.join(timeout=5)
     assert rc == 0, ''.join(lines[-80:])
+
+
+# ---------------------------------------------------------------------------------------------
+# Foxglove's own client (@foxglove/ws-protocol under Node, decoding with its CDR reader)
+# ---------------------------------------------------------------------------------------------
+
+@pytest.fixture(scope='module')
+def foxglove_client(tmp_path_factory):
+    """Install the Node client of test/ (npm ci from its lock file) in a folder of its own."""
+    node, npm = shutil.which('node'), shutil.which('npm')
+    assert node and npm, 'Node.js and npm are needed for the Foxglove client test'
+    folder = tmp_path_factory.mktemp('foxglove_client')
+    for name in ('package.json', 'package-lock.json', 'subscribe.js'):
+        shutil.copy(ROOT / 'test' / 'foxglove_client' / name, folder / name)
+    done = subprocess.run([npm, 'ci', '--no-audit', '--no-fund'], cwd=folder,
+                          capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stdout + done.stderr
+    return node, folder
+
+
+def _foxglove_subscribe(client, port, topics, count, timeout_s=60):
+    """Start the Node client; return it (call _foxglove_lines on it)."""
+    node, folder = client
+    return subprocess.Popen([node, 'subscribe.js', f'ws://127.0.0.1:{port}', ','.join(topics),
+                             str(count), str(timeout_s)], cwd=folder, stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)
+
+
+def _foxglove_lines(proc, timeout_s=90):
+    out, err = proc.communicate(timeout=timeout_s)
+    assert proc.returncode == 0, f'node client exit {proc.returncode}: {err}\n{out[-2000:]}'
+    lines = [json.loads(line) for line in out.splitlines() if line.strip()]
+    advertised = {d['advertised']: d for d in lines if 'advertised' in d}
+    messages = [d for d in lines if 'topic' in d]
+    return advertised, messages
+
+
+def test_foxglove_ws_protocol_client_decodes_the_live_graph(graph, closing, foxglove_client):
+    """Foxglove's client subscribes to a live graph; its CDR reader decodes what was sent."""
+    talker = graph('talker')
+    sent = _talker(talker)
+    v = view.GraphView(graph('infopath_view'), port=0, discovery_period_s=0.1)
+    closing(v)
+    advertised, messages = _foxglove_lines(
+        _foxglove_subscribe(foxglove_client, v.port, ['/chatter', '/pose'], 10))
+    for topic, type_name in (('/chatter', 'std_msgs/msg/String'),
+                             ('/pose', 'geometry_msgs/msg/PoseStamped')):
+        assert (advertised[topic]['encoding'], advertised[topic]['schemaEncoding'],
+                advertised[topic]['schemaName']) == ('cdr', 'ros2msg', type_name)
+    strings = {m.data for m in sent['/chatter'].values()}
+    xs = {m.pose.position.x for m in sent['/pose'].values()}
+    got = {'/chatter': [], '/pose': []}
+    for m in messages:
+        got[m['topic']].append(m['message'])
+    assert len(got['/chatter']) >= 10 and len(got['/pose']) >= 10
+    assert all(msg['data'] in strings for msg in got['/chatter'])
+    for msg in got['/pose']:
+        assert msg['header']['frame_id'] == 'map' and msg['pose']['position']['x'] in xs
+        assert msg['pose']['orientation']['w'] == 1.0
+    seen = [msg['pose']['position']['x'] for msg in got['/pose']]
+    assert seen == sorted(seen) and len(set(seen)) == len(seen)
+
+
+def test_foxglove_ws_protocol_client_decodes_a_bag(small_bag, closing, foxglove_client):
+    """Foxglove's client plays a bag through infopath view: every message, in order, decoded."""
+    path, written = small_bag
+    v = view.BagView(path, port=0, rate=4.0)
+    closing(v)
+    advertised, messages = _foxglove_lines(
+        _foxglove_subscribe(foxglove_client, v.port, ['/chatter', '/pose'], 30))
+    assert set(advertised) == {'/chatter', '/pose'}
+    chatter = [m for m in messages if m['topic'] == '/chatter']
+    pose = [m for m in messages if m['topic'] == '/pose']
+    assert [m['message']['data'] for m in chatter] == [f'bag {i}' for i in range(30)]
+    assert [m['message']['pose']['position']['y'] for m in pose] == [float(i) for i in range(30)]
+    # Each message keeps its log time from the bag.
+    assert [int(m['timestamp']) for m in chatter] == [t for t, _ in written['/chatter']]
