@@ -46,7 +46,7 @@ from .. import conversions as cv
 from ..core.accumulation import coverage_indicators, simulate_accumulation
 from ..core.field import Region, TruncatedGaussianBasis
 from ..core.scenario import MAX_BASIS_SIDE, MAX_LENGTH, MIN_LENGTH
-from ..qos import LATCHED, SENSOR, STATE
+from ..qos import LATCHED, SENSOR, STATE, TRACK
 
 
 def _basis_grid(v):
@@ -135,8 +135,13 @@ class EnvironmentNode(InfopathNode):
             self.kz = 0
             self.store = StepStore()
             self.pub_z = self.create_publisher(PointCloud2, 'accumulation', STATE)
+            # TRACK, the followers' depth: a restarted environment restores Z from its
+            # checkpoint and needs every pose since. Its measurements let the robots run on
+            # before the checkpoint comes back (seconds under load), and a depth-100
+            # reader kept only the newest 100 poses of the history it joined, so a
+            # restart more than 100 steps behind waited for ever (a CI failure).
             for j in range(1, c.n_robots + 1):
-                self.subscribe(PoseStamped, self.robot_topic(j, 'vehicle/pose'), STATE,
+                self.subscribe(PoseStamped, self.robot_topic(j, 'vehicle/pose'), TRACK,
                                lambda m: (self.step_of(m),
                                           cv.pose_from_msg(m, field='vehicle/pose')[0][:2]),
                                lambda m, v, j=j: self._on_vehicle(j, v))
