@@ -191,3 +191,17 @@ def test_the_shortest_period_rule_keeps_the_guarantees(ch3):
     a, b = _series(out, 'margin_est'), _series(ch3, 'margin_est')
     k = int(np.flatnonzero(np.isfinite(b))[0])
     assert np.isfinite(a[k]) and abs(a[k] - b[k]) <= 1e-9 * max(1.0, abs(b[k]))
+
+
+def test_the_switched_waypoint_error_tends_to_zero(ch3):
+    """
+    Theorem 2 (i): the mean of I_i ||M_i e_i + alpha_i|| tends to 0 in shaping.
+
+    The error of the waypoints that moved (the thesis's plotted quantity) never exceeds
+    the error over all waypoints, and ends at a thousandth of where shaping began.
+    """
+    weighted = _series(ch3, 'mean_waypoint_error_moving_true', 'shaping')
+    everyone = _series(ch3, 'mean_waypoint_error_true', 'shaping')
+    est = _series(ch3, 'mean_waypoint_error_moving_est', 'shaping')
+    assert np.all(weighted <= everyone + 1e-15) and np.all(est >= 0)
+    assert weighted[0] > 0 and weighted[-1] <= 1e-3 * weighted[0], (weighted[0], weighted[-1])

@@ -259,7 +259,15 @@ class StepMetrics:
     The persistent-sensing fields are None without persistent sensing: ``margin_true``
     is the true margin ``S`` of the profiles actually flown, ``margin_est`` each robot's
     estimated margin ``S_hat_r`` (the optimum of its own LP), ``Z_mean``/``Z_max`` the
-    accumulation field over the points of interest.
+    accumulation field over the points of interest, and
+    ``mean_waypoint_error_moving_true``/``_est`` the waypoint error the thesis plots for
+    the persistent controller (chs. 3, 5, 7: "the mean of the quantity I_i ||M_i e_i +
+    alpha_i||", §3.4.2): the mean over all waypoints of that error times ``I_i``, 1 for
+    the waypoints that moved in the step.  Decision: ``I_i`` is the set that moved: the
+    switch (3.4)/(5.4) and, beyond the thesis, the margin guard's and the collision
+    filter's stops, so that the quantity is that of the dynamics actually run (Theorem 2
+    (i) says it tends to 0).  In learning the switch does not run and ``I_i = 1``, as
+    ``moving_fraction`` reports.
     """
 
     t: float
@@ -274,6 +282,8 @@ class StepMetrics:
     Z_mean: float = None
     Z_max: float = None
     moving_fraction: float = None
+    mean_waypoint_error_moving_true: float = None
+    mean_waypoint_error_moving_est: float = None
     # Collision avoidance (None without a scenario ``collision`` section): the smallest
     # distance between two robot centres minus the sum of their safety radii [m] (from
     # the positions, not the arbiter's bookkeeping), the robots held in this step, the
@@ -647,6 +657,11 @@ class Team:
             out.Z_mean = float(self.Z.mean())
             out.Z_max = float(self.Z.max())
             out.moving_fraction = float(self.moving.mean())
+            on = self.moving.astype(float)
+            out.mean_waypoint_error_moving_true = float(
+                (on * np.linalg.norm(err_true, axis=1)).mean())
+            out.mean_waypoint_error_moving_est = float(
+                (on * np.linalg.norm(err_est, axis=1)).mean())
         # -- collision avoidance metrics ---------------------------------------------------
         if self.collision is not None:
             out.min_separation = self.min_separation()

@@ -152,10 +152,20 @@ def _errors_figure(out_dir, rows, n_robots):
     axes[0].set_title('Integral parameter error' + (' (mean)' if n_robots > 1 else ''))
     s, vt = _series(rows, 'shaping', 'mean_waypoint_error_true')
     _, ve = _series(rows, 'shaping', 'mean_waypoint_error_est')
+    # Persistent scenarios: the thesis plots I_i ||M_i e_i + alpha_i|| (the waypoints
+    # that move); the unweighted error is drawn thin beside it.
+    switched = bool(len(s)) and rows[-1].get('mean_waypoint_error_moving_true') is not None
     if len(s):
-        axes[1].plot(s - s[0], ve, label='Estimated', color='C0')
-        axes[1].plot(s - s[0], vt, '--', label='True', color='C3')
-        axes[1].legend()
+        faint = {'alpha': 0.35, 'lw': 0.8} if switched else {}
+        tag = ' (all waypoints)' if switched else ''
+        axes[1].plot(s - s[0], ve, label='Estimated' + tag, color='C0', **faint)
+        axes[1].plot(s - s[0], vt, '--', label='True' + tag, color='C3', **faint)
+        if switched:
+            _, me = _series(rows, 'shaping', 'mean_waypoint_error_moving_est')
+            _, mt = _series(rows, 'shaping', 'mean_waypoint_error_moving_true')
+            axes[1].plot(s - s[0], me, label='Estimated, I_i-weighted', color='C0')
+            axes[1].plot(s - s[0], mt, '--', label='True, I_i-weighted', color='C3')
+        axes[1].legend(fontsize=7 if switched else None)
     axes[1].set_xlabel('Path shaping iterations')
     axes[1].set_title('Mean waypoint position error')
     if n_robots > 1:

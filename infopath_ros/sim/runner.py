@@ -35,7 +35,8 @@ from ..resources import provenance
 
 METRIC_COLUMNS = ('step', 't', 'phase', 'V', 'H', 'mean_waypoint_error_true',
                   'mean_waypoint_error_est', 'param_error_integral', 'consensus_error')
-PERSISTENT_COLUMNS = ('margin_true', 'margin_est', 'Z_mean', 'Z_max', 'moving_fraction')
+PERSISTENT_COLUMNS = ('margin_true', 'margin_est', 'Z_mean', 'Z_max', 'moving_fraction',
+                      'mean_waypoint_error_moving_true', 'mean_waypoint_error_moving_est')
 COLLISION_COLUMNS = ('min_separation', 'holding', 'collision_stops', 'moves_refused')
 
 
@@ -46,10 +47,12 @@ def metric_columns(scenario):
     Persistent scenarios add the true margin of the flown profiles, the estimated margin
     (``margin_est``: the mean of the robots' ``S_hat_r``; with several robots also one
     ``margin_est_r<k>`` column per robot, 1-based), the mean and maximum of the
-    accumulation field over the points of interest, and the fraction of waypoints the
-    switching rule lets move. Scenarios with a ``collision`` section add the minimum
-    separation (centre distance minus the sum of safety radii, from the positions), the
-    robots held in the step, the stops so far and the waypoint moves refused in the step.
+    accumulation field over the points of interest, the fraction of waypoints the
+    switching rule lets move, and the thesis's plotted waypoint error, each waypoint's
+    weighted by whether it moved (``StepMetrics``). Scenarios with a ``collision``
+    section add the minimum separation (centre distance minus the sum of safety radii,
+    from the positions), the robots held in the step, the stops so far and the waypoint
+    moves refused in the step.
     """
     cols = list(METRIC_COLUMNS)
     if scenario.persistent is not None:
@@ -238,7 +241,9 @@ def _row(step, phase, m):
            'consensus_error': m.consensus_error}
     if m.margin_true is not None:
         row.update(margin_true=m.margin_true, margin_est=float(np.mean(m.margin_est)),
-                   Z_mean=m.Z_mean, Z_max=m.Z_max, moving_fraction=m.moving_fraction)
+                   Z_mean=m.Z_mean, Z_max=m.Z_max, moving_fraction=m.moving_fraction,
+                   mean_waypoint_error_moving_true=m.mean_waypoint_error_moving_true,
+                   mean_waypoint_error_moving_est=m.mean_waypoint_error_moving_est)
         if len(m.margin_est) > 1:
             row.update({f'margin_est_r{r + 1}': float(v) for r, v in enumerate(m.margin_est)})
     if m.min_separation is not None:
