@@ -18,10 +18,10 @@ Compare two ``infopath sim`` output folders of the same scenario: steps, wall ti
 Prints (and with ``--markdown FILE`` appends) one row per scenario: learning steps, wall
 and CPU time per step, LP threads, the final true margin, V, H, mean Z, the largest
 distance between the final waypoints of the two runs, and whether their ``metrics.csv``
-files are byte-identical; under the table, the commits the runs were made with (a run
-of code older than the ``code`` stamp of summary.json: its folder as given).  Use it
-to show what a change of the step did to a scenario's results (both runs made by
-``infopath sim SCENARIO --out DIR --no-figures``)::
+files are byte-identical (or identical in the columns both have); under the table, the
+commits the runs were made with (a run of code older than the ``code`` stamp of
+summary.json: its folder as given).  Use it to show what a change of the step did to a
+scenario's results (both runs made by ``infopath sim SCENARIO --out DIR --no-figures``)::
 
     python bench/compare_runs.py BEFORE_DIR AFTER_DIR [BEFORE_DIR AFTER_DIR ...]
 """
@@ -74,10 +74,27 @@ def compare(before, after):
 
 
 def same_metrics(before, after):
-    """Return whether the two runs wrote byte-identical ``metrics.csv`` files."""
+    """
+    Say whether the two runs wrote the same ``metrics.csv``.
+
+    ``'identical'`` (byte for byte), ``'identical in the N shared columns'`` (where one
+    version of the code writes columns the other does not: every value of the columns
+    both have is the same text), or ``'differs'``.
+    """
     with open(os.path.join(before, 'metrics.csv'), 'rb') as fa, \
             open(os.path.join(after, 'metrics.csv'), 'rb') as fb:
-        return fa.read() == fb.read()
+        if fa.read() == fb.read():
+            return 'identical'
+    tables = []
+    for run_dir in (before, after):
+        with open(os.path.join(run_dir, 'metrics.csv'), encoding='utf-8') as fh:
+            tables.append(list(csv.DictReader(fh)))
+    a, b = tables
+    shared = [c for c in (a[0] if a else {}) if b and c in b[0]]
+    if len(a) != len(b) or not shared or len(shared) == len(a[0]) == len(b[0]):
+        return 'differs'
+    same = all(ra[c] == rb[c] for ra, rb in zip(a, b) for c in shared)
+    return f'identical in the {len(shared)} shared columns' if same else 'differs'
 
 
 def main(argv=None):
@@ -99,7 +116,7 @@ def main(argv=None):
         def pair(key, fmt):
             return ' → '.join('–' if isinstance(r[key], float) and np.isnan(r[key])
                               else f'{r[key]:{fmt}}' for r in (a, b))
-        same = 'identical' if same_metrics(before, after) else 'differs'
+        same = same_metrics(before, after)
         lines.append(f'| {a["name"]} | {pair("learning_steps", "d")} | '
                      f'{pair("ms_per_step", ".2f")} | {pair("cpu_ms_per_step", ".2f")} | '
                      f'{pair("lp_threads", "d")} | {pair("margin_true", ".4g")} | '
