@@ -67,7 +67,7 @@ setup(
     license='Apache-2.0',
     entry_points={
         'console_scripts': [
-            'infopath = infopath_ros.cli:main',
+            'infopath = infopath_ros.cli.main:main',
             'adaptation = infopath_ros.nodes.adaptation_node:main',
             'path_controller = infopath_ros.nodes.path_controller_node:main',
             'persistent = infopath_ros.nodes.persistent_node:main',

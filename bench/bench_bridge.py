@@ -16,8 +16,8 @@
 Benchmark of the CPU per simulated PX4 vehicle and per MAVLink bridge, as the launcher runs them.
 
 For N vehicles (default cases N = 1 and N = 10) it starts the processes of
-``infopath launch --backend sitl`` (:mod:`infopath_ros.sitl.launch_hook`): one ``sitl``
-process (:mod:`infopath_ros.sitl.truth_node`: the ``sitl_truth`` node, which is also the
+``infopath launch --backend sitl`` (:mod:`infopath_ros.graph.sitl`): one ``sitl``
+process (:mod:`infopath_ros.nodes.sitl_truth_node`: the ``sitl_truth`` node, which is also the
 simulated mocap, rate 0, no noise or latency as the launcher's default; and N SimVehicles
 in real time on one thread of its child process, :mod:`infopath_ros.sitl.fleet_process`)
 and one ``mavlink_bridge`` node process per vehicle, at the bridge's default rates (50 Hz
@@ -98,7 +98,7 @@ _DIAG_NAME = re.compile(r'^infopath: /robot(\d+)/mavlink_bridge$')
 # ---------------------------------------------------------------------- the sitl child
 def _sitl_child(argv):
     """Run ``truth_node.main(argv)`` unchanged, printing the vehicles' state as JSON lines."""
-    from infopath_ros.sitl import truth_node
+    from infopath_ros.nodes import sitl_truth_node as truth_node
 
     made = []
     fleet_cls = truth_node.FleetProcess
@@ -237,7 +237,7 @@ class Feeder:
         import rclpy
 
         from infopath_ros.nodes.common import make_executor
-        from infopath_ros.qos import COMMAND, LATCHED
+        from infopath_ros.ros.qos import COMMAND, LATCHED
 
         self.n = n
         self.starts = starts
@@ -253,7 +253,7 @@ class Feeder:
         self.executor.add_node(self.node)
 
     def _feed(self):
-        from infopath_ros import conversions as cv
+        from infopath_ros.ros import conversions as cv
 
         stamp = self.node.get_clock().now().to_msg()
         phase = 2.0 * math.pi * (time.monotonic() - self.t0) / CIRCLE_PERIOD_S
@@ -348,7 +348,7 @@ def wake_cost_us(rate_hz=300.0, seconds=1.0):
 
 def run_case(n, *, seconds, first_instance, engage_timeout_s, log_dir, quiet_streams=True):
     """Start N vehicles and N bridges, feed them, measure; return the row (a dict)."""
-    from infopath_ros.sitl import bridge_port
+    from infopath_ros.graph.sitl import bridge_port
 
     sp_hz, ev_hz, poll_hz = bridge_defaults()
     wake_us = wake_cost_us()
@@ -543,7 +543,7 @@ def main(argv=None):
     import rclpy
     from rclpy.signals import SignalHandlerOptions
 
-    from infopath_ros.dds_shm import clean_stale_segments
+    from infopath_ros.ros.dds_shm import clean_stale_segments
 
     clean_stale_segments()
     # Ctrl-C and SIGTERM end the case through its finally, which stops every child.

@@ -21,7 +21,7 @@ steps, the wall time, the collision/deadlock totals and the policy ranking next 
 thesis's (All-Time first, Min-Time second), with what explains the difference: the
 sole first places and the ties (ties share the best rank), the first places with ties
 broken in the thesis's listing order, and each policy's mean standing time (see the
-"Ranking vs the thesis" notes of :mod:`infopath_ros.core.collision_study`). ``--quick``
+"Ranking vs the thesis" notes of :mod:`infopath_ros.core.collision.study`). ``--quick``
 runs 6 sets x 10 cases x 2,000 steps. Target: <= 60 s for the full study on a 2-core
 machine, aim <= 30 s. Measured with ``--jobs 2``: 28-31 s wall, 44-46 s CPU (at load
 averages 1.2-3.5 from other work); before the sets were batched together and the cases
@@ -40,8 +40,8 @@ import time
 
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), '..'))
 
-from infopath_ros.core.arbiter import POLICIES  # noqa: E402
-from infopath_ros.core.collision_study import (  # noqa: E402
+from infopath_ros.core.collision.arbiter import POLICIES  # noqa: E402
+from infopath_ros.core.collision.study import (  # noqa: E402
     load_collision_sets, rank_policies, run_study)
 import numpy as np  # noqa: E402
 

@@ -41,12 +41,10 @@ import time
 
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), '..'))
 
-from infopath_ros.core.collision_study import load_collision_sets  # noqa: E402
-from infopath_ros.core.collision_zones import (compute_collision_zones,  # noqa: E402
-                                               PathTiming)
-from infopath_ros.core.distributed_arbiter import (draw_speeds_and_starts,  # noqa: E402
-                                                   LossyNetwork, simulate_central,
-                                                   simulate_distributed)
+from infopath_ros.core.collision.distributed_arbiter import (  # noqa: E402
+    draw_speeds_and_starts, LossyNetwork, simulate_central, simulate_distributed)
+from infopath_ros.core.collision.study import load_collision_sets  # noqa: E402
+from infopath_ros.core.collision.zones import compute_collision_zones, PathTiming  # noqa: E402
 import numpy as np  # noqa: E402
 
 SETS = os.path.join(os.path.dirname(os.path.abspath(__file__)), '..', 'config',

@@ -71,8 +71,8 @@ def _observer(n_robots, stop, out):
     from geometry_msgs.msg import PoseStamped
     from rclpy.executors import SingleThreadedExecutor
 
-    from infopath_ros import conversions as cv
-    from infopath_ros.qos import COMMAND, STATE
+    from infopath_ros.ros import conversions as cv
+    from infopath_ros.ros.qos import COMMAND, STATE
 
     rclpy.init()
     node = rclpy.create_node('bench_observer')
@@ -92,7 +92,7 @@ def _observer(n_robots, stop, out):
 
 
 def _launch_cmd(args, out_dir):
-    return [sys.executable, '-m', 'infopath_ros.launch', *args, '--out', out_dir,
+    return [sys.executable, '-m', 'infopath_ros.graph.launch', *args, '--out', out_dir,
             '--no-markers']
 
 

@@ -99,7 +99,7 @@ def run_case(case, rate_hz, seconds):
         import numpy as np
         from sensor_msgs.msg import PointCloud2
 
-        from infopath_ros import conversions as cv
+        from infopath_ros.ros import conversions as cv
 
         pts = np.random.default_rng(0).uniform(size=(44, 2))
         if case.startswith('cloud_pub'):

@@ -22,7 +22,7 @@ speed), filtered by the rule of ``ReshapingArbiter``. Separation is measured fro
 robots' positions after every step. A run counts as a *collision* if two safety disks
 overlapped at some step, as a *deadlock* if a robot stood held for more than ``N`` times
 the arbiter's patience (one slow lap): the bound of the argument in
-``core/reshaping_zones.py`` (a patience of policy waits, then at most ``N - 1`` robots
+``core/collision/reshaping_zones.py`` (a patience of policy waits, then at most ``N - 1`` robots
 ahead in the queue, each inside the zone for at most one lap). ``--long`` extra runs of
 crowded teams (4-5 robots, ``--long-steps`` steps, several slow laps) also count as
 deadlocked if some robot completes no lap.
@@ -46,7 +46,7 @@ import time
 
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), '..'))
 
-from infopath_ros.core.reshaping_zones import reshaping_run  # noqa: E402
+from infopath_ros.core.collision.reshaping_zones import reshaping_run  # noqa: E402
 import numpy as np  # noqa: E402
 
 

@@ -47,8 +47,8 @@ PARTS = (
     ('speed profile (the flown LP of every robot)', 'core/engine.py', '_update_profile'),
     ('margin guard (trial LPs)', 'core/engine.py', '_guard'),
     ('  of which HiGHS runs (all LPs)', '', 'run'),
-    ('reshaping zones (moves refused)', 'core/reshaping_zones.py', 'filter_moves'),
-    ('collision arbiter (flight times)', 'core/reshaping_zones.py', 'flight_times'),
+    ('reshaping zones (moves refused)', 'core/collision/reshaping_zones.py', 'filter_moves'),
+    ('collision arbiter (flight times)', 'core/collision/reshaping_zones.py', 'flight_times'),
     ('partition update', 'core/partition.py', 'update'),
     ('metrics (H, V, errors)', 'core/engine.py', 'metrics'),
 )

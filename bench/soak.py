@@ -91,7 +91,7 @@ def _group_of(cmd, params_dir):
     node (``--arbiter distributed``) is its params file's name, ``robot<r>.<node>`` or
     ``<node>`` for a team node.
     """
-    if ' -m infopath_ros.nodes.group ' in f' {cmd} ':
+    if ' -m infopath_ros.graph.group ' in f' {cmd} ':
         if os.path.join(params_dir, 'mission.yaml') in cmd:
             return 'team'
         for part in cmd.split():
@@ -191,7 +191,7 @@ def main(argv=None):
     params_dir = os.path.join(run_dir, 'params')
     os.makedirs(args.out, exist_ok=True)
     wall = args.minutes * 60.0
-    cmd = [sys.executable, '-m', 'infopath_ros.launch', args.scenario,
+    cmd = [sys.executable, '-m', 'infopath_ros.graph.launch', args.scenario,
            *(['--compose', 'robot'] if args.arbiter == 'central' else []),
            '--respawn', '1000', '--sim-time', '1.0', '--no-markers', '--out', run_dir,
            '--timeout', str(wall + 600), '--arbiter', args.arbiter]

@@ -32,7 +32,7 @@ robots:
 figures:
   learning_snapshots: [1, 50]
   shaping_snapshots: [1, 25, 100, 200, 400, 600]
-# Collision avoidance (thesis ch. 7 used Min-Time; SPEC §7 and core/reshaping_zones.py for
+# Collision avoidance (thesis ch. 7 used Min-Time; SPEC §7 and core/collision/reshaping_zones.py for
 # the rule that keeps it safe while the paths reshape). The thesis flies ~0.5 m quadrotors
 # in a large room; scaled to this unit square we take a 0.03 m robot radius and a safety
 # disk of 3 robot radii (rho_safe = 0.09 m), so the two zig-zags' inner passes (0.1 m

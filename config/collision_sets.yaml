@@ -6,7 +6,7 @@
 #
 # Each robot is a named shape sampled at `waypoints` points (evenly in the curve
 # parameter, waypoint 0 at `phase` of the parameter, counter-clockwise unless
-# `clockwise: true`); see infopath_ros.core.collision_study.shape_waypoints:
+# `clockwise: true`); see infopath_ros.core.collision.study.shape_waypoints:
 #   circle:  center [x, y], radius r            -> c + r (cos t, sin t)
 #   ellipse: center, axes [a, b], angle_deg g   -> c + R(g) (a cos t, b sin t)
 #   figure8: center, size [a, b], angle_deg g   -> c + R(g) (a sin t, b sin t cos t)

@@ -15,7 +15,7 @@
 """
 Launch a scenario's graph on a full ROS 2 install (``ros2 launch infopath_ros ...``).
 
-A thin mapping of the package's own graph description (``infopath_ros.params.build_graph``)
+A thin mapping of the package's own graph description (``infopath_ros.graph.build.build_graph``)
 onto ``launch_ros`` actions, so that ``infopath launch`` and ``ros2 launch`` start the same
 nodes with the same parameters. Arguments: ``scenario`` (a YAML file), ``backend``
 (``kinematic`` | ``sitl``), ``sim_time_rate`` (empty: system clock), ``duration``
@@ -34,8 +34,8 @@ from launch_ros.actions import Node
 
 
 def _graph(context):
-    from infopath_ros import params as gp
     from infopath_ros.core.scenario import load_scenario
+    from infopath_ros.graph import build as gp
 
     def arg(name):
         return LaunchConfiguration(name).perform(context)

@@ -31,7 +31,7 @@ else:
 os.environ.setdefault('MPLBACKEND', 'Agg')
 
 # Fast DDS shared-memory ports left by killed processes of earlier runs hang new
-# participants (infopath_ros/dds_shm.py): start from segments that are in use only.
-from infopath_ros.dds_shm import clean_stale_segments  # noqa: E402
+# participants (infopath_ros/ros/dds_shm.py): start from segments that are in use only.
+from infopath_ros.ros.dds_shm import clean_stale_segments  # noqa: E402
 
 clean_stale_segments()

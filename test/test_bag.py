@@ -13,7 +13,7 @@
 # limitations under the License.
 
 """
-Round trips of infopath_ros.bag, cross-checked with an independent reader (rosbags).
+Round trips of infopath_ros.bag.mcap_io, cross-checked with an independent reader (rosbags).
 
 rosbags parses the bag's own schema texts, recomputes every type's RIHS01 hash from them and
 compares it with the stored ``type_description_hash``, and decodes the CDR itself, so the
@@ -27,7 +27,7 @@ import subprocess
 import sys
 
 from geometry_msgs.msg import PoseStamped
-from infopath_ros import bag
+from infopath_ros.bag import mcap_io as bag
 from infopath_ros.core.errors import InfopathError
 from mcap.reader import make_reader
 from nav_msgs.msg import Odometry
@@ -443,7 +443,7 @@ def test_crash_before_close_keeps_flushed_messages(tmp_path):
         'import os, sys\n'
         'from rclpy.serialization import serialize_message\n'
         'from std_msgs.msg import Int32\n'
-        'from infopath_ros import bag\n'
+        'from infopath_ros.bag import mcap_io as bag\n'
         'w = bag.BagWriter(sys.argv[1], chunk_size=128, max_duration_s=0.02)\n'
         "w.add_topic('/n', 'std_msgs/msg/Int32')\n"
         'for i in range(50):\n'
@@ -520,7 +520,7 @@ def test_qos_normalisation():
 
 
 def test_bag_module_does_not_import_rclpy():
-    code = 'import sys, infopath_ros.bag; print("rclpy" in sys.modules)'
+    code = 'import sys, infopath_ros.bag.mcap_io; print("rclpy" in sys.modules)'
     out = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
                          cwd=Path(__file__).resolve().parents[1], check=True, timeout=60)
     assert out.stdout.strip() == 'False'

@@ -31,8 +31,8 @@ import subprocess
 import sys
 import time
 
-from infopath_ros import bag, report
-from infopath_ros.bag_ros import launch_record_hook
+from infopath_ros.bag import mcap_io as bag, report
+from infopath_ros.bag.ros_io import launch_record_hook
 import numpy as np
 import pytest
 import rosbags.highlevel as rosbags_highlevel
@@ -167,7 +167,7 @@ def test_report_on_a_truncated_bag_fails_clearly(tmp_path):
     data = f.read_bytes()
     f.write_bytes(data[:len(data) // 2])
     r = subprocess.run([sys.executable, '-c', 'import sys, argparse\n'
-                        'from infopath_ros import report\n'
+                        'from infopath_ros.bag import report\n'
                         'p = argparse.ArgumentParser(); report.add_arguments(p)\n'
                         'sys.exit(report.run(p.parse_args(sys.argv[1:])))',
                         str(d), '--out', str(tmp_path / 'o')],
@@ -180,7 +180,7 @@ def test_record_hook_returns_the_recorder_process_and_refuses_a_used_directory(t
     args = argparse.Namespace(record=str(tmp_path / 'new'))
     (proc,) = launch_record_hook(args, [], str(tmp_path))
     assert proc.name == 'recorder' and not proc.ends_run
-    assert proc.argv[:3] == [sys.executable, '-m', 'infopath_ros.bag_ros']
+    assert proc.argv[:3] == [sys.executable, '-m', 'infopath_ros.bag.ros_io']
     assert proc.argv[3] == str(tmp_path / 'new')
     (tmp_path / 'used').mkdir()
     (tmp_path / 'used' / 'x').write_text('x')
@@ -198,7 +198,7 @@ def test_launch_record_loses_no_message(tmp_path):
     the mission read those steps, so every robot had published them).
     """
     bag_dir = tmp_path / 'bag'
-    cmd = [sys.executable, '-m', 'infopath_ros.launch', 'config/ch7_hardware.yaml',
+    cmd = [sys.executable, '-m', 'infopath_ros.graph.launch', 'config/ch7_hardware.yaml',
            '--sim-time', '0.2', '--duration', '0.6', '--record', str(bag_dir),
            '--out', str(tmp_path / 'run'), '--timeout', '60']
     res = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=120)
@@ -264,10 +264,10 @@ def test_replay_into_fresh_adaptation_and_path_controllers_reproduces_the_bag(tm
     """
     import threading
 
-    from infopath_ros import params as gp
-    from infopath_ros.bag_ros import Player, Recorder
+    from infopath_ros.bag.ros_io import Player, Recorder
     from infopath_ros.core.scenario import load_scenario
-    from infopath_ros.launch import node_argv
+    from infopath_ros.graph import build as gp
+    from infopath_ros.graph.launch import node_argv
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
 

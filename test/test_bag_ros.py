@@ -31,8 +31,9 @@ import time
 
 from _fixtures import ros_graph  # noqa: F401  (the graph fixture)
 from geometry_msgs.msg import PoseStamped
-from infopath_ros import bag, bag_cli
-from infopath_ros.bag_ros import Player, Recorder
+from infopath_ros.bag import mcap_io as bag
+from infopath_ros.bag.ros_io import Player, Recorder
+from infopath_ros.cli import bag as bag_cli
 from nav_msgs.msg import Odometry
 import numpy as np
 import pytest
@@ -204,7 +205,7 @@ def test_player_topics_remap_offset_and_unknown_types(graph, tmp_path, caplog):
     sub_node.create_subscription(Int32, 'b', on_b, RELIABLE)
     play_node = graph('player')
     offset = 0.3
-    with caplog.at_level(logging.WARNING, logger='infopath_ros.bag_ros'):
+    with caplog.at_level(logging.WARNING, logger='infopath_ros.bag.ros_io'):
         player = Player(play_node, bag.BagReader(tmp_path / 'mixed'), rate=4.0,
                         topics=['/a', 'alien'], remaps=['a:=/remapped'],
                         start_offset_s=offset, wait_for_subscribers_s=10)
@@ -279,7 +280,7 @@ def test_cli_record_then_replay_in_subprocesses(graph, tmp_path):
         latched.publish(String(data=f'L{i}'))
     out = tmp_path / 'cli_bag'
     code = ('import sys, argparse\n'
-            'from infopath_ros import bag_cli\n'
+            'from infopath_ros.cli import bag as bag_cli\n'
             'p = argparse.ArgumentParser(); bag_cli.add_record_arguments(p)\n'
             'sys.exit(bag_cli.run_record(p.parse_args(sys.argv[1:])))\n')
     # 8 s, not 2: the duration runs from the recorder's start, and a CI run on the loaded
@@ -300,7 +301,7 @@ def test_cli_record_then_replay_in_subprocesses(graph, tmp_path):
         depth=10, reliability=ReliabilityPolicy.RELIABLE,
         durability=DurabilityPolicy.TRANSIENT_LOCAL))
     code = ('import sys, argparse\n'
-            'from infopath_ros import bag_cli\n'
+            'from infopath_ros.cli import bag as bag_cli\n'
             'p = argparse.ArgumentParser(); bag_cli.add_replay_arguments(p)\n'
             'sys.exit(bag_cli.run_replay(p.parse_args(sys.argv[1:])))\n')
     proc = subprocess.run(
@@ -365,7 +366,7 @@ def test_recorder_records_every_topic_by_default(graph, tmp_path):
 
 
 def test_qos_adaptation_follows_rosbag2():
-    from infopath_ros.bag_ros import _adapt_request, parse_remaps, playback_qos, qos_from_dict
+    from infopath_ros.bag.ros_io import _adapt_request, parse_remaps, playback_qos, qos_from_dict
 
     rel_tl = bag.normalize_qos({'reliability': 'reliable', 'durability': 'transient_local'})
     be_vol = bag.normalize_qos({'reliability': 'best_effort', 'durability': 'volatile'})

@@ -35,7 +35,7 @@ def test_node_names_come_from_the_launch_command_lines():
     bench = _bench()
     assert bench._node_name([sys.executable, '-m', 'infopath_ros.nodes.follower_node',
                              '--ros-args', '-r', '__node:=follower']) == 'follower'
-    assert bench._node_name([sys.executable, '-m', 'infopath_ros.nodes.group']) == 'group'
+    assert bench._node_name([sys.executable, '-m', 'infopath_ros.graph.group']) == 'group'
     assert bench._node_name([]) == '?'
 
 

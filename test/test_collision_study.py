@@ -20,13 +20,13 @@ import dataclasses
 import json
 import os
 
-from infopath_ros import collision_study_cli
-from infopath_ros.core import collision_study as cs_mod
-from infopath_ros.core.arbiter import find_cycle, POLICIES
-from infopath_ros.core.collision_study import (
-    check_step, load_collision_sets, make_cases, parse_collision_sets, rank_policies,
-    run_study, simulate_set, simulate_sets)
-from infopath_ros.core.collision_zones import compute_collision_zones, PathTiming
+from infopath_ros.cli import collision_study as collision_study_cli
+from infopath_ros.core.collision import study as cs_mod
+from infopath_ros.core.collision.arbiter import find_cycle, POLICIES
+from infopath_ros.core.collision.study import (check_step, load_collision_sets, make_cases,
+                                               parse_collision_sets, rank_policies, run_study,
+                                               simulate_set, simulate_sets)
+from infopath_ros.core.collision.zones import compute_collision_zones, PathTiming
 import numpy as np
 import pytest
 

@@ -17,7 +17,7 @@
 import math
 
 from builtin_interfaces.msg import Time
-from infopath_ros import conversions as cv
+from infopath_ros.ros import conversions as cv
 import numpy as np
 import pytest
 from sensor_msgs.msg import PointField
@@ -180,7 +180,7 @@ def test_a_serialized_pose_reads_as_the_message_does():
     import rclpy
     from rclpy.serialization import serialize_message
 
-    from infopath_ros.conversions import pose_from_raw, PoseStampedCodec
+    from infopath_ros.ros.conversions import pose_from_raw, PoseStampedCodec
 
     rclpy.init()
     try:

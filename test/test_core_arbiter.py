@@ -14,10 +14,10 @@
 
 """Tests of the zone arbiter: deadlock graph, Algorithm 8 and the stopping policies."""
 
-from infopath_ros.core.arbiter import (
-    Arbiter, choose_option, CONTINUE, creates_cycle, find_cycle, rank_all_time,
-    rank_greedy, rank_min_time)
-from infopath_ros.core.collision_zones import compute_collision_zones, PathTiming
+from infopath_ros.core.collision.arbiter import (Arbiter, choose_option, CONTINUE, creates_cycle,
+                                                 find_cycle, rank_all_time, rank_greedy,
+                                                 rank_min_time)
+from infopath_ros.core.collision.zones import compute_collision_zones, PathTiming
 import numpy as np
 import pytest
 

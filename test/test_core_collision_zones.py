@@ -14,9 +14,9 @@
 
 """Tests of the collision configurations and zones (SPEC.md §7, thesis §6.2)."""
 
-from infopath_ros.core.collision_zones import (
-    as_closed_path, check_starts, check_theorem7, compute_collision_zones, path_point,
-    PathTiming, theorem7_kappa, worst_case_stop_times)
+from infopath_ros.core.collision.zones import (as_closed_path, check_starts, check_theorem7,
+                                               compute_collision_zones, path_point, PathTiming,
+                                               theorem7_kappa, worst_case_stop_times)
 import numpy as np
 import pytest
 

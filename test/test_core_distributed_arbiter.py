@@ -24,13 +24,16 @@ motion.
 import heapq
 import os
 
-from infopath_ros.core.arbiter import find_cycle
-from infopath_ros.core.collision_study import load_collision_sets, simulate_set, StudyCase
-from infopath_ros.core.collision_zones import compute_collision_zones, PathTiming
-from infopath_ros.core.distributed_arbiter import (
-    ArbiterAgent, draw_speeds_and_starts, LockStepAgent, LossyNetwork, Message,
-    MESSAGE_COLUMNS, MESSAGE_KINDS, messages_from_array, messages_to_array, request_key,
-    simulate_central, simulate_distributed, swept_zones)
+from infopath_ros.core.collision.arbiter import find_cycle
+from infopath_ros.core.collision.distributed_arbiter import (ArbiterAgent, draw_speeds_and_starts,
+                                                             LockStepAgent, LossyNetwork, Message,
+                                                             MESSAGE_COLUMNS, MESSAGE_KINDS,
+                                                             messages_from_array,
+                                                             messages_to_array, request_key,
+                                                             simulate_central,
+                                                             simulate_distributed, swept_zones)
+from infopath_ros.core.collision.study import load_collision_sets, simulate_set, StudyCase
+from infopath_ros.core.collision.zones import compute_collision_zones, PathTiming
 from infopath_ros.core.paths import advance_along
 import numpy as np
 import pytest

@@ -17,7 +17,7 @@
 import mmap
 import os
 
-from infopath_ros.dds_shm import clean_stale_segments
+from infopath_ros.ros.dds_shm import clean_stale_segments
 
 
 def _touch(d, name, size=0):

@@ -15,7 +15,7 @@
 """
 Fuzz the nodes' parameters (issue 8): a bad value is a ConfigError naming it, never a crash.
 
-Every node kind is built in-process from the parameters ``infopath_ros.params`` gives it
+Every node kind is built in-process from the parameters ``infopath_ros.graph.build`` gives it
 for the ch. 7 scenario (persistent sensing and collision avoidance: every parameter in
 use), with one parameter replaced by a seeded random bad value: a wrong type, NaN, +-inf,
 huge, tiny, negative, zero, a list of the wrong length, an odd number of coordinates.
@@ -34,12 +34,12 @@ import sys
 
 from infopath_ros.core.errors import ConfigError
 from infopath_ros.core.scenario import load_scenario
+from infopath_ros.graph.build import build_graph, GraphOptions, write_params_files
 from infopath_ros.nodes import (adaptation_node, arbiter_agent_node, clock_node,
                                 collision_arbiter_node, environment_node, follower_node,
                                 markers_node, mission_node, mocap_node, path_controller_node,
                                 persistent_node)
 from infopath_ros.nodes.common import COMMON_PARAMS, ROBOT_PARAMS
-from infopath_ros.params import build_graph, GraphOptions, write_params_files
 import numpy as np
 import pytest
 import rclpy

@@ -428,7 +428,7 @@ def test_overrides_are_validated_like_the_file():
 
 
 def _cli(*args, cwd):
-    return subprocess.run([sys.executable, '-m', 'infopath_ros.cli', *map(str, args)],
+    return subprocess.run([sys.executable, '-m', 'infopath_ros.cli.main', *map(str, args)],
                           capture_output=True, text=True, timeout=60, cwd=cwd,
                           env=dict(os.environ, PYTHONPATH=ROOT))
 

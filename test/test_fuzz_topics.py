@@ -33,7 +33,6 @@ newest message of each topic at its own rate, is checked message by message inst
 import math
 
 from geometry_msgs.msg import PoseStamped
-from infopath_ros import conversions as cv
 from infopath_ros.nodes.adaptation_node import AdaptationNode
 from infopath_ros.nodes.arbiter_agent_node import ArbiterAgentNode
 from infopath_ros.nodes.collision_arbiter_node import CollisionArbiterNode
@@ -44,7 +43,8 @@ from infopath_ros.nodes.mission_node import MissionNode
 from infopath_ros.nodes.mocap_node import MocapNode
 from infopath_ros.nodes.path_controller_node import PathControllerNode
 from infopath_ros.nodes.persistent_node import PersistentNode
-from infopath_ros.qos import SENSOR, STATE
+from infopath_ros.ros import conversions as cv
+from infopath_ros.ros.qos import SENSOR, STATE
 from nav_msgs.msg import Path
 import numpy as np
 import pytest

@@ -40,7 +40,7 @@ TOL = 1e-9
 
 
 def launch(args, out, timeout):
-    cmd = [sys.executable, '-m', 'infopath_ros.launch', *args, '--out', str(out),
+    cmd = [sys.executable, '-m', 'infopath_ros.graph.launch', *args, '--out', str(out),
            '--timeout', str(timeout)]
     return subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=timeout + 30)
 
@@ -250,7 +250,7 @@ def _kill_after_checkpoint(name, k_min=120, timeout_s=120.0):
     import rclpy
     from std_msgs.msg import UInt8MultiArray
 
-    from infopath_ros.qos import LATCHED
+    from infopath_ros.ros.qos import LATCHED
 
     ctx = rclpy.Context()
     rclpy.init(context=ctx)
@@ -306,7 +306,7 @@ def _run_with_a_fault(tmp_path, name, fault, *, sets=None, delay_s=1.0, args=(),
     had no safety violation.
     """
     sets = sets or {'phases.shaping_steps': 20}
-    cmd = [sys.executable, '-m', 'infopath_ros.launch', 'config/ch7_hardware.yaml',
+    cmd = [sys.executable, '-m', 'infopath_ros.graph.launch', 'config/ch7_hardware.yaml',
            '--sim-time', '1.0', '--no-markers', '--out', str(tmp_path), '--timeout', '240',
            *args]
     for key, value in sets.items():
@@ -457,7 +457,7 @@ def test_a_dying_node_fails_the_run(tmp_path):
 
 
 def test_ctrl_c_stops_every_node(tmp_path):
-    cmd = [sys.executable, '-m', 'infopath_ros.launch', 'config/ch4_6_1_wn_case1.yaml',
+    cmd = [sys.executable, '-m', 'infopath_ros.graph.launch', 'config/ch4_6_1_wn_case1.yaml',
            '--set', 'phases.shaping_steps=100000', '--no-markers', '--sim-time', '0.5',
            '--out', str(tmp_path)]
     proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
@@ -484,12 +484,12 @@ def test_ctrl_c_stops_every_node(tmp_path):
 
 
 def test_record_and_sitl_fail_clearly_until_their_hooks_exist(tmp_path, monkeypatch):
-    from infopath_ros import launch as ln
+    from infopath_ros.graph import launch as ln
 
     monkeypatch.setitem(ln.HOOKS, 'record', 'infopath_ros.no_such_module:hook')
     with pytest.raises(RuntimeError, match='--record is not yet available'):
         ln._hook('record', None, [], str(tmp_path))
-    monkeypatch.setitem(ln.HOOKS, 'sitl', 'infopath_ros.launch:no_such_function')
+    monkeypatch.setitem(ln.HOOKS, 'sitl', 'infopath_ros.graph.launch:no_such_function')
     with pytest.raises(RuntimeError, match='--backend sitl is not yet available'):
         ln._hook('sitl', None, [], str(tmp_path))
 
@@ -497,7 +497,7 @@ def test_record_and_sitl_fail_clearly_until_their_hooks_exist(tmp_path, monkeypa
 def test_one_launcher_per_robot_agrees_with_the_simulator(tmp_path):
     """``--only``: the team and every robot from launchers of their own, as on 3 computers."""
     sets = ['--set', 'phases.shaping_steps=10', '--set', 'quadrature.resolution=48']
-    base = [sys.executable, '-m', 'infopath_ros.launch', 'config/ch4_6_1_wn_case1.yaml',
+    base = [sys.executable, '-m', 'infopath_ros.graph.launch', 'config/ch4_6_1_wn_case1.yaml',
             '--no-markers', '--sim-time', '2.0', *sets]
     robots = []
     try:
@@ -523,7 +523,7 @@ def test_one_launcher_per_robot_agrees_with_the_simulator(tmp_path):
 
 
 def test_only_names_unknown_groups_and_epoch_conflicts(tmp_path):
-    from infopath_ros import launch as ln
+    from infopath_ros.graph import launch as ln
 
     procs = [ln.Process('team', ['a'], ends_run=True), ln.Process('robot1', ['b'])]
     with pytest.raises(ValueError, match='unknown group robot9 .groups: robot1, team'):
@@ -539,7 +539,7 @@ def test_respawn_restarts_up_to_n_times_then_fails_the_run(tmp_path, capsys):
     """The supervisor starts a dying process N more times, then stops with exit 1."""
     import io
 
-    from infopath_ros import launch as ln
+    from infopath_ros.graph import launch as ln
 
     starts = tmp_path / 'starts'
     code = ('import sys; open(sys.argv[1], "a").write("x"); print("up"); sys.exit(2)')
@@ -557,7 +557,7 @@ def test_respawn_restarts_up_to_n_times_then_fails_the_run(tmp_path, capsys):
     # One log file per process, the restarts appended to it.
     assert (tmp_path / 'logs' / 'dying.log').read_text().count('up') == 3
     # A node that found the run unrecoverable is never restarted.
-    from infopath_ros.params import EXIT_UNRECOVERABLE
+    from infopath_ros.graph.build import EXIT_UNRECOVERABLE
 
     starts.unlink()
     code = f'import sys; open(sys.argv[1], "a").write("x"); sys.exit({EXIT_UNRECOVERABLE})'

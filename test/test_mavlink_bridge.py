@@ -12,14 +12,14 @@
 # See the License for the specific language governing permissions and
 # limitations under the License.
 
-"""The MAVLink bridge (``infopath_ros.mavlink_bridge``) against a lockstep SimVehicle."""
+"""The MAVLink bridge (``infopath_ros.mavlink.bridge``) against a lockstep SimVehicle."""
 
 import math
 import os
 import socket
 
-from infopath_ros.mavlink_bridge import BridgeLink
-from infopath_ros.mavlink_link import Codec, mavlink as mav
+from infopath_ros.mavlink.bridge import BridgeLink
+from infopath_ros.mavlink.link import Codec, mavlink as mav
 from infopath_ros.sitl import SimVehicle
 import numpy as np
 import pytest
@@ -403,7 +403,7 @@ def _received_types(pair, seconds, each=None):
 def test_unread_streams_are_switched_off_at_link_up_and_again_after_a_reboot():
     from collections import Counter
 
-    from infopath_ros.mavlink_bridge import QUIET_STREAM_IDS, READ_STREAMS
+    from infopath_ros.mavlink.bridge import QUIET_STREAM_IDS, READ_STREAMS
 
     kept = set(READ_STREAMS) | {'HEARTBEAT', 'COMMAND_ACK'}
     loud = Pair(quiet_streams=False)

@@ -21,10 +21,10 @@ import time
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import PoseStamped
-from infopath_ros import conversions as cv
 from infopath_ros.core.errors import ConfigError
 from infopath_ros.nodes.mavlink_bridge_node import MavlinkBridgeNode
-from infopath_ros.qos import COMMAND, LATCHED, SENSOR
+from infopath_ros.ros import conversions as cv
+from infopath_ros.ros.qos import COMMAND, LATCHED, SENSOR
 from infopath_ros.sitl import SimVehicle
 from nav_msgs.msg import Odometry
 import pytest

@@ -13,7 +13,7 @@
 # limitations under the License.
 
 """
-Tests of ``infopath_ros.mavlink_link``: codec, signing, connection strings, PX4 modes.
+Tests of ``infopath_ros.mavlink.link``: codec, signing, connection strings, PX4 modes.
 
 In-memory round trips, hostile bytes and key files.
 
@@ -23,8 +23,8 @@ Only the loopback test opens sockets (127.0.0.1, port 0).
 import math
 import struct
 
-from infopath_ros import mavlink_link as ml
-from infopath_ros.mavlink_link import mavlink as M
+from infopath_ros.mavlink import link as ml
+from infopath_ros.mavlink.link import mavlink as M
 import numpy as np
 import pytest
 

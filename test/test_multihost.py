@@ -20,7 +20,7 @@ Linux bridge and one namespace per host (``team``, ``robot1``, ``robot2``), each
 veth pair whose other end is a port of the bridge, in a /24 of 10.200-249.x.0 that
 no route of the root namespace covers. Both ends of every veth pair live in test
 namespaces: the root namespace is never touched, and nothing leaves the bridge. Every
-host runs its own launcher (``ip netns exec HOST ... python -m infopath_ros.launch ...
+host runs its own launcher (``ip netns exec HOST ... python -m infopath_ros.graph.launch ...
 --only GROUP --discovery-range subnet``), as on a companion computer.
 
 DDS (Fast DDS 2.14 of ``rmw_fastrtps_cpp``, the PyPI build of Jazzy):
@@ -251,7 +251,7 @@ def test_the_network_is_private_and_removed_also_after_a_failure(monkeypatch):
 
 def launchers(net, scenario, opts, out, *, timeout, discovery='subnet', env=()):
     """Start one launcher per host (team last); return ``{host: (Popen, output file)}``."""
-    base = [sys.executable, '-m', 'infopath_ros.launch', scenario, *opts,
+    base = [sys.executable, '-m', 'infopath_ros.graph.launch', scenario, *opts,
             '--discovery-range', discovery, '--timeout', str(timeout)]
     out.mkdir(parents=True, exist_ok=True)
     procs = {}
@@ -337,7 +337,7 @@ MONITOR = """
 import sys, time
 import rclpy
 from sensor_msgs.msg import PointCloud2
-from infopath_ros.qos import STATE
+from infopath_ros.ros.qos import STATE
 dt = float(sys.argv[1])
 rclpy.init()
 node = rclpy.create_node('multihost_monitor')

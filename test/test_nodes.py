@@ -28,7 +28,6 @@ import time
 
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseStamped
-from infopath_ros import conversions as cv
 from infopath_ros.core.errors import ConfigError
 from infopath_ros.core.paths import trailing_mean_offset_bound
 from infopath_ros.nodes.adaptation_node import AdaptationNode
@@ -40,7 +39,8 @@ from infopath_ros.nodes.mission_node import MissionNode
 from infopath_ros.nodes.mocap_node import MocapNode
 from infopath_ros.nodes.path_controller_node import PathControllerNode
 from infopath_ros.nodes.persistent_node import PersistentNode
-from infopath_ros.qos import COMMAND, LATCHED, SENSOR, STATE, TRACK
+from infopath_ros.ros import conversions as cv
+from infopath_ros.ros.qos import COMMAND, LATCHED, SENSOR, STATE, TRACK
 from nav_msgs.msg import Path
 import numpy as np
 import pytest
@@ -1060,7 +1060,7 @@ def test_path_controllers_publish_shares_of_v_that_sum_to_the_simulators_v(h):
 
     from infopath_ros.core.engine import Team
     from infopath_ros.core.scenario import load_scenario
-    from infopath_ros.params import build_graph, GraphOptions
+    from infopath_ros.graph.build import build_graph, GraphOptions
 
     root = os.path.join(os.path.dirname(os.path.abspath(__file__)), '..')
     sc = load_scenario(os.path.join(root, 'config', 'ch4_6_1_wn_case1.yaml'), overrides={
@@ -1107,8 +1107,8 @@ ARB_POIS = np.array([[0.57, 0.6], [0.82, 0.22]])
 
 def _all_time_reference(phis):
     """Grants, positions and targets of a ReshapingArbiter driven directly, phi per step."""
+    from infopath_ros.core.collision.reshaping_zones import ReshapingArbiter
     from infopath_ros.core.paths import advance_along
-    from infopath_ros.core.reshaping_zones import ReshapingArbiter
 
     W, off = np.concatenate(ARB_PATHS), np.array([0, 4, 8])
     pos, tgt, reached = np.array([[0.38, 0.5], [0.5, 0.38]]), np.array([1, 1]), np.zeros(2, int)
@@ -1250,9 +1250,9 @@ def test_arbiter_agents_keep_crossing_robots_apart_by_message_alone(h, policy, d
 def test_arbiter_agent_refuses_bad_messages_and_a_place_off_its_path(h):
     from std_msgs.msg import Float64MultiArray
 
-    from infopath_ros.core.distributed_arbiter import messages_to_array, Message
+    from infopath_ros.core.collision.distributed_arbiter import messages_to_array, Message
     from infopath_ros.nodes.arbiter_agent_node import MESSAGE_LABELS
-    from infopath_ros.qos import PROTOCOL
+    from infopath_ros.ros.qos import PROTOCOL
 
     node = _agents(h, use_speed_profile=True)[0]
     grants = h.sub(PointCloud2, 'robot1/grant')
@@ -1333,7 +1333,7 @@ def test_an_agent_restarted_with_its_follower_stops_the_run_unrecoverably(h):
     The follower restarted from its checkpoint and would fly steps again that the lost
     agent granted. The agent says so and ends with EXIT_UNRECOVERABLE (never restarted).
     """
-    from infopath_ros.params import EXIT_UNRECOVERABLE
+    from infopath_ros.graph.build import EXIT_UNRECOVERABLE
 
     nodes = _agents(h)
     grants = h.sub(PointCloud2, 'robot1/grant')

@@ -17,10 +17,10 @@
 import argparse
 import math
 
-from infopath_ros import params as gp
-from infopath_ros import params_cli
+from infopath_ros.cli import params as params_cli
 from infopath_ros.core.scenario import load_scenario
-from infopath_ros.launch import node_class
+from infopath_ros.graph import build as gp
+from infopath_ros.graph.launch import node_class
 from infopath_ros.nodes.common import COMMON_PARAMS, ROBOT_PARAMS
 import numpy as np
 import pytest

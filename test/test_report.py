@@ -29,7 +29,7 @@ from pathlib import Path
 import subprocess
 import sys
 
-from infopath_ros import report
+from infopath_ros.bag import report
 from infopath_ros.core.engine import Team
 from infopath_ros.core.scenario import load_scenario
 from infopath_ros.sim.runner import run as run_sim
@@ -49,7 +49,7 @@ RTOL, ATOL = 1e-9, 1e-12
 def shaping_bag(tmp_path_factory):
     """Record the ch. 7 graph over 20 shaping steps; return (bag, report summary)."""
     d = tmp_path_factory.mktemp('shaping')
-    cmd = [sys.executable, '-m', 'infopath_ros.launch', str(SCENARIO), '--sim-time', '1.0',
+    cmd = [sys.executable, '-m', 'infopath_ros.graph.launch', str(SCENARIO), '--sim-time', '1.0',
            '--record', str(d / 'bag'), '--out', str(d / 'run'), '--timeout', '90']
     for key, value in OVERRIDES.items():
         cmd += ['--set', f'{key}={value}']

@@ -13,7 +13,7 @@
 # limitations under the License.
 
 """
-Tests of collision avoidance while the paths reshape (core/reshaping_zones.py).
+Tests of collision avoidance while the paths reshape (core/collision/reshaping_zones.py).
 
 Separation is always verified from positions (pairwise distances of the robot centres),
 and zones of moved paths are recomputed independently with
@@ -23,11 +23,11 @@ and zones of moved paths are recomputed independently with
 import copy
 import os
 
-from infopath_ros.core.collision_zones import compute_collision_zones, path_point
+from infopath_ros.core.collision.reshaping_zones import (arc_positions, random_team, reshaping_run,
+                                                         ReshapingArbiter, team_zones)
+from infopath_ros.core.collision.zones import compute_collision_zones, path_point
 from infopath_ros.core.engine import Team
 from infopath_ros.core.errors import ConfigError
-from infopath_ros.core.reshaping_zones import (
-    arc_positions, random_team, reshaping_run, ReshapingArbiter, team_zones)
 from infopath_ros.core.scenario import load_scenario, parse_scenario
 import numpy as np
 import pytest

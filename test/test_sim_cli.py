@@ -18,7 +18,7 @@ import csv
 import json
 import os
 
-from infopath_ros.cli import main
+from infopath_ros.cli.main import main
 import pytest
 
 CONFIG = os.path.join(os.path.dirname(__file__), '..', 'config')

@@ -22,15 +22,16 @@ import sys
 import time
 
 from geometry_msgs.msg import PoseStamped
-from infopath_ros import conversions as cv
-from infopath_ros import launch
-from infopath_ros import params as gp
 from infopath_ros.core.mocap import MocapModel
 from infopath_ros.core.scenario import load_scenario
-from infopath_ros.qos import COMMAND, SENSOR, STATE
-from infopath_ros.sitl import bridge_port, launch_sitl_hook, SimVehicle, sitl_settings
-from infopath_ros.sitl.launch_hook import tracking_settings
-from infopath_ros.sitl.truth_node import TruthPublisher
+from infopath_ros.graph import build as gp
+from infopath_ros.graph import launch
+from infopath_ros.graph.sitl import (bridge_port, launch_sitl_hook, sitl_settings,
+                                     tracking_settings)
+from infopath_ros.nodes.sitl_truth_node import TruthPublisher
+from infopath_ros.ros import conversions as cv
+from infopath_ros.ros.qos import COMMAND, SENSOR, STATE
+from infopath_ros.sitl import SimVehicle
 import numpy as np
 import pytest
 import rclpy
@@ -126,7 +127,7 @@ def test_hook_starts_vehicles_bridges_environment_and_mocap(tmp_path):
     assert [float(noisy[noisy.index(f'--mocap-{k}') + 1]) for k in
             ('rate', 'noise', 'latency')] == [50.0, 0.002, 0.02]
     assert noisy[-2:] == ['-p', 'use_sim_time:=true']   # the delay runs on the clock
-    from infopath_ros.sitl.truth_node import parse_args
+    from infopath_ros.nodes.sitl_truth_node import parse_args
     ns, rest = parse_args(noisy[3:])
     assert (ns.mocap_rate, ns.mocap_latency) == (50.0, 0.02) and '__node:=sitl_truth' in rest
     assert sitl[sitl.index('--bridge-ports') + 1] == '30042,30043'
@@ -214,7 +215,7 @@ def test_truth_publishes_the_true_pose_on_each_setpoint_step():
 
 def sitl_launch(out, *, first_instance, rate, shaping_steps, learning_laps=1):
     """Return the command line of ch. 7 on SITL vehicles at ``rate`` x the thesis's speed."""
-    return [sys.executable, '-m', 'infopath_ros.launch', CH7, '--backend', 'sitl',
+    return [sys.executable, '-m', 'infopath_ros.graph.launch', CH7, '--backend', 'sitl',
             '--sim-time', str(rate), '--compose', 'robot',
             '--set', f'phases.shaping_steps={shaping_steps}',
             '--set', f'phases.learning_laps={learning_laps}',
@@ -268,7 +269,7 @@ def test_a_cut_vehicle_link_is_noticed_held_and_healed(tmp_path):
     """
     from std_msgs.msg import Bool, Int32MultiArray
 
-    from infopath_ros.qos import LATCHED
+    from infopath_ros.ros.qos import LATCHED
 
     out = tmp_path / 'run'
     # Shaping from step 0 (no learning lap: 60 s less): 100 steps, 10 s of flight at 0.1.

@@ -663,7 +663,7 @@ def test_real_time_mode_runs_at_wall_clock():
 
 
 def test_signing_rejects_unsigned_commands():
-    from infopath_ros.mavlink_link import setup_signing
+    from infopath_ros.mavlink.link import setup_signing
 
     key = bytes(range(32))
     r = Rig(signing_key=key)
@@ -833,7 +833,7 @@ def test_real_mavsdk_connects_arms_and_flies_an_offboard_hop(tmp_path):
 def test_cli_runs_a_lockstep_fleet_and_reports_usage_errors(capsys):
     import argparse
 
-    from infopath_ros.sitl import cli
+    from infopath_ros.cli import sitl as cli
 
     parser = cli.add_arguments(argparse.ArgumentParser())
     for _ in range(20):

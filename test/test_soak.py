@@ -34,9 +34,9 @@ def test_a_stall_counts_only_when_no_pause_explains_it():
 
 def test_groups_are_read_from_the_launchers_command_lines():
     params = '/run/params'
-    robot = ('python -m infopath_ros.nodes.group follower:follower:/robot3:/run/params/'
+    robot = ('python -m infopath_ros.graph.group follower:follower:/robot3:/run/params/'
              'robot3.follower.yaml adaptation:adaptation:/robot3:/run/params/x.yaml')
-    team = 'python -m infopath_ros.nodes.group mission:mission::/run/params/mission.yaml'
+    team = 'python -m infopath_ros.graph.group mission:mission::/run/params/mission.yaml'
     assert soak._group_of(robot, params) == 'robot3'
     assert soak._group_of(team, params) == 'team'
     assert soak._group_of('python -m something else', params) is None

@@ -37,7 +37,9 @@ import time
 
 from _fixtures import ros_graph  # noqa: F401  (the graph fixture)
 from geometry_msgs.msg import PoseStamped
-from infopath_ros import bag, cli, launch, view
+from infopath_ros.bag import mcap_io as bag
+from infopath_ros.cli import main as cli
+from infopath_ros.graph import launch, view
 import pytest
 import rclpy
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
@@ -453,7 +455,7 @@ def _layout_topics():
 
 
 def test_launch_with_view_serves_the_ch7_graph_and_the_layouts_topics(tmp_path):
-    cmd = [sys.executable, '-m', 'infopath_ros.launch', 'config/ch7_hardware.yaml',
+    cmd = [sys.executable, '-m', 'infopath_ros.graph.launch', 'config/ch7_hardware.yaml',
            '--sim-time', '0.2', '--duration', '30', '--view', '0',
            '--out', str(tmp_path / 'run'), '--timeout', '120']
     proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,

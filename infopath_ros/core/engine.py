@@ -34,9 +34,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from .accumulation import persistent_switch, SwitchState
+from .collision.reshaping_zones import ReshapingArbiter
 from .partition import GridPartition, QuadratureGrid
 from .paths import advance_along
-from .reshaping_zones import ReshapingArbiter
 from .speed_lp import (guard_floors, guard_margins, margin_of_profile, smooth_profile,
                        team_profiles, WarmStart)
 
@@ -354,7 +354,7 @@ class Team:
             self.guard_rows_solved = 0      # guard LPs solved (the others were certified)
             self._update_profile()
         self._refresh_cells()
-        # -- collision avoidance hook (issue 4, core/reshaping_zones.py) ------------------
+        # -- collision avoidance hook (core/collision/reshaping_zones.py) -------------------
         self.collision = None
         if sc.collision is not None:
             self.collision = ReshapingArbiter.for_team(self)

@@ -51,9 +51,9 @@ from sensor_msgs.msg import PointCloud2
 from .common import (basis_values, CHECKPOINT_PARAMS, floats, InfopathNode, Param, PoseHistory,
                      run_node, StepStore)
 from .environment_node import BASIS_PARAMS, make_basis
-from .. import conversions as cv
 from ..core.engine import adaptation_step, consensus_weights
-from ..qos import SENSOR, STATE
+from ..ros import conversions as cv
+from ..ros.qos import SENSOR, STATE
 
 
 PARAMS = BASIS_PARAMS + CHECKPOINT_PARAMS + (

@@ -67,15 +67,14 @@ import numpy as np
 from sensor_msgs.msg import PointCloud2
 from std_msgs.msg import Float64MultiArray
 
-from .common import (floats, InfopathNode, OK, Param, positive_speeds, run_node, StepStore,
-                     WARN)
-from .. import conversions as cv
-from ..core.distributed_arbiter import (DISTRIBUTED_POLICIES, LockStepAgent,
-                                        MESSAGE_COLUMNS, MESSAGE_KINDS, messages_from_array,
-                                        messages_to_array)
+from .common import floats, InfopathNode, OK, Param, positive_speeds, run_node, StepStore, WARN
+from ..core.collision.distributed_arbiter import (DISTRIBUTED_POLICIES, LockStepAgent,
+                                                  MESSAGE_COLUMNS, MESSAGE_KINDS,
+                                                  messages_from_array, messages_to_array)
 from ..core.errors import ConfigError
-from ..params import EXIT_UNRECOVERABLE
-from ..qos import LATCHED, PROTOCOL, STATE
+from ..graph.build import EXIT_UNRECOVERABLE
+from ..ros import conversions as cv
+from ..ros.qos import LATCHED, PROTOCOL, STATE
 
 #: Dimension labels of a message batch.
 MESSAGE_LABELS = ('message', 'field')

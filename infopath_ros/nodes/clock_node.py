@@ -42,8 +42,8 @@ from rosgraph_msgs.msg import Clock as ClockMsg
 from std_msgs.msg import Bool
 
 from .common import InfopathNode, OK, Param, run_node, WARN
-from .. import conversions as cv
-from ..qos import LATCHED, SENSOR
+from ..ros import conversions as cv
+from ..ros.qos import LATCHED, SENSOR
 
 
 PARAMS = (

@@ -74,12 +74,12 @@ from sensor_msgs.msg import PointCloud2
 from .common import (basis_values, CHECKPOINT_PARAMS, floats, InfopathNode, OK, Param, PathSizes,
                      run_node, StepStore)
 from .environment_node import BASIS_PARAMS, make_basis
-from .. import conversions as cv
+from ..core.collision.reshaping_zones import ReshapingArbiter
 from ..core.engine import estimate_at_pois
 from ..core.errors import ConfigError
 from ..core.field import Region
-from ..core.reshaping_zones import ReshapingArbiter
-from ..qos import LATCHED, STATE
+from ..ros import conversions as cv
+from ..ros.qos import LATCHED, STATE
 
 #: Move requests held per robot while no path of it has come (see the module docstring).
 EARLY_REQUESTS = 128

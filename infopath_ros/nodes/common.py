@@ -24,7 +24,7 @@ read-only or tunable, an optional check). :class:`InfopathNode` declares them wi
 with a reason (range, read-only, the parameter's own check, the node's cross-checks).
 
 Bad input. Subscriptions go through :meth:`InfopathNode.subscribe`: the converter of
-``infopath_ros.conversions`` runs first; a ``ValueError`` drops the message, counts it
+``infopath_ros.ros.conversions`` runs first; a ``ValueError`` drops the message, counts it
 per topic, and logs it at most once per ``log_throttle_s`` per topic. The core never sees
 it.
 
@@ -86,9 +86,9 @@ from rclpy.parameter import Parameter as RosParameter
 from sensor_msgs.msg import PointCloud2
 from std_msgs.msg import UInt8MultiArray
 
-from .. import conversions as cv
 from ..core.errors import ConfigError
-from ..qos import LATCHED
+from ..ros import conversions as cv
+from ..ros.qos import LATCHED
 
 
 OK, WARN, ERROR, STALE = (DiagnosticStatus.OK, DiagnosticStatus.WARN, DiagnosticStatus.ERROR,
@@ -424,8 +424,8 @@ class InfopathNode(Node):
         (:class:`PolledSubscriptions`).
 
         A ``PointCloud2`` input (every lock-step input but the poses) is taken as bytes
-        and read by :class:`~infopath_ros.conversions.PointCloud2Codec`: ``convert`` and
-        ``handler`` get a :class:`~infopath_ros.conversions.CloudView` with the
+        and read by :class:`~infopath_ros.ros.conversions.PointCloud2Codec`: ``convert`` and
+        ``handler`` get a :class:`~infopath_ros.ros.conversions.CloudView` with the
         message's attributes instead of the rclpy message, at a fraction of rclpy's
         deserialisation (where the codec's layout check failed, the message itself).
         """

@@ -42,11 +42,11 @@ import numpy as np
 from sensor_msgs.msg import PointCloud2
 
 from .common import CHECKPOINT_PARAMS, floats, InfopathNode, Param, run_node, StepStore
-from .. import conversions as cv
 from ..core.accumulation import coverage_indicators, simulate_accumulation
 from ..core.field import Region, TruncatedGaussianBasis
 from ..core.scenario import MAX_BASIS_SIDE, MAX_LENGTH, MIN_LENGTH
-from ..qos import LATCHED, SENSOR, STATE, TRACK
+from ..ros import conversions as cv
+from ..ros.qos import LATCHED, SENSOR, STATE, TRACK
 
 
 def _basis_grid(v):

@@ -72,12 +72,12 @@ import numpy as np
 from sensor_msgs.msg import PointCloud2
 from std_msgs.msg import Bool
 
-from .common import (CHECKPOINT_PARAMS, floats, InfopathNode, OK, Param, positive_speeds,
-                     run_node, StepStore, WARN)
-from .. import conversions as cv
+from .common import (CHECKPOINT_PARAMS, floats, InfopathNode, OK, Param, positive_speeds, run_node,
+                     StepStore, WARN)
 from ..core.errors import ConfigError
 from ..core.paths import advance_along
-from ..qos import COMMAND, LATCHED, SENSOR, STATE, TRACK
+from ..ros import conversions as cv
+from ..ros.qos import COMMAND, LATCHED, SENSOR, STATE, TRACK
 
 
 PROGRESS_FIELDS = ('x', 'y', 'target', 'reached', 'laps')

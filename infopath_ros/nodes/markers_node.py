@@ -42,8 +42,8 @@ from std_msgs.msg import ColorRGBA
 from visualization_msgs.msg import Marker, MarkerArray
 
 from .common import floats, InfopathNode, Param, run_node
-from .. import conversions as cv
-from ..qos import SENSOR
+from ..ros import conversions as cv
+from ..ros.qos import SENSOR
 
 
 PARAMS = (

@@ -15,7 +15,7 @@
 """
 MAVLink bridge (per robot): fly one PX4 vehicle from the follower's setpoints.
 
-The MAVLink side is :class:`infopath_ros.mavlink_bridge.BridgeLink` (the rules are in its
+The MAVLink side is :class:`infopath_ros.mavlink.bridge.BridgeLink` (the rules are in its
 module docstring: engage offboard by PX4's rules, setpoints with velocity and
 acceleration feed-forward, vision forwarding, link loss and re-engage); this node wires
 it to ROS and drives it from a steady-clock timer at ``poll_rate_hz`` (50 Hz, the
@@ -41,11 +41,11 @@ from nav_msgs.msg import Odometry
 from std_msgs.msg import Bool
 
 from .common import ERROR, InfopathNode, OK, Param, run_node, WARN
-from .. import conversions as cv
 from ..core.errors import ConfigError
-from ..mavlink_bridge import BridgeLink
-from ..mavlink_link import load_signing_key, parse_connection_string
-from ..qos import COMMAND, LATCHED, SENSOR, STATE
+from ..mavlink.bridge import BridgeLink
+from ..mavlink.link import load_signing_key, parse_connection_string
+from ..ros import conversions as cv
+from ..ros.qos import COMMAND, LATCHED, SENSOR, STATE
 
 
 def _url_check(value):

@@ -68,8 +68,8 @@ from sensor_msgs.msg import PointCloud2
 from std_msgs.msg import Float64, Float64MultiArray, String, UInt8MultiArray
 
 from .common import floats, InfopathNode, OK, Param, run_node, StepStore
-from .. import conversions as cv
-from ..qos import COMMAND, LATCHED, SENSOR, TRACK
+from ..ros import conversions as cv
+from ..ros.qos import COMMAND, LATCHED, SENSOR, TRACK
 
 
 def _relative_topic(name):

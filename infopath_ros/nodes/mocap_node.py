@@ -30,9 +30,9 @@ which the equivalence with the in-process simulator needs.
 from geometry_msgs.msg import PoseStamped
 
 from .common import InfopathNode, Param, run_node
-from .. import conversions as cv
 from ..core.mocap import MocapModel
-from ..qos import SENSOR, STATE
+from ..ros import conversions as cv
+from ..ros.qos import SENSOR, STATE
 
 
 PARAMS = (

@@ -67,12 +67,12 @@ from sensor_msgs.msg import PointCloud2
 from .common import (basis_values, CHECKPOINT_PARAMS, floats, InfopathNode, Param, run_node,
                      StepStore)
 from .environment_node import BASIS_PARAMS, make_basis
-from .. import conversions as cv
 from ..core.accumulation import persistent_switch, SwitchState
 from ..core.engine import adaptation_b, cell_masses, waypoint_control
 from ..core.errors import ConfigError
 from ..core.partition import GridPartition, QuadratureGrid
-from ..qos import STATE
+from ..ros import conversions as cv
+from ..ros.qos import STATE
 
 
 PARAMS = BASIS_PARAMS + CHECKPOINT_PARAMS + (

@@ -17,11 +17,9 @@ A MAVLink-only stand-in for PX4 SITL quadrotors (PX4_MAVLINK.md is the contract)
 
 :class:`SimVehicle` is one PX4 SITL instance (ports, ids, modes, streams, commands,
 parameters, offboard rules, failsafe, vision input); :class:`SimFleet` runs several on one
-thread. ``infopath sitl`` (:mod:`infopath_ros.sitl.cli`) runs a fleet from the shell.
+thread. ``infopath sitl`` (:mod:`infopath_ros.cli.sitl`) runs a fleet from the shell.
 """
 
-from .launch_hook import bridge_port, launch_sitl_hook, sitl_settings
 from .vehicle import px4_ports, PX4Ports, SimFleet, SimVehicle
 
-__all__ = ['PX4Ports', 'SimFleet', 'SimVehicle', 'bridge_port', 'launch_sitl_hook',
-           'px4_ports', 'sitl_settings']
+__all__ = ['PX4Ports', 'SimFleet', 'SimVehicle', 'px4_ports']

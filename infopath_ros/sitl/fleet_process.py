@@ -25,7 +25,7 @@ from a shared block.
 
 :class:`FleetProcess` starts the child (``spawn``: nothing of the parent's rclpy or DDS
 state is inherited), which creates the vehicles exactly as an in-process
-:func:`~infopath_ros.sitl.truth_node.make_vehicles` does, reports success or its error
+:func:`~infopath_ros.nodes.sitl_truth_node.make_vehicles` does, reports success or its error
 (a busy port) through a pipe, and runs :func:`~infopath_ros.sitl.vehicle._run_loop`
 in real time. After each advance of the simulated clock it copies every vehicle's
 state into the shared rows (:data:`FIELDS`) under one cross-process lock, so a reader
@@ -50,13 +50,13 @@ import time
 
 import numpy as np
 
-from ..mavlink_link import PX4_MODES
+from ..mavlink.link import PX4_MODES
 
 __all__ = ['FIELDS', 'FleetProcess']
 
 #: The columns of a vehicle's shared row: simulated time [s], true NED position [m],
 #: true attitude quaternion NED/FRD ``[w, x, y, z]``, armed (0/1), the PX4 mode (its
-#: index in :data:`~infopath_ros.mavlink_link.PX4_MODES`, -1 unknown), three of the
+#: index in :data:`~infopath_ros.mavlink.link.PX4_MODES`, -1 unknown), three of the
 #: vehicle's counters, and the child's ``time.monotonic()`` when it made the copy (so a
 #: reader can tell how late the ticks ran without its own scheduling in the figure).
 FIELDS = ('t', 'n', 'e', 'd', 'qw', 'qx', 'qy', 'qz', 'armed', 'mode', 'overruns',
@@ -126,8 +126,8 @@ def _child_main(conn, ns_dict, rows_raw, control_raw, lock, parent_pid):
     """Run the vehicles in the child (the target of :class:`FleetProcess`)."""
     import argparse
 
-    from . import truth_node
     from .vehicle import _run_loop
+    from ..nodes import sitl_truth_node as truth_node
 
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     _raise_priority()
@@ -180,7 +180,7 @@ class FleetProcess:
     ----------
     ns : argparse.Namespace
         ``first_instance``, ``scale``, ``start`` and ``bridge_ports`` of
-        :func:`~infopath_ros.sitl.truth_node.parse_args`.
+        :func:`~infopath_ros.nodes.sitl_truth_node.parse_args`.
     start_timeout_s : float
         How long the child may take to create its vehicles.
 

@@ -104,7 +104,7 @@ import numpy as np
 from ..core import dynamics as dyn
 from ..core import frames
 from ..core.errors import ConfigError
-from ..mavlink_link import Codec, mavlink, px4_custom_mode, PX4_MODES
+from ..mavlink.link import Codec, mavlink, px4_custom_mode, PX4_MODES
 
 M = mavlink
 
@@ -1956,7 +1956,7 @@ class SimVehicle(_BackgroundRunner):
     def _on_setup_signing(self, link, msg):
         if not self._for_me(msg.target_system, msg.target_component):
             return
-        from ..mavlink_link import setup_signing
+        from ..mavlink.link import setup_signing
 
         key = bytes(msg.secret_key)
         for lk in self.links:

@@ -15,7 +15,7 @@
 """
 ``infopath launch SCENARIO``: run a scenario as a ROS 2 graph of separate node processes.
 
-The graph is ``infopath_ros.params.build_graph`` of the scenario: every node gets a ROS
+The graph is ``infopath_ros.graph.build.build_graph`` of the scenario: every node gets a ROS
 params file (written to ``RUN_DIR/params``) and runs as its own process, ``python -m
 infopath_ros.nodes.<exe>_node --ros-args --params-file F -r __ns:=/NS -r __node:=NAME``
 (the same module ``ros2 run infopath_ros <exe>`` starts after ``colcon build``), or, with
@@ -59,14 +59,14 @@ import threading
 import time
 import uuid
 
-from . import params as gp
-from .dds_shm import clean_stale_segments
+from . import build as gp
+from ..ros.dds_shm import clean_stale_segments
 
 #: Hook of each optional feature: ``'module:function'``, see the module docstring.
 HOOKS = {
-    'record': 'infopath_ros.bag_ros:launch_record_hook',
-    'sitl': 'infopath_ros.sitl:launch_sitl_hook',
-    'view': 'infopath_ros.view:launch_view_hook',
+    'record': 'infopath_ros.bag.ros_io:launch_record_hook',
+    'sitl': 'infopath_ros.graph.sitl:launch_sitl_hook',
+    'view': 'infopath_ros.graph.view:launch_view_hook',
 }
 _HOOK_OPTIONS = {'record': '--record', 'sitl': '--backend sitl', 'view': '--view'}
 
@@ -182,7 +182,7 @@ def add_arguments(parser):
 
 def scenario_and_specs(args, run_dir):
     """Load the scenario and build its node specs for ``args``."""
-    from .core.scenario import load_scenario
+    from ..core.scenario import load_scenario
 
     sc = load_scenario(args.scenario, overrides=gp.parse_sets(args.set))
     if args.arbiter == 'distributed' and args.respawn and (args.compose or args.only):
@@ -213,7 +213,7 @@ def scenario_and_specs(args, run_dir):
         mocap_latency_s=args.mocap_latency, markers=not args.no_markers,
         arbiter=args.arbiter)
     if args.backend == 'sitl':
-        from .sitl.launch_hook import tracking_settings
+        from .sitl import tracking_settings
         opts.smooth_steps, opts.tracking_margin = tracking_settings(sc, args)
     return sc, gp.build_graph(sc, opts)
 
@@ -242,7 +242,7 @@ def group_processes(specs, files):
         groups.setdefault(s.namespace, []).append(s)
     out = []
     for ns, members in groups.items():
-        argv = [sys.executable, '-m', 'infopath_ros.nodes.group'] + [
+        argv = [sys.executable, '-m', 'infopath_ros.graph.group'] + [
             f'{s.executable}:{s.name}:{"/" + s.namespace if s.namespace else ""}:'
             f'{files[s.fqn]}' for s in members]
         out.append(Process(ns or 'team', argv, ends_run=any(s.ends_run for s in members)))
@@ -298,7 +298,7 @@ def run(args):
     stale = clean_stale_segments()
     if stale:
         print(f'infopath launch: removed {len(stale)} stale Fast DDS shared-memory files '
-              f'from /dev/shm (they hang new participants; see infopath_ros/dds_shm.py)',
+              f'from /dev/shm (they hang new participants; see infopath_ros/ros/dds_shm.py)',
               file=sys.stderr)
     files = gp.write_params_files(specs, os.path.join(run_dir, 'params'))
     extra = []
@@ -487,7 +487,7 @@ def _stop_all(children, grace_s):
 
 def node_class(executable):
     """Return the node class of an executable (for composition)."""
-    from .nodes import EXECUTABLES
+    from ..nodes import EXECUTABLES
 
     module, _, _ = EXECUTABLES[executable].partition(':')
     mod = importlib.import_module(module)
@@ -508,8 +508,8 @@ def compose(specs, files, *, timeout_s=0.0, extra=()):
     import rclpy
     from rclpy.executors import ExternalShutdownException
 
-    from .core.errors import ConfigError
-    from .nodes.common import make_executor
+    from ..core.errors import ConfigError
+    from ..nodes.common import make_executor
 
     if extra:
         print('infopath launch: --compose runs the extra processes of hooks separately',
@@ -563,7 +563,7 @@ def build_parser():
 
 
 def main(argv=None):
-    """Run ``infopath launch`` standalone (``python -m infopath_ros.launch``)."""
+    """Run ``infopath launch`` standalone (``python -m infopath_ros.graph.launch``)."""
     return run(build_parser().parse_args(argv))
 
 

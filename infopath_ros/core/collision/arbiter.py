@@ -45,7 +45,7 @@ import math
 
 import numpy as np
 
-from .collision_zones import check_starts, PathTiming
+from .zones import check_starts, PathTiming
 
 __all__ = [
     'CONTINUE', 'POLICIES', 'find_cycle', 'creates_cycle', 'choose_option',

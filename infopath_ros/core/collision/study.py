@@ -76,7 +76,7 @@ All-Time 337) and wins the head-to-head 190:146. What the numbers show:
   of 10,000 flips the All-Time/Min-Time winner in 108 resp. 95 of the 336 differing cases;
   Min-Time leads at all three (179:135, 190:146, 183:161).
 * Not the cause: our (6.7) uses ``T_exit_r' - T_enter_r`` and adds ``TC_enter_r`` (see
-  :func:`~infopath_ros.core.arbiter.rank_all_time`); at a decision r is at its entering
+  :func:`~infopath_ros.core.collision.arbiter.rank_all_time`); at a decision r is at its entering
   edge, so both differ from the OCR's formula by ~0. The production rates (uniform in
   ``phi_range``) and POI placement of the thesis are not given; we did not tune them.
 """
@@ -86,8 +86,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .arbiter import Arbiter, POLICIES
-from .collision_zones import (as_closed_path, compute_collision_zones, draw_free_starts,
-                              path_point, PathTiming)
+from .zones import (as_closed_path, compute_collision_zones, draw_free_starts, path_point,
+                    PathTiming)
 
 __all__ = [
     'TrajectorySet', 'StudyCase', 'InstanceResult', 'parse_collision_sets',
@@ -331,7 +331,7 @@ def check_step(tset):
 def _solve_speeds(tset, pois, phi):
     """Return (speeds, periods, margin, source) from speed_lp, or a constant fallback."""
     try:
-        from .speed_lp import solve_max_margin
+        from ..speed_lp import solve_max_margin
     except ImportError:      # The LP module is optional for this study.
         solve_max_margin = None
     if solve_max_margin is not None:
@@ -637,7 +637,7 @@ def simulate_set(tset, cases, policies, *, steps, zones=None, trace=(), stall_fa
     cases : sequence of StudyCase
         The cases (:func:`make_cases`).
     policies : sequence of str
-        Policies (:data:`infopath_ros.core.arbiter.POLICIES`).
+        Policies (:data:`infopath_ros.core.collision.arbiter.POLICIES`).
     steps : int
         Number of steps.
     zones : CollisionZones, optional
@@ -648,7 +648,7 @@ def simulate_set(tset, cases, policies, *, steps, zones=None, trace=(), stall_fa
         A robot stopped without a break for longer than ``stall_factor * sum_r T_r`` is
         counted as deadlocked (independent of the arbiter's deadlock graph).
     continue_cost : str
-        Min-Time's rule (:func:`infopath_ros.core.arbiter.rank_min_time`).
+        Min-Time's rule (:func:`infopath_ros.core.collision.arbiter.rank_min_time`).
     progress : callable, optional
         Called as ``progress(k)`` after every ``k`` steps done (for a progress bar).
 

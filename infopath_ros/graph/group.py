@@ -15,7 +15,7 @@
 """
 Run several of the package's nodes in one process on one executor (a node group).
 
-``python -m infopath_ros.nodes.group EXE:NAME:NAMESPACE:PARAMS_FILE ...`` - the launcher's
+``python -m infopath_ros.graph.group EXE:NAME:NAMESPACE:PARAMS_FILE ...`` - the launcher's
 ``--compose robot`` starts one such process per robot (its follower, adaptation, path
 controller, persistent node: what one robot's computer runs) and one for the team nodes.
 The process ends 0 when a node of the group finishes (the mission), or on SIGINT/SIGTERM;
@@ -28,13 +28,13 @@ import sys
 import rclpy
 from rclpy.signals import SignalHandlerOptions
 
-from .common import make_executor
 from ..core.errors import ConfigError
+from ..nodes.common import make_executor
 
 
 def main(argv=None):
     """Run the nodes named on the command line; return the exit code."""
-    from ..launch import node_class
+    from .launch import node_class
 
     import faulthandler
 

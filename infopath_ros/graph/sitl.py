@@ -15,14 +15,14 @@
 """
 ``infopath launch SCENARIO --backend sitl``: simulated PX4 vehicles, bridges, truth, mocap.
 
-:func:`launch_sitl_hook` is the launcher's hook (``infopath_ros.launch.HOOKS['sitl']``):
+:func:`launch_sitl_hook` is the launcher's hook (``infopath_ros.graph.launch.HOOKS['sitl']``):
 given the graph the launcher built for ``backend='sitl'`` (the followers fly the
 ``mavlink`` backend: they publish ``setpoint`` only and read ``mocap/pose``) it returns the
 extra processes that make the vehicles real:
 
 * ``sitl`` - one process running the N :class:`~infopath_ros.sitl.SimVehicle` in real
   time (a child process of its own) and the ``sitl_truth`` node
-  (:mod:`infopath_ros.sitl.truth_node`) that samples each vehicle's true pose on the
+  (:mod:`infopath_ros.nodes.sitl_truth_node`) that samples each vehicle's true pose on the
   lock-step grid, as the kinematic follower does, and publishes it as the simulated
   mocap ``robot<r>/mocap/pose`` (the ``mocap`` node's parameters: rate, noise, latency,
   seed) and as ``robot<r>/vehicle/pose``;
@@ -163,7 +163,7 @@ def _check_widened_starts(scenario, radii, rate, steps):
     """Refuse a flight whose widened safety disks overlap, or share a zone, at the starts."""
     import numpy as np
 
-    from ..core.collision_zones import check_starts, compute_collision_zones
+    from ..core.collision.zones import check_starts, compute_collision_zones
 
     starts = []
     for path, k in zip(scenario.paths, scenario.starts):
@@ -183,7 +183,7 @@ def _team_specs(args, specs):
     """Return the kinematic graph's environment and mocap specs (same scenario, epoch)."""
     import yaml
 
-    from .. import params as gp
+    from . import build as gp
     from ..core.scenario import load_scenario
 
     overrides = {}
@@ -212,14 +212,14 @@ def launch_sitl_hook(args, specs, run_dir):
     args : argparse.Namespace
         The ``infopath launch`` arguments (``scenario``, ``set``, ``sim_time``, ``fast``,
         ``mocap_*``).
-    specs : list of infopath_ros.params.NodeSpec
+    specs : list of infopath_ros.graph.build.NodeSpec
         The graph built for ``backend='sitl'``.
     run_dir : str
         The run directory (params files go to ``run_dir/params_sitl``).
 
     Returns
     -------
-    list of infopath_ros.launch.Process
+    list of infopath_ros.graph.launch.Process
 
     Raises
     ------
@@ -229,8 +229,8 @@ def launch_sitl_hook(args, specs, run_dir):
         or a graph without followers on the ``mavlink`` backend.
 
     """
-    from .. import params as gp
-    from ..launch import node_argv, Process
+    from . import build as gp
+    from .launch import node_argv, Process
 
     if args.fast:
         raise RuntimeError('--backend sitl runs the vehicles in real time: drop --fast')
@@ -252,7 +252,7 @@ def launch_sitl_hook(args, specs, run_dir):
         k = int(s.parameters['start'])
         starts += [float(path[2 * k]), float(path[2 * k + 1])]
     ports = [bridge_port(first + r) for r in range(n)]
-    sitl_argv = [sys.executable, '-m', 'infopath_ros.sitl.truth_node',
+    sitl_argv = [sys.executable, '-m', 'infopath_ros.nodes.sitl_truth_node',
                  '--first-instance', str(first), '--scale', repr(cfg['scale']),
                  '--start', ','.join(repr(x) for x in starts),
                  '--bridge-ports', ','.join(str(p) for p in ports),

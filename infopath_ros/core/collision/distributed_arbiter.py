@@ -127,8 +127,8 @@ import math
 import numpy as np
 
 from .arbiter import Arbiter, CONTINUE, rank_min_time
-from .collision_zones import (_segments, check_starts, compute_collision_zones,
-                              draw_free_starts, path_point, PathTiming)
+from .zones import (_segments, check_starts, compute_collision_zones, draw_free_starts, path_point,
+                    PathTiming)
 
 __all__ = [
     'MESSAGE_KINDS', 'MESSAGE_COLUMNS', 'DISTRIBUTED_POLICIES', 'Message', 'request_key',

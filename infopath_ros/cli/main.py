@@ -45,8 +45,8 @@ def _add_sim(sub):
 
 
 def _run_sim(args):
-    from .core.scenario import load_scenario
-    from .sim.runner import run
+    from ..core.scenario import load_scenario
+    from ..sim.runner import run
 
     overrides = {}
     if args.steps is not None:
@@ -75,7 +75,7 @@ def _add_module_command(sub, name, module, add, run, help_text):
     """Register a subcommand whose arguments and body live in another module."""
     import importlib
 
-    mod = importlib.import_module(module, __package__)
+    mod = importlib.import_module(module)
     p = sub.add_parser(name, help=help_text, description=help_text)
     getattr(mod, add)(p)
     p.set_defaults(func=getattr(mod, run))
@@ -89,29 +89,31 @@ def build_parser():
     sub = parser.add_subparsers(dest='command', metavar='COMMAND')
     sub.required = True
     _add_sim(sub)
-    _add_module_command(sub, 'launch', '.launch', 'add_arguments', 'run',
+    _add_module_command(sub, 'launch', 'infopath_ros.graph.launch', 'add_arguments', 'run',
                         'run a scenario as a ROS 2 graph, one process per node')
-    _add_module_command(sub, 'params', '.params_cli', 'add_arguments', 'run',
+    _add_module_command(sub, 'params', 'infopath_ros.cli.params', 'add_arguments', 'run',
                         "write a scenario's per-node ROS parameter files")
-    _add_module_command(sub, 'report', '.report', 'add_arguments', 'run',
+    _add_module_command(sub, 'report', 'infopath_ros.bag.report', 'add_arguments', 'run',
                         'draw thesis-style figures and a summary from a bag')
-    _add_module_command(sub, 'record', '.bag_cli', 'add_record_arguments', 'run_record',
+    _add_module_command(sub, 'record', 'infopath_ros.cli.bag', 'add_record_arguments',
+                        'run_record',
                         'record topics of a running graph into a rosbag2-compatible MCAP bag')
-    _add_module_command(sub, 'replay', '.bag_cli', 'add_replay_arguments', 'run_replay',
-                        'publish a bag with its recorded timing and QoS')
-    _add_module_command(sub, 'view', '.view', 'add_arguments', 'run',
+    _add_module_command(sub, 'replay', 'infopath_ros.cli.bag', 'add_replay_arguments',
+                        'run_replay', 'publish a bag with its recorded timing and QoS')
+    _add_module_command(sub, 'view', 'infopath_ros.graph.view', 'add_arguments', 'run',
                         'serve the live graph, or a bag with playback controls, to Foxglove '
                         '/ Lichtblick over a WebSocket (foxglove-sdk)')
-    _add_module_command(sub, 'collision-study', '.collision_study_cli', 'add_arguments', 'run',
+    _add_module_command(sub, 'collision-study', 'infopath_ros.cli.collision_study',
+                        'add_arguments', 'run',
                         "reproduce the thesis's collision-avoidance policy study (section 6.6)")
-    _add_module_command(sub, 'sitl', '.sitl.cli', 'add_arguments', 'run',
+    _add_module_command(sub, 'sitl', 'infopath_ros.cli.sitl', 'add_arguments', 'run',
                         'run simulated quadrotors that behave on MAVLink as PX4 SITL does')
     return parser
 
 
 def main(argv=None):
     """Run the command line; return the exit code."""
-    from .core.errors import InfopathError
+    from ..core.errors import InfopathError
 
     parser = build_parser()
     args = parser.parse_args(argv)

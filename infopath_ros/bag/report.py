@@ -16,9 +16,9 @@
 ``infopath report BAG --out DIR``: thesis-style figures and a summary.json from a bag.
 
 Reads a bag of ``infopath launch ... --record`` (topic contract: docs/graph.md,
-"Topics") with
-:class:`infopath_ros.bag.BagReader` (no ROS installation needed) and draws, each only if its
-topics are in the bag (else the summary's ``skipped`` names the figure and why):
+"Topics") with :class:`infopath_ros.bag.mcap_io.BagReader` (no ROS installation needed)
+and draws, each only if its topics are in the bag (else the summary's ``skipped`` names
+the figure and why):
 
 * ``paths.png``: every robot's closed path (``robot<r>/waypoints``) at up to six snapshot
   times spread evenly over the bag, with its mocap track (``robot<r>/mocap/pose``);
@@ -104,7 +104,7 @@ def load_bag(path):
         {topic: list of (t_s, value)} where value is a dict of arrays (clouds), an (3,)
         position (poses), a float (Float64) or an array (Float64MultiArray).
     """
-    from infopath_ros.bag import BagReader
+    from infopath_ros.bag.mcap_io import BagReader
 
     reader = BagReader(path)
     topics = {n: {'type': t.type, 'count': t.message_count} for n, t in reader.topics.items()}
@@ -493,7 +493,7 @@ def run(args):
     """Run ``infopath report``; return the exit code (0 on success, 1 on a bad bag)."""
     import sys
 
-    from infopath_ros.bag import BagError
+    from infopath_ros.bag.mcap_io import BagError
 
     try:
         summary = report(args.bag, args.out)

@@ -31,7 +31,7 @@ import logging
 import threading
 import time
 
-from infopath_ros.bag import BagWriter, duration_ns, INFINITE_NS, normalize_qos
+from infopath_ros.bag.mcap_io import BagWriter, duration_ns, INFINITE_NS, normalize_qos
 
 _LOG = logging.getLogger(__name__)
 
@@ -294,7 +294,7 @@ class Player:
     ----------
     node : rclpy.node.Node
         The node that owns the publishers. Publishing needs no spinning.
-    reader : infopath_ros.bag.BagReader
+    reader : infopath_ros.bag.mcap_io.BagReader
         The bag.
     rate : float
         Playback speed factor (2 = twice as fast).
@@ -545,10 +545,10 @@ def launch_record_hook(args, specs, run_dir):
     """
     Return the recorder process of ``infopath launch ... --record DIR`` (launcher hook).
 
-    The contract of ``infopath_ros.launch`` (``HOOKS['record']``): called as
+    The contract of ``infopath_ros.graph.launch`` (``HOOKS['record']``): called as
     ``hook(args, specs, run_dir)`` before the graph starts; returns the list of
     ``launch.Process`` to start with the graph and stop with it. The recorder is one process,
-    ``python -m infopath_ros.bag_ros DIR``, that records every topic of the graph (``/clock``,
+    ``python -m infopath_ros.bag.ros_io DIR``, that records every topic of the graph (``/clock``,
     ``/diagnostics`` and ``/rosout`` included) with each topic's offered QoS, on the system
     clock (log times in wall time, as ``ros2 bag record`` without ``--use-sim-time``).
     SIGINT/SIGTERM from the launcher end it cleanly: it drains the messages still arriving
@@ -564,12 +564,12 @@ def launch_record_hook(args, specs, run_dir):
     import os
     import sys
 
-    from infopath_ros.launch import Process
+    from infopath_ros.graph.launch import Process
 
     directory = os.path.abspath(args.record)
     if os.path.exists(directory) and (not os.path.isdir(directory) or os.listdir(directory)):
         raise RuntimeError(f'--record: {directory} exists and is not an empty directory')
-    argv = [sys.executable, '-m', 'infopath_ros.bag_ros', directory, '--drain', '0.5']
+    argv = [sys.executable, '-m', 'infopath_ros.bag.ros_io', directory, '--drain', '0.5']
     return [Process('recorder', argv)]
 
 
@@ -586,10 +586,10 @@ def main(argv=None):
     import rclpy
     from rclpy.signals import SignalHandlerOptions
 
-    from infopath_ros.bag import BagError
-    from infopath_ros.bag_cli import add_record_arguments
+    from infopath_ros.bag.mcap_io import BagError
+    from infopath_ros.cli.bag import add_record_arguments
 
-    parser = argparse.ArgumentParser(prog='infopath_ros.bag_ros')
+    parser = argparse.ArgumentParser(prog='infopath_ros.bag.ros_io')
     add_record_arguments(parser)
     parser.add_argument('--drain', type=float, default=0.5, metavar='S',
                         help='after the stop, record until S seconds pass without a message')
@@ -624,7 +624,7 @@ def replay(bag_path, *, rate=1.0, loop=False, clock=None, topics=None, remaps=No
     """
     import rclpy
 
-    from infopath_ros.bag import BagReader
+    from infopath_ros.bag.mcap_io import BagReader
 
     own = context is None
     if own:

@@ -116,10 +116,9 @@ import re
 import numpy as np
 
 from .arbiter import Arbiter, CONTINUE, creates_cycle, POLICIES
-from .collision_zones import (
-    _line_capsule, _robot_intervals, _segment_pair_closest, _segments, _team_radii,
-    _team_zones_result, as_closed_path, PathTiming)
-from .errors import ConfigError
+from .zones import (_line_capsule, _robot_intervals, _segment_pair_closest, _segments, _team_radii,
+                    _team_zones_result, as_closed_path, PathTiming)
+from ..errors import ConfigError
 
 __all__ = ['team_zones', 'arc_positions', 'ReshapingArbiter', 'ReshapingRun', 'random_team',
            'reshaping_run', 'team_phi_estimate']
@@ -1061,7 +1060,7 @@ def reshaping_run(seed, *, n_robots=None, n_waypoints=None, steps=400, dt=0.01,
     ReshapingRun
 
     """
-    from .paths import advance_along
+    from ..paths import advance_along
 
     rng = np.random.default_rng(seed)
     n = int(rng.integers(2, 6)) if n_robots is None else int(n_robots)

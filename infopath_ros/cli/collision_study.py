@@ -30,9 +30,9 @@ import time
 
 import numpy as np
 
-from .core.arbiter import POLICIES
-from .core.collision_study import load_collision_sets, rank_policies, run_study
-from .resources import config_path
+from ..core.collision.arbiter import POLICIES
+from ..core.collision.study import load_collision_sets, rank_policies, run_study
+from ..resources import config_path
 
 DEFAULT_SETS = 'collision_sets.yaml'
 

@@ -55,7 +55,7 @@ Rules it follows (PX4's, §5 of the contract):
 * **Streams.** PX4 sends about 390 messages a second on its onboard link (section 3 of
   the contract); the bridge reads four of them (HEARTBEAT, LOCAL_POSITION_NED,
   ATTITUDE_QUATERNION, SYS_STATUS, besides the COMMAND_ACKs). With ``quiet_streams`` it
-  switches the others in :data:`~infopath_ros.mavlink_link.PX4_ONBOARD_STREAMS` off
+  switches the others in :data:`~infopath_ros.mavlink.link.PX4_ONBOARD_STREAMS` off
   with ``MAV_CMD_SET_MESSAGE_INTERVAL(id, -1)`` each time the link comes up, as MAVROS
   and MAVSDK set the rates of what they read; decoding what nobody reads was a fifth of
   a bridge's Python time (cProfile on thread CPU time, ``bench/bench_bridge.py``'s one
@@ -81,9 +81,9 @@ import socket
 
 import numpy as np
 
-from .core import frames
-from .mavlink_link import Codec, mavlink as M, open_link, parse_connection_string, \
-    px4_mode_name, PX4_MODES, PX4_ONBOARD_STREAMS
+from .link import (Codec, mavlink as M, open_link, parse_connection_string, px4_mode_name,
+                   PX4_MODES, PX4_ONBOARD_STREAMS)
+from ..core import frames
 
 __all__ = ['BridgeLink', 'Odometry', 'TYPE_MASK_POS_VEL_ACC_YAW']
 
@@ -234,7 +234,7 @@ class BridgeLink:
     url : str
         ``udpin:HOST:PORT`` (listen; replies go to the vehicle's address),
         ``udpout:HOST:PORT`` or ``serial:DEVICE[:BAUD]`` (see
-        :func:`infopath_ros.mavlink_link.parse_connection_string`).
+        :func:`infopath_ros.mavlink.link.parse_connection_string`).
     target_sysid : int
         The vehicle's system id (PX4 SITL instance ``i``: ``i + 1``).
     signing_key : bytes, optional

@@ -49,7 +49,7 @@ bridge's port (``--bridge-ports``). Fault injection: ``sitl/radio``
 ``r``'s vehicle link both ways. If the vehicles' process dies, so does this one (exit
 code 1, logged), and the launcher reports it.
 
-Usage: ``python -m infopath_ros.sitl.truth_node --first-instance I --scale S
+Usage: ``python -m infopath_ros.nodes.sitl_truth_node --first-instance I --scale S
 --start x1,y1,x2,y2,... --bridge-ports p1,p2,... --epoch E --dt DT [--mocap-rate HZ]
 [--mocap-noise M] [--mocap-noise-yaw RAD] [--mocap-latency S] [--mocap-seed K]
 [--ros-args ...]``.
@@ -58,11 +58,11 @@ Usage: ``python -m infopath_ros.sitl.truth_node --first-instance I --scale S
 import argparse
 import math
 
-from .fleet_process import FleetProcess
-from .vehicle import SimVehicle
 from ..core import frames
 from ..core.errors import ConfigError
 from ..core.mocap import MocapModel
+from ..sitl.fleet_process import FleetProcess
+from ..sitl.vehicle import SimVehicle
 
 
 def _floats(text):
@@ -71,7 +71,7 @@ def _floats(text):
 
 def parse_args(argv):
     """Parse the process's own arguments; return ``(namespace, ros_args)``."""
-    p = argparse.ArgumentParser(prog='python -m infopath_ros.sitl.truth_node')
+    p = argparse.ArgumentParser(prog='python -m infopath_ros.nodes.sitl_truth_node')
     p.add_argument('--first-instance', type=int, default=0)
     p.add_argument('--scale', type=float, default=1.0)
     p.add_argument('--start', type=_floats, required=True)
@@ -130,9 +130,9 @@ class TruthPublisher:
         from rclpy.clock import Clock, ClockType
         from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
 
-        from .. import conversions as cv
-        from ..nodes.common import PolledSubscriptions
-        from ..qos import COMMAND, SENSOR, STATE
+        from .common import PolledSubscriptions
+        from ..ros import conversions as cv
+        from ..ros.qos import COMMAND, SENSOR, STATE
 
         self.node = node
         self.vehicles = vehicles
@@ -145,7 +145,7 @@ class TruthPublisher:
         # No QoS-event handlers: rclpy's default ones (incompatible QoS / type warnings)
         # are two waitables per entity that the executor re-adds to its wait set on every
         # wake, 40 of them at 10 robots, which cost more than the callbacks (cProfile).
-        # Both ends of these topics take their QoS from ``infopath_ros.qos``.
+        # Both ends of these topics take their QoS from ``infopath_ros.ros.qos``.
         quiet_pub = PublisherEventCallbacks(use_default_callbacks=False)
         quiet_sub = SubscriptionEventCallbacks(use_default_callbacks=False)
         self.pubs = [node.create_publisher(PoseStamped, f'robot{r}/vehicle/pose', STATE,
@@ -174,7 +174,7 @@ class TruthPublisher:
             node.create_timer(max(self.dt / 4, 1e-3), self.flush)
         from std_msgs.msg import Int32MultiArray
 
-        from ..qos import LATCHED
+        from ..ros.qos import LATCHED
         node.create_subscription(Int32MultiArray, 'sitl/radio', self.on_radio, LATCHED)
 
     def close(self):
@@ -223,7 +223,7 @@ class TruthPublisher:
         if not self._codec.ok:
             from builtin_interfaces.msg import Time
 
-            from .. import conversions as cv
+            from ..ros import conversions as cv
 
             return cv.pose_to_msg(pos, yaw, stamp=Time(sec=sec, nanosec=nanosec))
         return self._codec.encode(sec, nanosec, pos[0], pos[1], pos[2], math.cos(0.5 * yaw),
@@ -262,7 +262,7 @@ class TruthPublisher:
 
     def republish(self):
         """Republish each robot's newest step (step 0 before any setpoint) with the pose now."""
-        from .. import conversions as cv
+        from ..ros import conversions as cv
 
         for r, stamp in enumerate(self.last_stamp):
             if stamp is None:

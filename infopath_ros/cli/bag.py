@@ -89,8 +89,8 @@ def _stop_on_sigterm(event):
 
 def run_record(args):
     """Run ``infopath record``; return the exit code (0 on success)."""
-    from infopath_ros.bag import BagError
-    from infopath_ros.bag_ros import record
+    from infopath_ros.bag.mcap_io import BagError
+    from infopath_ros.bag.ros_io import record
 
     stop = threading.Event()
     _stop_on_sigterm(stop)
@@ -110,8 +110,8 @@ def run_record(args):
 
 def run_replay(args):
     """Run ``infopath replay``; return the exit code (0 on success)."""
-    from infopath_ros.bag import BagError
-    from infopath_ros.bag_ros import replay
+    from infopath_ros.bag.mcap_io import BagError
+    from infopath_ros.bag.ros_io import replay
 
     try:
         n = replay(args.bag, rate=args.rate, loop=args.loop, clock=args.clock,

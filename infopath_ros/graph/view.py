@@ -19,9 +19,9 @@ A WebSocket server of the Foxglove SDK (subprotocol ``foxglove.sdk.v1``) on
 ``ws://127.0.0.1:8765`` by default; another interface only with ``--host``.
 
 * **Live graph** (no BAG): :class:`GraphView` finds the graph's topics (the recorder's
-  discovery, :class:`infopath_ros.bag_ros.Recorder`, on its own node) and advertises one
+  discovery, :class:`infopath_ros.bag.ros_io.Recorder`, on its own node) and advertises one
   channel per topic: message encoding ``cdr``, schema encoding ``ros2msg``, the schema text
-  built by :func:`infopath_ros.bag.message_definition` (the one the bag writer stores). It
+  built by :func:`infopath_ros.bag.mcap_io.message_definition` (the one the bag writer stores). It
   subscribes with ``raw=True`` and forwards the CDR bytes as received, stamped with the
   receive time; on simulated time (``/clock`` published, or ``--time sim``) with the newest
   ``/clock`` time instead, and the server then advertises the Time capability and broadcasts
@@ -45,9 +45,9 @@ import sys
 import threading
 import time
 
-from infopath_ros.bag import BagReader, message_definition
+from infopath_ros.bag.mcap_io import BagReader, message_definition
 # _adapt_request: the recorder's QoS rule, used here too rather than written twice.
-from infopath_ros.bag_ros import _adapt_request, Recorder
+from infopath_ros.bag.ros_io import _adapt_request, Recorder
 from infopath_ros.core.errors import InfopathError
 
 _LOG = logging.getLogger(__name__)
@@ -92,7 +92,7 @@ class ChannelSet:
     """
     Foxglove channels of ROS topics: raw CDR in, the same bytes out.
 
-    It has the writer interface :class:`infopath_ros.bag_ros.Recorder` writes to
+    It has the writer interface :class:`infopath_ros.bag.ros_io.Recorder` writes to
     (``add_topic``, ``write``, ``close``), so the recorder's discovery and subscriptions feed
     it unchanged.
 
@@ -144,7 +144,7 @@ class ChannelSet:
             The publishers' offered QoS mappings (rosbag2 form); all transient-local makes
             the topic latched.
         msgdef : str, optional
-            The ros2msg schema text; default :func:`infopath_ros.bag.message_definition`.
+            The ros2msg schema text; default :func:`infopath_ros.bag.mcap_io.message_definition`.
         type_hash : str, optional
             ``RIHS01_...``, kept in the channel metadata.
         latched : bool, optional
@@ -152,7 +152,7 @@ class ChannelSet:
 
         Raises
         ------
-        infopath_ros.bag.BagError
+        infopath_ros.bag.mcap_io.BagError
             If ``msgdef`` is not given and the type's ``.msg`` files are not installed.
         """
         from foxglove import Channel, Schema
@@ -815,21 +815,21 @@ def launch_view_hook(args, specs, run_dir):
     """
     Return the view process of ``infopath launch ... --view [PORT]`` (launcher hook).
 
-    The contract of ``infopath_ros.launch.HOOKS``: called as ``hook(args, specs, run_dir)``
+    The contract of ``infopath_ros.graph.launch.HOOKS``: called as ``hook(args, specs, run_dir)``
     before the graph starts; the processes returned start with the graph and stop with it.
-    The view is ``python -m infopath_ros.view --port PORT --host HOST --time sim|system``:
+    The view is ``python -m infopath_ros.graph.view --port PORT --host HOST --time sim|system``:
     simulated time exactly when the launch has ``--sim-time``.
     """
-    from infopath_ros.launch import Process
+    from infopath_ros.graph.launch import Process
 
-    argv = [sys.executable, '-m', 'infopath_ros.view', '--port', str(args.view),
+    argv = [sys.executable, '-m', 'infopath_ros.graph.view', '--port', str(args.view),
             '--host', args.view_host,
             '--time', 'sim' if args.sim_time is not None else 'system']
     return [Process('view', argv)]
 
 
 def main(argv=None):
-    """Run ``infopath view`` standalone (``python -m infopath_ros.view``)."""
+    """Run ``infopath view`` standalone (``python -m infopath_ros.graph.view``)."""
     parser = argparse.ArgumentParser(prog='infopath view', description=__doc__.split('\n')[1])
     add_arguments(parser)
     args = parser.parse_args(argv)

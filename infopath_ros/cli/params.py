@@ -23,7 +23,7 @@ No ROS is needed to write them.
 
 import sys
 
-from . import params as gp
+from ..graph import build as gp
 
 
 def add_arguments(parser):
@@ -46,7 +46,7 @@ def add_arguments(parser):
 
 def run(args):
     """Write the params files; print one line per file; return the exit code."""
-    from .core.scenario import load_scenario
+    from ..core.scenario import load_scenario
 
     sc = load_scenario(args.scenario, overrides=gp.parse_sets(args.set))
     specs = gp.build_graph(sc, gp.GraphOptions(

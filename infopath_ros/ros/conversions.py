@@ -42,7 +42,7 @@ import numpy as np
 from sensor_msgs.msg import PointCloud2, PointField
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 
-from .core.frames import quat_from_euler
+from ..core.frames import quat_from_euler
 
 
 #: Frame of every position of the package (ENU).

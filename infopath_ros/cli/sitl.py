@@ -15,7 +15,7 @@
 """
 ``infopath sitl``: run simulated PX4 SITL quadrotors on MAVLink.
 
-The lead wires :func:`add_arguments` and :func:`run` into ``infopath_ros.cli``::
+The lead wires :func:`add_arguments` and :func:`run` into ``infopath_ros.cli.main``::
 
     infopath sitl --instances N [--first-instance I] [--lockstep] [--speedup X]
                   [--home LAT LON ALT] [--duration S] [--no-gcs] [--bind HOST] [--quiet]
@@ -31,7 +31,7 @@ import sys
 import threading
 import time
 
-from .vehicle import DEFAULT_HOME, SimFleet
+from ..sitl.vehicle import DEFAULT_HOME, SimFleet
 
 
 def add_arguments(parser):
@@ -98,7 +98,7 @@ def run(args):
 
 
 def main(argv=None):
-    """Run ``sitl`` standalone (``python -m infopath_ros.sitl.cli``)."""
+    """Run ``sitl`` standalone (``python -m infopath_ros.cli.sitl``)."""
     import argparse
 
     parser = add_arguments(argparse.ArgumentParser(prog='infopath sitl',

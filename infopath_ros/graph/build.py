@@ -17,7 +17,7 @@ Scenario -> ROS graph: the node specs and every node's parameters.
 
 :func:`build_graph` turns a validated scenario (``core.scenario.Scenario``) into a list
 of :class:`NodeSpec` (executable, node name, namespace, parameters). The launcher
-(``infopath_ros.launch``) starts exactly these, ``infopath params`` writes their
+(``infopath_ros.graph.launch``) starts exactly these, ``infopath params`` writes their
 parameters as ROS params files (:func:`write_params_files`), and
 ``launch/infopath.launch.py`` maps the same list onto ``launch_ros`` actions on a full
 ROS install. No rclpy here: the description is plain data.
@@ -35,7 +35,7 @@ import os
 
 import numpy as np
 
-from .core.errors import ConfigError
+from ..core.errors import ConfigError
 
 #: Executable names of the per-robot and team nodes, in start order.
 ROBOT_EXECUTABLES = ('follower', 'path_controller', 'adaptation', 'persistent', 'arbiter_agent')
