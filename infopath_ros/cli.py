@@ -25,6 +25,17 @@ import os
 import sys
 
 
+def _at_least_one(text):
+    """Return ``text`` as an int >= 1 (an argparse ``type``: anything else is a usage error)."""
+    try:
+        n = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f'must be an integer >= 1, got {text!r}') from None
+    if n < 1:
+        raise argparse.ArgumentTypeError(f'must be >= 1, got {n}')
+    return n
+
+
 def _add_sim(sub):
     p = sub.add_parser('sim', help='run a scenario in the deterministic in-process simulator',
                        description='Run a scenario (learning, then path shaping) in-process '
@@ -38,7 +49,7 @@ def _add_sim(sub):
                    help='quadrature points per side (overrides quadrature.resolution)')
     p.add_argument('--no-figures', action='store_true', help='skip the PNG figures')
     p.add_argument('--quiet', action='store_true', help='no progress bar')
-    p.add_argument('--lp-threads', type=int, default=min(2, os.cpu_count() or 1),
+    p.add_argument('--lp-threads', type=_at_least_one, default=min(2, os.cpu_count() or 1),
                    help="solve up to N of a step's independent speed LPs at once (the "
                         'results do not depend on it; default: %(default)s)')
     p.set_defaults(func=_run_sim)
@@ -56,10 +67,6 @@ def _run_sim(args):
     if args.resolution is not None:
         overrides['quadrature.resolution'] = args.resolution
     scenario = load_scenario(args.scenario, overrides=overrides)
-    if args.lp_threads < 1:
-        print(f'infopath sim: --lp-threads must be >= 1 (got {args.lp_threads})',
-              file=sys.stderr)
-        return 2
     summary = run(scenario, args.out, quiet=args.quiet, figures=not args.no_figures,
                   lp_threads=args.lp_threads)
     fm = summary['final_metrics']

@@ -91,3 +91,16 @@ def test_usage_errors_exit_2(capsys):
         main(['--help'])
     assert info.value.code == 0
     assert 'sim' in capsys.readouterr().out
+
+
+@pytest.mark.parametrize('value, why', [('0', 'must be >= 1, got 0'),
+                                        ('-3', 'must be >= 1, got -3'),
+                                        ('two', "must be an integer >= 1, got 'two'")])
+def test_lp_threads_below_one_is_a_usage_error_naming_the_option(tmp_path, capsys, value, why):
+    """``--lp-threads``: argparse refuses it (exit 2) before the scenario is read or run."""
+    with pytest.raises(SystemExit) as info:
+        main(['sim', os.path.join(CONFIG, 'ch2_single_ipc.yaml'), '--out',
+              str(tmp_path / 'o'), '--quiet', '--lp-threads', value])
+    assert info.value.code == 2
+    assert f'argument --lp-threads: {why}' in capsys.readouterr().err
+    assert not (tmp_path / 'o').exists()
