@@ -57,18 +57,26 @@ import sys
 import tempfile
 import threading
 import time
+from typing import NamedTuple
 import uuid
 
 from . import params as gp
 from .dds_shm import clean_stale_segments
 
-#: Hook of each optional feature: ``'module:function'``, see the module docstring.
+
+class Hook(NamedTuple):
+    """An optional feature's hook: ``target`` ``'module:function'``, the ``option`` it serves."""
+
+    target: str
+    option: str
+
+
+#: Hook of each optional feature (see the module docstring).
 HOOKS = {
-    'record': 'infopath_ros.bag_ros:launch_record_hook',
-    'sitl': 'infopath_ros.sitl:launch_sitl_hook',
-    'view': 'infopath_ros.view:launch_view_hook',
+    'record': Hook('infopath_ros.bag_ros:launch_record_hook', '--record'),
+    'sitl': Hook('infopath_ros.sitl:launch_sitl_hook', '--backend sitl'),
+    'view': Hook('infopath_ros.view:launch_view_hook', '--view'),
 }
-_HOOK_OPTIONS = {'record': '--record', 'sitl': '--backend sitl', 'view': '--view'}
 
 DISCOVERY = {'localhost': 'LOCALHOST', 'subnet': 'SUBNET', 'off': 'OFF',
              'system_default': 'SYSTEM_DEFAULT'}
@@ -270,13 +278,12 @@ def select_groups(procs, only):
 
 
 def _hook(name, args, specs, run_dir):
-    target = HOOKS[name]
+    target, option = HOOKS[name]
     mod_name, _, fn_name = target.partition(':')
     try:
         fn = getattr(importlib.import_module(mod_name), fn_name)
     except (ImportError, AttributeError):
-        raise RuntimeError(f'{_HOOK_OPTIONS[name]} is not yet available (no {target})') \
-            from None
+        raise RuntimeError(f'{option} is not yet available (no {target})') from None
     return list(fn(args, specs, run_dir))
 
 

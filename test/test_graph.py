@@ -486,10 +486,12 @@ def test_ctrl_c_stops_every_node(tmp_path):
 def test_record_and_sitl_fail_clearly_until_their_hooks_exist(tmp_path, monkeypatch):
     from infopath_ros import launch as ln
 
-    monkeypatch.setitem(ln.HOOKS, 'record', 'infopath_ros.no_such_module:hook')
+    monkeypatch.setitem(ln.HOOKS, 'record', ln.HOOKS['record']._replace(
+        target='infopath_ros.no_such_module:hook'))
     with pytest.raises(RuntimeError, match='--record is not yet available'):
         ln._hook('record', None, [], str(tmp_path))
-    monkeypatch.setitem(ln.HOOKS, 'sitl', 'infopath_ros.launch:no_such_function')
+    monkeypatch.setitem(ln.HOOKS, 'sitl', ln.HOOKS['sitl']._replace(
+        target='infopath_ros.launch:no_such_function'))
     with pytest.raises(RuntimeError, match='--backend sitl is not yet available'):
         ln._hook('sitl', None, [], str(tmp_path))
 
