@@ -24,7 +24,12 @@ infopath_ros.nodes.<exe>_node --ros-args --params-file F -r __ns:=/NS -r __node:
 * Every child's output lines are prefixed with its node name (``[robot1/adaptation]``)
   and copied to ``RUN_DIR/logs/<node>.log``.
 * ``ROS_AUTOMATIC_DISCOVERY_RANGE`` is set to ``LOCALHOST`` unless
-  ``--discovery-range`` says otherwise; ``ROS_DOMAIN_ID`` is inherited.
+  ``--discovery-range`` says otherwise; ``ROS_DOMAIN_ID`` is inherited. DDS is not
+  authenticated (docs/security.md), so before anything starts the launcher refuses
+  (exit 1) ``--discovery-range subnet`` / ``system_default`` on a computer with a public
+  IPv4 address and a public ``ROS_STATIC_PEERS`` peer, unless ``--allow-public-network``,
+  and warns about a ``--view-host`` that is not loopback (:mod:`infopath_ros.netcheck`
+  says why each is a refusal or a warning).
 * ``--sim-time RATE``: a ``clock`` node publishes ``/clock`` at RATE times real time
   after a start barrier, and the nodes that read the clock run with ``use_sim_time``.
   Without it the nodes use the system clock and step 0 is ``--startup-s`` seconds after
@@ -60,6 +65,7 @@ import time
 from typing import NamedTuple
 import uuid
 
+from . import netcheck
 from . import params as gp
 from .dds_shm import clean_stale_segments
 
@@ -132,6 +138,11 @@ def add_arguments(parser):
                         help='drive the graph on simulated time at RATE x real time')
     parser.add_argument('--discovery-range', choices=sorted(DISCOVERY), default='localhost',
                         help='ROS_AUTOMATIC_DISCOVERY_RANGE of the nodes (default localhost)')
+    parser.add_argument('--allow-public-network', action='store_true',
+                        help='run even though DDS would reach a public address (subnet or '
+                             'system_default discovery on a computer with one, or such a '
+                             'ROS_STATIC_PEERS peer): DDS is not authenticated, see '
+                             'docs/security.md')
     parser.add_argument('--out', default=None, metavar='DIR',
                         help='run directory: params, logs, summary.json (default: a '
                              'temporary directory)')
@@ -277,6 +288,20 @@ def select_groups(procs, only):
     return chosen
 
 
+def network_findings(args, *, environ=None):
+    """
+    Return ``(refusals, warnings)`` of :func:`infopath_ros.netcheck.launch_findings`.
+
+    For ``args`` (``--discovery-range``, ``--view``, ``--view-host``) and the
+    ``ROS_STATIC_PEERS`` of ``environ`` (default ``os.environ``), which the nodes inherit.
+    """
+    env = os.environ if environ is None else environ
+    return netcheck.launch_findings(
+        discovery_range=args.discovery_range,
+        peers=netcheck.static_peers(env.get('ROS_STATIC_PEERS')),
+        view_host=args.view_host if args.view is not None else None)
+
+
 def _hook(name, args, specs, run_dir):
     target, option = HOOKS[name]
     mod_name, _, fn_name = target.partition(':')
@@ -294,6 +319,13 @@ def run(args):
     # SIGUSR1 prints every thread's stack: a launcher that does not stop can be asked
     # where it is (the multi-host test does so before it kills one).
     faulthandler.register(signal.SIGUSR1)
+    refusals, warnings = network_findings(args)
+    if refusals and not args.allow_public_network:
+        for text in refusals:
+            print(f'infopath launch: {text}; or --allow-public-network', file=sys.stderr)
+        return 1
+    for text in refusals + warnings:
+        print(f'infopath launch: warning: {text}', file=sys.stderr)
     run_dir = args.out or tempfile.mkdtemp(prefix='infopath_launch_')
     os.makedirs(run_dir, exist_ok=True)
     try:
