@@ -48,9 +48,10 @@ infopath_ros.nodes.<exe>_node --ros-args --params-file F -r __ns:=/NS -r __node:
   time the same ``--epoch`` (the Unix time of step 0). A launcher without the team group
   ends on Ctrl-C, ``--timeout`` or when a node of its groups ends.
 * ``--record DIR``, ``--backend sitl`` and ``--view [PORT]`` are provided by other modules
-  through hooks (:data:`HOOKS`): ``module:function`` called as ``hook(args, specs,
-  run_dir)``, returning a list of :class:`Process` to start with the graph (and stop with
-  it). Until such a module exists the option fails with "not yet available" (exit 1).
+  through hooks (:data:`HOOKS`: a :class:`Hook`, the target ``module:function`` and the
+  option, per feature): the target is called as ``hook(args, specs, run_dir)`` and returns
+  a list of :class:`Process` to start with the graph (and stop with it). Until such a
+  module exists the option fails with "not yet available" (exit 1).
 """
 
 from dataclasses import dataclass, field
