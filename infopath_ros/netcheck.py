@@ -245,7 +245,7 @@ def launch_findings(*, discovery_range, peers=(), view_host=None, addresses=None
                 if addr is None:
                     continue
                 kind = address_class(addr)
-            if kind in ('public', 'any'):
+            if kind == 'public':
                 shown = peer if addr == peer else f'{peer} ({addr})'
                 refusals.append(f'ROS_STATIC_PEERS: peer {shown} is a public address. '
                                 f'{advice}')
