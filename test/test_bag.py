@@ -27,7 +27,7 @@ import subprocess
 import sys
 
 from geometry_msgs.msg import PoseStamped
-from infopath_ros.bag import mcap_io as bag
+from infopath_ros.bag.mcap_io import mcap_io as bag
 from infopath_ros.core.errors import InfopathError
 from mcap.reader import make_reader
 from nav_msgs.msg import Odometry

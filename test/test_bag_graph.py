@@ -31,7 +31,7 @@ import subprocess
 import sys
 import time
 
-from infopath_ros.bag import mcap_io as bag, report
+from infopath_ros.bag.mcap_io import mcap_io as bag, report
 from infopath_ros.bag.ros_io import launch_record_hook
 import numpy as np
 import pytest

@@ -29,7 +29,7 @@ from pathlib import Path
 import subprocess
 import sys
 
-from infopath_ros.bag import report
+from infopath_ros.bag.mcap_io import report
 from infopath_ros.core.engine import Team
 from infopath_ros.core.scenario import load_scenario
 from infopath_ros.sim.runner import run as run_sim
