@@ -559,7 +559,7 @@ def test_respawn_restarts_up_to_n_times_then_fails_the_run(tmp_path, capsys):
     # One log file per process, the restarts appended to it.
     assert (tmp_path / 'logs' / 'dying.log').read_text().count('up') == 3
     # A node that found the run unrecoverable is never restarted.
-    from infopath_ros.graph.build import EXIT_UNRECOVERABLE
+    from infopath_ros.core.errors import EXIT_UNRECOVERABLE
 
     starts.unlink()
     code = f'import sys; open(sys.argv[1], "a").write("x"); sys.exit({EXIT_UNRECOVERABLE})'

@@ -1333,7 +1333,7 @@ def test_an_agent_restarted_with_its_follower_stops_the_run_unrecoverably(h):
     The follower restarted from its checkpoint and would fly steps again that the lost
     agent granted. The agent says so and ends with EXIT_UNRECOVERABLE (never restarted).
     """
-    from infopath_ros.graph.build import EXIT_UNRECOVERABLE
+    from infopath_ros.core.errors import EXIT_UNRECOVERABLE
 
     nodes = _agents(h)
     grants = h.sub(PointCloud2, 'robot1/grant')

@@ -12,7 +12,10 @@
 # See the License for the specific language governing permissions and
 # limitations under the License.
 
-"""Exceptions raised by the core."""
+"""Exceptions raised by the core, and the exit status of a process that cannot go on."""
+
+#: Exit code of a node that found the run unrecoverable: the launcher never restarts it.
+EXIT_UNRECOVERABLE = 3
 
 
 class InfopathError(Exception):

@@ -44,8 +44,6 @@ CHECKPOINTED = ('follower', 'path_controller', 'adaptation', 'persistent', 'coll
                 'environment')
 #: The collision arbitration modes (:class:`GraphOptions`).
 ARBITERS = ('central', 'distributed')
-#: Exit code of a node that found the run unrecoverable: the launcher never restarts it.
-EXIT_UNRECOVERABLE = 3
 TEAM_EXECUTABLES = ('environment', 'mocap', 'collision_arbiter', 'mission', 'markers',
                     'clock')
 

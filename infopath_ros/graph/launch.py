@@ -54,7 +54,6 @@ infopath_ros.nodes.<exe>_node --ros-args --params-file F -r __ns:=/NS -r __node:
   module exists the option fails with "not yet available" (exit 1).
 """
 
-from dataclasses import dataclass, field
 import importlib
 import os
 import signal
@@ -67,6 +66,9 @@ from typing import NamedTuple
 import uuid
 
 from . import build as gp
+from .process import node_argv, Process
+from .sitl import tracking_settings
+from ..core.errors import EXIT_UNRECOVERABLE
 from ..ros import netcheck
 from ..ros.dds_shm import clean_stale_segments
 
@@ -87,29 +89,6 @@ HOOKS = {
 
 DISCOVERY = {'localhost': 'LOCALHOST', 'subnet': 'SUBNET', 'off': 'OFF',
              'system_default': 'SYSTEM_DEFAULT'}
-
-
-@dataclass
-class Process:
-    """
-    A child process of a run.
-
-    Attributes
-    ----------
-    name : str
-        Prefix of its log lines.
-    argv : list of str
-    env : dict, optional
-        Extra environment variables.
-    ends_run : bool
-        Its clean exit (code 0) ends the run.
-
-    """
-
-    name: str
-    argv: list
-    env: dict = field(default_factory=dict)
-    ends_run: bool = False
 
 
 def add_arguments(parser):
@@ -233,19 +212,8 @@ def scenario_and_specs(args, run_dir):
         mocap_latency_s=args.mocap_latency, markers=not args.no_markers,
         arbiter=args.arbiter)
     if args.backend == 'sitl':
-        from .sitl import tracking_settings
         opts.smooth_steps, opts.tracking_margin = tracking_settings(sc, args)
     return sc, gp.build_graph(sc, opts)
-
-
-def node_argv(spec, params_file):
-    """Return the command line of one node process."""
-    module = f'infopath_ros.nodes.{spec.executable}_node'
-    argv = [sys.executable, '-m', module, '--ros-args', '--params-file', params_file,
-            '-r', f'__node:={spec.name}']
-    if spec.namespace:
-        argv += ['-r', f'__ns:=/{spec.namespace}']
-    return argv
 
 
 def group_processes(specs, files):
@@ -429,7 +397,7 @@ def supervise(procs, *, log_dir, timeout_s=0.0, out=None, grace_s=5.0, respawn=0
     ``timeout_s`` of wall time (exit 1). With ``respawn = N > 0`` a process that dies is
     started again after ``respawn_delay_s`` (its log goes on in the same file), up to N
     times; its N + 1-th death ends the run as above, and so does an exit with
-    ``params.EXIT_UNRECOVERABLE`` (a node that found the run cannot go on). Stopping:
+    ``core.errors.EXIT_UNRECOVERABLE`` (a node that found the run cannot go on). Stopping:
     SIGINT to every child, ``grace_s`` to exit, SIGTERM, 2 s more, SIGKILL.
     """
     out = out or sys.stdout
@@ -457,7 +425,7 @@ def supervise(procs, *, log_dir, timeout_s=0.0, out=None, grace_s=5.0, respawn=0
                     continue
                 if ch.p.ends_run and rc == 0:
                     reason['end'] = ch.p.name
-                elif ch.restarts < respawn and rc != gp.EXIT_UNRECOVERABLE:
+                elif ch.restarts < respawn and rc != EXIT_UNRECOVERABLE:
                     print(f'infopath launch: node {ch.p.name} died (exit code {rc}); '
                           f'restarting it in {respawn_delay_s:g} s ({ch.restarts + 1} of '
                           f'{respawn})', file=sys.stderr)

@@ -53,8 +53,18 @@ beyond (PX4 folds every ``i > 9`` onto 14549, which one listener per vehicle can
 share). Each vehicle starts on the ground under its robot's start waypoint.
 """
 
+import math
 import os
 import sys
+
+import numpy as np
+import yaml
+
+from . import build as gp
+from .process import node_argv, Process
+from ..core.collision.zones import check_starts, compute_collision_zones
+from ..core.paths import trailing_mean_offset_bound
+from ..core.scenario import load_scenario
 
 __all__ = ['bridge_port', 'launch_sitl_hook', 'sitl_settings', 'tracking_settings']
 
@@ -133,12 +143,6 @@ def tracking_settings(scenario, args):
         A bad SITL option (:func:`sitl_settings`).
 
     """
-    import math
-
-    import numpy as np
-
-    from ..core.paths import trailing_mean_offset_bound
-
     cfg = sitl_settings(args)
     rate = cfg['rate']
     pers = getattr(scenario, 'persistent', None)
@@ -161,10 +165,6 @@ def tracking_settings(scenario, args):
 
 def _check_widened_starts(scenario, radii, rate, steps):
     """Refuse a flight whose widened safety disks overlap, or share a zone, at the starts."""
-    import numpy as np
-
-    from ..core.collision.zones import check_starts, compute_collision_zones
-
     starts = []
     for path, k in zip(scenario.paths, scenario.starts):
         seg = np.hypot(*np.diff(np.asarray(path, dtype=float), axis=0).T)
@@ -181,11 +181,6 @@ def _check_widened_starts(scenario, radii, rate, steps):
 
 def _team_specs(args, specs):
     """Return the kinematic graph's environment and mocap specs (same scenario, epoch)."""
-    import yaml
-
-    from . import build as gp
-    from ..core.scenario import load_scenario
-
     overrides = {}
     for item in args.set:
         key, _, value = item.partition('=')
@@ -229,9 +224,6 @@ def launch_sitl_hook(args, specs, run_dir):
         or a graph without followers on the ``mavlink`` backend.
 
     """
-    from . import build as gp
-    from .launch import node_argv, Process
-
     if args.fast:
         raise RuntimeError('--backend sitl runs the vehicles in real time: drop --fast')
     try:

@@ -49,6 +49,7 @@ from infopath_ros.bag.mcap_io import BagReader, message_definition
 # _adapt_request: the recorder's QoS rule, used here too rather than written twice.
 from infopath_ros.bag.ros_io import _adapt_request, Recorder
 from infopath_ros.core.errors import InfopathError
+from infopath_ros.graph.process import Process
 
 _LOG = logging.getLogger(__name__)
 
@@ -820,8 +821,6 @@ def launch_view_hook(args, specs, run_dir):
     The view is ``python -m infopath_ros.graph.view --port PORT --host HOST --time sim|system``:
     simulated time exactly when the launch has ``--sim-time``.
     """
-    from infopath_ros.graph.launch import Process
-
     argv = [sys.executable, '-m', 'infopath_ros.graph.view', '--port', str(args.view),
             '--host', args.view_host,
             '--time', 'sim' if args.sim_time is not None else 'system']

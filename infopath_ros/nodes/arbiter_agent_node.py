@@ -59,7 +59,7 @@ new agent decides afresh by message, unlike the lost ones: its past would change
 the other robots' fixed pasts. The agent tells this case by the other robots'
 ``progress`` (read while it settles; the lock step keeps the team within
 ``REPLAY_LAG`` steps): its robot more than that behind, it logs FATAL and exits with
-``params.EXIT_UNRECOVERABLE``, which the launcher never restarts (and the launcher
+``core.errors.EXIT_UNRECOVERABLE``, which the launcher never restarts (and the launcher
 refuses ``--respawn`` with ``--compose`` in this mode).
 """
 
@@ -71,8 +71,7 @@ from .common import floats, InfopathNode, OK, Param, positive_speeds, run_node, 
 from ..core.collision.distributed_arbiter import (DISTRIBUTED_POLICIES, LockStepAgent,
                                                   MESSAGE_COLUMNS, MESSAGE_KINDS,
                                                   messages_from_array, messages_to_array)
-from ..core.errors import ConfigError
-from ..graph.build import EXIT_UNRECOVERABLE
+from ..core.errors import ConfigError, EXIT_UNRECOVERABLE
 from ..ros import conversions as cv
 from ..ros.qos import LATCHED, PROTOCOL, STATE
 
