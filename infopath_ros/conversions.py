@@ -115,7 +115,7 @@ def _finite(a, field):
     if bad.any():
         idx = np.argwhere(bad)[0]
         where = ''.join(f'[{int(i)}]' for i in idx) if a.ndim else ''
-        raise ValueError(f'{field}{where}: must be finite, got {a[tuple(idx)]!r}')
+        raise ValueError(f'{field}{where}: must be finite, got {float(a[tuple(idx)])!r}')
     return a
 
 
@@ -504,6 +504,26 @@ def _cloud_table(columns):
     return names, (np.column_stack(cols) if n else np.zeros((0, len(names))))
 
 
+#: ``sensor_msgs/PointField.FLOAT64``: the one datatype the readers accept.
+_FLOAT64 = 8
+
+
+def _cloud_layout(names):
+    """
+    Return the fields ``[(name, offset, datatype, count)]`` and ``point_step`` of a cloud.
+
+    The layout both writers (:func:`cloud_to_msg`, :meth:`PointCloud2Codec.encode`)
+    give a cloud of float64 columns: field ``j`` at byte ``8 j``, little endian, no
+    padding, so a point is one row of the ``(n, k)`` table.
+    """
+    return [(k, 8 * j, _FLOAT64, 1) for j, k in enumerate(names)], 8 * len(names)
+
+
+def _cloud_data(table):
+    """Return the ``data`` bytes of an ``(n, k)`` float table in :func:`_cloud_layout`."""
+    return np.ascontiguousarray(table, dtype='<f8').tobytes()
+
+
 def cloud_to_msg(columns, *, stamp, frame_id=FRAME):
     """
     Build a ``sensor_msgs/PointCloud2`` with one ``float64`` field per column.
@@ -518,77 +538,110 @@ def cloud_to_msg(columns, *, stamp, frame_id=FRAME):
 
     """
     names, table = _cloud_table(columns)
+    layout, step = _cloud_layout(names)
     n = len(table)
     msg = PointCloud2()
     msg.header.stamp = stamp
     msg.header.frame_id = frame_id
     msg.height, msg.width = 1, n
-    msg.fields = [PointField(name=k, offset=8 * j, datatype=PointField.FLOAT64, count=1)
-                  for j, k in enumerate(names)]
+    msg.fields = [PointField(name=k, offset=o, datatype=d, count=c) for k, o, d, c in layout]
     msg.is_bigendian = False
-    msg.point_step = 8 * len(names)
-    msg.row_step = msg.point_step * n
+    msg.point_step = step
+    msg.row_step = step * n
     msg.is_dense = True
-    msg.data = np.ascontiguousarray(table, dtype='<f8').tobytes()
+    msg.data = _cloud_data(table)
     return msg
 
 
-def cloud_from_msg(msg, *, fields, n=None, frame_id=FRAME, field='cloud'):
+# Structured dtypes of the clouds read, by (names, offsets, point_step): a reader of the
+# lock step reads the same few layouts a hundred times a step.
+_CLOUD_DTYPES = {}
+
+
+def _cloud_dtype(names, offsets, step):
+    key = (names, offsets, step)
+    dt = _CLOUD_DTYPES.get(key)
+    if dt is None:
+        if len(_CLOUD_DTYPES) > 1024:            # foreign layouts: do not grow for ever
+            _CLOUD_DTYPES.clear()
+        dt = _CLOUD_DTYPES[key] = np.dtype({'names': list(names), 'offsets': list(offsets),
+                                            'formats': ['<f8'] * len(names),
+                                            'itemsize': step})
+    return dt
+
+
+def cloud_from_msg(msg, *, fields=None, n=None, frame_id=FRAME, field='cloud'):
     """
-    Read named ``float64`` columns of a ``sensor_msgs/PointCloud2``.
+    Read named ``float64`` columns of a ``sensor_msgs/PointCloud2``: the package's reader.
+
+    Every cloud is read here: the nodes' inputs (rclpy messages, or the
+    :class:`CloudView` of :meth:`PointCloud2Codec.decode`) and the bag's messages of
+    ``infopath report`` (mcap_ros2's decoded objects). It reads only attributes, so it
+    needs no rclpy: ``header.frame_id`` (only if ``frame_id`` is given), ``height``,
+    ``width``, ``fields`` (``name``, ``offset``, ``datatype``, ``count``),
+    ``is_bigendian``, ``point_step``, ``row_step`` and ``data`` (bytes-like). The columns
+    are read in one ``np.frombuffer`` with a structured dtype of the fields' offsets and
+    ``point_step`` as item size, so any offset (aligned or not) and any padding between
+    fields read alike.
 
     Parameters
     ----------
-    fields : sequence of str
-        Columns to return (others are ignored).
+    fields : sequence of str, optional
+        Columns to return (others are ignored); every field of the cloud if None.
     n : int, optional
         Required number of points.
     frame_id : str or None
+        Required ``header.frame_id``; None: not checked.
     field : str
         Topic name used in error messages.
 
     Returns
     -------
     dict of str -> (n,) ndarray
+        float64 copies, in the order of ``fields``.
 
     Raises
     ------
     ValueError
-        A column is missing or not ``float64``, the layout is inconsistent, the size is
-        wrong, or a value is not finite.
+        A column is missing or not one little-endian ``float64`` inside the point, the
+        cloud is big-endian, ``point_step``, ``row_step`` or the data length do not fit
+        ``width`` and ``height``, the size is wrong, or a value is not finite (NaN/inf:
+        the message names the column and the point).
 
     """
-    _frame(msg.header, frame_id, field)
+    if frame_id is not None:
+        _frame(msg.header, frame_id, field)
     if msg.is_bigendian:
         raise ValueError(f'{field}.is_bigendian: big-endian clouds are not supported')
-    count = int(msg.width) * int(msg.height)
+    width, height = int(msg.width), int(msg.height)
+    step, row_step = int(msg.point_step), int(msg.row_step)
+    count = width * height
     if n is not None and count != n:
         raise ValueError(f'{field}: expected {n} points, got {count}')
-    if msg.row_step != msg.point_step * msg.width or len(msg.data) != msg.row_step * msg.height:
-        raise ValueError(f'{field}.data: {len(msg.data)} bytes do not match point_step '
-                         f'{msg.point_step} x {msg.width} x {msg.height}')
+    if step < 1:
+        raise ValueError(f'{field}.point_step: must be >= 1 byte, got {step}')
+    data = msg.data if isinstance(msg.data, (bytes, bytearray)) else bytes(msg.data)
+    if row_step != step * width or len(data) != row_step * height:
+        raise ValueError(f'{field}.data: {len(data)} bytes do not match point_step '
+                         f'{step} x {width} x {height} (row_step {row_step})')
     by_name = {f.name: f for f in msg.fields}
-    step = int(msg.point_step)
-    data = msg.data if isinstance(msg.data, bytes) else bytes(msg.data)
-    table = None
-    if step % 8 == 0 and count:
-        # The clouds of this package: float64 columns at multiples of 8, read in one view.
-        table = np.frombuffer(data, dtype='<f8').reshape(count, step // 8)
-    raw = None
-    out = {}
-    for name in fields:
+    names = tuple(by_name) if fields is None else tuple(dict.fromkeys(fields))
+    offsets = []
+    for name in names:
         f = by_name.get(name)
         if f is None:
             raise ValueError(f'{field}.fields: no field {name!r} (has {sorted(by_name)})')
-        if f.datatype != PointField.FLOAT64 or f.count != 1 or f.offset + 8 > step:
-            raise ValueError(f'{field}.fields[{name}]: expected one float64 inside the point')
-        if table is not None and f.offset % 8 == 0:
-            col = table[:, f.offset // 8].copy()
-        else:
-            if raw is None:
-                raw = np.frombuffer(data, dtype=np.uint8).reshape(count, step) \
-                    if count else np.zeros((0, step), dtype=np.uint8)
-            col = raw[:, f.offset:f.offset + 8].copy().view('<f8').ravel()
+        off = int(f.offset)
+        if int(f.datatype) != _FLOAT64 or int(f.count) != 1 or off < 0 or off + 8 > step:
+            raise ValueError(f'{field}.fields[{name}]: expected one float64 inside the point '
+                             f'(datatype {_FLOAT64}, count 1, offset + 8 <= point_step '
+                             f'{step}), got datatype {f.datatype}, count {f.count}, '
+                             f'offset {f.offset}')
+        offsets.append(off)
+    table = np.frombuffer(data, dtype=_cloud_dtype(names, tuple(offsets), step), count=count)
+    out = {}
+    for name in names:
+        col = np.array(table[name], dtype=np.float64)
         if not np.isfinite(col).all():
             _finite(col, f'{field}.{name}')
         out[name] = col
@@ -768,17 +821,18 @@ class PointCloud2Codec:
             frame = frame_id.encode('utf-8') + b'\0'
             head = self._u32.pack(len(frame)) + frame
             head += b'\0' * ((-(12 + len(head))) % 4)
-            block = self._u32.pack(len(names))
-            for j, name in enumerate(names):
+            layout, step = _cloud_layout(names)
+            block = self._u32.pack(len(layout))
+            for name, offset, datatype, count in layout:
                 s = name.encode('utf-8') + b'\0'
                 block += self._u32.pack(len(s)) + s + b'\0' * ((-len(s)) % 4)
-                block += self._field_tail.pack(8 * j, PointField.FLOAT64) + b'\0' * 3
-                block += self._u32.pack(1)
-            prefix = (head, block + b'\0' * 4, 8 * len(names))
+                block += self._field_tail.pack(offset, datatype) + b'\0' * 3
+                block += self._u32.pack(count)
+            prefix = (head, block + b'\0' * 4, step)
             self._prefix[key] = prefix
         head, block, step = prefix
         n = len(table)
-        data = np.ascontiguousarray(table, dtype='<f8').tobytes()
+        data = _cloud_data(table)
         return b''.join((b'\x00\x01\x00\x00', self._stamp.pack(sec, nanosec), head,
                          self._u32x2.pack(1, n), block,
                          self._u32x3.pack(step, step * n, len(data)), data, b'\x01'))

@@ -15,6 +15,8 @@
 """Messages <-> numpy: round trips, and every bad field refused with its name."""
 
 import math
+import struct
+from types import SimpleNamespace
 
 from builtin_interfaces.msg import Time
 from infopath_ros import conversions as cv
@@ -125,8 +127,6 @@ def test_multiarray_round_trip_and_layout_checks():
 
 
 def test_cloud_round_trip_against_struct_packing():
-    import struct
-
     rng = np.random.default_rng(4)
     cols = {'x': rng.normal(size=5), 'y': rng.normal(size=5), 'a_hat': rng.uniform(size=5)}
     msg = cv.cloud_to_msg(cols, stamp=STAMP)
@@ -162,6 +162,106 @@ def test_cloud_refuses_nan_sizes_and_layouts():
         cv.cloud_from_msg(f32, fields=('phi',))
     with pytest.raises(ValueError, match=r'cloud\.phi\[0\]: must be finite'):
         cv.cloud_to_msg({'phi': [math.inf]}, stamp=STAMP)
+
+
+def _odd_cloud(rng, width=4, height=3):
+    """Return a cloud this package never writes: unaligned float64s, a uint8, padding, 2-D."""
+    step = 29                                   # i u1 @0, a f8 @1, b f8 @13, c f8 @21
+    fields = [SimpleNamespace(name='i', offset=0, datatype=PointField.UINT8, count=1),
+              SimpleNamespace(name='a', offset=1, datatype=PointField.FLOAT64, count=1),
+              SimpleNamespace(name='b', offset=13, datatype=PointField.FLOAT64, count=1),
+              SimpleNamespace(name='c', offset=21, datatype=PointField.FLOAT64, count=1)]
+    data = bytearray(rng.integers(0, 256, size=step * width * height, dtype=np.uint8))
+    for p in range(width * height):
+        for f in fields[1:]:
+            value = rng.normal() * 10.0 ** int(rng.integers(-300, 300))
+            struct.pack_into('<d', data, p * step + f.offset, value)
+    return SimpleNamespace(header=SimpleNamespace(frame_id='map'), height=height,
+                           width=width, fields=fields, is_bigendian=False, point_step=step,
+                           row_step=step * width, data=bytes(data), is_dense=True)
+
+
+def test_cloud_reader_is_the_per_point_unpacking():
+    rng = np.random.default_rng(8)
+    for width, height in ((4, 3), (1, 1), (0, 2), (17, 1)):
+        msg = _odd_cloud(rng, width, height)
+        got = cv.cloud_from_msg(msg, fields=('c', 'a', 'b'), n=width * height)
+        assert list(got) == ['c', 'a', 'b']
+        # Reference: struct.unpack of each point's bytes at each field's offset.
+        for f in msg.fields[1:]:
+            want = [struct.unpack_from('<d', msg.data, p * msg.point_step + f.offset)[0]
+                    for p in range(width * height)]
+            assert got[f.name].dtype == np.float64 and got[f.name].flags.writeable
+            np.testing.assert_array_equal(got[f.name], want)
+    # Any object with the attributes reads (no rclpy message needed); data as a list too.
+    msg.data = list(msg.data)
+    assert cv.cloud_from_msg(msg, fields=('b',), frame_id=None)['b'].shape == (17,)
+
+
+def test_cloud_round_trips_every_column_in_order():
+    rng = np.random.default_rng(9)
+    cols = {'x': rng.normal(size=7), 'y': rng.normal(size=7), 'Z': rng.uniform(size=7) * 1e300,
+            'tiny': np.full(7, 5e-324)}
+    for msg in (cv.cloud_to_msg(cols, stamp=STAMP),
+                cv.cloud_codec().decode(cv.cloud_to_bytes(cols, stamp=STAMP))):
+        out = cv.cloud_from_msg(msg)                # fields=None: every field
+        assert list(out) == list(cols)
+        for k in cols:
+            np.testing.assert_array_equal(out[k], cols[k])
+    empty = cv.cloud_from_msg(cv.cloud_to_msg({'x': [], 'y': []}, stamp=STAMP), n=0)
+    assert {k: v.shape for k, v in empty.items()} == {'x': (0,), 'y': (0,)}
+
+
+def test_cloud_reader_names_the_bad_layout():
+    rng = np.random.default_rng(10)
+    msg = _odd_cloud(rng)
+    msg.row_step = 28 * 4
+    with pytest.raises(ValueError, match=r'zones\.data: 348 bytes do not match point_step 29 '
+                                         r'x 4 x 3 \(row_step 112\)'):
+        cv.cloud_from_msg(msg, fields=('a',), field='zones')
+    msg = _odd_cloud(rng)
+    msg.point_step, msg.row_step = 24, 96                 # c (offset 21) sticks out
+    msg.data = msg.data[:96 * 3]
+    with pytest.raises(ValueError, match=r'zones\.fields\[c\]: expected one float64 inside '
+                                         r'the point .*point_step 24.*offset 21'):
+        cv.cloud_from_msg(msg, fields=('a', 'c'), field='zones')
+    assert cv.cloud_from_msg(msg, fields=('a', 'b'))['a'].shape == (12,)
+    msg.point_step = msg.row_step = 0
+    msg.data = b''
+    with pytest.raises(ValueError, match=r'cloud\.point_step: must be >= 1 byte, got 0'):
+        cv.cloud_from_msg(msg, fields=('a',))
+    msg = _odd_cloud(rng)
+    msg.data = msg.data[:-1]
+    with pytest.raises(ValueError, match='347 bytes do not match point_step 29 x 4 x 3'):
+        cv.cloud_from_msg(msg, fields=('a',))
+    msg = _odd_cloud(rng)
+    with pytest.raises(ValueError, match=r"cloud\.fields: no field 'phi' \(has \['a', 'b', "
+                                         r"'c', 'i'\]\)"):
+        cv.cloud_from_msg(msg, fields=('a', 'phi'))
+    with pytest.raises(ValueError, match=r'fields\[i\]: expected one float64.*got datatype 2'):
+        cv.cloud_from_msg(msg)                            # every field: i is a uint8
+    msg.fields[2].count = 2
+    with pytest.raises(ValueError, match=r'fields\[b\]: .*count 2'):
+        cv.cloud_from_msg(msg, fields=('b',))
+    msg = _odd_cloud(rng)
+    msg.is_bigendian = True
+    with pytest.raises(ValueError, match=r'cloud\.is_bigendian'):
+        cv.cloud_from_msg(msg, fields=('a',))
+    msg.is_bigendian, msg.header.frame_id = False, 'odom'
+    with pytest.raises(ValueError, match=r"cloud\.header\.frame_id: expected 'map', got 'odom'"):
+        cv.cloud_from_msg(msg, fields=('a',))
+
+
+@pytest.mark.parametrize('bad', [math.nan, math.inf, -math.inf])
+def test_cloud_reader_refuses_non_finite_values_naming_the_point(bad):
+    msg = _odd_cloud(np.random.default_rng(11))
+    data = bytearray(msg.data)
+    struct.pack_into('<d', data, 7 * msg.point_step + 13, bad)       # b of point 7
+    msg.data = bytes(data)
+    with pytest.raises(ValueError, match=rf'robot2/estimate\.b\[7\]: must be finite, got '
+                                         rf'{bad!r}'):
+        cv.cloud_from_msg(msg, fields=('a', 'b'), field='robot2/estimate')
+    assert np.isfinite(cv.cloud_from_msg(msg, fields=('a', 'c'))['a']).all()
 
 
 def test_waypoints_cloud_is_the_same_path():
