@@ -16,9 +16,11 @@
 ``infopath report BAG --out DIR``: thesis-style figures and a summary.json from a bag.
 
 Reads a bag of ``infopath launch ... --record`` (topic contract: docs/graph.md,
-"Topics") with
-:class:`infopath_ros.bag.BagReader` (no ROS installation needed) and draws, each only if its
-topics are in the bag (else the summary's ``skipped`` names the figure and why):
+"Topics") with :class:`infopath_ros.bag.BagReader` (mcap_ros2 decodes the messages from
+the bag's own schemas), reads its clouds with :func:`infopath_ros.conversions.cloud_from_msg`
+(the nodes' reader: a NaN/inf value or a bad layout is an error naming the topic) and
+draws with :mod:`infopath_ros.sim.figures`, each figure only if its topics are in the bag
+(else the summary's ``skipped`` names the figure and why):
 
 * ``paths.png``: every robot's closed path (``robot<r>/waypoints``) at up to six snapshot
   times spread evenly over the bag, with its mocap track (``robot<r>/mocap/pose``);
@@ -39,17 +41,22 @@ topics are in the bag (else the summary's ``skipped`` names the figure and why):
   ``margin_true`` (5.1); the sentinel 1e300 (no profile yet) is drawn as a gap;
 * ``accumulation.png``: mean and max of Z over the points of interest (6.1);
 * ``stops.png``: robots held per step (``robot<r>/grant`` with ``flight_s`` < dt: stopped or
-  held by the collision arbiter) and zone occupancy: robots whose mocap position lies in the
-  convex hull of a zone's points (``zones``, newest message), per zone and step.
+  held by the collision arbiter), the most robots inside one collision zone per step
+  (:func:`zone_occupancy`: the arbiter's zones and its positions; the arbiter keeps it
+  at most 1) and, with mocap poses, the closest approach between two robots (what the
+  mission node compares with the safety distance).
 
-Time axes are seconds of header stamp (the lock-step time ``t_k``) for stamped messages and
-seconds of log time since the bag's first message for the others (``margins``,
-``margin_true``). matplotlib is imported only when drawing (Agg backend).
+Every time axis is mission time: the lock-step time ``t_k`` of the header stamps.
+``margins`` and ``margin_true`` have no header: they are placed at the step of the speed
+profiles they were computed from (:func:`margin_times`).
+matplotlib is imported only when drawing (Agg backend).
 """
 
 import json
 import os
 
+from infopath_ros import conversions as cv
+from infopath_ros.core.reshaping_zones import arc_positions
 import numpy as np
 
 #: Margin values at or above this are the "no margin yet" sentinel (1e300), not numbers.
@@ -58,35 +65,12 @@ _SENTINEL = 1e299
 _SNAPSHOTS = 6
 #: Relative rises of V up to this count as non-increasing (round-off of sums of ~1e5 terms).
 V_RISE_TOL = 1e-9
-
-_DTYPES = {1: 'i1', 2: 'u1', 3: 'i2', 4: 'u2', 5: 'i4', 6: 'u4', 7: 'f4', 8: 'f8'}
-
-
-def cloud_array(msg):
-    """
-    Return a decoded sensor_msgs/PointCloud2 as ``{field: (n,) float array}``.
-
-    Raises
-    ------
-    ValueError
-        On a field datatype outside sensor_msgs/PointField's 1..8 or data shorter than
-        ``width * height * point_step``.
-    """
-    n = int(msg.width) * int(msg.height)
-    step = int(msg.point_step)
-    data = bytes(msg.data)
-    if len(data) < n * step:
-        raise ValueError(f'PointCloud2 data: expected {n * step} bytes (got {len(data)})')
-    order = '>' if msg.is_bigendian else '<'
-    out = {}
-    for f in msg.fields:
-        if int(f.datatype) not in _DTYPES:
-            raise ValueError(f'PointField {f.name}: datatype {f.datatype} unknown')
-        dt = np.dtype(order + _DTYPES[int(f.datatype)])
-        raw = np.frombuffer(data, dtype=np.uint8)[:n * step].reshape(n, step)
-        col = raw[:, int(f.offset):int(f.offset) + dt.itemsize].copy()
-        out[f.name] = col.view(dt).reshape(n).astype(float)
-    return out
+#: Label of every time axis of the report.
+MISSION_TIME = 'mission time t_k [s] (header stamps)'
+#: A zone point further than this from a robot's path is not on it [m].
+_ON_PATH_M = 1e-6
+#: Slack of an interval's ends [m] (the arc lengths are rebuilt from the zone points).
+_EDGE_M = 1e-9
 
 
 def _stamp(msg):
@@ -100,24 +84,36 @@ def load_bag(path):
     Returns
     -------
     dict
-        ``topics`` ({name: {type, count}}), ``duration_s``, ``t0_ns`` and ``series``:
-        {topic: list of (t_s, value)} where value is a dict of arrays (clouds), an (3,)
-        position (poses), a float (Float64) or an array (Float64MultiArray).
+        ``topics`` ({name: {type, count}}), ``duration_s``, ``series``: {topic: list of
+        (t_s, value)} where value is a dict of arrays (clouds, read by
+        :func:`~infopath_ros.conversions.cloud_from_msg`), an (3,) position (poses), a
+        float (Float64) or an array (Float64MultiArray); ``t_s`` is the header stamp of a
+        stamped message and the log time since the bag's first message of the others
+        (``std_msgs``); and ``logged``: {topic: list of (stamp_s, log_s)} of the stamped
+        topics (the log time since the bag's first message).
+
+    Raises
+    ------
+    ValueError
+        A cloud that :func:`~infopath_ros.conversions.cloud_from_msg` refuses, naming the
+        topic.
+
     """
     from infopath_ros.bag import BagReader
 
     reader = BagReader(path)
     topics = {n: {'type': t.type, 'count': t.message_count} for n, t in reader.topics.items()}
-    series = {}
+    series, logged = {}, {}
     t0 = t1 = None
     wanted = [n for n in topics if n.rsplit('/', 1)[-1] in
               ('waypoints', 'estimate', 'accumulation', 'grant', 'zones', 'margins',
-               'margin_true', 'lyapunov', 'field_truth') or n.endswith('/mocap/pose')]
+               'margin_true', 'lyapunov', 'field_truth', 'progress', 'speed_profile')
+              or n.endswith('/mocap/pose')]
     for topic, typ, msg, lt in reader.decoded(wanted or None):
         t0 = lt if t0 is None else min(t0, lt)
         t1 = lt if t1 is None else max(t1, lt)
         if typ == 'sensor_msgs/msg/PointCloud2':
-            value, t = cloud_array(msg), _stamp(msg)
+            value, t = cv.cloud_from_msg(msg, frame_id=None, field=topic), _stamp(msg)
         elif typ == 'geometry_msgs/msg/PoseStamped':
             p = msg.pose.position
             value, t = np.array([p.x, p.y, p.z]), _stamp(msg)
@@ -128,14 +124,88 @@ def load_bag(path):
         else:
             continue
         series.setdefault(topic, []).append((t, value))
+        if not typ.startswith('std_msgs'):
+            logged.setdefault(topic, []).append((t, lt))
     if t0 is not None:
         for topic in series:
             if topics[topic]['type'].startswith('std_msgs'):
                 series[topic] = [((t - t0) * 1e-9, v) for t, v in series[topic]]
+        logged = {k: [(t, (lt - t0) * 1e-9) for t, lt in v] for k, v in logged.items()}
     meta = reader.metadata or {}
     dur = meta.get('duration', {}).get('nanoseconds') if isinstance(meta, dict) else None
     duration = dur * 1e-9 if dur is not None else (0.0 if t0 is None else (t1 - t0) * 1e-9)
-    return {'topics': topics, 'duration_s': float(duration), 'series': series}
+    return {'topics': topics, 'duration_s': float(duration), 'series': series,
+            'logged': logged}
+
+
+def _newest_before(log_s, when, stamps):
+    """Return for each of ``log_s`` the newest of ``stamps`` logged (``when``) by then."""
+    log_s = np.asarray(log_s, dtype=float)
+    when, stamps = np.asarray(when, dtype=float), np.asarray(stamps, dtype=float)
+    if not stamps.size:
+        return np.full(log_s.shape, np.nan)
+    order = np.argsort(when, kind='stable')
+    newest = np.maximum.accumulate(stamps[order])
+    i = np.searchsorted(when[order], log_s, side='right') - 1
+    return np.where(i >= 0, newest[np.maximum(i, 0)], np.nan)
+
+
+def margin_times(margins, margin_true, profiles, logged):
+    """
+    Return the mission times of the ``margins`` and ``margin_true`` messages (no header).
+
+    The mission publishes ``margins`` of step k, the robots' S_hat_r of their
+    ``robot<r>/speed_profile`` of step k verbatim, when the last of those profiles
+    arrives, steps in increasing order; it may lag the profiles by seconds of log time,
+    so a log time does not tell the step. Each ``margins`` message is the step, after the
+    previous message's, whose profiles' ``S_hat`` it equals exactly. ``margin_true`` (5.1)
+    is published in the same callback as the ``margins`` of its step: it gets the step of
+    the ``margins`` message nearest to it in log time (in ``bags/ch7_sample`` they are
+    logged 40 us apart, while the recorder's order of the two topics is not the
+    publisher's). A ``margins`` message that matches no step (a bag without speed
+    profiles) gets the newest stamp of any stamped topic logged by then.
+
+    Parameters
+    ----------
+    margins, margin_true : list of (log_s, value)
+        The topics as :func:`load_bag` returns them (log time since the bag's start).
+    profiles : dict
+        ``{r: [(t_s, cloud with 'S_hat')]}``.
+    logged : dict
+        ``load_bag(...)['logged']``.
+
+    Returns
+    -------
+    t_margins, t_true : ndarray
+        Mission times [s] (NaN: before any stamped message).
+
+    """
+    by = [{round(t, 6): float(v['S_hat'][0]) for t, v in items} for items in profiles.values()]
+    steps = sorted(set.intersection(*(set(d) for d in by))) if by else []
+    table = np.array([[d[k] for d in by] for k in steps]).reshape(len(steps), len(by))
+    pairs = [p for v in logged.values() for p in v]
+    fallback = _newest_before([t for t, _ in margins], [p[1] for p in pairs],
+                              [p[0] for p in pairs])
+    out, j = [], 0
+    for (_, v), guess in zip(margins, fallback):
+        v = np.asarray(v, dtype=float)
+        hit = np.flatnonzero((table[j:] == v).all(axis=1)) if v.shape == table.shape[1:] \
+            else []
+        if len(hit):
+            j += int(hit[0])
+            out.append(steps[j])
+            j += 1
+        else:
+            out.append(guess)
+    t_m = np.array(out, dtype=float)
+    lm = np.array([t for t, _ in margins], dtype=float)
+    lt = np.array([t for t, _ in margin_true], dtype=float)
+    if not lm.size:
+        return t_m, np.full(lt.shape, np.nan)
+    i = np.clip(np.searchsorted(lm, lt), 1, max(len(lm) - 1, 1))
+    nearest = np.where(np.abs(lm[i - 1] - lt) <= np.abs(lm[np.minimum(i, len(lm) - 1)] - lt),
+                       i - 1, np.minimum(i, len(lm) - 1))
+    return t_m, t_m[nearest]
 
 
 def _robots(series, leaf):
@@ -255,33 +325,143 @@ def max_relative_rise(values):
     return float(max(rel.max(), 0.0))
 
 
-def zone_occupancy(zones, poses):
-    """
-    Return ``(t, occ)``: ``occ[k, z]`` robots inside zone ``z``'s convex hull at time ``t[k]``.
+def _arc_on_path(path, pts):
+    """Return the arc length [m] of each point's closest point on a closed path, the distance."""
+    w = np.asarray(path, dtype=float)
+    seg = np.roll(w, -1, axis=0) - w
+    ln = np.linalg.norm(seg, axis=1)
+    cum = np.concatenate([[0.0], np.cumsum(ln)[:-1]])
+    rel = pts[:, None, :] - w[None]
+    lam = np.clip(np.einsum('mnk,nk->mn', rel, seg) / np.maximum(ln * ln, 1e-300), 0.0, 1.0)
+    dist = np.linalg.norm(rel - lam[..., None] * seg, axis=2)
+    j = np.argmin(dist, axis=1)
+    m = np.arange(len(pts))
+    return cum[j] + lam[m, j] * ln[j], dist[m, j]
 
-    ``zones``: a decoded ``zones`` cloud (x, y, robot, zone); ``poses``: {r: [(t, (3,))]}.
-    A zone with fewer than 3 affinely independent points counts nobody.
-    """
-    from scipy.spatial import Delaunay, QhullError
 
-    ids = np.unique(zones['zone'])
-    hulls = []
-    for z in ids:
-        pts = np.column_stack([zones['x'], zones['y']])[zones['zone'] == z]
-        try:
-            hulls.append(Delaunay(pts))
-        except (QhullError, ValueError):
-            hulls.append(None)
-    by_t = [{round(t, 6): p[:2] for t, p in items} for items in poses.values()]
-    common = sorted(set.intersection(*(set(d) for d in by_t))) if by_t else []
-    occ = np.zeros((len(common), len(ids)), dtype=int)
-    if common:
-        pos = np.array([[d[t] for d in by_t] for t in common])  # (steps, robots, 2)
-        flat = pos.reshape(-1, 2)
-        for zi, h in enumerate(hulls):
-            if h is not None:
-                occ[:, zi] = (h.find_simplex(flat) >= 0).reshape(pos.shape[:2]).sum(axis=1)
-    return np.array(common), occ, ids
+def zone_intervals(zones, path, robot):
+    """
+    Return robot ``robot``'s intervals ``[(zone, start, length)]`` [m] of a ``zones`` cloud.
+
+    The cloud (``conversions.zones_to_msg``) samples every interval ``[a, b]`` of a
+    robot's share of a zone at ``n >= 2`` equally spaced arc lengths, both ends included,
+    interval after interval. Here the samples' arc lengths on ``path`` (the robot's path
+    the zones were computed for) are split where the spacing changes, which gives back
+    every ``[a, b]``: its ``start`` (``a`` modulo the path length) and ``length``.
+
+    Raises
+    ------
+    ValueError
+        A sample of the robot is further than 1e-6 m from ``path``.
+
+    """
+    out = []
+    mine = zones['robot'] == robot
+    pts = np.column_stack([zones['x'], zones['y']])
+    w = np.asarray(path, dtype=float)
+    length = float(np.linalg.norm(np.roll(w, -1, axis=0) - w, axis=1).sum())
+    for z in np.unique(zones['zone'][mine]):
+        sel = mine & (zones['zone'] == z)
+        arc, dist = _arc_on_path(w, pts[sel])
+        if dist.max() > _ON_PATH_M:
+            raise ValueError(f'zones: a point of robot {int(robot)} is {dist.max():.3g} m '
+                             'from its path')
+        gap = np.mod(np.diff(arc), length)
+        i = 0
+        while i < len(arc) - 1:
+            j = i + 1                       # [i, j] one interval: equal gaps gap[i] ...
+            while j < len(arc) - 1 and abs(gap[j] - gap[i]) <= _EDGE_M:
+                j += 1
+            out.append((int(z), float(arc[i]), float(gap[i:j].sum())))
+            i = j + 1                       # gap[j] is the jump to the next interval
+    return out
+
+
+def zone_occupancy(zones, progress, waypoints):
+    """
+    Return ``(t, occ, ids)``: ``occ[k, i]`` robots inside collision zone ``ids[i]`` at ``t[k]``.
+
+    Robot r is inside zone z at step k exactly when the collision arbiter holds it there
+    (``core.collision_zones.CollisionZones.zone_at``): its lock-step arc position ``s_r``
+    (``robot<r>/progress`` ``x, y, target`` on its path ``robot<r>/waypoints`` of step
+    k, :func:`~infopath_ros.core.reshaping_zones.arc_positions`, what the arbiter reads)
+    lies in one of its intervals ``C_r`` of zone z, ``(s_r - start) mod L_r <= length``.
+    The zones are those in force at step k: the newest ``zones`` message stamped before
+    ``t_k`` (the first one for the first steps), its intervals rebuilt by
+    :func:`zone_intervals` on the path its points lie on (the waypoints of its stamp or
+    of the next step). The arbiter lets one robot at a time into a zone (core/arbiter.py),
+    so ``occ <= 1`` on a safe run; a robot near a zone but outside its own share of it
+    (another robot's share may pass close by) is not counted.
+
+    Parameters
+    ----------
+    zones : list of (t_s, cloud)
+        The ``zones`` topic (``x, y, robot, zone``), in log order.
+    progress, waypoints : dict
+        ``{r: [(t_s, cloud)]}`` of ``robot<r>/progress`` and ``robot<r>/waypoints``.
+
+    Raises
+    ------
+    ValueError
+        The points of a zones message lie on none of the paths around its stamp.
+
+    """
+    robots = sorted(set(progress) & set(waypoints))
+    prog = {r: {round(t, 6): v for t, v in progress[r]} for r in robots}
+    paths = {r: {round(t, 6): np.column_stack([v['x'], v['y']]) for t, v in waypoints[r]}
+             for r in robots}
+    steps = sorted(set.intersection(*(set(prog[r]) & set(paths[r]) for r in robots))) \
+        if robots and zones else []
+    ids = sorted({int(z) for _, c in zones for z in np.unique(c['zone'])})
+    occ = np.zeros((len(steps), len(ids)), dtype=int)
+    if not steps or not ids:
+        return np.array(steps), occ, np.array(ids)
+    col = {z: i for i, z in enumerate(ids)}
+    built = {}
+
+    def intervals(m):
+        if m not in built:
+            tz, cloud = zones[m]
+            later = sorted(t for t in paths[robots[0]] if t >= round(tz, 6))[:2]
+            built[m] = None
+            for cand in later or sorted(paths[robots[0]])[-1:]:
+                try:
+                    built[m] = {r: zone_intervals(cloud, paths[r][cand], r) for r in robots
+                                if cand in paths[r]}
+                    break
+                except ValueError:
+                    continue
+            if built[m] is None:
+                raise ValueError(f'zones at t = {tz:.3f} s: its points lie on no robot '
+                                 'path of that step or the next')
+        return built[m]
+
+    stamps = np.array([round(t, 6) for t, _ in zones])
+    for k, tk in enumerate(steps):
+        before = np.flatnonzero(stamps < tk)
+        iv = intervals(int(before[-1]) if before.size else 0)
+        for r in robots:
+            w = paths[r][tk]
+            p = prog[r][tk]
+            pos = np.array([[p['x'][0], p['y'][0]]])
+            s_r, _, lengths = arc_positions(w, [0, len(w)], pos, [int(p['target'][0])])
+            for z, start, ln in iv.get(r, ()):
+                if np.mod(s_r[0] - start, lengths[0]) <= ln + _EDGE_M:
+                    occ[k, col[z]] += 1
+                    break
+    return np.array(steps), occ, np.array(ids)
+
+
+def closest_approach(poses):
+    """Return ``(t, d)``: the smallest distance [m] between two robots' poses per stamp."""
+    by_t = [{round(t, 6): p for t, p in items} for items in poses.values()]
+    common = sorted(set.intersection(*(set(d) for d in by_t))) if len(by_t) > 1 else []
+    if not common:
+        return np.array([]), np.array([])
+    pos = np.array([[d[t] for d in by_t] for t in common])          # (steps, robots, 3)
+    d = np.linalg.norm(pos[:, :, None] - pos[:, None], axis=3)
+    iu = np.triu_indices(pos.shape[1], 1)
+    return np.array(common), d[:, iu[0], iu[1]].min(axis=1)
 
 
 def _dt(series):
@@ -304,11 +484,10 @@ def report(bag, out_dir):
     ``final_H``, ``final_V_per_robot``, ``V_steps``, ``V_max_relative_rise``,
     ``V_non_increasing`` (with ``robot<r>/lyapunov``), ``final_margins`` (S_hat_r, None
     for the sentinel), ``final_margin_true``, ``final_accumulation`` ({mean, max}),
-    ``held_steps`` ({robot: steps with flight_s < dt}).
+    ``held_steps`` ({robot: steps with flight_s < dt}), ``max_zone_occupancy`` (the most
+    robots inside one collision zone at one step, :func:`zone_occupancy`).
     """
-    import matplotlib
-    matplotlib.use('Agg')
-    import matplotlib.pyplot as plt
+    from infopath_ros.sim import figures
 
     data = load_bag(bag)
     s = data['series']
@@ -316,10 +495,7 @@ def report(bag, out_dir):
     summary = {'bag': os.path.abspath(str(bag)), 'duration_s': data['duration_s'],
                'topics': data['topics'], 'figures': [], 'skipped': {}}
 
-    def save(fig, name):
-        fig.tight_layout()
-        fig.savefig(os.path.join(out_dir, name), dpi=90)
-        plt.close(fig)
+    def add(name):
         summary['figures'].append(name)
 
     wps, poses = _robots(s, 'waypoints'), _robots(s, 'mocap/pose')
@@ -328,24 +504,17 @@ def report(bag, out_dir):
                                   .tolist() for r, v in wps.items()}
         times = sorted({t for v in wps.values() for t, _ in v})
         count = min(_SNAPSHOTS, len(times))
-        snaps = [times[int(i)] for i in np.linspace(0, len(times) - 1, count)]
-        fig, axes = plt.subplots(1, len(snaps), figsize=(3 * len(snaps), 3.2), squeeze=False)
-        for ax, ts in zip(axes[0], snaps):
+        snaps = []
+        for ts in (times[int(i)] for i in np.linspace(0, len(times) - 1, count)):
+            paths, tracks = [], []
             for r, v in wps.items():
-                w = [val for t, val in v if t <= ts]
-                if w:
-                    # Closed path: back to the first waypoint.
-                    x = np.append(w[-1]['x'], w[-1]['x'][0])
-                    y = np.append(w[-1]['y'], w[-1]['y'][0])
-                    line, = ax.plot(x, y, '-o', ms=2, label=f'robot {r}')
-                    if r in poses:
-                        p = np.array([val for t, val in poses[r] if t <= ts])
-                        if len(p):
-                            ax.plot(p[:, 0], p[:, 1], ':', color=line.get_color(), lw=0.8)
-            ax.set_title(f't = {ts:.2f} s', fontsize=9)
-            ax.set_aspect('equal')
-        axes[0][0].legend(fontsize=7)
-        save(fig, 'paths.png')
+                w = [val for t, val in v if t <= ts] or [v[0][1]]
+                paths.append(np.column_stack([w[-1]['x'], w[-1]['y']]))
+                p = np.array([val[:2] for t, val in poses.get(r, ()) if t <= ts])
+                tracks.append(p if len(p) else None)
+            snaps.append((f'mission time {ts:.2f} s', {'paths': paths, 'tracks': tracks}))
+        add(figures.paths_figure(out_dir, 'paths.png', snaps,
+                                 suptitle='paths (robot<r>/waypoints); dotted: mocap track'))
     else:
         summary['skipped']['paths.png'] = 'no robot<r>/waypoints topic'
 
@@ -364,23 +533,20 @@ def report(bag, out_dir):
                                                   'the estimates: no estimate error')
         t, spread, consensus, error = estimate_series(est, a_true)
         if t.size:
-            fig, axes = plt.subplots(2 if error is not None else 1, 1, figsize=(6, 5),
-                                     squeeze=False, sharex=True)
+            panels = []
             if error is not None:
-                for ri, r in enumerate(est):
-                    axes[0][0].plot(t, error[:, ri], label=f'robot {r}')
-                axes[0][0].set_ylabel('||a_hat_r - a|| / ||a||')
-                axes[0][0].legend(fontsize=7)
+                panels.append(('||a_hat_r - a|| / ||a|| (relative)',
+                               [(t, error[:, ri], f'robot {r}', {}) for ri, r in enumerate(est)]))
                 summary['final_estimate_errors'] = {str(r): float(error[-1, ri])
                                                     for ri, r in enumerate(est)}
             elif not truth:
                 summary['estimate_error_note'] = ('no field_truth topic (the true parameters, '
                                                   'simulation only): only the consensus '
                                                   'error is drawn')
-            axes[-1][0].plot(t, consensus, label='consensus error')
-            axes[-1][0].set_ylabel("sum_r sum_r' ||a_hat_r - a_hat_r'||")
-            axes[-1][0].set_xlabel('t [s]')
-            save(fig, 'estimates.png')
+            panels.append(("sum_r sum_r' ||a_hat_r - a_hat_r'|| [units of a]",
+                           [(t, consensus, 'consensus error', {'color': 'C4'})]))
+            add(figures.stacked_figure(out_dir, 'estimates.png', panels, xlabel=MISSION_TIME,
+                                       title='Parameter estimates (robot<r>/estimate)'))
             summary['max_estimate_spread'] = float(spread.max())
             summary['final_consensus_error'] = float(consensus[-1])
         else:
@@ -392,16 +558,11 @@ def report(bag, out_dir):
     t, V, H, v_r = lyapunov_series(shares) if shares else (np.array([]),) * 4
     if t.size:
         # Three panels: a share is about V / N, and on V's axis its changes would vanish.
-        fig, axes = plt.subplots(3, 1, figsize=(6, 6.5), sharex=True)
-        axes[0].plot(t, V, 'k', label='V (team)')
-        for ri, r in enumerate(shares):
-            axes[1].plot(t, v_r[:, ri], label=f'robot {r}')
-        axes[2].plot(t, H, 'k--', label='H (team)')
-        for ax, label in zip(axes, ('V (team)', 'V_r (share)', 'H (team)')):
-            ax.set_ylabel(label)
-            ax.legend(fontsize=7)
-        axes[2].set_xlabel('t [s]')
-        save(fig, 'lyapunov.png')
+        add(figures.stacked_figure(out_dir, 'lyapunov.png', [
+            ('V (team)', [(t, V, 'V (team)', {'color': 'k'})]),
+            ('V_r (share)', [(t, v_r[:, ri], f'robot {r}', {}) for ri, r in enumerate(shares)]),
+            ('H (team)', [(t, H, 'H (team)', {'color': 'k', 'ls': '--'})])],
+            xlabel=MISSION_TIME, title='Lyapunov-like function V (4.19) and cost H (4.2)'))
         rise = max_relative_rise(V)
         summary.update(final_V=float(V[-1]), final_H=float(H[-1]),
                        final_V_per_robot={str(r): float(v_r[-1, ri])
@@ -416,33 +577,23 @@ def report(bag, out_dir):
 
     margins, mtrue = _team(s, 'margins'), _team(s, 'margin_true')
     if margins or mtrue:
-        fig, ax = plt.subplots(figsize=(6, 3.5))
+        m = np.array([v for _, v in margins], dtype=float) if margins else np.zeros((0, 1))
+        m[m >= _SENTINEL] = np.nan
         if margins:
-            m = np.array([v for _, v in margins], dtype=float)
-            m[m >= _SENTINEL] = np.nan
-            for r in range(m.shape[1]):
-                ax.plot([t for t, _ in margins], m[:, r], label=f'S_hat robot {r + 1}')
             summary['final_margins'] = [None if np.isnan(x) else float(x) for x in m[-1]]
         if mtrue:
-            ax.plot([t for t, _ in mtrue], [v for _, v in mtrue], 'k--', label='true margin')
             summary['final_margin_true'] = float(mtrue[-1][1])
-        ax.set_xlabel('t [s] (log time)')
-        ax.set_ylabel('margin')
-        ax.legend(fontsize=7)
-        save(fig, 'margins.png')
+        t_m, t_true = margin_times(margins or [], mtrue or [], _robots(s, 'speed_profile'),
+                                   data['logged'])
+        add(figures.margin_figure(out_dir, t_m, m, true=[v for _, v in mtrue] if mtrue else None,
+                                  t_true=t_true, xlabel=MISSION_TIME + ' of the speed profiles'))
     else:
         summary['skipped']['margins.png'] = 'no margins / margin_true topic'
 
     if acc:
-        t = np.array([x[0] for x in acc])
         z = [x[1]['Z'] for x in acc]
-        fig, ax = plt.subplots(figsize=(6, 3.5))
-        ax.plot(t, [zz.mean() for zz in z], label='mean Z')
-        ax.plot(t, [zz.max() for zz in z], label='max Z')
-        ax.set_xlabel('t [s]')
-        ax.set_ylabel('accumulation')
-        ax.legend(fontsize=7)
-        save(fig, 'accumulation.png')
+        add(figures.accumulation_figure(out_dir, [x[0] for x in acc], [zz.mean() for zz in z],
+                                        [zz.max() for zz in z], xlabel=MISSION_TIME))
         summary['final_accumulation'] = {'mean': float(z[-1].mean()), 'max': float(z[-1].max())}
     else:
         summary['skipped']['accumulation.png'] = 'no accumulation topic'
@@ -450,29 +601,34 @@ def report(bag, out_dir):
     grants, zones = _robots(s, 'grant'), _team(s, 'zones')
     if grants:
         dt = _dt(s)
-        fig, axes = plt.subplots(2 if zones and poses else 1, 1, figsize=(6, 5), squeeze=False)
-        held = {}
-        by_t = {}
+        held, by_t = {}, {}
         for r, v in grants.items():
             h = [(t, bool(val['flight_s'][0] < dt - 1e-12)) for t, val in v]
             held[str(r)] = int(sum(x for _, x in h))
             for t, x in h:
                 by_t[round(t, 6)] = by_t.get(round(t, 6), 0) + int(x)
         tt = sorted(by_t)
-        axes[0][0].step(tt, [by_t[t] for t in tt], where='post')
-        axes[0][0].set_ylabel('robots held')
+        steps = {'drawstyle': 'steps-post'}
+        panels = [('robots held\n(flight_s < dt)', [(tt, [by_t[t] for t in tt], None, steps)])]
         summary['held_steps'] = held
-        if zones and poses:
-            t, occ, ids = zone_occupancy(zones[-1][1], poses)
-            for zi, z in enumerate(ids):
-                axes[1][0].step(t, occ[:, zi], where='post', label=f'zone {int(z)}')
-            axes[1][0].set_ylabel('robots in zone')
-            axes[1][0].legend(fontsize=6, ncol=4)
-            summary['max_zone_occupancy'] = int(occ.max()) if occ.size else 0
+        progress = _robots(s, 'progress')
+        if zones and progress:
+            # _team sorts by stamp, stably: messages of one stamp stay in log order.
+            t, occ, ids = zone_occupancy(zones, progress, wps)
+            most = occ.max(axis=1) if occ.size else np.zeros(len(t), dtype=int)
+            panels.append(('robots inside one\ncollision zone (max)',
+                           [(t, most, 'most robots in one zone (safe: <= 1)', steps)]))
+            summary['max_zone_occupancy'] = int(most.max()) if most.size else 0
         else:
-            summary['skipped']['zone occupancy'] = 'no zones or mocap/pose topic'
-        axes[-1][0].set_xlabel('t [s]')
-        save(fig, 'stops.png')
+            summary['skipped']['zone occupancy'] = 'no zones or robot<r>/progress topic'
+        t, d = closest_approach(poses)
+        if t.size:
+            panels.append(('closest approach [m]\n(mocap poses)',
+                           [(t, d, 'min over robot pairs', {'color': 'C3'})]))
+        add(figures.stacked_figure(
+            out_dir, 'stops.png', panels, xlabel=MISSION_TIME,
+            title='Collision arbiter: robot r is in zone z when its lock-step arc position\n'
+                  "lies in its own share of z (the arbiter's zones, zones topic)"))
     else:
         summary['skipped']['stops.png'] = 'no robot<r>/grant topic'
 

@@ -29,8 +29,10 @@ from pathlib import Path
 import subprocess
 import sys
 
+from infopath_ros import conversions as cv
 from infopath_ros import report
 from infopath_ros.core.engine import Team
+from infopath_ros.core.reshaping_zones import arc_positions, ReshapingArbiter, team_zones
 from infopath_ros.core.scenario import load_scenario
 from infopath_ros.sim.runner import run as run_sim
 import numpy as np
@@ -185,3 +187,80 @@ def test_series_helpers_against_loops():
     assert report.max_relative_rise([4.0, 5.0, 3.0, 3.3]) == pytest.approx(0.25)
     assert report.max_relative_rise([0.0, 1.0]) == np.inf
     assert report.max_relative_rise([2.0]) == 0.0
+
+
+def _zone_cloud(zones):
+    msg = cv.zones_to_msg(zones, sample_m=0.01, stamp=cv.stamp_of_step(0, epoch_s=0.0, dt=0.01))
+    return cv.cloud_from_msg(msg)
+
+
+def test_zone_occupancy_of_the_sample_bag_is_the_arbiters():
+    """0 safety violations: at most one robot per zone, step by step what zone_at says."""
+    sc = load_scenario(SCENARIO)
+    data = report.load_bag(SAMPLE)
+    s = data['series']
+    progress, wps = report._robots(s, 'progress'), report._robots(s, 'waypoints')
+    t, occ, ids = report.zone_occupancy(report._team(s, 'zones'), progress, wps)
+    assert len(t) >= 200 and list(ids) == [0]
+    # Independent: the in-process simulator's arbiter of the scenario (its zones, not the
+    # bag's points) and each robot's zone from its arc position (zone_at).
+    zones = ReshapingArbiter.for_team(Team(sc)).zones
+    assert zones.n_zones == 1
+    want = []
+    for tk in t:
+        inside = 0
+        for r in (1, 2):
+            p = {round(x, 6): v for x, v in progress[r]}[round(tk, 6)]
+            w = {round(x, 6): v for x, v in wps[r]}[round(tk, 6)]
+            w = np.column_stack([w['x'], w['y']])
+            pos, _, _ = arc_positions(w, [0, len(w)], [[p['x'][0], p['y'][0]]],
+                                      [int(p['target'][0])])
+            inside += int(zones.zone_at(r - 1, pos[0]) == 0)
+        want.append(inside)
+    np.testing.assert_array_equal(occ[:, 0], want)
+    assert occ.max() == 1 and occ.sum() > 100       # somebody is in the zone most steps
+
+
+def test_zone_occupancy_counts_a_robot_only_on_its_own_share():
+    # Two crossing paths: robot 0 horizontal, robot 1 vertical, safety radius 0.1.
+    a = np.array([[0.0, 0.5], [1.0, 0.5], [1.0, 0.6], [0.0, 0.6]])
+    b = np.array([[0.5, 0.0], [0.6, 0.0], [0.6, 1.0], [0.5, 1.0]])
+    zones = team_zones([a, b], 0.1)
+    cloud = _zone_cloud(zones)
+    iv = report.zone_intervals(cloud, a, 1)
+    share = zones.share(0, 0)
+    assert len(iv) == len(share)
+    for (z, start, length), (lo, hi) in zip(iv, share):
+        assert z == 0 and start == pytest.approx(lo % zones.lengths[0], abs=1e-9)
+        assert length == pytest.approx(hi - lo, abs=1e-9)
+
+    def occupancy(s0, s1):
+        pos = [zones.point(0, s0), zones.point(1, s1)]
+        prog = {r + 1: [(0.0, {'x': [p[0]], 'y': [p[1]],
+                               'target': [int(np.searchsorted(np.cumsum(np.linalg.norm(
+                                   np.roll(w, -1, 0) - w, axis=1)), s % zones.lengths[r],
+                                   side='right') + 1) % len(w)]})]
+                for r, (p, w, s) in enumerate(zip(pos, (a, b), (s0, s1)))}
+        wps = {r + 1: [(0.0, {'x': w[:, 0], 'y': w[:, 1]})] for r, w in enumerate((a, b))}
+        return report.zone_occupancy([(0.0, cloud)], prog, wps)[1][0, 0]
+
+    lo0, hi0 = zones.share(0, 0)[0]
+    lo1, hi1 = zones.share(1, 0)[0]
+    assert occupancy(0.5 * (lo0 + hi0), 0.5 * (lo1 + hi1)) == 2      # a violation shows
+    assert occupancy(0.5 * (lo0 + hi0), lo1 - 0.02) == 1             # 2 cm before its share
+    assert occupancy(hi0 + 0.02, lo1 - 0.02) == 0
+    with pytest.raises(ValueError, match='zones: a point of robot 1 is'):
+        report.zone_intervals(cloud, a + 0.01, 1)
+
+
+def test_margins_are_placed_at_the_step_of_their_speed_profiles():
+    data = report.load_bag(SAMPLE)
+    s = data['series']
+    margins, profiles = report._team(s, 'margins'), report._robots(s, 'speed_profile')
+    t, t_true = report.margin_times(margins, report._team(s, 'margin_true'), profiles,
+                                    data['logged'])
+    assert len(t) == len(margins) == 199 and np.all(np.diff(t) > 0)
+    by = {r: {round(x, 6): v['S_hat'][0] for x, v in items} for r, items in profiles.items()}
+    for tk, (_, v) in zip(t, margins):
+        assert list(v) == [by[r][round(tk, 6)] for r in (1, 2)]
+    assert len(t_true) == 20 and np.all(np.isin(np.round(t_true, 6), np.round(t, 6)))

@@ -13,9 +13,12 @@
 # limitations under the License.
 
 """
-Thesis-style figures of a simulator run (figs. 2-2 .. 2-7, 4-2 .. 4-8).
+Thesis-style figures of a simulator run (figs. 2-2 .. 2-7, 4-2 .. 4-8) and of a bag.
 
-Only this module imports matplotlib (Agg backend: files, no screen).
+:func:`draw_all` draws a simulator run from its rows; ``infopath report`` (``report.py``)
+draws a bag's run with the same functions (:func:`paths_figure`, :func:`margin_figure`,
+:func:`accumulation_figure`) and :func:`stacked_figure` for its time series. Only this
+module imports matplotlib (Agg backend: files, no screen).
 """
 
 import os
@@ -46,12 +49,12 @@ def draw_all(out_dir, scenario, team, rows, snapshots, initial_paths):
         keys = sorted(k for p, k in snapshots if p == phase)
         if keys:
             name = f'paths_{phase}.png'
-            _paths_figure(out_dir, name, field, scenario,
-                          [(k, snapshots[(phase, k)]) for k in keys], title)
+            paths_figure(out_dir, name, [(f'{title}: {k}', snapshots[(phase, k)]) for k in keys],
+                         suptitle=f'{scenario.name}: paths over the true field', field=field)
             files.append(name)
     if scenario.persistent is not None:
-        files.append(_margin_figure(out_dir, rows, scenario.n_robots))
-        files.append(_accumulation_figure(out_dir, rows))
+        files.append(_margin_rows_figure(out_dir, rows, scenario.n_robots))
+        files.append(_accumulation_rows_figure(out_dir, rows))
         files.append(_footprint_figure(out_dir, field, scenario, team))
     files.append(_lyapunov_figure(out_dir, rows))
     files.append(_errors_figure(out_dir, rows, scenario.n_robots))
@@ -99,29 +102,87 @@ def _save(fig, out_dir, name, *, tight_layout=False, bbox_tight=False):
     return name
 
 
-def _paths_figure(out_dir, name, field, scenario, snaps, title):
+def paths_figure(out_dir, name, snaps, *, suptitle, field=None):
+    """
+    Draw closed paths at several times, one panel per snapshot; return ``name``.
+
+    Parameters
+    ----------
+    snaps : list of (str, dict)
+        Panel title and snapshot: ``paths`` (list of (n_r, 2) arrays [m]), optionally
+        ``robots`` ((N, 2) positions, drawn as arrowheads towards ``targets``, the target
+        waypoint indices) and ``tracks`` (list of (k, 2) arrays or None: where each robot
+        has been, dotted).
+    suptitle : str
+    field : _FieldImage, optional
+        The true field drawn underneath (simulator runs; a bag has no field).
+
+    """
     n = len(snaps)
     cols = min(n, 3)
     rows = (n + cols - 1) // cols
     fig, axes = plt.subplots(rows, cols, figsize=(4.2 * cols, 4.2 * rows), squeeze=False)
     for ax in axes.ravel()[n:]:
         ax.axis('off')
-    for ax, (k, snap) in zip(axes.ravel(), snaps):
-        im = field.draw(ax)
-        for r, p in enumerate(snap['paths']):
+    im = None
+    for ax, (label, snap) in zip(axes.ravel(), snaps):
+        if field is not None:
+            im = field.draw(ax)
+        tracks = snap.get('tracks') or [None] * len(snap['paths'])
+        for r, (p, track) in enumerate(zip(snap['paths'], tracks)):
             c = _COLOURS[r % len(_COLOURS)]
             loop = np.vstack([p, p[:1]])
-            ax.plot(loop[:, 0], loop[:, 1], '-', color=c, lw=1.3)
+            ax.plot(loop[:, 0], loop[:, 1], '-', color=c, lw=1.3, label=f'robot {r + 1}')
             ax.plot(p[:, 0], p[:, 1], 'o', ms=2.5, color='k')
-            pos = snap['robots'][r]
-            goal = p[snap['targets'][r]]
-            d = goal - pos
-            ang = np.degrees(np.arctan2(d[1], d[0])) if np.hypot(*d) > 0 else 0.0
-            ax.plot(pos[0], pos[1], marker=(3, 0, ang - 90), ms=9, color='k')
-        ax.set_title(f'{title}: {k}')
-    fig.colorbar(im, ax=axes.ravel().tolist(), shrink=0.7, label='phi(q)')
-    fig.suptitle(f'{scenario.name}: paths over the true field')
-    _save(fig, out_dir, name, bbox_tight=True)
+            if track is not None and len(track):
+                ax.plot(track[:, 0], track[:, 1], ':', color=c, lw=0.9)
+            if snap.get('robots') is not None:
+                pos = snap['robots'][r]
+                goal = p[snap['targets'][r]]
+                d = goal - pos
+                ang = np.degrees(np.arctan2(d[1], d[0])) if np.hypot(*d) > 0 else 0.0
+                ax.plot(pos[0], pos[1], marker=(3, 0, ang - 90), ms=9, color='k')
+        ax.set_title(label)
+        ax.set_xlabel('x [m]')
+        ax.set_ylabel('y [m]')
+        ax.set_aspect('equal')
+    if field is not None:
+        fig.colorbar(im, ax=axes.ravel().tolist(), shrink=0.7, label='phi(q)')
+    else:
+        axes[0][0].legend(fontsize=7)
+    fig.suptitle(suptitle)
+    return _save(fig, out_dir, name, bbox_tight=True)
+
+
+def stacked_figure(out_dir, name, panels, *, xlabel, title=None, sharex=True):
+    """
+    Draw time series in panels stacked on one time axis; return ``name``.
+
+    Parameters
+    ----------
+    panels : list of (str, list of (x, y, label, dict))
+        Per panel its y label and its lines: x and y values, a legend label (None: no
+        entry) and keyword arguments of ``Axes.plot`` (``drawstyle='steps-post'`` for
+        counts).
+    xlabel : str
+        Label (with unit) of the shared time axis.
+    title : str, optional
+        Title of the top panel.
+
+    """
+    fig, axes = plt.subplots(len(panels), 1, figsize=(6.5, 2.2 + 1.9 * len(panels)),
+                             squeeze=False, sharex=sharex)
+    for ax, (ylabel, lines) in zip(axes[:, 0], panels):
+        for x, y, label, kw in lines:
+            ax.plot(x, y, label=label, **kw)
+        ax.set_ylabel(ylabel)
+        ax.grid(alpha=0.3)
+        if any(label for _, _, label, _ in lines):
+            ax.legend(fontsize=7)
+    if title:
+        axes[0, 0].set_title(title, fontsize=10)
+    axes[-1, 0].set_xlabel(xlabel)
+    return _save(fig, out_dir, name, tight_layout=True)
 
 
 def _series(rows, phase, key):
@@ -199,52 +260,86 @@ def _estimate_figure(out_dir, field, team):
     return _save(fig, out_dir, 'field_estimate.png')
 
 
-def _phase_line(ax, rows):
-    """Mark where path shaping starts."""
-    start = next((r['step'] for r in rows if r['phase'] == 'shaping'), None)
+def _phase_line(ax, start):
+    """Mark where path shaping starts (``start``: its time on the x axis, or None)."""
     if start is not None:
         ax.axvline(start, color='0.5', ls=':', lw=1)
         ax.text(start, ax.get_ylim()[1], ' path shaping', va='top', fontsize=8, color='0.4')
 
 
-def _margin_figure(out_dir, rows, n_robots):
-    """Figs. 3-8, 5-7, 7-10: the true and estimated stability margins over time."""
+def margin_figure(out_dir, t, est, *, xlabel, true=None, t_true=None, phase_start=None):
+    """
+    Figs. 3-8, 5-7, 7-10: the true and estimated stability margins over time.
+
+    Parameters
+    ----------
+    t : (steps,) array_like
+        Times of the estimates, in the unit ``xlabel`` names.
+    est : (steps,) or (steps, N) array_like
+        The estimated margins S_hat_r (5.2), one column per robot; non-finite values
+        (no profile yet) are gaps.
+    true : (k,) array_like, optional
+        The true margin S (5.1) at ``t_true`` (default ``t``).
+    phase_start : float, optional
+        Where path shaping starts (a dotted line).
+
+    """
     fig, ax = plt.subplots(figsize=(7.5, 4))
-    step = np.array([r['step'] for r in rows])
-    true = np.array([r['margin_true'] for r in rows], dtype=float)
-    ax.plot(step, true, color='C3', label='True S')
-    if n_robots > 1:
-        for k in range(n_robots):
-            est = np.array([r[f'margin_est_r{k + 1}'] for r in rows], dtype=float)
-            ax.plot(step, np.where(np.isfinite(est), est, np.nan), color='C0', lw=0.7,
-                    alpha=0.6, label='Estimated S_hat_r' if k == 0 else None)
+    est = np.asarray(est, dtype=float)
+    est = est[:, None] if est.ndim == 1 else est
+    est = np.where(np.isfinite(est), est, np.nan)
+    if true is not None:
+        ax.plot(t if t_true is None else t_true, true, color='k', lw=1.6, label='True S')
+    if est.shape[1] == 1:
+        ax.plot(t, est[:, 0], '--', color='C0', label='Estimated S_hat')
     else:
-        est = np.array([r['margin_est'] for r in rows], dtype=float)
-        ax.plot(step, np.where(np.isfinite(est), est, np.nan), '--', color='C0',
-                label='Estimated S_hat')
-    ax.axhline(0, color='k', lw=0.6)
-    ax.set_xlabel('Iterations (learning, then path shaping)')
-    ax.set_ylabel('Stability margin')
+        colours = plt.get_cmap('tab10' if est.shape[1] <= 10 else 'tab20').colors
+        for k in range(est.shape[1]):
+            ax.plot(t, est[:, k], color=colours[k % len(colours)], lw=0.8,
+                    label=f'Estimated S_hat_{k + 1}')
+    ax.axhline(0, color='0.4', lw=0.6)
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel('Stability margin S [units of phi]')
     ax.set_title('Persistent sensing task stability margin')
     ax.grid(alpha=0.3)
-    ax.legend()
-    _phase_line(ax, rows)
+    ax.legend(fontsize=7 if est.shape[1] > 4 else None,
+              ncol=2 if est.shape[1] > 4 else 1)
+    _phase_line(ax, phase_start)
     return _save(fig, out_dir, 'margins.png', tight_layout=True)
 
 
-def _accumulation_figure(out_dir, rows):
-    """Fig. 7-11: mean (and max) accumulation over the points of interest."""
+def accumulation_figure(out_dir, t, z_mean, z_max, *, xlabel, phase_start=None):
+    """Fig. 7-11: mean (and max) accumulation over the points of interest (6.1)."""
     fig, ax = plt.subplots(figsize=(7.5, 4))
-    step = np.array([r['step'] for r in rows])
-    ax.plot(step, [r['Z_mean'] for r in rows], color='C2', label='mean Z over POIs')
-    ax.plot(step, [r['Z_max'] for r in rows], color='C1', lw=0.8, label='max Z')
-    ax.set_xlabel('Iterations (learning, then path shaping)')
-    ax.set_ylabel('Accumulation Z')
+    ax.plot(t, z_mean, color='C2', label='mean Z over POIs')
+    ax.plot(t, z_max, color='C1', lw=0.8, label='max Z')
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel('Accumulation Z [units of phi x s]')
     ax.set_title('Accumulation function at the points of interest')
     ax.grid(alpha=0.3)
     ax.legend()
-    _phase_line(ax, rows)
+    _phase_line(ax, phase_start)
     return _save(fig, out_dir, 'accumulation.png', tight_layout=True)
+
+
+def _shaping_start(rows):
+    return next((r['step'] for r in rows if r['phase'] == 'shaping'), None)
+
+
+def _margin_rows_figure(out_dir, rows, n_robots):
+    step = np.array([r['step'] for r in rows])
+    keys = [f'margin_est_r{k + 1}' for k in range(n_robots)] if n_robots > 1 else ['margin_est']
+    est = np.array([[r[k] for k in keys] for r in rows], dtype=float)
+    true = np.array([r['margin_true'] for r in rows], dtype=float)
+    return margin_figure(out_dir, step, est, true=true, phase_start=_shaping_start(rows),
+                         xlabel='Iterations (learning, then path shaping) [steps]')
+
+
+def _accumulation_rows_figure(out_dir, rows):
+    step = np.array([r['step'] for r in rows])
+    return accumulation_figure(out_dir, step, [r['Z_mean'] for r in rows],
+                               [r['Z_max'] for r in rows], phase_start=_shaping_start(rows),
+                               xlabel='Iterations (learning, then path shaping) [steps]')
 
 
 def _footprint_figure(out_dir, field, scenario, team):
