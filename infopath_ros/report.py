@@ -535,7 +535,7 @@ def report(bag, out_dir):
         if t.size:
             panels = []
             if error is not None:
-                panels.append(('||a_hat_r - a|| / ||a|| (relative)',
+                panels.append(('||a_hat_r - a|| / ||a||\n(relative, no unit)',
                                [(t, error[:, ri], f'robot {r}', {}) for ri, r in enumerate(est)]))
                 summary['final_estimate_errors'] = {str(r): float(error[-1, ri])
                                                     for ri, r in enumerate(est)}
@@ -543,7 +543,7 @@ def report(bag, out_dir):
                 summary['estimate_error_note'] = ('no field_truth topic (the true parameters, '
                                                   'simulation only): only the consensus '
                                                   'error is drawn')
-            panels.append(("sum_r sum_r' ||a_hat_r - a_hat_r'|| [units of a]",
+            panels.append(("sum_r sum_r' ||a_hat_r - a_hat_r'||\n[units of a]",
                            [(t, consensus, 'consensus error', {'color': 'C4'})]))
             add(figures.stacked_figure(out_dir, 'estimates.png', panels, xlabel=MISSION_TIME,
                                        title='Parameter estimates (robot<r>/estimate)'))

@@ -125,7 +125,7 @@ def paths_figure(out_dir, name, snaps, *, suptitle, field=None):
     for ax in axes.ravel()[n:]:
         ax.axis('off')
     im = None
-    for ax, (label, snap) in zip(axes.ravel(), snaps):
+    for i, (ax, (label, snap)) in enumerate(zip(axes.ravel(), snaps)):
         if field is not None:
             im = field.draw(ax)
         tracks = snap.get('tracks') or [None] * len(snap['paths'])
@@ -144,7 +144,8 @@ def paths_figure(out_dir, name, snaps, *, suptitle, field=None):
                 ax.plot(pos[0], pos[1], marker=(3, 0, ang - 90), ms=9, color='k')
         ax.set_title(label)
         ax.set_xlabel('x [m]')
-        ax.set_ylabel('y [m]')
+        if i % cols == 0:                    # one y label a row: it would overlap the next
+            ax.set_ylabel('y [m]')
         ax.set_aspect('equal')
     if field is not None:
         fig.colorbar(im, ax=axes.ravel().tolist(), shrink=0.7, label='phi(q)')
