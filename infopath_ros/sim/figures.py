@@ -243,21 +243,28 @@ def _errors_figure(out_dir, rows, n_robots):
 
 def _estimate_figure(out_dir, field, team):
     shown = list(range(min(team.n_robots, 2)))
-    fig, axes = plt.subplots(1, 1 + 2 * len(shown), figsize=(4.2 * (1 + 2 * len(shown)), 4))
+    # Constrained layout: every colour bar gets its own room beside its panel (a bar
+    # drawn with tight_layout covered the next panel).
+    fig, axes = plt.subplots(1, 1 + 2 * len(shown), figsize=(4.4 * (1 + 2 * len(shown)), 4),
+                             layout='constrained')
     vmax = float(field.true.max())
-    field.draw(axes[0], vmax=vmax)
+    im = field.draw(axes[0], vmax=vmax)
     axes[0].set_title('True field phi')
+    axes[0].set_ylabel('y [m]')
+    fig.colorbar(im, ax=axes[0], shrink=0.8, label='phi(q)')
     for j, r in enumerate(shown):
         est = field.estimate(team.a_hat[r])
         im = field.draw(axes[1 + 2 * j], est, vmax=vmax)
         axes[1 + 2 * j].set_title(f'Estimate of robot {r + 1}')
+        fig.colorbar(im, ax=axes[1 + 2 * j], shrink=0.8, label='phi_hat(q)')
         err = np.abs(est - field.true)
         ax = axes[2 + 2 * j]
         e = ax.imshow(err, origin='lower', extent=field.extent, cmap='Blues')
         ax.set_title(f'|error|, robot {r + 1} (max {err.max():.2g})')
         ax.set_aspect('equal')
-        fig.colorbar(e, ax=ax, shrink=0.8)
-    fig.colorbar(im, ax=axes[:1 + 2 * len(shown)].tolist()[:-1], shrink=0.8)
+        fig.colorbar(e, ax=ax, shrink=0.8, label='|phi_hat - phi|')
+    for ax in axes:
+        ax.set_xlabel('x [m]')
     return _save(fig, out_dir, 'field_estimate.png')
 
 
