@@ -31,9 +31,9 @@ import time
 
 from _fixtures import ros_graph  # noqa: F401  (the graph fixture)
 from geometry_msgs.msg import PoseStamped
-from infopath_ros.bag.mcap_io import mcap_io as bag
+from infopath_ros.bag import mcap_io as bag
 from infopath_ros.bag.ros_io import Player, Recorder
-from infopath_ros.cli.main import bag as bag_cli
+from infopath_ros.cli import bag as bag_cli
 from nav_msgs.msg import Odometry
 import numpy as np
 import pytest

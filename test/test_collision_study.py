@@ -20,7 +20,7 @@ import dataclasses
 import json
 import os
 
-from infopath_ros.cli.main import collision_study as collision_study_cli
+from infopath_ros.cli import collision_study as collision_study_cli
 from infopath_ros.core.collision import study as cs_mod
 from infopath_ros.core.collision.arbiter import find_cycle, POLICIES
 from infopath_ros.core.collision.study import (check_step, load_collision_sets, make_cases,

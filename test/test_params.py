@@ -17,7 +17,7 @@
 import argparse
 import math
 
-from infopath_ros.cli.main import params as params_cli
+from infopath_ros.cli import params as params_cli
 from infopath_ros.core.scenario import load_scenario
 from infopath_ros.graph import build as gp
 from infopath_ros.graph.launch import node_class

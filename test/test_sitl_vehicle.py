@@ -833,7 +833,7 @@ def test_real_mavsdk_connects_arms_and_flies_an_offboard_hop(tmp_path):
 def test_cli_runs_a_lockstep_fleet_and_reports_usage_errors(capsys):
     import argparse
 
-    from infopath_ros.cli.main import sitl as cli
+    from infopath_ros.cli import sitl as cli
 
     parser = cli.add_arguments(argparse.ArgumentParser())
     for _ in range(20):
