@@ -13,10 +13,69 @@
 # limitations under the License.
 
 from glob import glob
+import os
+import runpy
+import sys
 
 from setuptools import find_packages, setup
+from setuptools.command.develop import develop
+from setuptools.command.install_scripts import install_scripts
 
 package_name = 'infopath_ros'
+# The executables, from the one file that lists them (CLI, NODES), read without importing the
+# package: building it needs none of its dependencies.
+REGISTRY = runpy.run_path(os.path.join(os.path.dirname(os.path.abspath(__file__)),
+                                       package_name, 'nodes', 'registry.py'))
+
+LAUNCHER = """#!{python}
+# The ros2 run launcher of the infopath_ros node {name}, written by setup.py
+# from infopath_ros/nodes/registry.py.
+import sys
+
+from {module} import {function}
+
+if __name__ == '__main__':
+    sys.exit({function}())
+"""
+
+
+def node_launchers(python):
+    """Return (name, text) of the launcher of every node executable, run by ``python``."""
+    out = []
+    for name, (entry, _) in sorted(REGISTRY['NODES'].items()):
+        module, _, function = entry.partition(':')
+        out.append((name, LAUNCHER.format(python=python, name=name, module=module,
+                                          function=function)))
+    return out
+
+
+class InstallScripts(install_scripts):
+    """
+    Also write the node launchers where the console scripts go: not for a wheel.
+
+    ``install`` (colcon build) writes the console scripts itself, into ``install_scripts``
+    (setup.cfg: ``lib/infopath_ros``, where ``ros2 run`` looks); the node launchers go beside.
+    A wheel's install_scripts has ``no_ep`` set (bdist_wheel, editable_wheel): pip writes the
+    console scripts of its entry points into bin/, and that must be ``infopath`` alone.
+    """
+
+    def run(self):
+        super().run()
+        if not self.no_ep:
+            python = self.get_finalized_command('build_scripts').executable or sys.executable
+            for name, text in node_launchers(python):
+                self.write_script(name, text)
+
+
+class Develop(develop):
+    """Also write the node launchers into ``script_dir`` (colcon build --symlink-install)."""
+
+    def install_egg_scripts(self, dist):
+        super().install_egg_scripts(dist)
+        if dist is self.dist and not self.exclude_scripts:
+            for name, text in node_launchers(os.path.normpath(sys.executable)):
+                self.write_script(name, text)
+
 
 setup(
     name=package_name,
@@ -58,6 +117,8 @@ setup(
             'flake8-comprehensions',
             'flake8-docstrings',
             'websockets>=13',
+            # bdist_wheel, for test_packaging's pip wheel --no-build-isolation
+            'wheel',
         ],
     },
     zip_safe=True,
@@ -65,21 +126,10 @@ setup(
     maintainer_email='infopath_ros@example.org',
     description='Informative paths for persistent sensing with teams of quadrotors (ROS 2).',
     license='Apache-2.0',
+    # Only the CLI is a console script; the nodes are started by `infopath launch` (python -m)
+    # and, after colcon build, by the launchers in lib/infopath_ros (docs/layout.md).
     entry_points={
-        'console_scripts': [
-            'infopath = infopath_ros.cli:main',
-            'adaptation = infopath_ros.nodes.adaptation_node:main',
-            'path_controller = infopath_ros.nodes.path_controller_node:main',
-            'persistent = infopath_ros.nodes.persistent_node:main',
-            'collision_arbiter = infopath_ros.nodes.collision_arbiter_node:main',
-            'arbiter_agent = infopath_ros.nodes.arbiter_agent_node:main',
-            'follower = infopath_ros.nodes.follower_node:main',
-            'environment = infopath_ros.nodes.environment_node:main',
-            'mocap = infopath_ros.nodes.mocap_node:main',
-            'clock = infopath_ros.nodes.clock_node:main',
-            'mission = infopath_ros.nodes.mission_node:main',
-            'markers = infopath_ros.nodes.markers_node:main',
-            'mavlink_bridge = infopath_ros.nodes.mavlink_bridge_node:main',
-        ],
+        'console_scripts': [f'{name} = {entry}' for name, entry in REGISTRY['CLI'].items()],
     },
+    cmdclass={'install_scripts': InstallScripts, 'develop': Develop},
 )

@@ -61,6 +61,7 @@ import uuid
 
 from . import params as gp
 from .dds_shm import clean_stale_segments
+from .nodes import registry
 
 #: Hook of each optional feature: ``'module:function'``, see the module docstring.
 HOOKS = {
@@ -220,7 +221,7 @@ def scenario_and_specs(args, run_dir):
 
 def node_argv(spec, params_file):
     """Return the command line of one node process."""
-    module = f'infopath_ros.nodes.{spec.executable}_node'
+    module = registry.node(spec.executable)[0]
     argv = [sys.executable, '-m', module, '--ros-args', '--params-file', params_file,
             '-r', f'__node:={spec.name}']
     if spec.namespace:
@@ -486,16 +487,9 @@ def _stop_all(children, grace_s):
 
 
 def node_class(executable):
-    """Return the node class of an executable (for composition)."""
-    from .nodes import EXECUTABLES
-
-    module, _, _ = EXECUTABLES[executable].partition(':')
-    mod = importlib.import_module(module)
-    for value in vars(mod).values():
-        if isinstance(value, type) and value.__module__ == mod.__name__ \
-                and value.__name__.endswith('Node'):
-            return value
-    raise LookupError(f'no node class in {module}')
+    """Return the node class of an executable, as ``nodes/registry.py`` names it (composition)."""
+    module, _, cls = registry.node(executable)
+    return getattr(importlib.import_module(module), cls)
 
 
 def compose(specs, files, *, timeout_s=0.0, extra=()):

@@ -13,17 +13,28 @@
 # limitations under the License.
 
 """
-Packaging tests: the dependency rule of the core, and the ament layout colcon builds.
+Packaging tests: the dependency rule of the core, the executables, the ament layout.
 
-``colcon build`` must put every executable in ``lib/infopath_ros`` (where ``ros2 run``
-looks) and the ament index marker in ``share/ament_index/resource_index/packages``.
+The executables are those of ``infopath_ros/nodes/registry.py``. ``colcon build`` (also with
+``--symlink-install``) must put every one in ``lib/infopath_ros`` (where ``ros2 run`` looks)
+and the ament index marker in ``share/ament_index/resource_index/packages``; a pip install
+must put ``infopath`` alone on the PATH.
 """
 
+import importlib
+import inspect
 import os
+import pkgutil
 import shutil
+import signal
+import socket
 import subprocess
 import sys
+import threading
+import zipfile
 
+from infopath_ros import nodes
+from infopath_ros.nodes.registry import CLI, node, NODES
 import pytest
 
 ROOT = os.path.abspath(os.path.join(os.path.dirname(__file__), '..'))
@@ -42,36 +53,61 @@ def test_core_imports_neither_ros_nor_mavlink_nor_mcap():
     assert out.stdout.strip() == '', f'core pulled in {out.stdout.strip()}'
 
 
-def _console_scripts():
-    import ast
-    tree = ast.parse(open(os.path.join(ROOT, 'setup.py')).read())
-    for node in ast.walk(tree):
-        if isinstance(node, ast.Dict):
-            for k, v in zip(node.keys, node.values):
-                if isinstance(k, ast.Constant) and k.value == 'console_scripts':
-                    return [e.value.split('=')[0].strip() for e in v.elts]
-    raise AssertionError('no console_scripts in setup.py')
+def test_the_registry_and_the_node_modules_agree():
+    """Every node module is registered, with its main and its one node class."""
+    import rclpy.node
+
+    for name in sorted(NODES):
+        module, function, cls = node(name)
+        mod = importlib.import_module(module)
+        assert callable(getattr(mod, function, None)), f'{module} has no {function}()'
+        classes = [v for v in vars(mod).values() if inspect.isclass(v)
+                   and issubclass(v, rclpy.node.Node) and v.__module__ == module]
+        assert classes == [getattr(mod, cls)], (name, classes)
+    modules = {node(n)[0] for n in NODES}
+    on_disk = {f'infopath_ros.nodes.{m.name}' for m in pkgutil.iter_modules(nodes.__path__)
+               if m.name.endswith('_node')}
+    assert on_disk == modules, on_disk ^ modules
+    with pytest.raises(LookupError, match="'folower' is not a node.*follower"):
+        node('folower')
+
+
+def test_setup_reads_the_registry():
+    """setup.py's console scripts are the CLI alone, read from the registry without imports."""
+    code = ('import runpy, sys\n'
+            'reg = runpy.run_path("infopath_ros/nodes/registry.py")\n'
+            'print(sorted(reg["CLI"]), sorted(reg["NODES"]), "infopath_ros" in sys.modules)')
+    out = subprocess.run([sys.executable, '-c', code], cwd=ROOT, capture_output=True,
+                         text=True, check=True)
+    assert out.stdout.split() == str(sorted(CLI)).split() + str(sorted(NODES)).split() \
+        + ['False']
+
+
+def _copy_tree(dst):
+    """Copy the work tree to ``dst`` (a build there leaves nothing in the work tree)."""
+    shutil.copytree(ROOT, dst, ignore=shutil.ignore_patterns(
+        '.git', '.venv', 'build', 'install', 'log', '__pycache__', '*.egg-info', 'out'))
+
+
+def _colcon_build(tmp_path, *options):
+    colcon = shutil.which('colcon') or os.path.join(os.path.dirname(sys.executable), 'colcon')
+    if not os.path.exists(colcon):
+        pytest.fail('colcon is missing: it is a test dependency (pip install .[test])')
+    _copy_tree(tmp_path / 'src' / 'infopath_ros')
+    env = dict(os.environ, COLCON_HOME=str(tmp_path / 'colcon_home'))
+    res = subprocess.run([colcon, '--log-base', str(tmp_path / 'log'), 'build',
+                          '--base-paths', str(tmp_path / 'src'),
+                          '--build-base', str(tmp_path / 'build'),
+                          '--install-base', str(tmp_path / 'install'), *options],
+                         cwd=tmp_path, env=env, capture_output=True, text=True, timeout=300)
+    assert res.returncode == 0, res.stdout + res.stderr
+    return tmp_path / 'install' / 'infopath_ros'
 
 
 @pytest.fixture(scope='module')
 def colcon_install(tmp_path_factory):
     """Build the package with colcon into a temporary workspace; return the install prefix."""
-    tmp_path = tmp_path_factory.mktemp('colcon')
-    colcon = shutil.which('colcon') or os.path.join(os.path.dirname(sys.executable), 'colcon')
-    if not os.path.exists(colcon):
-        pytest.fail('colcon is missing: it is a test dependency (pip install .[test])')
-    src = tmp_path / 'src' / 'infopath_ros'
-    # Build from a copy, so the build leaves nothing in the work tree.
-    shutil.copytree(ROOT, src, ignore=shutil.ignore_patterns(
-        '.git', 'build', 'install', 'log', '__pycache__', '*.egg-info', 'out'))
-    env = dict(os.environ, COLCON_HOME=str(tmp_path / 'colcon_home'))
-    res = subprocess.run([colcon, '--log-base', str(tmp_path / 'log'), 'build',
-                          '--base-paths', str(tmp_path / 'src'),
-                          '--build-base', str(tmp_path / 'build'),
-                          '--install-base', str(tmp_path / 'install')],
-                         cwd=tmp_path, env=env, capture_output=True, text=True, timeout=300)
-    assert res.returncode == 0, res.stdout + res.stderr
-    return tmp_path / 'install' / 'infopath_ros'
+    return _colcon_build(tmp_path_factory.mktemp('colcon'))
 
 
 def _site_packages(prefix):
@@ -84,65 +120,94 @@ def test_colcon_build_installs_the_ament_layout(colcon_install):
     assert marker.is_file()
     assert (prefix / 'share' / 'infopath_ros' / 'package.xml').is_file()
     assert (prefix / 'share' / 'infopath_ros' / 'config' / 'ch2_single_ipc.yaml').is_file()
-    for exe in _console_scripts():
-        path = prefix / 'lib' / 'infopath_ros' / exe
-        assert path.is_file() and os.access(path, os.X_OK), f'{exe} not in lib/infopath_ros'
-    # The installed CLI runs from the install space.
-    res = subprocess.run([str(prefix / 'lib' / 'infopath_ros' / 'infopath'), '--help'],
-                         capture_output=True, text=True, timeout=60,
-                         env=dict(os.environ, PYTHONPATH=_site_packages(prefix)))
+    _check_executables(prefix, _site_packages(prefix))
+    assert not (prefix / 'bin').exists()
+
+
+def _check_executables(prefix, pythonpath):
+    """lib/infopath_ros holds exactly the registry's executables; the CLI runs."""
+    lib = prefix / 'lib' / 'infopath_ros'
+    assert sorted(os.listdir(lib)) == sorted(list(CLI) + list(NODES))
+    for exe in list(CLI) + list(NODES):
+        assert os.access(lib / exe, os.X_OK), f'{exe} in lib/infopath_ros is not executable'
+    for exe in NODES:
+        module, function, _ = node(exe)
+        assert f'from {module} import {function}\n' in (lib / exe).read_text(), exe
+    res = subprocess.run([str(lib / 'infopath'), '--help'], capture_output=True, text=True,
+                         timeout=60, env=dict(os.environ, PYTHONPATH=pythonpath))
     assert res.returncode == 0 and 'sim' in res.stdout, res.stderr
 
 
-# The nodes of the ch7 graph that `infopath params` writes parameter files for (the arbiter
-# agents: of its learning lap with --arbiter distributed).
-CH7_NODES = ['follower', 'path_controller', 'adaptation', 'persistent', 'environment', 'mocap',
-             'collision_arbiter', 'mission', 'markers', 'arbiter_agent']
+def test_colcon_symlink_install_installs_every_executable(tmp_path):
+    """``colcon build --symlink-install`` (setup.py develop) writes the same executables."""
+    prefix = _colcon_build(tmp_path, '--symlink-install')
+    # The package itself is the build directory's symlinks (colcon's PYTHONPATH hook).
+    pythonpath = str(tmp_path / 'build' / 'infopath_ros')
+    _check_executables(prefix, pythonpath)
+    log = _start_node(prefix / 'lib' / 'infopath_ros' / 'mocap',
+                      ['--ros-args', '-r', '__node:=mocap'],
+                      dict(os.environ, PYTHONPATH=pythonpath))
+    assert '[mocap]: started' in log, log[-3000:]
 
 
-@pytest.mark.parametrize('exe', CH7_NODES)
-def test_ros2_run_finds_and_starts_every_node(colcon_install, tmp_path, exe):
+def test_a_pip_install_puts_only_infopath_on_the_path(tmp_path):
+    """The wheel has one console script, ``infopath``, and no scripts; a venv gets that."""
+    try:
+        import wheel  # noqa: F401  (setuptools < 70.1 takes bdist_wheel from it)
+    except ImportError:
+        pytest.fail('wheel is missing: it is a test dependency (pip install .[test])')
+    _copy_tree(tmp_path / 'src')
+    res = subprocess.run([sys.executable, '-m', 'pip', 'wheel', '--no-deps',
+                          '--no-build-isolation', '--no-index', '-w', str(tmp_path / 'dist'),
+                          str(tmp_path / 'src')],
+                         capture_output=True, text=True, timeout=300)
+    assert res.returncode == 0, res.stdout + res.stderr
+    [whl] = (tmp_path / 'dist').glob('infopath_ros-*.whl')
+    with zipfile.ZipFile(whl) as z:
+        names = z.namelist()
+        [ep] = [n for n in names if n.endswith('.dist-info/entry_points.txt')]
+        entry_points = z.read(ep).decode()
+    assert entry_points.split() == ['[console_scripts]', 'infopath', '=', CLI['infopath']]
+    assert not [n for n in names if '.data/scripts/' in n]
+    assert not [n for n in names if os.path.basename(n) in NODES]
+    # Installed into a fresh venv as a user's `pip install .` would (without the deps).
+    venv = tmp_path / 'venv'
+    subprocess.run([sys.executable, '-m', 'venv', '--without-pip', str(venv)], check=True,
+                   timeout=120)
+    before = set(os.listdir(venv / 'bin'))
+    env = {k: v for k, v in os.environ.items() if k != 'PYTHONPATH'}
+    res = subprocess.run([sys.executable, '-m', 'pip', '--python', str(venv / 'bin' / 'python'),
+                          'install', '--no-deps', '--no-index', str(whl)],
+                         env=env, capture_output=True, text=True, timeout=300)
+    assert res.returncode == 0, res.stdout + res.stderr
+    assert set(os.listdir(venv / 'bin')) - before == {'infopath'}
+    assert 'from infopath_ros.cli import main\n' in (venv / 'bin' / 'infopath').read_text()
+
+
+# How `infopath params` writes each node's parameter file: the ch7 graph has every node but
+# the clock (simulated time: --sim-time), the arbiter agents (its learning lap with --arbiter
+# distributed) and the MAVLink bridge (started by the sitl hook with its url alone: None).
+PARAMS_OPTIONS = {'clock': ['--sim-time', '1.0'],
+                  'arbiter_agent': ['--arbiter', 'distributed', '--set', 'phases.shaping_steps=0'],
+                  'mavlink_bridge': None}
+
+
+def _free_udp_port():
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(('127.0.0.1', 0))
+        return s.getsockname()[1]
+
+
+def _start_node(path, args, env):
     """
-    Resolve the executable as ``ros2 run infopath_ros <exe>`` does, start it, stop it.
+    Start the node executable ``path`` with ``args``, stop it; return its output.
 
-    ros2run asks ament_index_python for the package prefix and runs
-    ``<prefix>/lib/infopath_ros/<exe>``. The node starts with the ch7 parameter file of
-    ``infopath params``, must say ``started`` (parameters accepted; within 60 s, because a
-    loaded machine can take many seconds to import rclpy), must still be running 1 s
-    later (waiting for its inputs), must exit 0 on SIGINT and must not have raised. (How
-    the graph's processes stop is the launcher's test, test/test_graph.py.)
+    It must say ``started`` (parameters accepted; within 60 s, because a loaded machine can
+    take many seconds to import rclpy), must still be running 1 s later (waiting for its
+    inputs), must exit 0 on SIGINT and must not have raised.
     """
-    import signal
-    import threading
-
-    from ament_index_python.packages import get_package_prefix
-
-    env = dict(os.environ, AMENT_PREFIX_PATH=str(colcon_install),
-               PYTHONPATH=_site_packages(colcon_install))
-    code = ('import os, sys; os.environ["AMENT_PREFIX_PATH"] = sys.argv[1]\n'
-            'from ament_index_python.packages import get_package_prefix\n'
-            'print(get_package_prefix("infopath_ros"))')
-    out = subprocess.run([sys.executable, '-c', code, str(colcon_install)], env=env,
-                         capture_output=True, text=True, timeout=60, check=True)
-    prefix = out.stdout.strip()
-    assert os.path.samefile(prefix, colcon_install)
-    path = os.path.join(prefix, 'lib', 'infopath_ros', exe)
-    assert os.access(path, os.X_OK), path
-    assert get_package_prefix  # imported from the installed ament_index_python
-    params = tmp_path / 'params'
-    res = subprocess.run([os.path.join(prefix, 'lib', 'infopath_ros', 'infopath'), 'params',
-                          os.path.join(ROOT, 'config', 'ch7_hardware.yaml'), '--out',
-                          str(params)] + (['--arbiter', 'distributed', '--set',
-                                           'phases.shaping_steps=0']
-                                          if exe == 'arbiter_agent' else []),
-                         env=env, capture_output=True, text=True, timeout=120)
-    assert res.returncode == 0, res.stderr
-    name = f'robot1.{exe}.yaml' if (params / f'robot1.{exe}.yaml').exists() else f'{exe}.yaml'
-    argv = [path, '--ros-args', '--params-file', str(params / name), '-r', f'__node:={exe}']
-    if name.startswith('robot1.'):
-        argv += ['-r', '__ns:=/robot1']
-    proc = subprocess.Popen(argv, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
-                            text=True)
+    proc = subprocess.Popen([str(path)] + args, env=env, stdout=subprocess.PIPE,
+                            stderr=subprocess.STDOUT, text=True)
     lines, up = [], threading.Event()
 
     def read():
@@ -168,3 +233,44 @@ def test_ros2_run_finds_and_starts_every_node(colcon_install, tmp_path, exe):
     log = ''.join(lines)
     assert proc.returncode == 0, log[-3000:]
     assert 'Traceback' not in log, log[-3000:]
+    return log
+
+
+@pytest.mark.parametrize('exe', sorted(NODES))
+def test_ros2_run_finds_and_starts_every_node(colcon_install, tmp_path, exe):
+    """
+    Resolve the executable as ``ros2 run infopath_ros <exe>`` does, start it, stop it.
+
+    ros2run asks ament_index_python for the package prefix and runs
+    ``<prefix>/lib/infopath_ros/<exe>``. The node starts with its parameter file of
+    ``infopath params`` for the ch7 scenario (:data:`PARAMS_OPTIONS`) and must pass
+    :func:`_start_node`. (How the graph's processes stop is the launcher's test,
+    test/test_graph.py.)
+    """
+    env = dict(os.environ, AMENT_PREFIX_PATH=str(colcon_install),
+               PYTHONPATH=_site_packages(colcon_install))
+    code = ('import os, sys; os.environ["AMENT_PREFIX_PATH"] = sys.argv[1]\n'
+            'from ament_index_python.packages import get_package_prefix\n'
+            'print(get_package_prefix("infopath_ros"))')
+    out = subprocess.run([sys.executable, '-c', code, str(colcon_install)], env=env,
+                         capture_output=True, text=True, timeout=60, check=True)
+    prefix = out.stdout.strip()
+    assert os.path.samefile(prefix, colcon_install)
+    path = os.path.join(prefix, 'lib', 'infopath_ros', exe)
+    assert os.access(path, os.X_OK), path
+    options = PARAMS_OPTIONS.get(exe, [])
+    if options is None:
+        args = ['--ros-args', '-p', f'url:=udpin:127.0.0.1:{_free_udp_port()}',
+                '-r', f'__node:={exe}', '-r', '__ns:=/robot1']
+    else:
+        params = tmp_path / 'params'
+        res = subprocess.run([os.path.join(prefix, 'lib', 'infopath_ros', 'infopath'),
+                              'params', os.path.join(ROOT, 'config', 'ch7_hardware.yaml'),
+                              '--out', str(params)] + options,
+                             env=env, capture_output=True, text=True, timeout=120)
+        assert res.returncode == 0, res.stderr
+        robot = (params / f'robot1.{exe}.yaml').exists()
+        args = ['--ros-args', '--params-file',
+                str(params / (f'robot1.{exe}.yaml' if robot else f'{exe}.yaml')),
+                '-r', f'__node:={exe}'] + (['-r', '__ns:=/robot1'] if robot else [])
+    _start_node(path, args, env)

@@ -15,22 +15,7 @@
 """
 The ROS 2 nodes of the package: thin adapters over ``infopath_ros.core``.
 
-Each module ``<thing>_node.py`` holds one node class and a ``main()``; the executables
-(``setup.py`` console_scripts) are listed in :data:`EXECUTABLES`. Importing this package
-does not import rclpy; the node modules do.
+Each module ``<thing>_node.py`` holds one node class and a ``main()``; the executables are
+listed in :mod:`infopath_ros.nodes.registry` (what setup.py installs, what the launcher
+starts). Importing this package does not import rclpy; the node modules do.
 """
-
-#: Executable name -> ``module:function`` (setup.py console_scripts, the launcher).
-EXECUTABLES = {
-    'adaptation': 'infopath_ros.nodes.adaptation_node:main',
-    'path_controller': 'infopath_ros.nodes.path_controller_node:main',
-    'persistent': 'infopath_ros.nodes.persistent_node:main',
-    'collision_arbiter': 'infopath_ros.nodes.collision_arbiter_node:main',
-    'arbiter_agent': 'infopath_ros.nodes.arbiter_agent_node:main',
-    'follower': 'infopath_ros.nodes.follower_node:main',
-    'environment': 'infopath_ros.nodes.environment_node:main',
-    'mocap': 'infopath_ros.nodes.mocap_node:main',
-    'clock': 'infopath_ros.nodes.clock_node:main',
-    'mission': 'infopath_ros.nodes.mission_node:main',
-    'markers': 'infopath_ros.nodes.markers_node:main',
-}
