@@ -72,15 +72,16 @@ def test_the_registry_and_the_node_modules_agree():
         node('folower')
 
 
-def test_setup_reads_the_registry():
-    """setup.py's console scripts are the CLI alone, read from the registry without imports."""
-    code = ('import runpy, sys\n'
+def test_setup_can_read_the_registry_alone():
+    """setup.py runs registry.py by itself: it must import nothing (no rclpy, numpy, package)."""
+    code = ('import os, runpy, sys\n'
+            'runpy.run_path(os.devnull)  # what run_path itself imports\n'
+            'before = set(sys.modules)\n'
             'reg = runpy.run_path("infopath_ros/nodes/registry.py")\n'
-            'print(sorted(reg["CLI"]), sorted(reg["NODES"]), "infopath_ros" in sys.modules)')
-    out = subprocess.run([sys.executable, '-c', code], cwd=ROOT, capture_output=True,
-                         text=True, check=True)
-    assert out.stdout.split() == str(sorted(CLI)).split() + str(sorted(NODES)).split() \
-        + ['False']
+            'print(sorted(set(sys.modules) - before), sorted(reg["NODES"]) == sys.argv[1:])')
+    out = subprocess.run([sys.executable, '-c', code, *sorted(NODES)], cwd=ROOT,
+                         capture_output=True, text=True, check=True)
+    assert out.stdout.split() == ['[]', 'True'], out.stdout + out.stderr
 
 
 def _copy_tree(dst):
