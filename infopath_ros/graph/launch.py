@@ -69,6 +69,7 @@ from . import build as gp
 from .process import node_argv, Process
 from .sitl import tracking_settings
 from ..core.errors import EXIT_UNRECOVERABLE
+from ..nodes import registry
 from ..ros import netcheck
 from ..ros.dds_shm import clean_stale_segments
 
@@ -494,16 +495,9 @@ def _stop_all(children, grace_s):
 
 
 def node_class(executable):
-    """Return the node class of an executable (for composition)."""
-    from ..nodes import EXECUTABLES
-
-    module, _, _ = EXECUTABLES[executable].partition(':')
-    mod = importlib.import_module(module)
-    for value in vars(mod).values():
-        if isinstance(value, type) and value.__module__ == mod.__name__ \
-                and value.__name__.endswith('Node'):
-            return value
-    raise LookupError(f'no node class in {module}')
+    """Return the node class of an executable, as ``nodes/registry.py`` names it (composition)."""
+    module, _, cls = registry.node(executable)
+    return getattr(importlib.import_module(module), cls)
 
 
 def compose(specs, files, *, timeout_s=0.0, extra=()):

@@ -23,6 +23,8 @@ supervisor starts, watches and stops them.
 from dataclasses import dataclass, field
 import sys
 
+from ..nodes import registry
+
 
 @dataclass
 class Process:
@@ -49,7 +51,7 @@ class Process:
 
 def node_argv(spec, params_file):
     """Return the command line of one node process."""
-    module = f'infopath_ros.nodes.{spec.executable}_node'
+    module = registry.node(spec.executable)[0]
     argv = [sys.executable, '-m', module, '--ros-args', '--params-file', params_file,
             '-r', f'__node:={spec.name}']
     if spec.namespace:
