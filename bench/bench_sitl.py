@@ -49,9 +49,9 @@ def measure(n, *, seconds, armed, gcs, sink_port):
     try:
         if armed:
             for v in fleet:
-                v._arm()
-                v._cmd_takeoff(v.api, [0.0, 0.0, 0.0, float('nan'), float('nan'),
-                                       float('nan'), v.origin[2] + 3.0])
+                v.commander.arm()
+                v.commander.takeoff(v.origin[2] + 3.0, float('nan'), float('nan'),
+                                    float('nan'))
             fleet.step(8.0)  # lockstep climb to 3 m before timing
         sent0 = sum(v.stats['sent'] for v in fleet)
         t_sim0 = fleet[0].t

@@ -149,9 +149,9 @@ def _child_main(conn, ns_dict, rows_raw, control_raw, lock, parent_pid):
         for v, up in zip(vehicles, control[1:].tolist()):
             v.radio_up = bool(up)
         wall = time.monotonic()   # when this copy was made: how late the ticks ran
-        snapshot = [[v.t, *v._truth.pos.tolist(), *v._truth.q.tolist(), float(v.armed),
-                     _MODE_INDEX.get(v.nav, -1.0), v.stats['overruns'], v.stats['messages'],
-                     v.stats['vision_fused'], wall] for v in vehicles]
+        snapshot = [[v.t, *v.true_state().pos.tolist(), *v.true_state().q.tolist(),
+                     float(v.armed), _MODE_INDEX.get(v.mode, -1.0), v.stats['overruns'],
+                     v.stats['messages'], v.stats['vision_fused'], wall] for v in vehicles]
         # Never wait for a reader: the parent (nice 0, an rclpy thread beside it) can be
         # descheduled or wait for its GIL while it holds the lock, and a blocked copy
         # would make the vehicles' ticks late (priority inversion). A copy skipped now
