@@ -848,3 +848,50 @@ def test_cli_runs_a_lockstep_fleet_and_reports_usage_errors(capsys):
     assert f'sysid {first + 1}' in out and f'sysid {first + 2}' in out
     assert 'for 2.0 s simulated' in out
     assert cli.run(parser.parse_args(['--instances', '0'])) == 2
+
+
+_ROS_ROOTS = ('rclpy', 'rcl_interfaces', 'builtin_interfaces', 'geometry_msgs', 'std_msgs',
+              'launch', 'launch_ros', 'rosidl_runtime_py')
+
+_CHILD_WITHOUT_ROS = textwrap.dedent("""
+    import multiprocessing, os, sys
+    from infopath_ros.sitl import fleet, fleet_process, vehicle
+    before = sorted({m.split('.')[0] for m in sys.modules})
+    replies = []
+    for instance in map(int, sys.argv[1:]):
+        recv, send = multiprocessing.Pipe(duplex=False)
+        rows = multiprocessing.RawArray('d', [float('nan')] * len(fleet_process.FIELDS))
+        control = multiprocessing.RawArray('B', [1, 1])   # stop at once, radio up
+        ns = {'first_instance': instance, 'scale': 1.0, 'start': [0.0, 0.0],
+              'bridge_ports': [9]}
+        fleet_process._child_main(send, ns, rows, control, multiprocessing.Lock(),
+                                  os.getppid())
+        replies.append(recv.recv()[0])
+        if replies[-1] == 'ok':
+            break
+    print(replies[-1], rows[0] == 0.0 and rows[4] == 1.0)   # t, qw of the copy
+    print(','.join(before))
+    print(','.join(sorted({m.split('.')[0] for m in sys.modules})))
+    print('infopath_ros.sitl.truth_node' in sys.modules)
+""")
+
+
+def test_the_vehicles_and_their_process_load_no_ros():
+    """
+    sitl.vehicle, sitl.fleet and sitl.fleet_process, and the vehicles' child, import no ROS.
+
+    The child (:func:`fleet_process._child_main`, run here in a fresh interpreter with its
+    stop byte set) creates its vehicles with :func:`fleet.make_vehicles`, not through the
+    ``sitl_truth`` ROS node's module.
+    """
+    candidates = [str(_INSTANCES.take()) for _ in range(5)]
+    out = subprocess.run([sys.executable, '-c', _CHILD_WITHOUT_ROS, *candidates],
+                         capture_output=True, text=True, timeout=120,
+                         cwd=os.path.join(os.path.dirname(__file__), '..'))
+    assert out.returncode == 0, out.stderr
+    reply, imported, after, truth_node = out.stdout.splitlines()
+    assert reply == 'ok True', out.stdout   # the child ran and copied its vehicle's truth
+    for roots in (imported.split(','), after.split(',')):
+        assert 'infopath_ros' in roots and 'pymavlink' in roots
+        assert not set(roots) & set(_ROS_ROOTS), set(roots) & set(_ROS_ROOTS)
+    assert truth_node == 'False'

@@ -25,7 +25,7 @@ from a shared block.
 
 :class:`FleetProcess` starts the child (``spawn``: nothing of the parent's rclpy or DDS
 state is inherited), which creates the vehicles exactly as an in-process
-:func:`~infopath_ros.sitl.truth_node.make_vehicles` does, reports success or its error
+:func:`~infopath_ros.sitl.fleet.make_vehicles` does, reports success or its error
 (a busy port) through a pipe, and runs :func:`~infopath_ros.sitl.vehicle._run_loop`
 in real time. After each advance of the simulated clock it copies every vehicle's
 state into the shared rows (:data:`FIELDS`) under one cross-process lock, so a reader
@@ -41,6 +41,7 @@ handle). A child that dies is seen by :meth:`FleetProcess.alive`, and the truth 
 then exits non-zero, so the launcher reports it.
 """
 
+import argparse
 import builtins
 import multiprocessing
 import os
@@ -50,6 +51,8 @@ import time
 
 import numpy as np
 
+from .fleet import make_vehicles
+from .vehicle import _run_loop
 from ..mavlink_link import PX4_MODES
 
 __all__ = ['FIELDS', 'FleetProcess']
@@ -124,16 +127,11 @@ def _raise_priority():
 
 def _child_main(conn, ns_dict, rows_raw, control_raw, lock, parent_pid):
     """Run the vehicles in the child (the target of :class:`FleetProcess`)."""
-    import argparse
-
-    from . import truth_node
-    from .vehicle import _run_loop
-
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     _raise_priority()
     ns = argparse.Namespace(**ns_dict)
     try:
-        vehicles = truth_node.make_vehicles(ns)
+        vehicles = make_vehicles(ns)
     except Exception as exc:   # reported to the parent, which raises it
         conn.send(('error', type(exc).__name__, str(exc)))
         conn.close()
@@ -180,7 +178,7 @@ class FleetProcess:
     ----------
     ns : argparse.Namespace
         ``first_instance``, ``scale``, ``start`` and ``bridge_ports`` of
-        :func:`~infopath_ros.sitl.truth_node.parse_args`.
+        :func:`~infopath_ros.sitl.fleet.parse_args`.
     start_timeout_s : float
         How long the child may take to create its vehicles.
 
