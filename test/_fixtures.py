@@ -251,3 +251,50 @@ class MavClient:
     def close(self):
         """Close the socket."""
         self.sock.close()
+
+
+class SitlRig:
+    """
+    A lock-stepped ``SimVehicle`` and a :class:`MavClient` latched as its API partner.
+
+    A test file subclasses it with its own :class:`Instances` as ``instances`` (and its own
+    ``command``). ``compid``: the client's component id (190, QGC's and MAVSDK's, unless
+    told); the other keywords go to the vehicle (:func:`sim_vehicle`).
+    """
+
+    instances = None
+
+    def __init__(self, *, compid=190, **kw):
+        self.c = MavClient(compid=compid)
+        self.v = sim_vehicle(self.instances, self.c, **kw)
+        self.addr = self.v.ports['api']
+        self.c.send(common.MAVLink_heartbeat_message(6, 8, 0, 0, 4, 3), self.addr)
+        self.v.step(0.02)
+        self.c.drain()
+
+    def close(self):
+        """Close the vehicle and the client."""
+        self.v.close()
+        self.c.close()
+
+    def run(self, seconds, *, each=None, every_s=0.05):
+        """Advance ``seconds``; call ``each()`` every ``every_s`` (e.g. to stream setpoints)."""
+        out = []
+        for _ in range(int(round(seconds / every_s))):
+            if each is not None:
+                each()
+            self.v.step(every_s)
+            out += self.c.drain()
+        return out
+
+    def wait(self, pred, timeout_s, *, each=None):
+        """Advance until ``pred(new_msg)`` holds for a received message; return it (or None)."""
+        t_end = self.v.t + timeout_s
+        while self.v.t < t_end:
+            if each is not None:
+                each()
+            self.v.step(0.02)
+            for m in self.c.drain():
+                if pred(m):
+                    return m
+        return None

@@ -30,7 +30,7 @@ import math
 import struct
 import time
 
-from _fixtures import Instances, MavClient as Client, sim_vehicle
+from _fixtures import Instances, MavClient as Client, sim_vehicle, SitlRig
 from infopath_ros.core.errors import ConfigError
 from infopath_ros.sitl import SimVehicle
 from infopath_ros.sitl.vehicle import param_pck, PX4_MODE_DISPLAY_NAMES
@@ -51,36 +51,10 @@ def _vehicle(client=None, **kw):
     return sim_vehicle(_INSTANCES, client, **kw)
 
 
-class Rig:
-    """A lockstep vehicle and a latched client."""
+class Rig(SitlRig):
+    """A lockstep vehicle of this file's instances and a latched client (compid 190)."""
 
-    def __init__(self, *, compid=190, **kw):
-        self.c = Client(compid=compid)
-        self.v = _vehicle(self.c, **kw)
-        self.addr = self.v.ports['api']
-        self.c.send(mav.MAVLink_heartbeat_message(6, 8, 0, 0, 4, 3), self.addr)
-        self.v.step(0.02)
-        self.c.drain()
-
-    def close(self):
-        self.v.close()
-        self.c.close()
-
-    def run(self, seconds, step_s=0.05):
-        out = []
-        for _ in range(int(round(seconds / step_s))):
-            self.v.step(step_s)
-            out += self.c.drain()
-        return out
-
-    def wait(self, pred, timeout_s):
-        t_end = self.v.t + timeout_s
-        while self.v.t < t_end:
-            self.v.step(0.02)
-            for m in self.c.drain():
-                if pred(m):
-                    return m
-        return None
+    instances = _INSTANCES
 
     def command(self, cmd, *params, use_int=False, x=0, y=0):
         p = list(params) + [0.0] * (7 - len(params))
@@ -112,6 +86,19 @@ def _climb(r, seconds=6.0):
         top = max(top, -float(s.pos[2]))
         xy = max(xy, float(np.hypot(*s.pos[:2])))
     return top, xy
+
+
+def _take_off(r, alt, text, seconds):
+    """
+    Arm, take off to ``alt`` [m AMSL] (NaN: none) and return the highest altitude reached.
+
+    Asserts that the takeoff-altitude texts are ``text`` alone (None: no such text).
+    """
+    assert r.command(400, 1.0).result == mav.MAV_RESULT_ACCEPTED
+    assert r.command(22, 0, 0, 0, math.nan, math.nan, math.nan, alt).result == 0
+    texts = [t for t in r.c.texts() if 'takeoff altitude' in t[1]]
+    assert texts == ([text] if text else []), (alt, texts)
+    return _climb(r, seconds)[0]
 
 
 # ---------------------------------------------------------------------------- takeoff
@@ -147,12 +134,7 @@ def test_takeoff_altitudes_at_or_above_the_minimum_and_none():
                             (HOME_ALT + 6.0, 6.0, None)):
         r = Rig()
         try:
-            assert r.command(400, 1.0).result == mav.MAV_RESULT_ACCEPTED
-            assert r.command(22, 0, 0, 0, math.nan, math.nan, math.nan, alt).result == 0
-            texts = [t for t in r.c.texts() if 'takeoff altitude' in t[1]]
-            assert texts == ([text] if text else []), (alt, texts)
-            top, _ = _climb(r, 8.0)
-            np.testing.assert_allclose(top, want, atol=0.2)
+            np.testing.assert_allclose(_take_off(r, alt, text, 8.0), want, atol=0.2)
         finally:
             r.close()
 
@@ -172,12 +154,7 @@ def test_takeoff_rule_default_copies_px4_main():
                             (HOME_ALT + 1.0, 1.0, None)):
         r = Rig(takeoff_rule='default')
         try:
-            assert r.command(400, 1.0).result == mav.MAV_RESULT_ACCEPTED
-            assert r.command(22, 0, 0, 0, math.nan, math.nan, math.nan, alt).result == 0
-            texts = [t for t in r.c.texts() if 'takeoff altitude' in t[1]]
-            assert texts == ([text] if text else []), (alt, texts)
-            top, _ = _climb(r, 6.0)
-            np.testing.assert_allclose(top, want, atol=0.2)
+            np.testing.assert_allclose(_take_off(r, alt, text, 6.0), want, atol=0.2)
             if want == 0.0:
                 assert r.v.true_state().landed
         finally:

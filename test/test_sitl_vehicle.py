@@ -35,7 +35,7 @@ import subprocess
 import sys
 import textwrap
 
-from _fixtures import Instances, MavClient as Client, sim_vehicle
+from _fixtures import Instances, MavClient as Client, sim_vehicle, SitlRig
 from infopath_ros.sitl import px4_ports, SimFleet, SimVehicle
 import numpy as np
 from pymavlink.dialects.v20 import common as mav
@@ -61,43 +61,10 @@ def test_a_busy_port_is_an_oserror_for_a_vehicle_and_a_fleet():
         held.close()
 
 
-class Rig:
-    """A lockstep vehicle and a latched client, with helpers that advance simulated time."""
+class Rig(SitlRig):
+    """A lockstep vehicle of this file's instances and a latched client."""
 
-    def __init__(self, **kw):
-        self.c = Client()
-        self.v = _vehicle(self.c, **kw)
-        self.addr = self.v.ports['api']
-        self.c.send(mav.MAVLink_heartbeat_message(6, 8, 0, 0, 4, 3), self.addr)
-        self.v.step(0.02)
-        self.c.drain()
-
-    def close(self):
-        self.v.close()
-        self.c.close()
-
-    def run(self, seconds, *, each=None, every_s=0.05):
-        """Advance ``seconds``; call ``each()`` every ``every_s`` (e.g. to stream setpoints)."""
-        out = []
-        n = int(round(seconds / every_s))
-        for _ in range(n):
-            if each is not None:
-                each()
-            self.v.step(every_s)
-            out += self.c.drain()
-        return out
-
-    def wait(self, pred, timeout_s, *, each=None):
-        """Advance until ``pred(new_msg)`` holds for a received message; return it."""
-        t_end = self.v.t + timeout_s
-        while self.v.t < t_end:
-            if each is not None:
-                each()
-            self.v.step(0.02)
-            for m in self.c.drain():
-                if pred(m):
-                    return m
-        return None
+    instances = _INSTANCES
 
     def command(self, cmd, *params, target=None, each=None, use_int=False):
         p = list(params) + [0.0] * (7 - len(params))

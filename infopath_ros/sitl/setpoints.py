@@ -66,18 +66,12 @@ class SetpointInput:
                                                   f'unsupported frame {frame}'
                          if not mask & _FORCE_BIT else 'SET_POSITION_TARGET: force unsupported')
             return
-        pos, vel, acc, yaw, yaw_rate = _unmask(msg, (msg.x, msg.y, msg.z))
-        if frame == M.MAV_FRAME_BODY_NED:
-            if np.any(np.isfinite(pos)):
-                self._reject()
-                return
-            q = v.estimator.q()
-            vel = frames.quat_rotate(q, np.nan_to_num(vel)) * np.where(np.isnan(vel), np.nan,
-                                                                       1.0)
-            acc = frames.quat_rotate(q, np.nan_to_num(acc)) * np.where(np.isnan(acc), np.nan,
-                                                                       1.0)
-        v.commander.accept_setpoint(dyn.Setpoint(pos=pos, vel=vel, acc=acc, yaw=yaw,
-                                                 yaw_rate=yaw_rate))
+        body = frame == M.MAV_FRAME_BODY_NED
+        sp = _setpoint(msg, (msg.x, msg.y, msg.z), v.estimator.q() if body else None)
+        if body and np.any(np.isfinite(sp.pos)):   # a position in the body frame
+            self._reject()
+            return
+        v.commander.accept_setpoint(sp)
 
     def on_position_target_global(self, link, msg):
         """SET_POSITION_TARGET_GLOBAL_INT (AMSL or relative to home)."""
@@ -92,9 +86,7 @@ class SetpointInput:
         if frame != M.MAV_FRAME_GLOBAL_INT and frame != M.MAV_FRAME_GLOBAL:
             alt = v.commander.home_geo[2] + alt
         ned = frames.geodetic_to_ned(msg.lat_int * 1e-7, msg.lon_int * 1e-7, alt, *v.origin)
-        pos, vel, acc, yaw, yaw_rate = _unmask(msg, ned)
-        v.commander.accept_setpoint(dyn.Setpoint(pos=pos, vel=vel, acc=acc, yaw=yaw,
-                                                 yaw_rate=yaw_rate))
+        v.commander.accept_setpoint(_setpoint(msg, ned))
 
     def on_attitude_target(self, link, msg):
         """SET_ATTITUDE_TARGET: attitude and thrust flown as the acceleration they give."""
@@ -117,11 +109,12 @@ class SetpointInput:
         v.commander.accept_setpoint(dyn.Setpoint(acc=acc, yaw=float(frames.quat_yaw(q))))
 
 
-def _unmask(msg, pos):
+def _setpoint(msg, pos, q_body=None):
     """
-    Return ``(pos, vel, acc, yaw, yaw_rate)`` of a SET_POSITION_TARGET message at ``pos``.
+    Return the setpoint of a SET_POSITION_TARGET message, at position ``pos`` [NED].
 
-    The type_mask ignore bits apply: ignored fields become NaN.
+    The type_mask ignore bits apply: ignored fields become NaN. With ``q_body`` (the
+    attitude, NED/FRD) velocity and acceleration are in the body frame, rotated to NED.
     """
     mask = msg.type_mask
     vals = np.array(list(pos) + [msg.vx, msg.vy, msg.vz, msg.afx, msg.afy, msg.afz],
@@ -130,4 +123,10 @@ def _unmask(msg, pos):
     vals = np.where(mask & bits, np.nan, vals)
     yaw = float('nan') if mask & 1024 else float(msg.yaw)
     yaw_rate = float('nan') if mask & 2048 else float(msg.yaw_rate)
-    return vals[:3], vals[3:6], vals[6:], yaw, yaw_rate
+    pos, vel, acc = vals[:3], vals[3:6], vals[6:]
+    if q_body is not None:
+        vel = frames.quat_rotate(q_body, np.nan_to_num(vel)) * np.where(np.isnan(vel),
+                                                                        np.nan, 1.0)
+        acc = frames.quat_rotate(q_body, np.nan_to_num(acc)) * np.where(np.isnan(acc),
+                                                                        np.nan, 1.0)
+    return dyn.Setpoint(pos=pos, vel=vel, acc=acc, yaw=yaw, yaw_rate=yaw_rate)
