@@ -126,7 +126,7 @@ def test_hook_starts_vehicles_bridges_environment_and_mocap(tmp_path):
     assert [float(noisy[noisy.index(f'--mocap-{k}') + 1]) for k in
             ('rate', 'noise', 'latency')] == [50.0, 0.002, 0.02]
     assert noisy[-2:] == ['-p', 'use_sim_time:=true']   # the delay runs on the clock
-    from infopath_ros.sitl.truth_node import parse_args
+    from infopath_ros.sitl.fleet import parse_args
     ns, rest = parse_args(noisy[3:])
     assert (ns.mocap_rate, ns.mocap_latency) == (50.0, 0.02) and '__node:=sitl_truth' in rest
     assert sitl[sitl.index('--bridge-ports') + 1] == '30042,30043'
