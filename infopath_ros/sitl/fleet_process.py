@@ -25,7 +25,7 @@ from a shared block.
 
 :class:`FleetProcess` starts the child (``spawn``: nothing of the parent's rclpy or DDS
 state is inherited), which creates the vehicles exactly as an in-process
-:func:`~infopath_ros.nodes.sitl_truth_node.make_vehicles` does, reports success or its error
+:func:`~infopath_ros.sitl.fleet.make_vehicles` does, reports success or its error
 (a busy port) through a pipe, and runs :func:`~infopath_ros.sitl.vehicle._run_loop`
 in real time. After each advance of the simulated clock it copies every vehicle's
 state into the shared rows (:data:`FIELDS`) under one cross-process lock, so a reader
@@ -41,6 +41,7 @@ handle). A child that dies is seen by :meth:`FleetProcess.alive`, and the truth 
 then exits non-zero, so the launcher reports it.
 """
 
+import argparse
 import builtins
 import multiprocessing
 import os
@@ -50,6 +51,8 @@ import time
 
 import numpy as np
 
+from .fleet import make_vehicles
+from .vehicle import _run_loop
 from ..mavlink.link import PX4_MODES
 
 __all__ = ['FIELDS', 'FleetProcess']
@@ -124,16 +127,11 @@ def _raise_priority():
 
 def _child_main(conn, ns_dict, rows_raw, control_raw, lock, parent_pid):
     """Run the vehicles in the child (the target of :class:`FleetProcess`)."""
-    import argparse
-
-    from .vehicle import _run_loop
-    from ..nodes import sitl_truth_node as truth_node
-
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     _raise_priority()
     ns = argparse.Namespace(**ns_dict)
     try:
-        vehicles = truth_node.make_vehicles(ns)
+        vehicles = make_vehicles(ns)
     except Exception as exc:   # reported to the parent, which raises it
         conn.send(('error', type(exc).__name__, str(exc)))
         conn.close()
@@ -149,9 +147,9 @@ def _child_main(conn, ns_dict, rows_raw, control_raw, lock, parent_pid):
         for v, up in zip(vehicles, control[1:].tolist()):
             v.radio_up = bool(up)
         wall = time.monotonic()   # when this copy was made: how late the ticks ran
-        snapshot = [[v.t, *v._truth.pos.tolist(), *v._truth.q.tolist(), float(v.armed),
-                     _MODE_INDEX.get(v.nav, -1.0), v.stats['overruns'], v.stats['messages'],
-                     v.stats['vision_fused'], wall] for v in vehicles]
+        snapshot = [[v.t, *v.true_state().pos.tolist(), *v.true_state().q.tolist(),
+                     float(v.armed), _MODE_INDEX.get(v.mode, -1.0), v.stats['overruns'],
+                     v.stats['messages'], v.stats['vision_fused'], wall] for v in vehicles]
         # Never wait for a reader: the parent (nice 0, an rclpy thread beside it) can be
         # descheduled or wait for its GIL while it holds the lock, and a blocked copy
         # would make the vehicles' ticks late (priority inversion). A copy skipped now
@@ -180,7 +178,7 @@ class FleetProcess:
     ----------
     ns : argparse.Namespace
         ``first_instance``, ``scale``, ``start`` and ``bridge_ports`` of
-        :func:`~infopath_ros.nodes.sitl_truth_node.parse_args`.
+        :func:`~infopath_ros.sitl.fleet.parse_args`.
     start_timeout_s : float
         How long the child may take to create its vehicles.
 
