@@ -22,8 +22,10 @@ from setuptools.command.develop import develop
 from setuptools.command.install_scripts import install_scripts
 
 package_name = 'infopath_ros'
-# The executables, from the one file that lists them (CLI, NODES), read without importing the
-# package: building it needs none of its dependencies.
+# The node executables, from the one file that lists them (NODES), read without importing
+# the package: building it needs none of its dependencies. The command-line tool is the only
+# console script (a pip install puts nothing else on the PATH).
+CLI = {'infopath': 'infopath_ros.cli.main:main'}
 REGISTRY = runpy.run_path(os.path.join(os.path.dirname(os.path.abspath(__file__)),
                                        package_name, 'nodes', 'registry.py'))
 
@@ -129,7 +131,7 @@ setup(
     # Only the CLI is a console script; the nodes are started by `infopath launch` (python -m)
     # and, after colcon build, by the launchers in lib/infopath_ros (docs/layout.md).
     entry_points={
-        'console_scripts': [f'{name} = {entry}' for name, entry in REGISTRY['CLI'].items()],
+        'console_scripts': [f'{name} = {entry}' for name, entry in CLI.items()],
     },
     cmdclass={'install_scripts': InstallScripts, 'develop': Develop},
 )

@@ -34,7 +34,7 @@ import threading
 import zipfile
 
 from infopath_ros import nodes
-from infopath_ros.nodes.registry import CLI, node, NODES
+from infopath_ros.nodes.registry import node, NODES
 import pytest
 
 ROOT = os.path.abspath(os.path.join(os.path.dirname(__file__), '..'))
@@ -128,8 +128,8 @@ def test_colcon_build_installs_the_ament_layout(colcon_install):
 def _check_executables(prefix, pythonpath):
     """lib/infopath_ros holds exactly the registry's executables; the CLI runs."""
     lib = prefix / 'lib' / 'infopath_ros'
-    assert sorted(os.listdir(lib)) == sorted(list(CLI) + list(NODES))
-    for exe in list(CLI) + list(NODES):
+    assert sorted(os.listdir(lib)) == sorted(['infopath'] + list(NODES))
+    for exe in ['infopath'] + list(NODES):
         assert os.access(lib / exe, os.X_OK), f'{exe} in lib/infopath_ros is not executable'
     for exe in NODES:
         module, function, _ = node(exe)
@@ -168,7 +168,8 @@ def test_a_pip_install_puts_only_infopath_on_the_path(tmp_path):
         names = z.namelist()
         [ep] = [n for n in names if n.endswith('.dist-info/entry_points.txt')]
         entry_points = z.read(ep).decode()
-    assert entry_points.split() == ['[console_scripts]', 'infopath', '=', CLI['infopath']]
+    assert entry_points.split() == ['[console_scripts]', 'infopath', '=',
+                                    'infopath_ros.cli.main:main']
     assert not [n for n in names if '.data/scripts/' in n]
     assert not [n for n in names if os.path.basename(n) in NODES]
     # Installed into a fresh venv as a user's `pip install .` would (without the deps).

@@ -13,10 +13,9 @@
 # limitations under the License.
 
 """
-The package's executables: the one list that setup.py, the launcher and the tests read.
+The node executables: the one list that setup.py, the launcher and the tests read.
 
-:data:`CLI` is the command-line tool, the package's only console script (the one
-executable a pip install puts on the PATH). :data:`NODES` are the node executables: the
+:data:`NODES` are the node executables: the
 names ``ros2 run infopath_ros <exe>`` and the graph (``params.build_graph``) use, each with
 the ``module:function`` that runs it and the name of its node class in that module (what
 ``infopath launch --compose`` instantiates). setup.py installs a launcher for each node into
@@ -25,9 +24,6 @@ the ``module:function`` that runs it and the name of its node class in that modu
 This file imports nothing: setup.py executes it alone (``runpy.run_path``), so building the
 package needs none of its dependencies.
 """
-
-#: The command-line tool: executable name -> ``module:function``.
-CLI = {'infopath': 'infopath_ros.cli.main:main'}
 
 #: Node executable -> (``module:function`` that runs it, name of its node class).
 NODES = {
