@@ -36,6 +36,7 @@ import os
 import numpy as np
 
 from .core.errors import ConfigError
+from .core.field import basis_to_params
 
 #: Executable names of the per-robot and team nodes, in start order.
 ROBOT_EXECUTABLES = ('follower', 'path_controller', 'adaptation', 'persistent', 'arbiter_agent')
@@ -180,12 +181,8 @@ def _floats(values):
 
 
 def basis_params(sc):
-    """Return the basis/region parameters shared by several nodes."""
-    env = sc.raw['environment']
-    return {'region': _flat(sc.region.vertices),
-            'basis_grid': [int(g) for g in env['basis']['grid']],
-            'basis_sigma': float(env['basis']['sigma']),
-            'basis_rho_trunc': float(env['basis']['rho_trunc'])}
+    """Return the basis/region parameters shared by several nodes (``core.field``'s schema)."""
+    return basis_to_params(sc.region, sc.basis)
 
 
 def _collision(sc):

@@ -136,6 +136,55 @@ def test_params_cli_writes_files_rclpy_reads(tmp_path, capsys):
         rclpy.try_shutdown()
 
 
+def test_a_basis_through_a_params_file_is_the_scenarios(tmp_path):
+    """
+    The nodes rebuild the scenario's basis from their params files, exactly.
+
+    A basis that is not the nodes' defaults (a clockwise 3 x 1.5 m region, a 6 x 4 grid),
+    through ``build_graph`` and the files ``infopath params`` writes, into the nodes:
+    the same region, centres, widths, grid and values of ``K`` as ``Scenario.basis``.
+    """
+    import rclpy
+
+    from infopath_ros.core.field import basis_from_params, TruncatedGaussianBasis
+
+    region = [[-1.0, 0.0], [-1.0, 1.5], [2.0, 1.5], [2.0, 0.0]]         # clockwise
+    sc = load_scenario(CH4, overrides={
+        'environment.region': region, 'environment.basis.grid': [6, 4],
+        'environment.basis.sigma': 0.3, 'environment.basis.rho_trunc': 0.25})
+    assert sc.basis.shape == (6, 4) and sc.basis.size == 24
+    files = gp.write_params_files(gp.build_graph(sc, gp.GraphOptions(markers=False)),
+                                  tmp_path)
+    pts = np.random.default_rng(3).uniform([-1.0, 0.0], [2.0, 1.5], (200, 2))
+    pts = np.vstack([pts, sc.basis.centres, sc.basis.centres + [0.25, 0.0]])
+    want = sc.basis.evaluate(pts)
+    assert np.count_nonzero(want) > 200
+
+    def same(reg, basis, who):
+        np.testing.assert_array_equal(reg.vertices, sc.region.vertices, err_msg=who)
+        assert isinstance(basis, TruncatedGaussianBasis), who
+        np.testing.assert_array_equal(basis.centres, sc.basis.centres, err_msg=who)
+        assert (basis.sigma, basis.rho_trunc, basis.shape) == (0.3, 0.25, (6, 4)), who
+        np.testing.assert_array_equal(basis.evaluate(pts), want, err_msg=who)
+
+    doc = yaml.safe_load(open(files['/robot1/adaptation'], encoding='utf-8').read())
+    prm = doc['/robot1/adaptation']['ros__parameters']
+    same(*basis_from_params(prm['region'], prm['basis_grid'], prm['basis_sigma'],
+                            prm['basis_rho_trunc']), 'the file')
+    rclpy.init()
+    try:
+        for fqn in ('/environment', '/robot1/adaptation', '/robot2/path_controller'):
+            ns, executable = fqn.rsplit('/', 1)
+            node = node_class(executable)(namespace=ns or '/', cli_args=[
+                '--ros-args', '--params-file', files[fqn]])
+            try:
+                same(node.region, node.basis, fqn)
+            finally:
+                node.destroy_node()
+    finally:
+        rclpy.try_shutdown()
+
+
 def test_bad_parameters_are_refused_with_reasons():
     import rclpy
     from rclpy.parameter import Parameter

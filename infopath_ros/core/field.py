@@ -17,6 +17,23 @@ The environment model: truncated-Gaussian basis, sensory function and the region
 
 Implements SPEC.md §1: ``phi(q) = K(q)^T a`` with the basis (2.28) and the convex
 environment ``Q``. Positions are in metres in the ENU world frame (x east, y north).
+
+The basis schema. A scenario's ``environment.basis`` (a grid of centres over the
+region's box, ``sigma``, ``rho_trunc``) and the nodes' basis parameters (``region``,
+``basis_grid``, ``basis_sigma``, ``basis_rho_trunc``) describe the same basis:
+:data:`BASIS_SCHEMA` lists the parameters with their scenario keys, defaults and
+limits, :func:`basis_to_params` writes them from a basis, :func:`basis_from_params` builds
+the basis back from them. The values are checked once where they enter, by one check
+per entry point, both with the limits defined here:
+
+* a scenario file: ``core.scenario.load_scenario`` (its typed readers; the error names
+  the scenario key, e.g. ``environment.basis.sigma``, and the value);
+* node parameters (a params file, ``--ros-args -p``): each node's declared parameters,
+  the schema's ``lo``/``hi``/``check`` (``nodes.basis.BASIS_PARAMS``; the error names the
+  node's parameter).
+
+:class:`TruncatedGaussianBasis` itself checks only the shape of its centres: it is built
+from values one of the two has checked.
 """
 
 from dataclasses import dataclass
@@ -24,6 +41,14 @@ from dataclasses import dataclass
 import numpy as np
 
 from .errors import ConfigError
+
+# Size limits of the basis. Decision (SPEC is silent): a value beyond them is a typo, not
+# an experiment, and would exhaust memory or time before anything runs. Each robot's
+# adaptation keeps an m x m matrix and solves with it every step, so m = MAX_BASIS_SIDE^2
+# = 1024 (8 MB per robot). Lengths (sigma, rho_trunc) stay where their squares are normal
+# floats (a smaller sigma divides the Gaussian's exponent by 0).
+MAX_BASIS_SIDE = 32
+MIN_LENGTH, MAX_LENGTH = 1e-9, 1e6
 
 
 @dataclass(frozen=True)
@@ -159,22 +184,30 @@ class TruncatedGaussianBasis:
         Width [m].
     rho_trunc : float
         Truncation radius [m].
+    shape : tuple of int, optional
+        ``(nx, ny)`` of the grid the centres lie on (:meth:`grid`), None for centres
+        given one by one. The nodes' parameters describe a grid basis only.
+
+    ``sigma`` and ``rho_trunc`` are not checked here: they are checked where they enter
+    (the module docstring), within ``[MIN_LENGTH, MAX_LENGTH]``.
 
     """
 
     centres: np.ndarray
     sigma: float
     rho_trunc: float
+    shape: tuple = None
 
     def __post_init__(self):
         c = np.asarray(self.centres, dtype=float)
         if c.ndim != 2 or c.shape[1] != 2 or len(c) == 0:
             raise ConfigError('environment.basis.centres', self.centres,
                               'need a non-empty list of [x, y]')
-        if not (np.isfinite(self.sigma) and self.sigma > 0):
-            raise ConfigError('environment.basis.sigma', self.sigma, 'must be > 0')
-        if not (np.isfinite(self.rho_trunc) and self.rho_trunc > 0):
-            raise ConfigError('environment.basis.rho_trunc', self.rho_trunc, 'must be > 0')
+        if self.shape is not None:
+            if len(self.shape) != 2 or int(self.shape[0]) * int(self.shape[1]) != len(c):
+                raise ConfigError('environment.basis.grid', list(self.shape),
+                                  f'must be [nx, ny] of the {len(c)} centres')
+            object.__setattr__(self, 'shape', (int(self.shape[0]), int(self.shape[1])))
         c.setflags(write=False)
         object.__setattr__(self, 'centres', c)
         object.__setattr__(self, 'sigma', float(self.sigma))
@@ -205,7 +238,7 @@ class TruncatedGaussianBasis:
         xs = xmin + (np.arange(nx) + 0.5) * (xmax - xmin) / nx
         ys = ymin + (np.arange(ny) + 0.5) * (ymax - ymin) / ny
         gx, gy = np.meshgrid(xs, ys)          # rows are y, so ravel runs along x first
-        return cls(np.column_stack([gx.ravel(), gy.ravel()]), sigma, rho_trunc)
+        return cls(np.column_stack([gx.ravel(), gy.ravel()]), sigma, rho_trunc, (nx, ny))
 
     @property
     def size(self):
@@ -271,6 +304,99 @@ class TruncatedGaussianBasis:
             vals.append(v[keep])
         return (np.concatenate(rows).astype(np.int64), np.concatenate(cols).astype(np.int64),
                 np.concatenate(vals))
+
+
+def _region_reason(v):
+    """Refuse a flat region list that is not x, y pairs (the corners are Region's)."""
+    if len(v) % 2:
+        return f'region: expected x, y pairs (an even number of entries), got {len(v)}'
+    return None
+
+
+def _grid_reason(v):
+    """Refuse a basis grid that is not ``[nx, ny]`` in ``1..MAX_BASIS_SIDE``."""
+    if len(v) != 2 or min(v) < 1:
+        return f'expected [nx, ny] >= 1, got {list(v)}'
+    if max(v) > MAX_BASIS_SIDE:
+        return f'expected [nx, ny] <= {MAX_BASIS_SIDE} each (the scenario limit), got {list(v)}'
+    return None
+
+
+@dataclass(frozen=True)
+class BasisParam:
+    """
+    One parameter of the basis schema (module docstring), as plain data.
+
+    Attributes
+    ----------
+    name : str
+        The node parameter, e.g. ``basis_sigma``.
+    key : str
+        The scenario key it corresponds to, e.g. ``environment.basis.sigma``.
+    default : list or float
+        The node's default; its type is the parameter's (floats given as floats).
+    description : str
+        With the unit and the equation.
+    lo, hi : float, optional
+        Inclusive range of a number.
+    check : callable, optional
+        ``check(value) -> str or None``: a reason to refuse the value, or None.
+
+    """
+
+    name: str
+    key: str
+    default: object
+    description: str
+    lo: object = None
+    hi: object = None
+    check: object = None
+
+
+#: The basis parameters of the nodes that evaluate ``K`` (SPEC §1, (2.28)).
+BASIS_SCHEMA = (
+    BasisParam('region', 'environment.region', [0.0, 0.0, 1.0, 0.0, 1.0, 1.0, 0.0, 1.0],
+               'Convex region, vertices counter-clockwise x0, y0, x1, y1, ... [m, ENU map]',
+               check=_region_reason),
+    BasisParam('basis_grid', 'environment.basis.grid', [5, 5], 'Basis centres per side '
+               f'(nx, ny) of the region box, 1..{MAX_BASIS_SIDE} each', check=_grid_reason),
+    BasisParam('basis_sigma', 'environment.basis.sigma', 0.4,
+               'Width of the truncated Gaussians [m] (2.28)', lo=MIN_LENGTH, hi=MAX_LENGTH),
+    BasisParam('basis_rho_trunc', 'environment.basis.rho_trunc', 0.2,
+               'Truncation radius of the basis [m] (2.28)', lo=MIN_LENGTH, hi=MAX_LENGTH),
+)
+
+
+def basis_to_params(region, basis):
+    """
+    Return the node parameters (:data:`BASIS_SCHEMA`) of a region and its grid basis.
+
+    Raises
+    ------
+    ConfigError
+        A basis whose centres are not a grid (``basis.shape`` None): the nodes' parameters
+        describe a grid only.
+
+    """
+    if basis.shape is None:
+        raise ConfigError('environment.basis', basis.size,
+                          'the nodes take a grid basis (TruncatedGaussianBasis.grid) only')
+    return {'region': [float(x) for x in np.asarray(region.vertices, dtype=float).ravel()],
+            'basis_grid': [int(g) for g in basis.shape],
+            'basis_sigma': float(basis.sigma),
+            'basis_rho_trunc': float(basis.rho_trunc)}
+
+
+def basis_from_params(region, basis_grid, basis_sigma, basis_rho_trunc):
+    """
+    Return ``(Region, TruncatedGaussianBasis)`` from the node parameters of the schema.
+
+    ``region`` is the flat ``x0, y0, x1, y1, ...`` list; the values are the checked ones
+    of :data:`BASIS_SCHEMA` (module docstring). :func:`basis_to_params` is the inverse.
+    """
+    reg = Region(np.asarray(region, dtype=float).reshape(-1, 2))
+    return reg, TruncatedGaussianBasis.grid(reg, list(basis_grid), basis_sigma,
+                                            basis_rho_trunc)
 
 
 def weights_from_mapping(mapping, m, *, key='environment.weights'):

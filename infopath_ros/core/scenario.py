@@ -30,7 +30,8 @@ import math
 import numpy as np
 
 from .errors import ConfigError
-from .field import Region, TruncatedGaussianBasis, weights_from_mapping
+from .field import (MAX_BASIS_SIDE, MAX_LENGTH, MIN_LENGTH, Region, TruncatedGaussianBasis,
+                    weights_from_mapping)
 from .paths import validate_path, zigzag
 
 # Section -> allowed keys. Keeping them in one table makes "unknown key" exact.
@@ -52,15 +53,12 @@ _PERSIST_KEYS = {'rho', 'c', 'v_min', 'v_max', 'pois', 'tau_dwell', 'profile_eve
 _POI_KEYS = {'grid', 'points'}
 _COLLISION_KEYS = {'robot_radius', 'safety_radius', 'policy', 'continue_cost'}
 # Size limits. Decision (SPEC is silent): a value beyond them is a typo, not an experiment,
-# and would exhaust memory or time before anything runs. Each robot's adaptation keeps an
-# m x m matrix and solves with it every step, so m = MAX_BASIS_SIDE^2 = 1024 (8 MB per
-# robot); MAX_POI_SIDE^2 = 10^4 points of interest; MAX_WAYPOINTS per path (and zig-zag
-# passes). Lengths (sigma, rho_trunc) stay where their squares are normal floats, and
-# coordinates within +-1e6 m, where float differences of points still resolve 1e-10 m.
-MAX_BASIS_SIDE = 32
+# and would exhaust memory or time before anything runs: MAX_POI_SIDE^2 = 10^4 points of
+# interest; MAX_WAYPOINTS per path (and zig-zag passes); coordinates within +-1e6 m, where
+# float differences of points still resolve 1e-10 m. The basis's own (MAX_BASIS_SIDE,
+# MIN_LENGTH, MAX_LENGTH) are the basis schema's, in core.field.
 MAX_POI_SIDE = 100
 MAX_WAYPOINTS = 10000
-MIN_LENGTH, MAX_LENGTH = 1e-9, 1e6
 MAX_COORDINATE = 1e6
 #: Stopping policies of SPEC §7 (names as in ``core.arbiter.POLICIES``).
 COLLISION_POLICIES = ('all_time', 'min_time', 'time_window1', 'time_window3', 'greedy')
@@ -178,6 +176,7 @@ class Scenario:
     seed : int
     region : Region
     basis : TruncatedGaussianBasis
+        A grid basis (``basis.shape``); ``core.field.basis_params`` gives the nodes'.
     a_true : (m,) ndarray
         The true parameters ``a``.
     resolution : int
@@ -310,6 +309,7 @@ def _parse_scenario(data):
                               'repeats a neighbouring corner (do not close the polygon by '
                               'repeating the first corner)')
     region = Region(corners)
+    # The basis's one check at scenario load (core.field: the basis schema).
     basis_d = _mapping(_required(env, 'basis', 'environment.basis'), 'environment.basis',
                        _BASIS_KEYS)
     grid = _int_list(_required(basis_d, 'grid', 'environment.basis.grid'),

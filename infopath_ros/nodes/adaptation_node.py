@@ -48,9 +48,9 @@ from geometry_msgs.msg import PoseStamped
 import numpy as np
 from sensor_msgs.msg import PointCloud2
 
+from .basis import BASIS_PARAMS, make_basis
 from .common import (basis_values, CHECKPOINT_PARAMS, floats, InfopathNode, Param, PoseHistory,
                      run_node, StepStore)
-from .environment_node import BASIS_PARAMS, make_basis
 from .. import conversions as cv
 from ..core.engine import adaptation_step, consensus_weights
 from ..qos import SENSOR, STATE

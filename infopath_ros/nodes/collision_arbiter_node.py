@@ -71,9 +71,9 @@ run when a robot was queued at an edge at the time.
 import numpy as np
 from sensor_msgs.msg import PointCloud2
 
+from .basis import BASIS_PARAMS, make_basis
 from .common import (basis_values, CHECKPOINT_PARAMS, floats, InfopathNode, OK, Param, PathSizes,
                      run_node, StepStore)
-from .environment_node import BASIS_PARAMS, make_basis
 from .. import conversions as cv
 from ..core.engine import estimate_at_pois
 from ..core.errors import ConfigError

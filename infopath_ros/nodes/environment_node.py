@@ -41,49 +41,11 @@ from geometry_msgs.msg import PoseStamped
 import numpy as np
 from sensor_msgs.msg import PointCloud2
 
+from .basis import BASIS_PARAMS, make_basis
 from .common import CHECKPOINT_PARAMS, floats, InfopathNode, Param, run_node, StepStore
 from .. import conversions as cv
 from ..core.accumulation import coverage_indicators, simulate_accumulation
-from ..core.field import Region, TruncatedGaussianBasis
-from ..core.scenario import MAX_BASIS_SIDE, MAX_LENGTH, MIN_LENGTH
 from ..qos import LATCHED, SENSOR, STATE, TRACK
-
-
-def _basis_grid(v):
-    """
-    Refuse a basis grid that is not ``[nx, ny]`` in ``1..MAX_BASIS_SIDE``.
-
-    The bound is the scenario reader's (``core.scenario.MAX_BASIS_SIDE``): beyond it the
-    basis (and the adaptation's m x m matrix) would exhaust memory before anything runs.
-    """
-    if len(v) != 2 or min(v) < 1:
-        return f'expected [nx, ny] >= 1, got {list(v)}'
-    if max(v) > MAX_BASIS_SIDE:
-        return f'expected [nx, ny] <= {MAX_BASIS_SIDE} each (the scenario limit), got {list(v)}'
-    return None
-
-
-BASIS_PARAMS = (
-    Param('region', [0.0, 0.0, 1.0, 0.0, 1.0, 1.0, 0.0, 1.0], 'Convex region, vertices '
-          'counter-clockwise x0, y0, x1, y1, ... [m, ENU map]',
-          check=floats(what='region', even=True)),
-    Param('basis_grid', [5, 5], 'Basis centres per side (nx, ny) of the region box, '
-          f'1..{MAX_BASIS_SIDE} each', check=_basis_grid),
-    # The scenario's length limits: sigma^2 and rho_trunc^2 stay normal floats (a smaller
-    # sigma divides the Gaussian's exponent by 0).
-    Param('basis_sigma', 0.4, 'Width of the truncated Gaussians [m] (2.28)', lo=MIN_LENGTH,
-          hi=MAX_LENGTH),
-    Param('basis_rho_trunc', 0.2, 'Truncation radius of the basis [m] (2.28)', lo=MIN_LENGTH,
-          hi=MAX_LENGTH),
-)
-
-
-def make_basis(cfg):
-    """Return ``(Region, TruncatedGaussianBasis)`` from the basis parameters."""
-    region = Region(np.asarray(cfg.region, dtype=float).reshape(-1, 2))
-    basis = TruncatedGaussianBasis.grid(region, list(cfg.basis_grid), cfg.basis_sigma,
-                                        cfg.basis_rho_trunc)
-    return region, basis
 
 
 PARAMS = BASIS_PARAMS + CHECKPOINT_PARAMS + (

@@ -64,9 +64,9 @@ from nav_msgs.msg import Path
 import numpy as np
 from sensor_msgs.msg import PointCloud2
 
+from .basis import BASIS_PARAMS, make_basis
 from .common import (basis_values, CHECKPOINT_PARAMS, floats, InfopathNode, Param, run_node,
                      StepStore)
-from .environment_node import BASIS_PARAMS, make_basis
 from .. import conversions as cv
 from ..core.accumulation import persistent_switch, SwitchState
 from ..core.engine import adaptation_b, cell_masses, waypoint_control

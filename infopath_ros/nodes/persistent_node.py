@@ -57,9 +57,9 @@ import collections
 import numpy as np
 from sensor_msgs.msg import PointCloud2
 
+from .basis import BASIS_PARAMS, make_basis
 from .common import (basis_values, CHECKPOINT_PARAMS, floats, InfopathNode, OK, Param, PathSizes,
                      run_node, StepStore, WARN)
-from .environment_node import BASIS_PARAMS, make_basis
 from .. import conversions as cv
 from ..core.engine import estimate_at_pois
 from ..core.speed_lp import guard_floors, guard_margins, smooth_profile, team_profiles, WarmStart
