@@ -972,7 +972,7 @@ def test_mission_tracking_error_pairs_each_steps_first_pose_and_setpoint(h):
     # sample, makes sure the two are connected before the steps that are checked.
     warm = cv.pose_to_msg([0.0, 0.0], stamp=stamp(100))
     assert h.wait(lambda: (sps.publish(warm), poses.publish(warm),
-                           len(track[2]) == 1)[-1], timeout=10.0)
+                           len(track.errors) == 1)[-1], timeout=10.0)
     expected, offsets = [], []
     for k in range(6):
         sp, truth = np.array([0.1 * k, 0.0]), np.array([0.1 * k - 0.01 * k, 0.02])
@@ -989,15 +989,15 @@ def test_mission_tracking_error_pairs_each_steps_first_pose_and_setpoint(h):
         sps.publish(cv.pose_to_msg(sp + 1.0, stamp=stamp(k)))
         poses.publish(cv.pose_to_msg(truth - 1.0, stamp=stamp(k)))
         # Let the node take them (its queues keep the last 10 per topic).
-        assert h.wait(lambda: k in track[3], timeout=5.0)
-    assert h.wait(lambda: len(track[2]) == 7), (node.track, node.drops)
-    assert h.wait(lambda: len(node.track[1, 'progress'][2]) == 6)
+        assert h.wait(lambda: k in track.done, timeout=5.0)
+    assert h.wait(lambda: len(track.errors) == 7), (node.track, node.drops)
+    assert h.wait(lambda: len(node.track[1, 'progress'].errors) == 6)
     h.spin_for(0.2)
     te = node.tracking_error()[0]
     assert te['n'] == 7
-    np.testing.assert_allclose(sorted(track[2]), sorted([0.0] + expected), atol=1e-12)
+    np.testing.assert_allclose(sorted(track.errors), sorted([0.0] + expected), atol=1e-12)
     assert te['max'] == pytest.approx(max(expected))
-    np.testing.assert_allclose(node.track[1, 'progress'][2], offsets, atol=1e-12)
+    np.testing.assert_allclose(node.track[1, 'progress'].errors, offsets, atol=1e-12)
     assert node.tracking_error('progress')[0]['max'] == pytest.approx(max(offsets))
 
 

@@ -43,10 +43,11 @@ A restarted mission (``infopath launch --respawn``) carries on from ``state_dir`
 shaping began, closest approach, violations, steps lost, tracking errors) to
 ``mission.npz`` and the newest checkpoint it keeps of every node to
 ``checkpoints/<node>.npz``, each file replaced atomically, all under this run's
-``run_id``. A mission that finds files of its ``run_id`` takes its tallies back, serves
-the checkpoints on ``<node>/restore`` at once (so nodes restarted with it, e.g. the whole
-team process, recover too), and reads the steps since from the 1000-step histories. Files
-of another run are removed. Without it, a mission restarted after the first 1000 steps
+``run_id`` (the files: ``nodes.checkpoints``; the tracking errors: ``nodes.tracking``).
+A mission that finds files of its ``run_id`` takes its tallies back, serves the
+checkpoints on ``<node>/restore`` at once (so nodes restarted with it, e.g. the whole
+team process, recover too), and reads the steps since from the 1000-step histories.
+Files of another run are removed. Without it, a mission restarted after the first 1000 steps
 had lost where shaping began and every tally before. Decision: the tallies are whole
 arrays rewritten each period (a 30-minute 10-robot soak writes under 2 MB).
 
@@ -58,7 +59,6 @@ import json
 import math
 import os
 import time
-import zipfile
 
 from geometry_msgs.msg import PoseStamped
 import numpy as np
@@ -67,7 +67,9 @@ from rclpy.validate_topic_name import validate_topic_name
 from sensor_msgs.msg import PointCloud2
 from std_msgs.msg import Float64, Float64MultiArray, String, UInt8MultiArray
 
+from .checkpoints import MissionFiles, write_atomic
 from .common import floats, InfopathNode, OK, Param, run_node, StepStore
+from .tracking import TrackingError
 from .. import conversions as cv
 from ..qos import COMMAND, LATCHED, SENSOR, TRACK
 
@@ -84,14 +86,6 @@ def _relative_topic(name):
         # rclpy's message draws a caret on further lines: keep the first.
         return f'pose_topic: {str(exc).splitlines()[0].rstrip(": ")} ({name!r})'
     return None
-
-
-def _write_atomic(path, write):
-    """Write ``path`` through ``write(file)`` to a temporary file, then rename it."""
-    tmp = f'{path}.tmp'
-    with open(tmp, 'wb') as f:
-        write(f)
-    os.replace(tmp, path)
 
 
 def _gone(steps, k):
@@ -201,7 +195,7 @@ class MissionNode(InfopathNode):
                            lambda m, v, j=j: self._on_pose(j, v))
         self.profiles = {}
         self.accum = {}
-        self.track = {(j, ref): ({}, {}, [], set()) for j in range(1, self.N + 1)
+        self.track = {(j, ref): TrackingError() for j in range(1, self.N + 1)
                       for ref in ('setpoint', 'progress')}
         if c.track_setpoints:
             for j in range(1, self.N + 1):
@@ -221,7 +215,8 @@ class MissionNode(InfopathNode):
                            lambda m: (self.step_of(m), _cloud(
                                m, ('x', 'y', 'phi', 'Z'), 'accumulation', min_points=1)),
                            lambda m, v: self._keep(self.accum, 0, v))
-        self._kept = {}
+        self.files = (MissionFiles(c.state_dir, c.run_id, TALLIES + STATE_KEYS)
+                      if c.state_dir else None)
         self._keep_checkpoints([n for n in c.keep_checkpoints if n])
         self._set_phase('learning')
         self._restore_files()
@@ -289,65 +284,40 @@ class MissionNode(InfopathNode):
 
     def _on_checkpoint(self, name, pub, msg):
         pub.publish(msg)
-        if self.cfg.state_dir:
-            self._kept[name] = (bytes(msg.data), True)
+        if self.files is not None:
+            self.files.keep(name, msg.data)
 
     # -- state of a restarted mission -------------------------------------------------------
-    def _state_path(self, *parts):
-        return os.path.join(self.cfg.state_dir, *parts)
-
-    def _checkpoint_file(self, name):
-        return self._state_path('checkpoints', name.replace('/', '__') + '.npz')
-
     def _write_state(self):
-        """Write the tallies and the newest kept checkpoints (atomically, each file)."""
+        """Write the tallies and the newest kept checkpoints (``nodes.checkpoints``)."""
         state = {f: np.asarray(getattr(self, f)) for f in TALLIES}
-        state.update(run_id=np.asarray(self.cfg.run_id),
-                     shaping_start=np.int64(-1 if self.shaping_start is None
+        state.update(shaping_start=np.int64(-1 if self.shaping_start is None
                                             else self.shaping_start),
                      lost_names=np.asarray(list(self.steps_lost), dtype=str),
                      lost_counts=np.asarray(list(self.steps_lost.values()), dtype=np.int64),
                      laps_names=np.asarray(list(self.last_laps), dtype=str),
                      laps_values=np.asarray(list(self.last_laps.values()), dtype=float))
-        for (j, ref), (_, _, errors, _) in self.track.items():
-            state[f'track_{j}_{ref}'] = np.asarray(errors, dtype=float)
+        for (j, ref), track in self.track.items():
+            state[f'track_{j}_{ref}'] = np.asarray(track.errors, dtype=float)
         try:
-            os.makedirs(self._state_path('checkpoints'), exist_ok=True)
-            _write_atomic(self._state_path('mission.npz'), lambda f: np.savez(f, **state))
-            for name, (data, dirty) in list(self._kept.items()):
-                if dirty:
-                    _write_atomic(self._checkpoint_file(name), lambda f: f.write(data))
-                    self._kept[name] = (data, False)
+            self.files.write(state)
         except OSError as exc:
             self.reject('state_dir', ValueError(f'state_dir: cannot write the state ({exc})'))
 
     def _restore_files(self):
         """Take back the tallies and serve the checkpoints of this run (module docstring)."""
         c = self.cfg
-        if not c.state_dir:
+        if self.files is None:
             return
-        path = self._state_path('mission.npz')
-        state = None
-        if os.path.exists(path):
-            try:
-                with np.load(path, allow_pickle=False) as z:
-                    state = {n: z[n] for n in z.files}
-                absent = set(TALLIES + STATE_KEYS) - set(state)
-                if absent:
-                    raise KeyError(f'no {sorted(absent)}')
-                if c.run_id == '' or str(state['run_id']) != c.run_id:
-                    state = None
-            except (ValueError, OSError, KeyError, EOFError, zipfile.BadZipFile) as exc:
-                self.get_logger().warning(f'state_dir: {path} is not a mission state '
-                                          f'({exc}); starting afresh')
-                state = None
+        try:
+            state = self.files.read()
+        except ValueError as exc:
+            self.get_logger().warning(f'state_dir: {self.files.state_path} is not a mission '
+                                      f'state ({exc}); starting afresh')
+            state = None
         if state is None:
             # A fresh run: whatever another run left here is never taken.
-            kept = self._state_path('checkpoints')
-            for name in os.listdir(kept) if os.path.isdir(kept) else []:
-                os.remove(os.path.join(kept, name))
-            if os.path.exists(path):
-                os.remove(path)
+            self.files.clear()
             return
         for f in TALLIES:
             setattr(self, f, state[f].item())
@@ -357,16 +327,13 @@ class MissionNode(InfopathNode):
                                    state['lost_counts'].tolist()))
         self.last_laps = dict(zip(state['laps_names'].tolist(),
                                   state['laps_values'].tolist()))
-        for (j, ref), entry in self.track.items():
-            entry[2].extend(state.get(f'track_{j}_{ref}', np.zeros(0)).tolist())
+        for (j, ref), track in self.track.items():
+            track.errors.extend(state.get(f'track_{j}_{ref}', np.zeros(0)).tolist())
         served = []
         for name, pub in self._restore_pubs.items():
-            try:
-                with open(self._checkpoint_file(name), 'rb') as f:
-                    data = f.read()
-            except OSError:
+            data = self.files.checkpoint(name)
+            if data is None:
                 continue
-            self._kept[name] = (data, False)
             pub.publish(UInt8MultiArray(data=data))
             served.append(name)
         if self.shaping_start is not None:
@@ -478,39 +445,12 @@ class MissionNode(InfopathNode):
         self._set_phase('shaping')
 
     def _on_tracked(self, key, which, value):
-        """
-        Pair the pose (``which`` 0) and the reference (1) of a step: the tracking error.
-
-        ``key`` is ``(robot, 'setpoint' or 'progress')``. One sample per step: the first
-        pose and the first reference of it (a holding follower repeats its setpoint, and
-        the SITL truth republishes its newest pose).
-        """
-        k, pos = value
-        poses, setpoints, errors, done = self.track[key]
-        if k in done:
-            return
-        mine, other = (poses, setpoints) if which == 0 else (setpoints, poses)
-        if k in other:
-            errors.append(float(np.hypot(*(other.pop(k) - pos))))
-            done.add(k)
-            if len(done) > 400:
-                done.difference_update([i for i in done if i < k - 200])
-        elif k not in mine:
-            mine[k] = pos
-            for old in [i for i in mine if i < k - 200]:
-                del mine[old]
+        """Pair the pose (``which`` 0) and the reference (1) of a step (``nodes.tracking``)."""
+        self.track[key].add(which, *value)
 
     def tracking_error(self, ref='setpoint'):
         """Return per robot the pose's distance to ``ref``: ``p50``, ``p99``, ``max``, ``n``."""
-        out = []
-        for j in range(1, self.N + 1):
-            e = np.asarray(self.track[j, ref][2])
-            row = {'n': int(e.size), 'p50': None, 'p99': None, 'max': None}
-            if e.size:
-                row.update(p50=float(np.percentile(e, 50)), p99=float(np.percentile(e, 99)),
-                           max=float(e.max()))
-            out.append(row)
-        return out
+        return [self.track[j, ref].summary() for j in range(1, self.N + 1)]
 
     def _on_pose(self, j, value):
         k, pos = value
@@ -645,8 +585,8 @@ class MissionNode(InfopathNode):
         if self.cfg.summary_path:
             d = os.path.dirname(os.path.abspath(self.cfg.summary_path))
             os.makedirs(d, exist_ok=True)
-            _write_atomic(self.cfg.summary_path,
-                          lambda f: f.write(json.dumps(summary, indent=1).encode()))
+            write_atomic(self.cfg.summary_path,
+                         lambda f: f.write(json.dumps(summary, indent=1).encode()))
         self.get_logger().info(f'mission {"complete" if complete else "ended"} at step '
                                f'{kf if complete else self.kp}; closest approach '
                                f'{self.min_dist:.4f} m, {self.violations} safety violations')
