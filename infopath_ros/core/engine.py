@@ -33,10 +33,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .accumulation import persistent_switch, SwitchState
+from .accumulation import coverage_indicators, simulate_accumulation, SwitchState
 from .partition import GridPartition, QuadratureGrid
 from .paths import advance_along
 from .reshaping_zones import ReshapingArbiter
+from .rules import (cap_waypoint_speed, current_speed, learning_weight, locational_cost,
+                    lyapunov, measurement_update, segments_near, switch_moves)
 from .speed_lp import (guard_floors, guard_margins, margin_of_profile, smooth_profile,
                        team_profiles, WarmStart)
 
@@ -377,8 +379,7 @@ class Team:
 
     def current_speed(self):
         """Return the speed each robot flies now (that of its current segment), ``(N,)``."""
-        sizes = np.diff(self.offsets)
-        return self.segment_speed[self.offsets[:-1] + (self.target - 1) % sizes]
+        return current_speed(self.segment_speed, self.target, self.offsets)
 
     def _update_profile(self):
         """
@@ -450,11 +451,10 @@ class Team:
         # Layer 1: measure at the robot's position; learning robots weigh data by w.
         k = self.basis.evaluate(self.robot_pos)
         phi = k @ self.a_true
-        w_r = np.where(self.laps < sc.learning_laps, g.w, 0.0) if not shaping \
-            else np.zeros(self.n_robots)
-        self.param_err += dt * w_r * (np.einsum('rm,rm->r', k, self.a_hat) - phi) ** 2
-        self.Lam += dt * w_r[:, None, None] * k[:, :, None] * k[:, None, :]
-        self.lam += dt * w_r[:, None] * k * phi[:, None]
+        w_r = learning_weight(self.laps, w=g.w, learning_laps=sc.learning_laps) \
+            if not shaping else np.zeros(self.n_robots)
+        self.Lam, self.lam, self.param_err = measurement_update(
+            self.Lam, self.lam, self.param_err, k, phi, self.a_hat, w_r, dt)
 
         # Layer 2: waypoint velocities, capped below the speed the robot flies now (SPEC
         # §8: the waypoints must not outrun it).
@@ -462,18 +462,14 @@ class Team:
             p = self.waypoints
             u, _ = waypoint_control(p, p[self.prv], p[self.nxt], self.M_hat, self.L_hat,
                                     K=g.K, W_n=g.W_n)
-            vmax = g.waypoint_speed_ratio * self.current_speed()[self.robot_of]
-            speed = np.linalg.norm(u, axis=1)
-            # A positive rescaling keeps each u_i a descent direction, so V stays
-            # non-increasing; b below uses the velocity actually applied.
-            u *= np.minimum(1.0, vmax / np.maximum(speed, 1e-300))[:, None]
+            # b below uses the velocity actually applied.
+            u = cap_waypoint_speed(
+                u, g.waypoint_speed_ratio * self.current_speed()[self.robot_of])
             moving = np.ones(len(p), dtype=bool)
             if self.persistent is not None and self.persistent.switching:
                 # (3.3)-(3.4)/(5.3)-(5.4): stop a waypoint whose move would lower S_hat.
-                gdu = np.einsum('ic,ic->i', self.margin_grad, u)
-                on, self.switch = persistent_switch(gdu, self.switch, self.t,
-                                                    self.persistent.tau_dwell)
-                moving &= on > 0
+                moving, self.switch = switch_moves(self.margin_grad, u, self.switch, self.t,
+                                                   self.persistent.tau_dwell)
             if move_mask is not None:
                 moving &= np.asarray(move_mask, dtype=bool)
             u[~moving] = 0.0
@@ -575,7 +571,8 @@ class Team:
                 fresh = active[~worse[active]]
                 worse[fresh] = True
                 if fresh.size:
-                    stop[:] |= self._segments_near(old, new, pc.pois[fresh], radius) & moving
+                    stop[:] |= segments_near(old, new, pc.pois[fresh], radius, self.nxt,
+                                             self.prv) & moving
                 return np.array_equal(stop, moving)
 
             # SPEEDLP §9.2: a robot whose last profile keeps its floor on the moved paths
@@ -596,53 +593,35 @@ class Team:
         u[:] = 0.0
         return moving
 
-    def _segments_near(self, old, new, points, radius):
-        """Waypoints one of whose two segments (before or after the move) reaches ``points``."""
-        near = np.zeros(len(old), dtype=bool)
-        for p in (old, new):
-            a, b = p, p[self.nxt]
-            ab = b - a
-            den = np.maximum((ab ** 2).sum(axis=1), 1e-300)
-            ap = points[:, None, :] - a[None, :, :]
-            t = np.clip((ap * ab[None]).sum(axis=2) / den[None], 0.0, 1.0)
-            d2 = ((ap - t[..., None] * ab[None]) ** 2).sum(axis=2)
-            seg_hit = np.any(d2 <= (radius * (1 + 1e-9)) ** 2, axis=0)   # segment i: i -> i+1
-            near |= seg_hit | seg_hit[self.prv]
-        return near
-
     def _accumulate(self, dt):
         """
         Advance the accumulation field (6.1) over the step.
 
         Coverage is taken at the robots' positions at the start of the step and held for
         ``dt``, so the projected dynamics are exactly the Lindley recursion
-        ``Z <- max(0, Z + dt (phi - sum_r c_r 1[covered]))`` (SPEEDLP §5.2).
+        ``Z <- max(0, Z + dt (phi - sum_r c_r 1[covered]))`` (SPEEDLP §5.2): one step of
+        ``core.accumulation.simulate_accumulation``, as the environment node takes it.
         """
         pc = self.persistent
-        d2 = ((self.robot_pos[:, None, :] - pc.pois[None, :, :]) ** 2).sum(axis=2)
-        covered = d2 <= (pc.rho ** 2)[:, None]
-        rate = self.phi_poi - (pc.c[:, None] * covered).sum(axis=0)
-        self.Z = np.maximum(self.Z + dt * rate, 0.0)
+        covered = coverage_indicators(self.robot_pos[None], pc.pois, pc.rho)
+        self.Z = simulate_accumulation(self.phi_poi, pc.c, covered, dt, z0=self.Z)[1]
 
     # -- SPEC §5 --------------------------------------------------------------------------
     def cost(self):
         """Return ``H`` (4.2) with the true ``phi`` on the quadrature grid."""
         part, g, p = self.partition, self.gains, self.waypoints
-        second = part.kq - 2.0 * np.einsum('ic,icm->im', p, part.kl) \
-            + (p ** 2).sum(axis=1)[:, None] * part.km
-        sensing = 0.5 * g.W_s * float((second @ self.a_true).sum())
-        path = 0.5 * g.W_n * float(((p[self.nxt] - p) ** 2).sum())
-        return sensing + path
+        return locational_cost(part.kq, part.kl, part.km, p, p[self.nxt], self.a_true,
+                               W_s=g.W_s, W_n=g.W_n)
 
     def metrics(self):
         """Return the :class:`StepMetrics` of the current state."""
         g, p = self.gains, self.waypoints
         H = self.cost()
-        a_tilde = self.a_hat - self.a_true
-        V = H + 0.5 * float((a_tilde ** 2 / g.Gamma).sum())
-        alpha = g.W_n * (p[self.nxt] + p[self.prv] - 2.0 * p)
-        err_true = self.L_true - self.M_true[:, None] * p + alpha
-        err_est = self.L_hat - self.M_hat[:, None] * p + alpha
+        V = lyapunov(H, self.a_hat, self.a_true, g.Gamma)
+        _, err_true = waypoint_control(p, p[self.prv], p[self.nxt], self.M_true, self.L_true,
+                                       K=g.K, W_n=g.W_n)
+        _, err_est = waypoint_control(p, p[self.prv], p[self.nxt], self.M_hat, self.L_hat,
+                                      K=g.K, W_n=g.W_n)
         lw = consensus_weights(self.robot_pos, D_max=g.D_max, l_const=g.l_const)
         diff = np.linalg.norm(self.a_hat[:, None, :] - self.a_hat[None, :, :], axis=2)
         out = StepMetrics(

@@ -1,0 +1,341 @@
+# Copyright 2026 The infopath_ros authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+The rules of one step that the simulator and the nodes share, one copy each.
+
+``core.engine.Team.step`` applies them to the whole team at once, the nodes to one
+robot (or, for the phase, to the team's laps they read): the phase of a step (SPEC §8),
+the learning weight ``w_r`` and the measurement integrals (4.11)-(4.12), the speed a
+robot flies now and the waypoint speed cap (SPEC §8), the persistent switch
+(3.4)/(5.4) on the margin gradient, the margin guard's "segments near the blamed
+points", and the locational cost ``H`` (4.2) and ``V`` (4.19).
+
+Each function computes with the same operations on a team's arrays as on one robot's,
+so that the graph equals the simulator bit for bit where the arrays are row by row the
+same (every reduction here runs along a robot's own rows or waypoints).
+"""
+
+import numpy as np
+
+from .accumulation import persistent_switch
+
+#: The phases of a run (SPEC §8), in their order.
+PHASES = ('learning', 'shaping', 'done')
+
+
+def learning_done(laps, learning_laps):
+    """
+    Return whether the learning phase is over: every robot has flown ``learning_laps``.
+
+    SPEC §8: the team learns on its fixed paths until each robot has travelled them
+    ``learning_laps`` times; path shaping starts at the first step where that holds.
+
+    Parameters
+    ----------
+    laps : (N,) array_like of int
+        Completed laps of every robot at the step.
+    learning_laps : int
+        Laps each robot learns, ``>= 0``.
+
+    Returns
+    -------
+    bool
+
+    """
+    return bool(np.min(laps) >= learning_laps)
+
+
+def phase_of_step(k, laps, shaping_start, *, learning_laps, shaping_steps):
+    """
+    Return the phase of step ``k`` and the step shaping started at (SPEC §8).
+
+    Learning while some robot has flown fewer than ``learning_laps`` laps; shaping starts
+    at the first step ``K_L`` where every robot has (:func:`learning_done`), and lasts
+    ``shaping_steps`` steps (``K_L <= k < K_L + shaping_steps``); then ``'done'``: the
+    paths stay. Once shaping has started the phase is a count of steps and ``laps`` is
+    not read.
+
+    Parameters
+    ----------
+    k : int
+        The step.
+    laps : (N,) array_like of int or None
+        Every robot's completed laps at step ``k``; only read while ``shaping_start`` is
+        None.
+    shaping_start : int or None
+        ``K_L`` if known (from an earlier step), else None.
+    learning_laps, shaping_steps : int
+        The scenario's ``phases``.
+
+    Returns
+    -------
+    phase : str
+        One of :data:`PHASES`.
+    shaping_start : int or None
+        ``K_L``: the given one, ``k`` if shaping starts at ``k``, None while learning.
+
+    """
+    if shaping_start is None:
+        if not learning_done(laps, learning_laps):
+            return 'learning', None
+        shaping_start = int(k)
+    return ('shaping' if k - shaping_start < shaping_steps else 'done'), shaping_start
+
+
+def learning_weight(laps, *, w, learning_laps):
+    """
+    Return the data weight ``w_r`` of SPEC §4 for each robot in the learning phase.
+
+    ``w_r = w`` while robot ``r`` has flown fewer than ``learning_laps`` laps, else 0 (a
+    robot that has learned waits for the others with ``w_r = 0``). In path shaping every
+    ``w_r`` is 0; the caller knows the phase.
+
+    Parameters
+    ----------
+    laps : (N,) array_like of int
+        Completed laps.
+    w : float
+        The weight ``w > 0``.
+    learning_laps : int
+
+    Returns
+    -------
+    (N,) ndarray
+
+    """
+    return np.where(np.asarray(laps) < learning_laps, w, 0.0)
+
+
+def measurement_update(Lam, lam, param_err, k, phi, a_hat, w_r, dt):
+    """
+    Integrate one step of the data (4.11)-(4.12) and of the integral parameter error.
+
+    ``Lambda_r += dt w_r K K^T``, ``lambda_r += dt w_r K phi`` and
+    ``INT w_r (phi_hat_r(p_r) - phi(p_r))^2 dt`` (SPEC §5) += ``dt w_r (K . a_hat_r -
+    phi)^2``, with ``K = K(p_r)`` and ``phi = phi(p_r)`` measured at the robot's position.
+
+    Parameters
+    ----------
+    Lam : (N, m, m) ndarray
+        ``Lambda_r`` [s] (the basis is dimensionless).
+    lam : (N, m) ndarray
+        ``lambda_r`` [field units s].
+    param_err : (N,) ndarray
+        The integral parameter error so far [field units^2 s].
+    k : (N, m) ndarray
+        The basis at each robot's position.
+    phi : (N,) ndarray
+        The measurements [field units].
+    a_hat : (N, m) ndarray
+        The estimates before the step.
+    w_r : (N,) ndarray
+        Data weights (:func:`learning_weight`).
+    dt : float
+        Step [s].
+
+    Returns
+    -------
+    Lam, lam, param_err : ndarray
+        New arrays of the input shapes.
+
+    """
+    w_r = np.asarray(w_r, dtype=float)
+    param_err = param_err + dt * w_r * (np.einsum('rm,rm->r', k, a_hat) - phi) ** 2
+    Lam = Lam + dt * w_r[:, None, None] * k[:, :, None] * k[:, None, :]
+    lam = lam + dt * w_r[:, None] * k * phi[:, None]
+    return Lam, lam, param_err
+
+
+def current_speed(segment_speed, target, offsets):
+    """
+    Return the speed each robot flies now: that of the segment ending at its target.
+
+    A robot heading for waypoint ``target`` flies segment ``target - 1 -> target``, whose
+    speed is the profile's entry ``target - 1`` (cyclically, SPEEDLP §3: one speed per
+    segment, indexed by its start).
+
+    Parameters
+    ----------
+    segment_speed : (n,) array_like
+        Every robot's segment speeds, concatenated [m/s].
+    target : (N,) array_like of int
+        Each robot's target waypoint (an index into its own path).
+    offsets : (N + 1,) array_like of int
+        Robot ``r`` owns entries ``offsets[r]:offsets[r + 1]``.
+
+    Returns
+    -------
+    (N,) ndarray
+        [m/s].
+
+    """
+    off = np.asarray(offsets)
+    return np.asarray(segment_speed)[off[:-1] + (np.asarray(target) - 1) % np.diff(off)]
+
+
+def cap_waypoint_speed(u, vmax):
+    """
+    Scale the waypoint velocities down to at most ``vmax`` (SPEC §8).
+
+    The waypoints must not outrun the robot (Algorithm 1): ``u_i <- u_i min(1, vmax_i /
+    ||u_i||)``, with ``vmax`` the ``waypoint_speed_ratio`` times the speed the robot
+    flies now (:func:`current_speed`). A positive rescaling keeps each ``u_i`` a descent
+    direction of (2.17), so ``V`` stays non-increasing.
+
+    Parameters
+    ----------
+    u : (n, 2) ndarray
+        Waypoint velocities (2.17)/(4.10) [m/s].
+    vmax : float or (n,) array_like
+        Cap per waypoint [m/s], ``> 0``.
+
+    Returns
+    -------
+    (n, 2) ndarray
+        The capped velocities (a new array).
+
+    """
+    speed = np.linalg.norm(u, axis=1)
+    return u * np.minimum(1.0, vmax / np.maximum(speed, 1e-300))[:, None]
+
+
+def switch_moves(grad, u, state, t, tau_dwell):
+    """
+    Return which waypoints the persistent switch (3.4)/(5.4) lets move, and its new state.
+
+    ``I_i = 0`` where ``(dS_hat/dp_i) . u_i < 0`` and the dwell time has passed
+    (``core.accumulation.persistent_switch``), with the directional derivative formed
+    from the margin gradient of SPEEDLP §5.3.
+
+    Parameters
+    ----------
+    grad : (n, 2) ndarray
+        ``dS_hat/dp_i`` [field units / (s m)].
+    u : (n, 2) ndarray
+        The capped velocities [m/s].
+    state : SwitchState
+        The switches after the previous step.
+    t : float
+        Time [s].
+    tau_dwell : float
+        Dwell time [s].
+
+    Returns
+    -------
+    moving : (n,) ndarray of bool
+        ``I_i = 1``.
+    state : SwitchState
+
+    """
+    on, state = persistent_switch(np.einsum('ic,ic->i', grad, u), state, t, tau_dwell)
+    return on > 0, state
+
+
+def segments_near(old, new, points, radius, nxt, prv):
+    """
+    Return the waypoints one of whose two segments, before or after the move, reaches ``points``.
+
+    The margin guard (beyond the thesis, ``core.engine.Team._guard``; SPEEDLP §5.3 names
+    the discrete-time drop it catches) stops these: segment ``i -> nxt[i]`` reaches a
+    point ``q`` when its distance to ``q`` is at most ``radius`` (with a relative
+    tolerance of 1e-9), and waypoint ``i`` owns segments ``prv[i] -> i`` and ``i ->
+    nxt[i]``, on the old and on the moved path.
+
+    Parameters
+    ----------
+    old, new : (n, 2) ndarray
+        Waypoints before and after the move [m].
+    points : (P, 2) ndarray
+        The points of interest to reach [m].
+    radius : float
+        Footprint radius [m].
+    nxt, prv : (n,) int ndarray
+        Each waypoint's successor and predecessor on its closed path.
+
+    Returns
+    -------
+    (n,) ndarray of bool
+
+    """
+    near = np.zeros(len(old), dtype=bool)
+    for p in (old, new):
+        a, b = p, p[nxt]
+        ab = b - a
+        den = np.maximum((ab ** 2).sum(axis=1), 1e-300)
+        ap = points[:, None, :] - a[None, :, :]
+        t = np.clip((ap * ab[None]).sum(axis=2) / den[None], 0.0, 1.0)
+        d2 = ((ap - t[..., None] * ab[None]) ** 2).sum(axis=2)
+        seg_hit = np.any(d2 <= (radius * (1 + 1e-9)) ** 2, axis=0)   # segment i: i -> i+1
+        near |= seg_hit | seg_hit[prv]
+    return near
+
+
+def locational_cost(kq, kl, km, p, p_next, a, *, W_s, W_n):
+    """
+    Return the locational cost ``H`` (4.2) of waypoints from their cell moments.
+
+    ``H = sum_i (W_s / 2) (kq_i - 2 p_i . kl_i + |p_i|^2 km_i) . a + (W_n / 2)
+    |p_{i+1} - p_i|^2``: the sensing term ``INT_{V_i} ||q - p_i||^2 phi`` expanded in
+    the moments of ``K`` over each cell, evaluated with the parameters ``a`` (the true
+    ones for SPEC §5). Over a team's waypoints it is ``H``; over one robot's, its share.
+
+    Parameters
+    ----------
+    kq : (n, m) ndarray
+        ``INT_{V_i} |q|^2 K dq`` [m^4].
+    kl : (n, 2, m) ndarray
+        ``INT_{V_i} q K^T dq`` [m^3].
+    km : (n, m) ndarray
+        ``INT_{V_i} K dq`` [m^2].
+    p, p_next : (n, 2) ndarray
+        Waypoints and their successors on their paths [m].
+    a : (m,) ndarray
+        Parameters of ``phi = K^T a``.
+    W_s, W_n : float
+        Weights of (2.1).
+
+    Returns
+    -------
+    float
+
+    """
+    second = kq - 2.0 * np.einsum('ic,icm->im', p, kl) + (p ** 2).sum(axis=1)[:, None] * km
+    sensing = 0.5 * W_s * float((second @ a).sum())
+    path = 0.5 * W_n * float(((p_next - p) ** 2).sum())
+    return sensing + path
+
+
+def lyapunov(H, a_hat, a_true, Gamma):
+    """
+    Return ``V = H + (1/2) sum_r a_tilde_r^T Gamma^-1 a_tilde_r`` (2.25)/(4.19), SPEC §5.
+
+    Parameters
+    ----------
+    H : float
+        :func:`locational_cost` with the true parameters.
+    a_hat : (m,) or (N, m) ndarray
+        Estimates (one robot's, or every robot's).
+    a_true : (m,) ndarray
+        True parameters; ``a_tilde = a_hat - a_true``.
+    Gamma : (m,) ndarray
+        Diagonal of the adaptation gain.
+
+    Returns
+    -------
+    float
+
+    """
+    a_tilde = a_hat - a_true
+    return H + 0.5 * float((a_tilde ** 2 / Gamma).sum())
