@@ -53,6 +53,7 @@ from .common import (basis_values, CHECKPOINT_PARAMS, floats, InfopathNode, Para
 from .environment_node import BASIS_PARAMS, make_basis
 from .. import conversions as cv
 from ..core.engine import adaptation_step, consensus_weights
+from ..core.rules import learning_weight, measurement_update
 from ..qos import SENSOR, STATE
 
 
@@ -220,16 +221,17 @@ class AdaptationNode(InfopathNode):
     def _step(self, k, pos, lw):
         c = self.cfg
         r = self.r
-        learning = self.store.get('laps', k) < c.learning_laps
-        self.learned = self.learned or not learning
-        w_r = c.w if learning else 0.0
+        w_r = learning_weight([self.store.get('laps', k)], w=c.w,
+                              learning_laps=c.learning_laps)
+        self.learned = self.learned or w_r[0] == 0.0
         meas = self.store.get('measurement', k)
         kv = self.basis.evaluate(np.array([[meas['x'][0], meas['y'][0]]]))
-        phi = meas['phi']
+        phi = np.asarray(meas['phi'][:1], dtype=float)
         dt = c.dt
-        self.param_err += dt * w_r * float((kv[0] @ self.a_hat - phi[0]) ** 2)
-        self.Lam = self.Lam + dt * w_r * kv[0][:, None] * kv[0][None, :]
-        self.lam = self.lam + dt * w_r * kv[0] * phi[0]
+        Lam, lam, err = measurement_update(self.Lam[None], self.lam[None],
+                                           np.array([self.param_err]), kv, phi,
+                                           self.a_hat[None], w_r, dt)
+        self.Lam, self.lam, self.param_err = Lam[0], lam[0], float(err[0])
         others = np.zeros((c.n_robots, self.m))
         for j in range(1, c.n_robots + 1):
             if j != r and lw[j - 1] > 0:

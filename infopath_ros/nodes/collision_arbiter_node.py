@@ -79,6 +79,7 @@ from ..core.engine import estimate_at_pois
 from ..core.errors import ConfigError
 from ..core.field import Region
 from ..core.reshaping_zones import ReshapingArbiter
+from ..core.rules import phase_of_step
 from ..qos import LATCHED, STATE
 
 #: Move requests held per robot while no path of it has come (see the module docstring).
@@ -206,10 +207,12 @@ class CollisionArbiterNode(InfopathNode):
         self.shaping_start = None if start < 0 else start
         t = float(state['t'])
         for i in range(k0, k):
-            if self.shaping_start is None and i in common and min(
-                    self.store.get(f'progress{j}', i)['laps'][0]
-                    for j in range(1, self.N + 1)) >= c.learning_laps:
-                self.shaping_start = i
+            if self.shaping_start is None and i in common:
+                laps = [self.store.get(f'progress{j}', i)['laps'][0]
+                        for j in range(1, self.N + 1)]
+                _, self.shaping_start = phase_of_step(i, laps, None,
+                                                      learning_laps=c.learning_laps,
+                                                      shaping_steps=c.shaping_steps)
             t += c.dt
         self.k, self.t = k, t
         self.arb, self.pending = None, None
@@ -311,10 +314,10 @@ class CollisionArbiterNode(InfopathNode):
             self._publish_zones()
         else:
             self.arb.observe(pos, target)
-        if self.shaping_start is None and min(laps) >= c.learning_laps:
-            self.shaping_start = k
-        shaping = self.shaping_start is not None and k - self.shaping_start < c.shaping_steps
-        self.pending = 'request' if shaping else 'grant'
+        phase, self.shaping_start = phase_of_step(k, laps, self.shaping_start,
+                                                  learning_laps=c.learning_laps,
+                                                  shaping_steps=c.shaping_steps)
+        self.pending = 'request' if phase == 'shaping' else 'grant'
 
     def _team_phi(self, k):
         """Return the team's mean estimate of phi at the POIs from the estimates of step k."""

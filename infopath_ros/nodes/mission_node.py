@@ -69,6 +69,7 @@ from std_msgs.msg import Float64, Float64MultiArray, String, UInt8MultiArray
 
 from .common import floats, InfopathNode, OK, Param, run_node, StepStore
 from .. import conversions as cv
+from ..core.rules import learning_done
 from ..qos import COMMAND, LATCHED, SENSOR, TRACK
 
 
@@ -468,9 +469,9 @@ class MissionNode(InfopathNode):
             else:
                 lo.append(self.store.get(n, self.kp))
                 hi.append(lo[-1])
-        if min(hi) < L:
+        if not learning_done(hi, L):
             return
-        if min(lo) < L:
+        if not learning_done(lo, L):
             self.phase_start_uncertain = True
             self.get_logger().warning(f'the step learning ended is lost; shaping is taken '
                                       f'to start at step {self.kp}, the earliest possible')

@@ -17,18 +17,18 @@ Path controller (per robot, Algorithms 2/5; persistent 3/6): one agent per waypo
 
 Step ``k`` (one robot's share of ``core.engine.Team.step``):
 
-* the phase: learning while some robot has flown fewer than ``learning_laps`` laps
-  (every robot's ``progress`` of step ``k``), then ``shaping_steps`` path-shaping steps,
-  then done (the path stays); from the first shaping step on, only this robot's
-  ``progress`` is read;
+* the phase (``core.rules.phase_of_step``): learning while some robot has flown fewer
+  than ``learning_laps`` laps (every robot's ``progress`` of step ``k``), then
+  ``shaping_steps`` path-shaping steps, then done (the path stays); from the first
+  shaping step on, only this robot's ``progress`` is read;
 * learning: the path stays; ``b = 0``;
 * shaping: the joint Voronoi partition (4.1) of *all* robots' waypoints of step ``k``
   (``core.partition.GridPartition``, updated incrementally), this robot's estimated cell
   masses and moments with its own estimate of step ``k`` (2.10)-(2.11), the control law
   ``core.engine.waypoint_control`` (2.17)/(4.10), capped at ``waypoint_speed_ratio``
-  times the robot's speed (SPEC §8), masked by the persistent switch ``I_i``
-  (``core.accumulation.persistent_switch`` on ``dS_hat/dp_i . u_i`` from the
-  ``margin_gradient`` of step ``k``) when ``persistent`` is on; ``b_r`` (4.14) with the
+  times the robot's speed (SPEC §8, ``core.rules.cap_waypoint_speed``), masked by the
+  persistent switch ``I_i`` (``core.rules.switch_moves`` on ``dS_hat/dp_i . u_i`` from
+  the ``margin_gradient`` of step ``k``) when ``persistent`` is on; ``b_r`` (4.14) with the
   velocities applied (``core.engine.adaptation_b``); the waypoints move by ``dt u``,
   projected onto the region.
 
@@ -46,10 +46,12 @@ it costs a few dot products:
                          + (W_n / 2) |p_{i+1} - p_i|^2 ]                     (4.2)
     V_r = H_r + (1/2) (a_hat_r - a)^T Gamma^-1 (a_hat_r - a)
 
-with this robot's waypoints ``p_i`` and estimate ``a_hat_r`` of step ``k``. The sum over
-the robots is V of the whole team (``core.engine.Team.metrics``, the state after ``k``
-steps). Decision: nothing in the learning phase - the controller computes no moments
-then (the paths stay, so H is constant there and V changes only through the estimates).
+(``core.rules.locational_cost`` and ``core.rules.lyapunov``, which the simulator sums
+over the team) with this robot's waypoints ``p_i`` and estimate ``a_hat_r`` of step
+``k``. The sum over the robots is V of the whole team (``core.engine.Team.metrics``, the
+state after ``k`` steps). Decision: nothing in the learning phase - the controller
+computes no moments then (the paths stay, so H is constant there and V changes only
+through the estimates).
 
 Rates. The partition is the expensive part (65k grid points at resolution 256).
 ``shaping_every = P > 1`` moves the waypoints only every ``P``-th step, by ``P dt u``
@@ -68,10 +70,12 @@ from .common import (basis_values, CHECKPOINT_PARAMS, floats, InfopathNode, Para
                      StepStore)
 from .environment_node import BASIS_PARAMS, make_basis
 from .. import conversions as cv
-from ..core.accumulation import persistent_switch, SwitchState
+from ..core.accumulation import SwitchState
 from ..core.engine import adaptation_b, cell_masses, waypoint_control
 from ..core.errors import ConfigError
 from ..core.partition import GridPartition, QuadratureGrid
+from ..core.rules import (cap_waypoint_speed, current_speed, locational_cost, lyapunov,
+                          phase_of_step, segments_near, switch_moves)
 from ..qos import STATE
 
 
@@ -147,7 +151,7 @@ class PathControllerNode(InfopathNode):
         self.pub_b = self.create_publisher(PointCloud2, 'adaptation_b', STATE)
         if c.lyapunov:
             self.a_true = np.asarray(c.a_true, dtype=float)
-            self.gamma_inv = 1.0 / np.asarray(c.Gamma, dtype=float)
+            self.gamma = np.asarray(c.Gamma, dtype=float)
             self.pub_lyapunov = self.create_publisher(PointCloud2, 'lyapunov', STATE)
         self.guarding = None
         self.colliding = None
@@ -262,13 +266,16 @@ class PathControllerNode(InfopathNode):
     def _phase(self, k):
         """Return 'learning', 'shaping' or 'done' for step k (needs everyone's laps)."""
         c = self.cfg
+        laps = None
         if self.shaping_start is None:
             laps = [self.store.get(f'laps{j}', k) for j in range(1, c.n_robots + 1)]
-            if min(laps) < c.learning_laps:
-                return 'learning'
-            self.shaping_start = k
+        phase, start = phase_of_step(k, laps, self.shaping_start,
+                                     learning_laps=c.learning_laps,
+                                     shaping_steps=c.shaping_steps)
+        if start is not None and self.shaping_start is None:
+            self.shaping_start = start
             self._drop_others_progress()
-        return 'shaping' if k - self.shaping_start < c.shaping_steps else 'done'
+        return phase
 
     def _drop_others_progress(self):
         """
@@ -345,17 +352,13 @@ class PathControllerNode(InfopathNode):
         # The cap uses the speed the robot flies now: its current segment's (SPEC §8).
         speed_now = c.speed
         if c.use_speed_profile:
-            target = self.store.get('target', k)
-            speed_now = float(self.store.get('profile', k)[(target - 1) % self.n])
-        vmax = c.waypoint_speed_ratio * speed_now
-        speed = np.linalg.norm(u, axis=1)
-        u *= np.minimum(1.0, vmax / np.maximum(speed, 1e-300))[:, None]
+            speed_now = float(current_speed(self.store.get('profile', k),
+                                            [self.store.get('target', k)], [0, self.n])[0])
+        u = cap_waypoint_speed(u, c.waypoint_speed_ratio * speed_now)
         moving = np.ones(self.n, dtype=bool)
         if c.persistent:
-            grad = self.store.get('gradient', k)
-            on, self.switch = persistent_switch(np.einsum('ic,ic->i', grad, u), self.switch,
-                                                self.step_time(k), c.tau_dwell)
-            moving &= on > 0
+            moving, self.switch = switch_moves(self.store.get('gradient', k), u, self.switch,
+                                               self.step_time(k), c.tau_dwell)
         u[~moving] = 0.0
         self._moving_mask = moving
         return u, km, kl
@@ -369,12 +372,10 @@ class PathControllerNode(InfopathNode):
         must be finite, and the step must not fail over a diagnostic output.
         """
         c, part, p = self.cfg, self.partition, self.path
-        second = part.kq[sl] - 2.0 * np.einsum('ic,icm->im', p, part.kl[sl]) \
-            + (p ** 2).sum(axis=1)[:, None] * part.km[sl]
         with np.errstate(over='ignore', invalid='ignore'):
-            H = 0.5 * c.W_s * float((second @ self.a_true).sum()) \
-                + 0.5 * c.W_n * float(((p[self.nxt] - p) ** 2).sum())
-            V = H + 0.5 * float(((a_hat - self.a_true) ** 2 * self.gamma_inv).sum())
+            H = locational_cost(part.kq[sl], part.kl[sl], part.km[sl], p, p[self.nxt],
+                                self.a_true, W_s=c.W_s, W_n=c.W_n)
+            V = lyapunov(H, a_hat, self.a_true, self.gamma)
         if not (np.isfinite(V) and np.isfinite(H)):
             self.note('lyapunov', f'step {k}: not finite, not published')
             return
@@ -467,8 +468,8 @@ class PathControllerNode(InfopathNode):
                     if not worse.any() or i == 2:
                         decision = 'stop all'
                     else:
-                        near = _segments_near(self.path, g['new'], self.pois[worse],
-                                              c.guard_radius, self.nxt, self.prv)
+                        near = segments_near(self.path, g['new'], self.pois[worse],
+                                             c.guard_radius, self.nxt, self.prv)
                         stop = near & g['moving']
                         g['moving'] = g['moving'] & ~stop
                         u[stop] = 0.0
@@ -534,26 +535,6 @@ class PathControllerNode(InfopathNode):
             self.pub_path.publish(cv.path_to_msg(self.path, stamp=stamp, z=c.altitude_m))
             self._last_path_k = self.k
         self.note('step', self.k)
-
-
-def _segments_near(old, new, points, radius, nxt, prv):
-    """
-    Return the waypoints one of whose two segments (before or after the move) reaches ``points``.
-
-    The simulator's ``Team._segments_near`` for one closed path (same formula, so the same
-    decisions bit for bit).
-    """
-    near = np.zeros(len(old), dtype=bool)
-    for p in (old, new):
-        a, b = p, p[nxt]
-        ab = b - a
-        den = np.maximum((ab ** 2).sum(axis=1), 1e-300)
-        ap = points[:, None, :] - a[None, :, :]
-        t = np.clip((ap * ab[None]).sum(axis=2) / den[None], 0.0, 1.0)
-        d2 = ((ap - t[..., None] * ab[None]) ** 2).sum(axis=2)
-        seg_hit = np.any(d2 <= (radius * (1 + 1e-9)) ** 2, axis=0)
-        near |= seg_hit | seg_hit[prv]
-    return near
 
 
 def _verdict(msg, m, field):
