@@ -229,9 +229,10 @@ def test_lyapunov_adds_the_weighted_estimate_errors_of_every_robot():
 
 def test_the_fields_one_step_update_is_the_lindley_recursion():
     """
-    One step of ``simulate_accumulation`` at a time (as ``Team`` and the environment take
-    it) is ``max(0, Z + x)`` bit for bit, and the chain equals the explicit
-    ``Z_k = max(Z_0 + A_k, max_{j<=k} (A_k - A_j))``.
+    One step of ``simulate_accumulation`` at a time is ``max(0, Z + x)`` bit for bit.
+
+    ``Team`` and the environment node take the field one step at a time; the chain equals
+    the explicit ``Z_k = max(Z_0 + A_k, max_{j<=k} (A_k - A_j))`` (SPEEDLP §5.2).
     """
     rng = np.random.default_rng(6)
     phi, c, dt = rng.uniform(0.5, 1.0, 5), np.array([2.0, 3.0]), 0.01
