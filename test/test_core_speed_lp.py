@@ -23,6 +23,7 @@ from infopath_ros.core.accumulation import simulate_profiles
 from infopath_ros.core.coverage import chord_lengths, covered_arcs
 from infopath_ros.core.engine import Team
 from infopath_ros.core.errors import ConfigError
+from infopath_ros.core.rules import segments_near
 from infopath_ros.core.scenario import load_scenario
 from infopath_ros.core.speed_lp import (
     guard_floors, guard_margins, LPStatus, margin_gradient, margin_lower_bounds, margin_of_profile,
@@ -844,8 +845,8 @@ def test_the_guard_decides_as_the_lps_would(name, steps, monkeypatch):
             worse = np.zeros(len(pc.pois), dtype=bool)
             for r in np.flatnonzero(bad):
                 worse[tp.profiles[r].active_pois] = True
-            stop = team._segments_near(team.waypoints, new, pc.pois[worse],
-                                       float(pc.rho.max())) & ref_moving
+            stop = segments_near(team.waypoints, new, pc.pois[worse], float(pc.rho.max()),
+                                 team.nxt, team.prv) & ref_moving
             if not worse.any() or not stop.any():
                 ref_moving[:] = False
                 break

@@ -24,8 +24,10 @@ One :class:`Team` advances every robot of a scenario by one step ``dt``:
   (2.17)/(4.10) over the joint Voronoi partition of all waypoints (4.1).
 
 The per-robot pieces (:func:`waypoint_control`, :func:`adaptation_b`,
-:func:`adaptation_step`, :func:`consensus_weights`) are plain functions so that the ROS
-nodes call exactly what the in-process simulator calls.
+:func:`adaptation_step`, :func:`consensus_weights` here, the phase, the measurement
+integrals, the speed cap, the switch, the guard's segments and ``H``/``V`` in
+``core.rules``) are plain functions so that the ROS nodes call exactly what the
+in-process simulator calls.
 """
 
 import collections
