@@ -17,8 +17,8 @@
 import math
 
 from infopath_ros.core.accumulation import simulate_accumulation, SwitchState
-from infopath_ros.core.rules import (cap_waypoint_speed, current_speed, learning_done,
-                                     learning_weight, locational_cost, lyapunov,
+from infopath_ros.core.rules import (cap_waypoint_speed, completed_laps, current_speed,
+                                     learning_done, learning_weight, locational_cost, lyapunov,
                                      measurement_update, phase_of_step, PHASES, segments_near,
                                      switch_moves)
 import numpy as np
@@ -254,3 +254,46 @@ def test_the_fields_one_step_update_is_the_lindley_recursion():
             want = max(z0[i] + A[k], max(A[k] - A[j] for j in range(k + 1)))
             assert chain[k][i] == pytest.approx(want, abs=1e-12)
     assert np.all(np.array(chain) >= 0) and np.any(np.array(chain)[1:] == 0)
+
+
+def test_completed_laps_counts_whole_passes_of_each_path():
+    """A lap is a path's size in waypoints reached, counted here by repeated subtraction."""
+    sizes = np.array([3, 5, 4])
+    for reached in ([0, 4, 3], [2, 5, 13], [9, 10, 12]):
+        want = []
+        for n, left in zip(sizes, reached):
+            laps = 0
+            while left >= n:
+                left, laps = left - n, laps + 1
+            want.append(laps)
+        assert completed_laps(np.array(reached), sizes).tolist() == want
+    assert completed_laps(7, 3) == 2
+
+
+def test_one_robots_rows_are_the_teams_rows_bit_for_bit():
+    """
+    A node gives the rules one robot's rows; the simulator the team's. The rows agree exactly.
+
+    This is what makes the graph equal the simulator: no rule mixes robots' rows.
+    """
+    rng = np.random.default_rng(12)
+    n, m, dt = 4, 7, 0.01
+    Lam, lam, err = rng.random((n, m, m)), rng.random((n, m)), rng.random(n)
+    k, phi, a = rng.random((n, m)), rng.random(n), rng.random((n, m))
+    w = learning_weight(np.array([0, 1, 0, 2]), w=0.3, learning_laps=1)
+    team = measurement_update(Lam, lam, err, k, phi, a, w, dt)
+    for r in range(n):
+        one = measurement_update(Lam[r:r + 1], lam[r:r + 1], err[r:r + 1], k[r:r + 1],
+                                 phi[r:r + 1], a[r:r + 1], w[r:r + 1], dt)
+        for x, y in zip(team, one):
+            np.testing.assert_array_equal(x[r:r + 1], y)
+    u, grad = rng.normal(size=(12, 2)), rng.normal(size=(12, 2))
+    offsets = np.array([0, 5, 12])
+    vmax = np.repeat([0.4, 0.9], np.diff(offsets))
+    capped = cap_waypoint_speed(u, vmax)
+    moving, _ = switch_moves(grad, capped, SwitchState.initial(12), 0.0, 0.009)
+    for r, (a0, b0) in enumerate(zip(offsets[:-1], offsets[1:])):
+        mine = cap_waypoint_speed(u[a0:b0], float(vmax[a0]))
+        np.testing.assert_array_equal(mine, capped[a0:b0])
+        own, _ = switch_moves(grad[a0:b0], mine, SwitchState.initial(b0 - a0), 0.0, 0.009)
+        np.testing.assert_array_equal(own, moving[a0:b0])

@@ -39,8 +39,9 @@ from .accumulation import coverage_indicators, simulate_accumulation, SwitchStat
 from .partition import GridPartition, QuadratureGrid
 from .paths import advance_along
 from .reshaping_zones import ReshapingArbiter
-from .rules import (cap_waypoint_speed, current_speed, learning_weight, locational_cost,
-                    lyapunov, measurement_update, segments_near, switch_moves)
+from .rules import (cap_waypoint_speed, completed_laps, current_speed, learning_weight,
+                    locational_cost, lyapunov, measurement_update, segments_near,
+                    switch_moves)
 from .speed_lp import (guard_floors, guard_margins, margin_of_profile, smooth_profile,
                        team_profiles, WarmStart)
 
@@ -373,7 +374,7 @@ class Team:
     @property
     def laps(self):
         """Completed laps of every robot, ``(N,)``."""
-        return self.reached // np.diff(self.offsets)
+        return completed_laps(self.reached, np.diff(self.offsets))
 
     def paths(self):
         """Return the current paths, one ``(n_r, 2)`` array per robot."""

@@ -16,15 +16,17 @@
 The rules of one step that the simulator and the nodes share, one copy each.
 
 ``core.engine.Team.step`` applies them to the whole team at once, the nodes to one
-robot (or, for the phase, to the team's laps they read): the phase of a step (SPEC §8),
-the learning weight ``w_r`` and the measurement integrals (4.11)-(4.12), the speed a
-robot flies now and the waypoint speed cap (SPEC §8), the persistent switch
+robot (or, for the phase, to the team's laps they read): the laps and the phase of a
+step (SPEC §8), the learning weight ``w_r`` and the measurement integrals (4.11)-(4.12),
+the speed a robot flies now and the waypoint speed cap (SPEC §8), the persistent switch
 (3.4)/(5.4) on the margin gradient, the margin guard's "segments near the blamed
 points", and the locational cost ``H`` (4.2) and ``V`` (4.19).
 
 Each function computes with the same operations on a team's arrays as on one robot's,
-so that the graph equals the simulator bit for bit where the arrays are row by row the
-same (every reduction here runs along a robot's own rows or waypoints).
+and all but ``H`` and ``V`` reduce only along a robot's own rows or a waypoint's own
+entries, so a node's result is the simulator's row of it bit for bit, given the same
+inputs. ``H`` and ``V`` of the team are the sums of the robots' shares to rounding (the
+sum runs in another order).
 """
 
 import numpy as np
@@ -33,6 +35,28 @@ from .accumulation import persistent_switch
 
 #: The phases of a run (SPEC §8), in their order.
 PHASES = ('learning', 'shaping', 'done')
+
+
+def completed_laps(reached, sizes):
+    """
+    Return the laps each robot has completed: waypoints reached over its path's size.
+
+    A lap of a closed path of ``n_r`` waypoints is ``n_r`` waypoints reached
+    (``core.paths.advance_along`` counts them); the phase (SPEC §8) reads these.
+
+    Parameters
+    ----------
+    reached : (N,) array_like of int, or int
+        Waypoints reached since the start.
+    sizes : (N,) array_like of int, or int
+        Waypoints of each path, ``>= 1``.
+
+    Returns
+    -------
+    (N,) ndarray of int, or int
+
+    """
+    return reached // sizes
 
 
 def learning_done(laps, learning_laps):

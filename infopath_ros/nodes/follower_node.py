@@ -77,6 +77,7 @@ from .common import (CHECKPOINT_PARAMS, floats, InfopathNode, OK, Param, positiv
 from .. import conversions as cv
 from ..core.errors import ConfigError
 from ..core.paths import advance_along
+from ..core.rules import completed_laps
 from ..qos import COMMAND, LATCHED, SENSOR, STATE, TRACK
 
 
@@ -308,9 +309,10 @@ class FollowerNode(InfopathNode):
         c = self.cfg
         self._reference = self.reference()
         stamp = cv.stamp_of_step(self.k, epoch_s=c.epoch_s, dt=c.dt)
+        laps = completed_laps(self.reached, self.n)
         self.pub_progress.publish(cv.cloud_to_bytes(
             {'x': [self.pos[0]], 'y': [self.pos[1]], 'target': [self.target],
-             'reached': [self.reached], 'laps': [self.reached // self.n]},
+             'reached': [self.reached], 'laps': [laps]},
             stamp=stamp))
         sp = self._setpoint_msg()
         if not self._silent:
@@ -318,7 +320,7 @@ class FollowerNode(InfopathNode):
         if self.pub_vehicle is not None:
             self.pub_vehicle.publish(sp)
         self.note('step', self.k)
-        self.note('laps', self.reached // self.n)
+        self.note('laps', laps)
         self.note('late_cycles', f'{self.late}/{self.cycles}')
         self._last_publish = time.monotonic()
 
