@@ -57,7 +57,8 @@ class ThesisRun:
     One scenario as the thesis ran it.
 
     ``shaping_steps`` and the snapshot lists are the thesis's, each with the figure it is
-    read from; ``None`` keeps the config's value (the thesis gives none).
+    read from; ``None`` keeps the config's value (the thesis gives none). ``count_quote``
+    is the OCR text stating ``shaping_steps``, on page ``count_page`` (checked by the tests).
     """
 
     name: str
@@ -68,17 +69,22 @@ class ThesisRun:
     learning_snapshots: tuple = None
     shaping_snapshots: tuple = None
     snapshot_cite: str = ''
+    count_quote: str = ''
+    count_page: int = 0
 
 
 RUNS = (
-    ThesisRun('ch2_single_ipc', 'ch2', 'ch2_single_ipc.yaml', 1000, 'fig. 2-7f (p. 44)',
-              (1, 40), (1, 15, 60, 200, 300, 1000), 'figs. 2-4a-b, 2-7a-f (pp. 42, 44)'),
-    # §3.4.2 shows its last snapshot at 300 (fig. 3-7f); §3.4.3 ran the same scenario on
-    # hardware for 375, which covers it.
-    ThesisRun('ch3_single_pic', 'ch3', 'ch3_single_pic.yaml', 375, '§3.4.3 (p. 57)',
-              (1, 70), (1, 5, 20, 30, 80, 300), 'figs. 3-4a-b, 3-7a-f (pp. 54, 56)'),
-    ThesisRun('ch4_multi_ipc', 'ch4', 'ch4_multi_ipc.yaml', 1360, 'fig. 4-8f (p. 74)',
-              (1, 20), (1, 10, 55, 110, 220, 1360), 'figs. 4-5a-b, 4-8a-f (pp. 72, 74)'),
+    ThesisRun('ch2_single_ipc', 'ch2', 'ch2_single_ipc.yaml', 1000, 'fig. 2-7f, p. 44',
+              (1, 40), (1, 15, 60, 200, 300, 1000), 'figs. 2-4a-b, 2-7a-f, pp. 42, 44',
+              count_quote='(f) Iteration: 1000', count_page=44),
+    # The simulation's last snapshot is 300 (fig. 3-7f) and the axes of figs. 3-5, 3-6 and
+    # 3-8 end there; the 375 of §3.4.3 (and of config/) is the hardware run's count.
+    ThesisRun('ch3_single_pic', 'ch3', 'ch3_single_pic.yaml', 300, 'fig. 3-7f, p. 56',
+              (1, 70), (1, 5, 20, 30, 80, 300), 'figs. 3-4a-b, 3-7a-f, pp. 54, 56',
+              count_quote='(f) Iteration: 300', count_page=56),
+    ThesisRun('ch4_multi_ipc', 'ch4', 'ch4_multi_ipc.yaml', 1360, 'fig. 4-8f, p. 74',
+              (1, 20), (1, 10, 55, 110, 220, 1360), 'figs. 4-5a-b, 4-8a-f, pp. 72, 74',
+              count_quote='(f) Iteration: 1360', count_page=74),
     ThesisRun('ch4_6_1_wn_case1', 'ch4', 'ch4_6_1_wn_case1.yaml', 800,
               'none in the text (config kept)'),
     ThesisRun('ch4_6_1_wn_case2', 'ch4', 'ch4_6_1_wn_case2.yaml', 800,
@@ -87,11 +93,13 @@ RUNS = (
               'none in the text (config kept)'),
     ThesisRun('ch4_6_2_initial_case2', 'ch4', 'ch4_6_2_initial_case2.yaml', 800,
               'none in the text (config kept)'),
-    ThesisRun('ch5_multi_pic', 'ch5', 'ch5_multi_pic.yaml', 400, 'fig. 5-8f (p. 88)',
-              (1, 25), (1, 3, 15, 30, 80, 400), 'figs. 5-4a-b, 5-8a-f (pp. 86, 88)'),
+    ThesisRun('ch5_multi_pic', 'ch5', 'ch5_multi_pic.yaml', 400, 'fig. 5-8f, p. 88',
+              (1, 25), (1, 3, 15, 30, 80, 400), 'figs. 5-4a-b, 5-8a-f, pp. 86, 88',
+              count_quote='(f) Iteration: 400', count_page=88),
     ThesisRun('ch7_hardware', 'ch7', 'ch7_hardware.yaml', 1130,
-              'figs. 7-12c, 7-13f (pp. 116, 117)',
-              None, (1, 10, 30, 120, 210, 1130), 'fig. 7-13a-f (p. 117)'),
+              'fig. 7-13f, p. 117',
+              None, (1, 10, 30, 120, 210, 1130), 'fig. 7-13a-f, p. 117',
+              count_quote='(f) Iteration: 1130', count_page=117),
 )
 
 #: The chapter 6 policy study: ``infopath collision-study`` (10,000 iterations, §6.6.1).
@@ -334,7 +342,8 @@ THESIS_TABLE = (
          section='ch. 7 Results', page=114, quote='200 400 600 Learning Iterations',
          kind='range', thesis=(400, 600), tol=0.0, measure='learning_steps',
          statement='iterations of the learning lap (between the last two ticks of the '
-                   'learning axes)', files='lyapunov.png'),
+                   'learning axes, taking the axes to end at their last tick)',
+         files='lyapunov.png'),
     _row(id='ch7.coefficient_error', runs='ch7_hardware', figure='fig. 7-4',
          section='ch. 7 Results', page=114, quote='Figure 7-4: Basis coefficient error',
          kind='none', reason='not drawn yet, and summary.json keeps only the final '
@@ -905,7 +914,7 @@ def render(compared, runs, out_dir, walls, *, quick, link_root=None, stamp=None)
         for row, ours, v, detail in part:
             c[v] += 1
             figs = _figure_refs(row, out_dir, link_root)
-            claim = row.statement + (f' ("{row.quote}")' if row.kind != 'none' else '')
+            claim = row.statement + (f' (OCR: `{row.quote}`)' if row.kind != 'none' else '')
             cells = [row.citation, claim, _thesis_fmt(row), _fmt(ours),
                      f'**{v}**' + (f': {detail}' if detail else '')]
             lines.append('| ' + ' | '.join(c.replace('|', '\\|') for c in cells[:4])
