@@ -58,7 +58,8 @@ class ThesisRun:
 
     ``shaping_steps`` and the snapshot lists are the thesis's, each with the figure it is
     read from; ``None`` keeps the config's value (the thesis gives none). ``count_quote``
-    is the OCR text stating ``shaping_steps``, on page ``count_page`` (checked by the tests).
+    is the OCR text stating ``shaping_steps``, on page ``count_page`` (checked by the tests);
+    where the text states no count (§4.6), it is empty and ``shaping_steps`` is the config's.
     """
 
     name: str
@@ -86,13 +87,13 @@ RUNS = (
               (1, 20), (1, 10, 55, 110, 220, 1360), 'figs. 4-5a-b, 4-8a-f, pp. 72, 74',
               count_quote='(f) Iteration: 1360', count_page=74),
     ThesisRun('ch4_6_1_wn_case1', 'ch4', 'ch4_6_1_wn_case1.yaml', 800,
-              'none in the text (config kept)'),
+              ''),
     ThesisRun('ch4_6_1_wn_case2', 'ch4', 'ch4_6_1_wn_case2.yaml', 800,
-              'none in the text (config kept)'),
+              ''),
     ThesisRun('ch4_6_2_initial_case1', 'ch4', 'ch4_6_2_initial_case1.yaml', 800,
-              'none in the text (config kept)'),
+              ''),
     ThesisRun('ch4_6_2_initial_case2', 'ch4', 'ch4_6_2_initial_case2.yaml', 800,
-              'none in the text (config kept)'),
+              ''),
     ThesisRun('ch5_multi_pic', 'ch5', 'ch5_multi_pic.yaml', 400, 'fig. 5-8f, p. 88',
               (1, 25), (1, 3, 15, 30, 80, 400), 'figs. 5-4a-b, 5-8a-f, pp. 86, 88',
               count_quote='(f) Iteration: 400', count_page=88),
@@ -944,10 +945,13 @@ def _settings_table(ch_runs, quick, walls):
                 cfg.learning_snapshots):
             snaps += (f' (config/: {", ".join(map(str, cfg.learning_snapshots))}; '
                       f'{", ".join(map(str, cfg.shaping_snapshots))})')
-        differs = '' if cfg.shaping_steps == r.shaping_steps else ' (differs from the thesis)'
+        differs = ('' if cfg.shaping_steps == r.shaping_steps or not r.count_quote
+                   else ' (differs from the thesis)')
         if r.snapshot_cite:
             snaps += f', thesis: {r.snapshot_cite}'
-        out.append(f'| {r.name} | {r.shaping_steps} ({r.shaping_cite}) | '
+        thesis_count = (f'{r.shaping_steps} ({r.shaping_cite})' if r.count_quote
+                        else 'not stated (config kept)')
+        out.append(f'| {r.name} | {thesis_count} | '
                    f'{cfg.shaping_steps}{differs} | {used["phases.shaping_steps"]} | {snaps} '
                    f'| {wall_s} |')
     return out + ['']
