@@ -897,7 +897,9 @@ def render(compared, runs, out_dir, walls, *, quick, link_root=None, stamp=None)
         'and page, and are held with their citations in `infopath_ros/sim/thesis.py` '
         "(`THESIS_TABLE`); ours are computed from each run's `metrics.csv` and "
         '`summary.json`, and the verdict by `verdict()` in the same module. Values read '
-        "off a figure's axis ticks are approximate, hence the tolerances.",
+        "off a figure's axis ticks are approximate, hence the tolerances. Wall times are "
+        "the runner's, on the machine that made this file, with the commit each run "
+        'names in its `summary.json`.',
         '',
     ]
     counts = {}
@@ -908,7 +910,7 @@ def render(compared, runs, out_dir, walls, *, quick, link_root=None, stamp=None)
         lines += [f'## Chapter {chapter[2:]}', '']
         ch_runs = [r for r in runs if (r == STUDY and chapter == 'ch6')
                    or (r != STUDY and r.chapter == chapter)]
-        lines += _settings_table(ch_runs, quick, walls)
+        lines += _settings_table(ch_runs, quick, walls, out_dir)
         lines += ['| figure (citation) | thesis: claim | thesis | ours | verdict |',
                   '|---|---|---|---|---|']
         c = counts.setdefault(chapter, {'matches': 0, 'differs': 0, 'not comparable': 0})
@@ -925,12 +927,14 @@ def render(compared, runs, out_dir, walls, *, quick, link_root=None, stamp=None)
     return '\n'.join(lines) + '\n', counts
 
 
-def _settings_table(ch_runs, quick, walls):
+def _settings_table(ch_runs, quick, walls, out_dir):
     out = ['| run | shaping iterations: thesis (source) | config/ | used | snapshots '
-           '(learning; shaping) | wall time |', '|---|---|---|---|---|---|']
+           '(learning; shaping) | wall time (code) |', '|---|---|---|---|---|---|']
     for r in ch_runs:
         wall = walls.get(r if r == STUDY else r.name)
         wall_s = f'{wall:.0f} s' if wall is not None else '—'
+        code = _run_commit(os.path.join(out_dir, r if r == STUDY else r.name))
+        wall_s += f' (`{code}`)' if code else ''
         if r == STUDY:
             used = '2 cases × 500 steps' if quick else '100 cases × 10,000 steps'
             out.append(f'| {STUDY} (`infopath collision-study`) | 10,000 per instance '
@@ -955,6 +959,15 @@ def _settings_table(ch_runs, quick, walls):
                    f'{cfg.shaping_steps}{differs} | {used["phases.shaping_steps"]} | {snaps} '
                    f'| {wall_s} |')
     return out + ['']
+
+
+def _run_commit(path):
+    """Return the commit a run's ``summary.json`` names (``infopath sim`` stamps it)."""
+    try:
+        with open(os.path.join(path, 'summary.json')) as f:
+            return json.load(f).get('code', {}).get('commit', '')
+    except OSError:
+        return ''
 
 
 def _figure_refs(row, out_dir, link_root):
