@@ -807,7 +807,7 @@ def _run_one(job):
     item, out, quick, quiet, lp_threads = job
     t0 = time.perf_counter()
     if item == STUDY:
-        cmd = [sys.executable, '-m', 'infopath_ros.cli', 'collision-study', '--out', out,
+        cmd = [sys.executable, '-m', 'infopath_ros.cli.main', 'collision-study', '--out', out,
                '--jobs', '1']
         if quick:
             cmd += ['--cases', '2', '--steps', '500']
