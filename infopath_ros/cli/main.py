@@ -115,7 +115,7 @@ def build_parser():
                         "reproduce the thesis's collision-avoidance policy study (section 6.6)")
     _add_module_command(sub, 'sitl', 'infopath_ros.cli.sitl', 'add_arguments', 'run',
                         'run simulated quadrotors that behave on MAVLink as PX4 SITL does')
-    _add_module_command(sub, 'thesis', 'infopath_ros.sim.thesis', 'add_arguments', 'main',
+    _add_module_command(sub, 'thesis', 'infopath_ros.cli.thesis', 'add_arguments', 'main',
                         "run the thesis's chapters and compare them with its figures "
                         '(comparison.md)')
     return parser

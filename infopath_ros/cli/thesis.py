@@ -37,9 +37,9 @@ import time
 
 import numpy as np
 
-from .runner import run
 from ..core.scenario import load_scenario
 from ..resources import config_path, provenance
+from ..sim.runner import run
 
 #: Where the thesis's OCR text is (Soltero 2012); citations are checked against it.
 REFERENCE_TEXT = os.environ.get('INFOPATH_THESIS_TEXT',
@@ -894,7 +894,7 @@ def render(compared, runs, out_dir, walls, *, quick, link_root=None, stamp=None)
            "thesis's)" if quick else '') + '. Do not edit by hand: rerun the command.',
         '',
         'Thesis values come from the OCR text of Soltero (2012), cited by figure, section '
-        'and page, and are held with their citations in `infopath_ros/sim/thesis.py` '
+        'and page, and are held with their citations in `infopath_ros/cli/thesis.py` '
         "(`THESIS_TABLE`); ours are computed from each run's `metrics.csv` and "
         '`summary.json`, and the verdict by `verdict()` in the same module. Values read '
         "off a figure's axis ticks are approximate, hence the tolerances. Wall times are "
