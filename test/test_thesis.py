@@ -18,8 +18,8 @@ import math
 import os
 import re
 
-from infopath_ros.cli.main import main
 from infopath_ros.cli import thesis
+from infopath_ros.cli.main import main
 import pytest
 
 
