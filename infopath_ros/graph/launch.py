@@ -57,10 +57,8 @@ infopath_ros.nodes.<exe>_node --ros-args --params-file F -r __ns:=/NS -r __node:
 import importlib
 import os
 import signal
-import subprocess
 import sys
 import tempfile
-import threading
 import time
 from typing import NamedTuple
 import uuid
@@ -68,7 +66,7 @@ import uuid
 from . import build as gp
 from .process import node_argv, Process
 from .sitl import tracking_settings
-from ..core.errors import EXIT_UNRECOVERABLE
+from .supervisor import Child, stop_all, supervise
 from ..nodes import registry
 from ..ros import netcheck
 from ..ros.dds_shm import clean_stale_segments
@@ -351,149 +349,6 @@ def run(args):
     return code
 
 
-class _Child:
-    def __init__(self, proc, log_dir, out, *, restarts=0):
-        self.restarts = restarts
-        self.p = proc
-        env = dict(os.environ, PYTHONUNBUFFERED='1', RCUTILS_COLORIZED_OUTPUT='0',
-                   **proc.env)
-        # The package root on the path, so the children import this very package.
-        root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-        env['PYTHONPATH'] = os.pathsep.join([root] + [x for x in
-                                                      env.get('PYTHONPATH', '').split(os.pathsep)
-                                                      if x])
-        self.log = open(os.path.join(log_dir, proc.name.replace('/', '.') + '.log'),
-                        'a' if restarts else 'w')
-        self.popen = subprocess.Popen(proc.argv, stdout=subprocess.PIPE,
-                                      stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
-                                      env=env, start_new_session=True)
-        self.thread = threading.Thread(target=self._pump, args=(out,), daemon=True)
-        self.thread.start()
-
-    def _pump(self, out):
-        prefix = f'[{self.p.name}] '
-        for raw in iter(self.popen.stdout.readline, b''):
-            line = raw.decode('utf-8', 'replace').rstrip('\n')
-            self.log.write(line + '\n')
-            self.log.flush()
-            with _OUT_LOCK:
-                out.write(prefix + line + '\n')
-                out.flush()
-
-    def close(self):
-        self.thread.join(timeout=2.0)
-        self.log.close()
-
-
-_OUT_LOCK = threading.Lock()
-
-
-def supervise(procs, *, log_dir, timeout_s=0.0, out=None, grace_s=5.0, respawn=0,
-              respawn_delay_s=1.0):
-    """
-    Start ``procs``, wait for the end of the run, stop everything; return the exit code.
-
-    The run ends when a process with ``ends_run`` exits 0 (exit 0), when a process exits
-    on its own otherwise (exit 1: "a node died"), on SIGINT/SIGTERM (exit 0) or after
-    ``timeout_s`` of wall time (exit 1). With ``respawn = N > 0`` a process that dies is
-    started again after ``respawn_delay_s`` (its log goes on in the same file), up to N
-    times; its N + 1-th death ends the run as above, and so does an exit with
-    ``core.errors.EXIT_UNRECOVERABLE`` (a node that found the run cannot go on). Stopping:
-    SIGINT to every child, ``grace_s`` to exit, SIGTERM, 2 s more, SIGKILL.
-    """
-    out = out or sys.stdout
-    os.makedirs(log_dir, exist_ok=True)
-    stop = threading.Event()
-    reason = {}
-
-    def on_signal(signum, frame):
-        reason.setdefault('signal', signal.Signals(signum).name)
-        stop.set()
-
-    old = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)} \
-        if threading.current_thread() is threading.main_thread() else {}
-    children = []
-    code = 0
-    try:
-        for p in procs:
-            children.append(_Child(p, log_dir, out))
-        t0 = time.monotonic()
-        pending = []            # (time to restart, index, restarts so far)
-        while not stop.is_set():
-            for i, ch in enumerate(children):
-                rc = ch.popen.poll()
-                if rc is None or any(p[1] == i for p in pending):
-                    continue
-                if ch.p.ends_run and rc == 0:
-                    reason['end'] = ch.p.name
-                elif ch.restarts < respawn and rc != EXIT_UNRECOVERABLE:
-                    print(f'infopath launch: node {ch.p.name} died (exit code {rc}); '
-                          f'restarting it in {respawn_delay_s:g} s ({ch.restarts + 1} of '
-                          f'{respawn})', file=sys.stderr)
-                    pending.append((time.monotonic() + respawn_delay_s, i, ch.restarts + 1))
-                    continue
-                else:
-                    reason['died'] = (ch.p.name, rc)
-                    code = 1
-                stop.set()
-                break
-            for due, i, n in [p for p in pending if p[0] <= time.monotonic()]:
-                pending.remove((due, i, n))
-                children[i].close()
-                children[i] = _Child(children[i].p, log_dir, out, restarts=n)
-            if timeout_s and time.monotonic() - t0 > timeout_s:
-                reason['timeout'] = timeout_s
-                code = 1
-                stop.set()
-            stop.wait(0.05)
-    finally:
-        for s, h in old.items():
-            signal.signal(s, h)
-        _stop_all(children, grace_s)
-    if 'died' in reason:
-        name, rc = reason['died']
-        print(f'infopath launch: node {name} died (exit code {rc}); stopped the graph',
-              file=sys.stderr)
-    elif 'timeout' in reason:
-        print(f'infopath launch: timeout after {timeout_s} s; stopped the graph',
-              file=sys.stderr)
-    elif 'signal' in reason:
-        print(f'infopath launch: {reason["signal"]}: stopped the graph', file=sys.stderr)
-    for ch in children:
-        rc = ch.popen.returncode
-        if rc not in (0, None) and 'died' not in reason and 'signal' not in reason \
-                and rc not in (-signal.SIGINT, -signal.SIGTERM, -signal.SIGKILL):
-            print(f'infopath launch: node {ch.p.name} ended with exit code {rc}',
-                  file=sys.stderr)
-            code = 1
-    return code
-
-
-def _stop_all(children, grace_s):
-    alive = [c for c in children if c.popen.poll() is None]
-    for c in alive:
-        c.popen.send_signal(signal.SIGINT)
-    deadline = time.monotonic() + grace_s
-    for sig, wait_s in ((signal.SIGTERM, 2.0), (signal.SIGKILL, 2.0)):
-        for c in alive:
-            try:
-                c.popen.wait(timeout=max(0.0, deadline - time.monotonic()))
-            except subprocess.TimeoutExpired:
-                pass
-        alive = [c for c in alive if c.popen.poll() is None]
-        if not alive:
-            break
-        for c in alive:
-            c.popen.send_signal(sig)
-        deadline = time.monotonic() + wait_s
-    for c in children:
-        try:
-            c.popen.wait(timeout=1.0)
-        except subprocess.TimeoutExpired:
-            pass
-        c.close()
-
-
 def node_class(executable):
     """Return the node class of an executable, as ``nodes/registry.py`` names it (composition)."""
     module, _, cls = registry.node(executable)
@@ -522,7 +377,7 @@ def compose(specs, files, *, timeout_s=0.0, extra=()):
     code = 0
     try:
         with tempfile.TemporaryDirectory() as logs:
-            children = [_Child(p, logs, sys.stdout) for p in extra]
+            children = [Child(p, logs, sys.stdout) for p in extra]
             for s in specs:
                 cls = node_class(s.executable)
                 nodes.append(cls(namespace=s.namespace or None,
@@ -541,7 +396,7 @@ def compose(specs, files, *, timeout_s=0.0, extra=()):
                     print(f'infopath launch: timeout after {timeout_s} s', file=sys.stderr)
                     code = 1
                     break
-            _stop_all(children, 5.0)
+            stop_all(children, 5.0)
     except ConfigError as exc:
         print(f'infopath launch: bad parameter: {exc}', file=sys.stderr)
         code = 1
