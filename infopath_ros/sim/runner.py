@@ -30,6 +30,7 @@ import numpy as np
 
 from ..core.engine import Team
 from ..core.paths import path_length
+from ..core.rules import learning_done
 from ..core.speed_lp import set_lp_threads
 from ..resources import provenance
 
@@ -145,7 +146,7 @@ def _run(scenario, out_dir, quiet, figures, lp_threads):
     progress = _Progress(bound + scenario.shaping_steps, quiet, scenario.name)
     step = 0
     k = 0
-    while np.any(team.laps < scenario.learning_laps):
+    while not learning_done(team.laps, scenario.learning_laps):
         if k >= bound:
             raise RuntimeError(f'learning did not end within {bound} steps: a robot is stuck')
         step += 1
