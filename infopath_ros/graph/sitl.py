@@ -65,6 +65,7 @@ from .process import node_argv, Process
 from ..core.collision.zones import check_starts, compute_collision_zones
 from ..core.paths import trailing_mean_offset_bound
 from ..core.scenario import load_scenario
+from ..nodes import registry
 
 __all__ = ['bridge_port', 'launch_sitl_hook', 'sitl_settings', 'tracking_settings']
 
@@ -262,7 +263,7 @@ def launch_sitl_hook(args, specs, run_dir):
         sitl_argv += ['-p', 'use_sim_time:=true']
     procs = [Process('sitl', sitl_argv)]
     for r, s in enumerate(followers, start=1):
-        argv = [sys.executable, '-m', 'infopath_ros.nodes.mavlink_bridge_node', '--ros-args',
+        argv = [sys.executable, '-m', registry.node('mavlink_bridge')[0], '--ros-args',
                 '-r', '__node:=mavlink_bridge', '-r', f'__ns:=/{s.namespace}']
         for k, v in (('url', f'udpin:127.0.0.1:{ports[r - 1]}'),
                      ('target_sysid', first + r), ('robot', r), ('n_robots', n),
