@@ -236,7 +236,7 @@ class Feeder:
         from geometry_msgs.msg import PoseStamped
         import rclpy
 
-        from infopath_ros.nodes.common import make_executor
+        from infopath_ros.ros.spin import make_executor
         from infopath_ros.qos import COMMAND, LATCHED
 
         self.n = n

@@ -16,7 +16,7 @@
 What one rclpy event costs on this machine, before any work: the floor under every node.
 
 Each case runs in a process of its own (an rclpy node on the executor the package's nodes
-use, ``nodes.common.make_executor``) for ``--seconds`` and reports the process's CPU
+use, ``ros.spin.make_executor``) for ``--seconds`` and reports the process's CPU
 (``time.process_time``, all its threads: the executor's and Fast DDS's) over wall time,
 the events it handled and the CPU per event:
 
@@ -34,7 +34,7 @@ the events it handled and the CPU per event:
   (``conversions.waypoints_to_bytes``, what the nodes publish);
 * ``cloud_sub_msg`` / ``cloud_sub_codec``: a subscriber reading that cloud into its
   ``(44, 2)`` array from the rclpy message / from the bytes through
-  ``conversions.PointCloud2Codec`` (what ``nodes.common`` does for every cloud input).
+  ``conversions.PointCloud2Codec`` (what ``ros.node`` does for every cloud input).
 
 The subscriber cases start a publisher process beside them (``publish``, or
 ``cloud_pub_bytes`` for the cloud cases; not measured). Why: the
@@ -71,7 +71,7 @@ def run_case(case, rate_hz, seconds):
     import rclpy
     from rclpy.qos import QoSProfile
 
-    from infopath_ros.nodes.common import make_executor
+    from infopath_ros.ros.spin import make_executor
 
     rclpy.init()
     node = rclpy.create_node(f'floor_{case}_{os.getpid()}')

@@ -497,6 +497,8 @@ def record(directory, *, topics=None, duration_s=None, compression='zstd', max_b
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
 
+    from infopath_ros.ros.spin import spin
+
     own = context is None
     if own:
         context = rclpy.Context()
@@ -507,13 +509,9 @@ def record(directory, *, topics=None, duration_s=None, compression='zstd', max_b
     executor = SingleThreadedExecutor(context=context)
     executor.add_node(node)
     recorder = Recorder(node, writer, topics=topics)
-    stop_event = stop_event or threading.Event()
-    deadline = None if duration_s is None else time.monotonic() + float(duration_s)
     try:
-        while not stop_event.is_set() and context.ok():
-            if deadline is not None and time.monotonic() >= deadline:
-                break
-            executor.spin_once(timeout_sec=0.05)
+        spin(executor, stop=stop_event, context=context, period_s=0.05,
+             timeout_s=0.0 if duration_s is None else max(float(duration_s), 1e-9))
         if drain_s > 0.0:
             _drain(executor, recorder, context, float(drain_s), float(drain_max_s))
     except KeyboardInterrupt:
@@ -530,15 +528,16 @@ def record(directory, *, topics=None, duration_s=None, compression='zstd', max_b
 
 def _drain(executor, recorder, context, quiet_s, max_s):
     """Spin until no message arrived for ``quiet_s`` seconds, or ``max_s`` passed."""
-    t_end = time.monotonic() + max_s
-    last_total, t_last = sum(recorder.message_counts.values()), time.monotonic()
-    while context.ok() and time.monotonic() < t_end:
-        executor.spin_once(timeout_sec=0.02)
+    from infopath_ros.ros.spin import spin
+
+    last = [sum(recorder.message_counts.values()), time.monotonic()]
+
+    def quiet():
         total = sum(recorder.message_counts.values())
-        if total != last_total:
-            last_total, t_last = total, time.monotonic()
-        elif time.monotonic() - t_last >= quiet_s:
-            return
+        if total != last[0]:
+            last[:] = [total, time.monotonic()]
+        return time.monotonic() - last[1] >= quiet_s
+    spin(executor, until=quiet, context=context, timeout_s=max_s, period_s=0.02)
 
 
 def launch_record_hook(args, specs, run_dir):

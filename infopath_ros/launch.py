@@ -500,22 +500,23 @@ def node_class(executable):
 
 def compose(specs, files, *, timeout_s=0.0, extra=()):
     """
-    Run every node in this process on one executor (``nodes.common.make_executor``).
+    Run every node in this process on one executor (``ros.spin.make_executor``).
 
     The callbacks never block, so one thread serves all (STYLE §4.2). Returns the exit
-    code: 0 when the mission ends or on Ctrl-C, 1 on a node that fails to start.
+    code: 0 when the mission ends or on Ctrl-C/SIGTERM (``ros.spin.spin``), 1 on a node
+    that fails to start or on ``timeout_s``.
     """
     import rclpy
-    from rclpy.executors import ExternalShutdownException
+    from rclpy.signals import SignalHandlerOptions
 
     from .core.errors import ConfigError
-    from .nodes.common import make_executor
+    from .ros.spin import make_executor, spin, TIMEOUT
 
     if extra:
         print('infopath launch: --compose runs the extra processes of hooks separately',
               file=sys.stderr)
     children = []
-    rclpy.init()
+    rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
     nodes = []
     code = 0
     try:
@@ -530,20 +531,16 @@ def compose(specs, files, *, timeout_s=0.0, extra=()):
             for n in nodes:
                 ex.add_node(n)
             ender = [n for n, s in zip(nodes, specs) if s.ends_run]
-            t0 = time.monotonic()
-            while rclpy.ok():
-                ex.spin_once(timeout_sec=0.05)
-                if ender and ender[0].finished.done():
-                    break
-                if timeout_s and time.monotonic() - t0 > timeout_s:
-                    print(f'infopath launch: timeout after {timeout_s} s', file=sys.stderr)
-                    code = 1
-                    break
+            why = spin(ex, until=lambda: bool(ender) and ender[0].finished.done(),
+                       timeout_s=timeout_s, period_s=0.05)
+            if why == TIMEOUT:
+                print(f'infopath launch: timeout after {timeout_s} s', file=sys.stderr)
+                code = 1
             _stop_all(children, 5.0)
     except ConfigError as exc:
         print(f'infopath launch: bad parameter: {exc}', file=sys.stderr)
         code = 1
-    except (KeyboardInterrupt, ExternalShutdownException):
+    except KeyboardInterrupt:
         code = 0
     finally:
         for n in nodes:

@@ -787,6 +787,8 @@ def _run_graph(args, stop):
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.signals import SignalHandlerOptions
 
+    from .ros.spin import spin
+
     context = rclpy.Context()
     rclpy.init(context=context, signal_handler_options=SignalHandlerOptions.NO)
     node = rclpy.create_node('infopath_view', context=context)
@@ -800,8 +802,7 @@ def _run_graph(args, stop):
                          topics=args.topics)
         _announce(args.host, view.port, 'the live graph'
                   + (' (simulated time from /clock)' if sim else ''))
-        while not stop.is_set() and context.ok():
-            executor.spin_once(timeout_sec=0.1)
+        spin(executor, stop=stop, context=context)
     finally:
         if view is not None:
             view.close()

@@ -38,8 +38,8 @@ from infopath_ros.nodes import (adaptation_node, arbiter_agent_node, clock_node,
                                 collision_arbiter_node, environment_node, follower_node,
                                 markers_node, mission_node, mocap_node, path_controller_node,
                                 persistent_node)
-from infopath_ros.nodes.common import COMMON_PARAMS, ROBOT_PARAMS
 from infopath_ros.params import build_graph, GraphOptions, write_params_files
+from infopath_ros.ros.parameters import COMMON_PARAMS, ROBOT_PARAMS
 import numpy as np
 import pytest
 import rclpy

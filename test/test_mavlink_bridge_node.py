@@ -128,7 +128,7 @@ def test_polled_subscriptions_wait_for_the_loop_keep_order_remaps_and_validation
     # The bridge's inputs are polled (InfopathNode.subscribe(polled=True)): no callback
     # runs until the node's loop calls take_polled, which then hands every message over
     # in arrival order through the same validation, under this node's remapped name.
-    from infopath_ros.nodes.common import InfopathNode
+    from infopath_ros.ros.node import InfopathNode
 
     team = f'/bp{next(_ids)}_{os.getpid()}'
     node = InfopathNode('polled_probe', (), namespace=f'{team}/robot1',

@@ -21,7 +21,7 @@ from infopath_ros import params as gp
 from infopath_ros import params_cli
 from infopath_ros.core.scenario import load_scenario
 from infopath_ros.launch import node_class
-from infopath_ros.nodes.common import COMMON_PARAMS, ROBOT_PARAMS
+from infopath_ros.ros.parameters import COMMON_PARAMS, ROBOT_PARAMS
 import numpy as np
 import pytest
 import yaml

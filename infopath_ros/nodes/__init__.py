@@ -34,3 +34,11 @@ EXECUTABLES = {
     'mission': 'infopath_ros.nodes.mission_node:main',
     'markers': 'infopath_ros.nodes.markers_node:main',
 }
+
+if __import__('sys').argv[:1] == ['-m']:
+    # Imported as the package of a ``python -m infopath_ros.nodes.<x>`` target (argv[0] is
+    # '-m' until the target runs): SIGINT/SIGTERM stop the process from here on, also while
+    # the node module still imports (infopath_ros.ros.signals; light, no rclpy).
+    from ..ros.signals import stop_process_on_signals
+
+    stop_process_on_signals()

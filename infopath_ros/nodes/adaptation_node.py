@@ -39,7 +39,7 @@ Step ``k`` (the order of ``core.engine.Team.step``, one robot's share):
    (PointCloud2, one point per basis function: its centre ``x, y`` and ``a_hat``).
 
 Only neighbours with ``l_rr' > 0`` are waited for. Inputs that do not arrive hold the
-estimate (diagnostics STALE after ``stale_timeout_s``). Checkpoint (``nodes.common``):
+estimate (diagnostics STALE after ``stale_timeout_s``). Checkpoint (``ros.node``):
 ``a_hat``, ``Lambda``, ``lambda``, the parameter-error integral and whether this robot
 has flown its learning laps.
 """
@@ -48,12 +48,14 @@ from geometry_msgs.msg import PoseStamped
 import numpy as np
 from sensor_msgs.msg import PointCloud2
 
-from .common import (basis_values, CHECKPOINT_PARAMS, floats, InfopathNode, Param, PoseHistory,
-                     run_node, StepStore)
 from .environment_node import BASIS_PARAMS, make_basis
 from .. import conversions as cv
 from ..core.engine import adaptation_step, consensus_weights
 from ..qos import SENSOR, STATE
+from ..ros.lockstep import basis_values, PoseHistory, StepStore
+from ..ros.node import InfopathNode
+from ..ros.parameters import CHECKPOINT_PARAMS, floats, Param
+from ..ros.spin import run_node
 
 
 PARAMS = BASIS_PARAMS + CHECKPOINT_PARAMS + (
@@ -125,7 +127,7 @@ class AdaptationNode(InfopathNode):
         self._publish()
 
     def checkpoint_state(self):
-        """Return the estimate and the integrals of step ``k`` (``nodes.common``)."""
+        """Return the estimate and the integrals of step ``k`` (``ros.node``)."""
         return {'a_hat': self.a_hat, 'Lam': self.Lam, 'lam': self.lam,
                 'param_err': np.float64(self.param_err), 'learned': np.bool_(self.learned)}
 

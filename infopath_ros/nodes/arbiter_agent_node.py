@@ -67,8 +67,6 @@ import numpy as np
 from sensor_msgs.msg import PointCloud2
 from std_msgs.msg import Float64MultiArray
 
-from .common import (floats, InfopathNode, OK, Param, positive_speeds, run_node, StepStore,
-                     WARN)
 from .. import conversions as cv
 from ..core.distributed_arbiter import (DISTRIBUTED_POLICIES, LockStepAgent,
                                         MESSAGE_COLUMNS, MESSAGE_KINDS, messages_from_array,
@@ -76,6 +74,10 @@ from ..core.distributed_arbiter import (DISTRIBUTED_POLICIES, LockStepAgent,
 from ..core.errors import ConfigError
 from ..params import EXIT_UNRECOVERABLE
 from ..qos import LATCHED, PROTOCOL, STATE
+from ..ros.lockstep import positive_speeds, StepStore
+from ..ros.node import InfopathNode, OK, WARN
+from ..ros.parameters import floats, Param
+from ..ros.spin import run_node
 
 #: Dimension labels of a message batch.
 MESSAGE_LABELS = ('message', 'field')

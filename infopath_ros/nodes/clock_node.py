@@ -41,9 +41,11 @@ from rclpy.clock import Clock, ClockType
 from rosgraph_msgs.msg import Clock as ClockMsg
 from std_msgs.msg import Bool
 
-from .common import InfopathNode, OK, Param, run_node, WARN
 from .. import conversions as cv
 from ..qos import LATCHED, SENSOR
+from ..ros.node import InfopathNode, OK, WARN
+from ..ros.parameters import Param
+from ..ros.spin import run_node
 
 
 PARAMS = (

@@ -71,8 +71,6 @@ run when a robot was queued at an edge at the time.
 import numpy as np
 from sensor_msgs.msg import PointCloud2
 
-from .common import (basis_values, CHECKPOINT_PARAMS, floats, InfopathNode, OK, Param, PathSizes,
-                     run_node, StepStore)
 from .environment_node import BASIS_PARAMS, make_basis
 from .. import conversions as cv
 from ..core.engine import estimate_at_pois
@@ -80,6 +78,10 @@ from ..core.errors import ConfigError
 from ..core.field import Region
 from ..core.reshaping_zones import ReshapingArbiter
 from ..qos import LATCHED, STATE
+from ..ros.lockstep import basis_values, PathSizes, StepStore
+from ..ros.node import InfopathNode, OK
+from ..ros.parameters import CHECKPOINT_PARAMS, floats, Param
+from ..ros.spin import run_node
 
 #: Move requests held per robot while no path of it has come (see the module docstring).
 EARLY_REQUESTS = 128
@@ -182,7 +184,7 @@ class CollisionArbiterNode(InfopathNode):
         self.enable_checkpoints()
 
     def checkpoint_state(self):
-        """Return the clock and the phase of step ``k`` (``nodes.common``; module notes)."""
+        """Return the clock and the phase of step ``k`` (``ros.node``; module notes)."""
         return {'t': np.float64(self.t), 'shaping_start': np.int64(
             -1 if self.shaping_start is None else self.shaping_start)}
 

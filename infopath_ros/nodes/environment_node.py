@@ -41,12 +41,15 @@ from geometry_msgs.msg import PoseStamped
 import numpy as np
 from sensor_msgs.msg import PointCloud2
 
-from .common import CHECKPOINT_PARAMS, floats, InfopathNode, Param, run_node, StepStore
 from .. import conversions as cv
 from ..core.accumulation import coverage_indicators, simulate_accumulation
 from ..core.field import Region, TruncatedGaussianBasis
 from ..core.scenario import MAX_BASIS_SIDE, MAX_LENGTH, MIN_LENGTH
 from ..qos import LATCHED, SENSOR, STATE, TRACK
+from ..ros.lockstep import StepStore
+from ..ros.node import InfopathNode
+from ..ros.parameters import CHECKPOINT_PARAMS, floats, Param
+from ..ros.spin import run_node
 
 
 def _basis_grid(v):

@@ -72,12 +72,14 @@ import numpy as np
 from sensor_msgs.msg import PointCloud2
 from std_msgs.msg import Bool
 
-from .common import (CHECKPOINT_PARAMS, floats, InfopathNode, OK, Param, positive_speeds,
-                     run_node, StepStore, WARN)
 from .. import conversions as cv
 from ..core.errors import ConfigError
 from ..core.paths import advance_along
 from ..qos import COMMAND, LATCHED, SENSOR, STATE, TRACK
+from ..ros.lockstep import positive_speeds, StepStore
+from ..ros.node import InfopathNode, OK, WARN
+from ..ros.parameters import CHECKPOINT_PARAMS, floats, Param
+from ..ros.spin import run_node
 
 
 PROGRESS_FIELDS = ('x', 'y', 'target', 'reached', 'laps')

@@ -41,9 +41,11 @@ from sensor_msgs.msg import PointCloud2
 from std_msgs.msg import ColorRGBA
 from visualization_msgs.msg import Marker, MarkerArray
 
-from .common import floats, InfopathNode, Param, run_node
 from .. import conversions as cv
 from ..qos import SENSOR
+from ..ros.node import InfopathNode
+from ..ros.parameters import floats, Param
+from ..ros.spin import run_node
 
 
 PARAMS = (

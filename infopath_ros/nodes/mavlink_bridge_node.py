@@ -40,12 +40,14 @@ from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import Odometry
 from std_msgs.msg import Bool
 
-from .common import ERROR, InfopathNode, OK, Param, run_node, WARN
 from .. import conversions as cv
 from ..core.errors import ConfigError
 from ..mavlink_bridge import BridgeLink
 from ..mavlink_link import load_signing_key, parse_connection_string
 from ..qos import COMMAND, LATCHED, SENSOR, STATE
+from ..ros.node import ERROR, InfopathNode, OK, WARN
+from ..ros.parameters import Param
+from ..ros.spin import run_node
 
 
 def _url_check(value):

@@ -67,9 +67,12 @@ from rclpy.validate_topic_name import validate_topic_name
 from sensor_msgs.msg import PointCloud2
 from std_msgs.msg import Float64, Float64MultiArray, String, UInt8MultiArray
 
-from .common import floats, InfopathNode, OK, Param, run_node, StepStore
 from .. import conversions as cv
 from ..qos import COMMAND, LATCHED, SENSOR, TRACK
+from ..ros.lockstep import StepStore
+from ..ros.node import InfopathNode, OK
+from ..ros.parameters import floats, Param
+from ..ros.spin import run_node
 
 
 def _relative_topic(name):

@@ -29,10 +29,12 @@ which the equivalence with the in-process simulator needs.
 
 from geometry_msgs.msg import PoseStamped
 
-from .common import InfopathNode, Param, run_node
 from .. import conversions as cv
 from ..core.mocap import MocapModel
 from ..qos import SENSOR, STATE
+from ..ros.node import InfopathNode
+from ..ros.parameters import Param
+from ..ros.spin import run_node
 
 
 PARAMS = (

@@ -64,8 +64,6 @@ from nav_msgs.msg import Path
 import numpy as np
 from sensor_msgs.msg import PointCloud2
 
-from .common import (basis_values, CHECKPOINT_PARAMS, floats, InfopathNode, Param, run_node,
-                     StepStore)
 from .environment_node import BASIS_PARAMS, make_basis
 from .. import conversions as cv
 from ..core.accumulation import persistent_switch, SwitchState
@@ -73,6 +71,10 @@ from ..core.engine import adaptation_b, cell_masses, waypoint_control
 from ..core.errors import ConfigError
 from ..core.partition import GridPartition, QuadratureGrid
 from ..qos import STATE
+from ..ros.lockstep import basis_values, StepStore
+from ..ros.node import InfopathNode
+from ..ros.parameters import CHECKPOINT_PARAMS, floats, Param
+from ..ros.spin import run_node
 
 
 PARAMS = BASIS_PARAMS + CHECKPOINT_PARAMS + (

@@ -57,13 +57,15 @@ import collections
 import numpy as np
 from sensor_msgs.msg import PointCloud2
 
-from .common import (basis_values, CHECKPOINT_PARAMS, floats, InfopathNode, OK, Param, PathSizes,
-                     run_node, StepStore, WARN)
 from .environment_node import BASIS_PARAMS, make_basis
 from .. import conversions as cv
 from ..core.engine import estimate_at_pois
 from ..core.speed_lp import guard_floors, guard_margins, smooth_profile, team_profiles, WarmStart
 from ..qos import STATE
+from ..ros.lockstep import basis_values, PathSizes, StepStore
+from ..ros.node import InfopathNode, OK, WARN
+from ..ros.parameters import CHECKPOINT_PARAMS, floats, Param
+from ..ros.spin import run_node
 
 #: Proposals held per robot while no path of it has come (see the module docstring).
 EARLY_PROPOSALS = 128

@@ -21,7 +21,7 @@ Runs the vehicles (:class:`~infopath_ros.sitl.SimVehicle`, instances
 vehicle's true pose (ENU, frame ``map``: xy in scenario units = metres / ``scale``, z in
 metres, yaw-only orientation) when the follower's ``setpoint`` of step ``k`` arrives
 (the setpoints are taken every 10 ms, one step of the control rate:
-:class:`~infopath_ros.nodes.common.PolledSubscriptions`),
+:class:`~infopath_ros.ros.polled.PolledSubscriptions`),
 with its stamp, as the kinematic follower publishes its pose with its setpoint: the lock
 step stays paced by the followers and every node finds the pose of every step. It
 publishes
@@ -131,8 +131,8 @@ class TruthPublisher:
         from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
 
         from .. import conversions as cv
-        from ..nodes.common import PolledSubscriptions
         from ..qos import COMMAND, SENSOR, STATE
+        from ..ros.polled import PolledSubscriptions
 
         self.node = node
         self.vehicles = vehicles
@@ -273,12 +273,13 @@ class TruthPublisher:
 
 def main(argv=None):
     """Run the vehicles (a child process) and the truth publisher until SIGINT/SIGTERM."""
-    import signal
     import sys
 
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.signals import SignalHandlerOptions
+
+    from ..ros.spin import DONE, spin, stop_process_on_signals
 
     ns, rest = parse_args(sys.argv[1:] if argv is None else argv)
     try:
@@ -286,33 +287,32 @@ def main(argv=None):
     except (OSError, RuntimeError) as exc:
         print(f'sitl_truth: the vehicles did not start: {exc}', file=sys.stderr)
         return 1
-    rclpy.init(args=['sitl_truth'] + rest, signal_handler_options=SignalHandlerOptions.NO)
-    signals = []
-    for sig in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(sig, lambda s, f: signals.append(s))
-    node = rclpy.create_node('sitl_truth')
-    # One executor for the node's life: rclpy.spin_once(node) adds and removes the node
-    # on the global executor every call, which wakes and rebuilds its wait set each time.
-    executor = SingleThreadedExecutor()
-    executor.add_node(node)
+    # From here a signal ends the start-up too (ros.spin.SignalStop, exit 0): the finally
+    # below stops the vehicles.
+    stop_process_on_signals()
     code = 0
-    truth = None
+    node = executor = truth = None
     try:
+        rclpy.init(args=['sitl_truth'] + rest, signal_handler_options=SignalHandlerOptions.NO)
+        node = rclpy.create_node('sitl_truth')
+        # One executor for the node's life: rclpy.spin_once(node) adds and removes the node
+        # on the global executor every call, which wakes and rebuilds its wait set each time.
+        executor = SingleThreadedExecutor()
+        executor.add_node(node)
         truth = TruthPublisher(node, fleet.vehicles, scale=ns.scale, epoch_s=ns.epoch,
                                dt=ns.dt, mocap=mocap_model(ns))
-        while not signals and rclpy.ok():
-            executor.spin_once(timeout_sec=0.1)
-            if not fleet.alive():
-                node.get_logger().fatal(f'the vehicles process exited (code '
-                                        f'{fleet.process.exitcode}): no vehicle flies')
-                code = 1
-                break
+        if spin(executor, until=lambda: not fleet.alive()) == DONE:
+            node.get_logger().fatal(f'the vehicles process exited (code '
+                                    f'{fleet.process.exitcode}): no vehicle flies')
+            code = 1
     finally:
-        executor.shutdown(timeout_sec=1.0)
+        if executor is not None:
+            executor.shutdown(timeout_sec=1.0)
         fleet.close()
         if truth is not None:
             truth.close()
-        node.destroy_node()
+        if node is not None:
+            node.destroy_node()
         rclpy.try_shutdown()
     return code
 
