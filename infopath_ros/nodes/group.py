@@ -35,19 +35,19 @@ def main(argv=None):
     # SIGUSR1 prints every thread's stack: a stuck group can be asked where it is.
     faulthandler.register(signal.SIGUSR1)
     items = [a.split(':', 3) for a in (sys.argv[1:] if argv is None else argv)]
-    return run_process([_factory(*item) for item in items], name='group')
+    return run_process([_node(*item) for item in items], name='group')
 
 
-def _factory(exe, name, ns, params):
-    def build():
-        # Imported by the factory, which run_process calls under its signal handler: the
-        # launcher and the node modules it imports (1 to 3 s a node here) are start-up
-        # that SIGINT/SIGTERM end.
+def _node(exe, name, ns, params):
+    def get_class():
+        # Imported here, which run_process calls under its signal handler: the launcher
+        # and the node modules it imports (1 to 3 s a node here) are start-up that
+        # SIGINT/SIGTERM end.
         from ..launch import node_class
 
-        return node_class(exe)(namespace=ns or None, cli_args=[
-            '--ros-args', '--params-file', params, '-r', f'__node:={name}'])
-    return build
+        return node_class(exe)
+    return get_class, {'namespace': ns or None, 'cli_args': [
+        '--ros-args', '--params-file', params, '-r', f'__node:={name}']}
 
 
 if __name__ == '__main__':

@@ -27,10 +27,11 @@ loop: the Python handler runs in the main thread as soon as ``spin_once`` return
 waits at most ``period_s``, 0.1 s) or a callback runs, so the loop ends within
 ``period_s`` of the signal, also while the node waits for a lock-step input. Then the
 nodes are destroyed, rclpy is shut down and the exit code is 0. While a process is still
-starting (:func:`stop_process_on_signals`: ``rclpy.init``, importing and building its
-nodes) the handler raises :class:`SignalStop` instead, which unwinds the start-up through
-its ``finally`` clauses and, being a ``SystemExit(0)``, ends the process with code 0 and no
-traceback.
+starting (:func:`stop_process_on_signals`: importing its modules, ``rclpy.init``) the
+handler raises :class:`SignalStop` instead, which unwinds the start-up through its
+``finally`` clauses and, being a ``SystemExit(0)``, ends the process with code 0 and no
+traceback; only a node's ``__init__`` runs whole, and the process stops right after it
+(:func:`run_process`).
 
 Why a stopped node took more than 10 s before (measured, issue #21). The handler only
 appended to a list that the loop read, and it was installed after the start-up: a signal
@@ -161,22 +162,26 @@ def spin(executor, *, until=None, stop=None, timeout_s=0.0, context=None, period
             return SHUTDOWN
 
 
-def run_process(factories, *, args=None, name='infopath'):
+def run_process(nodes_to_build, *, args=None, name='infopath'):
     """
     Run the nodes of this process until a signal, a node's ``finish()`` or a shutdown.
 
     SIGINT/SIGTERM are handled from before ``rclpy.init`` (:func:`stop_process_on_signals`),
-    so a signal during the start-up ends it too. The nodes are built one by one
-    (``factories``: callables returning an :class:`~infopath_ros.ros.node.InfopathNode`,
-    importing their modules there if they like), each logs ``started`` once all are built
-    (whoever started the process, a test, a supervisor, can tell a node that spins from
-    one still importing), and all spin on one executor (:func:`make_executor`). Then each
-    node's ``on_shutdown`` runs, the nodes are destroyed and rclpy is shut down, whatever
-    ended the run.
+    so a signal during the start-up ends it too. The nodes are built one by one, each from
+    ``(get_class, kwargs)``: ``get_class()`` may import the node's module (a signal there
+    ends the start-up at once), then ``cls(**kwargs)`` runs whole (a node cut off inside its
+    ``__init__`` could not run its ``on_shutdown``: the mission's summary), and a signal
+    that came meanwhile stops the process before the next one. Each node logs ``started``
+    once all are built (whoever started the process, a test, a supervisor, can tell a node
+    that spins from one still importing), and all spin on one executor
+    (:func:`make_executor`). Then each node's ``on_shutdown`` runs, the nodes are destroyed
+    and rclpy is shut down, whatever ended the run.
 
     Parameters
     ----------
-    factories : sequence of callable
+    nodes_to_build : sequence of (callable, dict)
+        ``get_class() -> type`` (an :class:`~infopath_ros.ros.node.InfopathNode`) and its
+        keyword arguments.
     args : list of str, optional
         ``rclpy.init`` arguments (default: the process's command line).
     name : str
@@ -200,8 +205,14 @@ def run_process(factories, *, args=None, name='infopath'):
             # rcl refuses an unparsable --params-file (or bad --ros-args) before any node.
             rclpy.logging.get_logger(name).fatal(f'cannot start: {exc}')
             return 1
-        for factory in factories:
-            nodes.append(factory())
+        seen = _SIGNALS.count
+        for get_class, kwargs in nodes_to_build:
+            cls = get_class()
+            _SIGNALS.starting = False
+            nodes.append(cls(**kwargs))
+            if _SIGNALS.count != seen:
+                return 0
+            _SIGNALS.starting = True
         executor = make_executor()
         for node in nodes:
             executor.add_node(node)
@@ -234,4 +245,4 @@ def run_node(cls, args=None):
 
     ``args``: the ``rclpy.init`` arguments (default: the process's command line).
     """
-    return run_process([cls], args=args, name=cls.__name__)
+    return run_process([(lambda: cls, {})], args=args, name=cls.__name__)
