@@ -236,8 +236,8 @@ class Feeder:
         from geometry_msgs.msg import PoseStamped
         import rclpy
 
-        from infopath_ros.nodes.common import make_executor
         from infopath_ros.ros.qos import COMMAND, LATCHED
+        from infopath_ros.ros.spin import make_executor
 
         self.n = n
         self.starts = starts

@@ -32,7 +32,7 @@ import sys
 import time
 
 from infopath_ros.bag import mcap_io as bag, report
-from infopath_ros.bag.ros_io import launch_record_hook
+from infopath_ros.graph.record import launch_record_hook
 import numpy as np
 import pytest
 import rosbags.highlevel as rosbags_highlevel
@@ -180,7 +180,7 @@ def test_record_hook_returns_the_recorder_process_and_refuses_a_used_directory(t
     args = argparse.Namespace(record=str(tmp_path / 'new'))
     (proc,) = launch_record_hook(args, [], str(tmp_path))
     assert proc.name == 'recorder' and not proc.ends_run
-    assert proc.argv[:3] == [sys.executable, '-m', 'infopath_ros.bag.ros_io']
+    assert proc.argv[:3] == [sys.executable, '-m', 'infopath_ros.graph.record']
     assert proc.argv[3] == str(tmp_path / 'new')
     (tmp_path / 'used').mkdir()
     (tmp_path / 'used' / 'x').write_text('x')

@@ -497,6 +497,8 @@ def record(directory, *, topics=None, duration_s=None, compression='zstd', max_b
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
 
+    from infopath_ros.ros.spin import spin
+
     own = context is None
     if own:
         context = rclpy.Context()
@@ -507,13 +509,9 @@ def record(directory, *, topics=None, duration_s=None, compression='zstd', max_b
     executor = SingleThreadedExecutor(context=context)
     executor.add_node(node)
     recorder = Recorder(node, writer, topics=topics)
-    stop_event = stop_event or threading.Event()
-    deadline = None if duration_s is None else time.monotonic() + float(duration_s)
     try:
-        while not stop_event.is_set() and context.ok():
-            if deadline is not None and time.monotonic() >= deadline:
-                break
-            executor.spin_once(timeout_sec=0.05)
+        spin(executor, stop=stop_event, context=context, period_s=0.05,
+             timeout_s=0.0 if duration_s is None else max(float(duration_s), 1e-9))
         if drain_s > 0.0:
             _drain(executor, recorder, context, float(drain_s), float(drain_max_s))
     except KeyboardInterrupt:
@@ -530,88 +528,16 @@ def record(directory, *, topics=None, duration_s=None, compression='zstd', max_b
 
 def _drain(executor, recorder, context, quiet_s, max_s):
     """Spin until no message arrived for ``quiet_s`` seconds, or ``max_s`` passed."""
-    t_end = time.monotonic() + max_s
-    last_total, t_last = sum(recorder.message_counts.values()), time.monotonic()
-    while context.ok() and time.monotonic() < t_end:
-        executor.spin_once(timeout_sec=0.02)
+    from infopath_ros.ros.spin import spin
+
+    last = [sum(recorder.message_counts.values()), time.monotonic()]
+
+    def quiet():
         total = sum(recorder.message_counts.values())
-        if total != last_total:
-            last_total, t_last = total, time.monotonic()
-        elif time.monotonic() - t_last >= quiet_s:
-            return
-
-
-def launch_record_hook(args, specs, run_dir):
-    """
-    Return the recorder process of ``infopath launch ... --record DIR`` (launcher hook).
-
-    The contract of ``infopath_ros.graph.launch`` (``HOOKS['record']``): called as
-    ``hook(args, specs, run_dir)`` before the graph starts; returns the list of
-    ``launch.Process`` to start with the graph and stop with it. The recorder is one process,
-    ``python -m infopath_ros.bag.ros_io DIR``, that records every topic of the graph (``/clock``,
-    ``/diagnostics`` and ``/rosout`` included) with each topic's offered QoS, on the system
-    clock (log times in wall time, as ``ros2 bag record`` without ``--use-sim-time``).
-    SIGINT/SIGTERM from the launcher end it cleanly: it drains the messages still arriving
-    (0.5 s of quiet, at most 3 s, inside the launcher's 5 s grace) and closes the bag, so
-    ``metadata.yaml`` is written.
-
-    Raises
-    ------
-    RuntimeError
-        If ``args.record`` exists and is not an empty directory (the launcher reports it and
-        exits 1 before starting any node).
-    """
-    import os
-    import sys
-
-    from infopath_ros.graph.launch import Process
-
-    directory = os.path.abspath(args.record)
-    if os.path.exists(directory) and (not os.path.isdir(directory) or os.listdir(directory)):
-        raise RuntimeError(f'--record: {directory} exists and is not an empty directory')
-    argv = [sys.executable, '-m', 'infopath_ros.bag.ros_io', directory, '--drain', '0.5']
-    return [Process('recorder', argv)]
-
-
-def main(argv=None):
-    """
-    Run the recorder process of :func:`launch_record_hook`; return the exit code.
-
-    Arguments are those of ``infopath record`` plus ``--drain S``. rclpy's signal handlers
-    are off: SIGINT and SIGTERM set the stop event, so the bag is always closed.
-    """
-    import argparse
-    import signal
-
-    import rclpy
-    from rclpy.signals import SignalHandlerOptions
-
-    from infopath_ros.bag.mcap_io import BagError
-    from infopath_ros.cli.bag import add_record_arguments
-
-    parser = argparse.ArgumentParser(prog='infopath_ros.bag.ros_io')
-    add_record_arguments(parser)
-    parser.add_argument('--drain', type=float, default=0.5, metavar='S',
-                        help='after the stop, record until S seconds pass without a message')
-    args = parser.parse_args(argv)
-    stop = threading.Event()
-    for s in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(s, lambda *_: stop.set())
-    context = rclpy.Context()
-    rclpy.init(context=context, signal_handler_options=SignalHandlerOptions.NO)
-    try:
-        counts = record(args.directory, topics=args.topics, duration_s=args.duration,
-                        compression=None if args.compression == 'none' else args.compression,
-                        max_bytes=args.max_bytes, max_duration_s=args.max_duration,
-                        stop_event=stop, context=context, drain_s=args.drain)
-    except (BagError, ValueError) as exc:
-        _LOG.error('recorder: %s', exc)
-        return 1
-    finally:
-        rclpy.try_shutdown(context=context)
-    _LOG.warning('recorder: %d messages on %d topics -> %s', sum(counts.values()), len(counts),
-                 args.directory)
-    return 0
+        if total != last[0]:
+            last[:] = [total, time.monotonic()]
+        return time.monotonic() - last[1] >= quiet_s
+    spin(executor, until=quiet, context=context, timeout_s=max_s, period_s=0.02)
 
 
 def replay(bag_path, *, rate=1.0, loop=False, clock=None, topics=None, remaps=None,
@@ -644,8 +570,3 @@ def replay(bag_path, *, rate=1.0, loop=False, clock=None, topics=None, remaps=No
         node.destroy_node()
         if own:
             rclpy.try_shutdown(context=context)
-
-
-if __name__ == '__main__':
-    logging.basicConfig(level=logging.INFO, format='%(levelname)s %(message)s')
-    raise SystemExit(main())

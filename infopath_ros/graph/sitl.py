@@ -215,7 +215,7 @@ def launch_sitl_hook(args, specs, run_dir):
 
     Returns
     -------
-    list of infopath_ros.graph.launch.Process
+    list of infopath_ros.graph.process.Process
 
     Raises
     ------

@@ -19,3 +19,11 @@ Each module ``<thing>_node.py`` holds one node class and a ``main()``; the execu
 listed in :mod:`infopath_ros.nodes.registry` (what setup.py installs, what the launcher
 starts). Importing this package does not import rclpy; the node modules do.
 """
+
+if __import__('sys').argv[:1] == ['-m']:
+    # Imported as the package of a ``python -m infopath_ros.nodes.<x>`` target (argv[0] is
+    # '-m' until the target runs): SIGINT/SIGTERM stop the process from here on, also while
+    # the node module still imports (infopath_ros.ros.signals; light, no rclpy).
+    from ..ros.signals import stop_process_on_signals
+
+    stop_process_on_signals()

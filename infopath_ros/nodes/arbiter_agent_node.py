@@ -67,13 +67,16 @@ import numpy as np
 from sensor_msgs.msg import PointCloud2
 from std_msgs.msg import Float64MultiArray
 
-from .common import floats, InfopathNode, OK, Param, positive_speeds, run_node, StepStore, WARN
 from ..core.collision.distributed_arbiter import (DISTRIBUTED_POLICIES, LockStepAgent,
                                                   MESSAGE_COLUMNS, MESSAGE_KINDS,
                                                   messages_from_array, messages_to_array)
 from ..core.errors import ConfigError, EXIT_UNRECOVERABLE
 from ..ros import conversions as cv
+from ..ros.lockstep import positive_speeds, StepStore
+from ..ros.node import InfopathNode, OK, WARN
+from ..ros.parameters import floats, Param
 from ..ros.qos import LATCHED, PROTOCOL, STATE
+from ..ros.spin import run_node
 
 #: Dimension labels of a message batch.
 MESSAGE_LABELS = ('message', 'field')

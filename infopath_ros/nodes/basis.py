@@ -19,12 +19,12 @@ The basis parameters of the nodes that evaluate ``K`` (SPEC §1, (2.28)).
 path controller, persistent and collision arbiter nodes add :data:`BASIS_PARAMS` to
 their own and build the basis with :func:`make_basis`. The declaration is the one check
 of node parameters given by hand (a params file, ``--ros-args -p``): the schema's range
-and check, refused with the parameter's name (``nodes.common``); a scenario's basis was
-checked at load (``core.scenario``) and arrives through ``params.build_graph``.
+and check, refused with the parameter's name (``ros.parameters``); a scenario's basis was
+checked at load (``core.scenario``) and arrives through ``graph.build.build_graph``.
 """
 
-from .common import Param
 from ..core.field import basis_from_params, BASIS_SCHEMA
+from ..ros.parameters import Param
 
 BASIS_PARAMS = tuple(Param(p.name, p.default, p.description, lo=p.lo, hi=p.hi, check=p.check)
                      for p in BASIS_SCHEMA)

@@ -17,7 +17,7 @@ The mission's state on disk, for a restarted mission (``nodes.mission_node``).
 
 :class:`MissionFiles` is the one concern: under ``state_dir``, ``mission.npz`` (the
 mission's tallies, whole arrays) and ``checkpoints/<node>.npz`` (the newest checkpoint
-the mission keeps of each node, the bytes as the node published them, ``nodes.common``),
+the mission keeps of each node, the bytes as the node published them, ``ros.node``),
 each replaced atomically, all of one ``run_id``. The mission node owns the topics
 (``<node>/checkpoint`` in, ``<node>/restore`` out) and what the tallies mean; this
 module only reads and writes files.

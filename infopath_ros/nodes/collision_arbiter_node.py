@@ -72,15 +72,17 @@ import numpy as np
 from sensor_msgs.msg import PointCloud2
 
 from .basis import BASIS_PARAMS, make_basis
-from .common import (basis_values, CHECKPOINT_PARAMS, floats, InfopathNode, OK, Param, PathSizes,
-                     run_node, StepStore)
 from ..core.collision.reshaping_zones import ReshapingArbiter
 from ..core.engine import estimate_at_pois
 from ..core.errors import ConfigError
 from ..core.field import Region
 from ..core.rules import phase_of_step
 from ..ros import conversions as cv
+from ..ros.lockstep import basis_values, PathSizes, StepStore
+from ..ros.node import InfopathNode, OK
+from ..ros.parameters import CHECKPOINT_PARAMS, floats, Param
 from ..ros.qos import LATCHED, STATE
+from ..ros.spin import run_node
 
 #: Move requests held per robot while no path of it has come (see the module docstring).
 EARLY_REQUESTS = 128
@@ -183,7 +185,7 @@ class CollisionArbiterNode(InfopathNode):
         self.enable_checkpoints()
 
     def checkpoint_state(self):
-        """Return the clock and the phase of step ``k`` (``nodes.common``; module notes)."""
+        """Return the clock and the phase of step ``k`` (``ros.node``; module notes)."""
         return {'t': np.float64(self.t), 'shaping_start': np.int64(
             -1 if self.shaping_start is None else self.shaping_start)}
 

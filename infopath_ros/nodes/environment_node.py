@@ -24,7 +24,7 @@ Simulated environment (team, simulation only): the true field, the point sensor,
   at the POIs over ``[t_k, t_{k+1})`` with the footprints ``||q - p_r|| <= rho_r`` held
   for the step, exactly (the Lindley form of ``core.accumulation.simulate_accumulation``,
   (6.1)), and publishes ``accumulation`` (PointCloud2 ``x, y, phi, Z`` at the POIs,
-  stamp ``t_{k+1}``) every ``accumulation_every`` steps. Checkpoint (``nodes.common``):
+  stamp ``t_{k+1}``) every ``accumulation_every`` steps. Checkpoint (``ros.node``):
   ``Z``, its step and the noise generator's state.
 * The truth, for reports: ``field_truth`` (PointCloud2 at the basis centres, fields
   ``x, y, a``: the true parameters ``a`` of ``phi = K^T a``, stamp ``t_0``), once at start,
@@ -42,10 +42,13 @@ import numpy as np
 from sensor_msgs.msg import PointCloud2
 
 from .basis import BASIS_PARAMS, make_basis
-from .common import CHECKPOINT_PARAMS, floats, InfopathNode, Param, run_node, StepStore
 from ..core.accumulation import coverage_indicators, simulate_accumulation
 from ..ros import conversions as cv
+from ..ros.lockstep import StepStore
+from ..ros.node import InfopathNode
+from ..ros.parameters import CHECKPOINT_PARAMS, floats, Param
 from ..ros.qos import LATCHED, SENSOR, STATE, TRACK
+from ..ros.spin import run_node
 
 
 PARAMS = BASIS_PARAMS + CHECKPOINT_PARAMS + (
@@ -116,7 +119,7 @@ class EnvironmentNode(InfopathNode):
         return self.kz
 
     def checkpoint_state(self):
-        """Return Z of step ``kz`` and the noise generator's state (``nodes.common``)."""
+        """Return Z of step ``kz`` and the noise generator's state (``ros.node``)."""
         return {'Z': self.Z, 'measured': np.int64(self.measured),
                 'rng': np.array(json.dumps(self.rng.bit_generator.state))}
 

@@ -39,7 +39,7 @@ Backends (one setting, nothing downstream knows which runs):
   runs away from the vehicle faster than that.
 
 Holding is safe in both: the setpoint stays where the robot is. Checkpoint
-(``nodes.common``): the position, target, waypoints reached and the path flown.
+(``ros.node``): the position, target, waypoints reached and the path flown.
 
 Smoothing (``smooth_steps`` N > 0; the SITL launcher sets it): the lock-step trajectory
 turns its corners in zero time and stops dead at a hold, which no quadrotor can fly
@@ -72,13 +72,15 @@ import numpy as np
 from sensor_msgs.msg import PointCloud2
 from std_msgs.msg import Bool
 
-from .common import (CHECKPOINT_PARAMS, floats, InfopathNode, OK, Param, positive_speeds, run_node,
-                     StepStore, WARN)
 from ..core.errors import ConfigError
 from ..core.paths import advance_along
 from ..core.rules import completed_laps
 from ..ros import conversions as cv
+from ..ros.lockstep import positive_speeds, StepStore
+from ..ros.node import InfopathNode, OK, WARN
+from ..ros.parameters import CHECKPOINT_PARAMS, floats, Param
 from ..ros.qos import COMMAND, LATCHED, SENSOR, STATE, TRACK
+from ..ros.spin import run_node
 
 
 PROGRESS_FIELDS = ('x', 'y', 'target', 'reached', 'laps')
@@ -172,7 +174,7 @@ class FollowerNode(InfopathNode):
         self._publish_state()
 
     def checkpoint_state(self):
-        """Return the robot's place on its path at step ``k`` (``nodes.common``)."""
+        """Return the robot's place on its path at step ``k`` (``ros.node``)."""
         return {'pos': self.pos, 'target': np.int64(self.target),
                 'reached': np.int64(self.reached), 'path_now': self.path_now,
                 'late': np.int64(self.late), 'cycles': np.int64(self.cycles)}

@@ -27,7 +27,7 @@ launched run; a run stopped before (Ctrl-C, SIGTERM) writes it too, marked
 incomplete. Every ``progress_log_s`` of wall time it logs the step it has reached and
 the pace, so that a slow run and a stuck one tell themselves apart in the log. It also
 keeps the newest checkpoint of every node of ``keep_checkpoints`` for a restarted node
-to take back (``nodes.common``).
+to take back (``ros.node``).
 
 With ``track_setpoints`` (the ``sitl`` backend, hardware) it also reads every robot's
 ``setpoint`` and reports the tracking error of the vehicles: for every step ``k`` the
@@ -68,11 +68,14 @@ from sensor_msgs.msg import PointCloud2
 from std_msgs.msg import Float64, Float64MultiArray, String, UInt8MultiArray
 
 from .checkpoints import MissionFiles, write_atomic
-from .common import floats, InfopathNode, OK, Param, run_node, StepStore
 from .tracking import TrackingError
 from ..core.rules import learning_done
 from ..ros import conversions as cv
+from ..ros.lockstep import StepStore
+from ..ros.node import InfopathNode, OK
+from ..ros.parameters import floats, Param
 from ..ros.qos import COMMAND, LATCHED, SENSOR, TRACK
+from ..ros.spin import run_node
 
 
 def _relative_topic(name):
@@ -133,7 +136,7 @@ PARAMS = (
     Param('c', [1.0], 'Consumption rate of each robot (true margin)',
           check=floats(what='c', lo=0.0)),
     Param('keep_checkpoints', [''], 'Nodes whose checkpoints to keep, relative names '
-          "like 'robot1/adaptation' (['']: none; see nodes.common)"),
+          "like 'robot1/adaptation' (['']: none; see ros.node)"),
     Param('progress_log_s', 10.0, 'Log the step, phase and pace every this many seconds '
           'of wall time (0: never)', lo=0.0),
     Param('final_grace_s', 2.0, 'Wait this long [wall s] for a final step that a later '

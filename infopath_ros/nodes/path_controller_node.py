@@ -67,8 +67,6 @@ import numpy as np
 from sensor_msgs.msg import PointCloud2
 
 from .basis import BASIS_PARAMS, make_basis
-from .common import (basis_values, CHECKPOINT_PARAMS, floats, InfopathNode, Param, run_node,
-                     StepStore)
 from ..core.accumulation import SwitchState
 from ..core.engine import adaptation_b, cell_masses, waypoint_control
 from ..core.errors import ConfigError
@@ -76,7 +74,11 @@ from ..core.partition import GridPartition, QuadratureGrid
 from ..core.rules import (cap_waypoint_speed, current_speed, locational_cost, lyapunov,
                           phase_of_step, segments_near, switch_moves)
 from ..ros import conversions as cv
+from ..ros.lockstep import basis_values, StepStore
+from ..ros.node import InfopathNode
+from ..ros.parameters import CHECKPOINT_PARAMS, floats, Param
 from ..ros.qos import STATE
+from ..ros.spin import run_node
 
 
 PARAMS = BASIS_PARAMS + CHECKPOINT_PARAMS + (
@@ -204,7 +206,7 @@ class PathControllerNode(InfopathNode):
         self._publish_path()
 
     def checkpoint_state(self):
-        """Return the path of step ``k``, the phase and the switches (``nodes.common``)."""
+        """Return the path of step ``k``, the phase and the switches (``ros.node``)."""
         return {'path': self.path, 'shaping_start': np.int64(
                     -1 if self.shaping_start is None else self.shaping_start),
                 'switch_on': self.switch.on, 'switch_t_up': self.switch.t_up,

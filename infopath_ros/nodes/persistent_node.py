@@ -58,12 +58,14 @@ import numpy as np
 from sensor_msgs.msg import PointCloud2
 
 from .basis import BASIS_PARAMS, make_basis
-from .common import (basis_values, CHECKPOINT_PARAMS, floats, InfopathNode, OK, Param, PathSizes,
-                     run_node, StepStore, WARN)
 from ..core.engine import estimate_at_pois
 from ..core.speed_lp import guard_floors, guard_margins, smooth_profile, team_profiles, WarmStart
 from ..ros import conversions as cv
+from ..ros.lockstep import basis_values, PathSizes, StepStore
+from ..ros.node import InfopathNode, OK, WARN
+from ..ros.parameters import CHECKPOINT_PARAMS, floats, Param
 from ..ros.qos import STATE
+from ..ros.spin import run_node
 
 #: Proposals held per robot while no path of it has come (see the module docstring).
 EARLY_PROPOSALS = 128
@@ -146,7 +148,7 @@ class PersistentNode(InfopathNode):
         self.enable_checkpoints()
 
     def checkpoint_state(self):
-        """Return the profile of the last solve and the counters (``nodes.common``)."""
+        """Return the profile of the last solve and the counters (``ros.node``)."""
         return {'speeds': self.speeds, 'grad': self.grad, 'S_hat': np.float64(self.S_hat),
                 'period': np.float64(self.period), 'ph': self.ph,
                 'lp_failures': np.int64(self.lp_failures), 'clipped': np.int64(self.clipped)}

@@ -16,7 +16,7 @@
 The node executables: the one list that setup.py, the launcher and the tests read.
 
 :data:`NODES` are the node executables: the
-names ``ros2 run infopath_ros <exe>`` and the graph (``params.build_graph``) use, each with
+names ``ros2 run infopath_ros <exe>`` and the graph (``graph.build.build_graph``) use, each with
 the ``module:function`` that runs it and the name of its node class in that module (what
 ``infopath launch --compose`` instantiates). setup.py installs a launcher for each node into
 ``lib/infopath_ros`` of a colcon install, beside ``infopath`` (docs/layout.md).

@@ -13,9 +13,13 @@
 # limitations under the License.
 
 """
-The ROS 2 layer under the nodes.
+The ROS 2 layer under the nodes: what every node process shares, on rclpy.
 
-Message conversions with their validation contract (conversions), the QoS profiles of
-the topic contract (qos) and Fast DDS shared-memory housekeeping (dds_shm). It imports
-rclpy and the message packages, and never defines a node.
+``parameters`` (a node's declared parameters), ``polled`` (subscriptions read without a
+callback per message), ``lockstep`` (the inputs held by step), ``node`` (the nodes' base
+class: parameters, bad input, checkpoints, diagnostics), ``signals`` and ``spin`` (the
+executor, the one spin loop, a node process's life); ``conversions`` (messages with their
+validation contract), ``qos`` (the topic contract's profiles), ``dds_shm`` (Fast DDS
+shared-memory housekeeping) and ``netcheck`` (what the launcher refuses on a public
+network). Importing this package does not import rclpy; its modules do.
 """

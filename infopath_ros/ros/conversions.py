@@ -18,7 +18,7 @@ Messages <-> numpy: the only place where ROS messages meet the core's arrays.
 Every reader validates before it returns: wrong frame, wrong size or a NaN/inf value
 raise a ``ValueError`` whose message starts with the offending field (``'path.poses[3]'``,
 ``'estimate.a_hat'``) and the value. Nodes catch it, log it rate-limited and drop the
-message (``infopath_ros.nodes.common``), so bad data never reach the core.
+message (``infopath_ros.ros.node``), so bad data never reach the core.
 
 Conventions: positions are ENU metres in the frame ``map``; the core is planar, so the
 readers return ``(n, 2)`` arrays and the writers put the configured flight altitude in

@@ -271,7 +271,7 @@ def mavlink_warning(kind, host, signed):
     Parameters
     ----------
     kind : str
-        ``'udpin'``, ``'udpout'`` or ``'serial'`` (``mavlink_link.LinkSpec.kind``).
+        ``'udpin'``, ``'udpout'`` or ``'serial'`` (``mavlink.link.LinkSpec.kind``).
     host : str
         Its UDP address (``LinkSpec.host``).
     signed : bool

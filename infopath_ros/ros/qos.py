@@ -24,7 +24,7 @@ Named QoS profiles: every publisher and subscription of the package takes one of
 * :data:`LATCHED` - reliable, transient-local, keep last 1: state a late joiner needs and
   of which only the newest matters (``zones``, ``phase``, ``margins``).
 * :data:`STATE` - reliable, transient-local, keep last 100: per-step state of the lock step
-  (``infopath_ros.nodes.common``): ``path``, ``estimate``, ``speed_profile``,
+  (``infopath_ros.ros.lockstep``): ``path``, ``estimate``, ``speed_profile``,
   ``margin_gradient``, ``adaptation_b``, ``measurement``, ``progress``, ``hold``, and in
   simulation ``vehicle/pose`` and ``mocap/pose``. A consumer must see the message of
   *every* step, also when it starts after the first one was sent: with depth 1 a

@@ -83,7 +83,7 @@ class Link:
         ``'api'`` or ``'gcs'``.
     sock : socket.socket
         The bound, non-blocking UDP socket.
-    codec : mavlink_link.Codec
+    codec : infopath_ros.mavlink.link.Codec
         Packs and parses this link's frames.
     default_remote : (str, int)
         Where to send until a partner latches.
