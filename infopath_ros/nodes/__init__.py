@@ -17,7 +17,9 @@ The ROS 2 nodes of the package: thin adapters over ``infopath_ros.core``.
 
 Each module ``<thing>_node.py`` holds one node class and a ``main()``; the executables are
 listed in :mod:`infopath_ros.nodes.registry` (what setup.py installs, what the launcher
-starts). Importing this package does not import rclpy; the node modules do.
+starts). Beside them: ``basis`` (the basis parameters the estimator nodes declare),
+``checkpoints`` (the mission's state files) and ``tracking`` (its tracking-error tally).
+Importing this package does not import rclpy; the node modules do.
 """
 
 if __import__('sys').argv[:1] == ['-m']:
