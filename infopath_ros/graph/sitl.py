@@ -58,7 +58,6 @@ import os
 import sys
 
 import numpy as np
-import yaml
 
 from . import build as gp
 from .process import node_argv, Process
@@ -182,11 +181,7 @@ def _check_widened_starts(scenario, radii, rate, steps):
 
 def _team_specs(args, specs):
     """Return the kinematic graph's environment and mocap specs (same scenario, epoch)."""
-    overrides = {}
-    for item in args.set:
-        key, _, value = item.partition('=')
-        overrides[key] = yaml.safe_load(value)
-    sc = load_scenario(args.scenario, overrides=overrides)
+    sc = load_scenario(args.scenario, overrides=gp.parse_sets(args.set))
     p0 = specs[0].parameters
     opts = gp.GraphOptions(backend='kinematic', epoch_s=float(p0['epoch_s']),
                            mocap_rate_hz=args.mocap_rate, mocap_noise_std_m=args.mocap_noise,
