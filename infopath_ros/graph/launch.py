@@ -67,6 +67,8 @@ from . import build as gp
 from .process import node_argv, Process
 from .sitl import tracking_settings
 from .supervisor import Child, stop_all, supervise
+from ..core.errors import ConfigError
+from ..core.scenario import load_scenario
 from ..nodes import registry
 from ..ros import netcheck
 from ..ros.dds_shm import clean_stale_segments
@@ -180,8 +182,6 @@ def add_arguments(parser):
 
 def scenario_and_specs(args, run_dir):
     """Load the scenario and build its node specs for ``args``."""
-    from ..core.scenario import load_scenario
-
     sc = load_scenario(args.scenario, overrides=gp.parse_sets(args.set))
     if args.arbiter == 'distributed' and args.respawn and (args.compose or args.only):
         raise ValueError('--respawn: with --arbiter distributed only for one process per '
@@ -366,7 +366,6 @@ def compose(specs, files, *, timeout_s=0.0, extra=()):
     import rclpy
     from rclpy.signals import SignalHandlerOptions
 
-    from ..core.errors import ConfigError
     from ..ros.spin import make_executor, spin, TIMEOUT
 
     if extra:

@@ -56,8 +56,22 @@ Usage: ``python -m infopath_ros.nodes.sitl_truth_node --first-instance I --scale
 """
 
 import math
+import sys
+
+from builtin_interfaces.msg import Time
+from geometry_msgs.msg import PoseStamped
+import rclpy
+from rclpy.clock import Clock, ClockType
+from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.signals import SignalHandlerOptions
+from std_msgs.msg import Int32MultiArray
 
 from ..core.mocap import MocapModel
+from ..ros import conversions as cv
+from ..ros.polled import PolledSubscriptions
+from ..ros.qos import COMMAND, LATCHED, SENSOR, STATE
+from ..ros.spin import DONE, spin, stop_process_on_signals
 from ..sitl.fleet import mocap_model, parse_args
 from ..sitl.fleet_process import FleetProcess
 
@@ -67,14 +81,6 @@ class TruthPublisher:
 
     def __init__(self, node, vehicles, *, scale, epoch_s, dt, republish_s=0.1, mocap=None,
                  poll_s=0.01):
-        from geometry_msgs.msg import PoseStamped
-        from rclpy.clock import Clock, ClockType
-        from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
-
-        from ..ros import conversions as cv
-        from ..ros.polled import PolledSubscriptions
-        from ..ros.qos import COMMAND, SENSOR, STATE
-
         self.node = node
         self.vehicles = vehicles
         self.scale = float(scale)
@@ -113,9 +119,6 @@ class TruthPublisher:
         if self.mocap.latency_s > 0:
             # The delay is on the node clock (simulated time with use_sim_time).
             node.create_timer(max(self.dt / 4, 1e-3), self.flush)
-        from std_msgs.msg import Int32MultiArray
-
-        from ..ros.qos import LATCHED
         node.create_subscription(Int32MultiArray, 'sitl/radio', self.on_radio, LATCHED)
 
     def close(self):
@@ -162,10 +165,6 @@ class TruthPublisher:
     def _encode(self, sec, nanosec, pos, yaw):
         """Return a PoseStamped of ``pos`` and yaw, serialized if the codec can."""
         if not self._codec.ok:
-            from builtin_interfaces.msg import Time
-
-            from ..ros import conversions as cv
-
             return cv.pose_to_msg(pos, yaw, stamp=Time(sec=sec, nanosec=nanosec))
         return self._codec.encode(sec, nanosec, pos[0], pos[1], pos[2], math.cos(0.5 * yaw),
                                   0.0, 0.0, math.sin(0.5 * yaw))
@@ -203,8 +202,6 @@ class TruthPublisher:
 
     def republish(self):
         """Republish each robot's newest step (step 0 before any setpoint) with the pose now."""
-        from ..ros import conversions as cv
-
         for r, stamp in enumerate(self.last_stamp):
             if stamp is None:
                 st = cv.stamp_of_step(0, epoch_s=self.epoch_s, dt=self.dt)
@@ -214,14 +211,6 @@ class TruthPublisher:
 
 def main(argv=None):
     """Run the vehicles (a child process) and the truth publisher until SIGINT/SIGTERM."""
-    import sys
-
-    import rclpy
-    from rclpy.executors import SingleThreadedExecutor
-    from rclpy.signals import SignalHandlerOptions
-
-    from ..ros.spin import DONE, spin, stop_process_on_signals
-
     ns, rest = parse_args(sys.argv[1:] if argv is None else argv)
     try:
         fleet = FleetProcess(ns)
