@@ -15,42 +15,51 @@
 """
 Launch a scenario's graph on a full ROS 2 install (``ros2 launch infopath_ros ...``).
 
-A thin mapping of the package's own graph description (``infopath_ros.graph.build.build_graph``)
-onto ``launch_ros`` actions, so that ``infopath launch`` and ``ros2 launch`` start the same
-nodes with the same parameters. Arguments: ``scenario`` (a YAML file), ``backend``
-(``kinematic`` | ``sitl``), ``sim_time_rate`` (empty: system clock), ``duration``
-(mission seconds, 0: until the end of path shaping), ``summary`` (JSON path),
-``arbiter`` (``central`` | ``distributed``: an arbiter agent per robot, fixed paths).
-The mission node's exit ends the launch.
+A thin mapping of ``infopath launch``'s own plan (``infopath_ros.graph.launch.plan``: the
+graph of ``infopath_ros.graph.build.build_graph`` and, with ``backend:=sitl``, the
+simulated PX4 vehicles and their MAVLink bridges) onto ``launch_ros`` actions, so that
+``infopath launch`` and ``ros2 launch`` start the same nodes with the same parameters and
+the same vehicles. Arguments: ``scenario`` (a YAML file), ``backend`` (``kinematic`` |
+``sitl``), ``sim_time_rate`` (empty: system clock), ``duration`` (mission seconds, 0: until
+the end of path shaping), ``out`` (the run directory: params files, ``summary.json``;
+empty: a new temporary one), ``arbiter`` (``central`` | ``distributed``: an arbiter agent
+per robot, fixed paths). The mission node's exit ends the launch.
 """
 
-import time
-
 from launch import LaunchDescription
-from launch.actions import DeclareLaunchArgument, OpaqueFunction, SetEnvironmentVariable
-from launch.actions import Shutdown
+from launch.actions import DeclareLaunchArgument, ExecuteProcess, OpaqueFunction
+from launch.actions import SetEnvironmentVariable, Shutdown
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
 
 
+def launcher_argv(arg):
+    """Return the ``infopath launch`` arguments of the launch arguments (``arg(name)``)."""
+    argv = [arg('scenario'), '--backend', arg('backend'), '--arbiter', arg('arbiter'),
+            '--duration', arg('duration')]
+    if arg('sim_time_rate'):
+        argv += ['--sim-time', arg('sim_time_rate')]
+    if arg('out'):
+        argv += ['--out', arg('out')]
+    return argv
+
+
 def _graph(context):
-    from infopath_ros.core.scenario import load_scenario
-    from infopath_ros.graph import build as gp
+    import tempfile
 
-    def arg(name):
-        return LaunchConfiguration(name).perform(context)
+    from infopath_ros.graph import launch as ln
 
-    rate = arg('sim_time_rate')
-    sc = load_scenario(arg('scenario'))
-    specs = gp.build_graph(sc, gp.GraphOptions(
-        backend=arg('backend'), sim_time_rate=float(rate) if rate else None,
-        epoch_s=0.0 if rate else float(int((time.time() + 8.0) * 100)) / 100.0,
-        duration_s=float(arg('duration')), summary_path=arg('summary'),
-        arbiter=arg('arbiter')))
-    return [Node(package='infopath_ros', executable=s.executable, name=s.name,
-                 namespace=s.namespace or None, parameters=[s.parameters], output='screen',
-                 on_exit=Shutdown() if s.ends_run else None)
-            for s in specs]
+    args = ln.build_parser().parse_args(
+        launcher_argv(lambda name: LaunchConfiguration(name).perform(context)))
+    run_dir = args.out or tempfile.mkdtemp(prefix='infopath_launch_')
+    _, specs, files, extra = ln.plan(args, run_dir)
+    nodes = [Node(package='infopath_ros', executable=s.executable, name=s.name,
+                  namespace=s.namespace or None, parameters=[files[s.fqn]], output='screen',
+                  on_exit=Shutdown() if s.ends_run else None)
+             for s in specs]
+    return nodes + [ExecuteProcess(cmd=p.argv, name=p.name.replace('/', '_'),
+                                   additional_env=p.env or None, output='screen')
+                    for p in extra]
 
 
 def generate_launch_description():
@@ -60,7 +69,7 @@ def generate_launch_description():
         DeclareLaunchArgument('backend', default_value='kinematic'),
         DeclareLaunchArgument('sim_time_rate', default_value=''),
         DeclareLaunchArgument('duration', default_value='0.0'),
-        DeclareLaunchArgument('summary', default_value=''),
+        DeclareLaunchArgument('out', default_value=''),
         DeclareLaunchArgument('arbiter', default_value='central'),
         SetEnvironmentVariable('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST'),
         OpaqueFunction(function=_graph),

@@ -280,6 +280,36 @@ def _hook(name, args, specs, run_dir):
     return list(fn(args, specs, run_dir))
 
 
+def plan(args, run_dir):
+    """
+    Return what a run of ``args`` starts: ``(scenario, specs, params files, hook processes)``.
+
+    ``infopath launch`` supervises the result; ``launch/infopath.launch.py`` maps the same
+    plan onto ``launch_ros`` actions, so both start the same nodes and, with
+    ``--backend sitl``, the same vehicles and bridges. The params files are written to
+    ``run_dir/params``.
+
+    Raises
+    ------
+    ValueError
+        A bad scenario or option.
+    RuntimeError
+        A hook that cannot start (``--record`` into a used directory, a bad SITL option).
+
+    """
+    os.makedirs(run_dir, exist_ok=True)
+    sc, specs = scenario_and_specs(args, run_dir)
+    files = gp.write_params_files(specs, os.path.join(run_dir, 'params'))
+    extra = []
+    if args.backend == 'sitl':
+        extra += _hook('sitl', args, specs, run_dir)
+    if args.record:
+        extra += _hook('record', args, specs, run_dir)
+    if args.view is not None:
+        extra += _hook('view', args, specs, run_dir)
+    return sc, specs, files, extra
+
+
 def run(args):
     """Run ``infopath launch``; return the exit code."""
     import faulthandler
@@ -295,28 +325,15 @@ def run(args):
     for text in refusals + warnings:
         print(f'infopath launch: warning: {text}', file=sys.stderr)
     run_dir = args.out or tempfile.mkdtemp(prefix='infopath_launch_')
-    os.makedirs(run_dir, exist_ok=True)
-    try:
-        sc, specs = scenario_and_specs(args, run_dir)
-    except ValueError as exc:
-        print(f'infopath launch: {exc}', file=sys.stderr)
-        return 1
     os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = DISCOVERY[args.discovery_range]
     stale = clean_stale_segments()
     if stale:
         print(f'infopath launch: removed {len(stale)} stale Fast DDS shared-memory files '
               f'from /dev/shm (they hang new participants; see infopath_ros/ros/dds_shm.py)',
               file=sys.stderr)
-    files = gp.write_params_files(specs, os.path.join(run_dir, 'params'))
-    extra = []
     try:
-        if args.backend == 'sitl':
-            extra += _hook('sitl', args, specs, run_dir)
-        if args.record:
-            extra += _hook('record', args, specs, run_dir)
-        if args.view is not None:
-            extra += _hook('view', args, specs, run_dir)
-    except RuntimeError as exc:
+        sc, specs, files, extra = plan(args, run_dir)
+    except (ValueError, RuntimeError) as exc:
         print(f'infopath launch: {exc}', file=sys.stderr)
         return 1
     how = {'all': 'one process', 'robot': 'one process per robot'}.get(

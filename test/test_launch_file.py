@@ -1,0 +1,116 @@
+# Copyright 2026 The infopath_ros authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+``launch/infopath.launch.py`` starts what ``infopath launch`` starts.
+
+``launch`` and ``launch_ros`` are not on PyPI, so the launch file runs here against
+stand-ins that record the actions it builds; what is checked is our mapping (the nodes,
+their params files, and with ``backend:=sitl`` the vehicles and bridges), not launch_ros.
+"""
+
+import os
+from pathlib import Path
+import runpy
+import sys
+import types
+
+from infopath_ros.core.scenario import load_scenario
+from infopath_ros.graph import build as gp
+import pytest
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+class _Action:
+    def __init__(self, *args, **kwargs):
+        self.args, self.kwargs = args, kwargs
+
+
+class _Config:
+    def __init__(self, name):
+        self.name = name
+
+    def perform(self, context):
+        return context[self.name]
+
+
+@pytest.fixture
+def launch_file(monkeypatch):
+    """Return the launch file's globals, run against recording stand-ins of launch_ros."""
+    names = {'launch': ['LaunchDescription'],
+             'launch.actions': ['DeclareLaunchArgument', 'ExecuteProcess', 'OpaqueFunction',
+                                'SetEnvironmentVariable', 'Shutdown'],
+             'launch.substitutions': [],
+             'launch_ros': [],
+             'launch_ros.actions': ['Node']}
+    for mod, classes in names.items():
+        m = types.ModuleType(mod)
+        for c in classes:
+            setattr(m, c, type(c, (_Action,), {}))
+        monkeypatch.setitem(sys.modules, mod, m)
+    sys.modules['launch.substitutions'].LaunchConfiguration = _Config
+    return runpy.run_path(str(ROOT / 'launch' / 'infopath.launch.py'))
+
+
+def _context(tmp_path, backend):
+    return {'scenario': str(ROOT / 'config' / 'ch7_hardware.yaml'), 'backend': backend,
+            'sim_time_rate': '0.1', 'duration': '0.0', 'out': str(tmp_path / 'run'),
+            'arbiter': 'central'}
+
+
+def test_the_launch_file_declares_its_arguments(launch_file):
+    desc = launch_file['generate_launch_description']()
+    declared = [a.args[0] for a in desc.args[0] if type(a).__name__ == 'DeclareLaunchArgument']
+    assert declared == ['scenario', 'backend', 'sim_time_rate', 'duration', 'out', 'arbiter']
+    env = [a.args for a in desc.args[0] if type(a).__name__ == 'SetEnvironmentVariable']
+    assert env == [('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')]
+
+
+@pytest.mark.parametrize('backend', ['kinematic', 'sitl'])
+def test_the_launch_file_starts_the_graph_and_with_sitl_its_vehicles(
+        launch_file, tmp_path, backend):
+    actions = launch_file['_graph'](_context(tmp_path, backend))
+    nodes = [a.kwargs for a in actions if type(a).__name__ == 'Node']
+    procs = [a.kwargs for a in actions if type(a).__name__ == 'ExecuteProcess']
+    # The nodes of the scenario's graph, built here independently of the launcher.
+    sc = load_scenario(str(ROOT / 'config' / 'ch7_hardware.yaml'))
+    expected = gp.build_graph(sc, gp.GraphOptions(backend=backend, sim_time_rate=0.1,
+                                                  epoch_s=0.0))
+    assert sorted((n['namespace'] or '', n['name'], n['executable']) for n in nodes) == \
+        sorted((s.namespace, s.name, s.executable) for s in expected)
+    for n in nodes:
+        (params,) = n['parameters']
+        assert os.path.isfile(params) and params.startswith(str(tmp_path / 'run' / 'params'))
+    assert [n['name'] for n in nodes if n['on_exit'] is not None] == ['mission']
+    if backend == 'kinematic':
+        assert procs == []
+        return
+    # With sitl: the vehicles' process (the mocap too), one MAVLink bridge per robot and
+    # the environment (reading the vehicles' true poses).
+    assert sorted(p['name'] for p in procs) == ['environment', 'robot1_mavlink_bridge',
+                                                'robot2_mavlink_bridge', 'sitl']
+    sitl = next(p for p in procs if p['name'] == 'sitl')['cmd']
+    assert sitl[:3] == [sys.executable, '-m', 'infopath_ros.nodes.sitl_truth_node']
+    ports = sitl[sitl.index('--bridge-ports') + 1].split(',')
+    for r, port in enumerate(ports, start=1):
+        bridge = next(p for p in procs if p['name'] == f'robot{r}_mavlink_bridge')['cmd']
+        assert f'url:=udpin:127.0.0.1:{port}' in bridge and f'__ns:=/robot{r}' in bridge
+    assert not {'mocap', 'environment'} & {n['executable'] for n in nodes}
+
+
+def test_a_bad_option_is_refused_before_anything_starts(launch_file, tmp_path):
+    ctx = dict(_context(tmp_path, 'sitl'), sim_time_rate='2.0')
+    with pytest.raises(ValueError, match='--sim-time must be in'):
+        launch_file['_graph'](ctx)
