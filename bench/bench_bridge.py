@@ -17,7 +17,7 @@ Benchmark of the CPU per simulated PX4 vehicle and per MAVLink bridge, as the la
 
 For N vehicles (default cases N = 1 and N = 10) it starts the processes of
 ``infopath launch --backend sitl`` (:mod:`infopath_ros.graph.sitl`): one ``sitl``
-process (:mod:`infopath_ros.nodes.sitl_truth_node`: the ``sitl_truth`` node, which is also the
+process (:mod:`infopath_ros.nodes.sitl_truth`: the ``sitl_truth`` node, which is also the
 simulated mocap, rate 0, no noise or latency as the launcher's default; and N SimVehicles
 in real time on one thread of its child process, :mod:`infopath_ros.sitl.fleet_process`)
 and one ``mavlink_bridge`` node process per vehicle, at the bridge's default rates (50 Hz
@@ -98,7 +98,7 @@ _DIAG_NAME = re.compile(r'^infopath: /robot(\d+)/mavlink_bridge$')
 # ---------------------------------------------------------------------- the sitl child
 def _sitl_child(argv):
     """Run ``truth_node.main(argv)`` unchanged, printing the vehicles' state as JSON lines."""
-    from infopath_ros.nodes import sitl_truth_node as truth_node
+    from infopath_ros.nodes import sitl_truth as truth_node
 
     made = []
     fleet_cls = truth_node.FleetProcess

@@ -102,7 +102,7 @@ def test_the_launch_file_starts_the_graph_and_with_sitl_its_vehicles(
     assert sorted(p['name'] for p in procs) == ['environment', 'robot1_mavlink_bridge',
                                                 'robot2_mavlink_bridge', 'sitl']
     sitl = next(p for p in procs if p['name'] == 'sitl')['cmd']
-    assert sitl[:3] == [sys.executable, '-m', 'infopath_ros.nodes.sitl_truth_node']
+    assert sitl[:3] == [sys.executable, '-m', 'infopath_ros.nodes.sitl_truth']
     ports = sitl[sitl.index('--bridge-ports') + 1].split(',')
     for r, port in enumerate(ports, start=1):
         bridge = next(p for p in procs if p['name'] == f'robot{r}_mavlink_bridge')['cmd']

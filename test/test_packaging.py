@@ -183,7 +183,7 @@ def test_a_pip_install_puts_only_infopath_on_the_path(tmp_path):
                          env=env, capture_output=True, text=True, timeout=300)
     assert res.returncode == 0, res.stdout + res.stderr
     assert set(os.listdir(venv / 'bin')) - before == {'infopath'}
-    assert 'from infopath_ros.cli import main\n' in (venv / 'bin' / 'infopath').read_text()
+    assert 'from infopath_ros.cli.main import main\n' in (venv / 'bin' / 'infopath').read_text()
 
 
 # How `infopath params` writes each node's parameter file: the ch7 graph has every node but

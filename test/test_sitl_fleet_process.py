@@ -205,7 +205,7 @@ def test_the_child_stops_when_its_parent_is_killed(tmp_path):
 
 def test_the_truth_node_exits_1_when_the_vehicles_process_dies(tmp_path):
     sink = _udp()
-    argv = [sys.executable, '-m', 'infopath_ros.nodes.sitl_truth_node', '--first-instance',
+    argv = [sys.executable, '-m', 'infopath_ros.nodes.sitl_truth', '--first-instance',
             str(_BASE + 12), '--scale', '1.0', '--start', '0.0,0.0', '--bridge-ports',
             str(sink.getsockname()[1]), '--epoch', repr(time.time()), '--dt', '0.01',
             '--ros-args', '-r', f'__node:=sitl_truth_{os.getpid()}']

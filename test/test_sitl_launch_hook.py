@@ -28,7 +28,7 @@ from infopath_ros.graph import build as gp
 from infopath_ros.graph import launch
 from infopath_ros.graph.sitl import (bridge_port, launch_sitl_hook, sitl_settings,
                                      tracking_settings)
-from infopath_ros.nodes.sitl_truth_node import TruthPublisher
+from infopath_ros.nodes.sitl_truth import TruthPublisher
 from infopath_ros.ros import conversions as cv
 from infopath_ros.ros.qos import COMMAND, SENSOR, STATE
 from infopath_ros.sitl import SimVehicle

@@ -22,7 +22,7 @@ import types
 from builtin_interfaces.msg import Time
 from geometry_msgs.msg import PoseStamped
 from infopath_ros.core import frames
-from infopath_ros.nodes.sitl_truth_node import TruthPublisher
+from infopath_ros.nodes.sitl_truth import TruthPublisher
 from infopath_ros.ros import conversions as cv
 import numpy as np
 import pytest

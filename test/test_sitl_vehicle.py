@@ -839,7 +839,7 @@ _CHILD_WITHOUT_ROS = textwrap.dedent("""
     print(replies[-1], rows[0] == 0.0 and rows[4] == 1.0)   # t, qw of the copy
     print(','.join(before))
     print(','.join(sorted({m.split('.')[0] for m in sys.modules})))
-    print('infopath_ros.nodes.sitl_truth_node' in sys.modules)
+    print('infopath_ros.nodes.sitl_truth' in sys.modules)
 """)
 
 

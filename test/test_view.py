@@ -38,7 +38,7 @@ import time
 from _fixtures import ros_graph  # noqa: F401  (the graph fixture)
 from geometry_msgs.msg import PoseStamped
 from infopath_ros.bag import mcap_io as bag
-from infopath_ros.cli.main import main as cli
+from infopath_ros.cli import main as cli
 from infopath_ros.graph import launch, view
 import pytest
 import rclpy

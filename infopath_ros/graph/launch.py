@@ -346,7 +346,7 @@ def run(args):
         except ValueError as exc:
             print(f'infopath launch: {exc}', file=sys.stderr)
             return 1
-        code = supervise(procs + extra, log_dir=os.path.join(run_dir, 'logs'),
+        code = supervise(extra + procs, log_dir=os.path.join(run_dir, 'logs'),
                          timeout_s=args.timeout, respawn=args.respawn,
                          respawn_delay_s=args.respawn_delay)
     elif args.compose == 'all':
@@ -357,7 +357,9 @@ def run(args):
         else:
             procs = [Process(s.fqn.lstrip('/'), node_argv(s, files[s.fqn]),
                              ends_run=s.ends_run) for s in specs]
-        code = supervise(procs + extra, log_dir=os.path.join(run_dir, 'logs'),
+        # The hooks' processes first: the recorder (and the view) must be subscribed before
+        # step 0, since a volatile topic's first steps go only to readers matched by then.
+        code = supervise(extra + procs, log_dir=os.path.join(run_dir, 'logs'),
                          timeout_s=args.timeout, respawn=args.respawn,
                          respawn_delay_s=args.respawn_delay)
     summary = os.path.join(run_dir, 'summary.json')

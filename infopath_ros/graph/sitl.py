@@ -22,7 +22,7 @@ extra processes that make the vehicles real:
 
 * ``sitl`` - one process running the N :class:`~infopath_ros.sitl.SimVehicle` in real
   time (a child process of its own) and the ``sitl_truth`` node
-  (:mod:`infopath_ros.nodes.sitl_truth_node`) that samples each vehicle's true pose on the
+  (:mod:`infopath_ros.nodes.sitl_truth`) that samples each vehicle's true pose on the
   lock-step grid, as the kinematic follower does, and publishes it as the simulated
   mocap ``robot<r>/mocap/pose`` (the ``mocap`` node's parameters: rate, noise, latency,
   seed) and as ``robot<r>/vehicle/pose``;
@@ -240,7 +240,7 @@ def launch_sitl_hook(args, specs, run_dir):
         k = int(s.parameters['start'])
         starts += [float(path[2 * k]), float(path[2 * k + 1])]
     ports = [bridge_port(first + r) for r in range(n)]
-    sitl_argv = [sys.executable, '-m', 'infopath_ros.nodes.sitl_truth_node',
+    sitl_argv = [sys.executable, '-m', 'infopath_ros.nodes.sitl_truth',
                  '--first-instance', str(first), '--scale', repr(cfg['scale']),
                  '--start', ','.join(repr(x) for x in starts),
                  '--bridge-ports', ','.join(str(p) for p in ports),

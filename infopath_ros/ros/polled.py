@@ -16,7 +16,7 @@
 Subscriptions that a node's own loop reads, with no callback per message.
 
 :class:`PolledSubscriptions` has its own module because it is used below the nodes' base
-class too: the SITL truth publisher (``infopath_ros.nodes.sitl_truth_node``) polls its setpoints
+class too: the SITL truth publisher (``infopath_ros.nodes.sitl_truth``) polls its setpoints
 this way without being an :class:`~infopath_ros.ros.node.InfopathNode`.
 """
 

@@ -15,7 +15,7 @@
 """
 The arguments of the ``sitl`` process and the vehicles they describe (no ROS here).
 
-:func:`parse_args` reads the command line of :mod:`~infopath_ros.nodes.sitl_truth_node` (the
+:func:`parse_args` reads the command line of :mod:`~infopath_ros.nodes.sitl_truth` (the
 ``sitl`` process of ``--backend sitl``); :func:`make_vehicles` creates the vehicles it
 describes, in whichever process runs them (:mod:`~infopath_ros.sitl.fleet_process`'s
 child); :func:`mocap_model` is the simulated mocap of its ``--mocap-*`` settings.
@@ -38,7 +38,7 @@ def _floats(text):
 
 def parse_args(argv):
     """Parse the process's own arguments; return ``(namespace, ros_args)``."""
-    p = argparse.ArgumentParser(prog='python -m infopath_ros.nodes.sitl_truth_node')
+    p = argparse.ArgumentParser(prog='python -m infopath_ros.nodes.sitl_truth')
     p.add_argument('--first-instance', type=int, default=0)
     p.add_argument('--scale', type=float, default=1.0)
     p.add_argument('--start', type=_floats, required=True)

@@ -49,7 +49,7 @@ bridge's port (``--bridge-ports``). Fault injection: ``sitl/radio``
 ``r``'s vehicle link both ways. If the vehicles' process dies, so does this one (exit
 code 1, logged), and the launcher reports it.
 
-Usage: ``python -m infopath_ros.nodes.sitl_truth_node --first-instance I --scale S
+Usage: ``python -m infopath_ros.nodes.sitl_truth --first-instance I --scale S
 --start x1,y1,x2,y2,... --bridge-ports p1,p2,... --epoch E --dt DT [--mocap-rate HZ]
 [--mocap-noise M] [--mocap-noise-yaw RAD] [--mocap-latency S] [--mocap-seed K]
 [--ros-args ...]``.
