@@ -17,9 +17,10 @@
 
 The graph is ``infopath_ros.graph.build.build_graph`` of the scenario: every node gets a ROS
 params file (written to ``RUN_DIR/params``) and runs as its own process, ``python -m
-infopath_ros.nodes.<exe>_node --ros-args --params-file F -r __ns:=/NS -r __node:=NAME``
-(the same module ``ros2 run infopath_ros <exe>`` starts after ``colcon build``), or, with
-``--compose``, all of them in this process on one executor.
+<module of the executable in nodes/registry.py> --ros-args --params-file F -r __ns:=/NS -r
+__node:=NAME`` (the module ``ros2 run infopath_ros <exe>`` starts after ``colcon build``),
+or, with ``--compose``, all of them in this process on one executor. :func:`plan` is what
+a run starts; the ROS 2 launch file (``launch/infopath.launch.py``) starts the same.
 
 * Every child's output lines are prefixed with its node name (``[robot1/adaptation]``)
   and copied to ``RUN_DIR/logs/<node>.log``.
@@ -50,8 +51,9 @@ infopath_ros.nodes.<exe>_node --ros-args --params-file F -r __ns:=/NS -r __node:
 * ``--record DIR``, ``--backend sitl`` and ``--view [PORT]`` are provided by other modules
   through hooks (:data:`HOOKS`: a :class:`Hook`, the target ``module:function`` and the
   option, per feature): the target is called as ``hook(args, specs, run_dir)`` and returns
-  a list of :class:`Process` to start with the graph (and stop with it). Until such a
-  module exists the option fails with "not yet available" (exit 1).
+  a list of :class:`~infopath_ros.graph.process.Process` to start with the graph, before
+  its nodes (and stop with it). Until such a module exists the option fails with "not yet
+  available" (exit 1).
 """
 
 import importlib
