@@ -27,6 +27,7 @@ import os
 
 from infopath_ros.core.engine import (
     adaptation_b, adaptation_step, cell_masses, consensus_weights, Team, waypoint_control)
+from infopath_ros.core.errors import ConfigError
 from infopath_ros.core.paths import (advance_along, path_length, trailing_mean_offset_bound,
                                      zigzag)
 from infopath_ros.core.scenario import load_scenario, parse_scenario
@@ -354,3 +355,42 @@ def test_engine_is_deterministic():
     b = run(random_scenario(7, steps=30), quiet=True, figures=False)
     assert a['history'][-1] == b['history'][-1]
     assert a['robots'][0]['final_path'] == b['robots'][0]['final_path']
+
+
+@pytest.mark.parametrize('P', [3, 7])
+def test_the_multi_rate_schedule_moves_in_blocks_and_keeps_v_non_increasing(P):
+    """
+    ``phases.shaping_every = P``: the waypoints move on shaping steps 0, P, 2P, ... only.
+
+    Each block lands where P capped steps with the cells held would (the held-cell rule is
+    tested in test_core_rules), the paths stand still in between, and V stays
+    non-increasing over the whole run on the randomized scenarios.
+    """
+    sc = random_scenario(4, steps=5 * P)
+    sc_p = parse_scenario(dict(sc.raw, phases=dict(sc.raw['phases'], shaping_every=P)))
+    assert sc_p.shaping_every == P
+    team = Team(sc_p)
+    while not team.laps.min() >= 1:
+        team.step(shaping=False)
+    moved = []
+    V = [team.metrics().V]
+    for _ in range(5 * P):
+        before = team.waypoints.copy()
+        V.append(team.step(shaping=True).V)
+        moved.append(bool(np.any(team.waypoints != before)))
+    assert moved == [j % P == 0 for j in range(5 * P)]
+    assert np.diff(V).max() <= V_TOL * np.abs(V).max()
+    assert V[-1] < V[0]
+
+
+def test_the_schedule_is_validated():
+    sc = random_scenario(4)
+    with pytest.raises(ConfigError, match='phases.shaping_every'):
+        parse_scenario(dict(sc.raw, phases=dict(sc.raw['phases'], shaping_every=0)))
+    # held steps must stop short of the cell's point: K dt < 1
+    fast = dict(sc.raw, phases=dict(sc.raw['phases'], shaping_every=2),
+                controller=dict(sc.raw['controller'], K=150.0))
+    with pytest.raises(ConfigError, match='K \\* dt < 1'):
+        parse_scenario(fast)
+    fast['phases']['shaping_every'] = 1
+    assert parse_scenario(fast).shaping_every == 1   # rate 1: the thesis's Euler step

@@ -103,6 +103,31 @@ def test_ch7_with_the_shortest_period_rule_agrees_with_the_simulator(tmp_path):
     compare(summary, run_sim(sc, None, quiet=True, figures=False), persistent=True)
 
 
+def test_ch7_on_the_multi_rate_schedule_agrees_with_the_simulator(tmp_path):
+    """
+    ``phases.shaping_every`` and ``persistent.profile_every``: the graph runs the schedule.
+
+    The path controllers move on every third shaping step (the held-cell block), the
+    arbiter expects their requests on those steps only and the persistent nodes solve on
+    every third step; the simulator runs the same schedule, so the two agree as at rate 1.
+    """
+    sets = {'phases.shaping_steps': 21, 'phases.shaping_every': 3,
+            'persistent.profile_every': 3}
+    res = launch(['config/ch7_hardware.yaml',
+                  *sum((['--set', f'{k}={v}'] for k, v in sets.items()), []),
+                  '--sim-time', '1.0'], tmp_path, timeout=240)
+    assert res.returncode == 0, res.stderr[-3000:] + res.stdout[-3000:]
+    summary = json.loads((tmp_path / 'summary.json').read_text())
+    sc = load_scenario(os.path.join(ROOT, 'config/ch7_hardware.yaml'), overrides=sets)
+    sim = run_sim(sc, None, quiet=True, figures=False)
+    compare(summary, sim, persistent=True)
+    assert summary['safety_violations'] == 0
+    # the schedule really ran: the paths moved, in blocks
+    moved = [np.abs(np.subtract(r['final_path'], r['initial_path'])).max()
+             for r in sim['robots']]
+    assert max(moved) > 1e-3
+
+
 DISTRIBUTED = {'phases.shaping_steps': 0}
 
 

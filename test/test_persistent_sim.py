@@ -205,3 +205,23 @@ def test_the_switched_waypoint_error_tends_to_zero(ch3):
     est = _series(ch3, 'mean_waypoint_error_moving_est', 'shaping')
     assert np.all(weighted <= everyone + 1e-15) and np.all(est >= 0)
     assert weighted[0] > 0 and weighted[-1] <= 1e-3 * weighted[0], (weighted[0], weighted[-1])
+
+
+def test_the_multi_rate_schedule_keeps_the_guarantees():
+    """
+    ch. 3 on the schedule 5:5: V never rises, the paths never lower the estimated margin.
+
+    ``shaping_every = profile_every = 5``, and the margin still rises. The guard checks
+    each block's move (the move of five held steps) against the LP, so the property holds
+    on every path flown; the profile of the last solve is flown for five steps
+    (``core.engine.Team.step``).
+    """
+    sc = _load('ch3_single_pic.yaml',
+               **{'phases.shaping_every': 5, 'persistent.profile_every': 5})
+    out = run(sc, quiet=True, figures=False)
+    V = _series(out, 'V', 'shaping')
+    assert np.diff(V).max() <= 1e-9 * max(1.0, abs(V).max())
+    est = _series(out, 'margin_est', 'shaping')
+    assert np.diff(est).min() > -2e-3
+    assert est[-1] > est[0] + 1.0
+    assert out['margin_true_final'] > 0

@@ -47,6 +47,9 @@ def _add_sim(sub):
     p.add_argument('--seed', type=int, default=None, help="seed (overrides the scenario's)")
     p.add_argument('--resolution', type=int, default=None,
                    help='quadrature points per side (overrides quadrature.resolution)')
+    p.add_argument('--set', action='append', default=[], metavar='KEY=VALUE',
+                   help='override a scenario entry, e.g. phases.shaping_every=5 (values '
+                        'are YAML; as infopath launch --set)')
     p.add_argument('--no-figures', action='store_true', help='skip the PNG figures')
     p.add_argument('--quiet', action='store_true', help='no progress bar')
     p.add_argument('--lp-threads', type=_at_least_one, default=min(2, os.cpu_count() or 1),
@@ -57,9 +60,10 @@ def _add_sim(sub):
 
 def _run_sim(args):
     from ..core.scenario import load_scenario
+    from ..graph.build import parse_sets
     from ..sim.runner import run
 
-    overrides = {}
+    overrides = parse_sets(args.set)
     if args.steps is not None:
         overrides['phases.shaping_steps'] = args.steps
     if args.seed is not None:

@@ -34,8 +34,6 @@ def add_arguments(parser):
                         help='vehicle backend the graph is for')
     parser.add_argument('--sim-time', type=float, default=None, metavar='RATE',
                         help='parameters for simulated time at RATE x real time')
-    parser.add_argument('--shaping-every', type=int, default=1, metavar='P',
-                        help='path controllers move the waypoints every P steps')
     parser.add_argument('--resolution', type=int, default=None,
                         help="path controllers' quadrature resolution (default: scenario)")
     parser.add_argument('--arbiter', choices=gp.ARBITERS, default='central',
@@ -50,7 +48,7 @@ def run(args):
 
     sc = load_scenario(args.scenario, overrides=gp.parse_sets(args.set))
     specs = gp.build_graph(sc, gp.GraphOptions(
-        backend=args.backend, sim_time_rate=args.sim_time, shaping_every=args.shaping_every,
+        backend=args.backend, sim_time_rate=args.sim_time,
         resolution=args.resolution, arbiter=args.arbiter))
     written = gp.write_params_files(specs, args.out)
     for spec in specs:

@@ -39,7 +39,7 @@ from .accumulation import coverage_indicators, simulate_accumulation, SwitchStat
 from .collision.reshaping_zones import ReshapingArbiter
 from .partition import GridPartition, QuadratureGrid
 from .paths import advance_along
-from .rules import (cap_waypoint_speed, completed_laps, current_speed, learning_weight,
+from .rules import (completed_laps, current_speed, held_cell_velocity, learning_weight,
                     locational_cost, lyapunov, measurement_update, segments_near,
                     switch_moves)
 from .speed_lp import (guard_floors, guard_margins, margin_of_profile, smooth_profile,
@@ -332,6 +332,7 @@ class Team:
         self.param_err = np.zeros(n_r)
         self.t = 0.0
         self.steps = 0
+        self.shaping_steps_done = 0
         self.target = (sc.starts + 1) % sizes
         self.reached = np.zeros(n_r, dtype=np.int64)
         self.robot_pos = self.waypoints[self.offsets[:-1] + sc.starts].copy()
@@ -449,6 +450,20 @@ class Team:
         StepMetrics
             For the state after the step.
 
+        Notes
+        -----
+        The multi-rate schedule (beyond the thesis, which moves every waypoint on every
+        step): with ``phases.shaping_every = P`` the waypoints move on the shaping steps
+        ``0, P, 2P, ...`` of the phase only, each as far as ``P`` capped steps of
+        (2.17)/(4.10) would move it with its cell held (``core.rules.held_cell_velocity``),
+        and the switch, the margin guard and the collision filter check that move. ``b``
+        (4.14) is taken with the velocity applied, so the adaptation integrates the
+        block's ``INT b dt``; on the steps in between ``b = 0``, the partition and the
+        paths stand still and ``moving`` (the ``I_i`` of the metrics) keeps the last
+        move's. ``P = 1`` is the thesis's step
+        exactly. The ROS graph's path controllers and collision arbiter run the same
+        schedule (``nodes/path_controller_node.py``).
+
         """
         sc, g, dt = self.scenario, self.gains, self.scenario.dt
         # Layer 1: measure at the robot's position; learning robots weigh data by w.
@@ -461,13 +476,18 @@ class Team:
 
         # Layer 2: waypoint velocities, capped below the speed the robot flies now (SPEC
         # §8: the waypoints must not outrun it).
+        moves = shaping and self.shaping_steps_done % sc.shaping_every == 0
         if shaping:
+            self.shaping_steps_done += 1
+        if moves:
             p = self.waypoints
             u, _ = waypoint_control(p, p[self.prv], p[self.nxt], self.M_hat, self.L_hat,
                                     K=g.K, W_n=g.W_n)
-            # b below uses the velocity actually applied.
-            u = cap_waypoint_speed(
-                u, g.waypoint_speed_ratio * self.current_speed()[self.robot_of])
+            # b below uses the velocity actually applied; with shaping_every = P > 1 the
+            # move of P held steps (the Notes).
+            u = held_cell_velocity(
+                u, g.waypoint_speed_ratio * self.current_speed()[self.robot_of], K=g.K,
+                dt=dt, steps=sc.shaping_every)
             moving = np.ones(len(p), dtype=bool)
             if self.persistent is not None and self.persistent.switching:
                 # (3.3)-(3.4)/(5.3)-(5.4): stop a waypoint whose move would lower S_hat.
@@ -504,7 +524,7 @@ class Team:
         self.a_hat = adaptation_step(self.a_hat, self.Lam, self.lam, b, lw @ self.a_hat,
                                      lw.sum(axis=1), dt=dt, gamma=g.gamma, Gamma=g.Gamma,
                                      zeta=g.zeta)
-        if shaping:
+        if moves:
             self.waypoints = sc.region.project(self.waypoints + dt * u)
             self.partition.update(self.waypoints)
         self.last_u = u

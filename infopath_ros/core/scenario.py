@@ -42,7 +42,7 @@ _BASIS_KEYS = {'grid', 'sigma', 'rho_trunc'}
 _QUAD_KEYS = {'resolution'}
 _CTRL_KEYS = {'K', 'W_s', 'W_n', 'waypoint_speed_ratio'}
 _ADAPT_KEYS = {'gamma', 'Gamma', 'w', 'zeta', 'D_max', 'l_const', 'a_hat_init'}
-_PHASE_KEYS = {'learning_laps', 'shaping_steps'}
+_PHASE_KEYS = {'learning_laps', 'shaping_steps', 'shaping_every'}
 _TEAM_KEYS = {'count', 'speed', 'path', 'jitter', 'starts'}
 _ROBOT_KEYS = {'path', 'speed', 'start'}
 _PATH_KEYS = {'waypoints', 'zigzag'}
@@ -195,6 +195,10 @@ class Scenario:
         Laps every robot flies on its fixed initial path with ``w > 0``.
     shaping_steps : int
         Path-shaping steps after learning.
+    shaping_every : int
+        The rate of path shaping (the multi-rate schedule, ``core.engine.Team.step``): the
+        waypoints move on every ``shaping_every``-th shaping step, by that many steps'
+        worth of motion; 1 (the thesis) moves them on every step.
     learning_snapshots, shaping_snapshots : tuple of int
         Steps (within the phase) drawn in the path figures.
     persistent : PersistentConfig or None
@@ -226,6 +230,7 @@ class Scenario:
     raw: dict
     persistent: object = None
     collision: object = None
+    shaping_every: int = 1
 
     @property
     def n_robots(self):
@@ -395,7 +400,13 @@ def _parse_scenario(data):
     ph = _mapping(d.get('phases', {}), 'phases', _PHASE_KEYS)
     learning_laps = _integer(ph.get('learning_laps', 1), 'phases.learning_laps', lo=0, hi=100)
     shaping_steps = _integer(ph.get('shaping_steps', 1000), 'phases.shaping_steps', lo=0)
-    raw['phases'] = {'learning_laps': learning_laps, 'shaping_steps': shaping_steps}
+    shaping_every = _integer(ph.get('shaping_every', 1), 'phases.shaping_every', lo=1, hi=1000)
+    if shaping_every > 1 and K * dt >= 1.0:
+        # core.rules.held_cell_velocity: each held step must stop short of the cell's point.
+        raise ConfigError('phases.shaping_every', shaping_every,
+                          f'needs gains.K * dt < 1 (K = {K:g}, dt = {dt:g})')
+    raw['phases'] = {'learning_laps': learning_laps, 'shaping_steps': shaping_steps,
+                     'shaping_every': shaping_every}
 
     fig = _mapping(d.get('figures', {}), 'figures', _FIG_KEYS)
     shaping_snaps = tuple(_int_list(fig.get('shaping_snapshots', [1, 15, 60, 200, 300, 1000]),
@@ -418,7 +429,8 @@ def _parse_scenario(data):
                     a_true=a_true, resolution=resolution, gains=gains, paths=paths,
                     speeds=speeds, starts=starts, a_hat_init=a_hat_init,
                     learning_laps=learning_laps, shaping_steps=shaping_steps,
-                    learning_snapshots=learning_snaps, shaping_snapshots=shaping_snaps,
+                    shaping_every=shaping_every, learning_snapshots=learning_snaps,
+                    shaping_snapshots=shaping_snaps,
                     raw=raw, persistent=persistent, collision=collision)
 
 

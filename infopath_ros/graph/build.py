@@ -101,8 +101,6 @@ class GraphOptions:
         End the mission after this much mission time; 0: at the end of path shaping.
     summary_path : str
         The mission's JSON summary ('' = none).
-    shaping_every : int
-        Path-controller decimation (see ``path_controller_node``).
     resolution : int or None
         Override of the quadrature resolution of the path controllers.
     mocap_rate_hz, mocap_noise_std_m, mocap_latency_s : float
@@ -134,7 +132,6 @@ class GraphOptions:
     epoch_s: float = 0.0
     duration_s: float = 0.0
     summary_path: str = ''
-    shaping_every: int = 1
     resolution: object = None
     mocap_rate_hz: float = 0.0
     mocap_noise_std_m: float = 0.0
@@ -248,7 +245,7 @@ def build_graph(scenario, options=None):
             resolution=int(o.resolution or sc.resolution), K=float(g.K), W_s=float(g.W_s),
             W_n=float(g.W_n), waypoint_speed_ratio=float(g.waypoint_speed_ratio),
             speed=speed, learning_laps=int(sc.learning_laps),
-            shaping_steps=int(sc.shaping_steps), shaping_every=int(o.shaping_every),
+            shaping_steps=int(sc.shaping_steps), shaping_every=int(sc.shaping_every),
             use_speed_profile=pers is not None,
             persistent=bool(pers is not None and pers.switching),
             guard=bool(pers is not None and pers.guard),
@@ -358,7 +355,8 @@ def collision_params(sc):
            'speed_bound': _floats(vbar),
            'waypoint_speed_ratio': float(sc.gains.waypoint_speed_ratio),
            'use_speed_profile': p is not None, 'speeds': _floats(sc.speeds),
-           'learning_laps': int(sc.learning_laps), 'shaping_steps': int(sc.shaping_steps)}
+           'learning_laps': int(sc.learning_laps), 'shaping_steps': int(sc.shaping_steps),
+           'shaping_every': int(sc.shaping_every)}
     if p is not None:
         out.update(basis_params(sc), pois=_flat(p.pois), rho=_floats(p.rho), c=_floats(p.c),
                    profile_every=int(getattr(p, 'profile_every', 1)))

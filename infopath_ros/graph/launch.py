@@ -136,8 +136,6 @@ def add_arguments(parser):
                         help="collision arbitration: 'central' (one collision_arbiter for "
                              "the team) or 'distributed' (an arbiter_agent per robot; "
                              'fixed paths: shaping_steps 0, greedy or min_time)')
-    parser.add_argument('--shaping-every', type=int, default=1, metavar='P',
-                        help='path controllers move the waypoints every P steps')
     parser.add_argument('--resolution', type=int, default=None,
                         help="path controllers' quadrature resolution (default: scenario)")
     parser.add_argument('--mocap-rate', type=float, default=0.0, metavar='HZ',
@@ -208,7 +206,7 @@ def scenario_and_specs(args, run_dir):
         backend=args.backend, sim_time_rate=args.sim_time, epoch_s=epoch,
         duration_s=args.duration, summary_path=os.path.join(run_dir, 'summary.json'),
         state_dir=os.path.join(run_dir, 'mission_state'), run_id=uuid.uuid4().hex,
-        shaping_every=args.shaping_every, resolution=args.resolution,
+        resolution=args.resolution,
         mocap_rate_hz=args.mocap_rate, mocap_noise_std_m=args.mocap_noise,
         mocap_latency_s=args.mocap_latency, markers=not args.no_markers,
         arbiter=args.arbiter)

@@ -110,6 +110,8 @@ PARAMS = BASIS_PARAMS + CHECKPOINT_PARAMS + (
           check=floats(what='speeds', lo=0.0)),
     Param('learning_laps', 1, 'Laps every robot learns before shaping', lo=0, hi=100),
     Param('shaping_steps', 1000, 'Path-shaping steps', lo=0),
+    Param('shaping_every', 1, 'The path controllers move (and send a move_request) on '
+          'every this many shaping steps (core.engine.Team.step)', lo=1, hi=1000),
     Param('pois', [0.5, 0.5], 'Points of interest x0, y0, ... [m] (coverage policies)',
           check=floats(what='pois', even=True)),
     Param('rho', [0.1], 'Footprint radius of each robot [m] (coverage policies)',
@@ -310,7 +312,8 @@ class CollisionArbiterNode(InfopathNode):
                     self.W, self.offsets, pos, target, self._speeds(k),
                     safety_radii=np.asarray(c.safety_radius, dtype=float), dt=c.dt,
                     speed_bound=vbar, policy=c.policy, continue_cost=c.continue_cost,
-                    waypoint_step=c.waypoint_speed_ratio * vbar * c.dt, **kw)
+                    waypoint_step=c.waypoint_speed_ratio * vbar * c.dt * c.shaping_every,
+                    **kw)
             except ValueError as exc:
                 raise ConfigError('collision', c.policy, str(exc)) from exc
             self._publish_zones()
@@ -319,7 +322,9 @@ class CollisionArbiterNode(InfopathNode):
         phase, self.shaping_start = phase_of_step(k, laps, self.shaping_start,
                                                   learning_laps=c.learning_laps,
                                                   shaping_steps=c.shaping_steps)
-        self.pending = 'request' if phase == 'shaping' else 'grant'
+        # The multi-rate schedule: moves (and so requests) on shaping steps 0, P, 2P, ...
+        moves = phase == 'shaping' and (k - self.shaping_start) % c.shaping_every == 0
+        self.pending = 'request' if moves else 'grant'
 
     def _team_phi(self, k):
         """Return the team's mean estimate of phi at the POIs from the estimates of step k."""

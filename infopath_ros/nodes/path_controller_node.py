@@ -53,13 +53,14 @@ state after ``k`` steps). Decision: nothing in the learning phase - the controll
 computes no moments then (the paths stay, so H is constant there and V changes only
 through the estimates).
 
-Rates. The partition is the expensive part (65k grid points at resolution 256).
-``shaping_every = P > 1`` moves the waypoints only every ``P``-th step, by ``P dt u``
-(and publishes ``P b`` on that step, 0 on the others, so the adaptation integrates the
-same ``INT b dt``); the path is republished unchanged in between. ``P = 1`` is the
-simulator's algorithm exactly; larger ``P`` is an explicit-Euler step of ``P dt`` of the
-same flow (stable while ``P dt K`` stays below ~1; K = 90 s^-1 with dt = 0.01 allows P=1
-only for the strictest equivalence, P <= 5 in practice for large teams: see bench).
+Rates (the multi-rate schedule of ``core.engine.Team.step``, scenario key
+``phases.shaping_every = P``): the waypoints move on the shaping steps ``0, P, 2P, ...``
+only, each as far as ``P`` capped steps would move it with its cell held
+(``core.rules.held_cell_velocity``, in place of the cap above), so the margin guard's
+proposals and the collision arbiter's move request carry that move; ``b`` is taken with
+the velocity applied on that step and is 0 on the others; the path is republished
+unchanged in between. ``P = 1`` is the thesis's step, and the simulator runs the same
+schedule, so the graph still equals it.
 """
 
 from nav_msgs.msg import Path
@@ -71,7 +72,7 @@ from ..core.accumulation import SwitchState
 from ..core.engine import adaptation_b, cell_masses, waypoint_control
 from ..core.errors import ConfigError
 from ..core.partition import GridPartition, QuadratureGrid
-from ..core.rules import (cap_waypoint_speed, current_speed, locational_cost, lyapunov,
+from ..core.rules import (current_speed, held_cell_velocity, locational_cost, lyapunov,
                           phase_of_step, segments_near, switch_moves)
 from ..ros import conversions as cv
 from ..ros.lockstep import basis_values, StepStore
@@ -95,8 +96,8 @@ PARAMS = BASIS_PARAMS + CHECKPOINT_PARAMS + (
           'persistent sensing)', lo=0.0, lo_open=True, hi=100.0),
     Param('learning_laps', 1, 'Laps every robot learns before shaping', lo=0, hi=100),
     Param('shaping_steps', 1000, 'Path-shaping steps, then the path stays', lo=0),
-    Param('shaping_every', 1, 'Move the waypoints every this many steps (see the module '
-          'docstring)', lo=1, hi=1000),
+    Param('shaping_every', 1, 'Move the waypoints every this many shaping steps (see the '
+          'module docstring)', lo=1, hi=1000),
     Param('use_speed_profile', False, "Cap waypoint speeds with the robot's current "
           'speed from speed_profile (persistent sensing) instead of speed'),
     Param('persistent', False, 'Persistent informative controller: switch waypoints off '
@@ -356,7 +357,8 @@ class PathControllerNode(InfopathNode):
         if c.use_speed_profile:
             speed_now = float(current_speed(self.store.get('profile', k),
                                             [self.store.get('target', k)], [0, self.n])[0])
-        u = cap_waypoint_speed(u, c.waypoint_speed_ratio * speed_now)
+        u = held_cell_velocity(u, c.waypoint_speed_ratio * speed_now, K=c.K, dt=c.dt,
+                               steps=c.shaping_every)
         moving = np.ones(self.n, dtype=bool)
         if c.persistent:
             moving, self.switch = switch_moves(self.store.get('gradient', k), u, self.switch,
@@ -388,12 +390,11 @@ class PathControllerNode(InfopathNode):
     def _finish(self, k, u, mom):
         """Apply the velocities of step k: publish b of step k and the path of k + 1."""
         c = self.cfg
-        P = c.shaping_every
         b = np.zeros(self.m)
         if mom is not None:
             km, kl = mom
-            b = P * adaptation_b(km, kl, self.path, u, c.W_s, np.array([0, self.n]))[0]
-            self.path = self.region.project(self.path + (P * c.dt) * u)
+            b = adaptation_b(km, kl, self.path, u, c.W_s, np.array([0, self.n]))[0]
+            self.path = self.region.project(self.path + c.dt * u)
             moving = np.any(u != 0, axis=1)
             self.note('waypoints_moving', f'{int(moving.sum())}/{self.n}')
         self.k = k + 1

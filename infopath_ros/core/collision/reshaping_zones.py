@@ -511,8 +511,10 @@ class ReshapingArbiter:
         The speed bound is ``persistent.v_max`` (the speed profiles stay below it) or the
         robots' fixed speeds; the largest waypoint move per step, hence the default
         off-path allowance, is ``waypoint_speed_ratio * speed bound * dt`` (the engine's
-        cap). All-Time / Time-Window use the persistent points of interest, footprints and
-        consumption rates, and the robots' mean estimate of ``phi`` there.
+        cap) times ``shaping_every`` (a waypoint moves on every ``shaping_every``-th step,
+        by that many steps' worth). All-Time / Time-Window use the persistent points of
+        interest, footprints and consumption rates, and the robots' mean estimate of
+        ``phi`` there.
 
         Parameters
         ----------
@@ -547,7 +549,8 @@ class ReshapingArbiter:
             return cls(team.waypoints, team.offsets, team.robot_pos, team.target,
                        team.segment_speed, safety_radii=cc.safety_radius, dt=sc.dt,
                        speed_bound=vbar, policy=cc.policy, continue_cost=cc.continue_cost,
-                       waypoint_step=sc.gains.waypoint_speed_ratio * vbar * sc.dt, **kw)
+                       waypoint_step=sc.gains.waypoint_speed_ratio * vbar * sc.dt
+                       * sc.shaping_every, **kw)
         except ValueError as exc:
             msg = str(exc)
             m = re.match(r'robot (\d+):', msg)
