@@ -107,7 +107,7 @@ def _pct(x, q):
     return float(np.percentile(x, q)) if len(x) else float('nan')
 
 
-def part1(scenario, duration, startup):
+def part1(scenario, duration, startup, sets=()):
     from infopath_ros.core.scenario import load_scenario
 
     sc = load_scenario(os.path.join(ROOT, scenario))
@@ -117,7 +117,7 @@ def part1(scenario, duration, startup):
     th = threading.Thread(target=_observer, args=(N, stop, rec), daemon=True)
     th.start()
     with tempfile.TemporaryDirectory() as d:
-        res, wall = _launch([scenario, '--duration', str(duration), '--startup-s',
+        res, wall = _launch([scenario, *sets, '--duration', str(duration), '--startup-s',
                              str(startup)], d)
         stop.set()
         th.join(5)
@@ -171,12 +171,12 @@ def part1(scenario, duration, startup):
               f'; launch wall {wall:.1f} s')
 
 
-def part2(scenario, steps, extra):
+def part2(scenario, steps, extra, sets=()):
     from infopath_ros.core.scenario import load_scenario
 
     sc = load_scenario(os.path.join(ROOT, scenario))
     with tempfile.TemporaryDirectory() as d:
-        res, wall = _launch([scenario, '--fast', '--set', f'phases.shaping_steps={steps}',
+        res, wall = _launch([scenario, *sets, '--fast', '--set', f'phases.shaping_steps={steps}',
                              *extra], d)
         if res.returncode != 0:
             print(res.stderr[-2000:])
@@ -223,7 +223,7 @@ def _node_name(cmd):
     return os.path.basename(cmd[0]) if cmd else '?'
 
 
-def cpu_split(scenario, steps):
+def cpu_split(scenario, steps, sets=()):
     """
     Part 3: where the graph's CPU goes, one process per node, ``--fast`` (no pacing).
 
@@ -235,7 +235,8 @@ def cpu_split(scenario, steps):
 
     sc = load_scenario(os.path.join(ROOT, scenario))
     with tempfile.TemporaryDirectory() as d:
-        cmd = _launch_cmd([scenario, '--fast', '--set', f'phases.shaping_steps={steps}'], d)
+        cmd = _launch_cmd([scenario, *sets, '--fast', '--set', f'phases.shaping_steps={steps}'],
+                          d)
         # The launcher's log goes to a file: a pipe nobody reads while polling would fill
         # and stop the launcher.
         log = open(os.path.join(d, 'launch.log'), 'w+', encoding='utf-8')
@@ -286,15 +287,19 @@ def main(argv=None):
     p.add_argument('--cpu-split', type=int, metavar='SHAPING_STEPS', default=0,
                    help='also run part 3: the CPU per node over learning and this many '
                         'shaping steps, --fast')
+    p.add_argument('--set', action='append', default=[], metavar='KEY=VALUE',
+                   help='a scenario override for every launch, e.g. the multi-rate schedule '
+                        'phases.shaping_every=5 (as infopath launch --set)')
     a = p.parse_args(argv)
-    part1(a.scenario, a.duration, a.startup)
+    sets = sum((['--set', x] for x in a.set), [])
+    part1(a.scenario, a.duration, a.startup, sets)
     if a.cpu_split:
-        cpu_split(a.scenario, a.cpu_split)
+        cpu_split(a.scenario, a.cpu_split, sets)
     if not a.skip_team:
         team = 'config/ch5_multi_pic.yaml'
         if not os.path.exists(os.path.join(ROOT, team)):
             team = 'config/ch4_multi_ipc.yaml'
-        part2(team, a.team_steps, ['--compose', 'robot'])
+        part2(team, a.team_steps, ['--compose', 'robot'], sets)
     return 0
 
 

@@ -253,8 +253,8 @@ def held_cell_velocity(u, vmax, *, K, dt, steps):
     and the block moves the waypoint by ``(1 - r_P) u_i / K``; the returned velocity is
     that over one step ``dt``. Decision: this, not one Euler step of ``P dt`` (``P u``),
     because ``P dt K`` is well above 2 for the thesis's gains (K = 90 s^-1, dt = 0.01 s),
-    where one long Euler step overshoots ``c_i`` and the waypoints oscillate (measured on
-    ch. 7 at P = 5: the mean waypoint error levelled off at 7x that of P = 1). Each held
+    where one long Euler step overshoots ``c_i`` and the waypoints oscillate (tried on
+    ch. 7 at P = 5: the mean waypoint error levelled off far above P = 1's). Each held
     step is a positive multiple of ``u_i``, so the block is a descent direction of (2.17)
     too, and its speed stays below ``vmax_i`` on average over the ``steps`` steps it
     stands for.
