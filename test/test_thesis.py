@@ -115,6 +115,8 @@ def test_selecting_a_figure_runs_only_what_it_needs():
 
 def test_a_quick_chapter_run_writes_a_row_per_table_entry(tmp_path):
     out = str(tmp_path / 'th')
+    # A --docs file's sections after the mark survive the rewrite; the rest is replaced.
+    (tmp_path / 'thesis.md').write_text(f'stale table\n{thesis.KEPT_MARK}\n## Kept\nkept\n')
     assert main(['thesis', 'ch2', '--quick', '--quiet', '--out', out,
                  '--docs', str(tmp_path / 'thesis.md')]) == 0
     text = (tmp_path / 'th' / 'comparison.md').read_text()
@@ -131,4 +133,7 @@ def test_a_quick_chapter_run_writes_a_row_per_table_entry(tmp_path):
     assert 'commit' in text and '--quick' in text
     doc = (tmp_path / 'thesis.md').read_text()
     assert '](' not in doc.split('## Running it')[0]   # figures named, not linked
+    assert 'stale table' not in doc and doc.count(thesis.KEPT_MARK) == 1
+    assert doc.index('## Running it') < doc.index(thesis.KEPT_MARK)
+    assert doc.endswith(f'{thesis.KEPT_MARK}\n## Kept\nkept\n')
     assert main(['thesis', 'ch9', '--out', out]) == 2
