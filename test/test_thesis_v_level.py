@@ -15,12 +15,12 @@
 """
 ``bench/thesis_v_level.py``: why V's level differs from the thesis (docs/thesis.md).
 
-The conclusion rests on three computed properties of ch. 2 with the thesis's stated
-gains: the learning lap excites every direction of ``a`` (``Lambda`` full rank), so
+The conclusion rests on computed properties of ch. 2 with the thesis's stated gains:
+the learning lap excites every direction of ``a`` (``Lambda`` full rank), so
 ``a_tilde`` ends near 0 whatever the integration scheme; with ``w = 30`` no ``gamma``
 leaves both the thesis's ``a_tilde`` (``(1/2)|a_tilde|^2 >= 326``) and its integral
-parameter error (``<= 40``); and a 7 x 7 sum without area element scales each cell's
-moments by ``49 / |V_i|``.
+parameter error (``<= 40``), nor in ch. 3 with ``w = 1``; and a 7 x 7 sum without area
+element scales each cell's moments by ``49 / |V_i|``.
 """
 
 from _fixtures import bench_module
@@ -72,13 +72,25 @@ def test_ch2_no_gamma_gives_both_the_thesis_error_and_its_integral():
     factors = 10.0 ** np.linspace(-3, 4, 15)
     sweep = mod.gamma_sweep(basis[:, 0], weight[:, 0], sc.a_true, dt=sc.dt, gamma=g.gamma,
                             Gamma=g.Gamma, factors=factors)
-    for scheme, (I, half) in sweep.items():
-        assert np.all(np.diff(I) < 0) and np.all(np.diff(half) <= 1e-9), scheme
-        assert np.all(I[half >= HALF_MIN] > 40.0), scheme
-        assert np.all(half[I <= 40.0] < 1.0), scheme
-        assert (half >= HALF_MIN).any() and (I <= 40.0).any(), scheme   # both reachable
+    for scheme, (err, half) in sweep.items():
+        assert np.all(np.diff(err) < 0) and np.all(np.diff(half) <= 1e-9), scheme
+        assert np.all(err[half >= HALF_MIN] > 40.0), scheme
+        assert np.all(half[err <= 40.0] < 1.0), scheme
+        assert (half >= HALF_MIN).any() and (err <= 40.0).any(), scheme   # both reachable
     # The stated gamma is on the converged side.
     assert sweep['semi'][1][np.argmin(abs(factors - 1))] < 1e-3
+
+
+def test_ch3_no_gamma_gives_both_the_thesis_error_and_its_integral():
+    """ch. 3 (full learning laps, w = 1): the thesis's a~ forces I > 2, I <= 2 forces a~ ~ 0."""
+    mod = bench_module('thesis_v_level')
+    d = mod.ch3_numbers(factors=(0.1, 1.0, 100.0))
+    assert d['rank'] == 25 and d['lam_min'] > 0
+    half, err = d['half'], d['I']
+    assert np.all(np.diff(half) < 0) and np.all(np.diff(err) < 0)
+    assert half[0] >= d['target'] and err[0] > 2.0     # small gamma: error left, I too big
+    assert err[-1] <= 2.0 and half[-1] < 1e-6            # large gamma: I fits, a~ gone
+    assert half[1] < d['target'] and err[1] > 2.0        # the stated gamma: neither
 
 
 def test_a_7x7_sum_without_area_scales_each_cell_by_49_over_its_area():
