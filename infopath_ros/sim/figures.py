@@ -13,7 +13,7 @@
 # limitations under the License.
 
 """
-Thesis-style figures of a simulator run (figs. 2-2 .. 2-7, 4-2 .. 4-8) and of a bag.
+Thesis-style figures of a simulator run (figs. 2-2 .. 2-7, 4-2 .. 4-8, 7-4) and of a bag.
 
 :func:`draw_all` draws a simulator run from its rows; ``infopath report`` (``report.py``)
 draws a bag's run with the same functions (:func:`paths_figure`, :func:`margin_figure`,
@@ -32,9 +32,14 @@ import numpy as np  # noqa: E402
 _COLOURS = plt.get_cmap('tab10').colors
 
 
-def draw_all(out_dir, scenario, team, rows, snapshots, initial_paths):
+def draw_all(out_dir, scenario, team, rows, snapshots, initial_paths, coefficients):
     """
     Draw every figure of a run into ``out_dir``.
+
+    Parameters
+    ----------
+    coefficients : CoefficientRecorder
+        Every robot's estimate over learning (``coefficients.py``, ``params.csv``).
 
     Returns
     -------
@@ -59,6 +64,8 @@ def draw_all(out_dir, scenario, team, rows, snapshots, initial_paths):
     files.append(_lyapunov_figure(out_dir, rows))
     files.append(_errors_figure(out_dir, rows, scenario.n_robots))
     files.append(_estimate_figure(out_dir, field, team))
+    files.append(_field_learning_figure(out_dir, field, team, snapshots))
+    files.append(_coefficient_figure(out_dir, coefficients))
     return files
 
 
@@ -211,6 +218,7 @@ def _errors_figure(out_dir, rows, n_robots):
     s, v = _series(rows, 'learning', 'param_error_integral')
     axes[0].plot(s, v, color='C2')
     axes[0].set_xlabel('Learning iterations')
+    axes[0].set_ylabel('int w (phi_hat - phi)^2 dt [phi^2 s]')
     axes[0].set_title('Integral parameter error' + (' (mean)' if n_robots > 1 else ''))
     s, vt = _series(rows, 'shaping', 'mean_waypoint_error_true')
     _, ve = _series(rows, 'shaping', 'mean_waypoint_error_est')
@@ -229,12 +237,15 @@ def _errors_figure(out_dir, rows, n_robots):
             axes[1].plot(s - s[0], mt, '--', label='True, I_i-weighted', color='C3')
         axes[1].legend(fontsize=7 if switched else None)
     axes[1].set_xlabel('Path shaping iterations')
+    axes[1].set_ylabel('mean ||M_i e_i + alpha_i|| [phi m^3]')
+    axes[1].set_ylim(bottom=0)
     axes[1].set_title('Mean waypoint position error')
     if n_robots > 1:
         s = np.array([r['step'] for r in rows])
         v = np.array([r['consensus_error'] for r in rows])
         axes[2].plot(s, v, color='C4')
         axes[2].set_xlabel('Iterations (learning, then shaping)')
+        axes[2].set_ylabel("sum l_rr' ||a_hat_r - a_hat_r'|| [units of phi]")
         axes[2].set_title('Consensus error')
     for ax in axes:
         ax.grid(alpha=0.3)
@@ -266,6 +277,67 @@ def _estimate_figure(out_dir, field, team):
     for ax in axes:
         ax.set_xlabel('x [m]')
     return _save(fig, out_dir, 'field_estimate.png')
+
+
+def _field_learning_figure(out_dir, field, team, snapshots):
+    """
+    Figs. 2-4, 3-4, 4-5, 5-4 (right halves): the estimate at the learning snapshots.
+
+    One row per robot shown (robots 1 and 2, as figs. 4-5 and 5-4 show two of the ten),
+    the true field first, then the estimate phi_hat_r = K a_hat_r at every learning
+    snapshot after step 0 (the scenario's ``figures.learning_snapshots`` and the end of
+    learning), all on the true field's colour scale; the thin lines are the true field's
+    contours (the thesis draws the true field translucent over the estimate).
+    """
+    keys = sorted(k for p, k in snapshots if p == 'learning' and k > 0)
+    shown = list(range(min(team.n_robots, 2)))
+    ncol = 1 + len(keys)
+    fig, axes = plt.subplots(len(shown), ncol, figsize=(3.3 * ncol, 3.3 * len(shown) + 0.5),
+                             squeeze=False, layout='constrained')
+    vmax = float(field.true.max())
+    gx = np.linspace(field.extent[0], field.extent[1], field.shape[1])
+    gy = np.linspace(field.extent[2], field.extent[3], field.shape[0])
+    levels = np.linspace(0, vmax, 6)[1:-1] if vmax > 0 else None
+    im = None
+    for row, r in zip(axes, shown):
+        im = field.draw(row[0], vmax=vmax)
+        row[0].set_title('True field phi')
+        row[0].set_ylabel(f'robot {r + 1}\ny [m]')
+        for ax, k in zip(row[1:], keys):
+            field.draw(ax, field.estimate(snapshots[('learning', k)]['a_hat'][r]), vmax=vmax)
+            if levels is not None:
+                ax.contour(gx, gy, field.true, levels=levels, colors='k', linewidths=0.4,
+                           alpha=0.45)
+            ax.set_title(f'Learning iteration: {k}')
+    for ax in axes[-1]:
+        ax.set_xlabel('x [m]')
+    fig.colorbar(im, ax=axes.ravel().tolist(), shrink=0.8, label='phi(q), phi_hat_r(q)')
+    fig.suptitle('Estimated field during learning (lines: contours of the true field)')
+    return _save(fig, out_dir, 'field_learning.png')
+
+
+def _coefficient_figure(out_dir, coefficients, robot=0):
+    """
+    Fig. 7-4: each basis coefficient's error a_hat_j - a_j over learning, of robot 1.
+
+    The thesis draws it "for one of the robots" (ch. 7); the other robots' errors are in
+    ``params.csv``. One line per coefficient, coloured by its index j.
+    """
+    err = coefficients.errors[:, robot, :]
+    steps = np.asarray(coefficients.steps)
+    m = err.shape[1]
+    cmap = plt.get_cmap('viridis')
+    fig, ax = plt.subplots(figsize=(7.5, 4.2), layout='constrained')
+    for j in range(m):
+        ax.plot(steps, err[:, j], color=cmap(j / max(m - 1, 1)), lw=0.9)
+    ax.axhline(0, color='0.4', lw=0.6)
+    ax.set_xlabel('Learning iterations')
+    ax.set_ylabel('a_hat_j - a_j [units of phi]')
+    ax.set_title(f'Basis coefficient error, robot {robot + 1}')
+    ax.grid(alpha=0.3)
+    sm = matplotlib.cm.ScalarMappable(cmap=cmap, norm=matplotlib.colors.Normalize(1, m))
+    fig.colorbar(sm, ax=ax, label='coefficient index j')
+    return _save(fig, out_dir, 'coefficients.png')
 
 
 def _phase_line(ax, start):

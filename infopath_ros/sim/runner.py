@@ -16,7 +16,8 @@
 Run a scenario in-process: learning phase, then path shaping (SPEC §8).
 
 The run is deterministic: the same scenario and seed give the same numbers. It writes
-``metrics.csv`` (a row per step), ``summary.json`` and the figures (``figures.py``).
+``metrics.csv`` (a row per step), ``params.csv`` (every robot's coefficient estimate
+over learning, ``coefficients.py``), ``summary.json`` and the figures (``figures.py``).
 """
 
 import csv
@@ -28,6 +29,7 @@ import time
 
 import numpy as np
 
+from .coefficients import CoefficientRecorder
 from ..core.engine import Team
 from ..core.paths import path_length
 from ..core.rules import learning_done
@@ -123,7 +125,8 @@ def run(scenario, out_dir=None, *, quiet=False, figures=True, lp_threads=1):
     -------
     dict
         The summary (as written to ``summary.json``), plus the in-memory ``'history'``
-        (metrics rows) and ``'snapshots'`` when called from Python.
+        (metrics rows), ``'snapshots'`` and ``'coefficients'`` (the
+        ``CoefficientRecorder`` of ``params.csv``) when called from Python.
 
     """
     previous = set_lp_threads(lp_threads)
@@ -140,6 +143,7 @@ def _run(scenario, out_dir, quiet, figures, lp_threads):
     rows = [_row(0, 'learning', team.metrics())]
     columns = metric_columns(scenario)
     snapshots = {('learning', 0): _snap(team)}
+    coefficients = CoefficientRecorder(team)
     learn_snaps = set(scenario.learning_snapshots)
     shape_snaps = set(scenario.shaping_snapshots)
     bound = learning_step_bound(scenario) if scenario.learning_laps else 0
@@ -152,6 +156,7 @@ def _run(scenario, out_dir, quiet, figures, lp_threads):
         step += 1
         k += 1
         rows.append(_row(step, 'learning', team.step(shaping=False)))
+        coefficients.record(step, team)
         if k in learn_snaps:
             snapshots[('learning', k)] = _snap(team)
         progress.update('learning')
@@ -221,16 +226,18 @@ def _run(scenario, out_dir, quiet, figures, lp_threads):
             writer = csv.DictWriter(f, fieldnames=columns)
             writer.writeheader()
             writer.writerows(rows)
+        coefficients.write(out_dir)
         with open(os.path.join(out_dir, 'summary.json'), 'w') as f:
             json.dump(summary, f, indent=1)
         if figures:
             from .figures import draw_all
             summary['figures'] = draw_all(out_dir, scenario, team, rows, snapshots,
-                                          initial_paths)
+                                          initial_paths, coefficients)
             with open(os.path.join(out_dir, 'summary.json'), 'w') as f:
                 json.dump(summary, f, indent=1)
     summary['history'] = rows
     summary['snapshots'] = snapshots
+    summary['coefficients'] = coefficients
     return summary
 
 
