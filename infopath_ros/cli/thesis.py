@@ -19,8 +19,9 @@ Each chapter's scenarios run with the thesis's iteration counts and snapshot ite
 (:data:`RUNS`, each count cited; where ``config/`` differs, the override is listed in
 ``comparison.md``). The thesis's stated values and claims are the rows of
 :data:`THESIS_TABLE`, each with its figure, section, page and the exact OCR words it rests
-on; ours are computed from the run's ``metrics.csv`` and ``summary.json`` by the named
-:data:`MEASURES`, and :func:`verdict` decides matches / differs / not comparable.
+on; ours are computed from the run's ``metrics.csv``, ``summary.json`` and ``params.csv``
+by the named :data:`MEASURES`, and :func:`verdict` decides matches / differs / not
+comparable.
 """
 
 import argparse
@@ -39,6 +40,7 @@ import numpy as np
 
 from ..core.scenario import load_scenario
 from ..resources import config_path, provenance
+from ..sim.coefficients import PARAMS_FILE
 from ..sim.runner import run
 
 #: Where the thesis's OCR text is (Soltero 2012); citations are checked against it.
@@ -146,7 +148,7 @@ THESIS_TABLE = (
          kind='at_most', thesis=0.05, tol=0.0, measure='field_error_after_learning',
          statement='estimate converged for all of the space after learning (largest '
                    'relative L2 field error over the robots, whole region)',
-         files='field_estimate.png'),
+         files='field_learning.png'),
     _row(id='ch2.V_shaping_level', runs='ch2_single_ipc', figure='fig. 2-6',
          section='§2.5.2', page=43, quote='r- 876', kind='range', thesis=(872, 876),
          tol=0.01, measure='V_shaping_span',
@@ -184,7 +186,7 @@ THESIS_TABLE = (
          ' all of the space', kind='at_most', thesis=0.05, tol=0.0,
          measure='field_error_after_learning',
          statement='estimate converged for all of the space after learning (largest '
-                   'relative L2 field error, whole region)', files='field_estimate.png'),
+                   'relative L2 field error, whole region)', files='field_learning.png'),
     _row(id='ch3.V_shaping_level', runs='ch3_single_pic', figure='fig. 3-6',
          section='§3.4.2', page=55, quote='45.5', kind='range', thesis=(43.5, 46.0),
          tol=0.01, measure='V_shaping_span',
@@ -225,7 +227,7 @@ THESIS_TABLE = (
          section='§4.5.2', page=71, quote='the estimated environments converge to',
          kind='at_most', thesis=0.05, tol=0.0, measure='field_error_after_learning',
          statement='estimates converged after learning (largest relative L2 field error '
-                   'over the robots, whole region)', files='field_estimate.png'),
+                   'over the robots, whole region)', files='field_learning.png'),
     _row(id='ch4.V_shaping_level', runs='ch4_multi_ipc', figure='fig. 4-7', section='§4.5.2',
          page=73, quote='i 1.36', kind='range', thesis=(1.30e4, 1.36e4), tol=0.01,
          measure='V_shaping_span',
@@ -296,7 +298,7 @@ THESIS_TABLE = (
          ' of the environment. shows', kind='at_most', thesis=0.05, tol=0.0,
          measure='field_error_after_learning',
          statement='estimates converged after learning (largest relative L2 field error '
-                   'over the robots, whole region)', files='field_estimate.png'),
+                   'over the robots, whole region)', files='field_learning.png'),
     _row(id='ch5.V_shaping_level', runs='ch5_multi_pic', figure='fig. 5-6', section='§5.3.2',
          page=87, quote='r 5400', kind='range', thesis=(5100, 5400), tol=0.01,
          measure='V_shaping_span',
@@ -346,10 +348,11 @@ THESIS_TABLE = (
                    'learning axes, taking the axes to end at their last tick)',
          files='lyapunov.png'),
     _row(id='ch7.coefficient_error', runs='ch7_hardware', figure='fig. 7-4',
-         section='ch. 7 Results', page=114, quote='Figure 7-4: Basis coefficient error',
-         kind='none', reason='not drawn yet, and summary.json keeps only the final '
-                             'coefficients, not those after learning (issue #20 item 7)',
-         statement="each basis coefficient's error over learning", files=''),
+         section='ch. 7 Results', page=114, quote='can see from Figure 7-4 that',
+         kind='at_most', thesis=0.05, tol=0.0, measure='coefficient_error_to_zero',
+         statement="robot 1's basis coefficient errors go to 0 over learning (the largest "
+                   '|a_hat_j - a_j| at the end of learning over its largest in learning; '
+                   'fig. 7-4 shows one robot)', files='coefficients.png'),
     _row(id='ch7.consensus', runs='ch7_hardware', figure='fig. 7-5', section='ch. 7 Results',
          page=114, quote='consensus error converges to zero in accordance with (iii)',
          kind='at_most', thesis=1e-3, tol=0.0, measure='consensus_to_zero_learning',
@@ -542,10 +545,12 @@ class RunResult:
     columns: dict
     phase: np.ndarray
     summary: dict
+    #: ``a_hat - a`` over learning from ``params.csv``, ``(steps, N, m)``; None without it.
+    coefficient_errors: np.ndarray = None
 
     @classmethod
     def load(cls, out_dir):
-        """Read ``metrics.csv`` and ``summary.json`` from ``out_dir``."""
+        """Read ``metrics.csv``, ``summary.json`` and ``params.csv`` from ``out_dir``."""
         with open(os.path.join(out_dir, 'metrics.csv'), newline='') as f:
             rows = list(csv.DictReader(f))
         with open(os.path.join(out_dir, 'summary.json')) as f:
@@ -553,7 +558,8 @@ class RunResult:
         cols = {k: np.array([float(r[k]) if r[k] not in ('', None) else math.nan
                              for r in rows]) for k in rows[0] if k != 'phase'}
         return cls(os.path.basename(os.path.normpath(out_dir)), cols,
-                   np.array([r['phase'] for r in rows]), summary)
+                   np.array([r['phase'] for r in rows]), summary,
+                   _coefficient_errors(os.path.join(out_dir, PARAMS_FILE)))
 
     @property
     def learning_steps(self):
@@ -567,6 +573,27 @@ class RunResult:
     def shaping(self, key):
         """Return a column over shaping, from the last learning row (shaping starts there)."""
         return self.columns[key][self.learning_steps:]
+
+
+def _coefficient_errors(path):
+    """Return ``params.csv``'s ``a_tilde`` columns as ``(steps, N, m)``, None if absent."""
+    if not os.path.exists(path):
+        return None
+    with open(path, newline='') as f:
+        reader = csv.DictReader(f)
+        keys = [k for k in reader.fieldnames if k.startswith('a_tilde_')]
+        rows = list(reader)
+    n_robots = max(int(r['robot']) for r in rows)
+    err = np.array([[float(r[k]) for k in keys] for r in rows])
+    return err.reshape(len(rows) // n_robots, n_robots, len(keys))
+
+
+def _coefficient_error_to_zero(results):
+    """Return robot 1's largest ``|a_tilde_j|`` at the end of learning over its peak."""
+    err = results[0].coefficient_errors
+    if err is None:
+        return math.nan
+    return _to_zero(np.abs(err[:, 0, :]).max(axis=1))
 
 
 def _rise(v):
@@ -663,6 +690,7 @@ MEASURES = {
     'Z_mean_peak_position': lambda rs: (float(np.argmax(rs[0].shaping('Z_mean')))
                                         / max(len(rs[0].shaping('Z_mean')) - 1, 1)),
     'Z_mean_final_over_peak': lambda rs: _to_zero(rs[0].shaping('Z_mean')),
+    'coefficient_error_to_zero': _coefficient_error_to_zero,
     'collision_steps': lambda rs: int(rs[0].summary['collision']['collisions']),
     'study_first': _study('first'),
     'study_second': _study('second'),
@@ -895,8 +923,9 @@ def render(compared, runs, out_dir, walls, *, quick, link_root=None, stamp=None)
         '',
         'Thesis values come from the OCR text of Soltero (2012), cited by figure, section '
         'and page, and are held with their citations in `infopath_ros/cli/thesis.py` '
-        "(`THESIS_TABLE`); ours are computed from each run's `metrics.csv` and "
-        '`summary.json`, and the verdict by `verdict()` in the same module. Values read '
+        "(`THESIS_TABLE`); ours are computed from each run's `metrics.csv`, "
+        '`summary.json` and `params.csv`, and the verdict by `verdict()` in the same '
+        'module. Values read '
         "off a figure's axis ticks are approximate, hence the tolerances. Wall times are "
         "the runner's, on the machine that made this file, with the commit each run "
         'names in its `summary.json`.',
