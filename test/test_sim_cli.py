@@ -69,7 +69,7 @@ def test_summary_json_contract(ch4_run):
 
 def test_figures_are_written(ch4_run):
     for name in ('paths_learning.png', 'paths_shaping.png', 'lyapunov.png', 'errors.png',
-                 'field_estimate.png'):
+                 'field_estimate.png', 'field_learning.png', 'coefficients.png'):
         assert (ch4_run / name).read_bytes()[:8] == b'\x89PNG\r\n\x1a\n'
 
 
