@@ -64,8 +64,8 @@ def draw_all(out_dir, scenario, team, rows, snapshots, initial_paths, coefficien
     files.append(_lyapunov_figure(out_dir, rows))
     files.append(_errors_figure(out_dir, rows, scenario.n_robots))
     files.append(_estimate_figure(out_dir, field, team))
-    files.append(_field_learning_figure(out_dir, field, team, snapshots))
-    files.append(_coefficient_figure(out_dir, coefficients))
+    files.append(_field_learning_figure(out_dir, field, team, snapshots, scenario.name))
+    files.append(_coefficient_figure(out_dir, coefficients, scenario.name))
     return files
 
 
@@ -279,7 +279,7 @@ def _estimate_figure(out_dir, field, team):
     return _save(fig, out_dir, 'field_estimate.png')
 
 
-def _field_learning_figure(out_dir, field, team, snapshots):
+def _field_learning_figure(out_dir, field, team, snapshots, name):
     """
     Figs. 2-4, 3-4, 4-5, 5-4 (right halves): the estimate at the learning snapshots.
 
@@ -312,11 +312,12 @@ def _field_learning_figure(out_dir, field, team, snapshots):
     for ax in axes[-1]:
         ax.set_xlabel('x [m]')
     fig.colorbar(im, ax=axes.ravel().tolist(), shrink=0.8, label='phi(q), phi_hat_r(q)')
-    fig.suptitle('Estimated field during learning (lines: contours of the true field)')
+    fig.suptitle(f'{name}: estimated field during learning (lines: contours of the true '
+                 'field)')
     return _save(fig, out_dir, 'field_learning.png')
 
 
-def _coefficient_figure(out_dir, coefficients, robot=0):
+def _coefficient_figure(out_dir, coefficients, name, robot=0):
     """
     Fig. 7-4: each basis coefficient's error a_hat_j - a_j over learning, of robot 1.
 
@@ -333,7 +334,7 @@ def _coefficient_figure(out_dir, coefficients, robot=0):
     ax.axhline(0, color='0.4', lw=0.6)
     ax.set_xlabel('Learning iterations')
     ax.set_ylabel('a_hat_j - a_j [units of phi]')
-    ax.set_title(f'Basis coefficient error, robot {robot + 1}')
+    ax.set_title(f'{name}: basis coefficient error, robot {robot + 1}')
     ax.grid(alpha=0.3)
     sm = matplotlib.cm.ScalarMappable(cmap=cmap, norm=matplotlib.colors.Normalize(1, m))
     fig.colorbar(sm, ax=ax, label='coefficient index j')
