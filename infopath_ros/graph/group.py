@@ -24,11 +24,11 @@ mission's end), 0 on SIGINT/SIGTERM (``ros.spin``: within 1 s, also during the s
 """
 
 import faulthandler
-import importlib
+import functools
 import signal
 import sys
 
-from ..nodes import registry
+from ..nodes.compose import node_class, node_kwargs
 from ..ros.spin import run_process
 
 
@@ -41,13 +41,10 @@ def main(argv=None):
 
 
 def _node(exe, name, ns, params):
-    def get_class():
-        # Imported here, which run_process calls under its signal handler: the node
-        # modules (1 to 3 s a node here) are start-up that SIGINT/SIGTERM end.
-        module, _, cls = registry.node(exe)
-        return getattr(importlib.import_module(module), cls)
-    return get_class, {'namespace': ns or None, 'cli_args': [
-        '--ros-args', '--params-file', params, '-r', f'__node:={name}']}
+    # The class is looked up (its module imported) when run_process calls for it, under
+    # its signal handler: the node modules (1 to 3 s a node here) are start-up that
+    # SIGINT/SIGTERM end.
+    return functools.partial(node_class, exe), node_kwargs(name, ns, params)
 
 
 if __name__ == '__main__':

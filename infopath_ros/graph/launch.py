@@ -71,7 +71,7 @@ from .sitl import tracking_settings
 from .supervisor import Child, stop_all, supervise
 from ..core.errors import ConfigError
 from ..core.scenario import load_scenario
-from ..nodes import registry
+from ..nodes.compose import node_class, node_kwargs
 from ..ros import netcheck
 from ..ros.dds_shm import clean_stale_segments
 
@@ -370,12 +370,6 @@ def run(args):
     return code
 
 
-def node_class(executable):
-    """Return the node class of an executable, as ``nodes/registry.py`` names it (composition)."""
-    module, _, cls = registry.node(executable)
-    return getattr(importlib.import_module(module), cls)
-
-
 def compose(specs, files, *, timeout_s=0.0, extra=()):
     """
     Run every node in this process on one executor (``ros.spin.make_executor``).
@@ -401,9 +395,7 @@ def compose(specs, files, *, timeout_s=0.0, extra=()):
             children = [Child(p, logs, sys.stdout) for p in extra]
             for s in specs:
                 cls = node_class(s.executable)
-                nodes.append(cls(namespace=s.namespace or None,
-                                 cli_args=['--ros-args', '--params-file', files[s.fqn],
-                                           '-r', f'__node:={s.name}']))
+                nodes.append(cls(**node_kwargs(s.name, s.namespace, files[s.fqn])))
             ex = make_executor()
             for n in nodes:
                 ex.add_node(n)
