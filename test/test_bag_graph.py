@@ -188,6 +188,62 @@ def test_record_hook_returns_the_recorder_process_and_refuses_a_used_directory(t
         launch_record_hook(argparse.Namespace(record=str(tmp_path / 'used')), [], '')
 
 
+@pytest.mark.parametrize('signum', [signal.SIGTERM, signal.SIGINT])
+def test_a_signalled_recorder_process_exits_0_and_leaves_a_closed_bag(tmp_path, signum):
+    """
+    SIGTERM/SIGINT end the recorder process as every node process, and the bag is closed.
+
+    The recorder of ``--record`` records a topic of this process; after the signal it
+    must exit 0 within a few seconds and leave an MCAP whose summary (read by the ``mcap``
+    package, not ours) counts what was recorded, and ``metadata.yaml``.
+    """
+    import rclpy
+    from mcap.reader import make_reader
+    from rclpy.signals import SignalHandlerOptions
+    from std_msgs.msg import String
+
+    topic = f'/recorder_signal_{os.getpid()}'
+    out = tmp_path / 'bag'
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx, signal_handler_options=SignalHandlerOptions.NO)
+    proc = subprocess.Popen([sys.executable, '-m', 'infopath_ros.graph.record', str(out),
+                             '--drain', '0.2'], cwd=ROOT, stdout=subprocess.PIPE,
+                            stderr=subprocess.STDOUT, text=True)
+    try:
+        node = rclpy.create_node('recorder_signal', context=ctx)
+        pub = node.create_publisher(String, topic, 10)
+        end = time.monotonic() + 60.0
+        while pub.get_subscription_count() == 0 and time.monotonic() < end:
+            time.sleep(0.05)
+        assert pub.get_subscription_count() > 0, 'the recorder never subscribed'
+        sent = 0
+        for _ in range(20):      # 1 s, the recorder subscribed: reliable, every one arrives
+            pub.publish(String(data=str(sent)))
+            sent += 1
+            time.sleep(0.05)
+        t0 = time.monotonic()
+        proc.send_signal(signum)
+        log, _ = proc.communicate(timeout=10)
+        took = time.monotonic() - t0
+        node.destroy_node()
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+        rclpy.try_shutdown(context=ctx)
+    assert proc.returncode == 0, log
+    assert took < 4.0, took     # the drain (0.2 s of quiet) and the close
+    assert (out / 'metadata.yaml').is_file(), log
+    (path,) = out.glob('*.mcap')
+    with open(path, 'rb') as f:
+        summary = make_reader(f).get_summary()
+    assert summary is not None, 'the bag has no summary: not closed'
+    counts = {summary.channels[c].topic: n
+              for c, n in summary.statistics.channel_message_counts.items()}
+    assert counts[topic] == sent
+    assert bag.BagReader(out).topics[topic].message_count == sent
+
+
 def test_launch_record_loses_no_message(tmp_path):
     """
     Every per-step message the graph published is in the bag.

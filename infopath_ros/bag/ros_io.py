@@ -505,11 +505,14 @@ def record(directory, *, topics=None, duration_s=None, compression='zstd', max_b
         rclpy.init(context=context)
     writer = BagWriter(directory, compression=compression, max_bytes=max_bytes,
                        max_duration_s=max_duration_s)
-    node = rclpy.create_node(node_name, context=context)
-    executor = SingleThreadedExecutor(context=context)
-    executor.add_node(node)
-    recorder = Recorder(node, writer, topics=topics)
+    node = executor = recorder = None
+    # Everything after the writer's creation is inside the try: a stop while the node
+    # starts (ros.spin.SignalStop in a recorder process) still closes the bag.
     try:
+        node = rclpy.create_node(node_name, context=context)
+        executor = SingleThreadedExecutor(context=context)
+        executor.add_node(node)
+        recorder = Recorder(node, writer, topics=topics)
         spin(executor, stop=stop_event, context=context, period_s=0.05,
              timeout_s=0.0 if duration_s is None else max(float(duration_s), 1e-9))
         if drain_s > 0.0:
@@ -517,13 +520,44 @@ def record(directory, *, topics=None, duration_s=None, compression='zstd', max_b
     except KeyboardInterrupt:
         pass
     finally:
-        recorder.close()
-        counts = recorder.message_counts
-        executor.shutdown()
-        node.destroy_node()
+        if recorder is not None:
+            recorder.close()
+        else:
+            writer.close()
+        if executor is not None:
+            executor.shutdown()
+        if node is not None:
+            node.destroy_node()
         if own:
             rclpy.try_shutdown(context=context)
-    return counts
+    return recorder.message_counts
+
+
+def record_process(directory, **kwargs):
+    """
+    Record as this process's one job: :func:`record` until SIGINT/SIGTERM or its own end.
+
+    The process's shutdown path is every node process's (``ros.spin``): the handler is
+    installed first (:func:`~infopath_ros.ros.spin.stop_process_on_signals`), rclpy's own
+    handlers stay off, a signal while the recorder starts ends the start-up (the bag is
+    closed) and one while it records ends the recording, then the drain (``drain_s``)
+    runs and the bag is closed, so its summary and ``metadata.yaml`` are written. Used by
+    ``infopath record`` and the recorder process of ``infopath launch --record``
+    (``graph.record``). ``kwargs`` are :func:`record`'s, except ``context`` and
+    ``stop_event``; returns ``{topic: message count}``.
+    """
+    import rclpy
+    from rclpy.signals import SignalHandlerOptions
+
+    from infopath_ros.ros.spin import stop_process_on_signals
+
+    stop_process_on_signals()
+    context = rclpy.Context()
+    rclpy.init(context=context, signal_handler_options=SignalHandlerOptions.NO)
+    try:
+        return record(directory, context=context, **kwargs)
+    finally:
+        rclpy.try_shutdown(context=context)
 
 
 def _drain(executor, recorder, context, quiet_s, max_s):

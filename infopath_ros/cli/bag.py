@@ -24,9 +24,7 @@ rclpy is imported only when a runner runs.
 """
 
 import logging
-import signal
 import sys
-import threading
 
 _LOG = logging.getLogger(__name__)
 
@@ -80,25 +78,18 @@ def add_replay_arguments(parser):
     return parser
 
 
-def _stop_on_sigterm(event):
-    """Make SIGTERM end a run cleanly (the bag gets closed); only from the main thread."""
-    if threading.current_thread() is not threading.main_thread():
-        return
-    signal.signal(signal.SIGTERM, lambda *_: event.set())
-
-
 def run_record(args):
     """Run ``infopath record``; return the exit code (0 on success)."""
     from infopath_ros.bag.mcap_io import BagError
-    from infopath_ros.bag.ros_io import record
+    from infopath_ros.bag.ros_io import record_process
 
-    stop = threading.Event()
-    _stop_on_sigterm(stop)
+    # SIGINT/SIGTERM end the recording and the bag is closed (record_process: ros.spin's
+    # shutdown path, as every node process).
     try:
-        counts = record(args.directory, topics=args.topics, duration_s=args.duration,
-                        compression=None if args.compression == 'none' else args.compression,
-                        max_bytes=args.max_bytes, max_duration_s=args.max_duration,
-                        stop_event=stop)
+        counts = record_process(
+            args.directory, topics=args.topics, duration_s=args.duration,
+            compression=None if args.compression == 'none' else args.compression,
+            max_bytes=args.max_bytes, max_duration_s=args.max_duration)
     except (BagError, ValueError) as exc:
         sys.stderr.write(f'infopath record: {exc}\n')
         return 1

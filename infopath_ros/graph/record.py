@@ -17,16 +17,11 @@
 import argparse
 import logging
 import os
-import signal
 import sys
-import threading
-
-import rclpy
-from rclpy.signals import SignalHandlerOptions
 
 from .process import Process
 from ..bag.mcap_io import BagError
-from ..bag.ros_io import record
+from ..bag.ros_io import record_process
 
 _LOG = logging.getLogger(__name__)
 
@@ -64,26 +59,19 @@ def main(argv=None):
     Run the recorder process of :func:`launch_record_hook`; return the exit code.
 
     Arguments: the bag directory and ``--drain S``; every topic is recorded, zstd-chunked.
-    rclpy's signal handlers are off: SIGINT and SIGTERM set the stop event, so the bag is
-    always closed.
+    SIGINT and SIGTERM stop it as every node process (``bag.ros_io.record_process``: the
+    handler of ``ros.spin``), and the bag is closed.
     """
     parser = argparse.ArgumentParser(prog='python -m infopath_ros.graph.record')
     parser.add_argument('directory', help='bag directory to create (must not exist or be empty)')
     parser.add_argument('--drain', type=float, default=0.5, metavar='S',
                         help='after the stop, record until S seconds pass without a message')
     args = parser.parse_args(argv)
-    stop = threading.Event()
-    for s in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(s, lambda *_: stop.set())
-    context = rclpy.Context()
-    rclpy.init(context=context, signal_handler_options=SignalHandlerOptions.NO)
     try:
-        counts = record(args.directory, stop_event=stop, context=context, drain_s=args.drain)
+        counts = record_process(args.directory, drain_s=args.drain)
     except (BagError, ValueError) as exc:
         _LOG.error('recorder: %s', exc)
         return 1
-    finally:
-        rclpy.try_shutdown(context=context)
     _LOG.warning('recorder: %d messages on %d topics -> %s', sum(counts.values()), len(counts),
                  args.directory)
     return 0
