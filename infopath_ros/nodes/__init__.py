@@ -17,11 +17,12 @@ The ROS 2 nodes of the package: thin adapters over ``infopath_ros.core``.
 
 Each module ``<thing>_node.py`` holds one node class and a ``main()``; the executables are
 listed in :mod:`infopath_ros.nodes.registry` (what setup.py installs, what the launcher
-starts). Beside them: ``basis`` (the basis parameters the estimator nodes declare),
-``checkpoints`` (the mission's state files), ``tracking`` (its tracking-error tally) and
-``sitl_truth`` (the sitl process of ``--backend sitl``: the simulated vehicles' child
-process and the node that publishes their true poses; started by the sitl hook, it has
-no node class to compose and is not a registry executable).
+starts). Beside them: ``compose`` (a registry node's class and constructor arguments, for
+the processes that build nodes themselves), ``basis`` (the basis parameters the estimator
+nodes declare), ``checkpoints`` (the mission's state files), ``tracking`` (its
+tracking-error tally) and ``sitl_truth`` (the sitl process of ``--backend mavlink``: the
+simulated vehicles' child process and the node that publishes their true poses; started
+by the sitl hook, it has no node class to compose and is not a registry executable).
 Importing this package does not import rclpy; the node modules do.
 """
 
