@@ -16,13 +16,14 @@
 Benchmark of the CPU per simulated PX4 vehicle and per MAVLink bridge, as the launcher runs them.
 
 For N vehicles (default cases N = 1 and N = 10) it starts the processes of
-``infopath launch --backend sitl`` (:mod:`infopath_ros.graph.sitl`): one ``sitl``
+``infopath launch --backend mavlink`` (:mod:`infopath_ros.graph.sitl`): one ``sitl``
 process (:mod:`infopath_ros.nodes.sitl_truth`: the ``sitl_truth`` node, which is also the
 simulated mocap, rate 0, no noise or latency as the launcher's default; and N SimVehicles
 in real time on one thread of its child process, :mod:`infopath_ros.sitl.fleet_process`)
 and one ``mavlink_bridge`` node process per vehicle, at the bridge's default rates (50 Hz
 setpoints, 30 Hz vision, 50 Hz loop; ``--all-streams``: without switching off the
-vehicle's streams it does not read), with the launcher's argv, instances
+vehicle's streams it does not read), with the launcher's parameters (``graph.sitl``'s
+``truth_spec`` and ``bridge_spec``, in params files), instances
 ``--first-instance ..`` (default 60, bridge ports ``30000 + i``). This
 process stands in for the followers: an rclpy node publishes every robot's
 ``setpoint`` (COMMAND, stamped now) at 100 Hz, the point of a slow hover circle (0.2 m
@@ -348,32 +349,30 @@ def wake_cost_us(rate_hz=300.0, seconds=1.0):
 
 def run_case(n, *, seconds, first_instance, engage_timeout_s, log_dir, quiet_streams=True):
     """Start N vehicles and N bridges, feed them, measure; return the row (a dict)."""
-    from infopath_ros.graph.sitl import bridge_port
+    from infopath_ros.graph import build as gp
+    from infopath_ros.graph.process import node_argv, ros_args
+    from infopath_ros.graph.sitl import bridge_port, bridge_spec, truth_spec
 
     sp_hz, ev_hz, poll_hz = bridge_defaults()
     wake_us = wake_cost_us()
     starts = [(SPACING_M * r, 0.0) for r in range(n)]
     ports = [bridge_port(first_instance + r) for r in range(n)]
     load0 = os.getloadavg()[0]
-    sitl_argv = [sys.executable, os.path.abspath(__file__), '--sitl-child',
-                 '--first-instance', str(first_instance), '--scale', '1.0',
-                 '--start', ','.join(f'{x!r},{y!r}' for x, y in starts),
-                 '--bridge-ports', ','.join(str(p) for p in ports),
-                 '--epoch', repr(time.time()), '--dt', '0.01',
-                 '--ros-args', '-r', '__node:=sitl_truth']
+    # The launcher's nodes and parameters (graph.sitl), with its params files.
+    truth = truth_spec([c for xy in starts for c in xy], ports, first_instance=first_instance,
+                       scale=1.0, epoch_s=time.time(), dt=0.01)
+    bridges = [bridge_spec(r, n, port=ports[r - 1], target_sysid=first_instance + r,
+                           altitude_m=ALTITUDE_M, scale=1.0, quiet_streams=quiet_streams)
+               for r in range(1, n + 1)]
+    files = gp.write_params_files([truth] + bridges, os.path.join(log_dir, f'params_{n}'))
+    sitl_argv = [sys.executable, os.path.abspath(__file__), '--sitl-child'] + ros_args(
+        truth, files[truth.fqn])
     feeder = Feeder(n, starts)
     children = []
     try:
         children.append(Child('sitl', sitl_argv, log_dir, status=True))
-        for r in range(1, n + 1):
-            argv = [sys.executable, '-m', 'infopath_ros.nodes.mavlink_bridge_node',
-                    '--ros-args', '-r', '__node:=mavlink_bridge', '-r', f'__ns:=/robot{r}']
-            for k, v in (('url', f'udpin:127.0.0.1:{ports[r - 1]}'),
-                         ('target_sysid', first_instance + r), ('robot', r), ('n_robots', n),
-                         ('altitude_m', ALTITUDE_M), ('scale', 1.0), ('pose_qos', 'sensor'),
-                         ('quiet_streams', quiet_streams)):
-                argv += ['-p', f'{k}:={v!r}' if isinstance(v, float) else f'{k}:={v}']
-            children.append(Child(f'robot{r}/mavlink_bridge', argv, log_dir))
+        for b in bridges:
+            children.append(Child(b.fqn.lstrip('/'), node_argv(b, files[b.fqn]), log_dir))
         t_start = time.monotonic()
         feeder.spin_for(
             engage_timeout_s, lambda: all(feeder.engaged(r) for r in range(1, n + 1))

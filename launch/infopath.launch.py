@@ -16,11 +16,11 @@
 Launch a scenario's graph on a full ROS 2 install (``ros2 launch infopath_ros ...``).
 
 A thin mapping of ``infopath launch``'s own plan (``infopath_ros.graph.launch.plan``: the
-graph of ``infopath_ros.graph.build.build_graph`` and, with ``backend:=sitl``, the
+graph of ``infopath_ros.graph.build.build_graph`` and, with ``backend:=mavlink``, the
 simulated PX4 vehicles and their MAVLink bridges) onto ``launch_ros`` actions, so that
 ``infopath launch`` and ``ros2 launch`` start the same nodes with the same parameters and
 the same vehicles. Arguments: ``scenario`` (a YAML file), ``backend`` (``kinematic`` |
-``sitl``), ``sim_time_rate`` (empty: system clock), ``duration`` (mission seconds, 0: until
+``mavlink``; ``sitl``, its former name, is accepted), ``sim_time_rate`` (empty: system clock), ``duration`` (mission seconds, 0: until
 the end of path shaping), ``out`` (the run directory: params files, ``summary.json``;
 empty: a new temporary one), ``arbiter`` (``central`` | ``distributed``: an arbiter agent
 per robot, fixed paths). The mission node's exit ends the launch.

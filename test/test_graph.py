@@ -492,7 +492,7 @@ def test_record_and_sitl_fail_clearly_until_their_hooks_exist(tmp_path, monkeypa
         ln._hook('record', None, [], str(tmp_path))
     monkeypatch.setitem(ln.HOOKS, 'sitl', ln.HOOKS['sitl']._replace(
         target='infopath_ros.graph.launch:no_such_function'))
-    with pytest.raises(RuntimeError, match='--backend sitl is not yet available'):
+    with pytest.raises(RuntimeError, match='--backend mavlink is not yet available'):
         ln._hook('sitl', None, [], str(tmp_path))
 
 

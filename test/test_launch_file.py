@@ -29,6 +29,7 @@ import types
 from infopath_ros.core.scenario import load_scenario
 from infopath_ros.graph import build as gp
 import pytest
+import yaml
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -86,8 +87,12 @@ def test_the_launch_file_starts_the_graph_and_with_sitl_its_vehicles(
     procs = [a.kwargs for a in actions if type(a).__name__ == 'ExecuteProcess']
     # The nodes of the scenario's graph, built here independently of the launcher.
     sc = load_scenario(str(ROOT / 'config' / 'ch7_hardware.yaml'))
-    expected = gp.build_graph(sc, gp.GraphOptions(backend=backend, sim_time_rate=0.1,
-                                                  epoch_s=0.0))
+    # backend:=sitl is the mavlink backend's former name (graph.build.BACKEND_ALIASES);
+    # the launcher's simulated vehicles come with the simulated sensor.
+    mavlink = backend != 'kinematic'
+    expected = gp.build_graph(sc, gp.GraphOptions(
+        backend='mavlink' if mavlink else backend, simulated_sensor=mavlink,
+        sim_time_rate=0.1, epoch_s=0.0))
     assert sorted((n['namespace'] or '', n['name'], n['executable']) for n in nodes) == \
         sorted((s.namespace, s.name, s.executable) for s in expected)
     for n in nodes:
@@ -97,17 +102,27 @@ def test_the_launch_file_starts_the_graph_and_with_sitl_its_vehicles(
     if backend == 'kinematic':
         assert procs == []
         return
-    # With sitl: the vehicles' process (the mocap too), one MAVLink bridge per robot and
-    # the environment (reading the vehicles' true poses).
-    assert sorted(p['name'] for p in procs) == ['environment', 'robot1_mavlink_bridge',
+    # With sitl: the vehicles' process (the mocap too) and one MAVLink bridge per robot,
+    # each with a params file as every node; the environment (reading the vehicles' true
+    # poses) is a node of the graph.
+    assert sorted(p['name'] for p in procs) == ['robot1_mavlink_bridge',
                                                 'robot2_mavlink_bridge', 'sitl']
     sitl = next(p for p in procs if p['name'] == 'sitl')['cmd']
     assert sitl[:3] == [sys.executable, '-m', 'infopath_ros.nodes.sitl_truth']
-    ports = sitl[sitl.index('--bridge-ports') + 1].split(',')
+    ports = _params(sitl)['bridge_ports']
+    assert len(ports) == 2
     for r, port in enumerate(ports, start=1):
         bridge = next(p for p in procs if p['name'] == f'robot{r}_mavlink_bridge')['cmd']
-        assert f'url:=udpin:127.0.0.1:{port}' in bridge and f'__ns:=/robot{r}' in bridge
-    assert not {'mocap', 'environment'} & {n['executable'] for n in nodes}
+        assert _params(bridge)['url'] == f'udpin:127.0.0.1:{port}'
+        assert f'__ns:=/robot{r}' in bridge
+    executables = {n['executable'] for n in nodes}
+    assert 'environment' in executables and 'mocap' not in executables
+
+
+def _params(cmd):
+    """Return the ROS parameters of a command line's params file."""
+    with open(cmd[cmd.index('--params-file') + 1]) as f:
+        return next(iter(yaml.safe_load(f).values()))['ros__parameters']
 
 
 def test_a_bad_option_is_refused_before_anything_starts(launch_file, tmp_path):

@@ -29,6 +29,7 @@ from infopath_ros.graph.sitl import launch_sitl_hook
 from infopath_ros.mavlink.link import parse_connection_string
 from infopath_ros.ros import netcheck as nc
 import pytest
+import yaml
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 SCENARIO = os.path.join(ROOT, 'config', 'ch4_6_1_wn_case1.yaml')
@@ -175,10 +176,14 @@ def test_mavlink_endpoints_off_loopback_without_signing_are_a_warning(url, signe
 
 def test_the_launchers_sitl_bridges_listen_on_loopback(tmp_path):
     """Why the launcher need not check MAVLink: every bridge it starts is on 127.0.0.1."""
-    args = ln.build_parser().parse_args([SCENARIO, '--backend', 'sitl', '--sim-time', '0.1'])
+    args = ln.build_parser().parse_args([SCENARIO, '--backend', 'mavlink', '--sim-time',
+                                         '0.1'])
     _, specs = ln.scenario_and_specs(args, str(tmp_path))
-    urls = [a.partition(':=')[2] for p in launch_sitl_hook(args, specs, str(tmp_path))
-            for a in p.argv if a.startswith('url:=')]
+    urls = []
+    for p in launch_sitl_hook(args, specs, str(tmp_path)):
+        with open(p.argv[p.argv.index('--params-file') + 1]) as f:
+            params = next(iter(yaml.safe_load(f).values()))['ros__parameters']
+        urls += [params['url']] if 'url' in params else []
     assert len(urls) == 2
     for url in urls:
         spec = parse_connection_string(url)

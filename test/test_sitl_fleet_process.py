@@ -205,10 +205,10 @@ def test_the_child_stops_when_its_parent_is_killed(tmp_path):
 
 def test_the_truth_node_exits_1_when_the_vehicles_process_dies(tmp_path):
     sink = _udp()
-    argv = [sys.executable, '-m', 'infopath_ros.nodes.sitl_truth', '--first-instance',
-            str(_BASE + 12), '--scale', '1.0', '--start', '0.0,0.0', '--bridge-ports',
-            str(sink.getsockname()[1]), '--epoch', repr(time.time()), '--dt', '0.01',
-            '--ros-args', '-r', f'__node:=sitl_truth_{os.getpid()}']
+    argv = [sys.executable, '-m', 'infopath_ros.nodes.sitl_truth', '--ros-args',
+            '-p', f'first_instance:={_BASE + 12}', '-p', 'start_xy:=[0.0, 0.0]',
+            '-p', f'bridge_ports:=[{sink.getsockname()[1]}]',
+            '-p', f'epoch_s:={time.time()!r}', '-r', f'__node:=sitl_truth_{os.getpid()}']
     proc = subprocess.Popen(argv, cwd=ROOT, stdout=subprocess.PIPE,
                             stderr=subprocess.STDOUT, text=True)
     try:

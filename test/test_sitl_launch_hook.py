@@ -12,7 +12,7 @@
 # See the License for the specific language governing permissions and
 # limitations under the License.
 
-"""``--backend sitl``: the launch hook's processes and the sitl_truth publisher."""
+"""``--backend mavlink``: the launch hook's processes and the sitl_truth publisher."""
 
 import argparse
 import json
@@ -22,13 +22,15 @@ import sys
 import time
 
 from geometry_msgs.msg import PoseStamped
+from infopath_ros.cli import params as params_cli
+from infopath_ros.core.errors import ConfigError
 from infopath_ros.core.mocap import MocapModel
 from infopath_ros.core.scenario import load_scenario
 from infopath_ros.graph import build as gp
 from infopath_ros.graph import launch
 from infopath_ros.graph.sitl import (bridge_port, launch_sitl_hook, sitl_settings,
                                      tracking_settings)
-from infopath_ros.nodes.sitl_truth import TruthPublisher
+from infopath_ros.nodes.sitl_truth import read_settings, TruthPublisher
 from infopath_ros.ros import conversions as cv
 from infopath_ros.ros.qos import COMMAND, SENSOR, STATE
 from infopath_ros.sitl import SimVehicle
@@ -91,14 +93,39 @@ def test_a_flight_whose_widened_safety_disks_leave_no_flyable_zone_is_refused():
     """At 0.2 x the thesis's speeds the margin (0.27 units) leaves no flyable zones."""
     with pytest.raises(ValueError, match=r'--sim-time 0\.2 .*radii to \[0\.36, 0\.36\]; then '):
         tracking_settings(load_scenario(CH7), _args(sim_time=0.2))
-    assert launch.main([CH7, '--backend', 'sitl', '--sim-time', '0.2']) == 1
+    assert launch.main([CH7, '--backend', 'mavlink', '--sim-time', '0.2']) == 1
+
+
+def test_the_backend_has_one_name_and_sitl_is_its_former_one():
+    """``--backend sitl`` (the former name) is ``mavlink``, the follower's backend too."""
+    import argparse as ap
+
+    params = ap.ArgumentParser()
+    params_cli.add_arguments(params)
+    for parser, extra in ((launch.build_parser(), []), (params, ['--out', 'x'])):
+        for given in ('mavlink', 'sitl'):
+            assert parser.parse_args([CH7, '--backend', given] + extra).backend == 'mavlink'
+        with pytest.raises(SystemExit):
+            parser.parse_args([CH7, '--backend', 'px4'] + extra)
+    sc = load_scenario(CH7)
+    specs = gp.build_graph(sc, gp.GraphOptions(backend='mavlink'))
+    assert {s.parameters['backend'] for s in specs if s.executable == 'follower'} == \
+        {'mavlink'}
+    # The hardware's graph (infopath params): no simulated sensor nor mocap.
+    assert not {'environment', 'mocap'} & {s.executable for s in specs}
+    with pytest.raises(ValueError, match='backend'):
+        gp.build_graph(sc, gp.GraphOptions(backend='sitl'))
 
 
 def test_the_sitl_graph_smooths_setpoints_and_widens_the_arbiters_radii(tmp_path):
     """The sitl graph: followers smooth, the arbiter adds the margin, the mission does not."""
-    args = launch.build_parser().parse_args([CH7, '--backend', 'sitl', '--sim-time', '0.1'])
+    args = launch.build_parser().parse_args([CH7, '--backend', 'mavlink', '--sim-time', '0.1'])
     sc, specs = launch.scenario_and_specs(args, str(tmp_path))
     by = {s.fqn: s.parameters for s in specs}
+    # The simulated sensor is a node of the graph, reading the vehicles' true poses
+    # (best-effort, as sitl_truth offers them); the clock waits for it too.
+    assert by['/environment']['pose_qos'] == 'sensor' and '/mocap' not in by
+    assert '/environment' in by['/clock']['expected_nodes']
     assert [by[f'/robot{r}/follower']['smooth_steps'] for r in (1, 2)] == [4, 4]
     assert by['/collision_arbiter']['safety_radius'] == pytest.approx([0.18, 0.18])
     assert by['/mission']['safety_radii'] == pytest.approx([0.09, 0.09])
@@ -109,49 +136,92 @@ def test_the_sitl_graph_smooths_setpoints_and_widens_the_arbiters_radii(tmp_path
     assert by['/collision_arbiter']['safety_radius'] == pytest.approx([0.09, 0.09])
 
 
-def test_hook_starts_vehicles_bridges_environment_and_mocap(tmp_path):
+def _params(proc):
+    """Return the ROS parameters of a process started with a params file."""
+    f = proc.argv[proc.argv.index('--params-file') + 1]
+    return next(iter(yaml.safe_load(open(f)).values()))['ros__parameters']
+
+
+def _truth_settings(proc):
+    """Return what the sitl_truth node reads from ``proc``'s command line (its ROS args)."""
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx)
+    try:
+        # Not spun: only its parameters (the params file's are the node /sitl_truth's).
+        node = rclpy.create_node('sitl_truth', context=ctx,
+                                 cli_args=proc.argv[proc.argv.index('--ros-args'):])
+        try:
+            return read_settings(node)
+        finally:
+            node.destroy_node()
+    finally:
+        rclpy.try_shutdown(context=ctx)
+
+
+def test_hook_starts_vehicles_and_bridges_from_the_graph_alone(tmp_path):
     sc = load_scenario(CH7)
-    specs = gp.build_graph(sc, gp.GraphOptions(backend='sitl', epoch_s=1234.5))
-    procs = launch_sitl_hook(_args(sitl_first_instance=42, sitl_scale=2.5), specs,
-                             str(tmp_path))
+    specs = gp.build_graph(sc, gp.GraphOptions(backend='mavlink', simulated_sensor=True,
+                                               epoch_s=1234.5))
+    # The hook reads the graph and the options only: no scenario (nor --set) to load.
+    procs = launch_sitl_hook(_args(sitl_first_instance=42, sitl_scale=2.5,
+                                   scenario='/no/such/scenario.yaml', set=['no=such']),
+                             specs, str(tmp_path))
     names = [p.name for p in procs]
-    # The sitl process is the mocap as well (no mocap node).
-    assert names == ['sitl', 'robot1/mavlink_bridge', 'robot2/mavlink_bridge', 'environment']
-    sitl = procs[0].argv
-    assert [sitl[sitl.index(f'--mocap-{k}') + 1] for k in
-            ('rate', 'noise', 'noise-yaw', 'latency', 'seed')] == \
-        ['0.0', '0.0', '0.0', '0.0', str(sc.seed)]
-    assert 'use_sim_time:=true' not in sitl
+    # The sitl process is the mocap as well (no mocap node); the environment is the graph's.
+    assert names == ['sitl', 'robot1/mavlink_bridge', 'robot2/mavlink_bridge']
+    assert procs[0].argv[:3] == [sys.executable, '-m', 'infopath_ros.nodes.sitl_truth']
+    sitl = _params(procs[0])
+    assert [sitl[k] for k in ('rate_hz', 'noise_std_m', 'noise_std_yaw_rad', 'latency_s',
+                              'seed')] == [0.0, 0.0, 0.0, 0.0, sc.seed]
+    assert 'use_sim_time' not in sitl
     noisy = launch_sitl_hook(_args(mocap_rate=50.0, mocap_noise=0.002, mocap_latency=0.02,
-                                   sim_time=0.1), specs, str(tmp_path))[0].argv
-    assert [float(noisy[noisy.index(f'--mocap-{k}') + 1]) for k in
-            ('rate', 'noise', 'latency')] == [50.0, 0.002, 0.02]
-    assert noisy[-2:] == ['-p', 'use_sim_time:=true']   # the delay runs on the clock
-    from infopath_ros.sitl.fleet import parse_args
-    ns, rest = parse_args(noisy[3:])
-    assert (ns.mocap_rate, ns.mocap_latency) == (50.0, 0.02) and '__node:=sitl_truth' in rest
-    assert sitl[sitl.index('--bridge-ports') + 1] == '30042,30043'
-    assert float(sitl[sitl.index('--epoch') + 1]) == 1234.5
-    starts = [float(x) for x in sitl[sitl.index('--start') + 1].split(',')]
+                                   sim_time=0.1), specs, str(tmp_path / 'noisy'))[0]
+    assert _params(noisy)['use_sim_time'] is True   # the delay runs on the clock
+    # What the node reads from that command line: the vehicles and the mocap model.
+    fleet, mocap, values = _truth_settings(noisy)
+    assert (mocap.rate_hz, mocap.noise_std_m, mocap.latency_s) == (50.0, 0.002, 0.02)
+    assert fleet.bridge_ports == [14540, 14541] and values['epoch_s'] == 1234.5
+    assert sitl['bridge_ports'] == [30042, 30043] and sitl['epoch_s'] == 1234.5
+    assert sitl['first_instance'] == 42 and sitl['scale'] == 2.5
     for r in (1, 2):
         path = sc.paths[r - 1][int(sc.starts[r - 1])]
-        assert starts[2 * r - 2:2 * r] == pytest.approx(list(path))
+        assert sitl['start_xy'][2 * r - 2:2 * r] == pytest.approx(list(path))
         argv = procs[r].argv
-        assert f'__ns:=/robot{r}' in argv
-        assert f'url:=udpin:127.0.0.1:{30041 + r}' in argv
-        assert f'target_sysid:={42 + r}' in argv and 'scale:=2.5' in argv
-    for p in procs[3:]:
-        f = p.argv[p.argv.index('--params-file') + 1]
-        params = next(iter(yaml.safe_load(open(f)).values()))['ros__parameters']
-        assert params['pose_qos'] == 'sensor' and params['epoch_s'] == 1234.5
+        assert f'__ns:=/robot{r}' in argv and '__node:=mavlink_bridge' in argv
+        b = _params(procs[r])
+        assert b['url'] == f'udpin:127.0.0.1:{30041 + r}'
+        assert (b['target_sysid'], b['scale'], b['robot'], b['n_robots']) == (42 + r, 2.5, r, 2)
+        assert b['pose_qos'] == 'sensor' and b['stamp_rate'] == 1.0
     with pytest.raises(RuntimeError, match='real time'):
         launch_sitl_hook(_args(sim_time=2.0), specs, str(tmp_path))
     with pytest.raises(RuntimeError, match='--fast'):
         launch_sitl_hook(_args(fast=True), specs, str(tmp_path))
-    assert len(launch_sitl_hook(_args(sim_time=0.2), specs, str(tmp_path))) == 4
+    assert len(launch_sitl_hook(_args(sim_time=0.2), specs, str(tmp_path / 'slow'))) == 3
     kin = gp.build_graph(sc, gp.GraphOptions(backend='kinematic'))
     with pytest.raises(RuntimeError, match='mavlink'):
         launch_sitl_hook(_args(), kin, str(tmp_path))
+    hardware = gp.build_graph(sc, gp.GraphOptions(backend='mavlink'))
+    with pytest.raises(RuntimeError, match='simulated sensor'):
+        launch_sitl_hook(_args(), hardware, str(tmp_path))
+
+
+def test_the_truth_node_refuses_a_bad_parameter_by_name(tmp_path):
+    """A start point without its port, a bad mocap setting: named, before any vehicle."""
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx)
+    try:
+        for args, field in ((['-p', 'start_xy:=[0.0, 0.0, 1.0, 1.0]'], 'start_xy'),
+                            (['-p', 'latency_s:=-1.0'], 'latency_s'),
+                            (['-p', 'bridge_ports:=[0]'], 'bridge_ports')):
+            node = rclpy.create_node('sitl_truth', context=ctx, namespace='/bad_truth',
+                                     cli_args=['--ros-args'] + args)
+            try:
+                with pytest.raises(ConfigError, match=f'sitl_truth.{field}'):
+                    read_settings(node)
+            finally:
+                node.destroy_node()
+    finally:
+        rclpy.try_shutdown(context=ctx)
 
 
 def test_truth_publishes_the_true_pose_on_each_setpoint_step():
@@ -215,7 +285,7 @@ def test_truth_publishes_the_true_pose_on_each_setpoint_step():
 
 def sitl_launch(out, *, first_instance, rate, shaping_steps, learning_laps=1):
     """Return the command line of ch. 7 on SITL vehicles at ``rate`` x the thesis's speed."""
-    return [sys.executable, '-m', 'infopath_ros.graph.launch', CH7, '--backend', 'sitl',
+    return [sys.executable, '-m', 'infopath_ros.graph.launch', CH7, '--backend', 'mavlink',
             '--sim-time', str(rate), '--compose', 'robot',
             '--set', f'phases.shaping_steps={shaping_steps}',
             '--set', f'phases.learning_laps={learning_laps}',

@@ -30,8 +30,10 @@ def add_arguments(parser):
     """Add the ``infopath params`` arguments to an argparse parser."""
     parser.add_argument('scenario', help='scenario YAML file (see config/)')
     parser.add_argument('--out', required=True, help='output directory (created if missing)')
-    parser.add_argument('--backend', choices=('kinematic', 'sitl'), default='kinematic',
-                        help='vehicle backend the graph is for')
+    parser.add_argument('--backend', type=gp.backend_option, choices=gp.BACKENDS,
+                        default='kinematic',
+                        help="vehicle backend the graph is for ('mavlink': PX4 through "
+                             "MAVLink bridges, e.g. hardware; 'sitl' is accepted for it)")
     parser.add_argument('--sim-time', type=float, default=None, metavar='RATE',
                         help='parameters for simulated time at RATE x real time')
     parser.add_argument('--shaping-every', type=int, default=1, metavar='P',

@@ -17,7 +17,7 @@ A simulated motion-capture system: which true poses it samples, their noise, the
 
 Two places simulate the mocap with this one model: the ``mocap`` node (kinematic
 backend: it reads the followers' ``vehicle/pose``) and the ``sitl`` process (``--backend
-sitl``: it samples its simulated vehicles directly, as a simulator's mocap plugin does,
+mavlink``: it samples its simulated vehicles directly, as a simulator's mocap plugin does,
 which spares a ROS hop per pose).
 
 * ``rate_hz`` - samples are taken on the grid ``t0 + i / rate_hz`` of capture times,

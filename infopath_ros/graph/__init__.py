@@ -17,5 +17,5 @@ The graph of a scenario, and the processes that run it.
 
 build turns a scenario into node specs and parameter files (plain data); launch is the
 launcher and its supervisor; group runs several nodes in one process; sitl and view are
-the launch hooks of ``--backend sitl`` and ``--view``.
+the launch hooks of ``--backend mavlink`` and ``--view``.
 """

@@ -24,9 +24,21 @@ ROS install. No rclpy here: the description is plain data.
 
 The graph per robot ``r`` (namespace ``robot<r>``): ``follower``, ``adaptation``,
 ``path_controller`` (+ ``persistent`` with persistent sensing, + ``arbiter_agent`` with
-distributed collision arbitration); team (root namespace): ``environment``, ``mocap``
-(simulation backends), ``mission``, ``markers``, ``clock`` (with simulated time),
-``collision_arbiter`` (with central collision arbitration, the default).
+distributed collision arbitration); team (root namespace): ``environment`` (the simulated
+sensor: kinematic backend, or ``simulated_sensor``), ``mocap`` (kinematic backend),
+``mission``, ``markers``, ``clock`` (with simulated time), ``collision_arbiter`` (with
+central collision arbitration, the default).
+
+The vehicle backend has one name everywhere (:data:`BACKENDS`): the graph's
+(:class:`GraphOptions`), the follower's ``backend`` parameter and the ``--backend`` of
+``infopath launch`` and ``infopath params``. It says where a follower's setpoint goes: to
+its own ideal vehicle (``kinematic``) or to a vehicle behind a MAVLink bridge
+(``mavlink``). Why ``mavlink`` and not ``sitl``: the graph, and the follower, are the
+same whether that vehicle is a simulated PX4 (SITL) or a real one (``infopath params
+--backend mavlink`` writes the graph of the hardware); that the vehicles are simulated is
+the launcher's business (it has no others: ``graph.sitl`` starts them).
+``--backend sitl``, the option's former name, is still accepted (:func:`backend_option`):
+the command lines, scripts and ``ros2 launch ... backend:=sitl`` of users use it.
 """
 
 from dataclasses import dataclass, field
@@ -47,6 +59,15 @@ CHECKPOINTED = ('follower', 'path_controller', 'adaptation', 'persistent', 'coll
 ARBITERS = ('central', 'distributed')
 TEAM_EXECUTABLES = ('environment', 'mocap', 'collision_arbiter', 'mission', 'markers',
                     'clock')
+#: The vehicle backends (module docstring): the graph's, the follower's, ``--backend``'s.
+BACKENDS = ('kinematic', 'mavlink')
+#: Former names of :data:`BACKENDS` the command lines still accept.
+BACKEND_ALIASES = {'sitl': 'mavlink'}
+
+
+def backend_option(text):
+    """Return the backend named ``text`` on a command line (an alias gives its backend)."""
+    return BACKEND_ALIASES.get(text, text)
 
 
 @dataclass
@@ -90,8 +111,13 @@ class GraphOptions:
     Attributes
     ----------
     backend : str
-        ``'kinematic'`` (ideal vehicles, simulated mocap and environment) or ``'sitl'``
-        (PX4 SITL through the MAVLink bridge; the follower's ``mavlink`` backend).
+        ``'kinematic'`` (ideal vehicles, simulated mocap and environment) or ``'mavlink'``
+        (PX4 vehicles through MAVLink bridges, which the graph leaves out, as the mocap:
+        ``graph.sitl`` adds simulated ones, hardware has its own); :data:`BACKENDS`.
+    simulated_sensor : bool
+        With the ``mavlink`` backend, the graph has the simulated sensor too (the
+        ``environment``, reading ``vehicle/pose``): the launcher's simulated vehicles.
+        The kinematic backend always has it.
     sim_time_rate : float or None
         Drive the graph on simulated time at this multiple of real time (a ``clock``
         node, ``use_sim_time`` everywhere); None: the system clock.
@@ -130,6 +156,7 @@ class GraphOptions:
     """
 
     backend: str = 'kinematic'
+    simulated_sensor: bool = False
     sim_time_rate: object = None
     epoch_s: float = 0.0
     duration_s: float = 0.0
@@ -213,8 +240,8 @@ def build_graph(scenario, options=None):
     """
     sc = scenario
     o = options or GraphOptions()
-    if o.backend not in ('kinematic', 'sitl'):
-        raise ValueError(f"backend: expected 'kinematic' or 'sitl', got {o.backend!r}")
+    if o.backend not in BACKENDS:
+        raise ValueError(f"backend: expected 'kinematic' or 'mavlink', got {o.backend!r}")
     if o.arbiter not in ARBITERS:
         raise ValueError(f"arbiter: expected 'central' or 'distributed', got {o.arbiter!r}")
     g = sc.gains
@@ -240,7 +267,7 @@ def build_graph(scenario, options=None):
         specs.append(NodeSpec('follower', 'follower', ns, dict(
             rob, **clocked, initial_path=_flat(path), start=int(sc.starts[r - 1]), speed=speed,
             use_speed_profile=pers is not None, use_arbiter=coll is not None,
-            backend='kinematic' if o.backend == 'kinematic' else 'mavlink',
+            backend=o.backend,
             altitude_m=float(o.altitude_m), pose_qos=pose_qos,
             smooth_steps=int(o.smooth_steps[r - 1]) if o.smooth_steps is not None else 0)))
         specs.append(NodeSpec('path_controller', 'path_controller', ns, dict(
@@ -273,12 +300,13 @@ def build_graph(scenario, options=None):
             specs.append(NodeSpec('arbiter_agent', 'arbiter_agent', ns, dict(
                 rob, **agent_params(sc, r, o.tracking_margin))))
     team = dict(common)
-    if o.backend == 'kinematic':
+    if o.backend == 'kinematic' or o.simulated_sensor:
         env = dict(team, **basis, n_robots=N, a_true=_floats(sc.a_true), seed=int(sc.seed),
                    pose_qos=pose_qos, persistent=pers is not None)
         if pers is not None:
             env.update(pois=_flat(pers.pois), rho=_floats(pers.rho), c=_floats(pers.c))
         specs.append(NodeSpec('environment', 'environment', '', env))
+    if o.backend == 'kinematic':
         specs.append(NodeSpec('mocap', 'mocap', '', dict(
             team, **(clocked if o.mocap_latency_s > 0 else {}), n_robots=N,
             rate_hz=float(o.mocap_rate_hz),
@@ -309,7 +337,7 @@ def build_graph(scenario, options=None):
         specs.append(NodeSpec('markers', 'markers', '', mk))
     if sim:
         expected = [s.fqn for s in specs]
-        engaged = ([f'/robot{r}/engaged' for r in range(1, N + 1)] if o.backend == 'sitl'
+        engaged = ([f'/robot{r}/engaged' for r in range(1, N + 1)] if o.backend == 'mavlink'
                    else [''])
         specs.append(NodeSpec('clock', 'clock', '', {
             'dt': float(sc.dt), 'rate': float(o.sim_time_rate), 'expected_nodes': expected,

@@ -48,7 +48,7 @@ a run starts; the ROS 2 launch file (``launch/infopath.launch.py``) starts the s
   launchers of a run must be given the same scenario and options, and without simulated
   time the same ``--epoch`` (the Unix time of step 0). A launcher without the team group
   ends on Ctrl-C, ``--timeout`` or when a node of its groups ends.
-* ``--record DIR``, ``--backend sitl`` and ``--view [PORT]`` are provided by other modules
+* ``--record DIR``, ``--backend mavlink`` and ``--view [PORT]`` are provided by other modules
   through hooks (:data:`HOOKS`: a :class:`Hook`, the target ``module:function`` and the
   option, per feature): the target is called as ``hook(args, specs, run_dir)`` and returns
   a list of :class:`~infopath_ros.graph.process.Process` to start with the graph, before
@@ -86,7 +86,7 @@ class Hook(NamedTuple):
 #: Hook of each optional feature (see the module docstring).
 HOOKS = {
     'record': Hook('infopath_ros.graph.record:launch_record_hook', '--record'),
-    'sitl': Hook('infopath_ros.graph.sitl:launch_sitl_hook', '--backend sitl'),
+    'sitl': Hook('infopath_ros.graph.sitl:launch_sitl_hook', '--backend mavlink'),
     'view': Hook('infopath_ros.graph.view:launch_view_hook', '--view'),
 }
 
@@ -97,9 +97,12 @@ DISCOVERY = {'localhost': 'LOCALHOST', 'subnet': 'SUBNET', 'off': 'OFF',
 def add_arguments(parser):
     """Add the ``infopath launch`` arguments to an argparse parser."""
     parser.add_argument('scenario', help='scenario YAML file (see config/)')
-    parser.add_argument('--backend', choices=('kinematic', 'sitl'), default='kinematic',
+    parser.add_argument('--backend', type=gp.backend_option, choices=gp.BACKENDS,
+                        default='kinematic',
                         help='vehicles: ideal kinematic (simulated mocap and environment) '
-                             'or PX4 SITL through the MAVLink bridge')
+                             'or PX4 through MAVLink bridges, which the launcher simulates '
+                             "(SITL vehicles, mocap and environment); 'sitl' is accepted "
+                             "for 'mavlink'")
     parser.add_argument('--duration', type=float, default=0.0, metavar='S',
                         help='end after S seconds of mission time (default: at the end of '
                              'path shaping)')
@@ -148,7 +151,7 @@ def add_arguments(parser):
                         help='simulated mocap latency [s]')
     parser.add_argument('--startup-s', type=float, default=None,
                         help='without --sim-time: seconds from launch to step 0 (default 8, '
-                             '20 with --backend sitl: the vehicles take off meanwhile)')
+                             '20 with --backend mavlink: the vehicles take off meanwhile)')
     parser.add_argument('--fast', action='store_true',
                         help='no pacing: the lock step runs as fast as the nodes compute '
                              '(step 0 at the system epoch; for tests and benchmarks)')
@@ -161,7 +164,7 @@ def add_arguments(parser):
                         help='seconds between a death and its restart (default 1)')
     parser.add_argument('--timeout', type=float, default=0.0, metavar='S',
                         help='wall-clock limit of the whole run: stop and exit 1 after S s')
-    sitl = parser.add_argument_group('--backend sitl')
+    sitl = parser.add_argument_group('--backend mavlink (the simulated vehicles)')
     sitl.add_argument('--sitl-scale', type=float, default=None, metavar='S',
                       help='vehicle metres per scenario unit (default 1)')
     sitl.add_argument('--sitl-altitude', type=float, default=None, metavar='M',
@@ -201,18 +204,20 @@ def scenario_and_specs(args, run_dir):
         epoch = round(args.epoch, 2)
     else:
         startup = args.startup_s if args.startup_s is not None else \
-            (20.0 if args.backend == 'sitl' else 8.0)
+            (20.0 if args.backend == 'mavlink' else 8.0)
         epoch = 0.0 if args.sim_time is not None or args.fast else \
             float(int((time.time() + startup) * 100)) / 100.0
+    # The launcher's mavlink vehicles are simulated (graph.sitl), and so is their sensor.
     opts = gp.GraphOptions(
-        backend=args.backend, sim_time_rate=args.sim_time, epoch_s=epoch,
+        backend=args.backend, simulated_sensor=args.backend == 'mavlink',
+        sim_time_rate=args.sim_time, epoch_s=epoch,
         duration_s=args.duration, summary_path=os.path.join(run_dir, 'summary.json'),
         state_dir=os.path.join(run_dir, 'mission_state'), run_id=uuid.uuid4().hex,
         shaping_every=args.shaping_every, resolution=args.resolution,
         mocap_rate_hz=args.mocap_rate, mocap_noise_std_m=args.mocap_noise,
         mocap_latency_s=args.mocap_latency, markers=not args.no_markers,
         arbiter=args.arbiter)
-    if args.backend == 'sitl':
+    if args.backend == 'mavlink':
         opts.smooth_steps, opts.tracking_margin = tracking_settings(sc, args)
     return sc, gp.build_graph(sc, opts)
 
@@ -288,7 +293,7 @@ def plan(args, run_dir):
 
     ``infopath launch`` supervises the result; ``launch/infopath.launch.py`` maps the same
     plan onto ``launch_ros`` actions, so both start the same nodes and, with
-    ``--backend sitl``, the same vehicles and bridges. The params files are written to
+    ``--backend mavlink``, the same vehicles and bridges. The params files are written to
     ``run_dir/params``.
 
     Raises
@@ -303,7 +308,7 @@ def plan(args, run_dir):
     sc, specs = scenario_and_specs(args, run_dir)
     files = gp.write_params_files(specs, os.path.join(run_dir, 'params'))
     extra = []
-    if args.backend == 'sitl':
+    if args.backend == 'mavlink':
         extra += _hook('sitl', args, specs, run_dir)
     if args.record:
         extra += _hook('record', args, specs, run_dir)

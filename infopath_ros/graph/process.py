@@ -16,7 +16,7 @@
 A process of a run as plain data, and the command line that starts one node.
 
 The launcher (:mod:`infopath_ros.graph.launch`) and its hooks (``--record``,
-``--backend sitl``, ``--view``) describe what they start with :class:`Process`; the
+``--backend mavlink``, ``--view``) describe what they start with :class:`Process`; the
 supervisor starts, watches and stops them.
 """
 
@@ -49,11 +49,19 @@ class Process:
     ends_run: bool = False
 
 
-def node_argv(spec, params_file):
-    """Return the command line of one node process."""
-    module = registry.node(spec.executable)[0]
-    argv = [sys.executable, '-m', module, '--ros-args', '--params-file', params_file,
-            '-r', f'__node:={spec.name}']
+def ros_args(spec, params_file):
+    """Return the ``--ros-args`` of node ``spec``: its params file, name and namespace."""
+    argv = ['--ros-args', '--params-file', params_file, '-r', f'__node:={spec.name}']
     if spec.namespace:
         argv += ['-r', f'__ns:=/{spec.namespace}']
     return argv
+
+
+def node_argv(spec, params_file, *, module=None):
+    """
+    Return the command line of one node process.
+
+    ``module``: the module to run (default: the executable's, ``nodes/registry.py``).
+    """
+    module = module or registry.node(spec.executable)[0]
+    return [sys.executable, '-m', module] + ros_args(spec, params_file)

@@ -13,23 +13,26 @@
 # limitations under the License.
 
 """
-``infopath launch SCENARIO --backend sitl``: simulated PX4 vehicles, bridges, truth, mocap.
+``infopath launch SCENARIO --backend mavlink``: simulated PX4 vehicles, bridges, truth, mocap.
 
 :func:`launch_sitl_hook` is the launcher's hook (``infopath_ros.graph.launch.HOOKS['sitl']``):
-given the graph the launcher built for ``backend='sitl'`` (the followers fly the
-``mavlink`` backend: they publish ``setpoint`` only and read ``mocap/pose``) it returns the
-extra processes that make the vehicles real:
+given the graph the launcher built for ``backend='mavlink'`` with its simulated sensor
+(the followers publish ``setpoint`` only and read ``mocap/pose``; the ``environment``
+reads ``vehicle/pose``) it returns the extra processes that make the vehicles real, from
+that graph alone (the followers' parameters, the environment's seed) and the launcher's
+``--sitl-*`` and ``--mocap-*`` options:
 
 * ``sitl`` - one process running the N :class:`~infopath_ros.sitl.SimVehicle` in real
   time (a child process of its own) and the ``sitl_truth`` node
   (:mod:`infopath_ros.nodes.sitl_truth`) that samples each vehicle's true pose on the
   lock-step grid, as the kinematic follower does, and publishes it as the simulated
   mocap ``robot<r>/mocap/pose`` (the ``mocap`` node's parameters: rate, noise, latency,
-  seed) and as ``robot<r>/vehicle/pose``;
-* ``robot<r>/mavlink_bridge`` - one bridge per vehicle;
-* ``environment`` - the simulated sensor, with the parameters the kinematic backend
-  gives it (the graph leaves it out for hardware), reading ``vehicle/pose`` from
-  ``sitl_truth``.
+  seed) and as ``robot<r>/vehicle/pose`` (for the environment);
+* ``robot<r>/mavlink_bridge`` - one bridge per vehicle.
+
+Every one of them is configured as each node of the graph is, by a ROS params file
+(``RUN_DIR/params_sitl``): :func:`truth_spec` and :func:`bridge_spec` are their
+parameters, which ``bench/bench_bridge.py`` starts the same way.
 
 Scale and instances are the launcher's options (checked by :func:`sitl_settings`):
 
@@ -55,7 +58,6 @@ share). Each vehicle starts on the ground under its robot's start waypoint.
 
 import math
 import os
-import sys
 
 import numpy as np
 
@@ -63,10 +65,12 @@ from . import build as gp
 from .process import node_argv, Process
 from ..core.collision.zones import check_starts, compute_collision_zones
 from ..core.paths import trailing_mean_offset_bound
-from ..core.scenario import load_scenario
-from ..nodes import registry
 
-__all__ = ['bridge_port', 'launch_sitl_hook', 'sitl_settings', 'tracking_settings']
+__all__ = ['bridge_port', 'bridge_spec', 'launch_sitl_hook', 'sitl_settings', 'TRUTH_MODULE',
+           'truth_spec', 'tracking_settings']
+
+#: The module of the ``sitl`` process (not a registry executable: no class to compose).
+TRUTH_MODULE = 'infopath_ros.nodes.sitl_truth'
 
 
 def bridge_port(instance):
@@ -95,7 +99,7 @@ def sitl_settings(args):
     """
     rate = getattr(args, 'sim_time', None)
     if rate is not None and not 0.0 < rate <= 1.0:
-        raise ValueError(f'--backend sitl: --sim-time must be in (0, 1] (a slow-motion '
+        raise ValueError(f'--backend mavlink: --sim-time must be in (0, 1] (a slow-motion '
                          f'flight; the vehicles run in real time), got {rate}')
     out = {'rate': 1.0 if rate is None else float(rate)}
     for key, option, default, lo, hi in (
@@ -173,25 +177,41 @@ def _check_widened_starts(scenario, radii, rate, steps):
         check_starts(compute_collision_zones(list(scenario.paths), radii), starts)
     except ValueError as exc:
         raise ValueError(
-            f'--backend sitl: at --sim-time {rate:g} the setpoints are smoothed over up to '
+            f'--backend mavlink: at --sim-time {rate:g} the setpoints are smoothed over up to '
             f'{max(steps)} steps and the arbiter widens the safety radii to '
             f'{np.round(radii, 4).tolist()}; then {exc}. Fly slower (a smaller --sim-time), '
             f'or allow more (--sitl-accel) or a larger arena (--sitl-scale)') from None
 
 
-def _team_specs(args, specs):
-    """Return the kinematic graph's environment and mocap specs (same scenario, epoch)."""
-    sc = load_scenario(args.scenario, overrides=gp.parse_sets(args.set))
-    p0 = specs[0].parameters
-    opts = gp.GraphOptions(backend='kinematic', epoch_s=float(p0['epoch_s']),
-                           mocap_rate_hz=args.mocap_rate, mocap_noise_std_m=args.mocap_noise,
-                           mocap_latency_s=args.mocap_latency, markers=False)
-    out = []
-    for s in gp.build_graph(sc, opts):
-        if s.executable in ('environment', 'mocap'):
-            s.parameters['pose_qos'] = 'sensor'
-            out.append(s)
-    return out
+def truth_spec(start_xy, bridge_ports, *, first_instance, scale, epoch_s, dt, mocap=None,
+               use_sim_time=False):
+    """
+    Return the ``sitl_truth`` node of the ``sitl`` process, with its parameters.
+
+    ``start_xy``: x, y of each vehicle's start [scenario units], ``bridge_ports``: the
+    port each vehicle sends to; ``mocap``: the ``mocap`` node's ``rate_hz``,
+    ``noise_std_m``, ``noise_std_yaw_rad``, ``latency_s``, ``seed`` (default: its
+    defaults); ``use_sim_time``: the mocap's delay on simulated time.
+    """
+    params = {'first_instance': int(first_instance), 'scale': float(scale),
+              'start_xy': [float(x) for x in start_xy],
+              'bridge_ports': [int(p) for p in bridge_ports], 'epoch_s': float(epoch_s),
+              'dt': float(dt), **(mocap or {})}
+    if use_sim_time:
+        params['use_sim_time'] = True
+    return gp.NodeSpec('sitl_truth', 'sitl_truth', '', params)
+
+
+def bridge_spec(robot, n_robots, *, port, target_sysid, altitude_m, scale, **params):
+    """
+    Return robot ``robot``'s ``mavlink_bridge`` node, listening on 127.0.0.1:``port``.
+
+    ``params``: more of the bridge's parameters (``nodes/mavlink_bridge_node.py``).
+    """
+    return gp.NodeSpec('mavlink_bridge', 'mavlink_bridge', f'robot{robot}', dict(
+        url=f'udpin:127.0.0.1:{int(port)}', target_sysid=int(target_sysid),
+        robot=int(robot), n_robots=int(n_robots), altitude_m=float(altitude_m),
+        scale=float(scale), pose_qos='sensor', **params))
 
 
 def launch_sitl_hook(args, specs, run_dir):
@@ -201,10 +221,10 @@ def launch_sitl_hook(args, specs, run_dir):
     Parameters
     ----------
     args : argparse.Namespace
-        The ``infopath launch`` arguments (``scenario``, ``set``, ``sim_time``, ``fast``,
-        ``mocap_*``).
+        The ``infopath launch`` arguments (``sim_time``, ``fast``, ``mocap_*``,
+        ``sitl_*``).
     specs : list of infopath_ros.graph.build.NodeSpec
-        The graph built for ``backend='sitl'``.
+        The graph built for ``backend='mavlink'`` with ``simulated_sensor``.
     run_dir : str
         The run directory (params files go to ``run_dir/params_sitl``).
 
@@ -216,12 +236,12 @@ def launch_sitl_hook(args, specs, run_dir):
     ------
     RuntimeError
         ``--fast`` or ``--sim-time`` above 1 (real vehicles run in real time), a bad SITL
-        setting,
-        or a graph without followers on the ``mavlink`` backend.
+        setting, or a graph without followers on the ``mavlink`` backend or without its
+        simulated sensor (the ``environment``).
 
     """
     if args.fast:
-        raise RuntimeError('--backend sitl runs the vehicles in real time: drop --fast')
+        raise RuntimeError('--backend mavlink runs the vehicles in real time: drop --fast')
     try:
         cfg = sitl_settings(args)
     except ValueError as exc:
@@ -229,7 +249,11 @@ def launch_sitl_hook(args, specs, run_dir):
     followers = sorted((s for s in specs if s.executable == 'follower'),
                        key=lambda s: s.parameters['robot'])
     if not followers or any(s.parameters.get('backend') != 'mavlink' for s in followers):
-        raise RuntimeError('--backend sitl needs followers on the mavlink backend')
+        raise RuntimeError('--backend mavlink needs followers on the mavlink backend')
+    env = next((s for s in specs if s.executable == 'environment'), None)
+    if env is None:
+        raise RuntimeError('--backend mavlink: the graph has no simulated sensor (an '
+                           'environment node) for the simulated vehicles')
     n = len(followers)
     rate = cfg['rate']
     first = cfg['first_instance']
@@ -240,35 +264,22 @@ def launch_sitl_hook(args, specs, run_dir):
         k = int(s.parameters['start'])
         starts += [float(path[2 * k]), float(path[2 * k + 1])]
     ports = [bridge_port(first + r) for r in range(n)]
-    sitl_argv = [sys.executable, '-m', 'infopath_ros.nodes.sitl_truth',
-                 '--first-instance', str(first), '--scale', repr(cfg['scale']),
-                 '--start', ','.join(repr(x) for x in starts),
-                 '--bridge-ports', ','.join(str(p) for p in ports),
-                 '--epoch', repr(float(p0['epoch_s'])), '--dt', repr(float(p0['dt']))]
-    # The sitl process is the mocap too (truth_node): the mocap node's parameters.
-    team = {s.executable: s for s in _team_specs(args, specs)}
-    m = team.pop('mocap').parameters
-    sitl_argv += ['--mocap-rate', repr(float(m['rate_hz'])),
-                  '--mocap-noise', repr(float(m['noise_std_m'])),
-                  '--mocap-noise-yaw', repr(float(m.get('noise_std_yaw_rad', 0.0))),
-                  '--mocap-latency', repr(float(m['latency_s'])),
-                  '--mocap-seed', str(int(m['seed'])), '--ros-args', '-r', '__node:=sitl_truth']
-    if m['latency_s'] > 0 and args.sim_time is not None:
-        # The delay is simulated time, as the mocap node's (the stamps are).
-        sitl_argv += ['-p', 'use_sim_time:=true']
-    procs = [Process('sitl', sitl_argv)]
-    for r, s in enumerate(followers, start=1):
-        argv = [sys.executable, '-m', registry.node('mavlink_bridge')[0], '--ros-args',
-                '-r', '__node:=mavlink_bridge', '-r', f'__ns:=/{s.namespace}']
-        for k, v in (('url', f'udpin:127.0.0.1:{ports[r - 1]}'),
-                     ('target_sysid', first + r), ('robot', r), ('n_robots', n),
-                     ('altitude_m', cfg['altitude_m']), ('scale', cfg['scale']),
-                     ('pose_qos', 'sensor'), ('stamp_rate', rate),
-                     # A step's setpoint comes every dt / rate real seconds.
-                     ('ff_timeout_s', max(0.2, 3.0 * float(p0['dt']) / rate))):
-            argv += ['-p', f'{k}:={v!r}' if isinstance(v, float) else f'{k}:={v}']
-        procs.append(Process(f'{s.namespace}/mavlink_bridge', argv))
-    files = gp.write_params_files(list(team.values()), os.path.join(run_dir, 'params_sitl'))
-    for s in team.values():
-        procs.append(Process(s.fqn.lstrip('/'), node_argv(s, files[s.fqn])))
-    return procs
+    # The sitl process is the mocap too (sitl_truth): the mocap node's parameters, its
+    # seed the scenario's, as the environment's.
+    mocap = {'rate_hz': float(args.mocap_rate), 'noise_std_m': float(args.mocap_noise),
+             'noise_std_yaw_rad': 0.0, 'latency_s': float(args.mocap_latency),
+             'seed': int(env.parameters['seed'])}
+    nodes = [truth_spec(starts, ports, first_instance=first, scale=cfg['scale'],
+                        epoch_s=p0['epoch_s'], dt=p0['dt'], mocap=mocap,
+                        # The delay is simulated time, as the mocap node's (the stamps are).
+                        use_sim_time=mocap['latency_s'] > 0 and args.sim_time is not None)]
+    for r in range(1, n + 1):
+        nodes.append(bridge_spec(
+            r, n, port=ports[r - 1], target_sysid=first + r, altitude_m=cfg['altitude_m'],
+            scale=cfg['scale'], stamp_rate=float(rate),
+            # A step's setpoint comes every dt / rate real seconds.
+            ff_timeout_s=max(0.2, 3.0 * float(p0['dt']) / rate)))
+    files = gp.write_params_files(nodes, os.path.join(run_dir, 'params_sitl'))
+    truth = nodes[0]
+    return [Process('sitl', node_argv(truth, files[truth.fqn], module=TRUTH_MODULE))] + [
+        Process(b.fqn.lstrip('/'), node_argv(b, files[b.fqn])) for b in nodes[1:]]

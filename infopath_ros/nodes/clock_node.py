@@ -18,7 +18,7 @@ Simulated time (team): publish ``/clock`` at ``rate`` times real time.
 The clock starts at ``t = 0`` once every node of ``expected_nodes`` has said in its
 ``/diagnostics`` that every input topic has a matched publisher (the start barrier: a
 late match would miss the first steps, and nobody's start-up time is charged to the
-control loop) and every latched Bool of ``engaged_topics`` is True (``--backend sitl``:
+control loop) and every latched Bool of ``engaged_topics`` is True (``--backend mavlink``:
 each vehicle's bridge says it flies offboard, so no follower starts behind a clock that
 ran while its vehicle took off and then has to catch up), or after
 ``barrier_timeout_s`` (it then says who is missing). It then

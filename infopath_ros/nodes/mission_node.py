@@ -29,7 +29,7 @@ the pace, so that a slow run and a stuck one tell themselves apart in the log. I
 keeps the newest checkpoint of every node of ``keep_checkpoints`` for a restarted node
 to take back (``ros.node``).
 
-With ``track_setpoints`` (the ``sitl`` backend, hardware) it also reads every robot's
+With ``track_setpoints`` (the ``mavlink`` backend: SITL, hardware) it also reads every robot's
 ``setpoint`` and reports the tracking error of the vehicles: for every step ``k`` the
 horizontal distance between the pose of step ``k`` (``pose_topic``: the mocap pose of the
 vehicle when the setpoint of step ``k`` reached it) and the setpoint of step ``k``, in map

@@ -20,7 +20,7 @@ Reads every robot's true ``robot<j>/vehicle/pose`` and publishes ``robot<j>/moca
 publishes on hardware. Which poses are sampled, their noise and their delay are
 :class:`infopath_ros.core.mocap.MocapModel`'s (``rate_hz``, ``noise_std_m``,
 ``noise_std_yaw_rad``, ``latency_s``, ``seed``; the delay on the node clock). With
-``--backend sitl`` the ``sitl`` process samples its vehicles with the same model and
+``--backend mavlink`` the ``sitl`` process samples its vehicles with the same model and
 this node is not started.
 
 With zero noise and latency and ``rate_hz = 0`` the mocap pose *is* the vehicle pose,

@@ -13,7 +13,7 @@
 # limitations under the License.
 
 """
-The ``sitl`` process of ``--backend sitl``: N simulated PX4 vehicles and their true poses.
+The ``sitl`` process of ``--backend mavlink``: N simulated PX4 vehicles and their true poses.
 
 Runs the vehicles (:class:`~infopath_ros.sitl.SimVehicle`, instances
 ``first .. first + N - 1``, real time, one thread of a child process of their own,
@@ -28,9 +28,10 @@ publishes
 
 * ``robot<r>/mocap/pose`` (PoseStamped, SENSOR): the simulated mocap of the vehicle,
   sampled by :class:`~infopath_ros.core.mocap.MocapModel` with the scenario's mocap
-  settings (``--mocap-rate``, ``--mocap-noise``, ``--mocap-noise-yaw``,
-  ``--mocap-latency``, ``--mocap-seed``; the delay on the node clock, so with latency
-  the launcher gives this node ``use_sim_time``), as a simulator's mocap plugin does.
+  settings (the ``mocap`` node's parameters ``rate_hz``, ``noise_std_m``,
+  ``noise_std_yaw_rad``, ``latency_s``, ``seed``; the delay on the node clock, so with
+  latency the launcher gives this node ``use_sim_time``), as a simulator's mocap plugin
+  does.
   Why here and not in the ``mocap`` node: relaying the truth through a node of its own
   cost a publication and a delivery more per robot and step (2000 rclpy events a
   second at 10 robots; ``bench/bench_bridge.py``'s 10 vehicles + 10 bridges used 184 %
@@ -44,19 +45,22 @@ before any setpoint), so a truth process that starts after the follower's first
 setpoint (a volatile topic) still gives the follower the fresh ``mocap/pose`` it waits
 for.
 The vehicles start on the ground under their robots' start points; each sends to its
-bridge's port (``--bridge-ports``). Fault injection: ``sitl/radio``
+bridge's port (``bridge_ports``). Fault injection: ``sitl/radio``
 (std_msgs/Int32MultiArray ``[r, 0]`` / ``[r, 1]``, latched) cuts and restores robot
 ``r``'s vehicle link both ways. If the vehicles' process dies, so does this one (exit
 code 1, logged), and the launcher reports it.
 
-Usage: ``python -m infopath_ros.nodes.sitl_truth --first-instance I --scale S
---start x1,y1,x2,y2,... --bridge-ports p1,p2,... --epoch E --dt DT [--mocap-rate HZ]
-[--mocap-noise M] [--mocap-noise-yaw RAD] [--mocap-latency S] [--mocap-seed K]
-[--ros-args ...]``.
+Usage: ``python -m infopath_ros.nodes.sitl_truth --ros-args --params-file F`` (or ``-p``):
+ROS parameters as every node of the graph has (:data:`PARAMS`: ``first_instance``,
+``scale``, ``start_xy``, ``bridge_ports``, ``epoch_s``, ``dt`` and the mocap's); a bad
+one is logged as fatal, naming it and its value, and the process exits 1 before any
+vehicle starts. Not a registry executable: ``graph.sitl`` starts it (``python -m``), and
+there is no node class to compose (the vehicles' process is part of it).
 """
 
 import math
 import sys
+from types import SimpleNamespace
 
 from builtin_interfaces.msg import Time
 from geometry_msgs.msg import PoseStamped
@@ -67,13 +71,63 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.signals import SignalHandlerOptions
 from std_msgs.msg import Int32MultiArray
 
+from .mocap_node import PARAMS as MOCAP_PARAMS
+from ..core.errors import ConfigError
 from ..core.mocap import MocapModel
 from ..ros import conversions as cv
+from ..ros.node import declare_params
+from ..ros.parameters import COMMON_PARAMS, floats, Param
 from ..ros.polled import PolledSubscriptions
 from ..ros.qos import COMMAND, LATCHED, SENSOR, STATE
 from ..ros.spin import DONE, spin, stop_process_on_signals
-from ..sitl.fleet import mocap_model, parse_args
 from ..sitl.fleet_process import FleetProcess
+
+_MOCAP = ('rate_hz', 'noise_std_m', 'noise_std_yaw_rad', 'latency_s', 'seed')
+
+
+def _ports(value):
+    bad = [p for p in value if not 1 <= p <= 65535]
+    return f'ports must be 1..65535, got {bad}' if bad else None
+
+
+#: The node's parameters: the vehicles', the lock-step grid's, the mocap node's model.
+PARAMS = tuple(p for p in COMMON_PARAMS if p.name in ('dt', 'epoch_s')) + (
+    Param('first_instance', 0, 'PX4 instance of the first vehicle (sysid = instance + 1)',
+          lo=0, hi=35000),
+    Param('scale', 1.0, 'Vehicle metres per scenario unit in x and y', lo=0.0, lo_open=True,
+          hi=1e4),
+    Param('start_xy', [0.0, 0.0], "x, y of each vehicle's start point [scenario units]; it "
+          'starts on the ground under it', check=floats(what='start_xy', even=True)),
+    Param('bridge_ports', [14540], "UDP port of each vehicle's bridge on 127.0.0.1 (one per "
+          'vehicle, with its start point)', check=_ports),
+) + tuple(p for p in MOCAP_PARAMS if p.name in _MOCAP)
+
+
+def read_settings(node):
+    """
+    Declare and check :data:`PARAMS` on ``node``; return ``(fleet, mocap model, values)``.
+
+    ``fleet`` is what :class:`~infopath_ros.sitl.fleet_process.FleetProcess` reads
+    (``first_instance``, ``scale``, ``start``, ``bridge_ports``).
+
+    Raises
+    ------
+    ConfigError
+        A bad parameter, named with its value (also a start point without its port).
+
+    """
+    c = declare_params(node, PARAMS)
+    if len(c['start_xy']) != 2 * len(c['bridge_ports']):
+        raise ConfigError(f'{node.get_fully_qualified_name()}.start_xy', c['start_xy'],
+                          f'needs one x, y pair per bridge port ({len(c["bridge_ports"])})')
+    try:
+        mocap = MocapModel(len(c['bridge_ports']), **{k: c[k] for k in _MOCAP})
+    except ConfigError as exc:
+        raise ConfigError(f'{node.get_fully_qualified_name()}.{exc.key}', exc.value,
+                          exc.reason) from None
+    fleet = SimpleNamespace(first_instance=c['first_instance'], scale=c['scale'],
+                            start=c['start_xy'], bridge_ports=c['bridge_ports'])
+    return fleet, mocap, c
 
 
 class TruthPublisher:
@@ -211,26 +265,31 @@ class TruthPublisher:
 
 def main(argv=None):
     """Run the vehicles (a child process) and the truth publisher until SIGINT/SIGTERM."""
-    ns, rest = parse_args(sys.argv[1:] if argv is None else argv)
-    try:
-        fleet = FleetProcess(ns)
-    except (OSError, RuntimeError) as exc:
-        print(f'sitl_truth: the vehicles did not start: {exc}', file=sys.stderr)
-        return 1
     # From here a signal ends the start-up too (ros.spin.SignalStop, exit 0): the finally
     # below stops the vehicles.
     stop_process_on_signals()
     code = 0
-    node = executor = truth = None
+    node = executor = truth = fleet = None
     try:
-        rclpy.init(args=['sitl_truth'] + rest, signal_handler_options=SignalHandlerOptions.NO)
+        rclpy.init(args=['sitl_truth'] + (sys.argv[1:] if argv is None else list(argv)),
+                   signal_handler_options=SignalHandlerOptions.NO)
         node = rclpy.create_node('sitl_truth')
+        try:
+            ns, mocap, c = read_settings(node)
+        except ConfigError as exc:
+            node.get_logger().fatal(f'bad parameter: {exc}')
+            return 1
+        try:
+            fleet = FleetProcess(ns)
+        except (OSError, RuntimeError) as exc:
+            node.get_logger().fatal(f'the vehicles did not start: {exc}')
+            return 1
         # One executor for the node's life: rclpy.spin_once(node) adds and removes the node
         # on the global executor every call, which wakes and rebuilds its wait set each time.
         executor = SingleThreadedExecutor()
         executor.add_node(node)
-        truth = TruthPublisher(node, fleet.vehicles, scale=ns.scale, epoch_s=ns.epoch,
-                               dt=ns.dt, mocap=mocap_model(ns))
+        truth = TruthPublisher(node, fleet.vehicles, scale=c['scale'], epoch_s=c['epoch_s'],
+                               dt=c['dt'], mocap=mocap)
         if spin(executor, until=lambda: not fleet.alive()) == DONE:
             node.get_logger().fatal(f'the vehicles process exited (code '
                                     f'{fleet.process.exitcode}): no vehicle flies')
@@ -238,7 +297,8 @@ def main(argv=None):
     finally:
         if executor is not None:
             executor.shutdown(timeout_sec=1.0)
-        fleet.close()
+        if fleet is not None:
+            fleet.close()
         if truth is not None:
             truth.close()
         if node is not None:

@@ -32,7 +32,7 @@ The launcher (:func:`launch_findings`) therefore decides, before anything starts
   exposes is what the graph says, not control of the vehicles.
 * **warn** (:func:`mavlink_warning`, for the bridge's ``url``): a UDP MAVLink endpoint
   that is not loopback, without signing. Not checked by the launcher: the bridges it
-  starts (``--backend sitl``) always listen on 127.0.0.1.
+  starts (``--backend mavlink``) always listen on 127.0.0.1.
 
 Private (:data:`PRIVATE_NETWORKS`): RFC 1918 (10/8, 172.16/12, 192.168/16), RFC 6598
 shared address space 100.64/10 (carrier-grade NAT, and the addresses of VPN meshes such as

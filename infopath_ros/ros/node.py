@@ -86,6 +86,43 @@ OK, WARN, ERROR, STALE = (DiagnosticStatus.OK, DiagnosticStatus.WARN, Diagnostic
 _LEVEL_ORDER = {OK: 0, WARN: 1, ERROR: 2, STALE: 3}
 
 
+def declare_params(node, specs):
+    """
+    Declare the parameters ``specs`` (:class:`~infopath_ros.ros.parameters.Param`) on ``node``.
+
+    Returns their values (a ``--params-file`` overrides the defaults), checked: each is
+    of its parameter's type, in its range and passes its check, else a
+    :class:`~infopath_ros.core.errors.ConfigError` names the parameter (by the node's
+    full name) and the value. :class:`InfopathNode` declares its parameters with it, and
+    so does the ``sitl_truth`` node, which has no lock step.
+
+    Returns
+    -------
+    dict
+        ``{name: value}``, lists as lists.
+
+    """
+    values = {}
+    for p in specs:
+        try:
+            value = node.declare_parameter(p.name, p.default, p.descriptor()).value
+        except (InvalidParameterTypeException, InvalidParameterValueException):
+            # rclpy refuses a params-file value of the wrong type or outside the declared
+            # range; read it back untyped so that the ConfigError names it.
+            value = node.declare_parameter(p.name, p.default, ParameterDescriptor(
+                dynamic_typing=True)).value
+            raise ConfigError(f'{node.get_fully_qualified_name()}.{p.name}', value,
+                              p.type_reason(value) or p.validate(value)
+                              or 'refused by its descriptor') from None
+        # A params file's empty list has no type: rclpy declares the parameter unset.
+        reason = ('is unset (an empty list [] in a params file has no type, so it '
+                  'leaves the parameter unset)' if value is None else p.validate(value))
+        if reason is not None:
+            raise ConfigError(f'{node.get_fully_qualified_name()}.{p.name}', value, reason)
+        values[p.name] = list(value) if isinstance(value, (list, tuple)) else value
+    return values
+
+
 class InfopathNode(Node):
     """
     Base of the package's nodes (see the module docstring).
@@ -108,24 +145,7 @@ class InfopathNode(Node):
         super().__init__(name, **kwargs)
         specs = list(COMMON_PARAMS) + (list(ROBOT_PARAMS) if robot_scoped else []) + list(params)
         self._specs = {p.name: p for p in specs}
-        values = {}
-        for p in specs:
-            try:
-                value = self.declare_parameter(p.name, p.default, p.descriptor()).value
-            except (InvalidParameterTypeException, InvalidParameterValueException):
-                # rclpy refuses a params-file value of the wrong type or outside the declared
-                # range; read it back untyped so that the ConfigError names it.
-                value = self.declare_parameter(p.name, p.default, ParameterDescriptor(
-                    dynamic_typing=True)).value
-                raise ConfigError(f'{self.get_fully_qualified_name()}.{p.name}', value,
-                                  p.type_reason(value) or p.validate(value)
-                                  or 'refused by its descriptor') from None
-            # A params file's empty list has no type: rclpy declares the parameter unset.
-            reason = ('is unset (an empty list [] in a params file has no type, so it '
-                      'leaves the parameter unset)' if value is None else p.validate(value))
-            if reason is not None:
-                raise ConfigError(f'{self.get_fully_qualified_name()}.{p.name}', value, reason)
-            values[p.name] = list(value) if isinstance(value, (list, tuple)) else value
+        values = declare_params(self, specs)
         self.cfg = SimpleNamespace(**values)
         reason = self.check_params(values)
         if reason is not None:

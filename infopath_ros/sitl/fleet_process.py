@@ -15,7 +15,7 @@
 """
 Simulated vehicles in a process of their own, their ground truth in shared memory.
 
-Why: the ``sitl`` process of ``--backend sitl`` runs the vehicles' real-time loop and
+Why: the ``sitl`` process of ``--backend mavlink`` runs the vehicles' real-time loop and
 the ``sitl_truth`` node, which takes every follower's setpoint and publishes a true pose
 for each (1000 a second at 10 robots). As two threads of one process they share one
 GIL, and the vehicles' ticks waited 30-45 ms for it while rclpy held it (measured with
@@ -172,13 +172,13 @@ def _child_main(conn, ns_dict, rows_raw, control_raw, lock, parent_pid):
 
 class FleetProcess:
     """
-    The vehicles of ``truth_node``'s arguments ``ns`` in a child process (module docstring).
+    The vehicles of ``sitl_truth``'s parameters ``ns`` in a child process (module docstring).
 
     Parameters
     ----------
-    ns : argparse.Namespace
+    ns : namespace
         ``first_instance``, ``scale``, ``start`` and ``bridge_ports`` of
-        :func:`~infopath_ros.sitl.fleet.parse_args`.
+        :func:`~infopath_ros.sitl.fleet.make_vehicles` (``sitl_truth``'s parameters).
     start_timeout_s : float
         How long the child may take to create its vehicles.
 
