@@ -358,7 +358,8 @@ def test_recorder_records_every_topic_by_default(graph, tmp_path):
         for i in range(k + 1):
             p.publish(Int32(data=i))
     assert recorder.wait_until(
-        lambda c: all(c.get(f'/topic_{k}', 0) == k + 1 for k in range(3)), timeout_s=10)
+        lambda c: all(c.get(f'/topic_{k}', 0) == k + 1 for k in range(3)), timeout_s=10), \
+        (recorder.message_counts, recorder.subscribed)
     recorder.close()
     topics = bag.BagReader(tmp_path / 'all').topics
     assert {f'/topic_{k}' for k in range(3)} <= set(topics)

@@ -190,6 +190,10 @@ class Recorder:
         self._counts = {}
         self._cond = threading.Condition()
         self._closed = False
+        # discover() runs here and from the timer: on a node another thread already spins
+        # both at once subscribed a topic twice and recorded each message twice (seen in
+        # test_recorder_records_every_topic_by_default: 4 messages of the 2 sent).
+        self._discovering = threading.Lock()
         self._timer = node.create_timer(float(discovery_period_s), self.discover)
         self.discover()
 
@@ -221,6 +225,10 @@ class Recorder:
 
     def discover(self):
         """Subscribe to every selected topic that has a publisher and is not recorded yet."""
+        with self._discovering:
+            self._discover()
+
+    def _discover(self):
         from rclpy.qos import QoSProfile
 
         if self._closed:
@@ -277,12 +285,13 @@ class Recorder:
 
     def close(self):
         """Stop recording: destroy the subscriptions and the timer, close the writer."""
-        if self._closed:
-            return
-        self._closed = True
-        self.node.destroy_timer(self._timer)
-        for _type, sub in self._subs.values():
-            self.node.destroy_subscription(sub)
+        with self._discovering:     # no subscription made after these are destroyed
+            if self._closed:
+                return
+            self._closed = True
+            self.node.destroy_timer(self._timer)
+            for _type, sub in self._subs.values():
+                self.node.destroy_subscription(sub)
         self.writer.close()
 
 
