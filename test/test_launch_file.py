@@ -79,7 +79,7 @@ def test_the_launch_file_declares_its_arguments(launch_file):
     assert env == [('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')]
 
 
-@pytest.mark.parametrize('backend', ['kinematic', 'sitl'])
+@pytest.mark.parametrize('backend', ['kinematic', 'mavlink', 'sitl'])
 def test_the_launch_file_starts_the_graph_and_with_sitl_its_vehicles(
         launch_file, tmp_path, backend):
     actions = launch_file['_graph'](_context(tmp_path, backend))
