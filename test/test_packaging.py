@@ -34,6 +34,9 @@ import threading
 import zipfile
 
 from infopath_ros import nodes
+from infopath_ros.graph.build import write_params_files
+from infopath_ros.graph.process import ros_args
+from infopath_ros.graph.sitl import bridge_spec
 from infopath_ros.nodes.registry import node, NODES
 import pytest
 
@@ -188,7 +191,8 @@ def test_a_pip_install_puts_only_infopath_on_the_path(tmp_path):
 
 # How `infopath params` writes each node's parameter file: the ch7 graph has every node but
 # the clock (simulated time: --sim-time), the arbiter agents (its learning lap with --arbiter
-# distributed) and the MAVLink bridge (started by the sitl hook with its url alone: None).
+# distributed) and the MAVLink bridge (not in the graph: None, its params file the sitl
+# hook's, graph.sitl.bridge_spec, on a free port).
 PARAMS_OPTIONS = {'clock': ['--sim-time', '1.0'],
                   'arbiter_agent': ['--arbiter', 'distributed', '--set', 'phases.shaping_steps=0'],
                   'mavlink_bridge': None}
@@ -262,8 +266,10 @@ def test_ros2_run_finds_and_starts_every_node(colcon_install, tmp_path, exe):
     assert os.access(path, os.X_OK), path
     options = PARAMS_OPTIONS.get(exe, [])
     if options is None:
-        args = ['--ros-args', '-p', f'url:=udpin:127.0.0.1:{_free_udp_port()}',
-                '-r', f'__node:={exe}', '-r', '__ns:=/robot1']
+        bridge = bridge_spec(1, 2, port=_free_udp_port(), target_sysid=1, altitude_m=1.0,
+                             scale=1.0)
+        files = write_params_files([bridge], str(tmp_path / 'params_sitl'))
+        args = ros_args(bridge, files[bridge.fqn])
     else:
         params = tmp_path / 'params'
         res = subprocess.run([os.path.join(prefix, 'lib', 'infopath_ros', 'infopath'),
