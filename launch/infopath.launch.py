@@ -20,10 +20,11 @@ graph of ``infopath_ros.graph.build.build_graph`` and, with ``backend:=mavlink``
 simulated PX4 vehicles and their MAVLink bridges) onto ``launch_ros`` actions, so that
 ``infopath launch`` and ``ros2 launch`` start the same nodes with the same parameters and
 the same vehicles. Arguments: ``scenario`` (a YAML file), ``backend`` (``kinematic`` |
-``mavlink``; ``sitl``, its former name, is accepted), ``sim_time_rate`` (empty: system clock), ``duration`` (mission seconds, 0: until
-the end of path shaping), ``out`` (the run directory: params files, ``summary.json``;
-empty: a new temporary one), ``arbiter`` (``central`` | ``distributed``: an arbiter agent
-per robot, fixed paths). The mission node's exit ends the launch.
+``mavlink``; ``sitl``, its former name, is accepted), ``sim_time_rate`` (empty: system
+clock), ``duration`` (mission seconds, 0: until the end of path shaping), ``out`` (the run
+directory: params files, ``summary.json``; empty: a new temporary one), ``arbiter``
+(``central`` | ``distributed``: an arbiter agent per robot, fixed paths). The mission
+node's exit ends the launch.
 """
 
 from launch import LaunchDescription
