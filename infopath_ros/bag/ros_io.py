@@ -190,6 +190,10 @@ class Recorder:
         self._counts = {}
         self._cond = threading.Condition()
         self._closed = False
+        # discover() runs here and from the timer: on a node another thread already spins
+        # both at once subscribed a topic twice and recorded each message twice (seen in
+        # test_recorder_records_every_topic_by_default: 4 messages of the 2 sent).
+        self._discovering = threading.Lock()
         self._timer = node.create_timer(float(discovery_period_s), self.discover)
         self.discover()
 
@@ -221,6 +225,10 @@ class Recorder:
 
     def discover(self):
         """Subscribe to every selected topic that has a publisher and is not recorded yet."""
+        with self._discovering:
+            self._discover()
+
+    def _discover(self):
         from rclpy.qos import QoSProfile
 
         if self._closed:
@@ -277,12 +285,13 @@ class Recorder:
 
     def close(self):
         """Stop recording: destroy the subscriptions and the timer, close the writer."""
-        if self._closed:
-            return
-        self._closed = True
-        self.node.destroy_timer(self._timer)
-        for _type, sub in self._subs.values():
-            self.node.destroy_subscription(sub)
+        with self._discovering:     # no subscription made after these are destroyed
+            if self._closed:
+                return
+            self._closed = True
+            self.node.destroy_timer(self._timer)
+            for _type, sub in self._subs.values():
+                self.node.destroy_subscription(sub)
         self.writer.close()
 
 
@@ -505,11 +514,14 @@ def record(directory, *, topics=None, duration_s=None, compression='zstd', max_b
         rclpy.init(context=context)
     writer = BagWriter(directory, compression=compression, max_bytes=max_bytes,
                        max_duration_s=max_duration_s)
-    node = rclpy.create_node(node_name, context=context)
-    executor = SingleThreadedExecutor(context=context)
-    executor.add_node(node)
-    recorder = Recorder(node, writer, topics=topics)
+    node = executor = recorder = None
+    # Everything after the writer's creation is inside the try: a stop while the node
+    # starts (ros.spin.SignalStop in a recorder process) still closes the bag.
     try:
+        node = rclpy.create_node(node_name, context=context)
+        executor = SingleThreadedExecutor(context=context)
+        executor.add_node(node)
+        recorder = Recorder(node, writer, topics=topics)
         spin(executor, stop=stop_event, context=context, period_s=0.05,
              timeout_s=0.0 if duration_s is None else max(float(duration_s), 1e-9))
         if drain_s > 0.0:
@@ -517,13 +529,44 @@ def record(directory, *, topics=None, duration_s=None, compression='zstd', max_b
     except KeyboardInterrupt:
         pass
     finally:
-        recorder.close()
-        counts = recorder.message_counts
-        executor.shutdown()
-        node.destroy_node()
+        if recorder is not None:
+            recorder.close()
+        else:
+            writer.close()
+        if executor is not None:
+            executor.shutdown()
+        if node is not None:
+            node.destroy_node()
         if own:
             rclpy.try_shutdown(context=context)
-    return counts
+    return recorder.message_counts
+
+
+def record_process(directory, **kwargs):
+    """
+    Record as this process's one job: :func:`record` until SIGINT/SIGTERM or its own end.
+
+    The process's shutdown path is every node process's (``ros.spin``): the handler is
+    installed first (:func:`~infopath_ros.ros.spin.stop_process_on_signals`), rclpy's own
+    handlers stay off, a signal while the recorder starts ends the start-up (the bag is
+    closed) and one while it records ends the recording, then the drain (``drain_s``)
+    runs and the bag is closed, so its summary and ``metadata.yaml`` are written. Used by
+    ``infopath record`` and the recorder process of ``infopath launch --record``
+    (``graph.record``). ``kwargs`` are :func:`record`'s, except ``context`` and
+    ``stop_event``; returns ``{topic: message count}``.
+    """
+    import rclpy
+    from rclpy.signals import SignalHandlerOptions
+
+    from infopath_ros.ros.spin import stop_process_on_signals
+
+    stop_process_on_signals()
+    context = rclpy.Context()
+    rclpy.init(context=context, signal_handler_options=SignalHandlerOptions.NO)
+    try:
+        return record(directory, context=context, **kwargs)
+    finally:
+        rclpy.try_shutdown(context=context)
 
 
 def _drain(executor, recorder, context, quiet_s, max_s):
