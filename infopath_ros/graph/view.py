@@ -264,6 +264,31 @@ class _LiveChannels(ChannelSet):
         super().write(topic, data, log_time_ns)
 
 
+def connection_graph(node):
+    """
+    Return ``{'published', 'subscribed', 'services'}``: name -> sorted node names.
+
+    Every node of the graph ``node`` sees but ``node`` itself, by its fully qualified name
+    (what Foxglove's connection graph and ``bench/graph_picture.py`` show).
+    """
+    me = node.get_fully_qualified_name()
+    out = {'published': {}, 'subscribed': {}, 'services': {}}
+    for name, ns in node.get_node_names_and_namespaces():
+        fqn = (ns.rstrip('/') + '/' + name) if ns else '/' + name
+        if fqn == me:
+            continue
+        for key, query in (('published', node.get_publisher_names_and_types_by_node),
+                           ('subscribed', node.get_subscriber_names_and_types_by_node),
+                           ('services', node.get_service_names_and_types_by_node)):
+            try:
+                entries = query(name, ns)
+            except Exception:  # noqa: BLE001 - the node left between the two queries
+                continue
+            for topic, _types in entries:
+                out[key].setdefault(topic, set()).add(fqn)
+    return {k: {t: sorted(ids) for t, ids in v.items()} for k, v in out.items()}
+
+
 def graph_uses_sim_time(node, wait_s=2.0):
     """
     Return whether ``/clock`` has a publisher within ``wait_s`` seconds.
@@ -370,28 +395,8 @@ class GraphView(_Served):
         self.server.broadcast_time(now_ns)
 
     def connection_graph(self):
-        """
-        Return ``{'published', 'subscribed', 'services'}``: name -> sorted node names.
-
-        Every node of the graph but the view's own, by its fully qualified name.
-        """
-        me = self.node.get_fully_qualified_name()
-        out = {'published': {}, 'subscribed': {}, 'services': {}}
-        node = self.node
-        for name, ns in node.get_node_names_and_namespaces():
-            fqn = (ns.rstrip('/') + '/' + name) if ns else '/' + name
-            if fqn == me:
-                continue
-            for key, query in (('published', node.get_publisher_names_and_types_by_node),
-                               ('subscribed', node.get_subscriber_names_and_types_by_node),
-                               ('services', node.get_service_names_and_types_by_node)):
-                try:
-                    entries = query(name, ns)
-                except Exception:  # noqa: BLE001 - the node left between the two queries
-                    continue
-                for topic, _types in entries:
-                    out[key].setdefault(topic, set()).add(fqn)
-        return {k: {t: sorted(ids) for t, ids in v.items()} for k, v in out.items()}
+        """Return the graph's :func:`connection_graph`, the view's own node left out."""
+        return connection_graph(self.node)
 
     def _graph_tick(self):
         if not self.graph_wanted.is_set():
