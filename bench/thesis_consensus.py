@@ -28,7 +28,7 @@ every robot's position and its data weight ``w_r``), and integrates the team's l
 * (b) the consensus gain: ``zeta l = 10`` read as ``zeta = 1, l = 10`` (the same law, the
   error weighted by 10), as ``zeta = l = 10`` (``zeta l = 100``), and the step taken on
   the consensus pull: explicit (the thesis's "fixed-time step numerical solver", p. 70)
-  or exact, against the engine's semi-implicit one;
+  or exact, against the engine's semi-implicit one, and forward Euler of the whole law;
 * (c) the learning length: shaping started after 100 steps (the thesis's count) and the
   lap flown at a constant speed that makes it 100 steps (every robot's data recorded
   again on that trajectory);
@@ -162,7 +162,9 @@ def replay(basis, weight, a, *, dt, gamma, zeta, l_weight, scheme='semi', extra=
       ``(I/dt + gamma Lambda_r) a_r' = a_r/dt + gamma lambda_r - zeta l sum_r' (a_r -
       a_r')``;
     * ``'exact'``: the pull's exact flow over ``dt`` first (the disagreement from the mean
-      times ``exp(-zeta l N dt)``, the mean kept), then the implicit data step.
+      times ``exp(-zeta l N dt)``, the mean kept), then the implicit data step;
+    * ``'euler'``: forward Euler of the whole law, the data term explicit too (unstable
+      once ``dt gamma lambda_max(Lambda_r) > 2``, SPEC §4's note).
 
     ``extra`` steps follow the recorded ones with ``w = 0`` and the same positions held
     (the law running on, paths fixed).
@@ -198,11 +200,16 @@ def replay(basis, weight, a, *, dt, gamma, zeta, l_weight, scheme='semi', extra=
                 rhs = rhs + zl * (total - a_hat[r])
             elif scheme == 'explicit':
                 rhs = rhs - zl * (n * a_hat[r] - total)
+            elif scheme == 'euler':
+                lhs = eye / dt
+                rhs = a_hat[r] / dt - gamma * (Lam[r] @ a_hat[r] - lam[r]) - zl * (
+                    n * a_hat[r] - total)
             elif scheme == 'exact':
                 mean = total / n
                 rhs = (mean + np.exp(-zl * n * dt) * (a_hat[r] - mean)) / dt + gamma * lam[r]
             else:
-                raise ValueError(f'scheme: expected semi, explicit or exact, got {scheme!r}')
+                raise ValueError(f'scheme: expected semi, explicit, exact or euler, '
+                                 f'got {scheme!r}')
             new[r] = np.linalg.solve(lhs, rhs)
         a_hat = np.maximum(new, 0.0)
         trace.append(consensus_error(a_hat, l_weight))
@@ -337,6 +344,9 @@ def chapter(name, *, full=True):
                       trs, a_s, S, G, a)
         lines.append(text)
         out[scheme] = r
+    tre, a_e, _ = replay(basis, weight, a, zeta=zeta, l_weight=lw, scheme='euler', **kw)
+    lines.append(euler_row('(b) forward Euler of the whole law (data term explicit too)', tre,
+                           a_e, S, G, a, lam_top(basis, weight, dt) * dt * g.gamma))
     tr100, a100, _ = replay(basis, weight, a, zeta=10 * zeta, l_weight=lw, **kw)
     text, r = row('(b) zeta l = 100 (zeta = l = 10), semi-implicit', tr100, a100, S, G, a)
     lines.append(text)
@@ -361,6 +371,12 @@ def chapter(name, *, full=True):
     text, r = row('(c) every lap 100 steps, pull explicit', trce, a_ce, Sc, G, a)
     lines.append(text)
     out['const100_explicit'] = r
+    trcu, a_cu, _ = replay(const['basis'], const['weight'], a, zeta=zeta, l_weight=lw,
+                           scheme='euler', **kw)
+    lines.append(euler_row('(c) every lap 100 steps, forward Euler of the whole law', trcu,
+                           a_cu, Sc, G, a,
+                           lam_top(const['basis'], const['weight'], dt) * dt * g.gamma))
+    out['const100_euler'] = r_of(trcu, Sc)
     # (d) data weight.
     for f in (0.1, 10.0):
         trw, a_w, _ = replay(basis, weight * f, a, zeta=zeta, l_weight=lw, **kw)
@@ -401,6 +417,20 @@ def w_needed(basis, weight, a, zeta, lw, kw, factors=np.geomspace(1.0, 100.0, 21
 def _factor(f):
     """Format a factor of :func:`w_needed` (``inf``: none up to 100)."""
     return 'none up to x 100' if np.isinf(f) else f'x {fmt(f, 3)}'
+
+
+def euler_row(name, trace, a_end, steps, G, a, stiffness):
+    """Return the row of a forward-Euler replay, marked unstable when ``stiffness > 2``."""
+    verdict = (f'unstable: dt gamma lambda_max(Lambda_r) reaches {fmt(stiffness, 3)} > 2'
+               if stiffness > 2 else None)
+    text, _ = row(name, trace, a_end, steps, G, a, verdict)
+    note = f' (dt gamma lambda_max {fmt(stiffness, 3)}) |'
+    return text if verdict else text.replace(' |', note, 1)
+
+
+def lam_top(basis, weight, dt):
+    """Return the largest eigenvalue of any robot's ``Lambda_r`` at the end (4.11)."""
+    return max(np.linalg.eigvalsh(L).max() for L in excitation(basis, weight, dt)[2])
 
 
 def r_of(trace, steps):

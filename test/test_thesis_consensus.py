@@ -102,7 +102,7 @@ def test_ch5_consensus_left_after_a_100_step_lap_follows_the_data_not_the_gain()
 
     today = ratio()
     stated = [today, ratio(scheme='explicit'), ratio(scheme='exact'),
-              ratio(zeta=g.zeta / 10, l_weight=10 * g.l_const)]
+              ratio(zeta=g.zeta / 10, l_weight=10 * g.l_const), ratio(scheme='euler')]
     assert min(stated) > 10 * mod.CONVERGED           # none converged at the end of learning
     assert abs(stated[3] - today) < 1e-12               # zeta l is all the law sees
     assert ratio(zeta=10 * g.zeta) > today             # a stronger pull does not help
