@@ -165,6 +165,15 @@ def test_unreachable_points_of_interest_are_reported_not_hidden():
     assert s['margin_true_final'] == pytest.approx(-phi.max(), rel=1e-9)
 
 
+def _assert_v_and_the_estimated_margin_guaranteed(out):
+    """V never rises in shaping; the paths never lower the estimated margin, which rises."""
+    V = _series(out, 'V', 'shaping')
+    assert np.diff(V).max() <= 1e-9 * max(1.0, abs(V).max())
+    est = _series(out, 'margin_est', 'shaping')
+    assert np.diff(est).min() > -2e-3
+    assert est[-1] > est[0] + 1.0
+
+
 def test_the_shortest_period_rule_keeps_the_guarantees(ch3):
     """
     ``persistent.shortest_period`` on ch. 3: the same properties as the default.
@@ -175,11 +184,7 @@ def test_the_shortest_period_rule_keeps_the_guarantees(ch3):
     """
     sc = _load('ch3_single_pic.yaml', **{'persistent.shortest_period': True})
     out = run(sc, quiet=True, figures=False)
-    V = _series(out, 'V', 'shaping')
-    assert np.diff(V).max() <= 1e-9 * max(1.0, abs(V).max())
-    est = _series(out, 'margin_est', 'shaping')
-    assert np.diff(est).min() > -2e-3
-    assert est[-1] > est[0] + 1.0
+    _assert_v_and_the_estimated_margin_guaranteed(out)
     path = np.array(out['robots'][0]['final_path'])
     speeds = np.array(out['robots'][0]['speed_profile'])
     pc = sc.persistent
@@ -219,9 +224,5 @@ def test_the_multi_rate_schedule_keeps_the_guarantees():
     sc = _load('ch3_single_pic.yaml',
                **{'phases.shaping_every': 5, 'persistent.profile_every': 5})
     out = run(sc, quiet=True, figures=False)
-    V = _series(out, 'V', 'shaping')
-    assert np.diff(V).max() <= 1e-9 * max(1.0, abs(V).max())
-    est = _series(out, 'margin_est', 'shaping')
-    assert np.diff(est).min() > -2e-3
-    assert est[-1] > est[0] + 1.0
+    _assert_v_and_the_estimated_margin_guaranteed(out)
     assert out['margin_true_final'] > 0
