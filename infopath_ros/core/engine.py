@@ -460,9 +460,8 @@ class Team:
         (4.14) is taken with the velocity applied, so the adaptation integrates the
         block's ``INT b dt``; on the steps in between ``b = 0``, the partition and the
         paths stand still and ``moving`` (the ``I_i`` of the metrics) keeps the last
-        move's. ``P = 1`` is the thesis's step
-        exactly. The ROS graph's path controllers and collision arbiter run the same
-        schedule (``nodes/path_controller_node.py``).
+        move's. ``P = 1`` is the thesis's step exactly. The ROS graph's path controllers
+        and collision arbiter run the same schedule (``nodes/path_controller_node.py``).
 
         """
         sc, g, dt = self.scenario, self.gains, self.scenario.dt
