@@ -58,6 +58,8 @@ from ..ros.parameters import CHECKPOINT_PARAMS, floats, Param
 from ..ros.qos import SENSOR, STATE
 from ..ros.spin import run_node
 
+#: The topic of each store name a step waits for (what a wait names; the others are topics).
+_TOPICS = {'b': 'adaptation_b', 'laps': 'progress'}
 
 PARAMS = BASIS_PARAMS + CHECKPOINT_PARAMS + (
     Param('gamma', 1.0, 'Adaptation gain gamma (4.15)', lo=0.0, lo_open=True, hi=1e12),
@@ -181,7 +183,7 @@ class AdaptationNode(InfopathNode):
                            if j != self.r and lw[j - 1] > 0
                            and self.store.get(f'estimate{j}', k) is None]
             if missing:
-                self.waiting(k, missing)
+                self.waiting(k, [_TOPICS.get(n, n) for n in missing])
                 return
             self.waiting(k, [])
             self._step(k, pos, lw)

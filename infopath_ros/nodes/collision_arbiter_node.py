@@ -91,6 +91,10 @@ EARLY_REQUESTS = 128
 COVERAGE_POLICIES = ('all_time', 'time_window1', 'time_window3')
 POLICIES = ('min_time', 'greedy') + COVERAGE_POLICIES
 
+#: The topic under ``robot<j>`` of each store name ``<prefix><j>`` (what a wait names).
+_TOPICS = {'progress': 'progress', 'path': 'waypoints', 'profile': 'speed_profile',
+           'estimate': 'estimate', 'request': 'move_request'}
+
 
 # The basis's region is also the projection of moved waypoints.
 PARAMS = BASIS_PARAMS + CHECKPOINT_PARAMS + (
@@ -252,6 +256,14 @@ class CollisionArbiterNode(InfopathNode):
     def _robots(self, prefix):
         return [f'{prefix}{j}' for j in range(1, self.N + 1)]
 
+    def _topics(self, names):
+        """Return the topics of store names (``path2``: ``robot2/waypoints``), for waits."""
+        out = []
+        for n in names:
+            prefix = n.rstrip('0123456789')
+            out.append(self.robot_topic(int(n[len(prefix):]), _TOPICS[prefix]))
+        return out
+
     def _speeds(self, k):
         c = self.cfg
         if c.use_speed_profile:
@@ -270,18 +282,18 @@ class CollisionArbiterNode(InfopathNode):
                     names += self._robots('estimate')
                 missing = self.store.missing(k, names)
                 if missing:
-                    self.waiting(k, missing)
+                    self.waiting(k, self._topics(missing))
                     return
                 self._begin(k)
             if self.pending == 'request':
                 missing = self.store.missing(k, self._robots('request'))
                 if missing:
-                    self.waiting(k, missing)
+                    self.waiting(k, self._topics(missing))
                     return
                 self._filter(k)
             missing = self.store.missing(k + 1, self._robots('path'))
             if missing:
-                self.waiting(k, [f'{n} (step {k + 1})' for n in missing])
+                self.waiting(k, [f'{n} (step {k + 1})' for n in self._topics(missing)])
                 return
             self.waiting(k, [])
             self._grant(k)

@@ -271,8 +271,8 @@ class InfopathNode(Node):
         super().destroy_node()
 
     def unmatched_inputs(self):
-        """Return the input topics without any matched publisher yet."""
-        return [t for t, sub in self._inputs if sub.get_publisher_count() == 0]
+        """Return the input topics without any matched publisher yet (resolved names)."""
+        return [sub.topic_name for _, sub in self._inputs if sub.get_publisher_count() == 0]
 
     def reject(self, topic, exc):
         """Count and log (rate-limited) a dropped message."""
@@ -398,6 +398,8 @@ class InfopathNode(Node):
         if self._wait is not None:
             values.append(KeyValue(key='waiting_for', value=', '.join(self._wait[1])))
             values.append(KeyValue(key='waiting_step', value=str(self._wait[0])))
+            values.append(KeyValue(key='waiting_s',
+                                   value=f'{time.monotonic() - self._wait[2]:.1f}'))
         for topic, (count, reason) in sorted(self._drops.items()):
             values.append(KeyValue(key=f'dropped[{topic}]', value=f'{count}: {reason}'))
         st.values = values
