@@ -856,6 +856,121 @@ def test_mission_skips_lost_steps_instead_of_waiting_for_ever(h, tmp_path):
     assert any('is lost' in m.msg for m in h.logs)
 
 
+def test_a_held_step_ends_the_mission_with_the_stall_report(h, tmp_path):
+    """
+    A held step ends the mission after the timeout, with a report of who waits for what.
+
+    Robot 2 never gets a path, so the team's step is held; the mission exits with
+    ``EXIT_STALLED``. Both followers are real nodes; robot 1's path comes for steps 1-3,
+    robot 2's never (no publisher), and robot 2's path controller, listed in the run,
+    never starts.
+    """
+    import json
+
+    from infopath_ros.core.errors import EXIT_STALLED
+
+    out = tmp_path / 'summary.json'
+    fol = [h.start(FollowerNode, f'robot{j}', initial_path=SQUARE, start=0, speed=1.0,
+                   robot=j, n_robots=2) for j in (1, 2)]
+    node = h.start(MissionNode, n_robots=2, learning_laps=1, shaping_steps=1,
+                   summary_path=str(out), stall_timeout_s=1.5,
+                   expected_nodes=['robot1/follower', 'robot2/follower',
+                                   'robot2/path_controller'])
+    wp = h.pub(PointCloud2, 'robot1/waypoints')
+    sq = np.array(SQUARE).reshape(-1, 2)
+    for k in (1, 2, 3):
+        wp.publish(cv.waypoints_to_msg(sq, stamp=stamp(k)))
+    assert h.wait(lambda: fol[0].k == 3 and node.kp == 1)
+    t0 = time.monotonic()
+    assert h.wait(lambda: node.finished.done(), timeout=30.0)
+    assert time.monotonic() - t0 >= 1.5 - 0.1
+    assert node.exit_code == EXIT_STALLED and node.kp == 1
+    s = json.loads(out.read_text())
+    rep = s['stalled']
+    assert not s['complete'] and rep['step'] == 1 and rep['held_s'] >= 1.5
+    team = h.team
+    waits = {w['node']: w for w in rep['waiting']}
+    # Furthest behind first: robot 2's follower holds at step 0 for its path.
+    assert rep['waiting'][0]['node'] == f'{team}/robot2/follower'
+    (inp,) = waits[f'{team}/robot2/follower']['inputs']
+    assert inp['name'] == 'waypoints' and inp['topic'] == f'{team}/robot2/waypoints'
+    assert inp['publishers'] == [] and waits[f'{team}/robot2/follower']['step'] == 0
+    assert rep['unpublished'] == {f'{team}/robot2/waypoints': [f'{team}/robot2/follower']}
+    # The mission waits for robot 2's progress of step 1, whose publisher is that follower.
+    (mine,) = waits[f'{team}/mission']['inputs']
+    assert mine['topic'] == f'{team}/robot2/progress'
+    assert mine['publishers'] == [f'{team}/robot2/follower'] and mine['matched']
+    assert f'{team}/robot1/follower' not in waits or waits[f'{team}/robot1/follower'][
+        'step'] == 3
+    assert rep['silent'] == [f'{team}/robot2/path_controller']
+    text = '\n'.join(rep['lines'])
+    assert f'no publisher in the graph: {team}/robot2/waypoints' in text
+    assert f'{team}/robot2/path_controller' in text.splitlines()[-1]
+    assert h.wait(lambda: any('the graph stopped making progress' in m.msg for m in h.logs))
+
+
+@pytest.mark.parametrize('moves', [True, False])
+def test_a_step_held_at_the_duration_waits_for_the_watchdog(h, tmp_path, moves):
+    """
+    The duration passes while the step is held: the end waits for the step or the watchdog.
+
+    The mission ends when the step moves (exit 0, as a run that reaches its duration) or,
+    if it does not, with the stall report.
+    """
+    import json
+
+    from infopath_ros.core.errors import EXIT_STALLED
+
+    out = tmp_path / 'summary.json'
+    clock = h.node.create_publisher(ClockMsg, '/clock', SENSOR)
+    node = h.start(MissionNode, n_robots=1, learning_laps=1, shaping_steps=1,
+                   summary_path=str(out), duration_s=1.0, stall_timeout_s=2.0,
+                   stale_timeout_s=0.3, use_sim_time=True)
+    pp = h.pub(PointCloud2, 'robot1/progress')
+
+    def tick(t):
+        clock.publish(ClockMsg(clock=cv.to_stamp(t)))
+
+    assert h.wait(lambda: clock.get_subscription_count() > 0)
+    tick(0.2)
+    for k in range(5):
+        pp.publish(progress_msg(k, 0))
+    assert h.wait(lambda: node.kp == 5)
+    assert h.wait(lambda: node.held_s() > 0.4)      # step 5 (t = 0.05) is due, held
+    tick(1.5)                                       # past the duration
+    assert h.wait(lambda: any('reached its duration with step 5 held' in m.msg
+                              for m in h.logs))
+    assert not node.finished.done()
+    if moves:
+        pp.publish(progress_msg(5, 0))
+    assert h.wait(lambda: node.finished.done(), timeout=20.0)
+    s = json.loads(out.read_text())
+    assert not s['complete']
+    if moves:
+        assert node.exit_code == 0 and s['stalled'] is None and s['steps_seen'] == 6
+    else:
+        assert node.exit_code == EXIT_STALLED and s['stalled']['at_duration_end']
+        assert s['stalled']['step'] == 5
+
+
+def test_a_slow_clock_is_not_a_stall(h):
+    """A step the simulated clock has not reached is not held, however long it takes."""
+    clock = h.node.create_publisher(ClockMsg, '/clock', SENSOR)
+    node = h.start(MissionNode, n_robots=1, learning_laps=1, shaping_steps=1,
+                   stall_timeout_s=0.5, use_sim_time=True)
+    pp = h.pub(PointCloud2, 'robot1/progress')
+    assert h.wait(lambda: clock.get_subscription_count() > 0)
+    clock.publish(ClockMsg(clock=cv.to_stamp(0.02)))
+    for k in range(2):
+        pp.publish(progress_msg(k, 0))
+    assert h.wait(lambda: node.kp == 2)
+    h.spin_for(2.0)                  # t = 0.02 = t_2: step 2 is not due yet
+    assert not node.finished.done()
+    clock.publish(ClockMsg(clock=cv.to_stamp(0.03)))
+    assert h.wait(lambda: node.finished.done(), timeout=20.0)
+    assert node.summary['stalled']['step'] == 2
+
+
 def _mission_past_its_final_step(h, tmp_path):
     """Start a one-robot mission whose final step is 1 and feed it the progress of 0-2."""
     out = tmp_path / 'summary.json'

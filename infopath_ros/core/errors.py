@@ -17,6 +17,11 @@
 #: Exit code of a node that found the run unrecoverable: the launcher never restarts it.
 EXIT_UNRECOVERABLE = 3
 
+#: Exit code of a run whose lock step stopped: the mission's step was held for its
+#: ``stall_timeout_s`` (``nodes.mission_node``); the mission and ``infopath launch`` exit
+#: with it, and the launcher never restarts a mission that does.
+EXIT_STALLED = 4
+
 
 class InfopathError(Exception):
     """Base class of every domain error the package raises on purpose."""

@@ -51,6 +51,22 @@ Files of another run are removed. Without it, a mission restarted after the firs
 had lost where shaping began and every tally before. Decision: the tallies are whole
 arrays rewritten each period (a 30-minute 10-robot soak writes under 2 MB).
 
+The progress watchdog (``stall_timeout_s``, ``infopath launch --stall-timeout``): when the
+step ``kp`` has been held that long [wall s], counted once it is due on the mission's
+clock (``t_k`` passed: the system clock, or the simulated one, whose start barrier does
+not count) and since the last node of ``expected_nodes`` was first heard from (a graph
+still coming up is not stalled), the mission logs the stall report
+(:func:`~infopath_ros.nodes.stall.stall_report`: every node waiting, at which step, for
+which inputs, who publishes them in the ROS graph and whether the waiting reader matched
+them; the expected nodes never heard from), writes it into the summary (``stalled``) and
+exits with ``core.errors.EXIT_STALLED``. It reads ``/diagnostics`` for it only while the
+run comes up (until every expected node was heard from) and while a step is held for
+``stale_timeout_s``. At ``duration_s`` a step held that long is not the end: the run ends
+when it moves, or with the report. Decision: the timeout is wall time, not simulated
+time, and need not scale with a ``--sim-time`` rate: only a due step counts as held, so a
+slow clock never looks like a stall, and a step that is due waits for computation and
+messages alone, whose time does not depend on the rate.
+
 The mission node decides nothing the robots need: they derive the phase themselves from
 the same ``progress`` messages, so every robot's nodes can run on its own computer.
 """
@@ -60,6 +76,7 @@ import math
 import os
 import time
 
+from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseStamped
 import numpy as np
 from rclpy.exceptions import InvalidTopicNameException
@@ -68,7 +85,9 @@ from sensor_msgs.msg import PointCloud2
 from std_msgs.msg import Float64, Float64MultiArray, String, UInt8MultiArray
 
 from .checkpoints import MissionFiles, write_atomic
+from .stall import stall_report
 from .tracking import TrackingError
+from ..core.errors import EXIT_STALLED
 from ..core.rules import learning_done
 from ..ros import conversions as cv
 from ..ros.lockstep import StepStore
@@ -148,6 +167,11 @@ PARAMS = (
     Param('run_id', '', 'This run: state of another run_id in state_dir is not taken'),
     Param('state_period_s', 1.0, 'Write the state every this many seconds [steady s]',
           lo=0.05, hi=3600.0),
+    Param('stall_timeout_s', 60.0, 'End the run with exit code 4 and a report when the '
+          "mission's step is held this long [wall s] while due (0: never)", lo=0.0,
+          hi=86400.0),
+    Param('expected_nodes', [''], "The run's nodes, relative names like 'robot1/follower' "
+          "(['']: not known): the stall report names those never heard from"),
 )
 
 #: The mission's scalar tallies written to ``mission.npz`` (see the module docstring).
@@ -228,6 +252,23 @@ class MissionNode(InfopathNode):
             self.create_timer(c.state_period_s, self._write_state, clock=self._steady)
         self.end_timer = self.create_timer(0.05, self._check_end)
         self._logged = (self.t_wall0, 0)
+        # The progress watchdog (module docstring). What the nodes say on /diagnostics is
+        # read while the run comes up and while a step is held, not in between.
+        ns = self.get_namespace().rstrip('/')
+        self.expected = [f'{ns}/{n.strip("/")}' for n in c.expected_nodes if n]
+        self._prefix = f'{ns}/'
+        self._statuses = {}             # node -> (its newest key/values, when received)
+        self._diag_sub = None
+        self._listen_t = math.inf
+        self._held_since = None         # steady time from which the step counts as held
+        self._watch_k = None
+        self._over = 0
+        self._end_held = False
+        if c.stall_timeout_s > 0:
+            self.create_timer(min(1.0, c.stall_timeout_s / 4), self._watch,
+                              clock=self._steady)
+            if self.expected:
+                self._listen()
         if c.progress_log_s > 0:
             self.create_timer(c.progress_log_s, self._log_progress, clock=self._steady)
 
@@ -409,6 +450,7 @@ class MissionNode(InfopathNode):
             self._on_tracked((j, 'progress'), 1, (k, np.array([cloud['x'][0], cloud['y'][0]])))
         self.store.put(f'laps{j}', k, laps)
         names = [f'laps{i}' for i in range(1, self.N + 1)]
+        k0 = self.kp
         while (missing := self._ready('progress', self.kp,
                                       {n: self.store.steps(n) for n in names})) is not None:
             if self.shaping_start is None:
@@ -417,7 +459,11 @@ class MissionNode(InfopathNode):
                 if n not in missing:
                     self.last_laps[n] = self.store.get(n, self.kp)
             self.kp += 1
+        if self.kp != k0:
+            self._held_since = None
         self.store.prune(self.kp - 1)
+        self.waiting(self.kp, [self.robot_topic(int(n[4:]), 'progress')
+                               for n in self.store.missing(self.kp, names)])
         self._check_end()
 
     def _phase_of_step(self, names, missing):
@@ -552,9 +598,109 @@ class MissionNode(InfopathNode):
             if now >= c.epoch_s + c.duration_s - 0.5:
                 self._subscribe_final()
             if now >= c.epoch_s + c.duration_s:
+                held = self.held_s()
+                if c.stall_timeout_s > 0 and held >= c.stale_timeout_s:
+                    # Held at the end: ended by the step moving (exit 0) or by the
+                    # watchdog (the stall report), not by the clock alone.
+                    if not self._end_held:
+                        self.get_logger().warning(
+                            f'the run reached its duration with step {self.kp} held for '
+                            f'{held:.1f} s: ending when it moves, or with the stall '
+                            f'report after {c.stall_timeout_s:g} s held')
+                    self._end_held = True
+                    return
                 self._end(None, complete=False)
 
-    def _end(self, kf, *, complete):
+    # -- the progress watchdog --------------------------------------------------------------
+    def held_s(self):
+        """Return how long the step has been held [wall s] (0 while it is not, or not due)."""
+        return 0.0 if self._held_since is None else time.monotonic() - self._held_since
+
+    def _listen(self):
+        """Read every node's ``/diagnostics`` (its newest status comes at once: latched)."""
+        if self._diag_sub is None:
+            self._listen_t = time.monotonic()
+            # TRACK's depth: one latched status from each of up to 1000 writers at once.
+            self._diag_sub = self.create_subscription(DiagnosticArray, '/diagnostics',
+                                                      self._on_diag, TRACK)
+
+    def _unlisten(self):
+        if self._diag_sub is not None:
+            self.destroy_subscription(self._diag_sub)
+            self._diag_sub = None
+            self._listen_t = math.inf
+
+    def _on_diag(self, msg):
+        for st in msg.status:
+            if not st.name.startswith('infopath: '):
+                continue
+            node = st.name[len('infopath: '):]
+            if not node.startswith(self._prefix):
+                continue                # not this run's (another team namespace)
+            if node not in self._statuses:
+                self._held_since = None     # the graph is still coming up
+            self._statuses[node] = ({kv.key: kv.value for kv in st.values}, time.monotonic())
+
+    def _watch(self):
+        """
+        Tell a held step from a slow one; end the run with the stall report after the timeout.
+
+        The step counts as held once it is due on the run's clock (``t_k`` passed: not
+        while step 0 waits for its epoch or a simulated clock for its start barrier), from
+        then on or the last node heard from for the first time, whichever is later. The
+        verdict takes two ticks past the timeout: a process starved that long first
+        takes the messages queued meanwhile.
+        """
+        c = self.cfg
+        now = time.monotonic()
+        if self._watch_k != self.kp:
+            self._watch_k, self._held_since, self._over = self.kp, None, 0
+            if self._diag_sub is not None and set(self.expected) <= set(self._statuses):
+                self._unlisten()
+            return
+        if self.get_clock().now().nanoseconds * 1e-9 <= self.step_time(self.kp):
+            self._held_since, self._over = None, 0
+            return
+        if self._held_since is None:
+            self._held_since = now
+            return
+        held = now - self._held_since
+        if held >= min(c.stale_timeout_s, c.stall_timeout_s / 2):
+            self._listen()
+        if held < c.stall_timeout_s:
+            self._over = 0
+            return
+        self._over += 1
+        if self._over >= 2:
+            self._stalled(held)
+
+    def _stalled(self, held):
+        """Log the stall report, write it into the summary, end with ``EXIT_STALLED``."""
+        me = self.get_fully_qualified_name()
+        fresh = {n: kv for n, (kv, t) in self._statuses.items() if t >= self._listen_t}
+        fresh[me] = {}
+        if self._wait is not None:
+            k, names, since = self._wait
+            fresh[me] = {'waiting_step': str(k), 'waiting_for': ', '.join(names),
+                         'waiting_s': f'{time.monotonic() - since:.1f}',
+                         'unmatched_inputs': ', '.join(self.unmatched_inputs())}
+        known = {t for t, _ in self.get_topic_names_and_types()}
+
+        def publishers(topic):
+            if topic not in known:
+                return None
+            return [f'{i.node_namespace.rstrip("/")}/{i.node_name}'
+                    for i in self.get_publishers_info_by_topic(topic)]
+
+        report = stall_report(step=self.kp, held_s=held, timeout_s=self.cfg.stall_timeout_s,
+                              statuses=fresh, heard=set(self._statuses) | {me},
+                              expected=self.expected, publishers=publishers,
+                              at_duration_end=self._end_held)
+        for line in report['lines']:
+            self.get_logger().error(line)
+        self._end(None, complete=False, stalled=report)
+
+    def _end(self, kf, *, complete, stalled=None):
         self._set_phase('done')
         summary = {
             'complete': complete,
@@ -573,6 +719,7 @@ class MissionNode(InfopathNode):
                             else None),
             'steps_lost': dict(self.steps_lost),
             'phase_start_uncertain': self.phase_start_uncertain,
+            'stalled': stalled,
         }
         if self.cfg.persistent and complete:
             summary['margins_est'] = [float(self.profiles[j][kf]['S_hat'][0])
@@ -591,11 +738,13 @@ class MissionNode(InfopathNode):
             os.makedirs(d, exist_ok=True)
             write_atomic(self.cfg.summary_path,
                          lambda f: f.write(json.dumps(summary, indent=1).encode()))
-        self.get_logger().info(f'mission {"complete" if complete else "ended"} at step '
-                               f'{kf if complete else self.kp}; closest approach '
-                               f'{self.min_dist:.4f} m, {self.violations} safety violations')
+        how = 'stopped (the graph made no progress)' if stalled else \
+            'complete' if complete else 'ended'
+        self.get_logger().info(f'mission {how} at step {kf if complete else self.kp}; '
+                               f'closest approach {self.min_dist:.4f} m, {self.violations} '
+                               f'safety violations')
         self.summary = summary
-        self.finish(0)
+        self.finish(EXIT_STALLED if stalled else 0)
 
     def on_shutdown(self):
         """Write the summary of a run stopped before its end (Ctrl-C, SIGTERM), incomplete."""
