@@ -111,6 +111,9 @@ class GraphOptions:
         Flight altitude of setpoints and paths.
     stale_timeout_s : float
         Inputs missing this long are reported STALE.
+    stall_timeout_s : float
+        The mission's progress watchdog: a step held this long [wall s] ends the run with
+        the stall report and exit code 4 (``mission_node``); 0: never.
     markers : bool
         Start the ``markers`` node (viewers).
     smooth_steps : list of int or None
@@ -141,6 +144,7 @@ class GraphOptions:
     mocap_latency_s: float = 0.0
     altitude_m: float = 1.0
     stale_timeout_s: float = 2.0
+    stall_timeout_s: float = 60.0
     markers: bool = True
     smooth_steps: object = None
     tracking_margin: object = None
@@ -223,7 +227,8 @@ def build_graph(scenario, options=None):
     common = {'dt': float(sc.dt), 'epoch_s': float(o.epoch_s),
               'stale_timeout_s': float(o.stale_timeout_s)}
     # Simulated time only where a node reads the clock: the followers pace the lock step
-    # on it, the mocap delays samples on it, the mission ends on it. The others only use
+    # on it, the mocap delays samples on it, the mission ends on it and its watchdog
+    # tells a due step from one the clock has not reached on it. The others only use
     # step stamps, and every /clock tick would cost each of them a callback (at 100 Hz and
     # a dozen nodes, a visible share of 2 cores).
     clocked = {'use_sim_time': True} if sim else {}
@@ -289,8 +294,8 @@ def build_graph(scenario, options=None):
         arb['safety_radius'] = _arbiter_radii(sc, o.tracking_margin)
         specs.append(NodeSpec('collision_arbiter', 'collision_arbiter', '',
                               dict(team, n_robots=N, **arb)))
-    specs.append(NodeSpec('mission', 'mission', '', dict(
-        team, **(clocked if o.duration_s > 0 else {}), n_robots=N,
+    mission = NodeSpec('mission', 'mission', '', dict(
+        team, **clocked, n_robots=N,
         learning_laps=int(sc.learning_laps),
         shaping_steps=int(sc.shaping_steps), duration_s=float(o.duration_s),
         summary_path=str(o.summary_path), state_dir=str(o.state_dir), run_id=str(o.run_id),
@@ -299,8 +304,10 @@ def build_graph(scenario, options=None):
         persistent=pers is not None, track_setpoints=o.backend != 'kinematic',
         keep_checkpoints=[s.fqn.lstrip('/') for s in specs
                           if s.executable in CHECKPOINTED] or [''],
+        stall_timeout_s=float(o.stall_timeout_s),
         **({'rho': _floats(pers.rho), 'c': _floats(pers.c)} if pers is not None else {})),
-        ends_run=True))
+        ends_run=True)
+    specs.append(mission)
     if o.markers:
         mk = dict(team, n_robots=N, region=basis['region'], altitude_m=float(o.altitude_m),
                   persistent=pers is not None, collision=coll is not None)
@@ -314,6 +321,10 @@ def build_graph(scenario, options=None):
         specs.append(NodeSpec('clock', 'clock', '', {
             'dt': float(sc.dt), 'rate': float(o.sim_time_rate), 'expected_nodes': expected,
             'engaged_topics': engaged}))
+    # Who the stall report names as never heard from (relative: the launcher may push
+    # the graph under a namespace).
+    mission.parameters['expected_nodes'] = [s.fqn.lstrip('/') for s in specs
+                                            if s is not mission]
     return specs
 
 

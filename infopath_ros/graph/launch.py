@@ -43,6 +43,17 @@ a run starts; the ROS 2 launch file (``launch/infopath.launch.py``) starts the s
   stops the others and exits 1 naming it - or, with ``--respawn N``, starts it again
   after ``--respawn-delay`` seconds, up to N times per node (what a restarted node
   recovers is in docs/faults.md).
+* A graph that stops making progress: when the mission's step has been held for
+  ``--stall-timeout`` seconds of wall time (default 60; 0: never), counted while the step
+  is due on the run's clock, the mission logs which nodes wait at which step for which
+  inputs and who publishes them (``nodes.stall``), writes it into the summary
+  (``stalled``) and exits with ``core.errors.EXIT_STALLED`` (4); the launcher stops the
+  graph, prints the report again and exits 4. A run that reaches ``--duration`` with its
+  step held (for the nodes' 2 s ``stale_timeout_s`` or more) ends when the step moves
+  (exit 0) or with that report. The mission owns the watchdog: it is the one node that
+  follows the team's step on the run's clock, it runs in every way of launching (one
+  process per node, ``--compose``, ``--only team``, ``ros2 launch``), and it already
+  ends the run and writes its summary; the launcher has no ROS participant of its own.
 * ``--only team,robot2`` starts only those groups of ``--compose robot`` (one robot per
   companion computer: each runs ``--only robot<r>``, one computer ``--only team``); all
   launchers of a run must be given the same scenario and options, and without simulated
@@ -57,6 +68,8 @@ a run starts; the ROS 2 launch file (``launch/infopath.launch.py``) starts the s
 """
 
 import importlib
+import json
+import math
 import os
 import signal
 import sys
@@ -69,7 +82,7 @@ from . import build as gp
 from .process import node_argv, Process
 from .sitl import tracking_settings
 from .supervisor import Child, stop_all, supervise
-from ..core.errors import ConfigError
+from ..core.errors import ConfigError, EXIT_STALLED
 from ..core.scenario import load_scenario
 from ..nodes import registry
 from ..ros import netcheck
@@ -161,6 +174,10 @@ def add_arguments(parser):
                         help='seconds between a death and its restart (default 1)')
     parser.add_argument('--timeout', type=float, default=0.0, metavar='S',
                         help='wall-clock limit of the whole run: stop and exit 1 after S s')
+    parser.add_argument('--stall-timeout', type=float, default=60.0, metavar='S',
+                        help='end the run with a report of who waits for what and exit code '
+                             f"{EXIT_STALLED} when the mission's step has been held S s of "
+                             'wall time while due on the run clock (default 60; 0: never)')
     sitl = parser.add_argument_group('--backend sitl')
     sitl.add_argument('--sitl-scale', type=float, default=None, metavar='S',
                       help='vehicle metres per scenario unit (default 1)')
@@ -192,6 +209,9 @@ def scenario_and_specs(args, run_dir):
                          'follower flies again from its checkpoint died with the agent')
     if args.fast and (args.sim_time is not None or args.duration):
         raise ValueError('--fast: cannot be combined with --sim-time or --duration')
+    if not (math.isfinite(args.stall_timeout) and 0.0 <= args.stall_timeout <= 86400.0):
+        raise ValueError(f'--stall-timeout: expected seconds in [0, 86400] (0: never), got '
+                         f'{args.stall_timeout:g}')
     # Step 0 at t = 0 with simulated time or --fast (the system clock is then always past
     # every step time: nothing waits); else --startup-s after now, on the step grid.
     if args.epoch is not None and (args.sim_time is not None or args.fast):
@@ -211,7 +231,7 @@ def scenario_and_specs(args, run_dir):
         shaping_every=args.shaping_every, resolution=args.resolution,
         mocap_rate_hz=args.mocap_rate, mocap_noise_std_m=args.mocap_noise,
         mocap_latency_s=args.mocap_latency, markers=not args.no_markers,
-        arbiter=args.arbiter)
+        arbiter=args.arbiter, stall_timeout_s=args.stall_timeout)
     if args.backend == 'sitl':
         opts.smooth_steps, opts.tracking_margin = tracking_settings(sc, args)
     return sc, gp.build_graph(sc, opts)
@@ -365,9 +385,25 @@ def run(args):
                          timeout_s=args.timeout, respawn=args.respawn,
                          respawn_delay_s=args.respawn_delay)
     summary = os.path.join(run_dir, 'summary.json')
-    if code == 0 and os.path.exists(summary):
+    if code == EXIT_STALLED:
+        print_stall_report(summary)
+    if code in (0, EXIT_STALLED) and os.path.exists(summary):
         print(f'infopath launch: summary in {summary}', file=sys.stderr)
     return code
+
+
+def print_stall_report(summary_path):
+    """Print the mission's stall report (``stalled`` of its summary) to stderr."""
+    try:
+        with open(summary_path) as f:
+            lines = (json.load(f).get('stalled') or {}).get('lines') or []
+    except (OSError, ValueError):
+        lines = []
+    if not lines:
+        print(f'infopath launch: the mission reported a stall but {summary_path} holds no '
+              'report: see its log (logs/mission.log)', file=sys.stderr)
+    for line in lines:
+        print(f'infopath launch: {line}', file=sys.stderr)
 
 
 def node_class(executable):
@@ -381,8 +417,8 @@ def compose(specs, files, *, timeout_s=0.0, extra=()):
     Run every node in this process on one executor (``ros.spin.make_executor``).
 
     The callbacks never block, so one thread serves all (STYLE §4.2). Returns the exit
-    code: 0 when the mission ends or on Ctrl-C/SIGTERM (``ros.spin.spin``), 1 on a node
-    that fails to start or on ``timeout_s``.
+    code: the mission's when it ends (0, or ``EXIT_STALLED``), 0 on Ctrl-C/SIGTERM
+    (``ros.spin.spin``), 1 on a node that fails to start or on ``timeout_s``.
     """
     import rclpy
     from rclpy.signals import SignalHandlerOptions
@@ -413,6 +449,8 @@ def compose(specs, files, *, timeout_s=0.0, extra=()):
             if why == TIMEOUT:
                 print(f'infopath launch: timeout after {timeout_s} s', file=sys.stderr)
                 code = 1
+            elif ender and ender[0].finished.done():
+                code = ender[0].exit_code
             stop_all(children, 5.0)
     except ConfigError as exc:
         print(f'infopath launch: bad parameter: {exc}', file=sys.stderr)

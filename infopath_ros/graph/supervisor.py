@@ -26,7 +26,7 @@ import sys
 import threading
 import time
 
-from ..core.errors import EXIT_UNRECOVERABLE
+from ..core.errors import EXIT_STALLED, EXIT_UNRECOVERABLE
 
 
 class Child:
@@ -74,11 +74,13 @@ def supervise(procs, *, log_dir, timeout_s=0.0, out=None, grace_s=5.0, respawn=0
     """
     Start ``procs``, wait for the end of the run, stop everything; return the exit code.
 
-    The run ends when a process with ``ends_run`` exits 0 (exit 0), when a process exits
-    on its own otherwise (exit 1: "a node died"), on SIGINT/SIGTERM (exit 0) or after
-    ``timeout_s`` of wall time (exit 1). With ``respawn = N > 0`` a process that dies is
-    started again after ``respawn_delay_s`` (its log goes on in the same file), up to N
-    times; its N + 1-th death ends the run as above, and so does an exit with
+    The run ends when a process with ``ends_run`` exits 0 (exit 0) or with
+    ``core.errors.EXIT_STALLED`` (the mission found the lock step stopped and reported it:
+    exit ``EXIT_STALLED``, 4), when a process exits on its own otherwise (exit 1: "a node
+    died"), on SIGINT/SIGTERM (exit 0) or after ``timeout_s`` of wall time (exit 1).
+    With ``respawn = N > 0`` a process that dies is started again after
+    ``respawn_delay_s`` (its log goes on in the same file), up to N times; its N + 1-th
+    death ends the run as above, and so does an exit with
     ``core.errors.EXIT_UNRECOVERABLE`` (a node that found the run cannot go on). Stopping:
     SIGINT to every child, ``grace_s`` to exit, SIGTERM, 2 s more, SIGKILL.
     """
@@ -107,6 +109,9 @@ def supervise(procs, *, log_dir, timeout_s=0.0, out=None, grace_s=5.0, respawn=0
                     continue
                 if ch.p.ends_run and rc == 0:
                     reason['end'] = ch.p.name
+                elif ch.p.ends_run and rc == EXIT_STALLED:
+                    reason['stalled'] = ch.p.name
+                    code = EXIT_STALLED
                 elif ch.restarts < respawn and rc != EXIT_UNRECOVERABLE:
                     print(f'infopath launch: node {ch.p.name} died (exit code {rc}); '
                           f'restarting it in {respawn_delay_s:g} s ({ch.restarts + 1} of '
@@ -135,6 +140,9 @@ def supervise(procs, *, log_dir, timeout_s=0.0, out=None, grace_s=5.0, respawn=0
         name, rc = reason['died']
         print(f'infopath launch: node {name} died (exit code {rc}); stopped the graph',
               file=sys.stderr)
+    elif 'stalled' in reason:
+        print(f'infopath launch: {reason["stalled"]} found that the graph stopped making '
+              f'progress; stopped the graph (exit code {EXIT_STALLED})', file=sys.stderr)
     elif 'timeout' in reason:
         print(f'infopath launch: timeout after {timeout_s} s; stopped the graph',
               file=sys.stderr)
@@ -143,6 +151,7 @@ def supervise(procs, *, log_dir, timeout_s=0.0, out=None, grace_s=5.0, respawn=0
     for ch in children:
         rc = ch.popen.returncode
         if rc not in (0, None) and 'died' not in reason and 'signal' not in reason \
+                and ch.p.name != reason.get('stalled') \
                 and rc not in (-signal.SIGINT, -signal.SIGTERM, -signal.SIGKILL):
             print(f'infopath launch: node {ch.p.name} ended with exit code {rc}',
                   file=sys.stderr)
