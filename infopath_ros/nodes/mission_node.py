@@ -157,7 +157,7 @@ PARAMS = (
     Param('keep_checkpoints', [''], 'Nodes whose checkpoints to keep, relative names '
           "like 'robot1/adaptation' (['']: none; see ros.node)"),
     Param('progress_log_s', 10.0, 'Log the step, phase and pace every this many seconds '
-          'of wall time (0: never)', lo=0.0),
+          'of wall time (0: never)', lo=0.0, hi=86400.0),
     Param('final_grace_s', 2.0, 'Wait this long [wall s] for a final step that a later '
           'one overtook before calling it lost', lo=0.0, hi=600.0),
     Param('track_setpoints', False, 'Measure the tracking error pose vs setpoint of every '
