@@ -456,6 +456,76 @@ def test_a_dying_node_fails_the_run(tmp_path):
     assert 'quadrature.resolution' in res.stdout or 'resolution' in res.stdout
 
 
+# A launcher that leaves one node of the plan out: its outputs never arrive.
+_LEFT_OUT = (
+    'import sys\n'
+    'from infopath_ros.graph import launch as ln\n'
+    'plan, drop = ln.plan, sys.argv.pop(1)\n'
+    'def without(args, run_dir):\n'
+    '    sc, specs, files, extra = plan(args, run_dir)\n'
+    '    return sc, [s for s in specs if s.fqn != drop], files, extra\n'
+    'ln.plan = without\n'
+    'sys.exit(ln.main(sys.argv[1:]))\n')
+
+
+@pytest.mark.parametrize('compose', [[], ['--compose']], ids=['processes', 'composed'])
+def test_a_graph_that_stops_making_progress_says_why_and_exits_4(tmp_path, compose):
+    """
+    Robot 2's adaptation left out: nobody publishes ``robot2/estimate``, the lock step holds.
+
+    The launcher ends the run after ``--stall-timeout`` with exit code 4 and prints the
+    mission's report: the waiting nodes, the topic that never arrived, and the node never
+    heard from. ``--fast``: the steps are due at once (no pacing, no start barrier).
+    """
+    from infopath_ros.core.errors import EXIT_STALLED
+
+    cmd = [sys.executable, '-c', _LEFT_OUT, '/robot2/adaptation',
+           'config/ch4_6_1_wn_case1.yaml', '--no-markers', '--fast', '--stall-timeout', '8',
+           *compose, '--out', str(tmp_path), '--timeout', '150']
+    t0 = time.monotonic()
+    res = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=200)
+    wall = time.monotonic() - t0
+    assert res.returncode == EXIT_STALLED, res.stderr[-3000:] + res.stdout[-3000:]
+    err = res.stderr
+    assert 'mission found that the graph stopped making progress; stopped the graph (exit ' \
+           'code 4)' in err, err[-3000:]
+    report = [line[len('infopath launch: '):] for line in err.splitlines()
+              if line.startswith('infopath launch: ')]
+    assert any(line.startswith('the graph stopped making progress') for line in report)
+    assert any(line.startswith('never arrived, no publisher in the graph: /robot2/estimate '
+                               '(waited for by ') and '/robot2/path_controller' in line
+               for line in report), report
+    assert any(line.startswith('  /robot2/path_controller at step ')
+               and 'estimate (/robot2/estimate: no publisher in the graph)' in line
+               for line in report), report
+    assert any(line.endswith('not discovered): /robot2/adaptation') for line in report)
+    summary = json.loads((tmp_path / 'summary.json').read_text())
+    stalled = summary['stalled']
+    assert not summary['complete'] and stalled['held_s'] >= 8.0
+    assert stalled['silent'] == ['/robot2/adaptation']
+    assert '/robot2/path_controller' in stalled['unpublished']['/robot2/estimate']
+    assert stalled['step'] == summary['steps_seen'] and wall < 150
+
+
+def test_a_run_that_reaches_its_duration_while_progressing_exits_0(tmp_path):
+    """``--duration`` ends a run that progresses with exit 0, as before the watchdog."""
+    res = launch(['config/ch4_6_1_wn_case1.yaml', '--no-markers', '--sim-time', '1.0',
+                  '--duration', '1.0', '--stall-timeout', '30'], tmp_path, timeout=120)
+    assert res.returncode == 0, res.stderr[-3000:] + res.stdout[-3000:]
+    summary = json.loads((tmp_path / 'summary.json').read_text())
+    assert not summary['complete'] and summary['stalled'] is None
+    assert summary['steps_seen'] >= 50, summary['steps_seen']
+    assert 'stopped making progress' not in res.stderr + res.stdout
+
+
+def test_the_stall_timeout_is_checked(tmp_path):
+    for bad in ('-1', 'nan', 'inf'):
+        res = launch(['config/ch4_6_1_wn_case1.yaml', '--stall-timeout', bad], tmp_path,
+                     timeout=30)
+        assert res.returncode == 1
+        assert '--stall-timeout: expected seconds in [0, 86400] (0: never), got' in res.stderr
+
+
 def test_ctrl_c_stops_every_node(tmp_path):
     cmd = [sys.executable, '-m', 'infopath_ros.graph.launch', 'config/ch4_6_1_wn_case1.yaml',
            '--set', 'phases.shaping_steps=100000', '--no-markers', '--sim-time', '0.5',

@@ -451,6 +451,9 @@ def compose(specs, files, *, timeout_s=0.0, extra=()):
                 code = 1
             elif ender and ender[0].finished.done():
                 code = ender[0].exit_code
+                if code == EXIT_STALLED:
+                    print(f'infopath launch: mission found that the graph stopped making '
+                          f'progress; stopped the graph (exit code {code})', file=sys.stderr)
             stop_all(children, 5.0)
     except ConfigError as exc:
         print(f'infopath launch: bad parameter: {exc}', file=sys.stderr)
