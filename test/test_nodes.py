@@ -572,7 +572,7 @@ def test_adaptation_drops_bad_input_and_holds(h):
     bpub.publish(basis_cloud(0, np.zeros(3), 'b', centres[:3]))            # wrong size
     assert h.wait(lambda: dropped(h, node, 'adaptation_b'))
     assert h.wait(lambda: (st := h.status(node)) is not None and st.level == b'\x03'
-                  and ' b' in st.message and est)
+                  and 'for adaptation_b; holding' in st.message and est)
     assert steps_of(est) == [0]
     bpub.publish(basis_cloud(0, np.zeros(4), 'b', centres))
     assert h.wait(lambda: 1 in steps_of(est))
