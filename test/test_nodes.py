@@ -915,7 +915,10 @@ def test_a_step_held_at_the_duration_waits_for_the_watchdog(h, tmp_path, moves):
     The duration passes while the step is held: the end waits for the step or the watchdog.
 
     The mission ends when the step moves (exit 0, as a run that reaches its duration) or,
-    if it does not, with the stall report.
+    if it does not, with the stall report. A node that comes up late restarts the
+    watchdog's count but does not let the duration end a run that is not moving (ch. 5,
+    one process per node on a loaded machine: the duration ran out while its nodes still
+    started, and the run ended at step 1 with exit 0).
     """
     import json
 
@@ -925,7 +928,7 @@ def test_a_step_held_at_the_duration_waits_for_the_watchdog(h, tmp_path, moves):
     clock = h.node.create_publisher(ClockMsg, '/clock', SENSOR)
     node = h.start(MissionNode, n_robots=1, learning_laps=1, shaping_steps=1,
                    summary_path=str(out), duration_s=1.0, stall_timeout_s=2.0,
-                   stale_timeout_s=0.3, use_sim_time=True)
+                   stale_timeout_s=0.3, use_sim_time=True, expected_nodes=['robot2/follower'])
     pp = h.pub(PointCloud2, 'robot1/progress')
 
     def tick(t):
@@ -937,6 +940,9 @@ def test_a_step_held_at_the_duration_waits_for_the_watchdog(h, tmp_path, moves):
         pp.publish(progress_msg(k, 0))
     assert h.wait(lambda: node.kp == 5)
     assert h.wait(lambda: node.held_s() > 0.4)      # step 5 (t = 0.05) is due, held
+    h.start(FollowerNode, 'robot2', initial_path=SQUARE, start=0, speed=1.0, robot=2,
+            n_robots=2)                             # a node of the run comes up late
+    assert h.wait(lambda: node.held_s() < node.still_s() - 0.3)
     tick(1.5)                                       # past the duration
     assert h.wait(lambda: any('reached its duration with step 5 held' in m.msg
                               for m in h.logs))

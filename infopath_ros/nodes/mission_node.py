@@ -61,11 +61,12 @@ which inputs, who publishes them in the ROS graph and whether the waiting reader
 them; the expected nodes never heard from), writes it into the summary (``stalled``) and
 exits with ``core.errors.EXIT_STALLED``. It reads ``/diagnostics`` for it only while the
 run comes up (until every expected node was heard from) and while a step is held for
-``stale_timeout_s``. At ``duration_s`` a step held that long is not the end: the run ends
-when it moves, or with the report. Decision: the timeout is wall time, not simulated
-time, and need not scale with a ``--sim-time`` rate: only a due step counts as held, so a
-slow clock never looks like a stall, and a step that is due waits for computation and
-messages alone, whose time does not depend on the rate.
+``stale_timeout_s``. At ``duration_s`` a step due and not done for that long (also while
+nodes still come up) is not the end: the run ends when it moves, or with the report.
+Decision: the timeout is wall time, not simulated time, and need not scale with a
+``--sim-time`` rate: only a due step counts as held, so a slow clock never looks like a
+stall, and a step that is due waits for computation and messages alone, whose time does
+not depend on the rate.
 
 The mission node decides nothing the robots need: they derive the phase themselves from
 the same ``progress`` messages, so every robot's nodes can run on its own computer.
@@ -260,7 +261,8 @@ class MissionNode(InfopathNode):
         self._statuses = {}             # node -> (its newest key/values, when received)
         self._diag_sub = None
         self._listen_t = math.inf
-        self._held_since = None         # steady time from which the step counts as held
+        self._due_since = None          # steady time since the step is due and not done
+        self._heard_new_t = -math.inf   # when a node was last heard for the first time
         self._watch_k = None
         self._over = 0
         self._end_held = False
@@ -460,7 +462,7 @@ class MissionNode(InfopathNode):
                     self.last_laps[n] = self.store.get(n, self.kp)
             self.kp += 1
         if self.kp != k0:
-            self._held_since = None
+            self._due_since = None
         self.store.prune(self.kp - 1)
         self.waiting(self.kp, [self.robot_topic(int(n[4:]), 'progress')
                                for n in self.store.missing(self.kp, names)])
@@ -598,7 +600,9 @@ class MissionNode(InfopathNode):
             if now >= c.epoch_s + c.duration_s - 0.5:
                 self._subscribe_final()
             if now >= c.epoch_s + c.duration_s:
-                held = self.held_s()
+                # The step's stillness, also while the graph is still coming up: a run
+                # whose duration ran out before all its nodes were up was not progressing.
+                held = self.still_s()
                 if c.stall_timeout_s > 0 and held >= c.stale_timeout_s:
                     # Held at the end: ended by the step moving (exit 0) or by the
                     # watchdog (the stall report), not by the clock alone.
@@ -612,9 +616,15 @@ class MissionNode(InfopathNode):
                 self._end(None, complete=False)
 
     # -- the progress watchdog --------------------------------------------------------------
+    def still_s(self):
+        """Return how long the step has been due and not done [wall s] (0: not due)."""
+        return 0.0 if self._due_since is None else time.monotonic() - self._due_since
+
     def held_s(self):
-        """Return how long the step has been held [wall s] (0 while it is not, or not due)."""
-        return 0.0 if self._held_since is None else time.monotonic() - self._held_since
+        """Return how long the step has been held [wall s]: still, and no node new since."""
+        if self._due_since is None:
+            return 0.0
+        return time.monotonic() - max(self._due_since, self._heard_new_t)
 
     def _listen(self):
         """Read every node's ``/diagnostics`` (its newest status comes at once: latched)."""
@@ -638,7 +648,7 @@ class MissionNode(InfopathNode):
             if not node.startswith(self._prefix):
                 continue                # not this run's (another team namespace)
             if node not in self._statuses:
-                self._held_since = None     # the graph is still coming up
+                self._heard_new_t = time.monotonic()    # the graph is still coming up
             self._statuses[node] = ({kv.key: kv.value for kv in st.values}, time.monotonic())
 
     def _watch(self):
@@ -652,19 +662,18 @@ class MissionNode(InfopathNode):
         takes the messages queued meanwhile.
         """
         c = self.cfg
-        now = time.monotonic()
         if self._watch_k != self.kp:
-            self._watch_k, self._held_since, self._over = self.kp, None, 0
+            self._watch_k, self._due_since, self._over = self.kp, None, 0
             if self._diag_sub is not None and set(self.expected) <= set(self._statuses):
                 self._unlisten()
             return
         if self.get_clock().now().nanoseconds * 1e-9 <= self.step_time(self.kp):
-            self._held_since, self._over = None, 0
+            self._due_since, self._over = None, 0
             return
-        if self._held_since is None:
-            self._held_since = now
+        if self._due_since is None:
+            self._due_since = time.monotonic()
             return
-        held = now - self._held_since
+        held = self.held_s()
         if held >= min(c.stale_timeout_s, c.stall_timeout_s / 2):
             self._listen()
         if held < c.stall_timeout_s:
