@@ -198,15 +198,39 @@ def _series(rows, phase, key):
     return np.array([r['step'] for r in sel]), np.array([r[key] for r in sel])
 
 
+def _shaping_series(rows, key):
+    """
+    Return path-shaping iterations 0 .. K and ``key`` at each.
+
+    Iteration 0 is the last learning row, the state path shaping starts from: "the
+    initial value of this function in the path morphing phase is the final value of the
+    function in the learning phase" (ch. 3 on fig. 3-6, ch. 5 on fig. 5-6); the thesis's
+    shaping curves (figs. 2-5, 2-6, 3-5, 3-6, 4-7, 5-5, 5-6, 7-8, 7-9) start there.
+    Empty arrays when the run has no shaping step.
+    """
+    first = next((i for i, r in enumerate(rows) if r['phase'] == 'shaping'), None)
+    if first is None:
+        return np.array([], dtype=int), np.array([])
+    sel = rows[first - 1:]                 # row 0 is always a learning row
+    s0 = sel[0]['step']
+    return np.array([r['step'] - s0 for r in sel]), np.array([r[key] for r in sel])
+
+
+# V = H + (1/2) sum_r a_tilde_r^T Gamma^-1 a_tilde_r (2.25), (4.19): H (4.2) integrates
+# (W_s/2) ||q - p||^2 phi(q) dq [m^2 x phi x m^2], W_s without unit (M_i e_i + alpha_i in
+# phi m^3, as errors.png); W_n [phi m^2] and Gamma [phi / m^4] give the other terms the same.
+V_LABEL = 'V [phi m^4]'
+
+
 def _lyapunov_figure(out_dir, rows):
     fig, axes = plt.subplots(1, 2, figsize=(10, 3.8))
-    for ax, phase, label in ((axes[0], 'learning', 'Learning iterations'),
-                             (axes[1], 'shaping', 'Path shaping iterations')):
-        s, v = _series(rows, phase, 'V')
+    panels = ((axes[0], 'learning', 'Learning iterations', _series(rows, 'learning', 'V')),
+              (axes[1], 'shaping', 'Path shaping iterations', _shaping_series(rows, 'V')))
+    for ax, phase, label, (s, v) in panels:
         if len(s):
             ax.plot(s - s[0], v, color='C0')
         ax.set_xlabel(label)
-        ax.set_ylabel('V')
+        ax.set_ylabel(V_LABEL)
         ax.set_title(f'Lyapunov-like function, {phase}')
         ax.grid(alpha=0.3)
     return _save(fig, out_dir, 'lyapunov.png', tight_layout=True)
@@ -220,21 +244,23 @@ def _errors_figure(out_dir, rows, n_robots):
     axes[0].set_xlabel('Learning iterations')
     axes[0].set_ylabel('int w (phi_hat - phi)^2 dt [phi^2 s]')
     axes[0].set_title('Integral parameter error' + (' (mean)' if n_robots > 1 else ''))
-    s, vt = _series(rows, 'shaping', 'mean_waypoint_error_true')
-    _, ve = _series(rows, 'shaping', 'mean_waypoint_error_est')
+    # From the last learning row (iteration 0, _shaping_series), as figs. 2-5, 3-5, 5-5.
+    s, vt = _shaping_series(rows, 'mean_waypoint_error_true')
+    _, ve = _shaping_series(rows, 'mean_waypoint_error_est')
     # Persistent scenarios: the thesis plots I_i ||M_i e_i + alpha_i|| (the waypoints
-    # that move); the unweighted error is drawn thin beside it.
+    # that move; every I_i = 1 at iteration 0, before any switch); the unweighted error
+    # is drawn thin beside it.
     switched = bool(len(s)) and rows[-1].get('mean_waypoint_error_moving_true') is not None
     if len(s):
         faint = {'alpha': 0.35, 'lw': 0.8} if switched else {}
         tag = ' (all waypoints)' if switched else ''
-        axes[1].plot(s - s[0], ve, label='Estimated' + tag, color='C0', **faint)
-        axes[1].plot(s - s[0], vt, '--', label='True' + tag, color='C3', **faint)
+        axes[1].plot(s, ve, label='Estimated' + tag, color='C0', **faint)
+        axes[1].plot(s, vt, '--', label='True' + tag, color='C3', **faint)
         if switched:
-            _, me = _series(rows, 'shaping', 'mean_waypoint_error_moving_est')
-            _, mt = _series(rows, 'shaping', 'mean_waypoint_error_moving_true')
-            axes[1].plot(s - s[0], me, label='Estimated, I_i-weighted', color='C0')
-            axes[1].plot(s - s[0], mt, '--', label='True, I_i-weighted', color='C3')
+            _, me = _shaping_series(rows, 'mean_waypoint_error_moving_est')
+            _, mt = _shaping_series(rows, 'mean_waypoint_error_moving_true')
+            axes[1].plot(s, me, label='Estimated, I_i-weighted', color='C0')
+            axes[1].plot(s, mt, '--', label='True, I_i-weighted', color='C3')
         axes[1].legend(fontsize=7 if switched else None)
     axes[1].set_xlabel('Path shaping iterations')
     axes[1].set_ylabel('mean ||M_i e_i + alpha_i|| [phi m^3]')
