@@ -15,7 +15,8 @@
 """
 What the thesis-style figures of a persistent run draw (``sim/figures.py``).
 
-Shaping curves start at the last learning value (figs. 3-5, 3-6) and V's axis has its unit.
+Shaping curves start at the last learning value (figs. 3-5, 3-6), V's axis has its unit, and
+the path snapshots show the points of interest and the footprints (figs. 3-4, 3-7).
 """
 
 import os
@@ -23,6 +24,8 @@ import os
 from infopath_ros.core.scenario import load_scenario
 from infopath_ros.sim import figures
 from infopath_ros.sim.runner import run
+from matplotlib.collections import PathCollection
+from matplotlib.patches import Circle
 import numpy as np
 import pytest
 
@@ -93,3 +96,57 @@ def test_lyapunov_axes_name_the_unit_of_v(ch3_run):
     for ax in ch3_run['figs']['lyapunov.png'].axes:
         assert ax.get_ylabel() == 'V [phi m^4]'
         assert ax.get_xlabel().endswith('iterations')
+
+
+def test_persistent_path_snapshots_draw_the_pois_and_each_footprint(ch3_run):
+    sc, s = ch3_run['scenario'], ch3_run['summary']
+    pc = sc.persistent
+    phi = sc.basis.evaluate(pc.pois) @ sc.a_true
+    want = pc.pois[phi > 0]
+    assert 0 < len(want) < len(pc.pois)       # the grid has points with phi = 0: left out
+    for phase in ('learning', 'shaping'):
+        fig = ch3_run['figs'][f'paths_{phase}.png']
+        panels = [ax for ax in fig.axes if ax.images]
+        keys = sorted(k for p, k in s['snapshots'] if p == phase)
+        assert len(panels) == len(keys) >= 2
+        for ax, k in zip(panels, keys):
+            (dots,) = [c for c in ax.collections if isinstance(c, PathCollection)]
+            np.testing.assert_array_equal(dots.get_offsets(), want)
+            assert dots.get_facecolor()[0][1] > 0.7 > dots.get_facecolor()[0][0]   # green
+            circles = [p for p in ax.patches if isinstance(p, Circle)]
+            robots = s['snapshots'][(phase, k)]['robots']
+            assert len(circles) == len(robots) == sc.n_robots
+            for circle, pos, rho in zip(circles, robots, pc.rho):
+                np.testing.assert_array_equal(circle.center, pos)
+                assert circle.radius == rho
+    assert 'points of interest' in ch3_run['figs']['paths_shaping.png'].get_suptitle()
+
+
+def test_paths_draw_the_robot_colour_above_the_waypoint_dots(ch3_run):
+    ax = [a for a in ch3_run['figs']['paths_shaping.png'].axes if a.images][0]
+    path = next(ln for ln in ax.get_lines() if ln.get_label() == 'robot 1')
+    dots = next(ln for ln in ax.get_lines() if ln.get_marker() == 'o')
+    assert path.get_zorder() > dots.get_zorder()
+    assert len(dots.get_xdata()) == len(path.get_xdata()) - 1     # the loop closes once
+
+
+def test_paths_without_pois_or_footprints_add_neither(tmp_path):
+    """A bag's paths (``infopath report``) have no field, POIs or footprints."""
+    drawn = {}
+    save = figures._save
+
+    def keep(fig, out_dir, name, **kw):
+        drawn[name] = fig
+        return save(fig, out_dir, name, **kw)
+
+    square = np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]])
+    mp = pytest.MonkeyPatch()
+    mp.setattr(figures, '_save', keep)
+    try:
+        figures.paths_figure(str(tmp_path), 'p.png', [('t', {'paths': [square]})],
+                             suptitle='bag')
+    finally:
+        mp.undo()
+    ax = drawn['p.png'].axes[0]
+    assert not ax.collections and not ax.patches
+    assert drawn['p.png'].get_suptitle() == 'bag'

@@ -32,12 +32,15 @@ import numpy as np  # noqa: E402
 _COLOURS = plt.get_cmap('tab10').colors
 
 
-def draw_all(out_dir, scenario, team, rows, snapshots, initial_paths, coefficients):
+def draw_all(out_dir, scenario, team, rows, snapshots, coefficients):
     """
     Draw every figure of a run into ``out_dir``.
 
     Parameters
     ----------
+    snapshots : dict
+        ``(phase, iteration) -> snapshot`` (``runner._snap``); ``('learning', 0)`` holds
+        the initial paths.
     coefficients : CoefficientRecorder
         Every robot's estimate over learning (``coefficients.py``, ``params.csv``).
 
@@ -49,15 +52,22 @@ def draw_all(out_dir, scenario, team, rows, snapshots, initial_paths, coefficien
     """
     files = []
     field = _FieldImage(scenario, team)
+    pc = scenario.persistent
+    # Figs. 3-4, 3-7, 5-4, 5-8, 7-3, 7-13 draw the points of interest (those with
+    # phi > 0, section 3.4.2) as green dots; 3-4, 3-7, 5-4, 5-8 also each robot's
+    # footprint F_r (a circle of radius rho_r around it, SPEC section 6).
+    pois = None if pc is None else pc.pois[team.phi_poi > 0]
+    footprints = None if pc is None else pc.rho
     for phase, title in (('learning', 'Learning iteration'),
                          ('shaping', 'Path-shaping iteration')):
         keys = sorted(k for p, k in snapshots if p == phase)
         if keys:
             name = f'paths_{phase}.png'
             paths_figure(out_dir, name, [(f'{title}: {k}', snapshots[(phase, k)]) for k in keys],
-                         suptitle=f'{scenario.name}: paths over the true field', field=field)
+                         suptitle=f'{scenario.name}: paths over the true field', field=field,
+                         pois=pois, footprints=footprints)
             files.append(name)
-    if scenario.persistent is not None:
+    if pc is not None:
         files.append(_margin_rows_figure(out_dir, rows, scenario.n_robots))
         files.append(_accumulation_rows_figure(out_dir, rows))
         files.append(_footprint_figure(out_dir, field, scenario, team))
@@ -109,7 +119,7 @@ def _save(fig, out_dir, name, *, tight_layout=False, bbox_tight=False):
     return name
 
 
-def paths_figure(out_dir, name, snaps, *, suptitle, field=None):
+def paths_figure(out_dir, name, snaps, *, suptitle, field=None, pois=None, footprints=None):
     """
     Draw closed paths at several times, one panel per snapshot; return ``name``.
 
@@ -123,6 +133,11 @@ def paths_figure(out_dir, name, snaps, *, suptitle, field=None):
     suptitle : str
     field : _FieldImage, optional
         The true field drawn underneath (simulator runs; a bag has no field).
+    pois : (k, 2) array_like, optional
+        Points of interest [m], green dots in every panel (figs. 3-4, 5-4, 7-13).
+    footprints : (N,) array_like, optional
+        Footprint radius rho_r of each robot [m]: a circle in the robot's colour around
+        each robot drawn (figs. 3-4, 3-7, 5-4, 5-8).
 
     """
     n = len(snaps)
@@ -135,20 +150,30 @@ def paths_figure(out_dir, name, snaps, *, suptitle, field=None):
     for i, (ax, (label, snap)) in enumerate(zip(axes.ravel(), snaps)):
         if field is not None:
             im = field.draw(ax)
+        if pois is not None:
+            ax.scatter(*np.asarray(pois, dtype=float).T, s=9, color='limegreen',
+                       edgecolors='darkgreen', linewidths=0.4, zorder=2,
+                       label='points of interest')
         tracks = snap.get('tracks') or [None] * len(snap['paths'])
         for r, (p, track) in enumerate(zip(snap['paths'], tracks)):
             c = _COLOURS[r % len(_COLOURS)]
             loop = np.vstack([p, p[:1]])
-            ax.plot(loop[:, 0], loop[:, 1], '-', color=c, lw=1.3, label=f'robot {r + 1}')
-            ax.plot(p[:, 0], p[:, 1], 'o', ms=2.5, color='k')
+            # The waypoints under the path: on top, their dots hid the robots' colours.
+            ax.plot(p[:, 0], p[:, 1], 'o', ms=2.2, color='k', zorder=3)
+            ax.plot(loop[:, 0], loop[:, 1], '-', color=c, lw=1.5, zorder=4,
+                    label=f'robot {r + 1}')
             if track is not None and len(track):
-                ax.plot(track[:, 0], track[:, 1], ':', color=c, lw=0.9)
+                ax.plot(track[:, 0], track[:, 1], ':', color=c, lw=0.9, zorder=4)
             if snap.get('robots') is not None:
                 pos = snap['robots'][r]
                 goal = p[snap['targets'][r]]
                 d = goal - pos
                 ang = np.degrees(np.arctan2(d[1], d[0])) if np.hypot(*d) > 0 else 0.0
-                ax.plot(pos[0], pos[1], marker=(3, 0, ang - 90), ms=9, color='k')
+                ax.plot(pos[0], pos[1], marker=(3, 0, ang - 90), ms=9, color='k', zorder=5)
+                if footprints is not None:
+                    ax.add_patch(matplotlib.patches.Circle(
+                        pos, float(footprints[r]), fill=False, edgecolor=c, lw=1.2,
+                        zorder=5, label=f'footprint, robot {r + 1}'))
         ax.set_title(label)
         ax.set_xlabel('x [m]')
         if i % cols == 0:                    # one y label a row: it would overlap the next
@@ -158,6 +183,10 @@ def paths_figure(out_dir, name, snaps, *, suptitle, field=None):
         fig.colorbar(im, ax=axes.ravel().tolist(), shrink=0.7, label='phi(q)')
     else:
         axes[0][0].legend(fontsize=7)
+    if pois is not None or footprints is not None:
+        what = [w for w, x in (('green dots: points of interest (phi > 0)', pois),
+                               ('circles: footprints', footprints)) if x is not None]
+        suptitle = f'{suptitle}\n' + '; '.join(what)
     fig.suptitle(suptitle)
     return _save(fig, out_dir, name, bbox_tight=True)
 

@@ -232,7 +232,7 @@ def _run(scenario, out_dir, quiet, figures, lp_threads):
         if figures:
             from .figures import draw_all
             summary['figures'] = draw_all(out_dir, scenario, team, rows, snapshots,
-                                          initial_paths, coefficients)
+                                          coefficients)
             with open(os.path.join(out_dir, 'summary.json'), 'w') as f:
                 json.dump(summary, f, indent=1)
     summary['history'] = rows
