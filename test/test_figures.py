@@ -15,8 +15,9 @@
 """
 What the thesis-style figures of a persistent run draw (``sim/figures.py``).
 
-Shaping curves start at the last learning value (figs. 3-5, 3-6), V's axis has its unit, and
-the path snapshots show the points of interest and the footprints (figs. 3-4, 3-7).
+Shaping curves start at the last learning value (figs. 3-5, 3-6), V's axis has its unit,
+the path snapshots show the points of interest and the footprints (figs. 3-4, 3-7), and
+the margins legend names every robot beside the axes (fig. 5-7).
 """
 
 import os
@@ -150,3 +151,40 @@ def test_paths_without_pois_or_footprints_add_neither(tmp_path):
     ax = drawn['p.png'].axes[0]
     assert not ax.collections and not ax.patches
     assert drawn['p.png'].get_suptitle() == 'bag'
+
+
+@pytest.mark.parametrize('n_robots', [1, 10])
+def test_margins_legend_names_every_robot_and_hides_no_curve(tmp_path, n_robots):
+    """Fig. 5-7 labels Estimated 1 .. 10 and True; with several robots, beside the axes."""
+    drawn = {}
+    save = figures._save
+
+    def keep(fig, out_dir, name, **kw):
+        drawn[name] = fig
+        return save(fig, out_dir, name, **kw)
+
+    t = np.arange(50.0)
+    est = np.sin(t[:, None] / 10 + np.arange(n_robots)) * 3
+    mp = pytest.MonkeyPatch()
+    mp.setattr(figures, '_save', keep)
+    try:
+        figures.margin_figure(str(tmp_path), t, est, true=t / 10 - 2, xlabel='steps',
+                              phase_start=20)
+    finally:
+        mp.undo()
+    fig = drawn['margins.png']
+    ax = fig.axes[0]
+    legend = ax.get_legend()
+    labels = [tx.get_text() for tx in legend.get_texts()]
+    if n_robots == 1:
+        assert labels == ['True S', 'Estimated S_hat']
+        return
+    assert labels == ['True S'] + [f'Estimated S_hat_{k}' for k in range(1, n_robots + 1)]
+    # Each robot its own colour, and the legend outside the axes, inside the figure.
+    colours = {tuple(ln.get_color()) for ln in ax.get_lines()
+               if ln.get_label().startswith('Estimated')}
+    assert len(colours) == n_robots
+    fig.canvas.draw()
+    box, frame = legend.get_window_extent(), ax.get_window_extent()
+    assert box.x0 >= frame.x1
+    assert box.x1 <= fig.bbox.x1 and box.y0 >= fig.bbox.y0

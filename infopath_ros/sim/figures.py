@@ -420,13 +420,16 @@ def margin_figure(out_dir, t, est, *, xlabel, true=None, t_true=None, phase_star
         Where path shaping starts (a dotted line).
 
     """
-    fig, ax = plt.subplots(figsize=(7.5, 4))
     est = np.asarray(est, dtype=float)
     est = est[:, None] if est.ndim == 1 else est
     est = np.where(np.isfinite(est), est, np.nan)
+    many = est.shape[1] > 1
+    # Fig. 5-7's legend names every robot (Estimated 1 .. 10, True): with several robots
+    # it goes beside the axes, where it hides no curve; the figure widens to keep them.
+    fig, ax = plt.subplots(figsize=(9.3 if many else 7.5, 4))
     if true is not None:
         ax.plot(t if t_true is None else t_true, true, color='k', lw=1.6, label='True S')
-    if est.shape[1] == 1:
+    if not many:
         ax.plot(t, est[:, 0], '--', color='C0', label='Estimated S_hat')
     else:
         colours = plt.get_cmap('tab10' if est.shape[1] <= 10 else 'tab20').colors
@@ -438,8 +441,11 @@ def margin_figure(out_dir, t, est, *, xlabel, true=None, t_true=None, phase_star
     ax.set_ylabel('Stability margin S [units of phi]')
     ax.set_title('Persistent sensing task stability margin')
     ax.grid(alpha=0.3)
-    ax.legend(fontsize=7 if est.shape[1] > 4 else None,
-              ncol=2 if est.shape[1] > 4 else 1)
+    if many:
+        ax.legend(fontsize=7, loc='upper left', bbox_to_anchor=(1.01, 1.0), borderaxespad=0,
+                  ncol=1 if est.shape[1] <= 14 else 2)
+    else:
+        ax.legend()
     _phase_line(ax, phase_start)
     return _save(fig, out_dir, 'margins.png', tight_layout=True)
 
