@@ -13,7 +13,10 @@
 # limitations under the License.
 
 """
-Thesis-style figures of a simulator run (figs. 2-2 .. 2-7, 4-2 .. 4-8, 7-4) and of a bag.
+Thesis-style figures of a simulator run (the thesis's chs. 2-5 and 7) and of a bag.
+
+Figs. 2-2 .. 2-7, 3-2 .. 3-8, 4-2 .. 4-8, 5-1 .. 5-8, 7-3 .. 7-11 and 7-13; each function
+names the figures it draws.
 
 :func:`draw_all` draws a simulator run from its rows; ``infopath report`` (``report.py``)
 draws a bag's run with the same functions (:func:`paths_figure`, :func:`margin_figure`,
@@ -252,6 +255,7 @@ V_LABEL = 'V [phi m^4]'
 
 
 def _lyapunov_figure(out_dir, rows):
+    """Figs. 2-3, 2-6, 3-3, 3-6, 4-3, 4-7, 5-2, 5-6, 7-7, 7-9: V (2.25), (4.19) per phase."""
     fig, axes = plt.subplots(1, 2, figsize=(10, 3.8))
     panels = ((axes[0], 'learning', 'Learning iterations', _series(rows, 'learning', 'V')),
               (axes[1], 'shaping', 'Path shaping iterations', _shaping_series(rows, 'V')))
@@ -266,6 +270,13 @@ def _lyapunov_figure(out_dir, rows):
 
 
 def _errors_figure(out_dir, rows, n_robots):
+    """
+    Figs. 2-2, 2-5, 3-2, 3-5, 4-2, 4-4, 4-6, 5-1, 5-3, 5-5, 7-5, 7-6, 7-8 (SPEC section 5).
+
+    The integral parameter error over learning, the mean waypoint error
+    ||M_i e_i + alpha_i|| (2.17) over shaping and, with several robots, the consensus
+    error (4.16) over the whole run.
+    """
     ncol = 3 if n_robots > 1 else 2
     fig, axes = plt.subplots(1, ncol, figsize=(4.6 * ncol, 3.8))
     s, v = _series(rows, 'learning', 'param_error_integral')
@@ -308,6 +319,7 @@ def _errors_figure(out_dir, rows, n_robots):
 
 
 def _estimate_figure(out_dir, field, team):
+    """Draw the true field, the final estimates K a_hat_r of robots 1 and 2 and their errors."""
     shown = list(range(min(team.n_robots, 2)))
     # Constrained layout: every colour bar gets its own room beside its panel (a bar
     # drawn with tight_layout covered the next panel).
