@@ -16,8 +16,9 @@
 What the thesis-style figures of a persistent run draw (``sim/figures.py``).
 
 Shaping curves start at the last learning value (figs. 3-5, 3-6), V's axis has its unit,
-the path snapshots show the points of interest and the footprints (figs. 3-4, 3-7), and
-the margins legend names every robot beside the axes (fig. 5-7).
+the path snapshots show the points of interest and the footprints (figs. 3-4, 3-7), the
+margins legend names every robot beside the axes (fig. 5-7), and the path-shaping label
+stays inside the axes.
 """
 
 import os
@@ -188,3 +189,29 @@ def test_margins_legend_names_every_robot_and_hides_no_curve(tmp_path, n_robots)
     box, frame = legend.get_window_extent(), ax.get_window_extent()
     assert box.x0 >= frame.x1
     assert box.x1 <= fig.bbox.x1 and box.y0 >= fig.bbox.y0
+
+
+@pytest.mark.parametrize('start', [5, 48])
+def test_the_path_shaping_label_stays_inside_the_axes(tmp_path, start):
+    """A short shaping run puts the phase line near the right edge: its label goes left."""
+    drawn = {}
+    save = figures._save
+
+    def keep(fig, out_dir, name, **kw):
+        drawn[name] = fig
+        return save(fig, out_dir, name, **kw)
+
+    t = np.arange(50.0)
+    mp = pytest.MonkeyPatch()
+    mp.setattr(figures, '_save', keep)
+    try:
+        figures.accumulation_figure(str(tmp_path), t, t / 5, t / 2, xlabel='steps',
+                                    phase_start=start)
+    finally:
+        mp.undo()
+    fig = drawn['accumulation.png']
+    ax = fig.axes[0]
+    (label,) = [tx for tx in ax.texts if tx.get_text().strip() == 'path shaping']
+    fig.canvas.draw()
+    box, frame = label.get_window_extent(), ax.get_window_extent()
+    assert frame.x0 <= box.x0 and box.x1 <= frame.x1

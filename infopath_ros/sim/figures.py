@@ -412,7 +412,12 @@ def _phase_line(ax, start):
     """Mark where path shaping starts (``start``: its time on the x axis, or None)."""
     if start is not None:
         ax.axvline(start, color='0.5', ls=':', lw=1)
-        ax.text(start, ax.get_ylim()[1], ' path shaping', va='top', fontsize=8, color='0.4')
+        lo, hi = ax.get_xlim()
+        # Near the right edge (a short shaping run) the label goes left of the line: to
+        # its right it would leave the axes.
+        left = hi > lo and (start - lo) / (hi - lo) > 0.8
+        ax.text(start, ax.get_ylim()[1], 'path shaping ' if left else ' path shaping',
+                ha='right' if left else 'left', va='top', fontsize=8, color='0.4')
 
 
 def margin_figure(out_dir, t, est, *, xlabel, true=None, t_true=None, phase_start=None):
