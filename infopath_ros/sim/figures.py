@@ -13,7 +13,10 @@
 # limitations under the License.
 
 """
-Thesis-style figures of a simulator run (figs. 2-2 .. 2-7, 4-2 .. 4-8, 7-4) and of a bag.
+Thesis-style figures of a simulator run (the thesis's chs. 2-5 and 7) and of a bag.
+
+Figs. 2-2 .. 2-7, 3-2 .. 3-8, 4-2 .. 4-8, 5-1 .. 5-8, 7-3 .. 7-11 and 7-13; each function
+names the figures it draws.
 
 :func:`draw_all` draws a simulator run from its rows; ``infopath report`` (``report.py``)
 draws a bag's run with the same functions (:func:`paths_figure`, :func:`margin_figure`,
@@ -32,12 +35,15 @@ import numpy as np  # noqa: E402
 _COLOURS = plt.get_cmap('tab10').colors
 
 
-def draw_all(out_dir, scenario, team, rows, snapshots, initial_paths, coefficients):
+def draw_all(out_dir, scenario, team, rows, snapshots, coefficients):
     """
     Draw every figure of a run into ``out_dir``.
 
     Parameters
     ----------
+    snapshots : dict
+        ``(phase, iteration) -> snapshot`` (``runner._snap``); ``('learning', 0)`` holds
+        the initial paths.
     coefficients : CoefficientRecorder
         Every robot's estimate over learning (``coefficients.py``, ``params.csv``).
 
@@ -49,15 +55,22 @@ def draw_all(out_dir, scenario, team, rows, snapshots, initial_paths, coefficien
     """
     files = []
     field = _FieldImage(scenario, team)
+    pc = scenario.persistent
+    # Figs. 3-4, 3-7, 5-4, 5-8, 7-3, 7-13 draw the points of interest (those with
+    # phi > 0, section 3.4.2) as green dots; 3-4, 3-7, 5-4, 5-8 also each robot's
+    # footprint F_r (a circle of radius rho_r around it, SPEC section 6).
+    pois = None if pc is None else pc.pois[team.phi_poi > 0]
+    footprints = None if pc is None else pc.rho
     for phase, title in (('learning', 'Learning iteration'),
                          ('shaping', 'Path-shaping iteration')):
         keys = sorted(k for p, k in snapshots if p == phase)
         if keys:
             name = f'paths_{phase}.png'
             paths_figure(out_dir, name, [(f'{title}: {k}', snapshots[(phase, k)]) for k in keys],
-                         suptitle=f'{scenario.name}: paths over the true field', field=field)
+                         suptitle=f'{scenario.name}: paths over the true field', field=field,
+                         pois=pois, footprints=footprints)
             files.append(name)
-    if scenario.persistent is not None:
+    if pc is not None:
         files.append(_margin_rows_figure(out_dir, rows, scenario.n_robots))
         files.append(_accumulation_rows_figure(out_dir, rows))
         files.append(_footprint_figure(out_dir, field, scenario, team))
@@ -109,7 +122,7 @@ def _save(fig, out_dir, name, *, tight_layout=False, bbox_tight=False):
     return name
 
 
-def paths_figure(out_dir, name, snaps, *, suptitle, field=None):
+def paths_figure(out_dir, name, snaps, *, suptitle, field=None, pois=None, footprints=None):
     """
     Draw closed paths at several times, one panel per snapshot; return ``name``.
 
@@ -123,6 +136,11 @@ def paths_figure(out_dir, name, snaps, *, suptitle, field=None):
     suptitle : str
     field : _FieldImage, optional
         The true field drawn underneath (simulator runs; a bag has no field).
+    pois : (k, 2) array_like, optional
+        Points of interest [m], green dots in every panel (figs. 3-4, 5-4, 7-13).
+    footprints : (N,) array_like, optional
+        Footprint radius rho_r of each robot [m]: a circle in the robot's colour around
+        each robot drawn (figs. 3-4, 3-7, 5-4, 5-8).
 
     """
     n = len(snaps)
@@ -135,20 +153,30 @@ def paths_figure(out_dir, name, snaps, *, suptitle, field=None):
     for i, (ax, (label, snap)) in enumerate(zip(axes.ravel(), snaps)):
         if field is not None:
             im = field.draw(ax)
+        if pois is not None:
+            ax.scatter(*np.asarray(pois, dtype=float).T, s=9, color='limegreen',
+                       edgecolors='darkgreen', linewidths=0.4, zorder=2,
+                       label='points of interest')
         tracks = snap.get('tracks') or [None] * len(snap['paths'])
         for r, (p, track) in enumerate(zip(snap['paths'], tracks)):
             c = _COLOURS[r % len(_COLOURS)]
             loop = np.vstack([p, p[:1]])
-            ax.plot(loop[:, 0], loop[:, 1], '-', color=c, lw=1.3, label=f'robot {r + 1}')
-            ax.plot(p[:, 0], p[:, 1], 'o', ms=2.5, color='k')
+            # The waypoints under the path: on top, their dots hid the robots' colours.
+            ax.plot(p[:, 0], p[:, 1], 'o', ms=2.2, color='k', zorder=3)
+            ax.plot(loop[:, 0], loop[:, 1], '-', color=c, lw=1.5, zorder=4,
+                    label=f'robot {r + 1}')
             if track is not None and len(track):
-                ax.plot(track[:, 0], track[:, 1], ':', color=c, lw=0.9)
+                ax.plot(track[:, 0], track[:, 1], ':', color=c, lw=0.9, zorder=4)
             if snap.get('robots') is not None:
                 pos = snap['robots'][r]
                 goal = p[snap['targets'][r]]
                 d = goal - pos
                 ang = np.degrees(np.arctan2(d[1], d[0])) if np.hypot(*d) > 0 else 0.0
-                ax.plot(pos[0], pos[1], marker=(3, 0, ang - 90), ms=9, color='k')
+                ax.plot(pos[0], pos[1], marker=(3, 0, ang - 90), ms=9, color='k', zorder=5)
+                if footprints is not None:
+                    ax.add_patch(matplotlib.patches.Circle(
+                        pos, float(footprints[r]), fill=False, edgecolor=c, lw=1.2,
+                        zorder=5, label=f'footprint, robot {r + 1}'))
         ax.set_title(label)
         ax.set_xlabel('x [m]')
         if i % cols == 0:                    # one y label a row: it would overlap the next
@@ -158,6 +186,10 @@ def paths_figure(out_dir, name, snaps, *, suptitle, field=None):
         fig.colorbar(im, ax=axes.ravel().tolist(), shrink=0.7, label='phi(q)')
     else:
         axes[0][0].legend(fontsize=7)
+    if pois is not None or footprints is not None:
+        what = [w for w, x in (('green dots: points of interest (phi > 0)', pois),
+                               ('circles: footprints', footprints)) if x is not None]
+        suptitle = f'{suptitle}\n' + '; '.join(what)
     fig.suptitle(suptitle)
     return _save(fig, out_dir, name, bbox_tight=True)
 
@@ -198,21 +230,53 @@ def _series(rows, phase, key):
     return np.array([r['step'] for r in sel]), np.array([r[key] for r in sel])
 
 
+def _shaping_series(rows, key):
+    """
+    Return path-shaping iterations 0 .. K and ``key`` at each.
+
+    Iteration 0 is the last learning row, the state path shaping starts from: "the
+    initial value of this function in the path morphing phase is the final value of the
+    function in the learning phase" (ch. 3 on fig. 3-6, ch. 5 on fig. 5-6); the thesis's
+    shaping curves (figs. 2-5, 2-6, 3-5, 3-6, 4-7, 5-5, 5-6, 7-8, 7-9) start there.
+    Empty arrays when the run has no shaping step.
+    """
+    first = next((i for i, r in enumerate(rows) if r['phase'] == 'shaping'), None)
+    if first is None:
+        return np.array([], dtype=int), np.array([])
+    sel = rows[first - 1:]                 # row 0 is always a learning row
+    s0 = sel[0]['step']
+    return np.array([r['step'] - s0 for r in sel]), np.array([r[key] for r in sel])
+
+
+# V = H + (1/2) sum_r a_tilde_r^T Gamma^-1 a_tilde_r (2.25), (4.19): H (4.2) integrates
+# (W_s/2) ||q - p||^2 phi(q) dq [m^2 x phi x m^2], W_s without unit (M_i e_i + alpha_i in
+# phi m^3, as errors.png); W_n [phi m^2] and Gamma [phi / m^4] give the other terms the same.
+V_LABEL = 'V [phi m^4]'
+
+
 def _lyapunov_figure(out_dir, rows):
+    """Figs. 2-3, 2-6, 3-3, 3-6, 4-3, 4-7, 5-2, 5-6, 7-7, 7-9: V (2.25), (4.19) per phase."""
     fig, axes = plt.subplots(1, 2, figsize=(10, 3.8))
-    for ax, phase, label in ((axes[0], 'learning', 'Learning iterations'),
-                             (axes[1], 'shaping', 'Path shaping iterations')):
-        s, v = _series(rows, phase, 'V')
+    panels = ((axes[0], 'learning', 'Learning iterations', _series(rows, 'learning', 'V')),
+              (axes[1], 'shaping', 'Path shaping iterations', _shaping_series(rows, 'V')))
+    for ax, phase, label, (s, v) in panels:
         if len(s):
             ax.plot(s - s[0], v, color='C0')
         ax.set_xlabel(label)
-        ax.set_ylabel('V')
+        ax.set_ylabel(V_LABEL)
         ax.set_title(f'Lyapunov-like function, {phase}')
         ax.grid(alpha=0.3)
     return _save(fig, out_dir, 'lyapunov.png', tight_layout=True)
 
 
 def _errors_figure(out_dir, rows, n_robots):
+    """
+    Figs. 2-2, 2-5, 3-2, 3-5, 4-2, 4-4, 4-6, 5-1, 5-3, 5-5, 7-5, 7-6, 7-8 (SPEC section 5).
+
+    The integral parameter error over learning, the mean waypoint error
+    ||M_i e_i + alpha_i|| (2.17) over shaping and, with several robots, the consensus
+    error (4.16) over the whole run.
+    """
     ncol = 3 if n_robots > 1 else 2
     fig, axes = plt.subplots(1, ncol, figsize=(4.6 * ncol, 3.8))
     s, v = _series(rows, 'learning', 'param_error_integral')
@@ -220,21 +284,23 @@ def _errors_figure(out_dir, rows, n_robots):
     axes[0].set_xlabel('Learning iterations')
     axes[0].set_ylabel('int w (phi_hat - phi)^2 dt [phi^2 s]')
     axes[0].set_title('Integral parameter error' + (' (mean)' if n_robots > 1 else ''))
-    s, vt = _series(rows, 'shaping', 'mean_waypoint_error_true')
-    _, ve = _series(rows, 'shaping', 'mean_waypoint_error_est')
+    # From the last learning row (iteration 0, _shaping_series), as figs. 2-5, 3-5, 5-5.
+    s, vt = _shaping_series(rows, 'mean_waypoint_error_true')
+    _, ve = _shaping_series(rows, 'mean_waypoint_error_est')
     # Persistent scenarios: the thesis plots I_i ||M_i e_i + alpha_i|| (the waypoints
-    # that move); the unweighted error is drawn thin beside it.
+    # that move; every I_i = 1 at iteration 0, before any switch); the unweighted error
+    # is drawn thin beside it.
     switched = bool(len(s)) and rows[-1].get('mean_waypoint_error_moving_true') is not None
     if len(s):
         faint = {'alpha': 0.35, 'lw': 0.8} if switched else {}
         tag = ' (all waypoints)' if switched else ''
-        axes[1].plot(s - s[0], ve, label='Estimated' + tag, color='C0', **faint)
-        axes[1].plot(s - s[0], vt, '--', label='True' + tag, color='C3', **faint)
+        axes[1].plot(s, ve, label='Estimated' + tag, color='C0', **faint)
+        axes[1].plot(s, vt, '--', label='True' + tag, color='C3', **faint)
         if switched:
-            _, me = _series(rows, 'shaping', 'mean_waypoint_error_moving_est')
-            _, mt = _series(rows, 'shaping', 'mean_waypoint_error_moving_true')
-            axes[1].plot(s - s[0], me, label='Estimated, I_i-weighted', color='C0')
-            axes[1].plot(s - s[0], mt, '--', label='True, I_i-weighted', color='C3')
+            _, me = _shaping_series(rows, 'mean_waypoint_error_moving_est')
+            _, mt = _shaping_series(rows, 'mean_waypoint_error_moving_true')
+            axes[1].plot(s, me, label='Estimated, I_i-weighted', color='C0')
+            axes[1].plot(s, mt, '--', label='True, I_i-weighted', color='C3')
         axes[1].legend(fontsize=7 if switched else None)
     axes[1].set_xlabel('Path shaping iterations')
     axes[1].set_ylabel('mean ||M_i e_i + alpha_i|| [phi m^3]')
@@ -253,6 +319,7 @@ def _errors_figure(out_dir, rows, n_robots):
 
 
 def _estimate_figure(out_dir, field, team):
+    """Draw the true field, the final estimates K a_hat_r of robots 1 and 2 and their errors."""
     shown = list(range(min(team.n_robots, 2)))
     # Constrained layout: every colour bar gets its own room beside its panel (a bar
     # drawn with tight_layout covered the next panel).
@@ -345,7 +412,12 @@ def _phase_line(ax, start):
     """Mark where path shaping starts (``start``: its time on the x axis, or None)."""
     if start is not None:
         ax.axvline(start, color='0.5', ls=':', lw=1)
-        ax.text(start, ax.get_ylim()[1], ' path shaping', va='top', fontsize=8, color='0.4')
+        lo, hi = ax.get_xlim()
+        # Near the right edge (a short shaping run) the label goes left of the line: to
+        # its right it would leave the axes.
+        left = hi > lo and (start - lo) / (hi - lo) > 0.8
+        ax.text(start, ax.get_ylim()[1], 'path shaping ' if left else ' path shaping',
+                ha='right' if left else 'left', va='top', fontsize=8, color='0.4')
 
 
 def margin_figure(out_dir, t, est, *, xlabel, true=None, t_true=None, phase_start=None):
@@ -365,13 +437,16 @@ def margin_figure(out_dir, t, est, *, xlabel, true=None, t_true=None, phase_star
         Where path shaping starts (a dotted line).
 
     """
-    fig, ax = plt.subplots(figsize=(7.5, 4))
     est = np.asarray(est, dtype=float)
     est = est[:, None] if est.ndim == 1 else est
     est = np.where(np.isfinite(est), est, np.nan)
+    many = est.shape[1] > 1
+    # Fig. 5-7's legend names every robot (Estimated 1 .. 10, True): with several robots
+    # it goes beside the axes, where it hides no curve; the figure widens to keep them.
+    fig, ax = plt.subplots(figsize=(9.3 if many else 7.5, 4))
     if true is not None:
         ax.plot(t if t_true is None else t_true, true, color='k', lw=1.6, label='True S')
-    if est.shape[1] == 1:
+    if not many:
         ax.plot(t, est[:, 0], '--', color='C0', label='Estimated S_hat')
     else:
         colours = plt.get_cmap('tab10' if est.shape[1] <= 10 else 'tab20').colors
@@ -383,8 +458,11 @@ def margin_figure(out_dir, t, est, *, xlabel, true=None, t_true=None, phase_star
     ax.set_ylabel('Stability margin S [units of phi]')
     ax.set_title('Persistent sensing task stability margin')
     ax.grid(alpha=0.3)
-    ax.legend(fontsize=7 if est.shape[1] > 4 else None,
-              ncol=2 if est.shape[1] > 4 else 1)
+    if many:
+        ax.legend(fontsize=7, loc='upper left', bbox_to_anchor=(1.01, 1.0), borderaxespad=0,
+                  ncol=1 if est.shape[1] <= 14 else 2)
+    else:
+        ax.legend()
     _phase_line(ax, phase_start)
     return _save(fig, out_dir, 'margins.png', tight_layout=True)
 
