@@ -16,7 +16,8 @@
 Write the README's results table from ``docs/thesis.md`` (what ``infopath thesis`` wrote).
 
 One row per chapter - how many of the thesis's stated values ours match, differ from, or
-cannot be compared with - and the stamp of the ``infopath thesis`` run it comes from. The
+cannot be compared with - and the date of the ``infopath thesis`` run it comes from
+(docs/thesis.md names its commit; the README, for users, names none). The
 table goes between the README's ``<!-- results:begin -->`` and ``<!-- results:end -->``
 lines; ``--check`` only says whether it is up to date (the test suite runs that)::
 
@@ -46,8 +47,8 @@ def table(thesis_md):
              '|---|---|---|---|']
     lines += [f'| {c} | {m} | {d} | {n} |' for c, m, d, n in rows]
     lines.append('')
-    lines.append(f'(from [docs/thesis.md](docs/thesis.md): `infopath thesis`, '
-                 f'{stamp.group(1)[:10]}, commit `{stamp.group(2)}`)')
+    lines.append(f'(from [docs/thesis.md](docs/thesis.md), the `infopath thesis` run of '
+                 f'{stamp.group(1)[:10]}; its commit is named there)')
     return '\n'.join(lines)
 
 

@@ -44,7 +44,7 @@ def test_the_table_counts_each_chapters_verdicts(tmp_path):
     text = (tmp_path / 'README.md').read_text()
     assert '| 2 | 8 | 2 | 0 |' in text and '| 7 | 1 | 4 | 2 |' in text
     assert 'old' not in text and text.startswith('top\n') and text.endswith('bottom\n')
-    assert '2026-01-02, commit `abc1234`' in text
+    assert 'run of 2026-01-02' in text and 'abc1234' not in text
     assert mod.main(['--root', str(tmp_path), '--check']) == 0
     with pytest.raises(ValueError, match='Verdicts'):
         mod.table(THESIS.split('## Chapter 2')[0])
