@@ -22,6 +22,7 @@ Not a test module (pytest collects ``test_*.py`` only); the tests import it by n
 pytest puts this directory on ``sys.path``.
 """
 
+import contextlib
 import os
 import socket
 
@@ -298,3 +299,36 @@ class SitlRig:
                 if pred(m):
                     return m
         return None
+
+
+@contextlib.contextmanager
+def kept_figures():
+    """
+    Keep every figure ``sim.figures`` saves: yields ``{file name: Figure}``.
+
+    The figures stay readable after ``_save`` closes them, so a test can check what each
+    one draws.
+    """
+    from infopath_ros.sim import figures
+
+    drawn = {}
+    save = figures._save
+
+    def keep(fig, out_dir, name, **kw):
+        drawn[name] = fig
+        return save(fig, out_dir, name, **kw)
+
+    mp = pytest.MonkeyPatch()
+    mp.setattr(figures, '_save', keep)
+    try:
+        yield drawn
+    finally:
+        mp.undo()
+
+
+def run_keeping_figures(scenario, out):
+    """Run ``scenario`` into ``out``; return ``(summary, {name: Figure})`` (kept_figures)."""
+    from infopath_ros.sim.runner import run
+
+    with kept_figures() as drawn:
+        return run(scenario, str(out), quiet=True), drawn

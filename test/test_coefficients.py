@@ -24,11 +24,10 @@ import json
 import math
 import os
 
+from _fixtures import run_keeping_figures
 from infopath_ros.cli import thesis
 from infopath_ros.core.scenario import load_scenario
-from infopath_ros.sim import figures
 from infopath_ros.sim.coefficients import params_columns
-from infopath_ros.sim.runner import run
 import numpy as np
 import pytest
 
@@ -43,19 +42,7 @@ def team_run(tmp_path_factory):
     sc = load_scenario(os.path.join(CONFIG, 'ch4_6_1_wn_case1.yaml'),
                        overrides={'phases.shaping_steps': 3, 'quadrature.resolution': 64,
                                   'figures.learning_snapshots': SNAPS})
-    drawn = {}
-    save = figures._save
-
-    def keep(fig, out_dir, name, **kw):
-        drawn[name] = fig          # still readable after _save closes it
-        return save(fig, out_dir, name, **kw)
-
-    mp = pytest.MonkeyPatch()
-    mp.setattr(figures, '_save', keep)
-    try:
-        s = run(sc, str(out), quiet=True)
-    finally:
-        mp.undo()
+    s, drawn = run_keeping_figures(sc, out)
     with open(out / 'params.csv', newline='') as f:
         reader = csv.DictReader(f)
         params = (reader.fieldnames, list(reader))

@@ -23,9 +23,9 @@ stays inside the axes.
 
 import os
 
+from _fixtures import kept_figures, run_keeping_figures
 from infopath_ros.core.scenario import load_scenario
 from infopath_ros.sim import figures
-from infopath_ros.sim.runner import run
 from matplotlib.collections import PathCollection
 from matplotlib.patches import Circle
 import numpy as np
@@ -43,19 +43,7 @@ def ch3_run(tmp_path_factory):
                        overrides={'phases.shaping_steps': SHAPING, 'quadrature.resolution': 64,
                                   'figures.learning_snapshots': [1],
                                   'figures.shaping_snapshots': [2]})
-    drawn = {}
-    save = figures._save
-
-    def keep(fig, out_dir, name, **kw):
-        drawn[name] = fig          # still readable after _save closes it
-        return save(fig, out_dir, name, **kw)
-
-    mp = pytest.MonkeyPatch()
-    mp.setattr(figures, '_save', keep)
-    try:
-        s = run(sc, str(out), quiet=True)
-    finally:
-        mp.undo()
+    s, drawn = run_keeping_figures(sc, out)
     return {'out': out, 'scenario': sc, 'summary': s, 'figs': drawn}
 
 
@@ -134,21 +122,10 @@ def test_paths_draw_the_robot_colour_above_the_waypoint_dots(ch3_run):
 
 def test_paths_without_pois_or_footprints_add_neither(tmp_path):
     """A bag's paths (``infopath report``) have no field, POIs or footprints."""
-    drawn = {}
-    save = figures._save
-
-    def keep(fig, out_dir, name, **kw):
-        drawn[name] = fig
-        return save(fig, out_dir, name, **kw)
-
     square = np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]])
-    mp = pytest.MonkeyPatch()
-    mp.setattr(figures, '_save', keep)
-    try:
+    with kept_figures() as drawn:
         figures.paths_figure(str(tmp_path), 'p.png', [('t', {'paths': [square]})],
                              suptitle='bag')
-    finally:
-        mp.undo()
     ax = drawn['p.png'].axes[0]
     assert not ax.collections and not ax.patches
     assert drawn['p.png'].get_suptitle() == 'bag'
@@ -157,22 +134,11 @@ def test_paths_without_pois_or_footprints_add_neither(tmp_path):
 @pytest.mark.parametrize('n_robots', [1, 10])
 def test_margins_legend_names_every_robot_and_hides_no_curve(tmp_path, n_robots):
     """Fig. 5-7 labels Estimated 1 .. 10 and True; with several robots, beside the axes."""
-    drawn = {}
-    save = figures._save
-
-    def keep(fig, out_dir, name, **kw):
-        drawn[name] = fig
-        return save(fig, out_dir, name, **kw)
-
     t = np.arange(50.0)
     est = np.sin(t[:, None] / 10 + np.arange(n_robots)) * 3
-    mp = pytest.MonkeyPatch()
-    mp.setattr(figures, '_save', keep)
-    try:
+    with kept_figures() as drawn:
         figures.margin_figure(str(tmp_path), t, est, true=t / 10 - 2, xlabel='steps',
                               phase_start=20)
-    finally:
-        mp.undo()
     fig = drawn['margins.png']
     ax = fig.axes[0]
     legend = ax.get_legend()
@@ -194,21 +160,10 @@ def test_margins_legend_names_every_robot_and_hides_no_curve(tmp_path, n_robots)
 @pytest.mark.parametrize('start', [5, 48])
 def test_the_path_shaping_label_stays_inside_the_axes(tmp_path, start):
     """A short shaping run puts the phase line near the right edge: its label goes left."""
-    drawn = {}
-    save = figures._save
-
-    def keep(fig, out_dir, name, **kw):
-        drawn[name] = fig
-        return save(fig, out_dir, name, **kw)
-
     t = np.arange(50.0)
-    mp = pytest.MonkeyPatch()
-    mp.setattr(figures, '_save', keep)
-    try:
+    with kept_figures() as drawn:
         figures.accumulation_figure(str(tmp_path), t, t / 5, t / 2, xlabel='steps',
                                     phase_start=start)
-    finally:
-        mp.undo()
     fig = drawn['accumulation.png']
     ax = fig.axes[0]
     (label,) = [tx for tx in ax.texts if tx.get_text().strip() == 'path shaping']
