@@ -654,15 +654,16 @@ def test_path_controller_learning_then_shaping(h):
     assert h.wait(lambda: 2 in steps_of(paths))
     expected = _brute_force_step(path, a, res=40, **gains)
     np.testing.assert_allclose(cv.waypoints_from_msg(paths[-1]), expected, atol=1e-12)
-    prog.publish(progress_msg(2, 1))                         # done: the path stays again
-    assert h.wait(lambda: 3 in steps_of(paths))
-    np.testing.assert_array_equal(cv.waypoints_from_msg(paths[-1]),
-                                  cv.waypoints_from_msg(paths[-2]))
+    # Step 2 is the final one: nothing after it, so the team holds there.
+    prog.publish(progress_msg(2, 1))
+    prog.publish(progress_msg(3, 1))
+    h.spin_for(0.3)
+    assert steps_of(paths) == [0, 1, 2] and steps_of(bs) == [0, 1]
     # The viewers' nav_msgs/Path: step 0 and the step shaping ended (2), the same path.
     assert h.wait(lambda: 2 in steps_of(viewer_paths))
     assert steps_of(viewer_paths) == [0, 2]
     np.testing.assert_array_equal(cv.path_from_msg(viewer_paths[-1]),
-                                  cv.waypoints_from_msg(paths[-2]))
+                                  cv.waypoints_from_msg(paths[-1]))
 
 
 def test_path_controller_reads_the_other_robots_progress_until_shaping_begins(h):
@@ -678,12 +679,14 @@ def test_path_controller_reads_the_other_robots_progress_until_shaping_begins(h)
     assert node.shaping_start is None
     own.publish(progress_msg(1, 1))
     other.publish(progress_msg(1, 1))
-    assert h.wait(lambda: 2 in steps_of(paths)) and node.shaping_start == 1
+    assert h.wait(lambda: node.shaping_start == 1)
     # The phase is fixed now: robot 2's progress is no longer an input or awaited.
     assert [t for t, _ in node._inputs if t.endswith('progress')] == ['progress']
+    # And step 1 is the final one (no shaping steps): the path of step 1 is the last.
     for k in (2, 3):
         own.publish(progress_msg(k, 1))
-    assert h.wait(lambda: 4 in steps_of(paths))
+    h.spin_for(0.3)
+    assert steps_of(paths) == [0, 1]
 
 
 def test_path_controller_drops_a_foreign_estimate(h):
@@ -777,7 +780,7 @@ def test_mission_keeps_the_final_step_while_the_paths_run_ahead_of_its_progress(
     """
     out = tmp_path / 'summary.json'
     node = h.start(MissionNode, n_robots=2, learning_laps=1, shaping_steps=1,
-                   summary_path=str(out), safety_radii=[0.01], final_grace_s=0.5)
+                   summary_path=str(out), safety_radii=[0.01])
     pp = [h.pub(PointCloud2, f'robot{j}/progress') for j in (1, 2)]
     vp = [h.pub(PoseStamped, f'robot{j}/vehicle/pose') for j in (1, 2)]
 
@@ -856,45 +859,36 @@ def test_mission_skips_lost_steps_instead_of_waiting_for_ever(h, tmp_path):
     assert any('is lost' in m.msg for m in h.logs)
 
 
-def _mission_past_its_final_step(h, tmp_path):
-    """Start a one-robot mission whose final step is 1 and feed it the progress of 0-2."""
+def test_the_mission_waits_for_its_final_state_and_never_counts_it_lost(h, tmp_path):
+    """
+    Step 2 came before step 1, the final one: the mission waits for it, naming it.
+
+    The team holds at its final step (``path_controller``), so the final state stays in
+    every writer's history and comes late, never not at all (a reader created late, on
+    another host, once took step 191 before 190). Before the hold, a restarted
+    environment's burst of catch-up steps overwrote it in a writer's history and a CI
+    run ended incomplete.
+    """
     out = tmp_path / 'summary.json'
     node = h.start(MissionNode, n_robots=1, learning_laps=0, shaping_steps=1,
-                   summary_path=str(out))
+                   summary_path=str(out), stale_timeout_s=0.2)
     pp = h.pub(PointCloud2, 'robot1/progress')
     for k in range(3):
         pp.publish(progress_msg(k, 0))
     assert h.wait(lambda: node.kp == 3)
     assert node.final_step() == 1
-    return node, out
-
-
-def test_mission_ends_incomplete_when_the_final_state_is_lost(h, tmp_path):
-    """The final step's paths fell out of the history: the run ends, marked incomplete."""
-    node, out = _mission_past_its_final_step(h, tmp_path)
-    # Step 1 (the final one) never comes: step 2 is what the history still holds. The
-    # mission gives it final_grace_s (2 s) to come after all, then ends incomplete.
-    t0 = time.monotonic()
     publish_final_state(h, 2, (1,))
-    assert h.wait(lambda: node.finished.done())
-    assert time.monotonic() - t0 >= 2.0
-    import json
-
-    s = json.loads(out.read_text())
-    assert not s['complete'] and s['steps_lost'] == {'final': 1}
-
-
-def test_a_final_step_overtaken_by_a_later_one_still_completes_the_mission(h, tmp_path):
-    """A late reader took step 2 before step 1 (the final one): within the grace, done."""
-    node, out = _mission_past_its_final_step(h, tmp_path)
-    publish_final_state(h, 2, (1,))
-    assert not h.wait(lambda: node.finished.done(), timeout=0.5)
+    assert h.wait(lambda: 2 in node.paths.get(1, {}) and 2 in node.estimates.get(1, {}))
+    h.spin_for(2.5)
+    assert not node.finished.done()
+    k, missing, _ = node.stale()
+    assert k == 1 and sorted(missing) == ['robot1/estimate', 'robot1/waypoints'], missing
     publish_final_state(h, 1, (1,))
     assert h.wait(lambda: node.finished.done())
     import json
 
     s = json.loads(out.read_text())
-    assert s['complete'] and s['final_step'] == 1 and 'final' not in s['steps_lost']
+    assert s['complete'] and s['final_step'] == 1 and s['steps_lost'] == {}, s
 
 
 def test_a_restarted_mission_takes_back_its_tallies_and_serves_the_checkpoints(h, tmp_path):

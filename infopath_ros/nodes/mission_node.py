@@ -29,6 +29,11 @@ the pace, so that a slow run and a stuck one tell themselves apart in the log. I
 keeps the newest checkpoint of every node of ``keep_checkpoints`` for a restarted node
 to take back (``ros.node``).
 
+A per-step input step that fell out of its writer's history (a later one came) is
+skipped and counted in ``steps_lost``, never waited for. The final state is the
+exception: the team holds at the final step (``path_controller``), so it stays in every
+history and the mission waits for it (:meth:`MissionNode._subscribe_final`).
+
 With ``track_setpoints`` (the ``sitl`` backend, hardware) it also reads every robot's
 ``setpoint`` and reports the tracking error of the vehicles: for every step ``k`` the
 horizontal distance between the pose of step ``k`` (``pose_topic``: the mocap pose of the
@@ -139,8 +144,6 @@ PARAMS = (
           "like 'robot1/adaptation' (['']: none; see ros.node)"),
     Param('progress_log_s', 10.0, 'Log the step, phase and pace every this many seconds '
           'of wall time (0: never)', lo=0.0),
-    Param('final_grace_s', 2.0, 'Wait this long [wall s] for a final step that a later '
-          'one overtook before calling it lost', lo=0.0, hi=600.0),
     Param('track_setpoints', False, 'Measure the tracking error pose vs setpoint of every '
           'step (vehicles that fly their setpoints: sitl, hardware)'),
     Param('state_dir', '', "Directory of the mission's state and kept checkpoints, for a "
@@ -184,7 +187,6 @@ class MissionNode(InfopathNode):
         self.paths = {}
         self.estimates = {}
         self.final_subs = False
-        self._final_gone_since = None   # when a later step overtook the final one
         self.t_wall0 = time.monotonic()
         self.pub_phase = self.create_publisher(String, 'phase', LATCHED)
         qos = TRACK if c.pose_topic == 'vehicle/pose' else SENSOR
@@ -244,10 +246,17 @@ class MissionNode(InfopathNode):
 
         They are only needed at the final step, and transient-local history (100 steps)
         brings the recent ones on subscription; reading every step of them from the start
-        would cost the most expensive deserialisations of the graph for nothing. The
-        readers keep 1000 steps (``TRACK``; the writers' 100 is what a new reader gets
-        back): a CI run lost the final step when the mission, starved for more than 100
-        steps of a 68-steps-a-second graph, found it pushed out of its own 100-deep queue.
+        would cost the most expensive deserialisations of the graph for nothing.
+
+        Decision: the final state cannot be lost because the team computes no step after
+        the final one (``path_controller``: the followers hold there), so every writer's
+        history keeps it until the run ends, however late or starved this reader is; the
+        mission waits for it, naming what it waits for (``waiting``), and never counts it
+        lost. Deeper readers alone did not do it: a reliable keep-last *writer* overwrites
+        what a late reader has not taken, and a CI run lost the final step of a
+        restarted environment that caught up hundreds of steps at once. The readers
+        keep 1000 steps (``TRACK``) all the same: the mission's own queue must not drop it
+        either (a CI run, the mission starved for more than 100 steps).
         """
         if self.final_subs:
             return
@@ -528,25 +537,22 @@ class MissionNode(InfopathNode):
         if kf is not None and self.kp >= kf - 50:
             self._subscribe_final()
         if kf is not None and kf < self.kp:
-            need = [self.paths, self.estimates] + ([self.profiles] if c.persistent else [])
-            tables = [(t, j) for t in need for j in range(1, self.N + 1)]
+            need = [(self.paths, 'waypoints'), (self.estimates, 'estimate')]
             if c.persistent:
-                tables.append((self.accum, 0))
-            if all(kf in t.get(j, {}) for t, j in tables):
+                need.append((self.profiles, 'speed_profile'))
+            tables = [(t, j, self.robot_topic(j, name)) for t, name in need
+                      for j in range(1, self.N + 1)]
+            if c.persistent:
+                tables.append((self.accum, 0, 'accumulation'))
+            missing = [name for t, j, name in tables if kf not in t.get(j, {})]
+            if not missing:
+                self.waiting(kf, [])
                 self._end(kf, complete=True)
                 return
-            if any(kf not in t.get(j, {}) and _gone(t.get(j, {}), kf) for t, j in tables):
-                # _gone assumes in-order delivery, but these readers are created near the
-                # end (_subscribe_final), and one on another host once took a newer step
-                # before the final one (a CI run across network namespaces, static
-                # peers). So the final step gets final_grace_s before it counts as lost.
-                if self._final_gone_since is None:
-                    self._final_gone_since = time.monotonic()
-                if time.monotonic() - self._final_gone_since < c.final_grace_s:
-                    return
-                self._lost('final', kf, ['the final state'])
-                self._end(None, complete=False)
-                return
+            # Never counted lost, also when a later step came first (a reader created
+            # late, on another host, once took step 191 before 190): the team holds at
+            # the final step, so every writer's history keeps it (_subscribe_final).
+            self.waiting(kf, missing)
         if c.duration_s > 0:
             now = self.get_clock().now().nanoseconds * 1e-9
             if now >= c.epoch_s + c.duration_s - 0.5:

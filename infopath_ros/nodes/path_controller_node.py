@@ -19,8 +19,8 @@ Step ``k`` (one robot's share of ``core.engine.Team.step``):
 
 * the phase (``core.rules.phase_of_step``): learning while some robot has flown fewer
   than ``learning_laps`` laps (every robot's ``progress`` of step ``k``), then
-  ``shaping_steps`` path-shaping steps, then done (the path stays); from the first
-  shaping step on, only this robot's ``progress`` is read;
+  ``shaping_steps`` path-shaping steps, then done; from the first shaping step on, only
+  this robot's ``progress`` is read;
 * learning: the path stays; ``b = 0``;
 * shaping: the joint Voronoi partition (4.1) of *all* robots' waypoints of step ``k``
   (``core.partition.GridPartition``, updated incrementally), this robot's estimated cell
@@ -30,7 +30,17 @@ Step ``k`` (one robot's share of ``core.engine.Team.step``):
   persistent switch ``I_i`` (``core.rules.switch_moves`` on ``dS_hat/dp_i . u_i`` from
   the ``margin_gradient`` of step ``k``) when ``persistent`` is on; ``b_r`` (4.14) with the
   velocities applied (``core.engine.adaptation_b``); the waypoints move by ``dt u``,
-  projected onto the region.
+  projected onto the region;
+* done (the final step ``K_L + shaping_steps``): nothing more. The path of the final step
+  is the last one published, so the follower holds its robot there and the lock step
+  holds the team: the graph, like the simulator, computes no step after the final one.
+  Decision: so that the mission's final state cannot be lost. The mission reads it from
+  per-step writers' histories (reliable, keep last 100); a keep-last writer that ran on
+  overwrote what a starved reader had not taken (a restarted environment caught up
+  hundreds of steps at once and pushed the final one out). With nothing computed after
+  the final step (what its nodes publish is of the final step or the one after it)
+  every history keeps it until the run ends, and a late or starved reader, or one
+  created late, still gets it.
 
 Publishes ``adaptation_b`` of step ``k`` (PointCloud2 at the basis centres, field ``b``)
 and the path of step ``k + 1``: ``waypoints`` (PointCloud2 ``x, y``, what the lock step
@@ -94,7 +104,7 @@ PARAMS = BASIS_PARAMS + CHECKPOINT_PARAMS + (
     Param('speed', 1.0, "Robot's speed for the waypoint speed cap [m/s] (v_max with "
           'persistent sensing)', lo=0.0, lo_open=True, hi=100.0),
     Param('learning_laps', 1, 'Laps every robot learns before shaping', lo=0, hi=100),
-    Param('shaping_steps', 1000, 'Path-shaping steps, then the path stays', lo=0),
+    Param('shaping_steps', 1000, 'Path-shaping steps, then the team holds', lo=0),
     Param('shaping_every', 1, 'Move the waypoints every this many steps (see the module '
           'docstring)', lo=1, hi=1000),
     Param('use_speed_profile', False, "Cap waypoint speeds with the robot's current "
@@ -316,6 +326,8 @@ class PathControllerNode(InfopathNode):
                 return
             self.waiting(k, [])
             self.note('phase', phase)
+            if phase == 'done':
+                return      # the team's final step: nothing after it (module docstring)
             if not moves:
                 self._finish(k, np.zeros_like(self.path), None)
                 continue
