@@ -1320,6 +1320,29 @@ def test_a_restarted_arbiter_agent_rejoins_where_its_robot_is_and_keeps_its_zone
     assert all(n.summary()['overruns'] == 0 for n in nodes)
 
 
+def test_a_restarted_agent_settles_on_the_newest_step_of_a_burst_not_yet_handled(h):
+    """
+    The settle timer falls due with most of the burst still queued: the newest step wins.
+
+    An executor runs a ready timer before ready subscriptions, so a loaded restarted
+    agent once took the first steps of its robot's history for its place (a CI run: the
+    agent waiting at step 1, the team at 121). Here both robots' histories (steps 0-120,
+    the followers' ``TRACK`` writers) are there before the agents start, and the timer
+    is made due after the first message is handled: one grant, of step 120.
+    """
+    pubs = {j: h.pub(PointCloud2, f'robot{j}/progress', TRACK) for j in (1, 2)}
+    for k in range(121):
+        for j in (1, 2):
+            pubs[j].publish(_progress(k, ARB_PATHS[j - 1][0], 1, 0))
+    nodes = _agents(h, settle_s=0.05)
+    grants = h.sub(PointCloud2, 'robot1/grant')
+    assert h.wait(lambda: nodes[0].newest is not None)
+    time.sleep(0.2)                     # the settle timer is due, the burst still queued
+    assert h.wait(lambda: nodes[0].k is not None and grants)
+    h.spin_for(0.3)
+    assert steps_of(grants) == [120] and nodes[0].k == 121
+
+
 def test_an_agent_restarted_with_its_follower_stops_the_run_unrecoverably(h):
     """
     An agent whose robot is far behind the team ends the run, granting nothing.

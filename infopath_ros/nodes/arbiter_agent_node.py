@@ -45,10 +45,15 @@ and the coverage policies with this arbiter. Robot 1's agent publishes the team'
 once (``zones``, LATCHED, as the central arbiter does) for the markers and viewers.
 
 Start and restart (``infopath launch --respawn``). Nothing is checkpointed. The node
-first collects ``progress`` for ``settle_s`` after the first one (a restarted node gets
-the history of the robot's places in one burst; the follower holds at the newest, whose
-grant it waits for) and starts at the newest step: at step 0 as built, later with the
-agent built afresh at the robot's place (``LockStepAgent.rejoin``; safe, see there).
+first collects ``progress`` until none has come for ``settle_s`` (a restarted node gets
+the history of the robot's places in one burst: up to 1000 steps, the follower's
+``TRACK`` depth; the follower holds at the newest, whose grant it waits for), takes every
+message already received but not yet handled (an executor runs a ready timer before
+ready subscriptions, so a loaded agent could settle on the first steps of its burst:
+what a CI run showed, a restarted agent waiting at step 1 with the team at 121, for a
+speed profile of step 1 long gone from its 100-step history), and starts
+at the newest step: at step 0 as built, later with the agent built afresh at the
+robot's place (``LockStepAgent.rejoin``; safe, see there).
 Replaying the history instead would be unsafe: the agent would believe its robot
 outside a zone it is inside, and grant it. Until then it answers no message (the peers
 resend) and publishes no grant, so every robot holds (the lock step).
@@ -75,6 +80,7 @@ from ..ros import conversions as cv
 from ..ros.lockstep import positive_speeds, StepStore
 from ..ros.node import InfopathNode, OK, WARN
 from ..ros.parameters import floats, Param
+from ..ros.polled import take_waiting
 from ..ros.qos import LATCHED, PROTOCOL, STATE
 from ..ros.spin import run_node
 
@@ -115,8 +121,8 @@ PARAMS = (
     Param('seed', 0, 'Seed of drop_prob', lo=0),
     Param('zone_sample_m', 0.01, 'Spacing of the published zone points [m] (robot 1)',
           lo=1e-4, hi=10.0),
-    Param('settle_s', 0.3, 'At start, take the newest progress that came within this '
-          'long [steady s] of the first (a restart: its history comes in a burst)',
+    Param('settle_s', 0.3, 'At start, take the newest progress once none has come for '
+          'this long [steady s] (a restart: its history comes in a burst)',
           lo=0.01, hi=10.0),
 )
 
@@ -175,10 +181,11 @@ class ArbiterAgentNode(InfopathNode):
                                                   field='arbiter/messages'),
                            n_robots=self.lsa.zones.n_robots, n_zones=self.n_zones),
                        self._on_messages)
-        self.subscribe(PointCloud2, 'progress', STATE,
-                       lambda m: (self.step_of(m), cv.cloud_from_msg(
-                           m, fields=('x', 'y', 'target', 'reached'), n=1, field='progress')),
-                       lambda m, v: self._put('progress', v))
+        self._progress_sub = self.subscribe(
+            PointCloud2, 'progress', STATE,
+            lambda m: (self.step_of(m), cv.cloud_from_msg(
+                m, fields=('x', 'y', 'target', 'reached'), n=1, field='progress')),
+            lambda m, v: self._put('progress', v))
         if c.use_speed_profile:
             self.subscribe(PointCloud2, 'speed_profile', STATE,
                            lambda m: (self.step_of(m), positive_speeds(cv.cloud_from_msg(
@@ -223,8 +230,7 @@ class ArbiterAgentNode(InfopathNode):
         if self.k is None:
             self.store.put(name, k, v)
             if name == 'progress':
-                if self.newest is None:
-                    self.settle_timer.reset()
+                self.settle_timer.reset()
                 self.newest = k if self.newest is None else max(self.newest, k)
             return
         if k >= self.k:
@@ -236,7 +242,9 @@ class ArbiterAgentNode(InfopathNode):
 
     def _settled(self):
         """Start at the newest progress collected (module docstring)."""
-        self.settle_timer.cancel()
+        for sub in [self._progress_sub] + self._team_subs:
+            take_waiting(sub)
+        self.settle_timer.cancel()          # after the messages taken: they reset it
         k = self.newest
         team = max(self.team_newest.values(), default=k)
         if k < team - REPLAY_LAG:

@@ -57,16 +57,7 @@ class PolledSubscriptions:
 
     def take(self):
         """Hand every waiting message to its subscription's callback; return how many."""
-        n = 0
-        for sub in self.subs:
-            while True:
-                with sub.handle:
-                    got = sub.handle.take_message(sub.msg_type, sub.raw)
-                if got is None:
-                    break
-                sub.callback(got[0])
-                n += 1
-        return n
+        return sum(take_waiting(sub) for sub in self.subs)
 
     def destroy(self, sub):
         """Destroy ``sub`` if it is one of these; return whether it was."""
@@ -82,3 +73,21 @@ class PolledSubscriptions:
             self._helper.destroy_node()
             self._helper = None
         self.subs = []
+
+
+def take_waiting(sub):
+    """
+    Hand every message waiting in ``sub``'s history to its callback now; return how many.
+
+    For a polled subscription, and for one an executor spins when a decision must see
+    every message already received (an executor that has a timer and messages ready
+    runs the timer first: ``arbiter_agent``'s settling).
+    """
+    n = 0
+    while True:
+        with sub.handle:
+            got = sub.handle.take_message(sub.msg_type, sub.raw)
+        if got is None:
+            return n
+        sub.callback(got[0])
+        n += 1
