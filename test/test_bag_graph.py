@@ -182,10 +182,103 @@ def test_record_hook_returns_the_recorder_process_and_refuses_a_used_directory(t
     assert proc.name == 'recorder' and not proc.ends_run
     assert proc.argv[:3] == [sys.executable, '-m', 'infopath_ros.graph.record']
     assert proc.argv[3] == str(tmp_path / 'new')
+    # The recorder waits for every node of the graph, and the clock for the recorder.
+    from infopath_ros.core.scenario import load_scenario
+    from infopath_ros.graph import build as gp
+
+    sc = load_scenario(str(ROOT / 'config' / 'ch7_hardware.yaml'))
+    specs = gp.build_graph(sc, gp.GraphOptions(sim_time_rate=1.0,
+                                               also_wait_for=(gp.RECORDER,)))
+    (proc,) = launch_record_hook(argparse.Namespace(record=str(tmp_path / 'g')), specs, '')
+    argv = proc.argv
+    assert argv[argv.index('--barrier') + 1].split(',') == [s.fqn for s in specs]
+    assert argv[argv.index('--node-name') + 1] == gp.RECORDER.lstrip('/')
+    assert '--step0' not in argv          # simulated time: the clock waits instead
+    (clock,) = [s for s in specs if s.executable == 'clock']
+    assert clock.parameters['expected_nodes'][-1] == gp.RECORDER
     (tmp_path / 'used').mkdir()
     (tmp_path / 'used' / 'x').write_text('x')
     with pytest.raises(RuntimeError, match='not an empty directory'):
         launch_record_hook(argparse.Namespace(record=str(tmp_path / 'used')), [], '')
+
+
+def test_the_recorder_says_it_is_matched_only_once_every_node_and_topic_is(tmp_path):
+    """
+    The recorder's part in the clock's start barrier (``bag.ros_io.StartBarrier``).
+
+    Its ``/diagnostics`` status says ``inputs_matched: false``, naming what is missing,
+    while a node of the graph is not discovered or one of its topics not matched; then
+    ``true``, once; and a volatile message published after that is in the bag (a volatile
+    topic's samples go only to the readers matched by then).
+    """
+    import threading
+
+    from diagnostic_msgs.msg import DiagnosticArray
+    from infopath_ros.bag.ros_io import Recorder, StartBarrier
+    from infopath_ros.ros.qos import COMMAND, LATCHED
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+    from std_msgs.msg import String
+
+    ns = f'/rb{os.getpid()}'
+    context = rclpy.Context()
+    rclpy.init(context=context)
+    rec = rclpy.create_node('rec', namespace=ns, context=context)
+    watch = rclpy.create_node('watch', namespace=ns, context=context)
+    talker = rclpy.create_node('talker', namespace=ns, context=context)
+    executor = SingleThreadedExecutor(context=context)
+    for n in (rec, watch, talker):
+        executor.add_node(n)
+    statuses = []
+    watch.create_subscription(
+        DiagnosticArray, '/diagnostics',
+        lambda m: statuses.extend(st for st in m.status if st.name == f'infopath: {ns}/rec'),
+        LATCHED)
+    stop = threading.Event()
+
+    def spin():
+        while not stop.is_set():
+            executor.spin_once(timeout_sec=0.05)
+    spinner = threading.Thread(target=spin, daemon=True)
+    late = recorder = None
+    try:
+        writer = bag.BagWriter(tmp_path / 'bag')
+        topic = f'{ns}/talk'
+        recorder = Recorder(rec, writer, topics=[topic], discovery_period_s=0.1)
+        talker.create_publisher(String, topic, COMMAND)
+        barrier = StartBarrier(rec, recorder, [f'{ns}/talker', f'{ns}/late'], period_s=0.05)
+        spinner.start()
+        deadline = time.monotonic() + 20
+        while time.monotonic() < deadline and not (
+                statuses and recorder.unmatched([f'{ns}/talker']) == []):
+            time.sleep(0.05)
+        assert recorder.unmatched([f'{ns}/talker']) == []
+        time.sleep(0.3)
+        assert not barrier.ready and statuses
+        last = statuses[-1]
+        assert {kv.key: kv.value for kv in last.values}['inputs_matched'] == 'false'
+        assert f'{ns}/late (not discovered)' in last.message, last.message
+        late = rclpy.create_node('late', namespace=ns, context=context)
+        pub = late.create_publisher(String, topic, COMMAND)
+        deadline = time.monotonic() + 20
+        while time.monotonic() < deadline and not barrier.ready:
+            time.sleep(0.05)
+        assert barrier.ready
+        time.sleep(0.3)
+        true = [st for st in statuses
+                if {kv.key: kv.value for kv in st.values}['inputs_matched'] == 'true']
+        assert len(true) == 1 and statuses[-1] is true[0]
+        pub.publish(String(data='first'))
+        assert recorder.wait_until(lambda c: c.get(topic, 0) >= 1, 10.0)
+    finally:
+        stop.set()
+        if spinner.is_alive():
+            spinner.join()
+        if recorder is not None:
+            recorder.close()
+        for n in (rec, watch, talker) + ((late,) if late else ()):
+            n.destroy_node()
+        rclpy.try_shutdown(context=context)
 
 
 def test_launch_record_loses_no_message(tmp_path):

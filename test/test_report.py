@@ -51,10 +51,10 @@ RTOL, ATOL = 1e-9, 1e-12
 def shaping_bag(tmp_path_factory):
     """Record the ch. 7 graph over 20 shaping steps; return (bag, report summary)."""
     d = tmp_path_factory.mktemp('shaping')
-    # At 0.2x the 20 steps take about a second of wall time, so the recorder is matched to
-    # every publisher before they end even on a loaded machine (at 1x a CI run once lost a
-    # topic: the whole run lasted 0.2 s).
-    cmd = [sys.executable, '-m', 'infopath_ros.graph.launch', str(SCENARIO), '--sim-time', '0.2',
+    # At 1x the 20 steps last 0.2 s: the clock's start barrier waits for the recorder to
+    # match every topic (graph.record), so none loses its first steps (before it, a
+    # loaded CI run lost a topic and this test ran at 0.2x).
+    cmd = [sys.executable, '-m', 'infopath_ros.graph.launch', str(SCENARIO), '--sim-time', '1.0',
            '--record', str(d / 'bag'), '--out', str(d / 'run'), '--timeout', '90']
     for key, value in OVERRIDES.items():
         cmd += ['--set', f'{key}={value}']

@@ -263,6 +263,40 @@ class Recorder:
             with self._cond:
                 self._counts.setdefault(name, 0)
 
+    def unmatched(self, nodes):
+        """
+        Return what this recorder has not matched yet of what ``nodes`` publish.
+
+        ``nodes``: fully qualified node names. A node not discovered yet is listed as
+        ``'<node> (not discovered)'``; a topic one of them publishes (of those recorded)
+        by its name while the recorder has no subscription to it, or one matched to fewer
+        publishers than discovery shows (this recorder's own publishers left out). Empty:
+        every message these nodes publish from now on is recorded. Decision: discovery
+        alone is not enough: a volatile topic's samples go only to readers their writer
+        has matched, so the subscription's matched count is what is compared.
+        """
+        from rclpy.node import NodeNameNonExistentError
+
+        me = (self.node.get_namespace(), self.node.get_name())
+        out = set()
+        for fqn in nodes:
+            ns, _, name = fqn.rpartition('/')
+            try:
+                topics = self.node.get_publisher_names_and_types_by_node(name, ns or '/')
+            except NodeNameNonExistentError:
+                out.add(f'{fqn} (not discovered)')
+                continue
+            for topic, _types in topics:
+                if topic in self._skipped or (self.topics is not None
+                                              and topic not in self.topics):
+                    continue
+                entry = self._subs.get(topic)
+                want = sum(1 for i in self.node.get_publishers_info_by_topic(topic)
+                           if (i.node_namespace, i.node_name) != me)
+                if entry is None or entry[1].get_publisher_count() < want:
+                    out.add(topic)
+        return sorted(out)
+
     def _callback(self, name):
         clock = self.node.get_clock()
 
@@ -482,12 +516,18 @@ def parse_remaps(remaps):
 
 def record(directory, *, topics=None, duration_s=None, compression='zstd', max_bytes=None,
            max_duration_s=None, stop_event=None, context=None, node_name='infopath_recorder',
-           drain_s=0.0, drain_max_s=3.0):
+           drain_s=0.0, drain_max_s=3.0, barrier_nodes=(), step0_unix_s=None):
     """
     Record a bag from the live graph until ``duration_s`` passes or ``stop_event`` is set.
 
     rclpy is initialised in a private context (or ``context`` if given), so this also runs
     inside a process that uses rclpy itself. Returns ``{topic: message count}``.
+
+    ``barrier_nodes`` (fully qualified names): the recorder takes part in the graph's start
+    barrier (:class:`StartBarrier`): it says on ``/diagnostics``, as the package's nodes do,
+    when it has matched every topic they publish, and the clock starts step 0 only then.
+    ``step0_unix_s``: on the system clock nothing waits for it; it then warns, naming
+    the topics, if step 0 comes before that.
 
     ``drain_s`` > 0: after the stop, keep recording until no message has arrived for
     ``drain_s`` seconds (at most ``drain_max_s``). Decision: the launcher stops the graph and
@@ -509,6 +549,8 @@ def record(directory, *, topics=None, duration_s=None, compression='zstd', max_b
     executor = SingleThreadedExecutor(context=context)
     executor.add_node(node)
     recorder = Recorder(node, writer, topics=topics)
+    if barrier_nodes:
+        StartBarrier(node, recorder, barrier_nodes, step0_unix_s=step0_unix_s)
     try:
         spin(executor, stop=stop_event, context=context, period_s=0.05,
              timeout_s=0.0 if duration_s is None else max(float(duration_s), 1e-9))
@@ -524,6 +566,72 @@ def record(directory, *, topics=None, duration_s=None, compression='zstd', max_b
         if own:
             rclpy.try_shutdown(context=context)
     return counts
+
+
+class StartBarrier:
+    """
+    The recorder's part in the clock's start barrier (``nodes.clock_node``).
+
+    Every ``period_s`` it asks ``recorder`` what it has not matched yet of what ``nodes``
+    publish (:meth:`Recorder.unmatched`) and publishes a ``/diagnostics`` status (latched,
+    named ``infopath: <this node>``) until nothing is missing, then once with
+    ``inputs_matched: true`` and stops; the clock waits for it with the graph's nodes. Why: a
+    volatile topic's first samples go only to the readers matched by then, and a loaded
+    run once lost a topic's first steps (the clock started step 0 before the recorder had
+    subscribed). Until then it logs what it waits for every ``log_every_s``; and with
+    ``step0_unix_s`` (the system clock: nothing waits) it warns once if step 0 came first.
+    """
+
+    def __init__(self, node, recorder, nodes, *, step0_unix_s=None, period_s=0.2,
+                 log_every_s=10.0):
+        from diagnostic_msgs.msg import DiagnosticArray
+
+        from infopath_ros.ros.qos import LATCHED
+
+        self.node, self.recorder, self.nodes = node, recorder, tuple(nodes)
+        self.step0 = step0_unix_s
+        self.ready = False
+        self.t0 = time.monotonic()
+        self.logged = self.t0
+        self.log_every_s = float(log_every_s)
+        self.pub = node.create_publisher(DiagnosticArray, '/diagnostics', LATCHED)
+        self.timer = node.create_timer(float(period_s), self.check)
+
+    def check(self):
+        """Ask what is missing, publish the status, log (see the class docstring)."""
+        from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+
+        missing = [] if self.ready else self.recorder.unmatched(self.nodes)
+        now = time.monotonic()
+        if not self.ready and not missing:
+            self.ready = True
+            _LOG.info('recorder: every topic of the %d nodes matched after %.1f s',
+                      len(self.nodes), now - self.t0)
+        elif missing and now - self.logged >= self.log_every_s:
+            self.logged = now
+            _LOG.warning('recorder: after %.0f s still not matched: %s', now - self.t0,
+                         _listed(missing))
+        if missing and self.step0 is not None and time.time() >= self.step0:
+            _LOG.warning('recorder: step 0 came before every topic was matched; the first '
+                         'messages of %s may be missing (with simulated time the clock '
+                         'waits for the recorder)', _listed(missing))
+            self.step0 = None
+        st = DiagnosticStatus(
+            level=DiagnosticStatus.OK if self.ready else DiagnosticStatus.WARN,
+            name=f'infopath: {self.node.get_fully_qualified_name()}',
+            message='recording' if self.ready else f'not matched: {_listed(missing)}',
+            values=[KeyValue(key='inputs_matched', value='true' if self.ready else 'false')])
+        arr = DiagnosticArray(status=[st])
+        arr.header.stamp = self.node.get_clock().now().to_msg()
+        self.pub.publish(arr)
+        if self.ready:
+            self.timer.cancel()         # latched: the one 'true' is what the clock needs
+
+
+def _listed(names, most=8):
+    """Return ``names`` joined, at most ``most`` of them and how many more."""
+    more = len(names) - most
+    return ', '.join(names[:most]) + (f' and {more} more' if more > 0 else '')
 
 
 def _drain(executor, recorder, context, quiet_s, max_s):

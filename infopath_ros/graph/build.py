@@ -45,6 +45,8 @@ CHECKPOINTED = ('follower', 'path_controller', 'adaptation', 'persistent', 'coll
                 'environment')
 #: The collision arbitration modes (:class:`GraphOptions`).
 ARBITERS = ('central', 'distributed')
+#: The node of ``infopath launch --record``'s recorder process (``graph.record``).
+RECORDER = '/infopath_recorder'
 TEAM_EXECUTABLES = ('environment', 'mocap', 'collision_arbiter', 'mission', 'markers',
                     'clock')
 
@@ -126,6 +128,10 @@ class GraphOptions:
         With a collision section: ``'central'`` (the team's ``collision_arbiter``, thesis
         ch. 7) or ``'distributed'`` (an ``arbiter_agent`` per robot, thesis §6.6.2; fixed
         paths, Greedy or Min-Time: :func:`agent_params`).
+    also_wait_for : tuple of str
+        Fully qualified names of nodes outside the graph that the clock's start barrier
+        waits for too (``infopath launch --record``: the recorder, which says on
+        ``/diagnostics`` when it has matched every topic of the graph).
 
     """
 
@@ -147,6 +153,7 @@ class GraphOptions:
     state_dir: str = ''
     run_id: str = ''
     arbiter: str = 'central'
+    also_wait_for: tuple = ()
 
 
 def parse_sets(items):
@@ -308,7 +315,7 @@ def build_graph(scenario, options=None):
             mk.update(rho=_floats(pers.rho))
         specs.append(NodeSpec('markers', 'markers', '', mk))
     if sim:
-        expected = [s.fqn for s in specs]
+        expected = [s.fqn for s in specs] + list(o.also_wait_for)
         engaged = ([f'/robot{r}/engaged' for r in range(1, N + 1)] if o.backend == 'sitl'
                    else [''])
         specs.append(NodeSpec('clock', 'clock', '', {

@@ -211,7 +211,7 @@ def scenario_and_specs(args, run_dir):
         shaping_every=args.shaping_every, resolution=args.resolution,
         mocap_rate_hz=args.mocap_rate, mocap_noise_std_m=args.mocap_noise,
         mocap_latency_s=args.mocap_latency, markers=not args.no_markers,
-        arbiter=args.arbiter)
+        arbiter=args.arbiter, also_wait_for=(gp.RECORDER,) if args.record else ())
     if args.backend == 'sitl':
         opts.smooth_steps, opts.tracking_margin = tracking_settings(sc, args)
     return sc, gp.build_graph(sc, opts)

@@ -24,6 +24,7 @@ import threading
 import rclpy
 from rclpy.signals import SignalHandlerOptions
 
+from .build import RECORDER
 from .process import Process
 from ..bag.mcap_io import BagError
 from ..bag.ros_io import record
@@ -46,6 +47,15 @@ def launch_record_hook(args, specs, run_dir):
     (0.5 s of quiet, at most 3 s, inside the launcher's 5 s grace) and closes the bag, so
     ``metadata.yaml`` is written.
 
+    Step 0 waits for it: it is node ``graph.build.RECORDER``, which the launcher adds to
+    the clock's start barrier (``GraphOptions.also_wait_for``), and it says on
+    ``/diagnostics`` when it has matched every topic the graph's nodes publish
+    (``bag.ros_io.StartBarrier``), so no volatile topic's first samples are missed. The
+    barrier's timeout (the clock's ``barrier_timeout_s``, 60 s) then starts anyway, and
+    the clock and the recorder name what was missing. On the system clock (no
+    ``--sim-time``) step 0 comes at its epoch whatever the recorder has matched: it
+    then warns, naming the topics, if it was late.
+
     Raises
     ------
     RuntimeError
@@ -55,7 +65,12 @@ def launch_record_hook(args, specs, run_dir):
     directory = os.path.abspath(args.record)
     if os.path.exists(directory) and (not os.path.isdir(directory) or os.listdir(directory)):
         raise RuntimeError(f'--record: {directory} exists and is not an empty directory')
-    argv = [sys.executable, '-m', 'infopath_ros.graph.record', directory, '--drain', '0.5']
+    argv = [sys.executable, '-m', 'infopath_ros.graph.record', directory, '--drain', '0.5',
+            '--node-name', RECORDER.lstrip('/'),
+            '--barrier', ','.join(s.fqn for s in specs)]
+    if not any(s.executable == 'clock' for s in specs):
+        epoch = next((s.parameters['epoch_s'] for s in specs if 'epoch_s' in s.parameters), 0.0)
+        argv += ['--step0', repr(float(epoch))]
     return [Process('recorder', argv)]
 
 
@@ -71,6 +86,14 @@ def main(argv=None):
     parser.add_argument('directory', help='bag directory to create (must not exist or be empty)')
     parser.add_argument('--drain', type=float, default=0.5, metavar='S',
                         help='after the stop, record until S seconds pass without a message')
+    parser.add_argument('--node-name', default=RECORDER.lstrip('/'),
+                        help="the recorder's node name (the clock waits for it)")
+    parser.add_argument('--barrier', default='', metavar='NODES',
+                        help='comma-separated fully qualified nodes whose every topic to '
+                             'match before saying so on /diagnostics (the start barrier)')
+    parser.add_argument('--step0', type=float, default=None, metavar='T',
+                        help='Unix time of step 0 on the system clock: warn if the topics '
+                             'are not matched by then')
     args = parser.parse_args(argv)
     stop = threading.Event()
     for s in (signal.SIGINT, signal.SIGTERM):
@@ -78,7 +101,10 @@ def main(argv=None):
     context = rclpy.Context()
     rclpy.init(context=context, signal_handler_options=SignalHandlerOptions.NO)
     try:
-        counts = record(args.directory, stop_event=stop, context=context, drain_s=args.drain)
+        counts = record(args.directory, stop_event=stop, context=context, drain_s=args.drain,
+                        node_name=args.node_name,
+                        barrier_nodes=[n for n in args.barrier.split(',') if n],
+                        step0_unix_s=args.step0)
     except (BagError, ValueError) as exc:
         _LOG.error('recorder: %s', exc)
         return 1
