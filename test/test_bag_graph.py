@@ -392,8 +392,11 @@ def test_replay_into_fresh_adaptation_and_path_controllers_reproduces_the_bag(tm
         recorder = Recorder(node, writer, topics=outputs, discovery_period_s=0.1)
         spinner.start()
         # The fresh nodes' inputs, from the graph: what they subscribe to, minus what they
-        # publish; the bag must hold each.
+        # publish; the bag must hold each. Discovery brings a node's endpoints a few at a
+        # time (a loaded run once missed robot 1's speed_profile subscription), so the
+        # sets must also have stayed the same for a second.
         subs, pubs = set(), set()
+        seen, since = None, time.monotonic()
         deadline = time.monotonic() + 60
         while time.monotonic() < deadline:
             subs, pubs = set(), set()
@@ -407,7 +410,10 @@ def test_replay_into_fresh_adaptation_and_path_controllers_reproduces_the_bag(tm
                 except Exception:  # noqa: BLE001 - node not discovered yet
                     subs = set()
                     break
-            if subs and set(outputs) <= pubs and set(recorder.subscribed) == set(outputs):
+            if (subs, pubs) != seen:
+                seen, since = (subs, pubs), time.monotonic()
+            if subs and set(outputs) <= pubs and set(recorder.subscribed) == set(outputs) \
+                    and time.monotonic() - since >= 1.0:
                 break
             time.sleep(0.2)
         assert set(recorder.subscribed) == set(outputs), ('fresh nodes did not come up',
