@@ -149,3 +149,51 @@ def test_a_group_stops_within_a_second_while_it_starts(tmp_path, sig):
     assert took is not None and took < BOUND_S, (took, text[-2000:])
     assert proc.returncode == 0, (proc.returncode, text[-2000:])
     assert 'Traceback' not in text, text[-3000:]
+
+
+def test_a_stopping_process_waits_until_its_readers_have_what_it_published(tmp_path):
+    """
+    ``wait_until_acked``: what a writer published reaches a starved reader before it goes.
+
+    The recorder (a process of its own, as with ``--record``) is stopped (SIGSTOP) while a
+    reliable writer publishes 5 messages: nothing is acknowledged; it goes on (SIGCONT):
+    all is acknowledged within the wait, and after the writer is destroyed the bag holds
+    all 5. A writer destroyed unacknowledged takes its samples with it.
+    """
+    import sys
+
+    from infopath_ros.bag import mcap_io
+    from infopath_ros.ros.qos import COMMAND
+    from infopath_ros.ros.spin import wait_until_acked
+    import rclpy
+    from std_msgs.msg import String
+
+    topic = f'/acked{os.getpid()}/x'
+    bag_dir = tmp_path / 'bag'
+    rec = subprocess.Popen([sys.executable, '-m', 'infopath_ros.graph.record', str(bag_dir),
+                            '--drain', '0.5'], cwd=ROOT, stdout=subprocess.DEVNULL,
+                           stderr=subprocess.DEVNULL)
+    context = rclpy.Context()
+    rclpy.init(context=context)
+    node = rclpy.create_node('acked_writer', context=context)
+    try:
+        pub = node.create_publisher(String, topic, COMMAND)
+        end = time.monotonic() + 30
+        while pub.get_subscription_count() < 1 and time.monotonic() < end:
+            time.sleep(0.05)
+        assert pub.get_subscription_count() == 1, 'the recorder never subscribed'
+        os.kill(rec.pid, signal.SIGSTOP)
+        try:
+            for i in range(5):
+                pub.publish(String(data=str(i)))
+            assert not wait_until_acked([node], 0.3)
+        finally:
+            os.kill(rec.pid, signal.SIGCONT)
+        assert wait_until_acked([node], 10.0)
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown(context=context)
+        rec.send_signal(signal.SIGINT)
+        rec.wait(timeout=30)
+    assert rec.returncode == 0
+    assert mcap_io.BagReader(bag_dir).topics[topic].message_count == 5

@@ -387,7 +387,7 @@ def compose(specs, files, *, timeout_s=0.0, extra=()):
     import rclpy
     from rclpy.signals import SignalHandlerOptions
 
-    from ..ros.spin import make_executor, spin, TIMEOUT
+    from ..ros.spin import make_executor, spin, TIMEOUT, wait_until_acked
 
     if extra:
         print('infopath launch: --compose runs the extra processes of hooks separately',
@@ -422,6 +422,8 @@ def compose(specs, files, *, timeout_s=0.0, extra=()):
     finally:
         for n in nodes:
             n.on_shutdown()
+        wait_until_acked(nodes)
+        for n in nodes:
             n.destroy_node()
         rclpy.try_shutdown()
     return code

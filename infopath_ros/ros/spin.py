@@ -54,6 +54,13 @@ its shared-memory files in a few ms). :func:`run_process` therefore freezes the 
 left (``gc.freeze``) once rclpy is shut down: the exit, ``atexit`` handlers and stream
 flushes unchanged, skips collecting them, and the process ends 0.05 to 0.15 s after its
 last line.
+
+Before the nodes are destroyed, their reliable publishers wait (at most
+:data:`ACK_WAIT_S` in all, :func:`wait_until_acked`) until every reader has acknowledged
+what they published: a reader's DDS layer that has not received a sample yet loses it
+with its writer. Why: the team holds at the mission's final step and the launcher then
+stops every process at once, so the final steps were published just before the stop;
+a recorder starved on a loaded machine would lose them from the bag.
 """
 
 import contextlib
@@ -68,8 +75,12 @@ from rclpy.signals import SignalHandlerOptions
 from .signals import _SIGNALS, SignalStop, stop_process_on_signals
 from ..core.errors import ConfigError
 
-__all__ = ['DONE', 'make_executor', 'run_node', 'run_process', 'SHUTDOWN', 'SIGNAL', 'SignalStop',
-           'spin', 'stop_process_on_signals', 'STOPPED', 'TIMEOUT']
+__all__ = ['ACK_WAIT_S', 'DONE', 'make_executor', 'run_node', 'run_process', 'SHUTDOWN',
+           'SIGNAL', 'SignalStop', 'spin', 'stop_process_on_signals', 'STOPPED', 'TIMEOUT',
+           'wait_until_acked']
+
+#: The longest a stopping process waits for its readers' acknowledgements [s].
+ACK_WAIT_S = 0.5
 
 
 #: Why :func:`spin` returned.
@@ -162,6 +173,28 @@ def spin(executor, *, until=None, stop=None, timeout_s=0.0, context=None, period
             return SHUTDOWN
 
 
+def wait_until_acked(nodes, timeout_s=ACK_WAIT_S):
+    """
+    Wait until every reader has acknowledged what ``nodes`` published, at most ``timeout_s``.
+
+    Only reliable publishers wait (best-effort ones return at once); a reader that
+    stopped without unmatching (SIGKILL) costs the rest of the budget. Returns whether
+    everything was acknowledged.
+    """
+    from rclpy.duration import Duration
+
+    end = time.monotonic() + float(timeout_s)
+    for node in nodes:
+        for pub in list(node.publishers):
+            left = end - time.monotonic()
+            try:
+                if left <= 0 or not pub.wait_for_all_acked(Duration(seconds=left)):
+                    return False
+            except Exception:  # noqa: BLE001 - a context already shut down: nothing to wait for
+                return False
+    return True
+
+
 def run_process(nodes_to_build, *, args=None, name='infopath'):
     """
     Run the nodes of this process until a signal, a node's ``finish()`` or a shutdown.
@@ -231,6 +264,7 @@ def run_process(nodes_to_build, *, args=None, name='infopath'):
             node.on_shutdown()
         if executor is not None:
             executor.shutdown(timeout_sec=0.5)
+        wait_until_acked(nodes)
         for node in nodes:
             node.destroy_node()
         rclpy.try_shutdown()
