@@ -208,8 +208,10 @@ def test_the_recorder_says_it_is_matched_only_once_every_node_and_topic_is(tmp_p
 
     Its ``/diagnostics`` status says ``inputs_matched: false``, naming what is missing,
     while a node of the graph is not discovered or one of its topics not matched; then
-    ``true``, once; and a volatile message published after that is in the bag (a volatile
-    topic's samples go only to the readers matched by then).
+    ``true`` from then on, repeated (a latched reader of depth 1, as the clock's, may
+    have a single one overwritten by another node's status); and a volatile message
+    published after that is in the bag (a volatile topic's samples go only to the
+    readers matched by then).
     """
     import threading
 
@@ -264,10 +266,11 @@ def test_the_recorder_says_it_is_matched_only_once_every_node_and_topic_is(tmp_p
         while time.monotonic() < deadline and not barrier.ready:
             time.sleep(0.05)
         assert barrier.ready
-        time.sleep(0.3)
-        true = [st for st in statuses
-                if {kv.key: kv.value for kv in st.values}['inputs_matched'] == 'true']
-        assert len(true) == 1 and statuses[-1] is true[0]
+        n = len(statuses)
+        time.sleep(2.5)
+        flags = [{kv.key: kv.value for kv in st.values}['inputs_matched'] for st in statuses]
+        first = flags.index('true')
+        assert set(flags[first:]) == {'true'} and len(flags) - n >= 2, flags
         pub.publish(String(data='first'))
         assert recorder.wait_until(lambda c: c.get(topic, 0) >= 1, 10.0)
     finally:

@@ -574,8 +574,10 @@ class StartBarrier:
 
     Every ``period_s`` it asks ``recorder`` what it has not matched yet of what ``nodes``
     publish (:meth:`Recorder.unmatched`) and publishes a ``/diagnostics`` status (latched,
-    named ``infopath: <this node>``) until nothing is missing, then once with
-    ``inputs_matched: true`` and stops; the clock waits for it with the graph's nodes. Why: a
+    named ``infopath: <this node>``) whose ``inputs_matched`` is ``true`` from the first
+    time nothing is missing (then once a second: the clock's latched reader keeps one
+    status of all the nodes', so a single one can be overwritten before it is taken, as
+    a loaded run showed); the clock waits for it with the graph's nodes. Why: a
     volatile topic's first samples go only to the readers matched by then, and a loaded
     run once lost a topic's first steps (the clock started step 0 before the recorder had
     subscribed). Until then it logs what it waits for every ``log_every_s``; and with
@@ -594,6 +596,8 @@ class StartBarrier:
         self.t0 = time.monotonic()
         self.logged = self.t0
         self.log_every_s = float(log_every_s)
+        self.ticks = 0
+        self.repeat = max(1, round(1.0 / float(period_s)))
         self.pub = node.create_publisher(DiagnosticArray, '/diagnostics', LATCHED)
         self.timer = node.create_timer(float(period_s), self.check)
 
@@ -601,6 +605,9 @@ class StartBarrier:
         """Ask what is missing, publish the status, log (see the class docstring)."""
         from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 
+        self.ticks += 1
+        if self.ready and self.ticks % self.repeat:
+            return
         missing = [] if self.ready else self.recorder.unmatched(self.nodes)
         now = time.monotonic()
         if not self.ready and not missing:
@@ -624,8 +631,6 @@ class StartBarrier:
         arr = DiagnosticArray(status=[st])
         arr.header.stamp = self.node.get_clock().now().to_msg()
         self.pub.publish(arr)
-        if self.ready:
-            self.timer.cancel()         # latched: the one 'true' is what the clock needs
 
 
 def _listed(names, most=8):
