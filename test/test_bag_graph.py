@@ -290,22 +290,26 @@ def test_launch_record_loses_no_message(tmp_path):
 
     The lock step publishes exactly one message per step and topic, stamped t_k = k dt, so
     "nothing lost" means: every per-step topic holds steps 0..K without a gap or a duplicate,
-    and K reaches at least the last step the mission consumed (``steps_seen`` of its summary:
-    the mission read those steps, so every robot had published them).
+    and K reaches the final step (the mission read its steps, so every robot had published
+    them; the clock's start barrier waited for the recorder, so none lost its first ones).
     """
     bag_dir = tmp_path / 'bag'
+    # 20 shaping steps from step 0: the mission ends at its final step, whatever the pace
+    # (a --duration of mission time saw 2 steps on a loaded machine: the simulated clock
+    # does not wait for a lagging lock step).
     cmd = [sys.executable, '-m', 'infopath_ros.graph.launch', 'config/ch7_hardware.yaml',
-           '--sim-time', '0.2', '--duration', '0.6', '--record', str(bag_dir),
+           '--sim-time', '1.0', '--set', 'phases.learning_laps=0',
+           '--set', 'phases.shaping_steps=20', '--record', str(bag_dir),
            '--out', str(tmp_path / 'run'), '--timeout', '60']
     res = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=120)
     assert res.returncode == 0, res.stderr[-3000:] + res.stdout[-3000:]
     assert (bag_dir / 'metadata.yaml').is_file()  # closed cleanly
     assert 'starting without' not in res.stdout, 'the graph did not come up'
     summary = json.loads((tmp_path / 'run' / 'summary.json').read_text())
-    # The simulated clock does not wait for a lagging lock step (a loaded machine), so the
-    # mission may have seen fewer than the 50 steps of its 0.5 s; 10 keeps the check real.
-    assert summary['steps_seen'] >= 10
-    _check_per_step_complete(bag_dir, min_steps=summary['steps_seen'])
+    assert summary['complete'] and summary['steps_seen'] == 21
+    # The team holds at the final step 20: its own outputs (b of step 20, the setpoint
+    # after it) are never computed, so every per-step topic has at least 20 steps.
+    _check_per_step_complete(bag_dir, min_steps=20)
     # The QoS of each publisher is stored: STATE topics reliable, transient-local, markers
     # best-effort. (DDS discovery does not carry history depth: stored as 0, as rosbag2 does.)
     topics = bag.BagReader(bag_dir).topics
