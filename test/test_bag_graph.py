@@ -182,6 +182,20 @@ def test_record_hook_returns_the_recorder_process_and_refuses_a_used_directory(t
     assert proc.name == 'recorder' and not proc.ends_run
     assert proc.argv[:3] == [sys.executable, '-m', 'infopath_ros.graph.record']
     assert proc.argv[3] == str(tmp_path / 'new')
+    # The recorder waits for every node of the graph, and the clock for the recorder.
+    from infopath_ros.core.scenario import load_scenario
+    from infopath_ros.graph import build as gp
+
+    sc = load_scenario(str(ROOT / 'config' / 'ch7_hardware.yaml'))
+    specs = gp.build_graph(sc, gp.GraphOptions(sim_time_rate=1.0,
+                                               also_wait_for=(gp.RECORDER,)))
+    (proc,) = launch_record_hook(argparse.Namespace(record=str(tmp_path / 'g')), specs, '')
+    argv = proc.argv
+    assert argv[argv.index('--barrier') + 1].split(',') == [s.fqn for s in specs]
+    assert argv[argv.index('--node-name') + 1] == gp.RECORDER.lstrip('/')
+    assert '--step0' not in argv          # simulated time: the clock waits instead
+    (clock,) = [s for s in specs if s.executable == 'clock']
+    assert clock.parameters['expected_nodes'][-1] == gp.RECORDER
     (tmp_path / 'used').mkdir()
     (tmp_path / 'used' / 'x').write_text('x')
     with pytest.raises(RuntimeError, match='not an empty directory'):
@@ -244,28 +258,114 @@ def test_a_signalled_recorder_process_exits_0_and_leaves_a_closed_bag(tmp_path, 
     assert bag.BagReader(out).topics[topic].message_count == sent
 
 
+def test_the_recorder_says_it_is_matched_only_once_every_node_and_topic_is(tmp_path):
+    """
+    The recorder's part in the clock's start barrier (``bag.ros_io.StartBarrier``).
+
+    Its ``/diagnostics`` status says ``inputs_matched: false``, naming what is missing,
+    while a node of the graph is not discovered or one of its topics not matched; then
+    ``true`` from then on, repeated (a latched reader of depth 1, as the clock's, may
+    have a single one overwritten by another node's status); and a volatile message
+    published after that is in the bag (a volatile topic's samples go only to the
+    readers matched by then).
+    """
+    import threading
+
+    from diagnostic_msgs.msg import DiagnosticArray
+    from infopath_ros.bag.ros_io import Recorder, StartBarrier
+    from infopath_ros.ros.qos import COMMAND, LATCHED
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+    from std_msgs.msg import String
+
+    ns = f'/rb{os.getpid()}'
+    context = rclpy.Context()
+    rclpy.init(context=context)
+    rec = rclpy.create_node('rec', namespace=ns, context=context)
+    watch = rclpy.create_node('watch', namespace=ns, context=context)
+    talker = rclpy.create_node('talker', namespace=ns, context=context)
+    executor = SingleThreadedExecutor(context=context)
+    for n in (rec, watch, talker):
+        executor.add_node(n)
+    statuses = []
+    watch.create_subscription(
+        DiagnosticArray, '/diagnostics',
+        lambda m: statuses.extend(st for st in m.status if st.name == f'infopath: {ns}/rec'),
+        LATCHED)
+    stop = threading.Event()
+
+    def spin():
+        while not stop.is_set():
+            executor.spin_once(timeout_sec=0.05)
+    spinner = threading.Thread(target=spin, daemon=True)
+    late = recorder = None
+    try:
+        writer = bag.BagWriter(tmp_path / 'bag')
+        topic = f'{ns}/talk'
+        recorder = Recorder(rec, writer, topics=[topic], discovery_period_s=0.1)
+        talker.create_publisher(String, topic, COMMAND)
+        barrier = StartBarrier(rec, recorder, [f'{ns}/talker', f'{ns}/late'], period_s=0.05)
+        spinner.start()
+        deadline = time.monotonic() + 20
+        while time.monotonic() < deadline and not (
+                statuses and recorder.unmatched([f'{ns}/talker']) == []):
+            time.sleep(0.05)
+        assert recorder.unmatched([f'{ns}/talker']) == []
+        time.sleep(0.3)
+        assert not barrier.ready and statuses
+        last = statuses[-1]
+        assert {kv.key: kv.value for kv in last.values}['inputs_matched'] == 'false'
+        assert f'{ns}/late (not discovered)' in last.message, last.message
+        late = rclpy.create_node('late', namespace=ns, context=context)
+        pub = late.create_publisher(String, topic, COMMAND)
+        deadline = time.monotonic() + 20
+        while time.monotonic() < deadline and not barrier.ready:
+            time.sleep(0.05)
+        assert barrier.ready
+        n = len(statuses)
+        time.sleep(2.5)
+        flags = [{kv.key: kv.value for kv in st.values}['inputs_matched'] for st in statuses]
+        first = flags.index('true')
+        assert set(flags[first:]) == {'true'} and len(flags) - n >= 2, flags
+        pub.publish(String(data='first'))
+        assert recorder.wait_until(lambda c: c.get(topic, 0) >= 1, 10.0)
+    finally:
+        stop.set()
+        if spinner.is_alive():
+            spinner.join()
+        if recorder is not None:
+            recorder.close()
+        for n in (rec, watch, talker) + ((late,) if late else ()):
+            n.destroy_node()
+        rclpy.try_shutdown(context=context)
+
+
 def test_launch_record_loses_no_message(tmp_path):
     """
     Every per-step message the graph published is in the bag.
 
     The lock step publishes exactly one message per step and topic, stamped t_k = k dt, so
     "nothing lost" means: every per-step topic holds steps 0..K without a gap or a duplicate,
-    and K reaches at least the last step the mission consumed (``steps_seen`` of its summary:
-    the mission read those steps, so every robot had published them).
+    and K reaches the final step (the mission read its steps, so every robot had published
+    them; the clock's start barrier waited for the recorder, so none lost its first ones).
     """
     bag_dir = tmp_path / 'bag'
+    # 20 shaping steps from step 0: the mission ends at its final step, whatever the pace
+    # (a --duration of mission time saw 2 steps on a loaded machine: the simulated clock
+    # does not wait for a lagging lock step).
     cmd = [sys.executable, '-m', 'infopath_ros.graph.launch', 'config/ch7_hardware.yaml',
-           '--sim-time', '0.2', '--duration', '0.6', '--record', str(bag_dir),
+           '--sim-time', '1.0', '--set', 'phases.learning_laps=0',
+           '--set', 'phases.shaping_steps=20', '--record', str(bag_dir),
            '--out', str(tmp_path / 'run'), '--timeout', '60']
     res = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=120)
     assert res.returncode == 0, res.stderr[-3000:] + res.stdout[-3000:]
     assert (bag_dir / 'metadata.yaml').is_file()  # closed cleanly
     assert 'starting without' not in res.stdout, 'the graph did not come up'
     summary = json.loads((tmp_path / 'run' / 'summary.json').read_text())
-    # The simulated clock does not wait for a lagging lock step (a loaded machine), so the
-    # mission may have seen fewer than the 50 steps of its 0.5 s; 10 keeps the check real.
-    assert summary['steps_seen'] >= 10
-    _check_per_step_complete(bag_dir, min_steps=summary['steps_seen'])
+    assert summary['complete'] and summary['steps_seen'] == 21
+    # The team holds at the final step 20: its own outputs (b of step 20, the setpoint
+    # after it) are never computed, so every per-step topic has at least 20 steps.
+    _check_per_step_complete(bag_dir, min_steps=20)
     # The QoS of each publisher is stored: STATE topics reliable, transient-local, markers
     # best-effort. (DDS discovery does not carry history depth: stored as 0, as rosbag2 does.)
     topics = bag.BagReader(bag_dir).topics
@@ -355,8 +455,11 @@ def test_replay_into_fresh_adaptation_and_path_controllers_reproduces_the_bag(tm
         recorder = Recorder(node, writer, topics=outputs, discovery_period_s=0.1)
         spinner.start()
         # The fresh nodes' inputs, from the graph: what they subscribe to, minus what they
-        # publish; the bag must hold each.
+        # publish; the bag must hold each. Discovery brings a node's endpoints a few at a
+        # time (a loaded run once missed robot 1's speed_profile subscription), so the
+        # sets must also have stayed the same for a second.
         subs, pubs = set(), set()
+        seen, since = None, time.monotonic()
         deadline = time.monotonic() + 60
         while time.monotonic() < deadline:
             subs, pubs = set(), set()
@@ -370,7 +473,10 @@ def test_replay_into_fresh_adaptation_and_path_controllers_reproduces_the_bag(tm
                 except Exception:  # noqa: BLE001 - node not discovered yet
                     subs = set()
                     break
-            if subs and set(outputs) <= pubs and set(recorder.subscribed) == set(outputs):
+            if (subs, pubs) != seen:
+                seen, since = (subs, pubs), time.monotonic()
+            if subs and set(outputs) <= pubs and set(recorder.subscribed) == set(outputs) \
+                    and time.monotonic() - since >= 1.0:
                 break
             time.sleep(0.2)
         assert set(recorder.subscribed) == set(outputs), ('fresh nodes did not come up',

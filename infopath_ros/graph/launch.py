@@ -234,7 +234,8 @@ def scenario_and_specs(args, run_dir):
         resolution=args.resolution,
         mocap_rate_hz=args.mocap_rate, mocap_noise_std_m=args.mocap_noise,
         mocap_latency_s=args.mocap_latency, markers=not args.no_markers,
-        arbiter=args.arbiter, stall_timeout_s=args.stall_timeout)
+        arbiter=args.arbiter, stall_timeout_s=args.stall_timeout,
+        also_wait_for=(gp.RECORDER,) if args.record else ())
     if args.backend == 'mavlink':
         opts.smooth_steps, opts.tracking_margin = tracking_settings(sc, args)
     return sc, gp.build_graph(sc, opts)
@@ -420,7 +421,7 @@ def compose(specs, files, *, timeout_s=0.0, extra=()):
     import rclpy
     from rclpy.signals import SignalHandlerOptions
 
-    from ..ros.spin import make_executor, spin, TIMEOUT
+    from ..ros.spin import make_executor, spin, TIMEOUT, wait_until_acked
 
     if extra:
         print('infopath launch: --compose runs the extra processes of hooks separately',
@@ -458,6 +459,8 @@ def compose(specs, files, *, timeout_s=0.0, extra=()):
     finally:
         for n in nodes:
             n.on_shutdown()
+        wait_until_acked(nodes)
+        for n in nodes:
             n.destroy_node()
         rclpy.try_shutdown()
     return code
