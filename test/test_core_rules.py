@@ -19,8 +19,8 @@ import math
 from infopath_ros.core.accumulation import simulate_accumulation, SwitchState
 from infopath_ros.core.rules import (cap_waypoint_speed, completed_laps, current_speed,
                                      held_cell_velocity, learning_done, learning_weight,
-                                     locational_cost, lyapunov,
-                                     measurement_update, phase_of_step, PHASES, segments_near,
+                                     locational_cost, lyapunov, measurement_update, phase_of_step,
+                                     PHASES, profile_solved, segments_near, shaping_moves,
                                      switch_moves)
 import numpy as np
 import pytest
@@ -326,3 +326,16 @@ def test_a_held_block_moves_as_far_as_its_capped_steps_would():
         cross = block[:, 0] * u[:, 1] - block[:, 1] * u[:, 0]
         np.testing.assert_allclose(cross, 0.0, atol=1e-9)
         assert np.all(np.einsum('ij,ij->i', block, u) >= 0)
+
+
+@pytest.mark.parametrize('every', [1, 3, 7])
+def test_the_schedule_moves_on_every_pth_shaping_step_and_solves_on_every_qth(every):
+    # Stepped by hand: a run of 4 learning steps, 20 shaping steps, then 'done'.
+    phases = ['learning'] * 4 + ['shaping'] * 20 + ['done']
+    start = phases.index('shaping')
+    moved = [k for k, ph in enumerate(phases)
+             if shaping_moves(k - start if ph == 'shaping' else None, every)]
+    assert moved == list(range(start, start + 20, every))
+    assert not shaping_moves(None, 1)       # learning and 'done' never move
+    solved = [k for k in range(25) if profile_solved(k, every)]
+    assert solved == list(range(0, 25, every))

@@ -40,8 +40,8 @@ from .collision.reshaping_zones import ReshapingArbiter
 from .partition import GridPartition, QuadratureGrid
 from .paths import advance_along
 from .rules import (completed_laps, current_speed, held_cell_velocity, learning_weight,
-                    locational_cost, lyapunov, measurement_update, segments_near,
-                    switch_moves)
+                    locational_cost, lyapunov, measurement_update, profile_solved,
+                    segments_near, shaping_moves, switch_moves)
 from .speed_lp import (guard_floors, guard_margins, margin_of_profile, smooth_profile,
                        team_profiles, WarmStart)
 
@@ -475,7 +475,7 @@ class Team:
 
         # Layer 2: waypoint velocities, capped below the speed the robot flies now (SPEC
         # §8: the waypoints must not outrun it).
-        moves = shaping and self.shaping_steps_done % sc.shaping_every == 0
+        moves = shaping_moves(self.shaping_steps_done if shaping else None, sc.shaping_every)
         if shaping:
             self.shaping_steps_done += 1
         if moves:
@@ -546,7 +546,8 @@ class Team:
         self.t += dt
         self.steps += 1
         self._refresh_cells()
-        if self.persistent is not None and self.steps % self.persistent.profile_every == 0:
+        if self.persistent is not None and profile_solved(self.steps,
+                                                          self.persistent.profile_every):
             self._update_profile()
         return self.metrics()
 

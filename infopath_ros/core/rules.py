@@ -287,6 +287,57 @@ def held_cell_velocity(u, vmax, *, K, dt, steps):
     return u * ((1.0 - r) / (K * dt))[:, None]
 
 
+def shaping_moves(shaping_index, shaping_every):
+    """
+    Return whether the waypoints move on a step: the multi-rate schedule's move rule.
+
+    With ``phases.shaping_every = P`` the waypoints move on the shaping steps ``0, P, 2P,
+    ...`` only, each move as far as ``P`` held steps (:func:`held_cell_velocity`); the
+    partition, the switch, the margin guard and the collision filter run on those steps
+    only. ``core.engine.Team.step``, the path controllers and the collision arbiter all
+    ask this one function, so the simulator and the graph move on the same steps.
+
+    Parameters
+    ----------
+    shaping_index : int or None
+        The step's index within shaping (0 on the first shaping step); None outside
+        shaping (learning, or the final 'done' step), where nothing moves.
+    shaping_every : int
+        ``P >= 1``.
+
+    Returns
+    -------
+    bool
+
+    """
+    return shaping_index is not None and shaping_index % shaping_every == 0
+
+
+def profile_solved(k, profile_every):
+    """
+    Return whether step ``k`` solves the speed LP: the multi-rate schedule's profile rule.
+
+    With ``persistent.profile_every = Q`` LP-S (SPEEDLP §3.2) is solved after steps
+    ``Q, 2Q, ...`` of the simulator (``Team.step`` counts the steps done), i.e. on the
+    graph's steps ``k`` with ``k % Q == 0``; in between the profile of the last solve is
+    flown. The simulator, the persistent nodes and the collision arbiter (which reads
+    the estimates of those steps) ask this one function.
+
+    Parameters
+    ----------
+    k : int
+        The step (the simulator: steps done).
+    profile_every : int
+        ``Q >= 1``.
+
+    Returns
+    -------
+    bool
+
+    """
+    return k % profile_every == 0
+
+
 def switch_moves(grad, u, state, t, tau_dwell):
     """
     Return which waypoints the persistent switch (3.4)/(5.4) lets move, and its new state.

@@ -76,7 +76,7 @@ from ..core.collision.reshaping_zones import ReshapingArbiter
 from ..core.engine import estimate_at_pois
 from ..core.errors import ConfigError
 from ..core.field import Region
-from ..core.rules import phase_of_step
+from ..core.rules import phase_of_step, profile_solved, shaping_moves
 from ..ros import conversions as cv
 from ..ros.lockstep import basis_values, PathSizes, StepStore
 from ..ros.node import InfopathNode, OK
@@ -280,7 +280,7 @@ class CollisionArbiterNode(InfopathNode):
                 names = self._robots('progress') + self._robots('path')
                 if c.use_speed_profile:
                     names += self._robots('profile')
-                if self.coverage and k % c.profile_every == 0:
+                if self.coverage and profile_solved(k, c.profile_every):
                     names += self._robots('estimate')
                 missing = self.store.missing(k, names)
                 if missing:
@@ -309,7 +309,7 @@ class CollisionArbiterNode(InfopathNode):
         paths = [self.store.get(n, k) for n in self._robots('path')]
         self.pos, self.target = pos, target
         self.W = np.concatenate(paths)
-        if self.coverage and k % c.profile_every == 0:
+        if self.coverage and profile_solved(k, c.profile_every):
             self.phi = self._team_phi(k)
         if self.arb is None:
             self.sizes = [len(p) for p in paths]
@@ -335,7 +335,8 @@ class CollisionArbiterNode(InfopathNode):
                                                   learning_laps=c.learning_laps,
                                                   shaping_steps=c.shaping_steps)
         # The multi-rate schedule: moves (and so requests) on shaping steps 0, P, 2P, ...
-        moves = phase == 'shaping' and (k - self.shaping_start) % c.shaping_every == 0
+        moves = shaping_moves(k - self.shaping_start if phase == 'shaping' else None,
+                              c.shaping_every)
         self.pending = 'request' if moves else 'grant'
 
     def _team_phi(self, k):

@@ -83,7 +83,7 @@ from ..core.engine import adaptation_b, cell_masses, waypoint_control
 from ..core.errors import ConfigError
 from ..core.partition import GridPartition, QuadratureGrid
 from ..core.rules import (current_speed, held_cell_velocity, locational_cost, lyapunov,
-                          phase_of_step, segments_near, switch_moves)
+                          phase_of_step, segments_near, shaping_moves, switch_moves)
 from ..ros import conversions as cv
 from ..ros.lockstep import basis_values, StepStore
 from ..ros.node import InfopathNode
@@ -314,7 +314,8 @@ class PathControllerNode(InfopathNode):
                 if self.shaping_start is None else [f'laps{self.r}']
             missing = self.store.missing(k, laps)
             phase = None if missing else self._phase(k)
-            moves = phase == 'shaping' and (k - self.shaping_start) % c.shaping_every == 0
+            moves = shaping_moves(k - self.shaping_start if phase == 'shaping' else None,
+                                  c.shaping_every)
             if moves:
                 names = [f'path{j}' for j in range(1, c.n_robots + 1)] + ['estimate']
                 if c.use_speed_profile:

@@ -59,6 +59,7 @@ from sensor_msgs.msg import PointCloud2
 
 from .basis import BASIS_PARAMS, make_basis
 from ..core.engine import estimate_at_pois
+from ..core.rules import profile_solved
 from ..core.speed_lp import guard_floors, guard_margins, smooth_profile, team_profiles, WarmStart
 from ..ros import conversions as cv
 from ..ros.lockstep import basis_values, PathSizes, StepStore
@@ -207,7 +208,7 @@ class PersistentNode(InfopathNode):
                                  else n for n in missing])
                 return
             self.waiting(k, [])
-            if k % c.profile_every == 0:
+            if profile_solved(k, c.profile_every):
                 paths = [self.store.get(f'path{j}', k) for j in range(1, c.n_robots + 1)]
                 self._solve(paths, self.store.get('estimate', k))
             self.store.prune(k)
