@@ -27,11 +27,19 @@ default), and the collisions (steps with two safety disks overlapping)::
 
     python bench/bench_rates.py [--scenarios ch7_hardware ch5_multi_pic]
                                 [--schedules 1:1 1:5 5:5 10:10] [--markdown FILE]
+                                [--perturb EPS [--seeds K]]
+
+``--perturb EPS`` also runs the first schedule K times with every initial waypoint moved
+by EPS m (normal draws, seeds 1..K) and prints the band of those runs: the largest
+difference of each result from the unperturbed run. A nanometre is nothing a robot could
+fly, so the band says how far round-off alone carries a run; a schedule's difference that
+lies inside it is not a difference the default can be told apart from.
 
 A quiet machine matters for the wall column; the CPU column is this process's CPU time.
 """
 
 import argparse
+import dataclasses
 import os
 import sys
 import tempfile
@@ -62,17 +70,28 @@ def schedule(text):
     return p, q
 
 
-def run_schedule(name, p, q, out, *, shaping_steps=None):
-    """Run scenario ``name`` on schedule ``P:Q`` into ``out``; return its row's values."""
+def run_schedule(name, p, q, out, *, shaping_steps=None, perturb=0.0, seed=0):
+    """
+    Run scenario ``name`` on schedule ``P:Q`` into ``out``; return its row's values.
+
+    ``perturb > 0`` moves every initial waypoint by ``perturb`` times a standard normal
+    draw per coordinate (generator ``seed``) [m]: a run of the same computation whose
+    data differ far below anything physical, to measure how far round-off alone carries a
+    run (the band the schedules' differences are read against).
+    """
     over = {'phases.shaping_every': p}
     if shaping_steps is not None:
         over['phases.shaping_steps'] = shaping_steps
     sc = load_scenario(os.path.join(CONFIG, f'{name}.yaml'), overrides=over)
-    if sc.persistent is not None:
-        sc = load_scenario(os.path.join(CONFIG, f'{name}.yaml'),
-                           overrides=dict(over, **{'persistent.profile_every': q}))
-    elif q != 1:
-        raise SystemExit(f'{name}: no persistent section, so no profile_every (Q = {q})')
+    if q != 1:
+        if sc.persistent is None:
+            raise SystemExit(f'{name}: no persistent section, so no profile_every (Q = {q})')
+        sc = dataclasses.replace(sc, persistent=dataclasses.replace(sc.persistent,
+                                                                    profile_every=q))
+    if perturb > 0:
+        rng = np.random.default_rng(seed)
+        sc = dataclasses.replace(sc, paths=[w + perturb * rng.standard_normal(w.shape)
+                                            for w in sc.paths])
     summary = run(sc, out, quiet=True, figures=False)
     hist = summary['history']
     steps = len(hist)
@@ -88,6 +107,24 @@ def run_schedule(name, p, q, out, *, shaping_steps=None):
             'collisions': coll['collisions'] if coll else None}
 
 
+def _row(name, label, r):
+    coll = '–' if r['collisions'] is None else str(r['collisions'])
+    return (f'| {name} | {label} | {r["learning_steps"]} | {r["cpu_ms"]:.2f} | '
+            f'{r["wall_ms"]:.2f} | {r["rt"]:.2f} | {r["margin"]:.4g} | {r["V"]:.4g} | '
+            f'{r["V_rise"]:.2g} | {r["Z_mean"]:.4g} | {r["gap"]:.3g} | {coll} |')
+
+
+def _band_row(name, ref, band):
+    """Return the row of the perturbed runs' largest differences from the reference."""
+    def far(key):
+        d = max(abs(r[key] - ref[key]) for r in band)
+        return '–' if np.isnan(d) else f'±{d:.3g}'
+    return (f'| {name} | band of the {len(band)} perturbed runs (largest difference from '
+            f'the first row) | {far("learning_steps")} '
+            f'| | | | {far("margin")} | {far("V")} | | {far("Z_mean")} | '
+            f'{max(r["gap"] for r in band):.3g} | |')
+
+
 def main(argv=None):
     """Run the schedules; print (and append) the table."""
     parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
@@ -99,8 +136,17 @@ def main(argv=None):
                              '(default: 1:1 1:5 5:5 10:10)')
     parser.add_argument('--shaping-steps', type=int, default=None,
                         help="override phases.shaping_steps (default: the scenario's)")
+    parser.add_argument('--perturb', type=float, default=0.0, metavar='EPS',
+                        help='also run the first schedule --seeds times with the initial '
+                             'waypoints moved by EPS m (normal draws), and print the band '
+                             'of those runs: how far round-off alone carries a run')
+    parser.add_argument('--seeds', type=int, default=3,
+                        help='perturbed runs with --perturb (default: %(default)s)')
     parser.add_argument('--markdown', metavar='FILE', help='append the table to FILE')
     args = parser.parse_args(argv)
+    if args.perturb < 0 or args.seeds < 1:
+        parser.error(f'--perturb must be >= 0 and --seeds >= 1, got {args.perturb}, '
+                     f'{args.seeds}')
     lines = ['| scenario | P:Q | learning steps | CPU ms per step | wall ms per step '
              '| real-time factor | true margin | V | largest rise of V | mean Z '
              "| final waypoints from the first row's [m] | collisions |",
@@ -108,19 +154,26 @@ def main(argv=None):
     code = provenance()
     with tempfile.TemporaryDirectory() as tmp:
         for name in args.scenarios:
-            ref = None
-            for p, q in args.schedules:
-                out = os.path.join(tmp, f'{name}_{p}_{q}')
-                r = run_schedule(name, p, q, out, shaping_steps=args.shaping_steps)
-                gap = 0.0 if ref is None else compare_runs.compare(ref, out)[2]
-                ref = ref or out
-                coll = '–' if r['collisions'] is None else str(r['collisions'])
-                lines.append(
-                    f'| {name} | {p}:{q} | {r["learning_steps"]} | {r["cpu_ms"]:.2f} | '
-                    f'{r["wall_ms"]:.2f} | {r["rt"]:.2f} | {r["margin"]:.4g} | '
-                    f'{r["V"]:.4g} | {r["V_rise"]:.2g} | {r["Z_mean"]:.4g} | {gap:.3g} | '
-                    f'{coll} |')
-                print(lines[-1], file=sys.stderr)
+            ref = ref_row = None
+            for i, (p, q) in enumerate(args.schedules):
+                runs = [(f'{p}:{q}', 0.0, 0)]
+                if i == 0 and args.perturb > 0:
+                    runs += [(f'{p}:{q}, waypoints + {args.perturb:g} m (seed {s})',
+                              args.perturb, s) for s in range(1, args.seeds + 1)]
+                band = []
+                for label, eps, seed in runs:
+                    out = os.path.join(tmp, f'{name}_{p}_{q}_{seed}')
+                    r = run_schedule(name, p, q, out, shaping_steps=args.shaping_steps,
+                                     perturb=eps, seed=seed)
+                    r['gap'] = 0.0 if ref is None else compare_runs.compare(ref, out)[2]
+                    ref, ref_row = ref or out, ref_row or r
+                    if eps > 0:
+                        band.append(r)
+                    lines.append(_row(name, label, r))
+                    print(lines[-1], file=sys.stderr)
+                if band:
+                    lines.append(_band_row(name, ref_row, band))
+                    print(lines[-1], file=sys.stderr)
     text = '\n'.join(lines) + (f'\n\n(generated by bench/bench_rates.py, {code["date"]}, '
                                f'commit {code["commit"]}; {os.cpu_count()} CPUs)\n')
     emit_table(text, args.markdown)

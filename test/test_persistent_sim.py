@@ -23,9 +23,11 @@ times the largest drop measured on ch3 (4.7e-4, the adaptation still refining a_
 import copy
 import os
 
+from infopath_ros.core.engine import Team
 from infopath_ros.core.errors import ConfigError
+from infopath_ros.core.rules import learning_done
 from infopath_ros.core.scenario import load_scenario, parse_scenario
-from infopath_ros.core.speed_lp import margin_of_profile
+from infopath_ros.core.speed_lp import margin_of_profile, solve_max_margin
 from infopath_ros.sim.runner import metric_columns, run
 import numpy as np
 import pytest
@@ -214,15 +216,34 @@ def test_the_switched_waypoint_error_tends_to_zero(ch3):
 
 def test_the_multi_rate_schedule_keeps_the_guarantees():
     """
-    ch. 3 on the schedule 5:5: V never rises, the paths never lower the estimated margin.
+    ch. 3 on the schedule 5:5: V never rises, no block lowers the estimated margin.
 
-    ``shaping_every = profile_every = 5``, and the margin still rises. The guard checks
-    each block's move (the move of five held steps) against the LP, so the property holds
-    on every path flown; the profile of the last solve is flown for five steps
-    (``core.engine.Team.step``).
+    ``shaping_every = profile_every = 5``. The guard checks each block's move (five held
+    steps) against the LP, so every path flown keeps the margin of the estimate the guard
+    used: checked here by an independent cold solve (``solve_max_margin``) on the paths
+    before and after every block. The estimate itself still moves in shaping (``b`` of
+    (4.14) is taken with the block's velocity), so the margin of the next solve may dip
+    without any path lowering it; and the margin rises over shaping.
     """
     sc = _load('ch3_single_pic.yaml',
-               **{'phases.shaping_every': 5, 'persistent.profile_every': 5})
-    out = run(sc, quiet=True, figures=False)
-    _assert_v_and_the_estimated_margin_guaranteed(out)
-    assert out['margin_true_final'] > 0
+               **{'phases.shaping_every': 5, 'persistent.profile_every': 5,
+                  'phases.shaping_steps': 150})
+    team = Team(sc)
+    while not learning_done(team.laps, sc.learning_laps):
+        team.step(shaping=False)
+    pc, V, est, blocks = sc.persistent, [], [], 0
+    for _ in range(sc.shaping_steps):
+        before, ph, floor = team.waypoints.copy(), team._ph[0].copy(), float(team.S_hat[0])
+        m = team.step(shaping=True)
+        V.append(m.V)
+        est.append(float(m.margin_est[0]))
+        if np.array_equal(team.waypoints, before):
+            continue
+        blocks += 1
+        old, new = (solve_max_margin([w], pc.pois, ph, pc.c, pc.rho, pc.v_min, pc.v_max).margin
+                    for w in (before, team.waypoints))
+        assert old == pytest.approx(floor, rel=1e-9, abs=1e-12)
+        assert new >= old - 1e-9 * max(1.0, abs(old))
+    assert blocks >= 5
+    assert np.diff(V).max() <= 1e-9 * max(1.0, np.abs(V).max())
+    assert est[-1] > est[0] + 1.0
