@@ -164,7 +164,7 @@ def _run(scenario, out_dir, quiet, figures, lp_threads):
     snapshots[('learning', k)] = _snap(team)
     if progress.bar is not None:
         progress.bar.total = learning_steps + scenario.shaping_steps
-    fields_after_learning = _field_errors(team)
+    fields_after_learning = field_errors(team)
     for k in range(1, scenario.shaping_steps + 1):
         step += 1
         rows.append(_row(step, 'shaping', team.step(shaping=True)))
@@ -192,7 +192,7 @@ def _run(scenario, out_dir, quiet, figures, lp_threads):
         'metrics_after_learning': {c: rows[learning_steps][c] for c in columns
                                    if c != 'phase'},
         'field_error_after_learning': fields_after_learning,
-        'field_error_final': _field_errors(team),
+        'field_error_final': field_errors(team),
         'quadrature': {'resolution': team.grid.resolution, 'points': int(team.grid.size)},
         'wall_time_s': wall,
         'cpu_time_s': cpu,
@@ -268,7 +268,7 @@ def _snap(team):
     return snap
 
 
-def _field_errors(team):
+def field_errors(team):
     """
     Return the relative L2 error of each robot's estimated field.
 
