@@ -23,13 +23,16 @@ given slack: with ``K dt <= 1`` every step is a damped Jacobi step on a quadrati
 Hessian is bounded by twice its diagonal, which cannot increase H (docs/numerics.md).
 """
 
+import math
 import os
 
 from infopath_ros.core.engine import (
-    adaptation_b, adaptation_step, cell_masses, consensus_weights, Team, waypoint_control)
+    adaptation_b, adaptation_step, cell_masses, consensus_weights, held_cell_block, Team,
+    waypoint_control)
 from infopath_ros.core.errors import ConfigError
 from infopath_ros.core.paths import (advance_along, path_length, trailing_mean_offset_bound,
                                      zigzag)
+from infopath_ros.core.rules import cap_waypoint_speed
 from infopath_ros.core.scenario import load_scenario, parse_scenario
 from infopath_ros.sim.runner import run
 import numpy as np
@@ -394,3 +397,61 @@ def test_the_schedule_is_validated():
         parse_scenario(fast)
     fast['phases']['shaping_every'] = 1
     assert parse_scenario(fast).shaping_every == 1   # rate 1: the thesis's Euler step
+
+
+def _held_block_by_hand(p, M, L, vmax, K, W_n, dt, steps, moving=None):
+    """Step the block of (2.17) waypoint by waypoint on one closed path (a plain loop)."""
+    n = len(p)
+    moving = np.ones(n, dtype=bool) if moving is None else moving
+    q = [np.array(x, dtype=float) for x in p]
+    F = []
+    for _ in range(steps):
+        F.append(sum(0.5 * M[i] * q[i] @ q[i] - L[i] @ q[i] for i in range(n))
+                 + 0.5 * W_n * sum((q[(i + 1) % n] - q[i]) @ (q[(i + 1) % n] - q[i])
+                                   for i in range(n)))
+        new = []
+        for i in range(n):
+            err = L[i] - M[i] * q[i] + W_n * (q[(i + 1) % n] + q[i - 1] - 2.0 * q[i])
+            u = K * err / (M[i] + 2.0 * W_n)
+            speed = math.hypot(*u)
+            if speed > vmax[i]:
+                u = u * (vmax[i] / speed)
+            new.append(q[i] + dt * u if moving[i] else q[i])
+        q = new
+    return (np.array(q) - p) / dt, F
+
+
+def test_a_held_block_is_its_capped_steps_with_the_cells_held_and_descends():
+    """
+    ``held_cell_block`` against the law (2.17) stepped by hand with the cells held.
+
+    Bit for bit the thesis's capped step at P = 1; for P > 1 the steps of a plain loop with
+    each step's path neighbours, and the held cells' quadratic
+    ``F = sum 1/2 M |p|^2 - L.p + W_n/2 sum |p_{i+1} - p_i|^2`` (whose negative gradient
+    over ``beta_i`` is the law) never rises through the block (K dt < 1).
+    """
+    rng = np.random.default_rng(3)
+    n, K, W_n, dt = 30, 90.0, 0.3, 0.01
+    p = rng.uniform(0, 1, (n, 2))
+    M = rng.choice([0.0, 1e-3, 0.5, 3.0], n)          # an empty cell feels its neighbours only
+    L = M[:, None] * (p + rng.normal(scale=0.2, size=(n, 2)))
+    vmax = rng.uniform(0.05, 2.0, n)
+    prv, nxt = np.roll(np.arange(n), 1), np.roll(np.arange(n), -1)
+    u1, _ = waypoint_control(p, p[prv], p[nxt], M, L, K=K, W_n=W_n)
+    np.testing.assert_array_equal(
+        held_cell_block(p, prv, nxt, M, L, vmax, K=K, W_n=W_n, dt=dt, steps=1),
+        cap_waypoint_speed(u1, vmax))
+    for steps in (2, 5, 17):
+        block = held_cell_block(p, prv, nxt, M, L, vmax, K=K, W_n=W_n, dt=dt, steps=steps)
+        ref, F = _held_block_by_hand(p, M, L, vmax, K, W_n, dt, steps)
+        np.testing.assert_allclose(block, ref, rtol=0, atol=1e-10)
+        assert np.all(np.diff(F) <= 1e-12 * max(1.0, abs(F[0])))
+        assert np.all(np.linalg.norm(block, axis=1) <= steps * vmax * (1 + 1e-12))
+        # stopped waypoints stay put for the whole block, and the others see them there
+        mask = rng.uniform(size=n) < 0.6
+        held = held_cell_block(p, prv, nxt, M, L, vmax, K=K, W_n=W_n, dt=dt, steps=steps,
+                               moving=mask)
+        ref, F = _held_block_by_hand(p, M, L, vmax, K, W_n, dt, steps, moving=mask)
+        assert not held[~mask].any()
+        np.testing.assert_allclose(held, ref, rtol=0, atol=1e-10)
+        assert np.all(np.diff(F) <= 1e-12 * max(1.0, abs(F[0])))

@@ -18,10 +18,9 @@ import math
 
 from infopath_ros.core.accumulation import simulate_accumulation, SwitchState
 from infopath_ros.core.rules import (cap_waypoint_speed, completed_laps, current_speed,
-                                     held_cell_velocity, learning_done, learning_weight,
-                                     locational_cost, lyapunov, measurement_update, phase_of_step,
-                                     PHASES, profile_solved, segments_near, shaping_moves,
-                                     switch_moves)
+                                     learning_done, learning_weight, locational_cost, lyapunov,
+                                     measurement_update, phase_of_step, PHASES, profile_solved,
+                                     segments_near, shaping_moves, switch_moves)
 import numpy as np
 import pytest
 
@@ -298,34 +297,6 @@ def test_one_robots_rows_are_the_teams_rows_bit_for_bit():
         np.testing.assert_array_equal(mine, capped[a0:b0])
         own, _ = switch_moves(grad[a0:b0], mine, SwitchState.initial(b0 - a0), 0.0, 0.009)
         np.testing.assert_array_equal(own, moving[a0:b0])
-
-
-def test_a_held_block_moves_as_far_as_its_capped_steps_would():
-    """
-    One held block lands where P capped Euler steps towards the held cell's point land.
-
-    ``held_cell_velocity`` against the law (2.17) with the cell fixed, stepped one by one
-    here; it is the cap itself for P = 1, bit for bit, and never outruns the cap on average.
-    """
-    rng = np.random.default_rng(3)
-    n, K, dt = 40, 90.0, 0.01
-    p = rng.uniform(0, 1, (n, 2))
-    goal = p + rng.normal(scale=rng.choice([1e-4, 1e-2, 0.3], n)[:, None], size=(n, 2))
-    vmax = rng.uniform(0.05, 2.0, n)
-    u = K * (goal - p)
-    np.testing.assert_array_equal(held_cell_velocity(u, vmax, K=K, dt=dt, steps=1),
-                                  cap_waypoint_speed(u, vmax))
-    for steps in (2, 5, 17):
-        q = p.copy()
-        for _ in range(steps):
-            q = q + dt * cap_waypoint_speed(K * (goal - q), vmax)
-        block = held_cell_velocity(u, vmax, K=K, dt=dt, steps=steps)
-        np.testing.assert_allclose(p + dt * block, q, rtol=0, atol=1e-13)
-        assert np.all(np.linalg.norm(block, axis=1) <= steps * vmax * (1 + 1e-12))
-        # a positive multiple of u: the switch and the descent argument see u's direction
-        cross = block[:, 0] * u[:, 1] - block[:, 1] * u[:, 0]
-        np.testing.assert_allclose(cross, 0.0, atol=1e-9)
-        assert np.all(np.einsum('ij,ij->i', block, u) >= 0)
 
 
 @pytest.mark.parametrize('every', [1, 3, 7])

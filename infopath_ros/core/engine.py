@@ -39,7 +39,7 @@ from .accumulation import coverage_indicators, simulate_accumulation, SwitchStat
 from .collision.reshaping_zones import ReshapingArbiter
 from .partition import GridPartition, QuadratureGrid
 from .paths import advance_along
-from .rules import (completed_laps, current_speed, held_cell_velocity, learning_weight,
+from .rules import (cap_waypoint_speed, completed_laps, current_speed, learning_weight,
                     locational_cost, lyapunov, measurement_update, profile_solved,
                     segments_near, shaping_moves, switch_moves)
 from .speed_lp import (guard_floors, guard_margins, margin_of_profile, smooth_profile,
@@ -148,6 +148,72 @@ def waypoint_control(p, p_prev, p_next, M_hat, L_hat, *, K, W_n):
     err = L_hat - M_hat[:, None] * p + alpha
     beta = M_hat + 2.0 * W_n
     return K * err / beta[:, None], err
+
+
+def held_cell_block(p, prv, nxt, M_hat, L_hat, vmax, *, K, W_n, dt, steps, moving=None):
+    """
+    Return the velocity that moves the waypoints in one step as far as ``steps`` held steps.
+
+    The multi-rate schedule (``Team.step``) moves the waypoints on every ``steps``-th
+    shaping step only and holds the cells (the partition, the expensive part: ``M_hat``,
+    ``L_hat``) in between. The block is ``steps`` capped explicit Euler steps of the law
+    (2.17)/(4.10), :func:`waypoint_control` then ``core.rules.cap_waypoint_speed`` with
+    ``vmax``, each with the path neighbours ``p_{i-1}, p_{i+1}`` of that step and the cells
+    held; the returned velocity is the block's displacement over one step ``dt``.
+    ``steps = 1`` is the thesis's step, bit for bit.
+
+    Decision, measured (``bench/bench_rates.py``): the neighbours are updated inside the
+    block. A first version moved each waypoint towards its cell's point with the
+    neighbours held too (one Jacobi sweep per block): the chain coupling ``W_n`` then got
+    one sweep per P steps instead of one per step, and a deterministic scenario (ch. 2,
+    P = 10) ended shaping with a V 15 % higher and paths 0.19 m from rate 1's. Why the
+    block keeps V non-increasing: with the cells held, each step is a damped Jacobi step
+    (``K dt < 1``, which ``core.scenario`` checks when ``steps > 1``) on the quadratic
+    ``H~`` of the held cells, so ``H~`` does not rise through the block; at its start
+    ``H~ = H``, and after it the Voronoi cells (the nearest-waypoint assignment) give
+    ``H <= H~``.
+
+    Parameters
+    ----------
+    p : (n, 2) ndarray
+        Waypoints [m].
+    prv, nxt : (n,) ndarray of int
+        Indices of each waypoint's path neighbours in ``p``.
+    M_hat, L_hat : ndarray
+        The held cells' estimated masses and first moments (:func:`cell_masses`).
+    vmax : float or (n,) array_like
+        Cap per waypoint [m/s], held over the block.
+    K, W_n, dt : float
+        Gains and the step [s].
+    steps : int
+        ``P >= 1``.
+    moving : (n,) bool ndarray, optional
+        The waypoints that move (default: all). The others stay where they are through
+        the whole block, so the ones that move see them there: the switch and the
+        margin guard stop waypoints, and a block computed with a stopped neighbour
+        moving would not be the law's move for the path flown.
+
+    Returns
+    -------
+    (n, 2) ndarray
+        A new array; 0 on the rows not moving.
+
+    """
+    u, _ = waypoint_control(p, p[prv], p[nxt], M_hat, L_hat, K=K, W_n=W_n)
+    u = cap_waypoint_speed(u, vmax)
+    still = None if moving is None else ~np.asarray(moving, dtype=bool)
+    if still is not None:
+        u[still] = 0.0
+    if steps == 1:
+        return u
+    q = p + dt * u
+    for _ in range(int(steps) - 1):
+        v, _ = waypoint_control(q, q[prv], q[nxt], M_hat, L_hat, K=K, W_n=W_n)
+        v = cap_waypoint_speed(v, vmax)
+        if still is not None:
+            v[still] = 0.0
+        q = q + dt * v
+    return (q - p) / dt
 
 
 def adaptation_b(km, kl, p, u, W_s, offsets):
@@ -455,7 +521,7 @@ class Team:
         The multi-rate schedule (beyond the thesis, which moves every waypoint on every
         step): with ``phases.shaping_every = P`` the waypoints move on the shaping steps
         ``0, P, 2P, ...`` of the phase only, each as far as ``P`` capped steps of
-        (2.17)/(4.10) would move it with its cell held (``core.rules.held_cell_velocity``),
+        (2.17)/(4.10) would move it with its cell held (:func:`held_cell_block`),
         and the switch, the margin guard and the collision filter check that move. ``b``
         (4.14) is taken with the velocity applied, so the adaptation integrates the
         block's ``INT b dt``; on the steps in between ``b = 0``, the partition and the
@@ -480,13 +546,21 @@ class Team:
             self.shaping_steps_done += 1
         if moves:
             p = self.waypoints
-            u, _ = waypoint_control(p, p[self.prv], p[self.nxt], self.M_hat, self.L_hat,
-                                    K=g.K, W_n=g.W_n)
             # b below uses the velocity actually applied; with shaping_every = P > 1 the
             # move of P held steps (the Notes).
-            u = held_cell_velocity(
-                u, g.waypoint_speed_ratio * self.current_speed()[self.robot_of], K=g.K,
-                dt=dt, steps=sc.shaping_every)
+            vmax = g.waypoint_speed_ratio * self.current_speed()[self.robot_of]
+
+            def block(mask=None):
+                # P held steps with the waypoints of mask moving (held_cell_block)
+                return held_cell_block(p, self.prv, self.nxt, self.M_hat, self.L_hat, vmax,
+                                       K=g.K, W_n=g.W_n, dt=dt, steps=sc.shaping_every,
+                                       moving=mask)
+
+            # At P = 1 a stopped waypoint's zero velocity is all the step needs; in a
+            # longer block its neighbours must see it stopped, so the block is rebuilt
+            # for the waypoints left moving whenever one stops.
+            rebuild = block if sc.shaping_every > 1 else None
+            u = block()
             moving = np.ones(len(p), dtype=bool)
             if self.persistent is not None and self.persistent.switching:
                 # (3.3)-(3.4)/(5.3)-(5.4): stop a waypoint whose move would lower S_hat.
@@ -494,14 +568,19 @@ class Team:
                                                    self.persistent.tau_dwell)
             if move_mask is not None:
                 moving &= np.asarray(move_mask, dtype=bool)
-            u[~moving] = 0.0
+            if rebuild is None or moving.all():
+                u[~moving] = 0.0
+            else:
+                u = rebuild(moving)
             if self.persistent is not None and self.persistent.guard:
-                moving = self._guard(u, moving)
+                moving = self._guard(u, moving, rebuild=rebuild)
             # -- collision avoidance hook: refuse moves that break one robot per zone ----
             # Stopping a subset of checked moves gives paths neither check has seen, so
             # the collision filter and the margin guard alternate until both accept the
             # same moves (each pass only stops moves, so this ends; with every move
-            # stopped both hold trivially).
+            # stopped both hold trivially). Here a refused row is zeroed and the block is
+            # not rebuilt: the arbiter answers one request per move step, and the rows it
+            # accepted are the moves it checked.
             while self.collision is not None:
                 u, refused = self.collision.filter_moves(
                     self.waypoints, u, self.robot_pos, self.target, dt=dt,
@@ -551,7 +630,7 @@ class Team:
             self._update_profile()
         return self.metrics()
 
-    def _guard(self, u, moving, *, rounds=3):
+    def _guard(self, u, moving, *, rounds=3, rebuild=None):
         """
         Stop the waypoint moves that would lower an estimated margin (beyond the thesis).
 
@@ -565,7 +644,9 @@ class Team:
         robot's new solution are stopped and the check repeats (``rounds`` times, then
         every waypoint stops, which leaves the margin exactly as it is). So a step never
         lowers ``S_hat_r`` through the paths; it changes only as the estimate itself
-        changes. ``u`` is modified in place.
+        changes. ``u`` is modified in place: the stopped rows zeroed, or, with
+        ``rebuild(moving)`` (the multi-rate schedule's block, :func:`held_cell_block`),
+        the whole block rebuilt for the waypoints left moving.
 
         Returns
         -------
@@ -611,7 +692,10 @@ class Team:
             if not worse.any() or not stop.any():
                 break
             moving = moving & ~stop
-            u[stop] = 0.0
+            if rebuild is None:
+                u[stop] = 0.0
+            else:
+                u[:] = rebuild(moving)
         moving = np.zeros_like(moving)
         u[:] = 0.0
         return moving

@@ -235,64 +235,12 @@ def cap_waypoint_speed(u, vmax):
     return u * np.minimum(1.0, vmax / np.maximum(speed, 1e-300))[:, None]
 
 
-def held_cell_velocity(u, vmax, *, K, dt, steps):
-    """
-    Return the velocity that moves each waypoint in one step as far as ``steps`` held steps.
-
-    The multi-rate schedule (``core.engine.Team.step``) moves the waypoints on every
-    ``steps``-th shaping step only, and holds the cells (the partition, the expensive
-    part) in between. With its cell held, the law (2.17)/(4.10) is
-    ``u_i = K (c_i - p_i)`` towards the fixed point ``c_i = (L_i + W_n (p_{i+1} +
-    p_{i-1})) / beta_i`` (``u_i = K err_i / beta_i``), so each of ``steps`` capped explicit
-    Euler steps (:func:`cap_waypoint_speed`) moves the waypoint straight towards ``c_i``
-    by ``dt min(K d, vmax_i)``, ``d`` its distance. With ``r = d / d_0``,
-    ``d_0 = ||u_i|| / K``:
-
-        r_0 = 1,    r_{j+1} = r_j - dt min(K r_j, vmax_i / d_0)
-
-    and the block moves the waypoint by ``(1 - r_P) u_i / K``; the returned velocity is
-    that over one step ``dt``. Decision: this, not one Euler step of ``P dt`` (``P u``),
-    because ``P dt K`` is well above 2 for the thesis's gains (K = 90 s^-1, dt = 0.01 s),
-    where one long Euler step overshoots ``c_i`` and the waypoints oscillate (tried on
-    ch. 7 at P = 5: the mean waypoint error levelled off far above P = 1's). Each held
-    step is a positive multiple of ``u_i``, so the block is a descent direction of (2.17)
-    too, and its speed stays below ``vmax_i`` on average over the ``steps`` steps it
-    stands for.
-
-    Parameters
-    ----------
-    u : (n, 2) ndarray
-        Velocities of the law (2.17)/(4.10), uncapped [m/s].
-    vmax : float or (n,) array_like
-        Cap per waypoint [m/s] (:func:`cap_waypoint_speed`).
-    K, dt : float
-        The law's gain [1/s] and the step [s]; ``K dt < 1`` (each held step then stops
-        short of ``c_i``; ``core.scenario`` checks it when ``steps > 1``).
-    steps : int
-        ``P >= 1``; 1 is :func:`cap_waypoint_speed` itself, bit for bit.
-
-    Returns
-    -------
-    (n, 2) ndarray
-        A new array.
-
-    """
-    if steps == 1:
-        return cap_waypoint_speed(u, vmax)
-    d0 = np.linalg.norm(u, axis=1) / K
-    lim = np.broadcast_to(np.asarray(vmax, dtype=float), d0.shape) / np.maximum(d0, 1e-300)
-    r = np.ones_like(d0)
-    for _ in range(int(steps)):
-        r = r - dt * np.minimum(K * r, lim)
-    return u * ((1.0 - r) / (K * dt))[:, None]
-
-
 def shaping_moves(shaping_index, shaping_every):
     """
     Return whether the waypoints move on a step: the multi-rate schedule's move rule.
 
     With ``phases.shaping_every = P`` the waypoints move on the shaping steps ``0, P, 2P,
-    ...`` only, each move as far as ``P`` held steps (:func:`held_cell_velocity`); the
+    ...`` only, each move as far as ``P`` held steps (``core.engine.held_cell_block``); the
     partition, the switch, the margin guard and the collision filter run on those steps
     only. ``core.engine.Team.step``, the path controllers and the collision arbiter all
     ask this one function, so the simulator and the graph move on the same steps.

@@ -402,7 +402,8 @@ def _parse_scenario(data):
     shaping_steps = _integer(ph.get('shaping_steps', 1000), 'phases.shaping_steps', lo=0)
     shaping_every = _integer(ph.get('shaping_every', 1), 'phases.shaping_every', lo=1, hi=1000)
     if shaping_every > 1 and K * dt >= 1.0:
-        # core.rules.held_cell_velocity: each held step must stop short of the cell's point.
+        # core.engine.held_cell_block: each held step is a descent step of the held cells'
+        # quadratic only if it is a damped Jacobi step, K dt < 1.
         raise ConfigError('phases.shaping_every', shaping_every,
                           f'needs gains.K * dt < 1 (K = {K:g}, dt = {dt:g})')
     raw['phases'] = {'learning_laps': learning_laps, 'shaping_steps': shaping_steps,

@@ -66,7 +66,7 @@ through the estimates).
 Rates (the multi-rate schedule of ``core.engine.Team.step``, scenario key
 ``phases.shaping_every = P``): the waypoints move on the shaping steps ``0, P, 2P, ...``
 only, each as far as ``P`` capped steps would move it with its cell held
-(``core.rules.held_cell_velocity``, in place of the cap above), so the margin guard's
+(``core.engine.held_cell_block``, in place of the cap above), so the margin guard's
 proposals and the collision arbiter's move request carry that move; ``b`` is taken with
 the velocity applied on that step and is 0 on the others; the path is republished
 unchanged in between. ``P = 1`` is the thesis's step, and the simulator runs the same
@@ -79,10 +79,10 @@ from sensor_msgs.msg import PointCloud2
 
 from .basis import BASIS_PARAMS, make_basis
 from ..core.accumulation import SwitchState
-from ..core.engine import adaptation_b, cell_masses, waypoint_control
+from ..core.engine import adaptation_b, cell_masses, held_cell_block
 from ..core.errors import ConfigError
 from ..core.partition import GridPartition, QuadratureGrid
-from ..core.rules import (current_speed, held_cell_velocity, locational_cost, lyapunov,
+from ..core.rules import (current_speed, locational_cost, lyapunov,
                           phase_of_step, segments_near, shaping_moves, switch_moves)
 from ..ros import conversions as cv
 from ..ros.lockstep import basis_values, StepStore
@@ -170,6 +170,7 @@ class PathControllerNode(InfopathNode):
         self.colliding = None
         self._last_path_k = -10 ** 9
         self._moving_mask = np.ones(self.n, dtype=bool)
+        self._rebuild = None       # the schedule's block for the waypoints left moving
         self.guard_store = StepStore()
         if c.collision:
             self.pub_request = self.create_publisher(PointCloud2, 'move_request', STATE)
@@ -364,19 +365,28 @@ class PathControllerNode(InfopathNode):
             self._publish_lyapunov(k, sl, a)
         # A per-waypoint row (as the engine's a_hat[robot_of]) keeps the einsum path.
         M_hat, L_hat = cell_masses(km, kl, np.tile(a, (self.n, 1)), c.W_s)
-        u, _ = waypoint_control(p, p[self.prv], p[self.nxt], M_hat, L_hat, K=c.K, W_n=c.W_n)
         # The cap uses the speed the robot flies now: its current segment's (SPEC §8).
         speed_now = c.speed
         if c.use_speed_profile:
             speed_now = float(current_speed(self.store.get('profile', k),
                                             [self.store.get('target', k)], [0, self.n])[0])
-        u = held_cell_velocity(u, c.waypoint_speed_ratio * speed_now, K=c.K, dt=c.dt,
-                               steps=c.shaping_every)
+        vmax = c.waypoint_speed_ratio * speed_now
+
+        def block(mask=None):
+            # as the simulator's Team.step: P held steps with the waypoints of mask moving
+            return held_cell_block(p, self.prv, self.nxt, M_hat, L_hat, vmax, K=c.K,
+                                   W_n=c.W_n, dt=c.dt, steps=c.shaping_every, moving=mask)
+
+        self._rebuild = block if c.shaping_every > 1 else None
+        u = block()
         moving = np.ones(self.n, dtype=bool)
         if c.persistent:
             moving, self.switch = switch_moves(self.store.get('gradient', k), u, self.switch,
                                                self.step_time(k), c.tau_dwell)
-        u[~moving] = 0.0
+        if self._rebuild is None or moving.all():
+            u[~moving] = 0.0
+        else:
+            u = self._rebuild(moving)
         self._moving_mask = moving
         return u, km, kl
 
@@ -488,7 +498,10 @@ class PathControllerNode(InfopathNode):
                                              c.guard_radius, self.nxt, self.prv)
                         stop = near & g['moving']
                         g['moving'] = g['moving'] & ~stop
-                        u[stop] = 0.0
+                        if self._rebuild is None:
+                            u[stop] = 0.0
+                        else:   # the block of the waypoints left moving (Team._guard)
+                            u[:] = self._rebuild(g['moving'])
                         g['stopped'] = bool(stop.any())
                         g['round'] = i + 1
                         self._propose()
