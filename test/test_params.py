@@ -97,6 +97,18 @@ def test_graph_of_ch7_matches_the_scenario():
     assert set(by['/clock'].parameters['expected_nodes']) == set(by) - {'/clock'}
 
 
+def test_the_environment_consumes_with_rho_consume_the_controllers_keep_rho():
+    """Thesis §7.2: the field consumed with 0.126, the controller modelling 0.12."""
+    sc = load_scenario(CH7, overrides={'persistent.rho_consume': [0.126, 0.13]})
+    by = {s.fqn: s.parameters for s in gp.build_graph(sc, gp.GraphOptions(sim_time_rate=1.0))}
+    assert by['/environment']['rho'] == [0.126, 0.13]
+    for fqn in ('/robot1/persistent', '/robot2/persistent', '/mission', '/collision_arbiter'):
+        assert by[fqn]['rho'] == [0.12, 0.12], fqn
+    default = {s.fqn: s.parameters for s in gp.build_graph(load_scenario(CH7),
+                                                           gp.GraphOptions(sim_time_rate=1.0))}
+    assert default['/environment']['rho'] == [0.12, 0.12]
+
+
 def test_graph_without_persistent_sensing_has_no_persistent_nodes():
     sc = load_scenario(CH4)
     specs = gp.build_graph(sc, gp.GraphOptions(markers=False))

@@ -114,6 +114,32 @@ def test_team_scenario_columns_and_summary():
     assert last['margin_est_r1'] == pytest.approx(last['margin_est_r2'], rel=1e-3, abs=1e-3)
 
 
+def test_the_field_is_consumed_with_rho_consume_and_the_controller_keeps_rho():
+    """
+    ``rho_consume`` changes the simulated field only, the controller keeps ``rho``.
+
+    Thesis §7.2: 0.126 on the robots, 0.12 in the controller. The paths, profiles,
+    margins and V are those of ``rho``, and a wider consuming footprint leaves no POI with
+    more Z (the Lindley step (6.1) is monotone in the consumption). Set equal to ``rho``
+    it is the default run exactly.
+    """
+    over = {'phases.learning_laps': 0, 'phases.shaping_steps': 40, 'quadrature.resolution': 48}
+    base = run(_load('ch7_hardware.yaml', **over), quiet=True, figures=False)
+    same = run(_load('ch7_hardware.yaml', **over, **{'persistent.rho_consume': 0.12}),
+               quiet=True, figures=False)
+    wide = run(_load('ch7_hardware.yaml', **over, **{'persistent.rho_consume': 0.126}),
+               quiet=True, figures=False)
+    assert same['history'] == base['history'] and same['Z_final'] == base['Z_final']
+    for key in ('V', 'margin_true', 'margin_est', 'moving_fraction', 'min_separation'):
+        assert [r[key] for r in wide['history']] == [r[key] for r in base['history']], key
+    for rb, rw in zip(base['robots'], wide['robots']):
+        assert rw['final_path'] == rb['final_path'] and rw['period'] == rb['period']
+    zb, zw = np.array(base['Z_final']), np.array(wide['Z_final'])
+    assert (zw <= zb).all() and zw.sum() < zb.sum()
+    assert all(w['Z_mean'] <= b['Z_mean'] for b, w in zip(base['history'], wide['history']))
+    assert wide['scenario']['persistent']['rho_consume'] == [0.126, 0.126]
+
+
 BASE = yaml.safe_load(open(os.path.join(CONFIG, 'ch3_single_pic.yaml')))
 
 
@@ -133,6 +159,10 @@ def _with(**changes):
     ({'persistent.v_min': 5.0}, r'persistent\.v_min: must be < v_max'),
     ({'persistent.c': 5.0}, r'persistent\.c: must exceed phi'),
     ({'persistent.rho': -1.0}, r'persistent\.rho: must be > 0'),
+    ({'persistent.rho_consume': 0.0}, r'persistent\.rho_consume: must be > 0'),
+    ({'persistent.rho_consume': 'wide'}, r'persistent\.rho_consume: must be a number'),
+    ({'persistent.rho_consume': [0.05, 0.06]},
+     r'persistent\.rho_consume: must be a number or a list of 1'),
     ({'persistent.pois': {'points': [[0.9, 0.9], [0.95, 0.1]]}},
      r'persistent\.pois: no point of interest has phi > 0'),
     ({'persistent.pois': {'points': [[1.5, 0.5]]}}, r'persistent\.pois\.points\[0\]'),

@@ -623,9 +623,11 @@ class Team:
         ``dt``, so the projected dynamics are exactly the Lindley recursion
         ``Z <- max(0, Z + dt (phi - sum_r c_r 1[covered]))`` (SPEEDLP §5.2): one step of
         ``core.accumulation.simulate_accumulation``, as the environment node takes it.
+        The footprints are those the field is consumed with, ``rho_consume`` (thesis §7.2:
+        0.126 on the robots against the controller's 0.12; ``rho`` by default).
         """
         pc = self.persistent
-        covered = coverage_indicators(self.robot_pos[None], pc.pois, pc.rho)
+        covered = coverage_indicators(self.robot_pos[None], pc.pois, pc.rho_consume)
         self.Z = simulate_accumulation(self.phi_poi, pc.c, covered, dt, z0=self.Z)[1]
 
     # -- SPEC §5 --------------------------------------------------------------------------

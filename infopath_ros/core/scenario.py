@@ -48,8 +48,8 @@ _ROBOT_KEYS = {'path', 'speed', 'start'}
 _PATH_KEYS = {'waypoints', 'zigzag'}
 _ZIGZAG_KEYS = {'n', 'box', 'rows', 'axis'}
 _FIG_KEYS = {'shaping_snapshots', 'learning_snapshots'}
-_PERSIST_KEYS = {'rho', 'c', 'v_min', 'v_max', 'pois', 'tau_dwell', 'profile_every', 'smooth',
-                 'smooth_eps', 'switching', 'guard', 'shortest_period'}
+_PERSIST_KEYS = {'rho', 'rho_consume', 'c', 'v_min', 'v_max', 'pois', 'tau_dwell', 'profile_every',
+                 'smooth', 'smooth_eps', 'switching', 'guard', 'shortest_period'}
 _POI_KEYS = {'grid', 'points'}
 _COLLISION_KEYS = {'robot_radius', 'safety_radius', 'policy', 'continue_cost'}
 # Size limits. Decision (SPEC is silent): a value beyond them is a typo, not an experiment,
@@ -97,7 +97,13 @@ class PersistentConfig:
     Attributes
     ----------
     rho : (N,) ndarray
-        Footprint radius of each robot [m].
+        Footprint radius of each robot [m], as the controller models it (the LPs (5.1)/(5.2),
+        the margins, the switch).
+    rho_consume : (N,) ndarray
+        Footprint radius with which each robot consumes the simulated field ``Z`` (6.1)
+        [m]; ``rho`` unless the scenario sets it. Thesis §7.2, p. 113: the controller used
+        ``rho = 0.12`` while "a value of rho = 0.126 (5% increase) was used on the physical
+        robot to consume the accumulation function".
     c : (N,) ndarray
         Consumption rate of each robot [field units / s], ``c > phi`` at every POI.
     v_min, v_max : (N,) ndarray
@@ -127,6 +133,7 @@ class PersistentConfig:
     """
 
     rho: np.ndarray
+    rho_consume: np.ndarray
     c: np.ndarray
     v_min: np.ndarray
     v_max: np.ndarray
@@ -480,6 +487,9 @@ def _parse_persistent(spec, n_robots, region, basis, a_true):
     d = _mapping(spec, 'persistent', _PERSIST_KEYS)
     rho = _per_robot(_required(d, 'rho', 'persistent.rho'), 'persistent.rho', n_robots,
                      lo=0, lo_open=True)
+    rho_consume = (rho if 'rho_consume' not in d else
+                   _per_robot(d['rho_consume'], 'persistent.rho_consume', n_robots, lo=0,
+                              lo_open=True))
     c = _per_robot(_required(d, 'c', 'persistent.c'), 'persistent.c', n_robots,
                    lo=0, lo_open=True)
     v_min = _per_robot(_required(d, 'v_min', 'persistent.v_min'), 'persistent.v_min', n_robots,
@@ -537,8 +547,9 @@ def _parse_persistent(spec, n_robots, region, basis, a_true):
     cfg = PersistentConfig(rho=rho, c=c, v_min=v_min, v_max=v_max, pois=pois,
                            tau_dwell=tau_dwell, profile_every=every, smooth=smooth,
                            smooth_eps=eps, switching=switching, guard=guard,
-                           shortest_period=shortest)
-    raw = {'rho': rho.tolist(), 'c': c.tolist(), 'v_min': v_min.tolist(),
+                           shortest_period=shortest, rho_consume=rho_consume)
+    raw = {'rho': rho.tolist(), 'rho_consume': rho_consume.tolist(), 'c': c.tolist(),
+           'v_min': v_min.tolist(),
            'v_max': v_max.tolist(), 'pois': raw_pois, 'tau_dwell': tau_dwell,
            'profile_every': every, 'smooth': smooth, 'smooth_eps': eps, 'switching': switching,
            'guard': guard, 'shortest_period': shortest}

@@ -313,7 +313,9 @@ def build_graph(scenario, options=None):
         env = dict(team, **basis, n_robots=N, a_true=_floats(sc.a_true), seed=int(sc.seed),
                    pose_qos=pose_qos, persistent=pers is not None)
         if pers is not None:
-            env.update(pois=_flat(pers.pois), rho=_floats(pers.rho), c=_floats(pers.c))
+            # The field is consumed with rho_consume (thesis §7.2), the controller's rho
+            # being the model.
+            env.update(pois=_flat(pers.pois), rho=_floats(pers.rho_consume), c=_floats(pers.c))
         specs.append(NodeSpec('environment', 'environment', '', env))
     if o.backend == 'kinematic':
         specs.append(NodeSpec('mocap', 'mocap', '', dict(

@@ -63,7 +63,8 @@ PARAMS = BASIS_PARAMS + CHECKPOINT_PARAMS + (
     Param('persistent', False, 'Simulate the accumulation field Z at the POIs'),
     Param('pois', [0.5, 0.5], 'Points of interest x0, y0, ... [m]',
           check=floats(what='pois', even=True)),
-    Param('rho', [0.1], 'Footprint radius of each robot [m]', check=floats(what='rho', lo=0.0)),
+    Param('rho', [0.1], 'Footprint radius with which each robot consumes Z [m] '
+          "(the scenario's persistent.rho_consume)", check=floats(what='rho', lo=0.0)),
     Param('c', [1.0], 'Consumption rate of each robot [field units / s]',
           check=floats(what='c', lo=0.0)),
     Param('accumulation_every', 1, 'Publish Z every this many steps', lo=1, hi=100000),
