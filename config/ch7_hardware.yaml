@@ -16,12 +16,15 @@ controller: {K: 90, W_s: 150, W_n: 6}
 adaptation: {gamma: 3000, Gamma: 1.0, w: 3, zeta: 20, l_const: 1.0}
 persistent:
   rho: 0.12
+  # The robots consumed with 0.126 (p. 113); the simulator consumes as the controller models
+  # (rho_consume = rho): bench/thesis_ch7.py runs 0.126.
   c: 120
   v_min: 0.3
   v_max: 3.0
   pois: {grid: [10, 10]}
   tau_dwell: 0.009
-phases: {learning_laps: 1, shaping_steps: 600}
+# 1,130 shaping iterations and the snapshots of fig. 7-13a-f (p. 117).
+phases: {learning_laps: 1, shaping_steps: 1130}
 robots:
   - start: 0
     path:
@@ -31,7 +34,7 @@ robots:
       zigzag: {n: 44, box: [[0.55, 0.05], [0.95, 0.95]], rows: 4, axis: y}
 figures:
   learning_snapshots: [1, 50]
-  shaping_snapshots: [1, 25, 100, 200, 400, 600]
+  shaping_snapshots: [1, 10, 30, 120, 210, 1130]
 # Collision avoidance (thesis ch. 7 used Min-Time; SPEC §7 and core/collision/reshaping_zones.py for
 # the rule that keeps it safe while the paths reshape). The thesis flies ~0.5 m quadrotors
 # in a large room; scaled to this unit square we take a 0.03 m robot radius and a safety

@@ -114,6 +114,32 @@ def test_team_scenario_columns_and_summary():
     assert last['margin_est_r1'] == pytest.approx(last['margin_est_r2'], rel=1e-3, abs=1e-3)
 
 
+def test_ch7_runs_to_the_thesis_1130_shaping_iterations_by_default():
+    """
+    ch. 7 shapes for the thesis's 1,130 iterations by default, without a collision.
+
+    ``config/ch7_hardware.yaml`` as loaded has the count of fig. 7-13f and the snapshots
+    of fig. 7-13a-f, and a run of it really shapes that long.
+    """
+    from infopath_ros.cli import thesis
+
+    sc = _load('ch7_hardware.yaml')
+    assert sc.shaping_steps == 1130
+    assert tuple(sc.shaping_snapshots) == (1, 10, 30, 120, 210, 1130)
+    ch7 = next(r for r in thesis.RUNS if r.name == 'ch7_hardware')
+    assert (sc.shaping_steps, tuple(sc.shaping_snapshots)) == (ch7.shaping_steps,
+                                                               ch7.shaping_snapshots)
+    # The field is consumed as the controller models it unless the scenario says otherwise.
+    np.testing.assert_array_equal(sc.persistent.rho_consume, sc.persistent.rho)
+    s = run(sc, quiet=True, figures=False)
+    phases = [r['phase'] for r in s['history']]
+    assert phases.count('shaping') == 1130 == s['shaping_steps']
+    assert phases.count('learning') == s['learning_steps'] + 1
+    assert {k for ph, k in s['snapshots'] if ph == 'shaping'} == {1, 10, 30, 120, 210, 1130}
+    assert s['collision']['collisions'] == 0
+    assert min(r['min_separation'] for r in s['history']) > 0
+
+
 def test_the_field_is_consumed_with_rho_consume_and_the_controller_keeps_rho():
     """
     ``rho_consume`` changes the simulated field only, the controller keeps ``rho``.

@@ -52,14 +52,15 @@ def test_every_quote_is_in_the_ocr_text_on_the_cited_page():
     assert thesis.cited_page('informative paths on the moon', ocr) is None
 
 
-def test_ch7_shapes_for_the_thesis_count_not_the_config_default():
+def test_ch7_shapes_for_the_thesis_count_which_is_the_config_default():
     ch7 = next(r for r in thesis.RUNS if r.name == 'ch7_hardware')
     over = thesis._overrides(ch7, quick=False)
     assert over['phases.shaping_steps'] == 1130
     assert over['figures.shaping_snapshots'] == [1, 10, 30, 120, 210, 1130]
-    # The config (and so `infopath sim`) keeps its own default.
+    # The config (and so `infopath sim`) has the thesis's count and snapshots too.
     cfg = thesis.load_scenario(thesis.config_path(ch7.config))
-    assert cfg.shaping_steps != 1130
+    assert cfg.shaping_steps == 1130
+    assert list(cfg.shaping_snapshots) == over['figures.shaping_snapshots']
     quick = thesis._overrides(ch7, quick=True)
     assert quick['phases.shaping_steps'] == thesis.QUICK_SHAPING_STEPS
     assert max(quick['figures.shaping_snapshots']) <= thesis.QUICK_SHAPING_STEPS
