@@ -33,10 +33,13 @@ iterations, fig. 7-13f) with the engine and computes, for each reading:
 * (b) the learning lap: each path's length and the closed forms ``L / (v dt)`` at the
   speed limits and at the speed of the profiles flown, against the simulated count, and
   the count with the speed limits scaled by ``k`` (one run);
-* (c) robot 1's final loop at 600 and 1,130 iterations: its length and period, the
-  points of interest with ``phi > 0`` each robot's footprint reaches on its final path
-  (``tau_r > 0`` in (5.1)), the share robot 1 alone covers, and its waypoints over
-  ``phi = 0``;
+* (a') the mean Z the field settles to when the configuration (paths and profiles) at
+  the start of shaping, or the final one, is held fixed;
+* (c) robot 1's loop when shaping starts and at 600 and 1,130 iterations, with the arbiter
+  and without collision avoidance: its length and period, the points of interest with
+  ``phi > 0`` each robot's footprint reaches (``tau_r > 0`` in (5.1)), those robot 1
+  alone reaches, and its waypoints over ``phi = 0``; the share of phi over robot 1's
+  half and the iteration at which the paths settle;
 * V after learning split into ``H`` and ``(1/2) sum_r a_tilde_r^T Gamma^-1 a_tilde_r``
   (the row "V over path shaping" is explained in "Why V's level differs").
 
@@ -56,7 +59,8 @@ import numpy as np
 _HERE = os.path.dirname(os.path.abspath(__file__))
 sys.path.insert(0, os.path.dirname(_HERE))     # run from a checkout, package not installed
 
-from infopath_ros.core.engine import Team  # noqa: E402,I100
+from infopath_ros.core.accumulation import simulate_profiles  # noqa: E402,I100
+from infopath_ros.core.engine import Team  # noqa: E402
 from infopath_ros.core.rules import learning_done  # noqa: E402
 from infopath_ros.core.scenario import load_scenario  # noqa: E402
 from infopath_ros.core.speed_lp import margin_of_profile  # noqa: E402
@@ -106,7 +110,8 @@ def fly(overrides=None, *, reset_z=False, keep=LENGTHS):
         ``learning_flown`` (L, N) the distance it flew in each and ``learning_speed``
         (L, N) its profile's speed at the start of each,
         ``initial_paths``, ``after_learning`` (``V``, ``H``, ``a_tilde``), ``kept``
-        {iteration: {paths, speeds, periods}}, ``phi_poi``, ``scenario``.
+        {iteration: {paths, speeds, periods}} (0: when shaping starts), ``moving`` (S,)
+        the waypoints moving at each shaping iteration, ``phi_poi``, ``scenario``.
 
     """
     sc = load_scenario(CH7, overrides=overrides or {})
@@ -123,7 +128,8 @@ def fly(overrides=None, *, reset_z=False, keep=LENGTHS):
         before = team.robot_pos.copy()
         m = team.step(shaping=False)
         flown.append(np.linalg.norm(team.robot_pos - before, axis=1))
-        held += team.collision.holding.astype(int)
+        if team.collision is not None:
+            held += team.collision.holding.astype(int)
         laps[(team.laps >= sc.learning_laps) & (laps < 0)] = team.steps
         z.append(m.Z_mean)
         zp.append(float(team.Z[pos].mean()))
@@ -133,23 +139,30 @@ def fly(overrides=None, *, reset_z=False, keep=LENGTHS):
     if reset_z:
         team.Z = np.zeros_like(team.Z)
         z[-1], zp[-1] = 0.0, 0.0
-    kept = {}
+    kept = {0: _configuration(team)}
+    moving = []
     for k in range(1, sc.shaping_steps + 1):
         m = team.step(shaping=True)
         z.append(m.Z_mean)
         zp.append(float(team.Z[pos].mean()))
+        moving.append(int(team.moving.sum()))
         if k in keep:
-            a, b = team.offsets[:-1], team.offsets[1:]
-            kept[k] = {'paths': team.paths(),
-                       'speeds': [team.segment_speed[i:j].copy() for i, j in zip(a, b)],
-                       'periods': team.periods.copy()}
+            kept[k] = _configuration(team)
     return {'Z_mean': np.array(z), 'Z_pos_mean': np.array(zp),
             'learning_steps': learning_steps, 'lap_steps': laps, 'held': held,
             'learning_periods': np.array(periods),
             'learning_flown': np.array(flown), 'learning_speed': np.array(speed),
             'initial_paths': initial,
-            'after_learning': after, 'kept': kept, 'phi_poi': team.phi_poi.copy(),
-            'scenario': sc}
+            'after_learning': after, 'kept': kept, 'moving': np.array(moving),
+            'phi_poi': team.phi_poi.copy(), 'scenario': sc}
+
+
+def _configuration(team):
+    """Return the team's paths, the speeds of its profiles and their periods."""
+    a, b = team.offsets[:-1], team.offsets[1:]
+    return {'paths': team.paths(),
+            'speeds': [team.segment_speed[i:j].copy() for i, j in zip(a, b)],
+            'periods': team.periods.copy()}
 
 
 # -- (a) mean Z ---------------------------------------------------------------------------
@@ -184,6 +197,35 @@ def smoothed_shape(z, window):
     avg, centres = period_mean(z, window)
     k = int(np.argmax(avg))
     return float(centres[k]) / max(len(z) - 1, 1), float(avg[-1] / avg[k])
+
+
+def steady_state(conf, sc, phi, rho, *, periods=30, last=5):
+    """
+    Return the mean Z the field settles to under a fixed configuration, and its range.
+
+    The robots fly ``conf``'s paths and profiles from ``Z = 0`` for ``periods`` periods
+    of the slower robot (``core.accumulation.simulate_profiles``, positions at the step
+    midpoints); returned are the mean over the POIs averaged over the ``last`` periods,
+    and the lowest and highest mean over the POIs within them.
+    """
+    pc = sc.persistent
+    t_slow = float(max(conf['periods']))
+    _, Z = simulate_profiles(conf['paths'], conf['speeds'], pc.pois, phi, pc.c, rho,
+                             t_end=periods * t_slow, dt=sc.dt)
+    tail = Z.mean(axis=1)[-int(round(last * t_slow / sc.dt)):]
+    return float(tail.mean()), float(tail.min()), float(tail.max())
+
+
+def steady_rows(rec):
+    """Return the steady-state rows: the configurations at shaping start and at the end."""
+    sc = rec['scenario']
+    out = []
+    for k in (0, max(LENGTHS)):
+        conf = rec['kept'][k]
+        for rho in (sc.persistent.rho, np.full(sc.n_robots, RHO_ROBOTS)):
+            mean, lo, hi = steady_state(conf, sc, rec['phi_poi'], rho)
+            out.append(f'| {k} | {float(rho[0]):g} | {fmt(mean)} | {fmt(lo)} … {fmt(hi)} |')
+    return out
 
 
 def z_rows(label, rec, window):
@@ -275,14 +317,31 @@ def scaled_lap(k):
                    figures=False)['learning_steps'])
 
 
+def phi_share(sc, where, n=400):
+    """Return the share of the integral of the true phi over the region where ``where``."""
+    xmin, ymin, xmax, ymax = sc.region.bounds
+    gx, gy = np.meshgrid(xmin + (np.arange(n) + 0.5) * (xmax - xmin) / n,
+                         ymin + (np.arange(n) + 0.5) * (ymax - ymin) / n)
+    q = np.column_stack([gx.ravel(), gy.ravel()])
+    f = sc.basis.evaluate(q) @ sc.a_true
+    return float(f[where(q)].sum() / f.sum())
+
+
+def settled(moving):
+    """Return the first shaping iteration after which at most one waypoint moves."""
+    busy = np.flatnonzero(np.asarray(moving) > 1)
+    return int(busy[-1]) + 2 if busy.size else 1
+
+
 def fmt(x):
     """Return ``x`` with 4 significant digits."""
     return f'{x:.4g}'
 
 
 def tables(*, scale=1.2):
-    """Return the Markdown of every table (runs ch. 7 five times and one learning lap)."""
+    """Return the Markdown of every table (runs ch. 7 six times and one learning lap)."""
     today = fly()
+    free = fly({'collision': None})
     robots = fly({'persistent.rho_consume': RHO_ROBOTS})
     reset = fly(reset_z=True)
     reset_robots = fly({'persistent.rho_consume': RHO_ROBOTS}, reset_z=True)
@@ -316,6 +375,13 @@ def tables(*, scale=1.2):
               'paths and profiles do not depend on rho_consume) with the footprint the field '
               'is consumed with:', '', '| footprint consuming | true margin |', '|---|---|']
     lines += margin_rows(today)
+    lines += ['', 'Mean Z the field settles to under a configuration held fixed (from Z = 0, '
+              '30 periods of the slower robot; the mean over the last 5 and the range of the '
+              'POI mean within them), for the configuration when shaping starts (the '
+              'initial zig-zags and the profile after learning) and the final one:', '',
+              '| shaping iteration | footprint consuming | steady mean Z | range |',
+              '|---|---|---|---|']
+    lines += steady_rows(today)
     k_lo = today['learning_steps'] / 600.0
     lines += ['', '#### (b) The learning lap', '',
               f'Simulated: {today["learning_steps"]} steps (the last robot\'s lap). Closed '
@@ -346,6 +412,17 @@ def tables(*, scale=1.2):
               'alone | mean tau / T | waypoints over phi = 0 |',
               '|---|---|---|---|---|---|---|---|']
     lines += loop_rows(today)
+    lines += ['', 'Without collision avoidance (`collision: null`, the same 1130 iterations):',
+              '', '| iteration | robot | path length [m] | period [s] | phi > 0 POIs reached | '
+              'alone | mean tau / T | waypoints over phi = 0 |',
+              '|---|---|---|---|---|---|---|---|']
+    lines += [r for r in loop_rows(free) if r.startswith(f'| {max(LENGTHS)} |')]
+    share = phi_share(sc, lambda q: q[:, 0] < 0.5)
+    lines += ['', f'Robot 1 learns and shapes over the left half, x < 0.5, which holds '
+              f'{share:.1%} of the integral of phi over the square. The paths settle (at '
+              f'most one waypoint of {sum(len(p) for p in sc.paths)} moving from then on) at '
+              f'iteration {settled(today["moving"])} with the arbiter and '
+              f'{settled(free["moving"])} without.']
     a = today['after_learning']
     half = 0.5 * float((a['a_tilde'] ** 2).sum())
     lines += ['', '#### V after learning', '',
