@@ -111,7 +111,8 @@ def fly(overrides=None, *, reset_z=False, keep=LENGTHS):
         (L, N) its profile's speed at the start of each,
         ``initial_paths``, ``after_learning`` (``V``, ``H``, ``a_tilde``), ``kept``
         {iteration: {paths, speeds, periods}} (0: when shaping starts), ``moving`` (S,)
-        the waypoints moving at each shaping iteration, ``phi_poi``, ``scenario``.
+        the waypoints moving at each shaping iteration, ``holding`` (S, N) whether the
+        arbiter holds each robot there, ``phi_poi``, ``scenario``.
 
     """
     sc = load_scenario(CH7, overrides=overrides or {})
@@ -140,12 +141,14 @@ def fly(overrides=None, *, reset_z=False, keep=LENGTHS):
         team.Z = np.zeros_like(team.Z)
         z[-1], zp[-1] = 0.0, 0.0
     kept = {0: _configuration(team)}
-    moving = []
+    moving, holding = [], []
     for k in range(1, sc.shaping_steps + 1):
         m = team.step(shaping=True)
         z.append(m.Z_mean)
         zp.append(float(team.Z[pos].mean()))
         moving.append(int(team.moving.sum()))
+        holding.append(team.collision.holding.copy() if team.collision is not None
+                       else np.zeros(sc.n_robots, dtype=bool))
         if k in keep:
             kept[k] = _configuration(team)
     return {'Z_mean': np.array(z), 'Z_pos_mean': np.array(zp),
@@ -154,6 +157,7 @@ def fly(overrides=None, *, reset_z=False, keep=LENGTHS):
             'learning_flown': np.array(flown), 'learning_speed': np.array(speed),
             'initial_paths': initial,
             'after_learning': after, 'kept': kept, 'moving': np.array(moving),
+            'holding': np.array(holding),
             'phi_poi': team.phi_poi.copy(), 'scenario': sc}
 
 
@@ -317,6 +321,19 @@ def scaled_lap(k):
                    figures=False)['learning_steps'])
 
 
+def hold_rows(rec, free, every=100):
+    """Return, per ``every`` shaping iterations, each robot's held steps and mean Z."""
+    L, Lf = rec['learning_steps'], free['learning_steps']
+    held = rec['holding']
+    out = []
+    for a in range(0, len(held), every):
+        b = min(a + every, len(held))
+        counts = ' | '.join(str(int(x)) for x in held[a:b].sum(axis=0))
+        out.append(f'| {a + 1} … {b} | {counts} | {fmt(rec["Z_mean"][L + a + 1:L + b + 1].mean())}'
+                   f' | {fmt(free["Z_mean"][Lf + a + 1:Lf + b + 1].mean())} |')
+    return out
+
+
 def phi_share(sc, where, n=400):
     """Return the share of the integral of the true phi over the region where ``where``."""
     xmin, ymin, xmax, ymax = sc.region.bounds
@@ -371,6 +388,13 @@ def tables(*, scale=1.2):
     lines += z_rows(f"robots' footprint (rho_consume = {RHO_ROBOTS})", robots, window)
     lines += z_rows('Z = 0 when shaping starts', reset, window)
     lines += z_rows(f'Z = 0 at start, rho_consume = {RHO_ROBOTS}', reset_robots, window)
+    lines += z_rows('without collision avoidance (`collision: null`)', free, window)
+    lines += ['', 'Where mean Z goes, by 100 shaping iterations: the steps the arbiter holds '
+              'each robot (Min-Time, SPEC §7) and the mean of Z over them, with the arbiter '
+              'and without collision avoidance:', '',
+              '| iterations | robot 1 held | robot 2 held | mean Z | mean Z without the '
+              'arbiter |', '|---|---|---|---|---|']
+    lines += hold_rows(today, free)
     lines += ['', f'True margin (5.1) of the final profile (iteration {max(LENGTHS)}; the '
               'paths and profiles do not depend on rho_consume) with the footprint the field '
               'is consumed with:', '', '| footprint consuming | true margin |', '|---|---|']

@@ -397,9 +397,11 @@ THESIS_TABLE = (
          statement='steps with the safety disks overlapping', files='paths_shaping.png'),
     _row(id='ch7.rho_hardware', runs='ch7_hardware', figure='ch. 7 Results',
          section='ch. 7 Results', page=113, quote='a value of p = 0.126 (5%increase) was used',
-         kind='none', reason='the physical robots consumed faster than the controller '
-                             'assumed; the simulator consumes at the controller rate',
-         statement='consumption rate on the robots', files=''),
+         kind='none', reason='the physical robots consumed the field with a 5 % wider '
+                             "footprint than the controller's; the simulator consumes with "
+                             "the controller's by default (persistent.rho_consume = rho), "
+                             'bench/thesis_ch7.py runs 0.126',
+         statement='footprint radius the robots consumed the field with', files=''),
     _row(id='ch7.hardware_paths', runs='ch7_hardware', figure='fig. 7-13f',
          section='ch. 7 Results', page=118, quote='practically identical to the simulated',
          kind='none', reason='the thesis shows no simulated ch. 7 paths to compare against, '
