@@ -83,6 +83,28 @@ def test_ch7_processes_agree_with_the_simulator(tmp_path):
     assert summary['min_distance_m'] > rho[0] + rho[1]
 
 
+def test_ch7_consuming_with_the_robots_footprint_agrees_with_the_simulator(tmp_path):
+    """
+    ``persistent.rho_consume`` (thesis §7.2: 0.126 on the robots, 0.12 in the controller).
+
+    The environment node consumes Z with it, the controllers keep ``rho``: the graph's Z is
+    the simulator's with the same key, and not the one of the controller's footprint.
+    """
+    over = {'phases.learning_laps': 0, 'phases.shaping_steps': 30,
+            'persistent.rho_consume': 0.126}
+    res = launch(['config/ch7_hardware.yaml', *sum((['--set', f'{k}={v}'] for k, v in
+                                                    over.items()), []),
+                  '--sim-time', '1.0'], tmp_path, timeout=240)
+    assert res.returncode == 0, res.stderr[-3000:] + res.stdout[-3000:]
+    summary = json.loads((tmp_path / 'summary.json').read_text())
+    path = os.path.join(ROOT, 'config/ch7_hardware.yaml')
+    sim = run_sim(load_scenario(path, overrides=over), None, quiet=True, figures=False)
+    compare(summary, sim, persistent=True)
+    model = dict(over, **{'persistent.rho_consume': 0.12})
+    narrow = run_sim(load_scenario(path, overrides=model), None, quiet=True, figures=False)
+    assert np.sum(narrow['Z_final']) > np.sum(summary['Z']) + 1e-6
+
+
 def test_ch7_with_the_shortest_period_rule_agrees_with_the_simulator(tmp_path):
     """
     ``persistent.shortest_period``: each node's warm-started LPs fly what the simulator's do.
