@@ -1,0 +1,238 @@
+# Copyright 2026 The infopath_ros authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+The graph's loops: achieved rates, late shares and the longest hold, from tallies.
+
+Every loop node of the graph (the followers' control loop, the mocap, the planning nodes:
+path controller, persistent, adaptation, arbiter) keeps a :class:`LoopTally` of the steps
+it computes, and a follower also a :class:`HoldTally` of the steps its robot was held;
+each writes them out once, when it stops (``ros.node.InfopathNode.loop_stats``), and
+``infopath launch`` turns them into one line per loop with :func:`loop_report`. Nothing
+here reads a clock: the times are given (steady seconds), so a hand-made timeline tests
+it.
+
+Definitions (the issue's "achieved rate", "late share" and "hold"):
+
+* achieved rate of a loop of ``n`` steps (per stream: the mocap counts every robot's
+  poses) between its first step at ``t_first`` and its last at ``t_last``:
+  ``(n - 1) / (t_last - t_first)`` [Hz, steady time], the rate of the intervals; step 0,
+  which the planning nodes compute at start-up from the initial state, is not counted;
+* nominal rate: ``clock_rate / dt`` [Hz, steady time], ``clock_rate`` the run clock's
+  rate (``--sim-time RATE``; 1 on the system clock; none with ``--fast``, which is
+  unpaced);
+* late share: of the control cycles whose lateness the follower measured, those that
+  advanced more than one period ``dt`` after their step time ``t_{k+1}`` on the run clock
+  (the follower's ``late_cycles``, and ``bench/bench_graph.py``'s "late" at the
+  observer);
+* hold: a step that is due on the robot's clock (``t_{k+1}`` passed) while an input of it
+  is missing, from the moment the follower sees it due and missing until it advances
+  [steady s]; what it waited for is the inputs still missing just before it advanced
+  (the last to come). A hold that never ends (the followers hold at the mission's final
+  step by design) is not counted.
+"""
+
+import json
+import math
+
+#: What starts the log line of a node's loop statistics (``InfopathNode.log_loop_stats``).
+LOOP_STATS = 'loop stats: '
+
+#: The loops in the order of the report, with their labels.
+LOOPS = {'control': 'control loop', 'mocap': 'mocap', 'planning': 'planning'}
+
+#: Who publishes each input a follower waits for: ``(namespace, node)`` candidates, the
+#: robot's own (``'robot'``) or the team's (``'team'``); the first one that ran is named.
+SOURCES = {'waypoints': (('robot', 'path_controller'),),
+           'speed_profile': (('robot', 'persistent'),),
+           'grant': (('robot', 'arbiter_agent'), ('team', 'collision_arbiter')),
+           'mocap/pose': (('team', 'mocap'), ('team', 'sitl_truth')),
+           'engaged': (('robot', 'mavlink_bridge'),)}
+
+
+class LoopTally:
+    """
+    The steps of one loop: how many, when the first and the last, how many late.
+
+    Parameters
+    ----------
+    streams : int
+        Parallel streams counted together (the mocap: one per robot); the rate is per
+        stream.
+
+    """
+
+    def __init__(self, streams=1):
+        if int(streams) < 1:
+            raise ValueError(f'streams: expected >= 1, got {streams}')
+        self.streams = int(streams)
+        self.n = 0
+        self.late = 0
+        self.timed = 0
+        self.first = None
+        self.last = None
+
+    def add(self, t, late=None):
+        """Count a step at steady time ``t`` [s]; ``late``: whether it was late (None: unknown)."""
+        if not math.isfinite(t):
+            raise ValueError(f't: expected a finite steady time, got {t}')
+        if self.first is None:
+            self.first = t
+        self.last = t
+        self.n += 1
+        if late is not None:
+            self.timed += 1
+            self.late += int(bool(late))
+
+    def as_dict(self):
+        """Return the tally as plain numbers (JSON)."""
+        return {'n': self.n, 'late': self.late, 'timed': self.timed, 'first': self.first,
+                'last': self.last, 'streams': self.streams}
+
+
+class HoldTally:
+    """
+    The longest hold of a robot (see the module docstring).
+
+    Feed it every look at a due step: :meth:`held` while an input of step ``k`` is
+    missing, :meth:`moved` when step ``k`` is flown.
+    """
+
+    def __init__(self):
+        self._now = None            # (k, since, missing) of the hold under way
+        self.longest = None         # (seconds, k, missing)
+
+    def held(self, k, t, missing):
+        """Step ``k`` is due and waits at steady time ``t`` for ``missing`` (names)."""
+        if self._now is None or self._now[0] != k:
+            self._now = (k, t, tuple(missing))
+        else:
+            self._now = (k, self._now[1], tuple(missing))
+
+    def moved(self, k, t):
+        """Step ``k`` is flown at steady time ``t``: end its hold, if it was held."""
+        if self._now is None or self._now[0] != k:
+            self._now = None
+            return
+        _, since, missing = self._now
+        self._now = None
+        if self.longest is None or t - since > self.longest[0]:
+            self.longest = (t - since, k, missing)
+
+    def as_dict(self):
+        """Return the longest hold as ``{'s', 'step', 'for'}`` (JSON), or None."""
+        if self.longest is None:
+            return None
+        s, k, missing = self.longest
+        return {'s': s, 'step': k, 'for': list(missing)}
+
+
+def stats_from_log(lines):
+    """
+    Return the loop statistics logged in ``lines`` (``LOOP_STATS`` + JSON), the last per node.
+
+    A line that does not parse is skipped (a log cut off mid-line by a killed process).
+    """
+    out = {}
+    for line in lines:
+        _, sep, rest = line.partition(LOOP_STATS)
+        if not sep:
+            continue
+        try:
+            stats = json.loads(rest)
+        except ValueError:
+            continue
+        if isinstance(stats, dict) and 'node' in stats and 'loop' in stats:
+            out[stats['node']] = stats
+    return list(out.values())
+
+
+def _rate(stats):
+    """Return the achieved rate per stream [Hz] of a tally dict, or None (< 2 steps)."""
+    n = stats.get('n', 0) / max(int(stats.get('streams', 1)), 1)
+    first, last = stats.get('first'), stats.get('last')
+    if n < 2 or first is None or last is None or last <= first:
+        return None
+    return (n - 1) / (last - first)
+
+
+def _held_by(node, names, ran):
+    """Return who publishes what a follower ``node`` (``/robot1/follower``) waited for."""
+    ns = {'robot': node.rsplit('/', 1)[0]}
+    ns['team'] = ns['robot'].rsplit('/', 1)[0]
+    who = []
+    for n in names:
+        cands = [f'{ns[where]}/{exe}' for where, exe in SOURCES.get(n, ())]
+        pick = next((c for c in cands if c in ran), cands[0] if cands else '?')
+        if pick not in who:
+            who.append(pick)
+    return ', '.join(who)
+
+
+def loop_report(stats, *, dt, clock_rate):
+    """
+    Return the loops of a run: one row per loop node, the longest hold, printable lines.
+
+    Parameters
+    ----------
+    stats : list of dict
+        One per node: ``node`` (full name), ``loop`` (a key of :data:`LOOPS`), the
+        :meth:`LoopTally.as_dict` fields and, for a follower, ``hold``
+        (:meth:`HoldTally.as_dict`).
+    dt : float
+        The lock-step period [s of the run clock].
+    clock_rate : float or None
+        Run-clock seconds per steady second (``--sim-time``; 1: the system clock); None:
+        unpaced (``--fast``), no nominal rate.
+
+    Returns
+    -------
+    dict
+        ``rows`` (``node``, ``loop``, ``steps`` per stream, ``nominal_hz``, ``achieved_hz``,
+        ``late_share``: None where not measured), ``longest_hold`` (``node``, ``s``,
+        ``step``, ``for``, ``held_by``; None: no robot was held) and ``lines``.
+
+    """
+    if not (math.isfinite(dt) and dt > 0):
+        raise ValueError(f'dt: expected a period > 0, got {dt}')
+    if clock_rate is not None and not (math.isfinite(clock_rate) and clock_rate > 0):
+        raise ValueError(f'clock_rate: expected > 0 or None (unpaced), got {clock_rate}')
+    nominal = None if clock_rate is None else clock_rate / dt
+    order = list(LOOPS)
+    rows, hold = [], None
+    ran = {s['node'] for s in stats}
+    for s in sorted(stats, key=lambda s: (order.index(s['loop']) if s['loop'] in order
+                                          else len(order), s['node'])):
+        timed = s.get('timed', 0)
+        rows.append({'node': s['node'], 'loop': s['loop'],
+                     'steps': s.get('n', 0) // max(int(s.get('streams', 1)), 1),
+                     'nominal_hz': nominal, 'achieved_hz': _rate(s),
+                     'late_share': s.get('late', 0) / timed if timed else None})
+        h = s.get('hold')
+        if h is not None and (hold is None or h['s'] > hold['s']):
+            hold = dict(h, node=s['node'], held_by=_held_by(s['node'], h['for'], ran))
+    lines = []
+    for r in rows:
+        rate = '-' if r['achieved_hz'] is None else f'{r["achieved_hz"]:.1f} Hz'
+        nom = 'unpaced' if nominal is None else f'nominal {nominal:.1f} Hz'
+        late = '' if r['late_share'] is None else \
+            f', late {100.0 * r["late_share"]:.1f} % of the cycles'
+        lines.append(f'{LOOPS.get(r["loop"], r["loop"])} {r["node"]}: {rate} ({nom}, '
+                     f'{r["steps"]} steps){late}')
+    if hold is None:
+        lines.append('longest hold: none (no robot waited for an input of a due step)')
+    else:
+        lines.append(f'longest hold: {1e3 * hold["s"]:.0f} ms, {hold["node"]} at step '
+                     f'{hold["step"]} for {", ".join(hold["for"])} (from {hold["held_by"]})')
+    return {'rows': rows, 'longest_hold': hold, 'lines': lines}
