@@ -62,6 +62,37 @@ def compare(summary, sim, persistent):
         np.testing.assert_allclose(summary['Z'], sim['Z_final'], atol=TOL, rtol=0)
 
 
+def check_loops(stderr, summary, *, n_robots, planning, nominal_hz, mocap=True):
+    """
+    Check the launcher's report of the loops (core.loops): a line each, as in the summary.
+
+    Counts only, no timing: every follower flew every step up to the final one, every
+    planning node of ``planning`` (per robot, and the team's ``collision_arbiter``)
+    computed steps and has a rate.
+    """
+    rows = {r['node']: r for r in summary['loops']['rows']}
+    want = [f'/robot{r}/follower' for r in range(1, n_robots + 1)] + \
+        [f'/robot{r}/{p}' for r in range(1, n_robots + 1) for p in planning if p != 'arbiter']
+    want += ['/collision_arbiter'] if 'arbiter' in planning else []
+    want += ['/mocap'] if mocap else []
+    assert sorted(rows) == sorted(want), sorted(rows)
+    for node, row in rows.items():
+        assert row['steps'] > 0 and row['achieved_hz'] is not None, row
+        assert row['nominal_hz'] == pytest.approx(nominal_hz)
+        kind = 'control loop' if node.endswith('follower') else \
+            'mocap' if node == '/mocap' else 'planning'
+        assert f'infopath launch: {kind} {node}: ' in stderr
+    for r in range(1, n_robots + 1):
+        ctrl = rows[f'/robot{r}/follower']
+        # The followers advance to the final step and hold there (not a cycle).
+        assert ctrl['steps'] == summary['final_step'], ctrl
+        assert 0.0 <= ctrl['late_share'] <= 1.0
+    hold = summary['loops']['longest_hold']
+    assert (hold is None and 'infopath launch: longest hold: none' in stderr) or \
+        (hold['node'] in rows and f'infopath launch: longest hold: {1e3 * hold["s"]:.0f} ms, '
+         f'{hold["node"]} at step {hold["step"]}' in stderr)
+
+
 def test_ch7_processes_agree_with_the_simulator(tmp_path):
     """ch. 7: learning, then persistent path shaping, margin guard, collision arbiter."""
     steps = 20
@@ -81,6 +112,10 @@ def test_ch7_processes_agree_with_the_simulator(tmp_path):
     rho = sc.collision.safety_radius
     assert summary['safety_violations'] == 0
     assert summary['min_distance_m'] > rho[0] + rho[1]
+    # At the end the launcher printed every loop's rate (100 Hz nominal: simulated time at
+    # 1x), as the summary has them.
+    check_loops(res.stderr, summary, n_robots=2, nominal_hz=100.0,
+                planning=('path_controller', 'persistent', 'adaptation', 'arbiter'))
 
 
 def test_ch7_with_the_shortest_period_rule_agrees_with_the_simulator(tmp_path):
@@ -471,6 +506,9 @@ def test_composed_graph_agrees_with_the_simulator(tmp_path):
     sc = load_scenario(os.path.join(ROOT, 'config/ch4_6_1_wn_case1.yaml'),
                        overrides={'phases.shaping_steps': 15, 'quadrature.resolution': 48})
     compare(summary, run_sim(sc, None, quiet=True, figures=False), persistent=False)
+    # The composed nodes' loops are read from the nodes themselves (2x simulated time).
+    check_loops(res.stderr, summary, n_robots=sc.n_robots, nominal_hz=2.0 / sc.dt,
+                planning=('path_controller', 'adaptation'))
 
 
 def test_a_dying_node_fails_the_run(tmp_path):

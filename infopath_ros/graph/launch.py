@@ -59,6 +59,15 @@ a run starts; the ROS 2 launch file (``launch/infopath.launch.py``) starts the s
   launchers of a run must be given the same scenario and options, and without simulated
   time the same ``--epoch`` (the Unix time of step 0). A launcher without the team group
   ends on Ctrl-C, ``--timeout`` or when a node of its groups ends.
+* At the end of every run the launcher prints one line per loop - every follower's
+  control loop (nominal rate, achieved rate, share of cycles later than one period), the
+  mocap, every planning node's step rate - and the robots' longest hold, with who held
+  and what it waited for (:func:`infopath_ros.core.loops.loop_report`), and writes them
+  into the summary (``loops``). Every loop node logs its tallies once, when it stops
+  (``loop stats: {JSON}``, ``ros.node.InfopathNode.log_loop_stats``); the launcher reads
+  them from the run's logs (with ``--compose all`` from the nodes). Decision: a line per
+  node at its end and no per-step topic or /diagnostics reader: it costs the lock step
+  nothing, and it counts up to the node's last step.
 * ``--record DIR``, ``--backend mavlink`` and ``--view [PORT]`` are provided by other modules
   through hooks (:data:`HOOKS`: a :class:`Hook`, the target ``module:function`` and the
   option, per feature): the target is called as ``hook(args, specs, run_dir)`` and returns
@@ -83,6 +92,7 @@ from .process import node_argv, Process
 from .sitl import tracking_settings
 from .supervisor import Child, stop_all, supervise
 from ..core.errors import ConfigError, EXIT_STALLED
+from ..core.loops import loop_report, stats_from_log
 from ..core.scenario import load_scenario
 from ..nodes.compose import node_class, node_kwargs
 from ..ros import netcheck
@@ -366,6 +376,7 @@ def run(args):
         args.compose, 'one process each')
     print(f'infopath launch: {sc.name}: {len(specs)} nodes ({how}), run directory '
           f'{run_dir}', file=sys.stderr)
+    stats = []
     if args.only is not None:
         try:
             procs = select_groups(group_processes(specs, files), args.only)
@@ -376,7 +387,7 @@ def run(args):
                          timeout_s=args.timeout, respawn=args.respawn,
                          respawn_delay_s=args.respawn_delay)
     elif args.compose == 'all':
-        code = compose(specs, files, timeout_s=args.timeout, extra=extra)
+        code = compose(specs, files, timeout_s=args.timeout, extra=extra, stats=stats)
     else:
         if args.compose == 'robot':
             procs = group_processes(specs, files)
@@ -391,9 +402,52 @@ def run(args):
     summary = os.path.join(run_dir, 'summary.json')
     if code == EXIT_STALLED:
         print_stall_report(summary)
+    if args.compose != 'all':
+        stats = stats_of_logs(os.path.join(run_dir, 'logs'))
+    # The run clock's rate: --sim-time's, the system clock's (1), or none (--fast).
+    rate = args.sim_time if args.sim_time is not None else None if args.fast else 1.0
+    report_loops(stats, dt=sc.dt, clock_rate=rate, summary_path=summary)
     if code in (0, EXIT_STALLED) and os.path.exists(summary):
         print(f'infopath launch: summary in {summary}', file=sys.stderr)
     return code
+
+
+def stats_of_logs(log_dir):
+    """Return the loop statistics the nodes logged in ``log_dir`` (``core.loops``)."""
+    lines = []
+    for name in sorted(os.listdir(log_dir)) if os.path.isdir(log_dir) else []:
+        try:
+            with open(os.path.join(log_dir, name), encoding='utf-8', errors='replace') as f:
+                lines += f.readlines()
+        except OSError:
+            continue
+    return stats_from_log(lines)
+
+
+def report_loops(stats, *, dt, clock_rate, summary_path):
+    """
+    Print the run's loops (:func:`~infopath_ros.core.loops.loop_report`) to stderr.
+
+    And write them into the summary at ``summary_path`` (``loops``), if the mission
+    wrote one. Nothing is printed when no node logged its loop (a run that never
+    started).
+    """
+    if not stats:
+        return None
+    report = loop_report(stats, dt=dt, clock_rate=clock_rate)
+    for line in report['lines']:
+        print(f'infopath launch: {line}', file=sys.stderr)
+    try:
+        with open(summary_path) as f:
+            summary = json.load(f)
+    except (OSError, ValueError):
+        return report
+    summary['loops'] = report
+    tmp = f'{summary_path}.tmp'
+    with open(tmp, 'w') as f:
+        json.dump(summary, f, indent=1)
+    os.replace(tmp, summary_path)
+    return report
 
 
 def print_stall_report(summary_path):
@@ -410,13 +464,14 @@ def print_stall_report(summary_path):
         print(f'infopath launch: {line}', file=sys.stderr)
 
 
-def compose(specs, files, *, timeout_s=0.0, extra=()):
+def compose(specs, files, *, timeout_s=0.0, extra=(), stats=None):
     """
     Run every node in this process on one executor (``ros.spin.make_executor``).
 
     The callbacks never block, so one thread serves all (STYLE §4.2). Returns the exit
     code: the mission's when it ends (0, or ``EXIT_STALLED``), 0 on Ctrl-C/SIGTERM
-    (``ros.spin.spin``), 1 on a node that fails to start or on ``timeout_s``.
+    (``ros.spin.spin``), 1 on a node that fails to start or on ``timeout_s``. The nodes'
+    and the extra processes' loop statistics are appended to ``stats`` (a list).
     """
     import rclpy
     from rclpy.signals import SignalHandlerOptions
@@ -451,6 +506,8 @@ def compose(specs, files, *, timeout_s=0.0, extra=()):
                     print(f'infopath launch: mission found that the graph stopped making '
                           f'progress; stopped the graph (exit code {code})', file=sys.stderr)
             stop_all(children, 5.0)
+            if stats is not None:
+                stats += stats_of_logs(logs)
     except ConfigError as exc:
         print(f'infopath launch: bad parameter: {exc}', file=sys.stderr)
         code = 1
@@ -459,6 +516,8 @@ def compose(specs, files, *, timeout_s=0.0, extra=()):
     finally:
         for n in nodes:
             n.on_shutdown()
+            if stats is not None and n.loop_stats() is not None:
+                stats.append(n.loop_stats())
         wait_until_acked(nodes)
         for n in nodes:
             n.destroy_node()

@@ -81,6 +81,8 @@ PARAMS = BASIS_PARAMS + CHECKPOINT_PARAMS + (
 class AdaptationNode(InfopathNode):
     """Run the adaptation law of one robot in lock step (see the module docstring)."""
 
+    LOOP = 'planning'
+
     def __init__(self, **kwargs):
         super().__init__('adaptation', PARAMS, robot_scoped=True, **kwargs)
         c = self.cfg
@@ -260,6 +262,7 @@ class AdaptationNode(InfopathNode):
         self.pub.publish(cv.cloud_to_bytes({'x': self._xy['x'], 'y': self._xy['y'],
                                             'a_hat': self.a_hat}, stamp=stamp))
         self.note('step', self.k)
+        self.count_step(self.k - 1)     # step k - 1 computed: due at t_{k-1}
         self.note('phase', 'learned' if self.learned else 'learning')
         self.note('param_error_integral', f'{self.param_err:.6g}')
 

@@ -130,6 +130,8 @@ PARAMS = (
 class ArbiterAgentNode(InfopathNode):
     """Run this robot's arbiter agent in lock step (see the module docstring)."""
 
+    LOOP = 'planning'
+
     def __init__(self, **kwargs):
         super().__init__('arbiter_agent', PARAMS, robot_scoped=True, **kwargs)
         c = self.cfg
@@ -349,6 +351,7 @@ class ArbiterAgentNode(InfopathNode):
         self.store.prune(k + 1)
         self.k = k + 1
         self.note('step', k)
+        self.count_step(k)
         self.note('stops', self.lsa.agent.stops)
         self.note('overruns', self.lsa.agent.overruns)
         self.note('messages_sent', sum(self.sent.values()))

@@ -132,6 +132,8 @@ PARAMS = BASIS_PARAMS + CHECKPOINT_PARAMS + (
 class CollisionArbiterNode(InfopathNode):
     """Run the team's collision arbiter in lock step (see the module docstring)."""
 
+    LOOP = 'planning'
+
     def __init__(self, **kwargs):
         super().__init__('collision_arbiter', PARAMS, **kwargs)
         c = self.cfg
@@ -369,6 +371,7 @@ class CollisionArbiterNode(InfopathNode):
                                                         stamp=stamp))
         held = int(np.count_nonzero(fly < c.dt))
         self.note('step', k)
+        self.count_step(k)
         self.note('holding', held)
         self.note('stops', int(self.arb.stops.sum()))
         self._publish_zones()

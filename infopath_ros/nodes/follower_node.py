@@ -41,6 +41,12 @@ Backends (one setting, nothing downstream knows which runs):
 Holding is safe in both: the setpoint stays where the robot is. Checkpoint
 (``ros.node``): the position, target, waypoints reached and the path flown.
 
+The control loop's statistics (``core.loops``, logged when the node stops and printed by
+``infopath launch``): every cycle (step ``k -> k + 1``) and whether it was late (it
+advanced more than ``dt`` after ``t_{k+1}`` on the node clock), and the longest hold: a
+step due on the node clock (``t_{k+1}`` passed) whose inputs are missing, from when the
+follower sees it so until it advances [steady s], with what it waited for last.
+
 Smoothing (``smooth_steps`` N > 0; the SITL launcher sets it): the lock-step trajectory
 turns its corners in zero time and stops dead at a hold, which no quadrotor can fly
 (PX4 overshoots a 0.5 m/s dead stop by 0.3 m). The setpoint is instead the trailing mean
@@ -73,6 +79,7 @@ from sensor_msgs.msg import PointCloud2
 from std_msgs.msg import Bool
 
 from ..core.errors import ConfigError
+from ..core.loops import HoldTally
 from ..core.paths import advance_along
 from ..core.rules import completed_laps
 from ..ros import conversions as cv
@@ -119,6 +126,8 @@ PARAMS = CHECKPOINT_PARAMS + (
 class FollowerNode(InfopathNode):
     """Advance the robot along its path at the control rate (see the module docstring)."""
 
+    LOOP = 'control'
+
     def __init__(self, **kwargs):
         super().__init__('follower', PARAMS, robot_scoped=True, **kwargs)
         c = self.cfg
@@ -136,8 +145,7 @@ class FollowerNode(InfopathNode):
         self.path_now = path
         self._past = collections.deque([self.pos.copy()] * c.smooth_steps,
                                        maxlen=c.smooth_steps)
-        self.late = 0
-        self.cycles = 0
+        self.holds = HoldTally()
         self.pub_progress = self.create_publisher(PointCloud2, 'progress', TRACK)
         self.pub_setpoint = self.create_publisher(PoseStamped, 'setpoint', COMMAND)
         self.pub_vehicle = (self.create_publisher(PoseStamped, 'vehicle/pose', TRACK)
@@ -176,15 +184,16 @@ class FollowerNode(InfopathNode):
     def checkpoint_state(self):
         """Return the robot's place on its path at step ``k`` (``ros.node``)."""
         return {'pos': self.pos, 'target': np.int64(self.target),
-                'reached': np.int64(self.reached), 'path_now': self.path_now,
-                'late': np.int64(self.late), 'cycles': np.int64(self.cycles)}
+                'reached': np.int64(self.reached), 'path_now': self.path_now}
 
     def restore_state(self, state):
         """Take back a checkpoint, republish the robot's state and fly on."""
         self.k = int(state['k'])
         self.pos, self.path_now = state['pos'], state['path_now']
         self.target, self.reached = int(state['target']), int(state['reached'])
-        self.late, self.cycles = int(state['late']), int(state['cycles'])
+        # The loop's statistics are the restarted node's own cycles (not checkpointed:
+        # a rate needs the times of the cycles counted).
+        self._counted_k = self.k
         self._past.extend([self.pos.copy()] * self.cfg.smooth_steps)
         self._silent = False
         self._publish_state()
@@ -246,6 +255,8 @@ class FollowerNode(InfopathNode):
                     missing.append('engaged')
             if missing:
                 self.waiting(k, missing)
+                if now + 1e-9 >= self.step_time(k + 1):
+                    self.holds.held(k, time.monotonic(), missing)
                 self._keepalive()
                 return
             self.waiting(k, [])
@@ -286,10 +297,9 @@ class FollowerNode(InfopathNode):
         self.path_now = path
         self.k = k + 1
         self.store.prune(k)
-        self.cycles += 1
+        self.holds.moved(k, time.monotonic())
         lateness = self.get_clock().now().nanoseconds * 1e-9 - self.step_time(self.k)
-        if lateness > c.dt:
-            self.late += 1
+        self.count_step(self.k, late=lateness > c.dt)
         self._publish_state()
         self.checkpoint(self.k)
 
@@ -323,14 +333,18 @@ class FollowerNode(InfopathNode):
             self.pub_vehicle.publish(sp)
         self.note('step', self.k)
         self.note('laps', laps)
-        self.note('late_cycles', f'{self.late}/{self.cycles}')
+        self.note('late_cycles', f'{self.loop.late}/{self.loop.n}')
         self._last_publish = time.monotonic()
 
     def health(self):
         """Report late control cycles."""
-        if self.cycles and self.late > 0.01 * self.cycles:
-            return WARN, f'{self.late} of {self.cycles} control cycles late'
+        if self.loop.n and self.loop.late > 0.01 * self.loop.n:
+            return WARN, f'{self.loop.late} of {self.loop.n} control cycles late'
         return OK, f'step {self.k}'
+
+    def loop_stats(self):
+        """Return the control loop's statistics with the robot's longest hold."""
+        return dict(super().loop_stats(), hold=self.holds.as_dict())
 
 
 def main(args=None):

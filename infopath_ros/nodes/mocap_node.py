@@ -25,10 +25,16 @@ this node is not started.
 
 With zero noise and latency and ``rate_hz = 0`` the mocap pose *is* the vehicle pose,
 which the equivalence with the in-process simulator needs.
+
+Its loop's statistics (``core.loops``, logged when it stops): every pose published, per
+robot.
 """
+
+import time
 
 from geometry_msgs.msg import PoseStamped
 
+from ..core.loops import LoopTally
 from ..core.mocap import MocapModel
 from ..ros import conversions as cv
 from ..ros.node import InfopathNode
@@ -56,6 +62,8 @@ PARAMS = (
 class MocapNode(InfopathNode):
     """Relay vehicle poses as mocap poses with rate, noise and latency."""
 
+    LOOP = 'mocap'
+
     def __init__(self, **kwargs):
         super().__init__('mocap', PARAMS, **kwargs)
         c = self.cfg
@@ -71,6 +79,7 @@ class MocapNode(InfopathNode):
                            lambda m, j=j: cv.pose_from_msg(m, field=f'robot{j}/vehicle/pose'),
                            lambda m, v, j=j: self._on_vehicle(j, m, v))
         self.published = 0
+        self.loop = LoopTally(streams=c.n_robots)
         # The delay queue needs a timer only with latency (a 400 Hz timer costs CPU).
         self.timer = self.create_timer(max(c.dt / 4, 1e-3), self._flush) \
             if c.latency_s > 0 else None
@@ -89,6 +98,8 @@ class MocapNode(InfopathNode):
         if self.cfg.latency_s <= 0:
             self.pubs[j - 1].publish(out)
             self.published += 1
+            if self.step_of(msg) >= 1:      # step 0 is published at start-up
+                self.loop.add(time.monotonic())
             return
         self.model.hold(t, (j, out))
         self._flush()
@@ -98,6 +109,8 @@ class MocapNode(InfopathNode):
         for j, out in self.model.due(now):
             self.pubs[j - 1].publish(out)
             self.published += 1
+            if self.step_of(out) >= 1:
+                self.loop.add(time.monotonic())
         self.note('published', self.published)
         self.note('queued', self.model.held)
 

@@ -138,6 +138,8 @@ PARAMS = BASIS_PARAMS + CHECKPOINT_PARAMS + (
 class PathControllerNode(InfopathNode):
     """Shape one robot's path over the joint partition (see the module docstring)."""
 
+    LOOP = 'planning'
+
     def __init__(self, **kwargs):
         super().__init__('path_controller', PARAMS, robot_scoped=True, **kwargs)
         c = self.cfg
@@ -550,6 +552,7 @@ class PathControllerNode(InfopathNode):
             self.pub_path.publish(cv.path_to_msg(self.path, stamp=stamp, z=c.altitude_m))
             self._last_path_k = self.k
         self.note('step', self.k)
+        self.count_step(self.k - 1)     # step k - 1 computed: due at t_{k-1}
 
 
 def _verdict(msg, m, field):

@@ -100,6 +100,8 @@ PARAMS = BASIS_PARAMS + CHECKPOINT_PARAMS + (
 class PersistentNode(InfopathNode):
     """Solve this robot's speed profile in lock step (see the module docstring)."""
 
+    LOOP = 'planning'
+
     def __init__(self, **kwargs):
         super().__init__('persistent', PARAMS, robot_scoped=True, **kwargs)
         c = self.cfg
@@ -262,6 +264,7 @@ class PersistentNode(InfopathNode):
             {'x': path[:, 0], 'y': path[:, 1], 'dS_dx': np.nan_to_num(self.grad[:, 0]),
              'dS_dy': np.nan_to_num(self.grad[:, 1])}, stamp=stamp))
         self.note('step', k)
+        self.count_step(k - 1)      # paths and estimate of step k: due at t_{k-1}
         self.note('S_hat', f'{self.S_hat:.6g}')
         self.note('lp_failures', self.lp_failures)
         self.note('estimate_clipped_steps', self.clipped)

@@ -44,6 +44,8 @@ Every 0.1 s (steady clock) the newest step is republished with the current pose 
 before any setpoint), so a truth process that starts after the follower's first
 setpoint (a volatile topic) still gives the follower the fresh ``mocap/pose`` it waits
 for.
+The mocap loop's statistics (``core.loops``: every robot's new step sampled, not the
+republished ones) are logged when it stops, as every loop node's (``ros.node``).
 The vehicles start on the ground under their robots' start points; each sends to its
 bridge's port (``bridge_ports``). Fault injection: ``sitl/radio``
 (std_msgs/Int32MultiArray ``[r, 0]`` / ``[r, 1]``, latched) cuts and restores robot
@@ -58,8 +60,10 @@ vehicle starts. Not a registry executable: ``graph.sitl`` starts it (``python -m
 there is no node class to compose (the vehicles' process is part of it).
 """
 
+import json
 import math
 import sys
+import time
 from types import SimpleNamespace
 
 from builtin_interfaces.msg import Time
@@ -73,6 +77,7 @@ from std_msgs.msg import Int32MultiArray
 
 from .mocap_node import PARAMS as MOCAP_PARAMS
 from ..core.errors import ConfigError
+from ..core.loops import LOOP_STATS, LoopTally
 from ..core.mocap import MocapModel
 from ..ros import conversions as cv
 from ..ros.node import declare_params
@@ -158,6 +163,7 @@ class TruthPublisher:
         self.mocap = MocapModel(len(vehicles)) if mocap is None else mocap
         self.truth_read = [False] * len(vehicles)   # vehicle/pose has had a subscriber
         self.last_stamp = [None] * len(vehicles)
+        self.loop = LoopTally(streams=len(vehicles))
         # Polled every poll_s (PolledSubscriptions): one wake per 10 ms, as one robot's
         # setpoints cost before, instead of one per setpoint (1000 a second at 10 robots);
         # a pose goes out at most 10 ms later. Raw: only the stamp is read, and the pose
@@ -251,8 +257,16 @@ class TruthPublisher:
             sec, nanosec = self._codec.stamp(msg)
         else:
             sec, nanosec = int(msg.header.stamp.sec), int(msg.header.stamp.nanosec)
+        new = self.last_stamp[r] is not None and (sec, nanosec) > self.last_stamp[r]
         self.last_stamp[r] = (sec, nanosec)
         self._publish(r, sec, nanosec)
+        if new:         # not a keep-alive repeat, nor step 0 (sent before the clock runs)
+            self.loop.add(time.monotonic())
+
+    def loop_stats(self):
+        """Return the mocap loop's statistics (``core.loops.loop_report``)."""
+        return dict(self.loop.as_dict(), node=self.node.get_fully_qualified_name(),
+                    loop='mocap')
 
     def republish(self):
         """Republish each robot's newest step (step 0 before any setpoint) with the pose now."""
@@ -300,6 +314,7 @@ def main(argv=None):
         if fleet is not None:
             fleet.close()
         if truth is not None:
+            truth.node.get_logger().info(f'{LOOP_STATS}{json.dumps(truth.loop_stats())}')
             truth.close()
         if node is not None:
             node.destroy_node()

@@ -58,6 +58,7 @@ the ``clock`` node uses as its start barrier.
 """
 
 import io
+import json
 import math
 import time
 from types import SimpleNamespace
@@ -78,6 +79,7 @@ from .parameters import COMMON_PARAMS, ROBOT_PARAMS
 from .polled import PolledSubscriptions
 from .qos import LATCHED
 from ..core.errors import ConfigError
+from ..core.loops import LOOP_STATS, LoopTally
 
 
 OK, WARN, ERROR, STALE = (DiagnosticStatus.OK, DiagnosticStatus.WARN, DiagnosticStatus.ERROR,
@@ -141,6 +143,10 @@ class InfopathNode(Node):
 
     """
 
+    #: The loop this node runs (a key of ``core.loops.LOOPS``; None: none), reported by
+    #: :meth:`loop_stats` when it stops.
+    LOOP = None
+
     def __init__(self, name, params, *, robot_scoped=False, **kwargs):
         super().__init__(name, **kwargs)
         specs = list(COMMON_PARAMS) + (list(ROBOT_PARAMS) if robot_scoped else []) + list(params)
@@ -162,6 +168,8 @@ class InfopathNode(Node):
         self._notes = {}
         self.finished = rclpy.task.Future()
         self.exit_code = 0
+        self.loop = LoopTally()
+        self._counted_k = 0
         self._diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', LATCHED)
         self._diag_timer = self.create_timer(self.cfg.diagnostics_period_s,
                                              self.publish_diagnostics, clock=self._steady)
@@ -332,6 +340,38 @@ class InfopathNode(Node):
         waited = time.monotonic() - since
         return (k, missing, waited) if waited >= self.cfg.stale_timeout_s else None
 
+    def stale_message(self, k, missing, waited):
+        """Return the status and log text of a stale wait (override)."""
+        return f'step {k} waits {waited:.1f} s for {", ".join(missing)}; holding'
+
+    # -- the loop's statistics ------------------------------------------------------------
+    def count_step(self, k, late=None):
+        """
+        Count a step of the node's loop (``core.loops``) computed now, once per ``k``.
+
+        ``k`` is the step at whose time ``t_k`` the computation is due: the newest step
+        time its inputs depend on (a path controller's step ``k`` waits for the followers'
+        progress of ``k``, a persistent node's step ``k`` for the paths computed in step
+        ``k - 1``). Step 0 is not counted: the planning nodes compute it at start-up from
+        the initial state, long before the clock runs. ``late``: whether it was later than
+        one period (None: not measured).
+        """
+        if k >= 1 and k > self._counted_k:
+            self._counted_k = k
+            self.loop.add(time.monotonic(), late)
+
+    def loop_stats(self):
+        """Return the node's loop statistics (``core.loops.loop_report``), or None."""
+        if self.LOOP is None:
+            return None
+        return dict(self.loop.as_dict(), node=self.get_fully_qualified_name(), loop=self.LOOP)
+
+    def log_loop_stats(self):
+        """Log :meth:`loop_stats` once as ``loop stats: {JSON}`` (``infopath launch`` reads it)."""
+        stats = self.loop_stats()
+        if stats is not None:
+            self.get_logger().info(f'{LOOP_STATS}{json.dumps(stats)}')
+
     def note(self, key, value):
         """Set a key/value shown in the diagnostics."""
         self._notes[key] = value
@@ -396,8 +436,7 @@ class InfopathNode(Node):
         stale = self.stale()
         if stale is not None:
             k, missing, waited = stale
-            level, message = STALE, (f'step {k} waits {waited:.1f} s for '
-                                     f'{", ".join(missing)}; holding')
+            level, message = STALE, self.stale_message(k, missing, waited)
             self._log_stale(k, message)
         elif self._drops and _LEVEL_ORDER[level] < 1:
             level = WARN

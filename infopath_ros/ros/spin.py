@@ -207,7 +207,8 @@ def run_process(nodes_to_build, *, args=None, name='infopath'):
     that came meanwhile stops the process before the next one. Each node logs ``started``
     once all are built (whoever started the process, a test, a supervisor, can tell a node
     that spins from one still importing), and all spin on one executor
-    (:func:`make_executor`). Then each node's ``on_shutdown`` runs, the nodes are destroyed
+    (:func:`make_executor`). Then each node's ``on_shutdown`` runs and it logs its loop's
+    statistics (``InfopathNode.log_loop_stats``), the nodes are destroyed
     and rclpy is shut down, whatever ended the run.
 
     Parameters
@@ -262,6 +263,7 @@ def run_process(nodes_to_build, *, args=None, name='infopath'):
         _SIGNALS.starting = False       # a signal now must not break the clean-up
         for node in nodes:
             node.on_shutdown()
+            node.log_loop_stats()
         if executor is not None:
             executor.shutdown(timeout_sec=0.5)
         wait_until_acked(nodes)
