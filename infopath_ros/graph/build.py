@@ -353,6 +353,12 @@ def build_graph(scenario, options=None):
         specs.append(NodeSpec('clock', 'clock', '', {
             'dt': float(sc.dt), 'rate': float(o.sim_time_rate), 'expected_nodes': expected,
             'engaged_topics': engaged}))
+    if sim:
+        # The nodes on the system clock learn the simulated clock's start from the clock
+        # node (ros.node.InfopathNode.stale: the start barrier is no hold).
+        for s in specs:
+            if s.executable != 'clock' and not s.parameters.get('use_sim_time'):
+                s.parameters['clock_start_gate'] = True
     # Who the stall report names as never heard from (relative: the launcher may push
     # the graph under a namespace).
     mission.parameters['expected_nodes'] = [s.fqn.lstrip('/') for s in specs

@@ -21,7 +21,10 @@ late match would miss the first steps, and nobody's start-up time is charged to 
 control loop) and every latched Bool of ``engaged_topics`` is True (``--backend mavlink``:
 each vehicle's bridge says it flies offboard, so no follower starts behind a clock that
 ran while its vehicle took off and then has to catch up), or after
-``barrier_timeout_s`` (it then says who is missing). It then
+``barrier_timeout_s`` (it then says who is missing). It says that it has started on
+``clock_started`` (std_msgs/Bool, latched, once): the nodes on the system clock do not
+read ``/clock``, and count a wait as a hold only from then (``ros.node``,
+``clock_start_gate``); its own wait is logged as the start barrier's, not as a hold. It then
 advances in ticks of ``dt`` (the control period) every ``dt / rate`` seconds of steady
 time, so a lock step that cannot keep up makes the followers late (reported by them)
 but never changes the result. Every other node runs with ``use_sim_time: true``.
@@ -71,6 +74,7 @@ class ClockNode(InfopathNode):
         self.t0 = time.monotonic()
         self.ticks = 0
         self.pub = self.create_publisher(ClockMsg, '/clock', SENSOR)
+        self.pub_started = self.create_publisher(Bool, 'clock_started', LATCHED)
         self.create_subscription(DiagnosticArray, '/diagnostics', self._on_diag, LATCHED)
         self.engaged = {t: False for t in c.engaged_topics if t}
         for t in self.engaged:
@@ -96,6 +100,7 @@ class ClockNode(InfopathNode):
             self.ticks = int(round(self.resume_t / c.dt))
             self.started = True
             self.start_wall = time.monotonic()
+            self.pub_started.publish(Bool(data=True))
             self.get_logger().warning(f'a run is in progress: resuming the clock at '
                                       f't = {self.ticks * c.dt:.2f} s (step {self.ticks})')
         if not self.started:
@@ -111,12 +116,17 @@ class ClockNode(InfopathNode):
             self.waiting(0, [])
             self.get_logger().info(f'clock started after {waited:.1f} s')
             self.start_wall = time.monotonic()
+            self.pub_started.publish(Bool(data=True))
         self.ticks += 1
         self.pub.publish(ClockMsg(clock=cv.to_stamp(self.ticks * c.dt)))
         if self.ticks % 100 == 0:
             wall = time.monotonic() - self.start_wall
             self.note('sim_time_s', f'{self.ticks * c.dt:.3f}')
             self.note('real_time_factor', f'{self.ticks * c.dt / max(wall, 1e-9):.3f}')
+
+    def stale_message(self, k, missing, waited):
+        """Say that the start barrier waits: no step is due before the clock runs."""
+        return f'the start barrier waits {waited:.1f} s for {", ".join(missing)}'
 
     def health(self):
         """Report whether the clock runs."""

@@ -72,7 +72,7 @@ from rclpy.clock import Clock, ClockType
 from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
 from rclpy.node import Node
 from sensor_msgs.msg import PointCloud2
-from std_msgs.msg import UInt8MultiArray
+from std_msgs.msg import Bool, UInt8MultiArray
 
 from . import conversions as cv
 from .parameters import COMMON_PARAMS, ROBOT_PARAMS
@@ -170,6 +170,11 @@ class InfopathNode(Node):
         self.exit_code = 0
         self.loop = LoopTally()
         self._counted_k = 0
+        # On the system clock in a run on simulated time (see stale()): the clock's start.
+        self._clock_start = None
+        if self.cfg.clock_start_gate:
+            self.create_subscription(Bool, self.team_topic('clock_started'),
+                                     self._on_clock_started, LATCHED)
         self._diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', LATCHED)
         self._diag_timer = self.create_timer(self.cfg.diagnostics_period_s,
                                              self.publish_diagnostics, clock=self._steady)
@@ -332,11 +337,32 @@ class InfopathNode(Node):
         else:
             self._wait = (k, tuple(missing), self._wait[2])
 
+    def _on_clock_started(self, msg):
+        if msg.data and self._clock_start is None:
+            self._clock_start = time.monotonic()
+
     def stale(self):
-        """Return ``(k, missing, seconds)`` when the wait exceeds the timeout, else None."""
+        """
+        Return ``(k, missing, seconds)`` when the wait exceeds the timeout, else None.
+
+        A wait counts from when it began, or, for a node on the system clock in a run on
+        simulated time (``clock_start_gate``), from the clock's start if that is later:
+        before it no step after the first is due, so a wait then is the start barrier
+        (the vehicles arming and entering OFFBOARD), not a hold. Such a node does not
+        read ``/clock`` (a callback per tick), so ``t_k`` cannot tell it; the clock node
+        says once, on ``clock_started`` (latched), that it runs. Decision: this and not a
+        warm-up: measured in the README's main job, step 1's "waits 2.5 s ...; holding"
+        of the path controllers, adaptations and the arbiter was the time from their
+        step 0 (at start-up) to the clock's start after both vehicles engaged: no node
+        was late, the clock had not started (docs/graph.md, "Loops and holds").
+        """
         if self._wait is None:
             return None
         k, missing, since = self._wait
+        if self.cfg.clock_start_gate:
+            if self._clock_start is None:
+                return None
+            since = max(since, self._clock_start)
         waited = time.monotonic() - since
         return (k, missing, waited) if waited >= self.cfg.stale_timeout_s else None
 

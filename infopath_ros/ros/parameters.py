@@ -126,6 +126,9 @@ COMMON_PARAMS = (
           'for dropped messages', lo=0.0, hi=3600.0, read_only=False),
     Param('diagnostics_period_s', 1.0, 'Period of /diagnostics [steady s]', lo=0.05,
           hi=60.0),
+    Param('clock_start_gate', False, 'A node on the system clock in a run on simulated '
+          "time: a wait is stale only after the clock node's clock_started (the start "
+          'barrier is no hold)'),
 )
 
 #: Parameters of the nodes that checkpoint their state (module docstring).
