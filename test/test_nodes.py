@@ -310,8 +310,7 @@ def test_a_restarted_mavlink_follower_never_sends_the_vehicle_back_to_its_start(
     assert not setpoints and node.k == 0
     buf = io.BytesIO()
     np.savez(buf, k=np.int64(120), pos=np.array([0.5, 0.0]), target=np.int64(1),
-             reached=np.int64(4), path_now=np.array(SQUARE).reshape(-1, 2),
-             late=np.int64(0), cycles=np.int64(120))
+             reached=np.int64(4), path_now=np.array(SQUARE).reshape(-1, 2))
     h.pub(UInt8MultiArray, 'robot1/follower/restore', LATCHED).publish(
         UInt8MultiArray(data=buf.getvalue()))
     assert h.wait(lambda: len(setpoints) > 0)
@@ -1142,6 +1141,35 @@ def test_clock_waits_until_every_vehicle_is_engaged(h):
     assert not ticks and not node.started
     two.publish(Bool(data=True))
     assert h.wait(lambda: any(cv.from_stamp(m.clock) > 0 for m in ticks), timeout=5.0)
+    # It says so once, latched, for the nodes that do not read /clock.
+    started = h.sub(Bool, 'clock_started', LATCHED)
+    assert h.wait(lambda: started) and started[-1].data
+
+
+def test_a_wait_before_the_clock_starts_or_its_step_is_due_is_no_hold(h):
+    """
+    ``stale()`` counts a wait from the clock's start (gated) or from ``t_k`` (system clock).
+
+    The README's main job logged step 1 'holding' at start-up: nodes on the system clock
+    counted the start barrier as a hold.
+    """
+    gated = h.start(MocapNode, clock_start_gate=True, stale_timeout_s=0.05)
+    gated.waiting(1, ['robot1/vehicle/pose'])
+    t_wait = time.monotonic()
+    h.spin_for(0.3)
+    assert gated.stale() is None                # the clock has not started: no hold
+    h.pub(Bool, 'clock_started', LATCHED).publish(Bool(data=True))
+    assert h.wait(lambda: gated.stale() is not None)
+    # Counted from the clock's start, at least 0.3 s after the wait began.
+    assert gated.stale()[2] < time.monotonic() - t_wait - 0.2
+    # On the system clock: not before step 1 is due (in an hour), at once after it was.
+    later = h.start(MocapNode, epoch_s=float(int(time.time())) + 3600.0, stale_timeout_s=0.05)
+    past = h.start(MocapNode, epoch_s=float(int(time.time())) - 10.0, stale_timeout_s=0.05)
+    for node in (later, past):
+        node.waiting(1, ['robot1/vehicle/pose'])
+    assert h.wait(lambda: past.stale() is not None)
+    h.spin_for(0.2)
+    assert later.stale() is None
 
 
 def test_markers_draw_paths_and_vehicles(h):

@@ -345,8 +345,11 @@ class InfopathNode(Node):
         """
         Return ``(k, missing, seconds)`` when the wait exceeds the timeout, else None.
 
-        A wait counts from when it began, or, for a node on the system clock in a run on
-        simulated time (``clock_start_gate``), from the clock's start if that is later:
+        A wait counts from when it began or, on the system clock, from when step ``k``
+        became due (``t_k`` passed) if that is later: a node computes step 0 at start-up
+        and then waits for step 1 until ``--startup-s`` has passed. For a node on the
+        system clock in a run on simulated time (``clock_start_gate``) it counts from the
+        clock's start if that is later:
         before it no step after the first is due, so a wait then is the start barrier
         (the vehicles arming and entering OFFBOARD), not a hold. Such a node does not
         read ``/clock`` (a callback per tick), so ``t_k`` cannot tell it; the clock node
@@ -359,11 +362,17 @@ class InfopathNode(Node):
         if self._wait is None:
             return None
         k, missing, since = self._wait
+        mono = time.monotonic()
         if self.cfg.clock_start_gate:
             if self._clock_start is None:
                 return None
             since = max(since, self._clock_start)
-        waited = time.monotonic() - since
+        elif not self.get_parameter('use_sim_time').value:
+            late = self.get_clock().now().nanoseconds * 1e-9 - self.step_time(k)
+            if late < 0:
+                return None
+            since = max(since, mono - late)
+        waited = mono - since
         return (k, missing, waited) if waited >= self.cfg.stale_timeout_s else None
 
     def stale_message(self, k, missing, waited):
