@@ -354,10 +354,11 @@ class InfopathNode(Node):
         (the vehicles arming and entering OFFBOARD), not a hold. Such a node does not
         read ``/clock`` (a callback per tick), so ``t_k`` cannot tell it; the clock node
         says once, on ``clock_started`` (latched), that it runs. Decision: this and not a
-        warm-up: measured in the README's main job, step 1's "waits 2.5 s ...; holding"
-        of the path controllers, adaptations and the arbiter was the time from their
-        step 0 (at start-up) to the clock's start after both vehicles engaged: no node
-        was late, the clock had not started (docs/graph.md, "Loops and holds").
+        warm-up: in the README's main job, step 1's "waits ... s for robot1/progress,
+        robot2/progress; holding" of the path controllers, adaptations and the arbiter
+        (2.1-2.5 s in the runs read) was the time from their step 0 (at start-up) to the
+        clock's start after both vehicles engaged: no node was late, the clock had not
+        started (docs/graph.md, "Loops and holds").
         """
         if self._wait is None:
             return None
