@@ -58,6 +58,7 @@ the ``clock`` node uses as its start barrier.
 """
 
 import io
+import json
 import math
 import time
 from types import SimpleNamespace
@@ -71,13 +72,14 @@ from rclpy.clock import Clock, ClockType
 from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
 from rclpy.node import Node
 from sensor_msgs.msg import PointCloud2
-from std_msgs.msg import UInt8MultiArray
+from std_msgs.msg import Bool, UInt8MultiArray
 
 from . import conversions as cv
 from .parameters import COMMON_PARAMS, ROBOT_PARAMS
 from .polled import PolledSubscriptions
 from .qos import LATCHED
 from ..core.errors import ConfigError
+from ..core.loops import LOOP_STATS, LoopTally
 
 
 OK, WARN, ERROR, STALE = (DiagnosticStatus.OK, DiagnosticStatus.WARN, DiagnosticStatus.ERROR,
@@ -141,6 +143,10 @@ class InfopathNode(Node):
 
     """
 
+    #: The loop this node runs (a key of ``core.loops.LOOPS``; None: none), reported by
+    #: :meth:`loop_stats` when it stops.
+    LOOP = None
+
     def __init__(self, name, params, *, robot_scoped=False, **kwargs):
         super().__init__(name, **kwargs)
         specs = list(COMMON_PARAMS) + (list(ROBOT_PARAMS) if robot_scoped else []) + list(params)
@@ -162,6 +168,13 @@ class InfopathNode(Node):
         self._notes = {}
         self.finished = rclpy.task.Future()
         self.exit_code = 0
+        self.loop = LoopTally()
+        self._counted_k = 0
+        # On the system clock in a run on simulated time (see stale()): the clock's start.
+        self._clock_start = None
+        if self.cfg.clock_start_gate:
+            self.create_subscription(Bool, self.team_topic('clock_started'),
+                                     self._on_clock_started, LATCHED)
         self._diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', LATCHED)
         self._diag_timer = self.create_timer(self.cfg.diagnostics_period_s,
                                              self.publish_diagnostics, clock=self._steady)
@@ -324,13 +337,76 @@ class InfopathNode(Node):
         else:
             self._wait = (k, tuple(missing), self._wait[2])
 
+    def _on_clock_started(self, msg):
+        if msg.data and self._clock_start is None:
+            self._clock_start = time.monotonic()
+
     def stale(self):
-        """Return ``(k, missing, seconds)`` when the wait exceeds the timeout, else None."""
+        """
+        Return ``(k, missing, seconds)`` when the wait exceeds the timeout, else None.
+
+        A wait counts from when it began or, on the system clock, from when step ``k``
+        became due (``t_k`` passed) if that is later: a node computes step 0 at start-up
+        and then waits for step 1 until ``--startup-s`` has passed. For a node on the
+        system clock in a run on simulated time (``clock_start_gate``) it counts from the
+        clock's start if that is later:
+        before it no step after the first is due, so a wait then is the start barrier
+        (the vehicles arming and entering OFFBOARD), not a hold. Such a node does not
+        read ``/clock`` (a callback per tick), so ``t_k`` cannot tell it; the clock node
+        says once, on ``clock_started`` (latched), that it runs. Decision: this and not a
+        warm-up: in the README's main job, step 1's "waits ... s for robot1/progress,
+        robot2/progress; holding" of the path controllers, adaptations and the arbiter
+        (2.1-2.5 s in the runs read) was the time from their step 0 (at start-up) to the
+        clock's start after both vehicles engaged: no node was late, the clock had not
+        started (docs/graph.md, "Loops and holds").
+        """
         if self._wait is None:
             return None
         k, missing, since = self._wait
-        waited = time.monotonic() - since
+        mono = time.monotonic()
+        if self.cfg.clock_start_gate:
+            if self._clock_start is None:
+                return None
+            since = max(since, self._clock_start)
+        elif not self.get_parameter('use_sim_time').value:
+            late = self.get_clock().now().nanoseconds * 1e-9 - self.step_time(k)
+            if late < 0:
+                return None
+            since = max(since, mono - late)
+        waited = mono - since
         return (k, missing, waited) if waited >= self.cfg.stale_timeout_s else None
+
+    def stale_message(self, k, missing, waited):
+        """Return the status and log text of a stale wait (override)."""
+        return f'step {k} waits {waited:.1f} s for {", ".join(missing)}; holding'
+
+    # -- the loop's statistics ------------------------------------------------------------
+    def count_step(self, k, late=None):
+        """
+        Count a step of the node's loop (``core.loops``) computed now, once per ``k``.
+
+        ``k`` is the step at whose time ``t_k`` the computation is due: the newest step
+        time its inputs depend on (a path controller's step ``k`` waits for the followers'
+        progress of ``k``, a persistent node's step ``k`` for the paths computed in step
+        ``k - 1``). Step 0 is not counted: the planning nodes compute it at start-up from
+        the initial state, long before the clock runs. ``late``: whether it was later than
+        one period (None: not measured).
+        """
+        if k >= 1 and k > self._counted_k:
+            self._counted_k = k
+            self.loop.add(time.monotonic(), late)
+
+    def loop_stats(self):
+        """Return the node's loop statistics (``core.loops.loop_report``), or None."""
+        if self.LOOP is None:
+            return None
+        return dict(self.loop.as_dict(), node=self.get_fully_qualified_name(), loop=self.LOOP)
+
+    def log_loop_stats(self):
+        """Log :meth:`loop_stats` once as ``loop stats: {JSON}`` (``infopath launch`` reads it)."""
+        stats = self.loop_stats()
+        if stats is not None:
+            self.get_logger().info(f'{LOOP_STATS}{json.dumps(stats)}')
 
     def note(self, key, value):
         """Set a key/value shown in the diagnostics."""
@@ -396,8 +472,7 @@ class InfopathNode(Node):
         stale = self.stale()
         if stale is not None:
             k, missing, waited = stale
-            level, message = STALE, (f'step {k} waits {waited:.1f} s for '
-                                     f'{", ".join(missing)}; holding')
+            level, message = STALE, self.stale_message(k, missing, waited)
             self._log_stale(k, message)
         elif self._drops and _LEVEL_ORDER[level] < 1:
             level = WARN
