@@ -142,6 +142,40 @@ def test_all_time_by_hand():
     assert ranked == [1, CONTINUE, 2]
 
 
+def test_all_time_readings_by_hand():
+    """(6.7) as printed and the worst-r' "continue" give hand-computed values."""
+    # Robots 1 and 2 both conflict with r = 0 (enter at 1 s and 1.5 s, before r leaves at
+    # 2 s). r is 0.5 s from its edge (T_enter_r = 0.5) and covers q for 0.25 s on the way
+    # (TC_enter_r); its edge covers q. One POI, phi = 1, c = 10, tau = 1 each, t = 10.
+    te, tx = [0.5, 1.0, 1.5], [2.0, 3.0, 4.0]
+    kw = {'phi': [1.0], 'c': np.full((3, 1), 10.0), 'tau': np.ones((3, 1)), 'elapsed': 10.0,
+          'tc_enter': [[0.25], [0.0], [0.0]], 'tc_exit': [[0.0], [1.0], [0.0]],
+          'covers_edge': [[True], [False], [False]]}
+    # Continue, pair (0, 1): -1 + [10 (others: robot 2)] / 10 + [(1) 10 + (1) 10] / 12
+    #                 pair (0, 2): -1 + 1 + [(1) 10 + (1) 10] / 12; both 1 + 20/12 - 1.
+    # Stop for 1 ('edge'): r covers 0.25 + (3 - 0.5) = 2.75 more; robot 1 covers 1 more.
+    #   -1 + 1 + [(1 + 2.75) 10 + (1 + 1) 10] / 13 = 57.5 / 13
+    # Stop for 1 ('ocr', (6.7) as printed): r covers I T_exit_1 = 3, nothing on its way.
+    #   -1 + 1 + [(1 + 3) 10 + 2 * 10] / 13 = 60 / 13
+    _, edge = rank_all_time(0, te, tx, **kw)
+    _, ocr = rank_all_time(0, te, tx, form='ocr', **kw)
+    assert edge[1] == pytest.approx(57.5 / 13) and ocr[1] == pytest.approx(60 / 13)
+    # Stop for 2: 'edge' (1 + 0.25 + 3.5) 10 + 10 over 14; 'ocr' (1 + 4) 10 + 10 over 14.
+    assert edge[2] == pytest.approx(57.5 / 14) and ocr[2] == pytest.approx(60 / 14)
+    assert edge[CONTINUE] == ocr[CONTINUE] == pytest.approx(20 / 12)
+    # Make the two pairs differ: robot 2 covers q for 3 s on its way to its edge, so the
+    # pair (0, 2) is worth -1 + 1 + [10 + (1 + 3) 10] / 12 and (0, 1) stays 20 / 12.
+    kw['tc_enter'] = [[0.25], [0.0], [3.0]]
+    _, best = rank_all_time(0, te, tx, **kw)
+    _, worst = rank_all_time(0, te, tx, combine='min', **kw)
+    assert best[CONTINUE] == pytest.approx(50 / 12)      # Algorithm 10, line 14: max
+    assert worst[CONTINUE] == pytest.approx(20 / 12)
+    with pytest.raises(ValueError, match='form'):
+        rank_all_time(0, te, tx, form='literal', **kw)
+    with pytest.raises(ValueError, match='combine'):
+        rank_all_time(0, te, tx, combine='mean', **kw)
+
+
 def test_no_conflict_means_continue():
     ranked, val = rank_all_time(0, [0.0, 5.0], [1.0, 6.0], phi=[1.0], c=[[1.0], [1.0]],
                                 tau=[[0.0], [0.0]], elapsed=1.0, tc_enter=[[0.0], [0.0]],

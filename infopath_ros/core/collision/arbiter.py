@@ -48,12 +48,14 @@ import numpy as np
 from .zones import check_starts, PathTiming
 
 __all__ = [
-    'CONTINUE', 'POLICIES', 'find_cycle', 'creates_cycle', 'choose_option',
+    'ALL_TIME_FORMS', 'CONTINUE', 'POLICIES', 'find_cycle', 'creates_cycle', 'choose_option',
     'rank_greedy', 'rank_min_time', 'rank_all_time', 'StepResult', 'Arbiter',
 ]
 
 CONTINUE = -1
 POLICIES = ('all_time', 'min_time', 'time_window1', 'time_window3', 'greedy')
+#: Readings of All-Time's (6.7) (:func:`rank_all_time`'s ``form``).
+ALL_TIME_FORMS = ('edge', 'ocr')
 
 
 def find_cycle(edges):
@@ -231,7 +233,7 @@ def rank_min_time(r, t_enter, t_exit, *, continue_cost='sum'):
 
 
 def rank_all_time(r, t_enter, t_exit, *, phi, c, tau, elapsed, tc_enter, tc_exit,
-                  covers_edge):
+                  covers_edge, form='edge', combine='max'):
     """
     Rank the options of the All-Time policy (Algorithm 10, (6.5)–(6.7)).
 
@@ -248,9 +250,16 @@ def rank_all_time(r, t_enter, t_exit, *, phi, c, tau, elapsed, tc_enter, tc_exit
     * The other robots contribute their average consumption so far (6.5),
       ``sum_k tau_k c_k / elapsed`` (0 when ``elapsed <= 0``).
 
-    Option value ``min_q V(q)``; "continue" takes the best (max) over the conflicting r';
-    a stop option without conflict gets ``-inf``. Ranked descending. Time-Window is this
-    function with ``tau`` the coverage within the window and ``elapsed = min(t, T_w)``.
+    Option value ``min_q V(q)``; "continue" takes the best (max) over the conflicting r'
+    (Algorithm 10, line 14: ``option_r = max(min_q V_r(q), option_r)``); a stop option
+    without conflict gets ``-inf``. Ranked descending. Time-Window is this function with
+    ``tau`` the coverage within the window and ``elapsed = min(t, T_w)``.
+
+    Two readings the OCR leaves room for are options (the policy study compares them):
+    ``form='ocr'`` takes (6.7) as printed, ``(tau_r + I_r T_exit_r') c_r`` for r (r
+    waits the whole ``T_exit_r'`` and covers nothing on its way to the edge), against
+    ``'edge'`` (the default) above; ``combine='min'`` takes the worst conflicting r'
+    for "continue" instead of Algorithm 10's best (a pessimistic variant; not the OCR's).
 
     Parameters
     ----------
@@ -271,6 +280,11 @@ def rank_all_time(r, t_enter, t_exit, *, phi, c, tau, elapsed, tc_enter, tc_exit
         non-conflicting robots are not read.
     covers_edge : (N, m) array_like of bool
         Whether each robot's footprint covers each POI at its entering edge.
+    form : {'edge', 'ocr'}
+        r's term of (6.7): ``'edge'`` ``(tau_r + TC_enter_r + I_r (T_exit_r' -
+        T_enter_r)) c_r``; ``'ocr'`` ``(tau_r + I_r T_exit_r') c_r`` as printed.
+    combine : {'max', 'min'}
+        How "continue" combines the conflicting r' (``'max'``: Algorithm 10, line 14).
 
     Returns
     -------
@@ -279,6 +293,10 @@ def rank_all_time(r, t_enter, t_exit, *, phi, c, tau, elapsed, tc_enter, tc_exit
         Option -> ``min_q V(q)``.
 
     """
+    if form not in ALL_TIME_FORMS:
+        raise ValueError(f'form: must be one of {ALL_TIME_FORMS}, got {form!r}')
+    if combine not in ('max', 'min'):
+        raise ValueError(f"combine: must be 'max' or 'min', got {combine!r}")
     te = np.asarray(t_enter, dtype=float)
     tx = np.asarray(t_exit, dtype=float)
     n = te.size
@@ -295,20 +313,23 @@ def rank_all_time(r, t_enter, t_exit, *, phi, c, tau, elapsed, tc_enter, tc_exit
         return _rank(values, r, descending=True), values
     cons = tau * c
     total = cons.sum(axis=0)
-    best = -np.inf
+    vals = []
+    ocr = form == 'ocr'
     for k in conf:
         others = (total - cons[r] - cons[k]) / elapsed if elapsed > 0 else 0.0 * total
         wait_k = max(tx[r] - te[k], 0.0)
         v_cont = -phi + others + (
             (tau[r] + tcx[r]) * c[r]
             + (tau[k] + tce[k] + cov[k] * wait_k) * c[k]) / (elapsed + tx[r])
-        best = max(best, float(np.min(v_cont)))
-        wait_r = max(tx[k] - te[r], 0.0)
+        vals.append(float(np.min(v_cont)))
+        if ocr:
+            mine = tau[r] + cov[r] * tx[k]
+        else:
+            mine = tau[r] + tce[r] + cov[r] * max(tx[k] - te[r], 0.0)
         v_stop = -phi + others + (
-            (tau[r] + tce[r] + cov[r] * wait_r) * c[r]
-            + (tau[k] + tcx[k]) * c[k]) / (elapsed + tx[k])
+            mine * c[r] + (tau[k] + tcx[k]) * c[k]) / (elapsed + tx[k])
         values[k] = float(np.min(v_stop))
-    values[CONTINUE] = best
+    values[CONTINUE] = max(vals) if combine == 'max' else min(vals)
     return _rank(values, r, descending=True), values
 
 
@@ -360,6 +381,9 @@ class Arbiter:
         use ``1`` / ``3 max_r T_r`` (thesis §6.6.1).
     continue_cost : str
         Min-Time's combination rule (:func:`rank_min_time`).
+    all_time_form, all_time_combine : str
+        All-Time's and Time-Window's reading of (6.7) and of Algorithm 10's line 14
+        (:func:`rank_all_time`'s ``form`` and ``combine``).
     t0 : float
         Start time [s].
     stop_gap : float
@@ -379,7 +403,8 @@ class Arbiter:
     """
 
     def __init__(self, zones, timing, policy, *, starts, phi=None, c=None, window_s=None,
-                 continue_cost='sum', t0=0.0, stop_gap=2.5e-7):
+                 continue_cost='sum', all_time_form='edge', all_time_combine='max', t0=0.0,
+                 stop_gap=2.5e-7):
         if not isinstance(timing, PathTiming):
             raise TypeError('timing: must be a PathTiming')
         n = zones.n_robots
@@ -391,8 +416,15 @@ class Arbiter:
         if continue_cost not in ('sum', 'max', 'min'):
             raise ValueError(
                 f"continue_cost: must be 'sum', 'max' or 'min', got {continue_cost!r}")
+        if all_time_form not in ALL_TIME_FORMS:
+            raise ValueError(f'all_time_form: must be one of {ALL_TIME_FORMS}, '
+                             f'got {all_time_form!r}')
+        if all_time_combine not in ('max', 'min'):
+            raise ValueError(f"all_time_combine: must be 'max' or 'min', "
+                             f'got {all_time_combine!r}')
         self.zones, self.timing, self.policy = zones, timing, policy
         self.continue_cost = continue_cost
+        self.all_time_form, self.all_time_combine = all_time_form, all_time_combine
         self.n = n
         self.stop_gap = float(stop_gap)
         if policy == 'time_window':
@@ -563,7 +595,8 @@ class Arbiter:
                 cov[k] = tm.covers(k, x[k] + d - self.stop_gap)
             ranked, _ = rank_all_time(
                 r, te, tx, phi=self.phi, c=self.c, tau=tau, elapsed=float(elapsed),
-                tc_enter=tce, tc_exit=tcx, covers_edge=cov)
+                tc_enter=tce, tc_exit=tcx, covers_edge=cov, form=self.all_time_form,
+                combine=self.all_time_combine)
         return choose_option(ranked, r, self.waits_for)
 
     def _walk(self, r, adv, coverage):
