@@ -91,7 +91,8 @@ from .zones import (as_closed_path, compute_collision_zones, draw_free_starts, p
 
 __all__ = [
     'TrajectorySet', 'StudyCase', 'InstanceResult', 'parse_collision_sets',
-    'load_collision_sets', 'shape_waypoints', 'make_cases', 'simulate_set',
+    'load_collision_sets', 'shape_waypoints', 'random_trajectory_set', 'make_cases',
+    'simulate_set',
     'simulate_sets',
     'check_step', 'empirical_margin', 'run_study', 'rank_policies',
 ]
@@ -296,6 +297,72 @@ def load_collision_sets(path):
 
     with open(path, encoding='utf-8') as f:
         return parse_collision_sets(yaml.safe_load(f))
+
+
+def random_trajectory_set(template, n_robots, rng, *, name=None, max_tries=1000):
+    """
+    Draw a random trajectory set in the manner fig. 6-5 describes (thesis §6.6.1).
+
+    The thesis's six sets are closed paths of 2-4 robots (circles, ellipses and figure-
+    eights crossing each other in one square), with no coordinates in the text. Each robot
+    here gets a closed shape of :func:`shape_waypoints`: a circle, an ellipse or a
+    figure-eight (probabilities 0.4, 0.4, 0.2), its centre uniform in ``[0.3, 0.7]^2``,
+    its size uniform in ``[0.1, 0.3]`` per axis, its angle uniform, its direction and
+    phase random, redrawn until it stays in ``[0.02, 0.98]^2``. A set is redrawn until
+    every robot's path meets another's safety disk (every robot has a collision zone) and
+    :func:`compute_collision_zones` accepts it (Remark 5).
+
+    Parameters
+    ----------
+    template : TrajectorySet
+        Physical parameters (radii, speeds, ``dt``, footprint, consumption, POIs) to keep.
+    n_robots : int
+        Robots, >= 2.
+    rng : numpy.random.Generator
+        Random source.
+    name : str, optional
+        Set name (default ``'random<n_robots>'``).
+    max_tries : int
+        Set draws allowed.
+
+    Returns
+    -------
+    TrajectorySet
+
+    """
+    n_robots = int(n_robots)
+    if n_robots < 2:
+        raise ValueError(f'n_robots: need at least 2, got {n_robots}')
+    nwp = max(len(p) for p in template.paths)
+    for _ in range(int(max_tries)):
+        paths = []
+        while len(paths) < n_robots:
+            kind = rng.choice(['circle', 'ellipse', 'figure8'], p=[0.4, 0.4, 0.2])
+            a, b = rng.uniform(0.1, 0.3, 2)
+            spec = {'shape': kind, 'center': rng.uniform(0.3, 0.7, 2).tolist(),
+                    'angle_deg': float(rng.uniform(0, 180)),
+                    'clockwise': bool(rng.integers(2)), 'phase': float(rng.uniform())}
+            if kind == 'circle':
+                spec['radius'] = float(a)
+            else:
+                spec['axes' if kind == 'ellipse' else 'size'] = [float(a), float(b)]
+            p = shape_waypoints(spec, nwp)
+            if p.min() >= 0.02 and p.max() <= 0.98:
+                paths.append(p)
+        try:
+            zones = compute_collision_zones(paths, template.safety_radius)
+        except ValueError:
+            continue
+        if zones.n_zones and all(len(zones.starts[r]) for r in range(n_robots)):
+            return TrajectorySet(
+                name=name or f'random{n_robots}', paths=tuple(paths),
+                robot_radius=template.robot_radius, safety_factor=template.safety_factor,
+                v_min=template.v_min, v_max=template.v_max, dt=template.dt,
+                footprint_radius=template.footprint_radius,
+                consumption=template.consumption, phi_range=template.phi_range,
+                n_pois=template.n_pois)
+    raise ValueError(f'random_trajectory_set: no crossing set of {n_robots} robots in '
+                     f'{max_tries} draws')
 
 
 def check_step(tset):
@@ -620,7 +687,8 @@ class _Batch:
 
 
 def simulate_set(tset, cases, policies, *, steps, zones=None, trace=(), stall_factor=3.0,
-                 continue_cost='sum', progress=None):
+                 continue_cost='sum', all_time_form='edge', all_time_combine='max',
+                 count_standing=True, progress=None):
     """
     Simulate every (case, policy) instance of one trajectory set, batched.
 
@@ -649,6 +717,14 @@ def simulate_set(tset, cases, policies, *, steps, zones=None, trace=(), stall_fa
         counted as deadlocked (independent of the arbiter's deadlock graph).
     continue_cost : str
         Min-Time's rule (:func:`infopath_ros.core.collision.arbiter.rank_min_time`).
+    all_time_form, all_time_combine : str
+        All-Time's and Time-Window's readings of (6.7) and of Algorithm 10's line 14
+        (:func:`infopath_ros.core.collision.arbiter.rank_all_time`).
+    count_standing : bool
+        Whether the coverage so far that All-Time and Time-Window see, ``tau_r(q)``
+        ("the total coverage time on point q by robot r", §6.4.2), includes the time r
+        stood still with q in its footprint (default) or only the time it moved. The
+        measured margin always includes it.
     progress : callable, optional
         Called as ``progress(k)`` after every ``k`` steps done (for a progress bar).
 
@@ -660,10 +736,12 @@ def simulate_set(tset, cases, policies, *, steps, zones=None, trace=(), stall_fa
     """
     return simulate_sets([(tset, cases, zones, trace)], policies, steps=steps,
                          stall_factor=stall_factor, continue_cost=continue_cost,
-                         progress=progress)[0]
+                         all_time_form=all_time_form, all_time_combine=all_time_combine,
+                         count_standing=count_standing, progress=progress)[0]
 
 
 def simulate_sets(groups, policies, *, steps, stall_factor=3.0, continue_cost='sum',
+                  all_time_form='edge', all_time_combine='max', count_standing=True,
                   progress=None):
     """
     Simulate the (case, policy) instances of several trajectory sets in one batch.
@@ -684,7 +762,7 @@ def simulate_sets(groups, policies, *, steps, stall_factor=3.0, continue_cost='s
         Policies, run for every case of every set.
     steps : int
         Number of steps.
-    stall_factor, continue_cost, progress
+    stall_factor, continue_cost, all_time_form, all_time_combine, count_standing, progress
         As in :func:`simulate_set`.
 
     Returns
@@ -728,7 +806,9 @@ def simulate_sets(groups, policies, *, steps, stall_factor=3.0, continue_cost='s
                 tm_of.append(timings[ci])
                 nrob.append(n)
                 arbs.append(Arbiter(zones, timings[ci], p, starts=c.starts, phi=c.phi,
-                                    c=cons, continue_cost=continue_cost))
+                                    c=cons, continue_cost=continue_cost,
+                                    all_time_form=all_time_form,
+                                    all_time_combine=all_time_combine))
                 starts.append(c.starts)
                 lim_of.append(2.0 * tset.safety_radius)
                 stall_lim.append(stall_factor * c.periods.sum())
@@ -798,6 +878,13 @@ def simulate_sets(groups, policies, *, steps, stall_factor=3.0, continue_cost='s
         tm = tm_of[b]
         xb = x[b]
         n = nrob[b]
+        if not count_standing:
+            if b not in win_set:
+                return np.array([tm.coverage(r, xb[r]) - f0[b][r] for r in range(n)]), t
+            k0 = max(0, k - wsteps[b])
+            x_then = xring[k0 % wmax, win_col[b]] if k0 > 0 else x0[b]
+            return (np.array([tm.coverage(r, xb[r]) - tm.coverage(r, x_then[r])
+                              for r in range(n)]), t - k0 * dt)
         ongoing = [stand_tot[b, r] * covers(b, r, xb[r]) if stand_tot[b, r] > 0 else 0.0
                    for r in range(n)]
         if b not in win_set:
@@ -984,7 +1071,7 @@ def _draw_task(args):
 
 def _sim_task(args):
     """Simulate cases ``lo..hi`` of every set, batched (a picklable unit of work)."""
-    sets, cases, lo, hi, policies, steps, trace_cases = args
+    sets, cases, lo, hi, policies, steps, trace_cases, options = args
     batches = {}
     for i, ts in enumerate(sets):       # one batch per (dt, n_pois); usually one in all
         batches.setdefault((ts.dt, ts.n_pois), []).append(i)
@@ -994,7 +1081,7 @@ def _sim_task(args):
         groups = [(sets[i], cases[i],
                    compute_collision_zones(sets[i].paths, sets[i].safety_radius), trace)
                   for i in idx]
-        for i, res in zip(idx, simulate_sets(groups, policies, steps=steps)):
+        for i, res in zip(idx, simulate_sets(groups, policies, steps=steps, **options)):
             for r in res:
                 r.case += lo
             out[i] = res
@@ -1002,7 +1089,7 @@ def _sim_task(args):
 
 
 def run_study(sets, *, n_cases, steps, policies=POLICIES, seed=0, jobs=1, trace_cases=(),
-              split=1, progress=None):
+              split=1, progress=None, **options):
     """
     Run the stopping-policy study (thesis §6.6.1) over several trajectory sets.
 
@@ -1031,6 +1118,10 @@ def run_study(sets, *, n_cases, steps, policies=POLICIES, seed=0, jobs=1, trace_
         Case ranges per worker (``1`` is the fastest; results do not depend on it).
     progress : callable, optional
         Called as ``progress(instances_done)`` after each task.
+    **options
+        The policies' readings, passed to :func:`simulate_sets`: ``continue_cost``
+        (Min-Time, Algorithm 9), ``all_time_form``, ``all_time_combine`` (All-Time,
+        Algorithm 10 and (6.7)) and ``count_standing`` (its ``tau_r(q)``).
 
     Returns
     -------
@@ -1050,13 +1141,17 @@ def run_study(sets, *, n_cases, steps, policies=POLICIES, seed=0, jobs=1, trace_
     for p in policies:
         if p not in POLICIES:
             raise ValueError(f'policies: unknown policy {p!r}; known: {POLICIES}')
+    known = {'continue_cost', 'all_time_form', 'all_time_combine', 'count_standing'}
+    if set(options) - known:
+        raise ValueError(f'run_study: unknown options {sorted(set(options) - known)}; '
+                         f'known: {sorted(known)}')
     draws = [(ts, i, n_cases, int(seed)) for i, ts in enumerate(sets)]
     edges = np.linspace(0, n_cases, min(jobs * split, n_cases) + 1).astype(int)
     trace_cases = tuple(int(c) for c in trace_cases)
 
     def sim_tasks(cases):
         return [(sets, [cs[lo:hi] for cs in cases], int(lo), int(hi), policies, steps,
-                 trace_cases) for lo, hi in zip(edges[:-1], edges[1:])]
+                 trace_cases, options) for lo, hi in zip(edges[:-1], edges[1:])]
 
     out = {ts.name: [] for ts in sets}
     sources = set()
