@@ -24,8 +24,9 @@ from infopath_ros.cli import collision_study as collision_study_cli
 from infopath_ros.core.collision import study as cs_mod
 from infopath_ros.core.collision.arbiter import find_cycle, POLICIES
 from infopath_ros.core.collision.study import (check_step, load_collision_sets, make_cases,
-                                               parse_collision_sets, rank_policies, run_study,
-                                               simulate_set, simulate_sets)
+                                               parse_collision_sets, random_trajectory_set,
+                                               rank_policies, run_study, simulate_set,
+                                               simulate_sets)
 from infopath_ros.core.collision.zones import compute_collision_zones, PathTiming
 import numpy as np
 import pytest
@@ -224,6 +225,10 @@ def test_cli_run_writes_outputs(tmp_path):
     summ = json.loads((tmp_path / 'out' / 'summary.json').read_text())
     assert summ['instances'] == 36 and summ['collision_instances'] == 0
     assert sum(summ['ranking_counts']['greedy']) == 12
+    # Every case has one sole winner or a tie for first; a sole first is a first place.
+    assert sum(summ['sole_first_places'].values()) + summ['cases_tied_for_first'] == 12
+    for p in ('all_time', 'min_time', 'greedy'):
+        assert summ['sole_first_places'][p] <= summ['ranking_counts'][p][0]
     h = summ['head_to_head']
     assert h['all_time']['min_time'] + h['min_time']['all_time'] <= 12
     for f in ('ranking.png', 'head_to_head.png'):
@@ -233,3 +238,67 @@ def test_cli_run_writes_outputs(tmp_path):
     assert data.shape == (400 * 2, 4)
     bad = parser.parse_args(['--out', str(tmp_path / 'x'), '--policies', 'nope', '--quiet'])
     assert collision_study_cli.run(bad) == 1
+
+
+def test_all_time_sees_coverage_with_and_without_standing(sets, monkeypatch):
+    """
+    Check All-Time's tau with ``count_standing`` off and on.
+
+    Off, it is the profile coverage of the distance moved; on, it adds the time stood with
+    the POI in the footprint, which is >= 0, at most the elapsed time, and seen.
+    """
+    ts = sets[4]
+    zones = compute_collision_zones(ts.paths, ts.safety_radius)
+    cases = make_cases(ts, zones, 2, np.random.default_rng(5))
+    seen = []
+
+    class Recording(cs_mod.Arbiter):
+        def _decide(self, r, s, entry_x, exit_x, coverage):
+            if callable(coverage):
+                seen.append((self.t, list(self.x), *coverage()))
+            return super()._decide(r, s, entry_x, exit_x, coverage)
+
+    monkeypatch.setattr(cs_mod, 'Arbiter', Recording)
+    out = {}
+    for stand in (False, True):
+        seen.clear()
+        res = simulate_set(ts, cases[:1], ['all_time'], steps=3000, zones=zones,
+                           count_standing=stand)
+        out[stand] = (list(seen), res[0])
+    c = cases[0]
+    tm = PathTiming(zones.paths, c.speeds, pois=c.pois, footprint_radius=ts.footprint_radius)
+    for stand, (rec, res) in out.items():
+        assert rec, 'All-Time decided no conflict'
+        extra = []
+        for t, x, tau, elapsed in rec:
+            moved = np.array([tm.coverage(r, x[r]) - tm.coverage(r, c.starts[r])
+                              for r in range(len(x))])
+            assert elapsed == pytest.approx(t)
+            extra.append(tau - moved)
+            # Standing adds at most the elapsed time of standing per robot and POI.
+            assert np.all(extra[-1] >= -1e-9) and np.all(extra[-1] <= t + 1e-9)
+        if not stand:
+            np.testing.assert_allclose(extra, 0.0, atol=1e-12)
+        else:
+            assert max(float(np.max(e)) for e in extra) > 0, 'no standing coverage seen'
+            assert res.stopped_s > 0
+
+
+def test_random_trajectory_sets_cross_and_repeat(sets):
+    a = [random_trajectory_set(sets[0], k, np.random.default_rng([7, k])) for k in (2, 3, 4)]
+    b = [random_trajectory_set(sets[0], k, np.random.default_rng([7, k])) for k in (2, 3, 4)]
+    for k, ts, ts2 in zip((2, 3, 4), a, b):
+        assert len(ts.paths) == k and ts.name == f'random{k}'
+        assert all(np.array_equal(p, q) for p, q in zip(ts.paths, ts2.paths))
+        assert all(p.min() >= 0.02 and p.max() <= 0.98 for p in ts.paths)
+        z = compute_collision_zones(ts.paths, ts.safety_radius)
+        assert all(len(z.starts[r]) > 0 for r in range(k))     # every robot meets another
+        assert (ts.dt, ts.n_pois, ts.safety_radius) == (sets[0].dt, sets[0].n_pois,
+                                                        sets[0].safety_radius)
+    with pytest.raises(ValueError, match='n_robots'):
+        random_trajectory_set(sets[0], 1, np.random.default_rng(0))
+
+
+def test_run_study_refuses_unknown_options(sets):
+    with pytest.raises(ValueError, match='unknown options'):
+        run_study(sets[:1], n_cases=1, steps=10, continue_rule='max')

@@ -102,7 +102,9 @@ def summarise(results, policies):
                              for j, b in enumerate(policies) if i != j},
         }
     M = np.vstack(all_m)
-    _, counts, wins = rank_policies(M)
+    ranks, counts, wins = rank_policies(M)
+    first = ranks == 1
+    sole = first & (first.sum(axis=1, keepdims=True) == 1)
     order = sorted(range(len(policies)), key=lambda i: (-counts[i, 0], -wins[i].sum()))
     return {
         'instances': int(sum(v['instances'] for v in per_set.values())),
@@ -115,6 +117,8 @@ def summarise(results, policies):
         'ranking_counts': {p: counts[i].tolist() for i, p in enumerate(policies)},
         'ranking_note': 'ranking_counts[p][k]: cases in which p ranked k+1 by empirical '
                         'margin; ties share the best rank',
+        'sole_first_places': {p: int(sole[:, i].sum()) for i, p in enumerate(policies)},
+        'cases_tied_for_first': int((first.sum(axis=1) > 1).sum()),
         'head_to_head': {a: {b: int(wins[i, j]) for j, b in enumerate(policies) if j != i}
                          for i, a in enumerate(policies)},
         'head_to_head_note': 'head_to_head[a][b]: cases in which a beat b',
@@ -130,16 +134,28 @@ def _plots(summary, results, policies, out):
     import matplotlib.pyplot as plt
 
     P = len(policies)
-    fig, ax = plt.subplots(figsize=(7, 4))
+    fig, ax = plt.subplots(figsize=(7.5, 4.5))
     w = 0.8 / P
     for i, p in enumerate(policies):
-        ax.bar(np.arange(P) + i * w, summary['ranking_counts'][p], w, label=p)
+        cnt = np.asarray(summary['ranking_counts'][p], dtype=float)
+        sole = summary['sole_first_places'][p]
+        bars = ax.bar(np.arange(P) + i * w, cnt, w, label=p)
+        # Ties share the best rank: the part of the first-place bar that is shared is
+        # hatched, so a reader sees how many first places are sole wins.
+        ax.bar(i * w, cnt[0] - sole, w, bottom=sole, color=bars[0].get_facecolor(),
+               hatch='///', edgecolor='white', linewidth=0)
+    ax.bar(0, 0, 0, color='lightgrey', hatch='///', edgecolor='white',
+           label='tied for first (shared)')
     ax.set_xticks(np.arange(P) + 0.4 - w / 2)
     ax.set_xticklabels(['first', 'second', 'third', 'fourth', 'fifth'][:P])
     ax.set_xlabel('ranking of policies (best to worst)')
     ax.set_ylabel('number of cases')
     ax.set_title('Stopping policy ranking (cf. thesis fig. 6-6)')
-    ax.legend()
+    n_cases = sum(summary['ranking_counts'][policies[0]])
+    ax.text(0.99, 0.97, f"ties share the best rank: {summary['cases_tied_for_first']} of "
+            f'{n_cases} cases tie for first\n(hatched: first places shared with another '
+            'policy)', transform=ax.transAxes, ha='right', va='top', fontsize=8)
+    ax.legend(loc='center right', fontsize=8)
     fig.tight_layout()
     fig.savefig(os.path.join(out, 'ranking.png'), dpi=100)
     plt.close(fig)
