@@ -42,7 +42,7 @@ a variant's rerun policies replace today's columns and the rest are today's.
 Usage::
 
     python bench/thesis_policy.py [--jobs 2] [--cases 100] [--steps 10000]
-        [--seeds 1,2,3,4] [--random-cases 50] [--markdown FILE]
+        [--seeds 1,2,3,4] [--random-cases 50] [--markdown FILE] [--cache DIR]
 
 The tables are pasted verbatim in ``docs/thesis.md`` ("Why ch. 6's ranking differs").
 """
@@ -71,9 +71,25 @@ RANDOM_ROBOTS = (2, 2, 3, 3, 4, 4)
 TOL = 1e-12      # the study's tie tolerance (rank_policies)
 
 
-def run(sets, *, cases, steps, jobs, seed=0, policies=POLICIES, desc='', **options):
-    """Return ``(margins (C, P), stood (C, P), set index (C,), cpu_s)`` of one study run."""
+def run(sets, *, cases, steps, jobs, seed=0, policies=POLICIES, desc='', cache=None,
+        **options):
+    """
+    Return ``(margins (C, P), stood (C, P), set index (C,), cpu_s)`` of one study run.
+
+    With ``cache`` (a directory), the run is kept there under a name of its variant, size
+    and code version (:func:`provenance`'s commit), and read back by a later call with the
+    same ones, so an interrupted script resumes without rerunning what it finished.
+    """
     from tqdm import tqdm
+    path = None
+    if cache:
+        slug = ''.join(ch if ch.isalnum() else '_' for ch in desc)
+        path = os.path.join(cache, f'{slug}_{cases}x{steps}_{seed}_'
+                                   f'{provenance()["commit"]}.npz')
+        if os.path.exists(path):
+            d = np.load(path)
+            print(f'{desc}: read {path}', file=sys.stderr)
+            return d['M'], d['S'], d['idx'], float(d['cpu'])
     total = len(sets) * cases * len(policies)
     t0, c0 = time.perf_counter(), _cpu()
     with tqdm(total=total, unit='inst', desc=desc, file=sys.stderr) as bar:
@@ -88,7 +104,11 @@ def run(sets, *, cases, steps, jobs, seed=0, policies=POLICIES, desc='', **optio
         M.append([[r.empirical_margin for r in res if r.case == c] for c in range(cases)])
         S.append([[r.stopped_s for r in res if r.case == c] for c in range(cases)])
         idx += [i] * cases
-    return np.vstack(M), np.vstack(S), np.array(idx), cpu
+    M, S, idx = np.vstack(M), np.vstack(S), np.array(idx)
+    if path:
+        os.makedirs(cache, exist_ok=True)
+        np.savez(path, M=M, S=S, idx=idx, cpu=cpu)
+    return M, S, idx, cpu
 
 
 def _cpu():
@@ -182,10 +202,11 @@ def main(argv=None):
     ap.add_argument('--seeds', default='1,2,3,4', help='random-set seeds (comma-separated)')
     ap.add_argument('--random-cases', type=int, default=50, help='cases per random set')
     ap.add_argument('--markdown', help='append the tables to this file')
+    ap.add_argument('--cache', help='keep each run here and reuse it (same code and size)')
     a = ap.parse_args(argv)
     sets = load_collision_sets(SETS)
     n = len(sets)
-    kw = {'cases': a.cases, 'steps': a.steps, 'jobs': a.jobs}
+    kw = {'cases': a.cases, 'steps': a.steps, 'jobs': a.jobs, 'cache': a.cache}
     cpu = 0.0
     M0, S0, idx, c = run(sets, desc='(a) today', **kw)
     cpu += c
@@ -254,7 +275,7 @@ def main(argv=None):
             rs = [random_trajectory_set(template, k, rng, name=f'seed{sd}_{i + 1}')
                   for i, k in enumerate(RANDOM_ROBOTS)]
             M, S, ridx, c = run(rs, cases=a.random_cases, steps=a.steps, jobs=a.jobs,
-                                desc=f'(e) seed {sd}')
+                                desc=f'(e) seed {sd}', cache=a.cache)
             cpu += c
             lines.append(variant_row(f'random, seed {sd}', M, ridx, len(rs)))
     p = provenance()

@@ -309,8 +309,10 @@ def random_trajectory_set(template, n_robots, rng, *, name=None, max_tries=1000)
     figure-eight (probabilities 0.4, 0.4, 0.2), its centre uniform in ``[0.3, 0.7]^2``,
     its size uniform in ``[0.1, 0.3]`` per axis, its angle uniform, its direction and
     phase random, redrawn until it stays in ``[0.02, 0.98]^2``. A set is redrawn until
-    every robot's path meets another's safety disk (every robot has a collision zone) and
-    :func:`compute_collision_zones` accepts it (Remark 5).
+    every robot's path meets another's safety disk (every robot has a collision zone),
+    :func:`compute_collision_zones` accepts it (Remark 5), no robot spends more than half
+    its path in zones, and collision-free starts exist (:func:`draw_free_starts`, tried
+    with a generator of its own so ``rng`` draws only the shapes).
 
     Parameters
     ----------
@@ -353,7 +355,12 @@ def random_trajectory_set(template, n_robots, rng, *, name=None, max_tries=1000)
             zones = compute_collision_zones(paths, template.safety_radius)
         except ValueError:
             continue
-        if zones.n_zones and all(len(zones.starts[r]) for r in range(n_robots)):
+        inside = [float(np.sum(zones.ends[r] - zones.starts[r])) / zones.lengths[r]
+                  for r in range(n_robots)]
+        if (zones.n_zones and all(len(zones.starts[r]) for r in range(n_robots))
+                and max(inside) <= 0.5
+                and draw_free_starts(zones, np.random.default_rng(0), max_tries=2000)
+                is not None):
             return TrajectorySet(
                 name=name or f'random{n_robots}', paths=tuple(paths),
                 robot_radius=template.robot_radius, safety_factor=template.safety_factor,
