@@ -195,7 +195,10 @@ def rank_min_time(r, t_enter, t_exit, *, continue_cost='sum'):
     The OCR leaves open how the continue cost combines several r'; the decision here is
     ``continue_cost='sum'``: the total time the other robots would be stopped, which is
     what the policy sets out to minimise ("the amount of time the other robots would
-    have to stop"). ``'max'`` and ``'min'`` (the OCR's ``min(., option_r)``) are offered.
+    have to stop"). ``'max'`` and ``'min'`` (the OCR's line 4, ``OPtiOnr min(Tr,,
+    option,)``, i.e. ``option_r = min(T_exit_r - T_enter_r', option_r)``) are offered; with
+    two robots (one r') all three agree. bench/thesis_policy.py compares them on the
+    policy study (docs/thesis.md, "Why ch. 6's ranking differs").
 
     Parameters
     ----------

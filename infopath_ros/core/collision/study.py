@@ -43,42 +43,18 @@ Cost. 40-55 % of the full study's time is the arbiter's per-event Python
 Time-Window with their coverage look-ahead is the largest part); the rest is the batched
 per-step numpy and the measurements.
 
-Ranking vs the thesis (seed 0, 6 sets x 100 cases x 10,000 steps). The thesis ranks
-All-Time first and Min-Time second; here Min-Time has the most first places (373 vs
-All-Time 337) and wins the head-to-head 190:146. What the numbers show:
-
-* Ties decide the first-place counts. In 351 of 600 cases several policies tie exactly for
-  first (in 166 all five do: their decisions left the worst POI's coverage unchanged), and All-Time
-  equals Min-Time in 264 cases. Sole first places: Min-Time 91, All-Time 46. With ties
-  broken in the thesis's listing order (All-Time first) the counts would be All-Time 336,
-  Min-Time 140 -- the thesis's order -- so fig. 6-6 alone cannot separate them; the
-  head-to-head (ties not counted) can, and it does not reproduce fig. 6-7.
-* All-Time's look-ahead (6.5)-(6.7) mostly reduces to "resolve the conflict soonest". In
-  88-96 % of its conflict decisions (per set) the choice is unchanged when the look-ahead
-  coverage terms ``TC_enter``, ``TC_exit`` and ``I * wait`` are set to zero: the worst POI
-  is not covered by r or r' before the conflict ends, so its ``V(q)`` differs between the
-  options only through the evaluation time ``t + T_exit`` in the denominators, and the
-  option that ends sooner wins regardless of how long it makes a robot wait. It agrees
-  with Min-Time's choice in 76-89 % of the decisions.
-* Standing time is what moves the margin, and Min-Time minimises it. Total standing time
-  per instance (sum over robots, 100 s run): Min-Time 12.6 s, All-Time 15.0 s, Time-Window
-  15.2-15.7 s, Greedy 15.8 s; in set 6 39.2 s vs 49.3 s. In 239 of the 336 cases in which
-  All-Time and Min-Time differ, the one that stood less has the larger margin
-  (correlation of the differences -0.59): the max-margin speed profile balances the
-  bottleneck POIs, so time lost standing is lost coverage of them.
-* Geometry: set 6 (four concentric crossing paths, the most zones) gives Min-Time 63:34;
-  sets 1-5 together are near parity (127:112 for Min-Time; set 5 44:39 and set 4 first
-  places 61:59 for All-Time), so which policy "wins" depends on the sets, as the thesis
-  also notes for its one set where Min-Time won. Fig. 6-5's coordinates are not in the
-  OCR copy; ours are our own sets.
-* Per-case outcomes are sensitive to the horizon: the margin is a final-time minimum over
-  POIs averaged over a non-integer number of laps. Ending at 8,000 or 12,000 steps instead
-  of 10,000 flips the All-Time/Min-Time winner in 108 resp. 95 of the 336 differing cases;
-  Min-Time leads at all three (179:135, 190:146, 183:161).
-* Not the cause: our (6.7) uses ``T_exit_r' - T_enter_r`` and adds ``TC_enter_r`` (see
-  :func:`~infopath_ros.core.collision.arbiter.rank_all_time`); at a decision r is at its entering
-  edge, so both differ from the OCR's formula by ~0. The production rates (uniform in
-  ``phi_range``) and POI placement of the thesis are not given; we did not tune them.
+Ranking vs the thesis. The thesis ranks All-Time first and Min-Time second (figs. 6-6,
+6-7); on our sets Min-Time has the most first places and wins the head-to-head.
+``bench/thesis_policy.py`` reruns the study one factor at a time -- Min-Time's
+``continue_cost`` (Algorithm 9), All-Time's readings (``all_time_form``,
+``all_time_combine``, ``count_standing``; Algorithm 10, (6.7)), the tie rule of the
+first-place count and random trajectory sets (:func:`random_trajectory_set`) -- and its
+tables, with what they show, are in docs/thesis.md ("Why ch. 6's ranking differs"). In
+short: exact ties (the policies took the same decisions, or none that changed the worst
+POI) decide the first-place counts, which the study shares among the tied policies
+(:func:`rank_policies`); no reading of the policies turns the head-to-head, and on
+random sets it goes either way. The production rates (uniform in ``phi_range``) and POI
+placement of the thesis are not given; we did not tune them.
 """
 
 from dataclasses import dataclass, field
