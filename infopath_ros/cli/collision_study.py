@@ -134,7 +134,7 @@ def _plots(summary, results, policies, out):
     import matplotlib.pyplot as plt
 
     P = len(policies)
-    fig, ax = plt.subplots(figsize=(7.5, 4.5))
+    fig, ax = plt.subplots(figsize=(9, 4.5))
     w = 0.8 / P
     for i, p in enumerate(policies):
         cnt = np.asarray(summary['ranking_counts'][p], dtype=float)
@@ -155,7 +155,7 @@ def _plots(summary, results, policies, out):
     ax.text(0.99, 0.97, f"ties share the best rank: {summary['cases_tied_for_first']} of "
             f'{n_cases} cases tie for first\n(hatched: first places shared with another '
             'policy)', transform=ax.transAxes, ha='right', va='top', fontsize=8)
-    ax.legend(loc='center right', fontsize=8)
+    ax.legend(loc='upper left', bbox_to_anchor=(1.01, 1.0), fontsize=8)
     fig.tight_layout()
     fig.savefig(os.path.join(out, 'ranking.png'), dpi=100)
     plt.close(fig)
