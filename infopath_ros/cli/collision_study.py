@@ -164,16 +164,21 @@ def _plots(summary, results, policies, out):
     names = list(summary['per_set'])
     va = [summary['per_set'][s]['head_to_head'].get(f'{a}>{b}', 0) for s in names]
     vb = [summary['per_set'][s]['head_to_head'].get(f'{b}>{a}', 0) for s in names]
-    fig, ax = plt.subplots(figsize=(7, 4))
+    # Cases with equal margins count for neither side; shown so the bars are read as
+    # wins out of the set's cases, not as a split of them.
+    tied = [summary['per_set'][s]['instances'] // len(policies) - i - j
+            for s, i, j in zip(names, va, vb)]
+    fig, ax = plt.subplots(figsize=(8, 4))
     x = np.arange(len(names))
-    ax.bar(x - 0.2, va, 0.4, label=a)
-    ax.bar(x + 0.2, vb, 0.4, label=b)
+    ax.bar(x - 0.27, va, 0.27, label=a)
+    ax.bar(x, vb, 0.27, label=b)
+    ax.bar(x + 0.27, tied, 0.27, color='lightgrey', label='tied (neither wins)')
     ax.set_xticks(x)
     ax.set_xticklabels(names)
     ax.set_xlabel('trajectory set')
-    ax.set_ylabel('cases won')
+    ax.set_ylabel('number of cases')
     ax.set_title(f'Head-to-head: {a} vs {b} (cf. thesis fig. 6-7)')
-    ax.legend()
+    ax.legend(loc='upper left', bbox_to_anchor=(1.01, 1.0), fontsize=8)
     fig.tight_layout()
     fig.savefig(os.path.join(out, 'head_to_head.png'), dpi=100)
     plt.close(fig)
