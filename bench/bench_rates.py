@@ -17,7 +17,7 @@ The multi-rate schedule: what a step costs and what the results become, per sche
 
 Runs each scenario (``infopath sim``, figures off) once per schedule ``P:Q``, with
 ``phases.shaping_every = P`` (the waypoints move on every P-th shaping step, as far as P
-held steps would: ``core.rules.held_cell_velocity``) and ``persistent.profile_every = Q``
+held steps would: ``core.engine.held_cell_block``) and ``persistent.profile_every = Q``
 (the speed LP every Q-th step), all in one process one after the other, and prints one
 Markdown row per run: learning steps, CPU and wall ms per step over the whole run, the
 real-time factor (mission time / wall time), the final true margin, V and its largest
