@@ -138,3 +138,19 @@ def test_a_quick_chapter_run_writes_a_row_per_table_entry(tmp_path):
     assert doc.index('## Running it') < doc.index(thesis.KEPT_MARK)
     assert doc.endswith(f'{thesis.KEPT_MARK}\n## Kept\nkept\n')
     assert main(['thesis', 'ch9', '--out', out]) == 2
+
+
+def test_no_row_of_docs_thesis_differs_without_its_computation_beside_it():
+    """Every "differs" of docs/thesis.md names a kept section, written from a bench script."""
+    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    with open(os.path.join(root, 'docs', 'thesis.md'), encoding='utf-8') as f:
+        doc = f.read()
+    kept = doc[doc.index(thesis.KEPT_MARK):]
+    sections = {line[3:].strip() for line in kept.splitlines() if line.startswith('## ')}
+    assert set(thesis.EXPLAINED_BY.values()) <= sections
+    differs = [line for line in doc[:doc.index(thesis.KEPT_MARK)].splitlines()
+               if '**differs**' in line]
+    assert differs
+    for line in differs:
+        named = re.search(r'computed in "([^"]+)" below', line)
+        assert named and named.group(1) in sections, line[:160]

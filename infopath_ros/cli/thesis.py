@@ -444,6 +444,32 @@ class ThesisValue:
         return f'{self.figure}, {self.section}, p. {self.page}'
 
 
+#: The section of ``docs/thesis.md`` (kept after :data:`KEPT_MARK`, written from a bench
+#: script's output) whose computation explains a row that differs, by row id. A row
+#: that differs is shown with its section named, so no "differs" stands without the
+#: computation beside it (``test_thesis``: every differing row of docs/thesis.md names
+#: one of its kept sections).
+EXPLAINED_BY = {
+    'ch2.param_error': "Why V's level differs",
+    'ch2.V_shaping_level': "Why V's level differs",
+    'ch3.learning_lap': "Why ch. 3's learning differs",
+    'ch3.field_converged': "Why ch. 3's learning differs",
+    'ch3.V_shaping_level': "Why V's level differs",
+    'ch4.consensus': "Why ch. 5's consensus differs",
+    'ch4.V_shaping_level': "Why V's level differs",
+    'ch5.learning_lap': "Why ch. 5's consensus differs",
+    'ch5.consensus': "Why ch. 5's consensus differs",
+    'ch5.V_shaping_level': "Why V's level differs",
+    'ch6.first': "Why ch. 6's ranking differs",
+    'ch6.second': "Why ch. 6's ranking differs",
+    'ch6.head_to_head': "Why ch. 6's ranking differs",
+    'ch7.learning_lap': "Why ch. 7's shaping differs",
+    'ch7.V_shaping_level': "Why V's level differs",
+    'ch7.Z_peak_early': "Why ch. 7's shaping differs",
+    'ch7.Z_falls': "Why ch. 7's shaping differs",
+}
+
+
 def load_table(table=THESIS_TABLE):
     """
     Validate the thesis value table and return its rows as :class:`ThesisValue`.
@@ -456,6 +482,10 @@ def load_table(table=THESIS_TABLE):
 
     """
     names = {r.name for r in RUNS} | {STUDY}
+    ids = {d.get('id') for d in table}
+    stray = sorted(set(EXPLAINED_BY) - ids) if table is THESIS_TABLE else []
+    if stray:
+        raise ValueError(f'EXPLAINED_BY names rows the thesis table does not have: {stray}')
     rows, seen = [], set()
     for i, d in enumerate(table):
         where = f'thesis table row {i} ({d.get("id", "?")})'
@@ -949,8 +979,10 @@ def render(compared, runs, out_dir, walls, *, quick, link_root=None, stamp=None)
             c[v] += 1
             figs = _figure_refs(row, out_dir, link_root)
             claim = row.statement + (f' (OCR: `{row.quote}`)' if row.kind != 'none' else '')
+            why = EXPLAINED_BY.get(row.key) if v == 'differs' else None
             cells = [row.citation, claim, _thesis_fmt(row), _fmt(ours),
-                     f'**{v}**' + (f': {detail}' if detail else '')]
+                     f'**{v}**' + (f': {detail}' if detail else '')
+                     + (f'; computed in "{why}" below' if why else '')]
             lines.append('| ' + ' | '.join(c.replace('|', '\\|') for c in cells[:4])
                          + f'{figs} | ' + cells[4].replace('|', '\\|') + ' |')
         lines += ['', f'Verdicts: {c["matches"]} match, {c["differs"]} differ, '
