@@ -216,6 +216,35 @@ def held_cell_block(p, prv, nxt, M_hat, L_hat, vmax, *, K, W_n, dt, steps, movin
     return (q - p) / dt
 
 
+class HeldBlock:
+    """
+    One move step's block (:func:`held_cell_block`) and how a stop changes it.
+
+    The simulator's ``Team.step`` and a path controller build one per move step and ask
+    it for the velocity of all the waypoints, then, whenever the switch or the margin
+    guard stops some, :meth:`restrict` the velocity to the waypoints left moving: at
+    ``steps = 1`` that only zeroes the stopped rows (the thesis's step, bit for bit, and
+    no second evaluation of the law); for a longer block the stopped waypoints must stay
+    put through it and their neighbours must see them there, so the block is rebuilt.
+    """
+
+    def __init__(self, p, prv, nxt, M_hat, L_hat, vmax, *, K, W_n, dt, steps):
+        self._args = (p, prv, nxt, M_hat, L_hat, vmax)
+        self._kw = {'K': K, 'W_n': W_n, 'dt': dt, 'steps': steps}
+        self.steps = steps
+
+    def velocity(self, moving=None):
+        """Return the block's velocity with the waypoints of ``moving`` moving (all)."""
+        return held_cell_block(*self._args, **self._kw, moving=moving)
+
+    def restrict(self, u, moving):
+        """Make ``u`` (this block's velocity, in place) the move of ``moving`` only."""
+        if self.steps == 1 or moving.all():
+            u[~moving] = 0.0
+        else:
+            u[:] = self.velocity(moving)
+
+
 def adaptation_b(km, kl, p, u, W_s, offsets):
     """
     Compute ``b_r`` of (2.21)/(4.14) for every robot.
@@ -548,19 +577,10 @@ class Team:
             p = self.waypoints
             # b below uses the velocity actually applied; with shaping_every = P > 1 the
             # move of P held steps (the Notes).
-            vmax = g.waypoint_speed_ratio * self.current_speed()[self.robot_of]
-
-            def block(mask=None):
-                # P held steps with the waypoints of mask moving (held_cell_block)
-                return held_cell_block(p, self.prv, self.nxt, self.M_hat, self.L_hat, vmax,
-                                       K=g.K, W_n=g.W_n, dt=dt, steps=sc.shaping_every,
-                                       moving=mask)
-
-            # At P = 1 a stopped waypoint's zero velocity is all the step needs; in a
-            # longer block its neighbours must see it stopped, so the block is rebuilt
-            # for the waypoints left moving whenever one stops.
-            rebuild = block if sc.shaping_every > 1 else None
-            u = block()
+            block = HeldBlock(p, self.prv, self.nxt, self.M_hat, self.L_hat,
+                              g.waypoint_speed_ratio * self.current_speed()[self.robot_of],
+                              K=g.K, W_n=g.W_n, dt=dt, steps=sc.shaping_every)
+            u = block.velocity()
             moving = np.ones(len(p), dtype=bool)
             if self.persistent is not None and self.persistent.switching:
                 # (3.3)-(3.4)/(5.3)-(5.4): stop a waypoint whose move would lower S_hat.
@@ -568,12 +588,9 @@ class Team:
                                                    self.persistent.tau_dwell)
             if move_mask is not None:
                 moving &= np.asarray(move_mask, dtype=bool)
-            if rebuild is None or moving.all():
-                u[~moving] = 0.0
-            else:
-                u = rebuild(moving)
+            block.restrict(u, moving)
             if self.persistent is not None and self.persistent.guard:
-                moving = self._guard(u, moving, rebuild=rebuild)
+                moving = self._guard(u, moving, block=block)
             # -- collision avoidance hook: refuse moves that break one robot per zone ----
             # Stopping a subset of checked moves gives paths neither check has seen, so
             # the collision filter and the margin guard alternate until both accept the
@@ -630,7 +647,7 @@ class Team:
             self._update_profile()
         return self.metrics()
 
-    def _guard(self, u, moving, *, rounds=3, rebuild=None):
+    def _guard(self, u, moving, *, rounds=3, block=None):
         """
         Stop the waypoint moves that would lower an estimated margin (beyond the thesis).
 
@@ -644,9 +661,8 @@ class Team:
         robot's new solution are stopped and the check repeats (``rounds`` times, then
         every waypoint stops, which leaves the margin exactly as it is). So a step never
         lowers ``S_hat_r`` through the paths; it changes only as the estimate itself
-        changes. ``u`` is modified in place: the stopped rows zeroed, or, with
-        ``rebuild(moving)`` (the multi-rate schedule's block, :func:`held_cell_block`),
-        the whole block rebuilt for the waypoints left moving.
+        changes. ``u`` is modified in place: the stopped rows zeroed, or, with ``block``
+        (the step's :class:`HeldBlock`), restricted to the waypoints left moving.
 
         Returns
         -------
@@ -692,10 +708,10 @@ class Team:
             if not worse.any() or not stop.any():
                 break
             moving = moving & ~stop
-            if rebuild is None:
+            if block is None:
                 u[stop] = 0.0
             else:
-                u[:] = rebuild(moving)
+                block.restrict(u, moving)
         moving = np.zeros_like(moving)
         u[:] = 0.0
         return moving

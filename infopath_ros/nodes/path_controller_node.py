@@ -79,7 +79,7 @@ from sensor_msgs.msg import PointCloud2
 
 from .basis import BASIS_PARAMS, make_basis
 from ..core.accumulation import SwitchState
-from ..core.engine import adaptation_b, cell_masses, held_cell_block
+from ..core.engine import adaptation_b, cell_masses, HeldBlock
 from ..core.errors import ConfigError
 from ..core.partition import GridPartition, QuadratureGrid
 from ..core.rules import (current_speed, locational_cost, lyapunov,
@@ -172,7 +172,7 @@ class PathControllerNode(InfopathNode):
         self.colliding = None
         self._last_path_k = -10 ** 9
         self._moving_mask = np.ones(self.n, dtype=bool)
-        self._rebuild = None       # the schedule's block for the waypoints left moving
+        self._block = None         # the move step's HeldBlock (core.engine)
         self.guard_store = StepStore()
         if c.collision:
             self.pub_request = self.create_publisher(PointCloud2, 'move_request', STATE)
@@ -372,23 +372,17 @@ class PathControllerNode(InfopathNode):
         if c.use_speed_profile:
             speed_now = float(current_speed(self.store.get('profile', k),
                                             [self.store.get('target', k)], [0, self.n])[0])
-        vmax = c.waypoint_speed_ratio * speed_now
-
-        def block(mask=None):
-            # as the simulator's Team.step: P held steps with the waypoints of mask moving
-            return held_cell_block(p, self.prv, self.nxt, M_hat, L_hat, vmax, K=c.K,
-                                   W_n=c.W_n, dt=c.dt, steps=c.shaping_every, moving=mask)
-
-        self._rebuild = block if c.shaping_every > 1 else None
-        u = block()
+        # as the simulator's Team.step: the block of P held steps, restricted to the
+        # waypoints the switch (and below, the guard) leaves moving
+        self._block = HeldBlock(p, self.prv, self.nxt, M_hat, L_hat,
+                                c.waypoint_speed_ratio * speed_now, K=c.K, W_n=c.W_n,
+                                dt=c.dt, steps=c.shaping_every)
+        u = self._block.velocity()
         moving = np.ones(self.n, dtype=bool)
         if c.persistent:
             moving, self.switch = switch_moves(self.store.get('gradient', k), u, self.switch,
                                                self.step_time(k), c.tau_dwell)
-        if self._rebuild is None or moving.all():
-            u[~moving] = 0.0
-        else:
-            u = self._rebuild(moving)
+        self._block.restrict(u, moving)
         self._moving_mask = moving
         return u, km, kl
 
@@ -500,10 +494,7 @@ class PathControllerNode(InfopathNode):
                                              c.guard_radius, self.nxt, self.prv)
                         stop = near & g['moving']
                         g['moving'] = g['moving'] & ~stop
-                        if self._rebuild is None:
-                            u[stop] = 0.0
-                        else:   # the block of the waypoints left moving (Team._guard)
-                            u[:] = self._rebuild(g['moving'])
+                        self._block.restrict(u, g['moving'])     # as Team._guard
                         g['stopped'] = bool(stop.any())
                         g['round'] = i + 1
                         self._propose()
