@@ -158,9 +158,14 @@ def stats_from_log(lines):
     return list(out.values())
 
 
+def _per_stream(stats):
+    """Return the steps of a tally dict per stream."""
+    return stats.get('n', 0) / max(int(stats.get('streams', 1)), 1)
+
+
 def _rate(stats):
     """Return the achieved rate per stream [Hz] of a tally dict, or None (< 2 steps)."""
-    n = stats.get('n', 0) / max(int(stats.get('streams', 1)), 1)
+    n = _per_stream(stats)
     first, last = stats.get('first'), stats.get('last')
     if n < 2 or first is None or last is None or last <= first:
         return None
@@ -216,7 +221,7 @@ def loop_report(stats, *, dt, clock_rate):
                                           else len(order), s['node'])):
         timed = s.get('timed', 0)
         rows.append({'node': s['node'], 'loop': s['loop'],
-                     'steps': s.get('n', 0) // max(int(s.get('streams', 1)), 1),
+                     'steps': int(_per_stream(s)),
                      'nominal_hz': nominal, 'achieved_hz': _rate(s),
                      'late_share': s.get('late', 0) / timed if timed else None})
         h = s.get('hold')
