@@ -13,24 +13,31 @@
 # limitations under the License.
 
 """
-Write the README's results table from ``docs/thesis.md`` (what ``infopath thesis`` wrote).
+Write the README's generated tables: results (docs/thesis.md) and speed (docs/rates.json).
 
-One row per chapter - how many of the thesis's stated values ours match, differ from, or
-cannot be compared with - and the date of the ``infopath thesis`` run it comes from
-(docs/thesis.md names its commit; the README, for users, names none). The
-table goes between the README's ``<!-- results:begin -->`` and ``<!-- results:end -->``
-lines; ``--check`` only says whether it is up to date (the test suite runs that)::
+Results: one row per chapter - how many of the thesis's stated values ours match, differ
+from, or cannot be compared with - and the date of the ``infopath thesis`` run it comes
+from (docs/thesis.md names its commit; the README, for users, names none). It goes
+between the README's ``<!-- results:begin -->`` and ``<!-- results:end -->`` lines.
+
+Speed: what ``bench/bench_rates.py --json docs/rates.json`` measured for each scenario on
+its default schedule and on the per-step schedule 1:1 - CPU ms per step, the real-time
+factor, the final true margin and V - between ``<!-- speed:begin -->`` and
+``<!-- speed:end -->``. ``--check`` only says whether both are up to date (the test suite
+runs that)::
 
     python bench/readme_results.py [--check]
 """
 
 import argparse
+import json
 import os
 import re
 import sys
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 BEGIN, END = '<!-- results:begin -->', '<!-- results:end -->'
+SPEED_BEGIN, SPEED_END = '<!-- speed:begin -->', '<!-- speed:end -->'
 
 
 def table(thesis_md):
@@ -52,20 +59,38 @@ def table(thesis_md):
     return '\n'.join(lines)
 
 
-def replace_block(readme, text):
+def speed_table(rates):
+    """Return the Markdown speed table of a ``bench_rates.py --json`` document."""
+    rows = [r for r in rates['rows'] if not r['perturb']
+            and (r['default'] or r['schedule'] == '1:1')]
+    if not rows:
+        raise ValueError('docs/rates.json: no unperturbed row of a default or 1:1 schedule')
+    lines = ['| scenario | schedule P:Q | CPU ms per step | × real time | true margin | V |',
+             '|---|---|---|---|---|---|']
+    for r in rows:
+        what = 'default' if r['default'] else 'per step'
+        lines.append(f'| {r["scenario"]} | {r["schedule"]} ({what}) | {r["cpu_ms"]:.2f} | '
+                     f'{r["rt"]:.2f} | {r["margin"]:.4g} | {r["V"]:.4g} |')
+    lines.append('')
+    lines.append(f'(`bench/bench_rates.py` on {rates["date"][:10]}, {rates["cpus"]} CPUs; '
+                 'how the schedules compare: [docs/speed_lp.md](docs/speed_lp.md))')
+    return '\n'.join(lines)
+
+
+def replace_block(readme, text, begin=BEGIN, end=END):
     """Return ``readme`` with the text between its markers replaced by ``text``."""
-    if readme.count(BEGIN) != 1 or readme.count(END) != 1:
-        raise ValueError(f'README.md: expected one {BEGIN} and one {END} line')
-    head, rest = readme.split(BEGIN)
-    _, tail = rest.split(END)
-    return f'{head}{BEGIN}\n{text}\n{END}{tail}'
+    if readme.count(begin) != 1 or readme.count(end) != 1:
+        raise ValueError(f'README.md: expected one {begin} and one {end} line')
+    head, rest = readme.split(begin)
+    _, tail = rest.split(end)
+    return f'{head}{begin}\n{text}\n{end}{tail}'
 
 
 def main(argv=None):
-    """Rewrite (or check) the README's results table."""
+    """Rewrite (or check) the README's generated tables."""
     parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
     parser.add_argument('--check', action='store_true',
-                        help='exit 1 if the README table is not what docs/thesis.md gives')
+                        help='exit 1 if a README table is not what docs/ gives')
     parser.add_argument('--root', default=ROOT, help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
     with open(os.path.join(args.root, 'docs', 'thesis.md'), encoding='utf-8') as fh:
@@ -74,9 +99,11 @@ def main(argv=None):
     with open(path, encoding='utf-8') as fh:
         readme = fh.read()
     new = replace_block(readme, text)
+    with open(os.path.join(args.root, 'docs', 'rates.json'), encoding='utf-8') as fh:
+        new = replace_block(new, speed_table(json.load(fh)), SPEED_BEGIN, SPEED_END)
     if args.check:
         if new != readme:
-            print('README.md: the results table is stale: run bench/readme_results.py',
+            print('README.md: a generated table is stale: run bench/readme_results.py',
                   file=sys.stderr)
             return 1
         return 0

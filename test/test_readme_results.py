@@ -34,11 +34,42 @@ Verdicts: 1 match, 4 differ, 2 not comparable.
 """
 
 
-def test_the_table_counts_each_chapters_verdicts(tmp_path):
-    mod = bench_module('readme_results')
+RATES = {'generated_by': 'bench/bench_rates.py', 'date': '2026-01-02T05:06:07+00:00',
+         'commit': 'abc1234', 'cpus': 2, 'perturb': 1e-9, 'rows': [
+             {'scenario': 'ch7_hardware', 'schedule': '1:1', 'default': False, 'perturb': 0.0,
+              'cpu_ms': 9.123, 'rt': 0.9, 'margin': 4.78, 'V': 1.72},
+             {'scenario': 'ch7_hardware', 'schedule': '1:1', 'default': False,
+              'perturb': 1e-9, 'cpu_ms': 9.0, 'rt': 0.9, 'margin': 4.8, 'V': 1.7},
+             {'scenario': 'ch7_hardware', 'schedule': '3:1', 'default': False, 'perturb': 0.0,
+              'cpu_ms': 5.0, 'rt': 1.9, 'margin': 4.0, 'V': 2.0},
+             {'scenario': 'ch7_hardware', 'schedule': '5:5', 'default': True, 'perturb': 0.0,
+              'cpu_ms': 3.01, 'rt': 3.2, 'margin': 4.773, 'V': 1.779}]}
+
+
+def _tree(tmp_path, mod):
+    import json
     (tmp_path / 'docs').mkdir()
     (tmp_path / 'docs' / 'thesis.md').write_text(THESIS)
-    (tmp_path / 'README.md').write_text(f'top\n{mod.BEGIN}\nold\n{mod.END}\nbottom\n')
+    (tmp_path / 'docs' / 'rates.json').write_text(json.dumps(RATES))
+    (tmp_path / 'README.md').write_text(f'top\n{mod.BEGIN}\nold\n{mod.END}\nmid\n'
+                                        f'{mod.SPEED_BEGIN}\nold\n{mod.SPEED_END}\nbottom\n')
+
+
+def test_the_speed_table_shows_the_default_and_the_per_step_schedule(tmp_path):
+    mod = bench_module('readme_results')
+    _tree(tmp_path, mod)
+    assert mod.main(['--root', str(tmp_path)]) == 0
+    text = (tmp_path / 'README.md').read_text()
+    assert '| ch7_hardware | 1:1 (per step) | 9.12 | 0.90 | 4.78 | 1.72 |' in text
+    assert '| ch7_hardware | 5:5 (default) | 3.01 | 3.20 | 4.773 | 1.779 |' in text
+    assert '3:1' not in text and '9.00' not in text      # other schedules, perturbed runs
+    assert 'on 2026-01-02, 2 CPUs' in text and 'abc1234' not in text
+    assert text.endswith('bottom\n')
+
+
+def test_the_table_counts_each_chapters_verdicts(tmp_path):
+    mod = bench_module('readme_results')
+    _tree(tmp_path, mod)
     assert mod.main(['--root', str(tmp_path), '--check']) == 1      # 'old' is stale
     assert mod.main(['--root', str(tmp_path)]) == 0
     text = (tmp_path / 'README.md').read_text()
