@@ -20,7 +20,15 @@ persistent:
   v_max: 4.0
   pois: {grid: [8, 8]}
   tau_dwell: 0.009
-phases: {learning_laps: 1, shaping_steps: 400}
+  profile_every: 10
+# The multi-rate schedule 10:10 (docs/speed_lp.md, "the schedule as the default"): the
+# waypoints move on every 10th shaping step, by 10 steps of (2.17) with the cells held
+# (the partition and the margin guard run on those steps only), and the speed LP is
+# solved on every 10th step. Its results lie inside the band that a nanometre of round-off
+# gives the per-step schedule (bench/bench_rates.py --perturb), at a seventh of its cost.
+# `--set phases.shaping_every=1 --set persistent.profile_every=1` runs the thesis's
+# per-step schedule.
+phases: {learning_laps: 1, shaping_steps: 400, shaping_every: 10}
 robots:
   - start: 0
     path:

@@ -23,8 +23,16 @@ persistent:
   v_max: 3.0
   pois: {grid: [10, 10]}
   tau_dwell: 0.009
+  profile_every: 5
 # 1,130 shaping iterations and the snapshots of fig. 7-13a-f (p. 117).
-phases: {learning_laps: 1, shaping_steps: 1130}
+# The multi-rate schedule 5:5 (docs/speed_lp.md, "the schedule as the default"): the
+# waypoints move on every 5th shaping step, by 5 steps of (2.17) with the cells held
+# (the partition, the margin guard and the collision filter run on those steps only), and
+# the speed LP is solved on every 5th step. Its results lie inside the band that a
+# nanometre of round-off gives the per-step schedule (bench/bench_rates.py --perturb), at
+# a third of its cost. `--set phases.shaping_every=1 --set persistent.profile_every=1`
+# runs the thesis's per-step schedule.
+phases: {learning_laps: 1, shaping_steps: 1130, shaping_every: 5}
 robots:
   - start: 0
     path:

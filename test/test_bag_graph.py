@@ -427,7 +427,9 @@ def test_replay_into_fresh_adaptation_and_path_controllers_reproduces_the_bag(tm
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
 
-    sc = load_scenario(str(ROOT / 'config' / 'ch7_hardware.yaml'))
+    # The per-step schedule the sample bag was recorded on (ch. 7's default before 5:5).
+    sc = load_scenario(str(ROOT / 'config' / 'ch7_hardware.yaml'),
+                       overrides={'phases.shaping_every': 1, 'persistent.profile_every': 1})
     specs = gp.build_graph(sc, gp.GraphOptions(sim_time_rate=0.2, epoch_s=0.0,
                                                duration_s=2.0))
     chosen = [s for s in specs if s.executable in ('adaptation', 'path_controller')]

@@ -809,8 +809,11 @@ def test_the_guard_decides_as_the_lps_would(name, steps, monkeypatch):
     end with every waypoint stopped leave rows unsolved (``enough``); both scenarios
     have some.
     """
+    # The per-step schedule: the reference below moves by one step of (2.17); the held
+    # blocks of the scenarios' default schedules are checked in test_persistent_sim.
     sc = load_scenario(os.path.join(CONFIG, f'{name}.yaml'),
-                       overrides={'phases.learning_laps': 0})
+                       overrides={'phases.learning_laps': 0, 'phases.shaping_every': 1,
+                                  'persistent.profile_every': 1})
     team = Team(sc)
     checked = asked = undecided = 0
     orig = team._guard
@@ -876,8 +879,10 @@ def test_threads_change_no_result():
     def run(threads):
         previous = set_lp_threads(threads)
         try:
+            # The per-step schedule, so that each of the 6 steps runs the guard.
             sc = load_scenario(os.path.join(CONFIG, 'ch5_multi_pic.yaml'),
-                               overrides={'phases.learning_laps': 0})
+                               overrides={'phases.learning_laps': 0, 'phases.shaping_every': 1,
+                                          'persistent.profile_every': 1})
             team = Team(sc)
             rows = [team.step(shaping=True) for _ in range(6)]
             return rows, team.waypoints.copy(), team.S_hat.copy(), team.guard_rows_solved

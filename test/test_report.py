@@ -32,6 +32,7 @@ import sys
 from infopath_ros.bag import report
 from infopath_ros.core.collision.reshaping_zones import arc_positions, ReshapingArbiter, team_zones
 from infopath_ros.core.engine import Team
+from infopath_ros.core.rules import shaping_moves
 from infopath_ros.core.scenario import load_scenario
 from infopath_ros.ros import conversions as cv
 from infopath_ros.sim.runner import run as run_sim
@@ -42,6 +43,8 @@ from test_bag_graph import _cloud, _independent, _stamp_steps
 ROOT = Path(__file__).resolve().parent.parent
 SCENARIO = ROOT / 'config' / 'ch7_hardware.yaml'
 SAMPLE = ROOT / 'bags' / 'ch7_sample'
+# The sample bag was recorded on the per-step schedule (ch. 7's default before 5:5).
+SAMPLE_SCHEDULE = {'phases.shaping_every': 1, 'persistent.profile_every': 1}
 SHAPING = 20
 OVERRIDES = {'phases.learning_laps': 0, 'phases.shaping_steps': SHAPING}
 RTOL, ATOL = 1e-9, 1e-12
@@ -74,20 +77,24 @@ def test_v_of_the_recorded_graph_is_the_simulators_v(shaping_bag):
     d, summary = shaping_bag
     assert 'lyapunov.png' in summary['figures'] and summary['skipped'] == {}
     assert (d / 'report' / 'lyapunov.png').stat().st_size > 5000
-    sim = run_sim(load_scenario(SCENARIO, overrides=OVERRIDES), quiet=True, figures=False)
+    sc = load_scenario(SCENARIO, overrides=OVERRIDES)
+    sim = run_sim(sc, quiet=True, figures=False)
     rows = sim['history']
     ind = _independent(d / 'bag', topics={'/robot1/lyapunov', '/robot2/lyapunov'})
+    # One share per move step of shaping (the state of step k; step 20 is 'done'): the
+    # path controllers compute V's shares where they move, every shaping_every-th step.
+    moves = [k for k in range(SHAPING) if shaping_moves(k, sc.shaping_every)]
+    assert sc.shaping_every == 1 or len(moves) < SHAPING
     shares = []
     for r in (1, 2):
         msgs = ind[f'/robot{r}/lyapunov']
-        # One share per shaping step k = 0 .. 19 (the state of step k; step 20 is 'done').
-        assert _stamp_steps(msgs) == list(range(SHAPING)), r
+        assert _stamp_steps(msgs) == moves, r
         shares.append(np.array([[_cloud(m)['V'][0], _cloud(m)['H'][0]] for m in msgs]))
     total = shares[0] + shares[1]
-    want = np.array([[rows[k]['V'], rows[k]['H']] for k in range(SHAPING)])
+    want = np.array([[rows[k]['V'], rows[k]['H']] for k in moves])
     np.testing.assert_allclose(total, want, rtol=RTOL, atol=0)
     # The report's numbers: its V is that sum, its rise check that of the simulator's V.
-    assert summary['V_steps'] == SHAPING
+    assert summary['V_steps'] == len(moves)
     assert summary['final_V'] == pytest.approx(total[-1, 0], rel=1e-15)
     assert summary['final_H'] == pytest.approx(total[-1, 1], rel=1e-15)
     for r in (1, 2):
@@ -137,7 +144,7 @@ def test_estimate_errors_of_the_recorded_graph_are_the_simulators(shaping_bag):
 def test_estimate_errors_of_the_sample_bag_are_the_simulators_over_learning(tmp_path):
     summary = report.report(SAMPLE, tmp_path)
     assert 'estimates.png' in summary['figures']
-    sc = load_scenario(SCENARIO)
+    sc = load_scenario(SCENARIO, overrides=SAMPLE_SCHEDULE)
     data = report.load_bag(SAMPLE)
     (truth,) = [v for _, v in data['series']['/field_truth']]
     np.testing.assert_array_equal(truth['a'], sc.a_true)
@@ -199,7 +206,7 @@ def _zone_cloud(zones):
 
 def test_zone_occupancy_of_the_sample_bag_is_the_arbiters():
     """0 safety violations: at most one robot per zone, step by step what zone_at says."""
-    sc = load_scenario(SCENARIO)
+    sc = load_scenario(SCENARIO, overrides=SAMPLE_SCHEDULE)
     data = report.load_bag(SAMPLE)
     s = data['series']
     progress, wps = report._robots(s, 'progress'), report._robots(s, 'waypoints')

@@ -277,7 +277,7 @@ def test_long_randomized_runs_are_deadlock_free():
 def _ch7(**over):
     d = yaml.safe_load(open(os.path.join(CONFIG, 'ch7_hardware.yaml')))
     d['quadrature'] = {'resolution': 32}
-    d['phases'] = {'learning_laps': 1, 'shaping_steps': 60}
+    d['phases'] = {**d['phases'], 'learning_laps': 1, 'shaping_steps': 60}   # its schedule
     for k, v in over.items():
         if v is None:
             d.pop(k, None)
