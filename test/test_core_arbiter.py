@@ -103,6 +103,24 @@ def test_min_time_continue_cost_rules(rule, expected):
         rank_min_time(0, [0.0, 1.0], [1.0, 2.0], continue_cost='mean')
 
 
+def test_min_time_default_is_the_sum_not_the_ocr_min():
+    # The decision in rank_min_time's docstring: "continue" costs the sum of the waits, not
+    # the min that Algorithm 9's line 4 reads in the OCR. Robot 0 at its edge: continuing
+    # stops robot 1 for 1.5 s and robot 2 for 1.0 s; stopping for robot 1 stops 0 for 2.2 s.
+    # The sum (2.5 s) stops for robot 1; the min (1.0 s) would continue.
+    te, tx = [0.0, 0.5, 1.0], [2.0, 2.2, 4.0]
+    ranked, val = rank_min_time(0, te, tx)
+    assert val[CONTINUE] == pytest.approx(2.5)
+    assert ranked[0] == 1
+    assert rank_min_time(0, te, tx, continue_cost='min')[0][0] == CONTINUE
+    a, b = circle((0.38, 0.5), 0.2, 60), circle((0.62, 0.5), 0.2, 60, cw=True)
+    z = compute_collision_zones([a, b], 0.02)
+    tm = PathTiming([a, b], [np.full(60, 0.2), np.full(60, 0.2)])
+    k1 = int(np.nonzero(z.zone_of[1] == int(z.zone_of[0][0]))[0][0])
+    arb = Arbiter(z, tm, 'min_time', starts=[z.starts[0][0] - 0.05, z.starts[1][k1] - 0.03])
+    assert arb.continue_cost == 'sum'
+
+
 def _all_time(cov_edge, third=False):
     n = 3 if third else 2
     te = [0.0, 1.0] + ([9.0] if third else [])

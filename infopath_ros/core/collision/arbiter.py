@@ -192,13 +192,30 @@ def rank_min_time(r, t_enter, t_exit, *, continue_cost='sum'):
     For each robot r' whose entry into the zone precedes r's exit ("stopping is
     necessary"): stopping for r' costs r's wait ``T_exit_r' - T_enter_r``; continuing
     makes r' wait ``T_exit_r - T_enter_r'``. Other robots' stop options cost ``inf``.
-    The OCR leaves open how the continue cost combines several r'; the decision here is
-    ``continue_cost='sum'``: the total time the other robots would be stopped, which is
-    what the policy sets out to minimise ("the amount of time the other robots would
-    have to stop"). ``'max'`` and ``'min'`` (the OCR's line 4, ``OPtiOnr min(Tr,,
-    option,)``, i.e. ``option_r = min(T_exit_r - T_enter_r', option_r)``) are offered; with
-    two robots (one r') all three agree. bench/thesis_policy.py compares them on the
-    policy study (docs/thesis.md, "Why ch. 6's ranking differs").
+
+    How "continue" combines several r' is decided here as ``continue_cost='sum'``, the
+    total time the other robots would be stopped, against the OCR's Algorithm 9 line 4
+    (thesis p. 102: ``OPtiOnr min(Tr,, option,)``, i.e. ``option_r = min(T_exit_r -
+    T_enter_r', option_r)`` from ``option_r = inf``). The reasons:
+
+    * SPEC §7 (Min-Time) leaves it open ("min, max or sum: choose, document, test"), so
+      the thesis is the only guide, and it says two things. Its prose (§6.4.1, p. 101)
+      ranks by "the amount of time the other robots would have to stop while robot r
+      exits the collision zone", "the least amount of time a robot is stopped": a total.
+      The min counts one robot's wait: continuing when it stops three robots 1 s each
+      would cost 1 s, the same as stopping one.
+    * The min does not bring the study nearer the thesis. bench/thesis_policy.py reruns
+      it under each rule (docs/thesis.md, "Why ch. 6's ranking differs", rows (a) and
+      (b)): with the min, All-Time against Min-Time is 145 : 188 head to head and wins
+      0 of 6 sets, against 146 : 190 and 1 of 6 with the sum; the thesis has All-Time
+      ahead on 5 of 6.
+    * With two robots (one r') the three rules are equal, so the choice changes no
+      thesis scenario but the policy study's 3- and 4-robot sets: ch. 7's two robots
+      give the same decisions under each.
+
+    ``'max'`` and ``'min'`` stay as options for that comparison.
+    test/test_core_arbiter.py::test_min_time_default_is_the_sum_not_the_ocr_min pins the
+    default on a case where the sum and the min choose differently.
 
     Parameters
     ----------
