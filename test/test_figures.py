@@ -17,8 +17,8 @@ What the thesis-style figures of a persistent run draw (``sim/figures.py``).
 
 Shaping curves start at the last learning value (figs. 3-5, 3-6), V's axis has its unit,
 the path snapshots show the points of interest and the footprints (figs. 3-4, 3-7), the
-margins legend names every robot beside the axes (fig. 5-7), and the path-shaping label
-stays inside the axes.
+robots' colours stand out of the grey field under them, the margins legend names every
+robot beside the axes (fig. 5-7), and the path-shaping label stays inside the axes.
 """
 
 import os
@@ -118,6 +118,35 @@ def test_paths_draw_the_robot_colour_above_the_waypoint_dots(ch3_run):
     dots = next(ln for ln in ax.get_lines() if ln.get_marker() == 'o')
     assert path.get_zorder() > dots.get_zorder()
     assert len(dots.get_xdata()) == len(path.get_xdata()) - 1     # the loop closes once
+
+
+def _chroma(rgb):
+    rgb = np.asarray(rgb, dtype=float)[..., :3]
+    return rgb.max(axis=-1) - rgb.min(axis=-1)
+
+
+def test_robot_colours_stand_out_of_the_field_under_the_paths(ch3_run):
+    """Issue #20 item 8: on YlOrRd, the orange and red robots vanished into the field."""
+    fig = ch3_run['figs']['paths_shaping.png']
+    panels = [ax for ax in fig.axes if ax.images]
+    field = panels[0].images[0].get_cmap()(np.linspace(0.0, 1.0, 256))
+    # The field under the paths is grey (no hue); every robot colour has one, and no two
+    # robots of the ten of ch. 5 share a colour.
+    assert _chroma(field).max() < 0.02
+    robots = np.array([figures._COLOURS[r % len(figures._COLOURS)] for r in range(10)])
+    assert _chroma(robots).min() > 0.2
+    gaps = np.linalg.norm(robots[:, None] - robots[None], axis=-1)
+    assert gaps[~np.eye(10, dtype=bool)].min() > 0.2
+    for ax in panels:
+        path = next(ln for ln in ax.get_lines() if ln.get_label() == 'robot 1')
+        assert np.allclose(path.get_color(), robots[0])
+        assert path.get_path_effects(), 'the path has no white edge'
+    # The robots' legend is the figure's, below every panel: it covers none of them.
+    (legend,) = fig.legends
+    fig.canvas.draw()
+    box = legend.get_window_extent()
+    assert [t.get_text() for t in legend.get_texts()] == ['robot 1']
+    assert all(box.y1 <= ax.get_window_extent().y0 for ax in panels)
 
 
 def test_paths_without_pois_or_footprints_add_neither(tmp_path):

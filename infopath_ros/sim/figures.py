@@ -29,10 +29,19 @@ import os
 import matplotlib
 
 matplotlib.use('Agg')
+from matplotlib import patheffects  # noqa: E402
 import matplotlib.pyplot as plt  # noqa: E402  (the backend must be chosen first)
 import numpy as np  # noqa: E402
 
-_COLOURS = plt.get_cmap('tab10').colors
+# Robot colours over a field: tab10's saturated colours (its grey, C7, left out) and navy
+# for a tenth robot (ch. 5). Under the robots the field is drawn in greys (white to mid
+# grey, _PATH_FIELD_CMAP): on YlOrRd, orange and red robots vanished into the field.
+_COLOURS = tuple(c for k, c in enumerate(plt.get_cmap('tab10').colors) if k != 7) + (
+    matplotlib.colors.to_rgb('navy'),)
+_PATH_FIELD_CMAP = matplotlib.colors.LinearSegmentedColormap.from_list(
+    'field_under_paths', plt.get_cmap('Greys')(np.linspace(0.0, 0.5, 256)))
+#: A white edge round every robot line: it stays readable where it crosses another line.
+_EDGE = [patheffects.withStroke(linewidth=2.8, foreground='white')]
 
 
 def draw_all(out_dir, scenario, team, rows, snapshots, coefficients):
@@ -100,10 +109,10 @@ class _FieldImage:
     def estimate(self, a_hat):
         return (self.kmat @ a_hat).reshape(self.shape)
 
-    def draw(self, ax, values=None, vmax=None):
+    def draw(self, ax, values=None, vmax=None, cmap='YlOrRd'):
         img = self.true if values is None else values
         top = vmax if vmax is not None else max(float(self.true.max()), 1e-9)
-        im = ax.imshow(img, origin='lower', extent=self.extent, cmap='YlOrRd', vmin=0, vmax=top)
+        im = ax.imshow(img, origin='lower', extent=self.extent, cmap=cmap, vmin=0, vmax=top)
         v = np.vstack([self.region.vertices, self.region.vertices[:1]])
         ax.plot(v[:, 0], v[:, 1], color='0.3', lw=0.8)
         ax.set_aspect('equal')
@@ -152,7 +161,7 @@ def paths_figure(out_dir, name, snaps, *, suptitle, field=None, pois=None, footp
     im = None
     for i, (ax, (label, snap)) in enumerate(zip(axes.ravel(), snaps)):
         if field is not None:
-            im = field.draw(ax)
+            im = field.draw(ax, cmap=_PATH_FIELD_CMAP)
         if pois is not None:
             ax.scatter(*np.asarray(pois, dtype=float).T, s=9, color='limegreen',
                        edgecolors='darkgreen', linewidths=0.4, zorder=2,
@@ -161,10 +170,11 @@ def paths_figure(out_dir, name, snaps, *, suptitle, field=None, pois=None, footp
         for r, (p, track) in enumerate(zip(snap['paths'], tracks)):
             c = _COLOURS[r % len(_COLOURS)]
             loop = np.vstack([p, p[:1]])
-            # The waypoints under the path: on top, their dots hid the robots' colours.
-            ax.plot(p[:, 0], p[:, 1], 'o', ms=2.2, color='k', zorder=3)
+            # The waypoints under the path: on top, their dots hid the robots' colours. They
+            # are wider than the path's white edge, so each shows as a black rim.
+            ax.plot(p[:, 0], p[:, 1], 'o', ms=3.6, color='k', zorder=3)
             ax.plot(loop[:, 0], loop[:, 1], '-', color=c, lw=1.5, zorder=4,
-                    label=f'robot {r + 1}')
+                    label=f'robot {r + 1}', path_effects=_EDGE)
             if track is not None and len(track):
                 ax.plot(track[:, 0], track[:, 1], ':', color=c, lw=0.9, zorder=4)
             if snap.get('robots') is not None:
@@ -176,16 +186,23 @@ def paths_figure(out_dir, name, snaps, *, suptitle, field=None, pois=None, footp
                 if footprints is not None:
                     ax.add_patch(matplotlib.patches.Circle(
                         pos, float(footprints[r]), fill=False, edgecolor=c, lw=1.2,
-                        zorder=5, label=f'footprint, robot {r + 1}'))
+                        zorder=5, label=f'footprint, robot {r + 1}', path_effects=_EDGE))
         ax.set_title(label)
         ax.set_xlabel('x [m]')
         if i % cols == 0:                    # one y label a row: it would overlap the next
             ax.set_ylabel('y [m]')
         ax.set_aspect('equal')
     if field is not None:
-        fig.colorbar(im, ax=axes.ravel().tolist(), shrink=0.7, label='phi(q)')
-    else:
-        axes[0][0].legend(fontsize=7)
+        fig.colorbar(im, ax=axes.ravel().tolist(), shrink=0.7, label='phi(q) [units of phi]')
+    # One legend of the robots below the panels: inside a panel it hid a path.
+    handles = [ln for ln in axes[0][0].get_lines() if ln.get_label().startswith('robot ')]
+    if handles:
+        # Just below the lowest panel's x label (the panels' equal aspect leaves a margin).
+        renderer = fig.canvas.get_renderer()
+        bottom = min(ax.get_tightbbox(renderer).transformed(fig.transFigure.inverted()).y0
+                     for ax in axes.ravel()[:n])
+        fig.legend(handles=handles, loc='upper center', bbox_to_anchor=(0.5, bottom),
+                   ncol=min(len(handles), 5), fontsize=8, frameon=False)
     if pois is not None or footprints is not None:
         what = [w for w, x in (('green dots: points of interest (phi > 0)', pois),
                                ('circles: footprints', footprints)) if x is not None]
@@ -217,6 +234,11 @@ def stacked_figure(out_dir, name, panels, *, xlabel, title=None, sharex=True):
             ax.plot(x, y, label=label, **kw)
         ax.set_ylabel(ylabel)
         ax.grid(alpha=0.3)
+        if lines and all(kw.get('drawstyle') == 'steps-post' for _, _, _, kw in lines):
+            # A count: whole ticks from 0 (a constant 1 was drawn on ticks 0.96 .. 1.04).
+            top = max([1.0] + [float(np.max(y)) for _, y, _, _ in lines if len(y)])
+            ax.set_ylim(-0.25, top + 0.25)
+            ax.yaxis.set_major_locator(matplotlib.ticker.MaxNLocator(integer=True))
         if any(label for _, _, label, _ in lines):
             ax.legend(fontsize=7)
     if title:
@@ -251,7 +273,8 @@ def _shaping_series(rows, key):
 # V = H + (1/2) sum_r a_tilde_r^T Gamma^-1 a_tilde_r (2.25), (4.19): H (4.2) integrates
 # (W_s/2) ||q - p||^2 phi(q) dq [m^2 x phi x m^2], W_s without unit (M_i e_i + alpha_i in
 # phi m^3, as errors.png); W_n [phi m^2] and Gamma [phi / m^4] give the other terms the same.
-V_LABEL = 'V [phi m^4]'
+V_UNIT = 'phi m^4'
+V_LABEL = f'V [{V_UNIT}]'
 
 
 def _lyapunov_figure(out_dir, rows):
@@ -505,7 +528,7 @@ def _footprint_figure(out_dir, field, scenario, team):
     """Draw the final paths with the footprints swept along them, POIs sized by Z."""
     pc = scenario.persistent
     fig, ax = plt.subplots(figsize=(6.2, 6))
-    field.draw(ax)
+    im = field.draw(ax, cmap=_PATH_FIELD_CMAP)
     for r, p in enumerate(team.paths()):
         c = _COLOURS[r % len(_COLOURS)]
         loop = np.vstack([p, p[:1]])
@@ -514,8 +537,9 @@ def _footprint_figure(out_dir, field, scenario, team):
             field.extent[1] - field.extent[0])
         ax.plot(loop[:, 0], loop[:, 1], '-', color=c, lw=width_pt, alpha=0.18,
                 solid_capstyle='round')
-        ax.plot(loop[:, 0], loop[:, 1], '-', color=c, lw=1.2)
-        ax.plot(p[:, 0], p[:, 1], 'o', ms=2, color='k')
+        ax.plot(p[:, 0], p[:, 1], 'o', ms=3.4, color='k')
+        ax.plot(loop[:, 0], loop[:, 1], '-', color=c, lw=1.2, path_effects=_EDGE,
+                label=f'robot {r + 1}')
     kept = team.phi_poi > 0
     z = team.Z
     size = 8 + 120 * z / max(float(z.max()), 1e-12)
@@ -523,5 +547,9 @@ def _footprint_figure(out_dir, field, scenario, team):
                edgecolors='navy', linewidths=1.0, label='POI (phi > 0), size ~ Z')
     ax.scatter(pc.pois[~kept, 0], pc.pois[~kept, 1], s=4, color='0.6', label='phi = 0')
     ax.set_title(f'{scenario.name}: final paths, footprints, POIs sized by Z')
-    ax.legend(loc='upper right', fontsize=7)
+    ax.set_xlabel('x [m]')
+    ax.set_ylabel('y [m]')
+    fig.colorbar(im, ax=ax, shrink=0.7, label='phi(q) [units of phi]')
+    # Beside the axes: inside, the legend hid paths and POIs.
+    ax.legend(loc='upper left', bbox_to_anchor=(0.0, -0.1), ncol=3, fontsize=7, frameon=False)
     return _save(fig, out_dir, 'paths_footprints.png', bbox_tight=True)
