@@ -26,9 +26,11 @@ absolute for values near 0); the runs agree to the last bits today.
 
 import json
 from pathlib import Path
+import re
 import subprocess
 import sys
 
+from _fixtures import kept_figures
 from infopath_ros.bag import report
 from infopath_ros.core.collision.reshaping_zones import arc_positions, ReshapingArbiter, team_zones
 from infopath_ros.core.engine import Team
@@ -95,6 +97,32 @@ def test_v_of_the_recorded_graph_is_the_simulators_v(shaping_bag):
     rises = [max(0.0, (b - a) / abs(a)) for a, b in zip(want[:-1, 0], want[1:, 0])]
     assert summary['V_max_relative_rise'] == pytest.approx(max(rises), abs=ATOL)
     assert summary['V_non_increasing'] == (max(rises) <= report.V_RISE_TOL)
+
+
+_UNIT = re.compile(r'\[[^\]]+\]|no unit')
+
+
+@pytest.mark.parametrize('which', ['shaping', 'sample'])
+def test_every_axis_of_the_report_names_its_unit(shaping_bag, tmp_path, which):
+    """Issue #20's "every axis labelled with its unit"; V's is phi m^4, as infopath sim's."""
+    bag = shaping_bag[0] / 'bag' if which == 'shaping' else SAMPLE
+    with kept_figures() as drawn:
+        summary = report.report(bag, tmp_path)
+    assert set(drawn) == set(summary['figures']) and len(drawn) >= 5
+    for name, fig in drawn.items():
+        data = [ax for ax in fig.axes if ax.get_lines() or ax.images or ax.collections]
+        assert data, name
+        for ax in data:
+            first_col = ax.get_subplotspec().colspan.start == 0
+            # A panel right of another in its row shares that one's y label (paths.png).
+            assert _UNIT.search(ax.get_ylabel()) or (not first_col and not ax.get_ylabel()), \
+                (name, ax.get_ylabel())
+            # Stacked panels share the bottom one's time axis.
+            xs = [ax] + list(ax.get_shared_x_axes().get_siblings(ax))
+            assert any(_UNIT.search(a.get_xlabel()) for a in xs), (name, ax.get_xlabel())
+    if which == 'shaping':
+        labels = [ax.get_ylabel() for ax in drawn['lyapunov.png'].axes]
+        assert labels == ['V (team) [phi m^4]', 'V_r (share) [phi m^4]', 'H (team) [phi m^4]']
 
 
 def test_estimate_errors_of_the_recorded_graph_are_the_simulators(shaping_bag):

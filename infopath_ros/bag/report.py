@@ -560,11 +560,16 @@ def report(bag, out_dir):
     t, V, H, v_r = lyapunov_series(shares) if shares else (np.array([]),) * 4
     if t.size:
         # Three panels: a share is about V / N, and on V's axis its changes would vanish.
+        # V, its shares and H in one unit, as infopath sim's lyapunov.png (figures.V_LABEL).
+        unit = f' [{figures.V_UNIT}]'
         add(figures.stacked_figure(out_dir, 'lyapunov.png', [
-            ('V (team)', [(t, V, 'V (team)', {'color': 'k'})]),
-            ('V_r (share)', [(t, v_r[:, ri], f'robot {r}', {}) for ri, r in enumerate(shares)]),
-            ('H (team)', [(t, H, 'H (team)', {'color': 'k', 'ls': '--'})])],
-            xlabel=MISSION_TIME, title='Lyapunov-like function V (4.19) and cost H (4.2)'))
+            ('V (team)' + unit, [(t, V, 'V (team)', {'color': 'k'})]),
+            ('V_r (share)' + unit,
+             [(t, v_r[:, ri], f'robot {r}', {}) for ri, r in enumerate(shares)]),
+            ('H (team)' + unit, [(t, H, 'H (team)', {'color': 'k', 'ls': '--'})])],
+            xlabel=MISSION_TIME,
+            title='Lyapunov-like function V = H + 1/2 sum_r a~_r^T Gamma^-1 a~_r (4.19)\n'
+                  f'and cost H (4.2), both in {figures.V_UNIT}'))
         rise = max_relative_rise(V)
         summary.update(final_V=float(V[-1]), final_H=float(H[-1]),
                        final_V_per_robot={str(r): float(v_r[-1, ri])
@@ -611,14 +616,15 @@ def report(bag, out_dir):
                 by_t[round(t, 6)] = by_t.get(round(t, 6), 0) + int(x)
         tt = sorted(by_t)
         steps = {'drawstyle': 'steps-post'}
-        panels = [('robots held\n(flight_s < dt)', [(tt, [by_t[t] for t in tt], None, steps)])]
+        panels = [('robots held\n(flight_s < dt) [robots]',
+                   [(tt, [by_t[t] for t in tt], None, steps)])]
         summary['held_steps'] = held
         progress = _robots(s, 'progress')
         if zones and progress:
             # _team sorts by stamp, stably: messages of one stamp stay in log order.
             t, occ, ids = zone_occupancy(zones, progress, wps)
             most = occ.max(axis=1) if occ.size else np.zeros(len(t), dtype=int)
-            panels.append(('robots inside one\ncollision zone (max)',
+            panels.append(('robots inside one\ncollision zone (max) [robots]',
                            [(t, most, 'most robots in one zone (safe: <= 1)', steps)]))
             summary['max_zone_occupancy'] = int(most.max()) if most.size else 0
         else:
