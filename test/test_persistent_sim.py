@@ -13,7 +13,7 @@
 # limitations under the License.
 
 """
-Tests of persistent sensing in the simulator (SPEC §6, thesis ch. 3 and 5).
+Tests of persistent sensing in the simulator (SPEC §6, thesis ch. 3, 5 and 7).
 
 The estimated margin under the persistent controller with the guard may only change
 through the estimate itself (the paths never lower it): we allow 2e-3 per step, ten
@@ -48,6 +48,35 @@ def ch3():
 def _series(s, key, phase=None):
     return np.array([r[key] for r in s['history'] if phase is None or r['phase'] == phase],
                     dtype=float)
+
+
+def _assert_v_non_increasing_in_both_phases(s):
+    """
+    Theorems 2, 4 (and 1, 3 while learning): V never rises, in learning nor in shaping.
+
+    Tolerance as test_core_engine's, 1e-10 of max |V|; and V really falls in each phase.
+    """
+    for phase in ('learning', 'shaping'):
+        V = _series(s, 'V', phase)
+        assert len(V) > 10, phase
+        dv = np.diff(V)
+        assert dv.max() <= 1e-10 * np.abs(V).max(), (phase, dv.max(), int(dv.argmax()))
+        assert V[-1] < V[0], phase
+
+
+def _assert_weighted_waypoint_error_tends_to_zero(s, ratio):
+    """Theorems 2, 4 (i): I_i ||M_i e_i + alpha_i|| (as plotted) ends under ratio x its start."""
+    weighted = _series(s, 'mean_waypoint_error_moving_true', 'shaping')
+    est = _series(s, 'mean_waypoint_error_moving_est', 'shaping')
+    everyone = _series(s, 'mean_waypoint_error_true', 'shaping')
+    assert np.all(weighted <= everyone + 1e-15) and np.all(est >= 0)
+    assert weighted[0] > 0
+    for x in (weighted, est):
+        assert x[-1] <= ratio * x[0], (x[0], x[-1])
+
+
+def test_ch3_v_never_rises_in_either_phase(ch3):
+    _assert_v_non_increasing_in_both_phases(ch3)
 
 
 def test_ch3_true_margin_starts_negative_and_ends_positive(ch3):
@@ -140,6 +169,32 @@ def test_ch7_runs_to_the_thesis_1130_shaping_iterations_by_default():
     assert {k for ph, k in s['snapshots'] if ph == 'shaping'} == {1, 10, 30, 120, 210, 1130}
     assert s['collision']['collisions'] == 0
     assert min(r['min_separation'] for r in s['history']) > 0
+    # What the thesis proves holds over the whole of that run (figs. 7-7 .. 7-9): V never
+    # rises, and the I_i-weighted waypoint error goes to 0 (0.044 to 0 today).
+    _assert_v_non_increasing_in_both_phases(s)
+    _assert_weighted_waypoint_error_tends_to_zero(s, 1e-6)
+
+
+def test_ch5_consensus_settles_before_shaping_and_the_waypoint_error_goes_to_0():
+    """
+    ch. 5 as configured (10 robots, 199 learning steps, 400 shaping iterations).
+
+    The thesis's consensus error "converges to zero" during learning (fig. 5-3). Ours ends
+    learning at 2.4 % of its peak (37 of 1534) under every stated reading: docs/thesis.md
+    "Why ch. 5's consensus differs", row (a), computed by bench/thesis_consensus.py. So
+    this pins the tolerance the computation reaches, 2.5 % of the peak, the peak inside
+    learning, and the convergence going on in shaping to the comparison row's bound (1e-3
+    of the peak; 1.7e-4 today). V never rises, and the I_i-weighted waypoint error (fig.
+    5-5) ends at 1.0 % of its start (0.098 to 9.8e-4).
+    """
+    s = run(_load('ch5_multi_pic.yaml'), quiet=True, figures=False)
+    c_learn, c_all = _series(s, 'consensus_error', 'learning'), _series(s, 'consensus_error')
+    peak = c_all.max()
+    assert c_learn.max() == peak > 0
+    assert c_learn[-1] <= 0.025 * peak, c_learn[-1] / peak
+    assert c_all[-1] <= 1e-3 * peak, c_all[-1] / peak
+    _assert_v_non_increasing_in_both_phases(s)
+    _assert_weighted_waypoint_error_tends_to_zero(s, 0.015)
 
 
 def test_the_field_is_consumed_with_rho_consume_and_the_controller_keeps_rho():
@@ -261,13 +316,10 @@ def test_the_switched_waypoint_error_tends_to_zero(ch3):
     Theorem 2 (i): the mean of I_i ||M_i e_i + alpha_i|| tends to 0 in shaping.
 
     The error of the waypoints that moved (the thesis's plotted quantity) never exceeds
-    the error over all waypoints, and ends at a thousandth of where shaping began.
+    the error over all waypoints, and ends at a thousandth of where shaping began (ch. 5
+    and ch. 7: in their own tests).
     """
-    weighted = _series(ch3, 'mean_waypoint_error_moving_true', 'shaping')
-    everyone = _series(ch3, 'mean_waypoint_error_true', 'shaping')
-    est = _series(ch3, 'mean_waypoint_error_moving_est', 'shaping')
-    assert np.all(weighted <= everyone + 1e-15) and np.all(est >= 0)
-    assert weighted[0] > 0 and weighted[-1] <= 1e-3 * weighted[0], (weighted[0], weighted[-1])
+    _assert_weighted_waypoint_error_tends_to_zero(ch3, 1e-3)
 
 
 def test_the_multi_rate_schedule_keeps_the_guarantees():

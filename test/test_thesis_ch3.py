@@ -57,3 +57,21 @@ def test_the_lap_is_set_by_the_speed_limits_and_the_error_by_data_and_gain():
     laps = [today['whole']] + [mod.learn({'phases.learning_laps': n})['whole'] for n in (2, 3)]
     assert laps[0] > laps[1] > laps[2]
     assert laps[0] > 0.05 > mod.learn({'adaptation.gamma': sc.gains.gamma * 10})['whole']
+
+
+def test_ch3s_estimate_after_learning_is_within_the_tolerance_the_computation_reaches():
+    """
+    The thesis's ch. 3 estimate "converges ... for all of the space" after its lap (p. 53).
+
+    Ours, on the stated gains, is within 15 % after one lap (0.149, docs/thesis.md "Why ch.
+    3's learning differs", row (a)) and within 1e-3 after three (8.1e-4, row (c)): the
+    tolerance each lap count reaches, from a run of the simulator, not of the script.
+    """
+    one, three = (run(load_scenario(os.path.join(ROOT, 'config', 'ch3_single_pic.yaml'),
+                                    overrides={'phases.learning_laps': laps,
+                                               'phases.shaping_steps': 0}),
+                      quiet=True, figures=False)['field_error_after_learning']
+                  for laps in (1, 3))
+    assert one['swept_fraction'] > 0.99              # the lap covers all of the space
+    assert 0.1 < one['whole_region'][0] <= 0.15
+    assert three['whole_region'][0] <= 1e-3
