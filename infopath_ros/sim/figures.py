@@ -334,7 +334,7 @@ def _errors_figure(out_dir, rows, n_robots):
         v = np.array([r['consensus_error'] for r in rows])
         axes[2].plot(s, v, color='C4')
         axes[2].set_xlabel('Iterations (learning, then shaping)')
-        axes[2].set_ylabel("sum l_rr' ||a_hat_r - a_hat_r'|| [units of phi]")
+        axes[2].set_ylabel("sum l_rr' ||a_hat_r - a_hat_r'||\n[units of phi]")
         axes[2].set_title('Consensus error')
     for ax in axes:
         ax.grid(alpha=0.3)
@@ -352,18 +352,18 @@ def _estimate_figure(out_dir, field, team):
     im = field.draw(axes[0], vmax=vmax)
     axes[0].set_title('True field phi')
     axes[0].set_ylabel('y [m]')
-    fig.colorbar(im, ax=axes[0], shrink=0.8, label='phi(q)')
+    fig.colorbar(im, ax=axes[0], shrink=0.8, label='phi(q) [units of phi]')
     for j, r in enumerate(shown):
         est = field.estimate(team.a_hat[r])
         im = field.draw(axes[1 + 2 * j], est, vmax=vmax)
         axes[1 + 2 * j].set_title(f'Estimate of robot {r + 1}')
-        fig.colorbar(im, ax=axes[1 + 2 * j], shrink=0.8, label='phi_hat(q)')
+        fig.colorbar(im, ax=axes[1 + 2 * j], shrink=0.8, label='phi_hat(q) [units of phi]')
         err = np.abs(est - field.true)
         ax = axes[2 + 2 * j]
         e = ax.imshow(err, origin='lower', extent=field.extent, cmap='Blues')
         ax.set_title(f'|error|, robot {r + 1} (max {err.max():.2g})')
         ax.set_aspect('equal')
-        fig.colorbar(e, ax=ax, shrink=0.8, label='|phi_hat - phi|')
+        fig.colorbar(e, ax=ax, shrink=0.8, label='|phi_hat - phi| [units of phi]')
     for ax in axes:
         ax.set_xlabel('x [m]')
     return _save(fig, out_dir, 'field_estimate.png')
@@ -401,7 +401,8 @@ def _field_learning_figure(out_dir, field, team, snapshots, name):
             ax.set_title(f'Learning iteration: {k}')
     for ax in axes[-1]:
         ax.set_xlabel('x [m]')
-    fig.colorbar(im, ax=axes.ravel().tolist(), shrink=0.8, label='phi(q), phi_hat_r(q)')
+    fig.colorbar(im, ax=axes.ravel().tolist(), shrink=0.8,
+                 label='phi(q), phi_hat_r(q) [units of phi]')
     fig.suptitle(f'{name}: estimated field during learning (lines: contours of the true '
                  'field)')
     return _save(fig, out_dir, 'field_learning.png')
