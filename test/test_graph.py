@@ -185,9 +185,11 @@ def test_ch7_on_the_multi_rate_schedule_agrees_with_the_simulator(tmp_path):
     assert max(moved) > 1e-3
 
 
-# The per-step profile: the 2 % below was measured with it. On ch. 7's default 5:5 the
-# distributed lap differs from the simulator's by more than that, not yet understood.
-DISTRIBUTED = {'phases.shaping_steps': 0, 'persistent.profile_every': 1}
+# The per-step schedule, as the agents (fixed paths) know no other: on ch. 7's default
+# 5:5 the simulator's central arbiter sizes its reshaping zones for 5 steps' waypoint
+# moves from the start, which lengthens the lap.
+DISTRIBUTED = {'phases.shaping_steps': 0, 'phases.shaping_every': 1,
+               'persistent.profile_every': 1}
 
 
 @functools.lru_cache(maxsize=1)

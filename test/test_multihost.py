@@ -413,6 +413,8 @@ def test_a_cut_link_holds_the_team_and_heals(net, tmp_path, arbiter):
     steps = 20 if arbiter == 'central' else 0
     opts = ['--no-markers', '--sim-time', '2.0', '--set', f'phases.shaping_steps={steps}',
             '--arbiter', arbiter]
+    if arbiter == 'distributed':        # the per-step schedule (test_graph.DISTRIBUTED)
+        opts += ['--set', 'phases.shaping_every=1', '--set', 'persistent.profile_every=1']
     sc = load_scenario(os.path.join(ROOT, 'config/ch7_hardware.yaml'),
                        overrides={'phases.shaping_steps': steps})
     mon = net.popen('team', [sys.executable, '-c', MONITOR, str(sc.dt), 'robot1', 'robot2'])
