@@ -723,3 +723,70 @@ def test_respawn_restarts_up_to_n_times_then_fails_the_run(tmp_path, capsys):
                       respawn_delay_s=0.2, grace_s=2.0)
     assert rc == 1 and starts.read_text() == 'x'
     assert f'node dying died (exit code {EXIT_UNRECOVERABLE}); stopped' in capsys.readouterr().err
+
+
+def test_a_killed_node_has_a_loop_row_saying_so_and_stats_stay_off_the_console(
+        tmp_path, capsys):
+    """
+    A node killed with SIGKILL logs no loop stats: the report names it and how it ended.
+
+    The loop stats a node logs go to its log, where the launcher reads them, and not to
+    the console among the user-facing lines.
+    """
+    import io
+    import json as js
+    import threading
+    from types import SimpleNamespace
+
+    from infopath_ros.graph import launch as ln
+
+    stats = {'node': '/robot1/follower', 'loop': 'control', 'n': 11, 'late': 1, 'timed': 10,
+             'first': 1.0, 'last': 2.0, 'streams': 1}
+    clean = ('import json, signal, sys, time\n'
+             'signal.signal(signal.SIGINT, lambda *a: sys.exit(0))\n'
+             f'print("[INFO] [robot1.follower]: loop stats: " + json.dumps({stats!r}))\n'
+             'print("up", flush=True)\n'
+             'time.sleep(60)\n')
+    pid_file = tmp_path / 'victim.pid'
+    victim = ln.Process('robot2/follower', [
+        sys.executable, '-c', 'import os, sys, time; open(sys.argv[1], "w").write(str('
+        'os.getpid())); time.sleep(60)', str(pid_file)])
+    steady = ln.Process('robot1/follower', [sys.executable, '-c', clean])
+    out, ends = io.StringIO(), {}
+    logs = tmp_path / 'logs'
+
+    def kill_the_victim():
+        deadline = time.monotonic() + 60.0
+        while time.monotonic() < deadline:
+            steady_log = logs / 'robot1.follower.log'
+            if pid_file.exists() and pid_file.read_text() and steady_log.exists() and \
+                    'up' in steady_log.read_text():
+                os.kill(int(pid_file.read_text()), signal.SIGKILL)
+                return
+            time.sleep(0.05)
+
+    t = threading.Thread(target=kill_the_victim, daemon=True)
+    t.start()
+    rc = ln.supervise([steady, victim], log_dir=str(logs), out=out, grace_s=5.0, ends=ends)
+    t.join(timeout=5.0)
+    assert rc == 1, capsys.readouterr().err
+    assert ends == {'robot2/follower': [-signal.SIGKILL], 'robot1/follower': [0]}, ends
+    # The stats line is in the log, not on the console.
+    assert 'loop stats: ' in (logs / 'robot1.follower.log').read_text()
+    assert '[robot1/follower] up' in out.getvalue() and 'loop stats' not in out.getvalue()
+    specs = [SimpleNamespace(fqn=f'/robot{r}/follower', namespace=f'robot{r}',
+                             executable='follower') for r in (1, 2)]
+    expected, node_ends = ln.loop_nodes(specs, [steady, victim], ends)
+    assert expected == {'/robot1/follower': 'control', '/robot2/follower': 'control'}
+    summary = tmp_path / 'summary.json'
+    summary.write_text('{}')
+    ln.report_loops(ln.stats_of_logs(str(logs)), dt=0.01, clock_rate=1.0,
+                    summary_path=str(summary), expected=expected, ends=node_ends)
+    err = capsys.readouterr().err
+    assert 'infopath launch: control loop /robot1/follower: 10.0 Hz (nominal 100.0 Hz, 11 ' \
+        'steps), late 10.0 % of the cycles' in err, err
+    assert 'infopath launch: control loop /robot2/follower: no stats (killed by SIGKILL' in err
+    rows = {r['node']: r for r in js.loads(summary.read_text())['loops']['rows']}
+    assert rows['/robot2/follower']['no_stats'] == 'killed by SIGKILL'
+    assert rows['/robot2/follower']['steps'] is None and 'no_stats' not in rows[
+        '/robot1/follower']

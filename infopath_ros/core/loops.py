@@ -41,10 +41,17 @@ Definitions (the issue's "achieved rate", "late share" and "hold"):
   [steady s]; what it waited for is the inputs still missing just before it advanced
   (the last to come). A hold that never ends (the followers hold at the mission's final
   step by design) is not counted.
+
+A node writes its tallies only when it stops cleanly, so a node whose process was killed
+(SIGKILL) or died has none: :func:`loop_report`, told which loop nodes the run started
+and how each one's process ended (its exit codes, :func:`ended_note`), gives such a node a
+row that says so ("no stats: killed by SIGKILL") instead of leaving it out, and marks the
+row of a node whose process was restarted as counting its last run only.
 """
 
 import json
 import math
+import signal
 
 #: What starts the log line of a node's loop statistics (``InfopathNode.log_loop_stats``).
 LOOP_STATS = 'loop stats: '
@@ -185,7 +192,26 @@ def _held_by(node, names, ran):
     return ', '.join(who)
 
 
-def loop_report(stats, *, dt, clock_rate):
+def ended_note(codes):
+    """
+    Return how a process ended, from the exit codes of its runs in order (``Popen``'s).
+
+    ``'killed by SIGKILL'`` for a negative code (the signal), ``'exited with code N'`` for
+    a positive one, ``'ended cleanly'`` for 0, ``'still running'`` with no code (None or
+    no runs).
+    """
+    rc = codes[-1] if codes else None
+    if rc is None:
+        return 'still running'
+    if rc < 0:
+        try:
+            return f'killed by {signal.Signals(-rc).name}'
+        except ValueError:
+            return f'killed by signal {-rc}'
+    return 'ended cleanly' if rc == 0 else f'exited with code {rc}'
+
+
+def loop_report(stats, *, dt, clock_rate, expected=None, ends=None):
     """
     Return the loops of a run: one row per loop node, the longest hold, printable lines.
 
@@ -200,13 +226,21 @@ def loop_report(stats, *, dt, clock_rate):
     clock_rate : float or None
         Run-clock seconds per steady second (``--sim-time``; 1: the system clock); None:
         unpaced (``--fast``), no nominal rate.
+    expected : dict, optional
+        ``{node: loop}`` of the loop nodes the run started: one without ``stats`` gets a
+        row with ``no_stats`` (how its process ended, :func:`ended_note`) and no numbers.
+    ends : dict, optional
+        ``{node: [exit code of each run of its process, in order]}`` (None: still
+        running); a node with more than one run gets ``restarts`` (its stats count its
+        last run only).
 
     Returns
     -------
     dict
         ``rows`` (``node``, ``loop``, ``steps`` per stream, ``nominal_hz``, ``achieved_hz``,
-        ``late_share``: None where not measured), ``longest_hold`` (``node``, ``s``,
-        ``step``, ``for``, ``held_by``; None: no robot was held) and ``lines``.
+        ``late_share``: None where not measured; ``no_stats`` and ``restarts`` where they
+        apply), ``longest_hold`` (``node``, ``s``, ``step``, ``for``, ``held_by``; None: no
+        robot was held) and ``lines``.
 
     """
     if not (math.isfinite(dt) and dt > 0):
@@ -215,26 +249,44 @@ def loop_report(stats, *, dt, clock_rate):
         raise ValueError(f'clock_rate: expected > 0 or None (unpaced), got {clock_rate}')
     nominal = None if clock_rate is None else clock_rate / dt
     order = list(LOOPS)
+    ends = ends or {}
     rows, hold = [], None
     ran = {s['node'] for s in stats}
-    for s in sorted(stats, key=lambda s: (order.index(s['loop']) if s['loop'] in order
-                                          else len(order), s['node'])):
+    silent = [{'node': node, 'loop': loop} for node, loop in (expected or {}).items()
+              if node not in ran]
+    for s in sorted(list(stats) + silent,
+                    key=lambda s: (order.index(s['loop']) if s['loop'] in order
+                                   else len(order), s['node'])):
+        runs = ends.get(s['node'], [])
+        if s['node'] not in ran:
+            rows.append({'node': s['node'], 'loop': s['loop'], 'steps': None,
+                         'nominal_hz': nominal, 'achieved_hz': None, 'late_share': None,
+                         'no_stats': ended_note(runs)})
+            continue
         timed = s.get('timed', 0)
         rows.append({'node': s['node'], 'loop': s['loop'],
                      'steps': int(_per_stream(s)),
                      'nominal_hz': nominal, 'achieved_hz': _rate(s),
                      'late_share': s.get('late', 0) / timed if timed else None})
+        if len(runs) > 1:
+            rows[-1]['restarts'] = len(runs) - 1
         h = s.get('hold')
         if h is not None and (hold is None or h['s'] > hold['s']):
             hold = dict(h, node=s['node'], held_by=_held_by(s['node'], h['for'], ran))
     lines = []
     for r in rows:
+        label = f'{LOOPS.get(r["loop"], r["loop"])} {r["node"]}'
+        if 'no_stats' in r:
+            lines.append(f'{label}: no stats ({r["no_stats"]}: a node logs its loop only '
+                         'when it stops cleanly)')
+            continue
         rate = '-' if r['achieved_hz'] is None else f'{r["achieved_hz"]:.1f} Hz'
         nom = 'unpaced' if nominal is None else f'nominal {nominal:.1f} Hz'
         late = '' if r['late_share'] is None else \
             f', late {100.0 * r["late_share"]:.1f} % of the cycles'
-        lines.append(f'{LOOPS.get(r["loop"], r["loop"])} {r["node"]}: {rate} ({nom}, '
-                     f'{r["steps"]} steps){late}')
+        again = '' if 'restarts' not in r else \
+            f'; its last run only, restarted {r["restarts"]}x'
+        lines.append(f'{label}: {rate} ({nom}, {r["steps"]} steps){late}{again}')
     if hold is None:
         lines.append('longest hold: none (no robot waited for an input of a due step)')
     else:

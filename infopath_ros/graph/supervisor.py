@@ -27,6 +27,7 @@ import threading
 import time
 
 from ..core.errors import EXIT_STALLED, EXIT_UNRECOVERABLE
+from ..core.loops import LOOP_STATS
 
 
 class Child:
@@ -35,6 +36,7 @@ class Child:
     def __init__(self, proc, log_dir, out, *, restarts=0):
         self.restarts = restarts
         self.p = proc
+        self.ended = False          # its end is recorded (supervise's ``ends``)
         env = dict(os.environ, PYTHONUNBUFFERED='1', RCUTILS_COLORIZED_OUTPUT='0',
                    **proc.env)
         # The directory that holds the package, first on the children's path, so they run
@@ -57,6 +59,9 @@ class Child:
             line = raw.decode('utf-8', 'replace').rstrip('\n')
             self.log.write(line + '\n')
             self.log.flush()
+            if LOOP_STATS in line:
+                # For the launcher's loop report (read from the log), not for the console.
+                continue
             with _OUT_LOCK:
                 out.write(prefix + line + '\n')
                 out.flush()
@@ -70,7 +75,7 @@ _OUT_LOCK = threading.Lock()
 
 
 def supervise(procs, *, log_dir, timeout_s=0.0, out=None, grace_s=5.0, respawn=0,
-              respawn_delay_s=1.0):
+              respawn_delay_s=1.0, ends=None):
     """
     Start ``procs``, wait for the end of the run, stop everything; return the exit code.
 
@@ -83,8 +88,13 @@ def supervise(procs, *, log_dir, timeout_s=0.0, out=None, grace_s=5.0, respawn=0
     death ends the run as above, and so does an exit with
     ``core.errors.EXIT_UNRECOVERABLE`` (a node that found the run cannot go on). Stopping:
     SIGINT to every child, ``grace_s`` to exit, SIGTERM, 2 s more, SIGKILL.
+
+    ``ends``, a dict, receives for every process name the exit code of each of its runs
+    in order (``Popen.returncode``: ``-9`` for SIGKILL; None if one would not stop), so
+    the loop report can say which nodes ended without logging their loop.
     """
     out = out or sys.stdout
+    ends = {} if ends is None else ends
     os.makedirs(log_dir, exist_ok=True)
     stop = threading.Event()
     reason = {}
@@ -107,6 +117,8 @@ def supervise(procs, *, log_dir, timeout_s=0.0, out=None, grace_s=5.0, respawn=0
                 rc = ch.popen.poll()
                 if rc is None or any(p[1] == i for p in pending):
                     continue
+                ch.ended = True
+                ends.setdefault(ch.p.name, []).append(rc)
                 if ch.p.ends_run and rc == 0:
                     reason['end'] = ch.p.name
                 elif ch.p.ends_run and rc == EXIT_STALLED:
@@ -136,6 +148,9 @@ def supervise(procs, *, log_dir, timeout_s=0.0, out=None, grace_s=5.0, respawn=0
         for s, h in old.items():
             signal.signal(s, h)
         stop_all(children, grace_s)
+        for ch in children:
+            if not ch.ended:
+                ends.setdefault(ch.p.name, []).append(ch.popen.returncode)
     if 'died' in reason:
         name, rc = reason['died']
         print(f'infopath launch: node {name} died (exit code {rc}); stopped the graph',
