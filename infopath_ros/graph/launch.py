@@ -96,6 +96,7 @@ from ..core.loops import loop_report, stats_from_log
 from ..core.scenario import load_scenario
 from ..nodes.compose import node_class, node_kwargs
 from ..ros import netcheck
+from ..ros.dds_peers import discovery_env
 from ..ros.dds_shm import clean_stale_segments
 
 
@@ -376,29 +377,36 @@ def run(args):
         args.compose, 'one process each')
     print(f'infopath launch: {sc.name}: {len(specs)} nodes ({how}), run directory '
           f'{run_dir}', file=sys.stderr)
-    stats = []
-    if args.only is not None:
+    stats, ends = [], {}
+    if args.compose == 'all':
+        procs = []
+    elif args.compose == 'robot' or args.only is not None:
         try:
-            procs = select_groups(group_processes(specs, files), args.only)
+            procs = group_processes(specs, files)
+            if args.only is not None:
+                procs = select_groups(procs, args.only)
         except ValueError as exc:
             print(f'infopath launch: {exc}', file=sys.stderr)
             return 1
-        code = supervise(extra + procs, log_dir=os.path.join(run_dir, 'logs'),
-                         timeout_s=args.timeout, respawn=args.respawn,
-                         respawn_delay_s=args.respawn_delay)
-    elif args.compose == 'all':
+    else:
+        procs = [Process(s.fqn.lstrip('/'), node_argv(s, files[s.fqn]),
+                         ends_run=s.ends_run) for s in specs]
+    try:
+        env, note = discovery_env(len(extra) + max(len(procs), 1), run_dir)
+    except ValueError as exc:
+        print(f'infopath launch: {exc}', file=sys.stderr)
+        return 1
+    os.environ.update(env)
+    if note:
+        print(f'infopath launch: {note}', file=sys.stderr)
+    if args.compose == 'all':
         code = compose(specs, files, timeout_s=args.timeout, extra=extra, stats=stats)
     else:
-        if args.compose == 'robot':
-            procs = group_processes(specs, files)
-        else:
-            procs = [Process(s.fqn.lstrip('/'), node_argv(s, files[s.fqn]),
-                             ends_run=s.ends_run) for s in specs]
         # The hooks' processes first: the recorder (and the view) must be subscribed before
         # step 0, since a volatile topic's first steps go only to readers matched by then.
         code = supervise(extra + procs, log_dir=os.path.join(run_dir, 'logs'),
                          timeout_s=args.timeout, respawn=args.respawn,
-                         respawn_delay_s=args.respawn_delay)
+                         respawn_delay_s=args.respawn_delay, ends=ends)
     summary = os.path.join(run_dir, 'summary.json')
     if code == EXIT_STALLED:
         print_stall_report(summary)
@@ -406,10 +414,37 @@ def run(args):
         stats = stats_of_logs(os.path.join(run_dir, 'logs'))
     # The run clock's rate: --sim-time's, the system clock's (1), or none (--fast).
     rate = args.sim_time if args.sim_time is not None else None if args.fast else 1.0
-    report_loops(stats, dt=sc.dt, clock_rate=rate, summary_path=summary)
+    expected, node_ends = loop_nodes(specs, procs, ends)
+    report_loops(stats, dt=sc.dt, clock_rate=rate, summary_path=summary,
+                 expected=expected, ends=node_ends)
     if code in (0, EXIT_STALLED) and os.path.exists(summary):
         print(f'infopath launch: summary in {summary}', file=sys.stderr)
     return code
+
+
+def loop_nodes(specs, procs, ends):
+    """
+    Return ``(expected, node_ends)`` for :func:`~infopath_ros.core.loops.loop_report`.
+
+    ``expected``: ``{node: loop}`` of the loop nodes (``LOOP`` of their class) that
+    ``procs`` ran; ``node_ends``: ``{node: exit codes}`` of their process's runs, from the
+    supervisor's ``ends`` (by process name). A process is one node (its name is the node's
+    without the leading slash) or a ``--compose robot`` group (named after its namespace,
+    ``team`` for the root). With ``--compose all`` (no ``procs``) every node ran in the
+    launcher, which reads their tallies itself: nothing is expected.
+    """
+    names = {p.name for p in procs}
+    expected, node_ends = {}, {}
+    for s in specs:
+        own, group = s.fqn.lstrip('/'), s.namespace or 'team'
+        proc = own if own in names else group if group in names else None
+        loop = node_class(s.executable).LOOP if proc is not None else None
+        if loop is None:
+            continue
+        expected[s.fqn] = loop
+        if proc in ends:
+            node_ends[s.fqn] = ends[proc]
+    return expected, node_ends
 
 
 def stats_of_logs(log_dir):
@@ -424,17 +459,18 @@ def stats_of_logs(log_dir):
     return stats_from_log(lines)
 
 
-def report_loops(stats, *, dt, clock_rate, summary_path):
+def report_loops(stats, *, dt, clock_rate, summary_path, expected=None, ends=None):
     """
     Print the run's loops (:func:`~infopath_ros.core.loops.loop_report`) to stderr.
 
     And write them into the summary at ``summary_path`` (``loops``), if the mission
-    wrote one. Nothing is printed when no node logged its loop (a run that never
-    started).
+    wrote one. ``expected`` and ``ends`` (:func:`loop_nodes`) give a row to a loop node
+    that logged no stats, saying how its process ended. Nothing is printed when no node
+    logged its loop (a run that never started).
     """
     if not stats:
         return None
-    report = loop_report(stats, dt=dt, clock_rate=clock_rate)
+    report = loop_report(stats, dt=dt, clock_rate=clock_rate, expected=expected, ends=ends)
     for line in report['lines']:
         print(f'infopath launch: {line}', file=sys.stderr)
     try:
