@@ -459,6 +459,11 @@ def test_a_killed_node_is_restarted_and_the_run_carries_on(tmp_path, name):
     assert f'node {name} died (exit code -9); restarting it' in out, out[-3000:]
     if name == 'clock':
         assert 'resuming the clock' in out, out[-3000:]
+    if name == 'mocap':
+        # Its loop line counts the restarted run only (the killed one logged nothing).
+        line = [x for x in out.splitlines() if x.startswith('infopath launch: mocap /mocap: ')]
+        assert len(line) == 1 and line[0].endswith('; its last run only, restarted 1x'), \
+            out[-3000:]
 
 
 # Shaping from step 0, so that the kill lands while the paths move.

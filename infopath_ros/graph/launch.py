@@ -25,7 +25,11 @@ a run starts; the ROS 2 launch file (``launch/infopath.launch.py``) starts the s
 * Every child's output lines are prefixed with its node name (``[robot1/adaptation]``)
   and copied to ``RUN_DIR/logs/<node>.log``.
 * ``ROS_AUTOMATIC_DISCOVERY_RANGE`` is set to ``LOCALHOST`` unless
-  ``--discovery-range`` says otherwise; ``ROS_DOMAIN_ID`` is inherited. DDS is not
+  ``--discovery-range`` says otherwise; ``ROS_DOMAIN_ID`` is inherited. On LOCALHOST
+  rmw_fastrtps reaches 32 participant ids only, so a run of more than 16 processes gets a
+  Fast DDS profile listing 127.0.0.1 at the discovery port of every id it may use
+  (``RUN_DIR/fastdds_loopback_peers.xml`` via ``FASTRTPS_DEFAULT_PROFILES_FILE``,
+  :func:`infopath_ros.ros.dds_peers.discovery_env`). DDS is not
   authenticated (docs/security.md), so before anything starts the launcher refuses
   (exit 1) ``--discovery-range subnet`` / ``system_default`` on a computer with a public
   IPv4 address and a public ``ROS_STATIC_PEERS`` peer, unless ``--allow-public-network``,
@@ -65,9 +69,11 @@ a run starts; the ROS 2 launch file (``launch/infopath.launch.py``) starts the s
   and what it waited for (:func:`infopath_ros.core.loops.loop_report`), and writes them
   into the summary (``loops``). Every loop node logs its tallies once, when it stops
   (``loop stats: {JSON}``, ``ros.node.InfopathNode.log_loop_stats``); the launcher reads
-  them from the run's logs (with ``--compose all`` from the nodes). Decision: a line per
-  node at its end and no per-step topic or /diagnostics reader: it costs the lock step
-  nothing, and it counts up to the node's last step.
+  them from the run's logs (with ``--compose all`` from the nodes) and keeps these lines
+  off the console. Decision: a line per node at its end and no per-step topic or
+  /diagnostics reader: it costs the lock step nothing, and it counts up to the node's last
+  step. A loop node that logged none (SIGKILLed, died) still has a row, which says how its
+  process ended (the supervisor's exit codes, :func:`loop_nodes`).
 * ``--record DIR``, ``--backend mavlink`` and ``--view [PORT]`` are provided by other modules
   through hooks (:data:`HOOKS`: a :class:`Hook`, the target ``module:function`` and the
   option, per feature): the target is called as ``hook(args, specs, run_dir)`` and returns
@@ -256,10 +262,9 @@ def group_processes(specs, files):
     """
     Return one :class:`Process` per robot namespace and one for the team nodes.
 
-    Fewer processes also matter for DDS: with ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``
-    the 45 processes of a 10-robot team did not all discover each other here (some
-    robots' nodes waited for ever for inputs that were published), the 15 of the grouped
-    graph do.
+    Fewer processes are also fewer DDS participants: the 11 of the 10-robot team grouped
+    against its 44 (one per node), which need the launcher's loopback peers profile
+    (:mod:`infopath_ros.ros.dds_peers`) to discover each other.
     """
     groups = {}
     for s in specs:
