@@ -16,8 +16,8 @@
 
 import json
 
-from infopath_ros.core.loops import HoldTally, loop_report, LOOP_STATS, LoopTally, \
-    stats_from_log
+from infopath_ros.core.loops import ended_note, HoldTally, loop_report, LOOP_STATS, \
+    LoopTally, stats_from_log
 import pytest
 
 
@@ -107,6 +107,42 @@ def test_the_stats_lines_of_a_log():
              f'[team] [INFO] [9.2] [y]: {LOOP_STATS}{json.dumps({"n": 1})}']    # no node
     got = {s['node']: s for s in stats_from_log(lines)}
     assert got == {'/robot1/follower': a, '/mocap': b}     # the last one of a node
+
+
+def test_a_loop_node_without_stats_has_a_row_saying_how_it_ended():
+    ctrl = {'node': '/robot1/follower', 'loop': 'control', 'n': 11, 'late': 0, 'timed': 10,
+            'first': 0.0, 'last': 1.0}
+    mocap = {'node': '/mocap', 'loop': 'mocap', 'n': 6, 'first': 0.0, 'last': 1.0}
+    expected = {'/robot1/follower': 'control', '/robot2/follower': 'control',
+                '/robot2/path_controller': 'planning', '/mocap': 'mocap'}
+    ends = {'/robot2/follower': [-9], '/robot2/path_controller': [1], '/mocap': [-9, 0],
+            '/robot1/follower': [0]}
+    rep = loop_report([ctrl, mocap], dt=0.01, clock_rate=1.0, expected=expected, ends=ends)
+    rows = {r['node']: r for r in rep['rows']}
+    assert list(rows) == ['/robot1/follower', '/robot2/follower', '/mocap',
+                          '/robot2/path_controller']          # in the report's order
+    assert rows['/robot2/follower']['no_stats'] == 'killed by SIGKILL'
+    assert rows['/robot2/follower']['steps'] is None
+    assert rows['/robot2/follower']['achieved_hz'] is None
+    assert rows['/robot2/path_controller']['no_stats'] == 'exited with code 1'
+    assert rows['/mocap']['restarts'] == 1 and 'no_stats' not in rows['/mocap']
+    assert 'restarts' not in rows['/robot1/follower']
+    assert rep['lines'][1] == ('control loop /robot2/follower: no stats (killed by SIGKILL: '
+                               'a node logs its loop only when it stops cleanly)')
+    assert rep['lines'][2] == ('mocap /mocap: 5.0 Hz (nominal 100.0 Hz, 6 steps); its last '
+                               'run only, restarted 1x')
+    # Without what the run started, only the nodes that logged are reported, as before.
+    assert [r['node'] for r in loop_report([ctrl], dt=0.01, clock_rate=1.0)['rows']] == \
+        ['/robot1/follower']
+
+
+def test_how_a_process_ended():
+    assert ended_note([-9]) == 'killed by SIGKILL'
+    assert ended_note([0, -15]) == 'killed by SIGTERM'
+    assert ended_note([2]) == 'exited with code 2'
+    assert ended_note([0]) == 'ended cleanly'
+    assert ended_note([]) == ended_note([None]) == 'still running'
+    assert ended_note([-200]) == 'killed by signal 200'
 
 
 def test_bad_input_is_refused_naming_it():
