@@ -25,7 +25,11 @@ a run starts; the ROS 2 launch file (``launch/infopath.launch.py``) starts the s
 * Every child's output lines are prefixed with its node name (``[robot1/adaptation]``)
   and copied to ``RUN_DIR/logs/<node>.log``.
 * ``ROS_AUTOMATIC_DISCOVERY_RANGE`` is set to ``LOCALHOST`` unless
-  ``--discovery-range`` says otherwise; ``ROS_DOMAIN_ID`` is inherited. DDS is not
+  ``--discovery-range`` says otherwise; ``ROS_DOMAIN_ID`` is inherited. On LOCALHOST
+  rmw_fastrtps reaches 32 participant ids only, so a run of more than 16 processes gets a
+  Fast DDS profile listing 127.0.0.1 at the discovery port of every id it may use
+  (``RUN_DIR/fastdds_loopback_peers.xml`` via ``FASTRTPS_DEFAULT_PROFILES_FILE``,
+  :func:`infopath_ros.ros.dds_peers.discovery_env`). DDS is not
   authenticated (docs/security.md), so before anything starts the launcher refuses
   (exit 1) ``--discovery-range subnet`` / ``system_default`` on a computer with a public
   IPv4 address and a public ``ROS_STATIC_PEERS`` peer, unless ``--allow-public-network``,
@@ -65,9 +69,11 @@ a run starts; the ROS 2 launch file (``launch/infopath.launch.py``) starts the s
   and what it waited for (:func:`infopath_ros.core.loops.loop_report`), and writes them
   into the summary (``loops``). Every loop node logs its tallies once, when it stops
   (``loop stats: {JSON}``, ``ros.node.InfopathNode.log_loop_stats``); the launcher reads
-  them from the run's logs (with ``--compose all`` from the nodes). Decision: a line per
-  node at its end and no per-step topic or /diagnostics reader: it costs the lock step
-  nothing, and it counts up to the node's last step.
+  them from the run's logs (with ``--compose all`` from the nodes) and keeps these lines
+  off the console. Decision: a line per node at its end and no per-step topic or
+  /diagnostics reader: it costs the lock step nothing, and it counts up to the node's last
+  step. A loop node that logged none (SIGKILLed, died) still has a row, which says how its
+  process ended (the supervisor's exit codes, :func:`loop_nodes`).
 * ``--record DIR``, ``--backend mavlink`` and ``--view [PORT]`` are provided by other modules
   through hooks (:data:`HOOKS`: a :class:`Hook`, the target ``module:function`` and the
   option, per feature): the target is called as ``hook(args, specs, run_dir)`` and returns
@@ -96,6 +102,7 @@ from ..core.loops import loop_report, stats_from_log
 from ..core.scenario import load_scenario
 from ..nodes.compose import node_class, node_kwargs
 from ..ros import netcheck
+from ..ros.dds_peers import discovery_env
 from ..ros.dds_shm import clean_stale_segments
 
 
@@ -255,10 +262,9 @@ def group_processes(specs, files):
     """
     Return one :class:`Process` per robot namespace and one for the team nodes.
 
-    Fewer processes also matter for DDS: with ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``
-    the 45 processes of a 10-robot team did not all discover each other here (some
-    robots' nodes waited for ever for inputs that were published), the 15 of the grouped
-    graph do.
+    Fewer processes are also fewer DDS participants: the 11 of the 10-robot team grouped
+    against its 44 (one per node), which need the launcher's loopback peers profile
+    (:mod:`infopath_ros.ros.dds_peers`) to discover each other.
     """
     groups = {}
     for s in specs:
@@ -376,29 +382,36 @@ def run(args):
         args.compose, 'one process each')
     print(f'infopath launch: {sc.name}: {len(specs)} nodes ({how}), run directory '
           f'{run_dir}', file=sys.stderr)
-    stats = []
-    if args.only is not None:
+    stats, ends = [], {}
+    if args.compose == 'all':
+        procs = []
+    elif args.compose == 'robot' or args.only is not None:
         try:
-            procs = select_groups(group_processes(specs, files), args.only)
+            procs = group_processes(specs, files)
+            if args.only is not None:
+                procs = select_groups(procs, args.only)
         except ValueError as exc:
             print(f'infopath launch: {exc}', file=sys.stderr)
             return 1
-        code = supervise(extra + procs, log_dir=os.path.join(run_dir, 'logs'),
-                         timeout_s=args.timeout, respawn=args.respawn,
-                         respawn_delay_s=args.respawn_delay)
-    elif args.compose == 'all':
+    else:
+        procs = [Process(s.fqn.lstrip('/'), node_argv(s, files[s.fqn]),
+                         ends_run=s.ends_run) for s in specs]
+    try:
+        env, note = discovery_env(len(extra) + max(len(procs), 1), run_dir)
+    except ValueError as exc:
+        print(f'infopath launch: {exc}', file=sys.stderr)
+        return 1
+    os.environ.update(env)
+    if note:
+        print(f'infopath launch: {note}', file=sys.stderr)
+    if args.compose == 'all':
         code = compose(specs, files, timeout_s=args.timeout, extra=extra, stats=stats)
     else:
-        if args.compose == 'robot':
-            procs = group_processes(specs, files)
-        else:
-            procs = [Process(s.fqn.lstrip('/'), node_argv(s, files[s.fqn]),
-                             ends_run=s.ends_run) for s in specs]
         # The hooks' processes first: the recorder (and the view) must be subscribed before
         # step 0, since a volatile topic's first steps go only to readers matched by then.
         code = supervise(extra + procs, log_dir=os.path.join(run_dir, 'logs'),
                          timeout_s=args.timeout, respawn=args.respawn,
-                         respawn_delay_s=args.respawn_delay)
+                         respawn_delay_s=args.respawn_delay, ends=ends)
     summary = os.path.join(run_dir, 'summary.json')
     if code == EXIT_STALLED:
         print_stall_report(summary)
@@ -406,10 +419,37 @@ def run(args):
         stats = stats_of_logs(os.path.join(run_dir, 'logs'))
     # The run clock's rate: --sim-time's, the system clock's (1), or none (--fast).
     rate = args.sim_time if args.sim_time is not None else None if args.fast else 1.0
-    report_loops(stats, dt=sc.dt, clock_rate=rate, summary_path=summary)
+    expected, node_ends = loop_nodes(specs, procs, ends)
+    report_loops(stats, dt=sc.dt, clock_rate=rate, summary_path=summary,
+                 expected=expected, ends=node_ends)
     if code in (0, EXIT_STALLED) and os.path.exists(summary):
         print(f'infopath launch: summary in {summary}', file=sys.stderr)
     return code
+
+
+def loop_nodes(specs, procs, ends):
+    """
+    Return ``(expected, node_ends)`` for :func:`~infopath_ros.core.loops.loop_report`.
+
+    ``expected``: ``{node: loop}`` of the loop nodes (``LOOP`` of their class) that
+    ``procs`` ran; ``node_ends``: ``{node: exit codes}`` of their process's runs, from the
+    supervisor's ``ends`` (by process name). A process is one node (its name is the node's
+    without the leading slash) or a ``--compose robot`` group (named after its namespace,
+    ``team`` for the root). With ``--compose all`` (no ``procs``) every node ran in the
+    launcher, which reads their tallies itself: nothing is expected.
+    """
+    names = {p.name for p in procs}
+    expected, node_ends = {}, {}
+    for s in specs:
+        own, group = s.fqn.lstrip('/'), s.namespace or 'team'
+        proc = own if own in names else group if group in names else None
+        loop = node_class(s.executable).LOOP if proc is not None else None
+        if loop is None:
+            continue
+        expected[s.fqn] = loop
+        if proc in ends:
+            node_ends[s.fqn] = ends[proc]
+    return expected, node_ends
 
 
 def stats_of_logs(log_dir):
@@ -424,17 +464,18 @@ def stats_of_logs(log_dir):
     return stats_from_log(lines)
 
 
-def report_loops(stats, *, dt, clock_rate, summary_path):
+def report_loops(stats, *, dt, clock_rate, summary_path, expected=None, ends=None):
     """
     Print the run's loops (:func:`~infopath_ros.core.loops.loop_report`) to stderr.
 
     And write them into the summary at ``summary_path`` (``loops``), if the mission
-    wrote one. Nothing is printed when no node logged its loop (a run that never
-    started).
+    wrote one. ``expected`` and ``ends`` (:func:`loop_nodes`) give a row to a loop node
+    that logged no stats, saying how its process ended. Nothing is printed when no node
+    logged its loop (a run that never started).
     """
     if not stats:
         return None
-    report = loop_report(stats, dt=dt, clock_rate=clock_rate)
+    report = loop_report(stats, dt=dt, clock_rate=clock_rate, expected=expected, ends=ends)
     for line in report['lines']:
         print(f'infopath launch: {line}', file=sys.stderr)
     try:
