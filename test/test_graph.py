@@ -515,9 +515,15 @@ def test_the_team_process_killed_late_carries_on_from_the_missions_files(tmp_pat
     """
     fault = _kill_when_the_mission_state_reaches(tmp_path / 'mission_state' / 'mission.npz',
                                                  1100)
+    # The per-step schedule: on ch. 7's 5:5 a robot is often queued at a zone's edge, and
+    # a restarted arbiter starts its queues afresh (collision_arbiter_node: safe, not bit
+    # for bit), so the run would not equal the simulator for a reason that is not the
+    # mission's.
     summary, out = _run_with_a_fault(tmp_path, 'mission', fault, delay_s=0.0,
                                      args=['--respawn', '1', '--compose', 'robot'],
-                                     sets={'phases.shaping_steps': 600})
+                                     sets={'phases.shaping_steps': 600,
+                                           'phases.shaping_every': 1,
+                                           'persistent.profile_every': 1})
     assert 'took back the tallies of step' in out, out[-3000:]
     took = int(out.split('took back the tallies of step ')[1].split(' ')[0])
     assert took >= 1100 - 200, took          # its state was at most a period old
