@@ -65,14 +65,20 @@ def _assert_v_non_increasing_in_both_phases(s):
 
 
 def _assert_weighted_waypoint_error_tends_to_zero(s, ratio):
-    """Theorems 2, 4 (i): I_i ||M_i e_i + alpha_i|| (as plotted) ends under ratio x its start."""
+    """
+    Theorems 2, 4 (i): I_i ||M_i e_i + alpha_i|| (as plotted) ends under ratio x its largest.
+
+    Its largest in shaping, not its first value (as docs/thesis.md's row reads it): on a
+    multi-rate schedule the guard may stop every waypoint of the first block, and then
+    the series starts at 0.
+    """
     weighted = _series(s, 'mean_waypoint_error_moving_true', 'shaping')
     est = _series(s, 'mean_waypoint_error_moving_est', 'shaping')
     everyone = _series(s, 'mean_waypoint_error_true', 'shaping')
     assert np.all(weighted <= everyone + 1e-15) and np.all(est >= 0)
-    assert weighted[0] > 0
+    assert weighted.max() > 0
     for x in (weighted, est):
-        assert x[-1] <= ratio * x[0], (x[0], x[-1])
+        assert x[-1] <= ratio * x.max(), (x.max(), x[-1])
 
 
 def test_ch3_v_never_rises_in_either_phase(ch3):
@@ -177,15 +183,15 @@ def test_ch7_runs_to_the_thesis_1130_shaping_iterations_by_default():
 
 def test_ch5_consensus_settles_before_shaping_and_the_waypoint_error_goes_to_0():
     """
-    ch. 5 as configured (10 robots, 199 learning steps, 400 shaping iterations).
+    ch. 5 as configured (10 robots, 400 shaping iterations on its schedule 10:10).
 
     The thesis's consensus error "converges to zero" during learning (fig. 5-3). Ours ends
     learning at 2.4 % of its peak (37 of 1534) under every stated reading: docs/thesis.md
     "Why ch. 5's consensus differs", row (a), computed by bench/thesis_consensus.py. So
     this pins the tolerance the computation reaches, 2.5 % of the peak, the peak inside
     learning, and the convergence going on in shaping to the comparison row's bound (1e-3
-    of the peak; 1.7e-4 today). V never rises, and the I_i-weighted waypoint error (fig.
-    5-5) ends at 1.0 % of its start (0.098 to 9.8e-4).
+    of the peak). V never rises, and the I_i-weighted waypoint error (fig. 5-5) ends
+    under 1.5 % of its largest value.
     """
     s = run(_load('ch5_multi_pic.yaml'), quiet=True, figures=False)
     c_learn, c_all = _series(s, 'consensus_error', 'learning'), _series(s, 'consensus_error')
