@@ -81,6 +81,9 @@ from .qos import LATCHED
 from ..core.errors import ConfigError
 from ..core.loops import LOOP_STATS, LoopTally
 
+#: What starts the log line of a node's message counts (:meth:`InfopathNode.message_counts`).
+MESSAGE_COUNTS = 'message counts: '
+
 
 OK, WARN, ERROR, STALE = (DiagnosticStatus.OK, DiagnosticStatus.WARN, DiagnosticStatus.ERROR,
                           DiagnosticStatus.STALE)
@@ -273,7 +276,10 @@ class InfopathNode(Node):
             if codec.ok:
                 decode, raw = codec.decode, True
 
+        received = self._counts('received')
+
         def callback(msg):
+            received[topic] = received.get(topic, 0) + 1
             try:
                 if decode is not None:
                     msg = decode(msg)
@@ -403,10 +409,46 @@ class InfopathNode(Node):
         return dict(self.loop.as_dict(), node=self.get_fully_qualified_name(), loop=self.LOOP)
 
     def log_loop_stats(self):
-        """Log :meth:`loop_stats` once as ``loop stats: {JSON}`` (``infopath launch`` reads it)."""
+        """
+        Log :meth:`loop_stats` once as ``loop stats: {JSON}`` (``infopath launch`` reads it).
+
+        Also the node's message counts, ``message counts: {JSON}`` (:meth:`message_counts`;
+        ``bench/bench_graph.py`` reads them).
+        """
         stats = self.loop_stats()
         if stats is not None:
             self.get_logger().info(f'{LOOP_STATS}{json.dumps(stats)}')
+        self.get_logger().info(f'{MESSAGE_COUNTS}{json.dumps(self.message_counts())}')
+
+    # -- message counts -------------------------------------------------------------------
+    def _counts(self, kind):
+        """Return the node's live ``{topic: count}`` of ``kind`` (``received``, ``sent``)."""
+        # rclpy's Node.__init__ creates publishers before this class's __init__ runs.
+        return self.__dict__.setdefault('_message_counts', {}).setdefault(kind, {})
+
+    def message_counts(self):
+        """
+        Return the messages this node handled, per topic: ``received`` and ``sent``.
+
+        ``received``: the messages delivered to the callbacks of :meth:`subscribe` (every
+        lock-step input, also those dropped as bad); ``sent``: the messages published on
+        the publishers of :meth:`create_publisher`. A delivery costs the reader a callback
+        and a decode, whether the step needs the message or not (docs/graph.md, "Held
+        messages").
+        """
+        return {'node': self.get_fully_qualified_name(),
+                'received': dict(self._counts('received')), 'sent': dict(self._counts('sent'))}
+
+    def create_publisher(self, msg_type, topic, qos_profile, **kwargs):
+        """Create a publisher whose ``publish`` is counted (:meth:`message_counts`)."""
+        pub = super().create_publisher(msg_type, topic, qos_profile, **kwargs)
+        sent, publish, name = self._counts('sent'), pub.publish, pub.topic_name
+
+        def counted(msg):
+            sent[name] = sent.get(name, 0) + 1
+            publish(msg)
+        pub.publish = counted
+        return pub
 
     def note(self, key, value):
         """Set a key/value shown in the diagnostics."""
