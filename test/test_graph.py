@@ -185,6 +185,60 @@ def test_ch7_on_the_multi_rate_schedule_agrees_with_the_simulator(tmp_path):
     assert max(moved) > 1e-3
 
 
+def _message_counts(log_dir):
+    """Return ``{node: {'received': ..., 'sent': ...}}`` from the nodes' ``message counts``."""
+    from infopath_ros.ros.node import MESSAGE_COUNTS
+
+    out = {}
+    for name in os.listdir(log_dir):
+        with open(os.path.join(log_dir, name), encoding='utf-8', errors='replace') as fh:
+            for line in fh:
+                _, sep, rest = line.partition(MESSAGE_COUNTS)
+                if sep:
+                    counts = json.loads(rest)
+                    out[counts['node']] = counts
+    return out
+
+
+def test_ch7_on_the_multi_rate_schedule_publishes_what_changes_and_agrees(tmp_path):
+    """
+    Held messages (ros.lockstep): on a 4:3 schedule only what changed is published.
+
+    Shaping from step 0, the waypoints move on the steps 0, 4, 8, ..., 40 of 41: each path
+    controller publishes its ``waypoints`` at start-up and after each of those 11 moves
+    (each holding up to the next move), its ``adaptation_b`` on the move steps and once
+    after each (the 0 holding up to the next move; none after the last move, whose next
+    step is the final one); the persistent nodes publish the profile on the solve steps
+    (every third) and when the path changed, far fewer than once a step. The readers wait
+    for none of the others, and the graph still equals the simulator exactly.
+    """
+    steps, P, Q = 41, 4, 3
+    sets = {'phases.learning_laps': 0, 'phases.shaping_steps': steps,
+            'phases.shaping_every': P, 'persistent.profile_every': Q}
+    res = launch(['config/ch7_hardware.yaml',
+                  *sum((['--set', f'{k}={v}'] for k, v in sets.items()), []),
+                  '--sim-time', '1.0'], tmp_path, timeout=240)
+    assert res.returncode == 0, res.stderr[-3000:] + res.stdout[-3000:]
+    summary = json.loads((tmp_path / 'summary.json').read_text())
+    sc = load_scenario(os.path.join(ROOT, 'config/ch7_hardware.yaml'), overrides=sets)
+    compare(summary, run_sim(sc, None, quiet=True, figures=False), persistent=True)
+    assert summary['final_step'] == steps and not summary['steps_lost']
+    counts = _message_counts(tmp_path / 'logs')
+    moves = -(-steps // P)
+    for r in (1, 2):
+        sent = counts[f'/robot{r}/path_controller']['sent']
+        assert sent[f'/robot{r}/waypoints'] == 1 + moves, sent
+        assert sent[f'/robot{r}/adaptation_b'] == 2 * moves - 1, sent
+        prof = counts[f'/robot{r}/persistent']['sent']
+        solves = steps // Q + 1
+        assert solves <= prof[f'/robot{r}/speed_profile'] <= solves + moves, prof
+        assert prof[f'/robot{r}/margin_gradient'] == prof[f'/robot{r}/speed_profile']
+        # what the follower took: the paths and profiles published, not one a step
+        got = counts[f'/robot{r}/follower']['received']
+        assert got['waypoints'] == 1 + moves, got
+        assert got['speed_profile'] == prof[f'/robot{r}/speed_profile'], got
+
+
 DISTRIBUTED = {'phases.shaping_steps': 0}
 
 
@@ -463,6 +517,9 @@ def test_a_killed_node_is_restarted_and_the_run_carries_on(tmp_path, name):
 
 # Shaping from step 0, so that the kill lands while the paths move.
 SHAPING = {'phases.learning_laps': 0, 'phases.shaping_steps': 300}
+# and on a 5:5 schedule: the readers restart amid held messages (ros.lockstep), which
+# their writers' histories (100 messages) still hold
+SCHEDULE = dict(SHAPING, **{'phases.shaping_every': 5, 'persistent.profile_every': 5})
 
 
 @pytest.mark.parametrize('name, sets', [
@@ -471,7 +528,12 @@ SHAPING = {'phases.learning_laps': 0, 'phases.shaping_steps': 300}
     ('robot2.path_controller', SHAPING),
     ('robot1.persistent', SHAPING),
     ('collision_arbiter', SHAPING),
-])
+    ('robot2.follower', SCHEDULE),
+    ('robot2.adaptation', SCHEDULE),
+    ('robot2.path_controller', SCHEDULE),
+    ('robot1.persistent', SCHEDULE),
+], ids=['follower', 'adaptation', 'path_controller', 'persistent', 'collision_arbiter',
+        'follower-5:5', 'adaptation-5:5', 'path_controller-5:5', 'persistent-5:5'])
 def test_a_killed_robot_node_recovers_from_its_checkpoint(tmp_path, name, sets):
     """
     SIGKILL just after step 120, ``--respawn 1``: the node takes its state back, carries on.

@@ -267,3 +267,54 @@ def test_margins_are_placed_at_the_step_of_their_speed_profiles():
     for tk, (_, v) in zip(t, margins):
         assert list(v) == [by[r][round(tk, 6)] for r in (1, 2)]
     assert len(t_true) == 20 and np.all(np.isin(np.round(t_true, 6), np.round(t, 6)))
+
+
+def test_unhold_repeats_a_held_message_for_each_step_it_holds_for():
+    a, b = {'x': np.zeros(3), 'hold': np.full(3, 2.0)}, {'x': np.ones(3)}
+    out = report.unhold([(10.0, a), (10.03, b)], 0.01)
+    assert [round(t, 9) for t, _ in out] == [10.0, 10.01, 10.02, 10.03]
+    assert [v is a for _, v in out] == [True, True, True, False]
+    assert 'hold' not in a
+
+
+def test_a_bag_of_the_multi_rate_schedule_has_every_step_of_its_held_messages(tmp_path):
+    """
+    Held messages (ros.lockstep) in a bag: ``infopath report`` sees every step of them.
+
+    On a 4:3 schedule shaping from step 0 the path controllers publish ``waypoints`` only
+    after the moves and the persistent nodes their profiles only when they change; the
+    report files each one under every step it holds for, so the paths and profiles have
+    every step, the mission's per-step margins fall on their steps, and the final paths
+    are the mission's.
+    """
+    steps = 21
+    sets = {'phases.learning_laps': 0, 'phases.shaping_steps': steps,
+            'phases.shaping_every': 4, 'persistent.profile_every': 3}
+    cmd = [sys.executable, '-m', 'infopath_ros.graph.launch', str(SCENARIO), '--sim-time', '1.0',
+           '--record', str(tmp_path / 'bag'), '--out', str(tmp_path / 'run'), '--timeout', '90']
+    for key, value in sets.items():
+        cmd += ['--set', f'{key}={value}']
+    res = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=150)
+    assert res.returncode == 0, res.stderr[-3000:] + res.stdout[-3000:]
+    run = json.loads((tmp_path / 'run' / 'summary.json').read_text())
+    assert run['complete'] and run['final_step'] == steps
+    data = report.load_bag(tmp_path / 'bag')
+    s = data['series']
+    for r in (1, 2):
+        # published at start-up and after the 6 moves (steps 0, 4, ..., 20)
+        assert data['topics'][f'/robot{r}/waypoints']['count'] == 7
+        for name, last in (('waypoints', steps), ('speed_profile', steps)):
+            ts = np.array([t for t, _ in s[f'/robot{r}/{name}']])
+            assert list(np.round((ts - ts[0]) / 0.01).astype(int)) == list(range(last + 1)), name
+        assert data['topics'][f'/robot{r}/speed_profile']['count'] < steps
+    margins, profiles = report._team(s, 'margins'), report._robots(s, 'speed_profile')
+    t, _ = report.margin_times(margins, report._team(s, 'margin_true'), profiles,
+                               data['logged'])
+    assert len(t) == len(margins) == steps + 1 and np.all(np.diff(t) > 0)
+    by = {r: {round(x, 6): v['S_hat'][0] for x, v in items} for r, items in profiles.items()}
+    for tk, (_, v) in zip(t, margins):
+        assert list(v) == [by[r][round(tk, 6)] for r in (1, 2)]
+    summary = report.report(tmp_path / 'bag', tmp_path / 'report')
+    for r in (1, 2):
+        np.testing.assert_array_equal(summary['final_paths'][str(r)],
+                                      run['robots'][r - 1]['final_path'])

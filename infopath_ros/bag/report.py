@@ -90,8 +90,11 @@ def load_bag(path):
         :func:`~infopath_ros.ros.conversions.cloud_from_msg`), an (3,) position (poses), a
         float (Float64) or an array (Float64MultiArray); ``t_s`` is the header stamp of a
         stamped message and the log time since the bag's first message of the others
-        (``std_msgs``); and ``logged``: {topic: list of (stamp_s, log_s)} of the stamped
-        topics (the log time since the bag's first message).
+        (``std_msgs``); a held message (``ros.lockstep``: a cloud with a ``hold`` column,
+        published only when it changes on a multi-rate schedule) is in it once for each
+        step it holds for (:func:`unhold`), so every stream has every step; and
+        ``logged``: {topic: list of (stamp_s, log_s)} of the stamped topics (the log time
+        since the bag's first message).
 
     Raises
     ------
@@ -127,6 +130,11 @@ def load_bag(path):
         series.setdefault(topic, []).append((t, value))
         if not typ.startswith('std_msgs'):
             logged.setdefault(topic, []).append((t, lt))
+    dt = None
+    for topic, items in series.items():
+        if any(isinstance(v, dict) and 'hold' in v for _, v in items):
+            dt = _dt(series) if dt is None else dt
+            series[topic] = unhold(items, dt)
     if t0 is not None:
         for topic in series:
             if topics[topic]['type'].startswith('std_msgs'):
@@ -468,11 +476,29 @@ def closest_approach(poses):
 
 def _dt(series):
     """Return the lock-step dt: the most common stamp difference of the per-step topics."""
-    for items in _robots(series, 'grant').values():
-        t = np.array([x[0] for x in items])
-        if len(t) > 1:
-            return float(np.median(np.diff(t)))
+    for name in ('grant', 'progress'):
+        for items in _robots(series, name).values():
+            t = np.array([x[0] for x in items])
+            if len(t) > 1:
+                return float(np.median(np.diff(t)))
     return 0.01
+
+
+def unhold(items, dt):
+    """
+    Return a stream's ``(t_s, cloud)`` with each held message once per step it holds for.
+
+    A cloud with a ``hold`` column (``ros.lockstep``: the number of steps after its own
+    that it holds for) comes back at its stamp and at the ``hold`` stamps after it, ``dt``
+    apart, without the column; the others as they are.
+    """
+    out = []
+    for t, v in items:
+        h = v.pop('hold', None) if isinstance(v, dict) else None
+        out.append((t, v))
+        if h is not None and len(h):
+            out.extend((t + i * dt, v) for i in range(1, int(h[0]) + 1))
+    return out
 
 
 def report(bag, out_dir):

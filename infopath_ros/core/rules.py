@@ -286,6 +286,52 @@ def profile_solved(k, profile_every):
     return k % profile_every == 0
 
 
+def path_held_until(k, shaping_start, *, shaping_every, shaping_steps):
+    """
+    Return the last step the path of step ``k`` holds for on the schedule (held messages).
+
+    The waypoints move next on the first move step ``m >= k`` (:func:`shaping_moves`),
+    which makes the path of ``m + 1``; so the path of step ``k`` is the path of every step
+    up to ``m``, and up to the final step ``K_L + shaping_steps`` when no move is left
+    (nothing moves after it). While ``shaping_start`` is unknown (learning) the next step
+    may start shaping: ``k`` alone. At ``shaping_every = 1`` every shaping step moves, so
+    ``k`` alone there too. The path controllers publish ``waypoints`` with it and the
+    persistent nodes bound their profile's hold by it (``ros.lockstep``, held messages).
+    """
+    if shaping_start is None:
+        return int(k)
+    final = shaping_start + shaping_steps
+    i = max(int(k) - shaping_start, 0)
+    m = shaping_start + -(-i // shaping_every) * shaping_every
+    return int(max(min(m, final), k))
+
+
+def zero_b_held_until(k, shaping_start, *, shaping_every, shaping_steps):
+    """
+    Return the last step the ``b_r = 0`` of a step ``k`` that moves nothing holds for.
+
+    ``b_r`` (4.14) is 0 on every step that does not move the waypoints, up to the step
+    before the next move step (:func:`path_held_until`); on the final step nothing is
+    computed, so at most the one before it. ``k`` alone while learning (the next step
+    may start shaping). Not for a move step, whose ``b_r`` is its own.
+    """
+    if shaping_start is None:
+        return int(k)
+    m = path_held_until(int(k) + 1, shaping_start, shaping_every=shaping_every,
+                        shaping_steps=shaping_steps)
+    return int(max(m - 1, k))
+
+
+def profile_held_until(k, profile_every):
+    """
+    Return the last step the profile solved (or kept) at step ``k`` holds for.
+
+    The step before the next solve, ``(k // Q + 1) Q - 1`` (:func:`profile_solved`);
+    ``k`` at ``Q = 1``.
+    """
+    return (int(k) // profile_every + 1) * profile_every - 1
+
+
 def switch_moves(grad, u, state, t, tau_dwell):
     """
     Return which waypoints the persistent switch (3.4)/(5.4) lets move, and its new state.

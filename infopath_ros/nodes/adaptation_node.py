@@ -30,7 +30,8 @@ Step ``k`` (the order of ``core.engine.Team.step``, one robot's share):
    read-only parameter) no position is used, so the node does not subscribe to the
    others' ``mocap/pose``: on ch. 5 that is 9 deliveries per robot and step, 9000 a
    second for the team;
-3. ``b_r`` (4.14) of step ``k`` from this robot's path controller (``adaptation_b``).
+3. ``b_r`` (4.14) of step ``k`` from this robot's path controller (``adaptation_b``, a held
+   message: the 0 of the steps that move nothing holds until the next move, ``ros.lockstep``).
    Decision: the path controller computes it, because it owns the cell moments of the
    joint partition and the waypoint velocities actually applied (capped and switched);
    recomputing them here would duplicate the partition;
@@ -110,8 +111,9 @@ class AdaptationNode(InfopathNode):
                        lambda msg, v: self._put('measurement', v))
         self.subscribe(PointCloud2, 'adaptation_b', STATE,
                        lambda msg: (self.step_of(msg), basis_values(
-                           msg, self.basis.centres, 'b', 'adaptation_b')),
-                       lambda msg, v: self._put('b', v))
+                           msg, self.basis.centres, 'b', 'adaptation_b',
+                           k=self.step_of(msg))),
+                       lambda msg, v: self._put_b(v))
         self.subscribe(PointCloud2, 'progress', STATE,
                        lambda msg: (self.step_of(msg), cv.cloud_from_msg(
                            msg, fields=('laps',), n=1, field='progress')['laps'][0]),
@@ -161,6 +163,12 @@ class AdaptationNode(InfopathNode):
     def _put(self, name, value):
         k, v = value
         self.store.put(name, k, v)
+        self._try_step()
+
+    def _put_b(self, value):
+        """Take a ``b`` (a held message, ``ros.lockstep``: the 0 between moves holds)."""
+        k, (b, until) = value
+        self.store.put_held('b', k, b, until)
         self._try_step()
 
     def _on_pose(self, j, value):

@@ -78,7 +78,7 @@ from ..core.errors import ConfigError
 from ..core.field import Region
 from ..core.rules import phase_of_step, profile_solved, shaping_moves
 from ..ros import conversions as cv
-from ..ros.lockstep import basis_values, PathSizes, StepStore
+from ..ros.lockstep import basis_values, held_waypoints, PathSizes, read_held, StepStore
 from ..ros.node import InfopathNode, OK
 from ..ros.parameters import CHECKPOINT_PARAMS, floats, Param
 from ..ros.qos import LATCHED, STATE
@@ -170,8 +170,9 @@ class CollisionArbiterNode(InfopathNode):
                                field=f'robot{j}/progress')),
                            lambda m, v, j=j: self._put(f'progress{j}', v))
             self.subscribe(PointCloud2, self.robot_topic(j, 'waypoints'), STATE,
-                           lambda m, j=j: (self.step_of(m), cv.waypoints_from_msg(
-                               m, n=self.sizes_of.get(j), field=f'robot{j}/waypoints')),
+                           lambda m, j=j: (self.step_of(m), held_waypoints(
+                               m, self.step_of(m), n=self.sizes_of.get(j),
+                               field=f'robot{j}/waypoints')),
                            lambda m, v, j=j: self._put_path(j, v))
             self.subscribe(PointCloud2, self.robot_topic(j, 'move_request'), STATE,
                            lambda m, j=j: (self.step_of(m), cv.cloud_from_msg(
@@ -180,10 +181,10 @@ class CollisionArbiterNode(InfopathNode):
                            lambda m, v, j=j: self.sizes_of.put(j, v))
             if c.use_speed_profile:
                 self.subscribe(PointCloud2, self.robot_topic(j, 'speed_profile'), STATE,
-                               lambda m, j=j: (self.step_of(m), cv.cloud_from_msg(
-                                   m, fields=('speed',), field=f'robot{j}/speed_profile')
-                                   ['speed']),
-                               lambda m, v, j=j: self._put(f'profile{j}', v))
+                               lambda m, j=j: (self.step_of(m), read_held(
+                                   m, self.step_of(m), ('speed',),
+                                   field=f'robot{j}/speed_profile')),
+                               lambda m, v, j=j: self._put_profile(j, v))
             if self.coverage:
                 self.subscribe(PointCloud2, self.robot_topic(j, 'estimate'), STATE,
                                lambda m, j=j: (self.step_of(m), basis_values(
@@ -253,8 +254,15 @@ class CollisionArbiterNode(InfopathNode):
         self._try_step()
 
     def _put_path(self, j, value):
-        self.sizes_of.path(j, len(value[1]))
-        self._put(f'path{j}', value)
+        k, (path, until) = value
+        self.sizes_of.path(j, len(path))
+        self.store.put_held(f'path{j}', k, path, until)
+        self._try_step()
+
+    def _put_profile(self, j, value):
+        k, (d, until) = value
+        self.store.put_held(f'profile{j}', k, d['speed'], until)
+        self._try_step()
 
     # -- the step -------------------------------------------------------------------------
     def _robots(self, prefix):

@@ -83,7 +83,7 @@ from ..core.loops import HoldTally
 from ..core.paths import advance_along
 from ..core.rules import completed_laps
 from ..ros import conversions as cv
-from ..ros.lockstep import positive_speeds, StepStore
+from ..ros.lockstep import held_waypoints, positive_speeds, read_held, StepStore
 from ..ros.node import InfopathNode, OK, WARN
 from ..ros.parameters import CHECKPOINT_PARAMS, floats, Param
 from ..ros.qos import COMMAND, LATCHED, SENSOR, STATE, TRACK
@@ -151,12 +151,13 @@ class FollowerNode(InfopathNode):
         self.pub_vehicle = (self.create_publisher(PoseStamped, 'vehicle/pose', TRACK)
                             if c.backend == 'kinematic' else None)
         self.subscribe(PointCloud2, 'waypoints', STATE,
-                       lambda m: (self.step_of(m), cv.waypoints_from_msg(m, n=self.n)),
+                       lambda m: (self.step_of(m), held_waypoints(m, self.step_of(m), n=self.n)),
                        self._on_path)
         if c.use_speed_profile:
             self.subscribe(PointCloud2, 'speed_profile', STATE,
-                           lambda m: (self.step_of(m), cv.cloud_from_msg(
-                               m, fields=('speed',), n=self.n, field='speed_profile')['speed']),
+                           lambda m: (self.step_of(m), read_held(
+                               m, self.step_of(m), ('speed',), n=self.n,
+                               field='speed_profile')),
                            self._on_profile)
         if c.use_arbiter:
             self.subscribe(PointCloud2, 'grant', STATE,
@@ -201,13 +202,13 @@ class FollowerNode(InfopathNode):
 
     # -- inputs ---------------------------------------------------------------------------
     def _on_path(self, msg, value):
-        k, path = value
-        self.store.put('waypoints', k, path)
+        k, (path, until) = value
+        self.store.put_held('waypoints', k, path, until)
         self._try_advance()
 
     def _on_profile(self, msg, value):
-        k, speed = value
-        self.store.put('speed_profile', k, positive_speeds(speed))
+        k, (d, until) = value
+        self.store.put_held('speed_profile', k, positive_speeds(d['speed']), until)
         self._try_advance()
 
     def _on_grant(self, msg, value):

@@ -96,7 +96,7 @@ from .tracking import TrackingError
 from ..core.errors import EXIT_STALLED
 from ..core.rules import learning_done
 from ..ros import conversions as cv
-from ..ros.lockstep import StepStore
+from ..ros.lockstep import held_fields, held_until, held_waypoints, StepStore
 from ..ros.node import InfopathNode, OK
 from ..ros.parameters import floats, Param
 from ..ros.qos import COMMAND, LATCHED, SENSOR, TRACK
@@ -128,18 +128,20 @@ def _gone(steps, k):
     return max(steps, default=-1) > k
 
 
-def _cloud(msg, fields, field, *, min_points):
+def _cloud(msg, fields, field, *, min_points, k=None):
     """
     Read a cloud whose size the mission does not know, refusing fewer than ``min_points``.
 
     The mission has no parameter that fixes the sizes of paths, estimates or POIs; an
-    empty one would end in an IndexError (``S_hat[0]``) or an empty summary entry.
+    empty one would end in an IndexError (``S_hat[0]``) or an empty summary entry. With
+    ``k`` (its step) it is a held message (``ros.lockstep``): returns ``(columns, until)``.
     """
-    d = cv.cloud_from_msg(msg, fields=fields, field=field)
+    d = cv.cloud_from_msg(msg, fields=fields if k is None else held_fields(msg, fields),
+                          field=field)
     got = len(d[fields[0]])
     if got < min_points:
         raise ValueError(f'{field}: expected >= {min_points} points, got {got}')
-    return d
+    return d if k is None else (d, held_until(d, k, field))
 
 
 PARAMS = (
@@ -238,9 +240,10 @@ class MissionNode(InfopathNode):
             self.pub_margin_true = self.create_publisher(Float64, 'margin_true', LATCHED)
             for j in range(1, self.N + 1):
                 self.subscribe(PointCloud2, self.robot_topic(j, 'speed_profile'), TRACK,
-                               lambda m, j=j: (self.step_of(m), _cloud(
+                               lambda m, j=j: (self.step_of(m), *_cloud(
                                    m, ('x', 'y', 'speed', 'S_hat'),
-                                   f'robot{j}/speed_profile', min_points=3)),
+                                   f'robot{j}/speed_profile', min_points=3,
+                                   k=self.step_of(m))),
                                lambda m, v, j=j: self._on_profile(j, v))
             self.subscribe(PointCloud2, 'accumulation', TRACK,
                            lambda m: (self.step_of(m), _cloud(
@@ -306,8 +309,8 @@ class MissionNode(InfopathNode):
         self.final_subs = True
         for j in range(1, self.N + 1):
             self.subscribe(PointCloud2, self.robot_topic(j, 'waypoints'), TRACK,
-                           lambda m, j=j: (self.step_of(m), cv.waypoints_from_msg(
-                               m, field=f'robot{j}/waypoints')),
+                           lambda m, j=j: (self.step_of(m), *held_waypoints(
+                               m, self.step_of(m), field=f'robot{j}/waypoints')),
                            lambda m, v, j=j: self._keep(self.paths, j, v))
             self.subscribe(PointCloud2, self.robot_topic(j, 'estimate'), TRACK,
                            lambda m, j=j: (self.step_of(m), _cloud(
@@ -417,10 +420,13 @@ class MissionNode(InfopathNode):
         Pruning goes by the mission's own progress, never by the newest sample: these
         streams can run far ahead of a starved mission's progress (a CI run lost the final
         step when they ran 173 steps ahead and a prune by the newest sample dropped it),
-        and the final step is never pruned.
+        and the final step is never pruned. ``value`` is ``(k, v)`` or, of a held message
+        (``ros.lockstep``), ``(k, v, until)``: kept for every step from ``k`` to ``until``.
         """
-        k, v = value
-        table.setdefault(j, {})[k] = v
+        k, v, until = value if len(value) == 3 else (*value, value[0])
+        t = table.setdefault(j, {})
+        for i in range(k, until + 1):
+            t[i] = v
         floor = min(k, self.kp) - 64
         kf = self.final_step()
         if min(table[j]) < floor:

@@ -42,9 +42,13 @@ Step ``k`` (one robot's share of ``core.engine.Team.step``):
   every history keeps it until the run ends, and a late or starved reader, or one
   created late, still gets it.
 
-Publishes ``adaptation_b`` of step ``k`` (PointCloud2 at the basis centres, field ``b``)
-and the path of step ``k + 1``: ``waypoints`` (PointCloud2 ``x, y``, what the lock step
-reads) every step, ``path`` (nav_msgs/Path, for viewers) every ``path_every`` steps.
+Publishes ``adaptation_b`` of step ``k`` (PointCloud2 at the basis centres, fields ``b,
+hold``) and the path of step ``k + 1``: ``waypoints`` (PointCloud2 ``x, y, hold``, what the
+lock step reads), ``path`` (nav_msgs/Path, for viewers) every ``path_every`` steps. Both
+lock-step messages are held messages (``ros.lockstep``): published when they change, each
+holding for ``hold`` steps after its own as far as the schedule is known
+(``core.rules.path_held_until``, ``zero_b_held_until``); at rate 1, and while learning,
+every step.
 
 With ``lyapunov`` (simulation: it needs the true parameters ``a_true``) it also publishes
 this robot's share of the Lyapunov-like function V (SPEC §5, (4.19)) of the state of step
@@ -68,9 +72,10 @@ Rates (the multi-rate schedule of ``core.engine.Team.step``, scenario key
 only, each as far as ``P`` capped steps would move it with its cell held
 (``core.engine.held_cell_block``, in place of the cap above), so the margin guard's
 proposals and the collision arbiter's move request carry that move; ``b`` is taken with
-the velocity applied on that step and is 0 on the others; the path is republished
-unchanged in between. ``P = 1`` is the thesis's step, and the simulator runs the same
-schedule, so the graph still equals it.
+the velocity applied on that step and is 0 on the others; in between nothing is
+published: the last ``waypoints`` and the last (zero) ``b`` hold for those steps.
+``P = 1`` is the thesis's step, and the simulator runs the same schedule, so the graph
+still equals it.
 """
 
 from nav_msgs.msg import Path
@@ -82,10 +87,11 @@ from ..core.accumulation import SwitchState
 from ..core.engine import adaptation_b, cell_masses, HeldBlock
 from ..core.errors import ConfigError
 from ..core.partition import GridPartition, QuadratureGrid
-from ..core.rules import (current_speed, locational_cost, lyapunov,
-                          phase_of_step, segments_near, shaping_moves, switch_moves)
+from ..core.rules import (current_speed, locational_cost, lyapunov, path_held_until,
+                          phase_of_step, segments_near, shaping_moves,
+                          switch_moves, zero_b_held_until)
 from ..ros import conversions as cv
-from ..ros.lockstep import basis_values, StepStore
+from ..ros.lockstep import basis_values, held_waypoints, read_held, StepStore
 from ..ros.node import InfopathNode
 from ..ros.parameters import CHECKPOINT_PARAMS, floats, Param
 from ..ros.qos import STATE
@@ -171,6 +177,8 @@ class PathControllerNode(InfopathNode):
         self.guarding = None
         self.colliding = None
         self._last_path_k = -10 ** 9
+        self._wp_until = -1        # the last step the published waypoints hold for
+        self._b_until = -1         # and the published b
         self._moving_mask = np.ones(self.n, dtype=bool)
         self._block = None         # the move step's HeldBlock (core.engine)
         self.guard_store = StepStore()
@@ -199,8 +207,8 @@ class PathControllerNode(InfopathNode):
             if j != self.r:
                 self._others_progress.append(sub)
                 self.subscribe(PointCloud2, self.robot_topic(j, 'waypoints'), STATE,
-                               lambda msg, j=j: (self.step_of(msg), cv.waypoints_from_msg(
-                                   msg, field=f'robot{j}/waypoints')),
+                               lambda msg, j=j: self._held(msg, held_waypoints(
+                                   msg, self.step_of(msg), field=f'robot{j}/waypoints')),
                                lambda msg, v, j=j: self._put(f'path{j}', v))
         self.subscribe(PointCloud2, 'estimate', STATE,
                        lambda msg: (self.step_of(msg), basis_values(
@@ -208,12 +216,13 @@ class PathControllerNode(InfopathNode):
                        lambda msg, v: self._put('estimate', v))
         if c.use_speed_profile:
             self.subscribe(PointCloud2, 'speed_profile', STATE,
-                           lambda msg: (self.step_of(msg), cv.cloud_from_msg(
-                               msg, fields=('speed',), n=self.n, field='speed_profile')['speed']),
+                           lambda msg: self._held(msg, read_held(
+                               msg, self.step_of(msg), ('speed',), n=self.n,
+                               field='speed_profile'), 'speed'),
                            lambda msg, v: self._put('profile', v))
         if c.persistent:
             self.subscribe(PointCloud2, 'margin_gradient', STATE,
-                           lambda msg: (self.step_of(msg), self._gradient(msg)),
+                           lambda msg: self._gradient(msg),
                            lambda msg, v: self._put('gradient', v))
         self.store.put(f'path{self.r}', 0, self.path)
         self.enable_checkpoints()
@@ -244,6 +253,7 @@ class PathControllerNode(InfopathNode):
         self.switch = SwitchState(on=state['switch_on'].copy(), t_up=state['switch_t_up'].copy())
         self._moving_mask = state['moving_mask'].copy()
         self._last_path_k = int(state['last_path_k'])
+        self._wp_until = self._b_until = -1     # republish: a restarted reader needs them
         self.partition = None
         self.store.put(f'path{self.r}', self.k, self.path)
         self._publish_path()
@@ -262,13 +272,18 @@ class PathControllerNode(InfopathNode):
 
     # -- inputs ---------------------------------------------------------------------------
     def _gradient(self, msg):
-        d = cv.cloud_from_msg(msg, fields=('dS_dx', 'dS_dy'), n=self.n,
-                              field='margin_gradient')
-        return np.column_stack([d['dS_dx'], d['dS_dy']])
+        k = self.step_of(msg)
+        d, until = read_held(msg, k, ('dS_dx', 'dS_dy'), n=self.n, field='margin_gradient')
+        return k, np.column_stack([d['dS_dx'], d['dS_dy']]), until
+
+    def _held(self, msg, read, column=None):
+        """Return ``(k, value, until)`` of a held message read as ``(value, until)``."""
+        value, until = read
+        return self.step_of(msg), value if column is None else value[column], until
 
     def _put(self, name, value):
-        k, v = value
-        self.store.put(name, k, v)
+        k, v, until = value if len(value) == 3 else (*value, value[0])
+        self.store.put_held(name, k, v, until)
         self._try_step()
 
     def _on_progress(self, j, value):
@@ -419,9 +434,17 @@ class PathControllerNode(InfopathNode):
         self.k = k + 1
         self.store.prune(k)
         self.store.put(f'path{self.r}', self.k, self.path)
-        self.pub_b.publish(cv.cloud_to_bytes({'x': self._xy['x'], 'y': self._xy['y'], 'b': b},
-                                             stamp=cv.stamp_of_step(k, epoch_s=c.epoch_s,
-                                                                    dt=c.dt)))
+        if k > self._b_until:
+            # Held messages (ros.lockstep): a move's b holds for its step, the 0 of a step
+            # that moves nothing up to the next move step.
+            until = k if mom is not None else zero_b_held_until(
+                k, self.shaping_start, shaping_every=c.shaping_every,
+                shaping_steps=c.shaping_steps)
+            self._b_until = until
+            self.pub_b.publish(cv.cloud_to_bytes(
+                {'x': self._xy['x'], 'y': self._xy['y'], 'b': b,
+                 'hold': np.full(self.m, float(until - k))},
+                stamp=cv.stamp_of_step(k, epoch_s=c.epoch_s, dt=c.dt)))
         self._publish_path()
         self.checkpoint(self.k)
 
@@ -550,7 +573,12 @@ class PathControllerNode(InfopathNode):
         """
         c = self.cfg
         stamp = cv.stamp_of_step(self.k, epoch_s=c.epoch_s, dt=c.dt)
-        self.pub_waypoints.publish(cv.waypoints_to_bytes(self.path, stamp=stamp))
+        if self.k > self._wp_until:
+            until = path_held_until(self.k, self.shaping_start, shaping_every=c.shaping_every,
+                                    shaping_steps=c.shaping_steps)
+            self._wp_until = until
+            self.pub_waypoints.publish(cv.waypoints_to_bytes(self.path, stamp=stamp,
+                                                             hold=until - self.k))
         last = self.shaping_start is not None and \
             self.k == self.shaping_start + c.shaping_steps
         if self.k - self._last_path_k >= c.path_every or last or self.k == 0:

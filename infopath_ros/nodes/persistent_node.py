@@ -28,9 +28,13 @@ count as 0 and estimates at or above ``c`` are clipped just below it. Publishes:
 * ``margin_gradient`` (PointCloud2 at the waypoints: ``dS_dx, dS_dy``, the envelope
   gradient of ``S_hat_r`` w.r.t. this robot's waypoints, SPEEDLP §5.3) for the switch.
 
-Between solves, and when the LP does not solve, the last profile is republished with the
-new stamp. Decision: a robot whose own LP fails keeps its own profile (the simulator,
-which solves all at once, keeps every robot's profile when any LP fails).
+Between solves, and when the LP does not solve, the last profile is kept. Both are held
+messages (``ros.lockstep``, column ``hold``): published on the solve steps and when this
+robot's path changes (its ``waypoints`` end their hold), each holding until the step
+before the next solve (``core.rules.profile_held_until``) or the end of that path's hold,
+whichever comes first; at ``profile_every = 1``, every step. Decision: a robot whose
+own LP fails keeps its own profile (the simulator, which solves all at once, keeps every
+robot's profile when any LP fails).
 
 Margin guard (``guard``, the simulator's ``Team._guard``): in a shaping step the path
 controllers publish their proposed moved paths (``proposal``, rounds 0..2); this node
@@ -59,10 +63,10 @@ from sensor_msgs.msg import PointCloud2
 
 from .basis import BASIS_PARAMS, make_basis
 from ..core.engine import estimate_at_pois
-from ..core.rules import profile_solved
+from ..core.rules import profile_held_until, profile_solved
 from ..core.speed_lp import guard_floors, guard_margins, smooth_profile, team_profiles, WarmStart
 from ..ros import conversions as cv
-from ..ros.lockstep import basis_values, PathSizes, StepStore
+from ..ros.lockstep import basis_values, held_waypoints, PathSizes, StepStore
 from ..ros.node import InfopathNode, OK, WARN
 from ..ros.parameters import CHECKPOINT_PARAMS, floats, Param
 from ..ros.qos import STATE
@@ -129,6 +133,7 @@ class PersistentNode(InfopathNode):
         self.lp_failures = 0
         self.clipped = 0
         self.store = StepStore()
+        self._until = -1        # the last step the published profile holds for
         self.guard_store = StepStore()
         self.sizes_of = PathSizes(self, 'proposal', self._on_proposal, lambda d: len(d['x']),
                                   limit=EARLY_PROPOSALS, known={self.r: self.n})
@@ -137,8 +142,9 @@ class PersistentNode(InfopathNode):
         self.pub_guard = self.create_publisher(PointCloud2, 'guard', STATE)
         for j in range(1, c.n_robots + 1):
             self.subscribe(PointCloud2, self.robot_topic(j, 'waypoints'), STATE,
-                           lambda msg, j=j: (self.step_of(msg), cv.waypoints_from_msg(
-                               msg, n=self.sizes_of.get(j), field=f'robot{j}/waypoints')),
+                           lambda msg, j=j: (self.step_of(msg), held_waypoints(
+                               msg, self.step_of(msg), n=self.sizes_of.get(j),
+                               field=f'robot{j}/waypoints')),
                            lambda msg, v, j=j: self._put_path(j, v))
             if c.guard:
                 self.subscribe(PointCloud2, self.robot_topic(j, 'proposal'), STATE,
@@ -162,6 +168,7 @@ class PersistentNode(InfopathNode):
         self.speeds, self.grad, self.ph = state['speeds'], state['grad'], state['ph']
         self.S_hat, self.period = float(state['S_hat']), float(state['period'])
         self.lp_failures, self.clipped = int(state['lp_failures']), int(state['clipped'])
+        self._until = -1        # republish: a restarted reader needs the current profile
         self._try_step()
 
     def check_params(self, v):
@@ -184,8 +191,12 @@ class PersistentNode(InfopathNode):
         self._try_step()
 
     def _put_path(self, j, value):
-        self.sizes_of.path(j, len(value[1]))
-        self._put(f'path{j}', value)
+        k, (path, until) = value
+        self.sizes_of.path(j, len(path))
+        self.store.put_held(f'path{j}', k, path, until)
+        if j == self.r:
+            self.store.put_held('until', k, until, until)
+        self._try_step()
 
     def _proposal(self, msg, j):
         """Read robot ``j``'s proposal; check its size when that robot's size is known."""
@@ -213,8 +224,14 @@ class PersistentNode(InfopathNode):
             if profile_solved(k, c.profile_every):
                 paths = [self.store.get(f'path{j}', k) for j in range(1, c.n_robots + 1)]
                 self._solve(paths, self.store.get('estimate', k))
+            if k > self._until:
+                # Held messages (ros.lockstep): the profile and its gradient hold until the
+                # next solve or until this robot's path changes, whichever comes first.
+                self._until = min(profile_held_until(k, c.profile_every),
+                                  self.store.get('until', k, k))
+                self._publish(k, self._until - k)
+            self._count(k)
             self.store.prune(k)
-            self._publish(k)
             self.k = k + 1
             self.checkpoint(self.k)
 
@@ -248,7 +265,7 @@ class PersistentNode(InfopathNode):
         if c.switching:
             self.grad = np.asarray(tp.gradients[r], dtype=float)
 
-    def _publish(self, k):
+    def _publish(self, k, hold):
         c = self.cfg
         stamp = cv.stamp_of_step(k, epoch_s=c.epoch_s, dt=c.dt)
         path = self.store.get(f'path{self.r}', k)
@@ -259,11 +276,14 @@ class PersistentNode(InfopathNode):
         self.pub_profile.publish(cv.cloud_to_bytes(
             {'x': path[:, 0], 'y': path[:, 1], 'speed': self.speeds,
              'S_hat': np.full(n, s_hat),
-             'period': np.full(n, self.period if np.isfinite(self.period) else 0.0)},
-            stamp=stamp))
+             'period': np.full(n, self.period if np.isfinite(self.period) else 0.0),
+             'hold': np.full(n, float(hold))}, stamp=stamp))
         self.pub_grad.publish(cv.cloud_to_bytes(
             {'x': path[:, 0], 'y': path[:, 1], 'dS_dx': np.nan_to_num(self.grad[:, 0]),
-             'dS_dy': np.nan_to_num(self.grad[:, 1])}, stamp=stamp))
+             'dS_dy': np.nan_to_num(self.grad[:, 1]), 'hold': np.full(n, float(hold))},
+            stamp=stamp))
+
+    def _count(self, k):
         self.note('step', k)
         self.count_step(k - 1)      # paths and estimate of step k: due at t_{k-1}
         self.note('S_hat', f'{self.S_hat:.6g}')

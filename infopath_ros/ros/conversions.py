@@ -871,9 +871,17 @@ def cloud_to_bytes(columns, *, stamp, frame_id=FRAME):
     return codec.encode(names, table, int(stamp.sec), int(stamp.nanosec), frame_id)
 
 
-def waypoints_to_bytes(points, *, stamp, frame_id=FRAME):
-    """Serialize what :func:`waypoints_to_msg` builds; return ``bytes``."""
-    return cloud_to_bytes(_waypoint_columns(points), stamp=stamp, frame_id=frame_id)
+def waypoints_to_bytes(points, *, stamp, frame_id=FRAME, hold=None):
+    """
+    Serialize what :func:`waypoints_to_msg` builds; return ``bytes``.
+
+    ``hold``: the steps after the stamp's that the path holds for, as a column ``hold``
+    (a held message, ``ros.lockstep``); None: no such column.
+    """
+    columns = _waypoint_columns(points)
+    if hold is not None:
+        columns['hold'] = np.full(len(columns['x']), float(hold))
+    return cloud_to_bytes(columns, stamp=stamp, frame_id=frame_id)
 
 
 # -- collision zones ----------------------------------------------------------------------

@@ -34,15 +34,72 @@ paces the followers. An input that does not arrive holds the step: the node repo
 what it waits for in its diagnostics (``InfopathNode.waiting``, level STALE after
 ``stale_timeout_s``) and keeps its last output (the follower keeps the robot where it is).
 
+Held messages (the multi-rate schedule, ``phases.shaping_every``,
+``persistent.profile_every``): a message whose content changes only on its rate's steps
+(``waypoints``, ``speed_profile``, ``margin_gradient``, ``adaptation_b``) is published only
+when it changes, with a column ``hold``: the number of steps after its own that it holds
+for, as far as its publisher knows the schedule (0 otherwise). A reader files it under
+every step from its stamp to ``k + hold`` (:meth:`StepStore.put_held`) and so never
+waits for a message that is not coming: by the schedule the last one is the current
+one. At rate 1 every message holds for its own step only, as before (docs/graph.md,
+"Held messages").
+
 This module holds what the nodes share of that bookkeeping, none of which needs a node:
-the store of inputs by step, the path sizes a team node checks per-waypoint messages
-against, the pose history, and two checks of lock-step inputs that ``conversions`` cannot
-make alone (positive speeds, a cloud at this basis's centres).
+the store of inputs by step, the reading of a held message's ``hold``, the path sizes a
+team node checks per-waypoint messages against, the pose history, and two checks of
+lock-step inputs that ``conversions`` cannot make alone (positive speeds, a cloud at
+this basis's centres).
 """
 
 import numpy as np
 
 from . import conversions as cv
+
+
+#: The most steps past its own one a held message may hold for (its ``hold``): a bound on
+#: what a reader files from one message (1000, the largest rate, times 100).
+MAX_HOLD = 100000
+
+
+def held_fields(msg, fields):
+    """Return ``fields`` and, if the cloud has it, ``'hold'`` (a held message's column)."""
+    names = {f.name for f in msg.fields}
+    return tuple(fields) + (('hold',) if 'hold' in names else ())
+
+
+def held_until(d, k, field):
+    """
+    Return the last step a held cloud ``d`` (columns read) of step ``k`` holds for.
+
+    ``k + hold``: the ``hold`` column is the number of steps after its own that the
+    message holds for, one whole number from 0 to :data:`MAX_HOLD` in every row (a
+    ValueError names ``field`` and the value otherwise); a cloud without it holds for its
+    own step only. The column is removed from ``d``.
+    """
+    h = d.pop('hold', None)
+    if h is None:
+        return int(k)
+    if len(h) == 0:
+        raise ValueError(f'{field}.hold: an empty cloud holds for no step')
+    if np.any(h != h[0]) or h[0] != np.floor(h[0]) or not 0 <= h[0] <= MAX_HOLD:
+        raise ValueError(f'{field}.hold: expected one whole number of steps from 0 to '
+                         f'{MAX_HOLD} in every row, got {h[0]!r}'
+                         + (' and others' if np.any(h != h[0]) else ''))
+    return int(k) + int(h[0])
+
+
+def read_held(msg, k, fields, *, n=None, field):
+    """Read columns ``fields`` of a held cloud of step ``k``; return ``(columns, until)``."""
+    d = cv.cloud_from_msg(msg, fields=held_fields(msg, fields), n=n, field=field)
+    return d, held_until(d, k, field)
+
+
+def held_waypoints(msg, k, *, n=None, field='waypoints'):
+    """Read a held ``waypoints`` cloud of step ``k``: ``(path (n, 2), until)``."""
+    d, until = read_held(msg, k, ('x', 'y'), n=n, field=field)
+    if len(d['x']) < 3:
+        raise ValueError(f'{field}: a closed path needs >= 3 waypoints, got {len(d["x"])}')
+    return np.column_stack([d['x'], d['y']]), until
 
 
 def positive_speeds(speeds, field='speed_profile.speed'):
@@ -52,30 +109,35 @@ def positive_speeds(speeds, field='speed_profile.speed'):
     return speeds
 
 
-def basis_values(msg, centres, name, field):
+def basis_values(msg, centres, name, field, *, k=None):
     """
     Read field ``name`` of a cloud at the basis centres (``estimate``, ``adaptation_b``).
 
     Refuses a cloud of another size or at other points (a different basis
-    configuration), and a negative estimate (``a_hat``), naming ``field``.
+    configuration), and a negative estimate (``a_hat``), naming ``field``. With ``k`` (the
+    message's step) it is a held message: returns ``(values, until)`` (:func:`held_until`).
     """
-    d = cv.cloud_from_msg(msg, fields=('x', 'y', name), n=len(centres), field=field)
+    fields = ('x', 'y', name)
+    d = cv.cloud_from_msg(msg, fields=fields if k is None else held_fields(msg, fields),
+                          n=len(centres), field=field)
+    until = None if k is None else held_until(d, k, field)
     if not (np.allclose(d['x'], centres[:, 0], atol=1e-9)
             and np.allclose(d['y'], centres[:, 1], atol=1e-9)):
         raise ValueError(f"{field}.x/y: the points are not this basis's centres "
                          '(a different basis configuration)')
     if name == 'a_hat' and np.any(d[name] < 0):
         raise ValueError(f'{field}.a_hat: estimates must be >= 0')
-    return d[name]
+    return d[name] if k is None else (d[name], until)
 
 
 class StepStore:
     """
     Inputs of the lock step, by name and step.
 
-    ``put(name, k, value)`` keeps a value; ``missing(k, names)`` lists the names still
-    missing for step ``k``; ``prune(k)`` forgets steps before ``k``, ``discard(name,
-    k)`` one value found bad when it was used. A repeated
+    ``put(name, k, value)`` keeps a value, ``put_held(name, k, value, until)`` one that
+    holds for the steps ``k..until`` (a held message, module docstring); ``missing(k,
+    names)`` lists the names still missing for step ``k``; ``prune(k)`` forgets steps
+    before ``k``, ``discard(name, k)`` one value found bad when it was used. A repeated
     ``(name, k)`` keeps the first value (publishers re-send, never revise, a step).
     """
 
@@ -85,6 +147,12 @@ class StepStore:
     def put(self, name, k, value):
         """Store ``value`` of ``name`` at step ``k`` (first one wins)."""
         self._d.setdefault(name, {}).setdefault(int(k), value)
+
+    def put_held(self, name, k, value, until):
+        """Store ``value`` of ``name`` at every step from ``k`` to ``until`` (a held message)."""
+        d = self._d.setdefault(name, {})
+        for j in range(int(k), int(until) + 1):
+            d.setdefault(j, value)
 
     def get(self, name, k, default=None):
         """Return the value of ``name`` at step ``k``."""
