@@ -43,6 +43,16 @@ bound).
 Part 3 (``--cpu-split STEPS``): ch. 7 with ``--fast``, one process per node, over
 learning and ``STEPS`` shaping steps: each node's CPU time from /proc, per step.
 
+Part 4 (``--deliveries STEPS [--schedule P:Q] [--before DIR] [--markdown]``, alone):
+ch. 7 with ``--fast``, one process per node, shaping from step 0 for ``STEPS`` steps, at
+1:1 and at the schedule ``P:Q`` (``phases.shaping_every``, ``persistent.profile_every``),
+with the code of ``DIR`` too (the before; it must log ``message counts``, as
+``ros.node`` does since they were added): the deliveries and publications per step from
+every node's ``message counts``, the CPU per step of all the launch's processes between
+robot 1's first and last step, and the real-time factor over that span. ``--markdown``
+prints the tables for docs/graph.md ("Held messages"), stamped with the date and the
+commits.
+
 The targets (issue 5): ch. 7 at real time with <= 1 % late control cycles at 100 Hz; the
 ch. 5 team at real time. The script prints what it measures; it asserts nothing.
 """
@@ -63,6 +73,8 @@ print = functools.partial(print, flush=True)   # noqa: A001 (progress through a 
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 sys.path.insert(0, ROOT)
+
+MESSAGE_COUNTS = 'message counts: '     # infopath_ros.ros.node.MESSAGE_COUNTS (no rclpy here)
 
 
 def _observer(n_robots, stop, out):
@@ -277,6 +289,152 @@ def cpu_split(scenario, steps, sets=()):
               f'{1e3 * cpu / max(k, 1):>6.2f} ms/step')
 
 
+def _message_counts(log_dir):
+    """Return every node's ``message counts`` line in the run's logs (``ros.node``)."""
+    out = []
+    for name in sorted(os.listdir(log_dir)):
+        with open(os.path.join(log_dir, name), encoding='utf-8', errors='replace') as fh:
+            for line in fh:
+                _, sep, rest = line.partition(MESSAGE_COUNTS)
+                if sep:
+                    try:
+                        out.append(json.loads(rest))
+                    except ValueError:
+                        pass        # a line cut off by a killed process
+    return out
+
+
+def _topic_key(topic):
+    """Return the topic without its robot namespace: ``robot2/waypoints`` -> ``waypoints``."""
+    parts = topic.strip('/').split('/')
+    return '/'.join(parts[1:]) if parts[0].startswith('robot') and parts[0][5:].isdigit() \
+        else '/'.join(parts)
+
+
+#: Topics that are no part of the lock step (left out of the per-step sums).
+_NOT_LOCKSTEP = ('parameter_events', 'diagnostics', 'rosout')
+
+#: The held messages (``ros.lockstep``), shown topic by topic in the markdown.
+_HELD = ('waypoints', 'speed_profile', 'margin_gradient', 'adaptation_b')
+
+
+def _loop_stats(log_dir, node):
+    """Return the ``loop stats`` JSON node ``node`` logged at its end (``core.loops``)."""
+    from infopath_ros.core.loops import stats_from_log
+
+    for name in sorted(os.listdir(log_dir)):
+        with open(os.path.join(log_dir, name), encoding='utf-8', errors='replace') as fh:
+            for stats in stats_from_log(fh):
+                if stats['node'] == node:
+                    return stats
+    return None
+
+
+def deliveries(scenario, steps, sets=(), root=ROOT):
+    """
+    Part 4: deliveries and publications per step, the CPU per step, the real-time factor.
+
+    ch. 7 with ``--fast`` (no pacing), one process per node, shaping from step 0
+    (``phases.learning_laps=0``) for ``steps`` steps, so every step is a shaping step.
+    Every node logs at its end how many messages it took per topic and how many it
+    published (``message counts``). The CPU (user + system of every process of the
+    launch, polled from /proc every 0.1 s) is taken between robot 1's follower's first
+    and last counted step (its ``loop stats``, on the same monotonic clock), so start-up
+    and shut-down are left out; the real-time factor is that span's mission time over
+    its wall time. ``root``: the checkout whose code runs (the before of a
+    before/after). Returns a dict of the numbers, or None if the launch failed.
+    """
+    sets = list(sets) + ['--set', 'phases.learning_laps=0']
+    with tempfile.TemporaryDirectory() as d:
+        cmd = _launch_cmd([scenario, *sets, '--fast', '--set', f'phases.shaping_steps={steps}'],
+                          d)
+        env = dict(os.environ, PYTHONPATH=root)
+        log = open(os.path.join(d, 'launch.log'), 'w+', encoding='utf-8')
+        proc = subprocess.Popen(cmd, cwd=root, env=env, stdout=subprocess.DEVNULL, stderr=log)
+        last, trace = {}, []
+        while proc.poll() is None:
+            table = _proc_table()
+            kids, frontier = set(), {proc.pid}
+            while frontier:
+                frontier = {p for p, (pp, _, _) in table.items() if pp in frontier} - kids
+                kids |= frontier
+            for pid in kids:
+                last[pid] = table[pid][1]
+            trace.append((time.monotonic(), sum(last.values())))
+            time.sleep(0.1)
+        log.seek(0)
+        err = log.read()
+        log.close()
+        if proc.returncode != 0:
+            print(err[-2000:])
+            return None
+        s = json.load(open(os.path.join(d, 'summary.json')))
+        counts = _message_counts(os.path.join(d, 'logs'))
+        loop = _loop_stats(os.path.join(d, 'logs'), '/robot1/follower')
+    t, c = np.array(trace).T
+    span = loop['last'] - loop['first']
+    cpu = float(np.interp(loop['last'], t, c) - np.interp(loop['first'], t, c))
+    n = max(loop['n'] - 1, 1)
+    recv, sent = {}, {}
+    for row in counts:
+        for table, got in ((recv, row['received']), (sent, row['sent'])):
+            for topic, m in got.items():
+                key = _topic_key(topic)
+                table[key] = table.get(key, 0) + m
+    k = max(s['final_step'], 1)
+    lock = {t: v for t, v in recv.items() if t not in _NOT_LOCKSTEP}
+    pubs = {t: v for t, v in sent.items() if t not in _NOT_LOCKSTEP}
+    return {'steps': s['final_step'], 'complete': s['complete'],
+            'deliveries': sum(lock.values()) / k, 'publications': sum(pubs.values()) / k,
+            'received': {t: v / k for t, v in recv.items()},
+            'sent': {t: v / k for t, v in sent.items()},
+            'cpu_ms': 1e3 * cpu / n, 'rtf': n * 0.01 / max(span, 1e-9), 'nodes': len(counts)}
+
+
+def _print_deliveries(label, r):
+    print(f'== {label}: {r["steps"]} steps (complete: {r["complete"]}), {r["nodes"]} nodes: '
+          f'{r["deliveries"]:.1f} deliveries and {r["publications"]:.1f} publications per '
+          f'step; CPU {r["cpu_ms"]:.1f} ms per step; real-time factor {r["rtf"]:.3f} (--fast)')
+    for t in sorted(set(r['received']) | set(r['sent']), key=lambda t: -r['received'].get(t, 0)):
+        if t not in _NOT_LOCKSTEP:
+            print(f'   {t:<28} delivered {r["received"].get(t, 0):>6.2f}  '
+                  f'published {r["sent"].get(t, 0):>6.2f} per step')
+
+
+def _commit(root):
+    res = subprocess.run(['git', 'rev-parse', '--short', 'HEAD'], cwd=root, capture_output=True,
+                         text=True)
+    return res.stdout.strip() or '?'
+
+
+def _markdown(rows, steps, scenario, before, schedule):
+    """Return the markdown of part 4 (before/after x 1:1/schedule), stamped."""
+    stamp = time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())
+    what = f'before = `{_commit(before)}`, after = `{_commit(ROOT)}`' if before \
+        else f'commit `{_commit(ROOT)}`'
+    out = [f'<!-- generated by bench/bench_graph.py --deliveries {steps} --schedule {schedule}'
+           f'{" --before DIR" if before else ""} --markdown on {stamp}, {what}; '
+           'do not edit by hand -->',
+           '',
+           f'`{scenario}`, one process per node, `--fast`, shaping from step 0 for {steps} '
+           f'steps; {what}; {stamp}, on the 2-core machine shared with other runs (so the '
+           'CPU and the real-time factor are loaded numbers; the counts are exact).',
+           '',
+           '| code | schedule P:Q | deliveries / step | publications / step | CPU / step '
+           '(all graph processes) | real-time factor |',
+           '|---|---|---|---|---|---|']
+    for (label, rate), r in rows:
+        out.append(f'| {label} | {rate} | {r["deliveries"]:.1f} | {r["publications"]:.1f} | '
+                   f'{r["cpu_ms"]:.1f} ms | {r["rtf"]:.3f} |')
+    out += ['', 'The held messages, deliveries (publications) per step:', '',
+            '| code | schedule P:Q | ' + ' | '.join(f'`{t}`' for t in _HELD) + ' |',
+            '|---|---|' + '---|' * len(_HELD)]
+    for (label, rate), r in rows:
+        out.append(f'| {label} | {rate} | ' + ' | '.join(
+            f'{r["received"].get(t, 0):.2f} ({r["sent"].get(t, 0):.2f})' for t in _HELD) + ' |')
+    return '\n'.join(out) + '\n'
+
+
 def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__.split('\n')[1])
     p.add_argument('--scenario', default='config/ch7_hardware.yaml')
@@ -290,8 +448,32 @@ def main(argv=None):
     p.add_argument('--set', action='append', default=[], metavar='KEY=VALUE',
                    help='a scenario override for every launch, e.g. the multi-rate schedule '
                         'phases.shaping_every=5 (as infopath launch --set)')
+    p.add_argument('--deliveries', type=int, metavar='STEPS', default=0,
+                   help='run only part 4: deliveries, publications and CPU per step over '
+                        'this many shaping steps, --fast, at 1:1 and at --schedule')
+    p.add_argument('--schedule', default='5:5', metavar='P:Q',
+                   help='part 4: phases.shaping_every and persistent.profile_every')
+    p.add_argument('--before', metavar='DIR',
+                   help='part 4: also run the code of this checkout (the before)')
+    p.add_argument('--markdown', action='store_true',
+                   help='part 4: also print its tables as markdown, stamped with the date '
+                        'and the commits (docs/graph.md, "Held messages")')
     a = p.parse_args(argv)
     sets = sum((['--set', x] for x in a.set), [])
+    if a.deliveries:
+        P, Q = a.schedule.split(':')
+        sched = ['--set', f'phases.shaping_every={P}', '--set', f'persistent.profile_every={Q}']
+        rows = []
+        for label, root in ([('before', a.before)] if a.before else []) + [('after', ROOT)]:
+            for rate, extra in (('1:1', []), (a.schedule, sched)):
+                r = deliveries(a.scenario, a.deliveries, sets + extra, root=root)
+                if r is None:
+                    return 1
+                _print_deliveries(f'{label} {rate}', r)
+                rows.append(((label, rate), r))
+        if a.markdown:
+            print(_markdown(rows, a.deliveries, a.scenario, a.before, a.schedule))
+        return 0
     part1(a.scenario, a.duration, a.startup, sets)
     if a.cpu_split:
         cpu_split(a.scenario, a.cpu_split, sets)
