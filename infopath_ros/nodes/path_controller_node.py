@@ -564,9 +564,11 @@ class PathControllerNode(InfopathNode):
 
     def _publish_path(self):
         """
-        Publish the path of step ``self.k``: ``waypoints`` every step, ``path`` less often.
+        Publish the path of step ``self.k``: ``waypoints`` when held no more, ``path`` less.
 
-        The lock step reads the compact ``waypoints`` cloud; the ``nav_msgs/Path`` (for
+        The lock step reads the compact ``waypoints`` cloud, a held message (module
+        docstring): sent when the last one's hold has ended, so every step at rate 1 and
+        while learning, after each move on a schedule. The ``nav_msgs/Path`` (for
         viewers and outside consumers) goes out every ``path_every`` steps and whenever
         the path has changed since the last one, at most every ``path_every`` steps, and
         on the step shaping ends.
