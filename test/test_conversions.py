@@ -397,3 +397,27 @@ def test_serialized_clouds_read_and_write_as_rclpy_does():
         cv.cloud_to_bytes({}, stamp=STAMP)
     with pytest.raises(ValueError, match=r'expected an \(n, 2\) array'):
         cv.waypoints_to_bytes(np.zeros((4, 3)), stamp=STAMP)
+
+
+def test_a_held_message_holds_for_its_hold_and_a_bad_hold_is_refused_by_name():
+    """ros.lockstep: ``hold`` steps after the stamp's; a bad one names the field and value."""
+    from infopath_ros.ros import lockstep
+
+    path = np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 1.0]])
+    msg = cv.waypoints_to_msg(path, stamp=cv.stamp_of_step(7, epoch_s=0.0, dt=0.01))
+    got, until = lockstep.held_waypoints(msg, 7)       # no column: its own step only
+    np.testing.assert_array_equal(got, path)
+    assert until == 7
+    store = lockstep.StepStore()
+    for hold in (0.0, 4.0):
+        d = {'x': path[:, 0], 'y': path[:, 1], 'hold': np.full(3, hold)}
+        msg = cv.cloud_to_msg(d, stamp=cv.stamp_of_step(7, epoch_s=0.0, dt=0.01))
+        assert lockstep.held_waypoints(msg, 7)[1] == 7 + hold
+    store.put_held('path', 7, path, 11)
+    assert store.missing(11, ['path']) == [] and store.missing(12, ['path']) == ['path']
+    assert store.get('path', 9) is path
+    for hold in ([-1.0] * 3, [2.5] * 3, [1.0, 2.0, 1.0], [1e6] * 3):
+        d = {'x': path[:, 0], 'y': path[:, 1], 'hold': np.asarray(hold)}
+        msg = cv.cloud_to_msg(d, stamp=cv.stamp_of_step(7, epoch_s=0.0, dt=0.01))
+        with pytest.raises(ValueError, match=r'robot2/waypoints\.hold: .*got'):
+            lockstep.held_waypoints(msg, 7, field='robot2/waypoints')

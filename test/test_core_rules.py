@@ -19,8 +19,9 @@ import math
 from infopath_ros.core.accumulation import simulate_accumulation, SwitchState
 from infopath_ros.core.rules import (cap_waypoint_speed, completed_laps, current_speed,
                                      learning_done, learning_weight, locational_cost, lyapunov,
-                                     measurement_update, phase_of_step, PHASES, profile_solved,
-                                     segments_near, shaping_moves, switch_moves)
+                                     measurement_update, path_held_until, phase_of_step, PHASES,
+                                     profile_held_until, profile_solved, segments_near,
+                                     shaping_moves, switch_moves, zero_b_held_until)
 import numpy as np
 import pytest
 
@@ -310,3 +311,38 @@ def test_the_schedule_moves_on_every_pth_shaping_step_and_solves_on_every_qth(ev
     assert not shaping_moves(None, 1)       # learning and 'done' never move
     solved = [k for k in range(25) if profile_solved(k, every)]
     assert solved == list(range(0, 25, every))
+
+
+@pytest.mark.parametrize('start, every, steps', [(0, 1, 10), (7, 1, 12), (0, 4, 41), (13, 5, 23),
+                                                 (3, 3, 3), (5, 6, 4), (9, 2, 0)])
+def test_the_holds_of_the_held_messages_end_where_their_content_changes(start, every, steps):
+    """
+    Held messages: each hold reaches exactly to the last step before its content changes.
+
+    From the move rule itself (shaping_moves): the path of step j is the initial one moved
+    once per move step before j; b is 0 on every step that moves nothing; the profile is
+    the one of the last solve. No hold runs past the final step K_L + S (path) or the one
+    before it (b: nothing is computed on the final step).
+    """
+    final = start + steps
+    moved = [sum(shaping_moves(i - start if start <= i < final else None, every)
+                 for i in range(j)) for j in range(final + 2)]
+    for k in range(start, final + 1):
+        until = path_held_until(k, start, shaping_every=every, shaping_steps=steps)
+        want = max(j for j in range(k, final + 1) if moved[j] == moved[k])
+        assert until == want, (k, until, want)
+        if k < final and not shaping_moves(k - start, every):
+            until = zero_b_held_until(k, start, shaping_every=every, shaping_steps=steps)
+            want = max(j for j in range(k, final) if moved[j + 1] == moved[k])
+            assert until == want, (k, until, want)
+    # while learning (K_L unknown) nothing holds beyond its own step
+    assert path_held_until(5, None, shaping_every=every, shaping_steps=steps) == 5
+    assert zero_b_held_until(5, None, shaping_every=every, shaping_steps=steps) == 5
+
+
+@pytest.mark.parametrize('every', [1, 3, 5])
+def test_a_profile_holds_up_to_the_step_before_the_next_solve(every):
+    for k in range(40):
+        until = profile_held_until(k, every)
+        assert until >= k and profile_solved(until + 1, every)
+        assert not any(profile_solved(j, every) for j in range(k + 1, until + 1))
