@@ -204,6 +204,15 @@ def part2(scenario, steps, extra, sets=()):
           f' -> real-time factor >= {k * sc.dt / s["wall_time_s"]:.3f}')
 
 
+def _descendants(table, root):
+    """Return the pids of ``root``'s descendants in a :func:`_proc_table` table."""
+    kids, frontier = set(), {root}
+    while frontier:
+        frontier = {p for p, (pp, _, _) in table.items() if pp in frontier} - kids
+        kids |= frontier
+    return kids
+
+
 def _proc_table():
     """Return ``{pid: (ppid, cpu_s, cmdline)}`` of every process, read from /proc."""
     tick = os.sysconf('SC_CLK_TCK')
@@ -257,10 +266,7 @@ def cpu_split(scenario, steps, sets=()):
         t0 = time.time()
         while proc.poll() is None:
             table = _proc_table()
-            kids, frontier = set(), {proc.pid}
-            while frontier:
-                frontier = {p for p, (pp, _, _) in table.items() if pp in frontier} - kids
-                kids |= frontier
+            kids = _descendants(table, proc.pid)
             for pid in kids:
                 _, cpu, cmdl = table[pid]
                 # An exited, not yet reaped process has no command line: keep its name.
@@ -354,10 +360,7 @@ def deliveries(scenario, steps, sets=(), root=ROOT):
         last, trace = {}, []
         while proc.poll() is None:
             table = _proc_table()
-            kids, frontier = set(), {proc.pid}
-            while frontier:
-                frontier = {p for p, (pp, _, _) in table.items() if pp in frontier} - kids
-                kids |= frontier
+            kids = _descendants(table, proc.pid)
             for pid in kids:
                 last[pid] = table[pid][1]
             trace.append((time.monotonic(), sum(last.values())))

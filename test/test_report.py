@@ -52,6 +52,17 @@ OVERRIDES = {'phases.learning_laps': 0, 'phases.shaping_steps': SHAPING}
 RTOL, ATOL = 1e-9, 1e-12
 
 
+def _record(d, sets):
+    """Launch ch. 7 with ``sets`` at 1x, recording ``d/bag``; return the run's summary."""
+    cmd = [sys.executable, '-m', 'infopath_ros.graph.launch', str(SCENARIO), '--sim-time', '1.0',
+           '--record', str(d / 'bag'), '--out', str(d / 'run'), '--timeout', '90']
+    for key, value in sets.items():
+        cmd += ['--set', f'{key}={value}']
+    res = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=150)
+    assert res.returncode == 0, res.stderr[-3000:] + res.stdout[-3000:]
+    return json.loads((d / 'run' / 'summary.json').read_text())
+
+
 @pytest.fixture(scope='module')
 def shaping_bag(tmp_path_factory):
     """Record the ch. 7 graph over 20 shaping steps; return (bag, report summary)."""
@@ -59,13 +70,7 @@ def shaping_bag(tmp_path_factory):
     # At 1x the 20 steps last 0.2 s: the clock's start barrier waits for the recorder to
     # match every topic (graph.record), so none loses its first steps (before it, a
     # loaded CI run lost a topic and this test ran at 0.2x).
-    cmd = [sys.executable, '-m', 'infopath_ros.graph.launch', str(SCENARIO), '--sim-time', '1.0',
-           '--record', str(d / 'bag'), '--out', str(d / 'run'), '--timeout', '90']
-    for key, value in OVERRIDES.items():
-        cmd += ['--set', f'{key}={value}']
-    res = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=150)
-    assert res.returncode == 0, res.stderr[-3000:] + res.stdout[-3000:]
-    assert json.loads((d / 'run' / 'summary.json').read_text())['complete']
+    assert _record(d, OVERRIDES)['complete']
     summary = report.report(d / 'bag', d / 'report')
     assert summary == json.loads((d / 'report' / 'summary.json').read_text())
     return d, summary
@@ -325,13 +330,7 @@ def test_a_bag_of_the_multi_rate_schedule_has_every_step_of_its_held_messages(tm
     steps = 21
     sets = {'phases.learning_laps': 0, 'phases.shaping_steps': steps,
             'phases.shaping_every': 4, 'persistent.profile_every': 3}
-    cmd = [sys.executable, '-m', 'infopath_ros.graph.launch', str(SCENARIO), '--sim-time', '1.0',
-           '--record', str(tmp_path / 'bag'), '--out', str(tmp_path / 'run'), '--timeout', '90']
-    for key, value in sets.items():
-        cmd += ['--set', f'{key}={value}']
-    res = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=150)
-    assert res.returncode == 0, res.stderr[-3000:] + res.stdout[-3000:]
-    run = json.loads((tmp_path / 'run' / 'summary.json').read_text())
+    run = _record(tmp_path, sets)
     assert run['complete'] and run['final_step'] == steps
     data = report.load_bag(tmp_path / 'bag')
     s = data['series']
