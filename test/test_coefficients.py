@@ -105,7 +105,7 @@ def test_coefficients_figure_draws_robot_1s_error_of_each_coefficient(team_run):
         np.testing.assert_array_equal(ln.get_xdata(), np.arange(s['learning_steps'] + 1))
         np.testing.assert_array_equal(ln.get_ydata(), a_tilde[:, 0, j])
     assert 'Learning iterations' in ax.get_xlabel()
-    assert 'units of phi' in ax.get_ylabel()
+    assert '[phi m^2]' in ax.get_ylabel()       # the coefficients' unit (SPEC §1's basis)
 
 
 def test_field_learning_figure_shows_each_snapshot_estimate_beside_the_true_field(team_run):

@@ -571,7 +571,7 @@ def report(bag, out_dir):
                 summary['estimate_error_note'] = ('no field_truth topic (the true parameters, '
                                                   'simulation only): only the consensus '
                                                   'error is drawn')
-            panels.append(("sum_r sum_r' ||a_hat_r - a_hat_r'||\n[units of a]",
+            panels.append((f"sum_r sum_r' ||a_hat_r - a_hat_r'||\n[{figures.A_UNIT}]",
                            [(t, consensus, 'consensus error', {'color': 'C4'})]))
             add(figures.stacked_figure(out_dir, 'estimates.png', panels, xlabel=MISSION_TIME,
                                        title='Parameter estimates (robot<r>/estimate)'))

@@ -274,6 +274,9 @@ def _shaping_series(rows, key):
 # (W_s/2) ||q - p||^2 phi(q) dq [m^2 x phi x m^2], W_s without unit (M_i e_i + alpha_i in
 # phi m^3, as errors.png); W_n [phi m^2] and Gamma [phi / m^4] give the other terms the same.
 V_UNIT = 'phi m^4'
+# The basis (SPEC §1) is normalised by 1/(2 pi sigma^2), in 1/m^2, so its coefficients
+# are in phi m^2.
+A_UNIT = 'phi m^2'
 V_LABEL = f'V [{V_UNIT}]'
 
 
@@ -334,7 +337,7 @@ def _errors_figure(out_dir, rows, n_robots):
         v = np.array([r['consensus_error'] for r in rows])
         axes[2].plot(s, v, color='C4')
         axes[2].set_xlabel('Iterations (learning, then shaping)')
-        axes[2].set_ylabel("sum l_rr' ||a_hat_r - a_hat_r'||\n[units of phi]")
+        axes[2].set_ylabel(f"sum l_rr' ||a_hat_r - a_hat_r'||\n[{A_UNIT}]")
         axes[2].set_title('Consensus error')
     for ax in axes:
         ax.grid(alpha=0.3)
@@ -424,7 +427,7 @@ def _coefficient_figure(out_dir, coefficients, name, robot=0):
         ax.plot(steps, err[:, j], color=cmap(j / max(m - 1, 1)), lw=0.9)
     ax.axhline(0, color='0.4', lw=0.6)
     ax.set_xlabel('Learning iterations')
-    ax.set_ylabel('a_hat_j - a_j [units of phi]')
+    ax.set_ylabel(f'a_hat_j - a_j [{A_UNIT}]')
     ax.set_title(f'{name}: basis coefficient error, robot {robot + 1}')
     ax.grid(alpha=0.3)
     sm = matplotlib.cm.ScalarMappable(cmap=cmap, norm=matplotlib.colors.Normalize(1, m))
