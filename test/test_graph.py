@@ -475,9 +475,32 @@ def _run_with_a_fault(tmp_path, name, fault, *, sets=None, delay_s=1.0, args=(),
     summary = json.loads((tmp_path / 'summary.json').read_text())
     if agree:
         sc = load_scenario(os.path.join(ROOT, 'config/ch7_hardware.yaml'), overrides=sets)
-        compare(summary, run_sim(sc, None, quiet=True, figures=False), persistent=True)
+        sim = run_sim(sc, None, quiet=True, figures=False)
+        if agree == 'round-off':
+            _within_the_round_off_band(summary, sim)
+        else:
+            compare(summary, sim, persistent=True)
         assert summary['safety_violations'] == 0
     return summary, out
+
+
+def _within_the_round_off_band(summary, sim):
+    """
+    Hold a run that differs from the simulator's by round-off to the band, where it ends.
+
+    Round-off can flip a yes/no decision of the switch or the guard, and then the run goes
+    elsewhere (docs/speed_lp.md, "how far round-off alone carries a run"). The band of
+    ch. 7's per-step schedule (docs/rates.json) bounds where a nanometre sends it: the
+    final paths within its largest path gap, the true margin within its margin band.
+    """
+    from test_schedule_defaults import _band, _rates
+    rows = [r for r in _rates()['rows'] if r['scenario'] == 'ch7_hardware']
+    band = _band(rows, next(r for r in rows if r['schedule'] == '1:1' and r['perturb'] == 0))
+    assert summary['complete'] and summary['learning_steps'] == sim['learning_steps']
+    for r, (g, s) in enumerate(zip(summary['robots'], sim['robots'])):
+        gap = np.linalg.norm(np.subtract(g['final_path'], s['final_path']), axis=1).max()
+        assert gap <= band['gap'], (r + 1, gap, band['gap'])
+    assert abs(summary['margin_true'] - sim['margin_true_final']) <= band['margin']
 
 
 def test_a_paused_observer_loses_no_step(tmp_path):
@@ -526,8 +549,9 @@ def test_a_killed_node_is_restarted_and_the_run_carries_on(tmp_path, name):
             out[-3000:]
 
 
-# Shaping from step 0, so that the kill lands while the paths move.
-SHAPING = {'phases.learning_laps': 0, 'phases.shaping_steps': 300}
+# Shaping from step 0, so that the kill lands while the paths move; per step, ...
+SHAPING = {'phases.learning_laps': 0, 'phases.shaping_steps': 300, 'phases.shaping_every': 1,
+           'persistent.profile_every': 1}
 # and on a 5:5 schedule: the readers restart amid held messages (ros.lockstep), which
 # their writers' histories (100 messages) still hold
 SCHEDULE = dict(SHAPING, **{'phases.shaping_every': 5, 'persistent.profile_every': 5})
@@ -552,12 +576,16 @@ def test_a_killed_robot_node_recovers_from_its_checkpoint(tmp_path, name, sets):
     Its inputs' histories (100 steps) no longer hold step 0, so it cannot compute from
     the start: it takes the newest checkpoint from the mission (every 20 steps), computes
     the steps since from the histories, and the run equals the simulator (to 1e-9; the
-    path controller rebuilds its partition, which agrees to round-off; the arbiter
+    path controller rebuilds its partition, which agrees to round-off, and a round-off
+    difference can flip a guard's decision, so its run is held to the per-step
+    schedule's round-off band instead; the arbiter
     rejoins at the step the robots hold at with a fresh arbiter, which decides as the
     lost one did here because no robot was queued at an edge then).
     """
+    # The path controller rebuilds its partition, whose moments agree to round-off only.
+    agree = 'round-off' if name.endswith('path_controller') else True
     _, out = _run_with_a_fault(tmp_path, name, _kill_after_checkpoint(name), sets=sets,
-                               delay_s=0.0, args=['--respawn', '1'])
+                               delay_s=0.0, args=['--respawn', '1'], agree=agree)
     restored = [line for line in out.splitlines() if 'restored from the checkpoint of step'
                 in line and name.replace('.', '/') in line]
     assert restored, out[-3000:]
