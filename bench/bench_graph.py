@@ -74,7 +74,7 @@ print = functools.partial(print, flush=True)   # noqa: A001 (progress through a 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 sys.path.insert(0, ROOT)
 
-MESSAGE_COUNTS = 'message counts: '     # infopath_ros.ros.node.MESSAGE_COUNTS (no rclpy here)
+from infopath_ros.core.loops import MESSAGE_COUNTS  # noqa: E402,I100 (no rclpy)
 
 
 def _observer(n_robots, stop, out):

@@ -187,7 +187,7 @@ def test_ch7_on_the_multi_rate_schedule_agrees_with_the_simulator(tmp_path):
 
 def _message_counts(log_dir):
     """Return ``{node: {'received': ..., 'sent': ...}}`` from the nodes' ``message counts``."""
-    from infopath_ros.ros.node import MESSAGE_COUNTS
+    from infopath_ros.core.loops import MESSAGE_COUNTS
 
     out = {}
     for name in os.listdir(log_dir):
@@ -852,6 +852,7 @@ def test_a_killed_node_has_a_loop_row_saying_so_and_stats_stay_off_the_console(
     clean = ('import json, signal, sys, time\n'
              'signal.signal(signal.SIGINT, lambda *a: sys.exit(0))\n'
              f'print("[INFO] [robot1.follower]: loop stats: " + json.dumps({stats!r}))\n'
+             'print("[INFO] [robot1.follower]: message counts: {}")\n'
              'print("up", flush=True)\n'
              'time.sleep(60)\n')
     pid_file = tmp_path / 'victim.pid'
@@ -880,7 +881,9 @@ def test_a_killed_node_has_a_loop_row_saying_so_and_stats_stay_off_the_console(
     assert ends == {'robot2/follower': [-signal.SIGKILL], 'robot1/follower': [0]}, ends
     # The stats line is in the log, not on the console.
     assert 'loop stats: ' in (logs / 'robot1.follower.log').read_text()
+    assert 'message counts: ' in (logs / 'robot1.follower.log').read_text()
     assert '[robot1/follower] up' in out.getvalue() and 'loop stats' not in out.getvalue()
+    assert 'message counts' not in out.getvalue()
     specs = [SimpleNamespace(fqn=f'/robot{r}/follower', namespace=f'robot{r}',
                              executable='follower') for r in (1, 2)]
     expected, node_ends = ln.loop_nodes(specs, [steady, victim], ends)

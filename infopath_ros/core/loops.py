@@ -55,6 +55,10 @@ import signal
 
 #: What starts the log line of a node's loop statistics (``InfopathNode.log_loop_stats``).
 LOOP_STATS = 'loop stats: '
+#: What starts the log line of a node's message counts (``InfopathNode.message_counts``):
+#: read from the logs by ``bench/bench_graph.py``; like the loop statistics, kept off the
+#: launcher's console.
+MESSAGE_COUNTS = 'message counts: '
 
 #: The loops in the order of the report, with their labels.
 LOOPS = {'control': 'control loop', 'mocap': 'mocap', 'planning': 'planning'}

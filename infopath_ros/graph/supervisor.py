@@ -27,7 +27,7 @@ import threading
 import time
 
 from ..core.errors import EXIT_STALLED, EXIT_UNRECOVERABLE
-from ..core.loops import LOOP_STATS
+from ..core.loops import LOOP_STATS, MESSAGE_COUNTS
 
 
 class Child:
@@ -59,8 +59,9 @@ class Child:
             line = raw.decode('utf-8', 'replace').rstrip('\n')
             self.log.write(line + '\n')
             self.log.flush()
-            if LOOP_STATS in line:
-                # For the launcher's loop report (read from the log), not for the console.
+            if LOOP_STATS in line or MESSAGE_COUNTS in line:
+                # For the launcher's loop report and bench_graph (read from the log), not
+                # for the console.
                 continue
             with _OUT_LOCK:
                 out.write(prefix + line + '\n')

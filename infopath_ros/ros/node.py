@@ -79,10 +79,7 @@ from .parameters import COMMON_PARAMS, ROBOT_PARAMS
 from .polled import PolledSubscriptions
 from .qos import LATCHED
 from ..core.errors import ConfigError
-from ..core.loops import LOOP_STATS, LoopTally
-
-#: What starts the log line of a node's message counts (:meth:`InfopathNode.message_counts`).
-MESSAGE_COUNTS = 'message counts: '
+from ..core.loops import LOOP_STATS, LoopTally, MESSAGE_COUNTS
 
 
 OK, WARN, ERROR, STALE = (DiagnosticStatus.OK, DiagnosticStatus.WARN, DiagnosticStatus.ERROR,
