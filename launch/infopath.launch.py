@@ -24,12 +24,14 @@ the same vehicles. Arguments: ``scenario`` (a YAML file), ``backend`` (``kinemat
 clock), ``duration`` (mission seconds, 0: until the end of path shaping), ``out`` (the run
 directory: params files, ``summary.json``; empty: a new temporary one), ``arbiter``
 (``central`` | ``distributed``: an arbiter agent per robot, fixed paths). The mission
-node's exit ends the launch.
+node's exit ends the launch. A graph of more than 16 processes (ch. 5: one per node) gets
+the loopback discovery peers profile that ``infopath launch`` writes
+(:func:`infopath_ros.ros.dds_peers.discovery_env`), set for every process it starts.
 """
 
 from launch import LaunchDescription
 from launch.actions import DeclareLaunchArgument, ExecuteProcess, OpaqueFunction
-from launch.actions import SetEnvironmentVariable, Shutdown
+from launch.actions import LogInfo, SetEnvironmentVariable, Shutdown
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
 
@@ -46,21 +48,31 @@ def launcher_argv(arg):
 
 
 def _graph(context):
+    import os
     import tempfile
 
     from infopath_ros.graph import launch as ln
+    from infopath_ros.ros.dds_peers import discovery_env
 
     args = ln.build_parser().parse_args(
         launcher_argv(lambda name: LaunchConfiguration(name).perform(context)))
     run_dir = args.out or tempfile.mkdtemp(prefix='infopath_launch_')
     _, specs, files, extra = ln.plan(args, run_dir)
+    # One process per node here, on LOCALHOST (set below for every process): rmw_fastrtps
+    # alone lets only 32 participants of a computer discover each other.
+    env, note = discovery_env(len(specs) + len(extra), run_dir,
+                              environ=dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST'))
+    setup = [SetEnvironmentVariable(k, v) for k, v in env.items()]
+    if note:
+        setup.append(LogInfo(msg=note))
     nodes = [Node(package='infopath_ros', executable=s.executable, name=s.name,
                   namespace=s.namespace or None, parameters=[files[s.fqn]], output='screen',
                   on_exit=Shutdown() if s.ends_run else None)
              for s in specs]
-    return nodes + [ExecuteProcess(cmd=p.argv, name=p.name.replace('/', '_'),
-                                   additional_env=p.env or None, output='screen')
-                    for p in extra]
+    hooks = [ExecuteProcess(cmd=p.argv, name=p.name.replace('/', '_'),
+                            additional_env=p.env or None, output='screen')
+             for p in extra]
+    return setup + nodes + hooks
 
 
 def generate_launch_description():

@@ -28,6 +28,7 @@ import types
 
 from infopath_ros.core.scenario import load_scenario
 from infopath_ros.graph import build as gp
+from infopath_ros.ros import dds_peers
 import pytest
 import yaml
 
@@ -52,7 +53,7 @@ def launch_file(monkeypatch):
     """Return the launch file's globals, run against recording stand-ins of launch_ros."""
     names = {'launch': ['LaunchDescription'],
              'launch.actions': ['DeclareLaunchArgument', 'ExecuteProcess', 'OpaqueFunction',
-                                'SetEnvironmentVariable', 'Shutdown'],
+                                'LogInfo', 'SetEnvironmentVariable', 'Shutdown'],
              'launch.substitutions': [],
              'launch_ros': [],
              'launch_ros.actions': ['Node']}
@@ -65,8 +66,8 @@ def launch_file(monkeypatch):
     return runpy.run_path(str(ROOT / 'launch' / 'infopath.launch.py'))
 
 
-def _context(tmp_path, backend):
-    return {'scenario': str(ROOT / 'config' / 'ch7_hardware.yaml'), 'backend': backend,
+def _context(tmp_path, backend, scenario='ch7_hardware.yaml'):
+    return {'scenario': str(ROOT / 'config' / scenario), 'backend': backend,
             'sim_time_rate': '0.1', 'duration': '0.0', 'out': str(tmp_path / 'run'),
             'arbiter': 'central'}
 
@@ -83,6 +84,8 @@ def test_the_launch_file_declares_its_arguments(launch_file):
 def test_the_launch_file_starts_the_graph_and_with_sitl_its_vehicles(
         launch_file, tmp_path, backend):
     actions = launch_file['_graph'](_context(tmp_path, backend))
+    # 13 processes (15 with sitl): rmw_fastrtps's own discovery reaches them all.
+    assert not [a for a in actions if type(a).__name__ in ('SetEnvironmentVariable', 'LogInfo')]
     nodes = [a.kwargs for a in actions if type(a).__name__ == 'Node']
     procs = [a.kwargs for a in actions if type(a).__name__ == 'ExecuteProcess']
     # The nodes of the scenario's graph, built here independently of the launcher.
@@ -129,3 +132,26 @@ def test_a_bad_option_is_refused_before_anything_starts(launch_file, tmp_path):
     ctx = dict(_context(tmp_path, 'sitl'), sim_time_rate='2.0')
     with pytest.raises(ValueError, match='--sim-time must be in'):
         launch_file['_graph'](ctx)
+
+
+def test_a_graph_of_many_processes_gets_the_loopback_peers_profile(launch_file, tmp_path,
+                                                                   monkeypatch):
+    # ch. 5 as ros2 launch starts it, one process per node: more than the 32 participant
+    # ids rmw_fastrtps reaches on LOCALHOST (docs/graph.md, "Many processes").
+    monkeypatch.setenv('ROS_DOMAIN_ID', '7')
+    monkeypatch.delenv(dds_peers.PROFILES_ENV, raising=False)
+    actions = launch_file['_graph'](_context(tmp_path, 'kinematic', 'ch5_multi_pic.yaml'))
+    nodes = [a for a in actions if type(a).__name__ == 'Node']
+    assert len(nodes) > dds_peers.RMW_LOCALHOST_PEERS
+    first = actions[0]
+    assert type(first).__name__ == 'SetEnvironmentVariable'
+    name, path = first.args
+    assert name == dds_peers.PROFILES_ENV
+    assert path == str(tmp_path / 'run' / 'fastdds_loopback_peers.xml')
+    with open(path) as f:
+        profile = f.read()
+    # Every id the run's processes (and the headroom) may take, at domain 7's ports.
+    last = len(nodes) + dds_peers.HEADROOM - 1
+    assert f'<port>{dds_peers.metatraffic_unicast_port(7, last)}</port>' in profile
+    assert f'<port>{dds_peers.metatraffic_unicast_port(7, last + 1)}</port>' not in profile
+    assert type(actions[1]).__name__ == 'LogInfo' and path in actions[1].kwargs['msg']
