@@ -164,7 +164,8 @@ def main(argv=None):
     with tempfile.TemporaryDirectory() as tmp:
         for name in args.scenarios:
             ref = ref_row = None
-            schedules = [default_schedule(name) if x is None else x for x in args.schedules]
+            own = default_schedule(name)
+            schedules = [own if x is None else x for x in args.schedules]
             for i, (p, q) in enumerate(schedules):
                 runs = [(f'{p}:{q}', 0.0, 0)]
                 if i == 0 and args.perturb > 0:
@@ -182,7 +183,7 @@ def main(argv=None):
                     lines.append(_row(name, label, r))
                     print(lines[-1], file=sys.stderr)
                     records.append({'scenario': name, 'schedule': f'{p}:{q}', 'label': label,
-                                    'default': (p, q) == default_schedule(name),
+                                    'default': (p, q) == own,
                                     'perturb': eps, 'seed': seed, **r})
                 if band:
                     lines.append(_band_row(name, ref_row, band))

@@ -332,3 +332,8 @@ def run_keeping_figures(scenario, out):
 
     with kept_figures() as drawn:
         return run(scenario, str(out), quiet=True), drawn
+
+
+def set_args(overrides):
+    """Return ``infopath launch``'s ``--set KEY=VALUE`` arguments for the dict ``overrides``."""
+    return [a for k, v in overrides.items() for a in ('--set', f'{k}={v}')]

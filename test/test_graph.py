@@ -29,6 +29,7 @@ import subprocess
 import sys
 import time
 
+from _fixtures import set_args
 from infopath_ros.core.scenario import load_scenario
 from infopath_ros.sim.runner import run as run_sim
 import numpy as np
@@ -127,9 +128,8 @@ def test_ch7_consuming_with_the_robots_footprint_agrees_with_the_simulator(tmp_p
     """
     over = {'phases.learning_laps': 0, 'phases.shaping_steps': 30,
             'persistent.rho_consume': 0.126}
-    res = launch(['config/ch7_hardware.yaml', *sum((['--set', f'{k}={v}'] for k, v in
-                                                    over.items()), []),
-                  '--sim-time', '1.0'], tmp_path, timeout=240)
+    res = launch(['config/ch7_hardware.yaml', *set_args(over), '--sim-time', '1.0'], tmp_path,
+                 timeout=240)
     assert res.returncode == 0, res.stderr[-3000:] + res.stdout[-3000:]
     summary = json.loads((tmp_path / 'summary.json').read_text())
     path = os.path.join(ROOT, 'config/ch7_hardware.yaml')
@@ -171,7 +171,7 @@ def test_ch7_on_the_multi_rate_schedule_agrees_with_the_simulator(tmp_path):
     sets = {'phases.shaping_steps': 21, 'phases.shaping_every': 3,
             'persistent.profile_every': 3}
     res = launch(['config/ch7_hardware.yaml',
-                  *sum((['--set', f'{k}={v}'] for k, v in sets.items()), []),
+                  *set_args(sets),
                   '--sim-time', '1.0'], tmp_path, timeout=240)
     assert res.returncode == 0, res.stderr[-3000:] + res.stdout[-3000:]
     summary = json.loads((tmp_path / 'summary.json').read_text())
@@ -216,7 +216,7 @@ def test_ch7_on_the_multi_rate_schedule_publishes_what_changes_and_agrees(tmp_pa
     sets = {'phases.learning_laps': 0, 'phases.shaping_steps': steps,
             'phases.shaping_every': P, 'persistent.profile_every': Q}
     res = launch(['config/ch7_hardware.yaml',
-                  *sum((['--set', f'{k}={v}'] for k, v in sets.items()), []),
+                  *set_args(sets),
                   '--sim-time', '1.0'], tmp_path, timeout=240)
     assert res.returncode == 0, res.stderr[-3000:] + res.stdout[-3000:]
     summary = json.loads((tmp_path / 'summary.json').read_text())
@@ -285,8 +285,7 @@ def _check_distributed(tmp_path, agent_logs=None):
 
 def test_ch7_with_distributed_arbitration_is_safe_and_near_the_simulator(tmp_path):
     """ch. 7's learning lap (fixed paths), an arbiter agent per robot, no central arbiter."""
-    res = launch(['config/ch7_hardware.yaml', *sum((['--set', f'{k}={v}'] for k, v in
-                                                    DISTRIBUTED.items()), []),
+    res = launch(['config/ch7_hardware.yaml', *set_args(DISTRIBUTED),
                   '--arbiter', 'distributed', '--sim-time', '1.0', '--no-markers'], tmp_path,
                  timeout=240)
     assert res.returncode == 0, res.stderr[-3000:] + res.stdout[-3000:]
@@ -337,9 +336,7 @@ def test_ch7_coverage_policy_processes_agree_with_the_simulator(tmp_path, policy
     node's grants follow phi.)
     """
     sets = {'phases.shaping_steps': 10, 'collision.policy': policy}
-    args = ['config/ch7_hardware.yaml', '--sim-time', '1.0']
-    for key, value in sets.items():
-        args += ['--set', f'{key}={value}']
+    args = ['config/ch7_hardware.yaml', '--sim-time', '1.0', *set_args(sets)]
     res = launch(args, tmp_path, timeout=150)
     assert res.returncode == 0, res.stderr[-3000:] + res.stdout[-3000:]
     summary = json.loads((tmp_path / 'summary.json').read_text())
@@ -450,9 +447,7 @@ def _run_with_a_fault(tmp_path, name, fault, *, sets=None, delay_s=1.0, args=(),
     sets = sets or {'phases.shaping_steps': 20}
     cmd = [sys.executable, '-m', 'infopath_ros.graph.launch', 'config/ch7_hardware.yaml',
            '--sim-time', '1.0', '--no-markers', '--out', str(tmp_path), '--timeout', '240',
-           *args]
-    for key, value in sets.items():
-        cmd += ['--set', f'{key}={value}']
+           *args, *set_args(sets)]
     proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
                             text=True)
     lines = []
@@ -493,13 +488,13 @@ def _within_the_round_off_band(summary, sim):
     ch. 7's per-step schedule (docs/rates.json) bounds where a nanometre sends it: the
     final paths within its largest path gap, the true margin within its margin band.
     """
-    from test_schedule_defaults import _band, _rates
+    from test_schedule_defaults import _band, _gap, _rates
     rows = [r for r in _rates()['rows'] if r['scenario'] == 'ch7_hardware']
     band = _band(rows, next(r for r in rows if r['schedule'] == '1:1' and r['perturb'] == 0))
     assert summary['complete'] and summary['learning_steps'] == sim['learning_steps']
-    for r, (g, s) in enumerate(zip(summary['robots'], sim['robots'])):
-        gap = np.linalg.norm(np.subtract(g['final_path'], s['final_path']), axis=1).max()
-        assert gap <= band['gap'], (r + 1, gap, band['gap'])
+    gap = _gap(*({'paths': [np.asarray(r['final_path']) for r in run['robots']]}
+                 for run in (summary, sim)))
+    assert gap <= band['gap'], (gap, band['gap'])
     assert abs(summary['margin_true'] - sim['margin_true_final']) <= band['margin']
 
 

@@ -48,10 +48,11 @@ import sys
 import threading
 import time
 
+from _fixtures import set_args
 from infopath_ros.core.scenario import load_scenario
 from infopath_ros.sim.runner import run as run_sim
 import pytest
-from test_graph import _check_distributed, compare
+from test_graph import _check_distributed, compare, DISTRIBUTED
 
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
@@ -303,9 +304,7 @@ def test_consensus_and_lock_step_across_hosts(net, tmp_path, discovery):
     discovery of the peers, for networks that drop multicast.
     """
     sets = {'phases.shaping_steps': 10, 'quadrature.resolution': 48}
-    opts = ['--no-markers', '--sim-time', '2.0']
-    for k, v in sets.items():
-        opts += ['--set', f'{k}={v}']
+    opts = ['--no-markers', '--sim-time', '2.0', *set_args(sets)]
     before = {h: net.counters(h) for h in HOSTS}
     if discovery == 'subnet':
         procs = launchers(net, 'config/ch4_6_1_wn_case1.yaml', opts, tmp_path, timeout=150)
@@ -411,10 +410,9 @@ def test_a_cut_link_holds_the_team_and_heals(net, tmp_path, arbiter):
     """
     outage_s, cut_step = 4.0, 300
     steps = 20 if arbiter == 'central' else 0
-    opts = ['--no-markers', '--sim-time', '2.0', '--set', f'phases.shaping_steps={steps}',
-            '--arbiter', arbiter]
-    if arbiter == 'distributed':        # the per-step schedule (test_graph.DISTRIBUTED)
-        opts += ['--set', 'phases.shaping_every=1', '--set', 'persistent.profile_every=1']
+    opts = ['--no-markers', '--sim-time', '2.0', '--arbiter', arbiter,
+            *set_args(DISTRIBUTED if arbiter == 'distributed'
+                      else {'phases.shaping_steps': steps})]
     sc = load_scenario(os.path.join(ROOT, 'config/ch7_hardware.yaml'),
                        overrides={'phases.shaping_steps': steps})
     mon = net.popen('team', [sys.executable, '-c', MONITOR, str(sc.dt), 'robot1', 'robot2'])

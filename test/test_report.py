@@ -30,7 +30,7 @@ import re
 import subprocess
 import sys
 
-from _fixtures import kept_figures
+from _fixtures import kept_figures, set_args
 from infopath_ros.bag import report
 from infopath_ros.core.collision.reshaping_zones import arc_positions, ReshapingArbiter, team_zones
 from infopath_ros.core.engine import Team
@@ -55,9 +55,8 @@ RTOL, ATOL = 1e-9, 1e-12
 def _record(d, sets):
     """Launch ch. 7 with ``sets`` at 1x, recording ``d/bag``; return the run's summary."""
     cmd = [sys.executable, '-m', 'infopath_ros.graph.launch', str(SCENARIO), '--sim-time', '1.0',
-           '--record', str(d / 'bag'), '--out', str(d / 'run'), '--timeout', '90']
-    for key, value in sets.items():
-        cmd += ['--set', f'{key}={value}']
+           '--record', str(d / 'bag'), '--out', str(d / 'run'), '--timeout', '90',
+           *set_args(sets)]
     res = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=150)
     assert res.returncode == 0, res.stderr[-3000:] + res.stdout[-3000:]
     return json.loads((d / 'run' / 'summary.json').read_text())

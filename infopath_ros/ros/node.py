@@ -359,9 +359,9 @@ class InfopathNode(Node):
         says once, on ``clock_started`` (latched), that it runs. Decision: this and not a
         warm-up: in the README's main job, step 1's "waits ... s for robot1/progress,
         robot2/progress; holding" of the path controllers, adaptations and the arbiter
-        (2.1-2.5 s in the runs read) was the time from their step 0 (at start-up) to the
-        clock's start after both vehicles engaged: no node was late, the clock had not
-        started (docs/graph.md, "Loops and holds").
+        was the time from their step 0 (at start-up) to the clock's start after both
+        vehicles engaged: no node was late, the clock had not started (docs/graph.md,
+        "Loops and holds").
         """
         if self._wait is None:
             return None
