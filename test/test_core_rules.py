@@ -15,13 +15,18 @@
 """Tests of the shared step rules (``core.rules``) against independent computations."""
 
 import math
+import os
 
 from infopath_ros.core.accumulation import simulate_accumulation, SwitchState
+from infopath_ros.core.engine import Team
+from infopath_ros.core.paths import advance_along, steps_before_reaching
 from infopath_ros.core.rules import (cap_waypoint_speed, completed_laps, current_speed,
                                      learning_done, learning_weight, locational_cost, lyapunov,
                                      measurement_update, path_held_until, phase_of_step, PHASES,
                                      profile_held_until, profile_solved, segments_near,
-                                     shaping_moves, switch_moves, zero_b_held_until)
+                                     shaping_moves, shaping_no_earlier, switch_moves,
+                                     zero_b_held_until)
+from infopath_ros.core.scenario import load_scenario
 import numpy as np
 import pytest
 
@@ -335,9 +340,85 @@ def test_the_holds_of_the_held_messages_end_where_their_content_changes(start, e
             until = zero_b_held_until(k, start, shaping_every=every, shaping_steps=steps)
             want = max(j for j in range(k, final) if moved[j + 1] == moved[k])
             assert until == want, (k, until, want)
-    # while learning (K_L unknown) nothing holds beyond its own step
+    # while learning (K_L unknown) nothing holds beyond its own step, or beyond the bound
+    # on K_L (shaping_no_earlier): the path up to it, the zero b up to the step before
     assert path_held_until(5, None, shaping_every=every, shaping_steps=steps) == 5
     assert zero_b_held_until(5, None, shaping_every=every, shaping_steps=steps) == 5
+    assert path_held_until(5, None, shaping_every=every, shaping_steps=steps,
+                           no_earlier=30) == 30
+    assert zero_b_held_until(5, None, shaping_every=every, shaping_steps=steps,
+                             no_earlier=30) == 29
+    assert path_held_until(5, None, shaping_every=every, shaping_steps=steps,
+                           no_earlier=5) == 5
+    assert zero_b_held_until(5, None, shaping_every=every, shaping_steps=steps,
+                             no_earlier=5) == 5
+
+
+@pytest.mark.parametrize('seed', range(6))
+def test_steps_before_reaching_bounds_a_flight_at_top_speed_to_within_two_steps(seed):
+    """
+    The bound against the flight itself: ``advance_along`` at the top speed, step by step.
+
+    Never above the steps the flight takes to reach ``count`` waypoints (else a held
+    message would hold past a change), and at most two below (one step of allowance
+    and the rounding of the step count).
+    """
+    rng = np.random.default_rng(seed)
+    n = int(rng.integers(3, 12))
+    path = rng.random((n, 2)) * 3.0
+    speeds = rng.uniform(0.2, 1.0, n)
+    top, dt = float(speeds.max()), 0.01
+    start = int(rng.integers(n))
+    pos = path[start - 1] + rng.random() * (path[start] - path[start - 1])
+    count = int(rng.integers(1, 3 * n))
+    bound = steps_before_reaching(pos, start, path, count, top, dt)
+    for fly in (np.full(n, top), speeds):     # at the top speed, then slower
+        p, t, done, k = pos[None], np.array([start]), np.array([0]), 0
+        while done[0] < count:
+            p, t, done = advance_along(p, t, done, path, np.array([0, n]), fly, dt)
+            k += 1
+        assert bound <= k, (bound, k)
+        if fly is not speeds:
+            assert bound >= k - 2, (bound, k)
+    assert steps_before_reaching(pos, start, path, 0, top, dt) == 0
+
+
+def test_shaping_never_starts_before_the_learning_bound_and_few_holds_cover_learning():
+    """
+    ch. 7 in the simulator: at every learning step the bound is at most ``K_L``.
+
+    The run's robots fly the speed LP's profiles and the arbiter holds them, both of
+    which the bound ignores (it assumes the top speed and no hold): it must still never
+    pass the step shaping started at. Held from step to step as the path controllers
+    hold their messages (renewed when the last hold ends), it covers the 700-odd
+    learning steps with a few dozen messages, against one a step without it.
+    """
+    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    sc = load_scenario(os.path.join(root, 'config', 'ch7_hardware.yaml'),
+                       overrides={'phases.shaping_steps': 0})
+    team = Team(sc)
+    bounds, k = [], 0
+    while not learning_done(team.laps, sc.learning_laps):
+        bounds.append(shaping_no_earlier(k, team.robot_pos, team.target, team.reached,
+                                         team.paths(), sc.speeds,
+                                         learning_laps=sc.learning_laps, dt=sc.dt))
+        team.step(shaping=False)
+        k += 1
+    K_L = k
+    assert all(b <= K_L for b in bounds), (max(bounds), K_L)
+    assert all(b >= i for i, b in enumerate(bounds))
+    held, renewals = -1, 0
+    for i, b in enumerate(bounds):
+        if i + 1 > held:
+            renewals += 1
+            held = path_held_until(i + 1, None, shaping_every=sc.shaping_every,
+                                   shaping_steps=sc.shaping_steps, no_earlier=b)
+    assert renewals <= K_L // 10, (renewals, K_L)
+    # tight where nothing slows the robots: at step 0 each has a lap to fly from its start
+    # waypoint (K_L is far later: the profiles' speeds and the arbiter's holds)
+    lap = min(np.linalg.norm(p - np.roll(p, 1, axis=0), axis=1).sum() / (v * sc.dt)
+              for p, v in zip(sc.paths, sc.speeds))
+    assert lap - 2 <= bounds[0] <= lap, (bounds[0], lap)
 
 
 @pytest.mark.parametrize('every', [1, 3, 5])

@@ -113,6 +113,14 @@ def test_ch7_processes_agree_with_the_simulator(tmp_path):
     rho = sc.collision.safety_radius
     assert summary['safety_violations'] == 0
     assert summary['min_distance_m'] > rho[0] + rho[1]
+    # Held messages while learning (core.rules.shaping_no_earlier): the waypoints hold up
+    # to the earliest step shaping could start at, not one step each; the followers took
+    # every one and waited for no other.
+    counts = _message_counts(tmp_path / 'logs')
+    for r in (1, 2):
+        sent = counts[f'/robot{r}/path_controller']['sent'][f'/robot{r}/waypoints']
+        assert sent <= summary['learning_steps'] // 10 + steps, sent
+        assert counts[f'/robot{r}/follower']['received']['waypoints'] == sent
     # At the end the launcher printed every loop's rate (100 Hz nominal: simulated time at
     # 1x), as the summary has them.
     check_loops(res.stderr, summary, n_robots=2, nominal_hz=100.0,

@@ -29,7 +29,7 @@ import time
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseStamped
 from infopath_ros.core.errors import ConfigError
-from infopath_ros.core.paths import trailing_mean_offset_bound
+from infopath_ros.core.paths import steps_before_reaching, trailing_mean_offset_bound
 from infopath_ros.nodes.adaptation_node import AdaptationNode
 from infopath_ros.nodes.clock_node import ClockNode
 from infopath_ros.nodes.environment_node import EnvironmentNode
@@ -40,6 +40,7 @@ from infopath_ros.nodes.mocap_node import MocapNode
 from infopath_ros.nodes.path_controller_node import PathControllerNode
 from infopath_ros.nodes.persistent_node import PersistentNode
 from infopath_ros.ros import conversions as cv
+from infopath_ros.ros.lockstep import held_until
 from infopath_ros.ros.qos import COMMAND, LATCHED, SENSOR, STATE, TRACK
 from nav_msgs.msg import Path
 import numpy as np
@@ -663,6 +664,46 @@ def test_path_controller_learning_then_shaping(h):
     assert steps_of(viewer_paths) == [0, 2]
     np.testing.assert_array_equal(cv.path_from_msg(viewer_paths[-1]),
                                   cv.waypoints_from_msg(paths[-1]))
+
+
+def test_path_controller_holds_the_learning_paths_up_to_the_earliest_shaping_start(h):
+    """
+    With top speeds, the learning phase's waypoints and zero b hold for many steps.
+
+    Robot 1 at waypoint 0 heading for 1 has its whole lap of 4 waypoints to fly, robot 2
+    (on a path of its own) one waypoint, each at most its top speed: shaping cannot start
+    before robot 1 could have ended its lap (core.paths.steps_before_reaching, computed
+    here from the geometry), so the path of step 1 holds up to it and b up to the step
+    before; nothing is republished while that hold lasts.
+    """
+    path = np.array([[0.2131, 0.1967], [0.8113, 0.2629], [0.7471, 0.8093], [0.2917, 0.7071]])
+    other = path + 0.05
+    speeds = [2.0, 1.5]
+    node = h.start(PathControllerNode, 'robot1', **BASIS, robot=1, n_robots=2,
+                   initial_path=path.ravel().tolist(), resolution=40, learning_laps=1,
+                   shaping_steps=5, speed=2.0, team_speeds=speeds)
+    dt = node.cfg.dt
+    assert dt == DT
+    paths = h.sub(PointCloud2, 'robot1/waypoints')
+    bs = h.sub(PointCloud2, 'robot1/adaptation_b')
+    h.pub(PointCloud2, 'robot2/waypoints').publish(cv.waypoints_to_bytes(
+        other, stamp=stamp(0), hold=1000))
+    own, two = h.pub(PointCloud2, 'robot1/progress'), h.pub(PointCloud2, 'robot2/progress')
+    own.publish(_progress(0, path[0], 1, 0))
+    two.publish(_progress(0, other[2], 3, 3))
+    assert h.wait(lambda: 1 in steps_of(paths) and 0 in steps_of(bs))
+    bound = max(steps_before_reaching(path[0], 1, path, 4, speeds[0], dt),
+                steps_before_reaching(other[2], 3, other, 1, speeds[1], dt))
+    assert bound > 50
+    msg = paths[steps_of(paths).index(1)]
+    assert held_until(cv.cloud_from_msg(msg, fields=('hold',)), 1, 'waypoints') == bound
+    assert held_until(cv.cloud_from_msg(bs[-1], fields=('hold',)), 0, 'b') == bound - 1
+    for k, xy in ((1, path[0] + 0.01), (2, path[0] + 0.02)):
+        own.publish(_progress(k, xy, 1, 0))
+        two.publish(_progress(k, other[2], 3, 3))
+    assert h.wait(lambda: node.k == 3)
+    h.spin_for(0.2)
+    assert steps_of(paths) == [0, 1] and steps_of(bs) == [0]
 
 
 def test_path_controller_reads_the_other_robots_progress_until_shaping_begins(h):

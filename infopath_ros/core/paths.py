@@ -201,6 +201,51 @@ def advance_along(robot_pos, target, travelled, waypoints, offsets, segment_spee
     return pos, tgt, done
 
 
+def steps_before_reaching(pos, target, path, count, top_speed, dt):
+    """
+    Return a number of steps before which a robot cannot have reached ``count`` waypoints.
+
+    The robot at ``pos`` heads for waypoint ``target`` of its closed ``path`` and then
+    along it (:func:`advance_along`), at most ``top_speed`` on every segment and for at
+    most ``dt`` a step (an arbiter's grant is never more), so it flies at most
+    ``top_speed dt`` a step. Its ``count``-th waypoint from now is
+    ``d = |path[target] - pos| + sum_{i=1}^{count-1} |path[target+i] - path[target+i-1]|``
+    away along the path, so it needs at least ``d / (top_speed dt)`` steps; one step and
+    a relative 1e-9 less allow for the round-off of the flight's sums. 0 for
+    ``count <= 0``.
+
+    Parameters
+    ----------
+    pos : (2,) array_like
+        The robot's position [m].
+    target : int
+        The waypoint it heads for.
+    path : (n, 2) ndarray
+        Its closed path [m] (fixed while it flies: the learning phase).
+    count : int
+        Waypoints to reach.
+    top_speed : float
+        The fastest it flies any segment [m/s], ``> 0``.
+    dt : float
+        The step [s].
+
+    Returns
+    -------
+    int
+
+    """
+    if count <= 0:
+        return 0
+    path = np.asarray(path, dtype=float)
+    n = len(path)
+    # seg[i] = |path[i] - path[i - 1]|, the segment that ends at waypoint i.
+    seg = np.sqrt(((path - np.roll(path, 1, axis=0)) ** 2).sum(axis=1))
+    laps, rest = divmod(int(count) - 1, n)
+    ahead = seg[(int(target) + np.arange(1, rest + 1)) % n].sum() + laps * seg.sum()
+    d = float(np.hypot(*(path[int(target)] - np.asarray(pos, dtype=float)))) + ahead
+    return max(int(np.floor(d / (top_speed * dt) * (1.0 - 1e-9))) - 1, 0)
+
+
 def trailing_mean_offset_bound(v_max, dt, steps):
     """
     Return how far a trailing mean of a robot's positions can be from it: ``v_max dt N / 2``.

@@ -32,6 +32,7 @@ sum runs in another order).
 import numpy as np
 
 from .accumulation import persistent_switch
+from .paths import steps_before_reaching
 
 #: The phases of a run (SPEC §8), in their order.
 PHASES = ('learning', 'shaping', 'done')
@@ -286,39 +287,84 @@ def profile_solved(k, profile_every):
     return k % profile_every == 0
 
 
-def path_held_until(k, shaping_start, *, shaping_every, shaping_steps):
+def shaping_no_earlier(k, pos, target, reached, paths, top_speeds, *, learning_laps, dt):
+    """
+    Return a step before which path shaping cannot start, from the team's state at step k.
+
+    Shaping starts at the first step ``K_L`` where every robot has flown ``learning_laps``
+    laps (:func:`phase_of_step`), i.e. reached ``learning_laps n_r`` waypoints. Robot
+    ``r``, which has reached ``reached[r]`` at step ``k``, cannot have reached the rest
+    before ``k + s_r`` (:func:`core.paths.steps_before_reaching`, at its top speed), and
+    all must have: ``K_L >= k + max_r s_r``. Decision: a bound from the kinematics alone
+    (no prediction of the speeds or of the arbiter's holds), so it holds whatever happens
+    next; the paths are fixed while learning. The held messages of the learning phase
+    hold up to it (:func:`path_held_until`) instead of one step.
+
+    Parameters
+    ----------
+    k : int
+        The step (a learning step).
+    pos : (N, 2) array_like
+        Every robot's position at step ``k`` [m].
+    target, reached : (N,) array_like of int
+        The waypoint each heads for and the waypoints each has reached.
+    paths : sequence of (n_r, 2) ndarray
+        Every robot's path.
+    top_speeds : (N,) array_like
+        The fastest each robot flies [m/s] (``v_max`` with persistent sensing).
+    learning_laps : int
+        Laps each robot learns.
+    dt : float
+        The step [s].
+
+    Returns
+    -------
+    int
+        ``>= k``.
+
+    """
+    s = [steps_before_reaching(pos[r], target[r], paths[r],
+                               learning_laps * len(paths[r]) - int(reached[r]),
+                               float(top_speeds[r]), dt) for r in range(len(paths))]
+    return int(k) + max(s, default=0)
+
+
+def path_held_until(k, shaping_start, *, shaping_every, shaping_steps, no_earlier=None):
     """
     Return the last step the path of step ``k`` holds for on the schedule (held messages).
 
     The waypoints move next on the first move step ``m >= k`` (:func:`shaping_moves`),
     which makes the path of ``m + 1``; so the path of step ``k`` is the path of every step
     up to ``m``, and up to the final step ``K_L + shaping_steps`` when no move is left
-    (nothing moves after it). While ``shaping_start`` is unknown (learning) the next step
-    may start shaping: ``k`` alone. At ``shaping_every = 1`` every shaping step moves, so
-    ``k`` alone there too. The path controllers publish ``waypoints`` with it and the
-    persistent nodes bound their profile's hold by it (``ros.lockstep``, held messages).
+    (nothing moves after it). While ``shaping_start`` is unknown (learning) the first
+    move is the shaping start ``K_L``, which is not before ``no_earlier``
+    (:func:`shaping_no_earlier`): up to that step, or ``k`` alone without it. At
+    ``shaping_every = 1`` every shaping step moves, so ``k`` alone there too. The path
+    controllers publish ``waypoints`` with it and the persistent nodes bound their
+    profile's hold by it (``ros.lockstep``, held messages).
     """
     if shaping_start is None:
-        return int(k)
+        return int(max(k, no_earlier if no_earlier is not None else k))
     final = shaping_start + shaping_steps
     i = max(int(k) - shaping_start, 0)
     m = shaping_start + -(-i // shaping_every) * shaping_every
     return int(max(min(m, final), k))
 
 
-def zero_b_held_until(k, shaping_start, *, shaping_every, shaping_steps):
+def zero_b_held_until(k, shaping_start, *, shaping_every, shaping_steps, no_earlier=None):
     """
     Return the last step the ``b_r = 0`` of a step ``k`` that moves nothing holds for.
 
     ``b_r`` (4.14) is 0 on every step that does not move the waypoints, up to the step
-    before the next move step (:func:`path_held_until`); on the final step nothing is
-    computed, so at most the one before it. ``k`` alone while learning (the next step
-    may start shaping). Not for a move step, whose ``b_r`` is its own.
+    before the next move step (:func:`path_held_until`, with ``no_earlier`` while
+    learning); on the final step nothing is computed, so at most the one before it.
+    ``k`` alone while learning without ``no_earlier``. Not for a move step, whose ``b_r``
+    is its own.
     """
-    if shaping_start is None:
+    if shaping_start is None and no_earlier is None:
         return int(k)
     m = path_held_until(int(k) + 1, shaping_start, shaping_every=shaping_every,
-                        shaping_steps=shaping_steps)
+                        shaping_steps=shaping_steps, no_earlier=no_earlier)
     return int(max(m - 1, k))
 
 

@@ -283,7 +283,7 @@ def build_graph(scenario, options=None):
             rob, **basis, initial_path=_flat(path),
             resolution=int(o.resolution or sc.resolution), K=float(g.K), W_s=float(g.W_s),
             W_n=float(g.W_n), waypoint_speed_ratio=float(g.waypoint_speed_ratio),
-            speed=speed, learning_laps=int(sc.learning_laps),
+            speed=speed, learning_laps=int(sc.learning_laps), team_speeds=_floats(sc.speeds),
             shaping_steps=int(sc.shaping_steps), shaping_every=int(sc.shaping_every),
             use_speed_profile=pers is not None,
             persistent=bool(pers is not None and pers.switching),

@@ -47,8 +47,11 @@ hold``) and the path of step ``k + 1``: ``waypoints`` (PointCloud2 ``x, y, hold`
 lock step reads), ``path`` (nav_msgs/Path, for viewers) every ``path_every`` steps. Both
 lock-step messages are held messages (``ros.lockstep``): published when they change, each
 holding for ``hold`` steps after its own as far as the schedule is known
-(``core.rules.path_held_until``, ``zero_b_held_until``); at rate 1, and while learning,
-every step.
+(``core.rules.path_held_until``, ``zero_b_held_until``); at rate 1 in shaping every step.
+While learning they hold up to a step before which shaping cannot start
+(``core.rules.shaping_no_earlier``, from every robot's ``progress`` and path at its top
+speed ``team_speeds``), renewed when that hold ends; a move inside a published hold
+(``team_speeds`` below a speed flown) stops the node with an error.
 
 With ``lyapunov`` (simulation: it needs the true parameters ``a_true``) it also publishes
 this robot's share of the Lyapunov-like function V (SPEC §5, (4.19)) of the state of step
@@ -88,7 +91,7 @@ from ..core.engine import adaptation_b, cell_masses, HeldBlock
 from ..core.errors import ConfigError
 from ..core.partition import GridPartition, QuadratureGrid
 from ..core.rules import (current_speed, locational_cost, lyapunov, path_held_until,
-                          phase_of_step, segments_near, shaping_moves,
+                          phase_of_step, segments_near, shaping_moves, shaping_no_earlier,
                           switch_moves, zero_b_held_until)
 from ..ros import conversions as cv
 from ..ros.lockstep import basis_values, held_waypoints, read_held, StepStore
@@ -111,6 +114,10 @@ PARAMS = BASIS_PARAMS + CHECKPOINT_PARAMS + (
     Param('speed', 1.0, "Robot's speed for the waypoint speed cap [m/s] (v_max with "
           'persistent sensing)', lo=0.0, lo_open=True, hi=100.0),
     Param('learning_laps', 1, 'Laps every robot learns before shaping', lo=0, hi=100),
+    Param('team_speeds', [0.0], 'The fastest every robot flies [m/s] (v_max with persistent '
+          'sensing; one value for all, or one per robot): bounds the step shaping can start '
+          'at, so the learning phase holds its messages. 0: unknown, they hold one step',
+          check=floats(what='team_speeds', lo=0.0)),
     Param('shaping_steps', 1000, 'Path-shaping steps, then the team holds', lo=0),
     Param('shaping_every', 1, 'Move the waypoints every this many shaping steps (see the '
           'module docstring)', lo=1, hi=1000),
@@ -178,6 +185,9 @@ class PathControllerNode(InfopathNode):
         self.colliding = None
         self._last_path_k = -10 ** 9
         self._wp_until = -1        # the last step the published waypoints hold for
+        self._wp_until_from = 0    # (their message's step)
+        self._learning_bound = None   # shaping_no_earlier of the step being finished
+        self._bounded = all(v > 0 for v in c.team_speeds)    # (0: no top speed known)
         self._b_until = -1         # and the published b
         self._moving_mask = np.ones(self.n, dtype=bool)
         self._block = None         # the move step's HeldBlock (core.engine)
@@ -201,7 +211,7 @@ class PathControllerNode(InfopathNode):
         for j in range(1, c.n_robots + 1):
             sub = self.subscribe(PointCloud2, self.robot_topic(j, 'progress'), STATE,
                                  lambda msg, j=j: (self.step_of(msg), cv.cloud_from_msg(
-                                     msg, fields=('laps', 'target'), n=1,
+                                     msg, fields=('x', 'y', 'target', 'reached', 'laps'), n=1,
                                      field=f'robot{j}/progress')),
                                  lambda msg, v, j=j: self._on_progress(j, v))
             if j != self.r:
@@ -263,6 +273,9 @@ class PathControllerNode(InfopathNode):
         """Refuse a robot index outside the team and per-basis arrays of the wrong size."""
         if v['robot'] > v['n_robots']:
             return f'robot: {v["robot"]} > n_robots {v["n_robots"]}'
+        if len(v['team_speeds']) not in (1, v['n_robots']):
+            return (f'team_speeds: {len(v["team_speeds"])} values for n_robots '
+                    f'{v["n_robots"]} (give one, or one per robot)')
         if v['lyapunov']:
             m = v['basis_grid'][0] * v['basis_grid'][1]
             for key in ('a_true', 'Gamma'):
@@ -289,6 +302,9 @@ class PathControllerNode(InfopathNode):
     def _on_progress(self, j, value):
         k, d = value
         self.store.put(f'laps{j}', k, d['laps'][0])
+        if self.shaping_start is None:
+            self.store.put(f'where{j}', k, (d['x'][0], d['y'][0], int(d['target'][0]),
+                                            int(d['reached'][0])))
         if j == self.r:
             self.store.put('target', k, int(d['target'][0]))
         self._try_step()
@@ -332,6 +348,12 @@ class PathControllerNode(InfopathNode):
                 if self.shaping_start is None else [f'laps{self.r}']
             missing = self.store.missing(k, laps)
             phase = None if missing else self._phase(k)
+            if phase == 'learning' and self._bounded and self._holds_end(k):
+                # The held messages' next hold is bounded by where everyone is and the
+                # paths they fly (_no_earlier).
+                missing = self.store.missing(k, [f'{name}{j}' for j in
+                                                 range(1, c.n_robots + 1)
+                                                 for name in ('where', 'path')])
             moves = shaping_moves(k - self.shaping_start if phase == 'shaping' else None,
                                   c.shaping_every)
             if moves:
@@ -359,6 +381,28 @@ class PathControllerNode(InfopathNode):
                              'mom': (km, kl), 'stopped': True}
             self._propose()
         self._guard_check()
+
+    def _holds_end(self, k):
+        """Return whether ``b`` of step ``k`` or the path of ``k + 1`` ends its hold."""
+        return k > self._b_until or k + 1 > self._wp_until
+
+    def _no_earlier(self, k):
+        """
+        Return the step before which shaping cannot start, from the team at step ``k``.
+
+        ``core.rules.shaping_no_earlier`` on every robot's progress and path of step
+        ``k`` (learning: the paths are fixed) at its top speed (``team_speeds``): so the
+        waypoints and the zero ``b`` of the learning phase hold up to that step rather
+        than one step, and the persistent nodes' profiles with them.
+        """
+        c = self.cfg
+        team = range(1, c.n_robots + 1)
+        where = [self.store.get(f'where{j}', k) for j in team]
+        return shaping_no_earlier(
+            k, [w[:2] for w in where], [w[2] for w in where], [w[3] for w in where],
+            [self.store.get(f'path{j}', k) for j in team],
+            np.broadcast_to(c.team_speeds, (c.n_robots,)), learning_laps=c.learning_laps,
+            dt=c.dt)
 
     def _control(self, k):
         """Return the waypoint velocities of step k (2.17), capped and switched."""
@@ -425,7 +469,15 @@ class PathControllerNode(InfopathNode):
         """Apply the velocities of step k: publish b of step k and the path of k + 1."""
         c = self.cfg
         b = np.zeros(self.m)
+        learning = self.shaping_start is None
+        self._learning_bound = self._no_earlier(k) \
+            if learning and self._bounded and self._holds_end(k) else None
         if mom is not None:
+            if k + 1 <= self._wp_until:
+                raise RuntimeError(
+                    f'step {k} moves the waypoints, but their message of step '
+                    f'{self._wp_until_from} said they hold until step {self._wp_until}: '
+                    'team_speeds is below a speed a robot flew')
             km, kl = mom
             b = adaptation_b(km, kl, self.path, u, c.W_s, np.array([0, self.n]))[0]
             self.path = self.region.project(self.path + c.dt * u)
@@ -439,7 +491,7 @@ class PathControllerNode(InfopathNode):
             # that moves nothing up to the next move step.
             until = k if mom is not None else zero_b_held_until(
                 k, self.shaping_start, shaping_every=c.shaping_every,
-                shaping_steps=c.shaping_steps)
+                shaping_steps=c.shaping_steps, no_earlier=self._learning_bound)
             self._b_until = until
             self.pub_b.publish(cv.cloud_to_bytes(
                 {'x': self._xy['x'], 'y': self._xy['y'], 'b': b,
@@ -577,8 +629,9 @@ class PathControllerNode(InfopathNode):
         stamp = cv.stamp_of_step(self.k, epoch_s=c.epoch_s, dt=c.dt)
         if self.k > self._wp_until:
             until = path_held_until(self.k, self.shaping_start, shaping_every=c.shaping_every,
-                                    shaping_steps=c.shaping_steps)
-            self._wp_until = until
+                                    shaping_steps=c.shaping_steps,
+                                    no_earlier=self._learning_bound)
+            self._wp_until, self._wp_until_from = until, self.k
             self.pub_waypoints.publish(cv.waypoints_to_bytes(self.path, stamp=stamp,
                                                              hold=until - self.k))
         last = self.shaping_start is not None and \
