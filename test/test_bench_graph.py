@@ -13,10 +13,12 @@
 # limitations under the License.
 
 """
-The /proc reading of ``bench/bench_graph.py --cpu-split``, against the kernel's own count.
+``bench/bench_graph.py``: its /proc reading, against the kernel's count; the goals' rows.
 
 A child that burns a known amount of CPU must be found under this process, with its
-command line's node name, and with the CPU time ``os.wait4`` reports for it.
+command line's node name, and with the CPU time ``os.wait4`` reports for it. The goals'
+split of the CPU by robot and their table rows are checked on made-up command lines and
+numbers (no launch).
 """
 
 import os
@@ -58,3 +60,67 @@ def test_proc_table_sees_a_child_and_its_cpu_time():
         child.kill()
         _, _, usage = os.wait4(child.pid, 0)
     assert abs((usage.ru_utime + usage.ru_stime) - cpu) < 0.1
+
+
+def _node_cmd(ns, name):
+    cmd = [sys.executable, '-m', f'infopath_ros.nodes.{name}_node', '--ros-args',
+           '--params-file', f'/run/params/{ns or "team"}.{name}.yaml', '-r', f'__node:={name}']
+    return cmd + (['-r', f'__ns:=/{ns}'] if ns else [])
+
+
+def test_a_robots_own_cpu_is_its_own_nodes_processes_and_the_team_is_beside_it():
+    bench = _bench()
+    cmds = {1: _node_cmd('robot1', 'follower'), 2: _node_cmd('robot1', 'path_controller'),
+            3: _node_cmd('robot2', 'follower'), 4: _node_cmd('robot1', 'arbiter_agent'),
+            5: _node_cmd('', 'mission'), 6: _node_cmd('', 'mocap'),
+            7: [sys.executable, '-m', 'infopath_ros.graph.group',
+                'follower_node:follower:/robot10:/r/robot10.follower.yaml',
+                'persistent_node:persistent:/robot10:/r/robot10.persistent.yaml'],
+            8: [sys.executable, '-m', 'infopath_ros.graph.group',
+                'mission_node:mission::/r/mission.yaml', 'mocap_node:mocap::/r/mocap.yaml'],
+            9: [sys.executable, '-m', 'infopath_ros.graph.record', '/tmp/bag']}
+    assert bench.proc_nodes(cmds[1]) == [('robot1', 'follower')]
+    assert bench.proc_nodes(cmds[5]) == [('', 'mission')]
+    assert bench.proc_nodes(cmds[7]) == [('robot10', 'follower'), ('robot10', 'persistent')]
+    assert bench.proc_nodes(cmds[8]) == [('', 'mission'), ('', 'mocap')]
+    assert bench.proc_nodes(cmds[9]) == []
+    cpu = {1: 1.0, 2: 0.5, 3: 2.0, 4: 0.25, 5: 0.125, 6: 4.0, 7: 8.0, 8: 16.0, 9: 32.0}
+    split = bench.own_cpu(cpu, cmds)
+    # robot10 after robot2: in the order of their number, not of their names
+    assert list(split['robots'].items()) == [
+        ('robot1', 1.5), ('robot2', 2.0), ('robot10', 8.0)]
+    assert split['team'] == {'mission': 0.125, 'mocap': 4.0, 'mission+mocap': 16.0}
+    assert split['other'] == {'robot1/arbiter_agent': 0.25, 'record': 32.0}
+    assert sum(sum(v.values()) for v in split.values()) == sum(cpu.values())
+
+
+def _run(**kw):
+    r = {'rtf': 1.0, 'complete': True, 'safety_violations': 0, 'late_share': 0.004,
+         'hold_s': 0.02, 'latency_p99_s': 0.004, 'own_ms_max': 2.0, 'cores_used': 0.5}
+    return dict(r, **kw)
+
+
+def test_the_goal_rows_meet_or_miss_their_targets_and_a_failed_launch_gives_no_number():
+    bench = _bench()
+    runs = {'ch7': {'before': _run(late_share=0.2, hold_s=0.5),
+                    'after': _run(rtf=0.995)},
+            'team': {'before': {'error': 'launch exited with code 1'},
+                     'after': _run(rtf=0.49, cores_used=0.97)},
+            'own5': {'before': _run(own_ms_max=2.6), 'after': _run(own_ms_max=2.5)}}
+    rows = {r['goal'].split(':')[1].strip(): r for r in bench.goal_rows(runs)}
+    late = rows['late control cycles at 100 Hz (worst robot)']
+    assert (late['before'], late['met_before'], late['after'], late['met_after']) == \
+        ('20.0 %', False, '0.4 %', True)
+    hold = rows['longest hold of a robot']
+    assert (hold['before'], hold['met_before'], hold['met_after']) == ('500 ms', False, True)
+    rtf = rows['real-time factor (complete, safety violations)']
+    assert (rtf['after'], rtf['met_after']) == ('0.995 (yes, 0)', True)
+    team = rows['real-time factor (cores used)']
+    assert (team['before'], team['met_before']) == ('launch failed (team)', None)
+    assert (team['after'], team['met_after']) == ('0.49 (97 %)', False)
+    own = rows['ch. 7; ch. 5 `--fast`']
+    assert (own['before'], own['met_before']) == ('2.00 ms; 2.60 ms', False)
+    assert (own['after'], own['met_after']) == ('2.00 ms; 2.50 ms', True)
+    # One side only (no --before): no before columns.
+    assert 'before' not in bench.goal_rows({k: {'after': v['after']}
+                                            for k, v in runs.items()})[0]
