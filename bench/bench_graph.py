@@ -762,8 +762,9 @@ def goals(before=None, team_steps=300, startup=10.0, say=print):
                                             startup, fast=True)))
     for run, fn in plan:
         for side, root in sides:
-            t0 = time.process_time()
+            t0, load = time.process_time(), os.getloadavg()[0]
             r = fn(root)
+            r['load_start'] = load
             r['bench_cpu_s'] = time.process_time() - t0
             doc['runs'].setdefault(run, {})[side] = r
             say(f'== goals {run} {side}: ' + json.dumps(r, default=float))
@@ -799,7 +800,9 @@ GOALS_WHAT = {
               'its group process',
     'team_ms, other_ms': 'the same per team process (a group: its nodes joined by +) and '
                          "for the rest (a robot's other nodes, helpers)",
-    'cores_used': "every launch process's CPU over span_s, over the host's CPUs",
+    'cores_used': "every launch process's CPU over span_s, over the host's CPUs: on a "
+                  'shared host the share it got, not only the share it needed',
+    'load_start': "the host's 1-minute load average as the run started",
     'bench_cpu_s': "the bench process's own CPU during the run (the observer, the polling)",
     'rows': 'the table of bench/readme_results.py: value text and met per side',
 }
