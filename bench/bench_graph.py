@@ -853,11 +853,13 @@ def main(argv=None):
                 fh.write('\n')
         return 0
     if a.deliveries:
-        P, Q = a.schedule.split(':')
-        sched = ['--set', f'phases.shaping_every={P}', '--set', f'persistent.profile_every={Q}']
+        def sched(P, Q):
+            return ['--set', f'phases.shaping_every={P}', '--set', f'persistent.profile_every={Q}']
+
+        # 1:1 is set, not left to the scenario: ch. 7's own default is 5:5.
         rows, load = [], os.getloadavg()
         for label, root in ([('before', a.before)] if a.before else []) + [('after', ROOT)]:
-            for rate, extra in (('1:1', []), (a.schedule, sched)):
+            for rate, extra in (('1:1', sched(1, 1)), (a.schedule, sched(*a.schedule.split(':')))):
                 r = deliveries(a.scenario, a.deliveries, sets + extra, root=root)
                 if r is None:
                     return 1
