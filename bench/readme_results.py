@@ -13,7 +13,7 @@
 # limitations under the License.
 
 """
-Write the README's generated tables: results (docs/thesis.md) and speed (docs/rates.json).
+Write the README's generated tables: results, speed and graph (from docs/).
 
 Results: one row per chapter - how many of the thesis's stated values ours match, differ
 from, or cannot be compared with - and the date of the ``infopath thesis`` run it comes
@@ -23,8 +23,13 @@ between the README's ``<!-- results:begin -->`` and ``<!-- results:end -->`` lin
 Speed: what ``bench/bench_rates.py --json docs/rates.json`` measured for each scenario on
 its default schedule and on the per-step schedule 1:1 - CPU ms per step, the real-time
 factor, the final true margin and V - between ``<!-- speed:begin -->`` and
-``<!-- speed:end -->``. ``--check`` only says whether both are up to date (the test suite
-runs that)::
+``<!-- speed:end -->``.
+
+Graph: the real-time graph's goals that ``bench/bench_graph.py --goals --before DIR --json
+docs/graph_goals.json`` measured - goal, target, the before's and the after's value, met
+(the after's) - between ``<!-- graph:begin -->`` and ``<!-- graph:end -->``.
+
+``--check`` only says whether all three are up to date (the test suite runs that)::
 
     python bench/readme_results.py [--check]
 """
@@ -38,6 +43,7 @@ import sys
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 BEGIN, END = '<!-- results:begin -->', '<!-- results:end -->'
 SPEED_BEGIN, SPEED_END = '<!-- speed:begin -->', '<!-- speed:end -->'
+GRAPH_BEGIN, GRAPH_END = '<!-- graph:begin -->', '<!-- graph:end -->'
 
 
 def table(thesis_md):
@@ -77,6 +83,28 @@ def speed_table(rates):
     return '\n'.join(lines)
 
 
+def graph_table(goals):
+    """Return the Markdown goals table of a ``bench_graph.py --goals --json`` document."""
+    rows = goals.get('rows')
+    if not rows:
+        raise ValueError('docs/graph_goals.json: no rows')
+    sides = [s for s in ('before', 'after') if s in goals['sides']]
+    lines = ['| goal | target | ' + ' | '.join(sides) + ' | met |',
+             '|---|---|' + '---|' * len(sides) + '---|']
+    for r in rows:
+        met = r.get('met_after')
+        lines.append(f'| {r["goal"]} | {r["target"]} | ' + ' | '.join(r[s] for s in sides)
+                     + f' | {"—" if met is None else ("yes" if met else "no")} |')
+    host = goals['host']
+    lines.append('')
+    lines.append(f'(`bench/bench_graph.py --goals` on {goals["date"][:10]}, {host["cpus"]} '
+                 f'CPUs, load average {host["load_start"]:.1f} at the start and '
+                 f'{host["load_end"]:.1f} at the end; before and '
+                 'after run interleaved, their commits in `docs/graph_goals.json`; what each '
+                 'row measures: [docs/performance.md](docs/performance.md#benchmarks))')
+    return '\n'.join(lines)
+
+
 def replace_block(readme, text, begin=BEGIN, end=END):
     """Return ``readme`` with the text between its markers replaced by ``text``."""
     if readme.count(begin) != 1 or readme.count(end) != 1:
@@ -101,6 +129,8 @@ def main(argv=None):
     new = replace_block(readme, text)
     with open(os.path.join(args.root, 'docs', 'rates.json'), encoding='utf-8') as fh:
         new = replace_block(new, speed_table(json.load(fh)), SPEED_BEGIN, SPEED_END)
+    with open(os.path.join(args.root, 'docs', 'graph_goals.json'), encoding='utf-8') as fh:
+        new = replace_block(new, graph_table(json.load(fh)), GRAPH_BEGIN, GRAPH_END)
     if args.check:
         if new != readme:
             print('README.md: a generated table is stale: run bench/readme_results.py',

@@ -46,13 +46,45 @@ RATES = {'generated_by': 'bench/bench_rates.py', 'date': '2026-01-02T05:06:07+00
               'cpu_ms': 3.01, 'rt': 3.2, 'margin': 4.773, 'V': 1.779}]}
 
 
+GOALS = {'generated_by': 'bench/bench_graph.py --goals', 'date': '2026-01-03T01:02:03+00:00',
+         'sides': {'before': {'commit': 'abc1234', 'dirty': False},
+                   'after': {'commit': 'def5678', 'dirty': True}},
+         'host': {'cpus': 2, 'load_start': 3.14, 'load_end': 2.0}, 'rows': [
+             {'goal': 'ch. 7 graph: longest hold of a robot', 'target': '≤ 100 ms',
+              'before': '500 ms', 'met_before': False, 'after': '40 ms', 'met_after': True},
+             {'goal': 'ch. 5 team: real-time factor (cores used)', 'target': '≥ 0.5, aim 1',
+              'before': '0.40 (99 %)', 'met_before': False, 'after': 'launch failed (team)',
+              'met_after': None}]}
+
+
 def _tree(tmp_path, mod):
     import json
     (tmp_path / 'docs').mkdir()
     (tmp_path / 'docs' / 'thesis.md').write_text(THESIS)
     (tmp_path / 'docs' / 'rates.json').write_text(json.dumps(RATES))
+    (tmp_path / 'docs' / 'graph_goals.json').write_text(json.dumps(GOALS))
     (tmp_path / 'README.md').write_text(f'top\n{mod.BEGIN}\nold\n{mod.END}\nmid\n'
-                                        f'{mod.SPEED_BEGIN}\nold\n{mod.SPEED_END}\nbottom\n')
+                                        f'{mod.SPEED_BEGIN}\nold\n{mod.SPEED_END}\nmid\n'
+                                        f'{mod.GRAPH_BEGIN}\nold\n{mod.GRAPH_END}\nbottom\n')
+
+
+def test_the_graph_table_shows_each_goal_before_and_after_and_whether_it_is_met(tmp_path):
+    mod = bench_module('readme_results')
+    _tree(tmp_path, mod)
+    assert mod.main(['--root', str(tmp_path)]) == 0
+    text = (tmp_path / 'README.md').read_text()
+    block = text.split(mod.GRAPH_BEGIN)[1].split(mod.GRAPH_END)[0].strip('\n').split('\n')
+    assert block[:2] == ['| goal | target | before | after | met |', '|---|---|---|---|---|']
+    assert block[2] == '| ch. 7 graph: longest hold of a robot | ≤ 100 ms | 500 ms | 40 ms | yes |'
+    assert block[3] == ('| ch. 5 team: real-time factor (cores used) | ≥ 0.5, aim 1 | '
+                        '0.40 (99 %) | launch failed (team) | — |')
+    assert block[4] == '' and len(block) == 6
+    assert 'on 2026-01-03, 2 CPUs, load average 3.1 at the start and 2.0 at the end' in block[5]
+    assert 'docs/performance.md' in block[5]
+    assert 'abc1234' not in text and 'def5678' not in text      # no commit in the README
+    assert text.endswith('bottom\n') and '\nold\n' not in text
+    with pytest.raises(ValueError, match='no rows'):
+        mod.graph_table(dict(GOALS, rows=[]))
 
 
 def test_the_speed_table_shows_the_default_and_the_per_step_schedule(tmp_path):
@@ -74,7 +106,7 @@ def test_the_table_counts_each_chapters_verdicts(tmp_path):
     assert mod.main(['--root', str(tmp_path)]) == 0
     text = (tmp_path / 'README.md').read_text()
     assert '| 2 | 8 | 2 | 0 |' in text and '| 7 | 1 | 4 | 2 |' in text
-    assert 'old' not in text and text.startswith('top\n') and text.endswith('bottom\n')
+    assert '\nold\n' not in text and text.startswith('top\n') and text.endswith('bottom\n')
     assert 'run of 2026-01-02' in text and 'abc1234' not in text
     assert mod.main(['--root', str(tmp_path), '--check']) == 0
     with pytest.raises(ValueError, match='Verdicts'):
@@ -84,3 +116,13 @@ def test_the_table_counts_each_chapters_verdicts(tmp_path):
 def test_the_readme_table_is_what_docs_thesis_gives():
     """The README may not show verdicts other than the generated docs/thesis.md's."""
     assert bench_module('readme_results').main(['--check']) == 0
+
+
+def test_the_readmes_graph_table_stays_short():
+    """The README's graph block: the goals in at most 10 lines, in a README of <= 300."""
+    mod = bench_module('readme_results')
+    with open(f'{mod.ROOT}/README.md', encoding='utf-8') as fh:
+        readme = fh.read()
+    block = readme.split(mod.GRAPH_BEGIN)[1].split(mod.GRAPH_END)[0].strip('\n')
+    assert 3 <= len(block.split('\n')) <= 10
+    assert len(readme.splitlines()) <= 300
