@@ -596,13 +596,14 @@ def _steady(run, run_dir, dt):
 
 
 def _loops(summary):
-    """Return the worst follower's late share and the longest hold of a run's summary."""
+    """Return the worst follower's late share and the longest hold (None: not measured)."""
     loops = summary.get('loops') or {}
     shares = [r['late_share'] for r in loops.get('rows', [])
               if r['loop'] == 'control' and r.get('late_share') is not None]
     hold = loops.get('longest_hold')
+    # No loops at all (a checkout older than the loop report): the hold was not measured.
     return {'late_share': max(shares) if shares else None,
-            'hold_s': hold['s'] if hold else 0.0,
+            'hold_s': (hold['s'] if hold else 0.0) if loops else None,
             'hold': (f'{hold["node"]} at step {hold["step"]} for {", ".join(hold["for"])}'
                      if hold else None)}
 
@@ -694,8 +695,9 @@ GOAL_ROWS = (
      lambda R: R['ch7']['late_share'] is not None
      and R['ch7']['late_share'] <= TARGETS['late_share']),
     (('ch7',), 'ch. 7 graph: longest hold of a robot', '≤ 100 ms',
-     lambda R: _fmt(1e3 * R['ch7']['hold_s'], '.0f', ' ms'),
-     lambda R: R['ch7']['hold_s'] <= TARGETS['hold_s']),
+     lambda R: _fmt(None if R['ch7']['hold_s'] is None else 1e3 * R['ch7']['hold_s'], '.0f',
+                    ' ms'),
+     lambda R: R['ch7']['hold_s'] is not None and R['ch7']['hold_s'] <= TARGETS['hold_s']),
     (('ch7',), 'ch. 7 graph: mocap pose → setpoint latency p99', '≤ 10 ms',
      lambda R: _fmt(1e3 * R['ch7']['latency_p99_s'], '.1f', ' ms'),
      lambda R: bool(R['ch7']['latency_p99_s'] <= TARGETS['latency_p99_s'])),
