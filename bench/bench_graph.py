@@ -178,11 +178,19 @@ def setpoint_timing(rec, n_robots, epoch, dt):
     more than ``dt`` after ``t_k``), ``lateness`` and ``jitter`` (``|interval - dt|``)
     arrays [s], and ``latency`` [s]: from the arrival of the mocap pose of step ``k`` to
     that of the setpoint of step ``k + 1``; ``None`` for a robot with too few setpoints.
+    A message seen again with the same stamp (a mavlink follower repeats its setpoint while
+    it waits) counts at its first arrival.
     """
+    def first(msgs):
+        by = {}
+        for s, a in msgs:
+            by[s] = min(a, by.get(s, a))
+        return sorted(by.items())
+
     out = {}
     for j in range(1, n_robots + 1):
-        sp = sorted(set(rec.get((j, 'setpoint'), [])))
-        mc = sorted(set(rec.get((j, 'mocap/pose'), [])))
+        sp = first(rec.get((j, 'setpoint'), []))
+        mc = first(rec.get((j, 'mocap/pose'), []))
         if len(sp) < 3:
             out[j] = None
             continue

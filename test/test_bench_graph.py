@@ -27,6 +27,7 @@ import sys
 import time
 
 from _fixtures import bench_module
+import numpy as np
 
 
 def _bench():
@@ -129,3 +130,16 @@ def test_the_goal_rows_meet_or_miss_their_targets_and_a_failed_launch_gives_no_n
     # One side only (no --before): no before columns.
     assert 'before' not in bench.goal_rows({k: {'after': v['after']}
                                             for k, v in runs.items()})[0]
+
+
+def test_setpoint_timing_counts_each_step_once_at_its_first_arrival():
+    bench = _bench()
+    epoch, dt = 100.0, 0.01
+    # Steps 0..4; step 2's setpoint arrives 15 ms late and is repeated 40 ms later.
+    sp = [(epoch + k * dt, epoch + k * dt + 0.002) for k in range(5)]
+    sp[2] = (epoch + 2 * dt, epoch + 2 * dt + 0.015)
+    sp.append((epoch + 2 * dt, epoch + 2 * dt + 0.055))
+    mc = [(epoch + k * dt, epoch + k * dt + 0.001) for k in range(5)]
+    r = bench.setpoint_timing({(1, 'setpoint'): sp, (1, 'mocap/pose'): mc}, 1, epoch, dt)[1]
+    assert r['cycles'] == 4 and r['late'] == 1           # steps 1..4; step 2 late once
+    assert np.allclose(r['latency'], [0.011, 0.024, 0.011, 0.011])     # mocap k -> setpoint k+1
