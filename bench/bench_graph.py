@@ -819,7 +819,9 @@ GOALS_WHAT = {
 
 
 def main(argv=None):
-    p = argparse.ArgumentParser(description=__doc__.split('\n')[1])
+    # The whole docstring: it says what each part's and each goal's numbers are.
+    p = argparse.ArgumentParser(description=__doc__,
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument('--scenario', default='config/ch7_hardware.yaml')
     p.add_argument('--duration', type=float, default=6.0)
     p.add_argument('--startup', type=float, default=10.0)
@@ -840,8 +842,8 @@ def main(argv=None):
                    help='part 4 and --goals: also run the code of this checkout (the before), '
                         'interleaved with the after')
     p.add_argument('--goals', action='store_true',
-                   help="run only the real-time graph's three goals' launches (see the "
-                        'module docstring; each number is described in the JSON\'s "what")')
+                   help="run only the real-time graph's three goals' launches (above; each "
+                        'number is described again in the JSON\'s "what")')
     p.add_argument('--goal-steps', type=int, default=300, metavar='STEPS',
                    help="--goals: the ch. 5 team's shaping steps (goals 2 and 3)")
     p.add_argument('--json', metavar='FILE',
