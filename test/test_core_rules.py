@@ -21,11 +21,11 @@ from infopath_ros.core.accumulation import simulate_accumulation, SwitchState
 from infopath_ros.core.engine import Team
 from infopath_ros.core.paths import advance_along, steps_before_reaching
 from infopath_ros.core.rules import (cap_waypoint_speed, completed_laps, current_speed,
-                                     learning_done, learning_weight, locational_cost, lyapunov,
-                                     measurement_update, path_held_until, phase_of_step, PHASES,
-                                     profile_held_until, profile_solved, segments_near,
-                                     shaping_moves, shaping_no_earlier, switch_moves,
-                                     zero_b_held_until)
+                                     laps_not_done_until, learning_done, learning_weight,
+                                     locational_cost, lyapunov, measurement_update,
+                                     path_held_until, phase_of_step, PHASES, profile_held_until,
+                                     profile_solved, segments_near, shaping_moves,
+                                     shaping_no_earlier, switch_moves, zero_b_held_until)
 from infopath_ros.core.scenario import load_scenario
 import numpy as np
 import pytest
@@ -385,28 +385,41 @@ def test_steps_before_reaching_bounds_a_flight_at_top_speed_to_within_two_steps(
 
 def test_shaping_never_starts_before_the_learning_bound_and_few_holds_cover_learning():
     """
-    ch. 7 in the simulator: at every learning step the bound is at most ``K_L``.
+    ch. 7 in the simulator: every robot's lap status and the team's bound are never wrong.
 
     The run's robots fly the speed LP's profiles and the arbiter holds them, both of
-    which the bound ignores (it assumes the top speed and no hold): it must still never
-    pass the step shaping started at. Held from step to step as the path controllers
-    hold their messages (renewed when the last hold ends), it covers the 700-odd
-    learning steps with a few dozen messages, against one a step without it.
+    which the bound ignores (it assumes the top speed and no hold). At every learning
+    step a robot said not to have flown its laps up to a step has not, checked against
+    the run itself, and the team's bound never passes the step shaping started at. Held
+    from step to step as the followers and path controllers hold their messages
+    (renewed when the last hold ends), it covers the 700-odd learning steps with a few
+    dozen messages, against one a step without it.
     """
     root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
     sc = load_scenario(os.path.join(root, 'config', 'ch7_hardware.yaml'),
                        overrides={'phases.shaping_steps': 0})
     team = Team(sc)
-    bounds, k = [], 0
-    while not learning_done(team.laps, sc.learning_laps):
-        bounds.append(shaping_no_earlier(k, team.robot_pos, team.target, team.reached,
-                                         team.paths(), sc.speeds,
-                                         learning_laps=sc.learning_laps, dt=sc.dt))
+    laps, status, k = [], [], 0
+    while True:
+        laps.append(team.laps.copy())
+        status.append([laps_not_done_until(k, team.robot_pos[r], team.target[r],
+                                           team.reached[r], p, sc.speeds[r],
+                                           learning_laps=sc.learning_laps, dt=sc.dt)
+                       for r, p in enumerate(team.paths())])
+        if learning_done(team.laps, sc.learning_laps):
+            break
         team.step(shaping=False)
         k += 1
-    K_L = k
-    assert all(b <= K_L for b in bounds), (max(bounds), K_L)
-    assert all(b >= i for i, b in enumerate(bounds))
+    K_L, laps = k, np.array(laps)
+    for i, row in enumerate(status):
+        for r, until in enumerate(row):
+            done = laps[i, r] >= sc.learning_laps
+            assert (until is None) == done, (i, r)
+            if until is not None:
+                assert until >= i and not (laps[i:until + 1, r] >= sc.learning_laps).any()
+    bounds = [shaping_no_earlier(i, [u for u in row if u is not None])
+              for i, row in enumerate(status[:K_L])]
+    assert all(i <= b <= K_L for i, b in enumerate(bounds)), (max(bounds), K_L)
     held, renewals = -1, 0
     for i, b in enumerate(bounds):
         if i + 1 > held:
@@ -418,7 +431,10 @@ def test_shaping_never_starts_before_the_learning_bound_and_few_holds_cover_lear
     # waypoint (K_L is far later: the profiles' speeds and the arbiter's holds)
     lap = min(np.linalg.norm(p - np.roll(p, 1, axis=0), axis=1).sum() / (v * sc.dt)
               for p, v in zip(sc.paths, sc.speeds))
-    assert lap - 2 <= bounds[0] <= lap, (bounds[0], lap)
+    assert lap - 3 <= bounds[0] <= lap, (bounds[0], lap)
+    # no top speed known: each status holds its own step only
+    assert laps_not_done_until(5, sc.paths[0][0], 1, 0, sc.paths[0], 0.0,
+                               learning_laps=1, dt=sc.dt) == 5
 
 
 @pytest.mark.parametrize('every', [1, 3, 5])

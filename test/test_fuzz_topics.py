@@ -236,10 +236,12 @@ def _adaptation_inputs(k):
 
 
 def _pc_inputs(k):
-    # Robot 2's progress only gives the phase: read until shaping begins (here at step 0).
+    # The lap_status only give the phase: read until shaping begins (here at step 0).
     return [
         ('robot1/progress', progress_msg(k, 0, target=1), {}),
-        *([('robot2/progress', progress_msg(k, 0, target=1), {})] if k == 0 else []),
+        *([(f'robot{j}/lap_status', cv.cloud_to_msg({'done': [1.0], 'hold': [1000.0]},
+                                                    stamp=stamp(k)), {}) for j in (1, 2)]
+          if k == 0 else []),
         ('robot2/waypoints', cv.waypoints_to_msg(HIGH, stamp=stamp(k)), {'sized': False}),
         ('robot1/estimate', basis_cloud(k, [5.0, 1.0, 0.0, 8.0 + k], 'a_hat', CENTRES),
          {'extra': [('negative estimate', _negative(2))]}),

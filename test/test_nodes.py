@@ -169,6 +169,11 @@ def progress_msg(k, laps, target=1, xy=(0.0, 0.0)):
                             'reached': [laps * 4], 'laps': [laps]}, stamp=stamp(k))
 
 
+def lap_status_msg(k, done, hold=0):
+    """Return a follower's lap_status of step ``k`` (laps flown or not), held ``hold``."""
+    return cv.cloud_to_msg({'done': [float(done)], 'hold': [float(hold)]}, stamp=stamp(k))
+
+
 def basis_cloud(k, values, name, centres):
     return cv.cloud_to_msg({'x': centres[:, 0], 'y': centres[:, 1], name: values},
                            stamp=stamp(k))
@@ -642,11 +647,14 @@ def test_path_controller_learning_then_shaping(h):
     viewer_paths = h.sub(Path, 'robot1/path')
     bs = h.sub(PointCloud2, 'robot1/adaptation_b')
     prog = h.pub(PointCloud2, 'robot1/progress')
+    laps = h.pub(PointCloud2, 'robot1/lap_status')
     prog.publish(progress_msg(0, 0))                         # learning: the path stays
+    laps.publish(lap_status_msg(0, False))
     assert h.wait(lambda: 1 in steps_of(paths) and bs)
     np.testing.assert_array_equal(cv.waypoints_from_msg(paths[-1]), path)
     np.testing.assert_array_equal(cv.cloud_from_msg(bs[-1], fields=('b',))['b'], 0.0)
     prog.publish(progress_msg(1, 1))                         # shaping needs the estimate
+    laps.publish(lap_status_msg(1, True, hold=1000))
     h.spin_for(0.2)
     assert 2 not in steps_of(paths)
     _, centres = basis_formula([0.5, 0.5])
@@ -668,59 +676,76 @@ def test_path_controller_learning_then_shaping(h):
 
 def test_path_controller_holds_the_learning_paths_up_to_the_earliest_shaping_start(h):
     """
-    With top speeds, the learning phase's waypoints and zero b hold for many steps.
+    The robots' lap_status bound the shaping start: the learning messages hold up to it.
 
-    Robot 1 at waypoint 0 heading for 1 has its whole lap of 4 waypoints to fly, robot 2
-    (on a path of its own) one waypoint, each at most its top speed: shaping cannot start
-    before robot 1 could have ended its lap (core.paths.steps_before_reaching, computed
-    here from the geometry), so the path of step 1 holds up to it and b up to the step
-    before; nothing is republished while that hold lasts.
+    Robot 1 surely has not flown its laps up to step 80, robot 2 up to step 120, so
+    shaping cannot start before 121 (core.rules.shaping_no_earlier): the path of step 1
+    holds up to it and b up to the step before, and nothing is republished while that
+    hold lasts, though the path controller computes every step.
     """
-    path = np.array([[0.2131, 0.1967], [0.8113, 0.2629], [0.7471, 0.8093], [0.2917, 0.7071]])
-    other = path + 0.05
-    speeds = [2.0, 1.5]
     node = h.start(PathControllerNode, 'robot1', **BASIS, robot=1, n_robots=2,
-                   initial_path=path.ravel().tolist(), resolution=40, learning_laps=1,
-                   shaping_steps=5, speed=2.0, team_speeds=speeds)
-    dt = node.cfg.dt
-    assert dt == DT
+                   initial_path=SQUARE, learning_laps=1, shaping_steps=5)
     paths = h.sub(PointCloud2, 'robot1/waypoints')
     bs = h.sub(PointCloud2, 'robot1/adaptation_b')
     h.pub(PointCloud2, 'robot2/waypoints').publish(cv.waypoints_to_bytes(
-        other, stamp=stamp(0), hold=1000))
-    own, two = h.pub(PointCloud2, 'robot1/progress'), h.pub(PointCloud2, 'robot2/progress')
-    own.publish(_progress(0, path[0], 1, 0))
-    two.publish(_progress(0, other[2], 3, 3))
+        np.asarray(SQUARE).reshape(-1, 2) + 0.05, stamp=stamp(0), hold=1000))
+    h.pub(PointCloud2, 'robot1/lap_status').publish(lap_status_msg(0, False, hold=80))
+    h.pub(PointCloud2, 'robot2/lap_status').publish(lap_status_msg(0, False, hold=120))
+    own = h.pub(PointCloud2, 'robot1/progress')
+    own.publish(progress_msg(0, 0))
     assert h.wait(lambda: 1 in steps_of(paths) and 0 in steps_of(bs))
-    bound = max(steps_before_reaching(path[0], 1, path, 4, speeds[0], dt),
-                steps_before_reaching(other[2], 3, other, 1, speeds[1], dt))
-    assert bound > 50
     msg = paths[steps_of(paths).index(1)]
-    assert held_until(cv.cloud_from_msg(msg, fields=('hold',)), 1, 'waypoints') == bound
-    assert held_until(cv.cloud_from_msg(bs[-1], fields=('hold',)), 0, 'b') == bound - 1
-    for k, xy in ((1, path[0] + 0.01), (2, path[0] + 0.02)):
-        own.publish(_progress(k, xy, 1, 0))
-        two.publish(_progress(k, other[2], 3, 3))
-    assert h.wait(lambda: node.k == 3)
+    assert held_until(cv.cloud_from_msg(msg, fields=('hold',)), 1, 'waypoints') == 121
+    assert held_until(cv.cloud_from_msg(bs[-1], fields=('hold',)), 0, 'b') == 120
+    for k in (1, 2, 3):
+        own.publish(progress_msg(k, 0))
+    assert h.wait(lambda: node.k == 4)
     h.spin_for(0.2)
     assert steps_of(paths) == [0, 1] and steps_of(bs) == [0]
 
 
-def test_path_controller_reads_the_other_robots_progress_until_shaping_begins(h):
+def test_follower_says_when_its_robot_cannot_have_flown_its_laps(h):
+    """
+    lap_status: not done, held up to the step before the robot could have ended its lap.
+
+    core.paths.steps_before_reaching at the top speed along the path from the start
+    waypoint, computed here; with ``learning_laps`` 0 the laps are flown from step 0.
+    """
+    laps = h.sub(PointCloud2, 'robot1/lap_status')
+    h.start(FollowerNode, 'robot1', robot=1, n_robots=1, initial_path=SQUARE, start=0,
+            speed=0.5, top_speed=0.5, learning_laps=2)
+    assert h.wait(lambda: laps)
+    path = np.asarray(SQUARE).reshape(-1, 2)
+    d = cv.cloud_from_msg(laps[0], fields=('done', 'hold'))
+    assert steps_of(laps) == [0] and d['done'][0] == 0.0
+    s = steps_before_reaching(path[0], 1, path, 2 * len(path), 0.5, DT)
+    assert s > 100 and d['hold'][0] == s - 1
+    done = h.sub(PointCloud2, 'robot9/lap_status')
+    h.start(FollowerNode, 'robot9', robot=1, n_robots=1, initial_path=SQUARE, start=0,
+            speed=0.5, top_speed=0.5, learning_laps=0)
+    assert h.wait(lambda: done)
+    assert cv.cloud_from_msg(done[0], fields=('done',))['done'][0] == 1.0
+
+
+def test_path_controller_reads_every_robots_lap_status_until_shaping_begins(h):
     node = h.start(PathControllerNode, 'robot1', **BASIS, robot=1, n_robots=2,
                    initial_path=SQUARE, learning_laps=1, shaping_steps=0)
     paths = h.sub(PointCloud2, 'robot1/waypoints')
-    own, other = h.pub(PointCloud2, 'robot1/progress'), h.pub(PointCloud2, 'robot2/progress')
+    own = h.pub(PointCloud2, 'robot1/progress')
+    laps = {j: h.pub(PointCloud2, f'robot{j}/lap_status') for j in (1, 2)}
     own.publish(progress_msg(0, 1))
+    laps[1].publish(lap_status_msg(0, True, hold=1000))
     h.spin_for(0.2)
     assert steps_of(paths) == [0]                   # the phase needs robot 2's laps
-    other.publish(progress_msg(0, 0))
+    laps[2].publish(lap_status_msg(0, False))
     assert h.wait(lambda: 1 in steps_of(paths))     # robot 2 learns: still learning
     assert node.shaping_start is None
     own.publish(progress_msg(1, 1))
-    other.publish(progress_msg(1, 1))
+    laps[2].publish(lap_status_msg(1, True, hold=1000))
     assert h.wait(lambda: node.shaping_start == 1)
-    # The phase is fixed now: robot 2's progress is no longer an input or awaited.
+    # The phase is fixed now: no robot's lap_status is an input or awaited any more, and
+    # no other robot's progress ever was.
+    assert not [t for t, _ in node._inputs if t.endswith('lap_status')]
     assert [t for t, _ in node._inputs if t.endswith('progress')] == ['progress']
     # And step 1 is the final one (no shaping steps): the path of step 1 is the last.
     for k in (2, 3):
@@ -1263,6 +1288,8 @@ def test_path_controllers_publish_shares_of_v_that_sum_to_the_simulators_v(h):
     shares = [h.sub(PointCloud2, f'robot{r}/lyapunov') for r in (1, 2)]
     progress = [h.pub(PointCloud2, f'robot{r}/progress') for r in (1, 2)]
     estimate = [h.pub(PointCloud2, f'robot{r}/estimate') for r in (1, 2)]
+    for r in (1, 2):        # no learning laps: the followers say so at step 0
+        h.pub(PointCloud2, f'robot{r}/lap_status').publish(lap_status_msg(0, True, hold=1000))
     centres = sc.basis.centres
     for k in range(sc.shaping_steps):
         want = team.metrics()

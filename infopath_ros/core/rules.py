@@ -287,31 +287,33 @@ def profile_solved(k, profile_every):
     return k % profile_every == 0
 
 
-def shaping_no_earlier(k, pos, target, reached, paths, top_speeds, *, learning_laps, dt):
+def laps_not_done_until(k, pos, target, reached, path, top_speed, *, learning_laps, dt):
     """
-    Return a step before which path shaping cannot start, from the team's state at step k.
+    Return the last step up to which a robot surely has not flown its learning laps.
 
-    Shaping starts at the first step ``K_L`` where every robot has flown ``learning_laps``
-    laps (:func:`phase_of_step`), i.e. reached ``learning_laps n_r`` waypoints. Robot
-    ``r``, which has reached ``reached[r]`` at step ``k``, cannot have reached the rest
-    before ``k + s_r`` (:func:`core.paths.steps_before_reaching`, at its top speed), and
-    all must have: ``K_L >= k + max_r s_r``. Decision: a bound from the kinematics alone
-    (no prediction of the speeds or of the arbiter's holds), so it holds whatever happens
-    next; the paths are fixed while learning. The held messages of the learning phase
-    hold up to it (:func:`path_held_until`) instead of one step.
+    Shaping starts at the first step ``K_L`` where every robot has flown
+    ``learning_laps`` laps (:func:`phase_of_step`), i.e. reached ``learning_laps n_r``
+    waypoints. A robot that has reached ``reached`` at step ``k`` cannot have reached the
+    rest before ``k + s`` (:func:`core.paths.steps_before_reaching`, at its top speed),
+    so it has not flown its laps at any step up to ``k + s - 1``, and at ``k`` itself.
+    Decision: a bound from the kinematics alone (no prediction of the speeds or of the
+    arbiter's holds), so it holds whatever happens next; the paths are fixed while
+    learning. Each follower publishes it (``lap_status``) as a held message, so that the
+    path controllers learn every robot's laps from a message per hold instead of every
+    robot's progress every step (:func:`shaping_no_earlier`).
 
     Parameters
     ----------
     k : int
-        The step (a learning step).
-    pos : (N, 2) array_like
-        Every robot's position at step ``k`` [m].
-    target, reached : (N,) array_like of int
-        The waypoint each heads for and the waypoints each has reached.
-    paths : sequence of (n_r, 2) ndarray
-        Every robot's path.
-    top_speeds : (N,) array_like
-        The fastest each robot flies [m/s] (``v_max`` with persistent sensing).
+        The step.
+    pos : (2,) array_like
+        The robot's position at step ``k`` [m].
+    target, reached : int
+        The waypoint it heads for and the waypoints it has reached.
+    path : (n, 2) ndarray
+        Its path.
+    top_speed : float
+        The fastest it flies [m/s] (``v_max`` with persistent sensing); 0: unknown.
     learning_laps : int
         Laps each robot learns.
     dt : float
@@ -319,14 +321,30 @@ def shaping_no_earlier(k, pos, target, reached, paths, top_speeds, *, learning_l
 
     Returns
     -------
-    int
-        ``>= k``.
+    int or None
+        ``>= k``; None if the robot has flown its laps at step ``k``.
 
     """
-    s = [steps_before_reaching(pos[r], target[r], paths[r],
-                               learning_laps * len(paths[r]) - int(reached[r]),
-                               float(top_speeds[r]), dt) for r in range(len(paths))]
-    return int(k) + max(s, default=0)
+    need = learning_laps * len(path) - int(reached)
+    if need <= 0:
+        return None
+    if top_speed <= 0:
+        return int(k)
+    s = steps_before_reaching(pos, target, path, need, float(top_speed), dt)
+    return int(k) + max(s - 1, 0)
+
+
+def shaping_no_earlier(k, not_done_until):
+    """
+    Return a step before which path shaping cannot start, from every robot's lap status.
+
+    ``not_done_until``: for every robot that has not flown its laps at step ``k``, the
+    last step up to which it surely has not (:func:`laps_not_done_until`). All must have
+    flown theirs at ``K_L``, so ``K_L >= max_r (not_done_until_r + 1)``; ``k`` if none
+    is given. The held messages of the learning phase hold up to it
+    (:func:`path_held_until`) instead of one step.
+    """
+    return max([int(k)] + [int(u) + 1 for u in not_done_until])
 
 
 def path_held_until(k, shaping_start, *, shaping_every, shaping_steps, no_earlier=None):

@@ -275,6 +275,7 @@ def build_graph(scenario, options=None):
         rob = dict(common, robot=r, n_robots=N)
         specs.append(NodeSpec('follower', 'follower', ns, dict(
             rob, **clocked, initial_path=_flat(path), start=int(sc.starts[r - 1]), speed=speed,
+            learning_laps=int(sc.learning_laps), top_speed=speed,
             use_speed_profile=pers is not None, use_arbiter=coll is not None,
             backend=o.backend,
             altitude_m=float(o.altitude_m), pose_qos=pose_qos,
@@ -283,7 +284,7 @@ def build_graph(scenario, options=None):
             rob, **basis, initial_path=_flat(path),
             resolution=int(o.resolution or sc.resolution), K=float(g.K), W_s=float(g.W_s),
             W_n=float(g.W_n), waypoint_speed_ratio=float(g.waypoint_speed_ratio),
-            speed=speed, learning_laps=int(sc.learning_laps), team_speeds=_floats(sc.speeds),
+            speed=speed, learning_laps=int(sc.learning_laps),
             shaping_steps=int(sc.shaping_steps), shaping_every=int(sc.shaping_every),
             use_speed_profile=pers is not None,
             persistent=bool(pers is not None and pers.switching),

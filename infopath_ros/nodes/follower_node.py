@@ -64,7 +64,9 @@ position.
 
 Topics (relative; robot namespace): publishes ``progress`` (PointCloud2, one point:
 ``x, y`` [m], ``target`` (waypoint index), ``reached`` (waypoints reached, counts laps),
-``laps``), ``setpoint`` (PoseStamped), ``vehicle/pose``
+``laps``), ``lap_status`` (PointCloud2, one point: ``done``, ``hold``, a held message:
+whether the robot has flown its ``learning_laps``, for the path controllers' phase, see
+:meth:`FollowerNode._publish_lap_status`), ``setpoint`` (PoseStamped), ``vehicle/pose``
 (kinematic only); reads ``path``, ``speed_profile`` (optional), ``grant`` (optional),
 ``mocap/pose`` and ``engaged`` (std_msgs/Bool; mavlink only).
 """
@@ -81,7 +83,7 @@ from std_msgs.msg import Bool
 from ..core.errors import ConfigError
 from ..core.loops import HoldTally
 from ..core.paths import advance_along
-from ..core.rules import completed_laps
+from ..core.rules import completed_laps, laps_not_done_until
 from ..ros import conversions as cv
 from ..ros.lockstep import held_waypoints, positive_speeds, read_held, StepStore
 from ..ros.node import InfopathNode, OK, WARN
@@ -91,6 +93,10 @@ from ..ros.spin import run_node
 
 
 PROGRESS_FIELDS = ('x', 'y', 'target', 'reached', 'laps')
+
+#: How long a ``lap_status`` of a robot that has flown its laps holds [steps]: renewed
+#: when it ends; every reader keeps a step's entry per step held (ros.lockstep).
+DONE_HOLD = 1000
 
 PARAMS = CHECKPOINT_PARAMS + (
     Param('initial_path', [0.0, 0.0, 1.0, 0.0, 1.0, 1.0], 'Initial path of this robot, '
@@ -117,6 +123,11 @@ PARAMS = CHECKPOINT_PARAMS + (
           'while holding [steady s]', lo=0.005, hi=0.45),
     Param('max_catchup', 2.0, 'mavlink backend: behind the step times, advance at most '
           'this many times the node clock rate (0 = no limit)', lo=0.0, hi=100.0),
+    Param('learning_laps', 1, 'Laps every robot learns before shaping (lap_status)', lo=0,
+          hi=100),
+    Param('top_speed', 0.0, 'The fastest this robot flies [m/s] (v_max with persistent '
+          'sensing): bounds when it can have flown its learning laps (lap_status); 0: '
+          'unknown, each status holds one step', lo=0.0, hi=100.0),
     Param('smooth_steps', 0, 'The setpoint (and a kinematic vehicle) is the mean of the '
           "robot's positions of now and this many steps before (0: its position)",
           lo=0, hi=1000),
@@ -147,6 +158,8 @@ class FollowerNode(InfopathNode):
                                        maxlen=c.smooth_steps)
         self.holds = HoldTally()
         self.pub_progress = self.create_publisher(PointCloud2, 'progress', TRACK)
+        self.pub_laps = self.create_publisher(PointCloud2, 'lap_status', STATE)
+        self._laps_until = -1       # the last step the published lap_status holds for
         self.pub_setpoint = self.create_publisher(PoseStamped, 'setpoint', COMMAND)
         self.pub_vehicle = (self.create_publisher(PoseStamped, 'vehicle/pose', TRACK)
                             if c.backend == 'kinematic' else None)
@@ -197,6 +210,7 @@ class FollowerNode(InfopathNode):
         self._counted_k = self.k
         self._past.extend([self.pos.copy()] * self.cfg.smooth_steps)
         self._silent = False
+        self._laps_until = -1       # republish: a restarted reader needs the current one
         self._publish_state()
         self._try_advance()
 
@@ -327,6 +341,8 @@ class FollowerNode(InfopathNode):
             {'x': [self.pos[0]], 'y': [self.pos[1]], 'target': [self.target],
              'reached': [self.reached], 'laps': [laps]},
             stamp=stamp))
+        if self.k > self._laps_until:
+            self._publish_lap_status(stamp)
         sp = self._setpoint_msg()
         if not self._silent:
             self.pub_setpoint.publish(sp)
@@ -336,6 +352,25 @@ class FollowerNode(InfopathNode):
         self.note('laps', laps)
         self.note('late_cycles', f'{self.loop.late}/{self.loop.n}')
         self._last_publish = time.monotonic()
+
+    def _publish_lap_status(self, stamp):
+        """
+        Publish whether the robot has flown its learning laps, held (``lap_status``).
+
+        Not yet: ``done`` 0, holding up to the last step up to which it surely has not
+        (``core.rules.laps_not_done_until``, at ``top_speed`` along the path it flies).
+        Flown: ``done`` 1 (laps never decrease), holding ``DONE_HOLD`` steps at a time.
+        """
+        c = self.cfg
+        until = laps_not_done_until(self.k, self.pos, self.target, self.reached,
+                                    self.path_now, c.top_speed,
+                                    learning_laps=c.learning_laps, dt=c.dt)
+        done = until is None
+        if done:
+            until = self.k + DONE_HOLD
+        self._laps_until = until
+        self.pub_laps.publish(cv.cloud_to_bytes(
+            {'done': [float(done)], 'hold': [float(until - self.k)]}, stamp=stamp))
 
     def health(self):
         """Report late control cycles."""

@@ -49,9 +49,9 @@ lock-step messages are held messages (``ros.lockstep``): published when they cha
 holding for ``hold`` steps after its own as far as the schedule is known
 (``core.rules.path_held_until``, ``zero_b_held_until``); at rate 1 in shaping every step.
 While learning they hold up to a step before which shaping cannot start
-(``core.rules.shaping_no_earlier``, from every robot's ``progress`` and path at its top
-speed ``team_speeds``), renewed when that hold ends; a move inside a published hold
-(``team_speeds`` below a speed flown) stops the node with an error.
+(``core.rules.shaping_no_earlier``, from every robot's ``lap_status``), renewed when that
+hold ends; a move inside a published hold (a follower's ``top_speed`` below a speed it
+flew) stops the node with an error.
 
 With ``lyapunov`` (simulation: it needs the true parameters ``a_true``) it also publishes
 this robot's share of the Lyapunov-like function V (SPEC §5, (4.19)) of the state of step
@@ -114,10 +114,6 @@ PARAMS = BASIS_PARAMS + CHECKPOINT_PARAMS + (
     Param('speed', 1.0, "Robot's speed for the waypoint speed cap [m/s] (v_max with "
           'persistent sensing)', lo=0.0, lo_open=True, hi=100.0),
     Param('learning_laps', 1, 'Laps every robot learns before shaping', lo=0, hi=100),
-    Param('team_speeds', [0.0], 'The fastest every robot flies [m/s] (v_max with persistent '
-          'sensing; one value for all, or one per robot): bounds the step shaping can start '
-          'at, so the learning phase holds its messages. 0: unknown, they hold one step',
-          check=floats(what='team_speeds', lo=0.0)),
     Param('shaping_steps', 1000, 'Path-shaping steps, then the team holds', lo=0),
     Param('shaping_every', 1, 'Move the waypoints every this many shaping steps (see the '
           'module docstring)', lo=1, hi=1000),
@@ -187,7 +183,6 @@ class PathControllerNode(InfopathNode):
         self._wp_until = -1        # the last step the published waypoints hold for
         self._wp_until_from = 0    # (their message's step)
         self._learning_bound = None   # shaping_no_earlier of the step being finished
-        self._bounded = all(v > 0 for v in c.team_speeds)    # (0: no top speed known)
         self._b_until = -1         # and the published b
         self._moving_mask = np.ones(self.n, dtype=bool)
         self._block = None         # the move step's HeldBlock (core.engine)
@@ -207,15 +202,21 @@ class PathControllerNode(InfopathNode):
                                lambda msg, j=j: (self.step_of(msg), _verdict(
                                    msg, len(self.pois), f'robot{j}/guard')),
                                lambda msg, v, j=j: self._on_verdict(j, v))
-        self._others_progress = []     # dropped once shaping begins (see _phase)
+        # The phase: every robot's lap_status while learning (dropped once shaping begins,
+        # see _phase); the own robot's progress paces this node (its target caps the moves).
+        self.subscribe(PointCloud2, 'progress', STATE,
+                       lambda msg: (self.step_of(msg), cv.cloud_from_msg(
+                           msg, fields=('target', 'laps'), n=1, field='progress')),
+                       lambda msg, v: self._on_progress(v))
+        self._lap_subs = []
         for j in range(1, c.n_robots + 1):
-            sub = self.subscribe(PointCloud2, self.robot_topic(j, 'progress'), STATE,
-                                 lambda msg, j=j: (self.step_of(msg), cv.cloud_from_msg(
-                                     msg, fields=('x', 'y', 'target', 'reached', 'laps'), n=1,
-                                     field=f'robot{j}/progress')),
-                                 lambda msg, v, j=j: self._on_progress(j, v))
+            self._lap_subs.append(self.subscribe(
+                PointCloud2, self.robot_topic(j, 'lap_status'), STATE,
+                lambda msg, j=j: self._held(msg, read_held(
+                    msg, self.step_of(msg), ('done',), n=1, field=f'robot{j}/lap_status'),
+                    'done'),
+                lambda msg, v, j=j: self._on_lap_status(j, v)))
             if j != self.r:
-                self._others_progress.append(sub)
                 self.subscribe(PointCloud2, self.robot_topic(j, 'waypoints'), STATE,
                                lambda msg, j=j: self._held(msg, held_waypoints(
                                    msg, self.step_of(msg), field=f'robot{j}/waypoints')),
@@ -259,7 +260,7 @@ class PathControllerNode(InfopathNode):
         start = int(state['shaping_start'])
         self.shaping_start = None if start < 0 else start
         if self.shaping_start is not None:
-            self._drop_others_progress()
+            self._drop_lap_status()
         self.switch = SwitchState(on=state['switch_on'].copy(), t_up=state['switch_t_up'].copy())
         self._moving_mask = state['moving_mask'].copy()
         self._last_path_k = int(state['last_path_k'])
@@ -273,9 +274,6 @@ class PathControllerNode(InfopathNode):
         """Refuse a robot index outside the team and per-basis arrays of the wrong size."""
         if v['robot'] > v['n_robots']:
             return f'robot: {v["robot"]} > n_robots {v["n_robots"]}'
-        if len(v['team_speeds']) not in (1, v['n_robots']):
-            return (f'team_speeds: {len(v["team_speeds"])} values for n_robots '
-                    f'{v["n_robots"]} (give one, or one per robot)')
         if v['lyapunov']:
             m = v['basis_grid'][0] * v['basis_grid'][1]
             for key in ('a_true', 'Gamma'):
@@ -299,61 +297,62 @@ class PathControllerNode(InfopathNode):
         self.store.put_held(name, k, v, until)
         self._try_step()
 
-    def _on_progress(self, j, value):
+    def _on_progress(self, value):
         k, d = value
-        self.store.put(f'laps{j}', k, d['laps'][0])
-        if self.shaping_start is None:
-            self.store.put(f'where{j}', k, (d['x'][0], d['y'][0], int(d['target'][0]),
-                                            int(d['reached'][0])))
-        if j == self.r:
-            self.store.put('target', k, int(d['target'][0]))
+        self.store.put('progress', k, int(d['laps'][0]))
+        self.store.put('target', k, int(d['target'][0]))
+        self._try_step()
+
+    def _on_lap_status(self, j, value):
+        k, done, until = value
+        # The value is (done, the last step of its hold): a robot not done yet surely is
+        # not up to that step (core.rules.laps_not_done_until).
+        self.store.put_held(f'laps{j}', k, (bool(done[0]), until), until)
         self._try_step()
 
     # -- the step -------------------------------------------------------------------------
     def _phase(self, k):
-        """Return 'learning', 'shaping' or 'done' for step k (needs everyone's laps)."""
+        """Return 'learning', 'shaping' or 'done' for step k (needs everyone's lap_status)."""
         c = self.cfg
         laps = None
         if self.shaping_start is None:
-            laps = [self.store.get(f'laps{j}', k) for j in range(1, c.n_robots + 1)]
+            # A robot that has flown its laps counts them all (phase_of_step's rule).
+            laps = [c.learning_laps if self.store.get(f'laps{j}', k)[0] else 0
+                    for j in range(1, c.n_robots + 1)]
         phase, start = phase_of_step(k, laps, self.shaping_start,
                                      learning_laps=c.learning_laps,
                                      shaping_steps=c.shaping_steps)
         if start is not None and self.shaping_start is None:
             self.shaping_start = start
-            self._drop_others_progress()
+            self._drop_lap_status()
         return phase
 
-    def _drop_others_progress(self):
+    def _drop_lap_status(self):
         """
-        Unsubscribe from the other robots' progress once the phase is fixed.
+        Unsubscribe from every robot's lap_status once the phase is fixed.
 
         Decision: after shaping begins the phase is a count of steps, and this node is
         paced by its own robot's progress (which the lock step paces) and, while the
-        paths move, by every robot's waypoints; the others' progress would cost
-        N - 1 deliveries per step (90 a step on ch. 5) for nothing.
+        paths move, by every robot's waypoints. Decision, and why lap_status rather than
+        the robots' progress: the progress of every robot every step cost a path
+        controller N deliveries a step while learning (N^2 = 100 a step for ch. 5's
+        team), the held lap_status one per robot and hold.
         """
-        for sub in self._others_progress:
+        for sub in self._lap_subs:
             self.unsubscribe(sub)
-        self._others_progress = []
+        self._lap_subs = []
 
     def _try_step(self):
         c = self.cfg
         while self.guarding is None and self.colliding is None:
             k = self.k
-            # Everyone's progress of step k until shaping begins (it gives the phase),
-            # then this robot's: it paces this node with the team (without it, the
-            # 'done' phase would run ahead without bound).
-            laps = [f'laps{j}' for j in range(1, c.n_robots + 1)] \
-                if self.shaping_start is None else [f'laps{self.r}']
+            # This robot's progress of step k paces this node with the team (without it,
+            # the 'done' phase would run ahead without bound); everyone's lap_status of
+            # step k until shaping begins gives the phase.
+            laps = ['progress'] + ([f'laps{j}' for j in range(1, c.n_robots + 1)]
+                                   if self.shaping_start is None else [])
             missing = self.store.missing(k, laps)
             phase = None if missing else self._phase(k)
-            if phase == 'learning' and self._bounded and self._holds_end(k):
-                # The held messages' next hold is bounded by where everyone is and the
-                # paths they fly (_no_earlier).
-                missing = self.store.missing(k, [f'{name}{j}' for j in
-                                                 range(1, c.n_robots + 1)
-                                                 for name in ('where', 'path')])
             moves = shaping_moves(k - self.shaping_start if phase == 'shaping' else None,
                                   c.shaping_every)
             if moves:
@@ -382,27 +381,17 @@ class PathControllerNode(InfopathNode):
             self._propose()
         self._guard_check()
 
-    def _holds_end(self, k):
-        """Return whether ``b`` of step ``k`` or the path of ``k + 1`` ends its hold."""
-        return k > self._b_until or k + 1 > self._wp_until
-
     def _no_earlier(self, k):
         """
         Return the step before which shaping cannot start, from the team at step ``k``.
 
-        ``core.rules.shaping_no_earlier`` on every robot's progress and path of step
-        ``k`` (learning: the paths are fixed) at its top speed (``team_speeds``): so the
-        waypoints and the zero ``b`` of the learning phase hold up to that step rather
-        than one step, and the persistent nodes' profiles with them.
+        ``core.rules.shaping_no_earlier`` on the holds of the robots' ``lap_status`` of
+        step ``k`` that have not flown their laps: so the waypoints and the zero ``b`` of
+        the learning phase hold up to that step rather than one step, and the persistent
+        nodes' profiles with them.
         """
-        c = self.cfg
-        team = range(1, c.n_robots + 1)
-        where = [self.store.get(f'where{j}', k) for j in team]
-        return shaping_no_earlier(
-            k, [w[:2] for w in where], [w[2] for w in where], [w[3] for w in where],
-            [self.store.get(f'path{j}', k) for j in team],
-            np.broadcast_to(c.team_speeds, (c.n_robots,)), learning_laps=c.learning_laps,
-            dt=c.dt)
+        status = [self.store.get(f'laps{j}', k) for j in range(1, self.cfg.n_robots + 1)]
+        return shaping_no_earlier(k, [until for done, until in status if not done])
 
     def _control(self, k):
         """Return the waypoint velocities of step k (2.17), capped and switched."""
@@ -470,14 +459,13 @@ class PathControllerNode(InfopathNode):
         c = self.cfg
         b = np.zeros(self.m)
         learning = self.shaping_start is None
-        self._learning_bound = self._no_earlier(k) \
-            if learning and self._bounded and self._holds_end(k) else None
+        self._learning_bound = self._no_earlier(k) if learning else None
         if mom is not None:
             if k + 1 <= self._wp_until:
                 raise RuntimeError(
                     f'step {k} moves the waypoints, but their message of step '
                     f'{self._wp_until_from} said they hold until step {self._wp_until}: '
-                    'team_speeds is below a speed a robot flew')
+                    "a follower's top_speed is below a speed it flew")
             km, kl = mom
             b = adaptation_b(km, kl, self.path, u, c.W_s, np.array([0, self.n]))[0]
             self.path = self.region.project(self.path + c.dt * u)
@@ -656,7 +644,7 @@ def _verdict(msg, m, field):
 
 def _topic_of(name):
     """Return the topic a StepStore name comes from (for diagnostics)."""
-    for prefix, topic in (('laps', 'progress'), ('path', 'waypoints')):
+    for prefix, topic in (('laps', 'lap_status'), ('path', 'waypoints')):
         if name.startswith(prefix) and name[len(prefix):].isdigit():
             return f'robot{name[len(prefix):]}/{topic}'
     return {'estimate': 'estimate', 'gradient': 'margin_gradient', 'profile': 'speed_profile',

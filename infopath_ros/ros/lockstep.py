@@ -143,15 +143,18 @@ class StepStore:
 
     def __init__(self):
         self._d = {}
+        self._low = None        # every step before it is forgotten (prune)
 
     def put(self, name, k, value):
-        """Store ``value`` of ``name`` at step ``k`` (first one wins)."""
-        self._d.setdefault(name, {}).setdefault(int(k), value)
+        """Store ``value`` of ``name`` at step ``k`` (first one wins; none before a prune)."""
+        if self._low is None or k >= self._low:
+            self._d.setdefault(name, {}).setdefault(int(k), value)
 
     def put_held(self, name, k, value, until):
         """Store ``value`` of ``name`` at every step from ``k`` to ``until`` (a held message)."""
         d = self._d.setdefault(name, {})
-        for j in range(int(k), int(until) + 1):
+        first = int(k) if self._low is None else max(int(k), self._low)
+        for j in range(first, int(until) + 1):
             d.setdefault(j, value)
 
     def get(self, name, k, default=None):
@@ -179,10 +182,23 @@ class StepStore:
         self._d.get(name, {}).pop(int(k), None)
 
     def prune(self, k):
-        """Forget everything before step ``k``."""
-        for d in self._d.values():
-            for j in [j for j in d if j < k]:
-                del d[j]
+        """
+        Forget everything before step ``k`` (and take nothing for those steps again).
+
+        After the first prune it walks only the steps since the last one: held messages
+        fill a store ahead (hundreds of steps while learning), and a scan of every key
+        at every step would cost each node that much a step.
+        """
+        k = int(k)
+        if self._low is None:
+            for d in self._d.values():
+                for j in [j for j in d if j < k]:
+                    del d[j]
+        elif k > self._low:
+            for d in self._d.values():
+                for j in range(self._low, k):
+                    d.pop(j, None)
+        self._low = k if self._low is None else max(self._low, k)
 
 
 class PathSizes:
