@@ -320,7 +320,12 @@ def test_a_restarted_mavlink_follower_never_sends_the_vehicle_back_to_its_start(
 
 
 def test_a_malformed_or_old_checkpoint_is_not_taken(h):
-    """Not an .npz, no 'k', other sizes: refused and counted; an old checkpoint: ignored."""
+    """
+    Not an .npz, no 'k', other sizes: refused and counted; an old checkpoint: ignored.
+
+    A checkpoint the node is not behind ends its reading of ``~/restore`` (``ros.node``:
+    all that can come after it is the mission's echo of its own checkpoints).
+    """
     import io
 
     from std_msgs.msg import UInt8MultiArray
@@ -334,12 +339,6 @@ def test_a_malformed_or_old_checkpoint_is_not_taken(h):
     np.savez(buf, a_hat=np.ones(4))
     pub.publish(UInt8MultiArray(data=buf.getvalue()))
     assert h.wait(lambda: node.drops.get('~/restore', (0,))[0] == 2)
-    buf = io.BytesIO()
-    np.savez(buf, k=np.int64(0), a_hat=np.full(4, 7.0), Lam=np.eye(4), lam=np.ones(4),
-             param_err=np.float64(0), learned=np.bool_(False))
-    pub.publish(UInt8MultiArray(data=buf.getvalue()))
-    h.spin_for(0.3)
-    assert node.restored_from is None and not np.any(node.a_hat == 7.0)
     # Another basis (9 functions, not 4): refused, not taken.
     buf = io.BytesIO()
     np.savez(buf, k=np.int64(40), a_hat=np.full(9, 7.0), Lam=np.eye(9), lam=np.ones(9),
@@ -347,6 +346,13 @@ def test_a_malformed_or_old_checkpoint_is_not_taken(h):
     pub.publish(UInt8MultiArray(data=buf.getvalue()))
     assert h.wait(lambda: node.drops.get('~/restore', (0,))[0] == 3)
     assert node.restored_from is None and node.k == 0 and 'a_hat' in node.drops['~/restore'][1]
+    assert pub.get_subscription_count() == 1        # still reading: nothing taken yet
+    buf = io.BytesIO()
+    np.savez(buf, k=np.int64(0), a_hat=np.full(4, 7.0), Lam=np.eye(4), lam=np.ones(4),
+             param_err=np.float64(0), learned=np.bool_(False))
+    pub.publish(UInt8MultiArray(data=buf.getvalue()))
+    assert h.wait(lambda: pub.get_subscription_count() == 0)
+    assert node.restored_from is None and not np.any(node.a_hat == 7.0)
 
 
 def test_follower_holds_and_reports_a_stale_path(h):

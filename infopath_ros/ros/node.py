@@ -49,7 +49,16 @@ computes the steps since from its inputs' transient-local histories: checkpoints
 one would have (the team holds while a lock-step node is missing, so the gap does not
 grow; the margin guard sends up to 3 rounds of messages a step, hence 20, not 50:
 measured, a soak's robot restored 42 steps back waited for guard verdicts that had
-fallen out of their histories).
+fallen out of their histories). A node reads ``~/restore`` only until the first
+checkpoint there that it is not behind, then unsubscribes: from then on every sample on it
+is the mission's echo of this node's own checkpoints (a latched reader gets the writer's
+newest at once, so a restarted node's first sample is the newest the mission kept, and a
+node that was not restarted only ever gets its own). Decision: the node decides, not the
+mission, since only the node knows that it was restarted; the mission still publishes
+every checkpoint on ``<node>/restore`` (latched), so a later restart finds the newest
+there. Measured: before, every checkpointing node took each of its own checkpoints back
+(10 nodes on ch. 7, an ``.npz`` load each; 14 % of the mission's CPU was in serving
+them).
 
 Diagnostics. Every node publishes ``diagnostic_msgs/DiagnosticArray`` on
 ``/diagnostics`` (the one absolute name, by ROS convention, with ``/clock`` and
@@ -455,7 +464,8 @@ class InfopathNode(Node):
     def enable_checkpoints(self):
         """Publish ``~/checkpoint`` and take ``~/restore`` (call from ``__init__``)."""
         self._ckpt_pub = self.create_publisher(UInt8MultiArray, '~/checkpoint', LATCHED)
-        self.create_subscription(UInt8MultiArray, '~/restore', self._on_restore, LATCHED)
+        self._restore_sub = self.create_subscription(UInt8MultiArray, '~/restore',
+                                                     self._on_restore, LATCHED)
         self.restored_from = None
 
     def checkpoint_state(self):
@@ -481,7 +491,10 @@ class InfopathNode(Node):
                 # The mission echoes every checkpoint back: read k alone for those.
                 k = int(z['k'])
                 if k <= self.k:
-                    return          # our own newest checkpoint, or one we are past
+                    # Our own newest checkpoint, or one we are past: nothing on this topic
+                    # can be ahead of us any more (module docstring, Checkpoints).
+                    self._drop_restore()
+                    return
                 state = {name: z[name] for name in z.files}
         except (ValueError, OSError, KeyError, EOFError, zipfile.BadZipFile) as exc:
             self.reject('~/restore', ValueError(f'restore: not a checkpoint ({exc})'))
@@ -499,6 +512,12 @@ class InfopathNode(Node):
         self.get_logger().warning(f'restored from the checkpoint of step {k}: computing '
                                   'on from there')
         self.note('restored_from_step', k)
+
+    def _drop_restore(self):
+        """Unsubscribe from ``~/restore``: it holds nothing ahead of this node any more."""
+        if self._restore_sub is not None:
+            self.destroy_subscription(self._restore_sub)
+            self._restore_sub = None
 
     # -- diagnostics ----------------------------------------------------------------------
     def health(self):
