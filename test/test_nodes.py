@@ -568,6 +568,14 @@ def test_adaptation_weighs_data_by_its_own_laps_alone(h):
     np.testing.assert_allclose(got, np.maximum(np.linalg.solve(A, rhs), 0.0), rtol=1e-12,
                                atol=1e-14)
     assert node.learned and np.all(node.Lam == 0.0)
+    # Learned for good: no progress read any more, and step 1 needs none.
+    assert not [t for t, _ in node._inputs if t.endswith('progress')]
+    h.pub(PointCloud2, 'robot1/measurement').publish(
+        cv.cloud_to_msg({'x': [0.3], 'y': [0.6], 'phi': [7.0]}, stamp=stamp(1)))
+    h.pub(PointCloud2, 'robot1/adaptation_b').publish(basis_cloud(1, b, 'b', centres))
+    h.pub(PointCloud2, 'robot2/estimate').publish(basis_cloud(1, a_nb, 'a_hat', centres))
+    assert h.wait(lambda: 2 in steps_of(est))
+    assert np.all(node.Lam == 0.0)
 
 
 def test_adaptation_drops_bad_input_and_holds(h):

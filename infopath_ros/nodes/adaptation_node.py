@@ -23,7 +23,12 @@ Step ``k`` (the order of ``core.engine.Team.step``, one robot's share):
    ``progress``), else 0. Decision: the team's phase is not read. Shaping begins only
    once every robot has flown its laps (SPEC §8, ``sim.runner``), so the simulator's
    "learning and fewer laps" is "fewer laps" alone, and the other robots' progress
-   would cost N - 1 deliveries per robot and step (90 a step on ch. 5) for nothing;
+   would cost N - 1 deliveries per robot and step (90 a step on ch. 5) for nothing.
+   Once this robot has flown its laps ``w_r`` is 0 for good (laps never decrease), so
+   the node unsubscribes from its own ``progress`` too (:meth:`AdaptationNode._learned`):
+   it is paced by ``measurement`` and ``adaptation_b``, and the laps would cost one
+   delivery per robot and step for nothing through the shaping phase (measured on ch. 7,
+   shaping from step 0: 2 of the 37.8 deliveries a step);
 2. the consensus weights ``l_rr'`` (4.16) from the robots' positions of step ``k`` (own:
    the measurement's position; others: their ``mocap/pose``), or ``l_const`` for every
    pair when ``D_max = 0`` (the thesis's "very large" D_max). With ``D_max = 0`` (a
@@ -114,10 +119,11 @@ class AdaptationNode(InfopathNode):
                            msg, self.basis.centres, 'b', 'adaptation_b',
                            k=self.step_of(msg))),
                        lambda msg, v: self._put_b(v))
-        self.subscribe(PointCloud2, 'progress', STATE,
-                       lambda msg: (self.step_of(msg), cv.cloud_from_msg(
-                           msg, fields=('laps',), n=1, field='progress')['laps'][0]),
-                       lambda msg, v: self._put('laps', v))
+        self._progress = self.subscribe(
+            PointCloud2, 'progress', STATE,
+            lambda msg: (self.step_of(msg), cv.cloud_from_msg(
+                msg, fields=('laps',), n=1, field='progress')['laps'][0]),
+            lambda msg, v: self._put('laps', v))
         for j in range(1, c.n_robots + 1):
             if j == self.r:
                 continue
@@ -144,6 +150,8 @@ class AdaptationNode(InfopathNode):
         self.a_hat, self.Lam, self.lam = state['a_hat'], state['Lam'], state['lam']
         self.param_err = float(state['param_err'])
         self.learned = bool(state['learned'])
+        if self.learned:
+            self._learned()
         self._publish()
         self._try_step()
 
@@ -180,7 +188,7 @@ class AdaptationNode(InfopathNode):
         c = self.cfg
         while True:
             k = self.k
-            names = ['measurement', 'b', 'laps']
+            names = ['measurement', 'b'] + ([] if self.learned else ['laps'])
             missing = self.store.missing(k, names)
             pos = None
             if not missing:
@@ -235,9 +243,11 @@ class AdaptationNode(InfopathNode):
     def _step(self, k, pos, lw):
         c = self.cfg
         r = self.r
-        w_r = learning_weight([self.store.get('laps', k)], w=c.w,
-                              learning_laps=c.learning_laps)
-        self.learned = self.learned or w_r[0] == 0.0
+        w_r = np.zeros(1) if self.learned else learning_weight(
+            [self.store.get('laps', k)], w=c.w, learning_laps=c.learning_laps)
+        if not self.learned and w_r[0] == 0.0:
+            self.learned = True
+            self._learned()
         meas = self.store.get('measurement', k)
         kv = self.basis.evaluate(np.array([[meas['x'][0], meas['y'][0]]]))
         phi = np.asarray(meas['phi'][:1], dtype=float)
@@ -263,6 +273,12 @@ class AdaptationNode(InfopathNode):
         self.store.prune(k)
         self._publish()
         self.checkpoint(self.k)
+
+    def _learned(self):
+        """Unsubscribe from ``progress``: ``w_r`` is 0 from now on (module docstring, 1)."""
+        if self._progress is not None:
+            self.unsubscribe(self._progress)
+            self._progress = None
 
     def _publish(self):
         c = self.cfg
