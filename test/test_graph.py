@@ -210,9 +210,8 @@ def test_ch7_on_the_multi_rate_schedule_publishes_what_changes_and_agrees(tmp_pa
     after each (the 0 holding up to the next move; none after the last move, whose next
     step is the final one); the persistent nodes publish the profile on the solve steps
     (every third) and when the path changed, far fewer than once a step. The readers wait
-    for none of the others, and the graph still equals the simulator exactly. Nothing is
-    sent that nobody reads (the kinematic setpoint), and the adaptation reads no laps
-    once learned.
+    for none of the others, and the graph still equals the simulator exactly. The
+    adaptation reads no laps once learned.
     """
     steps, P, Q = 41, 4, 3
     sets = {'phases.learning_laps': 0, 'phases.shaping_steps': steps,
@@ -239,9 +238,8 @@ def test_ch7_on_the_multi_rate_schedule_publishes_what_changes_and_agrees(tmp_pa
         got = counts[f'/robot{r}/follower']['received']
         assert got['waypoints'] == 1 + moves, got
         assert got['speed_profile'] == prof[f'/robot{r}/speed_profile'], got
-        # Nobody reads the kinematic follower's setpoint: none is sent. The adaptation
-        # takes its robot's progress of step 0 alone (learned at once, then unsubscribed).
-        assert f'/robot{r}/setpoint' not in counts[f'/robot{r}/follower']['sent']
+        # The adaptation takes its robot's progress of step 0 alone (learned at once,
+        # then unsubscribed).
         assert counts[f'/robot{r}/adaptation']['received']['progress'] == 1
 
 

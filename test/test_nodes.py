@@ -198,12 +198,6 @@ def test_follower_flies_the_path_across_a_corner(h):
     pos, _ = cv.pose_from_msg(vehicle[-1])
     np.testing.assert_allclose(pos[:2], [1.0, 0.2], atol=1e-12)
     assert node.k == 2
-    # Nobody reads the volatile setpoint here: none is sent; a reader gets the next ones.
-    assert 'robot1/setpoint' not in str(node.message_counts()['sent']), node.message_counts()
-    setpoints = h.sub(PoseStamped, 'robot1/setpoint', COMMAND)
-    assert h.wait(lambda: node.pub_setpoint.get_subscription_count() == 1)
-    path_pub.publish(cv.waypoints_to_msg(sq, stamp=stamp(3)))
-    assert h.wait(lambda: 3 in steps_of(setpoints))
 
 
 def _on_square(s):

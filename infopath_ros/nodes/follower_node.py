@@ -67,15 +67,6 @@ Topics (relative; robot namespace): publishes ``progress`` (PointCloud2, one poi
 ``laps``), ``setpoint`` (PoseStamped), ``vehicle/pose``
 (kinematic only); reads ``path``, ``speed_profile`` (optional), ``grant`` (optional),
 ``mocap/pose`` and ``engaged`` (std_msgs/Bool; mavlink only).
-
-``setpoint`` is published only while some reader is matched
-(``get_subscription_count``). It is volatile (``COMMAND``): a sample goes only to the
-readers matched when it is sent, so one sent to none reaches nobody, and skipping it
-changes what no reader gets. Decision: with the kinematic backend nobody in the graph
-reads it (the vehicle is ``vehicle/pose``; a bridge, the mission's ``track_setpoints``, a
-recorder or a viewer subscribe and are matched before step 0, the recorder through the
-clock's start barrier), and it was 2 of the 22.4 publications a step on ch. 7 (shaping
-from step 0).
 """
 
 import collections
@@ -337,7 +328,7 @@ class FollowerNode(InfopathNode):
              'reached': [self.reached], 'laps': [laps]},
             stamp=stamp))
         sp = self._setpoint_msg()
-        if not self._silent and self.pub_setpoint.get_subscription_count():
+        if not self._silent:
             self.pub_setpoint.publish(sp)
         if self.pub_vehicle is not None:
             self.pub_vehicle.publish(sp)
