@@ -37,7 +37,7 @@ from infopath_ros.nodes.follower_node import FollowerNode
 from infopath_ros.nodes.markers_node import MarkersNode
 from infopath_ros.nodes.mission_node import MissionNode
 from infopath_ros.nodes.mocap_node import MocapNode
-from infopath_ros.nodes.path_controller_node import PathControllerNode
+from infopath_ros.nodes.path_controller_node import LEARNING_LEAD, PathControllerNode
 from infopath_ros.nodes.persistent_node import PersistentNode
 from infopath_ros.ros import conversions as cv
 from infopath_ros.ros.lockstep import held_until
@@ -692,10 +692,11 @@ def test_path_controller_holds_the_learning_paths_up_to_the_earliest_shaping_sta
     """
     The robots' lap_status bound the shaping start: the learning messages hold up to it.
 
-    Robot 1 surely has not flown its laps up to step 80, robot 2 up to step 120, so
-    shaping cannot start before 121 (core.rules.shaping_no_earlier): the path of step 1
+    Robot 1 surely has not flown its laps up to step 20, robot 2 up to step 30, so
+    shaping cannot start before 31 (core.rules.shaping_no_earlier): the path of step 1
     holds up to it and b up to the step before, and nothing is republished while that
-    hold lasts, though the path controller computes every step.
+    hold lasts, though the path controller computes every step. The next bound (their
+    statuses renewed: 320, 330) is far ahead, and the hold stops LEARNING_LEAD steps on.
     """
     node = h.start(PathControllerNode, 'robot1', **BASIS, robot=1, n_robots=2,
                    initial_path=SQUARE, learning_laps=1, shaping_steps=5)
@@ -703,19 +704,27 @@ def test_path_controller_holds_the_learning_paths_up_to_the_earliest_shaping_sta
     bs = h.sub(PointCloud2, 'robot1/adaptation_b')
     h.pub(PointCloud2, 'robot2/waypoints').publish(cv.waypoints_to_bytes(
         np.asarray(SQUARE).reshape(-1, 2) + 0.05, stamp=stamp(0), hold=1000))
-    h.pub(PointCloud2, 'robot1/lap_status').publish(lap_status_msg(0, False, hold=80))
-    h.pub(PointCloud2, 'robot2/lap_status').publish(lap_status_msg(0, False, hold=120))
+    laps = {j: h.pub(PointCloud2, f'robot{j}/lap_status') for j in (1, 2)}
+    laps[1].publish(lap_status_msg(0, False, hold=20))
+    laps[2].publish(lap_status_msg(0, False, hold=30))
     own = h.pub(PointCloud2, 'robot1/progress')
     own.publish(progress_msg(0, 0))
     assert h.wait(lambda: 1 in steps_of(paths) and 0 in steps_of(bs))
-    msg = paths[steps_of(paths).index(1)]
-    assert held_until(cv.cloud_from_msg(msg, fields=('hold',)), 1, 'waypoints') == 121
-    assert held_until(cv.cloud_from_msg(bs[-1], fields=('hold',)), 0, 'b') == 120
-    for k in (1, 2, 3):
+
+    def until(msgs, k, field):
+        return held_until(cv.cloud_from_msg(msgs[steps_of(msgs).index(k)], fields=('hold',)),
+                          k, field)
+
+    assert until(paths, 1, 'waypoints') == 31 and until(bs, 0, 'b') == 30
+    laps[1].publish(lap_status_msg(21, False, hold=300))
+    laps[2].publish(lap_status_msg(31, False, hold=300))
+    for k in range(1, 32):
         own.publish(progress_msg(k, 0))
-    assert h.wait(lambda: node.k == 4)
+    assert h.wait(lambda: node.k == 32)
     h.spin_for(0.2)
-    assert steps_of(paths) == [0, 1] and steps_of(bs) == [0]
+    assert steps_of(paths) == [0, 1, 32] and steps_of(bs) == [0, 31]
+    assert until(paths, 32, 'waypoints') == 31 + 1 + LEARNING_LEAD
+    assert until(bs, 31, 'b') == 31 + LEARNING_LEAD
 
 
 def test_follower_says_when_its_robot_cannot_have_flown_its_laps(h):

@@ -101,6 +101,15 @@ from ..ros.qos import STATE
 from ..ros.spin import run_node
 
 
+#: The longest hold of the learning phase's messages [steps]. While learning, a follower
+#: whose waypoints hold flies on without its path controller, so the path controller may
+#: fall behind it by up to this many steps; its ``progress`` history (qos.STATE, the last
+#: 100 messages) must still hold every step it has not taken. Half of that depth: a
+#: follower released for hundreds of steps ran so far ahead of a path controller still
+#: starting up that the progress of step 1 had left its history (a ch. 4 launch with
+#: ``--fast``), and the lock step waited for it for ever.
+LEARNING_LEAD = 50
+
 PARAMS = BASIS_PARAMS + CHECKPOINT_PARAMS + (
     Param('initial_path', [0.0, 0.0, 1.0, 0.0, 1.0, 1.0], 'Initial path of this robot, '
           'x0, y0, x1, y1, ... [m]', check=floats(what='initial_path', even=True)),
@@ -459,7 +468,10 @@ class PathControllerNode(InfopathNode):
         c = self.cfg
         b = np.zeros(self.m)
         learning = self.shaping_start is None
-        self._learning_bound = self._no_earlier(k) if learning else None
+        # Capped at LEARNING_LEAD steps ahead: the hold lets the followers fly on without
+        # this node, and no further than its readers' histories reach.
+        self._learning_bound = min(self._no_earlier(k), k + 1 + LEARNING_LEAD) \
+            if learning else None
         if mom is not None:
             if k + 1 <= self._wp_until:
                 raise RuntimeError(
