@@ -420,11 +420,20 @@ def test_replay_into_fresh_adaptation_and_path_controllers_reproduces_the_bag(tm
     (absolute; bit-for-bit today, as in test_graph), on at least the 200 steps the mission
     saw. Decision: replaying only measurement and mocap is not enough in the lock step (the
     nodes wait for every input of a step), so the other recorded inputs are replayed too.
+    The bag predates the followers' ``lap_status``: it is computed from the recorded
+    ``progress`` with the followers' rule (``core.rules.laps_not_done_until``) and sent
+    first; and the waypoints of the learning phase are held messages now, so both sides
+    are filed under every step they hold for before they are compared.
     """
     import threading
 
     from infopath_ros.bag.ros_io import Player, Recorder
+    from infopath_ros.core.rules import laps_not_done_until
     from infopath_ros.core.scenario import load_scenario
+    from infopath_ros.nodes.follower_node import DONE_HOLD
+    from infopath_ros.ros import conversions as cv
+    from infopath_ros.ros.qos import STATE
+    from sensor_msgs.msg import PointCloud2
     from infopath_ros.graph import build as gp
     from infopath_ros.graph.launch import node_argv
     import rclpy
@@ -489,6 +498,26 @@ def test_replay_into_fresh_adaptation_and_path_controllers_reproduces_the_bag(tm
                                                           node.get_node_names_and_namespaces())
         in_bag = set(bag.BagReader(SAMPLE).topics)
         inputs = sorted((subs - pubs - {'/parameter_events', '/clock'}) & in_bag)
+        assert {f'/robot{r}/lap_status' for r in (1, 2)} <= subs - pubs - in_bag
+        recorded = _independent(SAMPLE, topics={f'/robot{r}/progress' for r in (1, 2)})
+        status_pubs = []        # kept alive: their transient-local histories serve the nodes
+        for r in (1, 2):
+            pub = player_node.create_publisher(PointCloud2, f'/robot{r}/lap_status', STATE)
+            status_pubs.append(pub)
+            held = -1
+            for k, msg in zip(_stamp_steps(recorded[f'/robot{r}/progress']),
+                              recorded[f'/robot{r}/progress']):
+                if k <= held:
+                    continue
+                d = _cloud(msg)
+                until = laps_not_done_until(
+                    k, (d['x'][0], d['y'][0]), int(d['target'][0]), int(d['reached'][0]),
+                    sc.paths[r - 1], float(sc.speeds[r - 1]), learning_laps=sc.learning_laps,
+                    dt=sc.dt)
+                done = until is None
+                held = k + DONE_HOLD if done else until
+                pub.publish(cv.cloud_to_msg({'done': [float(done)], 'hold': [float(held - k)]},
+                                            stamp=cv.stamp_of_step(k, epoch_s=0.0, dt=sc.dt)))
         assert {'/robot1/measurement', '/robot1/progress', '/robot1/speed_profile'} <= set(inputs)
         # ch. 7 has D_max = 0 ("very large"): the adaptations read no neighbour's pose.
         assert not any(t.endswith('mocap/pose') for t in inputs)
@@ -496,8 +525,11 @@ def test_replay_into_fresh_adaptation_and_path_controllers_reproduces_the_bag(tm
         player = Player(player_node, bag.BagReader(SAMPLE), rate=2.0, topics=inputs,
                         wait_for_subscribers_s=30.0, wait_for_acked_s=10.0)
         player.play()
-        want = {t: bag.BagReader(SAMPLE).topics[t].message_count for t in outputs}
-        recorder.wait_until(lambda c: all(c.get(t, 0) >= want[t] - 2 for t in outputs), 30)
+        # The estimates come one a step; the learning waypoints held (compared below).
+        want = {t: bag.BagReader(SAMPLE).topics[t].message_count for t in outputs
+                if t.endswith('estimate')}
+        recorder.wait_until(lambda c: all(c.get(t, 0) >= want[t] - 2 for t in want), 30)
+        time.sleep(1.0)
         recorder.close()
     finally:
         stop.set()
@@ -518,14 +550,23 @@ def test_replay_into_fresh_adaptation_and_path_controllers_reproduces_the_bag(tm
         rclpy.try_shutdown(context=context)
     got = _independent(tmp_path / 'out')
     rec = _independent(SAMPLE, topics=set(outputs))
+
+    def every_step(msgs):
+        out = {}
+        for k, m in zip(_stamp_steps(msgs), msgs):
+            c = _cloud(m)
+            hold = int(c['hold'][0]) if 'hold' in c.dtype.names else 0
+            for j in range(k, k + hold + 1):
+                out.setdefault(j, c)
+        return out
+
     for topic in outputs:
         field = 'a_hat' if topic.endswith('estimate') else 'x'
-        g = dict(zip(_stamp_steps(got[topic]), got[topic]))
-        w = dict(zip(_stamp_steps(rec[topic]), rec[topic]))
+        g, w = every_step(got[topic]), every_step(rec[topic])
         common = sorted(set(g) & set(w))
         assert len(common) >= 200, (topic, len(common), len(g), len(w))
         for k in common:
-            gc, wc = _cloud(g[k]), _cloud(w[k])
+            gc, wc = g[k], w[k]
             for f in ((field,) if field == 'a_hat' else ('x', 'y')):
                 np.testing.assert_allclose(gc[f], wc[f], atol=1e-9, rtol=0,
                                            err_msg=f'{topic} step {k}')
