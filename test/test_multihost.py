@@ -395,18 +395,20 @@ def test_a_cut_link_holds_the_team_and_heals(net, tmp_path, arbiter):
     depends on when the answers arrive.
 
     While the link is down no step of robot2 reaches the team, and the lock step holds
-    robot1 too (it needs robot2's estimate and progress); after the link is back the run
-    completes with the simulator's numbers and no safety violation.
+    robot1 too (it needs robot2's estimate, and centrally the arbiter robot2's progress);
+    after the link is back the run completes with the simulator's numbers and no safety
+    violation.
 
     Measured here (2 cores; ``pytest -s`` prints the line; 7 runs): the run takes 18-28 s;
-    robot1 stops within one step of robot2's last step before the cut; robot2's steps reach
-    the team again 0.2-2.9 s after the link is back. That delay is Fast DDS's: a sample lost
-    while the link was down is sent again only after the writer's next heartbeat (every
-    3 s by default), and nothing new is sent meanwhile because every node waits for one
-    such sample. With a ``FASTRTPS_DEFAULT_PROFILES_FILE`` setting the data writers'
-    ``heartbeatPeriod`` to 100 ms it was 0.04-0.09 s. An outage of 25 s (past the 20 s
-    participant lease: the hosts forget each other and discover each other anew) was
-    back in 0.3 s, with the same numbers at the end.
+    robot1 stops within one step (two with distributed arbitration) of robot2's last step
+    before the cut; robot2's steps reach the team again 0.2-2.9 s after the link is back.
+    That delay is Fast DDS's: a sample lost while the link was down is sent again only
+    after the writer's next heartbeat (every 3 s by default), and nothing new is sent
+    meanwhile because every node waits for one such sample. With a
+    ``FASTRTPS_DEFAULT_PROFILES_FILE`` setting the data writers' ``heartbeatPeriod`` to
+    100 ms it was 0.04-0.09 s. An outage of 25 s (past the 20 s participant lease: the
+    hosts forget each other and discover each other anew) was back in 0.3 s, with the
+    same numbers at the end.
     """
     outage_s, cut_step = 4.0, 300
     steps = 20 if arbiter == 'central' else 0
@@ -454,9 +456,14 @@ def test_a_cut_link_holds_the_team_and_heals(net, tmp_path, arbiter):
     print(report)
     # Nothing of robot2 crossed the cut link: no shared-memory shortcut between the hosts.
     assert k2_heal == k2_cut, report
-    # robot1 does not run ahead of robot2 by more than the pipeline of one step (+ 1 for a
-    # sample of robot2 that reached robot1 but not the monitor before the cut).
-    assert k1_heal <= k2_cut + 2, report
+    # robot1 does not run ahead of robot2 by more than the pipeline between them (+ 1 for a
+    # sample of robot2 that reached robot1 but not the monitor before the cut). Centrally,
+    # the arbiter's grant of step k needs robot2's progress of k: one step. Distributed,
+    # robot1 waits for robot2 only through the consensus (the path controllers read the
+    # held lap_status, not robot2's progress): robot2's estimate of k + 1 (from its
+    # measurement of k) lets robot1's adaptation, persistent node and follower fly to
+    # k + 2.
+    assert k1_heal <= k2_cut + (2 if arbiter == 'central' else 3), report
     assert t_back is not None, report
     if arbiter == 'distributed':
         # A robot launcher runs its robot's nodes in one process, with one log.
