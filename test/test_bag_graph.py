@@ -421,16 +421,15 @@ def test_replay_into_fresh_adaptation_and_path_controllers_reproduces_the_bag(tm
     saw. Decision: replaying only measurement and mocap is not enough in the lock step (the
     nodes wait for every input of a step), so the other recorded inputs are replayed too.
     The bag predates the followers' ``lap_status``: it is computed from the recorded
-    ``progress`` with the followers' rule (``core.rules.laps_not_done_until``) and sent
+    ``progress`` with the followers' rule (``follower_node.lap_status``) and sent
     first; and the waypoints of the learning phase are held messages now, so both sides
     are filed under every step they hold for before they are compared.
     """
     import threading
 
     from infopath_ros.bag.ros_io import Player, Recorder
-    from infopath_ros.core.rules import laps_not_done_until
     from infopath_ros.core.scenario import load_scenario
-    from infopath_ros.nodes.follower_node import DONE_HOLD
+    from infopath_ros.nodes.follower_node import lap_status
     from infopath_ros.ros import conversions as cv
     from infopath_ros.ros.qos import STATE
     from sensor_msgs.msg import PointCloud2
@@ -510,12 +509,10 @@ def test_replay_into_fresh_adaptation_and_path_controllers_reproduces_the_bag(tm
                 if k <= held:
                     continue
                 d = _cloud(msg)
-                until = laps_not_done_until(
+                done, held = lap_status(
                     k, (d['x'][0], d['y'][0]), int(d['target'][0]), int(d['reached'][0]),
                     sc.paths[r - 1], float(sc.speeds[r - 1]), learning_laps=sc.learning_laps,
                     dt=sc.dt)
-                done = until is None
-                held = k + DONE_HOLD if done else until
                 pub.publish(cv.cloud_to_msg({'done': [float(done)], 'hold': [float(held - k)]},
                                             stamp=cv.stamp_of_step(k, epoch_s=0.0, dt=sc.dt)))
         assert {'/robot1/measurement', '/robot1/progress', '/robot1/speed_profile'} <= set(inputs)

@@ -98,6 +98,20 @@ PROGRESS_FIELDS = ('x', 'y', 'target', 'reached', 'laps')
 #: when it ends; every reader keeps a step's entry per step held (ros.lockstep).
 DONE_HOLD = 1000
 
+
+def lap_status(k, pos, target, reached, path, top_speed, *, learning_laps, dt):
+    """
+    Return ``(done, until)``: a robot's ``lap_status`` of step ``k`` and its hold's end.
+
+    Not yet flown: ``False`` up to ``core.rules.laps_not_done_until``; flown: ``True``
+    for ``DONE_HOLD`` steps (laps never decrease). What the follower publishes, and what
+    a replay of a bag recorded without the topic computes from its ``progress``.
+    """
+    until = laps_not_done_until(k, pos, target, reached, path, top_speed,
+                                learning_laps=learning_laps, dt=dt)
+    return (True, int(k) + DONE_HOLD) if until is None else (False, until)
+
+
 PARAMS = CHECKPOINT_PARAMS + (
     Param('initial_path', [0.0, 0.0, 1.0, 0.0, 1.0, 1.0], 'Initial path of this robot, '
           'x0, y0, x1, y1, ... [m, ENU map]', check=floats(what='initial_path', even=True)),
@@ -362,12 +376,8 @@ class FollowerNode(InfopathNode):
         Flown: ``done`` 1 (laps never decrease), holding ``DONE_HOLD`` steps at a time.
         """
         c = self.cfg
-        until = laps_not_done_until(self.k, self.pos, self.target, self.reached,
-                                    self.path_now, c.top_speed,
-                                    learning_laps=c.learning_laps, dt=c.dt)
-        done = until is None
-        if done:
-            until = self.k + DONE_HOLD
+        done, until = lap_status(self.k, self.pos, self.target, self.reached, self.path_now,
+                                 c.top_speed, learning_laps=c.learning_laps, dt=c.dt)
         self._laps_until = until
         self.pub_laps.publish(cv.cloud_to_bytes(
             {'done': [float(done)], 'hold': [float(until - self.k)]}, stamp=stamp))
