@@ -190,7 +190,6 @@ class PathControllerNode(InfopathNode):
         self.colliding = None
         self._last_path_k = -10 ** 9
         self._wp_until = -1        # the last step the published waypoints hold for
-        self._wp_until_from = 0    # (their message's step)
         self._learning_bound = None   # shaping_no_earlier of the step being finished
         self._b_until = -1         # and the published b
         self._moving_mask = np.ones(self.n, dtype=bool)
@@ -475,9 +474,9 @@ class PathControllerNode(InfopathNode):
         if mom is not None:
             if k + 1 <= self._wp_until:
                 raise RuntimeError(
-                    f'step {k} moves the waypoints, but their message of step '
-                    f'{self._wp_until_from} said they hold until step {self._wp_until}: '
-                    "a follower's top_speed is below a speed it flew")
+                    f'step {k} moves the waypoints, but their last message said they '
+                    f"hold until step {self._wp_until}: a follower's top_speed is below a "
+                    'speed it flew')
             km, kl = mom
             b = adaptation_b(km, kl, self.path, u, c.W_s, np.array([0, self.n]))[0]
             self.path = self.region.project(self.path + c.dt * u)
@@ -631,7 +630,7 @@ class PathControllerNode(InfopathNode):
             until = path_held_until(self.k, self.shaping_start, shaping_every=c.shaping_every,
                                     shaping_steps=c.shaping_steps,
                                     no_earlier=self._learning_bound)
-            self._wp_until, self._wp_until_from = until, self.k
+            self._wp_until = until
             self.pub_waypoints.publish(cv.waypoints_to_bytes(self.path, stamp=stamp,
                                                              hold=until - self.k))
         last = self.shaping_start is not None and \
