@@ -27,10 +27,8 @@ Step ``k`` (the order of ``core.engine.Team.step``, one robot's share):
    Once this robot has flown its laps ``w_r`` is 0 for good (laps never decrease), so
    the node unsubscribes from its own ``progress`` too (:meth:`AdaptationNode._learned`):
    it is paced by ``measurement`` and ``adaptation_b``, and the laps would cost one
-   delivery per robot and step for nothing through the shaping phase (measured on ch. 7,
-   shaping from step 0, one process per node, 7 interleaved runs on a shared 2-core host,
-   2026-12-24: 2 of the 37.8 deliveries a step, and each adaptation's CPU from 1.62 to
-   1.46 ms a step, median);
+   delivery per robot and step for nothing through the shaping phase (docs/graph.md,
+   "Messages nobody needs", has the measured table);
 2. the consensus weights ``l_rr'`` (4.16) from the robots' positions of step ``k`` (own:
    the measurement's position; others: their ``mocap/pose``), or ``l_const`` for every
    pair when ``D_max = 0`` (the thesis's "very large" D_max). With ``D_max = 0`` (a

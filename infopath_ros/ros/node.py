@@ -56,11 +56,9 @@ newest at once, so a restarted node's first sample is the newest the mission kep
 node that was not restarted only ever gets its own). Decision: the node decides, not the
 mission, since only the node knows that it was restarted; the mission still publishes
 every checkpoint on ``<node>/restore`` (latched), so a later restart finds the newest
-there. Measured (2026-12-24, a shared 2-core host): before, every checkpointing node
-took each of its own checkpoints back (10 nodes on ch. 7) and loaded it to read ``k``,
-0.1 ms of CPU for a 34 kB ``.npz``; the mission's publishing on ``<node>/restore``
-costs 7 us of CPU with no reader matched. A small cut (about 0.1 ms a step on ch. 7),
-below what interleaved runs of the whole graph resolve on a loaded host.
+there. Before, every checkpointing node took each of its own checkpoints back and
+loaded the ``.npz`` to read ``k``; a small cut, below what runs of the whole graph
+resolve (docs/graph.md, "Messages nobody needs").
 
 Diagnostics. Every node publishes ``diagnostic_msgs/DiagnosticArray`` on
 ``/diagnostics`` (the one absolute name, by ROS convention, with ``/clock`` and
