@@ -25,9 +25,11 @@ its default schedule and on the per-step schedule 1:1 - CPU ms per step, the rea
 factor, the final true margin and V - between ``<!-- speed:begin -->`` and
 ``<!-- speed:end -->``.
 
-Graph: the real-time graph's goals that ``bench/bench_graph.py --goals --before DIR --json
-docs/graph_goals.json`` measured - goal, target, the before's and the after's value, met
-(the after's) - between ``<!-- graph:begin -->`` and ``<!-- graph:end -->``.
+Graph: the real-time graph's goals that ``bench/bench_graph.py --goals --json
+docs/graph_goals.json`` measured - goal, target, the value of this checkout (the file's
+``after``) and whether it is met - between ``<!-- graph:begin -->`` and
+``<!-- graph:end -->``. Decision: the README shows what the code does now; a
+``--before`` side (earlier code) stays in the file and docs/performance.md.
 
 ``--check`` only says whether all three are up to date (the test suite runs that)::
 
@@ -88,20 +90,18 @@ def graph_table(goals):
     rows = goals.get('rows')
     if not rows:
         raise ValueError('docs/graph_goals.json: no rows')
-    sides = [s for s in ('before', 'after') if s in goals['sides']]
-    lines = ['| goal | target | ' + ' | '.join(sides) + ' | met |',
-             '|---|---|' + '---|' * len(sides) + '---|']
+    lines = ['| goal | target | measured | met |', '|---|---|---|---|']
     for r in rows:
         met = r.get('met_after')
-        lines.append(f'| {r["goal"]} | {r["target"]} | ' + ' | '.join(r[s] for s in sides)
-                     + f' | {"—" if met is None else ("yes" if met else "no")} |')
+        lines.append(f'| {r["goal"]} | {r["target"]} | {r["after"]} | '
+                     f'{"—" if met is None else ("yes" if met else "no")} |')
     host = goals['host']
     lines.append('')
     lines.append(f'(`bench/bench_graph.py --goals` on {goals["date"][:10]}, {host["cpus"]} '
                  f'CPUs, load average {host["load_start"]:.1f} at the start and '
-                 f'{host["load_end"]:.1f} at the end; before and '
-                 'after run interleaved, their commits in `docs/graph_goals.json`; what each '
-                 'row measures: [docs/performance.md](docs/performance.md#benchmarks))')
+                 f'{host["load_end"]:.1f} at the end, one run; its commit is in '
+                 '`docs/graph_goals.json`; what each row measures and how much one run varies: '
+                 '[docs/performance.md](docs/performance.md#benchmarks))')
     return '\n'.join(lines)
 
 

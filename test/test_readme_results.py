@@ -68,16 +68,18 @@ def _tree(tmp_path, mod):
                                         f'{mod.GRAPH_BEGIN}\nold\n{mod.GRAPH_END}\nbottom\n')
 
 
-def test_the_graph_table_shows_each_goal_before_and_after_and_whether_it_is_met(tmp_path):
+def test_the_graph_table_shows_each_goal_as_the_code_does_now_and_whether_it_is_met(tmp_path):
     mod = bench_module('readme_results')
     _tree(tmp_path, mod)
     assert mod.main(['--root', str(tmp_path)]) == 0
     text = (tmp_path / 'README.md').read_text()
     block = text.split(mod.GRAPH_BEGIN)[1].split(mod.GRAPH_END)[0].strip('\n').split('\n')
-    assert block[:2] == ['| goal | target | before | after | met |', '|---|---|---|---|---|']
-    assert block[2] == '| ch. 7 graph: longest hold of a robot | ≤ 100 ms | 500 ms | 40 ms | yes |'
+    assert block[:2] == ['| goal | target | measured | met |', '|---|---|---|---|']
+    assert block[2] == '| ch. 7 graph: longest hold of a robot | ≤ 100 ms | 40 ms | yes |'
     assert block[3] == ('| ch. 5 team: real-time factor (cores used) | ≥ 0.5, aim 1 | '
-                        '0.40 (99 %) | launch failed (team) | — |')
+                        'launch failed (team) | — |')
+    # the earlier code's numbers (the file's before) stay out of the README
+    assert '500 ms' not in text and '0.40 (99 %)' not in text
     assert block[4] == '' and len(block) == 6
     assert 'on 2026-01-03, 2 CPUs, load average 3.1 at the start and 2.0 at the end' in block[5]
     assert 'docs/performance.md' in block[5]
