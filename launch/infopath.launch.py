@@ -24,8 +24,9 @@ the same vehicles. Arguments: ``scenario`` (a YAML file), ``backend`` (``kinemat
 clock), ``duration`` (mission seconds, 0: until the end of path shaping), ``out`` (the run
 directory: params files, ``summary.json``; empty: a new temporary one), ``arbiter``
 (``central`` | ``distributed``: an arbiter agent per robot, fixed paths). The mission
-node's exit ends the launch. A graph of more than 16 processes (ch. 5: one per node) gets
-the loopback discovery peers profile that ``infopath launch`` writes
+node's exit ends the launch. A graph whose processes could take participant ids past 31
+(more than 16 processes, as ch. 5 with one per node, or fewer behind participants already
+running in the domain) gets the loopback discovery peers profile that ``infopath launch`` writes
 (:func:`infopath_ros.ros.dds_peers.discovery_env`), set for every process it starts.
 """
 

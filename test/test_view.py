@@ -100,13 +100,17 @@ class Client:
             self.states.append({'status': STATUS[status], 'time': t, 'speed': speed,
                                 'did_seek': bool(did_seek), 'request_id': rid})
 
-    def pump(self, predicate, timeout_s, what):
-        """Receive until ``predicate()`` is true; fail after ``timeout_s``."""
+    def pump(self, predicate, timeout_s, what, context=None):
+        """Receive until ``predicate()`` is true; fail after ``timeout_s``.
+
+        ``context``, a callable, adds what it returns (say, a launch's output) to the failure.
+        """
         deadline = time.monotonic() + timeout_s
         while not predicate():
             left = deadline - time.monotonic()
             if left <= 0:
-                pytest.fail(f'timed out after {timeout_s} s waiting for {what}')
+                extra = '\n' + context() if context is not None else ''
+                pytest.fail(f'timed out after {timeout_s} s waiting for {what}{extra}')
             self._take(min(left, 0.2))
 
     def drain(self, duration_s):
@@ -481,11 +485,12 @@ def test_launch_with_view_serves_the_ch7_graph_and_the_layouts_topics(tmp_path):
         c = Client(port[0])
         wanted = _layout_topics()
         assert {'/markers', '/margins', '/margin_true', '/diagnostics'} <= wanted
-        c.pump(lambda: wanted <= set(c.channels), 60, f'the layout topics {sorted(wanted)}')
+        said = lambda: ''.join(lines[-60:])  # noqa: E731
+        c.pump(lambda: wanted <= set(c.channels), 60, f'the layout topics {sorted(wanted)}', said)
         assert 'time' in c.info['capabilities']        # the graph runs on --sim-time
         assert c.channels['/markers']['schemaName'] == 'visualization_msgs/msg/MarkerArray'
         c.subscribe('/margins')
-        c.pump(lambda: c.messages('/margins'), 60, 'a /margins message')
+        c.pump(lambda: c.messages('/margins'), 60, 'a /margins message', said)
         msg = deserialize_message(c.messages('/margins')[0][1], Float64MultiArray)
         assert len(msg.data) == 2                      # S_hat of the two robots
         c.close()

@@ -26,7 +26,8 @@ a run starts; the ROS 2 launch file (``launch/infopath.launch.py``) starts the s
   and copied to ``RUN_DIR/logs/<node>.log``.
 * ``ROS_AUTOMATIC_DISCOVERY_RANGE`` is set to ``LOCALHOST`` unless
   ``--discovery-range`` says otherwise; ``ROS_DOMAIN_ID`` is inherited. On LOCALHOST
-  rmw_fastrtps reaches 32 participant ids only, so a run of more than 16 processes gets a
+  rmw_fastrtps reaches 32 participant ids only, so a run whose processes could take ids past
+  31 (more than 16 processes, fewer if participants of the domain already run here) gets a
   Fast DDS profile listing 127.0.0.1 at the discovery port of every id it may use
   (``RUN_DIR/fastdds_loopback_peers.xml`` via ``FASTRTPS_DEFAULT_PROFILES_FILE``,
   :func:`infopath_ros.ros.dds_peers.discovery_env`). DDS is not

@@ -33,13 +33,22 @@ up to a count, which reaches every participant of the run. Nothing else changes:
 same transports, the same loopback address, no multicast. Fast DDS 2.x reads the file
 named by ``FASTRTPS_DEFAULT_PROFILES_FILE`` (``FASTDDS_DEFAULT_PROFILES_FILE`` is the
 3.x name, which 2.14 ignores). :func:`discovery_env` is what the launcher calls.
+
+A participant takes the lowest id whose port is free, so the ids of a run depend on
+the participants of its domain that already run on the computer (a viewer, a ``ros2``
+tool, a test process, another run): :func:`participant_ids_in_use` reads them from the
+kernel's socket tables. A 15-process ch. 7 launch in a domain where more than 16 other
+participants ran got ids past 31 without a profile: three of its nodes never matched
+their inputs and the start barrier timed out (a CI run's failure;
+``test/test_dds_peers.py`` reproduces it).
 """
 
+from itertools import islice
 import os
 from xml.sax.saxutils import escape
 
 __all__ = ['RMW_LOCALHOST_PEERS', 'HEADROOM', 'PROFILES_ENV', 'metatraffic_unicast_port',
-           'loopback_peers_profile', 'discovery_env']
+           'participant_ids_in_use', 'loopback_peers_profile', 'discovery_env']
 
 #: Participant ids rmw_fastrtps's LOCALHOST UDP transport reaches (its
 #: ``maxInitialPeersRange``).
@@ -58,6 +67,8 @@ _PB, _DG, _PG, _D1 = 7400, 250, 2, 10
 MAX_PARTICIPANTS = 120
 #: The largest domain id whose ports fit in 16 bits with ``MAX_PARTICIPANTS`` participants.
 MAX_DOMAIN_ID = 232
+#: The kernel's tables of bound UDP sockets (Linux; this network namespace's).
+UDP_TABLES = ('/proc/net/udp', '/proc/net/udp6')
 
 
 def metatraffic_unicast_port(domain_id, participant_id):
@@ -78,6 +89,41 @@ def metatraffic_unicast_port(domain_id, participant_id):
         raise ValueError(f'participant id: expected an integer in [0, '
                          f'{MAX_PARTICIPANTS - 1}], got {participant_id!r}')
     return _PB + _DG * d + _D1 + _PG * p
+
+
+def participant_ids_in_use(domain_id, tables=UDP_TABLES):
+    """
+    Return the set of participant ids of a domain whose metatraffic unicast port is bound.
+
+    Every Fast DDS participant with a UDP transport binds its id's port
+    (:func:`metatraffic_unicast_port`), whatever address it listens on. ``tables`` are
+    files in the format of Linux's ``/proc/net/udp`` (a header line, then one socket a
+    line, the local ``address:port`` in hexadecimal in the second column); one that
+    cannot be read counts as no socket (another operating system: nothing is known).
+
+    Raises
+    ------
+    ValueError
+        A bad domain id.
+
+    """
+    first = metatraffic_unicast_port(domain_id, 0)
+    last = metatraffic_unicast_port(domain_id, MAX_PARTICIPANTS - 1)
+    ids = set()
+    for table in tables:
+        try:
+            with open(table) as f:
+                lines = f.read().splitlines()[1:]
+        except OSError:
+            continue
+        for line in lines:
+            fields = line.split()
+            if len(fields) < 2 or ':' not in fields[1]:
+                continue
+            port = int(fields[1].rsplit(':', 1)[1], 16)
+            if first <= port <= last and (port - first) % _PG == 0:
+                ids.add((port - first) // _PG)
+    return ids
 
 
 def loopback_peers_profile(domain_id, participants):
@@ -116,51 +162,60 @@ def loopback_peers_profile(domain_id, participants):
             '</profiles>\n')
 
 
-def discovery_env(processes, out_dir, *, environ=None):
+def discovery_env(processes, out_dir, *, environ=None, in_use=None):
     """
     Return ``(env, note)``: what the processes of a run need to discover each other.
 
-    With ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` and more ``processes`` (ROS
-    participants) than ``RMW_LOCALHOST_PEERS - HEADROOM``, writes
-    :func:`loopback_peers_profile` for ``processes + HEADROOM`` ids (at most 120) of the
-    ``ROS_DOMAIN_ID`` of ``environ`` (default ``os.environ``) into
+    With ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``, the run's ``processes`` (ROS
+    participants) take the lowest participant ids not in ``in_use`` (default
+    :func:`participant_ids_in_use` of the ``ROS_DOMAIN_ID`` of ``environ``, default
+    ``os.environ``). If the highest of those ids or of ``in_use``, plus ``HEADROOM``, is
+    past rmw_fastrtps's range (ids 0 to ``RMW_LOCALHOST_PEERS - 1``), writes
+    :func:`loopback_peers_profile` for every id up to it (at most 120) into
     ``out_dir/fastdds_loopback_peers.xml`` and returns ``{PROFILES_ENV: path}`` with a note
     saying so. Otherwise returns ``({}, None)``, or ``({}, note)`` when a profile is
     already set in ``environ`` (it is left alone: the note says the run may not discover
-    every process).
+    every process). Decision: the participants already running count, not only the run's
+    own (see the module docstring); with none, a run of up to 16 processes needs no
+    profile, as before.
 
     Raises
     ------
     ValueError
-        A ``ROS_DOMAIN_ID`` that is not an integer in [0, 232], or more processes than 120
-        ids can hold.
+        A ``ROS_DOMAIN_ID`` that is not an integer in [0, 232], or more processes than the
+        free ids of the domain's 120 can hold.
 
     """
     env = os.environ if environ is None else environ
     if env.get('ROS_AUTOMATIC_DISCOVERY_RANGE', '').upper() != 'LOCALHOST':
         return {}, None
-    if processes <= RMW_LOCALHOST_PEERS - HEADROOM:
-        return {}, None
-    if env.get(PROFILES_ENV):
-        return {}, (f'{processes} processes on LOCALHOST, but {PROFILES_ENV} is set '
-                    f'({env[PROFILES_ENV]}): not writing the loopback peers profile, so '
-                    f'participants beyond the first {RMW_LOCALHOST_PEERS} may not discover '
-                    'each other unless that profile lists their ports')
     raw = env.get('ROS_DOMAIN_ID', '0') or '0'
     try:
         domain = int(raw)
+        metatraffic_unicast_port(domain, 0)
     except ValueError:
         raise ValueError(f'ROS_DOMAIN_ID: expected an integer in [0, {MAX_DOMAIN_ID}], '
                          f'got {raw!r}') from None
-    if processes > MAX_PARTICIPANTS:
+    used = participant_ids_in_use(domain) if in_use is None else set(in_use)
+    ids = list(islice((p for p in range(MAX_PARTICIPANTS) if p not in used), processes))
+    if len(ids) < processes:
         raise ValueError(f'{processes} processes: more ROS participants than one domain '
-                         f'holds on one computer ({MAX_PARTICIPANTS}); use --compose robot')
-    n = min(MAX_PARTICIPANTS, processes + HEADROOM)
+                         f'holds on one computer ({MAX_PARTICIPANTS}, {len(used)} of them '
+                         f'in use in domain {domain}); use --compose robot')
+    n = min(MAX_PARTICIPANTS, max(ids + sorted(used)[-1:], default=-1) + 1 + HEADROOM)
+    if n <= RMW_LOCALHOST_PEERS:
+        return {}, None
+    already = f', {len(used)} participants of domain {domain} already running' if used else ''
+    if env.get(PROFILES_ENV):
+        return {}, (f'{processes} processes on LOCALHOST{already}, but {PROFILES_ENV} is set '
+                    f'({env[PROFILES_ENV]}): not writing the loopback peers profile, so '
+                    f'participants beyond the first {RMW_LOCALHOST_PEERS} may not discover '
+                    'each other unless that profile lists their ports')
     os.makedirs(out_dir, exist_ok=True)
     path = os.path.join(out_dir, 'fastdds_loopback_peers.xml')
     with open(path, 'w') as f:
         f.write(loopback_peers_profile(domain, n))
     return {PROFILES_ENV: path}, (
-        f'{processes} processes on LOCALHOST: rmw_fastrtps reaches participant ids 0 to '
-        f'{RMW_LOCALHOST_PEERS - 1} only, so {path} lists 127.0.0.1 at the discovery '
+        f'{processes} processes on LOCALHOST{already}: rmw_fastrtps reaches participant ids '
+        f'0 to {RMW_LOCALHOST_PEERS - 1} only, so {path} lists 127.0.0.1 at the discovery '
         f'ports of ids 0 to {n - 1} ({PROFILES_ENV})')
