@@ -48,6 +48,9 @@ from infopath_ros.resources import emit_table, provenance  # noqa: E402,I100
 from infopath_ros.ros.dds_peers import (discovery_env, PROFILES_ENV,  # noqa: E402
                                         RMW_LOCALHOST_PEERS)
 
+#: Seconds the participants get to end once every one has matched all [s].
+GRACE_S = 20.0
+
 #: One participant (argv: index, N, topic, done directory, seconds it may take).
 CHILD = r"""
 import os, sys, time
@@ -102,10 +105,20 @@ def discover(n, work_dir, *, profile=True, limit_s=120.0):
              for i in range(n)]
     outs = []
     try:
+        # Until every participant has matched all (each then says so and ends) or the
+        # children's own limit has passed.
         end = time.monotonic() + limit_s + 60.0
+        while time.monotonic() < end and any(p.poll() is None for p in procs) \
+                and len(os.listdir(done)) < n:
+            time.sleep(0.2)
+        wall = time.monotonic() - t0
+        # Then a grace to end, and a kill: a child prints what it matched before it
+        # shuts rclpy down, and one hung in that shutdown for minutes, spinning a core
+        # (a CI run: destroy_node of the 32nd of 38), while the test waited for it.
+        grace = time.monotonic() + GRACE_S
         for p in procs:
             try:
-                out, _ = p.communicate(timeout=max(1.0, end - time.monotonic()))
+                out, _ = p.communicate(timeout=max(0.1, grace - time.monotonic()))
             except subprocess.TimeoutExpired:
                 p.kill()
                 out, _ = p.communicate()
@@ -115,7 +128,6 @@ def discover(n, work_dir, *, profile=True, limit_s=120.0):
             if p.poll() is None:
                 p.kill()
                 p.wait()
-    wall = time.monotonic() - t0
     after = resource.getrusage(resource.RUSAGE_CHILDREN)
     counts = []
     for out in outs:
