@@ -44,7 +44,7 @@ from infopath_ros.nodes.mocap_node import MocapNode
 from infopath_ros.nodes.path_controller_node import PathControllerNode
 from infopath_ros.nodes.persistent_node import PersistentNode
 from infopath_ros.ros import conversions as cv
-from infopath_ros.ros.qos import SENSOR, STATE
+from infopath_ros.ros.qos import LATCHED, SENSOR, STATE
 from nav_msgs.msg import Path
 import numpy as np
 import pytest
@@ -668,7 +668,7 @@ def test_markers_drop_bad_inputs_and_draw_nothing_from_them(h):
         return bool(arrays) and ns in {mk.ns for mk in arrays[-1].markers}
 
     for topic, (typ, msg, ns, flags) in good.items():
-        pub = h.pub(typ, topic, SENSOR)
+        pub = h.pub(typ, topic, LATCHED if topic == 'zones' else SENSOR)  # as published
         bad = [(label, m) for label, m in variants(msg, rng, flags)
                if not (topic == 'zones' and label == 'no points')]   # no zones: valid
         for label, m in bad:

@@ -1278,6 +1278,27 @@ def test_markers_draw_paths_and_vehicles(h):
     assert (veh.pose.position.x, veh.pose.position.y) == (0.2, 0.3)
 
 
+def test_markers_take_the_newest_pose_and_the_zones_latched_before_they_started(h):
+    # The zones are published once, before the markers node exists (the arbiter does so
+    # at its start): the latched reader still gets them.
+    zones = h.pub(PointCloud2, 'zones', LATCHED)
+    zones.publish(cv.cloud_to_msg({'x': [0.1, 0.2], 'y': [0.1, 0.1], 'robot': [1.0, 1.0],
+                                   'zone': [0.0, 0.0]}, stamp=stamp(0)))
+    node = h.start(MarkersNode, n_robots=1, period_s=0.2, collision=True)
+    arrays = h.sub(MarkerArray, 'markers', SENSOR)
+    pose = h.pub(PoseStamped, 'robot1/mocap/pose', SENSOR)
+    assert h.wait(lambda: arrays and 'zones' in {m.ns for m in arrays[-1].markers})
+    # A burst between two marker periods: only the newest pose waits, and it is drawn.
+    sub = next(s for s in node._polled.subs if s.topic_name.endswith('/robot1/mocap/pose'))
+    assert h.wait(lambda: sub.get_publisher_count() > 0)
+    seen = len(arrays)
+    for i in range(20):
+        pose.publish(cv.pose_to_msg([0.01 * i, 0.3, 1.0], stamp=stamp(i)))
+    assert h.wait(lambda: len(arrays) > seen + 1)
+    veh = next(m for m in arrays[-1].markers if m.ns == 'vehicles')
+    assert veh.pose.position.x == pytest.approx(0.19)
+
+
 def test_path_controllers_publish_shares_of_v_that_sum_to_the_simulators_v(h):
     """
     Two path controllers in lock step: their ``lyapunov`` shares sum to ``Team``'s V.

@@ -21,7 +21,13 @@ Namespaces: ``region`` (the boundary), ``paths`` (closed line strip per robot),
 cylinder per point of interest, height and colour growing with the accumulation field
 ``Z``), ``zones`` (the collision zones' arcs, from ``zones``). Published every
 ``period_s`` of steady time from the newest inputs; an observer, never part of the lock
-step (it reads everything best-effort).
+step (it reads everything best-effort, ``zones`` as the latched topic it is).
+
+Its inputs are polled (``ros.polled``): they wait in depth-1 histories and the marker
+timer takes the newest of each, so the 100 Hz poses and accumulation cost no executor
+wake per message (at 100 Hz, N + 1 wakes a step that drew nothing: 300 a second on
+ch. 7, 1100 on ch. 5). Decision: the markers show at most one period's newest state,
+which is all a viewer at 5 Hz can show.
 
 Bad input: the newest message of a topic that does not deserialise, does not convert
 (wrong frame, layout, a non-finite value; an ``accumulation`` without POIs or with a
@@ -44,9 +50,12 @@ from visualization_msgs.msg import Marker, MarkerArray
 from ..ros import conversions as cv
 from ..ros.node import InfopathNode
 from ..ros.parameters import floats, Param
-from ..ros.qos import SENSOR
+from ..ros.qos import LATCHED, SENSOR, with_depth
 from ..ros.spin import run_node
 
+
+#: SENSOR with the newest sample only: what a polled marker input needs.
+NEWEST = with_depth(SENSOR, 1)
 
 PARAMS = (
     Param('n_robots', 1, 'Robots in the team', lo=1, hi=200),
@@ -74,8 +83,8 @@ class MarkersNode(InfopathNode):
     def __init__(self, **kwargs):
         super().__init__('markers', PARAMS, **kwargs)
         c = self.cfg
-        # Raw subscriptions: only the newest message of each topic is deserialised, at
-        # the marker rate (deserialising 100 Hz paths would cost more than drawing them).
+        # Raw, polled subscriptions: only the newest message of each topic is taken and
+        # deserialised, at the marker rate (module docstring).
         self.raw = {}
         self.readers = {}
         for j in range(1, c.n_robots + 1):
@@ -86,16 +95,18 @@ class MarkersNode(InfopathNode):
         if c.persistent:
             self._raw(PointCloud2, 'accumulation', _accumulation)
         if c.collision:
+            # Latched and published when the zones change (often once): a volatile
+            # reader that started after it would never draw them.
             self._raw(PointCloud2, 'zones',
                       lambda m: cv.cloud_from_msg(m, fields=('x', 'y', 'robot', 'zone'),
-                                                  field='zones'))
+                                                  field='zones'), qos=LATCHED)
         self.pub = self.create_publisher(MarkerArray, 'markers', SENSOR)
         self.timer = self.create_timer(c.period_s, self.publish_markers, clock=self._steady)
 
-    def _raw(self, msg_type, topic, convert):
+    def _raw(self, msg_type, topic, convert, qos=NEWEST):
         self.readers[topic] = (msg_type, convert)
-        self.create_subscription(msg_type, topic, lambda data: self.raw.__setitem__(topic, data),
-                                 SENSOR, raw=True)
+        self._polled.create(msg_type, topic, lambda data: self.raw.__setitem__(topic, data),
+                            qos, raw=True)
 
     def latest(self, topic):
         """Return the converted newest message of ``topic``, or None (bad ones dropped)."""
@@ -221,7 +232,8 @@ class MarkersNode(InfopathNode):
         return [m]
 
     def publish_markers(self):
-        """Publish the markers."""
+        """Take the newest inputs and publish the markers."""
+        self.take_polled()
         self.pub.publish(self.build())
 
 

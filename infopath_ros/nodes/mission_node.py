@@ -29,6 +29,13 @@ the pace, so that a slow run and a stuck one tell themselves apart in the log. I
 keeps the newest checkpoint of every node of ``keep_checkpoints`` for a restarted node
 to take back (``ros.node``).
 
+Its per-step inputs are polled (``ros.polled``): they wait in their 1000-deep histories
+(``TRACK``) and a steady timer takes every waiting message each ``poll_period_s``
+(50 ms), in arrival order per topic. Decision: an observer needs every step, not every
+step at once, and an executor wake per message cost it 2N + 1 wakes a step (about 200 us
+each here: ``bench/bench_rclpy_floor.py``); the summary, ``margins`` and the end of the
+run come at most one period later.
+
 A per-step input step that fell out of its writer's history (a later one came) is
 skipped and counted in ``steps_lost``, never waited for. The final state is the
 exception: the team holds at the final step (``path_controller``), so it stays in every
@@ -99,7 +106,7 @@ from ..ros import conversions as cv
 from ..ros.lockstep import held_fields, held_until, held_waypoints, StepStore
 from ..ros.node import InfopathNode, OK
 from ..ros.parameters import floats, Param
-from ..ros.qos import COMMAND, LATCHED, SENSOR, TRACK
+from ..ros.qos import COMMAND, LATCHED, SENSOR, TRACK, with_depth
 from ..ros.spin import run_node
 
 
@@ -157,6 +164,8 @@ PARAMS = (
           "simulation, 'mocap/pose' on hardware), relative to robot<r>",
           check=_relative_topic),
     Param('persistent', False, 'Follow persistent sensing: margins, accumulation field'),
+    Param('poll_period_s', 0.05, 'Take the waiting per-step inputs every this many '
+          'seconds [steady s]', lo=0.001, hi=1.0),
     Param('margin_every', 10, 'Publish margin_true every this many steps', lo=1, hi=100000),
     Param('rho', [0.1], 'Footprint radius of each robot [m] (true margin)',
           check=floats(what='rho', lo=0.0)),
@@ -216,25 +225,29 @@ class MissionNode(InfopathNode):
         self.final_subs = False
         self.t_wall0 = time.monotonic()
         self.pub_phase = self.create_publisher(String, 'phase', LATCHED)
-        qos = TRACK if c.pose_topic == 'vehicle/pose' else SENSOR
+        # Polled one period late: the mocap and setpoint readers keep as deep a history
+        # as the TRACK ones (their writers' depth is theirs).
+        qos = TRACK if c.pose_topic == 'vehicle/pose' else with_depth(SENSOR, TRACK.depth)
         for j in range(1, self.N + 1):
             self.subscribe(PointCloud2, self.robot_topic(j, 'progress'), TRACK,
                            lambda m, j=j: (self.step_of(m), cv.cloud_from_msg(
                                m, fields=('x', 'y', 'laps'), n=1,
                                field=f'robot{j}/progress')),
-                           lambda m, v, j=j: self._on_progress(j, v))
+                           lambda m, v, j=j: self._on_progress(j, v), polled=True)
             self.subscribe(PoseStamped, self.robot_topic(j, c.pose_topic), qos,
                            lambda m: (self.step_of(m), cv.pose_from_msg(m)[0][:2]),
-                           lambda m, v, j=j: self._on_pose(j, v))
+                           lambda m, v, j=j: self._on_pose(j, v), polled=True)
         self.profiles = {}
         self.accum = {}
         self.track = {(j, ref): TrackingError() for j in range(1, self.N + 1)
                       for ref in ('setpoint', 'progress')}
         if c.track_setpoints:
             for j in range(1, self.N + 1):
-                self.subscribe(PoseStamped, self.robot_topic(j, 'setpoint'), COMMAND,
+                self.subscribe(PoseStamped, self.robot_topic(j, 'setpoint'),
+                               with_depth(COMMAND, TRACK.depth),
                                lambda m: (self.step_of(m), cv.pose_from_msg(m)[0][:2]),
-                               lambda m, v, j=j: self._on_tracked((j, 'setpoint'), 1, v))
+                               lambda m, v, j=j: self._on_tracked((j, 'setpoint'), 1, v),
+                               polled=True)
         if c.persistent:
             self.pub_margins = self.create_publisher(Float64MultiArray, 'margins', LATCHED)
             self.pub_margin_true = self.create_publisher(Float64, 'margin_true', LATCHED)
@@ -244,11 +257,11 @@ class MissionNode(InfopathNode):
                                    m, ('x', 'y', 'speed', 'S_hat'),
                                    f'robot{j}/speed_profile', min_points=3,
                                    k=self.step_of(m))),
-                               lambda m, v, j=j: self._on_profile(j, v))
+                               lambda m, v, j=j: self._on_profile(j, v), polled=True)
             self.subscribe(PointCloud2, 'accumulation', TRACK,
                            lambda m: (self.step_of(m), _cloud(
                                m, ('x', 'y', 'phi', 'Z'), 'accumulation', min_points=1)),
-                           lambda m, v: self._keep(self.accum, 0, v))
+                           lambda m, v: self._keep(self.accum, 0, v), polled=True)
         self.files = (MissionFiles(c.state_dir, c.run_id, TALLIES + STATE_KEYS)
                       if c.state_dir else None)
         self._keep_checkpoints([n for n in c.keep_checkpoints if n])
@@ -257,6 +270,7 @@ class MissionNode(InfopathNode):
         if c.state_dir:
             self.create_timer(c.state_period_s, self._write_state, clock=self._steady)
         self.end_timer = self.create_timer(0.05, self._check_end)
+        self.create_timer(c.poll_period_s, self.take_polled, clock=self._steady)
         self._logged = (self.t_wall0, 0)
         # The progress watchdog (module docstring). What the nodes say on /diagnostics is
         # read while the run comes up and while a step is held, not in between.
@@ -311,11 +325,11 @@ class MissionNode(InfopathNode):
             self.subscribe(PointCloud2, self.robot_topic(j, 'waypoints'), TRACK,
                            lambda m, j=j: (self.step_of(m), *held_waypoints(
                                m, self.step_of(m), field=f'robot{j}/waypoints')),
-                           lambda m, v, j=j: self._keep(self.paths, j, v))
+                           lambda m, v, j=j: self._keep(self.paths, j, v), polled=True)
             self.subscribe(PointCloud2, self.robot_topic(j, 'estimate'), TRACK,
                            lambda m, j=j: (self.step_of(m), _cloud(
                                m, ('a_hat',), f'robot{j}/estimate', min_points=1)['a_hat']),
-                           lambda m, v, j=j: self._keep(self.estimates, j, v))
+                           lambda m, v, j=j: self._keep(self.estimates, j, v), polled=True)
 
     def _set_phase(self, phase):
         if phase != self.phase:

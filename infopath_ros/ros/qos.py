@@ -80,3 +80,15 @@ PROTOCOL = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
 #: Profile names as used in the topic contract (docs/graph.md, "QoS profiles").
 PROFILES = {'SENSOR': SENSOR, 'COMMAND': COMMAND, 'LATCHED': LATCHED, 'STATE': STATE,
             'TRACK': TRACK, 'PROTOCOL': PROTOCOL}
+
+
+def with_depth(profile, depth):
+    """
+    Return ``profile`` with another history depth (its other policies unchanged).
+
+    A polled reader (``ros.polled``) takes its messages one period late, so it keeps a
+    deeper history of its own than a callback needs: the depth is the reader's, and a
+    reader of any depth matches the same writers.
+    """
+    return QoSProfile(history=profile.history, depth=int(depth),
+                      reliability=profile.reliability, durability=profile.durability)
