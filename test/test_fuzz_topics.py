@@ -227,7 +227,7 @@ def _adaptation_inputs(k):
         ('robot1/measurement', cloud(k, x=[0.3 + 0.01 * k], y=[0.6], phi=[7.0 + k]), {}),
         ('robot1/adaptation_b', basis_cloud(k, np.array([0.5, -0.2, 0.0, 0.1]) * (k + 1),
                                             'b', CENTRES), {}),
-        ('robot1/progress', progress_msg(k, 0), {}),
+        ('robot1/lap_status', cloud(k, done=[0.0], hold=[0.0]), {}),
         ('robot2/estimate', basis_cloud(k, [1.0, 0.0, 2.0 + k, 0.5], 'a_hat', CENTRES),
          {'extra': [('negative estimate', _negative(2))]}),
         ('robot2/mocap/pose', cv.pose_to_msg([0.4, 0.5 + 0.01 * k], stamp=stamp(k)),

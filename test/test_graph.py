@@ -246,9 +246,10 @@ def test_ch7_on_the_multi_rate_schedule_publishes_what_changes_and_agrees(tmp_pa
         got = counts[f'/robot{r}/follower']['received']
         assert got['waypoints'] == 1 + moves, got
         assert got['speed_profile'] == prof[f'/robot{r}/speed_profile'], got
-        # The adaptation takes its robot's progress of step 0 alone (learned at once,
-        # then unsubscribed).
-        assert counts[f'/robot{r}/adaptation']['received']['progress'] == 1
+        # The adaptation takes its robot's lap_status of step 0 alone (learned at once,
+        # then unsubscribed), and no progress.
+        got = counts[f'/robot{r}/adaptation']['received']
+        assert got['lap_status'] == 1 and 'progress' not in got, got
 
 
 # The per-step schedule, as the agents (fixed paths) know no other: on ch. 7's default

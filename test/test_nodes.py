@@ -527,8 +527,7 @@ def test_adaptation_step_matches_the_semi_implicit_law(h):
     h.pub(PointCloud2, 'robot1/measurement').publish(
         cv.cloud_to_msg({'x': [p[0]], 'y': [p[1]], 'phi': [phi]}, stamp=stamp(0)))
     h.pub(PointCloud2, 'robot1/adaptation_b').publish(basis_cloud(0, b, 'b', centres))
-    h.pub(PointCloud2, 'robot1/progress').publish(progress_msg(0, 0))
-    h.pub(PointCloud2, 'robot2/progress').publish(progress_msg(0, 0))
+    h.pub(PointCloud2, 'robot1/lap_status').publish(lap_status_msg(0, False))
     h.pub(PointCloud2, 'robot2/estimate').publish(basis_cloud(0, a_nb, 'a_hat', centres))
     assert h.wait(lambda: 1 in steps_of(est))
     got = cv.cloud_from_msg(est[-1], fields=('a_hat',))['a_hat']
@@ -544,13 +543,14 @@ def test_adaptation_step_matches_the_semi_implicit_law(h):
 
 
 def test_adaptation_weighs_data_by_its_own_laps_alone(h):
-    """Its robot has flown its lap, robot 2 has not: w_r = 0, without robot 2's progress."""
+    """Its robot has flown its lap, robot 2 has not: w_r = 0, from its own lap_status."""
     gamma, w, zeta, l_const = 50.0, 3.0, 2.0, 1.5
     Gamma, a0 = [1.0, 2.0, 0.5, 1.0], [0.1, 0.2, 0.3, 0.4]
     node = h.start(AdaptationNode, 'robot1', **BASIS, robot=1, n_robots=2, gamma=gamma,
                    Gamma=Gamma, w=w, zeta=zeta, l_const=l_const, a_hat_init=a0,
                    learning_laps=1)
-    assert [t for t, _ in node._inputs if t.endswith('progress')] == ['progress']
+    assert [t for t, _ in node._inputs if t.endswith(('progress', 'lap_status'))] \
+        == ['lap_status']
     est = h.sub(PointCloud2, 'robot1/estimate')
     K, centres = basis_formula([0.3, 0.6])
     b = np.array([0.5, -0.2, 0.0, 0.1])
@@ -558,7 +558,7 @@ def test_adaptation_weighs_data_by_its_own_laps_alone(h):
     h.pub(PointCloud2, 'robot1/measurement').publish(
         cv.cloud_to_msg({'x': [0.3], 'y': [0.6], 'phi': [7.0]}, stamp=stamp(0)))
     h.pub(PointCloud2, 'robot1/adaptation_b').publish(basis_cloud(0, b, 'b', centres))
-    h.pub(PointCloud2, 'robot1/progress').publish(progress_msg(0, 1))
+    h.pub(PointCloud2, 'robot1/lap_status').publish(lap_status_msg(0, True, hold=1000))
     h.pub(PointCloud2, 'robot2/estimate').publish(basis_cloud(0, a_nb, 'a_hat', centres))
     assert h.wait(lambda: 1 in steps_of(est))
     got = cv.cloud_from_msg(est[-1], fields=('a_hat',))['a_hat']
@@ -568,8 +568,8 @@ def test_adaptation_weighs_data_by_its_own_laps_alone(h):
     np.testing.assert_allclose(got, np.maximum(np.linalg.solve(A, rhs), 0.0), rtol=1e-12,
                                atol=1e-14)
     assert node.learned and np.all(node.Lam == 0.0)
-    # Learned for good: no progress read any more, and step 1 needs none.
-    assert not [t for t, _ in node._inputs if t.endswith('progress')]
+    # Learned for good: no lap_status read any more, and step 1 needs none.
+    assert not [t for t, _ in node._inputs if t.endswith('lap_status')]
     h.pub(PointCloud2, 'robot1/measurement').publish(
         cv.cloud_to_msg({'x': [0.3], 'y': [0.6], 'phi': [7.0]}, stamp=stamp(1)))
     h.pub(PointCloud2, 'robot1/adaptation_b').publish(basis_cloud(1, b, 'b', centres))
@@ -586,7 +586,7 @@ def test_adaptation_drops_bad_input_and_holds(h):
     _, centres = basis_formula([0.5, 0.5])
     h.pub(PointCloud2, 'robot1/measurement').publish(
         cv.cloud_to_msg({'x': [0.5], 'y': [0.5], 'phi': [1.0]}, stamp=stamp(0)))
-    h.pub(PointCloud2, 'robot1/progress').publish(progress_msg(0, 0))
+    h.pub(PointCloud2, 'robot1/lap_status').publish(lap_status_msg(0, False))
     bpub = h.pub(PointCloud2, 'robot1/adaptation_b')
     bpub.publish(basis_cloud(0, np.zeros(3), 'b', centres[:3]))            # wrong size
     assert h.wait(lambda: dropped(h, node, 'adaptation_b'))
@@ -613,8 +613,7 @@ def test_adaptation_reads_the_neighbours_poses_only_when_d_max_needs_them(h):
     h.pub(PointCloud2, 'robot2/measurement').publish(
         cv.cloud_to_msg({'x': [0.5], 'y': [0.5], 'phi': [1.0]}, stamp=stamp(0)))
     h.pub(PointCloud2, 'robot2/adaptation_b').publish(basis_cloud(0, np.zeros(4), 'b', centres))
-    for j in (1, 2):
-        h.pub(PointCloud2, f'robot{j}/progress').publish(progress_msg(0, 0))
+    h.pub(PointCloud2, 'robot2/lap_status').publish(lap_status_msg(0, False))
     h.pub(PointCloud2, 'robot1/estimate').publish(basis_cloud(0, np.ones(4), 'a_hat', centres))
     assert h.wait(lambda: est and (st := h.status(ranged)) is not None
                   and 'robot1/mocap/pose' in st.message)

@@ -19,16 +19,19 @@ Step ``k`` (the order of ``core.engine.Team.step``, one robot's share):
 
 1. the point measurement ``phi(p_r)`` of step ``k`` (``measurement``: where and what) adds
    ``w_r dt K K^T`` and ``w_r dt K phi`` to ``Lambda_r``, ``lambda_r`` (4.11)-(4.12);
-   ``w_r = w`` while this robot has flown fewer than ``learning_laps`` laps (its own
-   ``progress``), else 0. Decision: the team's phase is not read. Shaping begins only
-   once every robot has flown its laps (SPEC §8, ``sim.runner``), so the simulator's
-   "learning and fewer laps" is "fewer laps" alone, and the other robots' progress
-   would cost N - 1 deliveries per robot and step (90 a step on ch. 5) for nothing.
-   Once this robot has flown its laps ``w_r`` is 0 for good (laps never decrease), so
-   the node unsubscribes from its own ``progress`` too (:meth:`AdaptationNode._learned`):
-   it is paced by ``measurement`` and ``adaptation_b``, and the laps would cost one
-   delivery per robot and step for nothing through the shaping phase (docs/graph.md,
-   "Messages nobody needs", has the measured table);
+   ``w_r = w`` while this robot has flown fewer than ``learning_laps`` laps, else 0:
+   read from its own ``lap_status`` (the follower's held message, ``done`` 0 or 1 and
+   the steps it holds for: ``follower_node.lap_status``), not from its ``progress``.
+   Decision: ``done`` is exactly "laps >= learning_laps" of that step, and the held
+   message covers the learning phase in a few dozen messages where ``progress`` costs
+   one delivery (and one executor wake) per robot and step. The team's phase is not
+   read either. Shaping begins only once every robot has flown its laps (SPEC §8,
+   ``sim.runner``), so the simulator's "learning and fewer laps" is "fewer laps"
+   alone, and the other robots' status would cost deliveries for nothing. Once this
+   robot has flown its laps ``w_r`` is 0 for good (laps never decrease), so the node
+   unsubscribes from its ``lap_status`` (:meth:`AdaptationNode._learned`): it is paced
+   by ``measurement`` and ``adaptation_b`` (docs/graph.md, "Messages nobody needs", has
+   the measured table);
 2. the consensus weights ``l_rr'`` (4.16) from the robots' positions of step ``k`` (own:
    the measurement's position; others: their ``mocap/pose``), or ``l_const`` for every
    pair when ``D_max = 0`` (the thesis's "very large" D_max). With ``D_max = 0`` (a
@@ -58,14 +61,14 @@ from .basis import BASIS_PARAMS, make_basis
 from ..core.engine import adaptation_step, consensus_weights
 from ..core.rules import learning_weight, measurement_update
 from ..ros import conversions as cv
-from ..ros.lockstep import basis_values, PoseHistory, StepStore
+from ..ros.lockstep import basis_values, PoseHistory, read_held, StepStore
 from ..ros.node import InfopathNode
 from ..ros.parameters import CHECKPOINT_PARAMS, floats, Param
 from ..ros.qos import SENSOR, STATE
 from ..ros.spin import run_node
 
 #: The topic of each store name a step waits for (what a wait names; the others are topics).
-_TOPICS = {'b': 'adaptation_b', 'laps': 'progress'}
+_TOPICS = {'b': 'adaptation_b', 'laps': 'lap_status'}
 
 PARAMS = BASIS_PARAMS + CHECKPOINT_PARAMS + (
     Param('gamma', 1.0, 'Adaptation gain gamma (4.15)', lo=0.0, lo_open=True, hi=1e12),
@@ -119,11 +122,11 @@ class AdaptationNode(InfopathNode):
                            msg, self.basis.centres, 'b', 'adaptation_b',
                            k=self.step_of(msg))),
                        lambda msg, v: self._put_b(v))
-        self._progress = self.subscribe(
-            PointCloud2, 'progress', STATE,
-            lambda msg: (self.step_of(msg), cv.cloud_from_msg(
-                msg, fields=('laps',), n=1, field='progress')['laps'][0]),
-            lambda msg, v: self._put('laps', v))
+        self._laps = self.subscribe(
+            PointCloud2, 'lap_status', STATE,
+            lambda msg: (self.step_of(msg), *read_held(
+                msg, self.step_of(msg), ('done',), n=1, field='lap_status')),
+            lambda msg, v: self._put_laps(v))
         for j in range(1, c.n_robots + 1):
             if j == self.r:
                 continue
@@ -177,6 +180,12 @@ class AdaptationNode(InfopathNode):
         """Take a ``b`` (a held message, ``ros.lockstep``: the 0 between moves holds)."""
         k, (b, until) = value
         self.store.put_held('b', k, b, until)
+        self._try_step()
+
+    def _put_laps(self, value):
+        """Take a ``lap_status`` (held: whether the laps are flown, up to its hold's end)."""
+        k, d, until = value
+        self.store.put_held('laps', k, bool(d['done'][0]), until)
         self._try_step()
 
     def _on_pose(self, j, value):
@@ -243,8 +252,10 @@ class AdaptationNode(InfopathNode):
     def _step(self, k, pos, lw):
         c = self.cfg
         r = self.r
+        # A robot that has flown its laps counts them all (as the path controller's phase).
         w_r = np.zeros(1) if self.learned else learning_weight(
-            [self.store.get('laps', k)], w=c.w, learning_laps=c.learning_laps)
+            [c.learning_laps if self.store.get('laps', k) else 0], w=c.w,
+            learning_laps=c.learning_laps)
         if not self.learned and w_r[0] == 0.0:
             self.learned = True
             self._learned()
@@ -275,10 +286,10 @@ class AdaptationNode(InfopathNode):
         self.checkpoint(self.k)
 
     def _learned(self):
-        """Unsubscribe from ``progress``: ``w_r`` is 0 from now on (module docstring, 1)."""
-        if self._progress is not None:
-            self.unsubscribe(self._progress)
-            self._progress = None
+        """Unsubscribe from ``lap_status``: ``w_r`` is 0 from now on (module docstring, 1)."""
+        if self._laps is not None:
+            self.unsubscribe(self._laps)
+            self._laps = None
 
     def _publish(self):
         c = self.cfg
