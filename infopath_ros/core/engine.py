@@ -39,10 +39,9 @@ from .accumulation import coverage_indicators, simulate_accumulation, SwitchStat
 from .collision.reshaping_zones import ReshapingArbiter
 from .partition import GridPartition, QuadratureGrid
 from .paths import advance_along
-from .rules import (adapts, cap_waypoint_speed, completed_laps,
-                    current_speed, learning_weight, locational_cost, lyapunov,
-                    measurement_update, profile_solved, segments_near, shaping_moves,
-                    switch_moves)
+from .rules import (cap_waypoint_speed, completed_laps, current_speed, learning_weight,
+                    locational_cost, lyapunov, measurement_update, profile_solved,
+                    segments_near, shaping_moves, switch_moves)
 from .speed_lp import (guard_floors, guard_margins, margin_of_profile, smooth_profile,
                        team_profiles, WarmStart)
 
@@ -426,8 +425,6 @@ class Team:
         self.Lam = np.zeros((n_r, m, m))
         self.lam = np.zeros((n_r, m))
         self.param_err = np.zeros(n_r)
-        self.b_sum = np.zeros((n_r, m))     # sum of b (4.14) since the last law step
-        self.b_steps = 0                    # the steps in it
         self.t = 0.0
         self.steps = 0
         self.shaping_steps_done = 0
@@ -560,12 +557,6 @@ class Team:
         paths stand still and ``moving`` (the ``I_i`` of the metrics) keeps the last
         move's. ``P = 1`` is the thesis's step exactly. The ROS graph's path controllers
         and collision arbiter run the same schedule (``nodes/path_controller_node.py``).
-        With ``adaptation.every = A`` the adaptation law runs at the end of every ``A``-th
-        step only (``core.rules.adapts``), one step of ``A dt`` with the block's mean
-        ``b`` (``core.rules.adaptation_block``); ``Lambda`` and ``lambda`` take every
-        step's measurement, and everything that reads the estimate in between (the cell
-        masses, the LP, the consensus) reads the last law step's (the adaptation nodes
-        publish it held, ``nodes/adaptation_node.py``). ``A = 1`` is the per-step law.
 
         """
         sc, g, dt = self.scenario, self.gains, self.scenario.dt
@@ -624,17 +615,10 @@ class Team:
             u = np.zeros_like(self.waypoints)
         b = adaptation_b(self.partition.km, self.partition.kl, self.waypoints, u, g.W_s,
                          self.offsets)
-        self.b_sum = self.b_sum + b
-        self.b_steps += 1
-        # The law also on every move step: without, V rose (b acted steps late).
-        if adapts(self.steps + 1, g.adapt_every) or moves:
-            lw = consensus_weights(self.robot_pos, D_max=g.D_max, l_const=g.l_const)
-            self.a_hat = adaptation_step(
-                self.a_hat, self.Lam, self.lam, self.b_sum / self.b_steps,
-                lw @ self.a_hat, lw.sum(axis=1), dt=dt * self.b_steps, gamma=g.gamma,
-                Gamma=g.Gamma, zeta=g.zeta)
-            self.b_sum = np.zeros_like(self.b_sum)
-            self.b_steps = 0
+        lw = consensus_weights(self.robot_pos, D_max=g.D_max, l_const=g.l_const)
+        self.a_hat = adaptation_step(self.a_hat, self.Lam, self.lam, b, lw @ self.a_hat,
+                                     lw.sum(axis=1), dt=dt, gamma=g.gamma, Gamma=g.Gamma,
+                                     zeta=g.zeta)
         if moves:
             self.waypoints = sc.region.project(self.waypoints + dt * u)
             self.partition.update(self.waypoints)

@@ -287,30 +287,6 @@ def profile_solved(k, profile_every):
     return k % profile_every == 0
 
 
-def adapts(k, adapt_every):
-    """
-    Return whether the adaptation law runs at the end of step ``k - 1`` (giving step ``k``).
-
-    An experiment (docs/graph.md, "Tried and not kept"): with ``adaptation.every = A``
-    the law (4.15)-(4.17) integrates once every ``A`` steps over the steps since the last
-    law step, and on every move step; ``Lambda``, ``lambda`` (4.11)-(4.12) still take
-    every step's measurement. ``A = 1`` is the thesis's law.
-
-    Parameters
-    ----------
-    k : int
-        The step the law would give (the simulator: steps done after this one).
-    adapt_every : int
-        ``A >= 1``.
-
-    Returns
-    -------
-    bool
-
-    """
-    return k % adapt_every == 0
-
-
 def laps_not_done_until(k, pos, target, reached, path, top_speed, *, learning_laps, dt):
     """
     Return the last step up to which a robot surely has not flown its learning laps.

@@ -41,7 +41,7 @@ _ENV_KEYS = {'region', 'basis', 'weights'}
 _BASIS_KEYS = {'grid', 'sigma', 'rho_trunc'}
 _QUAD_KEYS = {'resolution'}
 _CTRL_KEYS = {'K', 'W_s', 'W_n', 'waypoint_speed_ratio'}
-_ADAPT_KEYS = {'gamma', 'Gamma', 'w', 'zeta', 'D_max', 'l_const', 'a_hat_init', 'every'}
+_ADAPT_KEYS = {'gamma', 'Gamma', 'w', 'zeta', 'D_max', 'l_const', 'a_hat_init'}
 _PHASE_KEYS = {'learning_laps', 'shaping_steps', 'shaping_every'}
 _TEAM_KEYS = {'count', 'speed', 'path', 'jitter', 'starts'}
 _ROBOT_KEYS = {'path', 'speed', 'start'}
@@ -155,9 +155,7 @@ class Gains:
     ``K`` (2.17), ``W_s``/``W_n`` (2.1), ``gamma``, ``Gamma`` (diagonal, ``(m,)``),
     ``w`` (data weight while learning), ``zeta`` consensus gain, and the consensus
     weights ``l_rr'``: from ``D_max`` by (4.16), or the constant ``l_const`` the
-    thesis uses (``D_max`` "very large"). ``adapt_every`` (``adaptation.every``, A): the
-    rate of the adaptation law, which integrates every A-th step over the A steps
-    before it (``core.engine.Team.step``); 1 (the thesis) integrates every step.
+    thesis uses (``D_max`` "very large").
     """
 
     K: float
@@ -170,7 +168,6 @@ class Gains:
     D_max: float
     l_const: float
     waypoint_speed_ratio: float
-    adapt_every: int = 1
 
 
 @dataclass(frozen=True)
@@ -398,15 +395,14 @@ def _parse_scenario(data):
         D_max = math.inf
     a0 = ad.get('a_hat_init', 0.0)
     a_hat_init = np.full(basis.size, _number(a0, 'adaptation.a_hat_init', lo=0))
-    adapt_every = _integer(ad.get('every', 1), 'adaptation.every', lo=1, hi=1000)
     raw['adaptation'] = {'gamma': gamma, 'Gamma': Gamma.tolist() if isinstance(Gamma_raw, list)
                          else float(Gamma[0]), 'w': w, 'zeta': zeta,
                          'D_max': None if math.isinf(D_max) else D_max,
                          'l_const': None if not math.isinf(D_max) else l_const,
-                         'a_hat_init': float(a0), 'every': adapt_every}
+                         'a_hat_init': float(a0)}
     gains = Gains(K=K, W_s=W_s, W_n=W_n, gamma=gamma, Gamma=Gamma, w=w, zeta=zeta,
                   D_max=D_max, l_const=l_const if l_const is not None else 0.0,
-                  waypoint_speed_ratio=ratio, adapt_every=adapt_every)
+                  waypoint_speed_ratio=ratio)
 
     ph = _mapping(d.get('phases', {}), 'phases', _PHASE_KEYS)
     learning_laps = _integer(ph.get('learning_laps', 1), 'phases.learning_laps', lo=0, hi=100)
