@@ -16,8 +16,8 @@
 ch. 5 and ch. 7 on their default multi-rate schedules, held to the per-step schedule's band.
 
 The tolerance (docs/speed_lp.md, "the schedule as the default"): ``docs/rates.json``
-(``bench/bench_rates.py --schedules 1:1 default --perturb 1e-9 --seeds 4 --json``) holds,
-per scenario, the per-step run, four per-step runs with every initial waypoint moved by a
+(``bench/bench_rates.py --schedules 1:1 default --perturb 1e-9 --seeds 8 --json``) holds,
+per scenario, the per-step run, eight per-step runs with every initial waypoint moved by a
 nanometre, and the default schedule's run. The band is the largest difference of the
 nanometre runs from the per-step run, in the final true margin, V and the final
 waypoints: how far round-off alone carries the per-step schedule. A default schedule's
@@ -26,9 +26,14 @@ result inside it cannot be told apart from the per-step schedule's by its result
 Checked here:
 
 * the file's default row lies inside the file's band (what the docs claim);
-* the file is today's: it was made on the scenario's current default schedule, and live
-  runs of both schedules land within the band of the file's rows (on this machine they
-  are equal; another CPU may round otherwise, and then the band is what it may move);
+* the file was made on the scenario's current default schedule;
+* live runs of both schedules, on this machine, end within the band of each other.
+  Decision: not within the band of the file's rows. The runs are chaotic in their tail
+  (a nanometre moves the final waypoints by centimetres), and the same code rounds
+  otherwise on another CPU (OpenBLAS picks its kernels by CPU): on two machines of this
+  project the ch. 7 default ended further apart than the band. What the test holds is
+  the claim itself, that the default cannot be told apart from the per-step schedule,
+  on whatever machine runs it;
 * the live default run keeps the guarantees: V never rises, no collision.
 """
 
@@ -91,8 +96,7 @@ def test_the_default_schedule_ends_inside_the_per_step_schedules_round_off_band(
                    quiet=True, figures=False)
     a, b = _final(live_default), _final(live_ref)
     for k in KEYS:
-        assert abs(a[k] - default[k]) <= band[k], (k, a[k], default[k])
-        assert abs(b[k] - ref[k]) <= band[k], (k, b[k], ref[k])
+        assert abs(a[k] - b[k]) <= band[k], (k, a[k], b[k], band[k])
     assert _gap(a, b) <= 2 * band['gap']
 
     V = np.array([r['V'] for r in live_default['history']])
