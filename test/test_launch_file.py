@@ -82,7 +82,10 @@ def test_the_launch_file_declares_its_arguments(launch_file):
 
 @pytest.mark.parametrize('backend', ['kinematic', 'mavlink', 'sitl'])
 def test_the_launch_file_starts_the_graph_and_with_sitl_its_vehicles(
-        launch_file, tmp_path, backend):
+        launch_file, tmp_path, backend, monkeypatch):
+    # No participant of the domain running, as on a computer of its own: a CI run's test
+    # process had some (earlier tests'), and those count (the next test).
+    monkeypatch.setattr(dds_peers, 'participant_ids_in_use', lambda domain: set())
     actions = launch_file['_graph'](_context(tmp_path, backend))
     # 13 processes (15 with sitl): rmw_fastrtps's own discovery reaches them all.
     assert not [a for a in actions if type(a).__name__ in ('SetEnvironmentVariable', 'LogInfo')]
@@ -140,6 +143,7 @@ def test_a_graph_of_many_processes_gets_the_loopback_peers_profile(launch_file, 
     # ids rmw_fastrtps reaches on LOCALHOST (docs/graph.md, "Many processes").
     monkeypatch.setenv('ROS_DOMAIN_ID', '7')
     monkeypatch.delenv(dds_peers.PROFILES_ENV, raising=False)
+    monkeypatch.setattr(dds_peers, 'participant_ids_in_use', lambda domain: set())
     actions = launch_file['_graph'](_context(tmp_path, 'kinematic', 'ch5_multi_pic.yaml'))
     nodes = [a for a in actions if type(a).__name__ == 'Node']
     assert len(nodes) > dds_peers.RMW_LOCALHOST_PEERS
@@ -155,3 +159,25 @@ def test_a_graph_of_many_processes_gets_the_loopback_peers_profile(launch_file, 
     assert f'<port>{dds_peers.metatraffic_unicast_port(7, last)}</port>' in profile
     assert f'<port>{dds_peers.metatraffic_unicast_port(7, last + 1)}</port>' not in profile
     assert type(actions[1]).__name__ == 'LogInfo' and path in actions[1].kwargs['msg']
+
+
+def test_a_small_graph_behind_running_participants_gets_the_profile(
+        launch_file, tmp_path, monkeypatch):
+    """ch. 7's 13 processes behind 20 participants of the domain: ids 20 to 32, a profile."""
+    monkeypatch.setenv('ROS_DOMAIN_ID', '7')
+    monkeypatch.delenv(dds_peers.PROFILES_ENV, raising=False)
+    asked = []
+    monkeypatch.setattr(dds_peers, 'participant_ids_in_use',
+                        lambda domain: asked.append(domain) or set(range(20)))
+    actions = launch_file['_graph'](_context(tmp_path, 'kinematic'))
+    assert asked == [7]
+    nodes = [a for a in actions if type(a).__name__ == 'Node']
+    name, path = actions[0].args
+    assert type(actions[0]).__name__ == 'SetEnvironmentVariable'
+    assert name == dds_peers.PROFILES_ENV
+    with open(path) as f:
+        profile = f.read()
+    last = 20 + len(nodes) - 1 + dds_peers.HEADROOM
+    assert f'<port>{dds_peers.metatraffic_unicast_port(7, last)}</port>' in profile
+    assert f'<port>{dds_peers.metatraffic_unicast_port(7, last + 1)}</port>' not in profile
+    assert '20 participants of domain 7 already running' in actions[1].kwargs['msg']
