@@ -605,6 +605,10 @@ class MissionNode(InfopathNode):
         if kf is not None and self.kp >= kf - 50:
             self._subscribe_final()
         if kf is not None and kf < self.kp:
+            # What waits in the polled histories first: the last steps' poses and
+            # setpoints belong in the summary's tracking pairs (a CI run ended one
+            # setpoint short of its poses, taken 50 ms later than they came).
+            self.take_polled()
             need = [(self.paths, 'waypoints'), (self.estimates, 'estimate')]
             if c.persistent:
                 need.append((self.profiles, 'speed_profile'))
