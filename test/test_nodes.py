@@ -41,6 +41,7 @@ from infopath_ros.nodes.path_controller_node import LEARNING_LEAD, PathControlle
 from infopath_ros.nodes.persistent_node import PersistentNode
 from infopath_ros.ros import conversions as cv
 from infopath_ros.ros.lockstep import held_until
+from infopath_ros.ros.polled import PolledSubscriptions
 from infopath_ros.ros.qos import COMMAND, LATCHED, SENSOR, STATE, TRACK
 from nav_msgs.msg import Path
 import numpy as np
@@ -1275,6 +1276,27 @@ def test_markers_draw_paths_and_vehicles(h):
     assert path.id == 2 and len(path.points) == 5          # closed: the first repeats
     veh = next(m for m in arrays[-1].markers if m.ns == 'vehicles')
     assert (veh.pose.position.x, veh.pose.position.y) == (0.2, 0.3)
+
+
+def test_a_take_asked_for_by_its_own_callback_does_not_recurse(h):
+    """A polled callback that asks for a take (the mission's end check) gets 0; all come once."""
+    polled = PolledSubscriptions(h.node)
+    got, inner = [], []
+
+    def on_msg(msg):
+        got.append(msg.data)
+        inner.append(polled.take())
+    sub = polled.create(String, f'{h.team}/polled', on_msg, STATE)
+    pub = h.pub(String, 'polled')
+    try:
+        assert h.wait(lambda: sub.get_publisher_count() > 0)
+        for i in range(5):
+            pub.publish(String(data=str(i)))
+        assert h.wait(lambda: polled.take() >= 0 and len(got) == 5)
+        assert got == ['0', '1', '2', '3', '4'] and inner == [0] * 5
+        assert not polled.taking
+    finally:
+        polled.close()
 
 
 def test_markers_take_the_newest_pose_and_the_zones_latched_before_they_started(h):

@@ -270,8 +270,7 @@ class MissionNode(InfopathNode):
         if c.state_dir:
             self.create_timer(c.state_period_s, self._write_state, clock=self._steady)
         self.end_timer = self.create_timer(0.05, self._check_end)
-        self._draining = False
-        self.create_timer(c.poll_period_s, self._drain, clock=self._steady)
+        self.create_timer(c.poll_period_s, self.take_polled, clock=self._steady)
         self._logged = (self.t_wall0, 0)
         # The progress watchdog (module docstring). What the nodes say on /diagnostics is
         # read while the run comes up and while a step is held, not in between.
@@ -331,16 +330,6 @@ class MissionNode(InfopathNode):
                            lambda m, j=j: (self.step_of(m), _cloud(
                                m, ('a_hat',), f'robot{j}/estimate', min_points=1)['a_hat']),
                            lambda m, v, j=j: self._keep(self.estimates, j, v), polled=True)
-
-    def _drain(self):
-        """Take every waiting polled message, once at a time (its callbacks may ask again)."""
-        if self._draining:
-            return
-        self._draining = True
-        try:
-            self.take_polled()
-        finally:
-            self._draining = False
 
     def _set_phase(self, phase):
         if phase != self.phase:
@@ -619,11 +608,11 @@ class MissionNode(InfopathNode):
             # What waits in the polled histories first: the last steps' poses and
             # setpoints belong in the summary's tracking pairs (a CI run ended one
             # setpoint short of its poses, taken 50 ms later than they came). Inside a
-            # drain (this runs from its callbacks too) the drain ends first: the next
+            # take (this runs from its callbacks too) the take ends first: the next
             # check decides.
-            if self._draining:
+            if self._polled.taking:
                 return
-            self._drain()
+            self.take_polled()
             need = [(self.paths, 'waypoints'), (self.estimates, 'estimate')]
             if c.persistent:
                 need.append((self.profiles, 'speed_profile'))

@@ -41,6 +41,7 @@ class PolledSubscriptions:
     def __init__(self, node):
         self.node = node
         self.subs = []
+        self.taking = False        # inside take(): its callbacks may ask for another
         self._helper = None
 
     def create(self, msg_type, topic, callback, qos, *, raw=False, **kwargs):
@@ -56,8 +57,19 @@ class PolledSubscriptions:
         return sub
 
     def take(self):
-        """Hand every waiting message to its subscription's callback; return how many."""
-        return sum(take_waiting(sub) for sub in self.subs)
+        """
+        Hand every waiting message to its subscription's callback; return how many.
+
+        Once at a time: a take asked for by a callback of the take under way returns 0
+        (that take goes on to the end), so a callback may ask without recursing.
+        """
+        if self.taking:
+            return 0
+        self.taking = True
+        try:
+            return sum(take_waiting(sub) for sub in self.subs)
+        finally:
+            self.taking = False
 
     def destroy(self, sub):
         """Destroy ``sub`` if it is one of these; return whether it was."""
