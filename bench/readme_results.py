@@ -95,13 +95,11 @@ def graph_table(goals):
         met = r.get('met_after')
         lines.append(f'| {r["goal"]} | {r["target"]} | {r["after"]} | '
                      f'{"—" if met is None else ("yes" if met else "no")} |')
-    host = goals['host']
     lines.append('')
-    lines.append(f'(`bench/bench_graph.py --goals` on {goals["date"][:10]}, {host["cpus"]} '
-                 f'CPUs, load average {host["load_start"]:.1f} at the start and '
-                 f'{host["load_end"]:.1f} at the end, one run; its commit is in '
-                 '`docs/graph_goals.json`; what each row measures and how much one run varies: '
-                 '[docs/performance.md](docs/performance.md#benchmarks))')
+    lines.append(f'(from `docs/graph_goals.json`, `bench/bench_graph.py --goals` of '
+                 f'{goals["date"][:10]} on {goals["host"]["cpus"]} CPUs, which holds its '
+                 "commit and the host's load; what each row measures and how much one run "
+                 'varies: [docs/performance.md](docs/performance.md#benchmarks))')
     return '\n'.join(lines)
 
 

@@ -81,8 +81,10 @@ def test_the_graph_table_shows_each_goal_as_the_code_does_now_and_whether_it_is_
     # the earlier code's numbers (the file's before) stay out of the README
     assert '500 ms' not in text and '0.40 (99 %)' not in text
     assert block[4] == '' and len(block) == 6
-    assert 'on 2026-01-03, 2 CPUs, load average 3.1 at the start and 2.0 at the end' in block[5]
+    assert '`docs/graph_goals.json`, `bench/bench_graph.py --goals` of 2026-01-03 on 2 CPUs' \
+        in block[5]
     assert 'docs/performance.md' in block[5]
+    assert 'load average' not in text and '3.1' not in text   # the host's load stays in the file
     assert 'abc1234' not in text and 'def5678' not in text      # no commit in the README
     assert text.endswith('bottom\n') and '\nold\n' not in text
     with pytest.raises(ValueError, match='no rows'):
