@@ -413,7 +413,8 @@ def test_replay_into_fresh_adaptation_and_path_controllers_reproduces_the_bag(tm
     Fresh ``adaptation`` and ``path_controller`` processes of both robots (parameters
     rebuilt from the scenario, as the sample's launch built them) get, replayed from the
     bag at 2x, every topic they subscribe to that the bag holds and that they do not publish
-    themselves: measurement, progress, speed_profile, margin_gradient, grant,
+    themselves: measurement, progress (as ``progress/planning``), speed_profile,
+    margin_gradient, grant,
     ... (the followers', environment's, persistent nodes' and arbiter's recorded outputs).
     The lock step makes their outputs a function of those inputs only, so the estimates and
     waypoints they publish must equal the recorded ones at every common step, to 1e-9
@@ -496,7 +497,13 @@ def test_replay_into_fresh_adaptation_and_path_controllers_reproduces_the_bag(tm
                                                           [p.poll() for p in procs], subs, pubs,
                                                           node.get_node_names_and_namespaces())
         in_bag = set(bag.BagReader(SAMPLE).topics)
-        inputs = sorted((subs - pubs - {'/parameter_events', '/clock'}) & in_bag)
+        # The bag predates the planners' own topics too: a path controller's
+        # progress/planning is its follower's progress of the steps it may use, so the
+        # recorded progress of every step serves it (a superset costs deliveries only).
+        planned = {f'/robot{r}/progress/planning': f'/robot{r}/progress' for r in (1, 2)}
+        wanted = subs - pubs - {'/parameter_events', '/clock'}
+        assert set(planned) <= wanted
+        inputs = sorted({planned.get(t, t) for t in wanted} & in_bag)
         assert {f'/robot{r}/lap_status' for r in (1, 2)} <= subs - pubs - in_bag
         recorded = _independent(SAMPLE, topics={f'/robot{r}/progress' for r in (1, 2)})
         status_pubs = []        # kept alive: their transient-local histories serve the nodes
@@ -520,6 +527,7 @@ def test_replay_into_fresh_adaptation_and_path_controllers_reproduces_the_bag(tm
         assert not any(t.endswith('mocap/pose') for t in inputs)
         assert not set(inputs) & set(outputs)
         player = Player(player_node, bag.BagReader(SAMPLE), rate=2.0, topics=inputs,
+                        remaps={v: k for k, v in planned.items()},
                         wait_for_subscribers_s=30.0, wait_for_acked_s=10.0)
         player.play()
         # The estimates come one a step; the learning waypoints held (compared below).

@@ -238,12 +238,12 @@ def _adaptation_inputs(k):
 def _pc_inputs(k):
     # The lap_status only give the phase: read until shaping begins (here at step 0).
     return [
-        ('robot1/progress', progress_msg(k, 0, target=1), {}),
+        ('robot1/progress/planning', progress_msg(k, 0, target=1), {}),
         *([(f'robot{j}/lap_status', cv.cloud_to_msg({'done': [1.0], 'hold': [1000.0]},
                                                     stamp=stamp(k)), {}) for j in (1, 2)]
           if k == 0 else []),
         ('robot2/waypoints', cv.waypoints_to_msg(HIGH, stamp=stamp(k)), {'sized': False}),
-        ('robot1/estimate', basis_cloud(k, [5.0, 1.0, 0.0, 8.0 + k], 'a_hat', CENTRES),
+        ('robot1/estimate/planning', basis_cloud(k, [5.0, 1.0, 0.0, 8.0 + k], 'a_hat', CENTRES),
          {'extra': [('negative estimate', _negative(2))]}),
         ('robot1/speed_profile', cloud(k, x=PATH1[:, 0], y=PATH1[:, 1],
                                        speed=[2.0, 2.5, 3.0, 2.0]), {}),
@@ -253,7 +253,7 @@ def _pc_inputs(k):
 def _persistent_inputs(k):
     return [
         ('robot1/waypoints', cv.waypoints_to_msg(PATH1 * (1 - 0.01 * k), stamp=stamp(k)), {}),
-        ('robot1/estimate', basis_cloud(k, [5.0, 5.0, 5.0 + k, 5.0], 'a_hat', CENTRES),
+        ('robot1/estimate/planning', basis_cloud(k, [5.0, 5.0, 5.0 + k, 5.0], 'a_hat', CENTRES),
          {'extra': [('negative estimate', _negative(2))]}),
     ]
 
@@ -556,7 +556,7 @@ def _persistent_pair(*, with_bad):
         guard = h.sub(PointCloud2, 'robot1/guard')
         profiles = h.sub(PointCloud2, 'robot1/speed_profile')
         pub = {t: h.pub(PointCloud2, t) for t in ('robot1/waypoints', 'robot2/waypoints',
-                                                  'robot1/estimate', 'robot1/proposal',
+                                                  'robot1/estimate/planning', 'robot1/proposal',
                                                   'robot2/proposal')}
         n = len(HIGH)
 
@@ -575,8 +575,8 @@ def _persistent_pair(*, with_bad):
                 five = np.vstack([HIGH, [[0.95, 0.7]]])        # a valid path, one point more
                 pub['robot2/waypoints'].publish(cv.waypoints_to_msg(five, stamp=stamp(k)))
             pub['robot2/waypoints'].publish(cv.waypoints_to_msg(HIGH, stamp=stamp(k)))
-            pub['robot1/estimate'].publish(basis_cloud(k, [5.0, 5.0, 5.0 + k, 5.0], 'a_hat',
-                                                       CENTRES))
+            pub['robot1/estimate/planning'].publish(
+                basis_cloud(k, [5.0, 5.0, 5.0 + k, 5.0], 'a_hat', CENTRES))
             assert h.wait(lambda: k in steps_of(profiles), timeout=5.0), k
             if k == 0:
                 if not with_bad:

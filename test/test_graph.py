@@ -563,6 +563,10 @@ SHAPING = {'phases.learning_laps': 0, 'phases.shaping_steps': 300, 'phases.shapi
 # and on a 5:5 schedule: the readers restart amid held messages (ros.lockstep), which
 # their writers' histories (100 messages) still hold
 SCHEDULE = dict(SHAPING, **{'phases.shaping_every': 5, 'persistent.profile_every': 5})
+# The planners of the 5:5 schedule read a held or planning message every few steps only
+# (the waypoints every 5: 100 messages hold 500 steps), so they are killed later, once
+# their histories no longer hold step 0 either.
+SCHEDULE_LONG = dict(SCHEDULE, **{'phases.shaping_steps': 700})
 
 
 @pytest.mark.parametrize('name, sets', [
@@ -573,17 +577,19 @@ SCHEDULE = dict(SHAPING, **{'phases.shaping_every': 5, 'persistent.profile_every
     ('collision_arbiter', SHAPING),
     ('robot2.follower', SCHEDULE),
     ('robot2.adaptation', SCHEDULE),
-    ('robot2.path_controller', SCHEDULE),
-    ('robot1.persistent', SCHEDULE),
+    ('robot2.path_controller', SCHEDULE_LONG),
+    ('robot1.persistent', SCHEDULE_LONG),
 ], ids=['follower', 'adaptation', 'path_controller', 'persistent', 'collision_arbiter',
         'follower-5:5', 'adaptation-5:5', 'path_controller-5:5', 'persistent-5:5'])
 def test_a_killed_robot_node_recovers_from_its_checkpoint(tmp_path, name, sets):
     """
     SIGKILL just after step 120, ``--respawn 1``: the node takes its state back, carries on.
 
-    Its inputs' histories (100 steps) no longer hold step 0, so it cannot compute from
-    the start: it takes the newest checkpoint from the mission (every 20 steps), computes
-    the steps since from the histories, and the run equals the simulator (to 1e-9; the
+    Its inputs' histories (100 messages: 100 steps of a per-step input) no longer hold
+    step 0, so it cannot compute from the start (the planners of the 5:5 schedule,
+    whose inputs come every few steps, after step 560 of 700): it takes the newest
+    checkpoint from the mission (every 20 steps), computes the steps since from the
+    histories, and the run equals the simulator (to 1e-9; the
     path controller rebuilds its partition, which agrees to round-off, and a round-off
     difference can flip a guard's decision, so its run is held to the per-step
     schedule's round-off band instead; the arbiter
@@ -592,12 +598,13 @@ def test_a_killed_robot_node_recovers_from_its_checkpoint(tmp_path, name, sets):
     """
     # The path controller rebuilds its partition, whose moments agree to round-off only.
     agree = 'round-off' if name.endswith('path_controller') else True
-    _, out = _run_with_a_fault(tmp_path, name, _kill_after_checkpoint(name), sets=sets,
-                               delay_s=0.0, args=['--respawn', '1'], agree=agree)
+    k_min = 560 if sets is SCHEDULE_LONG else 120
+    _, out = _run_with_a_fault(tmp_path, name, _kill_after_checkpoint(name, k_min=k_min),
+                               sets=sets, delay_s=0.0, args=['--respawn', '1'], agree=agree)
     restored = [line for line in out.splitlines() if 'restored from the checkpoint of step'
                 in line and name.replace('.', '/') in line]
     assert restored, out[-3000:]
-    assert int(restored[0].split('step ')[1].split(':')[0]) >= 100, restored
+    assert int(restored[0].split('step ')[1].split(':')[0]) >= k_min - 20, restored
 
 
 def test_the_team_process_killed_late_carries_on_from_the_missions_files(tmp_path):
@@ -692,18 +699,23 @@ def test_a_graph_that_stops_making_progress_says_why_and_exits_4(tmp_path, compo
     report = [line[len('infopath launch: '):] for line in err.splitlines()
               if line.startswith('infopath launch: ')]
     assert any(line.startswith('the graph stopped making progress') for line in report)
-    assert any(line.startswith('never arrived, no publisher in the graph: /robot2/estimate '
-                               '(waited for by ') and '/robot2/path_controller' in line
-               for line in report), report
-    assert any(line.startswith('  /robot2/path_controller at step ')
-               and 'estimate (/robot2/estimate: no publisher in the graph)' in line
+    # Robot 2's planners read its estimate on estimate/planning, robot 1's adaptation on
+    # estimate: two topics that never came.
+    never = 'never arrived, no publisher in the graph: '
+    assert any(line.startswith(never) and '/robot2/estimate (waited for by /robot1/adaptation'
+               in line for line in report), report
+    assert any(line.startswith(never) and '/robot2/estimate/planning (waited for by ' in line
+               and '/robot2/path_controller' in line for line in report), report
+    assert any(line.startswith('  /robot2/path_controller at step ') and
+               'estimate/planning (/robot2/estimate/planning: no publisher in the graph)' in line
                for line in report), report
     assert any(line.endswith('not discovered): /robot2/adaptation') for line in report)
     summary = json.loads((tmp_path / 'summary.json').read_text())
     stalled = summary['stalled']
     assert not summary['complete'] and stalled['held_s'] >= 8.0
     assert stalled['silent'] == ['/robot2/adaptation']
-    assert '/robot2/path_controller' in stalled['unpublished']['/robot2/estimate']
+    assert '/robot2/path_controller' in stalled['unpublished']['/robot2/estimate/planning']
+    assert '/robot1/adaptation' in stalled['unpublished']['/robot2/estimate']
     assert stalled['step'] == summary['steps_seen'] and wall < 150
 
 

@@ -207,6 +207,36 @@ def test_follower_flies_the_path_across_a_corner(h):
     assert node.k == 2
 
 
+def test_follower_sends_its_path_controller_the_progress_of_its_move_steps_alone(h):
+    """
+    ``progress/planning``: the steps whose next path the follower does not have yet.
+
+    The path controller moves on steps 0, 3, 6 here: the path of step 1 holds up to 3,
+    the path of 4 up to 6. So the follower at step 1 or 2 holds the next path, and at
+    0, 3 and 6 it does not: exactly the move steps, where the path controller reads the
+    target. ``progress`` has every step, and a planning message is byte for byte the
+    progress of its step.
+    """
+    h.start(FollowerNode, 'robot1', initial_path=SQUARE, start=0, speed=1.0,
+            use_speed_profile=True)
+    progress = h.sub(PointCloud2, 'robot1/progress')
+    planning = h.sub(PointCloud2, 'robot1/progress/planning')
+    sq = np.array(SQUARE).reshape(-1, 2)
+    h.pub(PointCloud2, 'robot1/speed_profile').publish(cv.cloud_to_msg(
+        {'x': sq[:, 0], 'y': sq[:, 1], 'speed': np.full(4, 1.0), 'hold': np.full(4, 100.0)},
+        stamp=stamp(0)))
+    path_pub = h.pub(PointCloud2, 'robot1/waypoints')
+    for k in (1, 4):
+        path_pub.publish(cv.waypoints_to_bytes(sq, stamp=stamp(k), hold=2))
+        assert h.wait(lambda: k + 2 in steps_of(progress)), k
+    h.spin_for(0.2)
+    assert steps_of(progress) == list(range(7))
+    assert steps_of(planning) == [0, 3, 6]
+    by_step = dict(zip(steps_of(progress), progress))
+    for m in planning:
+        assert bytes(m.data) == bytes(by_step[steps_of([m])[0]].data)
+
+
 def _on_square(s):
     """Return the point at arc length ``s`` along SQUARE (side 1, counter-clockwise from 0, 0)."""
     corners = np.array(SQUARE + SQUARE[:2]).reshape(-1, 2)
@@ -543,6 +573,50 @@ def test_adaptation_step_matches_the_semi_implicit_law(h):
                                atol=1e-14)
 
 
+def test_adaptation_sends_its_planners_the_estimates_of_their_steps_alone(h):
+    """
+    ``estimate/planning`` carries the steps the path controller may move on and the solve steps.
+
+    The schedule of this test: moves on steps 0, 3, 6, 9 (``b`` of its own step), and
+    the zero ``b`` of the steps between sent ahead, right after the move's (as a path
+    controller that ran ahead does). So a step is uncovered by a ``b`` exactly on the
+    move steps, and with ``profile_every = 4`` the solve steps 0, 4, 8, 12 are added:
+    the brute-force set below. Every step is on ``estimate``, and a planning message is
+    that step's estimate, byte for byte.
+    """
+    node = h.start(AdaptationNode, 'robot1', **BASIS, robot=1, n_robots=1, gamma=5.0,
+                   Gamma=[1.0] * 4, w=1.0, a_hat_init=[0.1, 0.2, 0.3, 0.4],
+                   learning_laps=1, profile_every=4)
+    est = h.sub(PointCloud2, 'robot1/estimate')
+    planning = h.sub(PointCloud2, 'robot1/estimate/planning')
+    _, centres = basis_formula([0.5, 0.5])
+    meas = h.pub(PointCloud2, 'robot1/measurement')
+    bs = h.pub(PointCloud2, 'robot1/adaptation_b')
+    h.pub(PointCloud2, 'robot1/lap_status').publish(lap_status_msg(0, False, hold=1000))
+
+    def b_msg(k, b, hold):
+        return cv.cloud_to_msg({'x': centres[:, 0], 'y': centres[:, 1], 'b': b,
+                                'hold': np.full(4, float(hold))}, stamp=stamp(k))
+
+    moves, last = (0, 3, 6, 9), 12
+    for k in range(last):
+        if k in moves:
+            bs.publish(b_msg(k, np.full(4, 0.01 * (k + 1)), 0))
+            bs.publish(b_msg(k + 1, np.zeros(4), 1))        # ahead: covers k + 1, k + 2
+            assert h.wait(lambda: node.store.get('b', k + 2) is not None), k
+        meas.publish(cv.cloud_to_msg({'x': [0.3], 'y': [0.6], 'phi': [7.0]}, stamp=stamp(k)))
+        assert h.wait(lambda: k + 1 in steps_of(est)), k
+    h.spin_for(0.2)
+    assert steps_of(est) == list(range(last + 1))
+    want = sorted({j for j in range(last + 1) if j in moves or j == last} |
+                  {j for j in range(last + 1) if j % 4 == 0})
+    assert steps_of(planning) == want == [0, 3, 4, 6, 8, 9, 12]
+    by_step = dict(zip(steps_of(est), est))
+    for m in planning:
+        same = by_step[steps_of([m])[0]]
+        assert bytes(m.data) == bytes(same.data) and m.fields == same.fields
+
+
 def test_adaptation_weighs_data_by_its_own_laps_alone(h):
     """Its robot has flown its lap, robot 2 has not: w_r = 0, from its own lap_status."""
     gamma, w, zeta, l_const = 50.0, 3.0, 2.0, 1.5
@@ -660,25 +734,20 @@ def test_path_controller_learning_then_shaping(h):
     paths = h.sub(PointCloud2, 'robot1/waypoints')
     viewer_paths = h.sub(Path, 'robot1/path')
     bs = h.sub(PointCloud2, 'robot1/adaptation_b')
-    prog = h.pub(PointCloud2, 'robot1/progress')
     laps = h.pub(PointCloud2, 'robot1/lap_status')
-    prog.publish(progress_msg(0, 0))                         # learning: the path stays
-    laps.publish(lap_status_msg(0, False))
+    laps.publish(lap_status_msg(0, False))                   # learning: the path stays
     assert h.wait(lambda: 1 in steps_of(paths) and bs)
     np.testing.assert_array_equal(cv.waypoints_from_msg(paths[-1]), path)
     np.testing.assert_array_equal(cv.cloud_from_msg(bs[-1], fields=('b',))['b'], 0.0)
-    prog.publish(progress_msg(1, 1))                         # shaping needs the estimate
-    laps.publish(lap_status_msg(1, True, hold=1000))
+    laps.publish(lap_status_msg(1, True, hold=1000))         # shaping needs the estimate
     h.spin_for(0.2)
     assert 2 not in steps_of(paths)
     _, centres = basis_formula([0.5, 0.5])
-    h.pub(PointCloud2, 'robot1/estimate').publish(basis_cloud(1, a, 'a_hat', centres))
+    h.pub(PointCloud2, 'robot1/estimate/planning').publish(basis_cloud(1, a, 'a_hat', centres))
     assert h.wait(lambda: 2 in steps_of(paths))
     expected = _brute_force_step(path, a, res=40, **gains)
     np.testing.assert_allclose(cv.waypoints_from_msg(paths[-1]), expected, atol=1e-12)
     # Step 2 is the final one: nothing after it, so the team holds there.
-    prog.publish(progress_msg(2, 1))
-    prog.publish(progress_msg(3, 1))
     h.spin_for(0.3)
     assert steps_of(paths) == [0, 1, 2] and steps_of(bs) == [0, 1]
     # The viewers' nav_msgs/Path: step 0 and the step shaping ended (2), the same path.
@@ -696,7 +765,9 @@ def test_path_controller_holds_the_learning_paths_up_to_the_earliest_shaping_sta
     shaping cannot start before 31 (core.rules.shaping_no_earlier): the path of step 1
     holds up to it and b up to the step before, and nothing is republished while that
     hold lasts, though the path controller computes every step. The next bound (their
-    statuses renewed: 320, 330) is far ahead, and the hold stops LEARNING_LEAD steps on.
+    statuses renewed: 320, 330) is far ahead, and each hold stops LEARNING_LEAD steps
+    on. No progress is sent: while learning the lap_status alone pace the node, which
+    computes up to the end of robot 1's status (step 321) and waits there.
     """
     node = h.start(PathControllerNode, 'robot1', **BASIS, robot=1, n_robots=2,
                    initial_path=SQUARE, learning_laps=1, shaping_steps=5)
@@ -707,9 +778,7 @@ def test_path_controller_holds_the_learning_paths_up_to_the_earliest_shaping_sta
     laps = {j: h.pub(PointCloud2, f'robot{j}/lap_status') for j in (1, 2)}
     laps[1].publish(lap_status_msg(0, False, hold=20))
     laps[2].publish(lap_status_msg(0, False, hold=30))
-    own = h.pub(PointCloud2, 'robot1/progress')
-    own.publish(progress_msg(0, 0))
-    assert h.wait(lambda: 1 in steps_of(paths) and 0 in steps_of(bs))
+    assert h.wait(lambda: 1 in steps_of(paths) and 0 in steps_of(bs) and node.k == 21)
 
     def until(msgs, k, field):
         return held_until(cv.cloud_from_msg(msgs[steps_of(msgs).index(k)], fields=('hold',)),
@@ -718,13 +787,16 @@ def test_path_controller_holds_the_learning_paths_up_to_the_earliest_shaping_sta
     assert until(paths, 1, 'waypoints') == 31 and until(bs, 0, 'b') == 30
     laps[1].publish(lap_status_msg(21, False, hold=300))
     laps[2].publish(lap_status_msg(31, False, hold=300))
-    for k in range(1, 32):
-        own.publish(progress_msg(k, 0))
-    assert h.wait(lambda: node.k == 32)
+    assert h.wait(lambda: node.k == 322)
     h.spin_for(0.2)
-    assert steps_of(paths) == [0, 1, 32] and steps_of(bs) == [0, 31]
+    assert node.k == 322
+    # Renewed when each hold ends, LEARNING_LEAD steps at a time, the last up to the
+    # shaping start's bound 332.
+    assert steps_of(paths) == [0, 1, 32, 83, 134, 185, 236, 287]
+    assert steps_of(bs) == [0, 31, 82, 133, 184, 235, 286]
     assert until(paths, 32, 'waypoints') == 31 + 1 + LEARNING_LEAD
     assert until(bs, 31, 'b') == 31 + LEARNING_LEAD
+    assert until(paths, 287, 'waypoints') == 332 and until(bs, 286, 'b') == 331
 
 
 def test_follower_says_when_its_robot_cannot_have_flown_its_laps(h):
@@ -754,38 +826,32 @@ def test_path_controller_reads_every_robots_lap_status_until_shaping_begins(h):
     node = h.start(PathControllerNode, 'robot1', **BASIS, robot=1, n_robots=2,
                    initial_path=SQUARE, learning_laps=1, shaping_steps=0)
     paths = h.sub(PointCloud2, 'robot1/waypoints')
-    own = h.pub(PointCloud2, 'robot1/progress')
     laps = {j: h.pub(PointCloud2, f'robot{j}/lap_status') for j in (1, 2)}
-    own.publish(progress_msg(0, 1))
     laps[1].publish(lap_status_msg(0, True, hold=1000))
     h.spin_for(0.2)
     assert steps_of(paths) == [0]                   # the phase needs robot 2's laps
     laps[2].publish(lap_status_msg(0, False))
     assert h.wait(lambda: 1 in steps_of(paths))     # robot 2 learns: still learning
     assert node.shaping_start is None
-    own.publish(progress_msg(1, 1))
     laps[2].publish(lap_status_msg(1, True, hold=1000))
     assert h.wait(lambda: node.shaping_start == 1)
     # The phase is fixed now: no robot's lap_status is an input or awaited any more, and
-    # no other robot's progress ever was.
+    # no robot's progress ever was (without a speed profile a move needs no target).
     assert not [t for t, _ in node._inputs if t.endswith('lap_status')]
-    assert [t for t, _ in node._inputs if t.endswith('progress')] == ['progress']
+    assert not [t for t, _ in node._inputs if 'progress' in t]
     # And step 1 is the final one (no shaping steps): the path of step 1 is the last.
-    for k in (2, 3):
-        own.publish(progress_msg(k, 1))
     h.spin_for(0.3)
-    assert steps_of(paths) == [0, 1]
+    assert steps_of(paths) == [0, 1] and node.k == 1
 
 
 def test_path_controller_drops_a_foreign_estimate(h):
     node = h.start(PathControllerNode, 'robot1', **BASIS, robot=1, n_robots=1,
                    initial_path=SQUARE, learning_laps=0, diagnostics_period_s=0.05)
     paths = h.sub(PointCloud2, 'robot1/waypoints')
-    h.pub(PointCloud2, 'robot1/progress').publish(progress_msg(0, 0))
     centres = np.array([[0.1, 0.1], [0.9, 0.1], [0.1, 0.9], [0.9, 0.9]])   # not the basis
-    h.pub(PointCloud2, 'robot1/estimate').publish(basis_cloud(0, np.ones(4), 'a_hat',
-                                                              centres))
-    assert h.wait(lambda: dropped(h, node, 'estimate') and paths)
+    h.pub(PointCloud2, 'robot1/estimate/planning').publish(
+        basis_cloud(0, np.ones(4), 'a_hat', centres))
+    assert h.wait(lambda: dropped(h, node, 'estimate/planning') and paths)
     h.spin_for(0.2)
     assert steps_of(paths) == [0]
 
@@ -806,7 +872,7 @@ def test_persistent_profile_is_the_lp_optimum(h):
     grad = h.sub(PointCloud2, 'robot1/margin_gradient')
     h.pub(PointCloud2, 'robot1/waypoints').publish(cv.waypoints_to_msg(path, stamp=stamp(0)))
     _, centres = basis_formula([0.5, 0.5])
-    h.pub(PointCloud2, 'robot1/estimate').publish(basis_cloud(0, a, 'a_hat', centres))
+    h.pub(PointCloud2, 'robot1/estimate/planning').publish(basis_cloud(0, a, 'a_hat', centres))
     assert h.wait(lambda: prof and grad)
     d = cv.cloud_from_msg(prof[-1], fields=('x', 'y', 'speed', 'S_hat'), n=4)
     assert np.all(d['speed'] >= 0.2 - 1e-9) and np.all(d['speed'] <= 2.0 + 1e-9)
@@ -833,17 +899,25 @@ def publish_final_state(h, k, robots):
     return sq
 
 
-def test_mission_phases_summary_and_end(h, tmp_path):
+@pytest.mark.parametrize('pose_topic', ['vehicle/pose', 'progress'])
+def test_mission_phases_summary_and_end(h, tmp_path, pose_topic):
+    """
+    With ``pose_topic`` ``progress`` the distances are the progress positions'.
+
+    The vehicle poses are then 2 m apart, the progress positions 0.5 m: a mission that
+    read the poses would find no violation.
+    """
     out = tmp_path / 'summary.json'
     node = h.start(MissionNode, n_robots=2, learning_laps=1, shaping_steps=1,
-                   summary_path=str(out), safety_radii=[0.3])
+                   summary_path=str(out), safety_radii=[0.3], pose_topic=pose_topic)
     phase = h.sub(String, 'phase', LATCHED)
     pp = [h.pub(PointCloud2, f'robot{j}/progress') for j in (1, 2)]
     vp = [h.pub(PoseStamped, f'robot{j}/vehicle/pose') for j in (1, 2)]
+    apart = 0.5 if pose_topic == 'vehicle/pose' else 2.0
     for k, laps in ((0, (0, 0)), (1, (1, 0)), (2, (1, 1)), (3, (1, 1)), (4, (1, 1))):
         for j in (0, 1):
-            pp[j].publish(progress_msg(k, laps[j]))
-            vp[j].publish(cv.pose_to_msg([0.1 * k, 0.5 * j], stamp=stamp(k)))
+            pp[j].publish(progress_msg(k, laps[j], xy=(0.1 * k, 0.5 * j)))
+            vp[j].publish(cv.pose_to_msg([0.1 * k, apart * j], stamp=stamp(k)))
     assert h.wait(lambda: any(m.data == 'shaping' for m in phase))
     assert node.shaping_start == 2 and node.final_step() == 3
     sq = publish_final_state(h, 3, (1, 2))
@@ -1352,7 +1426,7 @@ def test_path_controllers_publish_shares_of_v_that_sum_to_the_simulators_v(h):
         h.start(PathControllerNode, s.namespace, **prm)
     shares = [h.sub(PointCloud2, f'robot{r}/lyapunov') for r in (1, 2)]
     progress = [h.pub(PointCloud2, f'robot{r}/progress') for r in (1, 2)]
-    estimate = [h.pub(PointCloud2, f'robot{r}/estimate') for r in (1, 2)]
+    estimate = [h.pub(PointCloud2, f'robot{r}/estimate/planning') for r in (1, 2)]
     for r in (1, 2):        # no learning laps: the followers say so at step 0
         h.pub(PointCloud2, f'robot{r}/lap_status').publish(lap_status_msg(0, True, hold=1000))
     centres = sc.basis.centres

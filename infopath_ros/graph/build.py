@@ -302,7 +302,8 @@ def build_graph(scenario, options=None):
             rob, **basis, gamma=float(g.gamma), Gamma=_floats(g.Gamma), w=float(g.w),
             zeta=float(g.zeta), D_max=0.0 if math.isinf(g.D_max) else float(g.D_max),
             l_const=float(g.l_const), a_hat_init=_floats(sc.a_hat_init),
-            learning_laps=int(sc.learning_laps), pose_qos=pose_qos)))
+            learning_laps=int(sc.learning_laps), pose_qos=pose_qos,
+            profile_every=int(getattr(pers, 'profile_every', 1)) if pers is not None else 0)))
         if pers is not None:
             specs.append(NodeSpec('persistent', 'persistent', ns, dict(
                 rob, **persistent_params(sc), initial_path=_flat(path))))
@@ -335,7 +336,10 @@ def build_graph(scenario, options=None):
         shaping_steps=int(sc.shaping_steps), duration_s=float(o.duration_s),
         summary_path=str(o.summary_path), state_dir=str(o.state_dir), run_id=str(o.run_id),
         safety_radii=_floats(coll.safety_radius) if coll is not None else [0.0],
-        pose_topic='vehicle/pose' if o.backend == 'kinematic' else 'mocap/pose',
+        # The kinematic vehicle without smoothing is its progress position: no per-step
+        # vehicle/pose to the mission (mission_node, pose_topic).
+        pose_topic=('mocap/pose' if o.backend != 'kinematic' else 'vehicle/pose'
+                    if o.smooth_steps is not None and any(o.smooth_steps) else 'progress'),
         persistent=pers is not None, track_setpoints=o.backend != 'kinematic',
         keep_checkpoints=[s.fqn.lstrip('/') for s in specs
                           if s.executable in CHECKPOINTED] or [''],

@@ -47,6 +47,22 @@ Step ``k`` (the order of ``core.engine.Team.step``, one robot's share):
    projection) gives ``a_hat_r`` of step ``k + 1``, published on ``estimate``
    (PointCloud2, one point per basis function: its centre ``x, y`` and ``a_hat``).
 
+Every step's estimate goes on ``estimate`` (the consensus partners, the arbiter's
+coverage policies, the mission, a recorder). The same message goes on
+``estimate/planning`` only on the steps its robot's planners may use it. That is
+a step ``j`` that no ``b`` this node holds covers yet (its path controller has not
+computed ``j``, so ``j`` may be a move step, the only steps it reads an estimate on),
+and, with ``profile_every = Q > 0``, a step with ``j % Q == 0`` (the persistent node's
+solve steps, ``core.rules.profile_solved``). Decision, and why: the planners
+read it on one step in ``P`` and ``Q``, and a delivery costs about 300 us of CPU on
+this machine, the publisher's share of it per reader. The two readers took 4 of the
+7 ``estimate`` deliveries of a ch. 7 step at 5:5 (docs/graph.md, "Messages nobody
+needs"). The rule needs nothing but what the node reads. The zero ``b`` of the steps
+that move nothing holds up to the step before the next move step
+(``core.rules.zero_b_held_until``), so a move step is never covered. A step that
+moves nothing may be sent anyway when its ``b`` comes after the estimate. That costs
+a delivery, never a step.
+
 Only neighbours with ``l_rr' > 0`` are waited for. Inputs that do not arrive hold the
 estimate (diagnostics STALE after ``stale_timeout_s``). Checkpoint (``ros.node``):
 ``a_hat``, ``Lambda``, ``lambda``, the parameter-error integral and whether this robot
@@ -59,7 +75,7 @@ from sensor_msgs.msg import PointCloud2
 
 from .basis import BASIS_PARAMS, make_basis
 from ..core.engine import adaptation_step, consensus_weights
-from ..core.rules import learning_weight, measurement_update
+from ..core.rules import learning_weight, measurement_update, profile_solved
 from ..ros import conversions as cv
 from ..ros.lockstep import basis_values, PoseHistory, read_held, StepStore
 from ..ros.node import InfopathNode
@@ -84,6 +100,9 @@ PARAMS = BASIS_PARAMS + CHECKPOINT_PARAMS + (
     Param('learning_laps', 1, 'Laps every robot learns on its initial path', lo=0, hi=100),
     Param('pose_qos', 'state', "QoS of mocap/pose: 'state' or 'sensor'",
           check=lambda v: None if v in ('state', 'sensor') else "must be 'state' or 'sensor'"),
+    Param('profile_every', 0, "The persistent node's solve steps (persistent.profile_every): "
+          'estimate/planning also carries every step j with j % profile_every == 0 (0: no '
+          'persistent node)', lo=0, hi=100000),
 )
 
 
@@ -112,6 +131,7 @@ class AdaptationNode(InfopathNode):
         centres = self.basis.centres
         self._xy = {'x': centres[:, 0], 'y': centres[:, 1]}
         self.pub = self.create_publisher(PointCloud2, 'estimate', STATE)
+        self.pub_planning = self.create_publisher(PointCloud2, 'estimate/planning', STATE)
         qos = STATE if c.pose_qos == 'state' else SENSOR
         self.subscribe(PointCloud2, 'measurement', STATE,
                        lambda msg: (self.step_of(msg), cv.cloud_from_msg(
@@ -285,6 +305,16 @@ class AdaptationNode(InfopathNode):
         self._publish()
         self.checkpoint(self.k)
 
+    def planners_read(self, j):
+        """
+        Return whether this robot's planners may read the estimate of step ``j``.
+
+        True on a step that no ``b`` this node holds covers (a possible move step of the
+        path controller) and on the persistent node's solve steps (module docstring).
+        """
+        q = self.cfg.profile_every
+        return bool(self.store.missing(j, ['b'])) or (q > 0 and profile_solved(j, q))
+
     def _learned(self):
         """Unsubscribe from ``lap_status``: ``w_r`` is 0 from now on (module docstring, 1)."""
         if self._laps is not None:
@@ -294,8 +324,11 @@ class AdaptationNode(InfopathNode):
     def _publish(self):
         c = self.cfg
         stamp = cv.stamp_of_step(self.k, epoch_s=c.epoch_s, dt=c.dt)
-        self.pub.publish(cv.cloud_to_bytes({'x': self._xy['x'], 'y': self._xy['y'],
-                                            'a_hat': self.a_hat}, stamp=stamp))
+        msg = cv.cloud_to_bytes({'x': self._xy['x'], 'y': self._xy['y'], 'a_hat': self.a_hat},
+                                stamp=stamp)
+        self.pub.publish(msg)
+        if self.planners_read(self.k):
+            self.pub_planning.publish(msg)
         self.note('step', self.k)
         self.count_step(self.k - 1)     # step k - 1 computed: due at t_{k-1}
         self.note('phase', 'learned' if self.learned else 'learning')

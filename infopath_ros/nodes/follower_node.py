@@ -64,8 +64,12 @@ position.
 
 Topics (relative; robot namespace): publishes ``progress`` (PointCloud2, one point:
 ``x, y`` [m], ``target`` (waypoint index), ``reached`` (waypoints reached, counts laps),
-``laps``), ``lap_status`` (PointCloud2, one point: ``done``, ``hold``, a held message:
-whether the robot has flown its ``learning_laps``, for the path controllers' phase, see
+``laps``), with ``use_speed_profile`` the same message on ``progress/planning`` on the
+steps its path controller may read it (:meth:`FollowerNode.path_controller_reads`:
+decision, and why: the path controller reads a target on its move steps alone, one
+step in ``shaping_every``, and a delivery costs about 300 us of CPU here),
+``lap_status`` (PointCloud2, one point: ``done``, ``hold``, a held message: whether the
+robot has flown its ``learning_laps``, for the path controllers' phase, see
 :meth:`FollowerNode._publish_lap_status`), ``setpoint`` (PoseStamped), ``vehicle/pose``
 (kinematic only); reads ``path``, ``speed_profile`` (optional), ``grant`` (optional),
 ``mocap/pose`` and ``engaged`` (std_msgs/Bool; mavlink only).
@@ -172,6 +176,9 @@ class FollowerNode(InfopathNode):
                                        maxlen=c.smooth_steps)
         self.holds = HoldTally()
         self.pub_progress = self.create_publisher(PointCloud2, 'progress', TRACK)
+        self.pub_progress_planning = (
+            self.create_publisher(PointCloud2, 'progress/planning', STATE)
+            if c.use_speed_profile else None)
         self.pub_laps = self.create_publisher(PointCloud2, 'lap_status', STATE)
         self._laps_until = -1       # the last step the published lap_status holds for
         self.pub_setpoint = self.create_publisher(PoseStamped, 'setpoint', COMMAND)
@@ -351,10 +358,12 @@ class FollowerNode(InfopathNode):
         self._reference = self.reference()
         stamp = cv.stamp_of_step(self.k, epoch_s=c.epoch_s, dt=c.dt)
         laps = completed_laps(self.reached, self.n)
-        self.pub_progress.publish(cv.cloud_to_bytes(
+        progress = cv.cloud_to_bytes(
             {'x': [self.pos[0]], 'y': [self.pos[1]], 'target': [self.target],
-             'reached': [self.reached], 'laps': [laps]},
-            stamp=stamp))
+             'reached': [self.reached], 'laps': [laps]}, stamp=stamp)
+        self.pub_progress.publish(progress)
+        if self.pub_progress_planning is not None and self.path_controller_reads(self.k):
+            self.pub_progress_planning.publish(progress)
         if self.k > self._laps_until:
             self._publish_lap_status(stamp)
         sp = self._setpoint_msg()
@@ -366,6 +375,19 @@ class FollowerNode(InfopathNode):
         self.note('laps', laps)
         self.note('late_cycles', f'{self.loop.late}/{self.loop.n}')
         self._last_publish = time.monotonic()
+
+    def path_controller_reads(self, k):
+        """
+        Return whether the path controller may read the progress of step ``k`` (its target).
+
+        It reads it on its move steps only (the waypoint speed cap, SPEC §8), and the
+        step ``k`` of a move is one whose path of ``k + 1`` no waypoints held here cover
+        (they hold up to the next move step, ``core.rules.path_held_until``). So the
+        ``progress/planning`` of a step goes out when that path is not here yet; a step
+        that moves nothing and whose path comes after its progress costs a delivery,
+        never a step. See the module docstring.
+        """
+        return bool(self.store.missing(int(k) + 1, ['waypoints']))
 
     def _publish_lap_status(self, stamp):
         """

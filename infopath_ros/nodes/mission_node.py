@@ -25,9 +25,15 @@ shaping_steps`` - or at ``duration_s`` of mission time, whichever comes first - 
 closest approach, safety violations) and ends its process with exit code 0, which ends a
 launched run; a run stopped before (Ctrl-C, SIGTERM) writes it too, marked
 incomplete. Every ``progress_log_s`` of wall time it logs the step it has reached and
-the pace, so that a slow run and a stuck one tell themselves apart in the log. It also
-keeps the newest checkpoint of every node of ``keep_checkpoints`` for a restarted node
-to take back (``ros.node``).
+the pace, so that a slow run and a stuck one tell themselves apart in the log.
+With ``pose_topic`` ``progress`` the poses are the robots' positions in their
+``progress`` (the launcher's choice for the kinematic backend without smoothing, whose
+vehicle *is* that position: ``vehicle/pose`` carries the same numbers). Decision: that
+saves the mission N deliveries a step, about 300 us of CPU each for the publisher and
+this reader together.
+
+It also keeps the newest checkpoint of every node of ``keep_checkpoints`` for a
+restarted node to take back (``ros.node``).
 
 Its per-step inputs are polled (``ros.polled``): they wait in their 1000-deep histories
 (``TRACK``) and a steady timer takes every waiting message each ``poll_period_s``
@@ -161,7 +167,8 @@ PARAMS = (
     Param('safety_radii', [0.0], 'Safety radius of each robot [m] (one entry: all)',
           check=floats(what='safety_radii', lo=0.0)),
     Param('pose_topic', 'vehicle/pose', "Per-robot pose topic to watch ('vehicle/pose' in "
-          "simulation, 'mocap/pose' on hardware), relative to robot<r>",
+          "simulation, 'mocap/pose' on hardware, 'progress': the robot's lock-step position, "
+          'read from its progress with no other subscription), relative to robot<r>',
           check=_relative_topic),
     Param('persistent', False, 'Follow persistent sensing: margins, accumulation field'),
     Param('poll_period_s', 0.05, 'Take the waiting per-step inputs every this many '
@@ -234,9 +241,10 @@ class MissionNode(InfopathNode):
                                m, fields=('x', 'y', 'laps'), n=1,
                                field=f'robot{j}/progress')),
                            lambda m, v, j=j: self._on_progress(j, v), polled=True)
-            self.subscribe(PoseStamped, self.robot_topic(j, c.pose_topic), qos,
-                           lambda m: (self.step_of(m), cv.pose_from_msg(m)[0][:2]),
-                           lambda m, v, j=j: self._on_pose(j, v), polled=True)
+            if c.pose_topic != 'progress':
+                self.subscribe(PoseStamped, self.robot_topic(j, c.pose_topic), qos,
+                               lambda m: (self.step_of(m), cv.pose_from_msg(m)[0][:2]),
+                               lambda m, v, j=j: self._on_pose(j, v), polled=True)
         self.profiles = {}
         self.accum = {}
         self.track = {(j, ref): TrackingError() for j in range(1, self.N + 1)
@@ -480,6 +488,8 @@ class MissionNode(InfopathNode):
         if self.cfg.track_setpoints:
             self._on_tracked((j, 'progress'), 1, (k, np.array([cloud['x'][0], cloud['y'][0]])))
         self.store.put(f'laps{j}', k, laps)
+        if self.cfg.pose_topic == 'progress':
+            self._on_pose(j, (k, np.array([cloud['x'][0], cloud['y'][0]])))
         names = [f'laps{i}' for i in range(1, self.N + 1)]
         k0 = self.kp
         while (missing := self._ready('progress', self.kp,

@@ -18,9 +18,9 @@ Path controller (per robot, Algorithms 2/5; persistent 3/6): one agent per waypo
 Step ``k`` (one robot's share of ``core.engine.Team.step``):
 
 * the phase (``core.rules.phase_of_step``): learning while some robot has flown fewer
-  than ``learning_laps`` laps (every robot's ``progress`` of step ``k``), then
-  ``shaping_steps`` path-shaping steps, then done; from the first shaping step on, only
-  this robot's ``progress`` is read;
+  than ``learning_laps`` laps (every robot's ``lap_status`` of step ``k``), then
+  ``shaping_steps`` path-shaping steps, then done; from the first shaping step on it is
+  a count of steps;
 * learning: the path stays; ``b = 0``;
 * shaping: the joint Voronoi partition (4.1) of *all* robots' waypoints of step ``k``
   (``core.partition.GridPartition``, updated incrementally), this robot's estimated cell
@@ -79,6 +79,19 @@ the velocity applied on that step and is 0 on the others; in between nothing is
 published: the last ``waypoints`` and the last (zero) ``b`` hold for those steps.
 ``P = 1`` is the thesis's step, and the simulator runs the same schedule, so the graph
 still equals it.
+
+Pacing: the node reads an input only on the steps it uses it. A move step needs every
+robot's path, its own estimate (``estimate/planning``, sent by the adaptation on the
+steps no ``b`` covers yet, ``adaptation_node``), with persistent sensing the margin
+gradient and the profile (held), and with a speed profile its robot's target
+(``progress/planning``, sent by the follower on the steps whose next path it does not
+have yet, ``follower_node``). Learning needs every robot's ``lap_status`` (held). A
+step that moves nothing in shaping needs nothing: the node runs on to the next move
+step (or the final one, after which it computes nothing) and waits there, so the lock
+step still paces it. Decision, and why: the own ``progress`` and ``estimate`` of every
+step paced it before, two deliveries per robot and step at about 300 us of CPU each on
+this machine, for inputs used on one step in ``P`` (docs/graph.md, "Messages nobody
+needs").
 """
 
 from nav_msgs.msg import Path
@@ -103,11 +116,12 @@ from ..ros.spin import run_node
 
 #: The longest hold of the learning phase's messages [steps]. While learning, a follower
 #: whose waypoints hold flies on without its path controller, so the path controller may
-#: fall behind it by up to this many steps; its ``progress`` history (qos.STATE, the last
-#: 100 messages) must still hold every step it has not taken. Half of that depth: a
+#: fall behind it by up to this many steps; the inputs it has not taken must still be in
+#: their histories (qos.STATE, the last 100 messages), and a restarted one is at most
+#: this and its checkpoint's interval behind (docs/faults.md). Half of that depth: a
 #: follower released for hundreds of steps ran so far ahead of a path controller still
-#: starting up that the progress of step 1 had left its history (a ch. 4 launch with
-#: ``--fast``), and the lock step waited for it for ever.
+#: starting up that the progress of step 1 (then read every step) had left its history
+#: (a ch. 4 launch with ``--fast``), and the lock step waited for it for ever.
 LEARNING_LEAD = 50
 
 PARAMS = BASIS_PARAMS + CHECKPOINT_PARAMS + (
@@ -211,11 +225,13 @@ class PathControllerNode(InfopathNode):
                                    msg, len(self.pois), f'robot{j}/guard')),
                                lambda msg, v, j=j: self._on_verdict(j, v))
         # The phase: every robot's lap_status while learning (dropped once shaping begins,
-        # see _phase); the own robot's progress paces this node (its target caps the moves).
-        self.subscribe(PointCloud2, 'progress', STATE,
-                       lambda msg: (self.step_of(msg), cv.cloud_from_msg(
-                           msg, fields=('target', 'laps'), n=1, field='progress')),
-                       lambda msg, v: self._on_progress(v))
+        # see _phase). The own robot's target caps the moves with a speed profile: its
+        # follower sends it on the steps this node may move on (progress/planning).
+        if c.use_speed_profile:
+            self.subscribe(PointCloud2, 'progress/planning', STATE,
+                           lambda msg: (self.step_of(msg), cv.cloud_from_msg(
+                               msg, fields=('target',), n=1, field='progress/planning')),
+                           lambda msg, v: self._on_progress(v))
         self._lap_subs = []
         for j in range(1, c.n_robots + 1):
             self._lap_subs.append(self.subscribe(
@@ -229,7 +245,7 @@ class PathControllerNode(InfopathNode):
                                lambda msg, j=j: self._held(msg, held_waypoints(
                                    msg, self.step_of(msg), field=f'robot{j}/waypoints')),
                                lambda msg, v, j=j: self._put(f'path{j}', v))
-        self.subscribe(PointCloud2, 'estimate', STATE,
+        self.subscribe(PointCloud2, 'estimate/planning', STATE,
                        lambda msg: (self.step_of(msg), basis_values(
                            msg, self.basis.centres, 'a_hat', 'estimate')),
                        lambda msg, v: self._put('estimate', v))
@@ -307,7 +323,6 @@ class PathControllerNode(InfopathNode):
 
     def _on_progress(self, value):
         k, d = value
-        self.store.put('progress', k, int(d['laps'][0]))
         self.store.put('target', k, int(d['target'][0]))
         self._try_step()
 
@@ -340,8 +355,8 @@ class PathControllerNode(InfopathNode):
         Unsubscribe from every robot's lap_status once the phase is fixed.
 
         Decision: after shaping begins the phase is a count of steps, and this node is
-        paced by its own robot's progress (which the lock step paces) and, while the
-        paths move, by every robot's waypoints. Decision, and why lap_status rather than
+        paced by the inputs of its move steps (module docstring, Pacing). Decision, and
+        why lap_status rather than
         the robots' progress: the progress of every robot every step cost a path
         controller N deliveries a step while learning (N^2 = 100 a step for ch. 5's
         team), the held lap_status one per robot and hold.
@@ -354,11 +369,11 @@ class PathControllerNode(InfopathNode):
         c = self.cfg
         while self.guarding is None and self.colliding is None:
             k = self.k
-            # This robot's progress of step k paces this node with the team (without it,
-            # the 'done' phase would run ahead without bound); everyone's lap_status of
-            # step k until shaping begins gives the phase.
-            laps = ['progress'] + ([f'laps{j}' for j in range(1, c.n_robots + 1)]
-                                   if self.shaping_start is None else [])
+            # Everyone's lap_status of step k until shaping begins gives the phase; after
+            # it the phase is a count of steps. The inputs of a move step pace this node
+            # with the team (the module docstring, Pacing).
+            laps = ([f'laps{j}' for j in range(1, c.n_robots + 1)]
+                    if self.shaping_start is None else [])
             missing = self.store.missing(k, laps)
             phase = None if missing else self._phase(k)
             moves = shaping_moves(k - self.shaping_start if phase == 'shaping' else None,
@@ -658,8 +673,8 @@ def _topic_of(name):
     for prefix, topic in (('laps', 'lap_status'), ('path', 'waypoints')):
         if name.startswith(prefix) and name[len(prefix):].isdigit():
             return f'robot{name[len(prefix):]}/{topic}'
-    return {'estimate': 'estimate', 'gradient': 'margin_gradient', 'profile': 'speed_profile',
-            'target': 'progress'}.get(name, name)
+    return {'estimate': 'estimate/planning', 'gradient': 'margin_gradient',
+            'profile': 'speed_profile', 'target': 'progress/planning'}.get(name, name)
 
 
 def main(args=None):

@@ -150,7 +150,7 @@ class PersistentNode(InfopathNode):
                 self.subscribe(PointCloud2, self.robot_topic(j, 'proposal'), STATE,
                                lambda msg, j=j: (self.step_of(msg), self._proposal(msg, j)),
                                lambda msg, v, j=j: self.sizes_of.put(j, v))
-        self.subscribe(PointCloud2, 'estimate', STATE,
+        self.subscribe(PointCloud2, 'estimate/planning', STATE,
                        lambda msg: (self.step_of(msg), basis_values(
                            msg, self.basis.centres, 'a_hat', 'estimate')),
                        lambda msg, v: self._put('estimate', v))
@@ -214,14 +214,18 @@ class PersistentNode(InfopathNode):
         c = self.cfg
         while True:
             k = self.k
-            names = [f'path{j}' for j in range(1, c.n_robots + 1)] + ['estimate']
+            solve = profile_solved(k, c.profile_every)
+            # The estimate only on a solve step: the adaptation sends it to the planners
+            # (estimate/planning) only on the steps they may use it.
+            names = [f'path{j}' for j in range(1, c.n_robots + 1)]
+            names += ['estimate'] if solve else []
             missing = self.store.missing(k, names)
             if missing:
                 self.waiting(k, [n.replace('path', 'robot') + '/waypoints' if n != 'estimate'
-                                 else n for n in missing])
+                                 else 'estimate/planning' for n in missing])
                 return
             self.waiting(k, [])
-            if profile_solved(k, c.profile_every):
+            if solve:
                 paths = [self.store.get(f'path{j}', k) for j in range(1, c.n_robots + 1)]
                 self._solve(paths, self.store.get('estimate', k))
             if k > self._until:

@@ -398,9 +398,9 @@ class InfopathNode(Node):
         Count a step of the node's loop (``core.loops``) computed now, once per ``k``.
 
         ``k`` is the step at whose time ``t_k`` the computation is due: the newest step
-        time its inputs depend on (a path controller's step ``k`` waits for the followers'
-        progress of ``k``, a persistent node's step ``k`` for the paths computed in step
-        ``k - 1``). Step 0 is not counted: the planning nodes compute it at start-up from
+        time its inputs depend on (a path controller's move step ``k`` waits for its
+        robot's estimate of ``k``, a persistent node's step ``k`` for the paths computed
+        in step ``k - 1``). Step 0 is not counted: the planning nodes compute it at start-up from
         the initial state, long before the clock runs. ``late``: whether it was later than
         one period (None: not measured).
         """
