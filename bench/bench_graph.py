@@ -612,11 +612,13 @@ def _steady(run, run_dir, dt):
 def _loops(summary):
     """Return the worst follower's late share and the longest hold (None: not measured)."""
     loops = summary.get('loops') or {}
-    shares = [r['late_share'] for r in loops.get('rows', [])
-              if r['loop'] == 'control' and r.get('late_share') is not None]
+    rows = [r for r in loops.get('rows', [])
+            if r['loop'] == 'control' and r.get('late_share') is not None]
+    worst = max(rows, key=lambda r: r['late_share']) if rows else None
     hold = loops.get('longest_hold')
     # No loops at all (a checkout older than the loop report): the hold was not measured.
-    return {'late_share': max(shares) if shares else None,
+    return {'late_share': worst['late_share'] if worst else None,
+            'late_causes': worst.get('late_causes') if worst else None,
             'hold_s': (hold['s'] if hold else 0.0) if loops else None,
             'hold': (f'{hold["node"]} at step {hold["step"]} for {", ".join(hold["for"])}'
                      if hold else None)}
@@ -805,6 +807,9 @@ GOALS_WHAT = {
                   "their step time: the follower's own count, summary.json loops)",
     'observer_late_share': "the same counted at the bench's rclpy observer (setpoint "
                            'arrival more than dt after its stamp), all robots',
+    'late_causes': "that follower's late cycles by cause (core.loops: waiting for an "
+                   'input, behind after a late cycle, or woken late; None: a checkout '
+                   'older than the tally)',
     'hold_s, hold': 'the longest time a follower saw a step due with an input missing, '
                     'and what it waited for (summary.json loops.longest_hold; 0: none)',
     'latency_p50_s, latency_p99_s': "from the mocap pose of step k to robot's setpoint "

@@ -123,7 +123,8 @@ def test_the_goal_rows_meet_or_miss_their_targets_and_a_failed_launch_gives_no_n
     assert (own['before'], own['met_before']) == ('2.00 ms; 2.60 ms', False)
     assert (own['after'], own['met_after']) == ('2.00 ms; 2.50 ms', True)
     # A summary without the loop report measured no hold: not met, and no number.
-    assert bench._loops({}) == {'late_share': None, 'hold_s': None, 'hold': None}
+    assert bench._loops({}) == {'late_share': None, 'late_causes': None, 'hold_s': None,
+                                'hold': None}
     runs['ch7']['after'].update(bench._loops({}))
     hold = {r['goal']: r for r in bench.goal_rows(runs)}['ch. 7 graph: longest hold of a robot']
     assert (hold['after'], hold['met_after']) == ('—', False)

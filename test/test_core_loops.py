@@ -96,6 +96,42 @@ def test_the_longest_hold_is_a_due_step_from_seen_held_to_flown():
     assert rep['longest_hold']['held_by'] == '/robot2/path_controller, /robot2/persistent'
 
 
+def test_each_late_cycle_has_one_cause_and_the_report_gives_their_shares():
+    """
+    Held: the inputs waited for last; not held: behind after a late cycle, else woken late.
+
+    A hand-made run of 8 cycles, 5 of them late: its causes are counted as the rule
+    says, they add up to the late cycles, and the report's line gives their shares.
+    """
+    h = HoldTally()
+    timeline = [                     # (step, held for, late)
+        (0, None, False),
+        (1, None, True),             # on time before, every input in: woken late
+        (2, None, True),             # the cycle before late: behind
+        (3, ('grant',), True),       # held: waiting for the grant
+        (4, None, False),
+        (5, ('waypoints', 'grant'), True),
+        (6, ('grant',), False),      # held but not late: no cause
+        (7, None, True),             # on time before: woken late
+    ]
+    for k, held_for, late in timeline:
+        if held_for:
+            h.held(k, float(k), list(held_for))
+        assert h.moved(k, k + 0.5) == held_for
+        h.cycle(late, held_for)
+    assert h.late_causes == {'woken late': 2, 'behind': 1, 'waiting for grant': 1,
+                             'waiting for waypoints, grant': 1}
+    assert sum(h.late_causes.values()) == sum(late for *_, late in timeline)
+    row = {'node': '/robot1/follower', 'loop': 'control', 'n': 8, 'late': 5, 'timed': 8,
+           'first': 0.0, 'last': 0.07, 'hold': h.as_dict(), 'late_causes': h.late_causes}
+    rep = loop_report([row], dt=0.01, clock_rate=1.0)
+    assert rep['rows'][0]['late_causes'] == h.late_causes
+    assert rep['lines'][0] == (
+        'control loop /robot1/follower: 100.0 Hz (nominal 100.0 Hz, 8 steps), late 62.5 % '
+        'of the cycles (woken late 40 %, behind 20 %, waiting for grant 20 %, waiting for '
+        'waypoints, grant 20 %)')
+
+
 def test_the_stats_lines_of_a_log():
     a = {'node': '/robot1/follower', 'loop': 'control', 'n': 3}
     b = {'node': '/mocap', 'loop': 'mocap', 'n': 8, 'streams': 2}

@@ -40,7 +40,15 @@ Definitions (the issue's "achieved rate", "late share" and "hold"):
   is missing, from the moment the follower sees it due and missing until it advances
   [steady s]; what it waited for is the inputs still missing just before it advanced
   (the last to come). A hold that never ends (the followers hold at the mission's final
-  step by design) is not counted.
+  step by design) is not counted;
+* the cause of a late cycle (:meth:`HoldTally.late_cycle`): ``waiting for <inputs>``
+  when its step was held (the inputs it waited for last), else ``behind`` when the
+  cycle before was late too (the loop still catching up on a backlog), else ``woken
+  late`` (every input was in when the step came due, and the follower itself advanced
+  more than ``dt`` after it: its process got the CPU too late). Decision, and why: the
+  late share alone could not tell a slow planner from a starved control loop, and the
+  next step of the real-time graph depends on which it is. The report gives each
+  cause's share of the late cycles.
 
 A node writes its tallies only when it stops cleanly, so a node whose process was killed
 (SIGKILL) or died has none: :func:`loop_report`, told which loop nodes the run started
@@ -123,6 +131,8 @@ class HoldTally:
     def __init__(self):
         self._now = None            # (k, since, missing) of the hold under way
         self.longest = None         # (seconds, k, missing)
+        self.late_causes = {}       # cause -> late cycles (module docstring)
+        self._late_before = False   # the cycle before was late
 
     def held(self, k, t, missing):
         """Step ``k`` is due and waits at steady time ``t`` for ``missing`` (names)."""
@@ -132,14 +142,31 @@ class HoldTally:
             self._now = (k, self._now[1], tuple(missing))
 
     def moved(self, k, t):
-        """Step ``k`` is flown at steady time ``t``: end its hold, if it was held."""
+        """
+        Step ``k`` is flown at steady time ``t``: end its hold; return what it waited for.
+
+        The names it waited for last (a tuple), or None when it was not held.
+        """
         if self._now is None or self._now[0] != k:
             self._now = None
-            return
+            return None
         _, since, missing = self._now
         self._now = None
         if self.longest is None or t - since > self.longest[0]:
             self.longest = (t - since, k, missing)
+        return missing
+
+    def cycle(self, late, held_for=None):
+        """
+        Count a control cycle's cause if it was ``late`` (module docstring).
+
+        ``held_for``: what :meth:`moved` returned for its step.
+        """
+        if late:
+            cause = (f'waiting for {", ".join(held_for)}' if held_for else
+                     'behind' if self._late_before else 'woken late')
+            self.late_causes[cause] = self.late_causes.get(cause, 0) + 1
+        self._late_before = bool(late)
 
     def as_dict(self):
         """Return the longest hold as ``{'s', 'step', 'for'}`` (JSON), or None."""
@@ -242,7 +269,8 @@ def loop_report(stats, *, dt, clock_rate, expected=None, ends=None):
     -------
     dict
         ``rows`` (``node``, ``loop``, ``steps`` per stream, ``nominal_hz``, ``achieved_hz``,
-        ``late_share``: None where not measured; ``no_stats`` and ``restarts`` where they
+        ``late_share``: None where not measured; ``no_stats``, ``restarts`` and, for a
+        follower with late cycles, ``late_causes`` (cause: late cycles) where they
         apply), ``longest_hold`` (``node``, ``s``, ``step``, ``for``, ``held_by``; None: no
         robot was held) and ``lines``.
 
@@ -274,6 +302,8 @@ def loop_report(stats, *, dt, clock_rate, expected=None, ends=None):
                      'late_share': s.get('late', 0) / timed if timed else None})
         if len(runs) > 1:
             rows[-1]['restarts'] = len(runs) - 1
+        if s.get('late_causes'):
+            rows[-1]['late_causes'] = dict(s['late_causes'])
         h = s.get('hold')
         if h is not None and (hold is None or h['s'] > hold['s']):
             hold = dict(h, node=s['node'], held_by=_held_by(s['node'], h['for'], ran))
@@ -288,6 +318,11 @@ def loop_report(stats, *, dt, clock_rate, expected=None, ends=None):
         nom = 'unpaced' if nominal is None else f'nominal {nominal:.1f} Hz'
         late = '' if r['late_share'] is None else \
             f', late {100.0 * r["late_share"]:.1f} % of the cycles'
+        if r.get('late_causes'):
+            n = sum(r['late_causes'].values())
+            late += ' (' + ', '.join(
+                f'{cause} {100.0 * c / n:.0f} %' for cause, c in
+                sorted(r['late_causes'].items(), key=lambda x: (-x[1], x[0]))) + ')'
         again = '' if 'restarts' not in r else \
             f'; its last run only, restarted {r["restarts"]}x'
         lines.append(f'{label}: {rate} ({nom}, {r["steps"]} steps){late}{again}')

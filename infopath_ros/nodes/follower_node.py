@@ -45,7 +45,9 @@ The control loop's statistics (``core.loops``, logged when the node stops and pr
 ``infopath launch``): every cycle (step ``k -> k + 1``) and whether it was late (it
 advanced more than ``dt`` after ``t_{k+1}`` on the node clock), and the longest hold: a
 step due on the node clock (``t_{k+1}`` passed) whose inputs are missing, from when the
-follower sees it so until it advances [steady s], with what it waited for last.
+follower sees it so until it advances [steady s], with what it waited for last; and the
+cause of each late cycle (``core.loops.HoldTally.cycle``: the inputs it waited for, or
+behind, or woken late).
 
 Smoothing (``smooth_steps`` N > 0; the SITL launcher sets it): the lock-step trajectory
 turns its corners in zero time and stops dead at a hold, which no quadrotor can fly
@@ -333,9 +335,10 @@ class FollowerNode(InfopathNode):
         self.path_now = path
         self.k = k + 1
         self.store.prune(k)
-        self.holds.moved(k, time.monotonic())
-        lateness = self.get_clock().now().nanoseconds * 1e-9 - self.step_time(self.k)
-        self.count_step(self.k, late=lateness > c.dt)
+        held_for = self.holds.moved(k, time.monotonic())
+        late = self.get_clock().now().nanoseconds * 1e-9 - self.step_time(self.k) > c.dt
+        self.count_step(self.k, late=late)
+        self.holds.cycle(late, held_for)
         self._publish_state()
         self.checkpoint(self.k)
 
@@ -411,8 +414,9 @@ class FollowerNode(InfopathNode):
         return OK, f'step {self.k}'
 
     def loop_stats(self):
-        """Return the control loop's statistics with the robot's longest hold."""
-        return dict(super().loop_stats(), hold=self.holds.as_dict())
+        """Return the control loop's statistics with the robot's longest hold and late causes."""
+        return dict(super().loop_stats(), hold=self.holds.as_dict(),
+                    late_causes=dict(self.holds.late_causes))
 
 
 def main(args=None):
