@@ -237,6 +237,25 @@ def test_follower_sends_its_path_controller_the_progress_of_its_move_steps_alone
         assert bytes(m.data) == bytes(by_step[steps_of([m])[0]].data)
 
 
+def test_the_control_timer_fires_just_after_each_step_time(h):
+    """
+    The follower's timer is put on the step grid: its next fire is ALIGN_S after a t_k.
+
+    An alignment that itself fired late is tried again (at most ALIGN_TRIES times), so on
+    a loaded machine the phase may stay off only after every try failed.
+    """
+    from infopath_ros.nodes import follower_node as fn
+
+    dt, epoch = 0.01, 1234.5678          # an epoch off the second's grid
+    node = h.start(FollowerNode, 'robot1', initial_path=SQUARE, dt=dt, epoch_s=epoch)
+    assert h.wait(lambda: node._aligner.is_canceled())
+    now = node.get_clock().now().nanoseconds * 1e-9
+    t_next = now + node.timer.time_until_next_call() * 1e-9
+    phase = (t_next - epoch) % dt
+    assert phase <= fn.ALIGN_S + fn.ALIGN_TOLERANCE_S + 1e-4 or node._aligns == fn.ALIGN_TRIES
+    assert phase >= fn.ALIGN_S - 1e-4 or node._aligns == fn.ALIGN_TRIES
+
+
 def _on_square(s):
     """Return the point at arc length ``s`` along SQUARE (side 1, counter-clockwise from 0, 0)."""
     corners = np.array(SQUARE + SQUARE[:2]).reshape(-1, 2)

@@ -21,7 +21,9 @@ collision arbiter's ``grant`` of step ``k`` (``flight_s``: less to stop at a zon
 entering edge, 0 to hold) - at the segment speeds of step ``k`` (the constant ``speed``,
 or ``speed_profile`` with persistent sensing), exactly as ``core.paths.advance_along``
 moves the simulator's robots. It advances once the node clock reaches ``t_{k+1}``, so it
-paces the whole lock step at the control rate (100 Hz with dt = 0.01 s).
+paces the whole lock step at the control rate (100 Hz with dt = 0.01 s). Its timer is
+put on the step grid at start (:meth:`FollowerNode._align`): it fires ``ALIGN_S`` after
+each step time, so a follower whose inputs are in advances at its step time.
 
 Backends (one setting, nothing downstream knows which runs):
 
@@ -99,6 +101,15 @@ from ..ros.spin import run_node
 
 
 PROGRESS_FIELDS = ('x', 'y', 'target', 'reached', 'laps')
+
+#: The control timer fires this long after each step time [s] (``FollowerNode._align``):
+#: a timer never fires early, and the margin keeps ``k * dt`` round-off from putting a
+#: fire just before the step time, which would wait a whole period.
+ALIGN_S = 2e-4
+#: An alignment that fired later than ``ALIGN_S`` plus this [s] is tried again, this many
+#: times in all.
+ALIGN_TOLERANCE_S = 1e-3
+ALIGN_TRIES = 10
 
 #: How long a ``lap_status`` of a robot that has flown its laps holds [steps]: renewed
 #: when it ends; every reader keeps a step's entry per step held (ros.lockstep).
@@ -215,6 +226,8 @@ class FollowerNode(InfopathNode):
                            cv.pose_from_msg, self._on_pose)
             self.subscribe(Bool, 'engaged', LATCHED, lambda m: bool(m.data), self._on_engaged)
         self.timer = self.create_timer(c.dt, self._try_advance)
+        self._aligns = 0
+        self._aligner = self.create_timer(self._to_next_step_s(), self._align)
         self.enable_checkpoints()
         self._publish_state()
 
@@ -308,6 +321,36 @@ class FollowerNode(InfopathNode):
                 return
             self._advance(k)
             self._last_advance = now
+
+    def _to_next_step_s(self):
+        """Return the node-clock seconds to ``ALIGN_S`` after the next step time."""
+        now = self.get_clock().now().nanoseconds * 1e-9
+        return self.cfg.dt - (now - self.cfg.epoch_s) % self.cfg.dt + ALIGN_S
+
+    def _align(self):
+        """
+        Put the control timer on the step grid: from now on it fires just after each ``t_k``.
+
+        Decision, and why: a timer started at an arbitrary moment fires at a fixed phase
+        ``phi`` in ``[0, dt)`` after every step time, so a follower whose inputs were in
+        advanced ``phi`` late, published its progress that late, and left its arbiter
+        ``dt - phi`` instead of ``dt`` for the grant of the next step. On the grid, every
+        follower advances at its step time and the team's progress comes together.
+        rcl timers do not drift, so one alignment holds; one that itself fired more than
+        ``ALIGN_TOLERANCE_S`` late (a loaded start-up) tries again at the next step, up to
+        ``ALIGN_TRIES`` times.
+        """
+        self._aligner.cancel()
+        now = self.get_clock().now().nanoseconds * 1e-9
+        phase = (now - self.cfg.epoch_s) % self.cfg.dt
+        self._aligns += 1
+        if phase > ALIGN_S + ALIGN_TOLERANCE_S and self._aligns < ALIGN_TRIES:
+            self.destroy_timer(self._aligner)
+            self._aligner = self.create_timer(self._to_next_step_s(), self._align)
+            return
+        self.timer.reset()
+        self.note('timer_phase_ms', f'{1e3 * phase:.2f}')
+        self._try_advance()
 
     def _keepalive(self):
         """Repeat the current setpoint (mavlink: the bridge streams what it hears)."""
