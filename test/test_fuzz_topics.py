@@ -372,9 +372,12 @@ CASES = {
                                 ('robot1/margin_gradient', PointCloud2, STATE, _bytes)],
         lambda outs, node: {0, 1, 2} <= set(steps_of(outs[0])), None),
     'collision_arbiter': (
+        # Its progress stands still against its grants: no look-ahead (which predicts
+        # the followers' flight and stops the node when a progress is not that).
         CollisionArbiterNode, '', {'n_robots': 2, 'safety_radius': [0.05, 0.05],
                                    'speed_bound': [1.0, 1.0], 'speeds': [1.0, 1.0],
-                                   'learning_laps': 0, 'shaping_steps': 2},
+                                   'learning_laps': 0, 'shaping_steps': 2,
+                                   'look_ahead': False},
         _arbiter_inputs, 4, [('robot1/grant', PointCloud2, STATE, _bytes),
                              ('robot2/grant', PointCloud2, STATE, _bytes),
                              ('robot1/move_reply', PointCloud2, STATE, _bytes)],

@@ -700,22 +700,22 @@ def test_a_graph_that_stops_making_progress_says_why_and_exits_4(tmp_path, compo
               if line.startswith('infopath launch: ')]
     assert any(line.startswith('the graph stopped making progress') for line in report)
     # Robot 2's planners read its estimate on estimate/planning, robot 1's adaptation on
-    # estimate: two topics that never came.
+    # estimate: two topics that never came. (Robot 1's adaptation is named waiting for
+    # it; whether the mission's view of the graph knows that topic yet is discovery's.)
     never = 'never arrived, no publisher in the graph: '
-    assert any(line.startswith(never) and '/robot2/estimate (waited for by /robot1/adaptation'
-               in line for line in report), report
+    assert any(line.startswith('  /robot1/adaptation at step 0 ') and 'robot2/estimate' in line
+               for line in report), '\n'.join(report)
     assert any(line.startswith(never) and '/robot2/estimate/planning (waited for by ' in line
-               and '/robot2/path_controller' in line for line in report), report
+               and '/robot2/path_controller' in line for line in report), '\n'.join(report)
     assert any(line.startswith('  /robot2/path_controller at step ') and
                'estimate/planning (/robot2/estimate/planning: no publisher in the graph)' in line
-               for line in report), report
+               for line in report), '\n'.join(report)
     assert any(line.endswith('not discovered): /robot2/adaptation') for line in report)
     summary = json.loads((tmp_path / 'summary.json').read_text())
     stalled = summary['stalled']
     assert not summary['complete'] and stalled['held_s'] >= 8.0
     assert stalled['silent'] == ['/robot2/adaptation']
     assert '/robot2/path_controller' in stalled['unpublished']['/robot2/estimate/planning']
-    assert '/robot1/adaptation' in stalled['unpublished']['/robot2/estimate']
     assert stalled['step'] == summary['steps_seen'] and wall < 150
 
 

@@ -1550,6 +1550,68 @@ def test_all_time_arbiter_ranks_by_the_teams_estimates_of_the_step(h, before, af
                                    atol=1e-12, rtol=0, err_msg=f'robot {j}')
 
 
+def test_the_arbiter_grants_the_next_step_before_its_progress_and_checks_it(h):
+    """
+    Look-ahead: with the progress of step k in, the grant of k + 1 comes before its progress.
+
+    The grants are a Min-Time ReshapingArbiter's driven directly (the reference), the
+    arbiter is never more than a step ahead of the progress it has, and a progress that
+    is not what the grants predict stops the node (EXIT_UNRECOVERABLE).
+    """
+    from infopath_ros.core.collision.reshaping_zones import ReshapingArbiter
+    from infopath_ros.core.errors import EXIT_UNRECOVERABLE
+    from infopath_ros.core.paths import advance_along
+    from infopath_ros.nodes.collision_arbiter_node import CollisionArbiterNode
+
+    W, off = np.concatenate(ARB_PATHS), np.array([0, 4, 8])
+    pos, tgt, done = np.array([[0.38, 0.5], [0.5, 0.38]]), np.array([1, 1]), np.zeros(2, int)
+    spd = np.ones(8)
+    ref = ReshapingArbiter(W, off, pos, tgt, spd, safety_radii=[0.03, 0.03], dt=DT,
+                           speed_bound=[1.0, 1.0], policy='min_time',
+                           waypoint_step=[0.9 * DT, 0.9 * DT])
+    states, t = [], 0.0
+    for k in range(4):
+        if k:
+            ref.observe(pos, tgt)
+        fly = ref.flight_times(W, pos, tgt, spd, t=t)
+        states.append((pos, tgt, done, fly))
+        pos, tgt, done = advance_along(pos, tgt, done, W, off, spd, fly)
+        t += DT
+    node = h.start(CollisionArbiterNode, **BASIS, n_robots=2, safety_radius=[0.03, 0.03],
+                   policy='min_time', speed_bound=[1.0, 1.0], speeds=[1.0, 1.0],
+                   learning_laps=0, shaping_steps=0)
+    grants = {j: h.sub(PointCloud2, f'robot{j}/grant') for j in (1, 2)}
+    prog = {j: h.pub(PointCloud2, f'robot{j}/progress') for j in (1, 2)}
+    for j in (1, 2):
+        h.pub(PointCloud2, f'robot{j}/waypoints').publish(
+            cv.waypoints_to_bytes(ARB_PATHS[j - 1], stamp=stamp(0), hold=1000))
+
+    def send(k, dx=0.0):
+        p, g, d, _ = states[k]
+        for j in (1, 2):
+            prog[j].publish(cv.cloud_to_msg(
+                {'x': [p[j - 1, 0] + dx], 'y': [p[j - 1, 1]], 'target': [g[j - 1]],
+                 'reached': [d[j - 1]], 'laps': [d[j - 1] // 4]}, stamp=stamp(k)))
+
+    def granted(k):
+        return all(k in steps_of(grants[j]) for j in (1, 2))
+
+    for k in (0, 1):
+        send(k)
+        assert h.wait(lambda: granted(k + 1)), k          # one step ahead of the progress
+        h.spin_for(0.2)
+        assert all(max(steps_of(grants[j])) == k + 1 for j in (1, 2)), k   # and no more
+    for j in (1, 2):
+        got = [cv.cloud_from_msg(m, fields=('flight_s',), n=1)['flight_s'][0]
+               for m in grants[j]]
+        np.testing.assert_array_equal(got, [states[k][3][j - 1] for k in range(3)])
+    assert not node.finished.done()
+    send(2, dx=1e-3)                                       # not where the grants put it
+    assert h.wait(lambda: node.finished.done())
+    assert node.exit_code == EXIT_UNRECOVERABLE
+    assert h.wait(lambda: any('flew something else' in m.msg for m in h.logs))
+
+
 def test_coverage_arbiter_refuses_to_run_without_speed_profiles(h):
     from infopath_ros.nodes.collision_arbiter_node import CollisionArbiterNode
 

@@ -32,6 +32,25 @@ robot per zone while the paths reshape), called in the simulator's order
    one point: ``flight_s``, the seconds it may fly in this step: ``dt`` to go, less to
    stop at a zone's entering edge, 0 to hold).
 
+Look-ahead (``look_ahead``, on in every launched graph): the robots' progress of step
+``k + 1`` is a function of what the arbiter already holds after it granted step ``k``:
+their positions, targets and waypoints reached of step ``k``, the path of ``k + 1``, the
+speeds of step ``k`` and its own grant (``core.paths.advance_along``, the followers'
+very computation). So once every robot's progress of step ``k`` is in, the arbiter may
+begin step ``k + 1`` on its predicted progress and grant it without waiting for the
+followers. A follower then finds the grant of its next step already there when that step
+comes due, instead of after a round trip through this node (the late-cause tally of the
+loop report: nearly every late control cycle of ch. 7 waited for its grant). It is one
+step at most: step ``k + 2`` needs the progress of ``k + 1`` itself, so the arbiter is
+never more than a step ahead of the slowest robot. The prediction has to come true: the
+robots' progress of that step is compared with it field by field, exactly, and one that
+differs (a follower that flew something else) ends the node with
+``core.errors.EXIT_UNRECOVERABLE`` (logged FATAL, never restarted), since grants were
+given for positions the robots are not at. The grants are the same as without the
+look-ahead, bit for bit, so the graph still equals the simulator
+(``test/test_graph.py``); ``test/test_nodes.py`` checks that the grant of the next step
+comes before its progress, and that a progress off its prediction stops the node.
+
 It publishes the zones for viewers (``zones``, PointCloud2 of points along every zone
 share: ``x, y, robot, zone``) when they change. Time is accumulated step by step
 (``t += dt``) exactly as in the simulator, so the policy sees the same times.
@@ -74,9 +93,10 @@ from sensor_msgs.msg import PointCloud2
 from .basis import BASIS_PARAMS, make_basis
 from ..core.collision.reshaping_zones import ReshapingArbiter
 from ..core.engine import estimate_at_pois
-from ..core.errors import ConfigError
+from ..core.errors import ConfigError, EXIT_UNRECOVERABLE
 from ..core.field import Region
-from ..core.rules import phase_of_step, profile_solved, shaping_moves
+from ..core.paths import advance_along
+from ..core.rules import completed_laps, phase_of_step, profile_solved, shaping_moves
 from ..ros import conversions as cv
 from ..ros.lockstep import basis_values, held_waypoints, PathSizes, read_held, StepStore
 from ..ros.node import InfopathNode, OK
@@ -124,6 +144,8 @@ PARAMS = BASIS_PARAMS + CHECKPOINT_PARAMS + (
           'policies)', check=floats(what='c', lo=0.0)),
     Param('profile_every', 1, 'The persistent nodes re-solve every this many steps (the '
           'estimates of those steps give phi)', lo=1, hi=100000),
+    Param('look_ahead', True, "Grant the step after the robots' newest progress from their "
+          'predicted progress (see the module docstring)'),
     Param('zone_sample_m', 0.01, 'Spacing of the published zone points [m]', lo=1e-4,
           hi=10.0),
 )
@@ -153,6 +175,9 @@ class CollisionArbiterNode(InfopathNode):
         self.shaping_start = None
         self.pending = None
         self.store = StepStore()
+        self.reached = None
+        self._predicted = {}       # step -> every robot's predicted progress (look-ahead)
+        self._real = {j: -1 for j in range(1, self.N + 1)}   # newest progress received
         self.sizes_of = PathSizes(self, 'move_request',
                                   lambda j, v: self._put(f'request{j}', v),
                                   lambda d: len(d['ux']), limit=EARLY_REQUESTS)
@@ -166,9 +191,9 @@ class CollisionArbiterNode(InfopathNode):
                                                       self.robot_topic(j, 'move_reply'), STATE)
             self.subscribe(PointCloud2, self.robot_topic(j, 'progress'), STATE,
                            lambda m, j=j: (self.step_of(m), cv.cloud_from_msg(
-                               m, fields=('x', 'y', 'target', 'laps'), n=1,
+                               m, fields=('x', 'y', 'target', 'reached', 'laps'), n=1,
                                field=f'robot{j}/progress')),
-                           lambda m, v, j=j: self._put(f'progress{j}', v))
+                           lambda m, v, j=j: self._put_progress(j, v))
             self.subscribe(PointCloud2, self.robot_topic(j, 'waypoints'), STATE,
                            lambda m, j=j: (self.step_of(m), held_waypoints(
                                m, self.step_of(m), n=self.sizes_of.get(j),
@@ -227,6 +252,7 @@ class CollisionArbiterNode(InfopathNode):
             t += c.dt
         self.k, self.t = k, t
         self.arb, self.pending = None, None
+        self._predicted = {}
         self.store.prune(k)
         self._try_step()
 
@@ -252,6 +278,33 @@ class CollisionArbiterNode(InfopathNode):
         k, v = value
         self.store.put(name, k, v)
         self._try_step()
+
+    def _put_progress(self, j, value):
+        """Take robot ``j``'s progress; check it against its prediction (look-ahead)."""
+        k, d = value
+        if not self._came_true(j, k, d):
+            return
+        self._real[j] = max(self._real[j], int(k))
+        self._put(f'progress{j}', value)
+
+    def _came_true(self, j, k, d):
+        """
+        Return whether robot ``j``'s progress ``d`` of step ``k`` is its prediction, if any.
+
+        Every progress of a predicted step is compared, whichever came first. One that
+        differs ends the node (module docstring, Look-ahead).
+        """
+        want = self._predicted.get(k, {}).get(j)
+        if want is None or all(np.array_equal(d[f], want[f]) for f in want):
+            return True
+        self.get_logger().fatal(
+            f'robot {j} reports step {k} at x, y {d["x"][0]!r}, {d["y"][0]!r}, target '
+            f'{d["target"][0]:g}, {d["reached"][0]:g} waypoints reached, where the arbiter '
+            f'predicted {want["x"][0]!r}, {want["y"][0]!r}, target {want["target"][0]:g}, '
+            f'{want["reached"][0]:g}: its follower flew something else than the grants '
+            'say; the run cannot go on safely')
+        self.finish(EXIT_UNRECOVERABLE)
+        return False
 
     def _put_path(self, j, value):
         k, (path, until) = value
@@ -293,6 +346,8 @@ class CollisionArbiterNode(InfopathNode):
                 if self.coverage and profile_solved(k, c.profile_every):
                     names += self._robots('estimate')
                 missing = self.store.missing(k, names)
+                if missing and self._predict_into_store(k, missing):
+                    missing = self.store.missing(k, names)
                 if missing:
                     self.waiting(k, self._topics(missing))
                     return
@@ -310,11 +365,44 @@ class CollisionArbiterNode(InfopathNode):
             self.waiting(k, [])
             self._grant(k)
 
+    def _predict_into_store(self, k, missing):
+        """
+        Fill in the robots' missing progress of step ``k`` from its prediction; return if so.
+
+        Only when every missing input is a progress, the progress of step ``k - 1`` of
+        every robot has come (one step ahead at most) and ``k`` was predicted.
+        """
+        if k not in self._predicted or min(self._real.values()) < k - 1 or \
+                not all(n.startswith('progress') for n in missing):
+            return False
+        for n in missing:
+            self.store.put(n, k, self._predicted[k][int(n[len('progress'):])])
+        return True
+
+    def _predict(self, k, W1, speeds, fly):
+        """Predict every robot's progress of step ``k + 1`` (the followers' advance_along)."""
+        pos, tgt, done = advance_along(self.pos, self.target, self.reached, W1, self.offsets,
+                                       speeds, fly)
+        laps = completed_laps(done, np.asarray(self.sizes))
+        self._predicted[k + 1] = {
+            j: {'x': pos[j - 1, :1].copy(), 'y': pos[j - 1, 1:].copy(),
+                'target': np.array([float(tgt[j - 1])]),
+                'reached': np.array([float(done[j - 1])]),
+                'laps': np.array([float(laps[j - 1])])}
+            for j in range(1, self.N + 1)}
+        for old in [i for i in self._predicted if i < k - 1]:
+            del self._predicted[old]
+        for j in range(1, self.N + 1):         # a progress that came before its prediction
+            got = self.store.get(f'progress{j}', k + 1)
+            if got is not None and not self._came_true(j, k + 1, got):
+                return
+
     def _begin(self, k):
         c = self.cfg
         prog = [self.store.get(n, k) for n in self._robots('progress')]
         pos = np.array([[p['x'][0], p['y'][0]] for p in prog])
         target = np.array([int(p['target'][0]) for p in prog], dtype=np.int64)
+        self.reached = np.array([int(p['reached'][0]) for p in prog], dtype=np.int64)
         laps = [p['laps'][0] for p in prog]
         paths = [self.store.get(n, k) for n in self._robots('path')]
         self.pos, self.target = pos, target
@@ -372,8 +460,11 @@ class CollisionArbiterNode(InfopathNode):
     def _grant(self, k):
         c = self.cfg
         W1 = np.concatenate([self.store.get(n, k + 1) for n in self._robots('path')])
-        fly = self.arb.flight_times(W1, self.pos, self.target, self._speeds(k), t=self.t,
+        speeds = self._speeds(k)
+        fly = self.arb.flight_times(W1, self.pos, self.target, speeds, t=self.t,
                                     phi=self.phi)
+        if c.look_ahead:
+            self._predict(k, W1, speeds, fly)
         stamp = cv.stamp_of_step(k, epoch_s=c.epoch_s, dt=c.dt)
         for j in range(1, self.N + 1):
             self.pub_grant[j].publish(cv.cloud_to_bytes({'flight_s': [float(fly[j - 1])]},
