@@ -80,7 +80,7 @@ from ..ros import conversions as cv
 from ..ros.lockstep import basis_values, PoseHistory, read_held, StepStore
 from ..ros.node import InfopathNode
 from ..ros.parameters import CHECKPOINT_PARAMS, floats, Param
-from ..ros.qos import SENSOR, STATE
+from ..ros.qos import SENSOR, STATE, TRACK
 from ..ros.spin import run_node
 
 #: The topic of each store name a step waits for (what a wait names; the others are topics).
@@ -133,7 +133,9 @@ class AdaptationNode(InfopathNode):
         self.pub = self.create_publisher(PointCloud2, 'estimate', STATE)
         self.pub_planning = self.create_publisher(PointCloud2, 'estimate/planning', STATE)
         qos = STATE if c.pose_qos == 'state' else SENSOR
-        self.subscribe(PointCloud2, 'measurement', STATE,
+        # TRACK, the environment's depth (environment_node): the learning laps may be
+        # flown before this node matches, and it needs every step's measurement.
+        self.subscribe(PointCloud2, 'measurement', TRACK,
                        lambda msg: (self.step_of(msg), cv.cloud_from_msg(
                            msg, fields=('x', 'y', 'phi'), n=1, field='measurement')),
                        lambda msg, v: self._put('measurement', v))

@@ -83,8 +83,12 @@ class EnvironmentNode(InfopathNode):
         qos = STATE if c.pose_qos == 'state' else SENSOR
         self.pubs = []
         for j in range(1, c.n_robots + 1):
+            # TRACK (1000 steps): nothing in the learning phase waits for an adaptation, so
+            # with --fast (no start barrier) the robots can fly their learning laps before
+            # a slow-to-discover adaptation matches; it must still find step 0 here (a CI
+            # run: ch. 4's 180 learning steps outran a depth of 100).
             self.pubs.append(self.create_publisher(PointCloud2,
-                                                   self.robot_topic(j, 'measurement'), STATE))
+                                                   self.robot_topic(j, 'measurement'), TRACK))
             self.subscribe(PoseStamped, self.robot_topic(j, 'mocap/pose'), qos,
                            lambda m, j=j: cv.pose_from_msg(m, field=f'robot{j}/mocap/pose'),
                            lambda m, v, j=j: self._on_pose(j, m, v))
