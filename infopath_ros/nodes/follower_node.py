@@ -22,8 +22,9 @@ entering edge, 0 to hold) - at the segment speeds of step ``k`` (the constant ``
 or ``speed_profile`` with persistent sensing), exactly as ``core.paths.advance_along``
 moves the simulator's robots. It advances once the node clock reaches ``t_{k+1}``, so it
 paces the whole lock step at the control rate (100 Hz with dt = 0.01 s). Its timer is
-put on the step grid at start (:meth:`FollowerNode._align`): it fires ``ALIGN_S`` after
-each step time, so a follower whose inputs are in advances at its step time.
+put on the step grid at start on the system clock (:meth:`FollowerNode._align`): it fires
+``ALIGN_S`` after each step time, so a follower whose inputs are in advances at its step
+time. On simulated time the clock's ticks are the step times already.
 
 Backends (one setting, nothing downstream knows which runs):
 
@@ -227,7 +228,12 @@ class FollowerNode(InfopathNode):
             self.subscribe(Bool, 'engaged', LATCHED, lambda m: bool(m.data), self._on_engaged)
         self.timer = self.create_timer(c.dt, self._try_advance)
         self._aligns = 0
-        self._aligner = self.create_timer(self._to_next_step_s(), self._align)
+        # On simulated time the clock node ticks on the step grid itself (each tick is a
+        # t_k), so a timer fires on t_k whatever its phase. With the alignment on that
+        # clock the main job (SITL at 0.1x) had 59 % late cycles and a 135 ms hold,
+        # against none and 28 ms before (in a slow hour of this host: not separated).
+        self._aligner = (None if self.get_parameter('use_sim_time').value else
+                         self.create_timer(self._to_next_step_s(), self._align))
         self.enable_checkpoints()
         self._publish_state()
 
