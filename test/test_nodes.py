@@ -35,7 +35,7 @@ from infopath_ros.nodes.clock_node import ClockNode
 from infopath_ros.nodes.environment_node import EnvironmentNode
 from infopath_ros.nodes.follower_node import FollowerNode
 from infopath_ros.nodes.markers_node import MarkersNode
-from infopath_ros.nodes.mission_node import MissionNode
+from infopath_ros.nodes.mission_node import cut_off, MissionNode
 from infopath_ros.nodes.mocap_node import MocapNode
 from infopath_ros.nodes.path_controller_node import LEARNING_LEAD, PathControllerNode
 from infopath_ros.nodes.persistent_node import PersistentNode
@@ -48,6 +48,7 @@ import numpy as np
 import pytest
 from rcl_interfaces.msg import Log
 import rclpy
+from rclpy.duration import Duration
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
@@ -1265,12 +1266,13 @@ def test_mission_tracking_error_pairs_each_steps_first_pose_and_setpoint(h):
     progress = h.pub(PointCloud2, 'robot1/progress', TRACK)
     track = node.track[1, 'setpoint']
     # Both topics are volatile: a warm-up step (100), repeated until the node has its
-    # sample, makes sure the two are connected before the steps that are checked.
+    # sample, makes sure the two are connected before the steps that are checked, which
+    # come after it (each input's steps come in order: an older one is a repeat).
     warm = cv.pose_to_msg([0.0, 0.0], stamp=stamp(100))
     assert h.wait(lambda: (sps.publish(warm), poses.publish(warm),
                            len(track.errors) == 1)[-1], timeout=10.0)
     expected, offsets = [], []
-    for k in range(6):
+    for k in range(101, 107):
         sp, truth = np.array([0.1 * k, 0.0]), np.array([0.1 * k - 0.01 * k, 0.02])
         plan = sp + [0.0, -0.03 * k]
         expected.append(float(np.hypot(*(truth - sp))))
@@ -1390,6 +1392,101 @@ def test_a_take_asked_for_by_its_own_callback_does_not_recurse(h):
         assert not polled.taking
     finally:
         polled.close()
+
+
+def test_renewed_polled_subscriptions_are_a_new_participant_and_get_the_history_back(h):
+    """
+    ``renew``: what waits is taken first; then a new participant, the history again.
+
+    The same subscription objects stay valid (their publisher count is read through
+    them), the new helper lives in a context of its own, and the transient-local history
+    of the writer comes again on it before the messages published after the renewal.
+    """
+    polled = PolledSubscriptions(h.node)
+    got = []
+    sub = polled.create(String, f'{h.team}/polled', lambda m: got.append(int(m.data)), STATE)
+    pub = h.pub(String, 'polled')
+    try:
+        assert h.wait(lambda: sub.get_publisher_count() > 0)
+        for i in range(5):
+            pub.publish(String(data=str(i)))
+        assert h.wait(lambda: pub.wait_for_all_acked(Duration(seconds=0.1)))
+        assert polled.renew() == 1 and got == [0, 1, 2, 3, 4]    # taken before it went
+        assert polled._context is not None and polled._context is not h.node.context
+        assert polled._helper.context is polled._context
+        assert h.wait(lambda: sub.get_publisher_count() > 0)
+        for i in range(5, 8):
+            pub.publish(String(data=str(i)))
+        assert h.wait(lambda: polled.take() >= 0 and got[-1:] == [7])
+        assert got == [0, 1, 2, 3, 4] + list(range(8))
+        first = polled._context
+        assert polled.renew() == 2 and not first.ok()            # the old one shut down
+        assert polled.destroy(sub) and polled.subs == []
+    finally:
+        context = polled._context
+        polled.close()
+        assert context is None or not context.ok()
+
+
+def test_cut_off_names_an_input_that_stopped_while_another_robots_went_on():
+    """The rule of the mission's renewal: far behind, and still for long enough."""
+    assert cut_off({1: (300, 0.0), 2: (80, 0.0)}, now=2.0, after_s=2.0) == [2]
+    assert cut_off({1: (300, 0.0), 2: (80, 0.5)}, now=2.0, after_s=2.0) == []   # moved
+    assert cut_off({1: (129, 0.0), 2: (80, 0.0)}, now=5.0, after_s=2.0) == []   # < lag
+    assert cut_off({1: (131, 0.0), 2: (80, 0.0), 3: (81, 0.0)}, now=5.0,
+                   after_s=2.0) == [2, 3]
+    assert cut_off({1: (80, 0.0), 2: (80, 0.0)}, now=9.0, after_s=2.0) == []    # all held
+    assert cut_off({1: (300, 0.0)}, now=9.0, after_s=2.0) == []                 # one robot
+
+
+def test_mission_renews_its_subscriptions_when_one_robots_progress_stops(h, tmp_path):
+    """
+    Robot 2's progress stops reaching the mission at step 30 while robot 1's goes on.
+
+    The fault a CI run showed (the mission paused 4 s, two writers' processes silent to
+    it afterwards) is made here at the mission's own handler, which drops robot 2's steps
+    after 30 until the mission renews its subscriptions. The mission names the input,
+    renews once, takes steps 31-99 of robot 2 from its writer's history, loses none and
+    completes.
+    """
+    out = tmp_path / 'summary.json'
+    node = h.start(MissionNode, n_robots=2, learning_laps=1, shaping_steps=1,
+                   summary_path=str(out), safety_radii=[0.01], pose_topic='progress',
+                   renew_after_s=0.5)
+    take = node._on_progress
+
+    def deaf(j, v):
+        if not (j == 2 and v[0] > 30 and node._polled.renewals == 0):
+            take(j, v)
+    node._on_progress = deaf
+    rematch = []
+
+    def renewed():
+        if node._rematch:
+            rematch.append([sub.topic_name for sub in node._rematch])
+        return node._polled.renewals == 1 and node.kp == 100
+    pp = [h.pub(PointCloud2, f'robot{j}/progress') for j in (1, 2)]
+    assert h.wait(lambda: all(p.get_subscription_count() > 0 for p in pp))
+    for k in range(100):
+        for j in (0, 1):
+            pp[j].publish(progress_msg(k, 0 if k < 99 else 1, xy=(0.1 * k, 0.5 * j)))
+    assert h.wait(renewed, timeout=20.0), \
+        (node._polled.renewals, node.kp, node._newest, node.steps_lost)
+    warned = [m.msg for m in h.logs if 'renewed its per-step subscriptions' in m.msg]
+    assert warned and warned[0].startswith('robot2/progress at step 30 for '), warned
+    assert 'while robot1/progress is at step 99' in warned[0]
+    assert node.shaping_start == 99 and not node.steps_lost
+    # It waited for robot 2's renewed subscription to match before counting again.
+    assert rematch and rematch[0] == [f'{h.team}/robot2/progress'], rematch
+    sq = publish_final_state(h, 100, (1, 2))
+    for j in (0, 1):
+        pp[j].publish(progress_msg(100, 1))
+    assert h.wait(lambda: node.finished.done())
+    import json
+
+    s = json.loads(out.read_text())
+    assert s['complete'] and s['subscriptions_renewed'] == 1 and s['steps_lost'] == {}
+    np.testing.assert_array_equal(s['robots'][1]['final_path'], sq * 2)
 
 
 def test_markers_take_the_newest_pose_and_the_zones_latched_before_they_started(h):

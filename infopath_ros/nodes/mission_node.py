@@ -86,6 +86,17 @@ Decision: the timeout is wall time, not simulated time, and need not scale with 
 stall, and a step that is due waits for computation and messages alone, whose time does
 not depend on the rate.
 
+A robot's per-step input that stops while another robot's goes on (``progress``, the
+poses, the setpoints: :func:`cut_off`, ``renew_after_s``) means that this observer no longer
+hears that robot's publisher, since the lock step keeps the robots within a few steps of
+each other. The mission then renews its polled subscriptions on a new DDS participant
+(``PolledSubscriptions.renew``: Fast DDS can lose a process's shared-memory path to a
+participant for good after the participant's process was stopped for over 1 s), logs which
+input stopped where, and counts it in the summary (``subscriptions_renewed``). The new
+subscriptions get the writers' 1000-step histories back (``TRACK``); the steps already
+taken come again and are dropped (each input's steps come in order, so a step not newer
+than the newest taken is a repeat).
+
 The mission node decides nothing the robots need: they derive the phase themselves from
 the same ``progress`` messages, so every robot's nodes can run on its own computer.
 """
@@ -128,6 +139,27 @@ def _relative_topic(name):
         # rclpy's message draws a caret on further lines: keep the first.
         return f'pose_topic: {str(exc).splitlines()[0].rstrip(": ")} ({name!r})'
     return None
+
+
+#: Steps one robot's per-step input must trail another robot's to count as cut off
+#: (:func:`cut_off`): the lock step keeps the robots within a few steps of each other.
+RENEW_LAG = 50
+
+
+def cut_off(newest, now, after_s, lag=RENEW_LAG):
+    """
+    Return the inputs of one per-step stream that stopped while another robot's went on.
+
+    ``newest`` maps each robot's input of the stream to ``(k, t)``: the newest step taken
+    of it, and when [steady s]. An input at least ``lag`` steps behind the newest of
+    them that has not moved for ``after_s`` or longer is cut off: its writer has sent
+    steps that this reader did not get. Inputs never heard from are not in ``newest``
+    (the stall watchdog names those); with one robot nothing compares.
+    """
+    if len(newest) < 2:
+        return []
+    top = max(k for k, _ in newest.values())
+    return sorted(n for n, (k, t) in newest.items() if top - k >= lag and now - t >= after_s)
 
 
 def _gone(steps, k):
@@ -194,6 +226,9 @@ PARAMS = (
           hi=86400.0),
     Param('expected_nodes', [''], "The run's nodes, relative names like 'robot1/follower' "
           "(['']: not known): the stall report names those never heard from"),
+    Param('renew_after_s', 2.0, 'Renew the per-step subscriptions on a new DDS participant '
+          "when a robot's input has stood still this long [wall s] while another robot's "
+          f'is {RENEW_LAG} steps ahead (0: never)', lo=0.0, hi=3600.0),
 )
 
 #: The mission's scalar tallies written to ``mission.npz`` (see the module docstring).
@@ -231,6 +266,9 @@ class MissionNode(InfopathNode):
         self.estimates = {}
         self.final_subs = False
         self.t_wall0 = time.monotonic()
+        self._newest = {}               # (stream, robot) -> (newest step taken, when)
+        self._renewed_t = -math.inf
+        self._rematch = []              # renewed subscriptions not matched again yet
         self.pub_phase = self.create_publisher(String, 'phase', LATCHED)
         # Polled one period late: the mocap and setpoint readers keep as deep a history
         # as the TRACK ones (their writers' depth is theirs).
@@ -244,7 +282,8 @@ class MissionNode(InfopathNode):
             if c.pose_topic != 'progress':
                 self.subscribe(PoseStamped, self.robot_topic(j, c.pose_topic), qos,
                                lambda m: (self.step_of(m), cv.pose_from_msg(m)[0][:2]),
-                               lambda m, v, j=j: self._on_pose(j, v), polled=True)
+                               lambda m, v, j=j: self._fresh('pose', j, v[0])
+                               and self._on_pose(j, v), polled=True)
         self.profiles = {}
         self.accum = {}
         self.track = {(j, ref): TrackingError() for j in range(1, self.N + 1)
@@ -254,8 +293,8 @@ class MissionNode(InfopathNode):
                 self.subscribe(PoseStamped, self.robot_topic(j, 'setpoint'),
                                with_depth(COMMAND, TRACK.depth),
                                lambda m: (self.step_of(m), cv.pose_from_msg(m)[0][:2]),
-                               lambda m, v, j=j: self._on_tracked((j, 'setpoint'), 1, v),
-                               polled=True)
+                               lambda m, v, j=j: self._fresh('setpoint', j, v[0])
+                               and self._on_tracked((j, 'setpoint'), 1, v), polled=True)
         if c.persistent:
             self.pub_margins = self.create_publisher(Float64MultiArray, 'margins', LATCHED)
             self.pub_margin_true = self.create_publisher(Float64, 'margin_true', LATCHED)
@@ -300,6 +339,9 @@ class MissionNode(InfopathNode):
                 self._listen()
         if c.progress_log_s > 0:
             self.create_timer(c.progress_log_s, self._log_progress, clock=self._steady)
+        if c.renew_after_s > 0 and self.N > 1:
+            self.create_timer(min(0.5, c.renew_after_s / 4), self._check_cut_off,
+                              clock=self._steady)
 
     def check_params(self, v):
         """Refuse safety radii that are neither one for all robots nor one per robot."""
@@ -482,8 +524,61 @@ class MissionNode(InfopathNode):
             self._lost(stream, k, missing)
         return missing
 
+    def _fresh(self, stream, j, k):
+        """
+        Tell whether step ``k`` is newer than every step taken of robot ``j``'s ``stream``.
+
+        One writer's steps come in order, so an older one is a repeat: of a holding
+        follower, or the history a renewed subscription gets back (module docstring).
+        """
+        key = (stream, j)
+        if k <= self._newest.get(key, (-1, 0.0))[0]:
+            return False
+        self._newest[key] = (k, time.monotonic())
+        return True
+
+    def _check_cut_off(self):
+        """
+        Renew the polled subscriptions when a robot's input is cut off (:func:`cut_off`).
+
+        After a renewal the inputs that were cut off must match their publishers again
+        (discovery of the new participant) before ``renew_after_s`` counts anew: a loaded
+        host that discovers slowly would otherwise renew again and again.
+        """
+        now, after = time.monotonic(), self.cfg.renew_after_s
+        if self._rematch:
+            if any(sub.get_publisher_count() == 0 for sub in self._rematch):
+                return
+            self._rematch = []
+            self._renewed_t = now
+            self._newest = {key: (k, now) for key, (k, _) in self._newest.items()}
+        if now - self._renewed_t < after:
+            return
+        streams = {}
+        for (stream, j), v in self._newest.items():
+            streams.setdefault(stream, {})[j] = v
+        for stream, newest in streams.items():
+            cut = cut_off(newest, now, after)
+            if not cut:
+                continue
+            top = max(newest, key=lambda j: newest[j][0])
+            n = self._polled.renew()
+            topic = {'progress': 'progress', 'pose': self.cfg.pose_topic}.get(stream, stream)
+            names = {self.resolve_topic_name(self.robot_topic(j, topic)) for j in cut}
+            self._rematch = [sub for sub in self._polled.subs if sub.topic_name in names]
+            self.note('subscriptions_renewed', n)
+            stopped = ', '.join(f'robot{j}/{stream} at step {newest[j][0]} for '
+                                f'{now - newest[j][1]:.1f} s' for j in cut)
+            self.get_logger().warning(
+                f'{stopped}, while robot{top}/{stream} is at step {newest[top][0]}: this '
+                f'observer no longer hears that publisher; renewed its per-step '
+                f'subscriptions on a new DDS participant ({n} so far)')
+            return
+
     def _on_progress(self, j, value):
         k, cloud = value
+        if not self._fresh('progress', j, k):
+            return
         laps = cloud['laps'][0]
         if self.cfg.track_setpoints:
             self._on_tracked((j, 'progress'), 1, (k, np.array([cloud['x'][0], cloud['y'][0]])))
@@ -771,6 +866,7 @@ class MissionNode(InfopathNode):
             'plan_offset': (self.tracking_error('progress') if self.cfg.track_setpoints
                             else None),
             'steps_lost': dict(self.steps_lost),
+            'subscriptions_renewed': self._polled.renewals,
             'phase_start_uncertain': self.phase_start_uncertain,
             'stalled': stalled,
         }
