@@ -415,6 +415,8 @@ def test_a_held_message_holds_for_its_hold_and_a_bad_hold_is_refused_by_name():
         assert lockstep.held_waypoints(msg, 7)[1] == 7 + hold
     store.put_held('path', 7, path, 11)
     assert store.missing(11, ['path']) == [] and store.missing(12, ['path']) == ['path']
+    assert [store.covers(k, 'path') for k in (6, 7, 11, 12)] == [False, True, True, False]
+    assert not store.covers(7, 'other')
     assert store.get('path', 9) is path
     for hold in ([-1.0] * 3, [2.5] * 3, [1.0, 2.0, 1.0], [1e6] * 3):
         d = {'x': path[:, 0], 'y': path[:, 1], 'hold': np.asarray(hold)}

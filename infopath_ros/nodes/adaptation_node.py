@@ -311,11 +311,13 @@ class AdaptationNode(InfopathNode):
         """
         Return whether this robot's planners may read the estimate of step ``j``.
 
-        True on a step that no ``b`` this node holds covers (a possible move step of the
-        path controller) and on the persistent node's solve steps (module docstring).
+        True on a step that no ``b`` this node holds covers (``StepStore.covers``: a
+        possible move step of the path controller) and on the persistent node's solve
+        steps (module docstring). The follower's ``path_controller_reads`` is the same rule
+        for its ``progress``.
         """
         q = self.cfg.profile_every
-        return bool(self.store.missing(j, ['b'])) or (q > 0 and profile_solved(j, q))
+        return not self.store.covers(j, 'b') or (q > 0 and profile_solved(j, q))
 
     def _learned(self):
         """Unsubscribe from ``lap_status``: ``w_r`` is 0 from now on (module docstring, 1)."""

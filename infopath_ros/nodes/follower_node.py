@@ -229,9 +229,8 @@ class FollowerNode(InfopathNode):
         self.timer = self.create_timer(c.dt, self._try_advance)
         self._aligns = 0
         # On simulated time the clock node ticks on the step grid itself (each tick is a
-        # t_k), so a timer fires on t_k whatever its phase. With the alignment on that
-        # clock the main job (SITL at 0.1x) had 59 % late cycles and a 135 ms hold,
-        # against none and 28 ms before (in a slow hour of this host: not separated).
+        # t_k), so a timer fires on t_k whatever its phase and there is nothing to align;
+        # the alignment's phase test would misread a tick (0.03 % 0.01 is 0.0099...).
         self._aligner = (None if self.get_parameter('use_sim_time').value else
                          self.create_timer(self._to_next_step_s(), self._align))
         self.enable_checkpoints()
@@ -434,12 +433,13 @@ class FollowerNode(InfopathNode):
 
         It reads it on its move steps only (the waypoint speed cap, SPEC §8), and the
         step ``k`` of a move is one whose path of ``k + 1`` no waypoints held here cover
-        (they hold up to the next move step, ``core.rules.path_held_until``). So the
+        (they hold up to the next move step, ``core.rules.path_held_until``; the test is
+        ``StepStore.covers``, as in the adaptation's ``planners_read``). So the
         ``progress/planning`` of a step goes out when that path is not here yet; a step
         that moves nothing and whose path comes after its progress costs a delivery,
         never a step. See the module docstring.
         """
-        return bool(self.store.missing(int(k) + 1, ['waypoints']))
+        return not self.store.covers(int(k) + 1, 'waypoints')
 
     def _publish_lap_status(self, stamp):
         """

@@ -161,6 +161,16 @@ class StepStore:
         """Return the value of ``name`` at step ``k``."""
         return self._d.get(name, {}).get(int(k), default)
 
+    def covers(self, k, name):
+        """
+        Tell whether a value of ``name`` is held for step ``k``.
+
+        The rule of the planning copies (``estimate/planning``, ``progress/planning``): a
+        writer sends one on a step that no held message of its planner's other input
+        covers yet, since only then may the planner read it on that step.
+        """
+        return int(k) in self._d.get(name, {})
+
     def missing(self, k, names):
         """Return the names without a value at step ``k``."""
         return [n for n in names if int(k) not in self._d.get(n, {})]
