@@ -166,8 +166,9 @@ class StepStore:
         Tell whether a value of ``name`` is held for step ``k``.
 
         The rule of the planning copies (``estimate/planning``, ``progress/planning``): a
-        writer sends one on a step that no held message of its planner's other input
-        covers yet, since only then may the planner read it on that step.
+        writer sends one on a step that no held message it has from that planner
+        (``adaptation_b``, ``waypoints``) covers yet, since only then may the planner
+        read it on that step.
         """
         return int(k) in self._d.get(name, {})
 
