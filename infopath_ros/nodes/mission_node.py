@@ -266,7 +266,7 @@ class MissionNode(InfopathNode):
         self.estimates = {}
         self.final_subs = False
         self.t_wall0 = time.monotonic()
-        self._newest = {}               # (stream, robot) -> (newest step taken, when)
+        self._newest = {}               # (topic, robot) -> (newest step taken, when)
         self._renewed_t = -math.inf
         self._rematch = []              # renewed subscriptions not matched again yet
         self.pub_phase = self.create_publisher(String, 'phase', LATCHED)
@@ -282,7 +282,7 @@ class MissionNode(InfopathNode):
             if c.pose_topic != 'progress':
                 self.subscribe(PoseStamped, self.robot_topic(j, c.pose_topic), qos,
                                lambda m: (self.step_of(m), cv.pose_from_msg(m)[0][:2]),
-                               lambda m, v, j=j: self._fresh('pose', j, v[0])
+                               lambda m, v, j=j: self._fresh(c.pose_topic, j, v[0])
                                and self._on_pose(j, v), polled=True)
         self.profiles = {}
         self.accum = {}
@@ -524,14 +524,14 @@ class MissionNode(InfopathNode):
             self._lost(stream, k, missing)
         return missing
 
-    def _fresh(self, stream, j, k):
+    def _fresh(self, topic, j, k):
         """
-        Tell whether step ``k`` is newer than every step taken of robot ``j``'s ``stream``.
+        Tell whether step ``k`` is newer than every step taken of robot ``j``'s ``topic``.
 
         One writer's steps come in order, so an older one is a repeat: of a holding
         follower, or the history a renewed subscription gets back (module docstring).
         """
-        key = (stream, j)
+        key = (topic, j)
         if k <= self._newest.get(key, (-1, 0.0))[0]:
             return False
         self._newest[key] = (k, time.monotonic())
@@ -554,23 +554,22 @@ class MissionNode(InfopathNode):
             self._newest = {key: (k, now) for key, (k, _) in self._newest.items()}
         if now - self._renewed_t < after:
             return
-        streams = {}
-        for (stream, j), v in self._newest.items():
-            streams.setdefault(stream, {})[j] = v
-        for stream, newest in streams.items():
+        topics = {}
+        for (topic, j), v in self._newest.items():
+            topics.setdefault(topic, {})[j] = v
+        for topic, newest in topics.items():
             cut = cut_off(newest, now, after)
             if not cut:
                 continue
             top = max(newest, key=lambda j: newest[j][0])
             n = self._polled.renew()
-            topic = {'progress': 'progress', 'pose': self.cfg.pose_topic}.get(stream, stream)
             names = {self.resolve_topic_name(self.robot_topic(j, topic)) for j in cut}
             self._rematch = [sub for sub in self._polled.subs if sub.topic_name in names]
             self.note('subscriptions_renewed', n)
-            stopped = ', '.join(f'robot{j}/{stream} at step {newest[j][0]} for '
+            stopped = ', '.join(f'robot{j}/{topic} at step {newest[j][0]} for '
                                 f'{now - newest[j][1]:.1f} s' for j in cut)
             self.get_logger().warning(
-                f'{stopped}, while robot{top}/{stream} is at step {newest[top][0]}: this '
+                f'{stopped}, while robot{top}/{topic} is at step {newest[top][0]}: this '
                 f'observer no longer hears that publisher; renewed its per-step '
                 f'subscriptions on a new DDS participant ({n} so far)')
             return

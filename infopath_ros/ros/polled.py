@@ -99,7 +99,7 @@ class PolledSubscriptions:
             return 0
         self.taking = True
         try:
-            return sum(take_waiting(sub) for sub in self.subs)
+            return sum(take_waiting(sub.sub) for sub in self.subs)
         finally:
             self.taking = False
 
