@@ -377,7 +377,7 @@ CASES = {
         CollisionArbiterNode, '', {'n_robots': 2, 'safety_radius': [0.05, 0.05],
                                    'speed_bound': [1.0, 1.0], 'speeds': [1.0, 1.0],
                                    'learning_laps': 0, 'shaping_steps': 2,
-                                   'look_ahead': False},
+                                   'look_ahead': 0},
         _arbiter_inputs, 4, [('robot1/grant', PointCloud2, STATE, _bytes),
                              ('robot2/grant', PointCloud2, STATE, _bytes),
                              ('robot1/move_reply', PointCloud2, STATE, _bytes)],

@@ -1647,13 +1647,15 @@ def test_all_time_arbiter_ranks_by_the_teams_estimates_of_the_step(h, before, af
                                    atol=1e-12, rtol=0, err_msg=f'robot {j}')
 
 
-def test_the_arbiter_grants_the_next_step_before_its_progress_and_checks_it(h):
+@pytest.mark.parametrize('ahead', [1, 3])
+def test_the_arbiter_grants_the_next_steps_before_their_progress_and_checks_them(h, ahead):
     """
-    Look-ahead: with the progress of step k in, the grant of k + 1 comes before its progress.
+    Look-ahead: with the progress of step k in, the grants up to k + L come before theirs.
 
     The grants are a Min-Time ReshapingArbiter's driven directly (the reference), the
-    arbiter is never more than a step ahead of the progress it has, and a progress that
-    is not what the grants predict stops the node (EXIT_UNRECOVERABLE).
+    arbiter is never more than L steps ahead of the progress it has, and a progress that
+    is not what the grants predict stops the node (EXIT_UNRECOVERABLE), also one of a
+    step the arbiter has gone past.
     """
     from infopath_ros.core.collision.reshaping_zones import ReshapingArbiter
     from infopath_ros.core.errors import EXIT_UNRECOVERABLE
@@ -1667,7 +1669,7 @@ def test_the_arbiter_grants_the_next_step_before_its_progress_and_checks_it(h):
                            speed_bound=[1.0, 1.0], policy='min_time',
                            waypoint_step=[0.9 * DT, 0.9 * DT])
     states, t = [], 0.0
-    for k in range(4):
+    for k in range(ahead + 3):
         if k:
             ref.observe(pos, tgt)
         fly = ref.flight_times(W, pos, tgt, spd, t=t)
@@ -1676,7 +1678,7 @@ def test_the_arbiter_grants_the_next_step_before_its_progress_and_checks_it(h):
         t += DT
     node = h.start(CollisionArbiterNode, **BASIS, n_robots=2, safety_radius=[0.03, 0.03],
                    policy='min_time', speed_bound=[1.0, 1.0], speeds=[1.0, 1.0],
-                   learning_laps=0, shaping_steps=0)
+                   learning_laps=0, shaping_steps=0, look_ahead=ahead)
     grants = {j: h.sub(PointCloud2, f'robot{j}/grant') for j in (1, 2)}
     prog = {j: h.pub(PointCloud2, f'robot{j}/progress') for j in (1, 2)}
     for j in (1, 2):
@@ -1695,13 +1697,13 @@ def test_the_arbiter_grants_the_next_step_before_its_progress_and_checks_it(h):
 
     for k in (0, 1):
         send(k)
-        assert h.wait(lambda: granted(k + 1)), k          # one step ahead of the progress
+        assert h.wait(lambda: granted(k + ahead)), k      # L steps ahead of the progress
         h.spin_for(0.2)
-        assert all(max(steps_of(grants[j])) == k + 1 for j in (1, 2)), k   # and no more
+        assert all(max(steps_of(grants[j])) == k + ahead for j in (1, 2)), k   # no more
     for j in (1, 2):
         got = [cv.cloud_from_msg(m, fields=('flight_s',), n=1)['flight_s'][0]
                for m in grants[j]]
-        np.testing.assert_array_equal(got, [states[k][3][j - 1] for k in range(3)])
+        np.testing.assert_array_equal(got, [states[k][3][j - 1] for k in range(ahead + 2)])
     assert not node.finished.done()
     send(2, dx=1e-3)                                       # not where the grants put it
     assert h.wait(lambda: node.finished.done())

@@ -32,24 +32,31 @@ robot per zone while the paths reshape), called in the simulator's order
    one point: ``flight_s``, the seconds it may fly in this step: ``dt`` to go, less to
    stop at a zone's entering edge, 0 to hold).
 
-Look-ahead (``look_ahead``, on in every launched graph): the robots' progress of step
-``k + 1`` is a function of what the arbiter already holds after it granted step ``k``:
-their positions, targets and waypoints reached of step ``k``, the path of ``k + 1``, the
-speeds of step ``k`` and its own grant (``core.paths.advance_along``, the followers'
-very computation). So once every robot's progress of step ``k`` is in, the arbiter may
-begin step ``k + 1`` on its predicted progress and grant it without waiting for the
-followers. A follower then finds the grant of its next step already there when that step
-comes due, instead of after a round trip through this node (the late-cause tally of the
-loop report: nearly every late control cycle of ch. 7 waited for its grant). It is one
-step at most: step ``k + 2`` needs the progress of ``k + 1`` itself, so the arbiter is
-never more than a step ahead of the slowest robot. The prediction has to come true: the
-robots' progress of that step is compared with it field by field, exactly, and one that
-differs (a follower that flew something else) ends the node with
-``core.errors.EXIT_UNRECOVERABLE`` (logged FATAL, never restarted), since grants were
-given for positions the robots are not at. The grants are the same as without the
-look-ahead, bit for bit, so the graph still equals the simulator
-(``test/test_graph.py``); ``test/test_nodes.py`` checks that the grant of the next step
-comes before its progress, and that a progress off its prediction stops the node.
+Look-ahead (``look_ahead`` = L steps, 10 in every launched graph, 0 = off): the robots'
+progress of step ``k + 1`` is a function of what the arbiter already holds after it
+granted step ``k``: their positions, targets and waypoints reached of step ``k``, the path
+of ``k + 1``, the speeds of step ``k`` and its own grant (``core.paths.advance_along``, the
+followers' very computation). So the arbiter may begin step ``k + 1`` on its predicted
+progress and grant it without waiting for the followers, and then ``k + 2`` on the
+prediction of that, and so on: up to L steps after the newest progress every robot has
+sent. A follower then finds the grant of its next step already there when that step comes
+due, instead of after a round trip through this node (the late-cause tally of the loop
+report: nearly every late control cycle of ch. 7 waited for its grant). The chain stops
+by itself at every step whose inputs are not predictions: a move step (its requests come
+from the path controllers, which read that step's real progress), a step whose path or
+speed profile has not come yet (a move's or a solve's result), a coverage policy's
+estimate step. Decision, L = 10: the largest ``shaping_every`` of the shipped scenarios
+(ch. 5's), so that every step between two move steps is granted ahead; at most 50 (the
+parameter's bound), so that the 100 grants of the writer's history still reach back to a
+restarted follower's checkpoint (every 20 steps) from any grant the arbiter may have
+given. The prediction has to come true: the robots' progress of every predicted step is
+compared with it field by field, exactly, and one that differs (a follower that flew
+something else) ends the node with ``core.errors.EXIT_UNRECOVERABLE`` (logged FATAL, never
+restarted), since grants were given for positions the robots are not at. The grants are
+the same as without the look-ahead, bit for bit (the same inputs, in the same order), so
+the graph still equals the simulator (``test/test_graph.py``); ``test/test_nodes.py``
+checks that the grants of the next L steps come before their progress and no more, and
+that a progress off its prediction stops the node.
 
 It publishes the zones for viewers (``zones``, PointCloud2 of points along every zone
 share: ``x, y, robot, zone``) when they change. Time is accumulated step by step
@@ -144,8 +151,8 @@ PARAMS = BASIS_PARAMS + CHECKPOINT_PARAMS + (
           'policies)', check=floats(what='c', lo=0.0)),
     Param('profile_every', 1, 'The persistent nodes re-solve every this many steps (the '
           'estimates of those steps give phi)', lo=1, hi=100000),
-    Param('look_ahead', True, "Grant the step after the robots' newest progress from their "
-          'predicted progress (see the module docstring)'),
+    Param('look_ahead', 10, "Grant up to this many steps after the robots' newest progress "
+          'from their predicted progress, 0 = off (see the module docstring)', lo=0, hi=50),
     Param('zone_sample_m', 0.01, 'Spacing of the published zone points [m]', lo=1e-4,
           hi=10.0),
 )
@@ -369,10 +376,11 @@ class CollisionArbiterNode(InfopathNode):
         """
         Fill in the robots' missing progress of step ``k`` from its prediction; return if so.
 
-        Only when every missing input is a progress, the progress of step ``k - 1`` of
-        every robot has come (one step ahead at most) and ``k`` was predicted.
+        Only when every missing input is a progress, the progress of step ``k - L`` of
+        every robot has come (L = ``look_ahead`` steps ahead at most) and ``k`` was
+        predicted.
         """
-        if k not in self._predicted or min(self._real.values()) < k - 1 or \
+        if k not in self._predicted or min(self._real.values()) < k - self.cfg.look_ahead or \
                 not all(n.startswith('progress') for n in missing):
             return False
         for n in missing:
@@ -390,7 +398,8 @@ class CollisionArbiterNode(InfopathNode):
                 'reached': np.array([float(done[j - 1])]),
                 'laps': np.array([float(laps[j - 1])])}
             for j in range(1, self.N + 1)}
-        for old in [i for i in self._predicted if i < k - 1]:
+        # A prediction is kept until every robot's progress of its step has been compared.
+        for old in [i for i in self._predicted if i <= min(self._real.values())]:
             del self._predicted[old]
         for j in range(1, self.N + 1):         # a progress that came before its prediction
             got = self.store.get(f'progress{j}', k + 1)
@@ -463,7 +472,7 @@ class CollisionArbiterNode(InfopathNode):
         speeds = self._speeds(k)
         fly = self.arb.flight_times(W1, self.pos, self.target, speeds, t=self.t,
                                     phi=self.phi)
-        if c.look_ahead:
+        if c.look_ahead > 0:
             self._predict(k, W1, speeds, fly)
         stamp = cv.stamp_of_step(k, epoch_s=c.epoch_s, dt=c.dt)
         for j in range(1, self.N + 1):
