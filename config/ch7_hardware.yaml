@@ -23,15 +23,16 @@ persistent:
   v_max: 3.0
   pois: {grid: [10, 10]}
   tau_dwell: 0.009
-  profile_every: 5
+  profile_every: 10
 # 1,130 shaping iterations and the snapshots of fig. 7-13a-f (p. 117).
-# The multi-rate schedule 5:5 (docs/speed_lp.md, "the schedule as the default"): the
+# The multi-rate schedule 5:10 (docs/speed_lp.md, "evening: ch. 7 at 5:10"): the
 # waypoints move on every 5th shaping step, by 5 steps of (2.17) with the cells held
 # (the partition, the margin guard and the collision filter run on those steps only), and
-# the speed LP is solved on every 5th step. Its results lie inside the band that a
+# the speed LP is solved on every 10th step. Its results lie inside the band that a
 # nanometre of round-off gives the per-step schedule (bench/bench_rates.py --perturb), at
-# a third of its cost. `--set phases.shaping_every=1 --set persistent.profile_every=1`
-# runs the thesis's per-step schedule.
+# a third of its cost in the simulator; in the graph, the LP every 10th step halves what
+# the persistent nodes cost over 5:5. `--set phases.shaping_every=1 --set
+# persistent.profile_every=1` runs the thesis's per-step schedule.
 phases: {learning_laps: 1, shaping_steps: 1130, shaping_every: 5}
 robots:
   - start: 0

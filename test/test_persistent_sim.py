@@ -328,24 +328,30 @@ def test_the_switched_waypoint_error_tends_to_zero(ch3):
     _assert_weighted_waypoint_error_tends_to_zero(ch3, 1e-3)
 
 
-def test_the_multi_rate_schedule_keeps_the_guarantees():
+@pytest.mark.parametrize('Q', [5, 10])
+def test_the_multi_rate_schedule_keeps_the_guarantees(Q):
     """
-    ch. 3 on the schedule 5:5: V never rises, no block lowers the estimated margin.
+    ch. 3 on the schedules 5:5 and 5:10 (ch. 7's): V never rises, no block lowers the margin.
 
-    ``shaping_every = profile_every = 5``. The guard checks each block's move (five held
-    steps) against the LP, so every path flown keeps the margin of the estimate the guard
-    used: checked here by an independent cold solve (``solve_max_margin``) on the paths
-    before and after every block. The estimate itself still moves in shaping (``b`` of
+    ``shaping_every = 5``, ``profile_every = Q``. The guard checks each block's move (five
+    held steps) against the LP, so every path flown keeps the margin of the estimate the
+    guard used, ``S_hat`` of the last solve: checked here by an independent cold solve
+    (``solve_max_margin``) on the paths after every block. On 5:5 every block starts on
+    the paths of that solve (the margin before the block is ``S_hat`` itself), so no block
+    lowers the margin; on 5:10 every other block starts on paths an earlier block moved,
+    whose margin may lie above ``S_hat``, and the block may give some of that back but
+    never goes below ``S_hat``, which is the guard's promise (``Team._guard``): no solve's
+    ``S_hat`` is lowered by the paths. The estimate itself still moves in shaping (``b`` of
     (4.14) is taken with the block's velocity), so the margin of the next solve may dip
     without any path lowering it; and the margin rises over shaping.
     """
     sc = _load('ch3_single_pic.yaml',
-               **{'phases.shaping_every': 5, 'persistent.profile_every': 5,
+               **{'phases.shaping_every': 5, 'persistent.profile_every': Q,
                   'phases.shaping_steps': 150})
     team = Team(sc)
     while not learning_done(team.laps, sc.learning_laps):
         team.step(shaping=False)
-    pc, V, est, blocks = sc.persistent, [], [], 0
+    pc, V, est, blocks, between = sc.persistent, [], [], 0, 0
     for _ in range(sc.shaping_steps):
         before, ph, floor = team.waypoints.copy(), team._ph[0].copy(), float(team.S_hat[0])
         m = team.step(shaping=True)
@@ -356,8 +362,12 @@ def test_the_multi_rate_schedule_keeps_the_guarantees():
         blocks += 1
         old, new = (solve_max_margin([w], pc.pois, ph, pc.c, pc.rho, pc.v_min, pc.v_max).margin
                     for w in (before, team.waypoints))
-        assert old == pytest.approx(floor, rel=1e-9, abs=1e-12)
-        assert new >= old - 1e-9 * max(1.0, abs(old))
+        assert new >= floor - 1e-9 * max(1.0, abs(floor))
+        if Q == 5:
+            assert old == pytest.approx(floor, rel=1e-9, abs=1e-12)
+        else:
+            between += old != pytest.approx(floor, rel=1e-9, abs=1e-12)
     assert blocks >= 5
+    assert Q == 5 or between >= 2       # 5:10 did move between two solves
     assert np.diff(V).max() <= 1e-9 * max(1.0, np.abs(V).max())
     assert est[-1] > est[0] + 1.0

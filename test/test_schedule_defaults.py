@@ -73,7 +73,7 @@ def _gap(a, b):
                for p, q in zip(a['paths'], b['paths']))
 
 
-@pytest.mark.parametrize('name, schedule', [('ch7_hardware', (5, 5)),
+@pytest.mark.parametrize('name, schedule', [('ch7_hardware', (5, 10)),
                                             ('ch5_multi_pic', (10, 10))])
 def test_the_default_schedule_ends_inside_the_per_step_schedules_round_off_band(
         name, schedule):
