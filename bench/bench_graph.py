@@ -24,7 +24,8 @@ bench/bench_graph.py [--duration 6] [--team-steps 20]
 Part 1, ch. 7 (2 robots) at real time on the system clock (step ``k`` is due at
 ``epoch + k dt``, dt = 0.01 s, 100 Hz), for ``--duration`` mission seconds:
 
-* per robot, from every ``setpoint`` (stamp ``t_k``, arrival at the observer): the
+* per robot, from every ``setpoint`` (stamp ``t_k``, arrival at the observer: its DDS
+  layer's reception time): the
   *lateness* ``arrival - t_k``; a control cycle is late when ``lateness > dt`` (its
   setpoint arrives after the next one was due); the *jitter* is the spread of the
   intervals between consecutive setpoints (p50/p99/max of ``|interval - dt|``);
@@ -88,6 +89,7 @@ import argparse
 import functools
 import json
 import os
+import struct
 import subprocess
 import sys
 import tempfile
@@ -104,30 +106,58 @@ sys.path.insert(0, ROOT)
 from infopath_ros.core.loops import MESSAGE_COUNTS  # noqa: E402,I100 (no rclpy)
 
 
+#: How often the observer takes what waits in its subscriptions' histories [s].
+OBSERVE_PERIOD_S = 0.02
+
+
 def _observer(n_robots, stop, out):
-    """Record setpoint and mocap arrival times until ``stop`` is set."""
+    """
+    Record setpoint and mocap arrival times until ``stop`` is set.
+
+    The arrival is the DDS layer's reception time of the sample (rmw's
+    ``received_timestamp``, system clock), read with the serialized message. So the
+    observer needs no executor wake and no message object per sample: it takes what
+    waits in its raw subscriptions every :data:`OBSERVE_PERIOD_S` (depth 1000, far more
+    than arrives in a period) and reads the header stamp from the CDR bytes. Why: with
+    an executor callback per message the observer cost the 2-core machine it measures
+    about 2.5 ms of CPU per 10 ms step (a goal run's ``bench_cpu_s``), an eighth of the
+    graph's budget, and its arrival times included its own wake-up delay.
+    """
     import rclpy
     from geometry_msgs.msg import PoseStamped
-    from rclpy.executors import SingleThreadedExecutor
 
-    from infopath_ros.ros import conversions as cv
-    from infopath_ros.ros.qos import COMMAND, STATE
+    from infopath_ros.ros.qos import COMMAND, STATE, with_depth
 
     rclpy.init()
     node = rclpy.create_node('bench_observer')
+    subs = []
     for j in range(1, n_robots + 1):
         for topic, qos in (('setpoint', COMMAND), ('mocap/pose', STATE)):
-            rec = out.setdefault((j, topic), [])
-            node.create_subscription(
-                PoseStamped, f'robot{j}/{topic}',
-                lambda m, rec=rec: rec.append((cv.from_stamp(m.header.stamp), time.time())),
-                qos)
-    ex = SingleThreadedExecutor()
-    ex.add_node(node)
-    while not stop.is_set():
-        ex.spin_once(timeout_sec=0.05)
+            subs.append((node.create_subscription(PoseStamped, f'robot{j}/{topic}',
+                                                  lambda m: None, with_depth(qos, 1000),
+                                                  raw=True),
+                         out.setdefault((j, topic), [])))
+    while True:
+        stopped = stop.wait(OBSERVE_PERIOD_S)
+        for sub, rec in subs:
+            while True:
+                with sub.handle:
+                    got = sub.handle.take_message(sub.msg_type, True)
+                if got is None:
+                    break
+                rec.append((stamp_of_cdr(got[0]), got[1]['received_timestamp'] * 1e-9))
+        if stopped:
+            break
     node.destroy_node()
     rclpy.try_shutdown()
+
+
+def stamp_of_cdr(data):
+    """Return the header stamp [s] of a serialized message that begins with a Header."""
+    # CDR: a 4-byte encapsulation header, then builtin_interfaces/Time (int32 sec,
+    # uint32 nanosec) in the byte order the encapsulation names (0x0001: little endian).
+    sec, nsec = struct.unpack_from('<iI' if data[1] == 1 else '>iI', data, 4)
+    return sec + nsec * 1e-9
 
 
 def _launch_cmd(args, out_dir, markers=False):

@@ -144,3 +144,61 @@ def test_setpoint_timing_counts_each_step_once_at_its_first_arrival():
     r = bench.setpoint_timing({(1, 'setpoint'): sp, (1, 'mocap/pose'): mc}, 1, epoch, dt)[1]
     assert r['cycles'] == 4 and r['late'] == 1           # steps 1..4; step 2 late once
     assert np.allclose(r['latency'], [0.011, 0.024, 0.011, 0.011])     # mocap k -> setpoint k+1
+
+
+def test_the_observer_records_each_sample_with_its_stamp_and_dds_reception_time():
+    """The polled raw observer: the stamps from the CDR bytes, the arrival in [sent, now]."""
+    import threading
+
+    from geometry_msgs.msg import PoseStamped
+    import rclpy
+    from rclpy.serialization import serialize_message
+
+    from infopath_ros.ros import conversions as cv
+    from infopath_ros.ros.qos import COMMAND, STATE
+
+    bench = _bench()
+    m = PoseStamped()
+    m.header.stamp = cv.to_stamp(1798000000.125)
+    assert bench.stamp_of_cdr(serialize_message(m)) == cv.from_stamp(m.header.stamp)
+
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx)
+    node = rclpy.create_node('bench_feeder', context=ctx)
+    try:
+        pubs = {t: node.create_publisher(PoseStamped, f'robot1/{t}', q)
+                for t, q in (('setpoint', COMMAND), ('mocap/pose', STATE))}
+        rec, stop = {}, threading.Event()
+        th = threading.Thread(target=bench._observer, args=(1, stop, rec), daemon=True)
+        th.start()
+        # Until both sides have matched (a writer can see the reader first): warm-up
+        # samples at stamp 1 s, left out below.
+        deadline = time.time() + 20
+        m.header.stamp = cv.to_stamp(1.0)
+        while time.time() < deadline and not all(rec.get((1, t)) for t in pubs):
+            for p in pubs.values():
+                p.publish(m)
+            time.sleep(0.05)
+        sent = time.time()
+        stamps = [1798000000.0 + 0.01 * k for k in range(30)]
+        for s in stamps:
+            m.header.stamp = cv.to_stamp(s)
+            for p in pubs.values():
+                p.publish(m)
+            time.sleep(0.002)
+        deadline = time.time() + 10
+        while time.time() < deadline and not all(
+                len([x for x in rec[(1, t)] if x[0] > 1.0]) == len(stamps) for t in pubs):
+            time.sleep(0.05)
+        stop.set()
+        th.join(5)
+        now = time.time()
+        for t in pubs:
+            got = [x for x in rec[(1, t)] if x[0] > 1.0]
+            np.testing.assert_allclose([s for s, _ in got], stamps, rtol=0, atol=1e-6)
+            arrival = np.array([a for _, a in got])
+            assert np.all(np.diff(arrival) >= 0) and sent - 0.01 <= arrival[0], t
+            assert arrival[-1] <= now, t
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown(context=ctx)
