@@ -43,16 +43,16 @@ def test_a_bad_schedule_is_a_usage_error():
 
 
 def test_the_schedule_given_is_the_one_run_whatever_the_scenario_defaults_to(tmp_path):
-    """ch. 7 defaults to 5:5: its "1:1" row must still solve the LP every step."""
+    """ch. 7 defaults to 5:10: its "1:1" row must still solve the LP every step."""
     import json
     mod = bench_module('bench_rates')
     out = tmp_path / 'rates.json'
-    assert mod.main(['--scenarios', 'ch7_hardware', '--schedules', '1:1', '1:5', '5:5',
+    assert mod.main(['--scenarios', 'ch7_hardware', '--schedules', '1:1', '1:5', '5:10',
                      '--shaping-steps', '2', '--json', str(out)]) == 0
     doc = json.loads(out.read_text())
     assert doc['generated_by'] == 'bench/bench_rates.py' and doc['commit'] and doc['date']
     rows = {r['schedule']: r for r in doc['rows']}
-    assert [rows[s]['default'] for s in ('1:1', '1:5', '5:5')] == [False, False, True]
+    assert [rows[s]['default'] for s in ('1:1', '1:5', '5:10')] == [False, False, True]
     # The profile's rate changes how the learning lap is flown, so Q = 1 and Q = 5 differ.
     assert rows['1:1']['learning_steps'] != rows['1:5']['learning_steps']
     assert all(r['cpu_ms'] > 0 and r['steps'] > r['learning_steps'] for r in rows.values())

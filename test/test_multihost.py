@@ -50,9 +50,13 @@ import time
 
 from _fixtures import set_args
 from infopath_ros.core.scenario import load_scenario
+from infopath_ros.nodes.collision_arbiter_node import PARAMS as ARBITER_PARAMS
 from infopath_ros.sim.runner import run as run_sim
 import pytest
 from test_graph import _check_distributed, compare, DISTRIBUTED
+
+#: The central arbiter's look-ahead in a launched graph.
+LOOK_AHEAD = next(p.default for p in ARBITER_PARAMS if p.name == 'look_ahead')
 
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
@@ -399,12 +403,14 @@ def test_a_cut_link_holds_the_team_and_heals(net, tmp_path, arbiter):
     after the link is back the run completes with the simulator's numbers and no safety
     violation.
 
-    Measured here (2 cores; ``pytest -s`` prints the line; 7 runs): the run takes 18-28 s;
-    robot1 stops within one step (two with distributed arbitration) of robot2's last step
-    before the cut; robot2's steps reach the team again 0.2-2.9 s after the link is back.
-    That delay is Fast DDS's: a sample lost while the link was down is sent again only
-    after the writer's next heartbeat (every 3 s by default), and nothing new is sent
-    meanwhile because every node waits for one such sample. With a
+    Measured here (2 cores; ``pytest -s`` prints the line; 7 runs, before the central
+    arbiter granted more than one step ahead): the run takes 18-28 s; robot1 stops within
+    one step (two with distributed arbitration) of robot2's last step before the cut (with
+    the look-ahead of 10, one CI run: 8 steps); robot2's steps reach the team again
+    0.2-2.9 s after the link is back. That delay is Fast DDS's: a sample lost while the
+    link was down is sent again only after the writer's next heartbeat (every 3 s by
+    default), and nothing new is sent meanwhile because every node waits for one such
+    sample. With a
     ``FASTRTPS_DEFAULT_PROFILES_FILE`` setting the data writers' ``heartbeatPeriod`` to
     100 ms it was 0.04-0.09 s. An outage of 25 s (past the 20 s participant lease: the
     hosts forget each other and discover each other anew) was back in 0.3 s, with the
@@ -458,12 +464,14 @@ def test_a_cut_link_holds_the_team_and_heals(net, tmp_path, arbiter):
     assert k2_heal == k2_cut, report
     # robot1 does not run ahead of robot2 by more than the pipeline between them (+ 1 for a
     # sample of robot2 that reached robot1 but not the monitor before the cut). Centrally,
-    # the arbiter's grant of step k needs robot2's progress of k: one step. Distributed,
+    # the arbiter grants up to look_ahead steps past the newest progress of robot2 it has
+    # (its predictions of both robots), and robot1 flies one step on its last grant; its
+    # next speed profile, which needs robot2's estimate, may hold it first. Distributed,
     # robot1 waits for robot2 only through the consensus (the path controllers read the
     # held lap_status, not robot2's progress): robot2's estimate of k + 1 (from its
     # measurement of k) lets robot1's adaptation, persistent node and follower fly to
     # k + 2.
-    assert k1_heal <= k2_cut + (2 if arbiter == 'central' else 3), report
+    assert k1_heal <= k2_cut + (LOOK_AHEAD + 2 if arbiter == 'central' else 3), report
     assert t_back is not None, report
     if arbiter == 'distributed':
         # A robot launcher runs its robot's nodes in one process, with one log.
