@@ -353,7 +353,7 @@ def test_launch_record_loses_no_message(tmp_path):
     # 20 shaping steps from step 0: the mission ends at its final step, whatever the pace
     # (a --duration of mission time saw 2 steps on a loaded machine: the simulated clock
     # does not wait for a lagging lock step).
-    # The per-step schedule, where every topic has a message each step; on ch. 7's own 5:5
+    # The per-step schedule, where every topic has a message each step; on ch. 7's own 5:10
     # the held messages do not (test_report's held-message bag test covers those).
     cmd = [sys.executable, '-m', 'infopath_ros.graph.launch', 'config/ch7_hardware.yaml',
            '--sim-time', '1.0', '--set', 'phases.learning_laps=0',

@@ -253,7 +253,7 @@ def test_ch7_on_the_multi_rate_schedule_publishes_what_changes_and_agrees(tmp_pa
 
 
 # The per-step schedule, as the agents (fixed paths) know no other: on ch. 7's default
-# 5:5 the simulator's central arbiter sizes its reshaping zones for 5 steps' waypoint
+# 5:10 the simulator's central arbiter sizes its reshaping zones for 5 steps' waypoint
 # moves from the start, which lengthens the lap.
 DISTRIBUTED = {'phases.shaping_steps': 0, 'phases.shaping_every': 1,
                'persistent.profile_every': 1}
@@ -620,7 +620,7 @@ def test_the_team_process_killed_late_carries_on_from_the_missions_files(tmp_pat
     """
     fault = _kill_when_the_mission_state_reaches(tmp_path / 'mission_state' / 'mission.npz',
                                                  1100)
-    # The per-step schedule: on ch. 7's 5:5 a robot is often queued at a zone's edge, and
+    # The per-step schedule: on ch. 7's 5:10 a robot is often queued at a zone's edge, and
     # a restarted arbiter starts its queues afresh (collision_arbiter_node: safe, not bit
     # for bit), so the run would not equal the simulator for a reason that is not the
     # mission's.
